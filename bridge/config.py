@@ -1,0 +1,199 @@
+"""Scenario configuration: YAML -> frozen, validated dataclasses.
+
+Every parameter of a run is a key here, with the paper's value (or a documented choice, see
+docs/MODEL.md) as default. Validation is strict: an unknown key, a wrong type or an out-of-range
+value raises :class:`ConfigError` naming the file, the key and what is allowed.
+
+The schema is the dataclasses themselves: field types, defaults and ``metadata`` (``min``, ``max``,
+``choices``, ``shape``). The ground and GA sections reuse the numeric core's own parameter classes,
+so a default lives in exactly one place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from groundsim.boids import GroundParams
+from planner import PLANNER_KINDS
+from planner.realtime_ga import GAParams
+
+ENGINES = ("inprocess",)
+UAV_MOBILITY = ("kinematic", "multicopter")
+
+
+class ConfigError(ValueError):
+    """A scenario file or override is invalid; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class UavSection:
+    """``uav:`` keys: the relay swarm's geometry and how the vehicles move."""
+
+    n_uavs: int = field(default=4, metadata={"min": 0, "max": 250})
+    radio_range_m: float = field(default=300.0, metadata={"min": 0.0})
+    initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
+    mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
+    altitude_m: float = field(default=10.0, metadata={"min": 0.0})
+
+
+@dataclass(frozen=True)
+class PlannerSection:
+    """``planner:`` keys: which planner each UAV runs, and the GA's settings."""
+
+    kind: str = field(default="paper-ga", metadata={"choices": PLANNER_KINDS})
+    ga: GAParams = field(default_factory=GAParams)
+
+
+@dataclass(frozen=True)
+class NetworkSection:
+    """``network:`` keys of the survivability metric."""
+
+    ground_link_range_m: float = field(default=30.0, metadata={"min": 0.0})
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    """``output:`` keys."""
+
+    record_stride: int = field(default=1, metadata={"min": 1})
+    plots: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole run. ``seed`` alone fixes every random draw of the run."""
+
+    name: str = "unnamed"
+    seed: int = field(default=0, metadata={"min": 0})
+    steps: int = field(default=22000, metadata={"min": 1})
+    dt_s: float = field(default=1.0, metadata={"min": 1e-6})
+    field_size_m: float = field(default=1000.0, metadata={"min": 1.0})
+    engine: str = field(default="inprocess", metadata={"choices": ENGINES})
+    ground: GroundParams = field(default_factory=GroundParams)
+    uav: UavSection = field(default_factory=UavSection)
+    planner: PlannerSection = field(default_factory=PlannerSection)
+    network: NetworkSection = field(default_factory=NetworkSection)
+    output: OutputSection = field(default_factory=OutputSection)
+
+    def __post_init__(self) -> None:
+        # The ground model's field and step come from the top level, so they can never disagree.
+        ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
+        object.__setattr__(self, "ground", ground)
+
+
+def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+    if "choices" in meta and value not in meta["choices"]:
+        allowed = ", ".join(map(str, meta["choices"]))
+        raise ConfigError(f"{where}: {value!r} is not allowed; choose one of: {allowed}")
+    if "min" in meta and value < meta["min"]:
+        raise ConfigError(f"{where}: {value!r} is below the minimum {meta['min']}")
+    if "max" in meta and value > meta["max"]:
+        raise ConfigError(f"{where}: {value!r} is above the maximum {meta['max']}")
+    return value
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'top level'}: expected a mapping of keys, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("config", True)}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        key = f"{where}.{unknown[0]}" if where else str(unknown[0])
+        raise ConfigError(f"{key}: unknown key; allowed here: {', '.join(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        tp = hints[name]
+        key = f"{where}.{name}" if where else name
+        meta = dict(fields[name].metadata)
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = _build(tp, value if value is not None else {}, key)
+        elif "shape" in meta:
+            kwargs[name] = _check_matrix(value, meta["shape"], key)
+        else:
+            kwargs[name] = _check_scalar(value, tp, key, meta)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:  # cross-field checks in __post_init__
+        raise ConfigError(f"{where or 'top level'}: {exc}") from None
+
+
+def _check_matrix(value: Any, shape: tuple[int, int], where: str) -> tuple:
+    rows, cols = shape
+    ok = isinstance(value, (list, tuple)) and len(value) == rows and all(
+        isinstance(r, (list, tuple)) and len(r) == cols
+        and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in r)
+        for r in value
+    )
+    if not ok:
+        raise ConfigError(f"{where}: expected {rows} rows of {cols} numbers, got {value!r}")
+    return tuple(tuple(float(x) for x in r) for r in value)
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Validate a plain mapping into a :class:`Scenario`; errors are prefixed with ``source``."""
+    try:
+        return _build(Scenario, data, "")
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Read a scenario YAML file and apply ``overrides`` (dotted keys, e.g. ``{"planner.kind": "static"}``).
+
+    Raises:
+        ConfigError: unreadable file, bad YAML, unknown key, wrong type or value out of range.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping of keys")
+    for dotted, value in (overrides or {}).items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{path}: {dotted}: {part} is not a section")
+        node[parts[-1]] = value
+    return scenario_from_dict(data, str(path))
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The fully resolved scenario as plain data (for summary.json)."""
+    def plain(x):
+        if isinstance(x, tuple):
+            return [plain(v) for v in x]
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        return x
+    return plain(dataclasses.asdict(scenario))

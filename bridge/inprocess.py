@@ -1,0 +1,187 @@
+"""The in-process engine: ground swarm, planners and UAV motion called directly, for fast runs.
+
+One step (two-phase, so results do not depend on UAV order):
+
+1. every UAV builds its :class:`~planner.types.LocalView` (own state + ground agents within R) and
+   its broadcast;
+2. the radio delivers each broadcast to the UAVs within R of the sender;
+3. every planner decides a velocity from its :class:`~planner.types.Observation` alone;
+4. UAVs and ground agents move from the same snapshot; metrics are taken on the new positions.
+
+Row t of the outputs is the state after step t (t = 1..T).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from bridge.config import Scenario
+from groundsim import boids
+from groundsim.metrics import step_metrics
+from groundsim.telemetry import agents_in_range
+from planner import make_planner
+from planner.types import Decision, UavBroadcast, make_local_view, make_observation
+
+
+@dataclass(frozen=True)
+class RunStreams:
+    """Independent random streams of one run, all spawned from the scenario's single seed."""
+
+    ground_init: np.random.Generator
+    ground_motion: np.random.Generator
+    world_noise: np.random.Generator
+    planners: tuple[np.random.Generator, ...]
+
+
+def spawn_streams(seed: int, n_uavs: int) -> RunStreams:
+    """Spawn the run's streams from ``np.random.SeedSequence(seed)``.
+
+    The first four children are fixed roles, and the planners' streams hang off the fourth, so
+    adding a UAV never changes the ground swarm's draws.
+    """
+    root = np.random.SeedSequence(seed)
+    ground_init, ground_motion, world_noise, planners_root = root.spawn(4)
+    return RunStreams(
+        ground_init=np.random.default_rng(ground_init),
+        ground_motion=np.random.default_rng(ground_motion),
+        world_noise=np.random.default_rng(world_noise),
+        planners=tuple(np.random.default_rng(s) for s in planners_root.spawn(n_uavs)),
+    )
+
+
+def initial_uav_positions(n_uavs: int, square_m: float, field_size_m: float) -> np.ndarray:
+    """``(U, 2)`` start positions: the corners of a ``square_m`` square centred on the field.
+
+    The paper's 4 UAVs start as a 300 x 300 square at the centre. Further UAVs (if any) go on
+    the same square's edges, evenly spaced, so the airborne network starts connected.
+    """
+    c = field_size_m / 2.0
+    h = square_m / 2.0
+    corners = np.array([[c - h, c - h], [c - h, c + h], [c + h, c + h], [c + h, c - h]])
+    if n_uavs <= 4:
+        return corners[:n_uavs].copy()
+    t = np.arange(n_uavs) * 4.0 / n_uavs  # position along the perimeter in edge units
+    edge = t.astype(int)
+    frac = (t - edge)[:, None]
+    return corners[edge] + frac * (corners[(edge + 1) % 4] - corners[edge])
+
+
+@dataclass
+class RunResult:
+    """What a run produced. Arrays cover the steps actually run (fewer if interrupted)."""
+
+    steps_done: int
+    partial: bool
+    wall_time_s: float
+    components: np.ndarray
+    largest: np.ndarray
+    second: np.ndarray
+    third: np.ndarray
+    coverage: np.ndarray
+    uav_speed_gene: np.ndarray  # (T, U) active speed gene (m/s); 0 for non-GA planners
+    record_steps: np.ndarray  # (T_rec,) step numbers of the recorded frames
+    ground_xy: np.ndarray  # (T_rec, N, 2) float32
+    uav_xy: np.ndarray  # (T_rec, U, 2) float32
+    extra: dict = field(default_factory=dict)
+
+
+def _deliver(broadcasts: list[UavBroadcast], uav_xy: np.ndarray, receiver: int, range_m: float) -> list[UavBroadcast]:
+    """The radio: broadcasts from UAVs whose true position is within R of the receiver."""
+    d = uav_xy - uav_xy[receiver]
+    near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
+    return [b for j, b in enumerate(broadcasts) if near[j] and j != receiver]
+
+
+def run_inprocess(
+    scenario: Scenario,
+    steps: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> RunResult:
+    """Run a scenario in process.
+
+    Args:
+        scenario: validated scenario (its seed fixes the run).
+        steps: number of steps (default: ``scenario.steps``).
+        progress: called with the number of steps just completed (for a progress bar).
+
+    Returns:
+        A :class:`RunResult`; on KeyboardInterrupt the steps computed so far, with ``partial=True``.
+    """
+    steps = scenario.steps if steps is None else steps
+    gp = scenario.ground
+    n_uavs = scenario.uav.n_uavs
+    radio = scenario.uav.radio_range_m
+    dt = scenario.dt_s
+    streams = spawn_streams(scenario.seed, n_uavs)
+    ground = boids.initial_state(gp, streams.ground_init)
+    uav_xy = initial_uav_positions(n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
+    uav_vel = np.zeros_like(uav_xy)
+    planners = [make_planner(scenario.planner.kind, scenario.planner.ga, streams.planners[i]) for i in range(n_uavs)]
+    ground_ids = np.arange(gp.n_agents)
+
+    stride = scenario.output.record_stride
+    n_rec = steps // stride
+    rec_ground = np.zeros((n_rec, gp.n_agents, 2), dtype=np.float32)
+    rec_uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
+    cols = {k: np.zeros(steps, dtype=np.int64) for k in ("components", "largest", "second", "third", "coverage")}
+    speed_gene = np.zeros((steps, n_uavs))
+
+    start = time.perf_counter()
+    done = 0
+    partial = False
+    try:
+        for t in range(steps):
+            views = []
+            for i in range(n_uavs):
+                heard = agents_in_range(ground.position_m, uav_xy[i], radio)
+                views.append(make_local_view(
+                    i, t, t * dt, uav_xy[i], uav_vel[i], ground.position_m[heard],
+                    ground.velocity_m_s[heard], ground_ids[heard], radio, scenario.field_size_m, dt,
+                ))
+            broadcasts = [planners[i].broadcast(views[i]) for i in range(n_uavs)]
+            decisions: list[Decision] = [
+                planners[i].decide(make_observation(views[i], _deliver(broadcasts, uav_xy, i, radio)))
+                for i in range(n_uavs)
+            ]
+            command = np.array([d.velocity_xy_m_s for d in decisions]).reshape(n_uavs, 2)
+            command = np.where(np.isfinite(command), command, 0.0)
+            for i, d in enumerate(decisions):
+                if d.genes.size:
+                    speed_gene[t, i] = d.genes[0]
+            uav_xy = uav_xy + command * dt
+            uav_vel = command
+            ground = boids.step(ground, gp, streams.ground_motion)
+            m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio)
+            cols["components"][t] = m.components
+            cols["largest"][t] = m.largest
+            cols["second"][t] = m.second
+            cols["third"][t] = m.third
+            cols["coverage"][t] = m.coverage
+            if (t + 1) % stride == 0:
+                rec_ground[(t + 1) // stride - 1] = ground.position_m
+                rec_uav[(t + 1) // stride - 1] = uav_xy
+            done = t + 1
+            if progress is not None:
+                progress(1)
+    except KeyboardInterrupt:
+        partial = True
+    wall = time.perf_counter() - start
+    n_kept = done // stride
+    return RunResult(
+        steps_done=done,
+        partial=partial or done < steps,
+        wall_time_s=wall,
+        components=cols["components"][:done],
+        largest=cols["largest"][:done],
+        second=cols["second"][:done],
+        third=cols["third"][:done],
+        coverage=cols["coverage"][:done],
+        uav_speed_gene=speed_gene[:done],
+        record_steps=(np.arange(1, n_kept + 1) * stride),
+        ground_xy=rec_ground[:n_kept],
+        uav_xy=rec_uav[:n_kept],
+    )

@@ -1,0 +1,109 @@
+"""Compiled inner loops of the ground model (numba). Pure functions on arrays, no state.
+
+Why numba: the neighbour search must hold 10,000 agents at 20 steps/s on one core; a cell grid in
+compiled code does it in a few milliseconds, while numpy broadcasting is O(N^2) in memory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _build_grid(pos, cell_m, n_cells):
+    """Counting sort of agents by cell. Returns (order, cell_start) with cell_start of size n_cells^2+1."""
+    n = pos.shape[0]
+    cell_of = np.empty(n, dtype=np.int64)
+    counts = np.zeros(n_cells * n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        cx = int(pos[i, 0] / cell_m)
+        cy = int(pos[i, 1] / cell_m)
+        cx = min(max(cx, 0), n_cells - 1)
+        cy = min(max(cy, 0), n_cells - 1)
+        c = cx * n_cells + cy
+        cell_of[i] = c
+        counts[c + 1] += 1
+    for c in range(n_cells * n_cells):
+        counts[c + 1] += counts[c]
+    order = np.empty(n, dtype=np.int64)
+    fill = counts[:-1].copy()
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return order, counts
+
+
+@njit(cache=True)
+def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, cell_m, field_m):
+    """Cohesion, alignment and separation for every agent using a uniform cell grid.
+
+    Args:
+        pos, vel: (N, 2) float64 positions (m) and velocities (m/s).
+        vision_m: neighbourhood radius for cohesion/alignment (0 disables them).
+        safe_m: separation radius SD_G.
+        cos_half_angle: cosine of half the vision angle; ignored when full_circle.
+        full_circle: True for a 360 degree field of view.
+        cell_m: grid cell size, >= max(vision_m, safe_m).
+        field_m: field side, metres.
+
+    Returns:
+        (C, A, S), each (N, 2).
+    """
+    n = pos.shape[0]
+    cohesion = np.zeros((n, 2))
+    alignment = np.zeros((n, 2))
+    separation = np.zeros((n, 2))
+    if n == 0:
+        return cohesion, alignment, separation
+    n_cells = max(1, int(np.ceil(field_m / cell_m)))
+    order, start = _build_grid(pos, cell_m, n_cells)
+    vision2 = vision_m * vision_m
+    safe2 = safe_m * safe_m
+    for i in range(n):
+        px = pos[i, 0]
+        py = pos[i, 1]
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        speed = np.sqrt(vx * vx + vy * vy)
+        cx = min(max(int(px / cell_m), 0), n_cells - 1)
+        cy = min(max(int(py / cell_m), 0), n_cells - 1)
+        sum_px = 0.0
+        sum_py = 0.0
+        sum_vx = 0.0
+        sum_vy = 0.0
+        count = 0
+        sep_x = 0.0
+        sep_y = 0.0
+        for gx in range(max(cx - 1, 0), min(cx + 2, n_cells)):
+            for gy in range(max(cy - 1, 0), min(cy + 2, n_cells)):
+                c = gx * n_cells + gy
+                for k in range(start[c], start[c + 1]):
+                    j = order[k]
+                    if j == i:
+                        continue
+                    dx = pos[j, 0] - px
+                    dy = pos[j, 1] - py
+                    d2 = dx * dx + dy * dy
+                    if d2 < safe2:
+                        sep_x -= dx
+                        sep_y -= dy
+                    if d2 < vision2:
+                        visible = True
+                        if not full_circle and speed > 1e-12:
+                            visible = (dx * vx + dy * vy) >= cos_half_angle * np.sqrt(d2) * speed
+                        if visible:
+                            sum_px += pos[j, 0]
+                            sum_py += pos[j, 1]
+                            sum_vx += vel[j, 0]
+                            sum_vy += vel[j, 1]
+                            count += 1
+        if count > 0:
+            cohesion[i, 0] = sum_px / count - px
+            cohesion[i, 1] = sum_py / count - py
+            alignment[i, 0] = sum_vx / count - vx
+            alignment[i, 1] = sum_vy / count - vy
+        separation[i, 0] = sep_x
+        separation[i, 1] = sep_y
+    return cohesion, alignment, separation

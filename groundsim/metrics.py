@@ -1,0 +1,203 @@
+"""Survivability metrics of the ground network (the paper's "Measuring Survivability").
+
+The network's nodes are the N ground agents and the U UAVs. Links (all distances inclusive, so the
+paper's 300 x 300 initial square with R = 300 is a connected airborne network):
+
+* ground-ground within ``ground_link_range_m`` (the paper does not give one; see docs/MODEL.md),
+* ground-UAV within the radio range R,
+* UAV-UAV within R.
+
+UAVs are relays: components are counted over ground agents only, and a component's size is its
+number of ground agents.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of one step: number of components, top-3 component sizes, and coverage."""
+
+    components: int
+    largest: int
+    second: int
+    third: int
+    coverage: int
+
+
+def coverage(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, radio_range_m: float) -> int:
+    """Number of ground agents within R of at least one UAV.
+
+    Args:
+        ground_xy_m: ``(N, 2)`` ground positions, metres.
+        uav_xy_m: ``(U, 2)`` UAV positions, metres.
+        radio_range_m: R, metres.
+    """
+    if len(uav_xy_m) == 0 or len(ground_xy_m) == 0:
+        return 0
+    d2 = ((ground_xy_m[:, None, :] - uav_xy_m[None, :, :]) ** 2).sum(axis=2)
+    return int(np.count_nonzero((d2 <= radio_range_m**2).any(axis=1)))
+
+
+@njit(cache=True)
+def _find(parent, i):
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:  # path compression
+        nxt = parent[i]
+        parent[i] = root
+        i = nxt
+    return root
+
+
+@njit(cache=True)
+def _union(parent, a, b):
+    ra = _find(parent, a)
+    rb = _find(parent, b)
+    if ra != rb:
+        if ra < rb:
+            parent[rb] = ra
+        else:
+            parent[ra] = rb
+
+
+@njit(cache=True)
+def component_labels(ground_xy, uav_xy, ground_link_m, radio_m):
+    """Union-find over ground agents (0..N-1) and UAVs (N..N+U-1); returns (N+U,) root labels."""
+    n = ground_xy.shape[0]
+    u = uav_xy.shape[0]
+    parent = np.arange(n + u)
+    gl2 = ground_link_m * ground_link_m
+    r2 = radio_m * radio_m
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = ground_xy[i, 0] - ground_xy[j, 0]
+            dy = ground_xy[i, 1] - ground_xy[j, 1]
+            if dx * dx + dy * dy <= gl2:
+                _union(parent, i, j)
+    for a in range(u):
+        for b in range(a + 1, u):
+            dx = uav_xy[a, 0] - uav_xy[b, 0]
+            dy = uav_xy[a, 1] - uav_xy[b, 1]
+            if dx * dx + dy * dy <= r2:
+                _union(parent, n + a, n + b)
+        for i in range(n):
+            dx = uav_xy[a, 0] - ground_xy[i, 0]
+            dy = uav_xy[a, 1] - ground_xy[i, 1]
+            if dx * dx + dy * dy <= r2:
+                _union(parent, i, n + a)
+    for i in range(n + u):
+        parent[i] = _find(parent, i)
+    return parent
+
+
+@njit(cache=True)
+def _metrics_kernel(ground_xy, uav_xy, ground_link_m, radio_m):
+    n = ground_xy.shape[0]
+    labels = component_labels(ground_xy, uav_xy, ground_link_m, radio_m)
+    sizes = np.zeros(labels.shape[0], dtype=np.int64)
+    for i in range(n):
+        sizes[labels[i]] += 1
+    components = 0
+    top = np.zeros(3, dtype=np.int64)
+    for s in sizes:
+        if s > 0:
+            components += 1
+            if s > top[0]:
+                top[2] = top[1]
+                top[1] = top[0]
+                top[0] = s
+            elif s > top[1]:
+                top[2] = top[1]
+                top[1] = s
+            elif s > top[2]:
+                top[2] = s
+    r2 = radio_m * radio_m
+    covered = 0
+    for i in range(n):
+        for a in range(uav_xy.shape[0]):
+            dx = uav_xy[a, 0] - ground_xy[i, 0]
+            dy = uav_xy[a, 1] - ground_xy[i, 1]
+            if dx * dx + dy * dy <= r2:
+                covered += 1
+                break
+    return components, top[0], top[1], top[2], covered
+
+
+def step_metrics(
+    ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_range_m: float, radio_range_m: float
+) -> StepMetrics:
+    """Connected components over ground agents (UAVs as relays), top-3 sizes, and coverage.
+
+    Args:
+        ground_xy_m: ``(N, 2)`` ground positions, metres.
+        uav_xy_m: ``(U, 2)`` UAV positions, metres (U may be 0).
+        ground_link_range_m: ground-ground link range, metres.
+        radio_range_m: R, for ground-UAV and UAV-UAV links, metres.
+    """
+    g = np.ascontiguousarray(ground_xy_m, dtype=np.float64).reshape(-1, 2)
+    u = np.ascontiguousarray(uav_xy_m, dtype=np.float64).reshape(-1, 2)
+    c, a, b, d, cov = _metrics_kernel(g, u, float(ground_link_range_m), float(radio_range_m))
+    return StepMetrics(int(c), int(a), int(b), int(d), int(cov))
+
+
+def step_metrics_networkx(
+    ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_range_m: float, radio_range_m: float
+) -> StepMetrics:
+    """Reference implementation of :func:`step_metrics` with networkx, for tests."""
+    import networkx as nx
+
+    n, u = len(ground_xy_m), len(uav_xy_m)
+    graph = nx.Graph()
+    graph.add_nodes_from(range(n + u))
+    nodes = np.vstack([np.reshape(ground_xy_m, (-1, 2)), np.reshape(uav_xy_m, (-1, 2))])
+    for i in range(n + u):
+        for j in range(i + 1, n + u):
+            d2 = float(((nodes[i] - nodes[j]) ** 2).sum())
+            limit = ground_link_range_m if (i < n and j < n) else radio_range_m
+            if d2 <= limit**2:
+                graph.add_edge(i, j)
+    sizes = sorted(
+        (sum(1 for v in comp if v < n) for comp in nx.connected_components(graph)), reverse=True
+    )
+    sizes = [s for s in sizes if s > 0] + [0, 0, 0]
+    return StepMetrics(
+        components=sum(1 for s in sizes if s > 0),
+        largest=sizes[0],
+        second=sizes[1],
+        third=sizes[2],
+        coverage=coverage(np.reshape(ground_xy_m, (-1, 2)), np.reshape(uav_xy_m, (-1, 2)), radio_range_m),
+    )
+
+
+def paper_statistics(components: np.ndarray, largest: np.ndarray, n_ground: int) -> dict[str, float]:
+    """The statistics the paper's claims are stated in, over the steps of a run.
+
+    Args:
+        components: ``(T,)`` number of components per step.
+        largest: ``(T,)`` largest component size per step.
+        n_ground: N, the number of ground agents (the paper: 100, so 90% of N is "> 90").
+
+    Returns:
+        Fractions of steps (0..1) and the median number of components.
+    """
+    components = np.asarray(components)
+    largest = np.asarray(largest)
+    if components.size == 0:
+        return {}
+    return {
+        "frac_one_component": float(np.mean(components == 1)),
+        "frac_largest_gt_90pct": float(np.mean(largest > 0.9 * n_ground)),
+        "frac_all_in_one_component": float(np.mean(largest == n_ground)),
+        "frac_components_lt_20": float(np.mean(components < 20)),
+        "frac_largest_gt_70pct": float(np.mean(largest > 0.7 * n_ground)),
+        "median_components": float(np.median(components)),
+        "mean_components": float(np.mean(components)),
+        "mean_largest": float(np.mean(largest)),
+    }

@@ -1,0 +1,24 @@
+"""What a UAV can hear of the ground swarm: the agents within its radio range.
+
+This is the world-side range filter shared by both engines. The in-process engine calls it directly;
+the SITL engine sends the same selection as MAVLink messages.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def agents_in_range(ground_xy_m: np.ndarray, centre_xy_m: np.ndarray, range_m: float) -> np.ndarray:
+    """Indices of ground agents within ``range_m`` (inclusive) of ``centre_xy_m``.
+
+    Args:
+        ground_xy_m: ``(N, 2)`` positions, metres.
+        centre_xy_m: ``(2,)`` the listener's position, metres.
+        range_m: radio range, metres.
+
+    Returns:
+        ``(k,)`` int64 indices in increasing order.
+    """
+    d = ground_xy_m - np.asarray(centre_xy_m, dtype=np.float64)[None, :]
+    return np.flatnonzero(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= range_m * range_m)

@@ -1,0 +1,163 @@
+"""What a UAV's planner may know, and what it may say.
+
+Decentralization is enforced here, by construction: a planner's only inputs are a
+:class:`LocalView` (its own state and the ground agents it hears, i.e. within radio range) and an
+:class:`Observation` (that view plus the broadcasts it received from UAVs within radio range). Both
+hold read-only copies of arrays; neither has a reference to the world, to other planners, or to any
+engine object. Engines build them with :func:`make_local_view` and :func:`make_observation`, which
+copy and freeze their inputs, so a planner cannot reach or mutate global state even by accident.
+
+Frames: field coordinates, x north and y east, metres from the field's south-west corner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+
+def _frozen(a, shape_tail: tuple[int, ...], dtype=np.float64) -> np.ndarray:
+    """A read-only, contiguous copy with a checked trailing shape (so (0, 2) works for 'none')."""
+    arr = np.array(a, dtype=dtype, copy=True).reshape((-1, *shape_tail))
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class UavBroadcast:
+    """One UAV's radio message to its neighbours: what the fitness needs and nothing else.
+
+    Attributes:
+        uav_id: sender's id (0-based).
+        position_xy_m: ``(2,)`` sender's position as it knows it, metres.
+        velocity_xy_m_s: ``(2,)`` sender's velocity, m/s.
+        coverage: number of ground agents the sender hears (within R of it), |N_i| in the paper.
+        time_s: when it was sent, simulated seconds.
+    """
+
+    uav_id: int
+    position_xy_m: np.ndarray
+    velocity_xy_m_s: np.ndarray
+    coverage: int
+    time_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class LocalView:
+    """A UAV's own knowledge before hearing its neighbours.
+
+    Attributes:
+        uav_id: this UAV's id.
+        step: step index; time_s: simulated seconds.
+        position_xy_m, velocity_xy_m_s: ``(2,)`` own state from its own telemetry.
+        ground_xy_m, ground_velocity_xy_m_s: ``(k, 2)`` ground agents heard (within R), metres and m/s.
+        ground_ids: ``(k,)`` their ids, as carried by their telemetry.
+        radio_range_m: R, metres.
+        field_size_m: side of the field, metres (known mission geometry).
+        dt_s: seconds per planning step.
+    """
+
+    uav_id: int
+    step: int
+    time_s: float
+    position_xy_m: np.ndarray
+    velocity_xy_m_s: np.ndarray
+    ground_xy_m: np.ndarray
+    ground_velocity_xy_m_s: np.ndarray
+    ground_ids: np.ndarray
+    radio_range_m: float
+    field_size_m: float
+    dt_s: float
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything a planner may use for one decision: its :class:`LocalView` and received broadcasts.
+
+    ``neighbours_*`` arrays have one row per received broadcast (UAVs within R), shape ``(m, 2)``/``(m,)``.
+    """
+
+    local: LocalView
+    neighbour_ids: np.ndarray
+    neighbours_xy_m: np.ndarray
+    neighbours_velocity_xy_m_s: np.ndarray
+    neighbours_coverage: np.ndarray
+
+    @property
+    def n_neighbours(self) -> int:
+        """Number of one-hop UAV neighbours heard this step."""
+        return int(self.neighbour_ids.shape[0])
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A planner's output for one step: a horizontal velocity setpoint and its active genes."""
+
+    velocity_xy_m_s: np.ndarray
+    genes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def make_local_view(
+    uav_id: int,
+    step: int,
+    time_s: float,
+    position_xy_m,
+    velocity_xy_m_s,
+    ground_xy_m,
+    ground_velocity_xy_m_s,
+    ground_ids,
+    radio_range_m: float,
+    field_size_m: float,
+    dt_s: float,
+) -> LocalView:
+    """Build a :class:`LocalView` from copies of the inputs, frozen read-only."""
+    return LocalView(
+        uav_id=int(uav_id),
+        step=int(step),
+        time_s=float(time_s),
+        position_xy_m=_frozen(position_xy_m, ()).reshape(2),
+        velocity_xy_m_s=_frozen(velocity_xy_m_s, ()).reshape(2),
+        ground_xy_m=_frozen(ground_xy_m, (2,)),
+        ground_velocity_xy_m_s=_frozen(ground_velocity_xy_m_s, (2,)),
+        ground_ids=_frozen(ground_ids, (), dtype=np.int64),
+        radio_range_m=float(radio_range_m),
+        field_size_m=float(field_size_m),
+        dt_s=float(dt_s),
+    )
+
+
+def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observation:
+    """Combine a view with the broadcasts the radio delivered (copies, frozen; own message dropped)."""
+    others = [b for b in received if b.uav_id != local.uav_id]
+    return Observation(
+        local=local,
+        neighbour_ids=_frozen([b.uav_id for b in others], (), dtype=np.int64),
+        neighbours_xy_m=_frozen([b.position_xy_m for b in others], (2,)),
+        neighbours_velocity_xy_m_s=_frozen([b.velocity_xy_m_s for b in others], (2,)),
+        neighbours_coverage=_frozen([b.coverage for b in others], (), dtype=np.int64),
+    )
+
+
+def coverage_broadcast(view: LocalView) -> UavBroadcast:
+    """The default radio message: own position, velocity and number of ground agents heard."""
+    return UavBroadcast(
+        uav_id=view.uav_id,
+        position_xy_m=view.position_xy_m.copy(),
+        velocity_xy_m_s=view.velocity_xy_m_s.copy(),
+        coverage=int(view.ground_xy_m.shape[0]),
+        time_s=view.time_s,
+    )
+
+
+class Planner(Protocol):
+    """One UAV's planner. Built from its own config and rng only; sees nothing but its inputs."""
+
+    def broadcast(self, view: LocalView) -> UavBroadcast:
+        """The message this UAV sends to its neighbours this step."""
+        ...
+
+    def decide(self, obs: Observation) -> Decision:
+        """The velocity setpoint for this step."""
+        ...
