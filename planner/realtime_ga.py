@@ -48,7 +48,7 @@ class GAParams:
     tournament_size: int = field(default=3, metadata={"min": 1})
     elite: int = field(default=1, metadata={"min": 1})
     crossover_prob: float = field(default=0.9, metadata={"min": 0.0, "max": 1.0})
-    mutation_prob: float = field(default=1.0 / 6.0, metadata={"min": 0.0, "max": 1.0})
+    mutation_prob: float = field(default=0.1667, metadata={"min": 0.0, "max": 1.0})
     mutation_sigma: float = field(default=0.1, metadata={"min": 0.0, "max": 10.0})
     fitness: str = field(default="paper", metadata={"choices": FITNESS_KINDS})
     predict: bool = True

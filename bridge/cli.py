@@ -1,0 +1,146 @@
+"""The ``survnet`` command: ``run``, ``sweep`` and ``mock``. The composition root: wires I/O together.
+
+Exit status: 0 success, 1 a run failed, 2 bad input (nothing written), 130 interrupted (outputs
+written and marked partial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+import yaml
+
+from bridge.config import ConfigError, Scenario, load_scenario
+from bridge.inprocess import run_inprocess
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _parse_set(items: list[str]) -> dict:
+    overrides = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. planner.ga.window_steps=5")
+        key, _, raw = item.partition("=")
+        try:
+            overrides[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            overrides[key.strip()] = raw
+    return overrides
+
+
+def _run_overrides(args: argparse.Namespace) -> dict:
+    overrides = _parse_set(args.set or [])
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.steps is not None:
+        overrides["steps"] = args.steps
+    if args.planner is not None:
+        overrides["planner.kind"] = args.planner
+    if args.engine is not None:
+        overrides["engine"] = args.engine
+    if args.record_stride is not None:
+        overrides["output.record_stride"] = args.record_stride
+    if args.no_plots:
+        overrides["output.plots"] = False
+    return overrides
+
+
+def default_out_dir(scenario: Scenario) -> Path:
+    """``runs/<scenario>-<planner>-<engine>-seed<S>``."""
+    return Path("runs") / f"{scenario.name}-{scenario.planner.kind}-{scenario.engine}-seed{scenario.seed}"
+
+
+class _Progress:
+    """tqdm progress bar (steps/s and ETA) on stderr; silent with --quiet."""
+
+    def __init__(self, total: int, quiet: bool, desc: str) -> None:
+        self._bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="step", desc=desc, mininterval=0.5, dynamic_ncols=True)
+
+    def __call__(self, n: int) -> None:
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``survnet run``: one scenario, one seed, one output folder."""
+    try:
+        scenario = load_scenario(args.scenario, _run_overrides(args))
+    except ConfigError as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out_dir = Path(args.out) if args.out else default_out_dir(scenario)
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
+    try:
+        result = run_inprocess(scenario, progress=bar)
+    finally:
+        bar.close()
+        signal.signal(signal.SIGTERM, previous)
+    from bridge.outputs import write_outputs
+
+    summary = write_outputs(out_dir, scenario, result, scenario.steps)
+    stats = summary["statistics"]
+    state = "PARTIAL (interrupted)" if result.partial else "done"
+    print(f"{state}: {result.steps_done} steps in {result.wall_time_s:.1f} s -> {out_dir}")
+    if stats:
+        print("  " + ", ".join(f"{k}={v:.3f}" for k, v in stats.items()))
+    return EXIT_INTERRUPTED if result.partial else EXIT_OK
+
+
+def cmd_mock(argv: list[str]) -> int:
+    """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
+    from mock_autopilot.__main__ import main as mock_main
+
+    return int(mock_main(argv) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``survnet`` command."""
+    parser = argparse.ArgumentParser(prog="survnet", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run one scenario and write its output folder")
+    run.add_argument("scenario", help="scenario YAML file, e.g. scenarios/paper_boids.yaml")
+    run.add_argument("--steps", type=int, help="number of steps (default: the scenario's)")
+    run.add_argument("--seed", type=int, help="the run's single seed (default: the scenario's)")
+    run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>)")
+    run.add_argument("--engine", help="inprocess (default)")
+    run.add_argument("--planner", help="paper-ga, static, ... (overrides planner.kind)")
+    run.add_argument("--record-stride", type=int, help="record trajectories every N steps (default 1)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override any scenario key, e.g. --set ground.neighbourhood=global (repeatable)")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+
+    sub.add_parser("mock", help="start bundled mock autopilot instances (see `survnet mock --help`)", add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``survnet`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "mock":
+        return cmd_mock(argv[1:])
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
