@@ -57,6 +57,8 @@ def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, c
     separation = np.zeros((n, 2))
     if n == 0:
         return cohesion, alignment, separation
+    # Cells may be larger than the radius (still correct); capping them bounds the grid's memory.
+    cell_m = max(cell_m, field_m / 1024.0)
     n_cells = max(1, int(np.ceil(field_m / cell_m)))
     order, start = _build_grid(pos, cell_m, n_cells)
     vision2 = vision_m * vision_m

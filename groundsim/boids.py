@@ -126,8 +126,7 @@ def boids_forces(
         )
     cohesion, alignment = _global_cohesion_alignment(pos, vel)
     _, _, separation = _kernels.grid_boids_forces(
-        pos, vel, 0.0, params.safe_distance_m, 1.0, True,
-        max(params.safe_distance_m, 1e-9), params.field_size_m,
+        pos, vel, 0.0, params.safe_distance_m, 1.0, True, params.safe_distance_m, params.field_size_m,
     )
     return cohesion, alignment, separation
 

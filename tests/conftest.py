@@ -1,0 +1,6 @@
+"""Shared fixtures for survnet's tests."""
+
+import os
+
+# Headless figures everywhere.
+os.environ.setdefault("MPLBACKEND", "Agg")

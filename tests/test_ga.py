@@ -1,0 +1,67 @@
+"""GA operators: pure functions on (P, G) arrays with explicit rng."""
+
+import numpy as np
+import pytest
+
+from planner import ga
+from planner.mobility import PAPER_BOUNDS
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(123)
+
+
+def test_random_population_within_paper_bounds(rng):
+    pop = ga.random_population(PAPER_BOUNDS, 50, rng)
+    assert pop.shape == (50, 6)
+    assert np.all(pop >= PAPER_BOUNDS[:, 0]) and np.all(pop <= PAPER_BOUNDS[:, 1])
+    assert np.all(pop[:, 5] >= 0.5)  # separation weight is never below 0.5
+
+
+def test_tournament_of_everyone_returns_the_best(rng):
+    pop = np.arange(20.0).reshape(10, 2)
+    fit = np.array([3, 1, 4, 1, 5, 9, 2, 6, 5, 3], dtype=float)
+    sel = ga.sel_tournament(pop, fit, k=200, rng=rng, size=7)
+    np.testing.assert_array_equal(sel, np.tile(pop[5], (7, 1)))
+
+
+def test_tournament_prefers_fitter_individuals(rng):
+    pop = np.arange(100.0)[:, None]
+    fit = np.arange(100.0)
+    sel = ga.sel_tournament(pop, fit, k=3, rng=rng, size=5000)
+    assert sel.mean() > 65  # uniform random would give ~49.5; k=3 gives ~74
+
+
+def test_one_point_crossover_swaps_tails_and_keeps_columns(rng):
+    parents = np.vstack([np.zeros(6), np.ones(6)] * 10)
+    children = ga.cx_one_point(parents, rng, prob=1.0)
+    np.testing.assert_array_equal(children.sum(axis=0), parents.sum(axis=0))
+    for a, b in zip(children[0::2], children[1::2]):
+        np.testing.assert_array_equal(a + b, np.ones(6))
+        cut = int(np.argmax(a != 0))
+        assert 1 <= cut <= 5 and np.all(a[cut:] == 1) and np.all(a[:cut] == 0)
+    np.testing.assert_array_equal(ga.cx_one_point(parents, rng, prob=0.0), parents)
+
+
+def test_mutation_respects_bounds_and_probability(rng):
+    pop = ga.random_population(PAPER_BOUNDS, 400, rng)
+    same = ga.mut_gaussian(pop, PAPER_BOUNDS, rng, sigma=0.5, prob=0.0)
+    np.testing.assert_array_equal(same, pop)
+    mutated = ga.mut_gaussian(pop, PAPER_BOUNDS, rng, sigma=2.0, prob=0.5)
+    assert np.all(mutated >= PAPER_BOUNDS[:, 0]) and np.all(mutated <= PAPER_BOUNDS[:, 1])
+    changed = np.mean(mutated != pop)
+    assert 0.4 < changed < 0.6
+
+
+def test_next_generation_keeps_the_elite_first_and_never_mutates_input(rng):
+    pop = ga.random_population(PAPER_BOUNDS, 50, rng)
+    fit = rng.random(50)
+    before = pop.copy()
+    new = ga.next_generation(pop, fit, PAPER_BOUNDS, rng, tournament_size=3, elite=2,
+                             crossover_prob=0.9, mutation_prob=0.5, mutation_sigma=0.3)
+    np.testing.assert_array_equal(pop, before)
+    assert new.shape == pop.shape
+    order = np.argsort(-fit)
+    np.testing.assert_array_equal(new[0], pop[order[0]])
+    np.testing.assert_array_equal(new[1], pop[order[1]])

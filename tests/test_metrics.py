@@ -1,0 +1,49 @@
+"""Survivability metrics: the union-find fast path agrees with networkx; paper geometry holds."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from groundsim import metrics
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 80),
+    u=st.integers(0, 6),
+    link=st.floats(0.0, 150.0),
+    radio=st.floats(0.0, 400.0),
+)
+def test_fast_metrics_match_networkx(seed, n, u, link, radio):
+    rng = np.random.default_rng(seed)
+    ground = rng.uniform(0, 1000, size=(n, 2))
+    uavs = rng.uniform(0, 1000, size=(u, 2))
+    assert metrics.step_metrics(ground, uavs, link, radio) == metrics.step_metrics_networkx(ground, uavs, link, radio)
+
+
+def test_initial_square_is_a_connected_relay_network():
+    # The paper's 300 x 300 square with R = 300: adjacent UAVs are exactly R apart (inclusive link).
+    uavs = np.array([[350.0, 350.0], [350.0, 650.0], [650.0, 650.0], [650.0, 350.0]])
+    ground = np.array([[350.0, 60.0], [650.0, 940.0], [60.0, 650.0], [940.0, 350.0]])  # one per UAV, 290 m off
+    m = metrics.step_metrics(ground, uavs, 0.0, 300.0)
+    assert (m.components, m.largest, m.coverage) == (1, 4, 4)
+
+
+def test_uncovered_agents_are_separate_components_unless_linked_on_the_ground():
+    ground = np.array([[0.0, 0.0], [20.0, 0.0], [500.0, 500.0]])
+    no_uav = np.zeros((0, 2))
+    assert metrics.step_metrics(ground, no_uav, 30.0, 300.0) == metrics.StepMetrics(2, 2, 1, 0, 0)
+    assert metrics.step_metrics(ground, no_uav, 10.0, 300.0).components == 3
+
+
+def test_paper_statistics_thresholds():
+    comps = np.array([1, 1, 2, 30])
+    largest = np.array([100, 95, 80, 60])
+    s = metrics.paper_statistics(comps, largest, 100)
+    assert s["frac_one_component"] == 0.5
+    assert s["frac_largest_gt_90pct"] == 0.5
+    assert s["frac_all_in_one_component"] == 0.25
+    assert s["frac_components_lt_20"] == 0.75
+    assert s["frac_largest_gt_70pct"] == 0.75
+    assert s["median_components"] == 1.5

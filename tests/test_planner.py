@@ -1,0 +1,103 @@
+"""Planners: decentralized by construction; the paper's GA and mobility behave as described."""
+
+import numpy as np
+import pytest
+
+from groundsim.telemetry import agents_in_range
+from planner import GAParams, make_planner
+from planner.mobility import PAPER_BOUNDS, uav_velocity
+from planner.types import UavBroadcast, make_local_view, make_observation
+
+R = 300.0
+
+
+def _observation(uav_xy, ground_xy, ground_vel, others_xy, step=0):
+    """Build UAV 0's observation exactly as the engines do: range filter, own view, radio within R."""
+    heard = agents_in_range(ground_xy, uav_xy, R)
+    view = make_local_view(0, step, float(step), uav_xy, np.zeros(2), ground_xy[heard], ground_vel[heard],
+                           heard, R, 1000.0, 1.0)
+    received = [
+        UavBroadcast(j + 1, p, np.zeros(2), coverage=int(len(agents_in_range(ground_xy, p, R))))
+        for j, p in enumerate(others_xy) if np.hypot(*(p - uav_xy)) <= R
+    ]
+    return make_observation(view, received)
+
+
+@pytest.mark.parametrize("kind", ["paper-ga", "static"])
+def test_decision_ignores_everything_out_of_range(kind):
+    rng = np.random.default_rng(0)
+    uav = np.array([500.0, 500.0])
+    ground = rng.uniform(0, 1000, size=(200, 2))
+    vel = rng.normal(size=(200, 2))
+    others = np.array([[500.0, 750.0], [900.0, 950.0]])  # one in range, one far
+    far_g = np.hypot(*(ground - uav).T) > R
+    moved_ground = ground.copy()
+    moved_ground[far_g] = rng.uniform(0, 1000, size=(far_g.sum(), 2))
+    moved_ground[far_g & (np.hypot(*(moved_ground - uav).T) <= R)] = [0.0, 0.0]  # keep them out of range
+    moved_vel = vel.copy()
+    moved_vel[far_g] *= -7.0
+    moved_others = np.array([[500.0, 750.0], [50.0, 20.0]])
+
+    a = make_planner(kind, GAParams(), np.random.default_rng(42))
+    b = make_planner(kind, GAParams(), np.random.default_rng(42))
+    for step in range(35):  # several GA windows
+        da = a.decide(_observation(uav, ground, vel, others, step))
+        db = b.decide(_observation(uav, moved_ground, moved_vel, moved_others, step))
+        np.testing.assert_array_equal(da.velocity_xy_m_s, db.velocity_xy_m_s)
+
+
+def test_observation_is_a_frozen_copy():
+    ground = np.array([[510.0, 500.0]])
+    obs = _observation(np.array([500.0, 500.0]), ground, np.zeros((1, 2)), np.zeros((0, 2)))
+    ground[0] = [0.0, 0.0]  # the world changes afterwards...
+    assert obs.local.ground_xy_m[0, 0] == 510.0  # ...the planner's copy does not
+    with pytest.raises(ValueError):
+        obs.local.ground_xy_m[0, 0] = 1.0  # and the planner cannot write into it
+
+
+def test_planner_factory_takes_no_world():
+    import inspect
+
+    assert list(inspect.signature(make_planner).parameters) == ["kind", "params", "rng"]
+
+
+def test_velocity_has_the_speed_gene_magnitude_and_points_at_the_ground_centroid():
+    genes = np.array([3.0, 0.0, 0.5, 0.0, 0.0, 1.0])  # only air-ground cohesion
+    ground = np.array([[600.0, 500.0], [600.0, 520.0]])
+    v = uav_velocity(np.array([500.0, 510.0]), np.zeros(2), genes, ground, np.zeros((2, 2)),
+                     np.zeros((0, 2)), np.zeros((0, 2)), R, 30.0)
+    np.testing.assert_allclose(v, [3.0, 0.0])
+    hover = uav_velocity(np.array([500.0, 510.0]), np.ones(2), np.r_[0.0, genes[1:]], ground,
+                         np.zeros((2, 2)), np.zeros((0, 2)), np.zeros((0, 2)), R, 30.0)
+    np.testing.assert_allclose(hover, [0.0, 0.0])
+
+
+def test_ga_active_chromosome_stays_in_bounds_and_evolves():
+    planner = make_planner("paper-ga", GAParams(window_steps=5), np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    ground = rng.uniform(0, 1000, size=(100, 2))
+    first = planner.active_genes
+    for step in range(50):
+        d = planner.decide(_observation(np.array([500.0, 500.0]), ground, np.zeros((100, 2)), np.zeros((0, 2)), step))
+        assert np.all(d.genes >= PAPER_BOUNDS[:, 0]) and np.all(d.genes <= PAPER_BOUNDS[:, 1])
+        assert np.hypot(*d.velocity_xy_m_s) <= d.genes[0] + 1e-9
+    assert planner.generations == 10
+    assert not np.array_equal(first, planner.active_genes)
+
+
+def test_ga_uav_moves_towards_a_cluster_it_partly_hears():
+    # A cluster at the edge of the UAV's range: the GA should learn to fly to it.
+    rng = np.random.default_rng(5)
+    cluster = np.array([800.0, 500.0]) + rng.normal(0, 15, size=(40, 2))
+    start_heard = len(agents_in_range(cluster, np.array([500.0, 500.0]), R))
+    assert start_heard < 30
+    planner = make_planner("paper-ga", GAParams(window_steps=5), np.random.default_rng(3))
+    pos, vel = np.array([500.0, 500.0]), np.zeros(2)
+    for step in range(150):
+        heard = agents_in_range(cluster, pos, R)
+        view = make_local_view(0, step, float(step), pos, vel, cluster[heard], np.zeros((len(heard), 2)),
+                               heard, R, 1000.0, 1.0)
+        vel = planner.decide(make_observation(view, [])).velocity_xy_m_s
+        pos = pos + vel
+    # The fitness saturates once every agent is within R, so "covered" is the goal, not "on top".
+    assert len(agents_in_range(cluster, pos, R)) == 40
