@@ -92,7 +92,7 @@ class DynamicsParams:
 
     physics_rate_hz: float = 50.0
     # Fitted (scipy Nelder-Mead on the MEASURED figures of step_response.py).
-    delay_s: float = 0.19
+    delay_s: float = 0.18
     tau_s: float = 0.183
     vel_kp_1_s: float = 2.11
     kv_1_s: float = 2.34
@@ -146,7 +146,7 @@ class DynamicsParams:
 
     @property
     def delay_steps(self) -> int:
-        """Length of the dead-time ring buffer in substeps (>= 1; 1 means no extra delay)."""
+        """Ring buffer length: the dead time in whole substeps plus one (1 = no delay)."""
         return max(int(round(self.delay_s * self.physics_rate_hz)), 0) + 1
 
     def as_array(self) -> np.ndarray:
@@ -170,7 +170,7 @@ class DynamicsState:
         shaped_accel_ned_m_s2: (n, 3) shaper acceleration.
         yaw_rad: (n,) heading, 0 = north, positive clockwise.
         delay_buffer_m_s: (n, K, 3) ring buffer of past velocity commands.
-        delay_head: (n,) int64 index of the oldest entry (next to be read and overwritten).
+        delay_head: (n,) int64 index of the newest entry.
     """
 
     position_ned_m: np.ndarray
@@ -308,17 +308,16 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 cmd[2] = vmax_z
             elif cmd[2] < -vmax_z:
                 cmd[2] = -vmax_z
-            # 3. dead time: read the oldest command, write the newest in its slot
+            # 3. dead time: write the newest command, read the one written K-1 steps ago
             h = head[i]
-            d0 = buf[i, h, 0]
-            d1 = buf[i, h, 1]
-            d2 = buf[i, h, 2]
-            if k_len == 1:
-                d0, d1, d2 = cmd[0], cmd[1], cmd[2]
             buf[i, h, 0] = cmd[0]
             buf[i, h, 1] = cmd[1]
             buf[i, h, 2] = cmd[2]
-            head[i] = (h + 1) % k_len
+            h = (h + 1) % k_len
+            head[i] = h
+            d0 = buf[i, h, 0]
+            d1 = buf[i, h, 1]
+            d2 = buf[i, h, 2]
             # 4. shaper, horizontal on the vector norm
             an = kv * (d0 - vs[i, 0])
             ae = kv * (d1 - vs[i, 1])
