@@ -103,6 +103,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_INTERRUPTED if result.partial else EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``survnet sweep``: scenarios x planners x grid values x seeds, in parallel processes."""
+    from bridge import sweep
+
+    try:
+        seeds = sweep.parse_seeds(args.seeds)
+        jobs = sweep.plan_jobs(args.scenarios, args.planners.split(","), sweep.parse_grid(args.grid or []),
+                               seeds, args.steps, Path(args.out))
+    except (ConfigError, ValueError) as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    try:
+        sweep.run_sweep(jobs, Path(args.out), args.jobs or sweep.default_workers(), args.quiet)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished runs are in {args.out}/sweep.csv", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print((Path(args.out) / "sweep.md").read_text())
+    print(f"{len(jobs)} runs -> {args.out} (sweep.csv, sweep.md, one folder per run)")
+    return EXIT_OK
+
+
 def cmd_mock(argv: list[str]) -> int:
     """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
     from mock_autopilot.__main__ import main as mock_main
@@ -128,6 +152,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
+
+    sw = sub.add_parser("sweep", help="run a grid of scenarios, planners, config values and seeds")
+    sw.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    sw.add_argument("--planners", default="paper-ga,static", help="comma-separated planner kinds")
+    sw.add_argument("--seeds", default="1-5", help="e.g. 1-5 or 1,3,7")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2",
+                    help="a config key and the values to sweep, e.g. ground.neighbourhood=vision,global")
+    sw.add_argument("--steps", type=int, help="steps per run (default: each scenario's)")
+    sw.add_argument("--out", default="runs/sweep", help="output folder")
+    sw.add_argument("--jobs", type=int, help="parallel processes (default: one per core)")
+    sw.add_argument("--quiet", action="store_true")
+    sw.set_defaults(func=cmd_sweep)
 
     sub.add_parser("mock", help="start bundled mock autopilot instances (see `survnet mock --help`)", add_help=False)
     return parser
