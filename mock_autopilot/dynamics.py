@@ -84,7 +84,8 @@ class DynamicsParams:
         speed_max_h_m_s: horizontal speed ceiling (ANGLE_MAX tilt/drag balance).
         speed_max_z_m_s: vertical speed ceiling.
         pos_kp_1_s: position controller P gain (sqrt controller linear region).
-        pos_accel_m_s2: deceleration assumed by the position sqrt controller.
+        pos_accel_m_s2: deceleration assumed by the horizontal position sqrt controller.
+        pos_accel_z_m_s2: same, vertical (gentle, like ArduCopter's takeoff/altitude approach).
         yaw_slew_rad_s: yaw rate limit towards a yaw target.
         ground_z_m: NED z of the ground (0 = EKF origin height).
         gust_std_m_s2: std of a random disturbance acceleration per call (0 = off).
@@ -104,6 +105,7 @@ class DynamicsParams:
     speed_max_z_m_s: float = 5.2
     pos_kp_1_s: float = 1.0
     pos_accel_m_s2: float = 1.25
+    pos_accel_z_m_s2: float = 0.5
     yaw_slew_rad_s: float = math.radians(60.0)
     ground_z_m: float = 0.0
     gust_std_m_s2: float = 0.0
@@ -154,7 +156,8 @@ class DynamicsParams:
         return np.array([self.tau_s, self.kv_1_s, self.accel_max_m_s2, self.jerk_max_m_s3,
                          self.accel_z_max_m_s2, self.jerk_z_max_m_s3, self.speed_max_h_m_s,
                          self.speed_max_z_m_s, self.pos_kp_1_s, self.pos_accel_m_s2,
-                         self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s],
+                         self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s,
+                         self.pos_accel_z_m_s2],
                         dtype=np.float64)
 
 
@@ -203,6 +206,8 @@ class Target:
         yaw_rad: (n,) heading target; NaN = no heading target (use ``yaw_rate_rad_s``).
         yaw_rate_rad_s: (n,) yaw rate when ``yaw_rad`` is NaN.
         speed_limit_m_s: (n,) horizontal speed limit in position mode (inf = model ceiling).
+        climb_limit_m_s: (n,) or None; climb rate limit in position mode (inf = ceiling).
+        descent_limit_m_s: (n,) or None; descent rate limit in position mode.
     """
 
     velocity_ned_m_s: np.ndarray
@@ -210,6 +215,8 @@ class Target:
     yaw_rad: np.ndarray
     yaw_rate_rad_s: np.ndarray
     speed_limit_m_s: np.ndarray
+    climb_limit_m_s: np.ndarray | None = None
+    descent_limit_m_s: np.ndarray | None = None
 
 
 def velocity_target(velocity_ned_m_s: np.ndarray) -> Target:
@@ -267,10 +274,11 @@ def _wrap_pi(a: float) -> float:
 
 @numba.njit(cache=True)
 def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_rate,
-            t_speed, dist, nsteps, dt, p):  # pragma: no cover - compiled
+            t_speed, t_up, t_dn, dist, nsteps, dt, p):  # pragma: no cover - compiled
     tau, kv, a_max, j_max, az_max, jz_max, vmax_h, vmax_z, kp, pos_acc, yaw_slew, ground_z = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
     kpv = p[12]
+    pos_acc_z = p[13]
     n = pos.shape[0]
     k_len = buf.shape[1]
     alpha = dt / (tau + dt)
@@ -290,12 +298,16 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                     sh = _sqrt_controller(dh, kp, pos_acc)
                     cmd[0] += sh * en / dh
                     cmd[1] += sh * ee / dh
-                cmd[2] += _sqrt_controller(t_pos[i, 2] - pos[i, 2], kp, pos_acc)
+                cmd[2] += _sqrt_controller(t_pos[i, 2] - pos[i, 2], kp, pos_acc_z)
                 lim = t_speed[i]
                 hh = math.sqrt(cmd[0] * cmd[0] + cmd[1] * cmd[1])
                 if hh > lim:
                     cmd[0] *= lim / hh
                     cmd[1] *= lim / hh
+                if cmd[2] < -t_up[i]:
+                    cmd[2] = -t_up[i]
+                elif cmd[2] > t_dn[i]:
+                    cmd[2] = t_dn[i]
             # 2. speed ceilings (also sanitises non-finite commands to zero)
             for k in range(3):
                 if not math.isfinite(cmd[k]):
@@ -383,6 +395,12 @@ def _disturbance(state: DynamicsState, params: DynamicsParams,
     return rng.normal(0.0, params.gust_std_m_s2, size=(state.n, 3))
 
 
+def _limit(values: np.ndarray | None, n: int) -> np.ndarray:
+    if values is None:
+        return np.full(n, np.inf)
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
 def advance(state: DynamicsState, target: Target, duration_s: float, params: DynamicsParams,
             rng: np.random.Generator | None = None) -> DynamicsState:
     """Integrate ``round(duration_s * physics_rate_hz)`` substeps with ``target`` held.
@@ -409,6 +427,7 @@ def advance(state: DynamicsState, target: Target, duration_s: float, params: Dyn
             np.ascontiguousarray(target.yaw_rad, dtype=np.float64),
             np.ascontiguousarray(target.yaw_rate_rad_s, dtype=np.float64),
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
+            _limit(target.climb_limit_m_s, new.n), _limit(target.descent_limit_m_s, new.n),
             _disturbance(new, params, rng), nsteps, params.dt_s, params.as_array())
     return new
 

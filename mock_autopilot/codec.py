@@ -1,0 +1,331 @@
+"""The mock's only MAVLink codec: every wire unit (degE7, mm, cm/s, cdeg) is converted here.
+
+Callers pass SI values (metres, m/s, radians, seconds, NED) and get packed bytes back, or
+hand in a decoded message and get SI values out. Transport-free: a ``Packer`` wraps one
+pymavlink ``MAVLink`` object (one per channel, for its sequence numbers) whose ``file`` is
+never written; ``parse`` works on any bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+# ArduPilot's Location maths (libraries/AP_Common/Location.cpp): metres per 1e-7 degree of
+# latitude, and longitude scaled by cos(latitude).
+LATLON_TO_M = 0.011131884502145034
+UINT16_MAX = 0xFFFF
+INT16_MAX = 0x7FFF
+
+#: AUTOPILOT_VERSION as measured on ArduCopter 4.7 SITL.
+CAPABILITIES = 64495
+FLIGHT_SW_VERSION = 0x04070000
+
+# MAVLINK_SET_POS_TYPE_MASK bits (common.xml POSITION_TARGET_TYPEMASK).
+POS_IGNORE = 0b111
+VEL_IGNORE = 0b111 << 3
+ACC_IGNORE = 0b111 << 6
+FORCE_SET = 1 << 9
+YAW_IGNORE = 1 << 10
+YAW_RATE_IGNORE = 1 << 11
+
+# FILE_TRANSFER_PROTOCOL opcodes and errors (mavlink.io/en/services/ftp.html).
+FTP_OP_TERMINATE = 1
+FTP_OP_RESET = 2
+FTP_OP_ACK = 128
+FTP_OP_NAK = 129
+FTP_ERR_FAIL_ERRNO = 2
+FTP_ERR_UNKNOWN_COMMAND = 7
+ENOENT = 2
+
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    """Geodetic origin of the local NED frame (the EKF origin, at home)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    @property
+    def lat_e7(self) -> int:
+        return int(round(self.lat_deg * 1e7))
+
+    @property
+    def lon_e7(self) -> int:
+        return int(round(self.lon_deg * 1e7))
+
+
+def _longitude_scale(lat_e7: float) -> float:
+    return max(math.cos(math.radians(lat_e7 * 1e-7)), 0.01)
+
+
+def ned_to_latlon_e7(origin: GeoOrigin, north_m: float, east_m: float) -> tuple[int, int]:
+    """Local north/east (m) to latitude/longitude in degE7, as ArduPilot's offset()."""
+    lat = origin.lat_e7 + north_m / LATLON_TO_M
+    lon = origin.lon_e7 + east_m / (LATLON_TO_M * _longitude_scale(origin.lat_e7))
+    return int(round(_clamp(lat, -900000000, 900000000))), int(round(_wrap_lon_e7(lon)))
+
+
+def latlon_e7_to_ned(origin: GeoOrigin, lat_e7: float, lon_e7: float) -> tuple[float, float]:
+    """Latitude/longitude in degE7 to local north/east (m), as ArduPilot's get_distance_NE()."""
+    north = (lat_e7 - origin.lat_e7) * LATLON_TO_M
+    east = _wrap_lon_e7(lon_e7 - origin.lon_e7) * LATLON_TO_M * _longitude_scale(origin.lat_e7)
+    return float(north), float(east)
+
+
+def _wrap_lon_e7(lon: float) -> float:
+    return (lon + 1800000000) % 3600000000 - 1800000000
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def _i(x: float, lo: int, hi: int) -> int:
+    """Round to an int inside [lo, hi]; non-finite becomes 0 so packing never raises."""
+    if not math.isfinite(x):
+        return 0
+    return int(_clamp(round(x), lo, hi))
+
+
+def _f(x: float) -> float:
+    """A finite float32-representable value (non-finite passes as 0)."""
+    x = float(x)
+    if not math.isfinite(x):
+        return 0.0
+    return _clamp(x, -3.4e38, 3.4e38)
+
+
+def heading_cdeg(yaw_rad: float) -> int:
+    """Heading 0..35999 cdeg from yaw (rad, 0 north, clockwise)."""
+    return int(round(math.degrees(yaw_rad) * 100.0)) % 36000
+
+
+class Packer:
+    """Packs outgoing messages for one channel (own sequence numbers), MAVLink 2 framing."""
+
+    def __init__(self, sysid: int, compid: int = 1) -> None:
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+
+    def set_sysid(self, sysid: int) -> None:
+        """Change the source system id (SYSID_THISMAV)."""
+        self.mav.srcSystem = int(sysid)
+
+    def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        """Frame one message."""
+        return bytes(msg.pack(self.mav))
+
+    # ---- identity and status -------------------------------------------------------------
+
+    def heartbeat(self, base_mode: int, custom_mode: int, system_status: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode, custom_mode, system_status, 3))
+
+    def autopilot_version(self, sysid: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_autopilot_version_message(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+            0, 0, sysid, [0] * 18))
+
+    def statustext(self, severity: int, text: str) -> bytes:
+        raw = text.encode("ascii", "replace")[:50]
+        return self.pack(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+
+    def sys_status(self, present: int, enabled: int, health: int, load_permille: int,
+                   voltage_v: float, current_a: float, remaining_pct: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_sys_status_message(
+            present, enabled, health, load_permille, _i(voltage_v * 1000.0, 0, UINT16_MAX - 1),
+            _i(current_a * 100.0, -1, INT16_MAX), _i(remaining_pct, -1, 100), 0, 0, 0, 0, 0, 0,
+            0, 0, 0))
+
+    def battery_status(self, voltage_v: float, current_a: float, consumed_mah: float,
+                       energy_hj: float, remaining_pct: int) -> bytes:
+        volts = [_i(voltage_v * 1000.0, 0, UINT16_MAX - 1)] + [UINT16_MAX] * 9
+        return self.pack(mavlink2.MAVLink_battery_status_message(
+            0, mavlink2.MAV_BATTERY_FUNCTION_UNKNOWN, mavlink2.MAV_BATTERY_TYPE_UNKNOWN,
+            INT16_MAX, volts, _i(current_a * 100.0, -1, INT16_MAX),
+            _i(consumed_mah, -1, 2**31 - 1), _i(energy_hj, -1, 2**31 - 1),
+            _i(remaining_pct, -1, 100), 0, 0, [0] * 4, 0, 0))
+
+    def gps_raw_int(self, time_us: int, fix_type: int, origin: GeoOrigin, north_m: float,
+                    east_m: float, alt_amsl_m: float, ground_speed_m_s: float,
+                    course_rad: float, satellites: int) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, north_m, east_m)
+        cog = heading_cdeg(course_rad) if ground_speed_m_s > 0.2 else 0
+        return self.pack(mavlink2.MAVLink_gps_raw_int_message(
+            time_us, fix_type, lat, lon, _i(alt_amsl_m * 1000.0, -2**31, 2**31 - 1), 121, 200,
+            _i(ground_speed_m_s * 100.0, 0, UINT16_MAX - 1), cog, satellites,
+            _i(alt_amsl_m * 1000.0, -2**31, 2**31 - 1), 300, 400, 150, 0, 0))
+
+    def command_ack(self, command: int, result: int, target_system: int,
+                    target_component: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_command_ack_message(
+            command & 0xFFFF, result, 0, 0, target_system & 0xFF, target_component & 0xFF))
+
+    def param_value(self, name: str, value: float, ptype: int, count: int, index: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_param_value_message(
+            name.encode("ascii"), _f(value), ptype, count, index & 0xFFFF))
+
+    def message_interval(self, msg_id: int, interval_us: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_message_interval_message(
+            msg_id & 0xFFFF, _i(interval_us, -2**31, 2**31 - 1)))
+
+    def timesync(self, tc1_ns: int, ts1_ns: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_timesync_message(int(tc1_ns), int(ts1_ns)))
+
+    def ftp_nak(self, request_payload: bytes, error: int, errno: int | None,
+                target_system: int, target_component: int) -> bytes:
+        """A FILE_TRANSFER_PROTOCOL NAK answering ``request_payload`` (seq + 1)."""
+        return self._ftp_reply(request_payload, FTP_OP_NAK,
+                               bytes([error]) if errno is None else bytes([error, errno]),
+                               target_system, target_component)
+
+    def ftp_ack(self, request_payload: bytes, target_system: int, target_component: int) -> bytes:
+        return self._ftp_reply(request_payload, FTP_OP_ACK, b"", target_system, target_component)
+
+    def _ftp_reply(self, req: bytes, opcode: int, data: bytes, ts: int, tc: int) -> bytes:
+        req = bytes(req[:12]).ljust(12, b"\0")
+        seq, session, req_opcode = struct.unpack_from("<HBB", req)
+        offset = struct.unpack_from("<I", req, 8)[0]
+        head = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, opcode, len(data),
+                           req_opcode, 0, 0, offset)
+        payload = list((head + data).ljust(251, b"\0"))
+        return self.pack(mavlink2.MAVLink_file_transfer_protocol_message(0, ts & 0xFF, tc & 0xFF,
+                                                                          payload))
+
+    # ---- position and attitude -----------------------------------------------------------
+
+    def local_position_ned(self, time_boot_ms: int, pos_ned_m: np.ndarray,
+                           vel_ned_m_s: np.ndarray) -> bytes:
+        return self.pack(mavlink2.MAVLink_local_position_ned_message(
+            time_boot_ms, _f(pos_ned_m[0]), _f(pos_ned_m[1]), _f(pos_ned_m[2]),
+            _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2])))
+
+    def global_position_int(self, time_boot_ms: int, origin: GeoOrigin, pos_ned_m: np.ndarray,
+                            vel_ned_m_s: np.ndarray, home_alt_amsl_m: float,
+                            yaw_rad: float) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
+        alt_amsl = origin.alt_amsl_m - float(pos_ned_m[2])
+        return self.pack(mavlink2.MAVLink_global_position_int_message(
+            time_boot_ms, lat, lon, _i(alt_amsl * 1000.0, -2**31, 2**31 - 1),
+            _i((alt_amsl - home_alt_amsl_m) * 1000.0, -2**31, 2**31 - 1),
+            _i(vel_ned_m_s[0] * 100.0, -32768, 32767), _i(vel_ned_m_s[1] * 100.0, -32768, 32767),
+            _i(vel_ned_m_s[2] * 100.0, -32768, 32767), heading_cdeg(yaw_rad)))
+
+    def attitude(self, time_boot_ms: int, roll_rad: float, pitch_rad: float, yaw_rad: float,
+                 yaw_rate_rad_s: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_attitude_message(
+            time_boot_ms, _f(roll_rad), _f(pitch_rad), _f(yaw_rad), 0.0, 0.0,
+            _f(yaw_rate_rad_s)))
+
+    def vfr_hud(self, ground_speed_m_s: float, yaw_rad: float, throttle_pct: int,
+                alt_amsl_m: float, climb_m_s: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_vfr_hud_message(
+            _f(ground_speed_m_s), _f(ground_speed_m_s), heading_cdeg(yaw_rad) // 100,
+            _i(throttle_pct, 0, 100), _f(alt_amsl_m), _f(climb_m_s)))
+
+    def extended_sys_state(self, landed_state: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_extended_sys_state_message(0, landed_state))
+
+    def system_time(self, unix_us: int, time_boot_ms: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_system_time_message(unix_us, time_boot_ms))
+
+    def home_position(self, origin: GeoOrigin, home_ned_m: np.ndarray, home_alt_amsl_m: float,
+                      time_us: int) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, float(home_ned_m[0]), float(home_ned_m[1]))
+        return self.pack(mavlink2.MAVLink_home_position_message(
+            lat, lon, _i(home_alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
+            _f(home_ned_m[0]), _f(home_ned_m[1]), _f(home_ned_m[2]), [1.0, 0.0, 0.0, 0.0],
+            0.0, 0.0, 0.0, time_us))
+
+    def position_target_local_ned(self, time_boot_ms: int, type_mask: int, pos_ned_m: np.ndarray,
+                                  vel_ned_m_s: np.ndarray, yaw_rad: float,
+                                  yaw_rate_rad_s: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_position_target_local_ned_message(
+            time_boot_ms, mavlink2.MAV_FRAME_LOCAL_NED, type_mask & 0xFFFF,
+            _f(pos_ned_m[0]), _f(pos_ned_m[1]), _f(pos_ned_m[2]),
+            _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2]),
+            0.0, 0.0, 0.0, _f(yaw_rad), _f(yaw_rate_rad_s)))
+
+
+# ---- decoding ---------------------------------------------------------------------------
+
+def new_parser() -> mavlink2.MAVLink:
+    """A parser for one byte stream: MAVLink 1 and 2, bad frames returned not raised."""
+    mav = mavlink2.MAVLink(None)
+    mav.robust_parsing = True
+    return mav
+
+
+def parse(parser: mavlink2.MAVLink, data: bytes) -> list[mavlink2.MAVLink_message]:
+    """Every complete, valid message in ``data`` (bad CRC, unknown ids and junk dropped)."""
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:  # pymavlink raises on some malformed input even in robust mode
+        return []
+    return [m for m in msgs if not isinstance(m, mavlink2.MAVLink_bad_data)]
+
+
+@dataclass(frozen=True)
+class LocalSetpoint:
+    """SET_POSITION_TARGET_LOCAL_NED in SI units, frame conversion left to the caller."""
+
+    frame: int
+    type_mask: int
+    position_m: np.ndarray      # (3,) as sent (NED or body-FRD offset), m
+    velocity_m_s: np.ndarray    # (3,) m/s
+    accel_m_s2: np.ndarray      # (3,) m/s^2
+    yaw_rad: float
+    yaw_rate_rad_s: float
+
+
+def decode_local_setpoint(msg) -> LocalSetpoint:
+    """SET_POSITION_TARGET_LOCAL_NED fields (m, m/s, m/s^2, rad) as float64."""
+    return LocalSetpoint(int(msg.coordinate_frame), int(msg.type_mask),
+                         np.array([msg.x, msg.y, msg.z], dtype=np.float64),
+                         np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64),
+                         np.array([msg.afx, msg.afy, msg.afz], dtype=np.float64),
+                         float(msg.yaw), float(msg.yaw_rate))
+
+
+def decode_global_setpoint(msg, origin: GeoOrigin, home_alt_amsl_m: float) -> LocalSetpoint:
+    """SET_POSITION_TARGET_GLOBAL_INT to a LOCAL_NED setpoint (frame set to LOCAL_NED).
+
+    Altitude frames: GLOBAL(_INT) is AMSL, GLOBAL_RELATIVE_ALT(_INT) and
+    GLOBAL_TERRAIN_ALT(_INT) are taken relative to home (flat terrain).
+    """
+    north, east = latlon_e7_to_ned(origin, float(msg.lat_int), float(msg.lon_int))
+    frame = int(msg.coordinate_frame)
+    if frame in (mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_INT):
+        down = origin.alt_amsl_m - float(msg.alt)
+    else:
+        down = origin.alt_amsl_m - (home_alt_amsl_m + float(msg.alt))
+    local_frame = mavlink2.MAV_FRAME_LOCAL_NED if frame in GLOBAL_FRAMES else -1
+    return LocalSetpoint(local_frame, int(msg.type_mask),
+                         np.array([north, east, down], dtype=np.float64),
+                         np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64),
+                         np.array([msg.afx, msg.afy, msg.afz], dtype=np.float64),
+                         float(msg.yaw), float(msg.yaw_rate))
+
+
+GLOBAL_FRAMES = frozenset({mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_INT,
+                           mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                           mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                           mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+
+LOCAL_FRAMES = frozenset({mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED,
+                          mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED})
+BODY_FRAMES = frozenset({mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED})
+OFFSET_FRAMES = frozenset({mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mavlink2.MAV_FRAME_BODY_NED,
+                           mavlink2.MAV_FRAME_BODY_OFFSET_NED})
+
+
+def ftp_opcode(payload) -> int:
+    """Opcode byte of a FILE_TRANSFER_PROTOCOL payload."""
+    return int(bytes(payload[:4]).ljust(4, b"\0")[3])

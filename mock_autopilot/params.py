@@ -1,0 +1,165 @@
+"""Parameter table (ArduCopter names, defaults and MAVLink types) and a small store.
+
+Only the parameters that govern the mock's behaviour exist, plus the mock's own SIM_*
+knobs. Values are float64 in the store; the MAVLink type says how ArduCopter declares them
+(AP_Int8/16/32 or AP_Float), which PARAM_VALUE reports and PARAM_SET rounds to.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+INT8 = mavlink2.MAV_PARAM_TYPE_INT8
+INT16 = mavlink2.MAV_PARAM_TYPE_INT16
+INT32 = mavlink2.MAV_PARAM_TYPE_INT32
+REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32
+
+_INT_RANGE = {INT8: (-128, 127), INT16: (-32768, 32767), INT32: (-2**31, 2**31 - 1)}
+
+
+class ParamError(KeyError):
+    """An unknown parameter name or index."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: ArduCopter name (<= 16 chars), default, MAVLink type, unit note."""
+
+    name: str
+    default: float
+    ptype: int
+    doc: str = ""
+
+
+# Order matters: it is the PARAM_VALUE index order, stable across runs like ArduPilot's.
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("FORMAT_VERSION", 120, INT16),
+    ParamSpec("SYSID_THISMAV", 1, INT16, "MAVLink system id"),
+    ParamSpec("SYSID_MYGCS", 255, INT16, "GCS sysid whose HEARTBEAT feeds the GCS failsafe"),
+    ParamSpec("SCHED_LOOP_RATE", 400, INT16, "Hz; caps SET_MESSAGE_INTERVAL"),
+    ParamSpec("ANGLE_MAX", 3000, INT16, "cdeg; tilt limit, sets the speed ceiling"),
+    ParamSpec("ARMING_CHECK", 1, INT32, "0 skips pre-arm checks"),
+    ParamSpec("DISARM_DELAY", 10, INT8, "s; auto-disarm when landed and armed"),
+    ParamSpec("GUID_TIMEOUT", 3.0, REAL32, "s; GUIDED velocity/accel setpoint timeout"),
+    ParamSpec("WPNAV_SPEED", 1000, REAL32, "cm/s; GUIDED position target speed"),
+    ParamSpec("WPNAV_RADIUS", 200, REAL32, "cm"),
+    ParamSpec("WPNAV_SPEED_UP", 250, REAL32, "cm/s"),
+    ParamSpec("WPNAV_SPEED_DN", 150, REAL32, "cm/s"),
+    ParamSpec("WPNAV_ACCEL", 250, REAL32, "cm/s^2; horizontal acceleration"),
+    ParamSpec("WPNAV_ACCEL_Z", 100, REAL32, "cm/s^2"),
+    ParamSpec("PILOT_SPEED_UP", 250, INT16, "cm/s; takeoff climb rate"),
+    ParamSpec("PILOT_SPEED_DN", 0, INT16, "cm/s"),
+    ParamSpec("LAND_SPEED", 50, INT16, "cm/s; final descent"),
+    ParamSpec("LAND_SPEED_HIGH", 0, INT16, "cm/s; 0 = WPNAV_SPEED_DN"),
+    ParamSpec("LAND_ALT_LOW", 1000, INT16, "cm; switch to LAND_SPEED below this"),
+    ParamSpec("RTL_ALT", 1500, INT32, "cm"),
+    ParamSpec("RTL_ALT_FINAL", 0, INT16, "cm; 0 = land"),
+    ParamSpec("RTL_CLIMB_MIN", 0, INT16, "cm"),
+    ParamSpec("RTL_SPEED", 0, INT16, "cm/s; 0 = WPNAV_SPEED"),
+    ParamSpec("RTL_LOIT_TIME", 5000, INT32, "ms"),
+    ParamSpec("WP_YAW_BEHAVIOR", 2, INT8, "0 = hold heading, else face travel"),
+    ParamSpec("ATC_SLEW_YAW", 6000, REAL32, "cdeg/s"),
+    ParamSpec("FS_GCS_ENABLE", 0, INT8, "1 RTL, 3 SmartRTL/RTL, 4 SmartRTL/Land, 5 Land, 7 Brake/Land"),
+    ParamSpec("FS_GCS_TIMEOUT", 5.0, REAL32, "s"),
+    ParamSpec("FS_OPTIONS", 0, INT32),
+    ParamSpec("FENCE_ENABLE", 0, INT8),
+    ParamSpec("FENCE_TYPE", 7, INT8, "bit0 max alt, bit1 circle, bit2 polygon"),
+    ParamSpec("FENCE_ACTION", 1, INT8, "0 report, 1 RTL/Land, 2 Land, 3 SmartRTL/RTL/Land, 4 Brake/Land"),
+    ParamSpec("FENCE_ALT_MAX", 100.0, REAL32, "m"),
+    ParamSpec("FENCE_RADIUS", 300.0, REAL32, "m"),
+    ParamSpec("FENCE_MARGIN", 2.0, REAL32, "m"),
+    ParamSpec("BATT_CAPACITY", 3300, INT32, "mAh"),
+    ParamSpec("SR0_POSITION", 0, INT16, "Hz; unused by the mock, for GCS compatibility"),
+    # The mock's own knobs (not ArduCopter's):
+    ParamSpec("SIM_BOOT_TIME", 1.0, REAL32, "s of HEARTBEAT system_status BOOT"),
+    ParamSpec("SIM_EKF_TIME", 2.0, REAL32, "s until position estimate, home and arming"),
+    ParamSpec("SIM_TKOFF_DELAY", 3.0, REAL32, "s on the ground after NAV_TAKEOFF"),
+    ParamSpec("SIM_PHYS_RATE", 50, INT16, "Hz physics substeps"),
+    ParamSpec("SIM_VEL_DELAY", 0.18, REAL32, "s command dead time"),
+    ParamSpec("SIM_VEL_TAU", 0.183, REAL32, "s attitude lag"),
+    ParamSpec("SIM_JERK", 16.1, REAL32, "m/s^3"),
+    ParamSpec("SIM_GUST_STD", 0.0, REAL32, "m/s^2 disturbance (wind turbulence)"),
+    ParamSpec("SIM_GPS_NOISE", 0.0, REAL32, "m std of reported position"),
+    ParamSpec("SIM_VEL_NOISE", 0.0, REAL32, "m/s std of reported velocity"),
+    ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
+)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
+INDEX_BY_NAME: dict[str, int] = {s.name: i for i, s in enumerate(SPECS)}
+
+
+def coerce(spec: ParamSpec, value: float) -> float:
+    """The value as the declared type stores it (integers rounded and clamped)."""
+    if spec.ptype in _INT_RANGE:
+        lo, hi = _INT_RANGE[spec.ptype]
+        return float(min(max(int(round(value)), lo), hi))
+    return float(value)
+
+
+class ParamStore:
+    """Current values, by name; optionally persisted to a text file ("NAME VALUE" lines)."""
+
+    def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None):
+        self._values = {s.name: float(s.default) for s in SPECS}
+        self.path = path
+        for name, value in (overrides or {}).items():
+            self.set(name, value, save=False)
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get(self, name: str, default: float = 0.0) -> float:
+        return self._values.get(name, default)
+
+    def __len__(self) -> int:
+        return len(SPECS)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._values)
+
+    def by_index(self, index: int) -> tuple[ParamSpec, float]:
+        """(spec, value) at ``index``; raises ParamError when out of range."""
+        if not 0 <= index < len(SPECS):
+            raise ParamError(index)
+        spec = SPECS[index]
+        return spec, self._values[spec.name]
+
+    def set(self, name: str, value: float, save: bool = True) -> float:
+        """Set and return the stored value; ParamError for unknown names, ValueError for NaN/inf."""
+        spec = SPEC_BY_NAME.get(name)
+        if spec is None:
+            raise ParamError(name)
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{name}: non-finite value")
+        stored = coerce(spec, float(value))
+        self._values[name] = stored
+        if save and self.path:
+            self.save(self.path)
+        return stored
+
+    def save(self, path: str) -> None:
+        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format)."""
+        tmp = f"{path}.tmp"
+        with open(tmp, "w", encoding="ascii") as fh:
+            for spec in SPECS:
+                fh.write(f"{spec.name} {self._values[spec.name]:.7g}\n")
+        os.replace(tmp, path)
+
+
+def load_file(path: str) -> dict[str, float]:
+    """Read a .parm file ("NAME VALUE" or "NAME,VALUE", # comments); unknown names kept out."""
+    values: dict[str, float] = {}
+    with open(path, encoding="ascii", errors="replace") as fh:
+        for line in fh:
+            line = line.split("#", 1)[0].strip().replace(",", " ")
+            parts = line.split()
+            if len(parts) >= 2 and parts[0] in SPEC_BY_NAME:
+                try:
+                    values[parts[0]] = float(parts[1])
+                except ValueError:
+                    continue
+    return values
