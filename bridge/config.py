@@ -23,8 +23,11 @@ import yaml
 from groundsim.boids import GroundParams
 from planner import PLANNER_KINDS
 from planner.realtime_ga import GAParams
+from planner.tracking import TrackerParams
+from bridge.sitl.ground_telemetry import GroundTelemetryParams
+from bridge.sitl.radio import RadioParams
 
-ENGINES = ("inprocess",)
+ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")
 
 
@@ -49,6 +52,35 @@ class PlannerSection:
 
     kind: str = field(default="paper-ga", metadata={"choices": PLANNER_KINDS})
     ga: GAParams = field(default_factory=GAParams)
+
+
+@dataclass(frozen=True)
+class SitlSection:
+    """``sitl:`` keys: the flight-controller path (docs/SITL.md).
+
+    The sitl engine uses all of them; the in-process engine with ``uav.mobility: multicopter`` uses
+    the same ``ground_telemetry``, ``radio`` and ``tracking`` models (called directly), so both
+    engines see the same vehicle and the same observations.
+    """
+
+    autopilots: str = ""  # comma-separated URLs (tcp:HOST:PORT), one per UAV; "" = the bundled mocks
+    mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
+    lockstep: bool = True  # bundled mocks only: deterministic, faster than real time
+    speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
+    setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
+    telemetry_rate_hz: float = field(default=2.0, metadata={"min": 0.1})  # requested autopilot streams
+    position_source: str = field(default="local", metadata={"choices": ("local", "global")})
+    origin_lat_deg: float = field(default=-35.363261, metadata={"min": -90.0, "max": 90.0})
+    origin_lon_deg: float = field(default=149.165230, metadata={"min": -180.0, "max": 180.0})
+    origin_alt_m: float = 584.0  # AMSL of the field's south-west corner (the NED origin)
+    heartbeat_timeout_s: float = field(default=10.0, metadata={"min": 0.1})
+    command_timeout_s: float = field(default=5.0, metadata={"min": 0.1})
+    arm_timeout_s: float = field(default=90.0, metadata={"min": 0.1})  # real SITL: 20-75 s of boot
+    takeoff_timeout_s: float = field(default=60.0, metadata={"min": 0.1})
+    land_at_end: bool = True
+    ground_telemetry: GroundTelemetryParams = field(default_factory=GroundTelemetryParams)
+    radio: RadioParams = field(default_factory=RadioParams)
+    tracking: TrackerParams = field(default_factory=TrackerParams)
 
 
 @dataclass(frozen=True)
@@ -81,6 +113,7 @@ class Scenario:
     planner: PlannerSection = field(default_factory=PlannerSection)
     network: NetworkSection = field(default_factory=NetworkSection)
     output: OutputSection = field(default_factory=OutputSection)
+    sitl: SitlSection = field(default_factory=SitlSection)
 
     def __post_init__(self) -> None:
         # The ground model's field and step come from the top level, so they can never disagree.

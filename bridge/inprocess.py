@@ -111,6 +111,12 @@ def run_inprocess(
     Returns:
         A :class:`RunResult`; on KeyboardInterrupt the steps computed so far, with ``partial=True``.
     """
+    if scenario.uav.mobility == "multicopter":
+        # The SITL vehicle and observation path, called directly (bridge/sitl/direct.py); the
+        # kinematic/truth path below stays the default the paper's results are reported on.
+        from bridge.sitl.direct import run_multicopter
+
+        return run_multicopter(scenario, steps, progress)
     steps = scenario.steps if steps is None else steps
     gp = scenario.ground
     n_uavs = scenario.uav.n_uavs

@@ -1,0 +1,285 @@
+"""All unit conversion of the bridge, and a transport-free MAVLink 2 codec.
+
+Frames. The field is x north, y east, metres from its south-west corner. The bundled mock's NED
+frame uses the same origin (z down, so altitude is ``-z``); an external autopilot has its own EKF
+origin, so the bridge maps its GLOBAL_POSITION_INT through a configured :class:`GeodeticOrigin`
+(the geodetic position of the field's south-west corner).
+
+Wire types (what a value looks like after one trip over MAVLink):
+
+- LOCAL_POSITION_NED / SET_POSITION_TARGET_LOCAL_NED: float32 metres and m/s;
+- ADSB_VEHICLE (ground telemetry): lat/lon int32 degE7, altitude int32 mm, heading uint16 cdeg,
+  hor_velocity uint16 cm/s, ver_velocity int16 cm/s.
+
+Every ``*_wire`` function here returns exactly what the receiving side decodes, computed without a
+socket; the in-process engine calls them so that both engines see bit-identical values.
+
+Only :func:`new_encoder` / :class:`Decoder` touch pymavlink, with the MAVLink 2 dialect imported
+explicitly (no mavutil, no environment variables).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+#: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
+METRES_PER_DEGE7 = 0.011131884502145034
+#: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).
+TYPE_MASK_VELOCITY_ONLY = 3527
+#: Senders on the world side of the bridge.
+GROUND_STATION_SYSID = 250  # the ground-telemetry source (ADSB_VEHICLE + SYSTEM_TIME markers)
+RADIO_HUB_SYSID = 251  # the simulated radio's own markers
+PLANNER_SYSID = 255  # a planner as a GCS on its autopilot link (SYSID_MYGCS default)
+PLANNER_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+#: NAMED_VALUE_INT name carrying a UAV's coverage |N_i| on the radio.
+COVERAGE_NAME = b"cov"
+ADSB_FLAGS = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
+              | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
+              | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
+
+
+@dataclass(frozen=True)
+class GeodeticOrigin:
+    """The geodetic position of the field's south-west corner (the field/NED origin).
+
+    Attributes:
+        lat_deg, lon_deg: WGS84 degrees; alt_m: AMSL metres.
+    """
+
+    lat_deg: float = -35.363261  # ArduPilot SITL's default home (CMAC), so external SITL "just works"
+    lon_deg: float = 149.165230
+    alt_m: float = 584.0
+
+    @property
+    def lon_scale(self) -> float:
+        """ArduPilot's longitude_scale: metres per degE7 of longitude / of latitude."""
+        return max(math.cos(math.radians(self.lat_deg)), 0.01)
+
+
+# --------------------------------------------------------------------------------------------
+# Geodetic <-> field (flat earth about the origin, as ArduPilot's Location::get_distance_NE)
+
+
+def field_to_degE7(xy_m: np.ndarray, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray]:
+    """``(n, 2)`` field metres -> (lat degE7, lon degE7) int64 arrays, rounded to the nearest."""
+    xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    lat0 = round(origin.lat_deg * 1e7)
+    lon0 = round(origin.lon_deg * 1e7)
+    lat = np.rint(lat0 + xy[:, 0] / METRES_PER_DEGE7).astype(np.int64)
+    lon = np.rint(lon0 + xy[:, 1] / (METRES_PER_DEGE7 * origin.lon_scale)).astype(np.int64)
+    return lat, lon
+
+
+def degE7_to_field(lat: np.ndarray, lon: np.ndarray, origin: GeodeticOrigin) -> np.ndarray:
+    """(lat, lon) degE7 integers -> ``(n, 2)`` field metres (float64)."""
+    lat0 = round(origin.lat_deg * 1e7)
+    lon0 = round(origin.lon_deg * 1e7)
+    x = (np.asarray(lat, dtype=np.int64) - lat0) * METRES_PER_DEGE7
+    y = (np.asarray(lon, dtype=np.int64) - lon0) * (METRES_PER_DEGE7 * origin.lon_scale)
+    return np.stack([x, y], axis=-1).reshape(-1, 2)
+
+
+# --------------------------------------------------------------------------------------------
+# Ground telemetry: ADSB_VEHICLE integer fields
+
+
+@dataclass(frozen=True)
+class AdsbFields:
+    """Integer ADSB_VEHICLE fields of ``n`` ground agents (one row each, int64 arrays ``(n,)``).
+
+    Attributes:
+        icao: ICAO_address (uint32) = ground agent id; lat, lon: degE7; altitude_mm: AMSL mm;
+        heading_cdeg: course over ground, 0..35999 cdeg (0 = north, clockwise);
+        hor_velocity_cm_s: ground speed, cm/s (0..65535); ver_velocity_cm_s: up positive, cm/s.
+    """
+
+    icao: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    altitude_mm: np.ndarray
+    heading_cdeg: np.ndarray
+    hor_velocity_cm_s: np.ndarray
+    ver_velocity_cm_s: np.ndarray
+
+
+def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origin: GeodeticOrigin) -> AdsbFields:
+    """Ground agents' field state -> the integer fields their ADSB_VEHICLE messages carry."""
+    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    v = np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)
+    lat, lon = field_to_degE7(xy_m, origin)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    heading = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
+    heading_cdeg = np.rint(heading * 100.0).astype(np.int64) % 36000
+    n = ids.shape[0]
+    return AdsbFields(
+        icao=ids,
+        lat=lat,
+        lon=lon,
+        altitude_mm=np.full(n, int(round(origin.alt_m * 1000.0)), dtype=np.int64),
+        heading_cdeg=heading_cdeg,
+        hor_velocity_cm_s=np.clip(np.rint(speed * 100.0), 0, 65535).astype(np.int64),
+        ver_velocity_cm_s=np.zeros(n, dtype=np.int64),
+    )
+
+
+def adsb_to_ground(f: AdsbFields, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ADSB_VEHICLE integer fields -> (ids ``(n,)``, xy ``(n, 2)`` m, velocity ``(n, 2)`` m/s)."""
+    xy = degE7_to_field(f.lat, f.lon, origin)
+    speed = np.asarray(f.hor_velocity_cm_s, dtype=np.float64) / 100.0
+    h = np.radians(np.asarray(f.heading_cdeg, dtype=np.float64) / 100.0)
+    vel = np.stack([speed * np.cos(h), speed * np.sin(h)], axis=-1).reshape(-1, 2)
+    return np.asarray(f.icao, dtype=np.int64), xy, vel
+
+
+def ground_wire(ids, xy_m, vel_m_s, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What a planner decodes from these agents' ADSB_VEHICLE messages, without a socket."""
+    return adsb_to_ground(ground_to_adsb(ids, xy_m, vel_m_s, origin), origin)
+
+
+# --------------------------------------------------------------------------------------------
+# Own state and setpoints: float32 NED
+
+
+def f32(a) -> np.ndarray:
+    """Round to float32 (the MAVLink wire type of LOCAL_POSITION_NED and setpoints), as float64."""
+    return np.asarray(a, dtype=np.float64).astype(np.float32).astype(np.float64)
+
+
+def ned_to_field_xy(north_m: float, east_m: float) -> np.ndarray:
+    """Bundled-mock NED (same origin as the field) -> field ``(2,)`` x north, y east, metres."""
+    return np.array([north_m, east_m], dtype=np.float64)
+
+
+def field_to_ned(xy_m, altitude_m: float) -> np.ndarray:
+    """Field ``(..., 2)`` metres and altitude (m, up) -> NED ``(..., 3)`` metres (z = -altitude)."""
+    xy = np.asarray(xy_m, dtype=np.float64)
+    z = np.full(xy.shape[:-1] + (1,), -float(altitude_m))
+    return np.concatenate([xy, z], axis=-1)
+
+
+def global_to_field_xy(lat_degE7: int, lon_degE7: int, origin: GeodeticOrigin) -> np.ndarray:
+    """GLOBAL_POSITION_INT lat/lon -> field ``(2,)`` metres through the geodetic origin."""
+    return degE7_to_field(np.array([lat_degE7]), np.array([lon_degE7]), origin)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# pymavlink, transport-free
+
+
+class _Sink:
+    """A ``.write`` target collecting encoded bytes (pymavlink's MAVLink(file) needs one)."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray()
+
+    def write(self, data: bytes) -> None:
+        self.buf += data
+
+
+def new_encoder(sysid: int, compid: int) -> mavlink.MAVLink:
+    """A MAVLink 2 encoder for one sender; ``pack(msg)`` via :func:`pack`."""
+    return mavlink.MAVLink(_Sink(), srcSystem=int(sysid), srcComponent=int(compid))
+
+
+def pack(enc: mavlink.MAVLink, msg) -> bytes:
+    """Encode one message with ``enc``'s identity and sequence number; returns its frame."""
+    return msg.pack(enc)
+
+
+def _finite_fields(msg) -> bool:
+    """True when every float field of ``msg`` is finite (NaN/inf fields make a message unusable)."""
+    for name in msg.get_fieldnames():
+        v = getattr(msg, name)
+        if isinstance(v, float) and not math.isfinite(v):
+            return False
+    return True
+
+
+class Decoder:
+    """Incremental MAVLink 2/1 parser that never raises: bad frames and non-finite fields are dropped.
+
+    ``feed(data)`` returns the well-formed messages completed by ``data``; ``dropped`` counts what
+    was thrown away (CRC errors, garbage, NaN/inf fields).
+    """
+
+    def __init__(self) -> None:
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.dropped = 0
+
+    def feed(self, data: bytes) -> list:
+        """Parse ``data``; return the good messages it completes, in order."""
+        try:
+            msgs = self._mav.parse_buffer(bytes(data)) or []
+        except Exception:  # noqa: BLE001 - a malformed stream must never crash a planner
+            self.dropped += 1
+            self._mav = mavlink.MAVLink(None)
+            self._mav.robust_parsing = True
+            return []
+        good = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA" or not _finite_fields(m):
+                self.dropped += 1
+                continue
+            good.append(m)
+        return good
+
+
+def adsb_message(f: AdsbFields, k: int):
+    """Row ``k`` of ``f`` as an ADSB_VEHICLE message."""
+    icao = int(f.icao[k])
+    return mavlink.MAVLink_adsb_vehicle_message(
+        icao & 0xFFFFFFFF, int(f.lat[k]), int(f.lon[k]), mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC,
+        int(f.altitude_mm[k]), int(f.heading_cdeg[k]), int(f.hor_velocity_cm_s[k]),
+        int(f.ver_velocity_cm_s[k]), b"G%07d" % (icao % 10_000_000), mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE,
+        1, ADSB_FLAGS, 0,
+    )
+
+
+def adsb_fields_from_messages(msgs: list) -> AdsbFields:
+    """Decoded ADSB_VEHICLE messages -> :class:`AdsbFields` (rows in message order)."""
+    col = lambda name: np.array([getattr(m, name) for m in msgs], dtype=np.int64)  # noqa: E731
+    return AdsbFields(col("ICAO_address"), col("lat"), col("lon"), col("altitude"), col("heading"),
+                      col("hor_velocity"), col("ver_velocity"))
+
+
+def velocity_setpoint(time_boot_ms: int, target_system: int, velocity_ned_m_s) -> object:
+    """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, velocity only (type_mask 3527)."""
+    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        int(time_boot_ms) & 0xFFFFFFFF, int(target_system), 1, mavlink.MAV_FRAME_LOCAL_NED,
+        TYPE_MASK_VELOCITY_ONLY, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0,
+    )
+
+
+def broadcast_messages(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list:
+    """A UAV's radio broadcast: LOCAL_POSITION_NED (field frame) + NAMED_VALUE_INT 'cov' = |N_i|.
+
+    Both carry the same ``time_boot_ms`` (the mission time of the broadcast) so a receiver pairs them.
+    """
+    t = int(time_ms) & 0xFFFFFFFF
+    return [
+        mavlink.MAVLink_local_position_ned_message(t, float(xy_m[0]), float(xy_m[1]), -float(altitude_m),
+                                                   float(vel_m_s[0]), float(vel_m_s[1]), 0.0),
+        mavlink.MAVLink_named_value_int_message(t, COVERAGE_NAME, int(coverage)),
+    ]
+
+
+def broadcast_wire(xy_m, vel_m_s) -> tuple[np.ndarray, np.ndarray]:
+    """What a receiver decodes of a broadcast's position and velocity: float32-rounded copies."""
+    return f32(xy_m), f32(vel_m_s)
+
+
+def marker_message(time_ms: int):
+    """SYSTEM_TIME as the end-of-batch marker of the ground station and the radio (lockstep sync)."""
+    return mavlink.MAVLink_system_time_message(0, int(time_ms) & 0xFFFFFFFF)
+
+
+def heartbeat_gcs():
+    """The HEARTBEAT a planner sends on each link (a GCS/companion identity)."""
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
+                                             0, 0, mavlink.MAV_STATE_ACTIVE, 3)

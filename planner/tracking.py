@@ -1,0 +1,188 @@
+"""A planner's picture of the ground swarm: one constant-velocity Kalman filter per agent it hears.
+
+Each ground agent heard over the ground telemetry gets a track on first contact; every report
+(position and velocity, field metres and m/s) updates it; a track not heard for ``timeout_s`` is
+dropped. Between reports a track coasts on its velocity, so the planner's Observation (and the
+GA's prediction) use these estimates, never the truth.
+
+Model (state ``[x, y, vx, vy]``, filterpy's conventions):
+
+- predict: ``x = F x``, ``P = F P F' + Q`` with ``F = [[I, dt I], [0, I]]`` and
+  ``Q = filterpy.common.Q_discrete_white_noise(2, dt, accel_std^2, block_size=2, order_by_dim=False)``;
+- update: ``z = [x, y, vx, vy]`` (ADSB_VEHICLE carries both), ``H = I``, ``R = diag(sp^2, sp^2, sv^2, sv^2)``,
+  Kalman gain and filterpy's Joseph-form covariance update.
+
+Two backends compute the same filter: ``"filterpy"`` keeps one ``filterpy.kalman.KalmanFilter``
+per agent (the reference), ``"batched"`` (default) runs all tracks as ``(k, 4)``/``(k, 4, 4)``
+arrays, because a Python object per agent costs ~50 us per agent per step and the SITL benchmark
+budget is ~10 ms per step for four UAVs. tests/sitl/test_tracking.py checks they agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+
+TRACKER_BACKENDS = ("batched", "filterpy")
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Settings of the ground-agent tracker.
+
+    Attributes:
+        accel_std_m_s2: process noise, white acceleration std (m/s^2).
+        position_std_m: measurement std of a reported position (m); also the initial position std.
+        velocity_std_m_s: measurement std of a reported velocity (m/s); also the initial one.
+        timeout_s: a track not heard for longer than this is dropped (s).
+        backend: ``"batched"`` (fast, default) or ``"filterpy"`` (one KalmanFilter per agent).
+    """
+
+    accel_std_m_s2: float = field(default=0.3, metadata={"min": 1e-6})
+    position_std_m: float = field(default=0.5, metadata={"min": 1e-6})
+    velocity_std_m_s: float = field(default=0.2, metadata={"min": 1e-6})
+    timeout_s: float = field(default=3.0, metadata={"min": 0.0})
+    backend: str = field(default="batched", metadata={"choices": TRACKER_BACKENDS})
+
+
+def transition(dt_s: float) -> np.ndarray:
+    """``(4, 4)`` constant-velocity transition over ``dt_s`` seconds."""
+    f = np.eye(4)
+    f[0, 2] = f[1, 3] = dt_s
+    return f
+
+
+def process_noise(dt_s: float, accel_std_m_s2: float) -> np.ndarray:
+    """``(4, 4)`` discrete white-noise acceleration Q for ``[x, y, vx, vy]`` (filterpy's)."""
+    return Q_discrete_white_noise(dim=2, dt=dt_s, var=accel_std_m_s2**2, block_size=2, order_by_dim=False)
+
+
+def measurement_noise(p: TrackerParams) -> np.ndarray:
+    """``(4, 4)`` R for a ``[x, y, vx, vy]`` report."""
+    return np.diag([p.position_std_m**2] * 2 + [p.velocity_std_m_s**2] * 2)
+
+
+def predict(x: np.ndarray, cov: np.ndarray, f: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched predict: ``x (k, 4)``, ``cov (k, 4, 4)`` -> predicted copies."""
+    return x @ f.T, f @ cov @ f.T + q
+
+
+def update(x: np.ndarray, cov: np.ndarray, z: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched update with ``H = I``: ``z (k, 4)`` reports; Joseph-form covariance like filterpy."""
+    s = cov + r
+    gain = cov @ np.linalg.inv(s)
+    x_new = x + np.einsum("kij,kj->ki", gain, z - x)
+    i_kh = np.eye(4) - gain
+    cov_new = i_kh @ cov @ np.swapaxes(i_kh, 1, 2) + gain @ r @ np.swapaxes(gain, 1, 2)
+    return x_new, cov_new
+
+
+class GroundTracker:
+    """Tracks of the ground agents one planner hears (state between steps only; maths above).
+
+    Args:
+        params: tracker settings.
+    """
+
+    def __init__(self, params: TrackerParams | None = None) -> None:
+        self.params = params or TrackerParams()
+        self._r = measurement_noise(self.params)
+        self._p0 = np.diag([self.params.position_std_m**2] * 2 + [self.params.velocity_std_m_s**2] * 2)
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.x = np.zeros((0, 4))
+        self.cov = np.zeros((0, 4, 4))
+        self.last_heard_s = np.zeros(0)
+        self.time_s: float | None = None
+        self._filters: dict[int, KalmanFilter] = {}
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def step(self, time_s: float, ids, xy_m, vel_m_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every track to ``time_s``, fold in the reports heard since, drop silent tracks.
+
+        Args:
+            time_s: now, seconds (monotonic; an older time only updates, never predicts backwards).
+            ids: ``(m,)`` agent ids of the reports; xy_m ``(m, 2)`` m; vel_m_s ``(m, 2)`` m/s.
+                Non-finite rows are ignored; for a repeated id the last report wins.
+
+        Returns:
+            ``(ids (k,), xy (k, 2), vel (k, 2))`` the current estimates, ids ascending.
+        """
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        z = np.concatenate([np.asarray(xy_m, dtype=np.float64).reshape(-1, 2),
+                            np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)], axis=1)
+        ok = np.all(np.isfinite(z), axis=1)
+        ids, z = ids[ok], z[ok]
+        # last report per id: unique on the reversed order keeps the last occurrence
+        if ids.size:
+            uniq, first_rev = np.unique(ids[::-1], return_index=True)
+            ids, z = uniq, z[::-1][first_rev]
+        dt = 0.0 if self.time_s is None else max(time_s - self.time_s, 0.0)
+        self.time_s = time_s if self.time_s is None else max(time_s, self.time_s)
+        if self.params.backend == "filterpy":
+            self._step_filterpy(dt, ids, z)
+        else:
+            self._step_batched(dt, ids, z)
+        self._drop_silent()
+        return self.ids.copy(), self.x[:, :2].copy(), self.x[:, 2:].copy()
+
+    # -- batched backend -----------------------------------------------------------------------
+    def _step_batched(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:
+        if dt > 0.0 and len(self):
+            self.x, self.cov = predict(self.x, self.cov, transition(dt), process_noise(dt, self.params.accel_std_m_s2))
+        known = np.isin(ids, self.ids)
+        if known.any():
+            rows = np.searchsorted(self.ids, ids[known])
+            xu, cu = update(self.x[rows], self.cov[rows], z[known], self._r)
+            self.x[rows] = xu
+            self.cov[rows] = cu
+            self.last_heard_s[rows] = self.time_s
+        new = ~known
+        if new.any():
+            self.ids = np.concatenate([self.ids, ids[new]])
+            self.x = np.concatenate([self.x, z[new]])
+            self.cov = np.concatenate([self.cov, np.broadcast_to(self._p0, (int(new.sum()), 4, 4))])
+            self.last_heard_s = np.concatenate([self.last_heard_s, np.full(int(new.sum()), self.time_s)])
+            order = np.argsort(self.ids, kind="stable")
+            self.ids, self.x, self.cov, self.last_heard_s = (
+                self.ids[order], self.x[order], self.cov[order], self.last_heard_s[order])
+
+    # -- reference backend: one filterpy KalmanFilter per agent -------------------------------
+    def _new_filter(self, z: np.ndarray) -> KalmanFilter:
+        kf = KalmanFilter(dim_x=4, dim_z=4)
+        kf.x = z.reshape(4, 1).copy()
+        kf.P = self._p0.copy()
+        kf.H = np.eye(4)
+        kf.R = self._r.copy()
+        return kf
+
+    def _step_filterpy(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:
+        if dt > 0.0:
+            f, q = transition(dt), process_noise(dt, self.params.accel_std_m_s2)
+            for kf in self._filters.values():
+                kf.predict(F=f, Q=q)
+        heard = dict(zip(self.ids.tolist(), self.last_heard_s.tolist()))
+        for agent, zz in zip(ids.tolist(), z):
+            if agent in self._filters:
+                self._filters[agent].update(zz.reshape(4, 1))
+            else:
+                self._filters[agent] = self._new_filter(zz)
+            heard[agent] = self.time_s
+        order = sorted(self._filters)
+        self.ids = np.array(order, dtype=np.int64)
+        self.x = np.array([self._filters[a].x.reshape(4) for a in order]).reshape(-1, 4)
+        self.cov = np.array([self._filters[a].P for a in order]).reshape(-1, 4, 4)
+        self.last_heard_s = np.array([heard[a] for a in order], dtype=np.float64)
+
+    def _drop_silent(self) -> None:
+        keep = (self.time_s - self.last_heard_s) <= self.params.timeout_s
+        if keep.all():
+            return
+        for agent in self.ids[~keep].tolist():
+            self._filters.pop(agent, None)
+        self.ids, self.x, self.cov, self.last_heard_s = (
+            self.ids[keep], self.x[keep], self.cov[keep], self.last_heard_s[keep])

@@ -1,0 +1,42 @@
+"""Ground tracker: the batched CV Kalman filter equals filterpy's KalmanFilter per agent."""
+
+import numpy as np
+import pytest
+
+from planner.tracking import GroundTracker, TrackerParams
+
+
+def _feed(tracker, rng, steps=30):
+    out = None
+    truth = rng.uniform(0, 100, (8, 2))
+    vel = rng.normal(0, 1, (8, 2))
+    for t in range(steps):
+        truth = truth + vel
+        heard = rng.random(8) > 0.3
+        ids = np.flatnonzero(heard)
+        out = tracker.step(float(t), ids, truth[ids] + rng.normal(0, 0.3, (ids.size, 2)),
+                           vel[ids] + rng.normal(0, 0.1, (ids.size, 2)))
+    return out
+
+
+def test_batched_equals_filterpy_reference():
+    a = _feed(GroundTracker(TrackerParams(backend="batched")), np.random.default_rng(3))
+    b = _feed(GroundTracker(TrackerParams(backend="filterpy")), np.random.default_rng(3))
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9)
+
+
+def test_tracks_created_coast_and_drop_after_silence():
+    tr = GroundTracker(TrackerParams(timeout_s=2.0))
+    ids, xy, vel = tr.step(0.0, [5, 700], [[0.0, 0.0], [10.0, 10.0]], [[1.0, 0.0], [0.0, 0.0]])
+    assert ids.tolist() == [5, 700]
+    ids, xy, _ = tr.step(1.0, [700], [[10.0, 10.0]], [[0.0, 0.0]])
+    assert ids.tolist() == [5, 700] and xy[0, 0] == pytest.approx(1.0)  # coasting on its velocity
+    ids, _, _ = tr.step(3.5, [700], [[10.0, 10.0]], [[0.0, 0.0]])
+    assert ids.tolist() == [700]
+
+
+def test_nan_reports_ignored():
+    tr = GroundTracker()
+    ids, xy, _ = tr.step(0.0, [1, 2], [[np.nan, 0.0], [1.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]])
+    assert ids.tolist() == [2] and np.all(np.isfinite(xy))
