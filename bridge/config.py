@@ -21,8 +21,7 @@ from typing import Any
 import yaml
 
 from groundsim.boids import GroundParams
-from planner import PLANNER_KINDS
-from planner.realtime_ga import GAParams
+from planner import PlannerParams
 from planner.tracking import TrackerParams
 from bridge.sitl.ground_telemetry import GroundTelemetryParams
 from bridge.sitl.radio import RadioParams
@@ -44,14 +43,6 @@ class UavSection:
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
-
-
-@dataclass(frozen=True)
-class PlannerSection:
-    """``planner:`` keys: which planner each UAV runs, and the GA's settings."""
-
-    kind: str = field(default="paper-ga", metadata={"choices": PLANNER_KINDS})
-    ga: GAParams = field(default_factory=GAParams)
 
 
 @dataclass(frozen=True)
@@ -110,7 +101,7 @@ class Scenario:
     engine: str = field(default="inprocess", metadata={"choices": ENGINES})
     ground: GroundParams = field(default_factory=GroundParams)
     uav: UavSection = field(default_factory=UavSection)
-    planner: PlannerSection = field(default_factory=PlannerSection)
+    planner: PlannerParams = field(default_factory=PlannerParams)
     network: NetworkSection = field(default_factory=NetworkSection)
     output: OutputSection = field(default_factory=OutputSection)
     sitl: SitlSection = field(default_factory=SitlSection)
@@ -165,6 +156,8 @@ def _build(cls: type, data: Any, where: str) -> Any:
             kwargs[name] = _build(tp, value if value is not None else {}, key)
         elif "shape" in meta:
             kwargs[name] = _check_matrix(value, meta["shape"], key)
+        elif typing.get_origin(tp) is tuple:
+            kwargs[name] = _check_vector(value, key, meta)
         else:
             kwargs[name] = _check_scalar(value, tp, key, meta)
     try:
@@ -183,6 +176,12 @@ def _check_matrix(value: Any, shape: tuple[int, int], where: str) -> tuple:
     if not ok:
         raise ConfigError(f"{where}: expected {rows} rows of {cols} numbers, got {value!r}")
     return tuple(tuple(float(x) for x in r) for r in value)
+
+
+def _check_vector(value: Any, where: str, meta: dict) -> tuple:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"{where}: expected a non-empty list of numbers, got {value!r}")
+    return tuple(_check_scalar(v, float, where, meta) for v in value)
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:

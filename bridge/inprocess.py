@@ -126,7 +126,7 @@ def run_inprocess(
     ground = boids.initial_state(gp, streams.ground_init)
     uav_xy = initial_uav_positions(n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
     uav_vel = np.zeros_like(uav_xy)
-    planners = [make_planner(scenario.planner.kind, scenario.planner.ga, streams.planners[i]) for i in range(n_uavs)]
+    planners = [make_planner(scenario.planner, streams.planners[i]) for i in range(n_uavs)]
     ground_ids = np.arange(gp.n_agents)
 
     stride = scenario.output.record_stride

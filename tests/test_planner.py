@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from groundsim.telemetry import agents_in_range
-from planner import GAParams, make_planner
+from planner import GAParams, PlannerParams, make_planner
 from planner.mobility import PAPER_BOUNDS, uav_velocity
 from planner.types import UavBroadcast, make_local_view, make_observation
 
@@ -23,7 +23,7 @@ def _observation(uav_xy, ground_xy, ground_vel, others_xy, step=0):
     return make_observation(view, received)
 
 
-@pytest.mark.parametrize("kind", ["paper-ga", "static"])
+@pytest.mark.parametrize("kind", ["paper-ga", "static", "relay"])
 def test_decision_ignores_everything_out_of_range(kind):
     rng = np.random.default_rng(0)
     uav = np.array([500.0, 500.0])
@@ -38,8 +38,8 @@ def test_decision_ignores_everything_out_of_range(kind):
     moved_vel[far_g] *= -7.0
     moved_others = np.array([[500.0, 750.0], [50.0, 20.0]])
 
-    a = make_planner(kind, GAParams(), np.random.default_rng(42))
-    b = make_planner(kind, GAParams(), np.random.default_rng(42))
+    a = make_planner(PlannerParams(kind=kind), np.random.default_rng(42))
+    b = make_planner(PlannerParams(kind=kind), np.random.default_rng(42))
     for step in range(35):  # several GA windows
         da = a.decide(_observation(uav, ground, vel, others, step))
         db = b.decide(_observation(uav, moved_ground, moved_vel, moved_others, step))
@@ -58,7 +58,7 @@ def test_observation_is_a_frozen_copy():
 def test_planner_factory_takes_no_world():
     import inspect
 
-    assert list(inspect.signature(make_planner).parameters) == ["kind", "params", "rng"]
+    assert list(inspect.signature(make_planner).parameters) == ["params", "rng"]
 
 
 def test_velocity_has_the_speed_gene_magnitude_and_points_at_the_ground_centroid():
@@ -73,7 +73,7 @@ def test_velocity_has_the_speed_gene_magnitude_and_points_at_the_ground_centroid
 
 
 def test_ga_active_chromosome_stays_in_bounds_and_evolves():
-    planner = make_planner("paper-ga", GAParams(window_steps=5), np.random.default_rng(1))
+    planner = make_planner(PlannerParams(ga=GAParams(window_steps=5)), np.random.default_rng(1))
     rng = np.random.default_rng(2)
     ground = rng.uniform(0, 1000, size=(100, 2))
     first = planner.active_genes
@@ -91,7 +91,7 @@ def test_ga_uav_moves_towards_a_cluster_it_partly_hears():
     cluster = np.array([800.0, 500.0]) + rng.normal(0, 15, size=(40, 2))
     start_heard = len(agents_in_range(cluster, np.array([500.0, 500.0]), R))
     assert start_heard < 30
-    planner = make_planner("paper-ga", GAParams(window_steps=5), np.random.default_rng(3))
+    planner = make_planner(PlannerParams(ga=GAParams(window_steps=5)), np.random.default_rng(3))
     pos, vel = np.array([500.0, 500.0]), np.zeros(2)
     for step in range(150):
         heard = agents_in_range(cluster, pos, R)
@@ -101,3 +101,28 @@ def test_ga_uav_moves_towards_a_cluster_it_partly_hears():
         pos = pos + vel
     # The fitness saturates once every agent is within R, so "covered" is the goal, not "on top".
     assert len(agents_in_range(cluster, pos, R)) == 40
+
+
+def test_relay_never_breaks_an_existing_link_and_hovers_with_nothing_to_gain():
+    from planner.relay import RelayPlanner, RelayParams
+
+    planner = RelayPlanner(RelayParams())
+    uav = np.array([500.0, 500.0])
+    # Agents lie east, beyond a neighbour that sits west at exactly R: moving east would break it.
+    ground = np.array([[500.0, 790.0], [505.0, 795.0]])
+    obs = _observation(uav, ground, np.zeros((2, 2)), np.array([[500.0, 200.0]]))
+    v = planner.decide(obs).velocity_xy_m_s
+    assert v[1] <= 1e-9  # never east, away from the neighbour at the edge of range
+    alone = planner.decide(_observation(uav, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))))
+    np.testing.assert_array_equal(alone.velocity_xy_m_s, [0.0, 0.0])
+
+
+def test_relay_follows_agents_leaving_its_range_when_free():
+    from planner.relay import RelayPlanner, RelayParams
+
+    planner = RelayPlanner(RelayParams())
+    uav = np.array([500.0, 500.0])
+    ground = np.array([[500.0, 790.0], [505.0, 795.0]])
+    eastward = np.array([[0.0, 3.0], [0.0, 3.0]])  # they will be out of range within 5 s
+    v = planner.decide(_observation(uav, ground, eastward, np.zeros((0, 2)))).velocity_xy_m_s
+    assert v[1] > 0.5  # follows them east
