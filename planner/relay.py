@@ -41,6 +41,8 @@ class RelayParams:
         link_weight: weight of the neighbours' broadcast coverage in the objective.
         slack_weight: penalty per metre an existing link is longer than ``R - link_margin_m``
             (agents per metre), so neighbours keep slack for each other to move.
+        min_gain: a move must beat hovering by at least this much (agents), so noise in the
+            ground agents' predicted positions does not make the UAV wander.
     """
 
     speeds_m_s: tuple[float, ...] = field(default=(1.0, 2.5, 5.0), metadata={"min": 0.0})
@@ -49,6 +51,7 @@ class RelayParams:
     link_margin_m: float = field(default=15.0, metadata={"min": 0.0})
     link_weight: float = field(default=1.0, metadata={"min": 0.0})
     slack_weight: float = field(default=0.2, metadata={"min": 0.0})
+    min_gain: float = field(default=0.0, metadata={"min": 0.0})
 
 
 def candidate_velocities(params: RelayParams) -> np.ndarray:
@@ -153,5 +156,7 @@ class RelayPlanner:
             v.field_size_m,
         )
         best = int(np.argmax(scores))
+        if np.isfinite(scores[0]) and scores[best] - scores[0] < self.params.min_gain:
+            best = 0  # hover (candidate 0) unless a move clearly pays
         velocity = self._cands[best].copy() if np.isfinite(scores[best]) else np.zeros(2)
         return Decision(velocity_xy_m_s=velocity, genes=np.array([float(np.hypot(*velocity))]))
