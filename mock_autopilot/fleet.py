@@ -1,0 +1,396 @@
+"""MockFleet: many mock ArduCopters in one process, on real sockets, in lockstep or real time.
+
+Lockstep (deterministic, faster than real time)::
+
+    fleet = MockFleet(4, base_port=0, lockstep=True)
+    fleet.start()
+    fleet.endpoints()            # [{'sysid': 1, 'serial0': 'tcp:127.0.0.1:…', …}, …]
+    fleet.advance(1.0)           # drain every received byte, simulate 1 s, write every due message
+    fleet.close()
+
+Real time (wall clock times ``speedup``): ``MockFleet(..., lockstep=False, speedup=10)``;
+``start()`` runs the loop in a background thread (or call ``serve_forever()`` yourself).
+
+Simulated time advances in physics substeps (20 ms at SIM_PHYS_RATE 50); the autopilot logic
+runs at 10 Hz; stream messages go out at their exact due times (ms resolution) carrying the
+state of the latest substep, as a real autopilot's scheduler samples its state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import selectors
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mock_autopilot import codec
+from mock_autopilot import dynamics as dyn
+from mock_autopilot.channel import Channel
+from mock_autopilot.params import ParamStore, load_file
+from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
+from mock_autopilot.vehicle import Vehicle
+
+#: ArduPilot SITL's default home (CMAC, Canberra).
+DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
+#: SERIAL0, SERIAL1, SERIAL2 port offsets from 5760 + 10 * instance, as ArduPilot SITL.
+SERIAL_OFFSETS = (0, 2, 3)
+LOGIC_RATE_HZ = 10
+#: Fixed SYSTEM_TIME epoch in lockstep (2025-01-01T00:00:00Z), so runs are reproducible.
+LOCKSTEP_EPOCH_US = 1_735_689_600_000_000
+
+
+class FleetError(RuntimeError):
+    """Misuse of the fleet API (e.g. advance() on a real-time fleet)."""
+
+
+@dataclass
+class _Instance:
+    vehicle: Vehicle
+    servers: list[TcpServer]
+    udp: list[UdpOut]
+
+
+class MockFleet:
+    """N mock vehicles sharing one vectorised dynamics state and one event loop."""
+
+    def __init__(self, n_instances: int = 1, base_port: int = 5760, lockstep: bool = False,
+                 speedup: float = 1.0, home: tuple[float, float, float] = DEFAULT_HOME,
+                 params_file: str | None = None, outs: list[str] | tuple[str, ...] = (),
+                 param_overrides: dict[str, float] | None = None, host: str = "127.0.0.1",
+                 epoch_unix_us: int | None = None) -> None:
+        if n_instances < 1:
+            raise FleetError("n_instances must be >= 1")
+        if not speedup > 0:
+            raise FleetError("speedup must be > 0")
+        self.n = int(n_instances)
+        self.base_port = int(base_port)
+        self.lockstep = bool(lockstep)
+        self.speedup = float(speedup)
+        self.host = host
+        self.origin = codec.GeoOrigin(*home)
+        self.out_specs = [UdpOutSpec.parse(o) for o in outs]
+        self.params_file = params_file
+        self.param_overrides = dict(param_overrides or {})
+        self.epoch_unix_us = epoch_unix_us if epoch_unix_us is not None else (
+            LOCKSTEP_EPOCH_US if lockstep else int(time.time() * 1e6))
+        self.now_us = 0
+        self.instances: list[_Instance] = []
+        self.control: ControlServer | None = None
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self._started = False
+        self._build()
+
+    # ---- construction ------------------------------------------------------------------
+
+    def _param_store(self, i: int) -> ParamStore:
+        """Instance i's parameters: defaults < params file < overrides; sysid i+1 unless set.
+
+        With ``params_file`` F, instance 0 loads and saves F and instance i > 0 uses F.i
+        (first run: F's values, without its SYSID_THISMAV).
+        """
+        values: dict[str, float] = {"SYSID_THISMAV": i + 1}
+        path = None
+        if self.params_file:
+            path = self.params_file if i == 0 else f"{self.params_file}.{i}"
+            if os.path.exists(path):
+                values.update(load_file(path))
+            elif i > 0 and os.path.exists(self.params_file):
+                shared = load_file(self.params_file)
+                shared.pop("SYSID_THISMAV", None)
+                values.update(shared)
+        for name, value in self.param_overrides.items():
+            values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
+        return ParamStore(values, path=path)
+
+    def _build(self) -> None:
+        stores = [self._param_store(i) for i in range(self.n)]
+        # Physics rate and dead time are fleet-wide (the ring buffer shape is shared).
+        base = dyn.DynamicsParams.from_arducopter(stores[0].as_dict())
+        self.kin_params = base
+        self.dt_us = int(round(1e6 / base.physics_rate_hz))
+        self.state = dyn.initial_state(np.zeros((self.n, 3)), params=base)
+        self.target = dyn.velocity_target(np.zeros((self.n, 3)))
+        self.target.climb_limit_m_s = np.full(self.n, np.inf)
+        self.target.descent_limit_m_s = np.full(self.n, np.inf)
+        for i, store in enumerate(stores):
+            sysid = int(store["SYSID_THISMAV"])
+            channels = [Channel(f"SERIAL{k}", sysid) for k in range(len(SERIAL_OFFSETS))]
+            channels += [Channel(f"UDP{k}", sysid) for k in range(len(self.out_specs))]
+            for ch in channels:
+                ch.set_interval(0, 1_000_000, 0)    # HEARTBEAT 1 Hz, unasked
+            v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
+                        self.epoch_unix_us)
+            self.instances.append(_Instance(v, [], []))
+        self.next_logic_us = 0
+        self.phys_us = 0
+
+    @property
+    def vehicles(self) -> list[Vehicle]:
+        return [inst.vehicle for inst in self.instances]
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.now_us * 1e-6
+
+    def start(self, lockstep_port: int | None = None) -> None:
+        """Open every socket; in real time also start the background loop thread."""
+        if self._started:
+            return
+        self._started = True
+        try:
+            for i, inst in enumerate(self.instances):
+                for k, off in enumerate(SERIAL_OFFSETS):
+                    port = 0 if self.base_port == 0 else self.base_port + 10 * i + off
+                    inst.servers.append(TcpServer(self.host, port, inst.vehicle.channels[k]))
+                for k, spec in enumerate(self.out_specs):
+                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k]))
+            if lockstep_port is not None:
+                self.control = ControlServer(self.host, lockstep_port)
+        except Exception:
+            self.close()
+            raise
+        if not self.lockstep:
+            self._thread = threading.Thread(target=self.serve_forever, name="mock_autopilot",
+                                            daemon=True)
+            self._thread.start()
+
+    def endpoints(self) -> list[dict[str, object]]:
+        """Per instance: sysid and its endpoint strings."""
+        out = []
+        for i, inst in enumerate(self.instances):
+            d: dict[str, object] = {"instance": i, "sysid": inst.vehicle.sysid}
+            for k, srv in enumerate(inst.servers):
+                d[f"serial{k}"] = srv.endpoint
+                d[f"serial{k}_port"] = srv.port
+            d["udp"] = [u.endpoint for u in inst.udp]
+            out.append(d)
+        return out
+
+    def describe(self) -> list[str]:
+        """One human-readable line per instance."""
+        lines = []
+        for e in self.endpoints():
+            parts = [f"{e[f'serial{k}']} (SERIAL{k})" for k in range(len(SERIAL_OFFSETS))
+                     if f"serial{k}" in e]
+            parts += [f"{u} (out)" for u in e["udp"]]  # type: ignore[union-attr]
+            lines.append(f"instance {e['instance']} sysid {e['sysid']}: " + " ".join(parts))
+        return lines
+
+    # ---- I/O ---------------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        """Read and process every message already received, instance by instance."""
+        for inst in self.instances:
+            v = inst.vehicle
+            v.now_us = self.now_us
+            for k, srv in enumerate(inst.servers):
+                for msg in srv.read():
+                    v.handle(msg, srv.channel)
+            for u in inst.udp:
+                for msg in u.read():
+                    v.handle(msg, u.channel)
+
+    def _flush(self) -> None:
+        for inst in self.instances:
+            for srv in inst.servers:
+                srv.flush()
+            for u in inst.udp:
+                u.flush()
+
+    # ---- simulation core ---------------------------------------------------------------
+
+    def _next_stream_us(self) -> int | None:
+        best = None
+        for inst in self.instances:
+            for ch in inst.vehicle.channels:
+                if ch.active and ch.next_due_us:
+                    t = min(ch.next_due_us.values())
+                    if best is None or t < best:
+                        best = t
+        return best
+
+    def _physics_to(self, t_us: int) -> None:
+        nsteps = (t_us - self.phys_us) // self.dt_us
+        if nsteps <= 0:
+            return
+        duration = nsteps * self.dt_us * 1e-6
+        vehicles = self.vehicles
+        p0 = vehicles[0].dyn_params
+        if all(v.dyn_params == p0 for v in vehicles):
+            self.state = dyn.advance(self.state, self.target, duration, self._kin(p0))
+        else:
+            for i, v in enumerate(vehicles):
+                sub = _take(self.state, i)
+                tg = _take_target(self.target, i)
+                sub = dyn.advance(sub, tg, duration, self._kin(v.dyn_params))
+                _put(self.state, i, sub)
+        self.phys_us += nsteps * self.dt_us
+
+    def _kin(self, p: dyn.DynamicsParams) -> dyn.DynamicsParams:
+        if p.physics_rate_hz == self.kin_params.physics_rate_hz and \
+                p.delay_s == self.kin_params.delay_s:
+            return p
+        return dataclasses.replace(p, physics_rate_hz=self.kin_params.physics_rate_hz,
+                                   delay_s=self.kin_params.delay_s)
+
+    def _run_until(self, t_end_us: int) -> None:
+        logic_dt = 1_000_000 // LOGIC_RATE_HZ
+        while True:
+            t_next = min(self.next_logic_us, t_end_us)
+            ts = self._next_stream_us()
+            if ts is not None and ts < t_next:
+                t_next = ts
+            t_next = max(t_next, self.now_us)
+            self._physics_to(t_next)
+            self.now_us = t_next
+            if t_next >= self.next_logic_us:
+                for v in self.vehicles:
+                    v.tick(t_next, logic_dt)
+                self.next_logic_us += logic_dt
+            for inst in self.instances:
+                v = inst.vehicle
+                v.now_us = t_next
+                for ch in v.channels:
+                    if ch.active and ch.next_due_us:
+                        v.send_due_streams(ch, t_next)
+            if t_next >= t_end_us and self.next_logic_us > t_end_us:
+                break
+
+    # ---- public stepping ---------------------------------------------------------------
+
+    def advance(self, seconds: float) -> int:
+        """Lockstep: drain all input, simulate ``seconds``, write every due message.
+
+        Returns the simulated time in microseconds after the step.
+        """
+        if not self.lockstep:
+            raise FleetError("advance() is for lockstep fleets; this one runs in real time")
+        if not self._started:
+            raise FleetError("call start() first")
+        seconds = float(seconds)
+        if not seconds >= 0.0 or seconds > 1e7:
+            raise FleetError(f"bad step {seconds!r}")
+        self._drain()
+        self._flush()
+        self._run_until(self.now_us + int(round(seconds * 1e6)))
+        self._flush()
+        return self.now_us
+
+    def serve_forever(self) -> None:
+        """Run until close(): real time (scaled) or, with a control port, lockstep."""
+        self._running = True
+        sel = selectors.DefaultSelector()
+        try:
+            if self.lockstep:
+                self._serve_lockstep(sel)
+            else:
+                self._serve_realtime(sel)
+        finally:
+            sel.close()
+
+    def _register_all(self, sel: selectors.BaseSelector, include_clients: bool) -> None:
+        for key in list(sel.get_map().values()):
+            sel.unregister(key.fileobj)
+        for inst in self.instances:
+            for srv in inst.servers:
+                sel.register(srv.sock, selectors.EVENT_READ)
+                if include_clients:
+                    for c in srv.clients:
+                        if not c.closed:
+                            sel.register(c.sock, selectors.EVENT_READ)
+            if include_clients:
+                for u in inst.udp:
+                    sel.register(u.sock, selectors.EVENT_READ)
+        if self.control is not None:
+            for s in self.control.fileno_list():
+                sel.register(s, selectors.EVENT_READ)
+
+    def _serve_realtime(self, sel: selectors.BaseSelector) -> None:
+        wall0 = time.monotonic()
+        sim0 = self.now_us
+        while self._running:
+            target = sim0 + int((time.monotonic() - wall0) * self.speedup * 1e6)
+            self._run_until(target)
+            self._drain()
+            self._flush()
+            nxt = min(self.next_logic_us, self._next_stream_us() or self.next_logic_us)
+            wait_s = max(0.0, (nxt - self.now_us) / self.speedup * 1e-6)
+            self._register_all(sel, include_clients=True)
+            sel.select(min(wait_s, 0.02))
+
+    def _serve_lockstep(self, sel: selectors.BaseSelector) -> None:
+        while self._running:
+            self._register_all(sel, include_clients=False)
+            sel.select(0.05)
+            for inst in self.instances:
+                for srv in inst.servers:
+                    srv.accept()
+            if self.control is None:
+                continue
+            for sock, line in self.control.poll():
+                self.control.reply(sock, self.handle_control_line(line))
+
+    def handle_control_line(self, line: str) -> str:
+        """One lockstep control command -> reply line (without newline)."""
+        words = line.split()
+        if not words:
+            return "err empty command"
+        cmd = words[0].lower()
+        try:
+            if cmd == "step" and len(words) == 2:
+                return f"ok {self.advance(float(words[1]))}"
+            if cmd == "time" and len(words) == 1:
+                return f"ok {self.now_us}"
+            if cmd == "quit" and len(words) == 1:
+                self._running = False
+                return f"ok {self.now_us}"
+        except (ValueError, FleetError) as exc:
+            return f"err {exc}"
+        return f"err unknown command {line[:40]!r}"
+
+    def close(self) -> None:
+        """Stop the loop and close every socket (idempotent)."""
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        self._thread = None
+        for inst in self.instances:
+            for srv in inst.servers:
+                srv.close()
+            for u in inst.udp:
+                u.close()
+            inst.servers = []
+            inst.udp = []
+        if self.control is not None:
+            self.control.close()
+            self.control = None
+
+    def __enter__(self) -> "MockFleet":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _take(state: dyn.DynamicsState, i: int) -> dyn.DynamicsState:
+    return dyn.DynamicsState(*(np.array(getattr(state, f)[i:i + 1]) for f in
+                               state.__dataclass_fields__))
+
+
+def _put(state: dyn.DynamicsState, i: int, sub: dyn.DynamicsState) -> None:
+    for f in state.__dataclass_fields__:
+        getattr(state, f)[i:i + 1] = getattr(sub, f)
+
+
+def _take_target(t: dyn.Target, i: int) -> dyn.Target:
+    def sl(a):
+        return None if a is None else np.array(a[i:i + 1])
+    return dyn.Target(sl(t.velocity_ned_m_s), sl(t.position_ned_m), sl(t.yaw_rad),
+                      sl(t.yaw_rate_rad_s), sl(t.speed_limit_m_s), sl(t.climb_limit_m_s),
+                      sl(t.descent_limit_m_s))
