@@ -14,7 +14,8 @@ One step ``t`` (time ``t dt``), in the order the SITL engine runs it over socket
    batches queued and delivered;
 2. each planner folds its reports into its tracks and builds its view and broadcast;
 3. the radio delivers the broadcasts (range on the reported UAV positions);
-4. each planner decides; the setpoint is held for the step (re-sent at the setpoint rate in sitl);
+4. each planner decides; the setpoint takes effect at the mock's next logic tick (0.1 s) and holds
+   for the step (re-sent at the setpoint rate in sitl);
 5. vehicles and ground agents advance ``dt``; metrics on the new positions.
 """
 
@@ -46,6 +47,20 @@ def mission_geometry(scenario) -> MissionGeometry:
     return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m)
 
 
+def mock_dynamics_params() -> dynamics.DynamicsParams:
+    """The bundled mock's vehicle model with its default parameters (as MockFleet builds it)."""
+    from mock_autopilot.params import ParamStore
+
+    return dynamics.DynamicsParams.from_arducopter(ParamStore({"SYSID_THISMAV": 1}).as_dict())
+
+
+def mock_command_delay_s() -> float:
+    """A setpoint received at a step boundary reaches the mock's dynamics at its next logic tick."""
+    from mock_autopilot.fleet import LOGIC_RATE_HZ
+
+    return 1.0 / LOGIC_RATE_HZ
+
+
 def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None):
     """Run ``scenario`` in process with the SITL vehicle and observation path (see module doc).
 
@@ -62,7 +77,9 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
     origin = geodetic_origin(scenario)
     ground = boids.initial_state(gp, streams.ground_init)
     start_xy = initial_uav_positions(n, scenario.uav.initial_square_m, scenario.field_size_m)
-    dyn = dynamics.DynamicsParams.from_defaults()
+    dyn = mock_dynamics_params()
+    delay = mock_command_delay_s()
+    previous = np.zeros((n, 3))
     state = dynamics.initial_state(codec.field_to_ned(start_xy, scenario.uav.altitude_m), params=dyn)
     geom = mission_geometry(scenario)
     cores = [PlannerCore(i, build_planner(scenario.planner, streams.planners[i]), scenario.sitl.tracking, geom)
@@ -99,7 +116,10 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
             for i, d in enumerate(decisions):
                 if d.genes.size:
                     speed_gene[t, i] = d.genes[0]
-            state = dynamics.advance(state, dynamics.velocity_target(command), dt, dyn)
+            # the mock applies a new setpoint at its next 10 Hz logic tick: the old one holds until then
+            state = dynamics.advance(state, dynamics.velocity_target(previous), delay, dyn)
+            state = dynamics.advance(state, dynamics.velocity_target(command), dt - delay, dyn)
+            previous = command
             ground = boids.step(ground, gp, streams.ground_motion)
             uav_xy = codec.f32(state.position_ned_m[:, :2])
             m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio_m)

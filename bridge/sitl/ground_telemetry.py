@@ -111,3 +111,91 @@ class GroundTelemetryModel:
             (out if b.deliver_s <= time_s + _EPS_S else keep).append(b)
         self._queue = keep
         return out
+
+
+class GroundStation:
+    """The ground-telemetry source as a MAVLink server: one TCP link per planner.
+
+    A planner identifies itself with a HEARTBEAT from sysid ``uav_id + 1``. Each step the station
+    measures (the model above), sends every due batch as ADSB_VEHICLE messages to its UAV, then a
+    SYSTEM_TIME marker (time_boot_ms = mission time of the step) to every planner.
+
+    Args:
+        model: the telemetry model; origin: geodetic origin (field -> lat/lon); clock: tlog time;
+        port: TCP port (0 = free).
+    """
+
+    def __init__(self, model: GroundTelemetryModel, origin, clock, port: int = 0) -> None:
+        from bridge.sitl import codec
+        from bridge.sitl.link import Server
+
+        self._codec = codec
+        self.model = model
+        self.origin = origin
+        self.server = Server(port, codec.GROUND_STATION_SYSID, 1, clock)
+        self._pending: list = []
+        self.links: dict[int, object] = {}
+        self.codec_s = 0.0
+
+    @property
+    def url(self) -> str:
+        """Where planners connect."""
+        return self.server.url
+
+    def service(self) -> None:
+        """Accept new planners and learn who they are; forget closed links."""
+        from bridge.sitl.link import LinkClosed
+
+        self._pending += self.server.accept()
+        still = []
+        for link in self._pending:
+            try:
+                msgs = link.poll()
+            except LinkClosed:
+                continue
+            ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
+            if ids:
+                old = self.links.get(ids[0] - 1)
+                if old is not None:
+                    old.close()
+                self.links[ids[0] - 1] = link
+            else:
+                still.append(link)
+        self._pending = still
+        for uav, link in list(self.links.items()):
+            try:
+                link.poll()  # planners say nothing more here; keep the socket drained
+            except LinkClosed:
+                del self.links[uav]
+
+    def publish(self, step: int, time_s: float, ground_xy_m, ground_vel_m_s, uav_xy_m, range_m: float,
+                alive=None) -> None:
+        """Measure this step and send what is due, then the step's marker to every planner."""
+        import time as _time
+
+        from bridge.sitl.link import LinkClosed
+
+        c = self._codec
+        self.model.measure(step, time_s, ground_xy_m, ground_vel_m_s, uav_xy_m, range_m, alive)
+        marker = c.marker_message(int(round(time_s * 1000.0)))
+        per_uav: dict[int, list[bytes]] = {}
+        for b in self.model.deliver(time_s):
+            link = self.links.get(b.uav)
+            if link is None:
+                continue
+            t0 = _time.perf_counter()
+            f = c.ground_to_adsb(b.ids, b.xy_m, b.vel_m_s, self.origin)
+            enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
+            per_uav.setdefault(b.uav, []).extend(c.pack(enc, c.adsb_message(f, k)) for k in range(b.ids.shape[0]))
+            self.codec_s += _time.perf_counter() - t0
+        for uav, link in list(self.links.items()):
+            try:
+                link.send_frames(per_uav.get(uav, []) + [c.pack(link._enc, marker)])  # noqa: SLF001
+            except LinkClosed:
+                del self.links[uav]
+
+    def close(self) -> None:
+        """Close every link and the listening socket."""
+        for link in list(self.links.values()) + self._pending:
+            link.close()
+        self.server.close()

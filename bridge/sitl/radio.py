@@ -81,3 +81,111 @@ class RadioModel:
                 keep.append(m)
         self._queue = keep
         return out
+
+
+class RadioHub:
+    """The radio as a MAVLink server: planners send broadcasts to it, it relays them within range.
+
+    A planner identifies itself with a HEARTBEAT from sysid ``uav_id + 1``. A broadcast is the
+    pair LOCAL_POSITION_NED + NAMED_VALUE_INT('cov') with the same time_boot_ms; the hub relays the
+    sender's raw frames (sender identity intact) through :class:`RadioModel`, then sends each
+    planner a SYSTEM_TIME marker (sysid 251) for the step.
+
+    Args:
+        model: range/latency/loss; clock: tlog time; port: TCP port (0 = free).
+    """
+
+    def __init__(self, model: RadioModel, clock, port: int = 0) -> None:
+        from bridge.sitl import codec
+        from bridge.sitl.link import Server
+
+        self._codec = codec
+        self.model = model
+        self.server = Server(port, codec.RADIO_HUB_SYSID, 1, clock)
+        self._pending: list = []
+        self.links: dict[int, object] = {}
+        self._half: dict[tuple[int, int], dict[str, bytes]] = {}
+        self.inbox: dict[int, tuple[int, list[bytes]]] = {}  # sender -> (time ms, frames), this step
+
+    @property
+    def url(self) -> str:
+        """Where planners connect."""
+        return self.server.url
+
+    def _take(self, sender: int, msgs: list) -> None:
+        for m in msgs:
+            t = m.get_type()
+            if m.get_srcSystem() != sender + 1 or t not in ("LOCAL_POSITION_NED", "NAMED_VALUE_INT"):
+                continue
+            key = (sender, int(m.time_boot_ms))
+            part = self._half.setdefault(key, {})
+            part[t] = bytes(m.get_msgbuf())
+            if len(part) == 2:
+                del self._half[key]
+                self.inbox[sender] = (key[1], [part["LOCAL_POSITION_NED"], part["NAMED_VALUE_INT"]])
+
+    def service(self) -> None:
+        """Accept and identify planners; collect the broadcasts that arrived."""
+        from bridge.sitl.link import LinkClosed
+
+        self._pending += self.server.accept()
+        still = []
+        for link in self._pending:
+            try:
+                msgs = link.poll()
+            except LinkClosed:
+                continue
+            ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
+            if ids:
+                old = self.links.get(ids[0] - 1)
+                if old is not None:
+                    old.close()
+                self.links[ids[0] - 1] = link
+                self._take(ids[0] - 1, msgs)
+            else:
+                still.append(link)
+        self._pending = still
+        for uav, link in list(self.links.items()):
+            try:
+                self._take(uav, link.poll())
+            except LinkClosed:
+                del self.links[uav]
+
+    def wait_for(self, senders, time_ms: int, timeout_s: float) -> None:
+        """Lockstep: service until every sender in ``senders`` has its broadcast of ``time_ms`` in."""
+        import select
+        import time as _time
+
+        deadline = _time.monotonic() + timeout_s
+        while True:
+            self.service()
+            missing = [s for s in senders if self.inbox.get(s, (-1,))[0] < time_ms and s in self.links]
+            if not missing or _time.monotonic() > deadline:
+                return
+            select.select([self.links[s].sock for s in missing], [], [], 0.01)
+
+    def relay(self, time_s: float, uav_xy_m: np.ndarray, range_m: float, alive=None) -> None:
+        """Send this step's broadcasts through the model (senders in id order), then the markers."""
+        from bridge.sitl.link import LinkClosed
+
+        t_ms = int(round(time_s * 1000.0))
+        for sender in sorted(self.inbox):
+            t, frames = self.inbox[sender]
+            if t == t_ms:
+                self.model.send(time_s, sender, frames, uav_xy_m, range_m, alive)
+        self.inbox = {s: v for s, v in self.inbox.items() if v[0] > t_ms}
+        out: dict[int, list[bytes]] = {}
+        for receiver, _sender, frames in self.model.deliver(time_s):
+            out.setdefault(receiver, []).extend(frames)
+        marker = self._codec.marker_message(t_ms)
+        for uav, link in list(self.links.items()):
+            try:
+                link.send_frames(out.get(uav, []) + [self._codec.pack(link._enc, marker)])  # noqa: SLF001
+            except LinkClosed:
+                del self.links[uav]
+
+    def close(self) -> None:
+        """Close every link and the listening socket."""
+        for link in list(self.links.values()) + self._pending:
+            link.close()
+        self.server.close()

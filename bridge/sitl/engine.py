@@ -1,0 +1,333 @@
+"""The sitl engine: the paper's swarm flown through real MAVLink command paths.
+
+Composition (all on loopback TCP): the bundled :class:`mock_autopilot.fleet.MockFleet` (or
+external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_telemetry.GroundStation`,
+a :class:`~bridge.sitl.radio.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
+hosted here as objects that talk to the world only through their three links.
+
+Lockstep (bundled mocks): the engine is the only clock. Startup ticks the fleet by 0.1 s while
+every node runs the careful GCS sequence concurrently; the mission step ``t`` is:
+
+1. truth: UAV positions as their autopilots report them (the fleet's float32 LOCAL_POSITION_NED);
+2. ground station publishes step ``t`` (ADSB_VEHICLE + marker); nodes build views, broadcast;
+3. the radio hub collects every live node's broadcast, relays within R, sends its marker;
+4. nodes decide and send SET_POSITION_TARGET_LOCAL_NED;
+5. the fleet advances ``dt`` in setpoint periods, nodes re-sending their setpoints in between;
+6. the ground swarm steps; metrics on the truth.
+
+With noise, latency and loss off this is the in-process multicopter path step for step
+(bridge/sitl/direct.py), so trajectories agree up to float32.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from bridge.sitl import codec
+from bridge.sitl.core import PlannerCore, build_planner, world_streams
+from bridge.sitl.direct import geodetic_origin, mission_geometry
+from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
+from bridge.sitl.link import LinkClosed, LinkError, connect
+from bridge.sitl.node import NodeConfig, PlannerNode
+from bridge.sitl.radio import RadioHub, RadioModel
+from bridge.sitl.tlog import TlogWriter
+from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, VehicleError, drive
+from groundsim import boids
+from groundsim.metrics import step_metrics
+
+#: Startup tick of the lockstep fleet (s): the mock's logic period.
+STARTUP_TICK_S = 0.1
+
+
+@dataclass
+class Faults:
+    """Faults to inject (tests): step -> list of UAV ids.
+
+    Attributes:
+        kill_planner: planner of UAV i killed (links closed) at this step...
+        restart_planner: ...and a fresh one started at this step (same seed stream, new tracker).
+        drop_link: UAV i's autopilot link closed at this step and reconnected at the next.
+        lose_uav: UAV i lost for good at this step (its planner stops, the vehicle is left to its
+            failsafe; it no longer relays in the metrics).
+    """
+
+    kill_planner: dict[int, list[int]] = field(default_factory=dict)
+    restart_planner: dict[int, list[int]] = field(default_factory=dict)
+    drop_link: dict[int, list[int]] = field(default_factory=dict)
+    lose_uav: dict[int, list[int]] = field(default_factory=dict)
+
+
+class SitlRun:
+    """One sitl run's wiring and state (composition root of the engine).
+
+    Args:
+        scenario: validated scenario.
+        out_dir: where tlogs go (``tlogs/uav<i>.tlog``); None = no tlogs.
+        faults: injected faults (tests).
+    """
+
+    def __init__(self, scenario, out_dir: Path | None = None, faults: Faults | None = None) -> None:
+        from bridge.inprocess import initial_uav_positions, spawn_streams
+
+        self.sc = scenario
+        self.n = scenario.uav.n_uavs
+        self.dt = scenario.dt_s
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.faults = faults or Faults()
+        self.streams = spawn_streams(scenario.seed, self.n)
+        self.world = world_streams(scenario.seed)
+        self.origin = geodetic_origin(scenario)
+        self.geometry = mission_geometry(scenario)
+        self.start_xy = initial_uav_positions(self.n, scenario.uav.initial_square_m, scenario.field_size_m)
+        self.epoch_us = int(time.time() * 1e6)
+        self.fleet = None
+        self.nodes: list[PlannerNode | None] = [None] * self.n
+        self.alive = np.ones(self.n, dtype=bool)  # UAV exists (not lost for good)
+        self.tlogs: list[TlogWriter | None] = [None] * self.n
+        self.autopilot_urls: list[str] = []
+        self.events: list[str] = []
+        self.mission_t0_s = 0.0
+        self._planner_rngs = list(self.streams.planners)
+
+    # -- clock ---------------------------------------------------------------------------------
+    def now(self) -> float:
+        """Simulated seconds since the fleet booted."""
+        return self.fleet.sim_time_s if self.fleet is not None else time.monotonic()
+
+    def tick(self, seconds: float = STARTUP_TICK_S) -> None:
+        """Let ``seconds`` of simulated time pass and service the servers."""
+        self.fleet.advance(seconds)
+        self.ground.service()
+        self.radio.service()
+
+    # -- wiring --------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the mocks, the ground station and the radio; connect and prepare every planner."""
+        from mock_autopilot.fleet import MockFleet
+
+        s = self.sc.sitl
+        if s.autopilots:
+            raise NotImplementedError("external autopilots: see docs/SITL.md (real-time engine not finished)")
+        self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
+                               home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m))
+        # The fleet starts every vehicle at its NED origin; the field's start square is laid out
+        # here (workaround until MockFleet takes start positions): same origin, NED = field.
+        self.fleet.state.position_ned_m[:, :2] = self.start_xy
+        self.fleet.start()
+        self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
+        self.ground = GroundStation(GroundTelemetryModel(s.ground_telemetry, self.n, self.dt, self.world.ground_telemetry),
+                                    self.origin, self.now)
+        self.radio = RadioHub(RadioModel(s.radio, self.n, self.world.radio), self.now)
+        if self.out_dir is not None:
+            self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us) for i in range(self.n)]
+        for i in range(self.n):
+            self.nodes[i] = self._new_node(i)
+        self._prepare([i for i in range(self.n)])
+        # align the mission clock with the streams' phase (requested at the same tick by all)
+        self.mission_t0_s = self.now()
+
+    def _client_config(self) -> ClientConfig:
+        s = self.sc.sitl
+        return ClientConfig(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
+                            self.sc.uav.altitude_m, s.telemetry_rate_hz, s.position_source, self.origin)
+
+    def _connect_autopilot(self, i: int) -> VehicleClient:
+        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now,
+                       tlog=self.tlogs[i])
+        return VehicleClient(link, self.now, self._client_config())
+
+    def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
+        planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
+        core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
+        ground = connect(self.ground.url, i + 1, codec.PLANNER_COMPID, self.now)
+        radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
+        node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
+                           NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=True))
+        node.hello()
+        return node
+
+    def _prepare(self, ids: list[int]) -> None:
+        """Run the GCS sequence of these nodes concurrently, ticking the fleet."""
+        for i in ids:
+            self.nodes[i].client.send_heartbeat()
+        last_hb = [self.now()]
+
+        def tick() -> None:
+            self.tick()
+            if self.now() - last_hb[0] >= 1.0:
+                last_hb[0] = self.now()
+                for i in ids:
+                    self.nodes[i].client.send_heartbeat()
+
+        drive([self.nodes[i].client.prepare() for i in ids], tick)
+        self.tick(0.0)  # identify on the servers
+
+    # -- mission -------------------------------------------------------------------------------
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` UAV positions as their autopilots report them (float32 of the fleet state)."""
+        return codec.f32(self.fleet.state.position_ned_m[:, :2])
+
+    def live_nodes(self) -> list[int]:
+        """UAVs whose planner is running."""
+        return [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
+
+    def step(self, t: int, ground) -> None:
+        """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""
+        now_mission = t * self.dt
+        truth = self.truth_xy()
+        self.ground.service()
+        self.ground.publish(t, now_mission, ground.position_m, ground.velocity_m_s, truth,
+                            self.sc.uav.radio_range_m, self.alive)
+        live = self.live_nodes()
+        for i in live:
+            self.nodes[i].view_phase(t, now_mission)
+        self.radio.wait_for(live, int(round(now_mission * 1000)), 10.0)
+        self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.alive)
+        for i in live:
+            self.nodes[i].decide_phase(t, now_mission, self.now())
+            if (t % max(1, int(round(1.0 / self.dt)))) == 0:
+                self.nodes[i].client.send_heartbeat()
+        period = 1.0 / self.sc.sitl.setpoint_rate_hz
+        chunks = max(1, int(round(self.dt / period)))
+        for k in range(chunks):
+            self.fleet.advance(self.dt / chunks)
+            if k < chunks - 1:
+                for i in live:
+                    self.nodes[i].pump()
+                    self.nodes[i].service_setpoint(self.now())
+        for i in live:
+            self.nodes[i].client.pump()
+
+    def apply_faults(self, t: int) -> None:
+        """Inject the faults scheduled at step ``t``."""
+        f = self.faults
+        for i in f.kill_planner.get(t, []):
+            self.events.append(f"step {t}: planner {i} killed")
+            self.nodes[i].close()
+            self.nodes[i] = None
+        for i in f.restart_planner.get(t, []):
+            self.events.append(f"step {t}: planner {i} restarted")
+            rng = np.random.default_rng(np.random.SeedSequence(self.sc.seed, spawn_key=(5, i, t)))
+            self.nodes[i] = self._new_node(i, rng)
+            self._prepare([i])
+        for i in f.drop_link.get(t, []):
+            node = self.nodes[i]
+            if node is None:
+                continue
+            self.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
+            node.client.link.close()
+            self.fleet.advance(0.0)
+            node.client = self._connect_autopilot(i)
+            self._prepare_client(node)
+        for i in f.lose_uav.get(t, []):
+            self.events.append(f"step {t}: UAV {i} lost")
+            if self.nodes[i] is not None:
+                self.nodes[i].close()
+                self.nodes[i] = None
+            self.alive[i] = False
+
+    def _prepare_client(self, node: PlannerNode) -> None:
+        node.client.send_heartbeat()
+        drive([node.client.prepare()], self.tick)
+
+    def land(self) -> None:
+        """Land every live UAV (LAND mode, wait for disarm); best effort."""
+        live = [i for i in self.live_nodes()]
+        try:
+            drive([self.nodes[i].client.land() for i in live], lambda: self.tick(0.5), max_ticks=2000)
+        except (VehicleError, LinkError, RuntimeError) as exc:
+            self.events.append(f"landing: {exc}")
+
+    def close(self) -> None:
+        """Close every link, server, tlog and the fleet."""
+        for node in self.nodes:
+            if node is not None:
+                node.close()
+        for w in self.tlogs:
+            if w is not None:
+                w.close()
+        for s in (getattr(self, "ground", None), getattr(self, "radio", None)):
+            if s is not None:
+                s.close()
+        if self.fleet is not None:
+            self.fleet.close()
+
+
+def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
+             out_dir: Path | None = None, faults: Faults | None = None):
+    """Run ``scenario`` through the sitl engine; same :class:`~bridge.inprocess.RunResult` as in-process.
+
+    Args:
+        out_dir: output folder (tlogs go to ``out_dir/tlogs``).
+        faults: injected faults (tests).
+
+    Returns:
+        RunResult; ``partial`` on KeyboardInterrupt/SIGTERM (UAVs landed, logs flushed).
+    """
+    from bridge.inprocess import RunResult
+
+    sc = scenario
+    steps = sc.steps if steps is None else steps
+    gp, n = sc.ground, sc.uav.n_uavs
+    run = SitlRun(sc, out_dir, faults)
+    ground = boids.initial_state(gp, run.streams.ground_init)
+    stride = sc.output.record_stride
+    n_rec = steps // stride
+    rec_ground = np.zeros((n_rec, gp.n_agents, 2), dtype=np.float32)
+    rec_uav = np.zeros((n_rec, n, 2), dtype=np.float32)
+    cols = {k: np.zeros(steps, dtype=np.int64) for k in ("components", "largest", "second", "third", "coverage")}
+    speed_gene = np.zeros((steps, n))
+    alive_log = np.zeros((steps, n), dtype=bool)
+    done = 0
+    partial = False
+    start = time.perf_counter()
+    try:
+        run.start()
+        setup_s = time.perf_counter() - start
+        for t in range(steps):
+            run.apply_faults(t)
+            run.step(t, ground)
+            for i in run.live_nodes():
+                d = run.nodes[i].last_decision
+                if d is not None and d.genes.size:
+                    speed_gene[t, i] = d.genes[0]
+            ground = boids.step(ground, gp, run.streams.ground_motion)
+            uav_xy = run.truth_xy()
+            m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
+                             sc.uav.radio_range_m)
+            for k in cols:
+                cols[k][t] = getattr(m, k)
+            alive_log[t] = run.alive
+            if (t + 1) % stride == 0:
+                rec_ground[(t + 1) // stride - 1] = ground.position_m
+                rec_uav[(t + 1) // stride - 1] = uav_xy
+            done = t + 1
+            if progress is not None:
+                progress(1)
+        if sc.sitl.land_at_end:
+            run.land()
+    except KeyboardInterrupt:
+        partial = True
+        run.land()
+    finally:
+        codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
+                      for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None), "codec_s", 0.0)
+        run.close()
+    wall = time.perf_counter() - start
+    n_kept = done // stride
+    extra = {"engine": "sitl", "events": run.events, "autopilots": run.autopilot_urls,
+             "uavs_alive_at_end": int(run.alive.sum()), "codec_s": codec_s,
+             "uav_alive": alive_log[:done]}
+    return RunResult(
+        steps_done=done, partial=partial or done < steps, wall_time_s=wall,
+        components=cols["components"][:done], largest=cols["largest"][:done], second=cols["second"][:done],
+        third=cols["third"][:done], coverage=cols["coverage"][:done], uav_speed_gene=speed_gene[:done],
+        record_steps=np.arange(1, n_kept + 1) * stride, ground_xy=rec_ground[:n_kept], uav_xy=rec_uav[:n_kept],
+        extra=extra,
+    )

@@ -1,0 +1,177 @@
+"""One planner as a MAVLink client: three links (autopilot, ground telemetry, radio) and nothing else.
+
+The node runs the same :class:`~bridge.sitl.core.PlannerCore` as the in-process multicopter path.
+Per step ``t`` (mission time ``t dt``):
+
+1. :meth:`PlannerNode.view_phase`: own position/velocity from its own autopilot's latest
+   LOCAL_POSITION_NED (or GLOBAL_POSITION_INT through the geodetic origin), the ADSB_VEHICLE
+   reports heard since the last step (up to the ground station's SYSTEM_TIME marker of step t),
+   tracks, view; sends its broadcast (LOCAL_POSITION_NED + NAMED_VALUE_INT 'cov') to the radio;
+2. :meth:`PlannerNode.decide_phase`: the broadcasts the radio delivered (up to the radio's marker
+   of step t), decision, SET_POSITION_TARGET_LOCAL_NED (velocity only, type_mask 3527);
+3. :meth:`PlannerNode.service_setpoint`: re-sends the last setpoint at ``setpoint_rate_hz`` so the
+   autopilot's GUID_TIMEOUT never fires while the planner lives.
+
+In lockstep the phases wait (on the socket, bounded) for the marker of their step, so the run is
+deterministic; in real time they take what has arrived.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from bridge.sitl import codec
+from bridge.sitl.core import PlannerCore, command_wire
+from bridge.sitl.link import LinkClosed, MavLink
+from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
+from planner.types import Decision, LocalView, UavBroadcast
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Per-node settings."""
+
+    setpoint_rate_hz: float = 2.0
+    lockstep: bool = True
+    marker_timeout_s: float = 10.0  # wall seconds a lockstep phase waits for its marker
+
+
+class PlannerNode:
+    """One UAV's planner process/thread/object, talking only through its links.
+
+    Args:
+        core: the planner and its tracker.
+        client: its own autopilot (VehicleClient over the autopilot link).
+        ground: link to the ground-telemetry station; radio: link to the radio.
+        origin: geodetic origin (ADSB lat/lon -> field).
+        config: rates and lockstep behaviour.
+    """
+
+    def __init__(self, core: PlannerCore, client: VehicleClient, ground: MavLink, radio: MavLink,
+                 origin: codec.GeodeticOrigin, config: NodeConfig) -> None:
+        self.core = core
+        self.uav_id = core.uav_id
+        self.client = client
+        self.ground = ground
+        self.radio = radio
+        self.origin = origin
+        self.cfg = config
+        self._adsb: list = []
+        self._ground_marker_ms = -1
+        self._radio_marker_ms = -1
+        self._lpos: dict[tuple[int, int], object] = {}
+        self._cov: dict[tuple[int, int], int] = {}
+        self._radio_ready: list[UavBroadcast] = []
+        self._view: LocalView | None = None
+        self.setpoint_ned_m_s = np.zeros(3)
+        self._last_setpoint_s = -1e18
+        self.last_decision: Decision | None = None
+        self.setpoints_sent = 0
+
+    def hello(self) -> None:
+        """Identify on the ground and radio links (HEARTBEAT from sysid uav_id + 1)."""
+        self.ground.send(codec.heartbeat_gcs())
+        self.radio.send(codec.heartbeat_gcs())
+
+    # -- reading -------------------------------------------------------------------------------
+    def pump(self) -> None:
+        """Read all three links and sort what arrived."""
+        self.client.pump()
+        for m in self.ground.poll():
+            t = m.get_type()
+            if t == "ADSB_VEHICLE":
+                self._adsb.append(m)
+            elif t == "SYSTEM_TIME" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
+                self._ground_marker_ms = max(self._ground_marker_ms, int(m.time_boot_ms))
+        for m in self.radio.poll():
+            t = m.get_type()
+            src = m.get_srcSystem()
+            if t == "SYSTEM_TIME" and src == codec.RADIO_HUB_SYSID:
+                self._radio_marker_ms = max(self._radio_marker_ms, int(m.time_boot_ms))
+            elif t == "LOCAL_POSITION_NED" and 1 <= src <= 250:
+                self._lpos[(src, int(m.time_boot_ms))] = m
+                self._pair(src, int(m.time_boot_ms))
+            elif t == "NAMED_VALUE_INT" and 1 <= src <= 250 and m.name == codec.COVERAGE_NAME.decode():
+                self._cov[(src, int(m.time_boot_ms))] = int(m.value)
+                self._pair(src, int(m.time_boot_ms))
+
+    def _pair(self, src: int, t_ms: int) -> None:
+        key = (src, t_ms)
+        if key in self._lpos and key in self._cov:
+            m = self._lpos.pop(key)
+            self._radio_ready.append(UavBroadcast(
+                uav_id=src - 1, position_xy_m=np.array([m.x, m.y], dtype=np.float64),
+                velocity_xy_m_s=np.array([m.vx, m.vy], dtype=np.float64), coverage=self._cov.pop(key),
+                time_s=t_ms / 1000.0))
+
+    def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str) -> None:
+        """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump."""
+        self.pump()
+        if not self.cfg.lockstep:
+            return
+        deadline = time.monotonic() + self.cfg.marker_timeout_s
+        while not ready():
+            if time.monotonic() > deadline:
+                raise LinkTimeout(what, self.cfg.marker_timeout_s)
+            select.select([link.sock], [], [], 0.01)
+            self.pump()
+
+    # -- phases --------------------------------------------------------------------------------
+    def view_phase(self, step: int, time_s: float) -> LocalView:
+        """Tracks and view for step ``step``; sends the broadcast to the radio."""
+        t_ms = int(round(time_s * 1000.0))
+        self._wait_for(lambda: self._ground_marker_ms >= t_ms, self.ground, f"ground marker {t_ms} ms")
+        msgs, self._adsb = self._adsb, []
+        reports = []
+        if msgs:
+            reports.append(codec.adsb_to_ground(codec.adsb_fields_from_messages(msgs), self.origin))
+        own_xy = codec.f32(self.client.position_ned_m[:2])
+        own_vel = codec.f32(self.client.velocity_ned_m_s[:2])
+        view = self.core.view(step, time_s, own_xy, own_vel, reports)
+        b = self.core.broadcast(view)
+        frames = [codec.pack(self._radio_encoder, m) for m in codec.broadcast_messages(
+            t_ms, b.position_xy_m, b.velocity_xy_m_s, self.core.geometry.altitude_m, b.coverage)]
+        self.radio.send_frames(frames)
+        self._view = view
+        return view
+
+    @property
+    def _radio_encoder(self):
+        # the radio link's own encoder carries this node's identity (sysid uav_id + 1)
+        return self.radio._enc  # noqa: SLF001 - same module family, one encoder per link
+
+    def decide_phase(self, step: int, time_s: float, now_s: float) -> Decision:
+        """Decision for step ``step`` from the view and the broadcasts delivered; sends the setpoint."""
+        t_ms = int(round(time_s * 1000.0))
+        self._wait_for(lambda: self._radio_marker_ms >= t_ms, self.radio, f"radio marker {t_ms} ms")
+        received, self._radio_ready = self._radio_ready, []
+        received = [b for b in received if b.time_s <= time_s + 1e-9]
+        received.sort(key=lambda b: (b.time_s, b.uav_id))
+        decision = self.core.decide(self._view, received)
+        self.last_decision = decision
+        self.setpoint_ned_m_s = command_wire(decision)
+        self._send_setpoint(now_s)
+        return decision
+
+    def _send_setpoint(self, now_s: float) -> None:
+        self.client.send_velocity(self.setpoint_ned_m_s, int(now_s * 1000.0))
+        self._last_setpoint_s = now_s
+        self.setpoints_sent += 1
+
+    def service_setpoint(self, now_s: float) -> None:
+        """Re-send the current setpoint when the setpoint period has passed (clock seconds)."""
+        if now_s - self._last_setpoint_s >= 1.0 / self.cfg.setpoint_rate_hz - 1e-9:
+            self._send_setpoint(now_s)
+
+    def close(self) -> None:
+        """Close every link (flushes their tlogs)."""
+        for link in (self.client.link, self.ground, self.radio):
+            try:
+                link.close()
+            except (OSError, LinkClosed):
+                pass
