@@ -30,7 +30,7 @@ uav:
   altitude_m: 10.0
 
 planner:
-  kind: paper-ga              # paper-ga | static
+  kind: paper-ga              # paper-ga (the paper, literal) | static (hold the square) | relay (survnet's)
   ga:
     population: 50
     window_steps: 10          # t' (paper: unspecified)
@@ -49,6 +49,14 @@ planner:
       - [0.0, 0.5]
       - [0.0, 0.5]
       - [0.5, 2.0]
+  relay:                      # survnet's own planner (planner/relay.py, docs/MODEL.md)
+    speeds_m_s: [1.0, 2.5, 5.0]
+    n_headings: 16
+    horizon_s: 5.0
+    link_margin_m: 15.0
+    link_weight: 1.0
+    slack_weight: 0.2
+    min_gain: 0.0
 
 network:
   ground_link_range_m: 30.0   # ground-ground links (paper: unspecified; = v_d)
