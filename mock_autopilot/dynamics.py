@@ -363,6 +363,8 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             # 5. plant: the velocity loop (feed-forward shaped accel + P on the velocity
             #    error) drives the acceleration through a first-order attitude/thrust lag;
             #    this second-order loop gives the small measured overshoot.
+            p_n0 = pos[i, 0]
+            p_e0 = pos[i, 1]
             for k in range(3):
                 a_cmd = as_[i, k] + kpv * (vs[i, k] - vel[i, k])
                 acc[i, k] += alpha * (a_cmd - acc[i, k])
@@ -370,6 +372,8 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 pos[i, k] += vel[i, k] * dt
             # 6. ground contact: sitting unless commanded to climb
             if pos[i, 2] >= ground_z and d2 >= 0.0:
+                pos[i, 0] = p_n0
+                pos[i, 1] = p_e0
                 pos[i, 2] = ground_z
                 for k in range(3):
                     vel[i, k] = 0.0

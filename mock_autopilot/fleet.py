@@ -137,8 +137,14 @@ class MockFleet:
     def sim_time_s(self) -> float:
         return self.now_us * 1e-6
 
-    def start(self, lockstep_port: int | None = None) -> None:
-        """Open every socket; in real time also start the background loop thread."""
+    def start(self, lockstep_port: int | None = None, background: bool = True) -> None:
+        """Open every socket; in real time also start the loop thread (unless not background).
+
+        Args:
+            lockstep_port: also listen for a line-based lockstep controller on this port
+                (0 = any free port); serve_forever() then answers it.
+            background: real time only; False leaves serve_forever() to the caller.
+        """
         if self._started:
             return
         self._started = True
@@ -154,7 +160,7 @@ class MockFleet:
         except Exception:
             self.close()
             raise
-        if not self.lockstep:
+        if not self.lockstep and background:
             self._thread = threading.Thread(target=self.serve_forever, name="mock_autopilot",
                                             daemon=True)
             self._thread.start()
