@@ -42,6 +42,8 @@ def _run_overrides(args: argparse.Namespace) -> dict:
         overrides["planner.kind"] = args.planner
     if args.engine is not None:
         overrides["engine"] = args.engine
+    if getattr(args, "autopilot", None):
+        overrides["sitl.autopilots"] = args.autopilot
     if args.record_stride is not None:
         overrides["output.record_stride"] = args.record_stride
     if args.no_plots:
@@ -88,13 +90,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     try:
-        result = run_inprocess(scenario, progress=bar)
+        if scenario.engine == "sitl":
+            from bridge.sitl.engine import run_sitl
+
+            result = run_sitl(scenario, progress=bar, out_dir=out_dir)
+        else:
+            result = run_inprocess(scenario, progress=bar)
     finally:
         bar.close()
         signal.signal(signal.SIGTERM, previous)
     from bridge.outputs import write_outputs
 
-    summary = write_outputs(out_dir, scenario, result, scenario.steps)
+    extra = {"sitl": result.extra} if scenario.engine == "sitl" else None
+    summary = write_outputs(out_dir, scenario, result, scenario.steps, extra)
     stats = summary["statistics"]
     state = "PARTIAL (interrupted)" if result.partial else "done"
     print(f"{state}: {result.steps_done} steps in {result.wall_time_s:.1f} s -> {out_dir}")
@@ -144,7 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, help="number of steps (default: the scenario's)")
     run.add_argument("--seed", type=int, help="the run's single seed (default: the scenario's)")
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>)")
-    run.add_argument("--engine", help="inprocess (default)")
+    run.add_argument("--engine", help="inprocess (default) or sitl (MAVLink, bundled mocks or --autopilot)")
+    run.add_argument("--autopilot", metavar="URL[,URL...]",
+                     help="sitl: external autopilots, one tcp:HOST:PORT per UAV (default: start the bundled mocks)")
     run.add_argument("--planner", help="paper-ga, static, ... (overrides planner.kind)")
     run.add_argument("--record-stride", type=int, help="record trajectories every N steps (default 1)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",

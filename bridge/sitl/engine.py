@@ -321,9 +321,9 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         run.close()
     wall = time.perf_counter() - start
     n_kept = done // stride
-    extra = {"engine": "sitl", "events": run.events, "autopilots": run.autopilot_urls,
-             "uavs_alive_at_end": int(run.alive.sum()), "codec_s": codec_s,
-             "uav_alive": alive_log[:done]}
+    extra = {"events": run.events, "autopilots": run.autopilot_urls,
+             "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
+             "uav_steps_alive": [int(x) for x in alive_log[:done].sum(axis=0)]}
     return RunResult(
         steps_done=done, partial=partial or done < steps, wall_time_s=wall,
         components=cols["components"][:done], largest=cols["largest"][:done], second=cols["second"][:done],

@@ -1,0 +1,41 @@
+"""Item 7: faults the sitl engine survives, end to end over loopback against the bundled mock."""
+
+import numpy as np
+import pytest
+
+from bridge.config import scenario_from_dict
+from bridge.sitl.engine import Faults, run_sitl
+
+pytestmark = pytest.mark.e2e
+
+
+def _scenario(steps):
+    return scenario_from_dict({"seed": 5, "steps": steps, "ground": {"n_agents": 60}, "uav": {"mobility": "multicopter"},
+                               "engine": "sitl", "sitl": {"mock_base_port": 0}, "output": {"plots": False}})
+
+
+def _speed(xy, i, t):
+    return float(np.hypot(*(xy[t + 1, i] - xy[t, i])))
+
+
+def test_planner_killed_then_restarted_uav_stops_then_resumes():
+    r = run_sitl(_scenario(60), faults=Faults(kill_planner={10: [1]}, restart_planner={30: [1]}))
+    assert r.steps_done == 60 and not r.partial
+    xy = r.uav_xy  # row t = after step t+1
+    # the velocity timeout (GUID_TIMEOUT 3 s) stops it: still by ~8 s after the kill
+    assert _speed(xy, 1, 22) < 0.05 and _speed(xy, 1, 28) < 0.05
+    assert max(_speed(xy, 1, t) for t in range(35, 58)) > 0.3  # flies again after the restart
+    assert any("restarted" in e for e in r.extra["events"])
+
+
+def test_autopilot_link_dropped_and_reconnected():
+    r = run_sitl(_scenario(40), faults=Faults(drop_link={15: [2]}))
+    assert r.steps_done == 40 and not r.partial
+    assert max(_speed(r.uav_xy, 2, t) for t in range(20, 38)) > 0.3
+
+
+def test_uav_lost_for_good_run_goes_on_with_three():
+    r = run_sitl(_scenario(40), faults=Faults(lose_uav={10: [3]}))
+    assert r.steps_done == 40 and not r.partial
+    assert r.extra["uavs_alive_at_end"] == 3
+    assert r.extra["uav_steps_alive"] == [40, 40, 40, 10]
