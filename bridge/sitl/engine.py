@@ -94,17 +94,41 @@ class SitlRun:
         self.events: list[str] = []
         self.mission_t0_s = 0.0
         self._planner_rngs = list(self.streams.planners)
+        self._last_xy = self.start_xy.copy()
+        self._wall0 = time.monotonic()
 
     # -- clock ---------------------------------------------------------------------------------
     def now(self) -> float:
-        """Simulated seconds since the fleet booted."""
-        return self.fleet.sim_time_s if self.fleet is not None else time.monotonic()
+        """Seconds: the fleet's simulated time, or wall time times the autopilots' speed-up."""
+        if self.fleet is not None:
+            return self.fleet.sim_time_s
+        return (time.monotonic() - self._wall0) * self.sc.sitl.speedup
+
+    @property
+    def lockstep(self) -> bool:
+        """True when the engine drives the bundled mocks' clock."""
+        return self.fleet is not None
 
     def tick(self, seconds: float = STARTUP_TICK_S) -> None:
-        """Let ``seconds`` of simulated time pass and service the servers."""
-        self.fleet.advance(seconds)
+        """Let ``seconds`` of (simulated) time pass and service the servers."""
+        if self.fleet is not None:
+            self.fleet.advance(seconds)
+        else:
+            self._sleep_until(self.now() + seconds)
         self.ground.service()
         self.radio.service()
+
+    def _sleep_until(self, t_s: float) -> None:
+        """Real time: pump every node (setpoints re-sent on time) until clock time ``t_s``."""
+        while True:
+            for i in self.live_nodes():
+                self.nodes[i].pump()
+                if self.nodes[i].last_decision is not None:
+                    self.nodes[i].service_setpoint(self.now())
+            left = (t_s - self.now()) / self.sc.sitl.speedup
+            if left <= 0:
+                return
+            time.sleep(min(left, 0.02))
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -112,8 +136,13 @@ class SitlRun:
         from mock_autopilot.fleet import MockFleet
 
         s = self.sc.sitl
+        self._wall0 = time.monotonic()
         if s.autopilots:
-            raise NotImplementedError("external autopilots: see docs/SITL.md (real-time engine not finished)")
+            self.autopilot_urls = [u.strip() for u in s.autopilots.split(",") if u.strip()]
+            if len(self.autopilot_urls) != self.n:
+                raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
+            self._start_world_and_nodes()
+            return
         self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
                                home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m))
         # The fleet starts every vehicle at its NED origin; the field's start square is laid out
@@ -121,6 +150,10 @@ class SitlRun:
         self.fleet.state.position_ned_m[:, :2] = self.start_xy
         self.fleet.start()
         self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
+        self._start_world_and_nodes()
+
+    def _start_world_and_nodes(self) -> None:
+        s = self.sc.sitl
         self.ground = GroundStation(GroundTelemetryModel(s.ground_telemetry, self.n, self.dt, self.world.ground_telemetry),
                                     self.origin, self.now)
         self.radio = RadioHub(RadioModel(s.radio, self.n, self.world.radio), self.now)
@@ -148,7 +181,7 @@ class SitlRun:
         ground = connect(self.ground.url, i + 1, codec.PLANNER_COMPID, self.now)
         radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
         node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
-                           NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=True))
+                           NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
         node.hello()
         return node
 
@@ -170,8 +203,16 @@ class SitlRun:
 
     # -- mission -------------------------------------------------------------------------------
     def truth_xy(self) -> np.ndarray:
-        """``(U, 2)`` UAV positions as their autopilots report them (float32 of the fleet state)."""
-        return codec.f32(self.fleet.state.position_ned_m[:, :2])
+        """``(U, 2)`` UAV positions as their autopilots report them (float32 of the fleet state).
+
+        External autopilots: their own telemetry, as last received (a lost UAV keeps its last fix).
+        """
+        if self.fleet is not None:
+            return codec.f32(self.fleet.state.position_ned_m[:, :2])
+        for i, node in enumerate(self.nodes):
+            if node is not None and np.all(np.isfinite(node.client.position_ned_m[:2])):
+                self._last_xy[i] = node.client.position_ned_m[:2]
+        return self._last_xy.copy()
 
     def live_nodes(self) -> list[int]:
         """UAVs whose planner is running."""
@@ -195,6 +236,9 @@ class SitlRun:
                 self.nodes[i].client.send_heartbeat()
         period = 1.0 / self.sc.sitl.setpoint_rate_hz
         chunks = max(1, int(round(self.dt / period)))
+        if self.fleet is None:
+            self._sleep_until(self.mission_t0_s + (t + 1) * self.dt)
+            return
         for k in range(chunks):
             self.fleet.advance(self.dt / chunks)
             if k < chunks - 1:
@@ -222,7 +266,7 @@ class SitlRun:
                 continue
             self.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
             node.client.link.close()
-            self.fleet.advance(0.0)
+            self.tick(0.0)
             node.client = self._connect_autopilot(i)
             self._prepare_client(node)
         for i in f.lose_uav.get(t, []):
