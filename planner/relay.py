@@ -50,7 +50,7 @@ class RelayParams:
     horizon_s: float = field(default=5.0, metadata={"min": 0.0})
     link_margin_m: float = field(default=15.0, metadata={"min": 0.0})
     link_weight: float = field(default=1.0, metadata={"min": 0.0})
-    slack_weight: float = field(default=0.2, metadata={"min": 0.0})
+    slack_weight: float = field(default=0.05, metadata={"min": 0.0})
     min_gain: float = field(default=0.0, metadata={"min": 0.0})
 
 

@@ -55,7 +55,7 @@ planner:
     horizon_s: 5.0
     link_margin_m: 15.0
     link_weight: 1.0
-    slack_weight: 0.2
+    slack_weight: 0.05
     min_gain: 0.0
 
 network:
