@@ -111,6 +111,7 @@ class Packer:
 
     def __init__(self, sysid: int, compid: int = 1) -> None:
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._text_id = 0
 
     def set_sysid(self, sysid: int) -> None:
         """Change the source system id (SYSID_THISMAV)."""
@@ -133,8 +134,14 @@ class Packer:
             0, 0, sysid, [0] * 18))
 
     def statustext(self, severity: int, text: str) -> bytes:
-        raw = text.encode("ascii", "replace")[:50]
-        return self.pack(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+        """STATUSTEXT; longer than 50 chars goes in chunks sharing a non-zero id (MAVLink 2)."""
+        raw = text.encode("ascii", "replace")[:250]
+        if len(raw) <= 50:
+            return self.pack(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+        self._text_id = self._text_id % 0xFFFF + 1
+        chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
+        return b"".join(self.pack(mavlink2.MAVLink_statustext_message(severity, c, self._text_id, n))
+                        for n, c in enumerate(chunks))
 
     def sys_status(self, present: int, enabled: int, health: int, load_permille: int,
                    voltage_v: float, current_a: float, remaining_pct: int) -> bytes:

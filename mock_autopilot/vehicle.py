@@ -97,6 +97,7 @@ class Vehicle:
         self.home_ned_m = np.zeros(3)
         self.guided = Guided()
         self.hold_ned_m = np.zeros(3)
+        self.braking = False
         self.takeoff_alt_m = 0.0
         self.takeoff_climb_us: int | None = None
         self.rtl_phase = RtlPhase.CLIMB
@@ -640,6 +641,7 @@ class Vehicle:
 
     def _enter_mode(self, mode: CopterMode) -> None:
         self.hold_ned_m = self._stopping_point()
+        self.braking = True
         self.touchdown_us = None
         if mode == CopterMode.GUIDED:
             self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self.hold_ned_m.copy(),
@@ -666,6 +668,7 @@ class Vehicle:
         """ModeGuided::init(true): hold at the stopping point."""
         self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self._stopping_point(),
                              update_us=self.now_us, speed_xy_m_s=self.guided.speed_xy_m_s)
+        self.braking = True
         self.takeoff_climb_us = None
 
     def apply_setpoint(self, sp: codec.LocalSetpoint) -> None:
@@ -907,7 +910,7 @@ class Vehicle:
             elif m == CopterMode.LAND:
                 pos, dn = self._land_target(self.hold_ned_m)
             else:
-                pos = self.hold_ned_m
+                vel, pos = self._brake_then_hold()
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
         tg.speed_limit_m_s[i] = speed
@@ -952,7 +955,26 @@ class Vehicle:
                 g.pos_ned_m = g.pos_ned_m + g.vel_ned_m_s * 0.1
             return ff, g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, max(speed, float(
                 np.linalg.norm(ff[:2])))
+        if g.submode == GuidedSubmode.STOP:
+            vel, pos = self._brake_then_hold()
+            g.pos_ned_m = self.hold_ned_m
+            return vel, pos, g.yaw_rad, g.yaw_rate_rad_s, speed
         return np.zeros(3), g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, speed
+
+    def _brake_then_hold(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stop: command zero velocity until slow, then hold the position reached.
+
+        ArduCopter aims at a stopping point computed from its own jerk/accel limits; a
+        constant-deceleration guess would overshoot here because of the dead time, so the
+        mock brakes first and pins the hold point where the vehicle actually stops.
+        """
+        if self.braking:
+            if float(np.linalg.norm(self._vel())) < 0.1:
+                self.braking = False
+                self.hold_ned_m = self._pos().copy()
+            else:
+                return np.zeros(3), np.full(3, np.nan)
+        return np.zeros(3), self.hold_ned_m
 
     def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
         alt = -float(self._pos()[2] - self.home_ned_m[2])

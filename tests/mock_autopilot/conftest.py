@@ -20,6 +20,9 @@ class Gcs:
         self.fleet = fleet
         port = fleet.endpoints()[instance][f"serial{serial}_port"]
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+        # Lockstep needs every byte in the mock's socket before advance(): no Nagle delay
+        # (pymavlink's mavtcp sets the same option).
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock.setblocking(False)
         self.mav = m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mavlink1 = mavlink1
@@ -78,8 +81,18 @@ class Gcs:
         return acks[0]
 
     def texts(self, msgs=None) -> list[str]:
-        return [x.text for x in (self.msgs if msgs is None else msgs)
-                if x.get_type() == "STATUSTEXT"]
+        """STATUSTEXT strings, chunked ones (same non-zero id) joined."""
+        out: list[str] = []
+        last_id = None
+        for x in (self.msgs if msgs is None else msgs):
+            if x.get_type() != "STATUSTEXT":
+                continue
+            if x.id and x.id == last_id and x.chunk_seq > 0:
+                out[-1] += x.text
+            else:
+                out.append(x.text)
+            last_id = x.id
+        return out
 
     def last(self, mtype: str):
         for x in reversed(self.msgs):
