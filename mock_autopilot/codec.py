@@ -66,8 +66,12 @@ def _longitude_scale(lat_e7: float) -> float:
 
 def ned_to_latlon_e7(origin: GeoOrigin, north_m: float, east_m: float) -> tuple[int, int]:
     """Local north/east (m) to latitude/longitude in degE7, as ArduPilot's offset()."""
-    lat = origin.lat_e7 + north_m / LATLON_TO_M
-    lon = origin.lon_e7 + east_m / (LATLON_TO_M * _longitude_scale(origin.lat_e7))
+    # Non-finite input reports the origin rather than raising (never crash on a bad state).
+    north_m = north_m if math.isfinite(north_m) else 0.0
+    east_m = east_m if math.isfinite(east_m) else 0.0
+    lat = origin.lat_e7 + _clamp(north_m, -2e7, 2e7) / LATLON_TO_M
+    lon = origin.lon_e7 + _clamp(east_m, -4e7, 4e7) / (LATLON_TO_M *
+                                                      _longitude_scale(origin.lat_e7))
     return int(round(_clamp(lat, -900000000, 900000000))), int(round(_wrap_lon_e7(lon)))
 
 
@@ -103,6 +107,8 @@ def _f(x: float) -> float:
 
 def heading_cdeg(yaw_rad: float) -> int:
     """Heading 0..35999 cdeg from yaw (rad, 0 north, clockwise)."""
+    if not math.isfinite(yaw_rad):
+        return 0
     return int(round(math.degrees(yaw_rad) * 100.0)) % 36000
 
 
