@@ -66,6 +66,27 @@ def claims_report(stats: dict, model: str) -> list[dict]:
     ]
 
 
+def diagnostics(result: RunResult, radio_range_m: float) -> dict[str, float]:
+    """Why a planner scores what it scores: mean coverage, UAV spread, airborne connectivity.
+
+    ``mean_uav_pair_distance_m`` is over recorded frames; stacked UAVs (small spread) cover about
+    one circle's area. ``frac_uav_network_connected``: frames whose UAV-UAV graph is connected.
+    """
+    out = {"mean_coverage": float(np.mean(result.coverage)) if result.steps_done else 0.0}
+    u = result.uav_xy.astype(np.float64)
+    if u.ndim == 3 and u.shape[0] and u.shape[1] >= 2:
+        d = np.linalg.norm(u[:, :, None, :] - u[:, None, :, :], axis=3)
+        iu = np.triu_indices(u.shape[1], 1)
+        out["mean_uav_pair_distance_m"] = float(d[:, iu[0], iu[1]].mean())
+        linked = d <= radio_range_m
+        # Connected iff the transitive closure from UAV 0 reaches everyone (U is small).
+        reach = linked[:, 0, :].copy()
+        for _ in range(u.shape[1]):
+            reach = (reach[:, :, None] & linked).any(axis=1) | reach
+        out["frac_uav_network_connected"] = float(reach.all(axis=1).mean())
+    return out
+
+
 def build_summary(scenario: Scenario, result: RunResult, steps_requested: int, extra: dict | None = None) -> dict:
     """The contents of summary.json."""
     stats = paper_statistics(result.components, result.largest, scenario.ground.n_agents)
@@ -82,6 +103,7 @@ def build_summary(scenario: Scenario, result: RunResult, steps_requested: int, e
         "steps_per_s": round(result.steps_done / result.wall_time_s, 1) if result.wall_time_s > 0 else None,
         "statistics": stats,
         "paper_claims": claims_report(stats, scenario.ground.model),
+        "diagnostics": diagnostics(result, scenario.uav.radio_range_m),
         "scenario": scenario_to_dict(scenario),
         **(extra or {}),
     }

@@ -21,6 +21,7 @@ from bridge.config import ConfigError, load_scenario
 STAT_KEYS = (
     "frac_one_component", "frac_largest_gt_90pct", "frac_all_in_one_component",
     "frac_components_lt_20", "frac_largest_gt_70pct", "median_components", "mean_largest",
+    "mean_coverage", "mean_uav_pair_distance_m",
 )
 
 
@@ -93,7 +94,8 @@ def run_job(job: SweepJob) -> dict:
     result = run_inprocess(scenario)
     summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps)
     return {**job.label, "seed": scenario.seed, "steps": result.steps_done, "partial": result.partial,
-            "wall_time_s": round(result.wall_time_s, 2), **{k: summary["statistics"].get(k) for k in STAT_KEYS},
+            "wall_time_s": round(result.wall_time_s, 2),
+            **{k: summary["statistics"].get(k, summary["diagnostics"].get(k)) for k in STAT_KEYS},
             "out_dir": job.out_dir}
 
 

@@ -99,3 +99,11 @@ def test_both_ground_readings_run(scenario):
         s = load_scenario(scenario, {"steps": 60, "ground.neighbourhood": reading})
         r = run_inprocess(s)
         assert r.steps_done == 60 and np.all(r.components >= 1)
+
+
+def test_summary_diagnostics_show_the_static_square(tmp_path):
+    assert _run(tmp_path / "s", "--planner", "static", "--no-plots") == 0
+    diag = json.loads((tmp_path / "s" / "summary.json").read_text())["diagnostics"]
+    # 4 sides of 300 m and 2 diagonals of 300 * sqrt(2): mean 341.42 m; sides link at exactly R.
+    assert diag["mean_uav_pair_distance_m"] == pytest.approx((4 * 300 + 2 * 300 * 2**0.5) / 6)
+    assert diag["frac_uav_network_connected"] == 1.0
