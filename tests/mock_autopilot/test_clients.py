@@ -1,0 +1,83 @@
+"""Third-party ground station against the mock: MAVProxy (from PyPI) as a subprocess."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from mock_autopilot import CopterMode, MockFleet
+
+pytestmark = [pytest.mark.clients, pytest.mark.e2e]
+
+needs_mavproxy = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None,
+                                    reason="MAVProxy not importable")
+
+
+def wait_for(pred, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return pred()
+
+
+@needs_mavproxy
+def test_mavproxy_guided_flight(tmp_path):
+    fleet = MockFleet(1, base_port=0, speedup=4.0)
+    fleet.start()
+    v = fleet.vehicles[0]
+
+    def pos():
+        return fleet.state.position_ned_m[0]
+
+    port = fleet.endpoints()[0]["serial0_port"]
+    env = dict(os.environ, HOME=str(tmp_path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
+         "--nowait", f"--state-basedir={tmp_path}", f"--logfile={tmp_path}/mav.tlog",
+         "--default-modules=cmdlong,mode,arm,param,message"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+        cwd=str(tmp_path), text=True)
+
+    def send(line: str) -> None:
+        assert proc.stdin is not None
+        proc.stdin.write(line + "\n")
+        proc.stdin.flush()
+
+    try:
+        assert wait_for(lambda: v.ekf_ok and v.gcs_last_seen_us is not None, 20)
+        send("mode guided")
+        assert wait_for(lambda: v.mode == CopterMode.GUIDED, 10)
+        send("arm throttle")
+        assert wait_for(lambda: v.armed, 10)
+        send("takeoff 10")
+        assert wait_for(lambda: pos()[2] < -9.7, 15)
+        # Velocity setpoint (the GUIDED main path, mask 3527), via MAVProxy's message module.
+        send("message SET_POSITION_TARGET_LOCAL_NED 0 1 1 1 3527 0 0 0 2 0 0 0 0 0 0 0")
+        assert wait_for(lambda: fleet.state.velocity_ned_m_s[0, 0] > 1.8, 10)
+        assert wait_for(lambda: abs(fleet.state.velocity_ned_m_s[0, 0]) < 0.05, 15)  # timeout
+        assert pos()[0] > 4.0
+        # MAVProxy's own "position" command (BODY_NED offsets, mask 3576).
+        x0 = float(pos()[0])
+        send("position 10 0 0")
+        assert wait_for(lambda: abs(pos()[0] - (x0 + 10.0)) < 0.3, 20)
+        send("mode land")
+        assert wait_for(lambda: v.mode == CopterMode.LAND, 10)
+        assert wait_for(lambda: not v.armed, 30)
+        assert pos()[2] == 0.0
+    finally:
+        try:
+            send("exit")
+            out, _ = proc.communicate(timeout=10)
+        except Exception:
+            proc.kill()
+            out, _ = proc.communicate()
+        fleet.close()
+    assert "Received" in out and "parameters" in out      # PARAM protocol after FTP NAK
+    assert "ARMED" in out and "DISARMED" in out
