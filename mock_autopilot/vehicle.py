@@ -111,6 +111,7 @@ class Vehicle:
         self.fence_backup_m = {1: 0.0, 2: 0.0}
         self.now_us = 0
         self.consumed_mah = 0.0
+        self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
 
     # ---- identity --------------------------------------------------------------------
@@ -333,6 +334,8 @@ class Vehicle:
         except (ValueError, OverflowError, TypeError, ZeroDivisionError, ParamError):
             # Out-of-range input: dropped, as ArduPilot drops what it cannot decode.
             return
+        except Exception:  # noqa: BLE001 - a vehicle must never die on input; count it
+            self.handler_errors += 1
 
     def _for_us(self, msg, comp_field: str | None = "target_component") -> bool:
         ts = getattr(msg, "target_system", 0)

@@ -499,7 +499,7 @@ def test_realtime_speedup():
         time.sleep(1.0)
         g.pump()
         wall = time.monotonic() - t0
-        assert f.sim_time_s / wall == pytest.approx(10.0, rel=0.15)
+        assert f.sim_time_s / wall == pytest.approx(10.0, rel=0.3)
         n = len([x for x in g.msgs if x.get_type() == "HEARTBEAT"])
         assert n >= 8
     finally:

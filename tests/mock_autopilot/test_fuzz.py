@@ -96,6 +96,7 @@ def test_ten_thousand_hostile_frames(fleet):
     fresh.target = fleet.vehicles[0].sysid
     assert fresh.command(511, 32, 200000).result == 0
     assert g.command(31999).result == 3
+    assert fleet.vehicles[0].handler_errors == 0
     for c in (g, fuzzer, fresh):
         c.close()
 
