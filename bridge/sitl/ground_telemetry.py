@@ -186,7 +186,7 @@ class GroundStation:
             t0 = _time.perf_counter()
             f = c.ground_to_adsb(b.ids, b.xy_m, b.vel_m_s, self.origin)
             enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
-            per_uav.setdefault(b.uav, []).extend(c.pack(enc, c.adsb_message(f, k)) for k in range(b.ids.shape[0]))
+            per_uav.setdefault(b.uav, []).extend(c.pack_adsb_frames(enc, f))
             self.codec_s += _time.perf_counter() - t0
         for uav, link in list(self.links.items()):
             try:

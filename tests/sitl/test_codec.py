@@ -74,3 +74,17 @@ def test_tlog_readable_by_pymavlink(tmp_path):
     while (m := log.recv_match()) is not None:
         got.append((m.get_type(), m.type_mask, round(m._timestamp - 1_700_000_000, 3)))
     assert got == [("SET_POSITION_TARGET_LOCAL_NED", 3527, k * 0.5) for k in range(5)]
+
+
+def test_fast_adsb_packer_is_byte_identical_to_pymavlink():
+    rng = np.random.default_rng(0)
+    ids = np.array([0, 1, 255, 256, 70000, 4_000_000_000])
+    f = codec.ground_to_adsb(ids, rng.uniform(0, 1000, (6, 2)), rng.normal(0, 1, (6, 2)), ORIGIN)
+    f = codec.AdsbFields(*(np.asarray(getattr(f, k)) for k in f.__dataclass_fields__))
+    f.hor_velocity_cm_s[0] = 0  # a payload ending in zeros is truncated alike
+    a, b = codec.new_encoder(250, 1), codec.new_encoder(250, 1)
+    a.seq = b.seq = 254  # wraps
+    fast = codec.pack_adsb_frames(a, f)
+    ref = [codec.pack(b, codec.adsb_message(f, k)) for k in range(6)]
+    assert fast == ref and a.seq == b.seq == 4
+    assert [m.ICAO_address for m in codec.Decoder().feed(b"".join(fast))] == ids.tolist()
