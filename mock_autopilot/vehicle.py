@@ -9,7 +9,7 @@ All times are simulated microseconds (``now_us``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -430,11 +430,20 @@ class Vehicle:
     def _on_set_position_target_global_int(self, msg, ch: Channel) -> None:
         if not self._for_us(msg):
             return
-        if int(msg.coordinate_frame) not in codec.GLOBAL_FRAMES:
-            if self.mode == CopterMode.GUIDED:
-                self.guided_stop()
+        if self.mode != CopterMode.GUIDED:
             return
-        self.apply_setpoint(codec.decode_global_setpoint(msg, self.origin, self.home_alt_amsl_m))
+        mask = int(msg.type_mask)
+        if mask & codec.FORCE_SET and not mask & codec.ACC_IGNORE:
+            self.guided_stop()          # "Force inputs are not supported" (before any frame check)
+            return
+        # ArduCopter checks the altitude frame only when the position is used.
+        if not mask & codec.POS_IGNORE and int(msg.coordinate_frame) not in codec.GLOBAL_FRAMES:
+            self.guided_stop()
+            return
+        sp = codec.decode_global_setpoint(msg, self.origin, self.home_alt_amsl_m)
+        if mask & codec.POS_IGNORE:
+            sp = replace(sp, frame=mavlink2.MAV_FRAME_LOCAL_NED)
+        self.apply_setpoint(sp)
 
     def _on_request_data_stream(self, msg, ch: Channel) -> None:
         if not self._for_us(msg):
@@ -684,12 +693,21 @@ class Vehicle:
         acc_ignore = bool(mask & codec.ACC_IGNORE)
         yaw_ignore = bool(mask & codec.YAW_IGNORE)
         rate_ignore = bool(mask & codec.YAW_RATE_IGNORE)
-        if sp.frame not in codec.LOCAL_FRAMES or mask & codec.FORCE_SET:
+        if sp.frame not in codec.LOCAL_FRAMES:
+            self.guided_stop()
+            return
+        # GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned/_global_int (4.7):
+        # "Force inputs are not supported": only force_set && !acc_ignore is refused, with
+        # mode_guided.init(true) (a stop). With the acceleration ignored the force bit is
+        # meaningless and the setpoint is used (MAVProxy's `velocity`, mask 4039, flies).
+        if mask & codec.FORCE_SET and not acc_ignore:
             self.guided_stop()
             return
         values = [v for v, ign in ((sp.position_m, pos_ignore), (sp.velocity_m_s, vel_ignore),
                                    (sp.accel_m_s2, acc_ignore)) if not ign]
-        if any(not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e6) for v in values) or \
+        # sane_vel_or_acc_vector: velocity components must be numbers below 1000 m/s.
+        if (not vel_ignore and np.any(~(np.abs(sp.velocity_m_s) <= 1000.0))) or \
+                any(not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e6) for v in values) or \
                 (not yaw_ignore and not math.isfinite(sp.yaw_rad)) or \
                 (not rate_ignore and not math.isfinite(sp.yaw_rate_rad_s)):
             self.guided_stop()

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from mock_autopilot import CopterMode, MockFleet
@@ -63,6 +65,18 @@ def test_mavproxy_guided_flight(tmp_path):
         assert wait_for(lambda: fleet.state.velocity_ned_m_s[0, 0] > 1.8, 10)
         assert wait_for(lambda: abs(fleet.state.velocity_ned_m_s[0, 0]) < 0.05, 15)  # timeout
         assert pos()[0] > 4.0
+        # MAVProxy's own "velocity" command: BODY_NED, mask 4039 (velocity, accel ignored,
+        # force bit set), which ArduCopter 4.7 flies (force_set only matters with accel used).
+        yaw = float(fleet.state.yaw_rad[0])
+        send("velocity 2 0 0")
+
+        def speed():
+            return float(np.hypot(*fleet.state.velocity_ned_m_s[0, :2]))
+
+        assert wait_for(lambda: speed() > 1.8, 10)
+        vn, ve = fleet.state.velocity_ned_m_s[0, :2]
+        assert math.atan2(ve, vn) == pytest.approx(yaw, abs=0.1)     # body x = heading
+        assert wait_for(lambda: speed() < 0.05, 15)                    # GUID_TIMEOUT stop
         # MAVProxy's own "position" command (BODY_NED offsets, mask 3576).
         x0 = float(pos()[0])
         send("position 10 0 0")

@@ -154,11 +154,37 @@ def test_bad_setpoints_stop_silently(gcs, kind):
     elif kind == "all_ignored":
         gcs.velocity(3.0, 0.0, 0.0, mask=0b110111111111)
     elif kind == "force":
-        gcs.velocity(3.0, 0.0, 0.0, mask=3527 | 512)
+        # Force bit with the acceleration used (velocity+accel mask 3079 + 512): refused
+        # with a stop (ArduCopter: force_set && !acc_ignore -> mode_guided.init(true)).
+        gcs.velocity(3.0, 0.0, 0.0, mask=0b110000000111 | 512)
     else:
         gcs.velocity(3.0, 0.0, 0.0, frame=m.MAV_FRAME_GLOBAL_INT)
     got = gcs.step(5.0)
     assert not [x for x in got if x.get_type() == "COMMAND_ACK"]
+    assert abs(gcs.last("LOCAL_POSITION_NED").vx) < 0.05
+
+
+def test_force_bit_with_acceleration_ignored_flies(gcs):
+    # MAVProxy's `velocity` command sends mask 4039 (3527 + FORCE_SET): with the acceleration
+    # ignored ArduCopter uses the velocity (set_vel_accel), the force bit is irrelevant.
+    airborne(gcs)
+    gcs.step(4.0, each=lambda: gcs.velocity(3.0, 0.0, 0.0, mask=4039))
+    lp = gcs.last("LOCAL_POSITION_NED")
+    assert lp.vx == pytest.approx(3.0, abs=0.1)
+    # Same through SET_POSITION_TARGET_GLOBAL_INT (velocity only: the frame is not checked).
+    gcs.step(4.0, each=lambda: gcs.send(m.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 4039, 0, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0)))
+    lp = gcs.last("LOCAL_POSITION_NED")
+    assert lp.vy == pytest.approx(2.0, abs=0.1) and abs(lp.vx) < 0.1
+
+
+def test_force_bit_with_acceleration_used_stops_global_int(gcs):
+    airborne(gcs)
+    gcs.step(3.0, each=lambda: gcs.velocity(3.0, 0.0, 0.0))
+    gcs.send(m.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110000000111 | 512, 0, 0, 0,
+        3.0, 0, 0, 0, 0, 0, 0, 0))
+    gcs.step(5.0)
     assert abs(gcs.last("LOCAL_POSITION_NED").vx) < 0.05
 
 
