@@ -1,0 +1,106 @@
+"""A MAVSDK (PyPI `mavsdk` 4.x, the native C++ binding) flight, run as a child process.
+
+Usage: python mavsdk_flight.py tcpout://127.0.0.1:PORT SPEEDUP
+
+Connects, asks for the telemetry ArduCopter does not stream unasked, waits for health, arms,
+takes off to 3 m (Action: GUIDED + NAV_TAKEOFF), flies 2 m/s north for 3 simulated seconds
+with Offboard velocity setpoints (GUIDED on ArduCopter), stops offboard (Hold), lands and waits
+for the auto-disarm. Every MAVSDK log record (all levels) and every step is printed to stdout
+as one JSON object per line; the test judges them. Exit code 0 when the script ran to the end.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+
+
+def main(argv: list[str]) -> int:
+    url, speedup = argv[0], float(argv[1])
+    t0 = time.monotonic()
+    lock = threading.Lock()          # MAVSDK logs from its own threads
+
+    def out(**kw) -> None:
+        kw["t"] = round(time.monotonic() - t0, 3)
+        with lock:
+            sys.stdout.write(json.dumps(kw) + "\n")
+            sys.stdout.flush()
+
+    from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+    from mavsdk.plugins.action.action import Action
+    from mavsdk.plugins.offboard.offboard import Offboard, VelocityNedYaw
+    from mavsdk.plugins.telemetry.telemetry import Telemetry
+
+    def on_log(level, message, file, line) -> bool:
+        out(log=level.name, msg=message)
+        return True                      # recorded here instead of MAVSDK's own print
+
+    log_subscribe(on_log)
+
+    def wait(pred, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if pred():
+                return True
+            time.sleep(0.05)
+        return bool(pred())
+
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    out(step="connect", result=str(sdk.add_any_connection(url)))
+    system = sdk.first_autopilot(10.0)
+    if system is None:
+        out(step="no_autopilot")
+        return 1
+    out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
+    tel, act, off = Telemetry(system), Action(system), Offboard(system)
+    # ArduCopter streams nothing unasked: a MAVSDK client must set the rates it needs.
+    tel.set_rate_health(2.0)
+    tel.set_rate_position(10.0)
+    tel.set_rate_position_velocity_ned(10.0)
+    tel.set_rate_landed_state(2.0)
+    out(step="rates")
+
+    if not wait(tel.health_all_ok, 30.0):
+        out(step="health_timeout", health=vars(tel.health()))
+        return 1
+    out(step="health", health=vars(tel.health()))
+    act.arm()
+    out(step="armed", armed=tel.armed())
+    act.set_takeoff_altitude(3.0)
+    act.takeoff()
+    if not wait(lambda: tel.position().relative_altitude_m >= 2.8, 30.0):
+        out(step="takeoff_timeout", alt=tel.position().relative_altitude_m)
+        return 1
+    out(step="airborne", alt=tel.position().relative_altitude_m, in_air=tel.in_air(),
+        mode=tel.flight_mode().name)
+
+    off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    off.start()
+    out(step="offboard", mode=tel.flight_mode().name)
+    n0 = tel.position_velocity_ned().position.north_m
+    off.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0))
+    time.sleep(3.0 / speedup)
+    pv = tel.position_velocity_ned()
+    out(step="flew", north_m=pv.position.north_m - n0, east_m=pv.position.east_m,
+        vn=pv.velocity.north_m_s, ve=pv.velocity.east_m_s)
+    off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    time.sleep(1.0 / speedup)
+    off.stop()
+    out(step="offboard_stopped", mode=tel.flight_mode().name)
+
+    act.land()
+    out(step="landing", mode=tel.flight_mode().name)
+    if not wait(lambda: not tel.armed(), 40.0):
+        out(step="disarm_timeout", alt=tel.position().relative_altitude_m)
+        return 1
+    wait(lambda: not tel.in_air(), 5.0)
+    out(step="disarmed", in_air=tel.in_air(), alt=tel.position().relative_altitude_m)
+    sdk.destroy()
+    out(step="done")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

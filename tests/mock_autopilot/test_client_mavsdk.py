@@ -1,0 +1,98 @@
+"""MAVSDK (PyPI `mavsdk`, pinned in the test extra) against the mock, in a child process.
+
+The acceptance criterion: MAVSDK connects, changes mode, arms, takes off, flies a velocity and
+lands against the mock with no warnings it would not print against ArduCopter. The flight is
+`mavsdk_flight.py` (MAVSDK's sync API; its C++ core runs its own threads and wall-clock
+timeouts), so the mock runs in real time at a modest speed-up here.
+
+What is asserted about MAVSDK's log (captured through `mavsdk.log_subscribe`, every level):
+* no record at WARN or ERROR level. Against ArduCopter in this flight every command is ACKed
+  0 within milliseconds and every SET_MESSAGE_INTERVAL is accepted, so MAVSDK has nothing to
+  warn about (command timeouts, denied/unsupported results, unknown flight modes, failed
+  mode translation, unexpected message sequences are all WARN/ERROR in MAVSDK);
+* no record at any level mentioning a timeout, an unsupported/denied/failed command or
+  parameters (MAVSDK 4 reads no parameters in this flight);
+* the Python binding's own callback errors ("Error in ... callback") never appear.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mock_autopilot import CopterMode, MockFleet
+
+pytestmark = [pytest.mark.clients, pytest.mark.e2e]
+
+SPEEDUP = 2.0
+FLIGHT = Path(__file__).with_name("mavsdk_flight.py")
+SUSPECT = re.compile(r"time ?out|unsupported|denied|not supported|fail|param", re.I)
+
+
+def _mavsdk_native() -> bool:
+    if importlib.util.find_spec("mavsdk") is None:
+        return False
+    from importlib.metadata import version
+    return int(version("mavsdk").split(".")[0]) >= 4
+
+
+needs_mavsdk = pytest.mark.skipif(not _mavsdk_native(),
+                                  reason="mavsdk>=4 (native binding) not installed")
+
+
+@needs_mavsdk
+def test_mavsdk_guided_flight():
+    fleet = MockFleet(1, base_port=0, speedup=SPEEDUP)
+    fleet.start()
+    v = fleet.vehicles[0]
+    modes: list[int] = []
+    try:
+        port = fleet.endpoints()[0]["serial0_port"]
+        proc = subprocess.Popen(
+            [sys.executable, str(FLIGHT), f"tcpout://127.0.0.1:{port}", str(SPEEDUP)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 90
+        while proc.poll() is None and time.monotonic() < end:
+            if not modes or modes[-1] != int(v.mode):
+                modes.append(int(v.mode))
+            time.sleep(0.02)
+        if proc.poll() is None:
+            proc.kill()
+        out, err = proc.communicate(timeout=10)
+        final_pos = fleet.state.position_ned_m[0].copy()
+        armed, errors = v.armed, v.handler_errors
+    finally:
+        fleet.close()
+
+    records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    steps = {r["step"]: r for r in records if "step" in r}
+    logs = [(r["log"], r["msg"]) for r in records if "log" in r]
+    assert proc.returncode == 0, (steps, logs, err[-3000:])
+    assert "done" in steps
+
+    # The flight, as MAVSDK saw it ...
+    assert steps["system"]["sysid"] == 1 and steps["system"]["autopilot"] == "ARDUPILOT"
+    assert all(steps["health"]["health"].values())
+    assert steps["airborne"]["in_air"] is True
+    assert steps["offboard"]["mode"] == "OFFBOARD"          # MAVSDK's name for GUIDED
+    assert steps["landing"]["mode"] == "LAND"
+    fl = steps["flew"]
+    assert fl["vn"] == pytest.approx(2.0, abs=0.15) and abs(fl["ve"]) < 0.1
+    assert fl["north_m"] > 3.0
+    assert steps["disarmed"]["in_air"] is False
+    # ... and as the mock flew it: GUIDED (takeoff and offboard), LAND, moved north, landed.
+    assert int(CopterMode.GUIDED) in modes and int(CopterMode.LAND) in modes
+    assert final_pos[0] > 4.0 and abs(final_pos[1]) < 0.5 and final_pos[2] == 0.0
+    assert not armed and errors == 0
+
+    # No warnings MAVSDK would not print against ArduCopter (see the module docstring).
+    assert [(lv, m) for lv, m in logs if lv in ("WARN", "ERROR")] == []
+    assert [m for _, m in logs if SUSPECT.search(m)] == []
+    assert "Error in" not in out + err and "Traceback" not in err, err[-3000:]
