@@ -89,6 +89,52 @@ class RunResult:
     extra: dict = field(default_factory=dict)
 
 
+class RunRecorder:
+    """Collects one run's per-step metrics and strided trajectory frames; every engine uses it.
+
+    Args:
+        steps: steps planned; n_ground, n_uavs: array widths; stride: record every ``stride`` steps.
+    """
+
+    METRICS = ("components", "largest", "second", "third", "coverage")
+
+    def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int) -> None:
+        self.stride = stride
+        n_rec = steps // stride
+        self._ground = np.zeros((n_rec, n_ground, 2), dtype=np.float32)
+        self._uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
+        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
+        self.speed_gene = np.zeros((steps, n_uavs))
+        self.done = 0
+        self._start = time.perf_counter()
+
+    def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
+        """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
+        for k in self.METRICS:
+            self._cols[k][t] = getattr(metrics, k)
+        if (t + 1) % self.stride == 0:
+            self._ground[(t + 1) // self.stride - 1] = ground_xy_m
+            self._uav[(t + 1) // self.stride - 1] = uav_xy_m
+        self.done = t + 1
+
+    def result(self, partial: bool, extra: dict | None = None) -> "RunResult":
+        """The :class:`RunResult` of the steps recorded so far."""
+        done = self.done
+        n_kept = done // self.stride
+        cols = {k: v[:done] for k, v in self._cols.items()}
+        return RunResult(
+            steps_done=done,
+            partial=partial or done < len(self.speed_gene),
+            wall_time_s=time.perf_counter() - self._start,
+            uav_speed_gene=self.speed_gene[:done],
+            record_steps=np.arange(1, n_kept + 1) * self.stride,
+            ground_xy=self._ground[:n_kept],
+            uav_xy=self._uav[:n_kept],
+            extra=extra or {},
+            **cols,
+        )
+
+
 def _deliver(broadcasts: list[UavBroadcast], uav_xy: np.ndarray, receiver: int, range_m: float) -> list[UavBroadcast]:
     """The radio: broadcasts from UAVs whose true position is within R of the receiver."""
     d = uav_xy - uav_xy[receiver]
@@ -129,15 +175,7 @@ def run_inprocess(
     planners = [make_planner(scenario.planner, streams.planners[i]) for i in range(n_uavs)]
     ground_ids = np.arange(gp.n_agents)
 
-    stride = scenario.output.record_stride
-    n_rec = steps // stride
-    rec_ground = np.zeros((n_rec, gp.n_agents, 2), dtype=np.float32)
-    rec_uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
-    cols = {k: np.zeros(steps, dtype=np.int64) for k in ("components", "largest", "second", "third", "coverage")}
-    speed_gene = np.zeros((steps, n_uavs))
-
-    start = time.perf_counter()
-    done = 0
+    rec = RunRecorder(steps, gp.n_agents, n_uavs, scenario.output.record_stride)
     partial = False
     try:
         for t in range(steps):
@@ -157,37 +195,14 @@ def run_inprocess(
             command = np.where(np.isfinite(command), command, 0.0)
             for i, d in enumerate(decisions):
                 if d.genes.size:
-                    speed_gene[t, i] = d.genes[0]
+                    rec.speed_gene[t, i] = d.genes[0]
             uav_xy = uav_xy + command * dt
             uav_vel = command
             ground = boids.step(ground, gp, streams.ground_motion)
             m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio)
-            cols["components"][t] = m.components
-            cols["largest"][t] = m.largest
-            cols["second"][t] = m.second
-            cols["third"][t] = m.third
-            cols["coverage"][t] = m.coverage
-            if (t + 1) % stride == 0:
-                rec_ground[(t + 1) // stride - 1] = ground.position_m
-                rec_uav[(t + 1) // stride - 1] = uav_xy
-            done = t + 1
+            rec.record(t, m, ground.position_m, uav_xy)
             if progress is not None:
                 progress(1)
     except KeyboardInterrupt:
         partial = True
-    wall = time.perf_counter() - start
-    n_kept = done // stride
-    return RunResult(
-        steps_done=done,
-        partial=partial or done < steps,
-        wall_time_s=wall,
-        components=cols["components"][:done],
-        largest=cols["largest"][:done],
-        second=cols["second"][:done],
-        third=cols["third"][:done],
-        coverage=cols["coverage"][:done],
-        uav_speed_gene=speed_gene[:done],
-        record_steps=(np.arange(1, n_kept + 1) * stride),
-        ground_xy=rec_ground[:n_kept],
-        uav_xy=rec_uav[:n_kept],
-    )
+    return rec.result(partial)
