@@ -1,4 +1,4 @@
-"""The ``survnet`` command: ``run``, ``sweep`` and ``mock``. The composition root: wires I/O together.
+"""The ``survnet`` command: ``run``, ``sweep``, ``plan`` and ``mock``. The composition root: wires I/O together.
 
 Exit status: 0 success, 1 a run failed, 2 bad input (nothing written), 130 interrupted (outputs
 written and marked partial).
@@ -44,6 +44,10 @@ def _run_overrides(args: argparse.Namespace) -> dict:
         overrides["engine"] = args.engine
     if getattr(args, "autopilot", None):
         overrides["sitl.autopilots"] = args.autopilot
+    if getattr(args, "external_planners", None):
+        overrides["sitl.external_planners"] = str(args.external_planners)
+    if getattr(args, "external_timeout", None) is not None:
+        overrides["sitl.external_timeout_s"] = args.external_timeout
     if args.record_stride is not None:
         overrides["output.record_stride"] = args.record_stride
     if args.no_plots:
@@ -93,7 +97,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         if scenario.engine == "sitl":
             from bridge.sitl.engine import run_sitl
 
-            result = run_sitl(scenario, progress=bar, out_dir=out_dir)
+            from bridge.sitl.external import ExternalPlannerError
+
+            try:
+                result = run_sitl(scenario, progress=bar, out_dir=out_dir, announce=_announcer(args, scenario, out_dir))
+            except ExternalPlannerError as exc:
+                print(f"survnet: error: {exc}", file=sys.stderr)
+                return EXIT_FAILED
         else:
             result = run_inprocess(scenario, progress=bar)
     finally:
@@ -109,6 +119,47 @@ def cmd_run(args: argparse.Namespace) -> int:
     if stats:
         print("  " + ", ".join(f"{k}={v:.3f}" for k, v in stats.items()))
     return EXIT_INTERRUPTED if result.partial else EXIT_OK
+
+
+def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):
+    """Prints, for each UAV planned outside, the ``survnet plan`` command that joins this run."""
+
+    def announce(urls: dict) -> None:
+        extra = [f"--seed {scenario.seed}"]
+        if args.planner is not None:
+            extra.append(f"--set planner.kind={args.planner}")
+        extra += [f"--set {item}" for item in (args.set or [])]
+        print(f"waiting up to {scenario.sitl.external_timeout_s:g} s for external planners "
+              f"(UAVs {','.join(map(str, urls))}); start each with:", flush=True)
+        for i, u in urls.items():
+            print(f"  survnet plan --uav {i} --autopilot {u['autopilot']} --radio {u['radio']} "
+                  f"--ground {u['ground']} {args.scenario} {' '.join(extra)} --tlog {out_dir / 'tlogs' / f'uav{i}.tlog'}",
+                  flush=True)
+
+    return announce
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """``survnet plan``: one UAV's planner alone (as on a companion computer), over its three links."""
+    from bridge.sitl.external import run_plan
+
+    overrides = _parse_set(args.set or [])
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    try:
+        scenario = load_scenario(args.scenario, overrides)
+    except ConfigError as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    try:
+        return run_plan(scenario, args.uav, args.autopilot, args.radio, args.ground, tlog_path=args.tlog,
+                        connect_timeout_s=args.connect_timeout, log=lambda m: print(m, file=sys.stderr, flush=True))
+    except ValueError as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -155,6 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", help="inprocess (default) or sitl (MAVLink, bundled mocks or --autopilot)")
     run.add_argument("--autopilot", metavar="URL[,URL...]",
                      help="sitl: external autopilots, one tcp:HOST:PORT per UAV (default: start the bundled mocks)")
+    run.add_argument("--external-planners", metavar="I[,I...]",
+                     help="sitl: UAVs whose planner runs elsewhere (`survnet plan`); prints their URLs and waits")
+    run.add_argument("--external-timeout", type=float, metavar="S",
+                     help="seconds to wait for the external planners to connect (default 120)")
     run.add_argument("--planner", help="paper-ga, static, ... (overrides planner.kind)")
     run.add_argument("--record-stride", type=int, help="record trajectories every N steps (default 1)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -174,6 +229,18 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--jobs", type=int, help="parallel processes (default: one per core)")
     sw.add_argument("--quiet", action="store_true")
     sw.set_defaults(func=cmd_sweep)
+
+    pl = sub.add_parser("plan", help="one UAV's planner alone, joining a `survnet run --external-planners` world")
+    pl.add_argument("scenario", help="the scenario YAML the world runs (same file, seed and --set overrides)")
+    pl.add_argument("--uav", type=int, required=True, help="this planner's UAV id (0-based)")
+    pl.add_argument("--autopilot", required=True, metavar="URL", help="its autopilot, tcp:HOST:PORT")
+    pl.add_argument("--radio", required=True, metavar="URL", help="the radio hub, tcp:HOST:PORT")
+    pl.add_argument("--ground", required=True, metavar="URL", help="the ground-telemetry source, tcp:HOST:PORT")
+    pl.add_argument("--seed", type=int, help="the run's seed (default: the scenario's)")
+    pl.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario overrides, as given to the world")
+    pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")
+    pl.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to retry connecting (default 30)")
+    pl.set_defaults(func=cmd_plan)
 
     sub.add_parser("mock", help="start bundled mock autopilot instances (see `survnet mock --help`)", add_help=False)
     return parser

@@ -69,6 +69,12 @@ class SitlSection:
     arm_timeout_s: float = field(default=90.0, metadata={"min": 0.1})  # real SITL: 20-75 s of boot
     takeoff_timeout_s: float = field(default=60.0, metadata={"min": 0.1})
     land_at_end: bool = True
+    # planners running elsewhere (`survnet plan`), bundled mocks only: UAV ids, e.g. "0,2"
+    external_planners: str = ""
+    external_timeout_s: float = field(default=120.0, metadata={"min": 0.1})  # wall s to wait for them to connect
+    external_step_timeout_s: float = field(default=10.0, metadata={"min": 0.1})  # wall s of silence = killed
+    ground_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # ground-telemetry server (0 = free)
+    radio_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # radio hub (0 = free)
     ground_telemetry: GroundTelemetryParams = field(default_factory=GroundTelemetryParams)
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)

@@ -330,3 +330,23 @@ def heartbeat_gcs():
     """The HEARTBEAT a planner sends on each link (a GCS/companion identity)."""
     return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
                                              0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+
+
+# --------------------------------------------------------------------------------------------
+# World <-> external planner synchronisation (lockstep with a planner in another process)
+
+#: Sync phases the world sends an external planner (NAMED_VALUE_INT name), see docs/SITL.md.
+SYNC_PHASES = ("prepare", "tick", "view", "decide", "resend", "land", "end")
+#: What an external planner says besides echoing a sync: task finished, failed, leaving, config digest.
+SYNC_DONE, SYNC_FAILED, SYNC_BYE, SYNC_CFG = "done", "failed", "bye", "cfg"
+
+
+def sync_message(name: str, value: int, time_ms: int):
+    """NAMED_VALUE_INT used for the world <-> external planner handshake (name <= 10 chars)."""
+    return mavlink.MAVLink_named_value_int_message(int(time_ms) & 0xFFFFFFFF, name.encode(), int(value))
+
+
+def sync_name(msg) -> str:
+    """The name of a NAMED_VALUE_INT as str (pymavlink gives str or bytes depending on version)."""
+    n = msg.name
+    return n.decode(errors="replace") if isinstance(n, (bytes, bytearray)) else str(n)

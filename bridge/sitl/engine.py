@@ -32,12 +32,13 @@ import numpy as np
 from bridge.sitl import codec
 from bridge.sitl.core import PlannerCore, build_planner, world_streams
 from bridge.sitl.direct import geodetic_origin, mission_geometry
+from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
 from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
 from bridge.sitl.link import LinkClosed, LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub, RadioModel
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, VehicleError, drive
+from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, VehicleError, _advance, drive
 from groundsim import boids
 from groundsim.metrics import step_metrics
 
@@ -70,9 +71,12 @@ class SitlRun:
         scenario: validated scenario.
         out_dir: where tlogs go (``tlogs/uav<i>.tlog``); None = no tlogs.
         faults: injected faults (tests).
+        announce: called once with ``{uav: {"autopilot": url, "ground": url, "radio": url}}`` for the
+            UAVs planned outside (``sitl.external_planners``), before the world waits for them.
     """
 
-    def __init__(self, scenario, out_dir: Path | None = None, faults: Faults | None = None) -> None:
+    def __init__(self, scenario, out_dir: Path | None = None, faults: Faults | None = None,
+                 announce: Callable[[dict], None] | None = None) -> None:
         from bridge.inprocess import initial_uav_positions, spawn_streams
 
         self.sc = scenario
@@ -94,6 +98,13 @@ class SitlRun:
         self.events: list[str] = []
         self.mission_t0_s = 0.0
         self._planner_rngs = list(self.streams.planners)
+        self.external_ids = parse_ids(scenario.sitl.external_planners, self.n)
+        if self.external_ids and scenario.sitl.autopilots:
+            raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); sitl.autopilots is set")
+        self.hosted_ids = [i for i in range(self.n) if i not in self.external_ids]
+        self.remote: RemotePlanners | None = None
+        self.announce = announce
+        self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
 
@@ -155,13 +166,24 @@ class SitlRun:
     def _start_world_and_nodes(self) -> None:
         s = self.sc.sitl
         self.ground = GroundStation(GroundTelemetryModel(s.ground_telemetry, self.n, self.dt, self.world.ground_telemetry),
-                                    self.origin, self.now)
-        self.radio = RadioHub(RadioModel(s.radio, self.n, self.world.radio), self.now)
+                                    self.origin, self.now, port=s.ground_port)
+        self.radio = RadioHub(RadioModel(s.radio, self.n, self.world.radio), self.now, port=s.radio_port)
         if self.out_dir is not None:
-            self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us) for i in range(self.n)]
-        for i in range(self.n):
+            # an external planner owns its autopilot link and writes that tlog itself (survnet plan --tlog)
+            self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us)
+                          if i in self.hosted_ids else None for i in range(self.n)]
+        for i in self.hosted_ids:
             self.nodes[i] = self._new_node(i)
-        self._prepare([i for i in range(self.n)])
+        if self.external_ids:
+            self.remote = RemotePlanners(self.external_ids, self.ground, self.radio, self._clock_ms,
+                                         s.external_step_timeout_s, self.events)
+            if self.announce is not None:
+                self.announce({i: {"autopilot": self.autopilot_urls[i], "ground": self.ground.url,
+                                   "radio": self.radio.url} for i in self.external_ids})
+            # the fleet does not tick while we wait: the run starts as an all-hosted one would
+            self.remote.wait_connected(self.external_ids, s.external_timeout_s,
+                                       {i: config_digest(self.sc, i) for i in self.external_ids})
+        self._prepare(list(self.hosted_ids), list(self.external_ids))
         # align the mission clock with the streams' phase (requested at the same tick by all)
         self.mission_t0_s = self.now()
 
@@ -185,8 +207,36 @@ class SitlRun:
         node.hello()
         return node
 
-    def _prepare(self, ids: list[int]) -> None:
-        """Run the GCS sequence of these nodes concurrently, ticking the fleet."""
+    def _clock_ms(self) -> int:
+        return int(round(self.now() * 1000.0))
+
+    def _drive(self, tasks: list, ext: list[int], phase: str, tick: Callable[[], None],
+               max_ticks: int = 10_000_000) -> None:
+        """:func:`drive` with external planners: each round, every external one does its round too.
+
+        ``phase`` (prepare/land) starts their task; afterwards each tick is followed by a ``tick``
+        sync, and the world waits for every answer before the next tick.
+        """
+        if not ext or self.remote is None:
+            drive(tasks, tick, max_ticks)
+            return
+        r = self.remote
+        self._sync_n += 1
+        sent, t_ms = r.send(ext, phase, self._sync_n)
+        live = [t for t in tasks if _advance(t)]
+        running = [i for i, a in r.wait(sent, phase, self._sync_n, t_ms).items() if a != "done"]
+        for _ in range(max_ticks):
+            if not live and not running:
+                return
+            tick()
+            self._sync_n += 1
+            sent, t_ms = r.send(running, "tick", self._sync_n)
+            live = [t for t in live if _advance(t)]
+            running = [i for i, a in r.wait(sent, "tick", self._sync_n, t_ms).items() if a != "done"]
+        raise RuntimeError("drive: tasks did not finish")
+
+    def _prepare(self, ids: list[int], ext: list[int] = ()) -> None:
+        """Run the GCS sequence of these nodes (and external planners) concurrently, ticking the fleet."""
         for i in ids:
             self.nodes[i].client.send_heartbeat()
         last_hb = [self.now()]
@@ -198,7 +248,7 @@ class SitlRun:
                 for i in ids:
                     self.nodes[i].client.send_heartbeat()
 
-        drive([self.nodes[i].client.prepare() for i in ids], tick)
+        self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
 
     # -- mission -------------------------------------------------------------------------------
@@ -221,19 +271,33 @@ class SitlRun:
     def step(self, t: int, ground) -> None:
         """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""
         now_mission = t * self.dt
+        r = self.remote
+        if r is not None:
+            r.step = t
+            for i in r.rejoining():  # a killed external planner came back: it resumes its flying vehicle
+                self._prepare([], [i])
         truth = self.truth_xy()
         self.ground.service()
         self.ground.publish(t, now_mission, ground.position_m, ground.velocity_m_s, truth,
                             self.sc.uav.radio_range_m, self.alive)
         live = self.live_nodes()
+        ext: list[int] = []
+        if r is not None and r.live:
+            ext, t_ms = r.send(sorted(r.live), "view", t)
         for i in live:
             self.nodes[i].view_phase(t, now_mission)
-        self.radio.wait_for(live, int(round(now_mission * 1000)), 10.0)
+        self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
+        if ext:
+            r.wait(ext, "view", t, t_ms)
         self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.alive)
+        if ext:
+            ext, t_ms = r.send(sorted(r.live), "decide", t)
         for i in live:
             self.nodes[i].decide_phase(t, now_mission, self.now())
             if (t % max(1, int(round(1.0 / self.dt)))) == 0:
                 self.nodes[i].client.send_heartbeat()
+        if ext:
+            r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
         period = 1.0 / self.sc.sitl.setpoint_rate_hz
         chunks = max(1, int(round(self.dt / period)))
         if self.fleet is None:
@@ -242,25 +306,33 @@ class SitlRun:
         for k in range(chunks):
             self.fleet.advance(self.dt / chunks)
             if k < chunks - 1:
+                if r is not None and r.live:
+                    ext, t_ms = r.send(sorted(r.live), "resend", t)
                 for i in live:
                     self.nodes[i].pump()
                     self.nodes[i].service_setpoint(self.now())
+                if r is not None and ext:
+                    r.wait(ext, "resend", t, t_ms)
         for i in live:
             self.nodes[i].client.pump()
 
     def apply_faults(self, t: int) -> None:
         """Inject the faults scheduled at step ``t``."""
         f = self.faults
-        for i in f.kill_planner.get(t, []):
+        for i in f.lose_uav.get(t, []):
+            if self.remote is not None and i in self.external_ids:
+                self.remote.step = t
+                self.remote.kill(i, "lost with its UAV")
+        for i in [i for i in f.kill_planner.get(t, []) if i not in self.external_ids]:
             self.events.append(f"step {t}: planner {i} killed")
             self.nodes[i].close()
             self.nodes[i] = None
-        for i in f.restart_planner.get(t, []):
+        for i in [i for i in f.restart_planner.get(t, []) if i not in self.external_ids]:
             self.events.append(f"step {t}: planner {i} restarted")
             rng = np.random.default_rng(np.random.SeedSequence(self.sc.seed, spawn_key=(5, i, t)))
             self.nodes[i] = self._new_node(i, rng)
             self._prepare([i])
-        for i in f.drop_link.get(t, []):
+        for i in [i for i in f.drop_link.get(t, []) if i not in self.external_ids]:
             node = self.nodes[i]
             if node is None:
                 continue
@@ -283,13 +355,17 @@ class SitlRun:
     def land(self) -> None:
         """Land every live UAV (LAND mode, wait for disarm); best effort."""
         live = [i for i in self.live_nodes()]
+        ext = sorted(self.remote.live) if self.remote is not None else []
         try:
-            drive([self.nodes[i].client.land() for i in live], lambda: self.tick(0.5), max_ticks=2000)
+            self._drive([self.nodes[i].client.land() for i in live], ext, "land", lambda: self.tick(0.5),
+                        max_ticks=2000)
         except (VehicleError, LinkError, RuntimeError) as exc:
             self.events.append(f"landing: {exc}")
 
     def close(self) -> None:
-        """Close every link, server, tlog and the fleet."""
+        """Close every link, server, tlog and the fleet (external planners are told the mission ended)."""
+        if self.remote is not None:
+            self.remote.end()
         for node in self.nodes:
             if node is not None:
                 node.close()
@@ -304,12 +380,17 @@ class SitlRun:
 
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
-             out_dir: Path | None = None, faults: Faults | None = None):
+             out_dir: Path | None = None, faults: Faults | None = None,
+             announce: Callable[[dict], None] | None = None):
     """Run ``scenario`` through the sitl engine; same :class:`~bridge.inprocess.RunResult` as in-process.
 
     Args:
         out_dir: output folder (tlogs go to ``out_dir/tlogs``).
         faults: injected faults (tests).
+        announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
+
+    Raises:
+        ExternalPlannerError: external planners did not connect in time, or run another scenario.
 
     Returns:
         RunResult; ``partial`` on KeyboardInterrupt/SIGTERM (UAVs landed, logs flushed).
@@ -319,7 +400,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     sc = scenario
     steps = sc.steps if steps is None else steps
     gp, n = sc.ground, sc.uav.n_uavs
-    run = SitlRun(sc, out_dir, faults)
+    run = SitlRun(sc, out_dir, faults, announce)
     ground = boids.initial_state(gp, run.streams.ground_init)
     stride = sc.output.record_stride
     n_rec = steps // stride
@@ -341,6 +422,10 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
                 d = run.nodes[i].last_decision
                 if d is not None and d.genes.size:
                     speed_gene[t, i] = d.genes[0]
+            if run.remote is not None:  # external planners report their speed gene with each decision
+                for i in run.remote.live:
+                    if i in run.remote.genes:
+                        speed_gene[t, i] = run.remote.genes[i]
             ground = boids.step(ground, gp, run.streams.ground_motion)
             uav_xy = run.truth_xy()
             m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
@@ -365,7 +450,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         run.close()
     wall = time.perf_counter() - start
     n_kept = done // stride
-    extra = {"events": run.events, "autopilots": run.autopilot_urls,
+    extra = {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
              "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
              "uav_steps_alive": [int(x) for x in alive_log[:done].sum(axis=0)]}
     return RunResult(

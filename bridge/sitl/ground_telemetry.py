@@ -135,6 +135,7 @@ class GroundStation:
         self.server = Server(port, codec.GROUND_STATION_SYSID, 1, clock)
         self._pending: list = []
         self.links: dict[int, object] = {}
+        self.replies: dict[int, list] = {}  # uav -> NAMED_VALUE_INT from its planner (external sync)
         self.codec_s = 0.0
 
     @property
@@ -159,14 +160,43 @@ class GroundStation:
                 if old is not None:
                     old.close()
                 self.links[ids[0] - 1] = link
+                self.replies[ids[0] - 1] = []
+                self._keep(ids[0] - 1, msgs)
             else:
                 still.append(link)
         self._pending = still
         for uav, link in list(self.links.items()):
             try:
-                link.poll()  # planners say nothing more here; keep the socket drained
+                msgs = link.poll()  # hosted planners say nothing more here; keep the socket drained
             except LinkClosed:
                 del self.links[uav]
+                continue
+            if msgs:
+                self._keep(uav, msgs)
+
+    def _keep(self, uav: int, msgs: list) -> None:
+        box = self.replies.setdefault(uav, [])
+        box.extend(m for m in msgs if m.get_type() == "NAMED_VALUE_INT" and m.get_srcSystem() == uav + 1)
+
+    def send_to(self, uav: int, msg) -> bool:
+        """Send one message to UAV ``uav``'s planner; False if it is not (or no longer) connected."""
+        from bridge.sitl.link import LinkClosed
+
+        link = self.links.get(uav)
+        if link is None:
+            return False
+        try:
+            link.send(msg)
+            return True
+        except LinkClosed:
+            del self.links[uav]
+            return False
+
+    def drop(self, uav: int) -> None:
+        """Forget (and close) UAV ``uav``'s link, e.g. a silent external planner."""
+        link = self.links.pop(uav, None)
+        if link is not None:
+            link.close()
 
     def publish(self, step: int, time_s: float, ground_xy_m, ground_vel_m_s, uav_xy_m, range_m: float,
                 alive=None) -> None:

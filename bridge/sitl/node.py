@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import select
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -72,6 +73,7 @@ class PlannerNode:
         self._last_setpoint_s = -1e18
         self.last_decision: Decision | None = None
         self.setpoints_sent = 0
+        self.syncs: deque = deque()  # the world's sync messages (external planners, see external.py)
 
     def hello(self) -> None:
         """Identify on the ground and radio links (HEARTBEAT from sysid uav_id + 1)."""
@@ -88,6 +90,8 @@ class PlannerNode:
                 self._adsb.append(m)
             elif t == "SYSTEM_TIME" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
                 self._ground_marker_ms = max(self._ground_marker_ms, int(m.time_boot_ms))
+            elif t == "NAMED_VALUE_INT" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
+                self.syncs.append(m)
         for m in self.radio.poll():
             t = m.get_type()
             src = m.get_srcSystem()

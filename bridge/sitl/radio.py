@@ -184,6 +184,12 @@ class RadioHub:
             except LinkClosed:
                 del self.links[uav]
 
+    def drop(self, uav: int) -> None:
+        """Forget (and close) UAV ``uav``'s link, e.g. a silent external planner."""
+        link = self.links.pop(uav, None)
+        if link is not None:
+            link.close()
+
     def close(self) -> None:
         """Close every link and the listening socket."""
         for link in list(self.links.values()) + self._pending:

@@ -1,0 +1,147 @@
+"""`survnet plan`: a planner alone in its own process, joining a `survnet run --external-planners` world."""
+
+import shlex
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge.config import scenario_from_dict
+from bridge.sitl.engine import run_sitl
+from bridge.sitl.external import ExternalPlannerError, config_digest, parse_ids
+from bridge.sitl.tlog import read_tlog
+
+SURVNET = str(Path(sys.executable).parent / "survnet")
+SETS = ["sitl.mock_base_port=0", "ground.n_agents=100", "uav.mobility=multicopter"]
+
+
+def _run_args(out, *extra):
+    args = [SURVNET, "run", "scenarios/paper_boids.yaml", "--engine", "sitl", "--steps", "60", "--seed", "3",
+            "--out", str(out), "--no-plots", "--quiet", *extra]
+    for s in SETS:
+        args += ["--set", s]
+    return args
+
+
+def _start_world_and_planners(out, ids: str, timeout=60.0):
+    """Start the world; start each printed `survnet plan` command; returns (world, planners)."""
+    world = subprocess.Popen(_run_args(out, "--external-planners", ids), stdout=subprocess.PIPE, text=True,
+                             cwd=Path(__file__).resolve().parents[2])
+    planners = []
+    lines = []
+    for line in world.stdout:
+        lines.append(line)
+        if line.startswith("  survnet plan"):
+            argv = shlex.split(line.strip())
+            argv[0] = SURVNET
+            planners.append(subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                             cwd=Path(__file__).resolve().parents[2]))
+            if len(planners) == len(ids.split(",")):
+                break
+    assert planners, "".join(lines)
+    return world, planners
+
+
+@pytest.mark.e2e
+def test_external_planner_flies_and_gives_the_same_run(tmp_path):
+    world, planners = _start_world_and_planners(tmp_path / "ext", "1")
+    out, _ = world.communicate(timeout=300)
+    plan_out, _ = planners[0].communicate(timeout=60)
+    assert world.returncode == 0, out
+    assert planners[0].returncode == 0, plan_out
+    assert "mission ended at step" in plan_out
+    # the external UAV flew: its tlog (written by the planner) holds velocity-only setpoints, and it moved
+    frames = read_tlog(tmp_path / "ext" / "tlogs" / "uav1.tlog")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    mav = mavlink.MAVLink(None)
+    msgs = [mav.parse_buffer(f)[0] for _, f in frames]
+    sp = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert len(sp) >= 60 and all(m.type_mask == 3527 for m in sp)
+    pos = [(m.x, m.y) for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+    assert np.hypot(*np.subtract(pos[-1], pos[0])) > 5.0
+    traj = np.load(tmp_path / "ext" / "trajectories.npz")
+    key = [k for k in traj.files if "uav" in k][0]
+    assert np.abs(traj[key][-1, 1] - traj[key][0, 1]).max() > 1.0
+    # same seed, all hosted: the same run, byte for byte (noise/loss off, the default)
+    hosted = subprocess.run(_run_args(tmp_path / "hosted"), capture_output=True, text=True, timeout=300,
+                            cwd=Path(__file__).resolve().parents[2])
+    assert hosted.returncode == 0, hosted.stderr
+    a = (tmp_path / "ext" / "metrics.csv").read_bytes()
+    b = (tmp_path / "hosted" / "metrics.csv").read_bytes()
+    assert a == b
+
+
+def _scenario(steps=20, seed=3, **sitl):
+    return scenario_from_dict({"seed": seed, "steps": steps, "ground": {"n_agents": 60}, "uav": {"mobility": "multicopter"},
+                               "engine": "sitl", "output": {"plots": False},
+                               "sitl": {"mock_base_port": 0, **sitl}})
+
+
+@pytest.mark.e2e
+def test_world_gives_a_clear_error_when_external_planners_never_come():
+    sc = _scenario(external_planners="2", external_timeout_s=0.5)
+    got = {}
+    with pytest.raises(ExternalPlannerError, match=r"UAV\(s\) \[2\] did not connect within 0.5 s"):
+        run_sitl(sc, announce=got.update)
+    assert set(got) == {2} and got[2]["autopilot"].startswith("tcp:127.0.0.1:")
+
+
+@pytest.mark.e2e
+def test_dead_external_planner_is_handled_like_a_killed_one():
+    """An external planner that stops answering: the run goes on, its UAV stops (GUID_TIMEOUT)."""
+    from bridge.sitl.external import run_plan
+
+    sc = _scenario(30, external_planners="0", external_step_timeout_s=1.0)
+    box = {}
+    started = threading.Event()
+
+    def announce(urls):
+        box.update(urls)
+        started.set()
+
+    result = {}
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world.start()
+    assert started.wait(30)
+    u = box[0]
+    # a planner that freezes at step 8 (links open, no answer) for longer than the step timeout
+    from bridge.sitl import node as node_mod
+
+    real = node_mod.PlannerNode.decide_phase
+
+    def frozen(self, step, *a, **k):
+        if self.uav_id == 0 and step >= 8:
+            time.sleep(2.5)
+            raise _Freeze
+        return real(self, step, *a, **k)
+
+    node_mod.PlannerNode.decide_phase = frozen
+    try:
+        with pytest.raises(_Freeze):
+            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    finally:
+        node_mod.PlannerNode.decide_phase = real
+    world.join(120)
+    r = result["r"]
+    assert r.steps_done == 30 and not r.partial
+    assert any("external planner 0" in e and "killed" in e for e in r.extra["events"])
+    xy = r.uav_xy
+    assert float(np.hypot(*(xy[28, 0] - xy[27, 0]))) < 0.05  # stopped by the velocity timeout
+
+
+class _Freeze(Exception):
+    pass
+
+
+def test_parse_ids_and_digest():
+    assert parse_ids("2, 0,2", 4) == [0, 2]
+    with pytest.raises(ValueError):
+        parse_ids("4", 4)
+    a, b = _scenario(), _scenario(seed=4)
+    assert config_digest(a, 1) == config_digest(_scenario(external_planners="1", mock_base_port=5760), 1)
+    assert config_digest(a, 1) != config_digest(b, 1) and config_digest(a, 1) != config_digest(a, 2)
