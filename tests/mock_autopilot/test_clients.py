@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -42,10 +43,19 @@ def test_mavproxy_guided_flight(tmp_path):
     env = dict(os.environ, HOME=str(tmp_path))
     proc = subprocess.Popen(
         [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
-         "--nowait", f"--state-basedir={tmp_path}", f"--logfile={tmp_path}/mav.tlog",
+         # --no-state: no tlog, hence no tlog-writer thread (1.8.74's can raise on a closed
+         # file at exit, a MAVProxy shutdown race that has nothing to do with the vehicle).
+         "--nowait", f"--state-basedir={tmp_path}", "--no-state",
          "--default-modules=cmdlong,mode,arm,param,message"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
         cwd=str(tmp_path), text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+
+    def printed(text: str) -> bool:
+        return any(text in line for line in list(lines))
 
     def send(line: str) -> None:
         assert proc.stdin is not None
@@ -54,6 +64,9 @@ def test_mavproxy_guided_flight(tmp_path):
 
     try:
         assert wait_for(lambda: v.ekf_ok and v.gcs_last_seen_us is not None, 20)
+        # As a user would: parameters first (MAVProxy's arm module reads ARMING_CHECK when
+        # the vehicle arms and says "Arming checks disabled" if it has no value yet).
+        assert wait_for(lambda: printed("Received") and printed("parameters"), 30)
         send("mode guided")
         assert wait_for(lambda: v.mode == CopterMode.GUIDED, 10)
         send("arm throttle")
@@ -85,13 +98,21 @@ def test_mavproxy_guided_flight(tmp_path):
         assert wait_for(lambda: v.mode == CopterMode.LAND, 10)
         assert wait_for(lambda: not v.armed, 30)
         assert pos()[2] == 0.0
+        assert wait_for(lambda: printed("DISARMED"), 10)
     finally:
         try:
             send("exit")
-            out, _ = proc.communicate(timeout=10)
+            proc.stdin.close()            # EOF ends MAVProxy (`exit` needs requireexit)
+            proc.wait(timeout=10)
         except Exception:
             proc.kill()
-            out, _ = proc.communicate()
+            proc.wait()
+        reader.join(timeout=5)
         fleet.close()
+    out = "".join(lines)
     assert "Received" in out and "parameters" in out      # PARAM protocol after FTP NAK
     assert "ARMED" in out and "DISARMED" in out
+    # Nothing MAVProxy would not print against ArduCopter in this flight.
+    for bad in ("Arming checks disabled", "Traceback", "Exception", "UNSUPPORTED", "DENIED",
+                "FAILED", "timeout"):
+        assert bad not in out, (bad, out[-3000:])
