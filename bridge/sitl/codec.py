@@ -27,6 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
+    from fastcrc.crc16 import mcrf4xx
+except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
+    def mcrf4xx(data: bytes) -> int:
+        """CRC-16/MCRF4XX of ``data``."""
+        return mavlink.x25crc(data).crc
+
 #: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
 METRES_PER_DEGE7 = 0.011131884502145034
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).
@@ -274,6 +281,161 @@ class Decoder:
                 continue
             good.append(m)
         return good
+
+
+#: ADSB_VEHICLE payload as numpy sees it (wire order, little-endian, 38 bytes untruncated).
+_ADSB_DTYPE = np.dtype([("icao", "<u4"), ("lat", "<i4"), ("lon", "<i4"), ("altitude", "<i4"), ("heading", "<u2"),
+                        ("hor_velocity", "<u2"), ("ver_velocity", "<i2"), ("flags", "<u2"), ("squawk", "<u2"),
+                        ("altitude_type", "u1"), ("callsign", "S9"), ("emitter_type", "u1"), ("tslc", "u1")])
+_ADSB_LEN = _ADSB_DTYPE.itemsize
+_ADSB_ID = mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE
+_ADSB_CRC_EXTRA = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
+_ZEROS = bytes(_ADSB_LEN)
+
+
+class AdsbBatch:
+    """Consecutive ADSB_VEHICLE frames from one sender, kept as bytes (no message object per agent).
+
+    ``get_type()`` is ``"ADSB_BATCH"``; :meth:`fields` decodes every row at once with numpy.
+    """
+
+    __slots__ = ("src_system", "frames", "payloads")
+
+    def __init__(self, src_system: int) -> None:
+        self.src_system = src_system
+        self.frames: list[bytes] = []
+        self.payloads: list[bytes] = []  # zero-padded to 38 bytes
+
+    def get_type(self) -> str:
+        return "ADSB_BATCH"
+
+    def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's spelling
+        return self.src_system
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def fields(self) -> AdsbFields:
+        """Every row's integer fields, as :func:`adsb_fields_from_messages` of the decoded messages."""
+        a = np.frombuffer(b"".join(self.payloads), dtype=_ADSB_DTYPE)
+        return AdsbFields(a["icao"].astype(np.int64), a["lat"].astype(np.int64), a["lon"].astype(np.int64),
+                          a["altitude"].astype(np.int64), a["heading"].astype(np.int64),
+                          a["hor_velocity"].astype(np.int64), a["ver_velocity"].astype(np.int64))
+
+
+def adsb_batch_of(msg) -> AdsbBatch:
+    """A one-row :class:`AdsbBatch` of a pymavlink ADSB_VEHICLE message (e.g. a signed frame)."""
+    b = AdsbBatch(msg.get_srcSystem())
+    buf = bytes(msg.get_msgbuf())
+    b.frames.append(buf)
+    payload = _ADSB_PAYLOAD.pack(msg.ICAO_address, msg.lat, msg.lon, msg.altitude, msg.heading, msg.hor_velocity,
+                                 msg.ver_velocity, msg.flags, msg.squawk, msg.altitude_type,
+                                 msg.callsign if isinstance(msg.callsign, bytes) else str(msg.callsign).encode(),
+                                 msg.emitter_type, msg.tslc)
+    b.payloads.append(payload)
+    return b
+
+
+def concat_adsb(batches: list[AdsbBatch]) -> AdsbFields:
+    """One :class:`AdsbFields` of several batches (rows in arrival order)."""
+    if len(batches) == 1:
+        return batches[0].fields()
+    joined = AdsbBatch(batches[0].src_system)
+    for b in batches:
+        joined.payloads += b.payloads
+    return joined.fields()
+
+
+class FastDecoder:
+    """MAVLink 2/1 stream parser, same contract as :class:`Decoder`, built for the ground link's volume.
+
+    Frames are cut by their length byte and their CRC (with the message's crc_extra) checked with
+    fastcrc; ADSB_VEHICLE frames (the bulk: one per heard agent per step) are not turned into
+    Python messages but gathered into :class:`AdsbBatch` objects decoded column-wise by numpy;
+    every other frame is decoded by pymavlink's ``decode`` of exactly that frame (CRC checked
+    again there) and dropped if a float field is NaN/inf. Garbage between frames is skipped byte by
+    byte to the next magic, counting one drop per resync; a bad CRC drops the frame's first byte and
+    resyncs (as pymavlink's robust parsing). ``tests/sitl/test_codec.py`` checks it field by field
+    against stock pymavlink.
+    """
+
+    def __init__(self) -> None:
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self._buf = bytearray()
+        self.dropped = 0
+
+    def feed(self, data: bytes) -> list:
+        """Parse ``data``; return the good messages (and ADSB batches) it completes, in order."""
+        buf = self._buf
+        buf += data
+        out: list = []
+        n = len(buf)
+        i = 0
+        batch = None
+        crc = mcrf4xx
+        while i < n:
+            magic = buf[i]
+            if magic == 0xFD:
+                if n - i < 10:
+                    break
+                ln = buf[i + 1]
+                end = i + 12 + ln + (13 if buf[i + 2] & 1 else 0)
+                if end > n:
+                    break
+                msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+                if msgid == _ADSB_ID and not buf[i + 2] & 1:
+                    body_end = i + 10 + ln
+                    if crc(bytes(buf[i + 1:body_end]) + _ADSB_CRC_EXTRA) != (buf[body_end] | (buf[body_end + 1] << 8)) \
+                            or ln > _ADSB_LEN:
+                        self.dropped += 1
+                        i += 1
+                        continue
+                    src = buf[i + 5]
+                    if batch is None or batch.src_system != src:
+                        batch = AdsbBatch(src)
+                        out.append(batch)
+                    frame = bytes(buf[i:end])
+                    batch.frames.append(frame)
+                    payload = frame[10:10 + ln]
+                    batch.payloads.append(payload + _ZEROS[ln:] if ln < _ADSB_LEN else payload)
+                    i = end
+                    continue
+            elif magic == 0xFE:
+                if n - i < 8:
+                    break
+                end = i + 8 + buf[i + 1]
+                if end > n:
+                    break
+            else:
+                j = _next_magic(buf, i + 1)
+                self.dropped += 1
+                i = n if j < 0 else j
+                continue
+            batch = None
+            try:
+                m = self._mav.decode(bytearray(buf[i:end]))
+            except Exception:  # noqa: BLE001 - bad CRC, unknown id, short payload: resync
+                self.dropped += 1
+                i += 1
+                continue
+            i = end
+            if not _finite_fields(m):
+                self.dropped += 1
+                continue
+            out.append(m)
+        del buf[:i]
+        return out
+
+
+def _next_magic(buf: bytearray, start: int) -> int:
+    a = buf.find(b"\xfd", start)
+    b = buf.find(b"\xfe", start)
+    if a < 0:
+        return b
+    if b < 0:
+        return a
+    return min(a, b)
 
 
 def adsb_message(f: AdsbFields, k: int):

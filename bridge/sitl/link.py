@@ -58,7 +58,7 @@ class MavLink:
         self.sock = sock
         self.name = name
         self._enc = codec.new_encoder(sysid, compid)
-        self._dec = codec.Decoder()
+        self._dec = codec.FastDecoder()
         self._clock = clock
         self.tlog = tlog
         self._out = bytearray()
@@ -152,7 +152,11 @@ class MavLink:
         if self.tlog is not None and msgs:
             now = self._clock()
             for m in msgs:
-                self.tlog.write(bytes(m.get_msgbuf()), now)
+                if isinstance(m, codec.AdsbBatch):
+                    for f in m.frames:
+                        self.tlog.write(f, now)
+                else:
+                    self.tlog.write(bytes(m.get_msgbuf()), now)
         return msgs
 
     def close(self) -> None:

@@ -86,8 +86,10 @@ class PlannerNode:
         self.client.pump()
         for m in self.ground.poll():
             t = m.get_type()
-            if t == "ADSB_VEHICLE":
+            if t == "ADSB_BATCH":  # codec.FastDecoder: the agents' reports, still as bytes
                 self._adsb.append(m)
+            elif t == "ADSB_VEHICLE":
+                self._adsb.append(codec.adsb_batch_of(m))
             elif t == "SYSTEM_TIME" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
                 self._ground_marker_ms = max(self._ground_marker_ms, int(m.time_boot_ms))
             elif t == "NAMED_VALUE_INT" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
@@ -133,7 +135,7 @@ class PlannerNode:
         msgs, self._adsb = self._adsb, []
         reports = []
         if msgs:
-            reports.append(codec.adsb_to_ground(codec.adsb_fields_from_messages(msgs), self.origin))
+            reports.append(codec.adsb_to_ground(codec.concat_adsb(msgs), self.origin))
         own_xy = codec.f32(self.client.position_ned_m[:2])
         own_vel = codec.f32(self.client.velocity_ned_m_s[:2])
         view = self.core.view(step, time_s, own_xy, own_vel, reports)

@@ -88,3 +88,97 @@ def test_fast_adsb_packer_is_byte_identical_to_pymavlink():
     ref = [codec.pack(b, codec.adsb_message(f, k)) for k in range(6)]
     assert fast == ref and a.seq == b.seq == 4
     assert [m.ICAO_address for m in codec.Decoder().feed(b"".join(fast))] == ids.tolist()
+
+
+def _mixed_stream(rng, n=400, garbage=False):
+    """Frames of the kinds the links carry (ADSB in bulk, truncated and not), v1 and v2, NaN, garbage, bad CRC."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    enc = codec.new_encoder(codec.GROUND_STATION_SYSID, 1)
+    other = codec.new_encoder(3, 1)
+    v1 = mavlink.MAVLink(codec._Sink(), srcSystem=7, srcComponent=1)  # noqa: SLF001
+    v1.WIRE_PROTOCOL_VERSION = "1.0"
+    chunks = []
+    for _ in range(n):
+        k = rng.integers(0, 10)
+        if k < 5:
+            f = codec.AdsbFields(*(rng.integers(lo, hi, 3) for lo, hi in (
+                (0, 2**32), (-2**31, 2**31), (-2**31, 2**31), (-2**31, 2**31), (0, 36000), (0, 65536), (-2**15, 2**15))))
+            if rng.random() < 0.3:  # zero trailing fields: pymavlink truncates the payload
+                f = codec.AdsbFields(f.icao * 0, f.lat, f.lon * 0, f.altitude_mm * 0, f.heading_cdeg * 0,
+                                     f.hor_velocity_cm_s * 0, f.ver_velocity_cm_s * 0)
+            frames = ([codec.pack(enc, codec.adsb_message(f, j)) for j in range(3)] if rng.random() < 0.5
+                      else codec.pack_adsb_frames(enc, f))
+            chunks += frames
+        elif k == 5:
+            chunks.append(codec.pack(other, mavlink.MAVLink_local_position_ned_message(
+                int(rng.integers(0, 1000)), *(rng.normal(size=6).tolist()))))
+        elif k == 6:
+            chunks.append(codec.pack(enc, codec.marker_message(int(rng.integers(0, 10**6)))))
+            chunks.append(codec.pack(other, codec.sync_message("tick", int(rng.integers(-5, 5)), 17)))
+        elif k == 7:
+            chunks.append(codec.pack(other, mavlink.MAVLink_local_position_ned_message(1, float("nan"), 0, 0, 0, 0, 0)))
+            chunks.append(codec.pack(other, mavlink.MAVLink_statustext_message(4, b"hello")))
+        elif k == 8:
+            chunks.append(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(v1))
+            if garbage:
+                chunks.append(bytes(rng.integers(0, 256, int(rng.integers(1, 30))).astype(np.uint8)))
+        else:
+            bad = bytearray(codec.pack(enc, codec.adsb_message(codec.AdsbFields(*(np.array([5])
+                                                                                 for _ in range(7))), 0)))
+            bad[-1] ^= 0x55  # CRC broken
+            chunks.append(bytes(bad))
+    return b"".join(chunks)
+
+
+def _flatten(msgs):
+    """Decoded messages as comparable tuples; ADSB rows expanded (batches -> rows)."""
+    out = []
+    for m in msgs:
+        if m.get_type() == "ADSB_BATCH":
+            f = m.fields()
+            out += [("ADSB_VEHICLE", m.get_srcSystem(), *(int(getattr(f, k)[j]) for k in f.__dataclass_fields__))
+                    for j in range(len(m))]
+        elif m.get_type() == "ADSB_VEHICLE":
+            f = codec.adsb_fields_from_messages([m])
+            out.append(("ADSB_VEHICLE", m.get_srcSystem(), *(int(getattr(f, k)[0]) for k in f.__dataclass_fields__)))
+        else:
+            out.append((m.get_type(), m.get_srcSystem(), str(m.to_dict())))
+    return out
+
+
+def _feed_in_pieces(dec, data, rng):
+    got, i = [], 0
+    while i < len(data):  # arbitrary read boundaries, as TCP delivers them
+        j = i + int(rng.integers(1, 700))
+        got += dec.feed(data[i:j])
+        i = j
+    return got
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_decoder_equals_stock_pymavlink_field_by_field(seed):
+    """Every kind of frame the links carry, v1 and v2, truncated ADSB, NaN fields, broken CRCs."""
+    rng = np.random.default_rng(seed)
+    data = _mixed_stream(rng)
+    ref = codec.Decoder().feed(data)  # stock pymavlink parse_buffer
+    fast = codec.FastDecoder()
+    got = _feed_in_pieces(fast, data, rng)
+    assert _flatten(got) == _flatten(ref)
+    assert sum(m.get_type() == "ADSB_BATCH" for m in got) > 50 and fast.dropped > 0
+    # the frames kept for the tlog are the exact bytes on the wire
+    frames = [f for m in got if m.get_type() == "ADSB_BATCH" for f in m.frames]
+    assert all(codec.Decoder().feed(f)[0].get_type() == "ADSB_VEHICLE" for f in frames[:50])
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_fast_decoder_after_garbage_keeps_at_least_what_pymavlink_keeps(seed):
+    """Random bytes between frames: both resync; pymavlink sometimes loses a good frame to a fake
+    header in the garbage (or yields an UNKNOWN_* message), the fast decoder keeps every good frame."""
+    rng = np.random.default_rng(seed)
+    data = _mixed_stream(rng, garbage=True)
+    ref = [m for m in _flatten(codec.Decoder().feed(data)) if not m[0].startswith("UNKNOWN")]
+    got = _flatten(_feed_in_pieces(codec.FastDecoder(), data, rng))
+    it = iter(got)
+    assert all(any(g == r for g in it) for r in ref)  # pymavlink's messages are an ordered subsequence of ours
+    assert len(got) >= len(ref)
