@@ -204,27 +204,68 @@ _ADSB_PAYLOAD = struct.Struct("<IiiiHHhHHB9sBB")  # ADSB_VEHICLE wire order (pym
 _ADSB_TAIL = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
 
 
+_ADSB_PACK_DTYPE = np.dtype([("icao", "<u4"), ("lat", "<i4"), ("lon", "<i4"), ("altitude", "<i4"),
+                             ("heading", "<u2"), ("hor_velocity", "<u2"), ("ver_velocity", "<i2"), ("flags", "<u2"),
+                             ("squawk", "<u2"), ("altitude_type", "u1"), ("callsign", "u1", (9,)),
+                             ("emitter_type", "u1"), ("tslc", "u1")])
+_DIGITS = 10 ** np.arange(6, -1, -1, dtype=np.int64)
+_ADSB_PREFIX: dict[tuple[int, int], list[tuple[bytes, int]]] = {}
+
+
+def _adsb_prefixes(sysid: int, compid: int) -> list[tuple[bytes, int]]:
+    """Per sequence number: the v2 header after the magic byte, and its running CRC."""
+    key = (sysid & 0xFF, compid & 0xFF)
+    pre = _ADSB_PREFIX.get(key)
+    if pre is None:
+        pre = []
+        for seq in range(256):
+            h = bytes([_ADSB_PACK_DTYPE.itemsize, 0, 0, seq, key[0], key[1], 246, 0, 0])
+            pre.append((h, mcrf4xx(h)))
+        _ADSB_PREFIX[key] = pre
+    return pre
+
+
 def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
-    """ADSB_VEHICLE frames for every row of ``f``, byte-identical to pymavlink's ``pack``, ~4x faster.
+    """ADSB_VEHICLE frames for every row of ``f``, byte-identical to pymavlink's ``pack``, much faster.
 
     The ground station sends one frame per heard agent per UAV per step (the benchmark's hottest
-    path); this packs the payload with one struct call and the CRC with fastcrc, exactly as
-    pymavlink's MAVLink 2 ``_pack`` does (trailing zero bytes stripped, unsigned).
+    path): every payload is laid out at once in a numpy structured array (wire order), the header
+    and its CRC come from a per-sender table, and the CRC is finished with fastcrc, exactly as
+    pymavlink's MAVLink 2 ``_pack`` does (unsigned; the last byte, tslc = 1, is never zero, so
+    pymavlink's trailing-zero truncation never applies).
     """
-    out = []
-    rows = zip(f.icao.tolist(), f.lat.tolist(), f.lon.tolist(), f.altitude_mm.tolist(), f.heading_cdeg.tolist(),
-               f.hor_velocity_cm_s.tolist(), f.ver_velocity_cm_s.tolist())
-    head_tail = bytes([0, 0])
-    ids = bytes([enc.srcSystem & 0xFF, enc.srcComponent & 0xFF, 246, 0, 0])
+    n = int(np.asarray(f.icao).shape[0])
+    if n == 0:
+        return []
+    a = np.zeros(n, dtype=_ADSB_PACK_DTYPE)
+    icao = np.asarray(f.icao, dtype=np.int64)
+    a["icao"] = icao & 0xFFFFFFFF
+    a["lat"] = f.lat
+    a["lon"] = f.lon
+    a["altitude"] = f.altitude_mm
+    a["heading"] = f.heading_cdeg
+    a["hor_velocity"] = f.hor_velocity_cm_s
+    a["ver_velocity"] = f.ver_velocity_cm_s
+    a["flags"] = ADSB_FLAGS
+    a["altitude_type"] = mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC
+    cs = a["callsign"]
+    cs[:, 0] = ord("G")
+    cs[:, 1:8] = (icao % 10_000_000)[:, None] // _DIGITS % 10 + ord("0")
+    a["emitter_type"] = mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE
+    a["tslc"] = 1
+    raw = a.tobytes()
+    size = _ADSB_PACK_DTYPE.itemsize
+    pre = _adsb_prefixes(enc.srcSystem, enc.srcComponent)
+    tail = _ADSB_TAIL
+    crc = mcrf4xx
     seq = enc.seq
-    for icao, lat, lon, alt, hdg, hv, vv in rows:
-        payload = _ADSB_PAYLOAD.pack(icao & 0xFFFFFFFF, lat, lon, alt, hdg, hv, vv, ADSB_FLAGS, 0,
-                                     mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, b"G%07d" % (icao % 10_000_000),
-                                     mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE, 1).rstrip(b"\x00") or b"\x00"
-        body = bytes([len(payload)]) + head_tail + bytes([seq]) + ids + payload
-        crc = _crc16(body + _ADSB_TAIL)
-        out.append(b"\xfd" + body + crc.to_bytes(2, "little"))
-        seq = (seq + 1) % 256
+    out = []
+    for k in range(0, n * size, size):
+        payload = raw[k:k + size]
+        h, c0 = pre[seq]
+        c = crc(tail, crc(payload, c0))
+        out.append(b"\xfd" + h + payload + bytes((c & 0xFF, c >> 8)))
+        seq = (seq + 1) & 0xFF
     enc.seq = seq
     return out
 
@@ -346,6 +387,88 @@ def concat_adsb(batches: list[AdsbBatch]) -> AdsbFields:
     return joined.fields()
 
 
+class LiteMessage:
+    """A decoded message of one of the link's frequent small types, without pymavlink's object cost.
+
+    Same reading API as a pymavlink message for what the bridge uses: field attributes (strings
+    NUL-terminated and decoded as pymavlink does), ``get_type()``, ``get_srcSystem()``,
+    ``get_srcComponent()``, ``get_msgbuf()`` (the frame), ``to_dict()``.
+    """
+
+    def __init__(self, name: str, fieldnames, src: int, comp: int, frame: bytes) -> None:
+        self._type = name
+        self._fieldnames = fieldnames
+        self._src = src
+        self._comp = comp
+        self._msgbuf = frame
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's spelling
+        return self._src
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._comp
+
+    def get_msgbuf(self) -> bytes:
+        return self._msgbuf
+
+    def get_fieldnames(self) -> list[str]:
+        return list(self._fieldnames)
+
+    def to_dict(self) -> dict:
+        d = {"mavpackettype": self._type}
+        for n in self._fieldnames:
+            d[n] = getattr(self, n)
+        return d
+
+    def __repr__(self) -> str:
+        return f"{self._type} {self.to_dict()}"
+
+
+def _lite_spec(cls) -> tuple:
+    """(name, unpacker, crc_extra byte, wire-order field names, fieldnames, float names, char names)."""
+    wire = cls.ordered_fieldnames
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    assert all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
+    return (cls.msgname, cls.unpacker, bytes([cls.crc_extra]), tuple(wire), tuple(cls.fieldnames),
+            frozenset(n for n in wire if types[n] in ("float", "double")),
+            frozenset(n for n in wire if types[n] == "char"))
+
+
+#: Types decoded by :class:`LiteMessage` (no arrays but strings): the radio's and the streams' bulk.
+_LITE = {c.id: _lite_spec(c) for c in (mavlink.MAVLink_local_position_ned_message,
+                                       mavlink.MAVLink_named_value_int_message,
+                                       mavlink.MAVLink_system_time_message)}
+
+
+_NON_FINITE = object()
+
+
+def _lite_decode(spec: tuple, frame: bytes, ln: int):
+    """Decode an unsigned v2 frame of a :data:`_LITE` type: the message, None (bad CRC) or _NON_FINITE."""
+    name, unpacker, extra, wire, fieldnames, floats, chars = spec
+    body_end = 10 + ln
+    if mcrf4xx(extra, mcrf4xx(frame[1:body_end])) != frame[body_end] | (frame[body_end + 1] << 8):
+        return None
+    size = unpacker.size
+    payload = frame[10:body_end]
+    if ln < size:
+        payload += bytes(size - ln)
+    elif ln > size:
+        payload = payload[:size]
+    m = LiteMessage(name, fieldnames, frame[5], frame[6], frame)
+    d = m.__dict__
+    for k, v in zip(wire, unpacker.unpack(payload)):
+        if k in chars:
+            v = v.rstrip(b"\x00").split(b"\x00", 1)[0].decode("ascii", errors="replace")
+        elif k in floats and not math.isfinite(v):
+            return _NON_FINITE
+        d[k] = v
+    return m
+
+
 class FastDecoder:
     """MAVLink 2/1 stream parser, same contract as :class:`Decoder`, built for the ground link's volume.
 
@@ -400,6 +523,20 @@ class FastDecoder:
                     payload = frame[10:10 + ln]
                     batch.payloads.append(payload + _ZEROS[ln:] if ln < _ADSB_LEN else payload)
                     i = end
+                    continue
+                spec = _LITE.get(msgid)
+                if spec is not None and not buf[i + 2] & 1:
+                    batch = None
+                    m = _lite_decode(spec, bytes(buf[i:end]), ln)
+                    if m is None:  # bad CRC: resync one byte on
+                        self.dropped += 1
+                        i += 1
+                        continue
+                    i = end
+                    if m is _NON_FINITE:  # a well-formed frame with a NaN/inf field: dropped
+                        self.dropped += 1
+                    else:
+                        out.append(m)
                     continue
             elif magic == 0xFE:
                 if n - i < 8:

@@ -378,11 +378,20 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
 
 def _next_sync(node) -> object:
     """Pump the node's links until the world's next sync message (blocks; the world may be slow)."""
+    from bridge.sitl.link import LinkClosed
+
     while True:
         if node.syncs:
             return node.syncs.popleft()
         select.select([node.ground.sock, node.radio.sock, node.client.link.sock], [], [], 0.5)
-        node.pump()
+        try:
+            node.pump()
+        except LinkClosed:
+            # the world may close the other links right after its last sync ("end"): read it first
+            if not node.ground.closed:
+                node.pump_ground()
+            if not node.syncs:
+                raise
 
 
 __all__ = ["ExternalPlannerError", "RemotePlanners", "config_digest", "parse_ids", "run_plan"]

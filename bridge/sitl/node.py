@@ -84,6 +84,11 @@ class PlannerNode:
     def pump(self) -> None:
         """Read all three links and sort what arrived."""
         self.client.pump()
+        self.pump_ground()
+        self.pump_radio()
+
+    def pump_ground(self) -> None:
+        """Read the ground link (ADSB batches, step markers, the world's syncs)."""
         for m in self.ground.poll():
             t = m.get_type()
             if t == "ADSB_BATCH":  # codec.FastDecoder: the agents' reports, still as bytes
@@ -94,6 +99,9 @@ class PlannerNode:
                 self._ground_marker_ms = max(self._ground_marker_ms, int(m.time_boot_ms))
             elif t == "NAMED_VALUE_INT" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
                 self.syncs.append(m)
+
+    def pump_radio(self) -> None:
+        """Read the radio link (neighbours' broadcasts, the hub's markers)."""
         for m in self.radio.poll():
             t = m.get_type()
             src = m.get_srcSystem()
