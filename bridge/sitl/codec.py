@@ -14,8 +14,12 @@ Wire types (what a value looks like after one trip over MAVLink):
 Every ``*_wire`` function here returns exactly what the receiving side decodes, computed without a
 socket; the in-process engine calls them so that both engines see bit-identical values.
 
-Only :func:`new_encoder` / :class:`Decoder` touch pymavlink, with the MAVLink 2 dialect imported
-explicitly (no mavutil, no environment variables).
+Only this module touches pymavlink (:func:`new_encoder`, :class:`Decoder`, :class:`FastDecoder`),
+with the MAVLink 2 dialect imported explicitly (no mavutil, no environment variables). The links
+parse with :class:`FastDecoder`: frames cut by their length byte, CRC checked with fastcrc,
+ADSB_VEHICLE kept as bytes and decoded column-wise by numpy (:class:`AdsbBatch`), the radio's and
+streams' small messages as :class:`LiteMessage`, anything else by pymavlink; the wire stays
+standard MAVLink 2 (stock pymavlink decodes every frame we send; tests check both ways).
 """
 
 from __future__ import annotations

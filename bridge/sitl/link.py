@@ -2,7 +2,7 @@
 
 A :class:`MavLink` wraps one connected TCP socket: ``send(msg)`` encodes with this end's identity,
 ``poll(timeout_s)`` returns every well-formed message that has arrived (bad frames and NaN fields
-dropped by :class:`~bridge.sitl.codec.Decoder`), and every frame both ways goes to the link's
+dropped by :class:`~bridge.sitl.codec.FastDecoder`), and every frame both ways goes to the link's
 ``.tlog`` with the injected clock's timestamp. :class:`Server` accepts links (the ground station
 and the radio hub are servers; planners are clients).
 
