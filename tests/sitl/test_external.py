@@ -145,3 +145,46 @@ def test_parse_ids_and_digest():
     a, b = _scenario(), _scenario(seed=4)
     assert config_digest(a, 1) == config_digest(_scenario(external_planners="1", mock_base_port=5760), 1)
     assert config_digest(a, 1) != config_digest(b, 1) and config_digest(a, 1) != config_digest(a, 2)
+
+
+@pytest.mark.e2e
+def test_killed_external_planner_connects_again_and_resumes():
+    from bridge.sitl import node as node_mod
+    from bridge.sitl.external import run_plan
+
+    sc = _scenario(1000, external_planners="0", external_step_timeout_s=1.0)
+    box, started, result = {}, threading.Event(), {}
+
+    def announce(urls):
+        box.update(urls)
+        started.set()
+
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world.start()
+    assert started.wait(30)
+    u = box[0]
+    real = node_mod.PlannerNode.decide_phase
+
+    def frozen(self, step, *a, **k):
+        if self.uav_id == 0 and step >= 8:
+            time.sleep(1.5)
+            raise _Freeze
+        return real(self, step, *a, **k)
+
+    node_mod.PlannerNode.decide_phase = frozen
+    try:
+        with pytest.raises(_Freeze):
+            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    finally:
+        node_mod.PlannerNode.decide_phase = real
+    assert run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None) == 0  # a new one
+    world.join(120)
+    r = result["r"]
+    assert r.steps_done == 1000 and not r.partial
+    ev = r.extra["events"]
+    back = [e for e in ev if "connected again" in e]
+    assert any("killed" in e for e in ev) and back, ev
+    t_back = int(back[0].split()[1].rstrip(":"))
+    assert t_back < 990
+    xy = r.uav_xy
+    assert max(float(np.hypot(*(xy[t + 1, 0] - xy[t, 0]))) for t in range(t_back + 2, min(t_back + 60, 998))) > 0.3
