@@ -36,7 +36,7 @@ class SweepJob:
     @property
     def label(self) -> dict:
         """The cell this job belongs to (everything but the seed)."""
-        details = {"seed", "steps", "output.plots"}
+        details = {"seed", "steps", "output.plots", "sitl.mock_base_port"}
         return {"scenario": Path(self.scenario_path).stem} | {k: v for k, v in self.overrides if k not in details}
 
 
@@ -79,20 +79,32 @@ def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, l
                     if steps is not None:
                         overrides.append(("steps", steps))
                     overrides.append(("output.plots", False))
-                    load_scenario(scenario, dict(overrides))  # raises ConfigError naming file and key
+                    resolved = load_scenario(scenario, dict(overrides))  # raises ConfigError naming file and key
+                    if resolved.engine == "sitl":
+                        if resolved.sitl.autopilots:
+                            raise ConfigError(f"{scenario}: sitl.autopilots: a sweep starts its own bundled mocks; "
+                                              "fly external autopilots with `survnet run`")
+                        # Parallel runs must not share the bundled mocks' fixed ports.
+                        overrides.insert(-1, ("sitl.mock_base_port", 0))
                     name = "-".join([Path(scenario).stem, planner, *[f"{k.split('.')[-1]}={v}" for k, v in zip(keys, values)], f"seed{seed}"])
                     jobs.append(SweepJob(scenario, tuple(overrides), str(out_root / name)))
     return jobs
 
 
 def run_job(job: SweepJob) -> dict:
-    """Run one job in this process and write its folder; returns its summary row."""
+    """Run one job in this process (either engine) and write its folder; returns its summary row."""
     from bridge.inprocess import run_inprocess
     from bridge.outputs import write_outputs
 
     scenario = load_scenario(job.scenario_path, dict(job.overrides))
-    result = run_inprocess(scenario)
-    summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps)
+    if scenario.engine == "sitl":
+        from bridge.sitl.engine import run_sitl
+
+        result = run_sitl(scenario, out_dir=Path(job.out_dir))
+        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps, {"sitl": result.extra})
+    else:
+        result = run_inprocess(scenario)
+        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps)
     return {**job.label, "seed": scenario.seed, "steps": result.steps_done, "partial": result.partial,
             "wall_time_s": round(result.wall_time_s, 2),
             **{k: summary["statistics"].get(k, summary["diagnostics"].get(k)) for k in STAT_KEYS},

@@ -32,3 +32,13 @@ def test_sweep_refuses_a_bad_key_before_running(tmp_path, capsys):
     assert rc == 2
     assert "ground.vision: unknown key" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_sweep_can_fly_the_sitl_engine_on_free_ports(tmp_path):
+    out = tmp_path / "sw"
+    rc = cli.main(["sweep", BOIDS, "--planners", "static", "--seeds", "1-2", "--steps", "15",
+                   "--grid", "engine=sitl", "--out", str(out), "--jobs", "2", "--quiet"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    assert len(rows) == 2 and all(r["engine"] == "sitl" for r in rows)
+    assert all((Path(r["out_dir"]) / "tlogs" / "uav0.tlog").stat().st_size > 0 for r in rows)
