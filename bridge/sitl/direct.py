@@ -21,7 +21,6 @@ One step ``t`` (time ``t dt``), in the order the SITL engine runs it over socket
 
 from __future__ import annotations
 
-import time
 from typing import Callable
 
 import numpy as np
@@ -67,7 +66,7 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
     Returns:
         :class:`bridge.inprocess.RunResult`; partial on KeyboardInterrupt.
     """
-    from bridge.inprocess import RunResult, initial_uav_positions, spawn_streams
+    from bridge.inprocess import RunRecorder, initial_uav_positions, spawn_streams
 
     steps = scenario.steps if steps is None else steps
     gp, n, dt = scenario.ground, scenario.uav.n_uavs, scenario.dt_s
@@ -87,14 +86,7 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
     tel = GroundTelemetryModel(scenario.sitl.ground_telemetry, n, dt, wstreams.ground_telemetry)
     radio = RadioModel(scenario.sitl.radio, n, wstreams.radio)
 
-    stride = scenario.output.record_stride
-    n_rec = steps // stride
-    rec_ground = np.zeros((n_rec, gp.n_agents, 2), dtype=np.float32)
-    rec_uav = np.zeros((n_rec, n, 2), dtype=np.float32)
-    cols = {k: np.zeros(steps, dtype=np.int64) for k in ("components", "largest", "second", "third", "coverage")}
-    speed_gene = np.zeros((steps, n))
-    start = time.perf_counter()
-    done = 0
+    rec = RunRecorder(steps, gp.n_agents, n, scenario.output.record_stride)
     partial = False
     try:
         for t in range(steps):
@@ -115,7 +107,7 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
             command = np.array([command_wire(d) for d in decisions]).reshape(n, 3)
             for i, d in enumerate(decisions):
                 if d.genes.size:
-                    speed_gene[t, i] = d.genes[0]
+                    rec.speed_gene[t, i] = d.genes[0]
             # the mock applies a new setpoint at its next 10 Hz logic tick: the old one holds until then
             state = dynamics.advance(state, dynamics.velocity_target(previous), delay, dyn)
             state = dynamics.advance(state, dynamics.velocity_target(command), dt - delay, dyn)
@@ -123,21 +115,9 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
             ground = boids.step(ground, gp, streams.ground_motion)
             uav_xy = codec.f32(state.position_ned_m[:, :2])
             m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio_m)
-            for k in cols:
-                cols[k][t] = getattr(m, k)
-            if (t + 1) % stride == 0:
-                rec_ground[(t + 1) // stride - 1] = ground.position_m
-                rec_uav[(t + 1) // stride - 1] = uav_xy
-            done = t + 1
+            rec.record(t, m, ground.position_m, uav_xy)
             if progress is not None:
                 progress(1)
     except KeyboardInterrupt:
         partial = True
-    n_kept = done // stride
-    return RunResult(
-        steps_done=done, partial=partial or done < steps, wall_time_s=time.perf_counter() - start,
-        components=cols["components"][:done], largest=cols["largest"][:done], second=cols["second"][:done],
-        third=cols["third"][:done], coverage=cols["coverage"][:done], uav_speed_gene=speed_gene[:done],
-        record_steps=np.arange(1, n_kept + 1) * stride, ground_xy=rec_ground[:n_kept], uav_xy=rec_uav[:n_kept],
-        extra={"mobility": "multicopter"},
-    )
+    return rec.result(partial, extra={"mobility": "multicopter"})

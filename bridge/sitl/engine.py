@@ -395,48 +395,35 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     Returns:
         RunResult; ``partial`` on KeyboardInterrupt/SIGTERM (UAVs landed, logs flushed).
     """
-    from bridge.inprocess import RunResult
+    from bridge.inprocess import RunRecorder
 
     sc = scenario
     steps = sc.steps if steps is None else steps
     gp, n = sc.ground, sc.uav.n_uavs
     run = SitlRun(sc, out_dir, faults, announce)
     ground = boids.initial_state(gp, run.streams.ground_init)
-    stride = sc.output.record_stride
-    n_rec = steps // stride
-    rec_ground = np.zeros((n_rec, gp.n_agents, 2), dtype=np.float32)
-    rec_uav = np.zeros((n_rec, n, 2), dtype=np.float32)
-    cols = {k: np.zeros(steps, dtype=np.int64) for k in ("components", "largest", "second", "third", "coverage")}
-    speed_gene = np.zeros((steps, n))
+    rec = RunRecorder(steps, gp.n_agents, n, sc.output.record_stride)
     alive_log = np.zeros((steps, n), dtype=bool)
-    done = 0
     partial = False
-    start = time.perf_counter()
     try:
         run.start()
-        setup_s = time.perf_counter() - start
         for t in range(steps):
             run.apply_faults(t)
             run.step(t, ground)
             for i in run.live_nodes():
                 d = run.nodes[i].last_decision
                 if d is not None and d.genes.size:
-                    speed_gene[t, i] = d.genes[0]
+                    rec.speed_gene[t, i] = d.genes[0]
             if run.remote is not None:  # external planners report their speed gene with each decision
                 for i in run.remote.live:
                     if i in run.remote.genes:
-                        speed_gene[t, i] = run.remote.genes[i]
+                        rec.speed_gene[t, i] = run.remote.genes[i]
             ground = boids.step(ground, gp, run.streams.ground_motion)
             uav_xy = run.truth_xy()
             m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
                              sc.uav.radio_range_m)
-            for k in cols:
-                cols[k][t] = getattr(m, k)
+            rec.record(t, m, ground.position_m, uav_xy)
             alive_log[t] = run.alive
-            if (t + 1) % stride == 0:
-                rec_ground[(t + 1) // stride - 1] = ground.position_m
-                rec_uav[(t + 1) // stride - 1] = uav_xy
-            done = t + 1
             if progress is not None:
                 progress(1)
         if sc.sitl.land_at_end:
@@ -448,15 +435,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
                       for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None), "codec_s", 0.0)
         run.close()
-    wall = time.perf_counter() - start
-    n_kept = done // stride
     extra = {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
              "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
-             "uav_steps_alive": [int(x) for x in alive_log[:done].sum(axis=0)]}
-    return RunResult(
-        steps_done=done, partial=partial or done < steps, wall_time_s=wall,
-        components=cols["components"][:done], largest=cols["largest"][:done], second=cols["second"][:done],
-        third=cols["third"][:done], coverage=cols["coverage"][:done], uav_speed_gene=speed_gene[:done],
-        record_steps=np.arange(1, n_kept + 1) * stride, ground_xy=rec_ground[:n_kept], uav_xy=rec_uav[:n_kept],
-        extra=extra,
-    )
+             "uav_steps_alive": [int(x) for x in alive_log[:rec.done].sum(axis=0)]}
+    return rec.result(partial, extra=extra)
