@@ -145,34 +145,13 @@ class GroundStation:
 
     def service(self) -> None:
         """Accept new planners and learn who they are; forget closed links."""
-        from bridge.sitl.link import LinkClosed
+        from bridge.sitl.link import service_planner_links
 
-        self._pending += self.server.accept()
-        still = []
-        for link in self._pending:
-            try:
-                msgs = link.poll()
-            except LinkClosed:
-                continue
-            ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
-            if ids:
-                old = self.links.get(ids[0] - 1)
-                if old is not None:
-                    old.close()
-                self.links[ids[0] - 1] = link
-                self.replies[ids[0] - 1] = []
-                self._keep(ids[0] - 1, msgs)
-            else:
-                still.append(link)
-        self._pending = still
-        for uav, link in list(self.links.items()):
-            try:
-                msgs = link.poll()  # hosted planners say nothing more here; keep the socket drained
-            except LinkClosed:
-                del self.links[uav]
-                continue
-            if msgs:
-                self._keep(uav, msgs)
+        def join(uav: int) -> None:
+            self.replies[uav] = []
+
+        # Hosted planners say nothing more here after their HEARTBEAT; polling keeps sockets drained.
+        self._pending = service_planner_links(self.server, self._pending, self.links, self._keep, join)
 
     def _keep(self, uav: int, msgs: list) -> None:
         box = self.replies.setdefault(uav, [])

@@ -235,6 +235,53 @@ class Server:
             pass
 
 
+def service_planner_links(server: "Server", pending: list, links: dict, on_messages: Callable,
+                          on_join: Callable | None = None) -> list:
+    """Accept planners on a world-side server, identify them, and hand on what they sent.
+
+    A planner identifies itself with a HEARTBEAT from sysid ``uav_id + 1``; a newer link for the
+    same UAV (a restarted planner) replaces the old one. ``links`` (uav -> link) is updated in
+    place; closed links are forgotten.
+
+    Args:
+        server: the listening :class:`Server`.
+        pending: accepted links not identified yet.
+        links: identified links by UAV id.
+        on_messages: called ``(uav, msgs)`` with every non-empty batch of decoded messages.
+        on_join: called ``(uav)`` when a UAV's planner (re)connects, before its first messages.
+
+    Returns:
+        The links still waiting to identify themselves.
+    """
+    still = []
+    for link in pending + server.accept():
+        try:
+            msgs = link.poll()
+        except LinkClosed:
+            continue
+        ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
+        if not ids:
+            still.append(link)
+            continue
+        uav = ids[0] - 1
+        old = links.get(uav)
+        if old is not None:
+            old.close()
+        links[uav] = link
+        if on_join is not None:
+            on_join(uav)
+        on_messages(uav, msgs)
+    for uav, link in list(links.items()):
+        try:
+            msgs = link.poll()
+        except LinkClosed:
+            del links[uav]
+            continue
+        if msgs:
+            on_messages(uav, msgs)
+    return still
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago (for tests; the OS may reuse it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

@@ -126,30 +126,9 @@ class RadioHub:
 
     def service(self) -> None:
         """Accept and identify planners; collect the broadcasts that arrived."""
-        from bridge.sitl.link import LinkClosed
+        from bridge.sitl.link import service_planner_links
 
-        self._pending += self.server.accept()
-        still = []
-        for link in self._pending:
-            try:
-                msgs = link.poll()
-            except LinkClosed:
-                continue
-            ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
-            if ids:
-                old = self.links.get(ids[0] - 1)
-                if old is not None:
-                    old.close()
-                self.links[ids[0] - 1] = link
-                self._take(ids[0] - 1, msgs)
-            else:
-                still.append(link)
-        self._pending = still
-        for uav, link in list(self.links.items()):
-            try:
-                self._take(uav, link.poll())
-            except LinkClosed:
-                del self.links[uav]
+        self._pending = service_planner_links(self.server, self._pending, self.links, self._take)
 
     def wait_for(self, senders, time_ms: int, timeout_s: float) -> None:
         """Lockstep: service until every sender in ``senders`` has its broadcast of ``time_ms`` in."""
