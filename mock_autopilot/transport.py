@@ -101,22 +101,27 @@ class TcpClient:
             pass
 
 
+def _listen(host: str, port: int, backlog: int) -> socket.socket:
+    """A non-blocking listening TCP socket; a busy port raises :class:`TransportError` naming it."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise TransportError(exc.errno or errno.EADDRINUSE, f"cannot listen on {host}:{port}: {exc.strerror}") from exc
+    sock.listen(backlog)
+    sock.setblocking(False)
+    return sock
+
+
 class TcpServer:
     """A listening socket for one channel (one SITL serial port); many clients allowed."""
 
     def __init__(self, host: str, port: int, channel: Channel) -> None:
         self.channel = channel
         self.clients: list[TcpClient] = []
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self.sock.bind((host, port))
-        except OSError as exc:
-            self.sock.close()
-            raise TransportError(exc.errno or errno.EADDRINUSE,
-                                 f"cannot listen on {host}:{port}: {exc.strerror}") from exc
-        self.sock.listen(16)
-        self.sock.setblocking(False)
+        self.sock = _listen(host, port, backlog=16)
         self.host, self.port = self.sock.getsockname()[:2]
 
     @property
@@ -220,16 +225,7 @@ class ControlServer:
     """
 
     def __init__(self, host: str, port: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self.sock.bind((host, port))
-        except OSError as exc:
-            self.sock.close()
-            raise TransportError(exc.errno or errno.EADDRINUSE,
-                                 f"cannot listen on {host}:{port}: {exc.strerror}") from exc
-        self.sock.listen(4)
-        self.sock.setblocking(False)
+        self.sock = _listen(host, port, backlog=4)
         self.host, self.port = self.sock.getsockname()[:2]
         self.conns: list[tuple[socket.socket, bytearray]] = []
 
