@@ -82,6 +82,35 @@ def _scenario(steps=20, seed=3, **sitl):
                                "sitl": {"mock_base_port": 0, **sitl}})
 
 
+def _world_in_thread(sc):
+    """Run the world in a thread; returns (thread, urls of the external planners, result box)."""
+    box, started, result = {}, threading.Event(), {}
+
+    def announce(urls):
+        box.update(urls)
+        started.set()
+
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world.start()
+    assert started.wait(30)
+    return world, box, result
+
+
+def _freeze_planner(monkeypatch, uav: int, from_step: int, sleep_s: float) -> None:
+    """Make UAV ``uav``'s planner hang for ``sleep_s`` at ``from_step``, then die (links left open)."""
+    from bridge.sitl import node as node_mod
+
+    real = node_mod.PlannerNode.decide_phase
+
+    def frozen(self, step, *a, **k):
+        if self.uav_id == uav and step >= from_step:
+            time.sleep(sleep_s)
+            raise _Freeze
+        return real(self, step, *a, **k)
+
+    monkeypatch.setattr(node_mod.PlannerNode, "decide_phase", frozen)
+
+
 @pytest.mark.e2e
 def test_world_gives_a_clear_error_when_external_planners_never_come():
     sc = _scenario(external_planners="2", external_timeout_s=0.5)
@@ -97,35 +126,13 @@ def test_dead_external_planner_is_handled_like_a_killed_one():
     from bridge.sitl.external import run_plan
 
     sc = _scenario(30, external_planners="0", external_step_timeout_s=1.0)
-    box = {}
-    started = threading.Event()
-
-    def announce(urls):
-        box.update(urls)
-        started.set()
-
-    result = {}
-    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
-    world.start()
-    assert started.wait(30)
-    u = box[0]
+    world, urls, result = _world_in_thread(sc)
+    u = urls[0]
     # a planner that freezes at step 8 (links open, no answer) for longer than the step timeout
-    from bridge.sitl import node as node_mod
-
-    real = node_mod.PlannerNode.decide_phase
-
-    def frozen(self, step, *a, **k):
-        if self.uav_id == 0 and step >= 8:
-            time.sleep(2.5)
-            raise _Freeze
-        return real(self, step, *a, **k)
-
-    node_mod.PlannerNode.decide_phase = frozen
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        _freeze_planner(mp, 0, 8, 2.5)
         with pytest.raises(_Freeze):
             run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
-    finally:
-        node_mod.PlannerNode.decide_phase = real
     world.join(120)
     r = result["r"]
     assert r.steps_done == 30 and not r.partial
@@ -149,34 +156,15 @@ def test_parse_ids_and_digest():
 
 @pytest.mark.e2e
 def test_killed_external_planner_connects_again_and_resumes():
-    from bridge.sitl import node as node_mod
     from bridge.sitl.external import run_plan
 
     sc = _scenario(1000, external_planners="0", external_step_timeout_s=1.0)
-    box, started, result = {}, threading.Event(), {}
-
-    def announce(urls):
-        box.update(urls)
-        started.set()
-
-    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
-    world.start()
-    assert started.wait(30)
-    u = box[0]
-    real = node_mod.PlannerNode.decide_phase
-
-    def frozen(self, step, *a, **k):
-        if self.uav_id == 0 and step >= 8:
-            time.sleep(1.5)
-            raise _Freeze
-        return real(self, step, *a, **k)
-
-    node_mod.PlannerNode.decide_phase = frozen
-    try:
+    world, urls, result = _world_in_thread(sc)
+    u = urls[0]
+    with pytest.MonkeyPatch.context() as mp:
+        _freeze_planner(mp, 0, 8, 1.5)
         with pytest.raises(_Freeze):
             run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
-    finally:
-        node_mod.PlannerNode.decide_phase = real
     assert run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None) == 0  # a new one
     world.join(120)
     r = result["r"]
