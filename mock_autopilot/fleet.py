@@ -55,18 +55,28 @@ class _Instance:
 
 
 class MockFleet:
-    """N mock vehicles sharing one vectorised dynamics state and one event loop."""
+    """N mock vehicles sharing one vectorised dynamics state and one event loop.
+
+    All vehicles share one geodetic origin (``home``, the NED origin their LOCAL_POSITION_NED is
+    relative to, like an EKF origin set with SET_GPS_GLOBAL_ORIGIN); ``start_ned_m`` (n, 3) places
+    vehicle i at that offset from it (default: all at the origin). Each vehicle's HOME_POSITION is
+    where it gets its position fix, as in ArduCopter.
+    """
 
     def __init__(self, n_instances: int = 1, base_port: int = 5760, lockstep: bool = False,
                  speedup: float = 1.0, home: tuple[float, float, float] = DEFAULT_HOME,
                  params_file: str | None = None, outs: list[str] | tuple[str, ...] = (),
                  param_overrides: dict[str, float] | None = None, host: str = "127.0.0.1",
-                 epoch_unix_us: int | None = None) -> None:
+                 epoch_unix_us: int | None = None, start_ned_m=None) -> None:
         if n_instances < 1:
             raise FleetError("n_instances must be >= 1")
         if not speedup > 0:
             raise FleetError("speedup must be > 0")
         self.n = int(n_instances)
+        start = np.zeros((self.n, 3)) if start_ned_m is None else np.array(start_ned_m, dtype=float)
+        if start.shape != (self.n, 3) or not np.all(np.isfinite(start)) or np.any(start[:, 2] > 0.0):
+            raise FleetError("start_ned_m: finite (n, 3) metres from the origin, on or above the ground (z <= 0)")
+        self.start_ned_m = start
         self.base_port = int(base_port)
         self.lockstep = bool(lockstep)
         self.speedup = float(speedup)
@@ -113,7 +123,7 @@ class MockFleet:
         base = dyn.DynamicsParams.from_arducopter(stores[0].as_dict())
         self.kin_params = base
         self.dt_us = int(round(1e6 / base.physics_rate_hz))
-        self.state = dyn.initial_state(np.zeros((self.n, 3)), params=base)
+        self.state = dyn.initial_state(self.start_ned_m, params=base)
         self.target = dyn.velocity_target(np.zeros((self.n, 3)))
         self.target.climb_limit_m_s = np.full(self.n, np.inf)
         self.target.descent_limit_m_s = np.full(self.n, np.inf)

@@ -154,11 +154,11 @@ class SitlRun:
                 raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
             self._start_world_and_nodes()
             return
+        # One origin for the whole fleet (the field's south-west corner), so NED = field x/y.
+        start_ned = np.column_stack([self.start_xy, np.zeros(self.n)])
         self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
-                               home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m))
-        # The fleet starts every vehicle at its NED origin; the field's start square is laid out
-        # here (workaround until MockFleet takes start positions): same origin, NED = field.
-        self.fleet.state.position_ned_m[:, :2] = self.start_xy
+                               home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m),
+                               start_ned_m=start_ned)
         self.fleet.start()
         self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
         self._start_world_and_nodes()

@@ -58,3 +58,15 @@ def test_param_store_types_and_file(tmp_path):
     loaded = load_file(str(tmp_path / "p.parm"))
     assert loaded["DISARM_DELAY"] == 8.0 and loaded["GUID_TIMEOUT"] == 1.25
     assert all(len(s.name) <= 16 for s in SPECS)
+
+
+def test_fleet_places_vehicles_at_their_start_offsets_and_refuses_bad_ones():
+    import numpy as np
+    import pytest
+
+    from mock_autopilot.fleet import FleetError, MockFleet
+
+    fleet = MockFleet(2, base_port=0, lockstep=True, start_ned_m=[[350.0, 650.0, 0.0], [10.0, -5.0, 0.0]])
+    np.testing.assert_array_equal(fleet.state.position_ned_m, [[350.0, 650.0, 0.0], [10.0, -5.0, 0.0]])
+    with pytest.raises(FleetError, match="start_ned_m"):
+        MockFleet(1, base_port=0, lockstep=True, start_ned_m=[[0.0, float("nan"), 0.0]])
