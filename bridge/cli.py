@@ -90,6 +90,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.print_homes:
+        from bridge.sitl.direct import autopilot_homes
+
+        for i, home in enumerate(autopilot_homes(scenario)):
+            print(f"uav {i}: arducopter -S --model + -I {i} --sysid {i + 1} --home {home}   # tcp:127.0.0.1:{5760 + 10 * i}")
+        return EXIT_OK
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
@@ -215,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override any scenario key, e.g. --set ground.neighbourhood=global (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    run.add_argument("--print-homes", action="store_true",
+                     help="print each UAV's start corner as an ArduPilot SITL --home, then exit (nothing run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
 

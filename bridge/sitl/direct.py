@@ -41,6 +41,20 @@ def geodetic_origin(scenario) -> codec.GeodeticOrigin:
     return codec.GeodeticOrigin(s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_m)
 
 
+def autopilot_homes(scenario) -> list[str]:
+    """Each UAV's start corner as ArduPilot SITL's ``--home LAT,LON,ALT,YAW`` value (degrees, metres AMSL).
+
+    An external autopilot must start where the field puts its UAV: the engine maps its
+    GLOBAL_POSITION_INT to field coordinates through the same geodetic origin.
+    """
+    from bridge.inprocess import initial_uav_positions
+
+    origin = geodetic_origin(scenario)
+    start = initial_uav_positions(scenario.uav.n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
+    lat, lon = codec.field_to_degE7(start, origin)
+    return [f"{la / 1e7:.7f},{lo / 1e7:.7f},{origin.alt_m:g},0" for la, lo in zip(lat, lon)]
+
+
 def mission_geometry(scenario) -> MissionGeometry:
     """What each planner knows in advance."""
     return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m)

@@ -13,7 +13,7 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess import initial_uav_positions
-from bridge.sitl import codec
+from bridge.sitl.direct import autopilot_homes
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.link import free_port
 
@@ -24,15 +24,14 @@ BIN = os.environ.get("SURVNET_ARDUPILOT_BIN")
 @pytest.mark.skipif(not BIN, reason="SURVNET_ARDUPILOT_BIN not set (path to an arducopter SITL binary)")
 def test_two_copters_take_off_fly_the_mission_and_land(tmp_path):
     n, speedup = 2, 5
-    origin = codec.GeodeticOrigin()
     start = initial_uav_positions(n, 300.0, 1000.0)
-    lat, lon = codec.field_to_degE7(start, origin)
+    homes = autopilot_homes(scenario_from_dict({"uav": {"n_uavs": n}}))
     base = free_port() // 10 * 10 if os.environ.get("SURVNET_ARDUPILOT_FREE_PORTS") else 5760
     procs = []
     try:
         for i in range(n):
             cmd = [BIN, "-S", "--model", "+", "--speedup", str(speedup), "-I", str(i), "--sysid", str(i + 1),
-                   "--home", f"{lat[i] / 1e7},{lon[i] / 1e7},{origin.alt_m},0"]
+                   "--home", homes[i]]
             if os.environ.get("SURVNET_ARDUPILOT_DEFAULTS"):
                 cmd += ["--defaults", os.environ["SURVNET_ARDUPILOT_DEFAULTS"]]
             procs.append(subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))

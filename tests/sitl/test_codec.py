@@ -182,3 +182,24 @@ def test_fast_decoder_after_garbage_keeps_at_least_what_pymavlink_keeps(seed):
     it = iter(got)
     assert all(any(g == r for g in it) for r in ref)  # pymavlink's messages are an ordered subsequence of ours
     assert len(got) >= len(ref)
+
+
+def test_print_homes_gives_each_start_corner_through_the_geodetic_origin(capsys):
+    from pathlib import Path
+
+    from bridge import cli
+    from bridge.config import scenario_from_dict
+    from bridge.sitl import codec
+    from bridge.sitl.direct import autopilot_homes
+
+    homes = autopilot_homes(scenario_from_dict({}))
+    assert len(homes) == 4
+    lat, lon, alt, yaw = map(float, homes[0].split(","))
+    origin = codec.GeodeticOrigin()
+    back = codec.degE7_to_field(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), origin)
+    np.testing.assert_allclose(np.reshape(back, 2), [350.0, 350.0], atol=0.02)  # degE7 is ~1.1 cm
+    assert alt == origin.alt_m and yaw == 0.0
+    scen = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper_boids.yaml")
+    assert cli.main(["run", scen, "--print-homes"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 4 and f"--home {homes[3]}" in out[3] and "-I 3 --sysid 4" in out[3]
