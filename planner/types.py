@@ -112,16 +112,33 @@ def make_local_view(
     field_size_m: float,
     dt_s: float,
 ) -> LocalView:
-    """Build a :class:`LocalView` from copies of the inputs, frozen read-only."""
+    """Build a :class:`LocalView` from copies of the inputs, frozen read-only.
+
+    Ground reports with a non-finite position or velocity are dropped here, so no planner ever
+    sees a NaN from a garbled report.
+
+    Raises:
+        ValueError: own position or velocity is not finite (the caller must hold the last good fix).
+    """
+    own_xy = _frozen(position_xy_m, ()).reshape(2)
+    own_vel = _frozen(velocity_xy_m_s, ()).reshape(2)
+    if not (np.all(np.isfinite(own_xy)) and np.all(np.isfinite(own_vel))):
+        raise ValueError(f"UAV {uav_id}: own position/velocity not finite: {own_xy}, {own_vel}")
+    g_xy = np.array(ground_xy_m, dtype=np.float64).reshape(-1, 2)
+    g_vel = np.array(ground_velocity_xy_m_s, dtype=np.float64).reshape(-1, 2)
+    g_ids = np.array(ground_ids, dtype=np.int64).reshape(-1)
+    good = np.isfinite(g_xy).all(axis=1) & np.isfinite(g_vel).all(axis=1)
+    if not good.all():
+        g_xy, g_vel, g_ids = g_xy[good], g_vel[good], g_ids[good]
     return LocalView(
         uav_id=int(uav_id),
         step=int(step),
         time_s=float(time_s),
-        position_xy_m=_frozen(position_xy_m, ()).reshape(2),
-        velocity_xy_m_s=_frozen(velocity_xy_m_s, ()).reshape(2),
-        ground_xy_m=_frozen(ground_xy_m, (2,)),
-        ground_velocity_xy_m_s=_frozen(ground_velocity_xy_m_s, (2,)),
-        ground_ids=_frozen(ground_ids, (), dtype=np.int64),
+        position_xy_m=own_xy,
+        velocity_xy_m_s=own_vel,
+        ground_xy_m=_frozen(g_xy, (2,)),
+        ground_velocity_xy_m_s=_frozen(g_vel, (2,)),
+        ground_ids=_frozen(g_ids, (), dtype=np.int64),
         radio_range_m=float(radio_range_m),
         field_size_m=float(field_size_m),
         dt_s=float(dt_s),
@@ -129,8 +146,15 @@ def make_local_view(
 
 
 def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observation:
-    """Combine a view with the broadcasts the radio delivered (copies, frozen; own message dropped)."""
-    others = [b for b in received if b.uav_id != local.uav_id]
+    """Combine a view with the broadcasts the radio delivered (copies, frozen).
+
+    The UAV's own message and broadcasts with a non-finite position or velocity are dropped.
+    """
+    others = [
+        b for b in received
+        if b.uav_id != local.uav_id
+        and np.all(np.isfinite(b.position_xy_m)) and np.all(np.isfinite(b.velocity_xy_m_s))
+    ]
     return Observation(
         local=local,
         neighbour_ids=_frozen([b.uav_id for b in others], (), dtype=np.int64),

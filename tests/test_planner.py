@@ -126,3 +126,20 @@ def test_relay_follows_agents_leaving_its_range_when_free():
     eastward = np.array([[0.0, 3.0], [0.0, 3.0]])  # they will be out of range within 5 s
     v = planner.decide(_observation(uav, ground, eastward, np.zeros((0, 2)))).velocity_xy_m_s
     assert v[1] > 0.5  # follows them east
+
+
+@pytest.mark.parametrize("kind", ["paper-ga", "static", "relay"])
+def test_garbled_reports_never_reach_a_planner(kind):
+    ground = np.array([[510.0, 500.0], [np.nan, 500.0], [520.0, 505.0], [530.0, 500.0]])
+    vel = np.array([[0.0, 1.0], [0.0, 0.0], [np.inf, 0.0], [0.0, 0.0]])
+    view = make_local_view(0, 0, 0.0, [500.0, 500.0], [0.0, 0.0], ground, vel, np.arange(4), R, 1000.0, 1.0)
+    assert view.ground_ids.tolist() == [0, 3]
+    bad = UavBroadcast(1, np.array([np.nan, 0.0]), np.zeros(2), coverage=3)
+    good = UavBroadcast(2, np.array([500.0, 700.0]), np.zeros(2), coverage=3)
+    obs = make_observation(view, [bad, good])
+    assert obs.neighbour_ids.tolist() == [2]
+    planner = make_planner(PlannerParams(kind=kind), np.random.default_rng(0))
+    for _ in range(12):
+        assert np.all(np.isfinite(planner.decide(obs).velocity_xy_m_s))
+    with pytest.raises(ValueError, match="not finite"):
+        make_local_view(0, 0, 0.0, [np.nan, 500.0], [0.0, 0.0], ground, vel, np.arange(4), R, 1000.0, 1.0)
