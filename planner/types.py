@@ -12,6 +12,7 @@ Frames: field coordinates, x north and y east, metres from the field's south-wes
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -122,23 +123,24 @@ def make_local_view(
     """
     own_xy = _frozen(position_xy_m, ()).reshape(2)
     own_vel = _frozen(velocity_xy_m_s, ()).reshape(2)
-    if not (np.all(np.isfinite(own_xy)) and np.all(np.isfinite(own_vel))):
+    if not all(math.isfinite(v) for v in (*own_xy.tolist(), *own_vel.tolist())):
         raise ValueError(f"UAV {uav_id}: own position/velocity not finite: {own_xy}, {own_vel}")
-    g_xy = np.array(ground_xy_m, dtype=np.float64).reshape(-1, 2)
-    g_vel = np.array(ground_velocity_xy_m_s, dtype=np.float64).reshape(-1, 2)
-    g_ids = np.array(ground_ids, dtype=np.int64).reshape(-1)
-    good = np.isfinite(g_xy).all(axis=1) & np.isfinite(g_vel).all(axis=1)
-    if not good.all():
-        g_xy, g_vel, g_ids = g_xy[good], g_vel[good], g_ids[good]
+    g_xy = _frozen(ground_xy_m, (2,))
+    g_vel = _frozen(ground_velocity_xy_m_s, (2,))
+    g_ids = _frozen(ground_ids, (), dtype=np.int64)
+    # One scalar test on the hot path (any NaN/inf makes the sum non-finite); filter only then.
+    if not math.isfinite(float(g_xy.sum()) + float(g_vel.sum())):
+        good = np.isfinite(g_xy).all(axis=1) & np.isfinite(g_vel).all(axis=1)
+        g_xy, g_vel, g_ids = (_frozen(a[good], a.shape[1:], a.dtype) for a in (g_xy, g_vel, g_ids))
     return LocalView(
         uav_id=int(uav_id),
         step=int(step),
         time_s=float(time_s),
         position_xy_m=own_xy,
         velocity_xy_m_s=own_vel,
-        ground_xy_m=_frozen(g_xy, (2,)),
-        ground_velocity_xy_m_s=_frozen(g_vel, (2,)),
-        ground_ids=_frozen(g_ids, (), dtype=np.int64),
+        ground_xy_m=g_xy,
+        ground_velocity_xy_m_s=g_vel,
+        ground_ids=g_ids,
         radio_range_m=float(radio_range_m),
         field_size_m=float(field_size_m),
         dt_s=float(dt_s),
@@ -153,7 +155,7 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
     others = [
         b for b in received
         if b.uav_id != local.uav_id
-        and np.all(np.isfinite(b.position_xy_m)) and np.all(np.isfinite(b.velocity_xy_m_s))
+        and all(math.isfinite(v) for v in (*b.position_xy_m.tolist(), *b.velocity_xy_m_s.tolist()))
     ]
     return Observation(
         local=local,
