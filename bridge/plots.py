@@ -15,7 +15,7 @@ from bridge.inprocess import RunResult  # noqa: E402
 
 
 def _title(scenario: Scenario) -> str:
-    return f"{scenario.name} | {scenario.planner.kind} | seed {scenario.seed}"
+    return f"{scenario.name} | {scenario.planner.kind} | {scenario.engine} | seed {scenario.seed}"
 
 
 def _save(fig, path: Path) -> str:
