@@ -1,7 +1,8 @@
 """``survnet sweep``: a grid of scenarios x planners x config values x seeds, one run folder each.
 
-Writes ``sweep.csv`` (one row per run, the paper's statistics) and ``sweep.md`` (mean and standard
-deviation per cell over seeds), so a table in docs/RESULTS.md is a copy of a file, not a retyping.
+Writes ``sweep.csv`` (one row per run, the paper's statistics), ``sweep.md`` (mean and standard
+deviation per cell over seeds), so a table in docs/RESULTS.md is a copy of a file, not a retyping,
+and ``sweep.png`` (the same as bar charts).
 """
 
 from __future__ import annotations
@@ -174,6 +175,10 @@ def _write_tables(out_root: Path, rows: list[dict]) -> None:
     table = aggregate(rows)
     (out_root / "sweep.json").write_text(json.dumps(table, indent=2) + "\n")
     (out_root / "sweep.md").write_text(markdown_table(table))
+    if table:
+        from bridge import plots
+
+        plots.write_sweep_figure(out_root / "sweep.png", table, STAT_KEYS)
 
 
 def default_workers() -> int:

@@ -22,6 +22,7 @@ def test_sweep_runs_every_combination_and_aggregates(tmp_path):
     cells = json.loads((out / "sweep.json").read_text())
     assert len(cells) == 4 and all(c["n_seeds"] == 2 for c in cells)
     assert (out / "sweep.md").read_text().count("\n") == 6  # header, rule, 4 cells
+    assert (out / "sweep.png").stat().st_size > 0
     # each run has its own folder with the usual outputs
     assert all((Path(r["out_dir"]) / "metrics.csv").exists() for r in rows)
 
