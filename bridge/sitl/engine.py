@@ -21,7 +21,6 @@ With noise, latency and loss off this is the in-process multicopter path step fo
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,9 +31,9 @@ import numpy as np
 from bridge.sitl import codec
 from bridge.sitl.core import PlannerCore, build_planner, world_streams
 from bridge.sitl.direct import geodetic_origin, mission_geometry
-from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
+from bridge.sitl.external import RemotePlanners, config_digest, parse_ids
 from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
-from bridge.sitl.link import LinkClosed, LinkError, connect
+from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub, RadioModel
 from bridge.sitl.tlog import TlogWriter
