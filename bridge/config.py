@@ -5,8 +5,9 @@ docs/MODEL.md) as default. Validation is strict: an unknown key, a wrong type or
 value raises :class:`ConfigError` naming the file, the key and what is allowed.
 
 The schema is the dataclasses themselves: field types, defaults and ``metadata`` (``min``, ``max``,
-``choices``, ``shape``). The ground and GA sections reuse the numeric core's own parameter classes,
-so a default lives in exactly one place.
+``choices``, ``shape``, and ``check``: a function returning the reason a value is refused). The
+ground, planner and GA sections reuse the numeric core's own parameter classes, so a default lives
+in exactly one place.
 """
 
 from __future__ import annotations
@@ -134,6 +135,10 @@ def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:
     elif tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")
+    if "check" in meta:
+        problem = meta["check"](value)
+        if problem:
+            raise ConfigError(f"{where}: {problem}")
     if "choices" in meta and value not in meta["choices"]:
         allowed = ", ".join(map(str, meta["choices"]))
         raise ConfigError(f"{where}: {value!r} is not allowed; choose one of: {allowed}")

@@ -6,6 +6,10 @@ the world only through :class:`planner.types.Observation`.
 
 from __future__ import annotations
 
+import importlib
+import os
+import re
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,21 +20,62 @@ from planner.static import StaticPlanner
 from planner.types import Decision, LocalView, Observation, Planner, UavBroadcast
 
 #: ``paper-ga``: the paper's real-time GA, literal; ``static``: hold the initial square (baseline);
-#: ``relay``: survnet's connected-coverage planner (planner/relay.py).
+#: ``relay``: survnet's connected-coverage planner (planner/relay.py). Any other kind is a user's
+#: planner class given as ``"package.module:ClassName"`` (see :func:`load_planner_class`).
 PLANNER_KINDS = ("paper-ga", "static", "relay")
+_CLASS_REF = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+def load_planner_class(ref: str) -> type:
+    """Import a user planner ``"package.module:ClassName"``.
+
+    The class is built as ``ClassName(params: PlannerParams, rng: np.random.Generator)`` and must
+    have the :class:`~planner.types.Planner` methods ``broadcast(view)`` and ``decide(obs)``; like
+    the bundled planners it gets nothing but its settings, its own random stream and observations.
+
+    Raises:
+        ValueError: malformed reference, module not importable, or no such planner class.
+    """
+    if not _CLASS_REF.match(ref):
+        raise ValueError(f"{ref!r} is not allowed; choose one of: {', '.join(PLANNER_KINDS)}, "
+                         "or a planner class as package.module:ClassName")
+    module_name, _, attr = ref.partition(":")
+    # Like uvicorn's app references: a user's module in the working directory is importable.
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"{ref!r}: cannot import {module_name}: {exc}") from None
+    cls = getattr(module, attr, None)
+    if not isinstance(cls, type) or not all(callable(getattr(cls, m, None)) for m in ("broadcast", "decide")):
+        raise ValueError(f"{ref!r}: {attr} is not a planner class with broadcast() and decide()")
+    return cls
+
+
+def check_planner_kind(kind: str) -> str | None:
+    """Config check of ``planner.kind``: None if valid, else the reason (used by bridge.config)."""
+    if kind in PLANNER_KINDS:
+        return None
+    try:
+        load_planner_class(kind)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 @dataclass(frozen=True)
 class PlannerParams:
     """Which planner each UAV runs, and the settings of each kind."""
 
-    kind: str = field(default="paper-ga", metadata={"choices": PLANNER_KINDS})
+    kind: str = field(default="paper-ga", metadata={"check": check_planner_kind})
     ga: GAParams = field(default_factory=GAParams)
     relay: RelayParams = field(default_factory=RelayParams)
 
     def __post_init__(self) -> None:
-        if self.kind not in PLANNER_KINDS:
-            raise ValueError(f"unknown planner {self.kind!r}; choose one of {PLANNER_KINDS}")
+        problem = check_planner_kind(self.kind)
+        if problem:
+            raise ValueError(f"kind: {problem}")
 
 
 def make_planner(params: PlannerParams, rng: np.random.Generator) -> Planner:
@@ -39,10 +84,13 @@ def make_planner(params: PlannerParams, rng: np.random.Generator) -> Planner:
         return RealTimeGA(params.ga, rng)
     if params.kind == "static":
         return StaticPlanner()
-    return RelayPlanner(params.relay)
+    if params.kind == "relay":
+        return RelayPlanner(params.relay)
+    return load_planner_class(params.kind)(params, rng)
 
 
 __all__ = [
     "PLANNER_KINDS", "PlannerParams", "GAParams", "RealTimeGA", "RelayParams", "RelayPlanner",
     "StaticPlanner", "Decision", "LocalView", "Observation", "Planner", "UavBroadcast", "make_planner",
+    "load_planner_class",
 ]

@@ -1,0 +1,1 @@
+"""Example user planners (see README, "Bring your own planner")."""

@@ -1,0 +1,63 @@
+"""Bring your own planner: `planner.kind: package.module:ClassName`, in both engines."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge import cli
+from bridge.config import ConfigError, load_scenario
+from bridge.inprocess import run_inprocess
+
+ROOT = Path(__file__).resolve().parents[1]
+BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
+CENTROID = "examples.centroid_planner:CentroidPlanner"
+
+
+@pytest.fixture(autouse=True)
+def _in_repo_root(monkeypatch):
+    monkeypatch.chdir(ROOT)  # user planners are imported from the working directory, like uvicorn apps
+
+
+def test_user_planner_flies_in_process_and_moves_the_uavs():
+    r = run_inprocess(load_scenario(BOIDS, {"steps": 80, "planner.kind": CENTROID}))
+    moved = np.hypot(*(r.uav_xy[-1] - r.uav_xy[0]).T)
+    assert np.all(moved > 20.0)  # each UAV headed for the agents it hears
+    assert np.all(np.isin(r.uav_speed_gene, [0.0, 2.0]))
+
+
+def test_user_planner_flies_over_mavlink(tmp_path):
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--planner", CENTROID, "--steps", "40", "--quiet",
+                   "--no-plots", "--set", "sitl.mock_base_port=0", "--out", str(tmp_path / "s")])
+    assert rc == 0
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["planner"] == CENTROID and summary["steps_done"] == 40
+    traj = np.load(tmp_path / "s" / "trajectories.npz")
+    assert np.hypot(*(traj["uav_xy"][-1] - traj["uav_xy"][0]).T).min() > 5.0
+
+
+@pytest.mark.parametrize("kind, fragment", [
+    ("examples.nope:Planner", "cannot import examples.nope"),
+    ("examples.centroid_planner:Missing", "Missing is not a planner class"),
+    ("not a ref", "choose one of: paper-ga, static, relay, or a planner class"),
+])
+def test_bad_user_planner_is_a_config_error_naming_the_key(kind, fragment):
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(BOIDS, {"planner.kind": kind})
+    assert "paper_boids.yaml: planner.kind:" in str(exc.value) and fragment in str(exc.value)
+
+
+def test_working_directory_is_where_user_planners_come_from(tmp_path, monkeypatch):
+    (tmp_path / "my_planner.py").write_text(
+        "import numpy as np\n"
+        "from planner.types import Decision, coverage_broadcast\n"
+        "class East:\n"
+        "    def __init__(self, params, rng): pass\n"
+        "    def broadcast(self, view): return coverage_broadcast(view)\n"
+        "    def decide(self, obs): return Decision(np.array([0.0, 1.0]))\n")
+    monkeypatch.chdir(tmp_path)
+    r = run_inprocess(load_scenario(BOIDS, {"steps": 10, "planner.kind": "my_planner:East"}))
+    np.testing.assert_allclose(r.uav_xy[-1] - r.uav_xy[0], [[0.0, 9.0]] * 4, atol=1e-4)
+    assert os.getcwd() == str(tmp_path)
