@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 LATLON_TO_M = 0.011131884502145034
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF
+GRAVITY = 9.80665   # m/s^2 per g (GRAVITY_MSS), for the IMU's mG
 
 #: AUTOPILOT_VERSION as measured on ArduCopter 4.7 SITL.
 CAPABILITIES = 64495
@@ -264,6 +265,99 @@ class Packer:
             _f(pos_ned_m[0]), _f(pos_ned_m[1]), _f(pos_ned_m[2]),
             _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2]),
             0.0, 0.0, 0.0, _f(yaw_rad), _f(yaw_rate_rad_s)))
+
+
+    # ---- sensors, outputs and estimator (REQUEST_DATA_STREAM groups) ----------------------
+
+    def raw_imu(self, time_us: int, acc_m_s2, gyro_rad_s, mag_gauss, temp_c: float) -> bytes:
+        """RAW_IMU as ArduPilot fills it: mG, mrad/s, mGauss, cdegC."""
+        a = [_i(x * 1000.0 / GRAVITY, -32768, 32767) for x in acc_m_s2]
+        g = [_i(x * 1000.0, -32768, 32767) for x in gyro_rad_s]
+        mg = [_i(x * 1000.0, -32768, 32767) for x in mag_gauss]
+        return self.pack(mavlink2.MAVLink_raw_imu_message(
+            int(time_us), *a, *g, *mg, 0, _i(temp_c * 100.0, -32767, 32767)))
+
+    def scaled_imu2(self, time_boot_ms: int, acc_m_s2, gyro_rad_s, mag_gauss,
+                    temp_c: float) -> bytes:
+        a = [_i(x * 1000.0 / GRAVITY, -32768, 32767) for x in acc_m_s2]
+        g = [_i(x * 1000.0, -32768, 32767) for x in gyro_rad_s]
+        mg = [_i(x * 1000.0, -32768, 32767) for x in mag_gauss]
+        return self.pack(mavlink2.MAVLink_scaled_imu2_message(
+            time_boot_ms, *a, *g, *mg, _i(temp_c * 100.0, -32767, 32767)))
+
+    def scaled_pressure(self, time_boot_ms: int, pressure_pa: float, temp_c: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_scaled_pressure_message(
+            time_boot_ms, _f(pressure_pa / 100.0), 0.0, _i(temp_c * 100.0, -32768, 32767), 0))
+
+    def power_status(self, vcc_v: float, vservo_v: float, flags: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_power_status_message(
+            _i(vcc_v * 1000.0, 0, UINT16_MAX), _i(vservo_v * 1000.0, 0, UINT16_MAX), flags))
+
+    def meminfo(self, free_bytes: int) -> bytes:
+        return self.pack(mavlink2.MAVLink_meminfo_message(
+            0, min(int(free_bytes), UINT16_MAX), int(free_bytes) & 0xFFFFFFFF))
+
+    def hwstatus(self, vcc_v: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_hwstatus_message(_i(vcc_v * 1000.0, 0, UINT16_MAX), 0))
+
+    def mission_current(self, seq: int, total: int, state: int, in_mission_mode: bool) -> bytes:
+        return self.pack(mavlink2.MAVLink_mission_current_message(
+            seq & 0xFFFF, total & 0xFFFF, state, 1 if in_mission_mode else 0))
+
+    def nav_controller_output(self, nav_roll_rad: float, nav_pitch_rad: float,
+                              nav_bearing_rad: float, target_bearing_rad: float,
+                              wp_dist_m: float, alt_error_m: float) -> bytes:
+        def deg(x: float) -> int:
+            d = math.degrees(x) if math.isfinite(x) else 0.0
+            return _i((d + 180.0) % 360.0 - 180.0, -180, 180)
+        return self.pack(mavlink2.MAVLink_nav_controller_output_message(
+            _f(math.degrees(nav_roll_rad)), _f(math.degrees(nav_pitch_rad)),
+            deg(nav_bearing_rad), deg(target_bearing_rad), _i(wp_dist_m, 0, UINT16_MAX),
+            _f(alt_error_m), 0.0, 0.0))
+
+    def rc_channels(self, time_boot_ms: int, pwm: list[int], rssi: int) -> bytes:
+        ch = [_i(x, 0, UINT16_MAX) for x in pwm[:18]] + [0] * (18 - min(len(pwm), 18))
+        return self.pack(mavlink2.MAVLink_rc_channels_message(
+            time_boot_ms, min(len(pwm), 18), *ch, rssi & 0xFF))
+
+    def servo_output_raw(self, time_us: int, pwm: list[int]) -> bytes:
+        ch = [_i(x, 0, UINT16_MAX) for x in pwm[:16]] + [0] * (16 - min(len(pwm), 16))
+        return self.pack(mavlink2.MAVLink_servo_output_raw_message(
+            int(time_us) & 0xFFFFFFFF, 0, *ch))
+
+    def ahrs(self, error_rp: float, error_yaw: float) -> bytes:
+        return self.pack(mavlink2.MAVLink_ahrs_message(0.0, 0.0, 0.0, 0.0, 0.0, _f(error_rp),
+                                                       _f(error_yaw)))
+
+    def ahrs2(self, roll_rad: float, pitch_rad: float, yaw_rad: float, origin: GeoOrigin,
+              pos_ned_m) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
+        return self.pack(mavlink2.MAVLink_ahrs2_message(
+            _f(roll_rad), _f(pitch_rad), _f(yaw_rad), _f(origin.alt_amsl_m - float(pos_ned_m[2])),
+            lat, lon))
+
+    def simstate(self, roll_rad: float, pitch_rad: float, yaw_rad: float, acc_m_s2,
+                 gyro_rad_s, origin: GeoOrigin, pos_ned_m) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
+        return self.pack(mavlink2.MAVLink_simstate_message(
+            _f(roll_rad), _f(pitch_rad), _f(yaw_rad), *[_f(x) for x in acc_m_s2],
+            *[_f(x) for x in gyro_rad_s], lat, lon))
+
+    def wind(self, from_direction_rad: float, speed_m_s: float, speed_z_m_s: float) -> bytes:
+        d = math.degrees(from_direction_rad) if math.isfinite(from_direction_rad) else 0.0
+        return self.pack(mavlink2.MAVLink_wind_message(_f(d), _f(speed_m_s), _f(speed_z_m_s)))
+
+    def vibration(self, time_us: int, vib_m_s2) -> bytes:
+        return self.pack(mavlink2.MAVLink_vibration_message(
+            int(time_us), *[_f(x) for x in vib_m_s2], 0, 0, 0))
+
+    def terrain_report(self, origin: GeoOrigin, pos_ned_m, terrain_amsl_m: float,
+                       loaded_blocks: int) -> bytes:
+        lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
+        alt = origin.alt_amsl_m - float(pos_ned_m[2])
+        return self.pack(mavlink2.MAVLink_terrain_report_message(
+            lat, lon, 100, _f(terrain_amsl_m), _f(alt - terrain_amsl_m), 0,
+            int(loaded_blocks) & 0xFFFF))
 
 
 # ---- decoding ---------------------------------------------------------------------------

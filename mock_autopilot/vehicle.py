@@ -41,21 +41,34 @@ _SENSORS_BASE = 0x5771FC2F & ~(_PREARM | _FENCE)
 
 # Messages the mock can produce, and ids ArduPilot knows (has an ap_message for) that the
 # mock accepts for SET_MESSAGE_INTERVAL but does not produce.
-STREAMABLE = frozenset({0, 1, 2, 24, 30, 32, 33, 74, 85, 147, 148, 193, 242, 245})
-KNOWN_SILENT = frozenset({22, 26, 27, 29, 35, 36, 42, 49, 62, 65, 87, 116, 125, 129, 132, 136,
-                          137, 143, 150, 152, 158, 163, 165, 168, 173, 174, 178, 182, 194, 226,
-                          230, 241, 244, 246, 253, 265, 11030})
+STREAMABLE = frozenset({0, 1, 2, 24, 27, 29, 30, 32, 33, 36, 42, 62, 65, 74, 85, 116, 125, 136,
+                        147, 148, 152, 163, 164, 165, 168, 178, 193, 241, 242, 245})
+KNOWN_SILENT = frozenset({22, 26, 35, 49, 87, 129, 132, 137, 143, 150, 158, 173, 174, 182, 194,
+                          226, 230, 244, 246, 253, 265, 11030}) - STREAMABLE
 
-# REQUEST_DATA_STREAM groups (ArduCopter/GCS_Mavlink.cpp STREAM_*_msgs), the ids we produce.
+# REQUEST_DATA_STREAM groups: ArduPilot 4.7's STREAM_*_msgs tables (GCS_MAVLink), restricted
+# to the messages the mock produces. Not produced: SCALED_IMU3, SCALED_PRESSURE2/3 (one
+# simulated IMU pair and baro), GPS_RTK/GPS2_*, FENCE_STATUS, POSITION_TARGET_GLOBAL_INT,
+# PID_TUNING, ESC_TELEMETRY, DISTANCE_SENSOR, TERRAIN_REQUEST, MAG_CAL_*.
+# EXTENDED_SYS_STATE (245) is a mock addition to EXTRA3 (kept for existing clients).
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    M.MAV_DATA_STREAM_RAW_SENSORS: (),
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: (1, 24),          # SYS_STATUS, GPS_RAW_INT, ...
-    M.MAV_DATA_STREAM_RC_CHANNELS: (),
-    M.MAV_DATA_STREAM_POSITION: (33, 32),                 # GLOBAL_POSITION_INT, LOCAL_POSITION
-    M.MAV_DATA_STREAM_EXTRA1: (30,),                      # ATTITUDE
-    M.MAV_DATA_STREAM_EXTRA2: (74,),                      # VFR_HUD
-    M.MAV_DATA_STREAM_EXTRA3: (2, 147, 193, 245),         # SYSTEM_TIME, BATTERY, EKF, EXT_SYS
+    M.MAV_DATA_STREAM_RAW_SENSORS: (27, 116, 29),          # RAW_IMU, SCALED_IMU2, SCALED_PRESSURE
+    # SYS_STATUS, POWER_STATUS, MEMINFO, MISSION_CURRENT, GPS_RAW_INT, NAV_CONTROLLER_OUTPUT
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (1, 125, 152, 42, 24, 62),
+    M.MAV_DATA_STREAM_RC_CHANNELS: (36, 65),               # SERVO_OUTPUT_RAW, RC_CHANNELS
+    M.MAV_DATA_STREAM_RAW_CONTROLLER: (),                  # copter: empty
+    M.MAV_DATA_STREAM_POSITION: (33, 32),                  # GLOBAL_POSITION_INT, LOCAL_POSITION
+    M.MAV_DATA_STREAM_EXTRA1: (30, 164, 178),              # ATTITUDE, SIMSTATE, AHRS2
+    M.MAV_DATA_STREAM_EXTRA2: (74,),                       # VFR_HUD
+    # AHRS, WIND, SYSTEM_TIME, TERRAIN_REPORT, BATTERY_STATUS, EKF_STATUS_REPORT, VIBRATION
+    M.MAV_DATA_STREAM_EXTRA3: (163, 168, 2, 136, 147, 193, 241, 245),
 }
+
+#: Earth magnetic field (NED, gauss) the simulated compass sees: constant, roughly that of
+#: the default home (SITL's CMAC, -35.36 deg).
+EARTH_FIELD_NED_GAUSS = np.array([0.232, 0.052, -0.521])
+#: Motor outputs (SITL quad defaults): MOT_PWM_MIN/MAX, MOT_SPIN_ARM, hover thrust.
+PWM_MIN, PWM_MAX, SPIN_ARM, THST_HOVER = 1000, 2000, 0.10, 0.38
 
 
 @dataclass
@@ -169,6 +182,9 @@ class Vehicle:
         yaw = float(st.yaw_rad[i])
         if msg_id == 0:
             return p.heartbeat(self.base_mode(), int(self.mode), int(self.system_status()))
+        extra = _SENSOR_BUILDERS.get(msg_id)
+        if extra is not None:
+            return extra(self, p)
         if msg_id == 30:
             roll, pitch = dyn.attitude_rad(st, self.dyn_params)
             return p.attitude(self.time_boot_ms, float(roll[i]), float(pitch[i]), yaw,
@@ -221,6 +237,127 @@ class Vehicle:
                                                g.vel_ned_m_s, 0.0 if math.isnan(g.yaw_rad)
                                                else g.yaw_rad, g.yaw_rate_rad_s)
         return None
+
+    # ---- simulated sensors and outputs (consistent with the dynamics row) ----------------
+
+    def _yaw_rate(self) -> float:
+        i = self.index
+        if math.isnan(self.target.yaw_rad[i]):
+            r = float(self.target.yaw_rate_rad_s[i])
+            return r if math.isfinite(r) else 0.0
+        return 0.0
+
+    def _imu(self) -> tuple[float, float, float, np.ndarray, np.ndarray, np.ndarray]:
+        """(roll, pitch, yaw, specific force body m/s^2, gyro body rad/s, field body gauss)."""
+        st = self._state()
+        i = self.index
+        roll_a, pitch_a = dyn.attitude_rad(st, self.dyn_params)
+        roll, pitch, yaw = float(roll_a[i]), float(pitch_a[i]), float(st.yaw_rad[i])
+        acc = np.asarray(st.accel_ned_m_s2[i], dtype=np.float64)
+        f_ned = acc - np.array([0.0, 0.0, dyn.GRAVITY_M_S2])
+        r = _dcm(roll, pitch, yaw)                   # body -> NED
+        f_body = r.T @ f_ned
+        gyro = np.array([0.0, 0.0, self._yaw_rate()])
+        mag = r.T @ EARTH_FIELD_NED_GAUSS
+        return roll, pitch, yaw, f_body, gyro, mag
+
+    def _alt_amsl(self) -> float:
+        return self.origin.alt_amsl_m - float(self._pos()[2])
+
+    def _motor_pwm(self) -> int:
+        """Equal output on the four motors: MOT_PWM_MIN disarmed, spin-arm landed, thrust."""
+        if not self.armed:
+            return PWM_MIN
+        if self.land_complete:
+            return round(PWM_MIN + SPIN_ARM * (PWM_MAX - PWM_MIN))
+        st = self._state()
+        up = dyn.GRAVITY_M_S2 - float(st.accel_ned_m_s2[self.index][2])
+        _, pitch_a = dyn.attitude_rad(st, self.dyn_params)
+        thrust = THST_HOVER * max(up, 0.0) / dyn.GRAVITY_M_S2
+        thrust /= max(math.cos(float(pitch_a[self.index])), 0.5)
+        thrust = min(max(thrust, SPIN_ARM), 1.0)
+        return round(PWM_MIN + thrust * (PWM_MAX - PWM_MIN))
+
+    def _nav_target(self) -> tuple[float, float, float]:
+        """(target bearing rad, horizontal distance m, altitude error m) of GUIDED's target."""
+        g = self.guided
+        if self.mode != CopterMode.GUIDED or g.submode not in (
+                GuidedSubmode.POS, GuidedSubmode.POSVEL, GuidedSubmode.TAKEOFF):
+            return 0.0, 0.0, 0.0
+        pos = self._pos()
+        tgt = g.pos_ned_m if g.submode != GuidedSubmode.TAKEOFF else np.array(
+            [pos[0], pos[1], float(self.home_ned_m[2]) - self.takeoff_alt_m])
+        d = tgt - pos
+        if not np.all(np.isfinite(d)):
+            return 0.0, 0.0, 0.0
+        return (math.atan2(float(d[1]), float(d[0])), math.hypot(float(d[0]), float(d[1])),
+                -float(d[2]))
+
+    def _b_raw_imu(self, p: codec.Packer) -> bytes:
+        _, _, _, f, g, mag = self._imu()
+        return p.raw_imu(self.now_us, f, g, mag, 45.0)
+
+    def _b_scaled_imu2(self, p: codec.Packer) -> bytes:
+        _, _, _, f, g, mag = self._imu()
+        return p.scaled_imu2(self.time_boot_ms, f, g, mag, 45.0)
+
+    def _b_scaled_pressure(self, p: codec.Packer) -> bytes:
+        h = self._alt_amsl()
+        return p.scaled_pressure(self.time_boot_ms, _isa_pressure_pa(h), _isa_temp_c(h))
+
+    def _b_power_status(self, p: codec.Packer) -> bytes:
+        return p.power_status(5.0, 0.0, 0)
+
+    def _b_meminfo(self, p: codec.Packer) -> bytes:
+        return p.meminfo(131072)
+
+    def _b_hwstatus(self, p: codec.Packer) -> bytes:
+        return p.hwstatus(5.0)
+
+    def _b_mission_current(self, p: codec.Packer) -> bytes:
+        # The mission holds only home: total 0, MISSION_STATE_NO_MISSION.
+        return p.mission_current(0, 0, M.MISSION_STATE_NO_MISSION, self.mode == CopterMode.AUTO)
+
+    def _b_nav_controller_output(self, p: codec.Packer) -> bytes:
+        roll, pitch, yaw, *_ = self._imu()
+        bearing, dist, alt_err = self._nav_target()
+        return p.nav_controller_output(roll, pitch, yaw, bearing, dist, alt_err)
+
+    def _b_rc_channels(self, p: codec.Packer) -> bytes:
+        # SITL RC input with the sticks centred and the throttle low (no RC override).
+        pwm = [1500] * 16
+        pwm[2] = 1000
+        return p.rc_channels(self.time_boot_ms, pwm, 255)
+
+    def _b_servo_output_raw(self, p: codec.Packer) -> bytes:
+        return p.servo_output_raw(self.now_us, [self._motor_pwm()] * 4 + [0] * 12)
+
+    def _b_ahrs(self, p: codec.Packer) -> bytes:
+        return p.ahrs(0.002, 0.001)
+
+    def _b_simstate(self, p: codec.Packer) -> bytes:
+        roll, pitch, yaw, f, g, _ = self._imu()
+        return p.simstate(roll, pitch, yaw, f, g, self.origin, self._pos())
+
+    def _b_ahrs2(self, p: codec.Packer) -> bytes | None:
+        if not self.ekf_ok:
+            return None
+        roll, pitch, yaw, *_ = self._imu()
+        return p.ahrs2(roll, pitch, yaw, self.origin, self._pos())
+
+    def _b_wind(self, p: codec.Packer) -> bytes:
+        # No wind estimate (copter without airspeed sensor, gusts are zero-mean).
+        return p.wind(0.0, 0.0, 0.0)
+
+    def _b_vibration(self, p: codec.Packer) -> bytes:
+        level = 0.02 if self.armed and not self.land_complete else 0.003
+        return p.vibration(self.now_us, (level, level, 1.5 * level))
+
+    def _b_terrain_report(self, p: codec.Packer) -> bytes | None:
+        if not self.ekf_ok:
+            return None
+        # Flat terrain at home's altitude, every block available.
+        return p.terrain_report(self.origin, self._pos(), self.home_alt_amsl_m, 56)
 
     def _noisy(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sp, sv = self.params["SIM_GPS_NOISE"], self.params["SIM_VEL_NOISE"]
@@ -1060,6 +1197,37 @@ Vehicle._HANDLERS = {
     "MISSION_REQUEST_INT": Vehicle._on_mission_request_int,
     "MISSION_REQUEST": Vehicle._on_mission_request,
 }
+
+
+_SENSOR_BUILDERS: dict[int, Callable[[Vehicle, codec.Packer], bytes | None]] = {
+    27: Vehicle._b_raw_imu, 116: Vehicle._b_scaled_imu2, 29: Vehicle._b_scaled_pressure,
+    125: Vehicle._b_power_status, 152: Vehicle._b_meminfo, 165: Vehicle._b_hwstatus,
+    42: Vehicle._b_mission_current, 62: Vehicle._b_nav_controller_output,
+    65: Vehicle._b_rc_channels, 36: Vehicle._b_servo_output_raw, 163: Vehicle._b_ahrs,
+    164: Vehicle._b_simstate, 178: Vehicle._b_ahrs2, 168: Vehicle._b_wind,
+    241: Vehicle._b_vibration, 136: Vehicle._b_terrain_report,
+}
+
+
+def _dcm(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Body-to-NED rotation matrix of 3-2-1 Euler angles (ArduPilot's from_euler)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+                     [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+                     [-sp, sr * cp, cr * cp]])
+
+
+def _isa_pressure_pa(alt_amsl_m: float) -> float:
+    """ISA pressure at an altitude (troposphere), as SITL's baro (AP_Baro SimpleAtmosphere)."""
+    h = min(max(alt_amsl_m, -1000.0), 11000.0) if math.isfinite(alt_amsl_m) else 0.0
+    return 101325.0 * (1.0 - 2.25577e-5 * h) ** 5.25588
+
+
+def _isa_temp_c(alt_amsl_m: float) -> float:
+    h = min(max(alt_amsl_m, -1000.0), 11000.0) if math.isfinite(alt_amsl_m) else 0.0
+    return 15.0 - 0.0065 * h
 
 
 def _param_name(raw) -> str:
