@@ -93,12 +93,17 @@ class TcpClient:
         if self.closed:
             return
         self.closed = True
-        if self in self.channel.sinks:
-            self.channel.sinks.remove(self)
-        try:
-            self.sock.close()
-        except OSError:
-            pass
+        _detach_and_close(self)
+
+
+def _detach_and_close(sink) -> None:
+    """Stop a channel sending to ``sink`` and close its socket (already-closed is fine)."""
+    if sink in sink.channel.sinks:
+        sink.channel.sinks.remove(sink)
+    try:
+        sink.sock.close()
+    except OSError:
+        pass
 
 
 def _listen(host: str, port: int, backlog: int) -> socket.socket:
@@ -209,12 +214,7 @@ class UdpOut:
         return msgs
 
     def close(self) -> None:
-        if self in self.channel.sinks:
-            self.channel.sinks.remove(self)
-        try:
-            self.sock.close()
-        except OSError:
-            pass
+        _detach_and_close(self)
 
 
 class ControlServer:
