@@ -1,23 +1,35 @@
 """What a careful ground-control script does with one autopilot, with typed failures.
 
-Sequence (:meth:`VehicleClient.prepare`): wait for the autopilot's HEARTBEAT, request the streams
-the planner needs with SET_MESSAGE_INTERVAL (each must be ACKed with 0), switch to GUIDED
-(DO_SET_MODE), arm (COMPONENT_ARM_DISARM, retried while the autopilot says "Arm: ..." until
-``arm_timeout_s``, as real SITL needs 20-75 s of EKF boot), take off (NAV_TAKEOFF) and wait until
-the reported altitude reaches the target. A vehicle already armed, in GUIDED and airborne (a planner
-restarted mid-run) skips straight to the mission. Every refusal raises :class:`CommandRejected`
-with the COMMAND_ACK and the autopilot's recent STATUSTEXTs; every wait that runs out raises
-:class:`LinkTimeout` naming what was awaited.
+Sequence (:meth:`VehicleClient.prepare`), the way ArduPilot's autotest (``wait_ready_to_arm``) and
+MAVSDK's health checks do it:
+
+1. wait for the autopilot's HEARTBEAT; request the streams with SET_MESSAGE_INTERVAL (each ACKed);
+2. wait until the EKF has an origin and a position: ArduPilot streams GLOBAL_POSITION_INT with
+   lat = lon = alt = 0 from boot for ~20 s, and a zero position is never taken for a position;
+   then for the pre-arm bit of SYS_STATUS, where it is reported;
+3. GUIDED (DO_SET_MODE), confirmed to *hold* for ``mode_hold_s`` and two HEARTBEATs, re-sent when
+   the autopilot switches away (ArduCopter reads its flight-mode RC channel once after boot and
+   silently overrides a mode set earlier);
+4. arm (retried while the autopilot says "Arm: ..." until ``arm_timeout_s``), take off
+   (NAV_TAKEOFF) and wait for the altitude; a mode change during the climb is undone.
+
+A vehicle already armed, in GUIDED and airborne (a planner restarted mid-run) skips straight to the
+mission. Every refusal raises :class:`CommandRejected` with the COMMAND_ACK and the autopilot's
+recent STATUSTEXTs; every wait that runs out raises :class:`LinkTimeout` naming what was awaited
+and what the client last saw.
 
 Waits are generators: each ``yield`` hands control back to the driver, which lets time pass (one
 lockstep tick of the bundled mocks, or a short select in real time) and pumps the links, so the
 same code holds in lockstep, speed-up and real time, and several vehicles prepare concurrently.
-Timeouts are measured on the injected clock (simulated seconds in lockstep).
+Timeouts run on the autopilot's own clock (``time_boot_ms`` of its SYSTEM_TIME and position
+messages), so they mean the same at any speed-up; a wall-clock silence limit catches an autopilot
+that stops sending or freezes.
 """
 
 from __future__ import annotations
 
 import enum
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Iterator
@@ -75,7 +87,12 @@ class CommandRejected(VehicleError):
 
 @dataclass(frozen=True)
 class ClientConfig:
-    """Timeouts (clock seconds) and geometry of one vehicle client."""
+    """Timeouts and geometry of one vehicle client.
+
+    Timeouts are seconds of the autopilot's own clock (its ``time_boot_ms``), so a cold boot takes
+    the same timeout whatever the autopilot's speed-up; ``silence_timeout_s`` alone is wall time: an
+    autopilot that sends nothing at all for that long is dead or frozen.
+    """
 
     heartbeat_timeout_s: float = 10.0
     command_timeout_s: float = 5.0
@@ -85,6 +102,15 @@ class ClientConfig:
     telemetry_rate_hz: float = 2.0
     position_source: str = "local"  # local: LOCAL_POSITION_NED; global: GLOBAL_POSITION_INT via origin
     origin: codec.GeodeticOrigin = codec.GeodeticOrigin()
+    ready_timeout_s: float = 180.0  # EKF origin and a position after boot (real SITL: ~20 s)
+    mode_hold_s: float = 1.0  # GUIDED must hold this long before the client relies on it
+    mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
+    silence_timeout_s: float = 10.0  # wall seconds without any message = autopilot gone
+
+
+#: Streams every client asks for besides its own position: SYSTEM_TIME (the autopilot's clock,
+#: for timeouts) and SYS_STATUS (pre-arm health), both at 1 Hz.
+_AUX_STREAMS = (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_SYS_STATUS)
 
 
 class VehicleClient:
@@ -92,7 +118,8 @@ class VehicleClient:
 
     Args:
         link: the autopilot link.
-        clock: current time in seconds (simulated in lockstep).
+        clock: current time in seconds (simulated in lockstep); used until the autopilot's own
+            clock is known.
         config: timeouts, streams, geodetic origin.
     """
 
@@ -108,6 +135,11 @@ class VehicleClient:
         self.velocity_ned_m_s = np.full(3, np.nan)
         self.position_time_ms = -1
         self.statustext: deque[str] = deque(maxlen=20)
+        self.n_heartbeats = 0
+        self.home_known = False  # HOME_POSITION or GPS_GLOBAL_ORIGIN seen (EKF has an origin)
+        self.prearm_ok: bool | None = None  # SYS_STATUS pre-arm bit; None = not reported
+        self.boot_ms = -1  # the autopilot's own clock (latest time_boot_ms seen)
+        self.last_rx_wall = time.monotonic()
         self._n_text = 0  # STATUSTEXTs received so far (to pick those that came with an ACK)
         self._acks: deque = deque(maxlen=50)
 
@@ -118,10 +150,14 @@ class VehicleClient:
             t = m.get_type()
             if m.get_srcSystem() != self.target_system and self.heartbeat is not None:
                 continue
+            boot_ms = getattr(m, "time_boot_ms", None)
+            if boot_ms is not None and t != "SET_POSITION_TARGET_LOCAL_NED":
+                self.boot_ms = max(self.boot_ms, int(boot_ms))
             if t == "HEARTBEAT":
                 if m.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                     continue
                 self.heartbeat = m
+                self.n_heartbeats += 1
                 self.target_system = m.get_srcSystem()
                 self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.mode = int(m.custom_mode)
@@ -130,11 +166,19 @@ class VehicleClient:
                 self.velocity_ned_m_s = np.array([m.vx, m.vy, m.vz], dtype=np.float64)
                 self.position_time_ms = int(m.time_boot_ms)
             elif t == "GLOBAL_POSITION_INT" and self.cfg.position_source == "global":
+                if m.lat == 0 and m.lon == 0:
+                    continue  # ArduPilot streams zeros until its EKF has an origin: not a position
                 xy = codec.global_to_field_xy(m.lat, m.lon, self.cfg.origin)
                 z = -(m.alt / 1000.0 - self.cfg.origin.alt_m)
                 self.position_ned_m = np.array([xy[0], xy[1], z])
                 self.velocity_ned_m_s = np.array([m.vx, m.vy, m.vz], dtype=np.float64) / 100.0
                 self.position_time_ms = int(m.time_boot_ms)
+            elif t in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
+                self.home_known = True
+            elif t == "SYS_STATUS":
+                bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+                if m.onboard_control_sensors_present & bit:
+                    self.prearm_ok = bool(m.onboard_control_sensors_health & bit)
             elif t == "COMMAND_ACK":
                 self._acks.append(m)
             elif t == "STATUSTEXT":
@@ -144,28 +188,83 @@ class VehicleClient:
     def pump(self) -> list:
         """Read the link and fold in what arrived."""
         msgs = self.link.poll()
+        if msgs:
+            self.last_rx_wall = time.monotonic()
         self.handle(msgs)
         return msgs
+
+    def autopilot_now(self) -> float:
+        """Seconds on the autopilot's own clock (time_boot_ms), or the engine clock until it is known."""
+        if self.boot_ms < 0:
+            return self.clock()
+        return self.boot_ms / 1000.0
+
+    @property
+    def silent_s(self) -> float:
+        """Wall seconds since anything arrived from the autopilot."""
+        return time.monotonic() - self.last_rx_wall
 
     @property
     def altitude_m(self) -> float:
         """Height above the origin (m, up), NaN before the first position."""
         return float(-self.position_ned_m[2])
 
+    @property
+    def has_position(self) -> bool:
+        """A real position fix has arrived (never the zeros streamed before the EKF origin)."""
+        return self.position_time_ms >= 0
+
+    def state(self) -> str:
+        """One line of what the client last saw (for error messages)."""
+        mode = _mode_name(self.mode)
+        pos = (f"position ({self.position_ned_m[0]:.1f}, {self.position_ned_m[1]:.1f}, {self.altitude_m:.1f} m up)"
+               if self.has_position else "no position yet")
+        texts = f", last text {self.statustext[-1]!r}" if self.statustext else ""
+        return (f"mode {mode}, {'armed' if self.armed else 'disarmed'}, {pos}, "
+                f"autopilot time {self.autopilot_now():.1f} s{texts}")
+
     # -- waits ---------------------------------------------------------------------------------
     def _wait(self, done: Callable[[], bool], timeout_s: float, what: str, last=None) -> Iterator[None]:
-        deadline = self.clock() + timeout_s
+        """Pump until ``done()``; ``timeout_s`` on the autopilot's clock, plus the wall-time silence limit."""
+        start = self.autopilot_now()
         while True:
             self.pump()
             if done():
                 return
-            if self.clock() > deadline:
-                raise LinkTimeout(what, timeout_s, last() if last else None)
+            if self.autopilot_now() - start > timeout_s:
+                raise LinkTimeout(what, timeout_s, last() if last else self.state())
+            if self.silent_s > self.cfg.silence_timeout_s:
+                raise LinkTimeout(f"{what}: nothing from the autopilot for {self.silent_s:.0f} wall s",
+                                  timeout_s, last() if last else self.state())
+            yield
+
+    def _step(self) -> Iterator[None]:
+        """Hand control back once (time passes), then read the link."""
+        yield
+        self.pump()
+        if self.silent_s > self.cfg.silence_timeout_s:
+            raise LinkTimeout("any message from the autopilot", self.cfg.silence_timeout_s, self.state())
+
+    def _pause(self, seconds: float) -> Iterator[None]:
+        """Let ``seconds`` of autopilot time pass, pumping."""
+        until = self.autopilot_now() + seconds
+        while self.autopilot_now() < until:
+            self.pump()
+            if self.silent_s > self.cfg.silence_timeout_s:
+                raise LinkTimeout("any message from the autopilot", self.cfg.silence_timeout_s, self.state())
             yield
 
     def wait_heartbeat(self) -> Iterator[None]:
         """Wait for the autopilot's HEARTBEAT (sets the target system)."""
-        yield from self._wait(lambda: self.heartbeat is not None, self.cfg.heartbeat_timeout_s, "autopilot HEARTBEAT")
+        self.last_rx_wall = time.monotonic()
+        deadline = self.clock() + self.cfg.heartbeat_timeout_s
+        while True:
+            self.pump()
+            if self.heartbeat is not None:
+                return
+            if self.clock() > deadline:
+                raise LinkTimeout("autopilot HEARTBEAT", self.cfg.heartbeat_timeout_s)
+            yield
 
     def command(self, command: int, *params: float) -> Iterator[None]:
         """COMMAND_LONG ``command`` and wait for its COMMAND_ACK; MAV_RESULT != 0 raises CommandRejected."""
@@ -183,45 +282,95 @@ class VehicleClient:
                     return True
             return False
 
-        yield from self._wait(got, self.cfg.command_timeout_s, f"COMMAND_ACK of {command}")
+        name = mavlink.enums["MAV_CMD"].get(command)
+        yield from self._wait(got, self.cfg.command_timeout_s, f"COMMAND_ACK of {name.name if name else command}")
         if ack[0].result != mavlink.MAV_RESULT_ACCEPTED:
             new = min(self._n_text - n_text, len(self.statustext))
             raise CommandRejected(command, ack[0], list(self.statustext)[len(self.statustext) - new:])
 
     def request_streams(self) -> Iterator[None]:
-        """SET_MESSAGE_INTERVAL for the own-state stream at ``telemetry_rate_hz``."""
+        """SET_MESSAGE_INTERVAL: own state at ``telemetry_rate_hz``, SYSTEM_TIME and SYS_STATUS at 1 Hz."""
         msg_id = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED if self.cfg.position_source == "local"
                   else mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
         interval_us = int(round(1e6 / self.cfg.telemetry_rate_hz))
         yield from self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        for aux in _AUX_STREAMS:
+            yield from self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, aux, 1_000_000)
+
+    def wait_ready(self) -> Iterator[None]:
+        """Wait until the EKF has an origin and a position (ArduPilot: ~20 s after a cold boot).
+
+        A position counts only once it is real: LOCAL_POSITION_NED (sent only with an EKF
+        position) or a non-zero GLOBAL_POSITION_INT. Then, if the autopilot reports its pre-arm
+        state in SYS_STATUS, wait (within ``arm_timeout_s``) for the checks to pass.
+        """
+        yield from self._wait(lambda: self.has_position, self.cfg.ready_timeout_s,
+                              "an EKF origin and position (non-zero position telemetry)")
+        try:
+            yield from self._wait(lambda: self.prearm_ok is not False, self.cfg.arm_timeout_s, "pre-arm checks")
+        except LinkTimeout:
+            pass  # arming will be tried anyway and its refusal says why
 
     def set_mode(self, mode: FlightMode) -> Iterator[None]:
         """DO_SET_MODE (custom mode) and wait until the HEARTBEAT shows it."""
         yield from self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
         yield from self._wait(lambda: self.mode == int(mode), self.cfg.command_timeout_s, f"mode {mode.name}")
 
+    def hold_mode(self, mode: FlightMode) -> Iterator[None]:
+        """Set ``mode`` and confirm it holds for ``mode_hold_s`` (and two HEARTBEATs).
+
+        ArduCopter reads its flight-mode RC channel shortly after boot and may silently override a
+        mode set before that; whenever the HEARTBEAT shows another mode, DO_SET_MODE is sent again
+        (up to ``mode_retries`` times).
+        """
+        for attempt in range(self.cfg.mode_retries + 1):
+            yield from self.set_mode(mode)
+            since, beats = self.autopilot_now(), self.n_heartbeats
+            while self.mode == int(mode):
+                if self.autopilot_now() - since >= self.cfg.mode_hold_s and self.n_heartbeats - beats >= 2:
+                    return
+                yield from self._step()
+            self.statustext.append(f"survnet: mode {_mode_name(self.mode)} replaced {mode.name} "
+                                   f"(attempt {attempt + 1}); setting {mode.name} again")
+        raise LinkTimeout(f"mode {mode.name} to hold for {self.cfg.mode_hold_s:g} s "
+                          f"({self.cfg.mode_retries + 1} attempts)", self.cfg.command_timeout_s, self.state())
+
     def arm(self) -> Iterator[None]:
-        """Arm, retrying while the autopilot refuses with "Arm: ..." (boot, EKF) until arm_timeout_s."""
-        deadline = self.clock() + self.cfg.arm_timeout_s
+        """Arm, retrying while the autopilot refuses ("Arm: ...", boot, EKF) until ``arm_timeout_s``."""
+        start = self.autopilot_now()
         while True:
             try:
                 yield from self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
                 break
             except CommandRejected as exc:
-                if exc.result != mavlink.MAV_RESULT_FAILED or self.clock() > deadline:
+                retry = exc.result in (mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+                if not retry or self.autopilot_now() - start > self.cfg.arm_timeout_s:
                     raise
-                until = self.clock() + 1.0
-                while self.clock() < until:
-                    self.pump()
-                    yield
+                yield from self._pause(1.0)
         yield from self._wait(lambda: self.armed, self.cfg.command_timeout_s, "armed HEARTBEAT")
 
     def takeoff(self) -> Iterator[None]:
-        """NAV_TAKEOFF to the configured altitude; wait until 95% of it is reached."""
+        """NAV_TAKEOFF to the configured altitude; wait until 95% of it is reached.
+
+        If someone switches the mode away during the climb, GUIDED is set again and the climb
+        finished (NAV_TAKEOFF again on the ground, else an upward velocity setpoint).
+        """
         alt = self.cfg.takeoff_altitude_m
         yield from self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, alt)
-        yield from self._wait(lambda: self.altitude_m >= 0.95 * alt, self.cfg.takeoff_timeout_s,
-                              f"altitude {alt:g} m", last=lambda: f"altitude {self.altitude_m:.2f} m")
+        start = self.autopilot_now()
+        while self.altitude_m < 0.95 * alt:
+            if self.autopilot_now() - start > self.cfg.takeoff_timeout_s:
+                raise LinkTimeout(f"altitude {alt:g} m", self.cfg.takeoff_timeout_s,
+                                  f"altitude {self.altitude_m:.2f} m; {self.state()}")
+            if self.mode != FlightMode.GUIDED and self.heartbeat is not None:
+                yield from self.hold_mode(FlightMode.GUIDED)
+                if not self.armed:
+                    yield from self.arm()
+                if not self.altitude_m >= 0.5:
+                    yield from self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, alt)
+                else:
+                    self.send_velocity(np.array([0.0, 0.0, -1.0]))
+            yield from self._step()
 
     @property
     def airborne(self) -> bool:
@@ -233,18 +382,20 @@ class VehicleClient:
         """The whole pre-mission sequence (see module doc); resumes a vehicle already flying."""
         yield from self.wait_heartbeat()
         yield from self.request_streams()
-        yield from self._wait(lambda: self.position_time_ms >= 0, self.cfg.arm_timeout_s, "own position telemetry")
+        yield from self.wait_ready()
         if self.airborne:
             return
-        yield from self.set_mode(FlightMode.GUIDED)
+        yield from self.hold_mode(FlightMode.GUIDED)
         if not self.armed:
             yield from self.arm()
+        if self.mode != FlightMode.GUIDED:
+            yield from self.hold_mode(FlightMode.GUIDED)
         yield from self.takeoff()
 
     def land(self) -> Iterator[None]:
         """Switch to LAND and wait until disarmed (the autopilot disarms after touchdown)."""
         yield from self.set_mode(FlightMode.LAND)
-        yield from self._wait(lambda: not self.armed, self.cfg.takeoff_timeout_s + 30.0, "disarm after landing",
+        yield from self._wait(lambda: not self.armed, self.cfg.takeoff_timeout_s + 60.0, "disarm after landing",
                               last=lambda: f"altitude {self.altitude_m:.2f} m")
 
     # -- mission -------------------------------------------------------------------------------
@@ -255,6 +406,15 @@ class VehicleClient:
     def send_heartbeat(self) -> None:
         """A GCS heartbeat (ArduPilot's GCS failsafe watches it)."""
         self.link.send(codec.heartbeat_gcs())
+
+
+def _mode_name(mode: int | None) -> str:
+    if mode is None:
+        return "unknown"
+    try:
+        return FlightMode(mode).name
+    except ValueError:
+        return str(mode)
 
 
 def drive(tasks: list[Iterator[None]], tick: Callable[[], None], max_ticks: int = 10_000_000) -> None:
