@@ -44,6 +44,9 @@ def _run_overrides(args: argparse.Namespace) -> dict:
         overrides["engine"] = args.engine
     if getattr(args, "autopilot", None):
         overrides["sitl.autopilots"] = args.autopilot
+    if getattr(args, "ardupilot", None):
+        overrides["sitl.ardupilot.binary"] = args.ardupilot
+        overrides.setdefault("engine", "sitl")
     if getattr(args, "external_planners", None):
         overrides["sitl.external_planners"] = str(args.external_planners)
     if getattr(args, "external_timeout", None) is not None:
@@ -91,10 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if args.print_homes:
-        from bridge.sitl.direct import autopilot_homes
-
-        for i, home in enumerate(autopilot_homes(scenario)):
-            print(f"uav {i}: arducopter -S --model + -I {i} --sysid {i + 1} --home {home}   # tcp:127.0.0.1:{5760 + 10 * i}")
+        _print_homes(scenario)
         return EXIT_OK
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
@@ -120,11 +120,52 @@ def cmd_run(args: argparse.Namespace) -> int:
     extra = {"sitl": result.extra} if scenario.engine == "sitl" else None
     summary = write_outputs(out_dir, scenario, result, scenario.steps, extra)
     stats = summary["statistics"]
-    state = "PARTIAL (interrupted)" if result.partial else "done"
+    failure = (result.extra or {}).get("failure")
+    state = "PARTIAL (failed)" if failure else "PARTIAL (interrupted)" if result.partial else "done"
     print(f"{state}: {result.steps_done} steps in {result.wall_time_s:.1f} s -> {out_dir}")
     if stats:
         print("  " + ", ".join(f"{k}={v:.3f}" for k, v in stats.items()))
+    _print_faults(result.extra or {})
+    if failure:
+        print(f"survnet: error: run failed {failure}; what was computed is in {out_dir} (partial)", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_INTERRUPTED if result.partial else EXIT_OK
+
+
+def _print_faults(extra: dict) -> None:
+    """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
+    events = [e for e in extra.get("events", []) if "connected again" not in e]
+    dead = extra.get("external_planners_dead") or []
+    if dead:
+        print(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
+    if events:
+        print(f"  {len(events)} fault event(s) (summary.json sitl.events):")
+        for e in events[:8]:
+            print(f"    {e}")
+        if len(events) > 8:
+            print(f"    ... and {len(events) - 8} more")
+
+
+def _print_homes(scenario: Scenario) -> None:
+    """Runnable arducopter command lines, one per UAV, for users who start the SITLs themselves."""
+    import shlex
+
+    from bridge.sitl.ardupilot import command_line, resolve_defaults
+    from bridge.sitl.direct import autopilot_homes
+
+    a = scenario.sitl.ardupilot
+    binary = a.binary or "arducopter"
+    defaults = resolve_defaults(binary, a.defaults) if a.binary else resolve_defaults("", a.defaults)
+    base = a.base_port or 5760
+    print(f"# {scenario.uav.n_uavs} ArduCopter SITLs at the UAVs' start corners, each in its own folder "
+          f"(SERIAL0 on tcp 127.0.0.1:{base}+10i); then run with --autopilot and --set sitl.speedup="
+          f"{scenario.sitl.speedup:g}")
+    for i, home in enumerate(autopilot_homes(scenario)):
+        cmd = command_line(binary, i, i + 1, home, scenario.sitl.speedup, defaults,
+                           a.base_port + 10 * i if a.base_port else None)
+        print(f"mkdir -p sitl{i} && (cd sitl{i} && exec {shlex.join(cmd)} > arducopter.log 2>&1) &")
+    urls = ",".join(f"tcp:127.0.0.1:{base + 10 * i}" for i in range(scenario.uav.n_uavs))
+    print(f"# --autopilot {urls}")
 
 
 def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):
@@ -212,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", help="inprocess (default) or sitl (MAVLink, bundled mocks or --autopilot)")
     run.add_argument("--autopilot", metavar="URL[,URL...]",
                      help="sitl: external autopilots, one tcp:HOST:PORT per UAV (default: start the bundled mocks)")
+    run.add_argument("--ardupilot", metavar="PATH",
+                     help="sitl: start one ArduCopter SITL (this arducopter binary) per UAV, fly them, stop them")
     run.add_argument("--external-planners", metavar="I[,I...]",
                      help="sitl: UAVs whose planner runs elsewhere (`survnet plan`); prints their URLs and waits")
     run.add_argument("--external-timeout", type=float, metavar="S",

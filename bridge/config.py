@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +47,31 @@ class UavSection:
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
 
 
+def _check_executable(path: str) -> str | None:
+    if path and not (Path(path).expanduser().is_file() and os.access(Path(path).expanduser(), os.X_OK)):
+        return f"{path!r} is not an executable file (the path to an arducopter SITL binary)"
+    return None
+
+
+def _check_file(path: str) -> str | None:
+    if path and not Path(path).expanduser().is_file():
+        return f"{path!r}: no such file"
+    return None
+
+
+@dataclass(frozen=True)
+class ArduPilotSection:
+    """``sitl.ardupilot:`` keys: survnet starts one ArduCopter SITL per UAV itself (``--ardupilot PATH``)."""
+
+    # path to arducopter; "" = do not start any (bundled mocks or sitl.autopilots)
+    binary: str = field(default="", metadata={"check": _check_executable})
+    # --defaults file; "" = copter.parm beside the binary, else survnet's own
+    defaults: str = field(default="", metadata={"check": _check_file})
+    base_port: int = field(default=0, metadata={"min": 0, "max": 65525})  # 0 = free ports; else P + 10 i
+    start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
+    start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
+
+
 @dataclass(frozen=True)
 class SitlSection:
     """``sitl:`` keys: the flight-controller path (docs/SITL.md).
@@ -61,14 +87,20 @@ class SitlSection:
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
     telemetry_rate_hz: float = field(default=2.0, metadata={"min": 0.1})  # requested autopilot streams
-    position_source: str = field(default="local", metadata={"choices": ("local", "global")})
+    # auto: LOCAL_POSITION_NED from the bundled mocks (one shared origin), GLOBAL_POSITION_INT
+    # through the geodetic origin from external autopilots (each has its own EKF origin)
+    position_source: str = field(default="auto", metadata={"choices": ("auto", "local", "global")})
     origin_lat_deg: float = field(default=-35.363261, metadata={"min": -90.0, "max": 90.0})
     origin_lon_deg: float = field(default=149.165230, metadata={"min": -180.0, "max": 180.0})
     origin_alt_m: float = 584.0  # AMSL of the field's south-west corner (the NED origin)
     heartbeat_timeout_s: float = field(default=10.0, metadata={"min": 0.1})
     command_timeout_s: float = field(default=5.0, metadata={"min": 0.1})
     arm_timeout_s: float = field(default=90.0, metadata={"min": 0.1})  # real SITL: 20-75 s of boot
+    # autopilot s to wait for an EKF origin and a real position after boot (cold SITL: ~20 s)
+    boot_timeout_s: float = field(default=180.0, metadata={"min": 0.1})
     takeoff_timeout_s: float = field(default=60.0, metadata={"min": 0.1})
+    # mission watchdog: an autopilot silent this long (engine clock s) is a lost UAV
+    telemetry_timeout_s: float = field(default=5.0, metadata={"min": 0.1})
     land_at_end: bool = True
     # planners running elsewhere (`survnet plan`), bundled mocks only: UAV ids, e.g. "0,2"
     external_planners: str = ""
@@ -79,6 +111,19 @@ class SitlSection:
     ground_telemetry: GroundTelemetryParams = field(default_factory=GroundTelemetryParams)
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)
+    ardupilot: ArduPilotSection = field(default_factory=ArduPilotSection)
+
+    @property
+    def external(self) -> bool:
+        """The autopilots are not the bundled lockstep mocks (given URLs, or ArduPilot started by survnet)."""
+        return bool(self.autopilots or self.ardupilot.binary)
+
+    @property
+    def resolved_position_source(self) -> str:
+        """``position_source`` with ``auto`` resolved (see the key's comment)."""
+        if self.position_source != "auto":
+            return self.position_source
+        return "global" if self.external else "local"
 
 
 @dataclass(frozen=True)
@@ -117,6 +162,32 @@ class Scenario:
         # The ground model's field and step come from the top level, so they can never disagree.
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
+        _check_sitl_links(self)
+
+
+def _check_sitl_links(sc: "Scenario") -> None:
+    """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
+    s = sc.sitl
+    urls = [u.strip() for u in s.autopilots.split(",") if u.strip()]
+    if urls:
+        from bridge.sitl.link import parse_url  # pure parsing; the module's sockets are not opened
+
+        for u in urls:
+            parse_url(u)
+        if len(urls) != sc.uav.n_uavs:
+            raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
+    if urls and s.ardupilot.binary:
+        raise ValueError("sitl.autopilots and sitl.ardupilot.binary (--autopilot and --ardupilot) exclude each other")
+    ids = str(s.external_planners).replace(" ", "")
+    if ids:
+        if not all(x.isdigit() for x in ids.split(",") if x):
+            raise ValueError(f"sitl.external_planners: {s.external_planners!r} is not a list of UAV ids, e.g. 0,2")
+        bad = [int(x) for x in ids.split(",") if x and int(x) >= sc.uav.n_uavs]
+        if bad:
+            raise ValueError(f"sitl.external_planners: UAV ids {bad} outside 0..{sc.uav.n_uavs - 1}")
+        if s.external:
+            raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
+                             "sitl.autopilots or sitl.ardupilot.binary is set")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

@@ -31,13 +31,14 @@ import numpy as np
 from bridge.sitl import codec
 from bridge.sitl.core import PlannerCore, build_planner, world_streams
 from bridge.sitl.direct import geodetic_origin, mission_geometry
-from bridge.sitl.external import RemotePlanners, config_digest, parse_ids
+from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
 from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
 from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub, RadioModel
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, VehicleError, _advance, drive
+from bridge.sitl.vehicle_client import (ClientConfig, FlightMode, VehicleClient, VehicleError, _advance,
+                                        drive)
 from groundsim import boids
 from groundsim.metrics import step_metrics
 
@@ -90,15 +91,19 @@ class SitlRun:
         self.start_xy = initial_uav_positions(self.n, scenario.uav.initial_square_m, scenario.field_size_m)
         self.epoch_us = int(time.time() * 1e6)
         self.fleet = None
+        self.ardupilot = None  # bridge.sitl.ardupilot.ArduPilotFleet when survnet started the SITLs
+        self._closed = False
         self.nodes: list[PlannerNode | None] = [None] * self.n
         self.alive = np.ones(self.n, dtype=bool)  # UAV exists (not lost for good)
+        # UAV left GUIDED by someone else's hand (RC, a GCS, a failsafe): its planner stops commanding it
+        self.released = np.zeros(self.n, dtype=bool)
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
         self.mission_t0_s = 0.0
         self._planner_rngs = list(self.streams.planners)
         self.external_ids = parse_ids(scenario.sitl.external_planners, self.n)
-        if self.external_ids and scenario.sitl.autopilots:
+        if self.external_ids and scenario.sitl.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); sitl.autopilots is set")
         self.hosted_ids = [i for i in range(self.n) if i not in self.external_ids]
         self.remote: RemotePlanners | None = None
@@ -147,6 +152,11 @@ class SitlRun:
 
         s = self.sc.sitl
         self._wall0 = time.monotonic()
+        if s.ardupilot.binary:
+            self._launch_ardupilot()
+            self._wall0 = time.monotonic()  # the SITLs booted just now: the engine clock starts with them
+            self._start_world_and_nodes()
+            return
         if s.autopilots:
             self.autopilot_urls = [u.strip() for u in s.autopilots.split(",") if u.strip()]
             if len(self.autopilot_urls) != self.n:
@@ -161,6 +171,23 @@ class SitlRun:
         self.fleet.start()
         self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
         self._start_world_and_nodes()
+
+    def _launch_ardupilot(self) -> None:
+        """Start one arducopter per UAV at its start corner (``sitl.ardupilot``), cold, in its own folder."""
+        import tempfile
+
+        from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
+        from bridge.sitl.direct import autopilot_homes
+
+        a = self.sc.sitl.ardupilot
+        workdir = self.out_dir / "ardupilot" if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-ap-"))
+        self.ardupilot = ArduPilotFleet(a.binary, autopilot_homes(self.sc), self.sc.sitl.speedup, workdir,
+                                        resolve_defaults(a.binary, a.defaults), a.base_port, a.start_retries,
+                                        a.start_timeout_s)
+        try:
+            self.autopilot_urls = self.ardupilot.start()
+        finally:
+            self.events.extend(self.ardupilot.events)
 
     def _start_world_and_nodes(self) -> None:
         s = self.sc.sitl
@@ -187,9 +214,7 @@ class SitlRun:
         self.mission_t0_s = self.now()
 
     def _client_config(self) -> ClientConfig:
-        s = self.sc.sitl
-        return ClientConfig(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
-                            self.sc.uav.altitude_m, s.telemetry_rate_hz, s.position_source, self.origin)
+        return ClientConfig.from_scenario(self.sc, self.origin)
 
     def _connect_autopilot(self, i: int) -> VehicleClient:
         link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now,
@@ -264,8 +289,42 @@ class SitlRun:
         return self._last_xy.copy()
 
     def live_nodes(self) -> list[int]:
-        """UAVs whose planner is running."""
-        return [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
+        """UAVs whose planner is running (and commanding its vehicle)."""
+        return [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i] and not self.released[i]]
+
+    def watchdog(self, t: int) -> None:
+        """Mission faults seen on each hosted autopilot link, each an event, never a hang.
+
+        * closed link or no message for ``sitl.telemetry_timeout_s`` (engine clock): the UAV is lost
+          (its planner stops; it no longer relays in the metrics);
+        * a mode other than GUIDED set by anyone but us: the planner stops commanding that UAV (it
+          keeps relaying where its autopilot flies it).
+        """
+        limit = self.sc.sitl.telemetry_timeout_s
+        for i in np.flatnonzero(self.released & self.alive):
+            if self.nodes[i] is not None:  # keep reading it: its position is still truth for the metrics
+                try:
+                    self.nodes[i].client.pump()
+                except LinkError:
+                    pass
+        for i in self.live_nodes():
+            client = self.nodes[i].client
+            why = None
+            try:
+                client.pump()
+            except LinkError as exc:
+                why = f"autopilot link closed ({exc})"
+            if why is None and self.now() - client.last_rx_clock > limit:
+                why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:g} s)"
+            if why is not None:
+                self.events.append(f"step {t}: UAV {i} lost: {why}")
+                self.nodes[i].close()
+                self.nodes[i] = None
+                self.alive[i] = False
+            elif client.mode != FlightMode.GUIDED:
+                self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
+                                   "its planner stops commanding it")
+                self.released[i] = True
 
     def step(self, t: int, ground) -> None:
         """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""
@@ -352,17 +411,32 @@ class SitlRun:
         drive([node.client.prepare()], self.tick)
 
     def land(self) -> None:
-        """Land every live UAV (LAND mode, wait for disarm); best effort."""
-        live = [i for i in self.live_nodes()]
+        """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.
+
+        A UAV that cannot be landed (link gone, refused) is an event; the others still land.
+        """
+        live = [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
         ext = sorted(self.remote.live) if self.remote is not None else []
+
+        def one(i: int):
+            try:
+                yield from self.nodes[i].client.land()
+            except (VehicleError, LinkError) as exc:
+                self.events.append(f"landing UAV {i}: {exc}")
+
         try:
-            self._drive([self.nodes[i].client.land() for i in live], ext, "land", lambda: self.tick(0.5),
-                        max_ticks=2000)
+            self._drive([one(i) for i in live], ext, "land", lambda: self.tick(0.5), max_ticks=2000)
         except (VehicleError, LinkError, RuntimeError) as exc:
             self.events.append(f"landing: {exc}")
 
     def close(self) -> None:
-        """Close every link, server, tlog and the fleet (external planners are told the mission ended)."""
+        """Close every link, server, tlog, the fleet and launched SITLs (idempotent).
+
+        External planners are told the mission ended.
+        """
+        if self._closed:
+            return
+        self._closed = True
         if self.remote is not None:
             self.remote.end()
         for node in self.nodes:
@@ -376,6 +450,10 @@ class SitlRun:
                 s.close()
         if self.fleet is not None:
             self.fleet.close()
+        if self.ardupilot is not None:
+            for line in self.ardupilot.died():
+                self.events.append(line)
+            self.ardupilot.stop()
 
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
@@ -404,10 +482,12 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     rec = RunRecorder(steps, gp.n_agents, n, sc.output.record_stride)
     alive_log = np.zeros((steps, n), dtype=bool)
     partial = False
+    failure = None
     try:
         run.start()
         for t in range(steps):
             run.apply_faults(t)
+            run.watchdog(t)
             run.step(t, ground)
             for i in run.live_nodes():
                 d = run.nodes[i].last_decision
@@ -430,11 +510,28 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     except KeyboardInterrupt:
         partial = True
         run.land()
+    except Exception as exc:  # noqa: BLE001 - any failure: land what we can, keep what was computed
+        partial = True
+        failure = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        if isinstance(exc, (VehicleError, LinkError)):
+            failure = str(exc).splitlines()[0]
+        where = f"step {rec.done}" if rec.done else "start-up"
+        run.events.append(f"{where}: run failed: {failure}")
+        failure = f"at {where}: {failure}"
+        try:
+            run.land()
+        except Exception as land_exc:  # noqa: BLE001
+            run.events.append(f"landing after failure: {land_exc}")
+        if isinstance(exc, ExternalPlannerError):
+            run.close()
+            raise  # the world never started as asked: the CLI reports it and writes nothing
     finally:
         codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
                       for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None), "codec_s", 0.0)
         run.close()
     extra = {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
              "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
-             "uav_steps_alive": [int(x) for x in alive_log[:rec.done].sum(axis=0)]}
+             "uav_steps_alive": [int(x) for x in alive_log[:rec.done].sum(axis=0)],
+             "uavs_released": [int(i) for i in np.flatnonzero(run.released)], "failure": failure,
+             "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else []}
     return rec.result(partial, extra=extra)

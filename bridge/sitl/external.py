@@ -297,8 +297,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     rng = spawn_streams(sc.seed, n).planners[uav]
     core = PlannerCore(uav, build_planner(sc.planner, rng), s.tracking, mission_geometry(sc))
     tlog = TlogWriter(tlog_path, int(time.time() * 1e6)) if tlog_path else None
-    ccfg = ClientConfig(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
-                        sc.uav.altitude_m, s.telemetry_rate_hz, s.position_source, origin)
+    ccfg = ClientConfig.from_scenario(sc, origin)
     node = None
     heartbeat_every = max(1, int(round(1.0 / sc.dt_s)))
     try:

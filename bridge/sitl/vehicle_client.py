@@ -107,6 +107,14 @@ class ClientConfig:
     mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
     silence_timeout_s: float = 10.0  # wall seconds without any message = autopilot gone
 
+    @classmethod
+    def from_scenario(cls, scenario, origin: codec.GeodeticOrigin) -> "ClientConfig":
+        """The client settings of a scenario's ``sitl:`` section (one place for engine and ``survnet plan``)."""
+        s = scenario.sitl
+        return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
+                   scenario.uav.altitude_m, s.telemetry_rate_hz, s.resolved_position_source, origin,
+                   ready_timeout_s=s.boot_timeout_s)
+
 
 #: Streams every client asks for besides its own position: SYSTEM_TIME (the autopilot's clock,
 #: for timeouts) and SYS_STATUS (pre-arm health), both at 1 Hz.
@@ -140,6 +148,7 @@ class VehicleClient:
         self.prearm_ok: bool | None = None  # SYS_STATUS pre-arm bit; None = not reported
         self.boot_ms = -1  # the autopilot's own clock (latest time_boot_ms seen)
         self.last_rx_wall = time.monotonic()
+        self.last_rx_clock = clock()  # engine clock when anything last arrived (the mission watchdog)
         self._n_text = 0  # STATUSTEXTs received so far (to pick those that came with an ACK)
         self._acks: deque = deque(maxlen=50)
 
@@ -190,6 +199,7 @@ class VehicleClient:
         msgs = self.link.poll()
         if msgs:
             self.last_rx_wall = time.monotonic()
+            self.last_rx_clock = self.clock()
         self.handle(msgs)
         return msgs
 
@@ -301,11 +311,24 @@ class VehicleClient:
         """Wait until the EKF has an origin and a position (ArduPilot: ~20 s after a cold boot).
 
         A position counts only once it is real: LOCAL_POSITION_NED (sent only with an EKF
-        position) or a non-zero GLOBAL_POSITION_INT. Then, if the autopilot reports its pre-arm
-        state in SYS_STATUS, wait (within ``arm_timeout_s``) for the checks to pass.
+        position) or a non-zero GLOBAL_POSITION_INT. ArduPilot SITL reports a GPS position (about
+        10 s of vehicle time) before its EKF has an origin (about 20 s), so the origin must be
+        known too: HOME_POSITION or GPS_GLOBAL_ORIGIN (sent unasked when set; asked for with
+        REQUEST_MESSAGE each second meanwhile). Then, if the autopilot reports its pre-arm state in
+        SYS_STATUS, wait (within ``arm_timeout_s``) for the checks to pass.
         """
-        yield from self._wait(lambda: self.has_position, self.cfg.ready_timeout_s,
-                              "an EKF origin and position (non-zero position telemetry)")
+        asked = [-1e9]
+
+        def ready() -> bool:
+            if self.has_position and not self.home_known and self.autopilot_now() - asked[0] >= 1.0:
+                asked[0] = self.autopilot_now()
+                self.link.send(mavlink.MAVLink_command_long_message(
+                    self.target_system, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                    mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
+            return self.has_position and self.home_known
+
+        yield from self._wait(ready, self.cfg.ready_timeout_s,
+                              "an EKF origin (HOME_POSITION) and a real position (non-zero position telemetry)")
         try:
             yield from self._wait(lambda: self.prearm_ok is not False, self.cfg.arm_timeout_s, "pre-arm checks")
         except LinkTimeout:

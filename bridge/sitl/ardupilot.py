@@ -1,0 +1,252 @@
+"""Start, watch and stop one ArduCopter SITL (``arducopter``) per UAV.
+
+Each instance runs in its own working directory (it writes ``eeprom.bin``, ``logs/`` and
+``terrain/`` there) with its output kept in ``arducopter.log``, on ports chosen free at start:
+``--base-port P`` puts SERIAL0 on tcp P, SERIAL1/2 on P+2/P+3 (given before ``-I``, so ``-I`` no
+longer shifts it), and ``--rc-in-port`` moves the simulated RC input off the shared 5501+10i.
+
+ArduPilot SITL does not boot until a client connects to SERIAL0. A few starts of several
+instances at once were seen to exit silently within seconds of that first connection (cause not
+found upstream), so :meth:`ArduPilotFleet.start` connects a probe to each, waits for a HEARTBEAT
+and for SERIAL1 to listen (the boot got past the point where those deaths happen), and starts an
+instance again, up to ``retries`` times, saying which one died and the tail of its output.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+#: survnet's own minimal SITL defaults (bridge/sitl/ardupilot_defaults.parm), used when neither
+#: ``sitl.ardupilot.defaults`` nor a ``copter.parm`` beside the binary is there.
+OWN_DEFAULTS = Path(__file__).with_name("ardupilot_defaults.parm")
+
+
+class LaunchError(RuntimeError):
+    """An arducopter instance could not be started (missing binary, died at boot, no HEARTBEAT)."""
+
+
+def resolve_defaults(binary: str | Path, configured: str = "") -> Path:
+    """The ``--defaults`` file: the configured one, else ``copter.parm`` beside the binary, else survnet's own.
+
+    Raises:
+        LaunchError: a configured file that does not exist.
+    """
+    if configured:
+        path = Path(configured).expanduser()
+        if not path.is_file():
+            raise LaunchError(f"sitl.ardupilot.defaults: no such file: {configured}")
+        return path.resolve()
+    beside = Path(binary).expanduser().resolve().parent / "copter.parm"
+    return beside if beside.is_file() else OWN_DEFAULTS
+
+
+def command_line(binary: str, instance: int, sysid: int, home: str, speedup: float, defaults: Path,
+                 base_port: int | None = None, rc_in_port: int | None = None) -> list[str]:
+    """The arducopter argument list for one UAV (``--base-port`` before ``-I``, as SITL requires)."""
+    cmd = [str(binary), "--model", "quad", "--speedup", f"{speedup:g}", "--defaults", str(defaults)]
+    if base_port is not None:
+        cmd += ["--base-port", str(base_port)]
+    if rc_in_port is not None:
+        cmd += ["--rc-in-port", str(rc_in_port)]
+    return cmd + ["-I", str(instance), "--sysid", str(sysid), "--home", home, "-w"]
+
+
+def _free_block() -> int:
+    """A base port P with tcp P, P+2, P+3 free a moment ago (the instance's three serial ports)."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = s.getsockname()[1]
+        if base + 3 > 65535:
+            continue
+        ok = True
+        for p in (base, base + 2, base + 3):
+            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+                try:
+                    s.bind(("127.0.0.1", p))
+                except OSError:
+                    ok = False
+                    break
+        if ok:
+            return base
+    raise LaunchError("no free block of TCP ports for arducopter")
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening(port: int) -> bool:
+    """Something listens on tcp ``port`` (Linux: read /proc/net/tcp, connecting would take the port)."""
+    want = f":{port:04X}"
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        if any(f.split()[1].endswith(want) and f.split()[3] == "0A" for f in lines):
+            return True
+    return False
+
+
+def _tail(path: Path, n: int = 8) -> str:
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return "(no output)"
+    return " | ".join(line.strip() for line in lines[-n:] if line.strip()) or "(no output)"
+
+
+@dataclass
+class Instance:
+    """One running arducopter."""
+
+    index: int
+    proc: subprocess.Popen
+    workdir: Path
+    port: int
+
+    @property
+    def url(self) -> str:
+        """SERIAL0 as a link URL."""
+        return f"tcp:127.0.0.1:{self.port}"
+
+    @property
+    def log(self) -> Path:
+        """Its stdout and stderr."""
+        return self.workdir / "arducopter.log"
+
+
+class ArduPilotFleet:
+    """One arducopter per UAV, started cold, watched, and stopped.
+
+    Args:
+        binary: path to ``arducopter``.
+        homes: one ``LAT,LON,ALT,YAW`` per UAV (its start corner).
+        speedup: SITL ``--speedup``.
+        workdir: each instance runs in ``workdir/uav<i>``.
+        defaults: the ``--defaults`` parameter file.
+        base_port: 0 = free ports; else instance i on P + 10 i (ArduPilot's own scheme).
+        retries: starts of one instance before giving up.
+        boot_timeout_s: wall seconds for an instance's first HEARTBEAT and SERIAL1.
+    """
+
+    def __init__(self, binary: str | Path, homes: list[str], speedup: float, workdir: Path, defaults: Path,
+                 base_port: int = 0, retries: int = 3, boot_timeout_s: float = 30.0) -> None:
+        self.binary = str(Path(binary).expanduser())
+        if not (os.path.isfile(self.binary) and os.access(self.binary, os.X_OK)):
+            raise LaunchError(f"--ardupilot: {binary} is not an executable file (an arducopter SITL binary)")
+        self.homes = homes
+        self.speedup = speedup
+        self.workdir = Path(workdir)
+        self.defaults = defaults
+        self.base_port = base_port
+        self.retries = retries
+        self.boot_timeout_s = boot_timeout_s
+        self.instances: list[Instance | None] = [None] * len(homes)
+        self.events: list[str] = []
+
+    def start(self) -> list[str]:
+        """Start every instance (all at once, then each probed); returns their SERIAL0 URLs.
+
+        Raises:
+            LaunchError: an instance died or gave no HEARTBEAT ``retries`` times.
+        """
+        for i in range(len(self.homes)):
+            self.instances[i] = self._spawn(i)
+        for i in range(len(self.homes)):
+            for attempt in range(1, self.retries + 1):
+                problem = self._probe(self.instances[i])
+                if problem is None:
+                    break
+                self.events.append(f"arducopter {i} (attempt {attempt}): {problem}")
+                self._stop(self.instances[i])
+                if attempt == self.retries:
+                    raise LaunchError(f"arducopter instance {i} failed {self.retries} starts; last: {problem}")
+                self.instances[i] = self._spawn(i)
+        return [inst.url for inst in self.instances]
+
+    def _spawn(self, i: int) -> Instance:
+        wd = self.workdir / f"uav{i}"
+        wd.mkdir(parents=True, exist_ok=True)
+        base = _free_block() if self.base_port == 0 else self.base_port + 10 * i
+        rc_in = _free_udp_port() if self.base_port == 0 else None
+        cmd = command_line(self.binary, i, i + 1, self.homes[i], self.speedup, self.defaults, base, rc_in)
+        (wd / "command.txt").write_text(" ".join(cmd) + "\n")
+        with open(wd / "arducopter.log", "ab") as log:
+            proc = subprocess.Popen(cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)  # Ctrl-C goes to survnet, which stops them
+        return Instance(i, proc, wd, base)
+
+    def _probe(self, inst: Instance) -> str | None:
+        """Connect to SERIAL0 (which boots it), wait for a HEARTBEAT and SERIAL1; None if it is up."""
+        deadline = time.monotonic() + self.boot_timeout_s
+        sock = None
+        try:
+            while sock is None:
+                if inst.proc.poll() is not None:
+                    return f"exited with code {inst.proc.returncode} before listening: {_tail(inst.log)}"
+                try:
+                    sock = socket.create_connection(("127.0.0.1", inst.port), timeout=0.5)
+                except OSError:
+                    if time.monotonic() > deadline:
+                        return f"nothing listens on tcp {inst.port} after {self.boot_timeout_s:g} s: {_tail(inst.log)}"
+                    time.sleep(0.05)
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            sock.settimeout(0.2)
+            heartbeat = False
+            while not (heartbeat and _listening(inst.port + 2)):
+                if inst.proc.poll() is not None:
+                    return f"exited with code {inst.proc.returncode} during boot: {_tail(inst.log)}"
+                if time.monotonic() > deadline:
+                    return (f"no {'SERIAL1' if heartbeat else 'HEARTBEAT'} within {self.boot_timeout_s:g} s: "
+                            f"{_tail(inst.log)}")
+                try:
+                    data = sock.recv(4096)
+                except socket.timeout:
+                    continue
+                except OSError as exc:
+                    return f"SERIAL0 closed during boot ({exc}): {_tail(inst.log)}"
+                if not data:
+                    return f"SERIAL0 closed during boot: {_tail(inst.log)}"
+                msgs = parser.parse_buffer(data) or []
+                heartbeat = heartbeat or any(m.get_type() == "HEARTBEAT" for m in msgs)
+            # The deaths seen upstream happen within seconds of the first client: stay a moment.
+            time.sleep(min(1.0, 5.0 / max(self.speedup, 1.0)))
+            if inst.proc.poll() is not None:
+                return f"exited with code {inst.proc.returncode} just after boot: {_tail(inst.log)}"
+            return None
+        finally:
+            if sock is not None:
+                sock.close()
+
+    def died(self) -> list[str]:
+        """One line for each instance that has exited (index, code, tail of its output)."""
+        return [f"arducopter {inst.index} exited with code {inst.proc.returncode}: {_tail(inst.log)}"
+                for inst in self.instances if inst is not None and inst.proc.poll() is not None]
+
+    def _stop(self, inst: Instance | None) -> None:
+        if inst is None or inst.proc.poll() is not None:
+            return
+        inst.proc.send_signal(signal.SIGTERM)  # ArduPilot SITL prints "Exitting" and exits 0
+        try:
+            inst.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            inst.proc.kill()
+            inst.proc.wait(timeout=5.0)
+
+    def stop(self) -> None:
+        """Stop every instance (SIGTERM, then SIGKILL after 5 s); idempotent."""
+        for inst in self.instances:
+            self._stop(inst)
