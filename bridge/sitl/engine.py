@@ -97,6 +97,7 @@ class SitlRun:
         self.alive = np.ones(self.n, dtype=bool)  # UAV exists (not lost for good)
         # UAV left GUIDED by someone else's hand (RC, a GCS, a failsafe): its planner stops commanding it
         self.released = np.zeros(self.n, dtype=bool)
+        self._t = 0  # the mission step being run (for events)
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
@@ -137,9 +138,7 @@ class SitlRun:
         """Real time: pump every node (setpoints re-sent on time) until clock time ``t_s``."""
         while True:
             for i in self.live_nodes():
-                self.nodes[i].pump()
-                if self.nodes[i].last_decision is not None:
-                    self.nodes[i].service_setpoint(self.now())
+                self._guard(i, self._pump_and_resend, i)
             left = (t_s - self.now()) / self.sc.sitl.speedup
             if left <= 0:
                 return
@@ -301,6 +300,7 @@ class SitlRun:
           keeps relaying where its autopilot flies it).
         """
         limit = self.sc.sitl.telemetry_timeout_s
+        self._t = t
         for i in np.flatnonzero(self.released & self.alive):
             if self.nodes[i] is not None:  # keep reading it: its position is still truth for the metrics
                 try:
@@ -317,18 +317,42 @@ class SitlRun:
             if why is None and self.now() - client.last_rx_clock > limit:
                 why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:g} s)"
             if why is not None:
-                self.events.append(f"step {t}: UAV {i} lost: {why}")
-                self.nodes[i].close()
-                self.nodes[i] = None
-                self.alive[i] = False
+                self._lose(i, why)
             elif client.mode != FlightMode.GUIDED:
                 self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True
 
+    def _lose(self, i: int, why: str) -> None:
+        """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
+        self.events.append(f"step {self._t}: UAV {i} lost: {why}")
+        if self.nodes[i] is not None:
+            self.nodes[i].close()
+            self.nodes[i] = None
+        self.alive[i] = False
+
+    def _guard(self, i: int, fn: Callable, *args):
+        """``fn(*args)`` for node ``i``; a link failure makes UAV ``i`` lost instead of ending the run."""
+        try:
+            return fn(*args)
+        except LinkError as exc:
+            self._lose(i, f"link closed ({exc})")
+            return None
+
+    def _pump_and_resend(self, i: int) -> None:
+        self.nodes[i].pump()
+        if self.nodes[i].last_decision is not None:
+            self.nodes[i].service_setpoint(self.now())
+
+    def _decide(self, i: int, t: int, now_mission: float) -> None:
+        self.nodes[i].decide_phase(t, now_mission, self.now())
+        if (t % max(1, int(round(1.0 / self.dt)))) == 0:
+            self.nodes[i].client.send_heartbeat()
+
     def step(self, t: int, ground) -> None:
         """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""
         now_mission = t * self.dt
+        self._t = t
         r = self.remote
         if r is not None:
             r.step = t
@@ -343,7 +367,8 @@ class SitlRun:
         if r is not None and r.live:
             ext, t_ms = r.send(sorted(r.live), "view", t)
         for i in live:
-            self.nodes[i].view_phase(t, now_mission)
+            self._guard(i, self.nodes[i].view_phase, t, now_mission)
+        live = self.live_nodes()
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
             r.wait(ext, "view", t, t_ms)
@@ -351,9 +376,8 @@ class SitlRun:
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
         for i in live:
-            self.nodes[i].decide_phase(t, now_mission, self.now())
-            if (t % max(1, int(round(1.0 / self.dt)))) == 0:
-                self.nodes[i].client.send_heartbeat()
+            self._guard(i, self._decide, i, t, now_mission)
+        live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
         period = 1.0 / self.sc.sitl.setpoint_rate_hz
@@ -366,13 +390,12 @@ class SitlRun:
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
-                for i in live:
-                    self.nodes[i].pump()
-                    self.nodes[i].service_setpoint(self.now())
+                for i in self.live_nodes():
+                    self._guard(i, self._pump_and_resend, i)
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
-        for i in live:
-            self.nodes[i].client.pump()
+        for i in self.live_nodes():
+            self._guard(i, self.nodes[i].client.pump)
 
     def apply_faults(self, t: int) -> None:
         """Inject the faults scheduled at step ``t``."""

@@ -200,6 +200,10 @@ def test_print_homes_gives_each_start_corner_through_the_geodetic_origin(capsys)
     np.testing.assert_allclose(np.reshape(back, 2), [350.0, 350.0], atol=0.02)  # degE7 is ~1.1 cm
     assert alt == origin.alt_m and yaw == 0.0
     scen = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper_boids.yaml")
-    assert cli.main(["run", scen, "--print-homes"]) == 0
-    out = capsys.readouterr().out.splitlines()
+    assert cli.main(["run", scen, "--print-homes", "--set", "sitl.speedup=5"]) == 0
+    out = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("#")]
     assert len(out) == 4 and f"--home {homes[3]}" in out[3] and "-I 3 --sysid 4" in out[3]
+    # runnable as printed: the speed-up the run expects and a defaults file that exists
+    assert "--speedup 5 " in out[3] and " -w " in out[3]
+    defaults = out[3].split("--defaults ")[1].split()[0]
+    assert Path(defaults).is_file()
