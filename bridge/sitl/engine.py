@@ -273,6 +273,19 @@ class SitlRun:
 
         self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
+        if self.fleet is None:
+            self._check_speedup(ids)
+
+    def _check_speedup(self, ids: list[int]) -> None:
+        """External autopilots: the mission is paced by ``sitl.speedup``; a vehicle that runs at
+        another rate would fly each step for the wrong time, so that is a failure, not a warning."""
+        for i in ids:
+            rate = self.nodes[i].client.clock_rate()
+            if rate is not None and abs(rate - 1.0) > 0.25:
+                actual = rate * self.sc.sitl.speedup
+                raise VehicleError(f"autopilot {i} runs at {actual:.2g}x real time but sitl.speedup is "
+                                   f"{self.sc.sitl.speedup:g}: start it with --speedup {self.sc.sitl.speedup:g} "
+                                   f"or set sitl.speedup={actual:.2g}")
 
     # -- mission -------------------------------------------------------------------------------
     def truth_xy(self) -> np.ndarray:

@@ -147,6 +147,7 @@ class VehicleClient:
         self.home_known = False  # HOME_POSITION or GPS_GLOBAL_ORIGIN seen (EKF has an origin)
         self.prearm_ok: bool | None = None  # SYS_STATUS pre-arm bit; None = not reported
         self.boot_ms = -1  # the autopilot's own clock (latest time_boot_ms seen)
+        self._sync0: tuple[float, float] | None = None  # (engine clock, autopilot clock) at first sight
         self.last_rx_wall = time.monotonic()
         self.last_rx_clock = clock()  # engine clock when anything last arrived (the mission watchdog)
         self._n_text = 0  # STATUSTEXTs received so far (to pick those that came with an ACK)
@@ -162,6 +163,8 @@ class VehicleClient:
             boot_ms = getattr(m, "time_boot_ms", None)
             if boot_ms is not None and t != "SET_POSITION_TARGET_LOCAL_NED":
                 self.boot_ms = max(self.boot_ms, int(boot_ms))
+                if self._sync0 is None:
+                    self._sync0 = (self.clock(), self.boot_ms / 1000.0)
             if t == "HEARTBEAT":
                 if m.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                     continue
@@ -208,6 +211,18 @@ class VehicleClient:
         if self.boot_ms < 0:
             return self.clock()
         return self.boot_ms / 1000.0
+
+    def clock_rate(self) -> float | None:
+        """Autopilot seconds per engine second since its clock was first seen (None: too early to tell).
+
+        1.0 when the engine's idea of the autopilot's speed-up (``sitl.speedup``) is right.
+        """
+        if self._sync0 is None:
+            return None
+        dt_engine = self.clock() - self._sync0[0]
+        if dt_engine < 5.0:
+            return None
+        return (self.boot_ms / 1000.0 - self._sync0[1]) / dt_engine
 
     @property
     def silent_s(self) -> float:
