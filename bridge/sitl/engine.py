@@ -102,6 +102,7 @@ class SitlRun:
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
         self.mission_t0_s = 0.0
+        self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
         self._planner_rngs = list(self.streams.planners)
         self.external_ids = parse_ids(scenario.sitl.external_planners, self.n)
         if self.external_ids and scenario.sitl.external:
@@ -143,6 +144,25 @@ class SitlRun:
             if left <= 0:
                 return
             time.sleep(min(left, 0.02))
+
+    def _sleep_until_autopilots(self, steps: int) -> None:
+        """Real time: wait until every live autopilot's own clock shows ``steps`` dt since the mission began.
+
+        Pacing by the vehicles' clocks (SYSTEM_TIME at 10 Hz), not by wall time x ``sitl.speedup``,
+        keeps each step ``dt`` long for the vehicle even when a loaded machine slows a SITL down;
+        the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would).
+        A vehicle whose clock stops is left to the watchdog (bounded by ``telemetry_timeout_s``).
+        """
+        target = steps * self.dt
+        give_up = time.monotonic() + self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1.0
+        while True:
+            for i in self.live_nodes():
+                self._guard(i, self._pump_and_resend, i)
+            behind = [i for i in self.live_nodes()
+                      if self.nodes[i].client.autopilot_now() - self._mission_t0_ap.get(i, 0.0) < target - 1e-6]
+            if not behind or time.monotonic() > give_up:
+                return
+            time.sleep(0.002)
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -211,6 +231,7 @@ class SitlRun:
         self._prepare(list(self.hosted_ids), list(self.external_ids))
         # align the mission clock with the streams' phase (requested at the same tick by all)
         self.mission_t0_s = self.now()
+        self._mission_t0_ap = {i: self.nodes[i].client.autopilot_now() for i in self.hosted_ids}
 
     def _client_config(self) -> ClientConfig:
         return ClientConfig.from_scenario(self.sc, self.origin)
@@ -396,7 +417,7 @@ class SitlRun:
         period = 1.0 / self.sc.sitl.setpoint_rate_hz
         chunks = max(1, int(round(self.dt / period)))
         if self.fleet is None:
-            self._sleep_until(self.mission_t0_s + (t + 1) * self.dt)
+            self._sleep_until_autopilots(t + 1)
             return
         for k in range(chunks):
             self.fleet.advance(self.dt / chunks)

@@ -13,7 +13,7 @@ _HEADER = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Append-only ``.tlog`` file for one link.
+    """A ``.tlog`` file for one link (a new file: an old one of that name is replaced).
 
     Args:
         path: file to create (parent folders are made).
@@ -24,7 +24,7 @@ class TlogWriter:
     def __init__(self, path: str | Path, epoch_us: int = 0) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "ab", buffering=1 << 16)
+        self._fh = open(self.path, "wb", buffering=1 << 16)  # one flight per file, never appended
         self._epoch_us = int(epoch_us)
         self.frames = 0
 

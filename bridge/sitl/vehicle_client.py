@@ -106,6 +106,7 @@ class ClientConfig:
     mode_hold_s: float = 1.0  # GUIDED must hold this long before the client relies on it
     mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
     silence_timeout_s: float = 10.0  # wall seconds without any message = autopilot gone
+    clock_rate_hz: float = 1.0  # SYSTEM_TIME stream: the autopilot's clock (10 Hz paces real-time missions)
 
     @classmethod
     def from_scenario(cls, scenario, origin: codec.GeodeticOrigin) -> "ClientConfig":
@@ -113,12 +114,7 @@ class ClientConfig:
         s = scenario.sitl
         return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
                    scenario.uav.altitude_m, s.telemetry_rate_hz, s.resolved_position_source, origin,
-                   ready_timeout_s=s.boot_timeout_s)
-
-
-#: Streams every client asks for besides its own position: SYSTEM_TIME (the autopilot's clock,
-#: for timeouts) and SYS_STATUS (pre-arm health), both at 1 Hz.
-_AUX_STREAMS = (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_SYS_STATUS)
+                   ready_timeout_s=s.boot_timeout_s, clock_rate_hz=10.0 if s.external else 1.0)
 
 
 class VehicleClient:
@@ -314,13 +310,14 @@ class VehicleClient:
             raise CommandRejected(command, ack[0], list(self.statustext)[len(self.statustext) - new:])
 
     def request_streams(self) -> Iterator[None]:
-        """SET_MESSAGE_INTERVAL: own state at ``telemetry_rate_hz``, SYSTEM_TIME and SYS_STATUS at 1 Hz."""
+        """SET_MESSAGE_INTERVAL: own state at ``telemetry_rate_hz``, the autopilot's clock (SYSTEM_TIME)
+        at ``clock_rate_hz`` and its pre-arm health (SYS_STATUS) at 1 Hz."""
         msg_id = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED if self.cfg.position_source == "local"
                   else mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
-        interval_us = int(round(1e6 / self.cfg.telemetry_rate_hz))
-        yield from self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-        for aux in _AUX_STREAMS:
-            yield from self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, aux, 1_000_000)
+        for mid, rate_hz in ((msg_id, self.cfg.telemetry_rate_hz),
+                             (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, self.cfg.clock_rate_hz),
+                             (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0)):
+            yield from self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, int(round(1e6 / rate_hz)))
 
     def wait_ready(self) -> Iterator[None]:
         """Wait until the EKF has an origin and a position (ArduPilot: ~20 s after a cold boot).
