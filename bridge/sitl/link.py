@@ -329,7 +329,7 @@ class _SerialFd:
             lflag &= ~(termios.ECHO | termios.ECHONL | termios.ICANON | termios.ISIG | termios.IEXTEN)
             cflag &= ~(termios.CSIZE | termios.PARENB | termios.CSTOPB | getattr(termios, "CRTSCTS", 0))
             cflag |= termios.CS8 | termios.CREAD | termios.CLOCAL
-            cc[termios.VMIN] = 0
+            cc[termios.VMIN] = 1  # with O_NONBLOCK: no data is EAGAIN, so a 0-byte read means hang-up
             cc[termios.VTIME] = 0
             speed = SERIAL_BAUDS[baud]
             termios.tcsetattr(fd, termios.TCSANOW, [iflag, oflag, cflag, lflag, speed, speed, cc])
