@@ -157,6 +157,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    from bridge.sitl.link import parse_url
+
+    try:  # refuse a bad link URL before anything (tlog, planner) is made
+        for flag in ("autopilot", "radio", "ground"):
+            parse_url(getattr(args, flag))
+    except ValueError as exc:
+        print(f"survnet: error: --{flag}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return run_plan(scenario, args.uav, args.autopilot, args.radio, args.ground, tlog_path=args.tlog,
@@ -211,7 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>)")
     run.add_argument("--engine", help="inprocess (default) or sitl (MAVLink, bundled mocks or --autopilot)")
     run.add_argument("--autopilot", metavar="URL[,URL...]",
-                     help="sitl: external autopilots, one tcp:HOST:PORT per UAV (default: start the bundled mocks)")
+                     help="sitl: external autopilots, one link URL per UAV: tcp:HOST:PORT, udpin:HOST:PORT, "
+                          "udpout:HOST:PORT, tcpin:HOST:PORT or DEVICE:BAUD (default: start the bundled mocks)")
     run.add_argument("--external-planners", metavar="I[,I...]",
                      help="sitl: UAVs whose planner runs elsewhere (`survnet plan`); prints their URLs and waits")
     run.add_argument("--external-timeout", type=float, metavar="S",
@@ -241,9 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="one UAV's planner alone, joining a `survnet run --external-planners` world")
     pl.add_argument("scenario", help="the scenario YAML the world runs (same file, seed and --set overrides)")
     pl.add_argument("--uav", type=int, required=True, help="this planner's UAV id (0-based)")
-    pl.add_argument("--autopilot", required=True, metavar="URL", help="its autopilot, tcp:HOST:PORT")
-    pl.add_argument("--radio", required=True, metavar="URL", help="the radio hub, tcp:HOST:PORT")
-    pl.add_argument("--ground", required=True, metavar="URL", help="the ground-telemetry source, tcp:HOST:PORT")
+    pl.add_argument("--autopilot", required=True, metavar="URL", help="its autopilot: tcp:, tcpin:, udpin:, udpout:HOST:PORT or DEVICE:BAUD")
+    pl.add_argument("--radio", required=True, metavar="URL", help="the radio hub (the world's TCP server), tcp:HOST:PORT")
+    pl.add_argument("--ground", required=True, metavar="URL", help="the ground-telemetry source (the world's TCP server), tcp:HOST:PORT")
     pl.add_argument("--seed", type=int, help="the run's seed (default: the scenario's)")
     pl.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario overrides, as given to the world")
     pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")

@@ -35,6 +35,19 @@ class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the file and the key."""
 
 
+def _check_link_urls(value: str) -> str | None:
+    """Why a list of link URLs is refused (bridge.sitl.link.parse_url's one-line reason), or None."""
+    if not value.strip():
+        return None
+    from bridge.sitl.link import parse_urls  # lazily: pymavlink is only needed once links are named
+
+    try:
+        parse_urls(value)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 @dataclass(frozen=True)
 class UavSection:
     """``uav:`` keys: the relay swarm's geometry and how the vehicles move."""
@@ -55,7 +68,8 @@ class SitlSection:
     engines see the same vehicle and the same observations.
     """
 
-    autopilots: str = ""  # comma-separated URLs (tcp:HOST:PORT), one per UAV; "" = the bundled mocks
+    # comma-separated link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; "" = the bundled mocks
+    autopilots: str = field(default="", metadata={"check": _check_link_urls})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
     lockstep: bool = True  # bundled mocks only: deterministic, faster than real time
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up

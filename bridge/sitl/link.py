@@ -4,8 +4,9 @@ A :class:`MavLink` wraps one transport: ``send(msg)`` encodes with this end's id
 ``poll(timeout_s)`` returns every well-formed message that has arrived (bad frames and NaN fields
 dropped by :class:`~bridge.sitl.codec.FastDecoder`), and every frame both ways goes to the link's
 ``.tlog`` with the injected clock's timestamp. The interface is the same for every transport, so
-nothing above this module knows which one it has. :class:`Server` accepts TCP links (the ground
-station and the radio hub are servers; planners are clients).
+nothing above this module knows which one it has. :class:`Server` accepts TCP links and
+:class:`UdpServer` one link per UDP peer address, with the same interface (the ground station and
+the radio hub are servers; planners are clients).
 
 URLs (:func:`parse_url`), with pymavlink's ``mavutil`` semantics:
 
@@ -22,8 +23,9 @@ URLs (:func:`parse_url`), with pymavlink's ``mavutil`` semantics:
   a serial port, raw 8N1 without flow control, default 115200 baud.
 
 Framing: a byte stream (TCP, serial) may split frames anywhere and the decoder reassembles them;
-over UDP every frame goes in its own datagram (as ArduPilot sends), so no frame is ever split
-across datagrams. UDP has no connection: a UDP link never raises :class:`LinkClosed` because a peer
+over UDP a frame is never split across datagrams: ``send``/``send_frame`` put one frame in one
+datagram (as ArduPilot sends), ``send_frames`` packs whole frames into datagrams of at most
+:data:`MAX_DATAGRAM_BYTES`. UDP has no connection: a UDP link never raises :class:`LinkClosed` because a peer
 went away (``poll()`` keeps returning ``[]``; a dead peer shows as telemetry silence) and a frame
 that cannot be delivered (no peer yet, ICMP refused, socket buffer full) is dropped and counted in
 :attr:`MavLink.frames_unsent`, as UDP drops it.
@@ -152,6 +154,31 @@ def parse_url(url: str, check_device: bool = True) -> LinkUrl:
     if ":" in host or any(c.isspace() for c in host):
         raise LinkUrlError(url, f"bad host {host!r} (IPv6 addresses are not supported)")
     return LinkUrl(_NET_SCHEMES[scheme.lower()], host=host, port=_parse_port(url, port))
+
+
+def split_urls(text: str) -> list[str]:
+    """Split a comma-separated list of link URLs (``sitl.autopilots``, ``--autopilot``).
+
+    A serial ``DEVICE,BAUD`` holds a comma itself: a piece that is only digits and follows a
+    device path without a baud is that device's baud (``/dev/ttyUSB0,57600,udpin:0.0.0.0:14551``
+    is two URLs). Empty pieces are dropped.
+    """
+    out: list[str] = []
+    for piece in (p.strip() for p in text.split(",")):
+        if not piece:
+            continue
+        prev = out[-1] if out else ""
+        if piece.isdigit() and prev.startswith(("/", "./", "../")) and "," not in prev \
+                and not prev.rpartition(":")[2].isdigit():
+            out[-1] = f"{prev},{piece}"
+        else:
+            out.append(piece)
+    return out
+
+
+def parse_urls(text: str, check_device: bool = True) -> list[LinkUrl]:
+    """:func:`parse_url` of every URL in a comma-separated list (see :func:`split_urls`)."""
+    return [parse_url(u, check_device) for u in split_urls(text)]
 
 
 def _parse_serial(url: str, text: str, check_device: bool) -> LinkUrl:
@@ -293,17 +320,11 @@ class _DatagramPort:
             return data
 
     def write(self, frames: list[bytes], block: bool = True) -> int:
-        """One frame per datagram; returns how many frames could not be sent (dropped, as UDP does)."""
+        """Send the frames (see :func:`_sendto_frames`); returns how many were dropped."""
         if self.peer is None:
             return len(frames)  # udpin before anyone spoke: nobody to send to
-        unsent = 0
-        for f in frames:
-            try:
-                self.bytes_out += self._sock.sendto(f, self.peer)
-            except OSError as exc:
-                if exc.errno not in _UDP_TRANSIENT:
-                    raise _Gone(str(exc)) from None
-                unsent += 1
+        sent, unsent = _sendto_frames(self._sock, self.peer, frames)
+        self.bytes_out += sent
         return unsent
 
     def close(self) -> None:
@@ -311,6 +332,37 @@ class _DatagramPort:
             self._sock.close()
         except OSError:
             pass
+
+
+#: A datagram carries several frames of one send_frames() call up to this size (bytes), below any
+#: path MTU, so a batch (100 ADSB_VEHICLE of a step) is a few datagrams, not a hundred, and does
+#: not overrun a receive buffer (~200 datagrams on Linux by default) while the reader is busy.
+MAX_DATAGRAM_BYTES = 1200
+
+
+def _sendto_frames(sock: socket.socket, peer: tuple, frames: list[bytes]) -> tuple[int, int]:
+    """Send whole frames to ``peer``, packed greedily into datagrams of at most MAX_DATAGRAM_BYTES
+    (a single larger frame goes alone); a frame is never split. A lone frame (send/send_frame) is
+    one datagram, as ArduPilot sends.
+
+    Returns:
+        (bytes handed to the kernel, frames dropped because the datagram could not be sent).
+    """
+    sent = unsent = 0
+    i = 0
+    while i < len(frames):
+        j, size = i + 1, len(frames[i])
+        while j < len(frames) and size + len(frames[j]) <= MAX_DATAGRAM_BYTES:
+            size += len(frames[j])
+            j += 1
+        try:
+            sent += sock.sendto(frames[i] if j == i + 1 else b"".join(frames[i:j]), peer)
+        except OSError as exc:
+            if exc.errno not in _UDP_TRANSIENT:
+                raise _Gone(str(exc)) from None
+            unsent += j - i
+        i = j
+    return sent, unsent
 
 
 class _SerialFd:
@@ -623,6 +675,117 @@ class Server:
 
     def close(self) -> None:
         """Stop listening."""
+        try:
+            self._sock.close()
+        except OSError:
+            pass
+
+
+#: Datagrams a UDP server keeps for one peer that is not reading; older ones are dropped, as a
+#: full socket buffer drops them.
+_MAX_QUEUED_DATAGRAMS = 4096
+
+
+class _PeerPort:
+    """One peer of a :class:`UdpServer`: datagrams from its address, replies to it, on the shared socket."""
+
+    datagram = True
+
+    def __init__(self, server: "UdpServer", peer: tuple) -> None:
+        from collections import deque
+
+        self._srv = server
+        self.selectable = server._sock  # noqa: SLF001 - the server's socket wakes every peer's select
+        self.peer = peer
+        self.queue: deque[bytes] = deque(maxlen=_MAX_QUEUED_DATAGRAMS)
+        self.bytes_out = 0
+
+    def recv(self) -> bytes | None:
+        if not self.queue:
+            self._srv._pump()  # noqa: SLF001 - the demultiplexer fills every peer's queue
+        return self.queue.popleft() if self.queue else None
+
+    def write(self, frames: list[bytes], block: bool = True) -> int:
+        if self._srv.closed:
+            raise _Gone("server closed")
+        sent, unsent = _sendto_frames(self._srv._sock, self.peer, frames)  # noqa: SLF001
+        self.bytes_out += sent
+        return unsent
+
+    def close(self) -> None:
+        self._srv._forget(self)  # noqa: SLF001 - the next datagram from this address is a new peer
+
+
+class UdpServer:
+    """A bound UDP socket handing out one :class:`MavLink` per peer address, like :class:`Server`.
+
+    UDP has no accept: the first datagram from a new (address, port) is a new client, whose link
+    :meth:`accept` returns; every later datagram from it goes to that link, and its replies go
+    back to that address. A restarted client (new source port) is a new link; closing a link
+    makes its address new again. A client that goes silent is not noticed here (no connection):
+    whoever uses the links must watch for silence. Same constructor and interface as
+    :class:`Server`.
+
+    Args:
+        port: UDP port on ``host`` (0 = a free one; see :attr:`port`).
+        sysid, compid: identity of what this server sends.
+        clock: timestamps for tlogs.
+    """
+
+    def __init__(self, port: int, sysid: int, compid: int, clock: Callable[[], float], host: str = "127.0.0.1") -> None:
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((host, port))
+        except OSError as exc:
+            self._sock.close()
+            raise LinkError(f"cannot listen on udpin:{host}:{port}: {exc.strerror}") from None
+        self._sock.setblocking(False)
+        self.host = host
+        self.port = self._sock.getsockname()[1]
+        self._ids = (sysid, compid)
+        self._clock = clock
+        self._peers: dict[tuple, _PeerPort] = {}
+        self._new: list[MavLink] = []
+        self.closed = False
+
+    @property
+    def url(self) -> str:
+        """``udpout:HOST:PORT``: what a client passes to :func:`connect` to reach this server."""
+        return f"udpout:{self.host}:{self.port}"
+
+    def _pump(self) -> None:
+        """Read every waiting datagram into its peer's queue (new peers become pending links)."""
+        if self.closed:
+            raise _Gone("server closed")
+        for _ in range(_MAX_DATAGRAMS_PER_POLL):
+            try:
+                data, addr = self._sock.recvfrom(1 << 16)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if exc.errno in _UDP_TRANSIENT:
+                    continue
+                raise _Gone(str(exc)) from None
+            port = self._peers.get(addr)
+            if port is None:
+                port = self._peers[addr] = _PeerPort(self, addr)
+                self._new.append(MavLink(port, *self._ids, self._clock, name=f"{self.url}<-{addr[0]}:{addr[1]}"))
+            port.queue.append(data)
+
+    def _forget(self, port: _PeerPort) -> None:
+        if self._peers.get(port.peer) is port:
+            del self._peers[port.peer]
+
+    def accept(self) -> list[MavLink]:
+        """Links of peers heard for the first time since the last call (non-blocking)."""
+        if not self.closed:
+            self._pump()
+        out, self._new = self._new, []
+        return out
+
+    def close(self) -> None:
+        """Stop listening; every peer's link then raises LinkClosed."""
+        self.closed = True
         try:
             self._sock.close()
         except OSError:

@@ -25,8 +25,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.sitl import codec
-from bridge.sitl.link import (LinkClosed, LinkError, LinkUrl, LinkUrlError, connect, free_port,
-                              parse_url)
+from bridge.sitl.link import (MAX_DATAGRAM_BYTES, LinkClosed, LinkError, LinkUrl, LinkUrlError, UdpServer, connect,
+                              free_port, parse_url, parse_urls, service_planner_links, split_urls)
 from bridge.sitl.tlog import TlogWriter, read_tlog
 from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, drive
 from mock_autopilot.fleet import MockFleet
@@ -154,6 +154,41 @@ def test_connect_refuses_a_bad_url_before_opening_anything():
         connect("udpin:127.0.0.1:0", 255, 191, _clock)
 
 
+def test_split_urls_keeps_a_serial_device_with_its_comma_baud():
+    assert split_urls("/dev/ttyUSB0,57600,udpin:0.0.0.0:14551") == ["/dev/ttyUSB0,57600", "udpin:0.0.0.0:14551"]
+    assert split_urls(" tcp:a:1 , tcp:b:2 ,") == ["tcp:a:1", "tcp:b:2"]
+    assert split_urls("/dev/a:57600,/dev/b,921600") == ["/dev/a:57600", "/dev/b,921600"]
+    assert split_urls("/dev/a,57600,9600") == ["/dev/a,57600", "9600"]  # the stray 9600 is then refused
+    with pytest.raises(LinkUrlError, match="'9600': no scheme"):
+        parse_urls("/dev/a,57600,9600", check_device=False)
+
+
+def test_config_refuses_bad_autopilot_urls_at_load_time():
+    from bridge.config import ConfigError, scenario_from_dict
+
+    sc = scenario_from_dict({"sitl": {"autopilots": "udpin:127.0.0.1:14550,tcp:127.0.0.1:5770"}})
+    assert sc.sitl.autopilots.startswith("udpin:")
+    with pytest.raises(ConfigError, match=r"sitl.autopilots: bad link URL 'udpout:127.0.0.1:65536'"):
+        scenario_from_dict({"sitl": {"autopilots": "tcp:127.0.0.1:5760,udpout:127.0.0.1:65536"}})
+
+
+@pytest.mark.parametrize("flag, url", [("--autopilot", "udpin:127.0.0.1:0"), ("--radio", "tcp:h:x"),
+                                       ("--ground", "smoke:1:2"), ("--autopilot", "/dev/survnet-no-such-tty:57600")])
+def test_survnet_plan_refuses_a_bad_url_with_exit_2_before_anything_starts(tmp_path, capsys, flag, url):
+    from bridge.cli import main
+
+    urls = {"--autopilot": "tcp:127.0.0.1:5760", "--radio": "tcp:127.0.0.1:5761", "--ground": "tcp:127.0.0.1:5762"}
+    urls[flag] = url
+    tlog = tmp_path / "uav0.tlog"
+    argv = ["plan", "--uav", "0", "scenarios/paper_boids.yaml", "--tlog", str(tlog), "--connect-timeout", "0.1"]
+    for k, v in urls.items():
+        argv += [k, v]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"survnet: error: {flag}: bad link URL {url!r}") and "\n" not in err
+    assert not tlog.exists()
+
+
 # -- open failures ----------------------------------------------------------------------------------
 
 def test_tcp_nobody_listening_raises_link_error_after_the_timeout():
@@ -243,7 +278,7 @@ def test_udpin_replies_to_whoever_sent_last_and_udpout_hears_it():
             link.close()
 
 
-def test_udp_sends_one_frame_per_datagram_and_logs_each():
+def test_udp_never_splits_a_frame_across_datagrams_and_logs_each():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", 0))
         rx.settimeout(1.0)
@@ -252,15 +287,26 @@ def test_udp_sends_one_frame_per_datagram_and_logs_each():
             tlog = TlogWriter(Path(d) / "u.tlog", 0)
             link = connect(f"udpout:127.0.0.1:{port}", 255, 191, _clock, tlog=tlog)
             enc = codec.new_encoder(3, 1)
-            frames = [codec.pack(enc, mavlink.MAVLink_named_value_int_message(i, b"cov", i)) for i in range(5)]
-            link.send_frames(frames)
+            frames = [codec.pack(enc, mavlink.MAVLink_named_value_int_message(i, b"cov", i)) for i in range(100)]
+            # a lone frame is one datagram (as ArduPilot sends)
             link.send_frame(frames[0])
-            got = [rx.recv(65536) for _ in range(6)]
-            assert got == frames + frames[:1]  # each datagram is exactly one whole frame
-            assert link.bytes_out == sum(map(len, got))
+            link.send(mavlink.MAVLink_named_value_int_message(7, b"cov", 7))
+            assert rx.recv(65536) == frames[0]
+            lone = rx.recv(65536)
+            # a batch is packed into datagrams of whole frames, none above MAX_DATAGRAM_BYTES
+            link.send_frames(frames)
+            got = []
+            while sum(map(len, got)) < sum(map(len, frames)):
+                got.append(rx.recv(65536))
+            assert 1 < len(got) < len(frames) and all(len(g) <= MAX_DATAGRAM_BYTES for g in got)
+            assert b"".join(got) == b"".join(frames)
+            for g in got:  # each datagram decodes alone: no frame was cut
+                dec = codec.FastDecoder()
+                assert len(dec.feed(g)) == len(g) // len(frames[0]) and dec.dropped == 0
+            assert link.bytes_out == len(frames[0]) + len(lone) + sum(map(len, got))
             link.close()
             tlog.close()
-            assert [f for _, f in read_tlog(Path(d) / "u.tlog")] == got
+            assert [f for _, f in read_tlog(Path(d) / "u.tlog")] == [frames[0], lone] + frames
 
 
 def test_udp_poll_never_raises_for_a_dead_or_absent_peer():
@@ -302,6 +348,76 @@ def test_udp_garbage_datagram_is_dropped_and_the_next_frame_decoded():
         assert server.dropped >= 1
     finally:
         server.close()
+
+
+# -- UDP server (one link per peer address) ---------------------------------------------------------
+
+def test_udp_server_hands_out_one_link_per_peer_and_identifies_planners():
+    srv = UdpServer(0, codec.GROUND_STATION_SYSID, 1, _clock)
+    assert srv.url == f"udpout:127.0.0.1:{srv.port}"
+    clients = [connect(srv.url, uav + 1, codec.PLANNER_COMPID, _clock) for uav in range(3)]
+    links, pending, seen = {}, [], []
+    try:
+        for c in clients:
+            c.send(codec.heartbeat_gcs())
+        deadline = time.monotonic() + 2.0
+        while len(links) < 3 and time.monotonic() < deadline:
+            select.select([srv._sock], [], [], 0.05)  # noqa: SLF001
+            pending = service_planner_links(srv, pending, links, lambda u, m: seen.append(u))
+        assert sorted(links) == [0, 1, 2] and pending == []
+        for uav, link in links.items():  # each reply reaches only its own peer
+            link.send(codec.marker_message(1000 + uav))
+        for uav, c in enumerate(clients):
+            msgs = c.poll(1.0)
+            assert [int(m.time_boot_ms) for m in msgs] == [1000 + uav]
+        # a restarted planner (new source port) replaces the old link of the same UAV
+        old = links[1]
+        clients[1].close()
+        clients[1] = connect(srv.url, 2, codec.PLANNER_COMPID, _clock)
+        clients[1].send(codec.heartbeat_gcs())
+        time.sleep(0.05)
+        pending = service_planner_links(srv, pending, links, lambda u, m: seen.append(u))
+        assert links[1] is not old and old.closed
+        links[1].send(codec.marker_message(5))
+        assert [int(m.time_boot_ms) for m in clients[1].poll(1.0)] == [5]
+        # a peer that goes silent is no error (UDP); a closed server is
+        assert links[0].poll() == []
+        srv.close()
+        with pytest.raises(LinkClosed):
+            links[0].poll()
+    finally:
+        srv.close()
+        for c in clients:
+            c.close()
+
+
+@pytest.mark.e2e
+def test_sitl_run_with_the_ground_and_radio_links_over_udp_gives_the_tcp_run(monkeypatch):
+    """The world's ground-telemetry and radio servers as UdpServers (planners on udpout: links):
+    lockstep over UDP gives the same metrics and trajectories as over TCP."""
+    from bridge.config import scenario_from_dict
+    from bridge.sitl import link as link_module
+    from bridge.sitl.engine import run_sitl
+
+    sc = scenario_from_dict({"seed": 11, "steps": 40, "ground": {"n_agents": 100}, "engine": "sitl",
+                             "uav": {"mobility": "multicopter"}, "planner": {"kind": "relay"},
+                             "sitl": {"mock_base_port": 0}, "output": {"plots": False}})
+    tcp = run_sitl(sc)
+    made = []
+
+    class CountingUdpServer(UdpServer):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            made.append(self)
+
+    monkeypatch.setattr(link_module, "Server", CountingUdpServer)
+    udp = run_sitl(sc)
+    assert len(made) == 2 and all(srv.closed for srv in made)  # the ground station and the radio hub
+    assert udp.steps_done == tcp.steps_done == 40 and not udp.partial
+    np.testing.assert_array_equal(udp.components, tcp.components)
+    np.testing.assert_array_equal(udp.coverage, tcp.coverage)
+    np.testing.assert_array_equal(udp.uav_xy, tcp.uav_xy)
+    assert not udp.extra["events"], udp.extra["events"]
 
 
 # -- serial through a pseudo-terminal ---------------------------------------------------------------
