@@ -724,3 +724,68 @@ def test_arducopter_serial0_udpclient_boots_at_once_and_acks_over_udpin(arducopt
     assert link.frames_unsent == 0 and link.bytes_in > 0
     print(f"arducopter over udpin: first HEARTBEAT {t_hb:.2f} s after start, ACK in {t_ack * 1000:.0f} ms, "
           f"{n} GLOBAL_POSITION_INT in 2 s wall")
+
+
+@pytest.mark.e2e
+@pytest.mark.ardupilot
+@pytest.mark.slow
+@pytest.mark.skipif(not BIN, reason="SURVNET_ARDUPILOT_BIN not set (path to an arducopter SITL binary)")
+def test_sitl_run_against_two_arducopters_over_udp(tmp_path):
+    """The whole mission (GUIDED, arm, takeoff, 20 steps of setpoints, LAND) with every autopilot
+    link on ``udpin:``, each arducopter sending SERIAL0 there (``--serial0 udpclient:``)."""
+    from bridge.config import scenario_from_dict
+    from bridge.inprocess import initial_uav_positions
+    from bridge.sitl.direct import autopilot_homes
+    from bridge.sitl.engine import run_sitl
+
+    n, speedup = 2, 5
+    ports = [free_port(udp=True) for _ in range(n)]
+    sc = scenario_from_dict({
+        "seed": 1, "steps": 20, "ground": {"n_agents": 50}, "engine": "sitl", "output": {"plots": False},
+        "uav": {"n_uavs": n, "mobility": "multicopter"},
+        "sitl": {"autopilots": ",".join(f"udpin:127.0.0.1:{p}" for p in ports), "speedup": float(speedup),
+                 "position_source": "global", "arm_timeout_s": 120.0, "takeoff_timeout_s": 90.0,
+                 "heartbeat_timeout_s": 60.0},
+    })
+    homes = autopilot_homes(sc)
+    procs, logs = [], []
+    try:
+        for i in range(n):
+            d = tmp_path / f"ap{i}"
+            d.mkdir()
+            logs.append(open(d / "arducopter.log", "wb"))
+            cmd = [BIN, "--model", "quad", "--speedup", str(speedup), "-I", str(i), "--base-port",
+                   str(_free_base_port()), "--sysid", str(i + 1), "--home", homes[i], "-w",
+                   "--serial0", f"udpclient:127.0.0.1:{ports[i]}"]
+            if DEFAULTS and os.path.exists(DEFAULTS):
+                cmd[1:1] = ["--defaults", DEFAULTS]
+            # they start sending at once: the engine's udpin links bind within a second, and
+            # whatever came before (boot text, a HEARTBEAT) is simply not heard
+            procs.append(subprocess.Popen(cmd, cwd=d, stdout=logs[-1], stderr=subprocess.STDOUT))
+        # With SERIAL0 on UDP they boot without a client. Let them pass "ArduPilot Ready" and the
+        # one-off flight-mode RC read that follows it (which silently overrides a GUIDED set
+        # before it; ARCHITECTURE.md, Boot) before the engine sets GUIDED: 3 s wall = 15 s vehicle.
+        time.sleep(3.0)
+        t0 = time.monotonic()
+        r = run_sitl(sc, out_dir=tmp_path)
+        wall = time.monotonic() - t0
+        dead = [(i, p.returncode) for i, p in enumerate(procs) if p.poll() is not None]
+        assert not dead, (dead, [(tmp_path / f"ap{i}" / "arducopter.log").read_bytes()[-1500:] for i, _ in dead])
+        assert r.steps_done == 20 and not r.partial, r.extra
+        start = initial_uav_positions(n, 300.0, 1000.0)
+        assert np.all(np.abs(r.uav_xy[0] - start) < 20.0)
+        assert not any("landing:" in e for e in r.extra["events"]), r.extra["events"]
+        for i in range(n):
+            assert (tmp_path / "tlogs" / f"uav{i}.tlog").stat().st_size > 0
+        print(f"sitl run over UDP against {n} arducopters at {speedup}x: {wall:.1f} s wall")
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+        for f in logs:
+            f.close()
