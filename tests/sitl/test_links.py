@@ -490,13 +490,18 @@ class _PtyToTcp:
                     data = b""
                     time.sleep(0.01)
                 if data:
-                    self.sock.sendall(data)
+                    try:
+                        self.sock.sendall(data)
+                    except OSError:
+                        return
                     self.bytes[0] += len(data)
             if self.sock in r:
                 try:
                     data = self.sock.recv(65536)
                 except BlockingIOError:
                     continue
+                except OSError:  # the mock closed (end of the run): the cable is unplugged
+                    return
                 if not data:
                     return
                 os.write(self.master, data)
@@ -541,6 +546,44 @@ def test_vehicle_client_flies_the_mock_through_a_pty_serial_link(pty_pair, tmp_p
             pump.close()
         fleet.close()
     assert (tmp_path / "serial.tlog").stat().st_size > 0
+
+
+@pytest.mark.e2e
+def test_survnet_plan_on_a_companion_computer_talks_to_its_autopilot_over_a_uart(pty_pair):
+    """`survnet plan` with ``--autopilot DEVICE:921600``: the planner's autopilot link is a pty whose
+    far end is pumped to the world's mock (a UART to the flight controller), ground and radio on TCP."""
+    from bridge.config import scenario_from_dict
+    from bridge.sitl.engine import run_sitl
+    from bridge.sitl.external import run_plan
+
+    master, path = pty_pair
+    sc = scenario_from_dict({"seed": 3, "steps": 30, "ground": {"n_agents": 60}, "uav": {"mobility": "multicopter"},
+                             "engine": "sitl", "output": {"plots": False},
+                             "sitl": {"mock_base_port": 0, "external_planners": "1"}})
+    urls, started, result = {}, threading.Event(), {}
+
+    def announce(u):
+        urls.update(u)
+        started.set()
+
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world.start()
+    pump = None
+    try:
+        assert started.wait(30)
+        pump = _PtyToTcp(master, parse_url(urls[1]["autopilot"]).port)
+        logs = []
+        assert run_plan(sc, 1, f"{path}:921600", urls[1]["radio"], urls[1]["ground"], log=logs.append) == 0, logs
+        assert any(f"autopilot {path}:921600" in m for m in logs), logs
+    finally:
+        world.join(120)
+        if pump is not None:
+            pump.close()
+    r = result["r"]
+    assert r.steps_done == 30 and not r.partial, r.extra["events"]
+    assert not any("killed" in e for e in r.extra["events"]), r.extra["events"]
+    assert float(np.hypot(*(r.uav_xy[-1, 1] - r.uav_xy[0, 1]))) > 2.0  # the UART-linked UAV flew its mission
+    assert pump.bytes[0] > 1000 and pump.bytes[1] > 1000
 
 
 # -- UDP end to end against the bundled mock --------------------------------------------------------
