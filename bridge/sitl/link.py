@@ -247,7 +247,10 @@ class _StreamPort:
         return data
 
     def write(self, frames: list[bytes], block: bool = True) -> int:
-        """Queue the frames' bytes and flush; blocks up to 5 s on a full kernel buffer (slow UART)."""
+        """Queue the frames' bytes and flush; blocks up to 5 s on a full kernel buffer (slow UART).
+
+        Returns 0: a stream never drops a frame silently (it raises _Gone instead).
+        """
         self._out += b"".join(frames)
         deadline = time.monotonic() + 5.0
         while self._out:
@@ -483,7 +486,7 @@ class MavLink:
         self._write([frame])
 
     def send_frames(self, frames: list[bytes]) -> None:
-        """Send several frames (one write on a stream, one datagram each over UDP), each logged."""
+        """Send several frames (one write on a stream, packed whole into few datagrams over UDP), each logged."""
         if self.tlog is not None:
             now = self._clock()
             for f in frames:
