@@ -10,7 +10,6 @@ ArduCopter SITL over ``--serial0 udpclient:``.
 import dataclasses
 import os
 import select
-import shutil
 import socket
 import subprocess
 import sys
