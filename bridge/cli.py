@@ -250,9 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="one UAV's planner alone, joining a `survnet run --external-planners` world")
     pl.add_argument("scenario", help="the scenario YAML the world runs (same file, seed and --set overrides)")
     pl.add_argument("--uav", type=int, required=True, help="this planner's UAV id (0-based)")
-    pl.add_argument("--autopilot", required=True, metavar="URL", help="its autopilot: tcp:, tcpin:, udpin:, udpout:HOST:PORT or DEVICE:BAUD")
-    pl.add_argument("--radio", required=True, metavar="URL", help="the radio hub (the world's TCP server), tcp:HOST:PORT")
-    pl.add_argument("--ground", required=True, metavar="URL", help="the ground-telemetry source (the world's TCP server), tcp:HOST:PORT")
+    pl.add_argument("--autopilot", required=True, metavar="URL",
+                    help="its autopilot: tcp:, tcpin:, udpin:, udpout:HOST:PORT or DEVICE:BAUD")
+    pl.add_argument("--radio", required=True, metavar="URL", help="the radio hub, tcp:HOST:PORT")
+    pl.add_argument("--ground", required=True, metavar="URL", help="the ground-telemetry source, tcp:HOST:PORT")
     pl.add_argument("--seed", type=int, help="the run's seed (default: the scenario's)")
     pl.add_argument("--set", action="append", metavar="KEY=VALUE", help="scenario overrides, as given to the world")
     pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")
