@@ -281,12 +281,18 @@ def _crc16(data: bytes) -> int:
 _FLOAT_FIELDS: dict[type, tuple[str, ...]] = {}
 
 
+#: Float fields where MAVLink itself uses NaN for "not given" (ArduPilot sends HOME_POSITION with
+#: q = NaN), so NaN there does not make the message unusable.
+_NAN_MEANS_UNSET = {"HOME_POSITION": ("q",)}
+
+
 def _finite_fields(msg) -> bool:
     """True when every float field of ``msg`` is finite (NaN/inf fields make a message unusable)."""
     names = _FLOAT_FIELDS.get(type(msg))
     if names is None:
         types = getattr(msg, "fieldtypes", [])
-        names = tuple(n for n, t in zip(msg.get_fieldnames(), types) if t in ("float", "double"))
+        unset = _NAN_MEANS_UNSET.get(msg.get_type(), ())
+        names = tuple(n for n, t in zip(msg.get_fieldnames(), types) if t in ("float", "double") and n not in unset)
         _FLOAT_FIELDS[type(msg)] = names
     for name in names:
         v = getattr(msg, name)

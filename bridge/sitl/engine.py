@@ -33,7 +33,7 @@ from bridge.sitl.core import PlannerCore, build_planner, world_streams
 from bridge.sitl.direct import geodetic_origin, mission_geometry
 from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
 from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
-from bridge.sitl.link import LinkError, connect
+from bridge.sitl.link import LinkError, connect, split_urls
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub, RadioModel
 from bridge.sitl.tlog import TlogWriter
@@ -177,7 +177,7 @@ class SitlRun:
             self._start_world_and_nodes()
             return
         if s.autopilots:
-            self.autopilot_urls = [u.strip() for u in s.autopilots.split(",") if u.strip()]
+            self.autopilot_urls = split_urls(s.autopilots)
             if len(self.autopilot_urls) != self.n:
                 raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
             self._start_world_and_nodes()
