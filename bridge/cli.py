@@ -14,7 +14,8 @@ from pathlib import Path
 import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario
-from bridge.inprocess import run_inprocess
+from bridge.engines import run_scenario
+from bridge.run.loop import RunRefused
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -100,24 +101,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     try:
-        if scenario.engine == "sitl":
-            from bridge.sitl.engine import run_sitl
-
-            from bridge.sitl.external import ExternalPlannerError
-
-            try:
-                result = run_sitl(scenario, progress=bar, out_dir=out_dir, announce=_announcer(args, scenario, out_dir))
-            except ExternalPlannerError as exc:
-                print(f"survnet: error: {exc}", file=sys.stderr)
-                return EXIT_FAILED
-        else:
-            result = run_inprocess(scenario, progress=bar)
+        result = run_scenario(scenario, out_dir=out_dir, progress=bar, announce=_announcer(args, scenario, out_dir))
+    except RunRefused as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         bar.close()
         signal.signal(signal.SIGTERM, previous)
     from bridge.outputs import write_outputs
 
-    extra = {"sitl": result.extra} if scenario.engine == "sitl" else None
+    extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
     summary = write_outputs(out_dir, scenario, result, scenario.steps, extra)
     stats = summary["statistics"]
     failure = (result.extra or {}).get("failure")
@@ -151,7 +144,7 @@ def _print_homes(scenario: Scenario) -> None:
     import shlex
 
     from bridge.sitl.ardupilot import command_line, resolve_defaults
-    from bridge.sitl.direct import autopilot_homes
+    from bridge.run.geometry import autopilot_homes
 
     a = scenario.sitl.ardupilot
     binary = a.binary or "arducopter"

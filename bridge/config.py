@@ -25,8 +25,8 @@ import yaml
 from groundsim.boids import GroundParams
 from planner import PlannerParams
 from planner.tracking import TrackerParams
-from bridge.sitl.ground_telemetry import GroundTelemetryParams
-from bridge.sitl.radio import RadioParams
+from bridge.models.telemetry import GroundTelemetryParams
+from bridge.models.radio import RadioParams
 
 ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")

@@ -1,208 +1,228 @@
-"""The in-process engine: ground swarm, planners and UAV motion called directly, for fast runs.
+"""The in-process engine: a vehicle model and an observation model, composed, in the one step loop.
 
-One step (two-phase, so results do not depend on UAV order):
+Vehicle models (how a UAV moves, what its own telemetry says):
 
-1. every UAV builds its :class:`~planner.types.LocalView` (own state + ground agents within R) and
-   its broadcast;
-2. the radio delivers each broadcast to the UAVs within R of the sender;
-3. every planner decides a velocity from its :class:`~planner.types.Observation` alone;
-4. UAVs and ground agents move from the same snapshot; metrics are taken on the new positions.
+- :class:`KinematicVehicles`: the paper's ``P(t) = P(t-1) + V(t) dt``, exact positions;
+- :class:`MulticopterVehicles`: the bundled mock's own multicopter dynamics
+  (``mock_autopilot.dynamics``), commanded with the float32 NED velocity a
+  SET_POSITION_TARGET_LOCAL_NED would carry, reporting float32 positions (LOCAL_POSITION_NED).
 
-Row t of the outputs is the state after step t (t = 1..T).
+Observation models (what each planner hears, from its own telemetry):
+
+- :class:`TruthObservation`: the paper's reading: the ground agents within R of the UAV, exactly,
+  and the broadcasts of the UAVs within R, at once;
+- :class:`LinkObservation`: the sitl engine's link models called directly: ground telemetry
+  (:mod:`bridge.models.telemetry`) rounded as ADSB_VEHICLE, tracked per agent
+  (:class:`planner.tracking.GroundTracker`), neighbours through :mod:`bridge.models.radio` rounded
+  as LOCAL_POSITION_NED. With noise, latency and loss off, a sitl run with the same seed gives the
+  same trajectories (tests/sitl/test_equivalence.py).
+
+``uav.mobility`` picks the vehicles; the observation follows it (kinematic -> truth, multicopter ->
+links). Every step is two-phase: all UAVs observe and decide from one snapshot, then all move, so
+results do not depend on UAV order.
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from bridge.config import Scenario
-from groundsim import boids
-from groundsim.metrics import step_metrics
+from bridge.models.radio import RadioModel
+from bridge.models.telemetry import GroundTelemetryModel
+from bridge.models.wire import f32, field_to_ned, ground_wire
+from bridge.run.core import PlannerCore, broadcast_wire, build_planner, command_wire
+from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
+from bridge.run.loop import run_loop
+from bridge.run.result import RunResult
+from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from groundsim.telemetry import agents_in_range
-from planner import make_planner
+from mock_autopilot import dynamics
 from planner.types import Decision, UavBroadcast, make_local_view, make_observation
 
-
-@dataclass(frozen=True)
-class RunStreams:
-    """Independent random streams of one run, all spawned from the scenario's single seed."""
-
-    ground_init: np.random.Generator
-    ground_motion: np.random.Generator
-    world_noise: np.random.Generator
-    planners: tuple[np.random.Generator, ...]
+# -- vehicles ------------------------------------------------------------------------------------
 
 
-def spawn_streams(seed: int, n_uavs: int) -> RunStreams:
-    """Spawn the run's streams from ``np.random.SeedSequence(seed)``.
+class KinematicVehicles:
+    """The paper's UAVs: ``P(t) = P(t-1) + V(t) dt`` with the decided velocity (non-finite -> 0)."""
 
-    The first four children are fixed roles, and the planners' streams hang off the fourth, so
-    adding a UAV never changes the ground swarm's draws.
-    """
-    root = np.random.SeedSequence(seed)
-    ground_init, ground_motion, world_noise, planners_root = root.spawn(4)
-    return RunStreams(
-        ground_init=np.random.default_rng(ground_init),
-        ground_motion=np.random.default_rng(ground_motion),
-        world_noise=np.random.default_rng(world_noise),
-        planners=tuple(np.random.default_rng(s) for s in planners_root.spawn(n_uavs)),
-    )
+    def __init__(self, start_xy_m: np.ndarray) -> None:
+        self.xy_m = np.array(start_xy_m, dtype=np.float64)
+        self.vel_m_s = np.zeros_like(self.xy_m)
 
+    def reported(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(U, 2)`` own position and velocity as each UAV knows them (exact here)."""
+        return self.xy_m, self.vel_m_s
 
-def initial_uav_positions(n_uavs: int, square_m: float, field_size_m: float) -> np.ndarray:
-    """``(U, 2)`` start positions: the corners of a ``square_m`` square centred on the field.
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` true positions (metres)."""
+        return self.xy_m
 
-    The paper's 4 UAVs start as a 300 x 300 square at the centre. Further UAVs (if any) go on
-    the same square's edges, evenly spaced, so the airborne network starts connected.
-    """
-    c = field_size_m / 2.0
-    h = square_m / 2.0
-    corners = np.array([[c - h, c - h], [c - h, c + h], [c + h, c + h], [c + h, c - h]])
-    if n_uavs <= 4:
-        return corners[:n_uavs].copy()
-    t = np.arange(n_uavs) * 4.0 / n_uavs  # position along the perimeter in edge units
-    edge = t.astype(int)
-    frac = (t - edge)[:, None]
-    return corners[edge] + frac * (corners[(edge + 1) % 4] - corners[edge])
+    def fly(self, decisions: list[Decision], dt_s: float) -> None:
+        """Move every UAV for ``dt_s`` at its decided velocity."""
+        command = np.array([d.velocity_xy_m_s for d in decisions]).reshape(len(decisions), 2)
+        command = np.where(np.isfinite(command), command, 0.0)
+        self.xy_m = self.xy_m + command * dt_s
+        self.vel_m_s = command
 
 
-@dataclass
-class RunResult:
-    """What a run produced. Arrays cover the steps actually run (fewer if interrupted)."""
+def mock_dynamics_params() -> dynamics.DynamicsParams:
+    """The bundled mock's vehicle model with its default parameters (as MockFleet builds it)."""
+    from mock_autopilot.params import ParamStore
 
-    steps_done: int
-    partial: bool
-    wall_time_s: float
-    components: np.ndarray
-    largest: np.ndarray
-    second: np.ndarray
-    third: np.ndarray
-    coverage: np.ndarray
-    uav_speed_gene: np.ndarray  # (T, U) active speed gene (m/s); 0 for non-GA planners
-    record_steps: np.ndarray  # (T_rec,) step numbers of the recorded frames
-    ground_xy: np.ndarray  # (T_rec, N, 2) float32
-    uav_xy: np.ndarray  # (T_rec, U, 2) float32
-    extra: dict = field(default_factory=dict)
+    return dynamics.DynamicsParams.from_arducopter(ParamStore({"SYSID_THISMAV": 1}).as_dict())
 
 
-class RunRecorder:
-    """Collects one run's per-step metrics and strided trajectory frames; every engine uses it.
+def mock_command_delay_s() -> float:
+    """A setpoint received at a step boundary reaches the mock's dynamics at its next logic tick."""
+    from mock_autopilot.fleet import LOGIC_RATE_HZ
 
-    Args:
-        steps: steps planned; n_ground, n_uavs: array widths; stride: record every ``stride`` steps.
+    return 1.0 / LOGIC_RATE_HZ
+
+
+class MulticopterVehicles:
+    """The bundled mock's multicopters, flown with wire-rounded velocity setpoints.
+
+    A setpoint sent at a step boundary takes effect at the mock's next 10 Hz logic tick; the previous
+    one holds until then, as over MAVLink.
     """
 
-    METRICS = ("components", "largest", "second", "third", "coverage")
+    def __init__(self, start_xy_m: np.ndarray, altitude_m: float) -> None:
+        self.params = mock_dynamics_params()
+        self.delay_s = mock_command_delay_s()
+        self.state = dynamics.initial_state(field_to_ned(start_xy_m, altitude_m), params=self.params)
+        self.previous = np.zeros((len(start_xy_m), 3))
 
-    def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int) -> None:
-        self.stride = stride
-        n_rec = steps // stride
-        self._ground = np.zeros((n_rec, n_ground, 2), dtype=np.float32)
-        self._uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
-        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
-        self.speed_gene = np.zeros((steps, n_uavs))
-        self.done = 0
-        self._start = time.perf_counter()
+    def reported(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(U, 2)`` own position and velocity as LOCAL_POSITION_NED carries them (float32)."""
+        return f32(self.state.position_ned_m[:, :2]), f32(self.state.velocity_ned_m_s[:, :2])
 
-    def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
-        """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
-        for k in self.METRICS:
-            self._cols[k][t] = getattr(metrics, k)
-        if (t + 1) % self.stride == 0:
-            self._ground[(t + 1) // self.stride - 1] = ground_xy_m
-            self._uav[(t + 1) // self.stride - 1] = uav_xy_m
-        self.done = t + 1
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` positions as the autopilots report them (float32 of the state)."""
+        return f32(self.state.position_ned_m[:, :2])
 
-    def result(self, partial: bool, extra: dict | None = None) -> "RunResult":
-        """The :class:`RunResult` of the steps recorded so far."""
-        done = self.done
-        n_kept = done // self.stride
-        cols = {k: v[:done] for k, v in self._cols.items()}
-        return RunResult(
-            steps_done=done,
-            partial=partial or done < len(self.speed_gene),
-            wall_time_s=time.perf_counter() - self._start,
-            uav_speed_gene=self.speed_gene[:done],
-            record_steps=np.arange(1, n_kept + 1) * self.stride,
-            ground_xy=self._ground[:n_kept],
-            uav_xy=self._uav[:n_kept],
-            extra=extra or {},
-            **cols,
-        )
+    def fly(self, decisions: list[Decision], dt_s: float) -> None:
+        """Advance ``dt_s``: the old setpoint until the next logic tick, then the new one."""
+        command = np.array([command_wire(d) for d in decisions]).reshape(len(decisions), 3)
+        p = self.params
+        self.state = dynamics.advance(self.state, dynamics.velocity_target(self.previous), self.delay_s, p)
+        self.state = dynamics.advance(self.state, dynamics.velocity_target(command), dt_s - self.delay_s, p)
+        self.previous = command
+
+
+# -- observations --------------------------------------------------------------------------------
 
 
 def _deliver(broadcasts: list[UavBroadcast], uav_xy: np.ndarray, receiver: int, range_m: float) -> list[UavBroadcast]:
-    """The radio: broadcasts from UAVs whose true position is within R of the receiver."""
+    """The paper's radio: broadcasts from UAVs whose position is within R of the receiver."""
     d = uav_xy - uav_xy[receiver]
     near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
     return [b for j, b in enumerate(broadcasts) if near[j] and j != receiver]
 
 
-def run_inprocess(
-    scenario: Scenario,
-    steps: int | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> RunResult:
-    """Run a scenario in process.
+class TruthObservation:
+    """The paper's reading: each UAV hears the agents within R exactly and its neighbours at once."""
 
-    Args:
-        scenario: validated scenario (its seed fixes the run).
-        steps: number of steps (default: ``scenario.steps``).
-        progress: called with the number of steps just completed (for a progress bar).
+    def __init__(self, scenario, planner_rngs) -> None:
+        self.sc = scenario
+        self.planners = [build_planner(scenario.planner, rng) for rng in planner_rngs]
+        self.ground_ids = np.arange(scenario.ground.n_agents)
 
-    Returns:
-        A :class:`RunResult`; on KeyboardInterrupt the steps computed so far, with ``partial=True``.
-    """
-    if scenario.uav.mobility == "multicopter":
-        # The SITL vehicle and observation path, called directly (bridge/sitl/direct.py); the
-        # kinematic/truth path below stays the default the paper's results are reported on.
-        from bridge.sitl.direct import run_multicopter
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
+        """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions)."""
+        sc, r = self.sc, self.sc.uav.radio_range_m
+        dt = sc.dt_s
+        views = []
+        for i in range(len(self.planners)):
+            heard = agents_in_range(ground.position_m, own_xy[i], r)
+            views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[heard],
+                                         ground.velocity_m_s[heard], self.ground_ids[heard], r, sc.field_size_m, dt))
+        broadcasts = [p.broadcast(v) for p, v in zip(self.planners, views)]
+        return [p.decide(make_observation(views[i], _deliver(broadcasts, own_xy, i, r)))
+                for i, p in enumerate(self.planners)]
 
-        return run_multicopter(scenario, steps, progress)
-    steps = scenario.steps if steps is None else steps
-    gp = scenario.ground
-    n_uavs = scenario.uav.n_uavs
-    radio = scenario.uav.radio_range_m
-    dt = scenario.dt_s
-    streams = spawn_streams(scenario.seed, n_uavs)
-    ground = boids.initial_state(gp, streams.ground_init)
-    uav_xy = initial_uav_positions(n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
-    uav_vel = np.zeros_like(uav_xy)
-    planners = [make_planner(scenario.planner, streams.planners[i]) for i in range(n_uavs)]
-    ground_ids = np.arange(gp.n_agents)
 
-    rec = RunRecorder(steps, gp.n_agents, n_uavs, scenario.output.record_stride)
-    partial = False
-    try:
-        for t in range(steps):
-            views = []
-            for i in range(n_uavs):
-                heard = agents_in_range(ground.position_m, uav_xy[i], radio)
-                views.append(make_local_view(
-                    i, t, t * dt, uav_xy[i], uav_vel[i], ground.position_m[heard],
-                    ground.velocity_m_s[heard], ground_ids[heard], radio, scenario.field_size_m, dt,
-                ))
-            broadcasts = [planners[i].broadcast(views[i]) for i in range(n_uavs)]
-            decisions: list[Decision] = [
-                planners[i].decide(make_observation(views[i], _deliver(broadcasts, uav_xy, i, radio)))
-                for i in range(n_uavs)
-            ]
-            command = np.array([d.velocity_xy_m_s for d in decisions]).reshape(n_uavs, 2)
-            command = np.where(np.isfinite(command), command, 0.0)
-            for i, d in enumerate(decisions):
-                if d.genes.size:
-                    rec.speed_gene[t, i] = d.genes[0]
-            uav_xy = uav_xy + command * dt
-            uav_vel = command
-            ground = boids.step(ground, gp, streams.ground_motion)
-            m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio)
-            rec.record(t, m, ground.position_m, uav_xy)
-            if progress is not None:
-                progress(1)
-    except KeyboardInterrupt:
-        partial = True
-    return rec.result(partial)
+class LinkObservation:
+    """The sitl engine's link models called directly: telemetry + tracking, radio, wire rounding."""
+
+    def __init__(self, scenario, planner_rngs, seed: int) -> None:
+        n = scenario.uav.n_uavs
+        wstreams = world_streams(seed)
+        geom = mission_geometry(scenario)
+        self.sc = scenario
+        self.origin = geodetic_origin(scenario)
+        self.cores = [PlannerCore(i, build_planner(scenario.planner, rng), scenario.sitl.tracking, geom)
+                      for i, rng in enumerate(planner_rngs)]
+        self.telemetry = GroundTelemetryModel(scenario.sitl.ground_telemetry, n, scenario.dt_s, wstreams.ground_telemetry)
+        self.radio = RadioModel(scenario.sitl.radio, n, wstreams.radio)
+
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
+        """Every planner's decision at step ``t``, in the order the sitl engine runs it over sockets."""
+        n, now, r = len(self.cores), t * self.sc.dt_s, self.sc.uav.radio_range_m
+        self.telemetry.measure(t, now, ground.position_m, ground.velocity_m_s, own_xy, r)
+        reports: list[list] = [[] for _ in range(n)]
+        for b in self.telemetry.deliver(now):
+            reports[b.uav].append(ground_wire(b.ids, b.xy_m, b.vel_m_s, self.origin))
+        views = [self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
+        for i in range(n):
+            self.radio.send(now, i, broadcast_wire(self.cores[i].broadcast(views[i])), own_xy, r)
+        received: list[list] = [[] for _ in range(n)]
+        for receiver, _sender, payload in self.radio.deliver(now):
+            received[receiver].append(payload)
+        return [self.cores[i].decide(views[i], received[i]) for i in range(n)]
+
+
+# -- the engine ----------------------------------------------------------------------------------
+
+
+class InProcessEngine:
+    """Vehicles + observation, stepped by :func:`bridge.run.loop.run_loop` (see the module doc)."""
+
+    def __init__(self, scenario, streams: RunStreams) -> None:
+        start = start_positions(scenario)
+        self.sc = scenario
+        self.multicopter = scenario.uav.mobility == "multicopter"
+        if self.multicopter:
+            self.vehicles = MulticopterVehicles(start, scenario.uav.altitude_m)
+            self.observation = LinkObservation(scenario, streams.planners, scenario.seed)
+        else:
+            self.vehicles = KinematicVehicles(start)
+            self.observation = TruthObservation(scenario, streams.planners)
+        self._all = np.ones(scenario.uav.n_uavs, dtype=bool)
+
+    def start(self) -> None:
+        """Nothing to bring up: the vehicles start airborne at their corners."""
+
+    def step(self, t: int, ground) -> np.ndarray:
+        """Observe and decide from one snapshot, then fly ``dt``; ``(U,)`` speed genes."""
+        own_xy, own_vel = self.vehicles.reported()
+        decisions = self.observation.decide(t, ground, own_xy, own_vel)
+        self.vehicles.fly(decisions, self.sc.dt_s)
+        return np.array([d.genes[0] if d.genes.size else 0.0 for d in decisions])
+
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` positions for the metrics."""
+        return self.vehicles.truth_xy()
+
+    def relays(self) -> np.ndarray:
+        """Every UAV relays (none is lost in process)."""
+        return self._all
+
+    def finish(self) -> None:
+        """Nothing to land."""
+
+    abort = finish
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def extra(self, steps_done: int) -> dict:  # noqa: ARG002 - same signature as the sitl engine
+        """``{"mobility": "multicopter"}`` for the multicopter composition."""
+        return {"mobility": "multicopter"} if self.multicopter else {}
+
+
+def run_inprocess(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
+                  on_step=None) -> RunResult:
+    """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`."""
+    streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
+    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, progress, on_step)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from bridge.config import Scenario, scenario_to_dict
-from bridge.inprocess import RunResult
+from bridge.run.result import RunResult
 from groundsim.metrics import paper_statistics
 
 #: The paper's claims (Leu & Tang, "Discussion of Results"), as (statistic, threshold, scenario model).

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bridge.config import Scenario  # noqa: E402
-from bridge.inprocess import RunResult  # noqa: E402
+from bridge.run.result import RunResult  # noqa: E402
 
 
 def _title(scenario: Scenario) -> str:

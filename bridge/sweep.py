@@ -94,18 +94,13 @@ def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, l
 
 def run_job(job: SweepJob) -> dict:
     """Run one job in this process (either engine) and write its folder; returns its summary row."""
-    from bridge.inprocess import run_inprocess
+    from bridge.engines import run_scenario
     from bridge.outputs import write_outputs
 
     scenario = load_scenario(job.scenario_path, dict(job.overrides))
-    if scenario.engine == "sitl":
-        from bridge.sitl.engine import run_sitl
-
-        result = run_sitl(scenario, out_dir=Path(job.out_dir))
-        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps, {"sitl": result.extra})
-    else:
-        result = run_inprocess(scenario)
-        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps)
+    result = run_scenario(scenario, out_dir=Path(job.out_dir))
+    extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
+    summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps, extra)
     return {**job.label, "seed": scenario.seed, "steps": result.steps_done, "partial": result.partial,
             "wall_time_s": round(result.wall_time_s, 2),
             **{k: summary["statistics"].get(k, summary["diagnostics"].get(k)) for k in STAT_KEYS},

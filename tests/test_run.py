@@ -9,7 +9,8 @@ import pytest
 
 from bridge import cli
 from bridge.config import load_scenario
-from bridge.inprocess import initial_uav_positions, run_inprocess
+from bridge.inprocess import run_inprocess
+from bridge.run.geometry import initial_uav_positions
 from groundsim.metrics import step_metrics
 
 ROOT = Path(__file__).resolve().parents[1]

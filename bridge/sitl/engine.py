@@ -16,7 +16,7 @@ every node runs the careful GCS sequence concurrently; the mission step ``t`` is
 6. the ground swarm steps; metrics on the truth.
 
 With noise, latency and loss off this is the in-process multicopter path step for step
-(bridge/sitl/direct.py), so trajectories agree up to float32.
+(``uav.mobility: multicopter``, bridge/inprocess.py), so trajectories agree up to float32.
 """
 
 from __future__ import annotations
@@ -28,19 +28,21 @@ from typing import Callable
 
 import numpy as np
 
+from bridge.models.radio import RadioModel
+from bridge.models.telemetry import GroundTelemetryModel
+from bridge.run.core import PlannerCore, build_planner
+from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
+from bridge.run.loop import run_loop
+from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec
-from bridge.sitl.core import PlannerCore, build_planner, world_streams
-from bridge.sitl.direct import geodetic_origin, mission_geometry
 from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
-from bridge.sitl.ground_telemetry import GroundStation, GroundTelemetryModel
+from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, connect, split_urls
 from bridge.sitl.node import NodeConfig, PlannerNode
-from bridge.sitl.radio import RadioHub, RadioModel
+from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import (ClientConfig, FlightMode, VehicleClient, VehicleError, _advance,
                                         drive)
-from groundsim import boids
-from groundsim.metrics import step_metrics
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -76,19 +78,17 @@ class SitlRun:
     """
 
     def __init__(self, scenario, out_dir: Path | None = None, faults: Faults | None = None,
-                 announce: Callable[[dict], None] | None = None) -> None:
-        from bridge.inprocess import initial_uav_positions, spawn_streams
-
+                 announce: Callable[[dict], None] | None = None, streams: RunStreams | None = None) -> None:
         self.sc = scenario
         self.n = scenario.uav.n_uavs
         self.dt = scenario.dt_s
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.faults = faults or Faults()
-        self.streams = spawn_streams(scenario.seed, self.n)
+        self.streams = streams if streams is not None else spawn_streams(scenario.seed, self.n)
         self.world = world_streams(scenario.seed)
         self.origin = geodetic_origin(scenario)
         self.geometry = mission_geometry(scenario)
-        self.start_xy = initial_uav_positions(self.n, scenario.uav.initial_square_m, scenario.field_size_m)
+        self.start_xy = start_positions(scenario)
         self.epoch_us = int(time.time() * 1e6)
         self.fleet = None
         self.ardupilot = None  # bridge.sitl.ardupilot.ArduPilotFleet when survnet started the SITLs
@@ -196,7 +196,6 @@ class SitlRun:
         import tempfile
 
         from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
-        from bridge.sitl.direct import autopilot_homes
 
         a = self.sc.sitl.ardupilot
         workdir = self.out_dir / "ardupilot" if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-ap-"))
@@ -513,13 +512,82 @@ class SitlRun:
             self.ardupilot.stop()
 
 
+class SitlEngine:
+    """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`."""
+
+    def __init__(self, scenario, streams: RunStreams, out_dir: Path | None = None, faults: Faults | None = None,
+                 announce: Callable[[dict], None] | None = None) -> None:
+        self.sc = scenario
+        self.run = SitlRun(scenario, out_dir, faults, announce, streams)
+        self._alive: list[np.ndarray] = []
+        self._codec_s = 0.0
+
+    def start(self) -> None:
+        """Start the autopilots, the ground station and the radio; prepare every planner."""
+        self.run.start()
+
+    def step(self, t: int, ground) -> np.ndarray:
+        """Faults, watchdog, mission step ``t``; ``(U,)`` the active speed genes (0 where none)."""
+        run = self.run
+        run.apply_faults(t)
+        run.watchdog(t)
+        run.step(t, ground)
+        genes = np.zeros(run.n)
+        for i in run.live_nodes():
+            d = run.nodes[i].last_decision
+            if d is not None and d.genes.size:
+                genes[i] = d.genes[0]
+        if run.remote is not None:  # external planners report their speed gene with each decision
+            for i in run.remote.live:
+                if i in run.remote.genes:
+                    genes[i] = run.remote.genes[i]
+        self._alive.append(run.alive.copy())
+        return genes
+
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` positions as the autopilots report them."""
+        return self.run.truth_xy()
+
+    def relays(self) -> np.ndarray:
+        """UAVs not lost."""
+        return self.run.alive.copy()
+
+    def finish(self) -> None:
+        """Land every UAV (``sitl.land_at_end``)."""
+        if self.sc.sitl.land_at_end:
+            self.run.land()
+
+    def abort(self) -> None:
+        """Land every reachable UAV."""
+        self.run.land()
+
+    def close(self) -> None:
+        """Close links, servers, tlogs, the fleet and launched SITLs (idempotent)."""
+        run = self.run
+        if not run._closed:
+            self._codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
+                                for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None),
+                                                                                       "codec_s", 0.0)
+        run.close()
+
+    def extra(self, steps_done: int) -> dict:
+        """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
+        run = self.run
+        alive = np.array(self._alive[:steps_done]).reshape(-1, run.n)
+        return {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
+                "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
+                "uav_steps_alive": [int(x) for x in alive.sum(axis=0)],
+                "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
+                "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else []}
+
+
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
              out_dir: Path | None = None, faults: Faults | None = None,
-             announce: Callable[[dict], None] | None = None):
-    """Run ``scenario`` through the sitl engine; same :class:`~bridge.inprocess.RunResult` as in-process.
+             announce: Callable[[dict], None] | None = None, on_step=None):
+    """Run ``scenario`` through the sitl engine and the one step loop (:func:`bridge.run.loop.run_loop`).
 
     Args:
-        out_dir: output folder (tlogs go to ``out_dir/tlogs``).
+        out_dir: output folder (tlogs go to ``out_dir/tlogs``, launched SITLs to ``out_dir/ardupilot``).
         faults: injected faults (tests).
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
 
@@ -527,68 +595,8 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
 
     Returns:
-        RunResult; ``partial`` on KeyboardInterrupt/SIGTERM (UAVs landed, logs flushed).
+        RunResult; ``partial`` on KeyboardInterrupt/SIGTERM or a failure (UAVs landed, logs flushed).
     """
-    from bridge.inprocess import RunRecorder
-
-    sc = scenario
-    steps = sc.steps if steps is None else steps
-    gp, n = sc.ground, sc.uav.n_uavs
-    run = SitlRun(sc, out_dir, faults, announce)
-    ground = boids.initial_state(gp, run.streams.ground_init)
-    rec = RunRecorder(steps, gp.n_agents, n, sc.output.record_stride)
-    alive_log = np.zeros((steps, n), dtype=bool)
-    partial = False
-    failure = None
-    try:
-        run.start()
-        for t in range(steps):
-            run.apply_faults(t)
-            run.watchdog(t)
-            run.step(t, ground)
-            for i in run.live_nodes():
-                d = run.nodes[i].last_decision
-                if d is not None and d.genes.size:
-                    rec.speed_gene[t, i] = d.genes[0]
-            if run.remote is not None:  # external planners report their speed gene with each decision
-                for i in run.remote.live:
-                    if i in run.remote.genes:
-                        rec.speed_gene[t, i] = run.remote.genes[i]
-            ground = boids.step(ground, gp, run.streams.ground_motion)
-            uav_xy = run.truth_xy()
-            m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
-                             sc.uav.radio_range_m)
-            rec.record(t, m, ground.position_m, uav_xy)
-            alive_log[t] = run.alive
-            if progress is not None:
-                progress(1)
-        if sc.sitl.land_at_end:
-            run.land()
-    except KeyboardInterrupt:
-        partial = True
-        run.land()
-    except Exception as exc:  # noqa: BLE001 - any failure: land what we can, keep what was computed
-        partial = True
-        failure = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        if isinstance(exc, (VehicleError, LinkError)):
-            failure = str(exc).splitlines()[0]
-        where = f"step {rec.done}" if rec.done else "start-up"
-        run.events.append(f"{where}: run failed: {failure}")
-        failure = f"at {where}: {failure}"
-        try:
-            run.land()
-        except Exception as land_exc:  # noqa: BLE001
-            run.events.append(f"landing after failure: {land_exc}")
-        if isinstance(exc, ExternalPlannerError):
-            run.close()
-            raise  # the world never started as asked: the CLI reports it and writes nothing
-    finally:
-        codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
-                      for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None), "codec_s", 0.0)
-        run.close()
-    extra = {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
-             "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
-             "uav_steps_alive": [int(x) for x in alive_log[:rec.done].sum(axis=0)],
-             "uavs_released": [int(i) for i in np.flatnonzero(run.released)], "failure": failure,
-             "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else []}
-    return rec.result(partial, extra=extra)
+    streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
+    engine = SitlEngine(scenario, streams, out_dir, faults, announce)
+    return run_loop(scenario, engine, streams, steps, progress, on_step)

@@ -42,6 +42,7 @@ import zlib
 from dataclasses import asdict
 from typing import Callable
 
+from bridge.run.loop import RunRefused
 from bridge.sitl import codec
 
 _ANSWERS = (codec.SYNC_DONE,)
@@ -63,7 +64,7 @@ def _s32(u: int) -> int:
     return u - (1 << 32) if u >= 1 << 31 else u
 
 
-class ExternalPlannerError(RuntimeError):
+class ExternalPlannerError(RunRefused):
     """External planners did not come, or came with another scenario/seed."""
 
 
@@ -276,9 +277,9 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         exit status: 0 mission ended, 1 failure (link lost, GCS sequence refused), 130 interrupted
         (LAND sent, the world told, links closed).
     """
-    from bridge.inprocess import spawn_streams
-    from bridge.sitl.core import PlannerCore, build_planner
-    from bridge.sitl.direct import geodetic_origin, mission_geometry
+    from bridge.run.core import PlannerCore, build_planner
+    from bridge.run.geometry import geodetic_origin, mission_geometry
+    from bridge.run.streams import spawn_streams
     from bridge.sitl.link import LinkError, connect
     from bridge.sitl.node import NodeConfig, PlannerNode
     from bridge.sitl.tlog import TlogWriter

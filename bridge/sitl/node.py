@@ -1,6 +1,6 @@
 """One planner as a MAVLink client: three links (autopilot, ground telemetry, radio) and nothing else.
 
-The node runs the same :class:`~bridge.sitl.core.PlannerCore` as the in-process multicopter path.
+The node runs the same :class:`~bridge.run.core.PlannerCore` as the in-process multicopter engine.
 Per step ``t`` (mission time ``t dt``):
 
 1. :meth:`PlannerNode.view_phase`: own position/velocity from its own autopilot's latest
@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from bridge.sitl import codec
-from bridge.sitl.core import PlannerCore, command_wire
+from bridge.run.core import PlannerCore, command_wire
 from bridge.sitl.link import LinkClosed, MavLink
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast

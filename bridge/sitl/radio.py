@@ -1,86 +1,20 @@
-"""The UAVs' radio: a broadcast reaches the UAVs within R of the sender, after a latency, unless lost.
+"""The radio hub of the sitl engine: planners' broadcasts relayed through :class:`RadioModel`.
 
-:class:`RadioModel` (no I/O) is shared by both engines. The payload is opaque to it: the in-process
-engine passes :class:`~planner.types.UavBroadcast` objects (float32-rounded by
-:func:`bridge.sitl.codec.broadcast_wire`), the SITL hub passes the raw MAVLink frames a planner
-sent (LOCAL_POSITION_NED + NAMED_VALUE_INT 'cov'). Senders are processed in UAV order in both
-engines, so the loss draws line up.
-
-Range is decided on the positions the world knows at send time (the true ones, as the in-process
-engine's original radio); nothing else passes between planners.
+A planner sends its broadcast as raw MAVLink frames (LOCAL_POSITION_NED + NAMED_VALUE_INT 'cov');
+the hub hands them to the model (:mod:`bridge.models.radio`, shared with the in-process engine),
+which decides who hears them and when.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass, field
-from typing import Any
+import select
+import time
 
 import numpy as np
 
-_EPS_S = 1e-9
-
-
-@dataclass(frozen=True)
-class RadioParams:
-    """``sitl.radio:`` keys.
-
-    Attributes:
-        latency_s: delay from send to delivery (s).
-        loss: probability that one broadcast is lost on one sender -> receiver hop.
-    """
-
-    latency_s: float = field(default=0.0, metadata={"min": 0.0})
-    loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
-
-
-@dataclass(frozen=True)
-class _InFlight:
-    deliver_s: float
-    receiver: int
-    sender: int
-    payload: Any
-
-
-class RadioModel:
-    """The radio between ``n_uavs`` UAVs (state: messages in flight).
-
-    Args:
-        params: latency and loss.
-        n_uavs: number of radios.
-        rng: this component's own stream (drawn only when loss > 0).
-    """
-
-    def __init__(self, params: RadioParams, n_uavs: int, rng: np.random.Generator) -> None:
-        self.params = params
-        self.n_uavs = n_uavs
-        self._rng = rng
-        self._queue: deque[_InFlight] = deque()
-
-    def send(self, time_s: float, sender: int, payload: Any, uav_xy_m: np.ndarray, range_m: float,
-             alive=None) -> None:
-        """Queue ``payload`` for every live UAV within ``range_m`` of ``sender`` (``uav_xy_m (U, 2)``)."""
-        d = uav_xy_m - uav_xy_m[sender]
-        near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
-        receivers = [j for j in range(self.n_uavs) if near[j] and j != sender and (alive is None or alive[j])]
-        if self.params.loss > 0.0 and receivers:
-            kept = self._rng.random(len(receivers)) >= self.params.loss
-            receivers = [j for j, k in zip(receivers, kept) if k]
-        for j in receivers:
-            self._queue.append(_InFlight(time_s + self.params.latency_s, j, sender, payload))
-
-    def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
-        """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
-        out = []
-        keep: deque[_InFlight] = deque()
-        while self._queue:
-            m = self._queue.popleft()
-            if m.deliver_s <= time_s + _EPS_S:
-                out.append((m.receiver, m.sender, m.payload))
-            else:
-                keep.append(m)
-        self._queue = keep
-        return out
+from bridge.models.radio import RadioModel
+from bridge.sitl import codec
+from bridge.sitl.link import LinkClosed, Server, service_planner_links
 
 
 class RadioHub:
@@ -96,8 +30,6 @@ class RadioHub:
     """
 
     def __init__(self, model: RadioModel, clock, port: int = 0) -> None:
-        from bridge.sitl import codec
-        from bridge.sitl.link import Server
 
         self._codec = codec
         self.model = model
@@ -126,26 +58,22 @@ class RadioHub:
 
     def service(self) -> None:
         """Accept and identify planners; collect the broadcasts that arrived."""
-        from bridge.sitl.link import service_planner_links
 
         self._pending = service_planner_links(self.server, self._pending, self.links, self._take)
 
     def wait_for(self, senders, time_ms: int, timeout_s: float) -> None:
         """Lockstep: service until every sender in ``senders`` has its broadcast of ``time_ms`` in."""
-        import select
-        import time as _time
 
-        deadline = _time.monotonic() + timeout_s
+        deadline = time.monotonic() + timeout_s
         while True:
             self.service()
             missing = [s for s in senders if self.inbox.get(s, (-1,))[0] < time_ms and s in self.links]
-            if not missing or _time.monotonic() > deadline:
+            if not missing or time.monotonic() > deadline:
                 return
             select.select([self.links[s].sock for s in missing], [], [], 0.01)
 
     def relay(self, time_s: float, uav_xy_m: np.ndarray, range_m: float, alive=None) -> None:
         """Send this step's broadcasts through the model (senders in id order), then the markers."""
-        from bridge.sitl.link import LinkClosed
 
         t_ms = int(round(time_s * 1000.0))
         for sender in sorted(self.inbox):

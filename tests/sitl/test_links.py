@@ -395,7 +395,7 @@ def test_sitl_run_with_the_ground_and_radio_links_over_udp_gives_the_tcp_run(mon
     """The world's ground-telemetry and radio servers as UdpServers (planners on udpout: links):
     lockstep over UDP gives the same metrics and trajectories as over TCP."""
     from bridge.config import scenario_from_dict
-    from bridge.sitl import link as link_module
+    from bridge.sitl import ground_telemetry, radio
     from bridge.sitl.engine import run_sitl
 
     sc = scenario_from_dict({"seed": 11, "steps": 40, "ground": {"n_agents": 100}, "engine": "sitl",
@@ -409,7 +409,8 @@ def test_sitl_run_with_the_ground_and_radio_links_over_udp_gives_the_tcp_run(mon
             super().__init__(*a, **k)
             made.append(self)
 
-    monkeypatch.setattr(link_module, "Server", CountingUdpServer)
+    for module in (ground_telemetry, radio):  # the two world-side servers
+        monkeypatch.setattr(module, "Server", CountingUdpServer)
     udp = run_sitl(sc)
     assert len(made) == 2 and all(srv.closed for srv in made)  # the ground station and the radio hub
     assert udp.steps_done == tcp.steps_done == 40 and not udp.partial
@@ -649,8 +650,8 @@ def test_sitl_run_over_udp_against_real_time_mocks(tmp_path):
     """The whole sitl engine with ``sitl.autopilots=udpin:...``: one real-time mock per UAV, each
     sending to its own UDP port (as four ArduCopters with ``--serial0 udpclient:``)."""
     from bridge.config import scenario_from_dict
-    from bridge.inprocess import initial_uav_positions
-    from bridge.sitl.direct import geodetic_origin
+    from bridge.run.geometry import initial_uav_positions
+    from bridge.run.geometry import geodetic_origin
     from bridge.sitl.engine import run_sitl
 
     n, speedup = 2, 5.0
@@ -776,8 +777,8 @@ def test_sitl_run_against_two_arducopters_over_udp(tmp_path):
     """The whole mission (GUIDED, arm, takeoff, 20 steps of setpoints, LAND) with every autopilot
     link on ``udpin:``, each arducopter sending SERIAL0 there (``--serial0 udpclient:``)."""
     from bridge.config import scenario_from_dict
-    from bridge.inprocess import initial_uav_positions
-    from bridge.sitl.direct import autopilot_homes
+    from bridge.run.geometry import initial_uav_positions
+    from bridge.run.geometry import autopilot_homes
     from bridge.sitl.engine import run_sitl
 
     n, speedup = 2, 5

@@ -1,51 +1,22 @@
-"""One UAV's decision loop over decoded inputs, shared verbatim by both engines.
+"""One UAV's decision loop over decoded inputs, shared verbatim by the multicopter and sitl engines.
 
 :class:`PlannerCore` holds a planner and its ground tracker. Its inputs are what arrives on the
 UAV's links, already decoded to field units (own telemetry, ground reports, neighbour broadcasts);
-the SITL node feeds it from sockets, the in-process multicopter path from the same models called
-directly (with the same float32/degE7 rounding), so the two engines cannot drift apart here.
-
-Also here: the run's extra random streams and the vehicle's start state, both engines' common ground.
+the SITL node feeds it from sockets, the in-process multicopter engine from the same models called
+directly (with the same float32/degE7 rounding, :mod:`bridge.models.wire`), so the two engines
+cannot drift apart here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from bridge.sitl import codec
+from bridge.models.wire import command_wire as _command_wire
+from bridge.models.wire import f32
+from bridge.run.geometry import MissionGeometry
+from planner import make_planner
 from planner.tracking import GroundTracker, TrackerParams
 from planner.types import Decision, LocalView, UavBroadcast, make_local_view, make_observation
-
-#: spawn_key of the sitl path's streams: the fifth child of the run's SeedSequence. spawn_streams
-#: (bridge/inprocess.py) uses the first four, so these never change the existing draws.
-SITL_STREAMS_KEY = 4
-
-
-@dataclass(frozen=True)
-class WorldStreams:
-    """Random streams of the world-side link models (ground telemetry, radio)."""
-
-    ground_telemetry: np.random.Generator
-    radio: np.random.Generator
-
-
-def world_streams(seed: int) -> WorldStreams:
-    """Streams for the ground telemetry and radio models, children of ``SeedSequence(seed)``'s 5th child."""
-    root = np.random.SeedSequence(seed, spawn_key=(SITL_STREAMS_KEY,))
-    g, r = root.spawn(2)
-    return WorldStreams(np.random.default_rng(g), np.random.default_rng(r))
-
-
-@dataclass(frozen=True)
-class MissionGeometry:
-    """What every planner knows of the mission before it starts (not the world's state)."""
-
-    radio_range_m: float
-    field_size_m: float
-    dt_s: float
-    altitude_m: float
 
 
 class PlannerCore:
@@ -96,23 +67,16 @@ class PlannerCore:
 
 
 def build_planner(section, rng: np.random.Generator):
-    """``planner.make_planner`` for this scenario's ``planner:`` section (either API generation)."""
-    import planner
-
-    if hasattr(planner, "PlannerParams"):
-        return planner.make_planner(section, rng)
-    return planner.make_planner(section.kind, section.ga, rng)
+    """One UAV's planner from the scenario's ``planner:`` section and its own stream."""
+    return make_planner(section, rng)
 
 
 def command_wire(decision: Decision) -> np.ndarray:
-    """``(3,)`` NED velocity setpoint as it goes on the wire: float32, non-finite -> 0, vz = 0."""
-    v = np.asarray(decision.velocity_xy_m_s, dtype=np.float64).reshape(2)
-    v = np.where(np.isfinite(v), v, 0.0)
-    return codec.f32(np.array([v[0], v[1], 0.0]))
+    """``(3,)`` NED velocity setpoint of a decision as it goes on the wire (float32, NaN -> 0, vz = 0)."""
+    return _command_wire(decision.velocity_xy_m_s)
 
 
 def broadcast_wire(b: UavBroadcast) -> UavBroadcast:
     """A broadcast as the receiver decodes it (float32 position/velocity, int coverage)."""
-    xy, vel = codec.broadcast_wire(b.position_xy_m, b.velocity_xy_m_s)
-    return UavBroadcast(uav_id=b.uav_id, position_xy_m=xy, velocity_xy_m_s=vel, coverage=int(b.coverage),
-                        time_s=round(b.time_s * 1000.0) / 1000.0)
+    return UavBroadcast(uav_id=b.uav_id, position_xy_m=f32(b.position_xy_m), velocity_xy_m_s=f32(b.velocity_xy_m_s),
+                        coverage=int(b.coverage), time_s=round(b.time_s * 1000.0) / 1000.0)

@@ -1,0 +1,37 @@
+"""The one place an engine is chosen: ``scenario.engine`` -> a composition run by the one step loop.
+
+``inprocess`` composes a vehicle model and an observation model (:mod:`bridge.inprocess`);
+``sitl`` flies autopilots over MAVLink (:mod:`bridge.sitl.engine`). Both run through
+:func:`bridge.run.loop.run_loop` and return the same :class:`~bridge.run.result.RunResult`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from bridge.run.result import RunResult
+
+
+def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int], None] | None = None,
+                 on_step=None, announce: Callable[[dict], None] | None = None) -> RunResult:
+    """Run ``scenario`` (all its steps) with the engine it names.
+
+    Args:
+        out_dir: the run folder (sitl: tlogs, launched SITLs' folders).
+        progress: called with the number of steps just completed.
+        on_step: ``(t, ground_xy, uav_xy, metrics)`` after each step (must not block).
+        announce: sitl with external planners: gets the URLs each must be given.
+
+    Raises:
+        bridge.run.loop.RunRefused: the run could not start as asked (nothing to keep).
+    """
+    if scenario.engine == "sitl":
+        # imported here: pymavlink and the mock take ~0.3 s to import, which an in-process sweep
+        # worker never needs
+        from bridge.sitl.engine import run_sitl
+
+        return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step)
+    from bridge.inprocess import run_inprocess
+
+    return run_inprocess(scenario, progress=progress, on_step=on_step)

@@ -1,0 +1,165 @@
+"""What a value looks like after one trip over MAVLink, computed without MAVLink: the bridge's units.
+
+Frames. The field is x north, y east, metres from its south-west corner. The bundled mock's NED
+frame uses the same origin (z down, so altitude is ``-z``); an external autopilot has its own EKF
+origin, so the bridge maps its GLOBAL_POSITION_INT through a configured :class:`GeodeticOrigin`
+(the geodetic position of the field's south-west corner).
+
+Wire types:
+
+- LOCAL_POSITION_NED / SET_POSITION_TARGET_LOCAL_NED: float32 metres and m/s;
+- ADSB_VEHICLE (ground telemetry): lat/lon int32 degE7, altitude int32 mm, heading uint16 cdeg,
+  hor_velocity uint16 cm/s, ver_velocity int16 cm/s.
+
+Every ``*_wire`` function returns exactly what the receiving side decodes, so the in-process
+engine and the sitl engine see bit-identical values. numpy only: no pymavlink, no sockets (the
+MAVLink codec, ``bridge/sitl/codec.py``, builds on these).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
+METRES_PER_DEGE7 = 0.011131884502145034
+
+
+@dataclass(frozen=True)
+class GeodeticOrigin:
+    """The geodetic position of the field's south-west corner (the field/NED origin).
+
+    Attributes:
+        lat_deg, lon_deg: WGS84 degrees; alt_m: AMSL metres.
+    """
+
+    lat_deg: float = -35.363261  # ArduPilot SITL's default home (CMAC), so external SITL "just works"
+    lon_deg: float = 149.165230
+    alt_m: float = 584.0
+
+    @property
+    def lon_scale(self) -> float:
+        """ArduPilot's longitude_scale: metres per degE7 of longitude / of latitude."""
+        return max(math.cos(math.radians(self.lat_deg)), 0.01)
+
+
+# --------------------------------------------------------------------------------------------
+# Geodetic <-> field (flat earth about the origin, as ArduPilot's Location::get_distance_NE)
+
+
+def field_to_degE7(xy_m: np.ndarray, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray]:
+    """``(n, 2)`` field metres -> (lat degE7, lon degE7) int64 arrays, rounded to the nearest."""
+    xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    lat0 = round(origin.lat_deg * 1e7)
+    lon0 = round(origin.lon_deg * 1e7)
+    lat = np.rint(lat0 + xy[:, 0] / METRES_PER_DEGE7).astype(np.int64)
+    lon = np.rint(lon0 + xy[:, 1] / (METRES_PER_DEGE7 * origin.lon_scale)).astype(np.int64)
+    return lat, lon
+
+
+def degE7_to_field(lat: np.ndarray, lon: np.ndarray, origin: GeodeticOrigin) -> np.ndarray:
+    """(lat, lon) degE7 integers -> ``(n, 2)`` field metres (float64)."""
+    lat0 = round(origin.lat_deg * 1e7)
+    lon0 = round(origin.lon_deg * 1e7)
+    x = (np.asarray(lat, dtype=np.int64) - lat0) * METRES_PER_DEGE7
+    y = (np.asarray(lon, dtype=np.int64) - lon0) * (METRES_PER_DEGE7 * origin.lon_scale)
+    return np.stack([x, y], axis=-1).reshape(-1, 2)
+
+
+# --------------------------------------------------------------------------------------------
+# Ground telemetry: ADSB_VEHICLE integer fields
+
+
+@dataclass(frozen=True)
+class AdsbFields:
+    """Integer ADSB_VEHICLE fields of ``n`` ground agents (one row each, int64 arrays ``(n,)``).
+
+    Attributes:
+        icao: ICAO_address (uint32) = ground agent id; lat, lon: degE7; altitude_mm: AMSL mm;
+        heading_cdeg: course over ground, 0..35999 cdeg (0 = north, clockwise);
+        hor_velocity_cm_s: ground speed, cm/s (0..65535); ver_velocity_cm_s: up positive, cm/s.
+    """
+
+    icao: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    altitude_mm: np.ndarray
+    heading_cdeg: np.ndarray
+    hor_velocity_cm_s: np.ndarray
+    ver_velocity_cm_s: np.ndarray
+
+
+def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origin: GeodeticOrigin) -> AdsbFields:
+    """Ground agents' field state -> the integer fields their ADSB_VEHICLE messages carry."""
+    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    v = np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)
+    lat, lon = field_to_degE7(xy_m, origin)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    heading = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
+    heading_cdeg = np.rint(heading * 100.0).astype(np.int64) % 36000
+    n = ids.shape[0]
+    return AdsbFields(
+        icao=ids,
+        lat=lat,
+        lon=lon,
+        altitude_mm=np.full(n, int(round(origin.alt_m * 1000.0)), dtype=np.int64),
+        heading_cdeg=heading_cdeg,
+        hor_velocity_cm_s=np.clip(np.rint(speed * 100.0), 0, 65535).astype(np.int64),
+        ver_velocity_cm_s=np.zeros(n, dtype=np.int64),
+    )
+
+
+def adsb_to_ground(f: AdsbFields, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ADSB_VEHICLE integer fields -> (ids ``(n,)``, xy ``(n, 2)`` m, velocity ``(n, 2)`` m/s)."""
+    xy = degE7_to_field(f.lat, f.lon, origin)
+    speed = np.asarray(f.hor_velocity_cm_s, dtype=np.float64) / 100.0
+    h = np.radians(np.asarray(f.heading_cdeg, dtype=np.float64) / 100.0)
+    vel = np.stack([speed * np.cos(h), speed * np.sin(h)], axis=-1).reshape(-1, 2)
+    return np.asarray(f.icao, dtype=np.int64), xy, vel
+
+
+def ground_wire(ids, xy_m, vel_m_s, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What a planner decodes from these agents' ADSB_VEHICLE messages, without a socket."""
+    return adsb_to_ground(ground_to_adsb(ids, xy_m, vel_m_s, origin), origin)
+
+
+# --------------------------------------------------------------------------------------------
+# Own state and setpoints: float32 NED
+
+
+def f32(a) -> np.ndarray:
+    """Round to float32 (the MAVLink wire type of LOCAL_POSITION_NED and setpoints), as float64."""
+    return np.asarray(a, dtype=np.float64).astype(np.float32).astype(np.float64)
+
+
+def ned_to_field_xy(north_m: float, east_m: float) -> np.ndarray:
+    """Bundled-mock NED (same origin as the field) -> field ``(2,)`` x north, y east, metres."""
+    return np.array([north_m, east_m], dtype=np.float64)
+
+
+def field_to_ned(xy_m, altitude_m: float) -> np.ndarray:
+    """Field ``(..., 2)`` metres and altitude (m, up) -> NED ``(..., 3)`` metres (z = -altitude)."""
+    xy = np.asarray(xy_m, dtype=np.float64)
+    z = np.full(xy.shape[:-1] + (1,), -float(altitude_m))
+    return np.concatenate([xy, z], axis=-1)
+
+
+def global_to_field_xy(lat_degE7: int, lon_degE7: int, origin: GeodeticOrigin) -> np.ndarray:
+    """GLOBAL_POSITION_INT lat/lon -> field ``(2,)`` metres through the geodetic origin."""
+    return degE7_to_field(np.array([lat_degE7]), np.array([lon_degE7]), origin)[0]
+
+
+def broadcast_wire(xy_m, vel_m_s) -> tuple[np.ndarray, np.ndarray]:
+    """What a receiver decodes of a broadcast's position and velocity: float32-rounded copies."""
+    return f32(xy_m), f32(vel_m_s)
+
+
+
+
+def command_wire(velocity_xy_m_s) -> np.ndarray:
+    """``(3,)`` NED velocity setpoint as it goes on the wire: float32, non-finite -> 0, vz = 0."""
+    v = np.asarray(velocity_xy_m_s, dtype=np.float64).reshape(2)
+    v = np.where(np.isfinite(v), v, 0.0)
+    return f32(np.array([v[0], v[1], 0.0]))

@@ -1,0 +1,133 @@
+"""The one step loop behind every engine.
+
+An engine is a composition of a vehicle model and an observation model (in process) or of
+autopilots over MAVLink (sitl); the loop does what every run does, in one place:
+
+1. ``engine.step(t, ground)``: the planners decide from what their UAVs can know at step ``t`` and
+   the vehicles fly ``dt`` (returns each UAV's active speed gene, 0 where none);
+2. the ground swarm steps (two-phase boids, its own stream);
+3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``;
+4. record (every step's metrics, every ``record_stride``-th positions), ``on_step``, progress.
+
+Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the same safe way:
+``engine.abort()`` lands what can be landed, what was computed is kept, the result is partial, and
+a failure's one-line reason is ``extra["failure"]``. :class:`RunRefused` (the run could not start
+as asked, e.g. external planners that never came) is raised instead, with nothing to keep.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+import numpy as np
+
+from bridge.run.result import RunRecorder, RunResult
+from bridge.run.streams import RunStreams
+from groundsim import boids
+from groundsim.metrics import StepMetrics, step_metrics
+
+
+class RunRefused(RuntimeError):
+    """The run could not start as asked (nothing was flown; the CLI writes nothing)."""
+
+
+class Engine(Protocol):
+    """What the step loop needs of an engine (see the module doc for the order of calls)."""
+
+    def start(self) -> None:
+        """Bring the vehicles to the start of the mission (sitl: connect, arm, take off)."""
+
+    def step(self, t: int, ground) -> np.ndarray:
+        """Plan and fly step ``t`` from the ground's step-``t`` state; ``(U,)`` speed genes."""
+
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` UAV positions the metrics use (metres)."""
+
+    def relays(self) -> np.ndarray:
+        """``(U,)`` bool: UAVs that exist and relay (a lost UAV does not)."""
+
+    def finish(self) -> None:
+        """End the mission normally (sitl: land, if asked)."""
+
+    def abort(self) -> None:
+        """End the mission after an interrupt or failure: land or make safe what can be reached."""
+
+    def close(self) -> None:
+        """Release everything (sockets, processes); idempotent."""
+
+    def extra(self, steps_done: int) -> dict:
+        """Engine-specific results for ``summary.json`` (events, alive counts, ...)."""
+
+
+OnStep = Callable[[int, np.ndarray, np.ndarray, StepMetrics], None]
+
+
+def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = None,
+             progress: Callable[[int], None] | None = None, on_step: OnStep | None = None) -> RunResult:
+    """Run ``engine`` for ``steps`` steps of ``scenario`` (default: its own) through the one loop.
+
+    Args:
+        streams: the run's streams (the engine was built from the same ones).
+        progress: called with the number of steps just completed (a progress bar).
+        on_step: called ``(t, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step (a live
+            view); it must not block.
+
+    Returns:
+        The :class:`RunResult`; partial after an interrupt or a failure (``extra["failure"]``).
+
+    Raises:
+        RunRefused: the engine could not start as asked.
+    """
+    sc = scenario
+    steps = sc.steps if steps is None else steps
+    gp = sc.ground
+    ground = boids.initial_state(gp, streams.ground_init)
+    rec = RunRecorder(steps, gp.n_agents, sc.uav.n_uavs, sc.output.record_stride)
+    link_range_m, radio_range_m = sc.network.ground_link_range_m, sc.uav.radio_range_m
+    partial, failure = False, None
+    try:
+        engine.start()
+        for t in range(steps):
+            rec.speed_gene[t] = engine.step(t, ground)
+            ground = boids.step(ground, gp, streams.ground_motion)
+            uav_xy = engine.truth_xy()
+            m = step_metrics(ground.position_m, uav_xy[engine.relays()], link_range_m, radio_range_m)
+            rec.record(t, m, ground.position_m, uav_xy)
+            if on_step is not None:
+                on_step(t, ground.position_m, uav_xy, m)
+            if progress is not None:
+                progress(1)
+        engine.finish()
+    except KeyboardInterrupt:
+        partial = True
+        _safely(engine.abort)
+    except RunRefused:
+        _safely(engine.abort)
+        engine.close()
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure: make the vehicles safe, keep what was computed
+        partial = True
+        where = f"step {rec.done}" if rec.done else "start-up"
+        failure = f"at {where}: {one_line(exc)}"
+        _safely(engine.abort)
+    finally:
+        engine.close()
+    extra = engine.extra(rec.done)
+    if failure is not None:
+        extra["failure"] = failure
+    return rec.result(partial, extra=extra)
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` on one line (typed bridge errors already name what they waited for)."""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    name = type(exc).__name__
+    return f"{name}: {text}" if text else name
+
+
+def _safely(fn: Callable[[], None]) -> None:
+    """Make safe after a failure; a second failure there must not hide the first."""
+    try:
+        fn()
+    except Exception:  # noqa: BLE001
+        pass

@@ -1,0 +1,73 @@
+"""What a run produced, and the one recorder every engine's step loop writes into."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class RunResult:
+    """What a run produced. Arrays cover the steps actually run (fewer if interrupted)."""
+
+    steps_done: int
+    partial: bool
+    wall_time_s: float
+    components: np.ndarray
+    largest: np.ndarray
+    second: np.ndarray
+    third: np.ndarray
+    coverage: np.ndarray
+    uav_speed_gene: np.ndarray  # (T, U) active speed gene (m/s); 0 for non-GA planners
+    record_steps: np.ndarray  # (T_rec,) step numbers of the recorded frames
+    ground_xy: np.ndarray  # (T_rec, N, 2) float32
+    uav_xy: np.ndarray  # (T_rec, U, 2) float32
+    extra: dict = field(default_factory=dict)
+
+
+class RunRecorder:
+    """Collects one run's per-step metrics and strided trajectory frames; every engine uses it.
+
+    Args:
+        steps: steps planned; n_ground, n_uavs: array widths; stride: record every ``stride`` steps.
+    """
+
+    METRICS = ("components", "largest", "second", "third", "coverage")
+
+    def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int) -> None:
+        self.stride = stride
+        n_rec = steps // stride
+        self._ground = np.zeros((n_rec, n_ground, 2), dtype=np.float32)
+        self._uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
+        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
+        self.speed_gene = np.zeros((steps, n_uavs))
+        self.done = 0
+        self._start = time.perf_counter()
+
+    def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
+        """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
+        for k in self.METRICS:
+            self._cols[k][t] = getattr(metrics, k)
+        if (t + 1) % self.stride == 0:
+            self._ground[(t + 1) // self.stride - 1] = ground_xy_m
+            self._uav[(t + 1) // self.stride - 1] = uav_xy_m
+        self.done = t + 1
+
+    def result(self, partial: bool, extra: dict | None = None) -> "RunResult":
+        """The :class:`RunResult` of the steps recorded so far."""
+        done = self.done
+        n_kept = done // self.stride
+        cols = {k: v[:done] for k, v in self._cols.items()}
+        return RunResult(
+            steps_done=done,
+            partial=partial or done < len(self.speed_gene),
+            wall_time_s=time.perf_counter() - self._start,
+            uav_speed_gene=self.speed_gene[:done],
+            record_steps=np.arange(1, n_kept + 1) * self.stride,
+            ground_xy=self._ground[:n_kept],
+            uav_xy=self._uav[:n_kept],
+            extra=extra or {},
+            **cols,
+        )
