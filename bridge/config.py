@@ -27,6 +27,7 @@ from planner import PlannerParams
 from planner.tracking import TrackerParams
 from bridge.models.telemetry import GroundTelemetryParams
 from bridge.models.radio import RadioParams
+from bridge.models.urls import parse_urls, split_urls
 
 ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")
@@ -37,11 +38,9 @@ class ConfigError(ValueError):
 
 
 def _check_link_urls(value: str) -> str | None:
-    """Why a list of link URLs is refused (bridge.sitl.link.parse_url's one-line reason), or None."""
+    """Why a list of link URLs is refused (:func:`bridge.models.urls.parse_url`'s one-line reason), or None."""
     if not value.strip():
         return None
-    from bridge.sitl.link import parse_urls  # lazily: pymavlink is only needed once links are named
-
     try:
         parse_urls(value)
     except ValueError as exc:
@@ -183,8 +182,6 @@ def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
     if s.autopilots.strip():
-        from bridge.sitl.link import split_urls  # pure parsing; the module's sockets are not opened
-
         urls = split_urls(s.autopilots)
     else:
         urls = []

@@ -45,3 +45,75 @@ def test_mock_autopilot_imports_none_of_our_packages():
 def test_mavlink_only_in_bridge_and_mock(package):
     for path, names in _imports(package).items():
         assert "pymavlink" not in names, path
+
+
+def _module_imports(package: str) -> dict[str, set[str]]:
+    """module -> the modules of ours it imports (at the top or inside a function), dotted names."""
+    found = {}
+    for path in (ROOT / package).rglob("*.py"):
+        rel = path.relative_to(ROOT).with_suffix("")
+        mod = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+                names |= {f"{node.module}.{a.name}" for a in node.names}
+        found[mod] = {n for n in names if n.split(".")[0] in OURS}
+    return found
+
+
+def _resolve(name: str, modules: set[str]) -> str | None:
+    """The module a dotted import name lands in (``from bridge.sitl import codec`` -> bridge.sitl.codec)."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def test_bridge_has_no_import_cycle():
+    graph = _module_imports("bridge")
+    modules = set(graph)
+    edges = {m: {r for n in names if (r := _resolve(n, modules)) and r != m and not m.startswith(r + ".")}
+             for m, names in graph.items()}
+    # a package's __init__ importing its own children is not a cycle of the structure
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for r in edges.get(m, ()):
+            if state.get(r) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(path[path.index(r):] + [r]) if r in path
+                                     else f"import cycle through {m} -> {r}")
+            if r not in state:
+                visit(r, path + [r])
+        state[m] = 2
+
+    for m in sorted(modules):
+        if m not in state:
+            visit(m, [m])
+
+
+def test_bridge_layers():
+    graph = _module_imports("bridge")
+    third = _imports("bridge")
+    for path, names in third.items():
+        mod = path[:-3].replace("/", ".").removesuffix(".__init__")
+        ours = {n for n in graph.get(mod, ()) if n.startswith("bridge.")}
+        if mod.startswith("bridge.models"):
+            # pure models: numpy and the standard library; nothing of the rest of the bridge
+            assert not names & {"pymavlink", "socket", "select", "mock_autopilot"}, (path, names)
+            assert all(n.startswith("bridge.models") for n in ours), (path, ours)
+        if mod.startswith("bridge.run"):
+            assert not names & {"pymavlink", "socket", "select"}, (path, names)
+            assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.cli")) for n in ours), (path, ours)
+        if mod == "bridge.config":
+            # config checks values with the pure models only: no sockets, no engine
+            assert all(n.startswith("bridge.models") for n in ours), (path, ours)
+
+
+@pytest.mark.parametrize("package", ["bridge"])
+def test_files_stay_readable_in_one_sitting(package):
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / package).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 620}
+    assert not long, long

@@ -35,7 +35,7 @@ from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geomet
 from bridge.run.loop import run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec
-from bridge.sitl.external import ExternalPlannerError, RemotePlanners, config_digest, parse_ids
+from bridge.sitl.external import RemotePlanners, config_digest, parse_ids
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, connect, split_urls
 from bridge.sitl.node import NodeConfig, PlannerNode

@@ -11,7 +11,8 @@ import time
 
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.sitl import codec
-from bridge.sitl.link import LinkClosed, Server, service_planner_links
+from bridge.sitl.link import LinkClosed
+from bridge.sitl.servers import Server, service_planner_links
 
 
 class GroundStation:

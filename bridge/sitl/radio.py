@@ -14,7 +14,8 @@ import numpy as np
 
 from bridge.models.radio import RadioModel
 from bridge.sitl import codec
-from bridge.sitl.link import LinkClosed, Server, service_planner_links
+from bridge.sitl.link import LinkClosed
+from bridge.sitl.servers import Server, service_planner_links
 
 
 class RadioHub:

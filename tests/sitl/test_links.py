@@ -24,8 +24,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.sitl import codec
-from bridge.sitl.link import (MAX_DATAGRAM_BYTES, LinkClosed, LinkError, LinkUrl, LinkUrlError, UdpServer, connect,
-                              free_port, parse_url, parse_urls, service_planner_links, split_urls)
+from bridge.models.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
+from bridge.sitl.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
+from bridge.sitl.servers import UdpServer, service_planner_links
 from bridge.sitl.tlog import TlogWriter, read_tlog
 from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, drive
 from mock_autopilot.fleet import MockFleet
