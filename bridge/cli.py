@@ -13,9 +13,10 @@ from pathlib import Path
 
 import yaml
 
-from bridge.config import ConfigError, Scenario, load_scenario
+from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
 from bridge.run.loop import RunRefused
+from planner import import_problem
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -26,37 +27,31 @@ def _parse_set(items: list[str]) -> dict:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. planner.ga.window_steps=5")
         key, _, raw = item.partition("=")
-        try:
-            overrides[key.strip()] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            overrides[key.strip()] = raw
+        overrides[key.strip()] = parse_value(raw)
     return overrides
 
 
-def _run_overrides(args: argparse.Namespace) -> dict:
-    overrides = _parse_set(args.set or [])
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.steps is not None:
-        overrides["steps"] = args.steps
-    if args.planner is not None:
-        overrides["planner.kind"] = args.planner
-    if args.engine is not None:
-        overrides["engine"] = args.engine
-    if getattr(args, "autopilot", None):
-        overrides["sitl.autopilots"] = args.autopilot
+#: command-line flags that set a scenario key: (attribute, key)
+_FLAG_KEYS = (("seed", "seed"), ("steps", "steps"), ("planner", "planner.kind"), ("engine", "engine"),
+              ("autopilot", "sitl.autopilots"), ("ardupilot", "sitl.ardupilot.binary"),
+              ("external_planners", "sitl.external_planners"), ("external_timeout", "sitl.external_timeout_s"),
+              ("record_stride", "output.record_stride"))
+
+
+def _run_overrides(args: argparse.Namespace) -> tuple[dict, dict]:
+    """(overrides, flags): the scenario keys the command line sets, and how each was given."""
+    overrides = _parse_set(getattr(args, "set", None) or [])
+    flags = {}
+    for attr, key in _FLAG_KEYS:
+        value = getattr(args, attr, None)
+        if value is not None:
+            overrides[key] = value
+            flags[key] = f"--{attr.replace('_', '-')} {value}"
     if getattr(args, "ardupilot", None):
-        overrides["sitl.ardupilot.binary"] = args.ardupilot
         overrides.setdefault("engine", "sitl")
-    if getattr(args, "external_planners", None):
-        overrides["sitl.external_planners"] = str(args.external_planners)
-    if getattr(args, "external_timeout", None) is not None:
-        overrides["sitl.external_timeout_s"] = args.external_timeout
-    if args.record_stride is not None:
-        overrides["output.record_stride"] = args.record_stride
-    if args.no_plots:
+    if getattr(args, "no_plots", False):
         overrides["output.plots"] = False
-    return overrides
+    return overrides, flags
 
 
 def default_out_dir(scenario: Scenario) -> Path:
@@ -90,13 +85,17 @@ def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
 def cmd_run(args: argparse.Namespace) -> int:
     """``survnet run``: one scenario, one seed, one output folder."""
     try:
-        scenario = load_scenario(args.scenario, _run_overrides(args))
+        scenario = load_scenario(args.scenario, *_run_overrides(args))
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if args.print_homes:
         _print_homes(scenario)
         return EXIT_OK
+    problem = import_problem(scenario.planner.kind)  # the scenario names code: import it only now
+    if problem:
+        print(f"survnet: error: {args.scenario}: planner.kind: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
@@ -179,6 +178,26 @@ def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):
     return announce
 
 
+def cmd_config(args: argparse.Namespace) -> int:
+    """``survnet config``: the resolved scenario (file, then overrides, then defaults) as YAML."""
+    try:
+        scenario = load_scenario(args.scenario, *_run_overrides(args))
+    except ConfigError as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(yaml.safe_dump(scenario_to_dict(scenario, loadable=True), sort_keys=False), end="")
+    return EXIT_OK
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("survnet")
+    except metadata.PackageNotFoundError:  # a checkout that was never installed
+        return "unknown"
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """``survnet plan``: one UAV's planner alone (as on a companion computer), over its three links."""
     from bridge.sitl.external import run_plan
@@ -187,7 +206,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides["seed"] = args.seed
     try:
-        scenario = load_scenario(args.scenario, overrides)
+        scenario = load_scenario(args.scenario, overrides, {"seed": f"--seed {args.seed}"})
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -243,8 +262,18 @@ def cmd_mock(argv: list[str]) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``survnet`` command."""
-    parser = argparse.ArgumentParser(prog="survnet", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="survnet", description=__doc__.splitlines()[0].replace("``", ""))
+    parser.add_argument("--version", action="version", version=f"survnet {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+
+    cf = sub.add_parser("config", help="print the resolved scenario as YAML (nothing run)")
+    cf.add_argument("scenario", help="scenario YAML file")
+    cf.add_argument("--seed", type=int)
+    cf.add_argument("--steps", type=int)
+    cf.add_argument("--planner")
+    cf.add_argument("--engine")
+    cf.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any scenario key (repeatable)")
+    cf.set_defaults(func=cmd_config)
 
     run = sub.add_parser("run", help="run one scenario and write its output folder")
     run.add_argument("scenario", help="scenario YAML file, e.g. scenarios/paper_boids.yaml")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,11 +24,12 @@ from typing import Any
 import yaml
 
 from groundsim.boids import GroundParams
+from groundsim.checks import FieldError, check_fields, short_repr
 from planner import PlannerParams
 from planner.tracking import TrackerParams
 from bridge.models.telemetry import GroundTelemetryParams
 from bridge.models.radio import RadioParams
-from bridge.models.urls import parse_urls, split_urls
+from bridge.models.urls import parse_url, split_urls
 
 ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")
@@ -37,15 +39,43 @@ class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the file and the key."""
 
 
-def _check_link_urls(value: str) -> str | None:
+def _check_link_urls(value: tuple) -> str | None:
     """Why a list of link URLs is refused (:func:`bridge.models.urls.parse_url`'s one-line reason), or None."""
-    if not value.strip():
-        return None
     try:
-        parse_urls(value)
+        for url in value:
+            parse_url(url)
     except ValueError as exc:
         return str(exc)
     return None
+
+
+def _url_list(value: Any, where: str) -> tuple[str, ...]:
+    """A YAML list of URLs, or one string of comma-separated URLs (``--autopilot a,b``)."""
+    if isinstance(value, str):
+        return tuple(split_urls(value))
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return tuple(v.strip() for v in value if v.strip())
+    raise ConfigError(f"{where}: expected a list of link URLs, got {_short(value)}")
+
+
+def _id_list(value: Any, where: str) -> tuple[int, ...]:
+    """A YAML list of UAV ids, one id, or a comma-separated string (``--external-planners 0,2``)."""
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: expected a list of UAV ids, got {_short(value)}")
+    if isinstance(value, int):
+        value = [value]
+    elif isinstance(value, str):
+        parts = [x.strip() for x in value.split(",") if x.strip()]
+        if not all(x.isdigit() for x in parts):
+            raise ConfigError(f"{where}: {_short(value)} is not a list of UAV ids, e.g. [0, 2]")
+        value = [int(x) for x in parts]
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                                                      for v in value):
+        raise ConfigError(f"{where}: expected a list of UAV ids (integers >= 0), got {_short(value)}")
+    return tuple(sorted(set(value)))
+
+
+_short = short_repr
 
 
 @dataclass(frozen=True)
@@ -53,10 +83,13 @@ class UavSection:
     """``uav:`` keys: the relay swarm's geometry and how the vehicles move."""
 
     n_uavs: int = field(default=4, metadata={"min": 0, "max": 250})
-    radio_range_m: float = field(default=300.0, metadata={"min": 0.0})
+    radio_range_m: float = field(default=300.0, metadata={"min": 0.0, "max": 1.0e7})
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def _check_executable(path: str) -> str | None:
@@ -83,6 +116,9 @@ class ArduPilotSection:
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
 
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 @dataclass(frozen=True)
 class SitlSection:
@@ -93,10 +129,9 @@ class SitlSection:
     engines see the same vehicle and the same observations.
     """
 
-    # comma-separated link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; "" = the bundled mocks
-    autopilots: str = field(default="", metadata={"check": _check_link_urls})
+    # link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; [] = the bundled mocks
+    autopilots: tuple[str, ...] = field(default=(), metadata={"check": _check_link_urls, "parse": _url_list})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
-    lockstep: bool = True  # bundled mocks only: deterministic, faster than real time
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
     telemetry_rate_hz: float = field(default=2.0, metadata={"min": 0.1})  # requested autopilot streams
@@ -115,8 +150,8 @@ class SitlSection:
     # mission watchdog: an autopilot silent this long (engine clock s) is a lost UAV
     telemetry_timeout_s: float = field(default=5.0, metadata={"min": 0.1})
     land_at_end: bool = True
-    # planners running elsewhere (`survnet plan`), bundled mocks only: UAV ids, e.g. "0,2"
-    external_planners: str = ""
+    # planners running elsewhere (`survnet plan`), bundled mocks only: UAV ids, e.g. [0, 2]
+    external_planners: tuple[int, ...] = field(default=(), metadata={"parse": _id_list})
     external_timeout_s: float = field(default=120.0, metadata={"min": 0.1})  # wall s to wait for them to connect
     external_step_timeout_s: float = field(default=10.0, metadata={"min": 0.1})  # wall s of silence = killed
     ground_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # ground-telemetry server (0 = free)
@@ -125,6 +160,9 @@ class SitlSection:
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)
     ardupilot: ArduPilotSection = field(default_factory=ArduPilotSection)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
     @property
     def external(self) -> bool:
@@ -145,6 +183,9 @@ class NetworkSection:
 
     ground_link_range_m: float = field(default=30.0, metadata={"min": 0.0})
 
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 @dataclass(frozen=True)
 class OutputSection:
@@ -153,6 +194,9 @@ class OutputSection:
     record_stride: int = field(default=1, metadata={"min": 1})
     plots: bool = True
 
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -160,9 +204,9 @@ class Scenario:
 
     name: str = "unnamed"
     seed: int = field(default=0, metadata={"min": 0})
-    steps: int = field(default=22000, metadata={"min": 1})
+    steps: int = field(default=22000, metadata={"min": 1, "max": 1_000_000_000})
     dt_s: float = field(default=1.0, metadata={"min": 1e-6})
-    field_size_m: float = field(default=1000.0, metadata={"min": 1.0})
+    field_size_m: float = field(default=1000.0, metadata={"min": 1.0, "max": 1.0e7})
     engine: str = field(default="inprocess", metadata={"choices": ENGINES})
     ground: GroundParams = field(default_factory=GroundParams)
     uav: UavSection = field(default_factory=UavSection)
@@ -172,29 +216,47 @@ class Scenario:
     sitl: SitlSection = field(default_factory=SitlSection)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         # The ground model's field and step come from the top level, so they can never disagree.
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
         _check_sitl_links(self)
+        _check_memory(self)
+
+
+#: A run's recorded arrays may use at most this share of the machine's memory.
+MEMORY_SHARE = 0.5
+
+
+def run_memory_bytes(sc: "Scenario") -> int:
+    """Bytes the run's recorder allocates up front: trajectories (float32) and per-step columns."""
+    frames = sc.steps // sc.output.record_stride
+    return frames * (sc.ground.n_agents + sc.uav.n_uavs) * 2 * 4 + sc.steps * (5 + sc.uav.n_uavs) * 8
+
+
+def _check_memory(sc: "Scenario") -> None:
+    need = run_memory_bytes(sc)
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return
+    if need > MEMORY_SHARE * have:
+        raise ValueError(f"steps={sc.steps}, ground.n_agents={sc.ground.n_agents}, uav.n_uavs={sc.uav.n_uavs} "
+                         f"need about {need / 1e9:.3g} GB for the recorded trajectories, more than half of this "
+                         f"machine's {have / 1e9:.3g} GB; lower them or raise output.record_stride")
 
 
 def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
-    if s.autopilots.strip():
-        urls = split_urls(s.autopilots)
-    else:
-        urls = []
+    urls = s.autopilots
     if urls:
         if len(urls) != sc.uav.n_uavs:
             raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
     if urls and s.ardupilot.binary:
         raise ValueError("sitl.autopilots and sitl.ardupilot.binary (--autopilot and --ardupilot) exclude each other")
-    ids = str(s.external_planners).replace(" ", "")
-    if ids:
-        if not all(x.isdigit() for x in ids.split(",") if x):
-            raise ValueError(f"sitl.external_planners: {s.external_planners!r} is not a list of UAV ids, e.g. 0,2")
-        bad = [int(x) for x in ids.split(",") if x and int(x) >= sc.uav.n_uavs]
+    if s.external_planners:
+        bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]
         if bad:
             raise ValueError(f"sitl.external_planners: UAV ids {bad} outside 0..{sc.uav.n_uavs - 1}")
         if s.external:
@@ -205,30 +267,19 @@ def _check_sitl_links(sc: "Scenario") -> None:
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+            raise ConfigError(f"{where}: expected true or false, got {_short(value)}")
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {_short(value)}")
     elif tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
+            raise ConfigError(f"{where}: expected a number, got {_short(value)}")
         value = float(value)
         if not math.isfinite(value):
-            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+            raise ConfigError(f"{where}: expected a finite number, got {_short(value)}")
     elif tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-    if "check" in meta:
-        problem = meta["check"](value)
-        if problem:
-            raise ConfigError(f"{where}: {problem}")
-    if "choices" in meta and value not in meta["choices"]:
-        allowed = ", ".join(map(str, meta["choices"]))
-        raise ConfigError(f"{where}: {value!r} is not allowed; choose one of: {allowed}")
-    if "min" in meta and value < meta["min"]:
-        raise ConfigError(f"{where}: {value!r} is below the minimum {meta['min']}")
-    if "max" in meta and value > meta["max"]:
-        raise ConfigError(f"{where}: {value!r} is above the maximum {meta['max']}")
+            raise ConfigError(f"{where}: expected a string, got {_short(value)}")
     return value
 
 
@@ -246,8 +297,12 @@ def _build(cls: type, data: Any, where: str) -> Any:
         tp = hints[name]
         key = f"{where}.{name}" if where else name
         meta = dict(fields[name].metadata)
-        if dataclasses.is_dataclass(tp):
+        if "parse" in meta:
+            kwargs[name] = meta["parse"](value, key)
+        elif dataclasses.is_dataclass(tp):
             kwargs[name] = _build(tp, value if value is not None else {}, key)
+        elif typing.get_origin(tp) is dict:
+            kwargs[name] = _check_mapping(value, key)
         elif "shape" in meta:
             kwargs[name] = _check_matrix(value, meta["shape"], key)
         elif typing.get_origin(tp) is tuple:
@@ -256,6 +311,8 @@ def _build(cls: type, data: Any, where: str) -> Any:
             kwargs[name] = _check_scalar(value, tp, key, meta)
     try:
         return cls(**kwargs)
+    except FieldError as exc:  # a field's limits (checked by the class itself, whatever the source)
+        raise ConfigError(f"{where}.{exc.key}: {exc.problem}" if where else str(exc)) from None
     except (TypeError, ValueError) as exc:  # cross-field checks in __post_init__
         raise ConfigError(f"{where or 'top level'}: {exc}") from None
 
@@ -268,13 +325,28 @@ def _check_matrix(value: Any, shape: tuple[int, int], where: str) -> tuple:
         for r in value
     )
     if not ok:
-        raise ConfigError(f"{where}: expected {rows} rows of {cols} numbers, got {value!r}")
+        raise ConfigError(f"{where}: expected {rows} rows of {cols} numbers, got {_short(value)}")
     return tuple(tuple(float(x) for x in r) for r in value)
+
+
+def _check_mapping(value: Any, where: str) -> dict:
+    """A free mapping (``planner.options``): string keys, YAML scalars or lists of them as values."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+        raise ConfigError(f"{where}: expected a mapping of names to values, got {_short(value)}")
+    for k, v in value.items():
+        items = v if isinstance(v, list) else [v]
+        if not all(isinstance(x, (str, int, float, bool)) or x is None for x in items):
+            raise ConfigError(f"{where}.{k}: expected a number, string, boolean or a list of them, got {_short(v)}")
+        if any(isinstance(x, float) and not math.isfinite(x) for x in items):
+            raise ConfigError(f"{where}.{k}: expected a finite number, got {_short(v)}")
+    return dict(value)
 
 
 def _check_vector(value: Any, where: str, meta: dict) -> tuple:
     if not isinstance(value, (list, tuple)) or not value:
-        raise ConfigError(f"{where}: expected a non-empty list of numbers, got {value!r}")
+        raise ConfigError(f"{where}: expected a non-empty list of numbers, got {_short(value)}")
     return tuple(_check_scalar(v, float, where, meta) for v in value)
 
 
@@ -286,40 +358,106 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         raise ConfigError(f"{source}: {exc}") from None
 
 
-def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+def load_scenario(path: str | Path, overrides: dict | None = None, flags: dict | None = None) -> Scenario:
     """Read a scenario YAML file and apply ``overrides`` (dotted keys, e.g. ``{"planner.kind": "static"}``).
 
+    Args:
+        flags: how each override was given on the command line (``{"engine": "--engine sitl"}``),
+            for error messages; the default is ``--set KEY=VALUE``.
+
     Raises:
-        ConfigError: unreadable file, bad YAML, unknown key, wrong type or value out of range.
+        ConfigError: unreadable file, bad YAML, unknown key, wrong type or value out of range; an
+            error in an override names its flag instead of the file.
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: top level must be a mapping of keys")
-    for dotted, value in (overrides or {}).items():
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): a scenario is a YAML file") from None
+    data = _parse_yaml(text, str(path))
+    overrides = overrides or {}
+    for dotted, value in overrides.items():
         node = data
         parts = dotted.split(".")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"{path}: {dotted}: {part} is not a section")
+                raise ConfigError(f"{_flag(dotted, overrides, flags)}: {part} is not a section")
         node[parts[-1]] = value
-    return scenario_from_dict(data, str(path))
+    try:
+        return scenario_from_dict(data, str(path))
+    except ConfigError as exc:
+        problem = str(exc)[len(str(path)) + 2:]
+        key = problem.split(":")[0].strip()
+        for dotted in overrides:
+            if key == dotted or key.startswith(dotted + ".") or dotted.startswith(key + "."):
+                raise ConfigError(f"{_flag(dotted, overrides, flags)}: {problem}") from None
+        raise
 
 
-def scenario_to_dict(scenario: Scenario) -> dict:
-    """The fully resolved scenario as plain data (for summary.json)."""
-    def plain(x):
-        if isinstance(x, tuple):
-            return [plain(v) for v in x]
-        if isinstance(x, dict):
-            return {k: plain(v) for k, v in x.items()}
-        return x
-    return plain(dataclasses.asdict(scenario))
+def _flag(dotted: str, overrides: dict, flags: dict | None) -> str:
+    return (flags or {}).get(dotted) or f"--set {dotted}={_short(overrides[dotted], 40)}"
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys (YAML's last-wins would silently drop a section)."""
+
+
+def _no_duplicates(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise ConfigError(f"line {key_node.start_mark.line + 1}: duplicate key {_short(key, 40)}")
+        seen.add(key)
+    return loader.construct_mapping(node, deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+# YAML 1.1 reads 1e-3 as a string (its floats need a dot); a scenario means the number.
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float",
+                                    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+                                    list("-+0123456789."))
+
+
+def parse_value(raw: str):
+    """One ``--set`` value, read as the scenario file would read it (``1e-3`` is a number)."""
+    try:
+        return yaml.load(raw, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except (yaml.YAMLError, ConfigError):
+        return raw
+
+
+def _parse_yaml(text: str, source: str) -> dict:
+    """The scenario's top-level mapping; an empty file is an error (it would silently run defaults)."""
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {_short(str(exc), 300)}") from None
+    if data is None:
+        raise ConfigError(f"{source}: the scenario is empty; give at least its name (see scenarios/)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping of keys")
+    return data
+
+
+def scenario_to_dict(scenario: Scenario, loadable: bool = False) -> dict:
+    """The fully resolved scenario as plain data (for summary.json).
+
+    With ``loadable``, only the keys a scenario file may hold (``survnet config`` prints it, and
+    loading that output gives the same scenario).
+    """
+    def plain(obj):
+        if dataclasses.is_dataclass(obj):
+            return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                    if not loadable or f.metadata.get("config", True)}
+        if isinstance(obj, tuple):
+            return [plain(v) for v in obj]
+        if isinstance(obj, dict):
+            return {k: plain(v) for k, v in obj.items()}
+        return obj
+    return plain(scenario)

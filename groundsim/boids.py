@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from groundsim import _kernels
+from groundsim.checks import check_fields
 
 GROUND_MODELS = ("boids", "random_walk")
 NEIGHBOURHOODS = ("vision", "global")
@@ -53,7 +54,7 @@ class GroundParams:
     scenario sets from its top level rather than the ``ground:`` section.
     """
 
-    n_agents: int = field(default=100, metadata={"min": 1})
+    n_agents: int = field(default=100, metadata={"min": 1, "max": 1_000_000})
     field_size_m: float = field(default=1000.0, metadata={"config": False})
     model: str = field(default="boids", metadata={"choices": GROUND_MODELS})
     neighbourhood: str = field(default="vision", metadata={"choices": NEIGHBOURHOODS})
@@ -68,10 +69,7 @@ class GroundParams:
     dt_s: float = field(default=1.0, metadata={"config": False})
 
     def __post_init__(self) -> None:
-        if self.model not in GROUND_MODELS:
-            raise ValueError(f"model must be one of {GROUND_MODELS}, got {self.model!r}")
-        if self.neighbourhood not in NEIGHBOURHOODS:
-            raise ValueError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {self.neighbourhood!r}")
+        check_fields(self)
 
 
 @dataclass(frozen=True)

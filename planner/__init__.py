@@ -11,6 +11,7 @@ import os
 import re
 import sys
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from planner.realtime_ga import GAParams, RealTimeGA
 from planner.relay import RelayParams, RelayPlanner
 from planner.static import StaticPlanner
 from planner.types import Decision, LocalView, Observation, Planner, UavBroadcast
+from groundsim.checks import check_fields
 
 #: ``paper-ga``: the paper's real-time GA, literal; ``static``: hold the initial square (baseline);
 #: ``relay``: survnet's connected-coverage planner (planner/relay.py). Any other kind is a user's
@@ -54,7 +56,20 @@ def load_planner_class(ref: str) -> type:
 
 
 def check_planner_kind(kind: str) -> str | None:
-    """Config check of ``planner.kind``: None if valid, else the reason (used by bridge.config)."""
+    """Config check of ``planner.kind``: None if valid, else the reason (used by bridge.config).
+
+    A user planner reference is only checked for its form here: reading a scenario must not run
+    the code it names. It is imported when a run needs it (:func:`make_planner`, or the CLI just
+    before a run starts, so a mistyped reference still fails before anything flies).
+    """
+    if kind in PLANNER_KINDS or _CLASS_REF.match(kind):
+        return None
+    return (f"{kind!r} is not allowed; choose one of: {', '.join(PLANNER_KINDS)}, "
+            "or a planner class as package.module:ClassName")
+
+
+def import_problem(kind: str) -> str | None:
+    """Import a user planner reference now; None if it loads (or is a bundled kind), else the reason."""
     if kind in PLANNER_KINDS:
         return None
     try:
@@ -71,11 +86,12 @@ class PlannerParams:
     kind: str = field(default="paper-ga", metadata={"check": check_planner_kind})
     ga: GAParams = field(default_factory=GAParams)
     relay: RelayParams = field(default_factory=RelayParams)
+    # settings of a user planner (``kind: package.module:ClassName``), which gets them as
+    # ``params.options``: numbers, strings, booleans or lists of them, by name
+    options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        problem = check_planner_kind(self.kind)
-        if problem:
-            raise ValueError(f"kind: {problem}")
+        check_fields(self)
 
 
 def make_planner(params: PlannerParams, rng: np.random.Generator) -> Planner:

@@ -21,6 +21,7 @@ import numpy as np
 
 from planner import ga, mobility
 from planner.types import Decision, LocalView, Observation, UavBroadcast, coverage_broadcast
+from groundsim.checks import check_fields
 
 FITNESS_KINDS = ("paper", "distinct")
 
@@ -43,9 +44,9 @@ class GAParams:
         bounds: ``(6, 2)`` gene ranges; the paper's by default.
     """
 
-    population: int = field(default=50, metadata={"min": 2})
-    window_steps: int = field(default=10, metadata={"min": 1})
-    tournament_size: int = field(default=3, metadata={"min": 1})
+    population: int = field(default=50, metadata={"min": 2, "max": 100_000})
+    window_steps: int = field(default=10, metadata={"min": 1, "max": 1_000_000})
+    tournament_size: int = field(default=3, metadata={"min": 1, "max": 100_000})
     elite: int = field(default=1, metadata={"min": 1})
     crossover_prob: float = field(default=0.9, metadata={"min": 0.0, "max": 1.0})
     mutation_prob: float = field(default=0.1667, metadata={"min": 0.0, "max": 1.0})
@@ -58,8 +59,7 @@ class GAParams:
     )
 
     def __post_init__(self) -> None:
-        if self.fitness not in FITNESS_KINDS:
-            raise ValueError(f"fitness must be one of {FITNESS_KINDS}, got {self.fitness!r}")
+        check_fields(self)
         if self.elite >= self.population:
             raise ValueError("elite must be smaller than population")
         b = np.asarray(self.bounds, dtype=float)

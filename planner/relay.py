@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from planner.types import Decision, LocalView, Observation, UavBroadcast, coverage_broadcast
+from groundsim.checks import check_fields
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,9 @@ class RelayParams:
     link_weight: float = field(default=1.0, metadata={"min": 0.0})
     slack_weight: float = field(default=0.05, metadata={"min": 0.0})
     min_gain: float = field(default=0.0, metadata={"min": 0.0})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def candidate_velocities(params: RelayParams) -> np.ndarray:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
+from groundsim.checks import check_fields
 
 TRACKER_BACKENDS = ("batched", "filterpy")
 
@@ -46,6 +47,9 @@ class TrackerParams:
     velocity_std_m_s: float = field(default=0.2, metadata={"min": 1e-6})
     timeout_s: float = field(default=3.0, metadata={"min": 0.0})
     backend: str = field(default="batched", metadata={"choices": TRACKER_BACKENDS})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def transition(dt_s: float) -> np.ndarray:

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from bridge.config import ConfigError, load_scenario, scenario_from_dict
+from bridge.config import ConfigError, load_scenario, parse_value, scenario_from_dict
+
+BOIDS = str(Path(__file__).resolve().parents[1] / "scenarios" / "paper_boids.yaml")
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,3 +65,68 @@ def test_cli_bad_key_exits_2_and_writes_nothing(tmp_path):
     assert proc.returncode == 2
     assert "bad.yaml" in proc.stderr and "ground.cohesion" in proc.stderr
     assert not out.exists()
+
+
+def test_limits_hold_whatever_the_source():
+    from groundsim.boids import GroundParams
+    from groundsim.checks import FieldError
+    from planner import GAParams
+
+    with pytest.raises(FieldError, match="n_agents: 0 is below the minimum 1"):
+        GroundParams(n_agents=0)
+    with pytest.raises(FieldError, match="fitness: 'nope' is not allowed"):
+        GAParams(fitness="nope")
+    with pytest.raises(ConfigError, match=r"ground.n_agents: 1000000000 is above the maximum"):
+        scenario_from_dict({"ground": {"n_agents": 1_000_000_000}})
+
+
+def test_set_errors_name_the_flag_not_the_file(tmp_path):
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(BOIDS, {"ground.n_agents": 0})
+    assert str(exc.value).startswith("--set ground.n_agents=0: ground.n_agents: 0 is below")
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(BOIDS, {"engine": "warp"}, {"engine": "--engine warp"})
+    assert str(exc.value).startswith("--engine warp: engine: 'warp' is not allowed")
+    assert load_scenario(BOIDS, {"dt_s": parse_value("1e-3")}).dt_s == 0.001  # a number, not a string
+
+
+def test_empty_duplicate_non_utf8_and_huge_scenarios_are_clear_errors(tmp_path):
+    cases = {"empty.yaml": b"", "dup.yaml": b"name: a\nground:\n  n_agents: 5\nground:\n  model: boids\n",
+             "latin1.yaml": "name: caf\xe9\n".encode("latin-1"),
+             "huge.yaml": b"steps: 1000000000\nground:\n  n_agents: 1000000\n"}
+    expect = {"empty.yaml": "the scenario is empty", "dup.yaml": "duplicate key 'ground'",
+              "latin1.yaml": "not UTF-8", "huge.yaml": "GB for the recorded trajectories"}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ConfigError, match=expect[name]):
+            load_scenario(tmp_path / name)
+
+
+def test_an_alias_bomb_is_refused_without_expanding_it(tmp_path):
+    bomb = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+    (tmp_path / "bomb.yaml").write_text(bomb.replace("i: &i", "name: &i"))
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(tmp_path / "bomb.yaml")
+    assert len(str(exc.value)) < 400
+
+
+def test_config_prints_a_scenario_that_loads_back_the_same(tmp_path, capsys):
+    from bridge.cli import main
+
+    assert main(["config", BOIDS, "--set", "planner.options={gain: 2}", "--seed", "9",
+                 "--set", "sitl.external_planners=[0, 2]"]) == 0
+    out = capsys.readouterr().out
+    (tmp_path / "resolved.yaml").write_text(out)
+    again = load_scenario(tmp_path / "resolved.yaml")
+    assert again == load_scenario(BOIDS, {"planner.options": {"gain": 2}, "seed": 9,
+                                          "sitl.external_planners": [0, 2]})
+    assert again.planner.options == {"gain": 2} and again.sitl.external_planners == (0, 2)
+
+
+def test_version_flag(capsys):
+    from bridge.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.startswith("survnet ")

@@ -43,10 +43,25 @@ def test_user_planner_flies_over_mavlink(tmp_path):
     ("examples.centroid_planner:Missing", "Missing is not a planner class"),
     ("not a ref", "choose one of: paper-ga, static, relay, or a planner class"),
 ])
-def test_bad_user_planner_is_a_config_error_naming_the_key(kind, fragment):
-    with pytest.raises(ConfigError) as exc:
-        load_scenario(BOIDS, {"planner.kind": kind})
-    assert "paper_boids.yaml: planner.kind:" in str(exc.value) and fragment in str(exc.value)
+def test_bad_user_planner_is_refused_before_the_run_naming_the_key(kind, fragment, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["run", BOIDS, "--planner", kind, "--steps", "5", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    # a bad form is refused while reading the config (naming the flag); an import error just before the run
+    assert "survnet: error:" in err and "planner.kind:" in err and fragment in err
+    assert ("--planner not a ref: planner.kind:" in err) if kind == "not a ref" else ("paper_boids.yaml: planner.kind:" in err)
+    assert not out.exists()  # nothing written
+
+
+def test_reading_a_scenario_runs_none_of_the_code_it_names(tmp_path, monkeypatch):
+    (tmp_path / "noisy_planner.py").write_text(
+        "open('imported.txt', 'w').write('top-level code ran')\n"
+        "class P:\n    def broadcast(self, v): pass\n    def decide(self, o): pass\n")
+    monkeypatch.chdir(tmp_path)
+    sc = load_scenario(BOIDS, {"planner.kind": "noisy_planner:P"})
+    assert sc.planner.kind == "noisy_planner:P" and not (tmp_path / "imported.txt").exists()
+    assert cli.main(["run", BOIDS, "--planner", "noisy_planner:P", "--print-homes"]) == 0
+    assert not (tmp_path / "imported.txt").exists()
 
 
 def test_working_directory_is_where_user_planners_come_from(tmp_path, monkeypatch):

@@ -24,7 +24,7 @@ def _imports(package: str) -> dict[str, set[str]]:
 
 def test_groundsim_imports_numpy_and_numba_only():
     for path, names in _imports("groundsim").items():
-        third_party = names - {"groundsim", "__future__", "dataclasses", "typing", "math"}
+        third_party = names - {"groundsim", "__future__", "dataclasses", "typing", "math", "reprlib"}
         assert third_party <= {"numpy", "numba", "networkx"}, (path, third_party)
         if "networkx" in names:
             # only the test reference implementation may use networkx, imported lazily

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from groundsim.checks import check_fields
 
 _EPS_S = 1e-9
 
@@ -32,6 +33,9 @@ class RadioParams:
 
     latency_s: float = field(default=0.0, metadata={"min": 0.0})
     loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

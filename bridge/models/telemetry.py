@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.telemetry import agents_in_range
+from groundsim.checks import check_fields
 
 _EPS_S = 1e-9
 
@@ -43,6 +44,9 @@ class GroundTelemetryParams:
     velocity_noise_m_s: float = field(default=0.0, metadata={"min": 0.0})
     latency_s: float = field(default=0.0, metadata={"min": 0.0})
     loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

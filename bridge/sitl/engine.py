@@ -35,9 +35,9 @@ from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geomet
 from bridge.run.loop import run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec
-from bridge.sitl.external import RemotePlanners, config_digest, parse_ids
+from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.ground_telemetry import GroundStation
-from bridge.sitl.link import LinkError, connect, split_urls
+from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
@@ -104,7 +104,7 @@ class SitlRun:
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
         self._planner_rngs = list(self.streams.planners)
-        self.external_ids = parse_ids(scenario.sitl.external_planners, self.n)
+        self.external_ids = list(scenario.sitl.external_planners)
         if self.external_ids and scenario.sitl.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); sitl.autopilots is set")
         self.hosted_ids = [i for i in range(self.n) if i not in self.external_ids]
@@ -177,7 +177,7 @@ class SitlRun:
             self._start_world_and_nodes()
             return
         if s.autopilots:
-            self.autopilot_urls = split_urls(s.autopilots)
+            self.autopilot_urls = list(s.autopilots)
             if len(self.autopilot_urls) != self.n:
                 raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
             self._start_world_and_nodes()

@@ -68,15 +68,6 @@ class ExternalPlannerError(RunRefused):
     """External planners did not come, or came with another scenario/seed."""
 
 
-def parse_ids(text: str, n_uavs: int) -> list[int]:
-    """``"0,2"`` -> ``[0, 2]`` (sorted, unique); ValueError on ids outside ``0..n_uavs-1``."""
-    ids = sorted({int(x) for x in str(text).replace(" ", "").split(",") if x != ""})
-    bad = [i for i in ids if not 0 <= i < n_uavs]
-    if bad:
-        raise ValueError(f"sitl.external_planners: UAV ids {bad} outside 0..{n_uavs - 1}")
-    return ids
-
-
 def config_digest(scenario, uav: int) -> int:
     """A 31-bit digest of what planner ``uav`` depends on (seed, geometry, planner, sitl link settings)."""
     sc = scenario
@@ -394,4 +385,4 @@ def _next_sync(node) -> object:
                 raise
 
 
-__all__ = ["ExternalPlannerError", "RemotePlanners", "config_digest", "parse_ids", "run_plan"]
+__all__ = ["ExternalPlannerError", "RemotePlanners", "config_digest", "run_plan"]

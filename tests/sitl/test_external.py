@@ -12,7 +12,7 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.external import ExternalPlannerError, config_digest, parse_ids
+from bridge.sitl.external import ExternalPlannerError, config_digest
 from bridge.sitl.tlog import read_tlog
 
 SURVNET = str(Path(sys.executable).parent / "survnet")
@@ -145,10 +145,15 @@ class _Freeze(Exception):
     pass
 
 
-def test_parse_ids_and_digest():
-    assert parse_ids("2, 0,2", 4) == [0, 2]
-    with pytest.raises(ValueError):
-        parse_ids("4", 4)
+def test_external_planner_ids_and_digest():
+    from bridge.config import ConfigError
+
+    assert _scenario(external_planners="2, 0,2").sitl.external_planners == (0, 2)
+    assert _scenario(external_planners=[2, 0]).sitl.external_planners == (0, 2)  # a YAML list
+    assert _scenario(external_planners=1).sitl.external_planners == (1,)  # --set sitl.external_planners=1
+    for bad in ("4", "x", [True]):
+        with pytest.raises(ConfigError, match="sitl.external_planners"):
+            _scenario(external_planners=bad)
     a, b = _scenario(), _scenario(seed=4)
     assert config_digest(a, 1) == config_digest(_scenario(external_planners="1", mock_base_port=5760), 1)
     assert config_digest(a, 1) != config_digest(b, 1) and config_digest(a, 1) != config_digest(a, 2)

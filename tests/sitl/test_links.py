@@ -167,7 +167,8 @@ def test_config_refuses_bad_autopilot_urls_at_load_time():
     from bridge.config import ConfigError, scenario_from_dict
 
     sc = scenario_from_dict({"uav": {"n_uavs": 2}, "sitl": {"autopilots": "udpin:127.0.0.1:14550,tcp:127.0.0.1:5770"}})
-    assert sc.sitl.autopilots.startswith("udpin:")
+    assert sc.sitl.autopilots == ("udpin:127.0.0.1:14550", "tcp:127.0.0.1:5770")
+    assert scenario_from_dict({"uav": {"n_uavs": 2}, "sitl": {"autopilots": list(sc.sitl.autopilots)}}) == sc
     with pytest.raises(ConfigError, match=r"sitl.autopilots: bad link URL 'udpout:127.0.0.1:65536'"):
         scenario_from_dict({"sitl": {"autopilots": "tcp:127.0.0.1:5760,udpout:127.0.0.1:65536"}})
 
