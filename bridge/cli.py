@@ -169,27 +169,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``survnet sweep``: scenarios x planners x grid values x seeds, in parallel processes."""
-    from bridge import sweep
+    """``survnet sweep``: see bridge/sweep_cli.py."""
+    from bridge.sweep_cli import cmd_sweep as sweep_main
 
-    try:
-        seeds = sweep.parse_seeds(args.seeds)
-        jobs = sweep.plan_jobs(args.scenarios, args.planners.split(","), sweep.parse_grid(args.grid or []),
-                               seeds, args.steps, Path(args.out))
-    except (ConfigError, ValueError) as exc:
-        print(f"survnet: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
-    try:
-        sweep.run_sweep(jobs, Path(args.out), args.jobs or sweep.default_workers(), args.quiet)
-    except KeyboardInterrupt:
-        print(f"interrupted: finished runs are in {args.out}/sweep.csv", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    print((Path(args.out) / "sweep.md").read_text())
-    print(f"{len(jobs)} runs -> {args.out} (sweep.csv, sweep.md, one folder per run)")
-    return EXIT_OK
+    return sweep_main(args)
 
 
 def cmd_mock(argv: list[str]) -> int:
@@ -227,15 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
 
     sw = sub.add_parser("sweep", help="run a grid of scenarios, planners, config values and seeds")
-    sw.add_argument("scenarios", nargs="+", help="scenario YAML files")
-    sw.add_argument("--planners", default="paper-ga,static", help="comma-separated planner kinds")
-    sw.add_argument("--seeds", default="1-5", help="e.g. 1-5 or 1,3,7")
-    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2",
-                    help="a config key and the values to sweep, e.g. ground.neighbourhood=vision,global")
-    sw.add_argument("--steps", type=int, help="steps per run (default: each scenario's)")
-    sw.add_argument("--out", default="runs/sweep", help="output folder")
-    sw.add_argument("--jobs", type=int, help="parallel processes (default: one per core)")
-    sw.add_argument("--quiet", action="store_true")
+    from bridge.sweep_cli import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(sw)
     sw.set_defaults(func=cmd_sweep)
 
     pl = sub.add_parser("plan", help="one UAV's planner alone, joining a `survnet run --external-planners` world")

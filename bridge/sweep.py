@@ -1,23 +1,24 @@
 """``survnet sweep``: a grid of scenarios x planners x config values x seeds, one run folder each.
 
-Writes ``sweep.csv`` (one row per run, the paper's statistics), ``sweep.md`` (mean and standard
-deviation per cell over seeds), so a table in docs/RESULTS.md is a copy of a file, not a retyping,
-and ``sweep.png`` (the same as bar charts).
+A run is identified by a content hash of (resolved scenario after overrides, seed, steps, survnet
+version); its folder ``<readable name>-<hash[:10]>`` appears under the sweep folder only once the
+run is complete (written in a temporary sibling, then renamed). The tables (sweep.csv, sweep.md,
+sweep.json, sweep.png) are always rebuilt from the complete folders, so they never claim more or
+less than what is on disk. Executors (local processes, Dask) live in :mod:`bridge.sweep_exec` and
+:mod:`bridge.cluster`; statistics in :mod:`bridge.stats`; tables in :mod:`bridge.sweep_report`.
 """
 
 from __future__ import annotations
 
-import csv
+import hashlib
 import itertools
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from bridge.config import ConfigError, load_scenario
+from bridge.config import ConfigError, Scenario, load_scenario, scenario_to_dict
+from bridge.rundir import is_complete
 
 STAT_KEYS = (
     "frac_one_component", "frac_largest_gt_90pct", "frac_all_in_one_component",
@@ -26,31 +27,64 @@ STAT_KEYS = (
 )
 
 
+class SweepError(Exception):
+    """Bad sweep input or an unusable cluster: reported as ``survnet: error: ...``, exit 2."""
+
+
 @dataclass(frozen=True)
 class SweepJob:
-    """One run of a sweep: scenario file, overrides (including seed) and its output folder."""
+    """One run of a sweep: the resolved scenario, the cell it belongs to, its folder name and id."""
 
-    scenario_path: str
-    overrides: tuple[tuple[str, object], ...]
-    out_dir: str
+    scenario: Scenario
+    label: tuple[tuple[str, object], ...]  # the cell: scenario file stem, planner, grid values
+    name: str  # folder name under the sweep folder: readable prefix + run_id[:10]
+    run_id: str  # sha256 hex of run_identity(scenario)
 
     @property
-    def label(self) -> dict:
-        """The cell this job belongs to (everything but the seed)."""
-        details = {"seed", "steps", "output.plots", "sitl.mock_base_port"}
-        return {"scenario": Path(self.scenario_path).stem} | {k: v for k, v in self.overrides if k not in details}
+    def seed(self) -> int:
+        """The run's seed (the only thing that differs between runs of one cell)."""
+        return self.scenario.seed
+
+
+def survnet_version() -> str:
+    """The installed survnet version: part of every run's identity."""
+    from bridge.outputs import package_version
+
+    return package_version()
+
+
+def run_identity(scenario: Scenario, version: str) -> dict:
+    """What fixes a run's results: the resolved scenario (its seed included), steps and version."""
+    return {"scenario": scenario_to_dict(scenario), "seed": scenario.seed, "steps": scenario.steps,
+            "survnet_version": version}
+
+
+def run_hash(identity: dict) -> str:
+    """sha256 of the identity as canonical JSON (sorted keys), so equal runs get equal ids."""
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"1-5"`` -> [1..5]; ``"1,4,9"`` -> [1, 4, 9]; ranges and lists may mix."""
+    """``"1-5"`` -> [1..5]; ``"1,4,9"`` -> [1, 4, 9]; ranges and lists may mix; duplicates dropped.
+
+    Raises:
+        SweepError: not integers, a descending range (``5-1``) or no seed at all.
+    """
     seeds: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if "-" in part:
-            lo, hi = part.split("-", 1)
-            seeds.extend(range(int(lo), int(hi) + 1))
-        elif part:
-            seeds.append(int(part))
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            first, last = (int(lo), int(hi)) if sep else (int(part), int(part))
+        except ValueError:
+            raise SweepError(f"--seeds {text!r}: {part!r} is not a seed or a range like 1-5") from None
+        if last < first:
+            raise SweepError(f"--seeds {text!r}: the range {part} is empty (write {last}-{first})")
+        seeds.extend(s for s in range(first, last + 1) if s not in seeds)
+    if not seeds:
+        raise SweepError(f"--seeds {text!r}: no seeds; give e.g. 1-5 or 1,3,7")
     return seeds
 
 
@@ -60,127 +94,72 @@ def parse_grid(items: list[str]) -> list[tuple[str, list]]:
 
     grid = []
     for item in items:
-        if "=" not in item:
+        key, eq, values = item.partition("=")
+        if not eq or not key.strip() or not values.strip():
             raise ConfigError(f"--grid {item!r}: expected KEY=V1,V2,...")
-        key, _, values = item.partition("=")
         grid.append((key.strip(), [yaml.safe_load(v) for v in values.split(",")]))
     return grid
 
 
 def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, list]], seeds: list[int],
-              steps: int | None, out_root: Path) -> list[SweepJob]:
-    """Every combination, validated up front so a typo fails before any run starts."""
-    jobs = []
+              steps: int | None) -> list[SweepJob]:
+    """Every combination, resolved and validated up front so a typo fails before any run starts.
+
+    Raises:
+        ConfigError: a bad key or value (naming file and key), or external autopilots in a sweep.
+    """
+    version = survnet_version()
     keys = [k for k, _ in grid]
-    for scenario in scenarios:
-        for planner in planners:
-            for values in itertools.product(*[v for _, v in grid]):
-                for seed in seeds:
-                    overrides = [("planner.kind", planner), *zip(keys, values), ("seed", seed)]
-                    if steps is not None:
-                        overrides.append(("steps", steps))
-                    overrides.append(("output.plots", False))
-                    resolved = load_scenario(scenario, dict(overrides))  # raises ConfigError naming file and key
-                    if resolved.engine == "sitl":
-                        if resolved.sitl.autopilots:
-                            raise ConfigError(f"{scenario}: sitl.autopilots: a sweep starts its own bundled mocks; "
-                                              "fly external autopilots with `survnet run`")
-                        # Parallel runs must not share the bundled mocks' fixed ports.
-                        overrides.insert(-1, ("sitl.mock_base_port", 0))
-                    name = "-".join([Path(scenario).stem, planner, *[f"{k.split('.')[-1]}={v}" for k, v in zip(keys, values)], f"seed{seed}"])
-                    jobs.append(SweepJob(scenario, tuple(overrides), str(out_root / name)))
-    return jobs
+    jobs: dict[str, SweepJob] = {}
+    for scenario_path, planner in itertools.product(scenarios, planners):
+        for values in itertools.product(*[v for _, v in grid]):
+            for seed in seeds:
+                overrides = {"planner.kind": planner, **dict(zip(keys, values)), "seed": seed, "output.plots": False}
+                if steps is not None:
+                    overrides["steps"] = steps
+                resolved = load_scenario(scenario_path, overrides)  # raises ConfigError naming file and key
+                if resolved.engine == "sitl":
+                    if resolved.sitl.autopilots:
+                        raise ConfigError(f"{scenario_path}: sitl.autopilots: a sweep starts its own bundled mocks; "
+                                          "fly external autopilots with `survnet run`")
+                    # Parallel runs must not share the bundled mocks' fixed ports.
+                    resolved = load_scenario(scenario_path, overrides | {"sitl.mock_base_port": 0})
+                stem = Path(scenario_path).stem
+                label = (("scenario", stem), ("planner.kind", planner), *zip(keys, values))
+                run_id = run_hash(run_identity(resolved, version))
+                readable = "-".join([stem, planner, *[f"{k.split('.')[-1]}={v}" for k, v in zip(keys, values)],
+                                     f"seed{seed}"])
+                # Folder names stay portable whatever a grid value holds (paths, module:Class).
+                name = f"{re.sub(r'[^A-Za-z0-9._=+-]', '_', readable)}-{run_id[:10]}"
+                jobs.setdefault(name, SweepJob(resolved, label, name, run_id))
+    return list(jobs.values())
 
 
-def run_job(job: SweepJob) -> dict:
-    """Run one job in this process (either engine) and write its folder; returns its summary row."""
-    from bridge.inprocess import run_inprocess
-    from bridge.outputs import write_outputs
-
-    scenario = load_scenario(job.scenario_path, dict(job.overrides))
-    if scenario.engine == "sitl":
-        from bridge.sitl.engine import run_sitl
-
-        result = run_sitl(scenario, out_dir=Path(job.out_dir))
-        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps, {"sitl": result.extra})
-    else:
-        result = run_inprocess(scenario)
-        summary = write_outputs(Path(job.out_dir), scenario, result, scenario.steps)
-    return {**job.label, "seed": scenario.seed, "steps": result.steps_done, "partial": result.partial,
-            "wall_time_s": round(result.wall_time_s, 2),
-            **{k: summary["statistics"].get(k, summary["diagnostics"].get(k)) for k in STAT_KEYS},
-            "out_dir": job.out_dir}
+def complete_jobs(jobs: list[SweepJob], out_root: Path) -> set[str]:
+    """Names of the jobs whose folder under ``out_root`` is complete (resume skips them)."""
+    return {j.name for j in jobs if is_complete(out_root / j.name, j.run_id)}
 
 
-def aggregate(rows: list[dict]) -> list[dict]:
-    """Mean and standard deviation of each statistic per cell (all keys but seed and run details)."""
-    skip = {"seed", "steps", "partial", "wall_time_s", "out_dir", *STAT_KEYS}
-    cells: dict[tuple, list[dict]] = {}
-    for row in rows:
-        cells.setdefault(tuple((k, row[k]) for k in row if k not in skip), []).append(row)
-    table = []
-    for cell, members in cells.items():
-        entry = dict(cell) | {"n_seeds": len(members)}
-        for k in STAT_KEYS:
-            vals = np.array([m[k] for m in members if m[k] is not None], dtype=float)
-            entry[k] = (float(vals.mean()), float(vals.std(ddof=1)) if len(vals) > 1 else 0.0)
-        table.append(entry)
-    return table
+def rows_from_folders(jobs: list[SweepJob], out_root: Path) -> list[dict]:
+    """One sweep.csv row per complete run folder, in plan order, read from its summary.json.
 
-
-def markdown_table(table: list[dict]) -> str:
-    """The aggregate as a Markdown table: mean ± sd over seeds."""
-    if not table:
-        return ""
-    cell_keys = [k for k in table[0] if k not in STAT_KEYS and k != "n_seeds"]
-    head = cell_keys + ["seeds"] + list(STAT_KEYS)
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for e in table:
-        stats = [f"{e[k][0]:.3f} ± {e[k][1]:.3f}" for k in STAT_KEYS]
-        lines.append("| " + " | ".join([str(e[k]) for k in cell_keys] + [str(e["n_seeds"])] + stats) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def run_sweep(jobs: list[SweepJob], out_root: Path, workers: int, quiet: bool = False) -> list[dict]:
-    """Run jobs (``workers`` processes), showing progress; write sweep.csv, sweep.json and sweep.md."""
-    from tqdm import tqdm
-
-    out_root.mkdir(parents=True, exist_ok=True)
-    rows: list[dict] = []
-    bar = tqdm(total=len(jobs), unit="run", desc="sweep", disable=quiet)
-    try:
-        if workers <= 1:
-            for job in jobs:
-                rows.append(run_job(job))
-                bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(run_job, j) for j in jobs]
-                for fut in as_completed(futures):
-                    rows.append(fut.result())
-                    bar.update(1)
-    finally:
-        bar.close()
-        _write_tables(out_root, rows)
+    Only deterministic values (no wall time, no absolute paths), so the same sweep gives the same
+    sweep.csv whatever executed it.
+    """
+    rows = []
+    for job in jobs:
+        folder = out_root / job.name
+        if not is_complete(folder, job.run_id):
+            continue
+        summary = json.loads((folder / "summary.json").read_text())
+        stats, diag = summary.get("statistics", {}), summary.get("diagnostics", {})
+        rows.append({**dict(job.label), "seed": job.seed, "steps": summary["steps_done"],
+                     **{k: stats.get(k, diag.get(k)) for k in STAT_KEYS}, "run_dir": job.name, "run_id": job.run_id})
     return rows
-
-
-def _write_tables(out_root: Path, rows: list[dict]) -> None:
-    rows = sorted(rows, key=lambda r: r["out_dir"])
-    if rows:
-        with open(out_root / "sweep.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
-            w.writeheader()
-            w.writerows(rows)
-    table = aggregate(rows)
-    (out_root / "sweep.json").write_text(json.dumps(table, indent=2) + "\n")
-    (out_root / "sweep.md").write_text(markdown_table(table))
-    if table:
-        from bridge import plots
-
-        plots.write_sweep_figure(out_root / "sweep.png", table, STAT_KEYS)
 
 
 def default_workers() -> int:
     """One worker per available core."""
+    import os
+
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)

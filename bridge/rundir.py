@@ -1,0 +1,157 @@
+"""One sweep run, executed wherever a worker is, and its folder made to appear atomically.
+
+A run writes into a temporary sibling ``.tmp-<random>`` of its final folder and is renamed into
+place only when it finished with ``partial: false``; ``run.json`` (the run id) and
+``summary.json`` in the final folder are the marker of a complete run. A worker killed mid-run
+leaves only a ``.tmp-*`` folder, which never counts as complete and is removed by the next sweep.
+This holds whatever the single-run writer does inside the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+RUN_JSON = "run.json"
+OWNER = ".owner"  # host and pid of the process writing a .tmp-* folder, so stale ones can be removed
+TMP_PREFIX = ".tmp-"
+STALE_UNOWNED_S = 600.0  # a .tmp-* folder without an owner file this old (s) is abandoned
+
+
+def run_one(scenario, out_dir: Path) -> dict:
+    """Run one resolved scenario (either engine) and write its output folder; returns summary.json.
+
+    The sweep's only call into the engines: re-point this one function to change how a run runs.
+    """
+    from bridge.outputs import write_outputs
+
+    if scenario.engine == "sitl":
+        from bridge.sitl.engine import run_sitl
+
+        result = run_sitl(scenario, out_dir=out_dir)
+        return write_outputs(out_dir, scenario, result, scenario.steps, {"sitl": result.extra})
+    from bridge.inprocess import run_inprocess
+
+    return write_outputs(out_dir, scenario, run_inprocess(scenario), scenario.steps)
+
+
+def is_complete(folder: Path, run_id: str) -> bool:
+    """True if ``folder`` holds the finished, non-partial run ``run_id``."""
+    try:
+        marker = json.loads((folder / RUN_JSON).read_text())
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return marker.get("run_id") == run_id and summary.get("partial") is False
+
+
+def _new_tmp(parent: Path) -> Path:
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=parent))
+    (tmp / OWNER).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid()}))
+    return tmp
+
+
+def publish(tmp: Path, final: Path, run_id: str) -> None:
+    """Rename the finished ``tmp`` folder to ``final``; an existing complete copy wins (same bytes)."""
+    (tmp / OWNER).unlink(missing_ok=True)
+    try:
+        os.rename(tmp, final)
+        return
+    except OSError:  # final exists and is not empty
+        pass
+    if is_complete(final, run_id):  # a duplicate attempt (a retried task) published first
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
+    shutil.rmtree(final)  # a half folder from an older survnet or an interrupted copy
+    os.rename(tmp, final)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
+    """Run ``job`` (a :class:`bridge.sweep.SweepJob`) on this machine and report its outcome.
+
+    Args:
+        job: the run to do.
+        out_root: the sweep folder as this process sees it (ignored when ``collect``).
+        collect: write into a local temporary folder and return the files' bytes instead, for
+            workers that do not share the sweep folder with the client.
+
+    Returns:
+        ``{"name", "status": "done"|"failed"|"interrupted", "error", "traceback", "wall_time_s",
+        "files"}``; a failed run's error is one line. Never raises for a failing run.
+    """
+    started = time.perf_counter()
+    outcome = {"name": job.name, "status": "done", "error": None, "traceback": None, "files": None}
+    parent = Path(tempfile.gettempdir()) if collect else Path(out_root)
+    tmp = _new_tmp(parent)
+    try:
+        summary = run_one(job.scenario, tmp)
+        if summary.get("partial"):
+            outcome["status"] = "interrupted"
+        else:
+            (tmp / RUN_JSON).write_text(json.dumps({"run_id": job.run_id, "name": job.name, "seed": job.seed}) + "\n")
+            if collect:
+                (tmp / OWNER).unlink(missing_ok=True)
+                outcome["files"] = {str(p.relative_to(tmp)): p.read_bytes() for p in sorted(tmp.rglob("*")) if p.is_file()}
+            else:
+                publish(tmp, Path(out_root) / job.name, job.run_id)
+    except Exception as exc:  # a failing run is reported, and the other runs go on
+        outcome.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc())
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # no-op once published
+    outcome["wall_time_s"] = time.perf_counter() - started
+    return outcome
+
+
+def publish_files(out_root: Path, job, files: dict[str, bytes]) -> None:
+    """Write a collected run's files into its folder under ``out_root``, atomically."""
+    tmp = _new_tmp(out_root)
+    try:
+        for rel, data in files.items():
+            path = tmp / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+        publish(tmp, out_root / job.name, job.run_id)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_tmp(out_root: Path) -> int:
+    """Remove ``.tmp-*`` folders whose writer is gone (this host, dead pid; or unowned and old).
+
+    Folders of live writers and of other hosts stay: a run may still be going on there.
+    Returns the number removed.
+    """
+    removed = 0
+    host = socket.gethostname()
+    for tmp in out_root.glob(TMP_PREFIX + "*") if out_root.is_dir() else []:
+        try:
+            owner = json.loads((tmp / OWNER).read_text())
+            stale = owner.get("host") == host and not _alive(int(owner.get("pid", -1)))
+        except (OSError, ValueError):
+            stale = time.time() - tmp.stat().st_mtime > STALE_UNOWNED_S
+        if stale:
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed += 1
+    return removed
