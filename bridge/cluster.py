@@ -90,7 +90,8 @@ class DaskCluster:
         try:
             while pending:
                 try:
-                    done, pending = dd.wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+                    with self.client.as_current():  # dd.wait finds its client as the current one
+                        done, pending = dd.wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
                     pending = set(pending)
                 except TimeoutError:
                     done = ()
