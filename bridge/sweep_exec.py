@@ -69,9 +69,10 @@ def _worker_init() -> None:
 
 def _stop(pool: ProcessPoolExecutor) -> None:
     """Cancel what has not started and terminate the workers running a job (no result is kept)."""
+    # ProcessPoolExecutor has no public way to stop running calls (terminate_workers is 3.14+);
+    # take its processes before shutdown() forgets them.
+    procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
-    # ProcessPoolExecutor has no public way to stop running calls (terminate_workers is 3.14+).
-    procs = list(getattr(pool, "_processes", {}).values())
     for p in procs:
         p.terminate()
     for p in procs:
