@@ -141,6 +141,7 @@ class SweepResult:
     missing: list[str] = field(default_factory=list)  # planned runs neither complete nor failed
     skipped: int = 0  # complete before this invocation (resumed)
     interrupted: bool = False
+    outcomes: list[dict] = field(default_factory=list)  # this invocation's, with each run's wall_time_s
 
 
 def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = False,
@@ -181,6 +182,7 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     failed = [{"run_dir": o["name"], "seed": by_name[o["name"]].seed, "error": o["error"], "traceback": o.get("traceback")}
               for o in progress.outcomes if o["status"] == "failed"]
     listed = {r["run_dir"] for r in rows} | {f["run_dir"] for f in failed}
-    result = SweepResult(rows, failed, [j.name for j in jobs if j.name not in listed], len(complete), interrupted)
+    result = SweepResult(rows, failed, [j.name for j in jobs if j.name not in listed], len(complete), interrupted,
+                         progress.outcomes)
     write_tables(out_root, jobs, result)
     return result
