@@ -55,7 +55,12 @@ class DaskCluster:
             raise SweepError(f"--scheduler {self.address}: no worker joined in {WORKER_WAIT_S:g} s; "
                              f"start one with `dask worker {self.address} --nthreads 1`") from None
         mine = survnet_version()
-        other = {w: v for w, v in self.client.run(survnet_version).items() if v != mine}
+        try:
+            versions = self.client.run(survnet_version)
+        except Exception as exc:  # the worker cannot even unpickle a survnet function
+            raise SweepError(f"--scheduler {self.address}: a worker cannot run survnet ({_one_line(exc)}); "
+                             "pip install survnet[dask] on every worker") from None
+        other = {w: v for w, v in versions.items() if v != mine}
         if other:
             worker, version = next(iter(other.items()))
             raise SweepError(f"--scheduler {self.address}: worker {worker} runs survnet {version}, this client {mine}; "

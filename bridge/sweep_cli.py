@@ -45,6 +45,8 @@ def _executor(args: argparse.Namespace):
         raise sweep.SweepError("--collect needs --scheduler (local processes write --out themselves)")
     if args.jobs is not None and args.jobs < 1:
         raise sweep.SweepError(f"--jobs {args.jobs}: give at least 1")
+    if args.scheduler and args.jobs is not None:
+        raise sweep.SweepError("--jobs sets local processes; with --scheduler the cluster's workers run the runs")
     if args.scheduler:
         from bridge.cluster import DaskCluster
 
@@ -90,6 +92,10 @@ def _report(result, jobs, out: Path, quiet: bool) -> int:
         print(f"failed: {f['run_dir']} (seed {f['seed']}): {f['error']}", file=sys.stderr)
     done = len(result.rows)
     resumed = f" ({result.skipped} already complete)" if result.skipped else ""
+    if result.aborted:
+        print(f"survnet: error: the sweep stopped: {result.aborted}; {done} of {len(jobs)} runs complete, listed in "
+              f"{out}/sweep.csv; the same command runs the other {len(jobs) - done}", file=sys.stderr)
+        return EXIT_FAILED
     if result.interrupted:
         print(f"interrupted: {done} of {len(jobs)} runs complete{resumed}, listed in {out}/sweep.csv; "
               f"the same command runs the other {len(jobs) - done}", file=sys.stderr)

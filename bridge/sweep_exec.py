@@ -142,6 +142,7 @@ class SweepResult:
     skipped: int = 0  # complete before this invocation (resumed)
     interrupted: bool = False
     outcomes: list[dict] = field(default_factory=list)  # this invocation's, with each run's wall_time_s
+    aborted: str | None = None  # why the executor stopped early (one line), if it did
 
 
 def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = False,
@@ -169,11 +170,15 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     remove_stale_tmp(out_root)
     todo = [j for j in jobs if j.name not in complete]
     progress = Progress(len(jobs), len(complete), quiet)
-    interrupted = False
+    interrupted, aborted = False, None
     try:
         executor.run(todo, out_root, progress)
     except KeyboardInterrupt:
         interrupted = True
+    except Exception as exc:  # e.g. the Dask scheduler went away: the tables still tell what is done
+        from bridge.rundir import _one_line
+
+        aborted = _one_line(exc)
     finally:
         progress.close()
     remove_stale_tmp(out_root)
@@ -183,6 +188,6 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
               for o in progress.outcomes if o["status"] == "failed"]
     listed = {r["run_dir"] for r in rows} | {f["run_dir"] for f in failed}
     result = SweepResult(rows, failed, [j.name for j in jobs if j.name not in listed], len(complete), interrupted,
-                         progress.outcomes)
+                         progress.outcomes, aborted)
     write_tables(out_root, jobs, result)
     return result

@@ -124,13 +124,13 @@ def test_a_rerun_skips_complete_runs_and_redoes_partial_ones(tmp_path):
     assert cli.main(args) == 0
     out = tmp_path / "sw"
     rows = _rows(out)
-    first, second, third = (out / r["run_dir"] for r in rows)
+    first, second, third = (out / name for name in sorted(_complete(out)))
     before = (first / "metrics.csv").stat().st_mtime_ns
     metrics = (second / "metrics.csv").read_bytes()
     # an interrupted older copy: marked partial, and a folder of another survnet without run.json
     summary = json.loads((second / "summary.json").read_text())
     (second / "summary.json").write_text(json.dumps(summary | {"partial": True}))
-    (third / "run.json").unlink()
+    (third / "run.json").unlink(missing_ok=True)
     assert cli.main(args) == 0
     assert (first / "metrics.csv").stat().st_mtime_ns == before  # skipped
     assert json.loads((second / "summary.json").read_text())["partial"] is False
@@ -189,3 +189,31 @@ def test_an_abandoned_tmp_folder_is_removed_by_the_next_sweep(tmp_path):
     rc = cli.main(["sweep", BOIDS, "--planners", "static", "--seeds", "1", "--steps", "5", "--out", str(out),
                    "--jobs", "1", "--quiet"])
     assert rc == 0 and not stale.exists() and len(_rows(out)) == 1
+
+
+class _DiesAfterOneRun:
+    """An executor that loses its cluster after the first run (as when a Dask scheduler goes away)."""
+
+    def describe(self):
+        return "a cluster that dies"
+
+    def prepare(self, out_root):
+        pass
+
+    def run(self, jobs, out_root, progress):
+        from bridge.rundir import execute_job
+
+        progress.outcome(execute_job(jobs[0], str(out_root)))
+        raise OSError("Timed out trying to connect to tcp://10.0.0.1:8786\nafter 30 s")
+
+
+def test_a_lost_cluster_still_leaves_true_tables(tmp_path):
+    from bridge import sweep
+    from bridge.sweep_exec import run_sweep
+
+    jobs = sweep.plan_jobs([BOIDS], ["static"], [], [1, 2], 5)
+    result = run_sweep(jobs, tmp_path / "sw", _DiesAfterOneRun(), quiet=True)
+    assert result.aborted == "OSError: Timed out trying to connect to tcp://10.0.0.1:8786"
+    assert [r["run_dir"] for r in _rows(tmp_path / "sw")] == [jobs[0].name]
+    assert result.missing == [jobs[1].name]
+    assert "1 not run" in (tmp_path / "sw" / "sweep.md").read_text()
