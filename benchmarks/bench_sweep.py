@@ -63,11 +63,13 @@ def _time(executor, workers: int, steps: int, seeds: int) -> dict:
     timed = _Timed(executor)
     with tempfile.TemporaryDirectory() as tmp:
         result = run_sweep(jobs, Path(tmp) / "sw", timed, quiet=True)
+        csv_bytes = (Path(tmp) / "sw" / "sweep.csv").read_bytes()
     wall = timed.wall_s
     assert len(result.rows) == len(jobs), result.failed
     inside = sum(o["wall_time_s"] for o in result.outcomes)
     return {"runs": len(jobs), "wall_s": wall, "runs_per_min": 60 * len(jobs) / wall,
-            "overhead_ms": 1000 * (wall * workers - inside) / len(jobs), "mean_run_s": inside / len(jobs)}
+            "overhead_ms": 1000 * (wall * workers - inside) / len(jobs), "mean_run_s": inside / len(jobs),
+            "sweep_csv": csv_bytes}
 
 
 def _dask_workers(n: int, tmp: Path):
@@ -157,6 +159,8 @@ def main() -> None:
           f"| overhead ms/task ({args.tiny_steps} step) |\n|---|---|---|---|---|---|---|")
     for name, _, workers in configs:
         print(_row(name, workers, best[(name, "sweep")], best[(name, "tiny")], base))
+    same = len({r["sweep_csv"] for (_, tag), r in best.items() if tag == "sweep"}) == 1
+    print(f"\nsweep.csv byte-identical across all configurations: {'yes' if same else 'NO'}")
 
 
 if __name__ == "__main__":
