@@ -22,6 +22,7 @@ RUN_JSON = "run.json"
 OWNER = ".owner"  # host and pid of the process writing a .tmp-* folder, so stale ones can be removed
 TMP_PREFIX = ".tmp-"
 STALE_UNOWNED_S = 600.0  # a .tmp-* folder without an owner file this old (s) is abandoned
+COLLECT_DIR = "survnet-collect"  # --collect: runs are written under <system temp>/survnet-collect/
 
 
 def run_one(scenario, out_dir: Path) -> dict:
@@ -93,7 +94,13 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     """
     started = time.perf_counter()
     outcome = {"name": job.name, "status": "done", "error": None, "traceback": None, "files": None}
-    parent = Path(tempfile.gettempdir()) if collect else Path(out_root)
+    if not collect and is_complete(Path(out_root) / job.name, job.run_id):
+        # A retried task whose first attempt published before its worker was lost: nothing to redo.
+        outcome["wall_time_s"] = time.perf_counter() - started
+        return outcome
+    parent = Path(out_root) if not collect else Path(tempfile.gettempdir()) / COLLECT_DIR
+    if collect:
+        remove_stale_tmp(parent)  # what an earlier killed worker on this host left behind
     tmp = _new_tmp(parent)
     try:
         summary = run_one(job.scenario, tmp)

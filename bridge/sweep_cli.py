@@ -71,6 +71,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except (ConfigError, sweep.SweepError) as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # while connecting to a scheduler: nothing was written yet
+        print("interrupted: nothing was run", file=sys.stderr)
+        return EXIT_INTERRUPTED
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         if not args.quiet:

@@ -108,8 +108,13 @@ def test_publishing_replaces_a_half_folder_and_keeps_a_complete_one(tmp_path):
     assert rundir.execute_job(job, str(tmp_path))["status"] == "done"
     assert rundir.is_complete(final, job.run_id)
     good = (final / "metrics.csv").read_bytes()
-    # a retried task finishing second finds the complete copy and leaves it be
+    # a retried task starting after the first attempt published does not run again
     assert rundir.execute_job(job, str(tmp_path))["status"] == "done"
+    assert (final / "metrics.csv").read_bytes() == good
+    # two attempts racing: the one publishing second finds the complete copy and drops its own
+    late = rundir._new_tmp(tmp_path)
+    (late / "metrics.csv").write_text("the same run, written again")
+    rundir.publish(late, final, job.run_id)
     assert (final / "metrics.csv").read_bytes() == good
     assert sorted(p.name for p in tmp_path.iterdir()) == [job.name]
     assert not rundir.is_complete(final, "another-run-id")
