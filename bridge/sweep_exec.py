@@ -17,7 +17,8 @@ from pathlib import Path
 from bridge.rundir import execute_job, remove_stale_tmp
 from bridge.sweep import SweepError, SweepJob, complete_jobs, rows_from_folders
 
-MAX_POOL_RESTARTS = 2  # a worker process that dies (OOM kill) breaks the pool; retry the rest this often
+MAX_POOL_RESTARTS = 1  # a worker process that dies (OOM kill) breaks the pool; retry the rest this often
+DIED = "BrokenProcessPool: the process running it died (killed by a signal, or out of memory)"
 
 
 class Progress:
@@ -102,13 +103,11 @@ class LocalPool:
                     raise KeyboardInterrupt
             return
         todo = {job.name: job for job in jobs}
-        for attempt in range(MAX_POOL_RESTARTS + 1):
+        for _ in range(1 + MAX_POOL_RESTARTS):
             self._run_pool(todo, out_root, progress)
             if not todo:
                 return
-        for job in todo.values():
-            progress.outcome({"name": job.name, "status": "failed", "traceback": None,
-                              "error": "BrokenProcessPool: its worker process died repeatedly", "wall_time_s": 0.0})
+        self._run_isolated(todo, out_root, progress)
 
     def _run_pool(self, todo: dict[str, SweepJob], out_root: Path, progress: Progress) -> None:
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(todo)), initializer=_worker_init)
@@ -130,6 +129,32 @@ class LocalPool:
             _stop(pool)
             raise
         pool.shutdown(wait=True)
+
+    def _run_isolated(self, todo: dict[str, SweepJob], out_root: Path, progress: Progress) -> None:
+        """After repeated breaks, each run alone in its own process: only a run that dies fails."""
+        waiting, running = list(todo.values()), {}
+        try:
+            while waiting or running:
+                while waiting and len(running) < self.workers:
+                    job = waiting.pop(0)
+                    pool = ProcessPoolExecutor(max_workers=1, initializer=_worker_init)
+                    running[pool.submit(execute_job, job, str(out_root))] = (pool, job)
+                done, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    pool, job = running.pop(fut)
+                    try:
+                        outcome = fut.result()
+                    except BrokenProcessPool:
+                        outcome = {"name": job.name, "status": "failed", "error": DIED, "traceback": None,
+                                   "wall_time_s": 0.0}
+                    pool.shutdown(wait=True)
+                    del todo[job.name]
+                    progress.outcome(outcome)
+                progress.running(len(running))
+        except BaseException:
+            for pool, _ in running.values():
+                _stop(pool)
+            raise
 
 
 @dataclass

@@ -34,6 +34,13 @@ class Boom:
         raise RuntimeError("boom: this planner always fails\nsecond line is not shown")
 
 
+class Killer(Boom):
+    """A planner whose process dies (as under the OOM killer): the pool breaks, the rest goes on."""
+
+    def decide(self, obs):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 @pytest.fixture(autouse=True)
 def _in_repo_root(monkeypatch):
     monkeypatch.chdir(ROOT)  # user planners (Boom) are imported from the working directory
@@ -217,3 +224,13 @@ def test_a_lost_cluster_still_leaves_true_tables(tmp_path):
     assert [r["run_dir"] for r in _rows(tmp_path / "sw")] == [jobs[0].name]
     assert result.missing == [jobs[1].name]
     assert "1 not run" in (tmp_path / "sw" / "sweep.md").read_text()
+
+
+def test_a_dying_worker_process_breaks_the_pool_but_not_the_sweep(tmp_path, capsys):
+    out = tmp_path / "sw"
+    rc = cli.main(["sweep", BOIDS, "--planners", "static,tests.test_sweep:Killer", "--seeds", "1-2", "--steps", "20",
+                   "--out", str(out), "--jobs", "2", "--quiet"])
+    assert rc == 1
+    assert [(r["planner.kind"], r["seed"]) for r in _rows(out)] == [("static", "1"), ("static", "2")]
+    assert capsys.readouterr().err.count("BrokenProcessPool: the process running it died") == 2
+    assert _run_folders(out) == {r["run_dir"] for r in _rows(out)}  # the killed runs' .tmp-* folders are gone
