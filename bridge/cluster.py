@@ -13,6 +13,7 @@ import secrets
 from pathlib import Path
 
 from bridge.rundir import _one_line, execute_job, publish_files
+from bridge import sweep as _sweep
 from bridge.sweep import SweepError, SweepJob, survnet_version
 
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler
@@ -56,7 +57,7 @@ class DaskCluster:
                              f"start one with `dask worker {self.address} --nthreads 1`") from None
         mine = survnet_version()
         try:
-            versions = self.client.run(survnet_version)
+            versions = self.client.run(_sweep.survnet_version)  # the workers' own, whatever this client says
         except Exception as exc:  # the worker cannot even unpickle a survnet function
             raise SweepError(f"--scheduler {self.address}: a worker cannot run survnet ({_one_line(exc)}); "
                              "pip install survnet[dask] on every worker") from None

@@ -89,6 +89,15 @@ def test_a_worker_killed_mid_run_is_retried_elsewhere(tmp_path, reference):
     _same_runs(out, reference)
 
 
+def test_workers_on_another_survnet_version_are_refused(tmp_path, capsys, monkeypatch, local_cluster):
+    monkeypatch.setattr(cluster, "survnet_version", lambda: "9.9.9")  # this client only
+    out = tmp_path / "sw"
+    rc = cli.main(["sweep", *SWEEP, "--out", str(out), "--scheduler", local_cluster.scheduler_address])
+    err = capsys.readouterr().err
+    assert rc == 2 and re.search(r"worker tcp://\S+ runs survnet \S+, this client 9.9.9", err), err
+    assert not out.exists()
+
+
 def test_an_unreachable_scheduler_is_refused_and_nothing_is_written(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
     with socket.socket() as s:  # a port nobody listens on
