@@ -17,6 +17,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
+from bridge.run.loop import RunFailed
 
 RUN_JSON = "run.json"
 OWNER = ".owner"  # host and pid of the process writing a .tmp-* folder, so stale ones can be removed
@@ -34,6 +35,8 @@ def run_one(scenario, out_dir: Path) -> dict:
     from bridge.outputs import write_outputs
 
     result = run_scenario(scenario, out_dir=out_dir)
+    if result.extra.get("error"):
+        raise RunFailed(result.extra["error"])  # a failed run publishes no folder
     extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
     return write_outputs(out_dir, scenario, result, scenario.steps, extra)
 
@@ -109,6 +112,8 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
                 outcome["files"] = {str(p.relative_to(tmp)): p.read_bytes() for p in sorted(tmp.rglob("*")) if p.is_file()}
             else:
                 publish(tmp, Path(out_root) / job.name, job.run_id)
+    except RunFailed as exc:  # already one line: the exception that ended the run
+        outcome.update(status="failed", error=str(exc))
     except Exception as exc:  # a failing run is reported, and the other runs go on
         outcome.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc())
     finally:

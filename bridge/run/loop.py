@@ -11,7 +11,8 @@ autopilots over MAVLink (sitl); the loop does what every run does, in one place:
 
 Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the same safe way:
 ``engine.abort()`` lands what can be landed, what was computed is kept, the result is partial, and
-a failure's one-line reason is ``extra["failure"]``. :class:`RunRefused` (the run could not start
+a failure's one-line reason is ``extra["failure"]`` (with where: ``at step T: ...``) and
+``extra["error"]`` (the exception alone). :class:`RunRefused` (the run could not start
 as asked, e.g. external planners that never came) is raised instead, with nothing to keep.
 """
 
@@ -29,6 +30,11 @@ from groundsim.metrics import StepMetrics, step_metrics
 
 class RunRefused(RuntimeError):
     """The run could not start as asked (nothing was flown; the CLI writes nothing)."""
+
+
+class RunFailed(RuntimeError):
+    """A run ended by a failure (raised by callers that want an exception, e.g. a sweep worker);
+    the message is the failure's one line."""
 
 
 class Engine(Protocol):
@@ -84,9 +90,10 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     ground = boids.initial_state(gp, streams.ground_init)
     rec = RunRecorder(steps, gp.n_agents, sc.uav.n_uavs, sc.output.record_stride)
     link_range_m, radio_range_m = sc.network.ground_link_range_m, sc.uav.radio_range_m
-    partial, failure = False, None
+    partial, failure, error, started = False, None, None, False
     try:
         engine.start()
+        started = True
         for t in range(steps):
             rec.speed_gene[t] = engine.step(t, ground)
             ground = boids.step(ground, gp, streams.ground_motion)
@@ -107,14 +114,14 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         raise
     except Exception as exc:  # noqa: BLE001 - any failure: make the vehicles safe, keep what was computed
         partial = True
-        where = f"step {rec.done}" if rec.done else "start-up"
-        failure = f"at {where}: {one_line(exc)}"
+        error = one_line(exc)
+        failure = f"at {f'step {rec.done + 1}' if started else 'start-up'}: {error}"
         _safely(engine.abort)
     finally:
         engine.close()
     extra = engine.extra(rec.done)
     if failure is not None:
-        extra["failure"] = failure
+        extra["failure"], extra["error"] = failure, error
     return rec.result(partial, extra=extra)
 
 
