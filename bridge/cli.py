@@ -192,6 +192,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """``survnet view``: write RUN_DIR/view.html (self-contained) and open it, or export a video."""
+    from bridge.view.cli import view_main
+
+    return view_main(args)
+
+
 def cmd_mock(argv: list[str]) -> int:
     """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
     from mock_autopilot.__main__ import main as mock_main
@@ -249,6 +256,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")
     pl.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to retry connecting (default 30)")
     pl.set_defaults(func=cmd_plan)
+
+    from bridge.view.cli import add_view_parser
+
+    add_view_parser(sub, cmd_view)
 
     sub.add_parser("mock", help="start bundled mock autopilot instances (see `survnet mock --help`)", add_help=False)
     return parser

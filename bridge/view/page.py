@@ -1,0 +1,43 @@
+"""The viewer page: one HTML file with its data and script inline (no CDN, opens from disk)."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+from bridge.view.payload import MAX_FRAMES, load_run, prepare, to_payload
+
+#: File written into the run folder by ``survnet view``.
+PAGE_NAME = "view.html"
+
+
+def _asset(name: str) -> str:
+    return resources.files("bridge.view").joinpath(name).read_text(encoding="utf-8")
+
+
+def render_html(payload: dict) -> str:
+    """The page with ``payload`` (see :func:`bridge.view.payload.to_payload`) and the viewer inline.
+
+    ``</`` is escaped in the JSON so that no string in it can close the ``<script>`` element.
+    """
+    data = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
+    page = _asset("page.html")
+    # the script goes in first: the payload is data and must not be searched for placeholders
+    page = page.replace("/*__VIEWER_JS__*/", _asset("viewer.js").replace("</", "<\\/"), 1)
+    head, sep, tail = page.partition("/*__PAYLOAD__*/")
+    return head + data + tail
+
+
+def write_page(run_dir: str | Path, out: str | Path | None = None, max_frames: int = MAX_FRAMES) -> Path:
+    """Write the replay page of ``run_dir`` (default ``run_dir/view.html``); returns its path.
+
+    Raises:
+        ViewError: the run folder is missing or has no readable trajectories.npz / metrics.csv.
+    """
+    run_dir = Path(run_dir)
+    traj, metrics = load_run(run_dir)
+    vd = prepare(traj, metrics, max_frames)
+    path = Path(out) if out is not None else run_dir / PAGE_NAME
+    path.write_text(render_html(to_payload(vd, title=f"survnet · {run_dir.name}")), encoding="utf-8")
+    return path

@@ -1,0 +1,181 @@
+"""A run folder -> the viewer's data: decimated frames, component ranks, per-step metrics.
+
+:func:`prepare` and :func:`to_payload` are pure (arrays in, arrays / JSON-able dict out), so the
+page's data is tested without a browser. :func:`load_run` is the only I/O: it reads
+``trajectories.npz`` and ``metrics.csv`` exactly as :mod:`bridge.outputs` writes them.
+
+Sizes: a 22000-step x 100-agent run is 22000 frames x 104 positions; the page gets at most
+``max_frames`` of them (every k-th frame plus the last), as base64 float32, so the HTML stays a
+few MB and the browser decodes it in well under a second. The metrics stay at full resolution.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from groundsim.metrics import component_labels
+
+#: Default cap on frames sent to the page (see module doc for the size it gives).
+MAX_FRAMES = 4000
+
+
+class ViewError(ValueError):
+    """A run folder cannot be viewed (missing or unreadable files); the message says which."""
+
+
+@dataclass(frozen=True)
+class ViewData:
+    """Everything the page (and the video export) draws.
+
+    Attributes:
+        steps: ``(F,)`` step number of each kept frame (as in trajectories.npz ``step``).
+        ground_xy: ``(F, N, 2)`` float32 metres, x north, y east.
+        uav_xy: ``(F, U, 2)`` float32 metres.
+        rank: ``(F, N)`` uint8: each ground agent's component, ranked by size (0 = largest;
+            ties by lowest member; capped at 255).
+        metrics: per-step columns of metrics.csv (``step``, ``components``, ``largest``, ...,
+            ``speed_gene_uav<i>`` in m/s), each ``(T,)``.
+        field_size_m, radio_range_m, ground_link_range_m: geometry, metres.
+        frame_stride: every ``frame_stride``-th recorded frame was kept (1 = all).
+        recorded_frames: frames in trajectories.npz before decimation.
+    """
+
+    steps: np.ndarray
+    ground_xy: np.ndarray
+    uav_xy: np.ndarray
+    rank: np.ndarray
+    metrics: dict
+    field_size_m: float
+    radio_range_m: float
+    ground_link_range_m: float
+    frame_stride: int
+    recorded_frames: int
+
+
+def frame_ranks(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_m: float, radio_m: float) -> np.ndarray:
+    """``(N,)`` uint8 component rank of each ground agent (0 = largest), UAVs as relays.
+
+    Same network as :func:`groundsim.metrics.step_metrics` (its union-find), so the number of
+    distinct ranks is that step's ``components``.
+    """
+    g = np.ascontiguousarray(ground_xy_m, dtype=np.float64).reshape(-1, 2)
+    u = np.ascontiguousarray(uav_xy_m, dtype=np.float64).reshape(-1, 2)
+    n = g.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.uint8)
+    roots = component_labels(g, u, float(ground_link_m), float(radio_m))[:n]
+    uniq, inverse, counts = np.unique(roots, return_inverse=True, return_counts=True)
+    order = np.argsort(-counts, kind="stable")  # uniq is sorted: ties go to the lowest root
+    rank_of = np.empty(len(uniq), dtype=np.int64)
+    rank_of[order] = np.arange(len(uniq))
+    return np.minimum(rank_of[inverse], 255).astype(np.uint8)
+
+
+def prepare(traj: Mapping[str, np.ndarray], metrics: Mapping[str, np.ndarray], max_frames: int = MAX_FRAMES) -> ViewData:
+    """trajectories.npz arrays + metrics.csv columns -> :class:`ViewData` (pure).
+
+    Args:
+        traj: ``ground_xy``, ``uav_xy``, ``step``, ``radio_range_m``, ``ground_link_range_m``,
+            ``field_size_m`` (as :func:`bridge.outputs.write_outputs` saves them).
+        metrics: metrics.csv columns by header name.
+        max_frames: keep at most this many frames (>= 2): every k-th one and always the last.
+    """
+    ground = np.asarray(traj["ground_xy"], dtype=np.float32)
+    uav = np.asarray(traj["uav_xy"], dtype=np.float32)
+    steps = np.asarray(traj["step"], dtype=np.int64)
+    n_rec = len(steps)
+    stride = max(1, math.ceil(n_rec / max(2, int(max_frames))))
+    keep = np.arange(0, n_rec, stride)
+    if n_rec and keep[-1] != n_rec - 1:
+        keep = np.append(keep, n_rec - 1)
+    radio = float(traj["radio_range_m"])
+    link = float(traj["ground_link_range_m"])
+    ranks = np.stack([frame_ranks(ground[k], uav[k], link, radio) for k in keep]) if n_rec else \
+        np.zeros((0, ground.shape[1] if ground.ndim == 3 else 0), dtype=np.uint8)
+    return ViewData(
+        steps=steps[keep], ground_xy=ground[keep], uav_xy=uav[keep], rank=ranks,
+        metrics={k: np.asarray(v) for k, v in metrics.items()},
+        field_size_m=float(traj["field_size_m"]), radio_range_m=radio, ground_link_range_m=link,
+        frame_stride=stride, recorded_frames=n_rec,
+    )
+
+
+def _b64(a: np.ndarray, dtype) -> str:
+    return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+
+def to_payload(vd: ViewData, title: str = "") -> dict:
+    """:class:`ViewData` -> the JSON-able dict the page reads (``mode: "replay"``).
+
+    Frames are little-endian base64: ``ground``/``uav`` float32 ``(F, N|U, 2)`` flattened, ``rank``
+    uint8 ``(F, N)``. Metrics are plain lists (integers; speed genes rounded to 0.01 m/s).
+    """
+    f, n = vd.rank.shape
+    u = vd.uav_xy.shape[1] if vd.uav_xy.ndim == 3 else 0
+    m = vd.metrics
+    genes = [[round(float(x), 2) for x in m[k]] for k in sorted(m) if k.startswith("speed_gene_uav")]
+    return {
+        "mode": "replay", "title": title,
+        "field_size_m": vd.field_size_m, "radio_range_m": vd.radio_range_m,
+        "ground_link_range_m": vd.ground_link_range_m,
+        "n_ground": int(n), "n_uavs": int(u), "n_frames": int(f),
+        "frame_stride": vd.frame_stride, "recorded_frames": vd.recorded_frames,
+        "steps": [int(s) for s in vd.steps],
+        "ground": _b64(vd.ground_xy, "<f4"), "uav": _b64(vd.uav_xy, "<f4"), "rank": _b64(vd.rank, "u1"),
+        "metrics": {
+            "step": [int(x) for x in m.get("step", [])],
+            **{k: [int(x) for x in m[k]] for k in ("components", "largest", "coverage") if k in m},
+            "speed_gene": genes,
+        },
+    }
+
+
+def read_metrics_csv(path: Path) -> dict[str, np.ndarray]:
+    """metrics.csv -> columns by header name (ints, except the speed genes in m/s)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise ViewError(f"{path}: empty (no header)")
+    header, body = rows[0], rows[1:]
+    if "step" not in header or "components" not in header:
+        raise ViewError(f"{path}: not a survnet metrics.csv (header {header[:3]}...)")
+    cols = list(zip(*body)) if body else [() for _ in header]
+    out = {}
+    for name, col in zip(header, cols):
+        kind = float if name.startswith("speed_gene") else int
+        out[name] = np.array([kind(x) for x in col], dtype=np.float64 if kind is float else np.int64)
+    return out
+
+
+def load_run(run_dir: str | Path) -> tuple[dict, dict]:
+    """Read a run folder: (trajectories.npz arrays, metrics.csv columns).
+
+    Raises:
+        ViewError: the folder, trajectories.npz or metrics.csv is missing or unreadable.
+    """
+    d = Path(run_dir)
+    if not d.is_dir():
+        raise ViewError(f"{d}: no such run folder")
+    npz = d / "trajectories.npz"
+    if not npz.is_file():
+        raise ViewError(f"{d}: no trajectories.npz (is this a survnet run folder?)")
+    try:
+        with np.load(npz) as z:
+            traj = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ViewError(f"{npz}: cannot read: {exc}") from None
+    missing = [k for k in ("ground_xy", "uav_xy", "step", "radio_range_m", "ground_link_range_m", "field_size_m")
+               if k not in traj]
+    if missing:
+        raise ViewError(f"{npz}: missing arrays {', '.join(missing)}")
+    csv_path = d / "metrics.csv"
+    if not csv_path.is_file():
+        raise ViewError(f"{d}: no metrics.csv")
+    return traj, read_metrics_csv(csv_path)
