@@ -99,6 +99,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
+    from bridge.view.cli import start_live
+
+    live = start_live(args, scenario)  # None without --live
+    on_step = live.publish if live is not None else None
     try:
         if scenario.engine == "sitl":
             from bridge.sitl.engine import run_sitl
@@ -106,14 +110,17 @@ def cmd_run(args: argparse.Namespace) -> int:
             from bridge.sitl.external import ExternalPlannerError
 
             try:
-                result = run_sitl(scenario, progress=bar, out_dir=out_dir, announce=_announcer(args, scenario, out_dir))
+                result = run_sitl(scenario, progress=bar, out_dir=out_dir, announce=_announcer(args, scenario, out_dir),
+                                  on_step=on_step)
             except ExternalPlannerError as exc:
                 print(f"survnet: error: {exc}", file=sys.stderr)
                 return EXIT_FAILED
         else:
-            result = run_inprocess(scenario, progress=bar)
+            result = run_inprocess(scenario, progress=bar, on_step=on_step)
     finally:
         bar.close()
+        if live is not None:
+            live.close()
         signal.signal(signal.SIGTERM, previous)
     from bridge.outputs import write_outputs
 
@@ -231,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--print-homes", action="store_true",
                      help="print each UAV's start corner as an ArduPilot SITL --home, then exit (nothing run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    from bridge.view.cli import add_live_args
+
+    add_live_args(run)
     run.set_defaults(func=cmd_run)
 
     sw = sub.add_parser("sweep", help="run a grid of scenarios, planners, config values and seeds")

@@ -146,6 +146,7 @@ def run_inprocess(
     scenario: Scenario,
     steps: int | None = None,
     progress: Callable[[int], None] | None = None,
+    on_step: Callable | None = None,
 ) -> RunResult:
     """Run a scenario in process.
 
@@ -153,6 +154,8 @@ def run_inprocess(
         scenario: validated scenario (its seed fixes the run).
         steps: number of steps (default: ``scenario.steps``).
         progress: called with the number of steps just completed (for a progress bar).
+        on_step: called ``(step, ground_xy (N,2) m, uav_xy (U,2) m, StepMetrics)`` after each step
+            (the live view, :class:`bridge.view.live.LivePublisher`); must not block.
 
     Returns:
         A :class:`RunResult`; on KeyboardInterrupt the steps computed so far, with ``partial=True``.
@@ -162,7 +165,7 @@ def run_inprocess(
         # kinematic/truth path below stays the default the paper's results are reported on.
         from bridge.sitl.direct import run_multicopter
 
-        return run_multicopter(scenario, steps, progress)
+        return run_multicopter(scenario, steps, progress, on_step)
     steps = scenario.steps if steps is None else steps
     gp = scenario.ground
     n_uavs = scenario.uav.n_uavs
@@ -201,6 +204,8 @@ def run_inprocess(
             ground = boids.step(ground, gp, streams.ground_motion)
             m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio)
             rec.record(t, m, ground.position_m, uav_xy)
+            if on_step is not None:
+                on_step(t + 1, ground.position_m, uav_xy, m)
             if progress is not None:
                 progress(1)
     except KeyboardInterrupt:

@@ -74,7 +74,8 @@ def mock_command_delay_s() -> float:
     return 1.0 / LOGIC_RATE_HZ
 
 
-def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None):
+def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
+                    on_step: Callable | None = None):
     """Run ``scenario`` in process with the SITL vehicle and observation path (see module doc).
 
     Returns:
@@ -130,6 +131,8 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
             uav_xy = codec.f32(state.position_ned_m[:, :2])
             m = step_metrics(ground.position_m, uav_xy, scenario.network.ground_link_range_m, radio_m)
             rec.record(t, m, ground.position_m, uav_xy)
+            if on_step is not None:  # the live view (see run_inprocess)
+                on_step(t + 1, ground.position_m, uav_xy, m)
             if progress is not None:
                 progress(1)
     except KeyboardInterrupt:

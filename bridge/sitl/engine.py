@@ -380,13 +380,15 @@ class SitlRun:
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
              out_dir: Path | None = None, faults: Faults | None = None,
-             announce: Callable[[dict], None] | None = None):
+             announce: Callable[[dict], None] | None = None, on_step: Callable | None = None):
     """Run ``scenario`` through the sitl engine; same :class:`~bridge.inprocess.RunResult` as in-process.
 
     Args:
         out_dir: output folder (tlogs go to ``out_dir/tlogs``).
         faults: injected faults (tests).
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
+        on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
+            :func:`bridge.inprocess.run_inprocess`).
 
     Raises:
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
@@ -422,6 +424,8 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
             m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
                              sc.uav.radio_range_m)
             rec.record(t, m, ground.position_m, uav_xy)
+            if on_step is not None:
+                on_step(t + 1, ground.position_m, uav_xy, m)
             alive_log[t] = run.alive
             if progress is not None:
                 progress(1)

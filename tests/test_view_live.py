@@ -1,0 +1,131 @@
+"""The live view's publisher, driven from a plain loop (no engine, no browser): it never blocks the run."""
+
+import json
+import socket
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from bridge.view.live import LivePublisher
+
+META = {"field_size_m": 1000.0, "radio_range_m": 300.0, "ground_link_range_m": 30.0, "n_ground": 50,
+        "n_uavs": 4, "total_steps": 100000, "title": "test"}
+
+
+def _frame(t):
+    rng = np.random.default_rng(t)
+    return rng.uniform(0, 1000, (50, 2)), np.full((4, 2), float(t)), {"components": t % 7 + 1, "largest": 20, "coverage": 5}
+
+
+def _events(url, n, timeout=10.0):
+    """The first ``n`` data events of the stream at ``url`` (parsed JSON), plus any end marker."""
+    out = []
+    with urllib.request.urlopen(url + "events", timeout=timeout) as r:
+        event = None
+        for raw in r:
+            line = raw.decode().rstrip("\n")
+            if line.startswith("event: "):
+                event = line[7:]
+            elif line.startswith("data: "):
+                out.append((event or "message", json.loads(line[6:])))
+                event = None
+                if len(out) >= n:
+                    break
+    return out
+
+
+@pytest.fixture
+def pub():
+    p = LivePublisher(META, rate_hz=50).start()
+    yield p
+    p.close(linger_s=0.1)
+
+
+def test_page_is_served_in_live_mode(pub):
+    assert pub.url.startswith("http://127.0.0.1:")
+    html = urllib.request.urlopen(pub.url, timeout=5).read().decode()
+    assert '"mode":"live"' in html and '"total_steps":100000' in html
+
+
+def test_stream_sends_latest_frame_and_all_metrics(pub):
+    for t in range(1, 301):
+        pub.publish(t, *_frame(t))
+    (_, first), = _events(pub.url, 1)
+    assert first["frame"]["step"] == 300  # frames in between were dropped, not queued
+    np.testing.assert_allclose(np.array(first["frame"]["uav"]).reshape(4, 2), 300.0)
+    assert first["metrics"]["from"] == 0 and first["metrics"]["step0"] == 1
+    assert first["metrics"]["components"] == [t % 7 + 1 for t in range(1, 301)]  # metrics are never dropped
+    assert len(first["frame"]["rank"]) == 50
+
+
+def test_follows_a_running_loop_and_ends(pub):
+    stop = threading.Event()
+
+    def run():
+        t = 0
+        while not stop.is_set():
+            t += 1
+            pub.publish(t, *_frame(t))
+            time.sleep(0.001)
+
+    th = threading.Thread(target=run)
+    th.start()
+    try:
+        evs = _events(pub.url, 5)
+    finally:
+        stop.set()
+        th.join()
+    steps = [m["frame"]["step"] for _, m in evs if "frame" in m]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps) >= 4
+    froms = [m["metrics"]["from"] for _, m in evs if "metrics" in m]
+    lens = [len(m["metrics"]["components"]) for _, m in evs if "metrics" in m]
+    assert all(a + n == b for a, n, b in zip(froms, lens, froms[1:]))  # contiguous deltas
+
+
+def test_publish_never_waits_for_a_stuck_client(pub):
+    """A client that connects and never reads (a frozen tab) must not slow the loop."""
+    host, port = pub.url[7:-1].split(":")
+    stuck = socket.create_connection((host, int(port)))
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.sendall(b"GET /events HTTP/1.1\r\nHost: x\r\n\r\n")
+    deadline = time.monotonic() + 5
+    while pub.clients < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert pub.clients == 1
+    frames = [_frame(t) for t in range(50)]
+    t0 = time.perf_counter()
+    for t in range(20000):
+        pub.publish(t + 1, *frames[t % 50])
+    elapsed = time.perf_counter() - t0
+    stuck.close()
+    # ~5 µs a call; a publish that waited on the socket would take the 5 s client timeout
+    assert elapsed < 2.0, elapsed
+
+
+def test_closed_page_ends_only_its_thread(pub):
+    for t in range(1, 11):
+        pub.publish(t, *_frame(t))
+    _events(pub.url, 1)  # connect, read one event, close
+    deadline = time.monotonic() + 5
+    while pub.clients and time.monotonic() < deadline:
+        pub.publish(11, *_frame(11))
+        time.sleep(0.05)
+    assert pub.clients == 0
+    pub.publish(12, *_frame(12))
+    (_, m), = _events(pub.url, 1)
+    assert m["frame"]["step"] == 12
+
+
+def test_close_sends_end_marker():
+    p = LivePublisher(META, rate_hz=50).start()
+    p.publish(1, *_frame(1))
+    got = []
+    th = threading.Thread(target=lambda: got.extend(_events(p.url, 3)))
+    th.start()
+    time.sleep(0.3)
+    p.close(linger_s=2.0)
+    th.join(5)
+    assert got and got[-1][0] == "end"
