@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-fast bench clean
+.PHONY: setup run test test-fast bench browser clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,11 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow and not clients"
+
+# Debian's headless Chromium and its driver, for the viewer's browser tests (tests/test_view_browser.py
+# skip without them); ffmpeg is optional (survnet view --export run.mp4; GIF works without it).
+browser:
+	apt-get update && apt-get install -y chromium chromium-driver
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py

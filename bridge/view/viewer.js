@@ -69,7 +69,7 @@
   function drawField() {
     const c = fctx, f = S.frame, R = P.radio_range_m * view.scale;
     c.setTransform(view.dpr, 0, 0, view.dpr, 0, 0);
-    c.clearRect(0, 0, view.size, view.size);
+    c.fillStyle = "#fff"; c.fillRect(0, 0, view.size, view.size);  // opaque: read-back pixels = what is seen
     c.strokeStyle = "#999"; c.lineWidth = 1;
     c.strokeRect(px(0), py(P.field_size_m), P.field_size_m * view.scale, P.field_size_m * view.scale);
     c.fillStyle = "#666"; c.font = "11px sans-serif";
@@ -119,7 +119,7 @@
   function drawChartLayer() {
     const c = chartLayer.getContext("2d"), w = view.cw, h = view.ch, top = 10, bot = h - 22;
     c.setTransform(view.dpr, 0, 0, view.dpr, 0, 0);
-    c.clearRect(0, 0, w, h);
+    c.fillStyle = "#fff"; c.fillRect(0, 0, w, h);
     c.strokeStyle = "#ccc"; c.lineWidth = 1; c.strokeRect(36, top, w - 72, bot - top);
     const n = D.comp.length;
     let cmax = 1;
