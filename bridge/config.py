@@ -26,6 +26,7 @@ from planner import PlannerParams
 from planner.tracking import TrackerParams
 from bridge.sitl.ground_telemetry import GroundTelemetryParams
 from bridge.sitl.radio import RadioParams
+from bridge.sitl.gcs_out import gcs_url_problem
 
 ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")
@@ -76,6 +77,10 @@ class SitlSection:
     external_step_timeout_s: float = field(default=10.0, metadata={"min": 0.1})  # wall s of silence = killed
     ground_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # ground-telemetry server (0 = free)
     radio_port: int = field(default=0, metadata={"min": 0, "max": 65535})  # radio hub (0 = free)
+    # a ground station's UDP port (udp:HOST:PORT, e.g. udp:127.0.0.1:14550): the vehicles' traffic and
+    # the ground team as ADSB_VEHICLE (bridge/sitl/gcs_out.py); "" = off
+    gcs_out: str = field(default="", metadata={"check": gcs_url_problem})
+    gcs_ground_rate_hz: float = field(default=2.0, metadata={"min": 0.1})  # ground-team updates per wall s
     ground_telemetry: GroundTelemetryParams = field(default_factory=GroundTelemetryParams)
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)

@@ -106,6 +106,11 @@ class SitlRun:
         self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
+        self.gcs = None  # sitl.gcs_out: the ground station's feed
+        if scenario.sitl.gcs_out:
+            from bridge.sitl.gcs_out import GcsForwarder
+
+            self.gcs = GcsForwarder(scenario.sitl.gcs_out, self.origin, scenario.sitl.gcs_ground_rate_hz)
 
     # -- clock ---------------------------------------------------------------------------------
     def now(self) -> float:
@@ -192,8 +197,8 @@ class SitlRun:
                             self.sc.uav.altitude_m, s.telemetry_rate_hz, s.position_source, self.origin)
 
     def _connect_autopilot(self, i: int) -> VehicleClient:
-        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now,
-                       tlog=self.tlogs[i])
+        tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
+        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, tlog=tlog)
         return VehicleClient(link, self.now, self._client_config())
 
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
@@ -376,6 +381,8 @@ class SitlRun:
                 s.close()
         if self.fleet is not None:
             self.fleet.close()
+        if self.gcs is not None:
+            self.gcs.close()
 
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
@@ -420,6 +427,8 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
                     if i in run.remote.genes:
                         rec.speed_gene[t, i] = run.remote.genes[i]
             ground = boids.step(ground, gp, run.streams.ground_motion)
+            if run.gcs is not None:
+                run.gcs.ground(ground.position_m, ground.velocity_m_s)
             uav_xy = run.truth_xy()
             m = step_metrics(ground.position_m, uav_xy[run.alive], sc.network.ground_link_range_m,
                              sc.uav.radio_range_m)
@@ -441,4 +450,6 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     extra = {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
              "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(codec_s, 3),
              "uav_steps_alive": [int(x) for x in alive_log[:rec.done].sum(axis=0)]}
+    if run.gcs is not None:
+        extra["gcs_out"] = run.gcs.stats()
     return rec.result(partial, extra=extra)
