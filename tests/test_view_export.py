@@ -1,0 +1,43 @@
+"""survnet view --export: the viewer's picture as a GIF (always) or MP4 (with ffmpeg)."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from bridge.cli import main
+
+Image = pytest.importorskip("PIL.Image")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "run"
+    assert main(["run", "scenarios/paper_boids.yaml", "--steps", "60", "--out", str(out), "--quiet", "--no-plots"]) == 0
+    return out
+
+
+def test_gif_has_the_frames_asked_for(run_dir, tmp_path, capsys):
+    out = tmp_path / "run.gif"
+    assert main(["view", str(run_dir), "--export", str(out), "--export-frames", "6", "--fps", "5"]) == 0
+    im = Image.open(out)
+    assert im.n_frames == 6
+    im.seek(5)
+    px = np.asarray(im.convert("RGB")).reshape(-1, 3)
+    # the UAV colour (#d6006f) is in the picture: the markers are drawn
+    assert (np.abs(px - [214, 0, 111]).max(axis=1) <= 20).sum() > 50
+
+
+def test_mp4_uses_ffmpeg_or_falls_back_to_gif(run_dir, tmp_path, capsys):
+    out = tmp_path / "run.mp4"
+    assert main(["view", str(run_dir), "--export", str(out), "--export-frames", "4"]) == 0
+    if shutil.which("ffmpeg"):
+        assert out.stat().st_size > 1000
+    else:
+        assert (tmp_path / "run.gif").is_file() and not out.exists()
+        assert "ffmpeg not found" in capsys.readouterr().err
+
+
+def test_other_extension_is_exit_2(run_dir, tmp_path, capsys):
+    assert main(["view", str(run_dir), "--export", str(tmp_path / "run.avi")]) == 2
+    assert capsys.readouterr().err.startswith("survnet: error: ")
