@@ -129,3 +129,28 @@ def test_close_sends_end_marker():
     p.close(linger_s=2.0)
     th.join(5)
     assert got and got[-1][0] == "end"
+
+
+@pytest.mark.parametrize("engine,steps", [("inprocess", 4000), ("sitl", 150)])
+def test_survnet_run_live_serves_the_running_run(tmp_path, engine, steps):
+    """`survnet run --live` in both engines: the page's stream follows the run, which ends normally."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "bridge.cli", "run", "scenarios/paper_boids.yaml", "--steps", str(steps),
+           "--engine", engine, "--set", "sitl.mock_base_port=0", "--out", str(out), "--quiet", "--no-plots",
+           "--live", "--no-open"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("live view: http://127.0.0.1:"), (line, proc.stderr.read() if proc.poll() else "")
+        evs = _events(line.split(": ", 1)[1].strip(), 4, timeout=60)  # then the page is closed mid-run
+        steps_seen = [m["frame"]["step"] for _, m in evs if "frame" in m]
+        assert steps_seen == sorted(steps_seen) and steps_seen[0] >= 1
+        assert proc.wait(timeout=240) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert (out / "metrics.csv").is_file()
+    assert len((out / "metrics.csv").read_text().splitlines()) == steps + 1

@@ -277,6 +277,8 @@
   } else {
     $("status").textContent = P.n_frames + " frames" + (P.frame_stride > 1 ? " (every " + P.frame_stride + "th of " + P.recorded_frames + ")" : "");
   }
-  window.survnet = { state: S, data: D, setFrame, px, py, chartX };
+  // drawNow: one full redraw, synchronously (the benchmark times it with a pixel read-back)
+  const drawNow = () => { drawField(); drawChart(); readouts(); return fctx.getImageData(0, 0, 1, 1).data[0]; };
+  window.survnet = { state: S, data: D, setFrame, px, py, chartX, drawNow };
   layout(); setFrame(D.steps.length ? 0 : 0); requestAnimationFrame(loop);
 })();
