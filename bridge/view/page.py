@@ -39,5 +39,14 @@ def write_page(run_dir: str | Path, out: str | Path | None = None, max_frames: i
     traj, metrics = load_run(run_dir)
     vd = prepare(traj, metrics, max_frames)
     path = Path(out) if out is not None else run_dir / PAGE_NAME
-    path.write_text(render_html(to_payload(vd, title=f"survnet · {run_dir.name}")), encoding="utf-8")
+    path.write_text(render_html(to_payload(vd, title=_title(run_dir))), encoding="utf-8")
     return path
+
+
+def _title(run_dir: Path) -> str:
+    """Folder name, and planner / engine / seed from summary.json when it is there (a partial run has one too)."""
+    try:
+        s = json.loads((run_dir / "summary.json").read_text())
+        return f"survnet · {run_dir.name} · {s['planner']} · {s['engine']} · seed {s['seed']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"survnet · {run_dir.name}"

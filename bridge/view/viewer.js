@@ -275,7 +275,7 @@
     es.addEventListener("end", () => { es.close(); $("status").textContent = "run finished (" + D.steps.length + " frames received)"; });
     es.onerror = () => { if (es.readyState === EventSource.CLOSED) $("status").textContent = "live: disconnected"; };
   } else {
-    $("status").textContent = P.n_frames + " frames" + (P.frame_stride > 1 ? " (every " + P.frame_stride + "th of " + P.recorded_frames + ")" : "");
+    $("status").textContent = P.n_frames + " frames" + (P.frame_stride > 1 ? " (1 in " + P.frame_stride + " of " + P.recorded_frames + " recorded)" : "");
   }
   // drawNow: one full redraw, synchronously (the benchmark times it with a pixel read-back)
   const drawNow = () => { drawField(); drawChart(); readouts(); return fctx.getImageData(0, 0, 1, 1).data[0]; };
