@@ -19,8 +19,8 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 
 def find_browser() -> tuple[str, str] | None:
     """``(chromium, chromedriver)`` paths (``$CHROMIUM``/``$CHROMEDRIVER`` or on PATH), or None."""
-    chromium = os.environ.get("CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
-    driver = os.environ.get("CHROMEDRIVER") or shutil.which("chromedriver")
+    chromium = shutil.which(os.environ.get("CHROMIUM", "")) or shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which(os.environ.get("CHROMEDRIVER", "")) or shutil.which("chromedriver")
     if not chromium or not driver:
         return None
     return chromium, driver
