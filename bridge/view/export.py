@@ -30,13 +30,15 @@ def _colours(rank: np.ndarray) -> list[str]:
 def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: str = "gif") -> int:
     """Write ``frames`` frames (evenly over the run) of ``vd`` to ``path`` with ``writer`` ("ffmpeg"|"gif").
 
+    Blitting: axes, ticks and the chart's 22000-point lines are drawn once; each frame restores
+    that background and redraws only the moving artists (~10x faster than a full redraw).
+
     Returns the number of frames written.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib import animation
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Circle
 
@@ -46,14 +48,18 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
     pick = np.unique(np.linspace(0, n_frames - 1, min(frames, n_frames)).round().astype(int))
     size, radius = vd.field_size_m, vd.radio_range_m
     u = vd.uav_xy.shape[1]
-    fig, (ax, ch) = plt.subplots(2, 1, figsize=(7.0, 8.4), gridspec_kw={"height_ratios": [4, 1.1]})
+    # 700 x 840 px (even, as yuv420p needs); GIFs at 80 dpi, as every frame is held in memory
+    fig, (ax, ch) = plt.subplots(2, 1, figsize=(7.0, 8.4), dpi=100 if writer == "ffmpeg" else 80,
+                                 gridspec_kw={"height_ratios": [4, 1.1]})
     ax.set(xlim=(0, size), ylim=(0, size), aspect="equal", xlabel="east (m)", ylabel="north (m)")
-    circles = [ax.add_patch(Circle((0, 0), radius, fc=UAV_COLOUR, ec=UAV_COLOUR, alpha=0.08)) for _ in range(u)]
-    trails = [ax.plot([], [], color=UAV_COLOUR, alpha=0.35, lw=1)[0] for _ in range(u)]
-    links = ax.add_collection(LineCollection([], colors=UAV_COLOUR, linewidths=2, alpha=0.8))
-    ground = ax.scatter(vd.ground_xy[0, :, 1], vd.ground_xy[0, :, 0], s=9, zorder=3)
-    uavs = ax.scatter(vd.uav_xy[0, :, 1], vd.uav_xy[0, :, 0], s=70, c=UAV_COLOUR, edgecolors="white", zorder=4)
-    title = ax.set_title("")
+    kw = {"animated": True}
+    circles = [ax.add_patch(Circle((0, 0), radius, fc=UAV_COLOUR, ec=UAV_COLOUR, alpha=0.08, **kw)) for _ in range(u)]
+    trails = [ax.plot([], [], color=UAV_COLOUR, alpha=0.35, lw=1, **kw)[0] for _ in range(u)]
+    links = ax.add_collection(LineCollection([], colors=UAV_COLOUR, linewidths=2, alpha=0.8, **kw))
+    ground = ax.scatter(vd.ground_xy[0, :, 1], vd.ground_xy[0, :, 0], s=9, zorder=3, **kw)
+    uavs = ax.scatter(vd.uav_xy[0, :, 1], vd.uav_xy[0, :, 0], s=70, c=UAV_COLOUR, edgecolors="white", zorder=4, **kw)
+    ax.set_title(" ")  # reserves the title's room in tight_layout; the animated text below fills it
+    title = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom", **kw)
     m = vd.metrics
     steps = m["step"]
     ch.plot(steps, m["components"], color="#333", lw=0.7)
@@ -64,10 +70,13 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
     ch2.set_ylabel("largest", fontsize=8, color="#1f77b4")
     ch.set_xlim(steps[0] if len(steps) else 0, steps[-1] if len(steps) else 1)
     ch.set_xlabel("step", fontsize=8)
-    cursor = ch.axvline(vd.steps[0], color="#ff2000", lw=1.5)
+    cursor = ch2.axvline(vd.steps[0], color="#ff2000", lw=1.5, **kw)
     fig.tight_layout()
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
 
-    def draw(k: int):
+    def draw(k: int) -> np.ndarray:
         g, w, step = vd.ground_xy[k], vd.uav_xy[k], int(vd.steps[k])
         ground.set_offsets(np.column_stack([g[:, 1], g[:, 0]]))
         ground.set_color(_colours(vd.rank[k]))
@@ -83,13 +92,47 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
         i = int(np.searchsorted(steps, step))
         comp = int(m["components"][i]) if i < len(steps) else "?"
         title.set_text(f"step {step}: {comp} components, R = {radius:g} m")
-        return []
+        canvas.restore_region(background)
+        for artist in (*circles, *trails, links, ground, uavs, title):
+            ax.draw_artist(artist)
+        ch2.draw_artist(cursor)
+        return np.asarray(canvas.buffer_rgba())[:, :, :3]
 
-    anim = animation.FuncAnimation(fig, draw, frames=[int(k) for k in pick], blit=False)
-    w = animation.FFMpegWriter(fps=fps) if writer == "ffmpeg" else animation.PillowWriter(fps=fps)
-    anim.save(str(path), writer=w, dpi=100)
-    plt.close(fig)
+    try:
+        if writer == "ffmpeg":
+            _write_mp4(path, (draw(int(k)) for k in pick), fps, canvas.get_width_height())
+        else:
+            _write_gif(path, (draw(int(k)) for k in pick), fps)
+    finally:
+        plt.close(fig)
     return len(pick)
+
+
+def _write_gif(path: Path, frames, fps: int) -> None:
+    from PIL import Image
+
+    # palette images (1 byte/pixel) as they come, so a 300-frame GIF holds ~100 MB, not ~500
+    imgs = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE, colors=256) for f in frames]
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=round(1000 / fps), loop=0)
+
+
+def _write_mp4(path: Path, frames, fps: int, size: tuple[int, int]) -> None:
+    import subprocess
+
+    w, h = size
+    cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+           "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", str(path)]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        for f in frames:
+            proc.stdin.write(np.ascontiguousarray(f).tobytes())
+        proc.stdin.close()
+        err = proc.stderr.read().decode(errors="replace")
+        if proc.wait() != 0:
+            raise ViewError(f"ffmpeg failed: {err.strip()[-300:]}")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 def export_video(run_dir, out, frames: int = 300, fps: int = 20) -> tuple[Path, str]:
