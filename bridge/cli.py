@@ -97,12 +97,16 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"uav {i}: arducopter -S --model + -I {i} --sysid {i + 1} --home {home}   # tcp:127.0.0.1:{5760 + 10 * i}")
         return EXIT_OK
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
-    bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     from bridge.view.cli import start_live
 
-    live = start_live(args, scenario)  # None without --live
+    try:
+        live = start_live(args, scenario)  # None without --live
+    except (OSError, OverflowError) as exc:
+        print(f"survnet: error: --live-port {args.live_port}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     on_step = live.publish if live is not None else None
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     try:
         if scenario.engine == "sitl":
             from bridge.sitl.engine import run_sitl

@@ -154,3 +154,17 @@ def test_survnet_run_live_serves_the_running_run(tmp_path, engine, steps):
             proc.kill()
     assert (out / "metrics.csv").is_file()
     assert len((out / "metrics.csv").read_text().splitlines()) == steps + 1
+
+
+def test_live_port_in_use_is_exit_2(tmp_path, capsys):
+    from bridge.cli import main
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        assert main(["run", "scenarios/paper_boids.yaml", "--steps", "5", "--out", str(tmp_path / "r"), "--quiet",
+                     "--live", "--live-port", str(port), "--no-open"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("survnet: error: --live-port") and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
