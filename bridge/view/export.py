@@ -1,4 +1,4 @@
-"""``survnet view RUN --export run.mp4|run.gif``: the viewer's picture as a video (matplotlib animation).
+"""``survnet view RUN --export run.mp4|run.gif``: the viewer's picture as a video (matplotlib, blitted).
 
 Same data as the page (:func:`bridge.view.payload.prepare`) and the same picture: ground agents
 coloured by component rank, UAVs with their radio circles, UAV-UAV links and trails, and the
