@@ -24,6 +24,8 @@ import socket
 import time
 from typing import Callable
 
+import numpy as np
+
 #: Largest datagram of packed ADSB frames (bytes): fits an Ethernet MTU without fragmentation.
 MAX_DATAGRAM = 1400
 #: MAVLink magic bytes and the offset of the sender sysid in each frame version.
@@ -137,8 +139,6 @@ class GcsForwarder:
         if now < self._next_ground:
             return False
         self._next_ground = now + self.period_s
-        import numpy as np
-
         c = self._codec
         if self._enc is None:
             from pymavlink.dialects.v20 import ardupilotmega as mavlink
