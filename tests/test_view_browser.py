@@ -124,6 +124,21 @@ def test_hover_shows_uav_id_and_state(driver, run_dir, tmp_path):
         time.sleep(0.05)
     assert "m/s" in tip and "covers" in tip
 
+    # a ground agent away from the UAVs and from its neighbours
+    g = np.array(driver.execute_script(
+        "const S = window.survnet, g = S.data.ground[S.state.frame], out = [];"
+        "for (let i = 0; i < S.data.n; i++) out.push([S.px(g[2 * i + 1]), S.py(g[2 * i])]); return out;"))
+    uav = np.array(driver.execute_script("return window.survnet.state.drawn"))
+    d_uav = np.hypot(*(g[:, None, :] - uav[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    d_g = np.hypot(*(g[:, None, :] - g[None, :, :]).transpose(2, 0, 1)) + np.eye(len(g)) * 1e9
+    i = int(np.flatnonzero((d_uav > 15) & (d_g.min(axis=1) > 4))[0])
+    ActionChains(driver).move_to_element_with_offset(field, int(g[i, 0] - w / 2) + 1, int(g[i, 1] - h / 2) + 1).perform()
+    deadline = time.monotonic() + 5
+    while f"ground agent {i}\n" not in (tip := driver.find_element("id", "tip").text) + "\n":
+        assert time.monotonic() < deadline, tip
+        time.sleep(0.05)
+    assert "component #" in tip
+
 
 def test_play_advances_and_reports_frame_rate(driver, run_dir, tmp_path):
     page = write_page(run_dir, tmp_path / "view.html")
