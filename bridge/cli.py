@@ -97,15 +97,26 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"survnet: error: {args.scenario}: planner.kind: {problem}", file=sys.stderr)
         return EXIT_USAGE
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
+    from bridge.view.cli import start_live
+
+    try:
+        live = start_live(args, scenario)  # None without --live
+    except (OSError, OverflowError) as exc:
+        print(f"survnet: error: --live-port {args.live_port}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    on_step = live.publish if live is not None else None
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     try:
-        result = run_scenario(scenario, out_dir=out_dir, progress=bar, announce=_announcer(args, scenario, out_dir))
+        result = run_scenario(scenario, out_dir=out_dir, progress=bar, on_step=on_step,
+                              announce=_announcer(args, scenario, out_dir))
     except RunRefused as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     finally:
         bar.close()
+        if live is not None:
+            live.close()
         signal.signal(signal.SIGTERM, previous)
     from bridge.outputs import write_outputs
 
@@ -236,6 +247,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_main(args)
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """``survnet view``: write RUN_DIR/view.html (self-contained) and open it, or export a video."""
+    from bridge.view.cli import view_main
+
+    return view_main(args)
+
+
 def cmd_mock(argv: list[str]) -> int:
     """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
     from mock_autopilot.__main__ import main as mock_main
@@ -281,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--print-homes", action="store_true",
                      help="print each UAV's start corner as an ArduPilot SITL --home, then exit (nothing run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    from bridge.view.cli import add_live_args
+
+    add_live_args(run)
     run.set_defaults(func=cmd_run)
 
     sw = sub.add_parser("sweep", help="run a grid of scenarios, planners, config values and seeds")
@@ -301,6 +322,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")
     pl.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to retry connecting (default 30)")
     pl.set_defaults(func=cmd_plan)
+
+    from bridge.view.cli import add_view_parser
+
+    add_view_parser(sub, cmd_view)
 
     sub.add_parser("mock", help="start bundled mock autopilot instances (see `survnet mock --help`)", add_help=False)
     return parser

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bridge import cli
-from bridge.config import ConfigError, load_scenario
+from bridge.config import load_scenario
 from bridge.inprocess import run_inprocess
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -100,11 +100,11 @@ def test_bridge_layers():
     for path, names in third.items():
         mod = path[:-3].replace("/", ".").removesuffix(".__init__")
         ours = {n for n in graph.get(mod, ()) if n.startswith("bridge.")}
-        if mod.startswith("bridge.models"):
+        if mod == "bridge.models" or mod.startswith("bridge.models."):
             # pure models: numpy and the standard library; nothing of the rest of the bridge
             assert not names & {"pymavlink", "socket", "select", "mock_autopilot"}, (path, names)
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
-        if mod.startswith("bridge.run"):
+        if mod == "bridge.run" or mod.startswith("bridge.run."):
             assert not names & {"pymavlink", "socket", "select"}, (path, names)
             assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.cli")) for n in ours), (path, ours)
         if mod == "bridge.config":

@@ -8,6 +8,7 @@ refused before anything starts.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import stat
 from dataclasses import dataclass
@@ -170,3 +171,21 @@ def _parse_serial(url: str, text: str, check_device: bool) -> LinkUrl:
 # Each transport is non-blocking and offers: ``selectable`` (what select() waits on), ``recv()``
 # (bytes, or None when nothing is waiting; raises _Gone when the peer is gone for good),
 # ``write(frames)`` and ``close()``. Streams queue and flush bytes; datagrams send frame by frame.
+
+
+def gcs_url_problem(url: str) -> str | None:
+    """Why ``url`` is not a valid ``sitl.gcs_out`` (None if it is; ``""`` means off and is valid)."""
+    if url == "":
+        return None
+    parts = url.strip().split(":")
+    example = "expected udp:HOST:PORT, e.g. udp:127.0.0.1:14550 (or \"\" for off)"
+    if len(parts) != 3 or parts[0] != "udp" or not parts[2].isdigit():
+        return f"{url!r}: {example}"
+    if not 1 <= int(parts[2]) <= 65535:
+        return f"{url!r}: port {parts[2]} is not in 1..65535"
+    if parts[1] != "localhost":
+        try:
+            ipaddress.IPv4Address(parts[1])
+        except ValueError:
+            return f"{url!r}: host {parts[1]!r} is not an IPv4 address or localhost"
+    return None

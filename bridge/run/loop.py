@@ -75,8 +75,8 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     Args:
         streams: the run's streams (the engine was built from the same ones).
         progress: called with the number of steps just completed (a progress bar).
-        on_step: called ``(t, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step (a live
-            view); it must not block.
+        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
+            counted from 1 as the rows of metrics.csv (the live view); it must not block.
 
     Returns:
         The :class:`RunResult`; partial after an interrupt or a failure (``extra["failure"]``).
@@ -101,7 +101,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
             m = step_metrics(ground.position_m, uav_xy[engine.relays()], link_range_m, radio_range_m)
             rec.record(t, m, ground.position_m, uav_xy)
             if on_step is not None:
-                on_step(t, ground.position_m, uav_xy, m)
+                on_step(t + 1, ground.position_m, uav_xy, m)
             if progress is not None:
                 progress(1)
         engine.finish()

@@ -113,6 +113,11 @@ class SitlRun:
         self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
+        self.gcs = None  # sitl.gcs_out: the ground station's feed
+        if scenario.sitl.gcs_out:
+            from bridge.sitl.gcs_out import GcsForwarder
+
+            self.gcs = GcsForwarder(scenario.sitl.gcs_out, self.origin, scenario.sitl.gcs_ground_rate_hz)
 
     # -- clock ---------------------------------------------------------------------------------
     def now(self) -> float:
@@ -236,8 +241,8 @@ class SitlRun:
         return ClientConfig.from_scenario(self.sc, self.origin)
 
     def _connect_autopilot(self, i: int) -> VehicleClient:
-        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now,
-                       tlog=self.tlogs[i])
+        tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
+        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, tlog=tlog)
         return VehicleClient(link, self.now, self._client_config())
 
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
@@ -506,6 +511,8 @@ class SitlRun:
                 s.close()
         if self.fleet is not None:
             self.fleet.close()
+        if self.gcs is not None:
+            self.gcs.close()
         if self.ardupilot is not None:
             for line in self.ardupilot.died():
                 self.events.append(line)
@@ -529,6 +536,8 @@ class SitlEngine:
     def step(self, t: int, ground) -> np.ndarray:
         """Faults, watchdog, mission step ``t``; ``(U,)`` the active speed genes (0 where none)."""
         run = self.run
+        if run.gcs is not None:  # the ground team as ADSB_VEHICLE for a ground station (sitl.gcs_out)
+            run.gcs.ground(ground.position_m, ground.velocity_m_s)
         run.apply_faults(t)
         run.watchdog(t)
         run.step(t, ground)
@@ -578,7 +587,8 @@ class SitlEngine:
                 "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
                 "uav_steps_alive": [int(x) for x in alive.sum(axis=0)],
                 "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
-                "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else []}
+                "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
+                **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
@@ -590,6 +600,8 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         out_dir: output folder (tlogs go to ``out_dir/tlogs``, launched SITLs to ``out_dir/ardupilot``).
         faults: injected faults (tests).
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
+        on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
+            :func:`bridge.inprocess.run_inprocess`).
 
     Raises:
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
