@@ -56,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--lockstep-port", type=int, metavar="P",
                     help="lockstep: time advances only on 'step S' lines on this TCP port")
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    ap.add_argument("--boot", choices=("fast", "ardupilot"), default="fast",
+                    help="boot profile: fast (EKF at 2 s, for sweeps) or ardupilot (ArduCopter "
+                         "SITL's measured boot: EKF origin ~20 s, GUIDED armable ~42 s, mode "
+                         "switch read 0.2 s after \"ArduPilot Ready\")")
     return ap
 
 
@@ -73,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         fleet = MockFleet(args.instances, base_port=args.base_port, lockstep=lockstep,
                           speedup=args.speedup, home=args.home, params_file=args.params,
-                          outs=args.out, param_overrides=dict(args.set), host=args.host)
+                          outs=args.out, param_overrides=dict(args.set), host=args.host,
+                          boot=args.boot)
         fleet.start(lockstep_port=args.lockstep_port, background=False)
     except (FleetError, TransportError, ValueError) as exc:
         print(f"mock_autopilot: {exc}", file=sys.stderr)

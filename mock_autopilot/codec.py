@@ -254,8 +254,25 @@ class Packer:
         lat, lon = ned_to_latlon_e7(origin, float(home_ned_m[0]), float(home_ned_m[1]))
         return self.pack(mavlink2.MAVLink_home_position_message(
             lat, lon, _i(home_alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
-            _f(home_ned_m[0]), _f(home_ned_m[1]), _f(home_ned_m[2]), [1.0, 0.0, 0.0, 0.0],
+            _f(home_ned_m[0]), _f(home_ned_m[1]), _f(home_ned_m[2]), [math.nan] * 4,
             0.0, 0.0, 0.0, time_us))
+        # q is NaN: ArduPilot 4.7 sends no home orientation (measured on SITL).
+
+    def gps_global_origin(self, origin: GeoOrigin, time_us: int) -> bytes:
+        """GPS_GLOBAL_ORIGIN: the EKF origin (degE7, mm AMSL)."""
+        return self.pack(mavlink2.MAVLink_gps_global_origin_message(
+            origin.lat_e7, origin.lon_e7, _i(origin.alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
+            int(time_us)))
+
+    def global_position_int_unknown(self, time_boot_ms: int) -> bytes:
+        """GLOBAL_POSITION_INT before any position: ArduPilot's never-set location, all 0."""
+        return self.pack(mavlink2.MAVLink_global_position_int_message(
+            time_boot_ms, 0, 0, 0, 0, 0, 0, 0, 0))
+
+    def gps_raw_int_no_fix(self) -> bytes:
+        """GPS_RAW_INT with no GPS detected yet (measured: fix 0, zeros, eph/epv 65535)."""
+        return self.pack(mavlink2.MAVLink_gps_raw_int_message(
+            0, 0, 0, 0, 0, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0, 0, 0, 0, 0))
 
     def position_target_local_ned(self, time_boot_ms: int, type_mask: int, pos_ned_m: np.ndarray,
                                   vel_ned_m_s: np.ndarray, yaw_rad: float,

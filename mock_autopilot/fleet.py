@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
@@ -67,12 +68,20 @@ class MockFleet:
                  speedup: float = 1.0, home: tuple[float, float, float] = DEFAULT_HOME,
                  params_file: str | None = None, outs: list[str] | tuple[str, ...] = (),
                  param_overrides: dict[str, float] | None = None, host: str = "127.0.0.1",
-                 epoch_unix_us: int | None = None, start_ned_m=None) -> None:
+                 epoch_unix_us: int | None = None, start_ned_m=None,
+                 boot: "str | boot_profiles.BootProfile" = "fast") -> None:
+        """See the module doc. ``boot``: "fast" (short boot for sweeps, the default) or
+        "ardupilot" (ArduCopter SITL's measured boot: EKF origin at ~20 s, GUIDED armable at
+        ~42 s, the flight-mode switch read 0.2 s after "ArduPilot Ready"); mock_autopilot.boot."""
         if n_instances < 1:
             raise FleetError("n_instances must be >= 1")
         if not speedup > 0:
             raise FleetError("speedup must be > 0")
         self.n = int(n_instances)
+        try:
+            self.boot = boot_profiles.profile(boot)
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
         start = np.zeros((self.n, 3)) if start_ned_m is None else np.array(start_ned_m, dtype=float)
         if start.shape != (self.n, 3) or not np.all(np.isfinite(start)) or np.any(start[:, 2] > 0.0):
             raise FleetError("start_ned_m: finite (n, 3) metres from the origin, on or above the ground (z <= 0)")
@@ -115,7 +124,7 @@ class MockFleet:
                 values.update(shared)
         for name, value in self.param_overrides.items():
             values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
-        return ParamStore(values, path=path)
+        return ParamStore(values, path=path, defaults=self.boot.param_defaults)
 
     def _build(self) -> None:
         stores = [self._param_store(i) for i in range(self.n)]
@@ -134,7 +143,7 @@ class MockFleet:
             for ch in channels:
                 ch.set_interval(0, 1_000_000, 0)    # HEARTBEAT 1 Hz, unasked
             v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
-                        self.epoch_unix_us)
+                        self.epoch_unix_us, boot=self.boot)
             self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0
@@ -326,7 +335,15 @@ class MockFleet:
             for s in self.control.fileno_list():
                 sel.register(s, selectors.EVENT_READ)
 
+    def _warm_up(self) -> None:
+        """Run the dynamics kernel once on a throw-away copy before the real-time clock
+        starts: its first call compiles or loads the numba kernel (up to ~1 s without a
+        cache), which the clock would otherwise catch up as a jump of simulated time."""
+        dyn.advance(_take(self.state, 0), _take_target(self.target, 0), self.dt_us * 1e-6,
+                    self._kin(self.vehicles[0].dyn_params))
+
     def _serve_realtime(self, sel: selectors.BaseSelector) -> None:
+        self._warm_up()
         wall0 = time.monotonic()
         sim0 = self.now_us
         while self._running:

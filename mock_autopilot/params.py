@@ -74,9 +74,33 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_MARGIN", 2.0, REAL32, "m"),
     ParamSpec("BATT_CAPACITY", 3300, INT32, "mAh"),
     ParamSpec("SR0_POSITION", 0, INT16, "Hz; unused by the mock, for GCS compatibility"),
+    # Flight-mode switch: ArduCopter's FLTMODE_CH and FLTMODE1..6 with the values SITL runs
+    # with (Tools/autotest/default_params/copter.parm; firmware defaults are all STABILIZE).
+    ParamSpec("FLTMODE_CH", 5, INT8, "RC channel of the 6-position flight-mode switch, 0 = none"),
+    ParamSpec("FLTMODE1", 7, INT8, "mode at PWM <= 1230 (copter.parm: CIRCLE)"),
+    ParamSpec("FLTMODE2", 9, INT8, "mode at 1231..1360 (LAND)"),
+    ParamSpec("FLTMODE3", 6, INT8, "mode at 1361..1490 (RTL)"),
+    ParamSpec("FLTMODE4", 3, INT8, "mode at 1491..1620 (AUTO)"),
+    ParamSpec("FLTMODE5", 5, INT8, "mode at 1621..1749 (LOITER)"),
+    ParamSpec("FLTMODE6", 0, INT8, "mode at >= 1750 (STABILIZE; SITL's RC5 is 1800)"),
+    ParamSpec("INITIAL_MODE", 0, INT8, "mode set when boot completes"),
+    ParamSpec("RC_OVERRIDE_TIME", 3.0, REAL32, "s an RC_CHANNELS_OVERRIDE lasts; 0 off, <0 forever"),
     # The mock's own knobs (not ArduCopter's):
-    ParamSpec("SIM_BOOT_TIME", 1.0, REAL32, "s of HEARTBEAT system_status BOOT"),
-    ParamSpec("SIM_EKF_TIME", 2.0, REAL32, "s until position estimate, home and arming"),
+    # Boot timeline, s of vehicle time (defaults depend on the boot profile, see boot.py).
+    ParamSpec("SIM_BOOT_TIME", 1.0, REAL32, "s until \"ArduPilot Ready\" (HEARTBEAT BOOT before)"),
+    ParamSpec("SIM_EKF_TIME", 2.0, REAL32, "s until the EKF uses GPS: LOCAL_POSITION_NED, GUIDED arming"),
+    ParamSpec("SIM_GPS_TIME", 0.0, REAL32, "s until a GPS fix (position in GLOBAL_POSITION_INT); 0 = EKF"),
+    ParamSpec("SIM_ORIGIN_TIME", 0.0, REAL32, "s until EKF origin and home are set; 0 = EKF"),
+    ParamSpec("SIM_ARM_TIME", 0.0, REAL32, "s until sensor pre-arm checks pass; 0 = EKF"),
+    # SITL's simulated RC receiver (AP_RCProtocol_UDP defaults), PWM us per channel.
+    ParamSpec("SIM_RCIN1", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN2", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN3", 1000, INT16, "us (throttle low)"),
+    ParamSpec("SIM_RCIN4", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN5", 1800, INT16, "us (flight-mode switch: position 6)"),
+    ParamSpec("SIM_RCIN6", 1000, INT16, "us"),
+    ParamSpec("SIM_RCIN7", 1000, INT16, "us"),
+    ParamSpec("SIM_RCIN8", 1800, INT16, "us"),
     ParamSpec("SIM_TKOFF_DELAY", 3.0, REAL32, "s on the ground after NAV_TAKEOFF"),
     ParamSpec("SIM_PHYS_RATE", 50, INT16, "Hz physics substeps"),
     ParamSpec("SIM_VEL_DELAY", 0.18, REAL32, "s command dead time"),
@@ -103,8 +127,13 @@ def coerce(spec: ParamSpec, value: float) -> float:
 class ParamStore:
     """Current values, by name; optionally persisted to a text file ("NAME VALUE" lines)."""
 
-    def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None):
+    def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None,
+                 defaults: dict[str, float] | None = None):
+        """``defaults`` replace the table's defaults (a boot profile's timings); ``overrides``
+        (file values, --set) go on top."""
         self._values = {s.name: float(s.default) for s in SPECS}
+        for name, value in (defaults or {}).items():
+            self.set(name, value, save=False)
         self.path = path
         for name, value in (overrides or {}).items():
             self.set(name, value, save=False)

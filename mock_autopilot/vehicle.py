@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
@@ -22,6 +23,7 @@ from mock_autopilot.modes import (AUTOPILOT_MODES, NOT_ARMABLE_MODES, POSITION_M
                                   TAKEOFF_MODES, CopterMode, GuidedSubmode, LandedState,
                                   MavResult, MavState, RtlPhase, Severity)
 from mock_autopilot.params import ParamError, ParamStore
+from mock_autopilot.rc import ModeSwitch, RcInput, decode_override, six_pos_position
 
 M = mavlink2
 MAGIC_FORCE_ARM = 2989.0
@@ -32,6 +34,10 @@ LAND_DETECT_US = 1_000_000
 LAND_DISARM_US = 2_900_000
 #: AC_Fence keeps a backup fence 20 m beyond a breached one (AC_FENCE_*_BACKUP_DISTANCE).
 FENCE_BACKUP_M = 20.0
+#: AP_Arming: failing pre-arm checks are shown every PREARM_DISPLAY_PERIOD (30 s), or 4 s
+#: after they start failing again (report_immediately).
+PREARM_DISPLAY_US = 30_000_000
+PREARM_REPORT_US = 4_000_000
 
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR), the set ArduCopter SITL reports.
 _GPS = M.MAV_SYS_STATUS_SENSOR_GPS
@@ -41,7 +47,7 @@ _SENSORS_BASE = 0x5771FC2F & ~(_PREARM | _FENCE)
 
 # Messages the mock can produce, and ids ArduPilot knows (has an ap_message for) that the
 # mock accepts for SET_MESSAGE_INTERVAL but does not produce.
-STREAMABLE = frozenset({0, 1, 2, 24, 27, 29, 30, 32, 33, 36, 42, 62, 65, 74, 85, 116, 125, 136,
+STREAMABLE = frozenset({0, 1, 2, 24, 27, 29, 30, 32, 33, 36, 42, 49, 62, 65, 74, 85, 116, 125, 136,
                         147, 148, 152, 163, 164, 165, 168, 178, 193, 241, 242, 245})
 KNOWN_SILENT = frozenset({22, 26, 35, 49, 87, 129, 132, 137, 143, 150, 158, 173, 174, 182, 194,
                           226, 230, 244, 246, 253, 265, 11030}) - STREAMABLE
@@ -91,7 +97,8 @@ class Vehicle:
 
     def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
                  channels: list[Channel], state_ref: Callable[[], dyn.DynamicsState],
-                 target: dyn.Target, epoch_unix_us: int) -> None:
+                 target: dyn.Target, epoch_unix_us: int,
+                 boot: boot_profiles.BootProfile = boot_profiles.FAST) -> None:
         self.index = index
         self.params = params
         self.origin = origin
@@ -104,9 +111,26 @@ class Vehicle:
         self.mode = CopterMode.STABILIZE
         self.armed = False
         self.land_complete = True
-        self.booted = False
-        self.ekf_ok = False
+        self.now_us = 0
+        self.boot = boot
+        #: Simulated time the vehicle powered up: SITL boots when SERIAL0 gets its first
+        #: client (ardupilot profile), the fast profile at fleet time 0.
+        self.boot_us: int | None = None if boot.wait_for_serial0 else 0
+        self.booted = False         # "ArduPilot Ready" (SIM_BOOT_TIME)
+        self.gps_ok = False         # GPS fix: GLOBAL_POSITION_INT has a position
+        self.origin_set = False     # EKF origin (GPS_GLOBAL_ORIGIN) and home
+        self.ekf_ok = False         # EKF uses GPS: LOCAL_POSITION_NED, position modes arm
         self.home_set = False
+        self._boot_done: set[str] = set()   # boot events and texts already sent
+        self.rc = RcInput()
+        self.mode_switch = ModeSwitch()
+        if not boot.read_mode_switch_at_ready:
+            # Fast boot: the switch counts as read at power-up, before any client could
+            # have set a mode, so it changes the mode only when someone moves it.
+            self.mode_switch.settle(self._mode_switch_position())
+        self.prearm_shown_us = 0            # AP_Arming::last_prearm_display_ms (uptime)
+        self.prearm_report_now = False      # AP_Arming::report_immediately
+        self.prearm_passed = False          # AP_Arming::last_prearm_checks_result
         self.home_ned_m = np.zeros(3)
         self.guided = Guided()
         self.hold_ned_m = np.zeros(3)
@@ -122,7 +146,6 @@ class Vehicle:
         self.failsafe_gcs = False
         self.fence_breaches = 0
         self.fence_backup_m = {1: 0.0, 2: 0.0}
-        self.now_us = 0
         self.consumed_mah = 0.0
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
@@ -133,9 +156,21 @@ class Vehicle:
     def sysid(self) -> int:
         return int(self.params["SYSID_THISMAV"]) & 0xFF
 
+    def _powered(self) -> bool:
+        """True once powered up; SITL starts when SERIAL0 gets its first client (whose
+        bytes it then reads), so the mock powers up at that moment."""
+        if self.boot_us is None and self.channels[0].active:
+            self.boot_us = self.now_us
+        return self.boot_us is not None
+
+    @property
+    def uptime_us(self) -> int:
+        """Simulated microseconds since power-up (0 before it)."""
+        return 0 if self.boot_us is None else self.now_us - self.boot_us
+
     @property
     def time_boot_ms(self) -> int:
-        return self.now_us // 1000
+        return self.uptime_us // 1000
 
     def base_mode(self) -> int:
         """HEARTBEAT base_mode as ArduCopter computes it (measured 81/89/217)."""
@@ -202,41 +237,73 @@ class Vehicle:
         if msg_id == 245:
             return p.extended_sys_state(int(self.landed_state()))
         if msg_id == 193:
-            flags = 0x033F if self.ekf_ok else 0x0400
-            return p.pack(M.MAVLink_ekf_status_report_message(flags, 0.01, 0.01, 0.01, 0.01,
-                                                               0.0, 0.0))
-        if not self.ekf_ok:
-            # No position estimate yet: ArduPilot does not send position-derived messages.
-            if msg_id == 24:
-                return p.gps_raw_int(self.now_us, 1, self.origin, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
-            return None
-        npos, nvel = self._noisy(pos, vel)
-        if msg_id == 32:
-            return p.local_position_ned(self.time_boot_ms, npos, nvel)
-        if msg_id == 33:
-            return p.global_position_int(self.time_boot_ms, self.origin, npos, nvel,
-                                         self.home_alt_amsl_m, yaw)
-        if msg_id == 24:
-            return p.gps_raw_int(self.now_us, 6, self.origin, float(npos[0]), float(npos[1]),
-                                 self.origin.alt_amsl_m - float(npos[2]),
-                                 math.hypot(nvel[0], nvel[1]), math.atan2(nvel[1], nvel[0]), 16)
-        if msg_id == 74:
-            thr = 0 if not self.armed or self.land_complete else 38
-            return p.vfr_hud(math.hypot(vel[0], vel[1]), yaw, thr,
-                             self.origin.alt_amsl_m - float(pos[2]), -float(vel[2]))
+            return p.pack(M.MAVLink_ekf_status_report_message(self._ekf_flags(), 0.01, 0.01,
+                                                               0.01, 0.01, 0.0, 0.0))
+        if msg_id == 49:
+            return p.gps_global_origin(self.origin, self.uptime_us) if self.origin_set else None
         if msg_id == 242:
             if not self.home_set:
                 return None
             return p.home_position(self.origin, self.home_ned_m, self.home_alt_amsl_m,
-                                   self.now_us)
+                                   self.uptime_us)
         if msg_id == 85:
-            if self.mode != CopterMode.GUIDED:
+            if self.mode != CopterMode.GUIDED or not self.ekf_ok:
                 return None
             g = self.guided
             return p.position_target_local_ned(self.time_boot_ms, g.type_mask, g.pos_ned_m,
                                                g.vel_ned_m_s, 0.0 if math.isnan(g.yaw_rad)
                                                else g.yaw_rad, g.yaw_rate_rad_s)
+        if not self.gps_ok:
+            return self._build_before_fix(msg_id, p)
+        npos, nvel = self._noisy(pos, vel)
+        if msg_id == 33:
+            # Before the EKF uses GPS, AHRS falls back to the GPS position (measured).
+            return p.global_position_int(self.time_boot_ms, self.origin, npos, nvel,
+                                         self.home_alt_amsl_m, yaw)
+        if msg_id == 24:
+            return p.gps_raw_int(self.uptime_us, 6, self.origin, float(npos[0]), float(npos[1]),
+                                 self.origin.alt_amsl_m - float(npos[2]),
+                                 math.hypot(nvel[0], nvel[1]), math.atan2(nvel[1], nvel[0]), 10)
+        if not self.ekf_ok:
+            # No position estimate yet: ArduPilot does not send position-derived messages.
+            return None
+        if msg_id == 32:
+            return p.local_position_ned(self.time_boot_ms, npos, nvel)
+        if msg_id == 74:
+            thr = 0 if not self.armed or self.land_complete else 38
+            return p.vfr_hud(math.hypot(vel[0], vel[1]), yaw, thr,
+                             self.origin.alt_amsl_m - float(pos[2]), -float(vel[2]))
         return None
+
+    def _build_before_fix(self, msg_id: int, p: codec.Packer) -> bytes | None:
+        """GLOBAL_POSITION_INT / GPS_RAW_INT before a GPS fix; None for the rest."""
+        if self.boot.no_gps_before_fix:
+            # ArduPilot streams its never-set location (all zeros) and a no-fix GPS.
+            if msg_id == 33:
+                return p.global_position_int_unknown(self.time_boot_ms)
+            if msg_id == 24:
+                return p.gps_raw_int_no_fix()
+            return None
+        if msg_id == 24:
+            return p.gps_raw_int(self.uptime_us, 1, self.origin, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+        return None
+
+    def _ekf_flags(self) -> int:
+        """EKF_STATUS_REPORT flags: uninitialised, aligned (0xa7), using GPS (0x33f)."""
+        if self.ekf_ok:
+            return 0x033F
+        flags = 0x0400
+        since_ready_s = (self.uptime_us - self._ready_us()) * 1e-6
+        for after_s, f in self.boot.ekf_align_flags:
+            if self.booted and since_ready_s >= after_s:
+                flags = f
+        return flags
+
+    def _ready_us(self) -> int:
+        return int(self.boot_times().ready_s * 1e6)
+
+    def boot_times(self) -> boot_profiles.BootTimes:
+        return boot_profiles.BootTimes.from_params(self.params)
 
     # ---- simulated sensors and outputs (consistent with the dynamics row) ----------------
 
@@ -295,7 +362,7 @@ class Vehicle:
 
     def _b_raw_imu(self, p: codec.Packer) -> bytes:
         _, _, _, f, g, mag = self._imu()
-        return p.raw_imu(self.now_us, f, g, mag, 45.0)
+        return p.raw_imu(self.uptime_us, f, g, mag, 45.0)
 
     def _b_scaled_imu2(self, p: codec.Packer) -> bytes:
         _, _, _, f, g, mag = self._imu()
@@ -324,13 +391,11 @@ class Vehicle:
         return p.nav_controller_output(roll, pitch, yaw, bearing, dist, alt_err)
 
     def _b_rc_channels(self, p: codec.Packer) -> bytes:
-        # SITL RC input with the sticks centred and the throttle low (no RC override).
-        pwm = [1500] * 16
-        pwm[2] = 1000
-        return p.rc_channels(self.time_boot_ms, pwm, 255)
+        # SITL's 8 RC channels (receiver values or GCS overrides), 9-18 unused (0).
+        return p.rc_channels(self.time_boot_ms, self.rc.all_pwm(self.params, self.now_us), 255)
 
     def _b_servo_output_raw(self, p: codec.Packer) -> bytes:
-        return p.servo_output_raw(self.now_us, [self._motor_pwm()] * 4 + [0] * 12)
+        return p.servo_output_raw(self.uptime_us, [self._motor_pwm()] * 4 + [0] * 12)
 
     def _b_ahrs(self, p: codec.Packer) -> bytes:
         return p.ahrs(0.002, 0.001)
@@ -351,7 +416,7 @@ class Vehicle:
 
     def _b_vibration(self, p: codec.Packer) -> bytes:
         level = 0.02 if self.armed and not self.land_complete else 0.003
-        return p.vibration(self.now_us, (level, level, 1.5 * level))
+        return p.vibration(self.uptime_us, (level, level, 1.5 * level))
 
     def _b_terrain_report(self, p: codec.Packer) -> bytes | None:
         if not self.ekf_ok:
@@ -381,15 +446,19 @@ class Vehicle:
         present = _SENSORS_BASE | _PREARM
         enabled = _SENSORS_BASE | _PREARM
         health = _SENSORS_BASE
-        if not self.ekf_ok:
+        if not self.gps_ok:
             health &= ~_GPS
+            if self.boot.no_gps_before_fix:
+                # No GPS detected yet: not even present (measured 0x5371fc0f -> ...2f).
+                present &= ~_GPS
+                enabled &= ~_GPS
         if int(self.params["FENCE_TYPE"]) & 0x7:
             present |= _FENCE
             if int(self.params["FENCE_ENABLE"]):
                 enabled |= _FENCE
             if not self.fence_breaches:
                 health |= _FENCE
-        if self.prearm_failure() is None:
+        if not self.prearm_failures():
             health |= _PREARM
         return present, enabled, health
 
@@ -407,7 +476,13 @@ class Vehicle:
 
     def send_due_streams(self, ch: Channel, now_us: int) -> None:
         """Send every stream message due on ``ch`` at ``now_us``."""
-        for msg_id in ch.due(now_us):
+        quiet = self.boot.streams_wait_for_ready and not self.booted
+        due = ch.due(now_us)
+        if self.boot_us is None:
+            return              # not powered up yet: nothing on the wire
+        for msg_id in due:
+            if quiet and msg_id != 0:
+                continue    # ArduPilot's scheduler (and its streams) start at "Ready"
             data = self.build(msg_id, ch.packer)
             if data is not None:
                 ch.send(data)
@@ -464,6 +539,8 @@ class Vehicle:
 
     def handle(self, msg, ch: Channel) -> None:
         """Process one decoded message from ``ch`` (never raises)."""
+        if not self._powered():
+            return              # not powered up: nobody reads the port yet
         try:
             handler = self._HANDLERS.get(msg.get_type())
             if handler is not None:
@@ -605,6 +682,15 @@ class Vehicle:
             # MAVSDK and QGC give up on @PARAM/param.pck and use PARAM_REQUEST_LIST at once.
             ch.send(ch.packer.ftp_nak(payload, codec.FTP_ERR_FAIL_ERRNO, codec.ENOENT, ts, tc))
 
+    def _on_rc_channels_override(self, msg, ch: Channel) -> None:
+        # handle_rc_channels_override: only from our GCS (SYSID_MYGCS); it also counts as
+        # that GCS being alive.
+        if not self._for_us(msg) or msg.get_srcSystem() != int(self.params["SYSID_MYGCS"]):
+            return
+        for channel, pwm in decode_override(msg):
+            self.rc.set_override(channel, pwm, self.now_us)
+        self.gcs_last_seen_us = self.now_us
+
     def _on_setup_signing(self, msg, ch: Channel) -> None:
         if self.armed:
             self.text(Severity.ERROR, "ERROR: Won't setup signing when armed")
@@ -695,10 +781,15 @@ class Vehicle:
         return MavResult.ACCEPTED
 
     def _cmd_get_home(self, p, ch, post) -> MavResult:
+        # handle_command_get_home_position: FAILED before home, else HOME and ORIGIN.
+        if not self.home_set:
+            return MavResult.FAILED
+
         def send() -> None:
-            data = self.build(242, ch.packer)
-            if data is not None:
-                ch.send(data)
+            for mid in (242, 49):
+                data = self.build(mid, ch.packer)
+                if data is not None:
+                    ch.send(data)
         post.append(send)
         return MavResult.ACCEPTED
 
@@ -724,32 +815,45 @@ class Vehicle:
 
     # ---- arming ------------------------------------------------------------------------
 
-    def prearm_failure(self) -> str | None:
-        """The first failing pre-arm check, worded as ArduCopter's, or None."""
-        if not self.ekf_ok:
-            return "Need Position Estimate"
-        return None
+    def prearm_failures(self, mode: CopterMode | None = None) -> list[str]:
+        """Failing pre-arm checks for ``mode`` (default: the current one), worded as
+        ArduCopter's, in its order; empty when arming would pass."""
+        mode = self.mode if mode is None else mode
+        if not self.booted:
+            return ["System not initialised"]
+        times = self.boot_times()
+        t_s = self.uptime_us * 1e-6
+        if self.uptime_us < round(times.arm_s * 1e6):
+            since_ready = t_s - times.ready_s
+            for end_s, texts in self.boot.settling_checks:
+                if end_s is None or since_ready < end_s:
+                    return list(texts)
+            return ["Need Position Estimate"]
+        if mode in POSITION_MODES and not self.ekf_ok:
+            return ["Need Position Estimate"]
+        return []
 
     def arm(self, force: bool = False) -> bool:
         if self.mode in NOT_ARMABLE_MODES:
             self.text(Severity.CRITICAL, "Arm: Mode not armable")
             return False
         if not force and int(self.params["ARMING_CHECK"]) != 0:
-            failure = self.prearm_failure()
-            if failure is not None:
+            failures = self.prearm_failures()
+            for failure in failures:
                 self.text(Severity.CRITICAL, f"Arm: {failure}")
+            if failures:
                 return False
         self.armed = True
         self.land_complete = True
         self.landed_since_us = self.now_us
         self.touchdown_us = None
-        if self.ekf_ok:
-            # ArduCopter moves home to the arming position.
+        if self.home_set:
+            # ArduCopter moves home to the arming position and re-sends home and origin.
             self.home_ned_m = self._pos().copy()
             self.home_ned_m[2] = min(self.home_ned_m[2], 0.0)
-            self.home_set = True
-            self.broadcast(lambda p: self.build(242, p) or b"")
+            self._send_home_and_origin()
         self.hold_ned_m = self._pos().copy()
+        self.text(Severity.INFO, "Arming motors")
         return True
 
     def disarm(self, force: bool = False) -> bool:
@@ -759,7 +863,32 @@ class Vehicle:
             return False
         self.armed = False
         self.takeoff_climb_us = None
+        self.text(Severity.INFO, "Disarming motors")
         return True
+
+    def _send_home_and_origin(self) -> None:
+        """AP_AHRS::set_home: GPS_GLOBAL_ORIGIN and HOME_POSITION on every channel (in the
+        order measured on SITL)."""
+        for mid in (49, 242):
+            self.broadcast(lambda p, mid=mid: self.build(mid, p) or b"")
+
+    def _show_prearm_failures(self) -> None:
+        """AP_Arming::update: "PreArm: ..." every 30 s while disarmed and failing, or 4 s
+        after the checks start failing again."""
+        if self.armed or not self.booted or int(self.params["ARMING_CHECK"]) == 0:
+            return
+        failures = self.prearm_failures()
+        if failures and self.prearm_passed:
+            self.prearm_report_now = True
+        self.prearm_passed = not failures
+        since = self.uptime_us - self.prearm_shown_us
+        if not ((self.prearm_report_now and since > PREARM_REPORT_US)
+                or since > PREARM_DISPLAY_US):
+            return
+        self.prearm_report_now = False
+        self.prearm_shown_us = self.uptime_us
+        for failure in failures:
+            self.text(Severity.CRITICAL, f"PreArm: {failure}")
 
     # ---- modes -------------------------------------------------------------------------
 
@@ -903,7 +1032,12 @@ class Vehicle:
     def tick(self, now_us: int, dt_us: int) -> None:
         """Logic at the fleet's logic rate: boot, modes, timers, failsafes, target row."""
         self.now_us = now_us
+        if not self._powered():
+            return
         self._boot()
+        if self.booted:
+            self._read_mode_switch()
+            self._show_prearm_failures()
         self._land_detector()
         self._failsafe_gcs()
         self._fence()
@@ -913,18 +1047,70 @@ class Vehicle:
         self._write_target()
 
     def _boot(self) -> None:
-        t_s = self.now_us * 1e-6
-        if not self.booted and t_s >= self.params["SIM_BOOT_TIME"]:
-            self.booted = True
-            self.text(Severity.INFO, "ArduCopter V4.7.0-dev (mock_autopilot)")
-            self.text(Severity.INFO, "Frame: QUAD/X")
-        if self.booted and not self.ekf_ok and t_s >= max(self.params["SIM_EKF_TIME"],
-                                                          self.params["SIM_BOOT_TIME"]):
-            self.ekf_ok = True
+        """Boot events due now (ready, GPS fix, EKF origin, EKF using GPS), then texts."""
+        times = self.boot_times()
+
+        def due(at_s: float) -> bool:     # whole microseconds: 41.7 s is due at 41.7 s
+            return self.uptime_us >= round(at_s * 1e6)
+        if not self.booted and due(times.ready_s):
+            self._on_ready()
+        if self.booted and not self.gps_ok and due(times.gps_s):
+            self.gps_ok = True
+        if self.gps_ok and not self.origin_set and due(times.origin_s):
+            self.origin_set = True
             self.home_ned_m = self._pos().copy()
             self.home_set = True
-            self.text(Severity.INFO, "EKF3 IMU0 is using GPS")
-            self.broadcast(lambda p: self.build(242, p) or b"")
+            self._send_home_and_origin()
+        if self.origin_set and not self.ekf_ok and due(times.ekf_s):
+            self.ekf_ok = True
+        for key, (at_s, severity, text) in enumerate(self._boot_texts(times)):
+            if due(at_s) and key not in self._boot_done:
+                self._boot_done.add(key)
+                self.text(severity, text)
+
+    def _on_ready(self) -> None:
+        """init_ardupilot done: "ArduPilot Ready", INITIAL_MODE, mode switch reset."""
+        self.booted = True
+        if self.boot.read_mode_switch_at_ready:
+            initial = CopterMode.parse(self.params["INITIAL_MODE"])
+            self.set_mode(initial if initial is not None else CopterMode.STABILIZE)
+            self.mode_switch.reset()
+
+    def _boot_texts(self, times: boot_profiles.BootTimes) -> list[tuple[float, int, str]]:
+        """(time s, severity, text) of every boot STATUSTEXT, in a fixed order."""
+        out = [(at, sev, txt) for at, sev, txt in self.boot.early_texts]
+        out += [(times.ready_s + at, sev, txt) for at, sev, txt in self.boot.ready_texts]
+        if self.boot.texts_at_origin:
+            field_m = round(self.origin.alt_amsl_m)
+            out += [(times.gps_s, Severity.INFO, "GPS 1: probing for u-blox at 230400 baud"),
+                    (times.gps_s, Severity.INFO, "GPS 1: detected u-blox"),
+                    (times.origin_s, Severity.INFO, "EKF3 IMU0 origin set"),
+                    (times.origin_s, Severity.INFO, f"Field Elevation Set: {field_m}m"),
+                    (times.origin_s + 0.2, Severity.INFO, "EKF3 IMU1 origin set"),
+                    (times.ekf_s, Severity.INFO, "EKF3 IMU0 is using GPS"),
+                    (times.ekf_s, Severity.INFO, "EKF3 IMU1 is using GPS")]
+        else:
+            out.append((times.ekf_s, Severity.INFO, "EKF3 IMU0 is using GPS"))
+        return out
+
+    def _mode_switch_position(self) -> int | None:
+        """Position 0..5 of the FLTMODE_CH switch now, None without a (valid) channel."""
+        chan = int(self.params["FLTMODE_CH"])
+        if not 1 <= chan <= 16:
+            return None
+        return six_pos_position(self.rc.pwm(chan, self.params, self.now_us))
+
+    def _read_mode_switch(self) -> None:
+        """rc().read_mode_switch(): a debounced new position sets FLTMODE<pos+1>, silently."""
+        position = self.mode_switch.update(self._mode_switch_position(), self.now_us)
+        if position is None:
+            return
+        number = self.params[f"FLTMODE{position + 1}"]
+        mode = CopterMode.parse(number)
+        if mode is None:
+            self.text(Severity.WARNING, f"No such mode {int(number)}")
+            return
+        self.set_mode(mode)
 
     def _land_detector(self) -> None:
         pos = self._pos()
@@ -1193,6 +1379,7 @@ Vehicle._HANDLERS = {
     "TIMESYNC": Vehicle._on_timesync,
     "FILE_TRANSFER_PROTOCOL": Vehicle._on_file_transfer_protocol,
     "SETUP_SIGNING": Vehicle._on_setup_signing,
+    "RC_CHANNELS_OVERRIDE": Vehicle._on_rc_channels_override,
     "MISSION_REQUEST_LIST": Vehicle._on_mission_request_list,
     "MISSION_REQUEST_INT": Vehicle._on_mission_request_int,
     "MISSION_REQUEST": Vehicle._on_mission_request,

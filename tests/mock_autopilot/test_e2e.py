@@ -325,7 +325,8 @@ def test_streams_rates_and_errors(gcs):
 def test_unasked_only_heartbeat(gcs):
     got = gcs.step(10.0)
     kinds = {x.get_type() for x in got}
-    assert kinds <= {"HEARTBEAT", "STATUSTEXT", "HOME_POSITION"}
+    # ArduPilot sends HOME_POSITION and GPS_GLOBAL_ORIGIN unasked when home is set.
+    assert kinds <= {"HEARTBEAT", "STATUSTEXT", "HOME_POSITION", "GPS_GLOBAL_ORIGIN"}
     assert len([x for x in got if x.get_type() == "HEARTBEAT"]) in (10, 11)   # both ends
 
 
