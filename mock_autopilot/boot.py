@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mock_autopilot.modes import Severity
+from mock_autopilot.modes import CopterMode, Severity
 
 
 @dataclass(frozen=True)
@@ -160,3 +160,68 @@ class BootTimes:
         origin = min(max(opt("SIM_ORIGIN_TIME"), gps), ekf)
         arm = max(opt("SIM_ARM_TIME"), ready)
         return cls(ready, gps, origin, arm, ekf)
+
+
+class BootSequence:
+    """Mixed into :class:`mock_autopilot.vehicle.Vehicle`: power-up and the boot events of
+    its profile (``self.boot``) on the vehicle's own clock."""
+
+    def _powered(self) -> bool:
+        """True once powered up; SITL starts when SERIAL0 gets its first client (whose
+        bytes it then reads), so the mock powers up at that moment."""
+        if self.boot_us is None and self.channels[0].active:
+            self.boot_us = self.now_us
+        return self.boot_us is not None
+
+    def boot_times(self) -> BootTimes:
+        return BootTimes.from_params(self.params)
+
+    def _ready_us(self) -> int:
+        return int(self.boot_times().ready_s * 1e6)
+
+    def _boot(self) -> None:
+        """Boot events due now (ready, GPS fix, EKF origin, EKF using GPS), then texts."""
+        times = self.boot_times()
+
+        def due(at_s: float) -> bool:     # whole microseconds: 41.7 s is due at 41.7 s
+            return self.uptime_us >= round(at_s * 1e6)
+        if not self.booted and due(times.ready_s):
+            self._on_ready()
+        if self.booted and not self.gps_ok and due(times.gps_s):
+            self.gps_ok = True
+        if self.gps_ok and not self.origin_set and due(times.origin_s):
+            self.origin_set = True
+            self.home_ned_m = self._pos().copy()
+            self.home_set = True
+            self._send_home_and_origin()
+        if self.origin_set and not self.ekf_ok and due(times.ekf_s):
+            self.ekf_ok = True
+        for key, (at_s, severity, text) in enumerate(self._boot_texts(times)):
+            if due(at_s) and key not in self._boot_done:
+                self._boot_done.add(key)
+                self.text(severity, text)
+
+    def _on_ready(self) -> None:
+        """init_ardupilot done: "ArduPilot Ready", INITIAL_MODE, mode switch reset."""
+        self.booted = True
+        if self.boot.read_mode_switch_at_ready:
+            initial = CopterMode.parse(self.params["INITIAL_MODE"])
+            self.set_mode(initial if initial is not None else CopterMode.STABILIZE)
+            self.mode_switch.reset()
+
+    def _boot_texts(self, times: BootTimes) -> list[tuple[float, int, str]]:
+        """(time s, severity, text) of every boot STATUSTEXT, in a fixed order."""
+        out = [(at, sev, txt) for at, sev, txt in self.boot.early_texts]
+        out += [(times.ready_s + at, sev, txt) for at, sev, txt in self.boot.ready_texts]
+        if self.boot.texts_at_origin:
+            field_m = round(self.origin.alt_amsl_m)
+            out += [(times.gps_s, Severity.INFO, "GPS 1: probing for u-blox at 230400 baud"),
+                    (times.gps_s, Severity.INFO, "GPS 1: detected u-blox"),
+                    (times.origin_s, Severity.INFO, "EKF3 IMU0 origin set"),
+                    (times.origin_s, Severity.INFO, f"Field Elevation Set: {field_m}m"),
+                    (times.origin_s + 0.2, Severity.INFO, "EKF3 IMU1 origin set"),
+                    (times.ekf_s, Severity.INFO, "EKF3 IMU0 is using GPS"),
+                    (times.ekf_s, Severity.INFO, "EKF3 IMU1 is using GPS")]
+        else:
+            out.append((times.ekf_s, Severity.INFO, "EKF3 IMU0 is using GPS"))
+        return out

@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
@@ -141,7 +142,8 @@ class MockFleet:
             channels = [Channel(f"SERIAL{k}", sysid) for k in range(len(SERIAL_OFFSETS))]
             channels += [Channel(f"UDP{k}", sysid) for k in range(len(self.out_specs))]
             for ch in channels:
-                ch.set_interval(0, 1_000_000, 0)    # HEARTBEAT 1 Hz, unasked
+                # HEARTBEAT 1 Hz, unasked
+                ch.set_interval(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, 1_000_000, 0)
             v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
                         self.epoch_unix_us, boot=self.boot)
             self.instances.append(_Instance(v, [], []))

@@ -8,12 +8,13 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
 
-from mock_autopilot import MockFleet
+from mock_autopilot import CopterMode, MockFleet
 from mock_autopilot.__main__ import main as mock_main
 from mock_autopilot.fleet import FleetError
 from tests.mock_autopilot.conftest import Gcs
 
-GUIDED, STABILIZE, LOITER, CIRCLE = 4, 0, 5, 7
+GUIDED, STABILIZE, LOITER, CIRCLE = (CopterMode.GUIDED, CopterMode.STABILIZE, CopterMode.LOITER,
+                                     CopterMode.CIRCLE)
 PREARM = m.MAV_SYS_STATUS_PREARM_CHECK
 
 

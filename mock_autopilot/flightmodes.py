@@ -1,0 +1,358 @@
+"""Flight modes: mode changes (GCS, RC switch, failsafes), GUIDED setpoints, takeoff, LAND,
+RTL, the land detector, and the dynamics target each mode writes.
+
+Mixed into :class:`mock_autopilot.vehicle.Vehicle`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mock_autopilot import codec
+from mock_autopilot.modes import POSITION_MODES, CopterMode, GuidedSubmode, RtlPhase, Severity
+from mock_autopilot.rc import six_pos_position
+
+#: ArduPilot's land detector needs ~1 s of landed conditions (LAND_DETECTOR_TRIGGER_SEC).
+LAND_DETECT_US = 1_000_000
+#: Measured: LAND disarms 2.9 s after touchdown (land detector, then spool-down).
+LAND_DISARM_US = 2_900_000
+
+
+@dataclass
+class Guided:
+    """GUIDED setpoint memory (ModeGuided's guided_pos/vel/accel targets)."""
+
+    submode: GuidedSubmode = GuidedSubmode.STOP
+    pos_ned_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    vel_ned_m_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc_ned_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw_rad: float = math.nan
+    yaw_rate_rad_s: float = 0.0
+    update_us: int = 0
+    type_mask: int = 0
+    speed_xy_m_s: float | None = None
+
+
+class FlightModes:
+    """Mode logic; ``_write_target`` turns the current mode into the dynamics target row."""
+
+    def set_mode_checked(self, custom_mode: float) -> bool:
+        """Mode change from a GCS: unknown numbers fail with ArduCopter's text."""
+        mode = CopterMode.parse(custom_mode) if math.isfinite(custom_mode) else None
+        if mode is None:
+            shown = int(custom_mode) if math.isfinite(custom_mode) else 0
+            self.text(Severity.WARNING, f"No such mode {shown}")
+            return False
+        return self.set_mode(mode)
+
+    def set_mode(self, mode: CopterMode) -> bool:
+        """Enter ``mode``; an extra HEARTBEAT goes out on change (measured)."""
+        if self.armed:
+            if mode in POSITION_MODES and not self.ekf_ok:
+                self.text(Severity.WARNING, f"Mode change to {mode.name} failed: requires position")
+                return False
+            if mode == CopterMode.AUTO:
+                self.text(Severity.WARNING, "Mode change to AUTO failed: init failed")
+                return False
+        changed = mode != self.mode
+        self.mode = mode
+        self._enter_mode(mode)
+        if changed:
+            self.send_heartbeat()
+        return True
+
+    def _enter_mode(self, mode: CopterMode) -> None:
+        self.hold_ned_m = self._stopping_point()
+        self.braking = True
+        self.touchdown_us = None
+        if mode == CopterMode.GUIDED:
+            self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self.hold_ned_m.copy(),
+                                 update_us=self.now_us)
+        elif mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
+            self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
+            self.rtl_phase_us = self.now_us
+            alt = -float(self._pos()[2] - self.home_ned_m[2])
+            self.rtl_alt_m = max(alt + self.params["RTL_CLIMB_MIN"] / 100.0,
+                                 self.params["RTL_ALT"] / 100.0)
+        # A takeoff belongs to the mode that started it.
+        self.takeoff_climb_us = None
+
+    def _read_mode_switch(self) -> None:
+        """rc().read_mode_switch(): a debounced new position sets FLTMODE<pos+1>, silently."""
+        position = self.mode_switch.update(self._mode_switch_position(), self.now_us)
+        if position is None:
+            return
+        number = self.params[f"FLTMODE{position + 1}"]
+        mode = CopterMode.parse(number)
+        if mode is None:
+            self.text(Severity.WARNING, f"No such mode {int(number)}")
+            return
+        self.set_mode(mode)
+
+    def _mode_switch_position(self) -> int | None:
+        """Position 0..5 of the FLTMODE_CH switch now, None without a (valid) channel."""
+        chan = int(self.params["FLTMODE_CH"])
+        if not 1 <= chan <= 16:
+            return None
+        return six_pos_position(self.rc.pwm(chan, self.params, self.now_us))
+
+    def start_takeoff(self, alt_m: float) -> None:
+        self.takeoff_alt_m = alt_m
+        self.takeoff_climb_us = self.now_us + int(self.params["SIM_TKOFF_DELAY"] * 1e6)
+        self.hold_ned_m = self._pos().copy()
+        self.landed_since_us = self.now_us
+        if self.mode == CopterMode.GUIDED:
+            self.guided.submode = GuidedSubmode.TAKEOFF
+            self.guided.update_us = self.now_us
+
+    def guided_stop(self) -> None:
+        """ModeGuided::init(true): hold at the stopping point."""
+        self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self._stopping_point(),
+                             update_us=self.now_us, speed_xy_m_s=self.guided.speed_xy_m_s)
+        self.braking = True
+        self.takeoff_climb_us = None
+
+    def apply_setpoint(self, sp: codec.LocalSetpoint) -> None:
+        """SET_POSITION_TARGET_* as ArduCopter's GCS_MAVLINK_Copter handles it."""
+        if self.mode != CopterMode.GUIDED:
+            return
+        mask = sp.type_mask
+        pos_ignore = bool(mask & codec.POS_IGNORE)
+        vel_ignore = bool(mask & codec.VEL_IGNORE)
+        acc_ignore = bool(mask & codec.ACC_IGNORE)
+        yaw_ignore = bool(mask & codec.YAW_IGNORE)
+        rate_ignore = bool(mask & codec.YAW_RATE_IGNORE)
+        if sp.frame not in codec.LOCAL_FRAMES:
+            self.guided_stop()
+            return
+        # GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned/_global_int (4.7):
+        # "Force inputs are not supported": only force_set && !acc_ignore is refused, with
+        # mode_guided.init(true) (a stop). With the acceleration ignored the force bit is
+        # meaningless and the setpoint is used (MAVProxy's `velocity`, mask 4039, flies).
+        if mask & codec.FORCE_SET and not acc_ignore:
+            self.guided_stop()
+            return
+        values = [v for v, ign in ((sp.position_m, pos_ignore), (sp.velocity_m_s, vel_ignore),
+                                   (sp.accel_m_s2, acc_ignore)) if not ign]
+        # sane_vel_or_acc_vector: velocity components must be numbers below 1000 m/s.
+        if (not vel_ignore and np.any(~(np.abs(sp.velocity_m_s) <= 1000.0))) or \
+                any(not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e6) for v in values) or \
+                (not yaw_ignore and not math.isfinite(sp.yaw_rad)) or \
+                (not rate_ignore and not math.isfinite(sp.yaw_rate_rad_s)):
+            self.guided_stop()
+            return
+        yaw_now = float(self._state().yaw_rad[self.index])
+        body = sp.frame in codec.BODY_FRAMES
+        rot = _rotate_body(yaw_now) if body else None
+        pos = sp.position_m.copy()
+        vel = sp.velocity_m_s.copy()
+        acc = sp.accel_m_s2.copy()
+        if rot is not None:
+            pos[:2] = rot @ pos[:2]
+            vel[:2] = rot @ vel[:2]
+            acc[:2] = rot @ acc[:2]
+        if not pos_ignore and sp.frame in codec.OFFSET_FRAMES:
+            pos = pos + self._pos()
+        yaw = math.nan
+        if not yaw_ignore:
+            yaw = sp.yaw_rad + (yaw_now if body else 0.0)
+        rate = 0.0 if rate_ignore else sp.yaw_rate_rad_s
+        if not pos_ignore and not vel_ignore:
+            sub = GuidedSubmode.POSVEL
+        elif pos_ignore and not vel_ignore:
+            sub = GuidedSubmode.VEL
+        elif pos_ignore and vel_ignore and not acc_ignore:
+            sub = GuidedSubmode.ACCEL
+            vel = self._vel().copy() if self.guided.submode != GuidedSubmode.ACCEL \
+                else self.guided.vel_ned_m_s
+        elif not pos_ignore and vel_ignore and acc_ignore:
+            sub = GuidedSubmode.POS
+            vel = np.zeros(3)
+        else:
+            self.guided_stop()
+            return
+        self.takeoff_climb_us = None
+        self.guided = Guided(submode=sub, pos_ned_m=pos, vel_ned_m_s=vel,
+                             acc_ned_m_s2=acc if not acc_ignore else np.zeros(3),
+                             yaw_rad=yaw, yaw_rate_rad_s=rate, update_us=self.now_us,
+                             type_mask=mask, speed_xy_m_s=self.guided.speed_xy_m_s)
+
+    def _stopping_point(self) -> np.ndarray:
+        pos, vel = self._pos(), self._vel()
+        a = max(self.params["WPNAV_ACCEL"] / 100.0, 0.5)
+        stop = pos + vel * np.abs(vel) / (2.0 * a)
+        stop[2] = pos[2] + vel[2] * abs(vel[2]) / 2.0
+        return stop
+
+    def _land_detector(self) -> None:
+        pos = self._pos()
+        on_ground = pos[2] >= -0.02 and float(np.linalg.norm(self._vel())) < 0.15
+        if not self.armed:
+            self.land_complete = True
+            self.touchdown_us = None
+            return
+        if self.takeoff_climb_us is not None and self.now_us >= self.takeoff_climb_us:
+            self.land_complete = False
+            self.touchdown_us = None
+            return
+        if on_ground and not self.land_complete and self.takeoff_climb_us is None:
+            if self.touchdown_us is None:
+                self.touchdown_us = self.now_us
+            if self.now_us - self.touchdown_us >= LAND_DETECT_US:
+                self.land_complete = True
+                self.landed_since_us = self.now_us
+        elif not on_ground and not self.land_complete:
+            self.touchdown_us = None
+        landing = self.mode == CopterMode.LAND or (
+            self.mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL)
+            and self.rtl_phase == RtlPhase.LAND)
+        if landing and on_ground and self.touchdown_us is None:
+            self.touchdown_us = self.now_us
+        if landing and self.touchdown_us is not None and \
+                self.now_us - self.touchdown_us >= LAND_DISARM_US:
+            self.land_complete = True
+            self.disarm(force=True)
+
+    def _write_target(self) -> None:
+        i = self.index
+        tg = self.target
+        vel, pos = np.zeros(3), np.full(3, np.nan)
+        yaw, rate = math.nan, 0.0
+        speed = self.params["WPNAV_SPEED"] / 100.0
+        up = self.params["WPNAV_SPEED_UP"] / 100.0
+        dn = self.params["WPNAV_SPEED_DN"] / 100.0
+        airborne = self.armed and not self.land_complete
+        if self.armed and self.takeoff_climb_us is not None:
+            if self.now_us >= self.takeoff_climb_us:
+                pos = self.hold_ned_m.copy()
+                pos[2] = self.home_ned_m[2] - self.takeoff_alt_m
+                up = self.params["PILOT_SPEED_UP"] / 100.0
+                if abs(self._pos()[2] - pos[2]) < 0.1:
+                    self._takeoff_done(pos)
+        elif airborne:
+            m = self.mode
+            if m == CopterMode.GUIDED:
+                vel, pos, yaw, rate, speed = self._guided_target(speed)
+            elif m in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
+                vel, pos, speed, dn = self._rtl_target()
+            elif m == CopterMode.LAND:
+                pos, dn = self._land_target(self.hold_ned_m)
+            else:
+                vel, pos = self._brake_then_hold()
+        tg.velocity_ned_m_s[i] = vel
+        tg.position_ned_m[i] = pos
+        tg.speed_limit_m_s[i] = speed
+        tg.climb_limit_m_s[i] = up
+        tg.descent_limit_m_s[i] = dn
+        if math.isnan(yaw) and airborne and int(self.params["WP_YAW_BEHAVIOR"]) != 0:
+            # Default auto-yaw: face the direction of travel once moving (WP_YAW_BEHAVIOR).
+            v = self._vel()
+            if math.hypot(v[0], v[1]) > 1.0 and rate == 0.0:
+                yaw = math.atan2(v[1], v[0])
+        tg.yaw_rad[i] = yaw
+        tg.yaw_rate_rad_s[i] = rate
+
+    def _takeoff_done(self, pos: np.ndarray) -> None:
+        self.takeoff_climb_us = None
+        self.hold_ned_m = pos.copy()
+        if self.mode == CopterMode.GUIDED:
+            self.guided = Guided(submode=GuidedSubmode.POS, pos_ned_m=pos.copy(),
+                                 update_us=self.now_us, speed_xy_m_s=self.guided.speed_xy_m_s)
+
+    def _guided_target(self, speed: float):
+        g = self.guided
+        timeout_us = self.params["GUID_TIMEOUT"] * 1e6
+        timed_out = self.now_us - g.update_us > timeout_us
+        if g.speed_xy_m_s is not None:
+            speed = g.speed_xy_m_s
+        nan3 = np.full(3, np.nan)
+        if g.submode == GuidedSubmode.VEL:
+            return (np.zeros(3) if timed_out else g.vel_ned_m_s), nan3, g.yaw_rad, \
+                g.yaw_rate_rad_s, speed
+        if g.submode == GuidedSubmode.ACCEL:
+            if timed_out:
+                return np.zeros(3), nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
+            g.vel_ned_m_s = g.vel_ned_m_s + g.acc_ned_m_s2 * 0.1
+            g.vel_ned_m_s = np.clip(g.vel_ned_m_s, -30.0, 30.0)
+            return g.vel_ned_m_s, nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
+        if g.submode == GuidedSubmode.POSVEL:
+            ff = np.zeros(3) if timed_out else g.vel_ned_m_s
+            if not timed_out:
+                # The position target moves with the feed-forward velocity (ArduCopter
+                # advances guided_pos_target by guided_vel_target each loop).
+                g.pos_ned_m = g.pos_ned_m + g.vel_ned_m_s * 0.1
+            return ff, g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, max(speed, float(
+                np.linalg.norm(ff[:2])))
+        if g.submode == GuidedSubmode.STOP:
+            vel, pos = self._brake_then_hold()
+            g.pos_ned_m = self.hold_ned_m
+            return vel, pos, g.yaw_rad, g.yaw_rate_rad_s, speed
+        return np.zeros(3), g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, speed
+
+    def _brake_then_hold(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stop: command zero velocity until slow, then hold the position reached.
+
+        ArduCopter aims at a stopping point computed from its own jerk/accel limits; a
+        constant-deceleration guess would overshoot here because of the dead time, so the
+        mock brakes first and pins the hold point where the vehicle actually stops.
+        """
+        if self.braking:
+            if float(np.linalg.norm(self._vel())) < 0.1:
+                self.braking = False
+                self.hold_ned_m = self._pos().copy()
+            else:
+                return np.zeros(3), np.full(3, np.nan)
+        return np.zeros(3), self.hold_ned_m
+
+    def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
+        alt = -float(self._pos()[2] - self.home_ned_m[2])
+        if alt > self.params["LAND_ALT_LOW"] / 100.0:
+            high = self.params["LAND_SPEED_HIGH"]
+            speed = (high if high > 0 else self.params["WPNAV_SPEED_DN"]) / 100.0
+        else:
+            speed = self.params["LAND_SPEED"] / 100.0
+        pos = np.array([xy[0], xy[1], self.home_ned_m[2] + 50.0])
+        return pos, max(speed, 0.1)
+
+    def _rtl_target(self):
+        home = self.home_ned_m
+        pos = self._pos()
+        rtl_speed = self.params["RTL_SPEED"] or self.params["WPNAV_SPEED"]
+        speed = rtl_speed / 100.0
+        dn = self.params["WPNAV_SPEED_DN"] / 100.0
+        ret_z = home[2] - self.rtl_alt_m
+        if self.rtl_phase == RtlPhase.CLIMB:
+            tgt = np.array([self.hold_ned_m[0], self.hold_ned_m[1], ret_z])
+            if abs(pos[2] - ret_z) < 0.3:
+                self._rtl_next(RtlPhase.RETURN)
+            return np.zeros(3), tgt, speed, dn
+        if self.rtl_phase == RtlPhase.RETURN:
+            tgt = np.array([home[0], home[1], ret_z])
+            if math.hypot(pos[0] - home[0], pos[1] - home[1]) < 0.5 and \
+                    float(np.linalg.norm(self._vel())) < 0.3:
+                self._rtl_next(RtlPhase.LOITER)
+            return np.zeros(3), tgt, speed, dn
+        if self.rtl_phase == RtlPhase.LOITER:
+            tgt = np.array([home[0], home[1], ret_z])
+            if self.now_us - self.rtl_phase_us >= self.params["RTL_LOIT_TIME"] * 1000:
+                final = self.params["RTL_ALT_FINAL"] / 100.0
+                self._rtl_next(RtlPhase.DESCEND if final > 0 else RtlPhase.LAND)
+            return np.zeros(3), tgt, speed, dn
+        if self.rtl_phase == RtlPhase.DESCEND:
+            tgt = np.array([home[0], home[1], home[2] - self.params["RTL_ALT_FINAL"] / 100.0])
+            return np.zeros(3), tgt, speed, dn
+        tgt, dn = self._land_target(home)
+        return np.zeros(3), tgt, speed, dn
+
+    def _rtl_next(self, phase: RtlPhase) -> None:
+        self.rtl_phase = phase
+        self.rtl_phase_us = self.now_us
+
+
+def _rotate_body(yaw_rad: float) -> np.ndarray:
+    """2x2 rotation from body forward/right to north/east."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s], [s, c]])
