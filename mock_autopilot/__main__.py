@@ -2,58 +2,93 @@
 
 Composition root: parses arguments, builds a MockFleet, prints one line per instance with
 its endpoints, and serves until interrupted (real time) or until a controller sends
-``quit`` on the lockstep port.
+``quit`` on the lockstep port. Every bad option or unusable port is reported as
+``PROG: error: MESSAGE`` on stderr with exit code 2 (no traceback).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import signal
 import sys
 
 from mock_autopilot.fleet import DEFAULT_HOME, FleetError, MockFleet
+from mock_autopilot.params import SPEC_BY_NAME
 from mock_autopilot.transport import TransportError
+
+#: Options whose value may start with "-" (a southern latitude): argparse would take
+#: "--home -35.3,149.1,584" for two options, so such values are glued on as "--home=VALUE".
+_NEGATIVE_VALUE_OPTIONS = ("--home",)
 
 
 def _home(text: str) -> tuple[float, float, float]:
+    """LAT,LON,ALT[,HEADING] (degrees, degrees, m AMSL, degrees; the heading is accepted as
+    SITL's --home takes it and not used)."""
     parts = text.split(",")
     if len(parts) not in (3, 4):
-        raise argparse.ArgumentTypeError("--home wants LAT,LON,ALT (degrees, degrees, m AMSL)")
+        raise argparse.ArgumentTypeError(f"--home wants LAT,LON,ALT[,HEADING], got {text!r}")
     try:
-        lat, lon, alt = (float(p) for p in parts[:3])
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--home: {exc}") from exc
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: not numbers") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"--home {text!r}: values must be finite")
+    lat, lon, alt = values[:3]
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        raise argparse.ArgumentTypeError("--home latitude/longitude out of range")
+        raise argparse.ArgumentTypeError(f"--home {text!r}: latitude/longitude out of range")
+    if not -1000.0 <= alt <= 20000.0:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: altitude {alt:g} m out of range")
+    if len(values) == 4 and not -360.0 <= values[3] <= 360.0:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: heading out of range")
     return lat, lon, alt
 
 
 def _param(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
+    name = name.strip().upper()
     if not sep:
-        raise argparse.ArgumentTypeError("--set wants NAME=VALUE")
+        raise argparse.ArgumentTypeError(f"--set wants NAME=VALUE, got {text!r}")
+    if name not in SPEC_BY_NAME:
+        raise argparse.ArgumentTypeError(f"--set {name}: no such parameter")
     try:
-        return name.strip().upper(), float(value)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--set {name}: {exc}") from exc
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--set {name}: {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"--set {name}: value must be finite")
+    return name, v
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
+    return port
+
+
+def build_parser(prog: str = "mock_autopilot") -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="mock_autopilot",
+        prog=prog,
         description="MAVLink multicopter(s) that fly like ArduCopter 4.7 in GUIDED.")
-    ap.add_argument("--instances", "-n", type=int, default=1, help="number of vehicles")
-    ap.add_argument("--base-port", type=int, default=5760,
+    ap.add_argument("--instances", "-n", type=int, default=1, help="number of vehicles (1..250)")
+    ap.add_argument("--base-port", type=_port, default=5760,
                     help="SERIAL0 of instance i listens on base+10*i, SERIAL1/2 on +2/+3 "
                          "(0 = any free port)")
     ap.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
-                    help="extra UDP output per instance (repeatable)")
+                    help="extra UDP output per instance (repeatable); only that peer is heard")
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated/wall time ratio")
-    ap.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT")
-    ap.add_argument("--params", metavar="FILE", help="parameter file, loaded and saved")
+    ap.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]")
+    ap.add_argument("--params", metavar="FILE",
+                    help="parameter file (NAME VALUE lines), loaded and saved; an existing "
+                         "file that is not a parameter file is refused")
     ap.add_argument("--set", type=_param, action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter for every instance (repeatable)")
-    ap.add_argument("--lockstep-port", type=int, metavar="P",
+    ap.add_argument("--lockstep-port", type=_port, metavar="P",
                     help="lockstep: time advances only on 'step S' lines on this TCP port")
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on")
     ap.add_argument("--boot", choices=("fast", "ardupilot"), default="fast",
@@ -63,33 +98,52 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the mock; returns a process exit code (0 ok, 2 bad arguments or ports)."""
-    ap = build_parser()
+def _glue_negative_values(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    it = iter(range(len(argv)))
+    for i in it:
+        if argv[i] in _NEGATIVE_VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            next(it, None)
+        else:
+            out.append(argv[i])
+    return out
+
+
+def _default_prog() -> str:
+    """"survnet" when run as the survnet console script, else "mock_autopilot"."""
+    return "survnet" if os.path.basename(sys.argv[0] or "") == "survnet" else "mock_autopilot"
+
+
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """Run the mock; returns a process exit code (0 ok, 2 bad arguments or ports).
+
+    ``prog`` names the program in error messages (``survnet mock`` passes "survnet").
+    """
+    ap = build_parser(prog or _default_prog())
+    argv = _glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = ap.parse_args(argv)
-    except SystemExit as exc:
+        if not 1 <= args.instances <= 250:
+            ap.error("--instances must be 1..250")
+        lockstep = args.lockstep_port is not None
+        try:
+            fleet = MockFleet(args.instances, base_port=args.base_port, lockstep=lockstep,
+                              speedup=args.speedup, home=args.home, params_file=args.params,
+                              outs=args.out, param_overrides=dict(args.set), host=args.host,
+                              boot=args.boot)
+            fleet.start(lockstep_port=args.lockstep_port, background=False)
+        except (FleetError, TransportError, OSError, ValueError) as exc:
+            ap.error(str(exc))
+    except SystemExit as exc:       # argparse's error()/--help: message already printed
         return int(exc.code or 0)
-    if args.instances < 1 or args.instances > 250:
-        print("mock_autopilot: --instances must be 1..250", file=sys.stderr)
-        return 2
-    lockstep = args.lockstep_port is not None
-    try:
-        fleet = MockFleet(args.instances, base_port=args.base_port, lockstep=lockstep,
-                          speedup=args.speedup, home=args.home, params_file=args.params,
-                          outs=args.out, param_overrides=dict(args.set), host=args.host,
-                          boot=args.boot)
-        fleet.start(lockstep_port=args.lockstep_port, background=False)
-    except (FleetError, TransportError, ValueError) as exc:
-        print(f"mock_autopilot: {exc}", file=sys.stderr)
-        return 2
     for line in fleet.describe():
         print(line, flush=True)
     if fleet.control is not None:
         print(f"lockstep control: tcp:{fleet.control.host}:{fleet.control.port}", flush=True)
 
     def stop(*_a) -> None:
-        fleet._running = False
+        fleet.stop()
 
     signal.signal(signal.SIGTERM, stop)
     try:

@@ -125,8 +125,15 @@ class Packer:
         self.mav.srcSystem = int(sysid)
 
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        """Frame one message."""
-        return bytes(msg.pack(self.mav))
+        """Frame one message with this channel's next sequence number.
+
+        pymavlink's ``MAVLink.send`` advances ``seq``; ``pack`` alone does not, so it is
+        advanced here: one counter per channel, as ArduPilot keeps one per link, so GCS loss
+        counters (mav_loss / packet_loss) read 0 on a clean link.
+        """
+        data = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return data
 
     # ---- identity and status -------------------------------------------------------------
 

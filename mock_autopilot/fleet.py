@@ -19,6 +19,7 @@ state of the latest substep, as a real autopilot's scheduler samples its state.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import selectors
 import threading
@@ -32,7 +33,7 @@ from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
-from mock_autopilot.params import ParamStore, load_file
+from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, load_file
 from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
@@ -76,8 +77,8 @@ class MockFleet:
         ~42 s, the flight-mode switch read 0.2 s after "ArduPilot Ready"); mock_autopilot.boot."""
         if n_instances < 1:
             raise FleetError("n_instances must be >= 1")
-        if not speedup > 0:
-            raise FleetError("speedup must be > 0")
+        if not (speedup > 0 and math.isfinite(speedup)):
+            raise FleetError("speedup must be a finite number > 0")
         self.n = int(n_instances)
         try:
             self.boot = boot_profiles.profile(boot)
@@ -88,11 +89,18 @@ class MockFleet:
             raise FleetError("start_ned_m: finite (n, 3) metres from the origin, on or above the ground (z <= 0)")
         self.start_ned_m = start
         self.base_port = int(base_port)
+        last = self.base_port + 10 * (self.n - 1) + max(SERIAL_OFFSETS)
+        if self.base_port < 0 or (self.base_port and last > 65535):
+            raise FleetError(f"base port {self.base_port} with {self.n} instance(s) needs ports up to "
+                             f"{last}; ports are 1..65535 (0 = any free port)")
         self.lockstep = bool(lockstep)
         self.speedup = float(speedup)
         self.host = host
         self.origin = codec.GeoOrigin(*home)
-        self.out_specs = [UdpOutSpec.parse(o) for o in outs]
+        try:
+            self.out_specs = [UdpOutSpec.parse(o) for o in outs]
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
         self.params_file = params_file
         self.param_overrides = dict(param_overrides or {})
         self.epoch_unix_us = epoch_unix_us if epoch_unix_us is not None else (
@@ -117,6 +125,10 @@ class MockFleet:
         path = None
         if self.params_file:
             path = self.params_file if i == 0 else f"{self.params_file}.{i}"
+            try:
+                check_param_file(path)
+            except ParamFileError as exc:
+                raise FleetError(str(exc)) from None
             if os.path.exists(path):
                 values.update(load_file(path))
             elif i > 0 and os.path.exists(self.params_file):
@@ -125,7 +137,12 @@ class MockFleet:
                 values.update(shared)
         for name, value in self.param_overrides.items():
             values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
-        return ParamStore(values, path=path, defaults=self.boot.param_defaults)
+        try:
+            return ParamStore(values, path=path, defaults=self.boot.param_defaults)
+        except ParamError as exc:
+            raise FleetError(f"unknown parameter {exc.args[0]}") from None
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
 
     def _build(self) -> None:
         stores = [self._param_store(i) for i in range(self.n)]
@@ -175,7 +192,8 @@ class MockFleet:
                     port = 0 if self.base_port == 0 else self.base_port + 10 * i + off
                     inst.servers.append(TcpServer(self.host, port, inst.vehicle.channels[k]))
                 for k, spec in enumerate(self.out_specs):
-                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k]))
+                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k],
+                                           self.host))
             if lockstep_port is not None:
                 self.control = ControlServer(self.host, lockstep_port)
         except Exception:
@@ -334,8 +352,9 @@ class MockFleet:
                 for u in inst.udp:
                     sel.register(u.sock, selectors.EVENT_READ)
         if self.control is not None:
+            writers = set(self.control.writers())
             for s in self.control.fileno_list():
-                sel.register(s, selectors.EVENT_READ)
+                sel.register(s, selectors.EVENT_READ | (selectors.EVENT_WRITE if s in writers else 0))
 
     def _warm_up(self) -> None:
         """Run the dynamics kernel once on a throw-away copy before the real-time clock
@@ -361,14 +380,18 @@ class MockFleet:
     def _serve_lockstep(self, sel: selectors.BaseSelector) -> None:
         while self._running:
             self._register_all(sel, include_clients=False)
-            sel.select(0.05)
+            busy = self.control is not None and self.control.has_pending_lines()
+            sel.select(0.0 if busy else 0.05)
             for inst in self.instances:
                 for srv in inst.servers:
                     srv.accept()
             if self.control is None:
                 continue
             for sock, line in self.control.poll():
+                if not self._running:
+                    break
                 self.control.reply(sock, self.handle_control_line(line))
+            self.control.flush()
 
     def handle_control_line(self, line: str) -> str:
         """One lockstep control command -> reply line (without newline)."""
@@ -387,6 +410,10 @@ class MockFleet:
         except (ValueError, FleetError) as exc:
             return f"err {exc}"
         return f"err unknown command {line[:40]!r}"
+
+    def stop(self) -> None:
+        """Make serve_forever() return at its next turn (safe from a signal handler)."""
+        self._running = False
 
     def close(self) -> None:
         """Stop the loop and close every socket (idempotent)."""

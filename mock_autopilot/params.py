@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -192,3 +193,37 @@ def load_file(path: str) -> dict[str, float]:
                 except ValueError:
                     continue
     return values
+
+
+class ParamFileError(ValueError):
+    """A --params path that must not be read or written (not a parameter file, a directory)."""
+
+
+#: One parameter line: NAME VALUE or NAME,VALUE (MAVProxy / Mission Planner), NAME as
+#: AP_Param allows (at most 16 characters).
+_PARAM_LINE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,15}[ \t,]+[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def check_param_file(path: str) -> None:
+    """Raise ParamFileError unless ``path`` may be loaded and overwritten: a new file in an
+    existing directory, an empty file, or one holding only parameter lines (# comments and
+    blank lines allowed). So a scenario YAML or any other file is never overwritten."""
+    if os.path.isdir(path):
+        raise ParamFileError(f"--params {path}: is a directory")
+    if not os.path.exists(path):
+        parent = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(parent):
+            raise ParamFileError(f"--params {path}: directory {parent} does not exist")
+        return
+    if not os.path.isfile(path):
+        raise ParamFileError(f"--params {path}: not a regular file")
+    try:
+        with open(path, encoding="ascii") as fh:
+            lines = fh.read().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParamFileError(f"--params {path}: cannot read it as a parameter file ({exc})") from None
+    for n, line in enumerate(lines, 1):
+        text = line.split("#", 1)[0].strip()
+        if text and not _PARAM_LINE.match(text):
+            raise ParamFileError(f"--params {path}: line {n} is not NAME VALUE ({line.strip()[:40]!r}); "
+                                 "refusing to overwrite a file that is not a parameter file")

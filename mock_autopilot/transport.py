@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import socket
+import time
 from dataclasses import dataclass
 
 from mock_autopilot import codec
@@ -34,9 +35,15 @@ class UdpOutSpec:
     @classmethod
     def parse(cls, text: str) -> "UdpOutSpec":
         parts = text.split(":")
-        if len(parts) != 3 or parts[0].lower() not in ("udp", "udpout"):
+        if len(parts) != 3 or parts[0].lower() not in ("udp", "udpout") or not parts[1]:
             raise ValueError(f"--out wants udp:HOST:PORT, got {text!r}")
-        return cls(parts[1], int(parts[2]))
+        try:
+            port = int(parts[2])
+        except ValueError:
+            raise ValueError(f"--out {text}: port {parts[2]!r} is not a number") from None
+        if not 1 <= port <= 65535:
+            raise ValueError(f"--out {text}: port {port} is not in 1..65535")
+        return cls(parts[1], port)
 
 
 class TcpClient:
@@ -172,12 +179,21 @@ class TcpServer:
 class UdpOut:
     """A UDP destination (``--out``): sends there, reads whatever comes back to our port."""
 
-    def __init__(self, spec: UdpOutSpec, channel: Channel) -> None:
+    def __init__(self, spec: UdpOutSpec, channel: Channel, bind_host: str = "127.0.0.1") -> None:
+        """Bind to ``bind_host`` (the fleet's --host, any free port) and connect to the
+        destination: the kernel then delivers only datagrams from that peer, so a packet
+        from anyone else never reaches the vehicle."""
         self.spec = spec
         self.channel = channel
         self.parser = codec.new_parser()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1" if spec.host in ("127.0.0.1", "localhost") else "", 0))
+        try:
+            self.sock.bind((bind_host, 0))
+            self.sock.connect((spec.host, spec.port))
+        except OSError as exc:
+            self.sock.close()
+            raise TransportError(exc.errno or errno.EADDRNOTAVAIL,
+                                 f"--out {spec.host}:{spec.port} from {bind_host}: {exc.strerror or exc}") from exc
         self.sock.setblocking(False)
         self.dest = (spec.host, spec.port)
         self.queue: list[bytes] = []
@@ -196,7 +212,7 @@ class UdpOut:
         # One datagram per message, as ArduPilot's UDP ports send.
         for data in self.queue:
             try:
-                self.sock.sendto(data, self.dest)
+                self.sock.send(data)
             except OSError:
                 break   # nobody listening (ICMP refused) or buffer full: drop, like UDP
         self.queue.clear()
@@ -217,72 +233,149 @@ class UdpOut:
         _detach_and_close(self)
 
 
+class _Controller:
+    """One lockstep controller connection: bytes in, replies not yet written out."""
+
+    def __init__(self, sock: socket.socket, now_s: float) -> None:
+        self.sock = sock
+        self.inbuf = bytearray()
+        self.out = bytearray()
+        self.last_progress_s = now_s    # last time a reply byte got out (or it connected)
+        self.closed = False
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            try:
+                self.sock.close()
+            except OSError:
+                pass
+
+
 class ControlServer:
     """The lockstep control port: line protocol, one or more controllers.
 
     Lines in: ``step SECONDS``, ``time``, ``quit``. Lines out: ``ok SIM_TIME_US`` or
-    ``err TEXT``. The owner drives it through ``poll()`` and ``reply()``.
+    ``err TEXT``. The owner drives it through ``poll()``, ``reply()`` and ``flush()``.
+    Nothing here ever blocks: replies are queued and written as the peer reads them; a
+    controller that stops reading is dropped once MAX_PENDING_BYTES of replies wait or
+    none of them has moved for STALL_TIMEOUT_S; one that sends a line longer than
+    MAX_LINE_BYTES is dropped; at most MAX_LINES_PER_POLL lines are taken from one
+    controller per turn, so a flood from one never starves the others.
     """
 
+    MAX_PENDING_BYTES = 64 * 1024
+    STALL_TIMEOUT_S = 5.0
+    MAX_LINE_BYTES = 4096
+    MAX_LINES_PER_POLL = 256
+
     def __init__(self, host: str, port: int) -> None:
+        self._clock = time.monotonic
         self.sock = _listen(host, port, backlog=4)
         self.host, self.port = self.sock.getsockname()[:2]
-        self.conns: list[tuple[socket.socket, bytearray]] = []
+        self.conns: list[_Controller] = []
+        self._by_sock: dict[socket.socket, _Controller] = {}
+        self.dropped = 0    # controllers dropped for not reading or for junk
 
     def fileno_list(self) -> list[socket.socket]:
-        return [self.sock] + [c for c, _ in self.conns]
+        """Sockets to wait on for reading (listener and controllers)."""
+        return [self.sock] + [c.sock for c in self.conns]
+
+    def writers(self) -> list[socket.socket]:
+        """Controller sockets with replies waiting to be written."""
+        return [c.sock for c in self.conns if c.out]
+
+    def has_pending_lines(self) -> bool:
+        """True when complete lines are buffered (left over by MAX_LINES_PER_POLL)."""
+        return any(b"\n" in c.inbuf for c in self.conns)
 
     def poll(self) -> list[tuple[socket.socket, str]]:
-        """Accept controllers and return every complete command line received."""
+        """Accept controllers and return the complete command lines received."""
+        self._accept()
+        lines: list[tuple[socket.socket, str]] = []
+        for c in self.conns:
+            self._read(c)
+            n = 0
+            while not c.closed and n < self.MAX_LINES_PER_POLL and b"\n" in c.inbuf:
+                line, _, rest = bytes(c.inbuf).partition(b"\n")
+                c.inbuf[:] = rest
+                lines.append((c.sock, line.decode("ascii", "replace").strip()))
+                n += 1
+            if len(c.inbuf) > self.MAX_LINE_BYTES and b"\n" not in c.inbuf:
+                self._drop(c)
+        self._prune()
+        return lines
+
+    def _accept(self) -> None:
         while True:
             try:
                 s, _ = self.sock.accept()
             except (BlockingIOError, InterruptedError, OSError):
-                break
-            s.setblocking(True)
-            s.settimeout(5.0)
+                return
             s.setblocking(False)
-            self.conns.append((s, bytearray()))
-        lines: list[tuple[socket.socket, str]] = []
-        alive = []
-        for s, buf in self.conns:
-            ok = True
-            while True:
-                try:
-                    data = s.recv(4096)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    ok = False
-                    break
-                if not data:
-                    ok = False
-                    break
-                buf += data
-                if len(buf) > 65536:
-                    buf.clear()
-            while b"\n" in buf:
-                line, _, rest = bytes(buf).partition(b"\n")
-                buf[:] = rest
-                lines.append((s, line.decode("ascii", "replace").strip()))
-            if ok:
-                alive.append((s, buf))
-            else:
-                s.close()
-        self.conns = alive
-        return lines
+            c = _Controller(s, self._clock())
+            self.conns.append(c)
+            self._by_sock[s] = c
 
-    @staticmethod
-    def reply(sock: socket.socket, text: str) -> None:
-        try:
-            sock.setblocking(True)
-            sock.sendall((text + "\n").encode("ascii"))
-            sock.setblocking(False)
-        except OSError:
-            pass
+    def _read(self, c: _Controller) -> None:
+        while not c.closed and len(c.inbuf) <= self.MAX_LINE_BYTES * self.MAX_LINES_PER_POLL:
+            try:
+                data = c.sock.recv(4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                c.close()
+                return
+            if not data:
+                c.close()
+                return
+            c.inbuf += data
+
+    def reply(self, sock: socket.socket, text: str) -> None:
+        """Queue one reply line for the controller on ``sock`` (written by ``flush``)."""
+        c = self._by_sock.get(sock)
+        if c is None or c.closed:
+            return
+        c.out += (text + "\n").encode("ascii", "replace")
+
+    def flush(self) -> None:
+        """Write queued replies as far as each peer takes them; drop a controller whose
+        replies pile up (MAX_PENDING_BYTES) or have not moved for STALL_TIMEOUT_S."""
+        now = self._clock()
+        for c in self.conns:
+            if c.out:
+                self._write(c)
+                if c.out and (len(c.out) > self.MAX_PENDING_BYTES
+                              or now - c.last_progress_s > self.STALL_TIMEOUT_S):
+                    self._drop(c)
+            elif not c.closed:
+                c.last_progress_s = now
+        self._prune()
+
+    def _write(self, c: _Controller) -> None:
+        while c.out and not c.closed:
+            try:
+                sent = c.sock.send(c.out)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                c.close()
+                return
+            del c.out[:sent]
+            c.last_progress_s = self._clock()
+
+    def _drop(self, c: _Controller) -> None:
+        self.dropped += 1
+        c.close()
+
+    def _prune(self) -> None:
+        for c in [c for c in self.conns if c.closed]:
+            self.conns.remove(c)
+            self._by_sock.pop(c.sock, None)
 
     def close(self) -> None:
-        for s, _ in self.conns:
-            s.close()
+        for c in self.conns:
+            c.close()
         self.conns = []
+        self._by_sock = {}
         self.sock.close()
