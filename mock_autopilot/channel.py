@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from mock_autopilot import codec
 from mock_autopilot.codec import Packer
 
 
@@ -21,12 +22,25 @@ class Sink(Protocol):
 class Channel:
     """Per-channel state: packer, message intervals (us) and next due times (sim us)."""
 
-    def __init__(self, name: str, sysid: int) -> None:
+    def __init__(self, name: str, sysid: int, link_index: int = 0, signing=None) -> None:
+        """``link_index``: ArduPilot's channel number (SERIAL0 = 0, the trusted link for
+        signing); ``signing``: the vehicle's :class:`mock_autopilot.signing.Signing`."""
         self.name = name
+        self.link_index = link_index
+        self.signing = signing
         self.packer = Packer(sysid)
+        if signing is not None:
+            signing.attach_packer(self.packer, link_index)
         self.sinks: list[Sink] = []
         self.intervals_us: dict[int, int] = {}
         self.next_due_us: dict[int, int] = {}
+
+    def new_parser(self):
+        """A parser for one connection of this channel (checks signatures once a key is set)."""
+        parser = codec.new_parser()
+        if self.signing is not None:
+            self.signing.attach_parser(parser, self.link_index)
+        return parser
 
     @property
     def active(self) -> bool:

@@ -34,6 +34,7 @@ from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, load_file
+from mock_autopilot.signing import Signing, SigningKeyFileError
 from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
@@ -156,13 +157,19 @@ class MockFleet:
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
         for i, store in enumerate(stores):
             sysid = int(store["SYSID_THISMAV"])
-            channels = [Channel(f"SERIAL{k}", sysid) for k in range(len(SERIAL_OFFSETS))]
-            channels += [Channel(f"UDP{k}", sysid) for k in range(len(self.out_specs))]
+            try:
+                signing = Signing(f"{store.path}.key" if store.path else None)
+            except SigningKeyFileError as exc:
+                raise FleetError(str(exc)) from None
+            names = [f"SERIAL{k}" for k in range(len(SERIAL_OFFSETS))]
+            names += [f"UDP{k}" for k in range(len(self.out_specs))]
+            channels = [Channel(name, sysid, link_index=k, signing=signing)
+                        for k, name in enumerate(names)]
             for ch in channels:
                 # HEARTBEAT 1 Hz, unasked
                 ch.set_interval(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, 1_000_000, 0)
             v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
-                        self.epoch_unix_us, boot=self.boot)
+                        self.epoch_unix_us, boot=self.boot, signing=signing)
             self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0

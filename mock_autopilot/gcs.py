@@ -195,8 +195,13 @@ class GcsLink:
 
     @INCOMING(M.MAVLINK_MSG_ID_SETUP_SIGNING)
     def _on_setup_signing(self, msg, ch: Channel) -> None:
+        # GCS_MAVLINK::handle_setup_signing: refused while armed, else key on every link.
+        if not self._for_us(msg):
+            return
         if self.armed:
-            self.text(Severity.ERROR, "ERROR: Won't setup signing when armed")
+            self.text(Severity.WARNING, "ERROR: Won't setup signing when armed")
+            return
+        self.signing.setup(bytes(msg.secret_key), int(msg.initial_timestamp))
 
     @INCOMING(M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST)
     def _on_mission_request_list(self, msg, ch: Channel) -> None:

@@ -52,7 +52,7 @@ class TcpClient:
     def __init__(self, sock: socket.socket, channel: Channel) -> None:
         self.sock = sock
         self.channel = channel
-        self.parser = codec.new_parser()
+        self.parser = channel.new_parser()
         self.out = bytearray()
         self.closed = False
         sock.setblocking(False)
@@ -185,7 +185,7 @@ class UdpOut:
         from anyone else never reaches the vehicle."""
         self.spec = spec
         self.channel = channel
-        self.parser = codec.new_parser()
+        self.parser = channel.new_parser()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((bind_host, 0))

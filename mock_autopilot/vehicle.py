@@ -40,6 +40,7 @@ from mock_autopilot.gcs import GcsLink
 from mock_autopilot.modes import AUTOPILOT_MODES, CopterMode, MavState, RtlPhase
 from mock_autopilot.params import ParamStore
 from mock_autopilot.rc import ModeSwitch, RcInput
+from mock_autopilot.signing import Signing
 from mock_autopilot.telemetry import KNOWN_SILENT, STREAM_GROUPS, STREAMABLE, Telemetry
 
 M = mavlink2
@@ -53,8 +54,10 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
     def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
                  channels: list[Channel], state_ref: Callable[[], dyn.DynamicsState],
                  target: dyn.Target, epoch_unix_us: int,
-                 boot: boot_profiles.BootProfile = boot_profiles.FAST) -> None:
+                 boot: boot_profiles.BootProfile = boot_profiles.FAST,
+                 signing: Signing | None = None) -> None:
         self.index = index
+        self.signing = signing if signing is not None else Signing()
         self.params = params
         self.origin = origin
         self.channels = channels
