@@ -86,7 +86,10 @@ class Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_SYSTEM_TIME)
     def _b_system_time(self, p: codec.Packer) -> bytes:
-        return p.system_time(self.epoch_unix_us + self.now_us, self.time_boot_ms)
+        # SITL's only clock source is its GPS: no fix, no UNIX time (measured: 0).
+        no_clock = self.boot.no_gps_before_fix and not self.gps_ok
+        return p.system_time(0 if no_clock else self.epoch_unix_us + self.now_us,
+                             self.time_boot_ms)
 
     @OUTGOING(M.MAVLINK_MSG_ID_BATTERY_STATUS)
     def _b_battery_status(self, p: codec.Packer) -> bytes:

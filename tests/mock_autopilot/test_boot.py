@@ -52,7 +52,7 @@ def _arm_texts(g: Gcs, got) -> list[str]:
 
 
 def test_position_and_estimator_timeline(ap):
-    for mid, hz in ((33, 4), (32, 4), (1, 2), (193, 2), (24, 1)):
+    for mid, hz in ((33, 4), (32, 4), (1, 2), (193, 2), (24, 1), (2, 1)):
         assert ap.command(511, mid, 1e6 / hz).result == 0     # ACKed while booting
     got = ap.step(45.0)
     gpi = [x for x in got if x.get_type() == "GLOBAL_POSITION_INT"]
@@ -68,6 +68,8 @@ def test_position_and_estimator_timeline(ap):
     assert lpn and 41.7 <= _t(lpn[0]) <= 42.1
     gps = [x for x in got if x.get_type() == "GPS_RAW_INT"]
     assert gps[0].fix_type == 0 and gps[0].eph == 65535 and gps[-1].fix_type == 6
+    st = [x for x in got if x.get_type() == "SYSTEM_TIME"]
+    assert st[0].time_unix_usec == 0 and st[-1].time_unix_usec > 0     # GPS is the clock
     flags = []
     for x in got:
         if x.get_type() == "EKF_STATUS_REPORT" and (not flags or flags[-1] != x.flags):
