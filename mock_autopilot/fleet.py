@@ -33,7 +33,8 @@ from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
-from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, load_file
+from mock_autopilot.params import (ParamError, ParamFileError, ParamStore, check_param_file,
+                                   foreign_lines, load_file)
 from mock_autopilot.signing import Signing, SigningKeyFileError
 from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
@@ -124,6 +125,7 @@ class MockFleet:
         """
         values: dict[str, float] = {"SYSID_THISMAV": i + 1}
         path = None
+        foreign: list[str] = []
         if self.params_file:
             path = self.params_file if i == 0 else f"{self.params_file}.{i}"
             try:
@@ -132,6 +134,7 @@ class MockFleet:
                 raise FleetError(str(exc)) from None
             if os.path.exists(path):
                 values.update(load_file(path))
+                foreign = foreign_lines(path)
             elif i > 0 and os.path.exists(self.params_file):
                 shared = load_file(self.params_file)
                 shared.pop("SYSID_THISMAV", None)
@@ -139,7 +142,9 @@ class MockFleet:
         for name, value in self.param_overrides.items():
             values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
         try:
-            return ParamStore(values, path=path, defaults=self.boot.param_defaults)
+            store = ParamStore(values, path=path, defaults=self.boot.param_defaults)
+            store.foreign_lines = foreign
+            return store
         except ParamError as exc:
             raise FleetError(f"unknown parameter {exc.args[0]}") from None
         except ValueError as exc:

@@ -136,6 +136,9 @@ class ParamStore:
         for name, value in (defaults or {}).items():
             self.set(name, value, save=False)
         self.path = path
+        #: "NAME VALUE" lines of the loaded file for parameters the mock does not have
+        #: (e.g. a full ArduPilot parameter file), written back unchanged by save().
+        self.foreign_lines: list[str] = []
         for name, value in (overrides or {}).items():
             self.set(name, value, save=False)
 
@@ -172,12 +175,27 @@ class ParamStore:
         return stored
 
     def save(self, path: str) -> None:
-        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format)."""
+        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format),
+        then the file's lines for parameters the mock does not know, so none is lost."""
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="ascii") as fh:
             for spec in SPECS:
                 fh.write(f"{spec.name} {self._values[spec.name]:.7g}\n")
+            for line in self.foreign_lines:
+                fh.write(line + "\n")
         os.replace(tmp, path)
+
+
+def foreign_lines(path: str) -> list[str]:
+    """The parameter lines of ``path`` whose names are not mock parameters (stripped)."""
+    out = []
+    with open(path, encoding="ascii", errors="replace") as fh:
+        for line in fh:
+            text = line.split("#", 1)[0].strip()
+            name = text.replace(",", " ").split()[0] if text else ""
+            if name and name not in SPEC_BY_NAME:
+                out.append(text)
+    return out
 
 
 def load_file(path: str) -> dict[str, float]:

@@ -79,7 +79,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self.origin_set = False     # EKF origin (GPS_GLOBAL_ORIGIN) and home
         self.ekf_ok = False         # EKF uses GPS: LOCAL_POSITION_NED, position modes arm
         self.home_set = False
-        self._boot_done: set[str] = set()   # boot events and texts already sent
+        self._boot_done: set[int] = set()   # boot texts already sent (by index)
         self.rc = RcInput()
         self.mode_switch = ModeSwitch()
         if not boot.read_mode_switch_at_ready:

@@ -204,6 +204,9 @@ def test_params_file_written_when_new_or_holding_parameters(tmp_path):
     old.write_text("# saved\nRTL_ALT,3000\nSOME_OTHER_PARAM 1.5e+01\n\n")
     f = MockFleet(1, base_port=0, lockstep=True, params_file=str(old))
     assert f.vehicles[0].params["RTL_ALT"] == 3000
+    f.vehicles[0].params.set("RTL_ALT", 2500)
+    text = old.read_text()
+    assert "RTL_ALT 2500" in text and "SOME_OTHER_PARAM 1.5e+01" in text   # nothing lost
 
 
 # ---- CLI errors --------------------------------------------------------------------------------
