@@ -39,6 +39,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
 from mock_autopilot.modes import CopterMode, Severity
 
 
@@ -204,6 +206,11 @@ class BootSequence:
     def _on_ready(self) -> None:
         """init_ardupilot done: "ArduPilot Ready", INITIAL_MODE, mode switch reset."""
         self.booted = True
+        if self.boot.streams_wait_for_ready:
+            # Streams asked for while booting start now (measured: the first
+            # GLOBAL_POSITION_INT comes with "ArduPilot Ready"), HEARTBEAT keeps its beat.
+            for ch in self.channels:
+                ch.restart_streams(self.now_us, keep=frozenset({mavlink2.MAVLINK_MSG_ID_HEARTBEAT}))
         if self.boot.read_mode_switch_at_ready:
             initial = CopterMode.parse(self.params["INITIAL_MODE"])
             self.set_mode(initial if initial is not None else CopterMode.STABILIZE)

@@ -61,6 +61,13 @@ class Channel:
         self.intervals_us[msg_id] = int(interval_us)
         self.next_due_us[msg_id] = int(now_us)
 
+    def restart_streams(self, now_us: int, keep: frozenset[int] = frozenset()) -> None:
+        """Make every stream (but those in ``keep``) due at ``now_us``, then every interval
+        from there: ArduPilot's scheduler starts its streams when it starts running."""
+        for msg_id in self.next_due_us:
+            if msg_id not in keep:
+                self.next_due_us[msg_id] = int(now_us)
+
     def next_event_us(self) -> int | None:
         """Earliest due time of any stream, or None."""
         return min(self.next_due_us.values()) if self.next_due_us else None

@@ -56,8 +56,10 @@ def test_position_and_estimator_timeline(ap):
         assert ap.command(511, mid, 1e6 / hz).result == 0     # ACKed while booting
     got = ap.step(45.0)
     gpi = [x for x in got if x.get_type() == "GLOBAL_POSITION_INT"]
-    # Nothing is streamed before "ArduPilot Ready" (2.4 s), then zeros until the GPS fix.
-    assert 2.4 <= _t(gpi[0]) <= 2.5
+    # Nothing is streamed before "ArduPilot Ready" (2.4 s); the streams start right then
+    # (not at their next due time: a client sees a position message with "Ready"), with
+    # zeros until the GPS fix.
+    assert _t(gpi[0]) == 2.4 and _t(gpi[1]) == 2.65
     zeros = [x for x in gpi if (x.lat, x.lon, x.alt) == (0, 0, 0)]
     real = [x for x in gpi if x.lat != 0]
     assert zeros and all(_t(x) < 10.2 for x in zeros) and all(x.hdg == 0 for x in zeros)
