@@ -253,3 +253,18 @@ def test_every_bad_survnet_mock_option_is_a_clean_error(tmp_path, capsys):
             last = err.strip().splitlines()[-1]
             assert last.startswith("survnet: error: ") and needle in last, (args, err)
             assert "Traceback" not in err
+
+
+def test_every_socket_binds_to_the_host_asked_for():
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    f = MockFleet(1, base_port=0, lockstep=True, host="127.0.0.2",
+                  outs=[f"udp:127.0.0.1:{peer.getsockname()[1]}"])
+    f.start(lockstep_port=0)
+    try:
+        socks = [s.sock for s in f.instances[0].servers] + [u.sock for u in f.instances[0].udp]
+        socks.append(f.control.sock)
+        assert {s.getsockname()[0] for s in socks} == {"127.0.0.2"}
+    finally:
+        f.close()
+        peer.close()
