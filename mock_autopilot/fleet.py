@@ -19,6 +19,7 @@ state of the latest substep, as a real autopilot's scheduler samples its state.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import selectors
 import threading
@@ -26,11 +27,15 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
-from mock_autopilot.params import ParamStore, load_file
+from mock_autopilot.params import (ParamError, ParamFileError, ParamStore, check_param_file,
+                                   foreign_lines, load_file)
+from mock_autopilot.signing import Signing, SigningKeyFileError
 from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
@@ -67,22 +72,37 @@ class MockFleet:
                  speedup: float = 1.0, home: tuple[float, float, float] = DEFAULT_HOME,
                  params_file: str | None = None, outs: list[str] | tuple[str, ...] = (),
                  param_overrides: dict[str, float] | None = None, host: str = "127.0.0.1",
-                 epoch_unix_us: int | None = None, start_ned_m=None) -> None:
+                 epoch_unix_us: int | None = None, start_ned_m=None,
+                 boot: "str | boot_profiles.BootProfile" = "fast") -> None:
+        """See the module doc. ``boot``: "fast" (short boot for sweeps, the default) or
+        "ardupilot" (ArduCopter SITL's measured boot: EKF origin at ~20 s, GUIDED armable at
+        ~42 s, the flight-mode switch read 0.2 s after "ArduPilot Ready"); mock_autopilot.boot."""
         if n_instances < 1:
             raise FleetError("n_instances must be >= 1")
-        if not speedup > 0:
-            raise FleetError("speedup must be > 0")
+        if not (speedup > 0 and math.isfinite(speedup)):
+            raise FleetError("speedup must be a finite number > 0")
         self.n = int(n_instances)
+        try:
+            self.boot = boot_profiles.profile(boot)
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
         start = np.zeros((self.n, 3)) if start_ned_m is None else np.array(start_ned_m, dtype=float)
         if start.shape != (self.n, 3) or not np.all(np.isfinite(start)) or np.any(start[:, 2] > 0.0):
             raise FleetError("start_ned_m: finite (n, 3) metres from the origin, on or above the ground (z <= 0)")
         self.start_ned_m = start
         self.base_port = int(base_port)
+        last = self.base_port + 10 * (self.n - 1) + max(SERIAL_OFFSETS)
+        if self.base_port < 0 or (self.base_port and last > 65535):
+            raise FleetError(f"base port {self.base_port} with {self.n} instance(s) needs ports up to "
+                             f"{last}; ports are 1..65535 (0 = any free port)")
         self.lockstep = bool(lockstep)
         self.speedup = float(speedup)
         self.host = host
         self.origin = codec.GeoOrigin(*home)
-        self.out_specs = [UdpOutSpec.parse(o) for o in outs]
+        try:
+            self.out_specs = [UdpOutSpec.parse(o) for o in outs]
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
         self.params_file = params_file
         self.param_overrides = dict(param_overrides or {})
         self.epoch_unix_us = epoch_unix_us if epoch_unix_us is not None else (
@@ -105,17 +125,30 @@ class MockFleet:
         """
         values: dict[str, float] = {"SYSID_THISMAV": i + 1}
         path = None
+        foreign: list[str] = []
         if self.params_file:
             path = self.params_file if i == 0 else f"{self.params_file}.{i}"
+            try:
+                check_param_file(path)
+            except ParamFileError as exc:
+                raise FleetError(str(exc)) from None
             if os.path.exists(path):
                 values.update(load_file(path))
+                foreign = foreign_lines(path)
             elif i > 0 and os.path.exists(self.params_file):
                 shared = load_file(self.params_file)
                 shared.pop("SYSID_THISMAV", None)
                 values.update(shared)
         for name, value in self.param_overrides.items():
             values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
-        return ParamStore(values, path=path)
+        try:
+            store = ParamStore(values, path=path, defaults=self.boot.param_defaults)
+            store.foreign_lines = foreign
+            return store
+        except ParamError as exc:
+            raise FleetError(f"unknown parameter {exc.args[0]}") from None
+        except ValueError as exc:
+            raise FleetError(str(exc)) from None
 
     def _build(self) -> None:
         stores = [self._param_store(i) for i in range(self.n)]
@@ -129,12 +162,19 @@ class MockFleet:
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
         for i, store in enumerate(stores):
             sysid = int(store["SYSID_THISMAV"])
-            channels = [Channel(f"SERIAL{k}", sysid) for k in range(len(SERIAL_OFFSETS))]
-            channels += [Channel(f"UDP{k}", sysid) for k in range(len(self.out_specs))]
+            try:
+                signing = Signing(f"{store.path}.key" if store.path else None)
+            except SigningKeyFileError as exc:
+                raise FleetError(str(exc)) from None
+            names = [f"SERIAL{k}" for k in range(len(SERIAL_OFFSETS))]
+            names += [f"UDP{k}" for k in range(len(self.out_specs))]
+            channels = [Channel(name, sysid, link_index=k, signing=signing)
+                        for k, name in enumerate(names)]
             for ch in channels:
-                ch.set_interval(0, 1_000_000, 0)    # HEARTBEAT 1 Hz, unasked
+                # HEARTBEAT 1 Hz, unasked
+                ch.set_interval(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, 1_000_000, 0)
             v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
-                        self.epoch_unix_us)
+                        self.epoch_unix_us, boot=self.boot, signing=signing)
             self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0
@@ -164,7 +204,8 @@ class MockFleet:
                     port = 0 if self.base_port == 0 else self.base_port + 10 * i + off
                     inst.servers.append(TcpServer(self.host, port, inst.vehicle.channels[k]))
                 for k, spec in enumerate(self.out_specs):
-                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k]))
+                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k],
+                                           self.host))
             if lockstep_port is not None:
                 self.control = ControlServer(self.host, lockstep_port)
         except Exception:
@@ -323,10 +364,19 @@ class MockFleet:
                 for u in inst.udp:
                     sel.register(u.sock, selectors.EVENT_READ)
         if self.control is not None:
+            writers = set(self.control.writers())
             for s in self.control.fileno_list():
-                sel.register(s, selectors.EVENT_READ)
+                sel.register(s, selectors.EVENT_READ | (selectors.EVENT_WRITE if s in writers else 0))
+
+    def _warm_up(self) -> None:
+        """Run the dynamics kernel once on a throw-away copy before the real-time clock
+        starts: its first call compiles or loads the numba kernel (up to ~1 s without a
+        cache), which the clock would otherwise catch up as a jump of simulated time."""
+        dyn.advance(_take(self.state, 0), _take_target(self.target, 0), self.dt_us * 1e-6,
+                    self._kin(self.vehicles[0].dyn_params))
 
     def _serve_realtime(self, sel: selectors.BaseSelector) -> None:
+        self._warm_up()
         wall0 = time.monotonic()
         sim0 = self.now_us
         while self._running:
@@ -342,14 +392,18 @@ class MockFleet:
     def _serve_lockstep(self, sel: selectors.BaseSelector) -> None:
         while self._running:
             self._register_all(sel, include_clients=False)
-            sel.select(0.05)
+            busy = self.control is not None and self.control.has_pending_lines()
+            sel.select(0.0 if busy else 0.05)
             for inst in self.instances:
                 for srv in inst.servers:
                     srv.accept()
             if self.control is None:
                 continue
             for sock, line in self.control.poll():
+                if not self._running:
+                    break
                 self.control.reply(sock, self.handle_control_line(line))
+            self.control.flush()
 
     def handle_control_line(self, line: str) -> str:
         """One lockstep control command -> reply line (without newline)."""
@@ -368,6 +422,10 @@ class MockFleet:
         except (ValueError, FleetError) as exc:
             return f"err {exc}"
         return f"err unknown command {line[:40]!r}"
+
+    def stop(self) -> None:
+        """Make serve_forever() return at its next turn (safe from a signal handler)."""
+        self._running = False
 
     def close(self) -> None:
         """Stop the loop and close every socket (idempotent)."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -74,9 +75,33 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_MARGIN", 2.0, REAL32, "m"),
     ParamSpec("BATT_CAPACITY", 3300, INT32, "mAh"),
     ParamSpec("SR0_POSITION", 0, INT16, "Hz; unused by the mock, for GCS compatibility"),
+    # Flight-mode switch: ArduCopter's FLTMODE_CH and FLTMODE1..6 with the values SITL runs
+    # with (Tools/autotest/default_params/copter.parm; firmware defaults are all STABILIZE).
+    ParamSpec("FLTMODE_CH", 5, INT8, "RC channel of the 6-position flight-mode switch, 0 = none"),
+    ParamSpec("FLTMODE1", 7, INT8, "mode at PWM <= 1230 (copter.parm: CIRCLE)"),
+    ParamSpec("FLTMODE2", 9, INT8, "mode at 1231..1360 (LAND)"),
+    ParamSpec("FLTMODE3", 6, INT8, "mode at 1361..1490 (RTL)"),
+    ParamSpec("FLTMODE4", 3, INT8, "mode at 1491..1620 (AUTO)"),
+    ParamSpec("FLTMODE5", 5, INT8, "mode at 1621..1749 (LOITER)"),
+    ParamSpec("FLTMODE6", 0, INT8, "mode at >= 1750 (STABILIZE; SITL's RC5 is 1800)"),
+    ParamSpec("INITIAL_MODE", 0, INT8, "mode set when boot completes"),
+    ParamSpec("RC_OVERRIDE_TIME", 3.0, REAL32, "s an RC_CHANNELS_OVERRIDE lasts; 0 off, <0 forever"),
     # The mock's own knobs (not ArduCopter's):
-    ParamSpec("SIM_BOOT_TIME", 1.0, REAL32, "s of HEARTBEAT system_status BOOT"),
-    ParamSpec("SIM_EKF_TIME", 2.0, REAL32, "s until position estimate, home and arming"),
+    # Boot timeline, s of vehicle time (defaults depend on the boot profile, see boot.py).
+    ParamSpec("SIM_BOOT_TIME", 1.0, REAL32, "s until \"ArduPilot Ready\" (HEARTBEAT BOOT before)"),
+    ParamSpec("SIM_EKF_TIME", 2.0, REAL32, "s until the EKF uses GPS: LOCAL_POSITION_NED, GUIDED arming"),
+    ParamSpec("SIM_GPS_TIME", 0.0, REAL32, "s until a GPS fix (position in GLOBAL_POSITION_INT); 0 = EKF"),
+    ParamSpec("SIM_ORIGIN_TIME", 0.0, REAL32, "s until EKF origin and home are set; 0 = EKF"),
+    ParamSpec("SIM_ARM_TIME", 0.0, REAL32, "s until sensor pre-arm checks pass; 0 = EKF"),
+    # SITL's simulated RC receiver (AP_RCProtocol_UDP defaults), PWM us per channel.
+    ParamSpec("SIM_RCIN1", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN2", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN3", 1000, INT16, "us (throttle low)"),
+    ParamSpec("SIM_RCIN4", 1500, INT16, "us"),
+    ParamSpec("SIM_RCIN5", 1800, INT16, "us (flight-mode switch: position 6)"),
+    ParamSpec("SIM_RCIN6", 1000, INT16, "us"),
+    ParamSpec("SIM_RCIN7", 1000, INT16, "us"),
+    ParamSpec("SIM_RCIN8", 1800, INT16, "us"),
     ParamSpec("SIM_TKOFF_DELAY", 3.0, REAL32, "s on the ground after NAV_TAKEOFF"),
     ParamSpec("SIM_PHYS_RATE", 50, INT16, "Hz physics substeps"),
     ParamSpec("SIM_VEL_DELAY", 0.18, REAL32, "s command dead time"),
@@ -103,9 +128,17 @@ def coerce(spec: ParamSpec, value: float) -> float:
 class ParamStore:
     """Current values, by name; optionally persisted to a text file ("NAME VALUE" lines)."""
 
-    def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None):
+    def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None,
+                 defaults: dict[str, float] | None = None):
+        """``defaults`` replace the table's defaults (a boot profile's timings); ``overrides``
+        (file values, --set) go on top."""
         self._values = {s.name: float(s.default) for s in SPECS}
+        for name, value in (defaults or {}).items():
+            self.set(name, value, save=False)
         self.path = path
+        #: "NAME VALUE" lines of the loaded file for parameters the mock does not have
+        #: (e.g. a full ArduPilot parameter file), written back unchanged by save().
+        self.foreign_lines: list[str] = []
         for name, value in (overrides or {}).items():
             self.set(name, value, save=False)
 
@@ -142,12 +175,27 @@ class ParamStore:
         return stored
 
     def save(self, path: str) -> None:
-        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format)."""
+        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format),
+        then the file's lines for parameters the mock does not know, so none is lost."""
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="ascii") as fh:
             for spec in SPECS:
                 fh.write(f"{spec.name} {self._values[spec.name]:.7g}\n")
+            for line in self.foreign_lines:
+                fh.write(line + "\n")
         os.replace(tmp, path)
+
+
+def foreign_lines(path: str) -> list[str]:
+    """The parameter lines of ``path`` whose names are not mock parameters (stripped)."""
+    out = []
+    with open(path, encoding="ascii", errors="replace") as fh:
+        for line in fh:
+            text = line.split("#", 1)[0].strip()
+            name = text.replace(",", " ").split()[0] if text else ""
+            if name and name not in SPEC_BY_NAME:
+                out.append(text)
+    return out
 
 
 def load_file(path: str) -> dict[str, float]:
@@ -163,3 +211,37 @@ def load_file(path: str) -> dict[str, float]:
                 except ValueError:
                     continue
     return values
+
+
+class ParamFileError(ValueError):
+    """A --params path that must not be read or written (not a parameter file, a directory)."""
+
+
+#: One parameter line: NAME VALUE or NAME,VALUE (MAVProxy / Mission Planner), NAME as
+#: AP_Param allows (at most 16 characters).
+_PARAM_LINE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,15}[ \t,]+[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def check_param_file(path: str) -> None:
+    """Raise ParamFileError unless ``path`` may be loaded and overwritten: a new file in an
+    existing directory, an empty file, or one holding only parameter lines (# comments and
+    blank lines allowed). So a scenario YAML or any other file is never overwritten."""
+    if os.path.isdir(path):
+        raise ParamFileError(f"--params {path}: is a directory")
+    if not os.path.exists(path):
+        parent = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(parent):
+            raise ParamFileError(f"--params {path}: directory {parent} does not exist")
+        return
+    if not os.path.isfile(path):
+        raise ParamFileError(f"--params {path}: not a regular file")
+    try:
+        with open(path, encoding="ascii") as fh:
+            lines = fh.read().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParamFileError(f"--params {path}: cannot read it as a parameter file ({exc})") from None
+    for n, line in enumerate(lines, 1):
+        text = line.split("#", 1)[0].strip()
+        if text and not _PARAM_LINE.match(text):
+            raise ParamFileError(f"--params {path}: line {n} is not NAME VALUE ({line.strip()[:40]!r}); "
+                                 "refusing to overwrite a file that is not a parameter file")
