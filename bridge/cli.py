@@ -258,7 +258,7 @@ def cmd_mock(argv: list[str]) -> int:
     """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
     from mock_autopilot.__main__ import main as mock_main
 
-    return int(mock_main(argv) or 0)
+    return int(mock_main(argv, prog="survnet") or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -132,6 +132,9 @@ class SitlSection:
     # link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; [] = the bundled mocks
     autopilots: tuple[str, ...] = field(default=(), metadata={"check": _check_link_urls, "parse": _url_list})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
+    # the bundled mocks' boot: "ardupilot" as ArduCopter SITL measured (EKF origin ~20 s, GUIDED armable
+    # ~42 s, flight-mode switch read after boot; ~1 s of wall time in lockstep), "fast" for quick tests
+    mock_boot: str = field(default="ardupilot", metadata={"choices": ("ardupilot", "fast")})
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
     telemetry_rate_hz: float = field(default=2.0, metadata={"min": 0.1})  # requested autopilot streams

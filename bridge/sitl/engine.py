@@ -191,7 +191,7 @@ class SitlRun:
         start_ned = np.column_stack([self.start_xy, np.zeros(self.n)])
         self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
                                home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m),
-                               start_ned_m=start_ned)
+                               start_ned_m=start_ned, boot=s.mock_boot)
         self.fleet.start()
         self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
         self._start_world_and_nodes()

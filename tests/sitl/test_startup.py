@@ -1,0 +1,85 @@
+"""The bridge's start-up against the mock's ArduCopter-like boot (the old one fails there: see
+tests/mock_autopilot/test_boot.py::test_old_startup_fails_against_ardupilot_boot).
+
+The mock boots as ArduCopter SITL was measured to: zeros in GLOBAL_POSITION_INT, a GPS position at
+~10 s, the EKF origin at ~20 s, GUIDED armable at ~42 s, and the flight-mode RC channel read once
+0.2 s after "ArduPilot Ready", silently replacing a GUIDED set before it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as m
+
+from bridge.config import scenario_from_dict
+from bridge.run.geometry import geodetic_origin
+from bridge.sitl import codec
+from bridge.sitl.engine import run_sitl
+from bridge.sitl.link import connect
+from bridge.sitl.vehicle_client import ClientConfig, FlightMode, LinkTimeout, VehicleClient, drive
+from mock_autopilot.fleet import MockFleet
+
+pytestmark = pytest.mark.e2e
+
+
+@pytest.fixture
+def ap_fleet():
+    f = MockFleet(1, base_port=0, lockstep=True, boot="ardupilot")
+    f.start()
+    yield f
+    f.close()
+
+
+def _client(fleet, source: str, **cfg) -> VehicleClient:
+    link = connect(str(fleet.endpoints()[0]["serial0"]), codec.PLANNER_SYSID, codec.PLANNER_COMPID,
+                   lambda: fleet.sim_time_s)
+    return VehicleClient(link, lambda: fleet.sim_time_s, ClientConfig(position_source=source, **cfg))
+
+
+@pytest.mark.parametrize("source", ["local", "global"])
+def test_careful_start_up_waits_for_the_ekf_and_holds_guided(ap_fleet, source):
+    client = _client(ap_fleet, source)
+    drive([client.prepare()], lambda: ap_fleet.advance(0.1))
+    assert client.mode == FlightMode.GUIDED and client.armed and client.altitude_m >= 9.5
+    # it waited for the EKF origin (20 s) and GUIDED arming (~42 s), never taking the zeros for a fix
+    assert client.home_known and ap_fleet.sim_time_s > 40.0
+    assert np.hypot(*client.position_ned_m[:2]) < 1.0  # at the origin, not 3,900 km away at lat 0
+    client.link.close()
+
+
+def test_a_flight_mode_switch_moved_during_start_up_is_undone(ap_fleet):
+    client = _client(ap_fleet, "global")
+    task = client.prepare()
+    moved = []
+
+    def tick() -> None:
+        ap_fleet.advance(0.1)
+        # a pilot flicks the mode switch (RC 5 to position 5, LOITER) once GUIDED has been set
+        if client.mode == FlightMode.GUIDED and not moved:
+            client.link.send(m.MAVLink_param_set_message(1, 1, b"SIM_RCIN5", 1700, m.MAV_PARAM_TYPE_INT16))
+            moved.append(ap_fleet.sim_time_s)
+
+    drive([task], tick)
+    assert moved and client.mode == FlightMode.GUIDED and client.altitude_m >= 9.5
+    assert any("replaced GUIDED" in t for t in client.statustext)  # it saw LOITER and set GUIDED again
+    client.link.close()
+
+
+def test_timeouts_say_what_they_waited_for_and_what_they_saw(ap_fleet):
+    client = _client(ap_fleet, "global", ready_timeout_s=5.0)  # the EKF origin comes at ~20 s
+    with pytest.raises(LinkTimeout) as exc:
+        drive([client.prepare()], lambda: ap_fleet.advance(0.1))
+    text = str(exc.value)
+    assert "EKF origin" in text and "mode STABILIZE" in text and "no position yet" in text
+    client.link.close()
+
+
+@pytest.mark.parametrize("source", ["local", "global"])
+def test_a_sitl_run_against_the_realistic_boot_flies_its_mission(source):
+    sc = scenario_from_dict({"seed": 2, "steps": 20, "engine": "sitl", "uav": {"mobility": "multicopter"},
+                             "ground": {"n_agents": 40}, "planner": {"kind": "relay"}, "output": {"plots": False},
+                             "sitl": {"mock_base_port": 0, "mock_boot": "ardupilot", "position_source": source}})
+    r = run_sitl(sc)
+    assert r.steps_done == 20 and not r.partial and not r.extra["events"], r.extra
+    assert geodetic_origin(sc) == codec.GeodeticOrigin()
