@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-fast bench browser clean
+.PHONY: setup run test test-fast lint bench browser clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,10 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# ruff (in the test extra) with the rules in pyproject.toml; CI runs it before the tests.
+lint: $(STAMP)
+	$(BIN)/ruff check groundsim planner bridge mock_autopilot tests benchmarks examples
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow and not clients"

@@ -6,7 +6,8 @@ Configurations: the local pool with 1 and 2 processes; `dask scheduler` + `dask 
 subprocesses on loopback with 1, 2 and 4 workers; a LocalCluster with 2 worker processes. Each
 runs the same sweep (planners static and paper-ga x ``--seeds`` seeds, so 40 runs by default) into
 a fresh folder, after warming every worker (imports and numba's cached kernels loaded), and prints
-wall time of the runs (the tables and figures written afterwards excluded), runs per minute, speed-up over the 1-process pool and the per-task overhead:
+wall time of the runs (the tables and figures written afterwards excluded), runs per minute,
+speed-up over the 1-process pool and the per-task overhead:
 
     overhead per task (ms) = (wall s x workers - sum of the runs' own wall s) / runs x 1000
 

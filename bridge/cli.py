@@ -153,8 +153,8 @@ def _print_homes(scenario: Scenario) -> None:
     """Runnable arducopter command lines, one per UAV, for users who start the SITLs themselves."""
     import shlex
 
-    from bridge.sitl.ardupilot import command_line, resolve_defaults
     from bridge.run.geometry import autopilot_homes
+    from bridge.sitl.ardupilot import command_line, resolve_defaults
 
     a = scenario.sitl.ardupilot
     binary = a.binary or "arducopter"

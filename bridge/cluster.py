@@ -12,8 +12,8 @@ import os
 import secrets
 from pathlib import Path
 
-from bridge.rundir import _one_line, execute_job, publish_files
 from bridge import sweep as _sweep
+from bridge.rundir import _one_line, execute_job, publish_files
 from bridge.sweep import SweepError, SweepJob, survnet_version
 
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler

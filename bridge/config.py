@@ -23,13 +23,13 @@ from typing import Any
 
 import yaml
 
+from bridge.models.radio import RadioParams
+from bridge.models.telemetry import GroundTelemetryParams
+from bridge.models.urls import gcs_url_problem, parse_url, split_urls
 from groundsim.boids import GroundParams
 from groundsim.checks import FieldError, check_fields, short_repr
 from planner import PlannerParams
 from planner.tracking import TrackerParams
-from bridge.models.telemetry import GroundTelemetryParams
-from bridge.models.radio import RadioParams
-from bridge.models.urls import gcs_url_problem, parse_url, split_urls
 
 ENGINES = ("inprocess", "sitl")
 UAV_MOBILITY = ("kinematic", "multicopter")

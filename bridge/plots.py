@@ -40,7 +40,8 @@ def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[
     fig, ax = plt.subplots(figsize=(7, 3.5))
     values, counts = np.unique(result.components, return_counts=True)
     ax.bar(values, 100.0 * counts / result.steps_done, width=0.8)
-    ax.set(xlabel="connected components", ylabel="% of time steps", title=f"Frequency of connected components\n{_title(scenario)}")
+    ax.set(xlabel="connected components", ylabel="% of time steps",
+           title=f"Frequency of connected components\n{_title(scenario)}")
     names.append(_save(fig, out_dir / "components_histogram.png"))
 
     fig, ax = plt.subplots(figsize=(9, 3.5))

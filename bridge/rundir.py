@@ -17,6 +17,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
+
 from bridge.run.loop import RunFailed
 
 RUN_JSON = "run.json"

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bridge.config import ConfigError, Scenario, load_scenario, scenario_to_dict
-from planner import import_problem
 from bridge.rundir import is_complete
+from planner import import_problem
 
 STAT_KEYS = (
     "frac_one_component", "frac_largest_gt_90pct", "frac_all_in_one_component",

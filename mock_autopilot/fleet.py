@@ -33,8 +33,7 @@ from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
-from mock_autopilot.params import (ParamError, ParamFileError, ParamStore, check_param_file,
-                                   foreign_lines, load_file)
+from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
 from mock_autopilot.signing import Signing, SigningKeyFileError
 from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
@@ -245,7 +244,7 @@ class MockFleet:
         for inst in self.instances:
             v = inst.vehicle
             v.now_us = self.now_us
-            for k, srv in enumerate(inst.servers):
+            for srv in inst.servers:
                 for msg in srv.read():
                     v.handle(msg, srv.channel)
             for u in inst.udp:

@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from groundsim.checks import check_fields
 from planner.realtime_ga import GAParams, RealTimeGA
 from planner.relay import RelayParams, RelayPlanner
 from planner.static import StaticPlanner
 from planner.types import Decision, LocalView, Observation, Planner, UavBroadcast
-from groundsim.checks import check_fields
 
 #: ``paper-ga``: the paper's real-time GA, literal; ``static``: hold the initial square (baseline);
 #: ``relay``: survnet's connected-coverage planner (planner/relay.py). Any other kind is a user's

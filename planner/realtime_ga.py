@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from groundsim.checks import check_fields
 from planner import ga, mobility
 from planner.types import Decision, LocalView, Observation, UavBroadcast, coverage_broadcast
-from groundsim.checks import check_fields
 
 FITNESS_KINDS = ("paper", "distinct")
 

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from planner.types import Decision, LocalView, Observation, UavBroadcast, coverage_broadcast
 from groundsim.checks import check_fields
+from planner.types import Decision, LocalView, Observation, UavBroadcast, coverage_broadcast
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
+
 from groundsim.checks import check_fields
 
 TRACKER_BACKENDS = ("batched", "filterpy")

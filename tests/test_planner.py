@@ -104,7 +104,7 @@ def test_ga_uav_moves_towards_a_cluster_it_partly_hears():
 
 
 def test_relay_never_breaks_an_existing_link_and_hovers_with_nothing_to_gain():
-    from planner.relay import RelayPlanner, RelayParams
+    from planner.relay import RelayParams, RelayPlanner
 
     planner = RelayPlanner(RelayParams())
     uav = np.array([500.0, 500.0])
@@ -118,7 +118,7 @@ def test_relay_never_breaks_an_existing_link_and_hovers_with_nothing_to_gain():
 
 
 def test_relay_follows_agents_leaving_its_range_when_free():
-    from planner.relay import RelayPlanner, RelayParams
+    from planner.relay import RelayParams, RelayPlanner
 
     planner = RelayPlanner(RelayParams())
     uav = np.array([500.0, 500.0])

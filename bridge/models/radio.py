@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from groundsim.checks import check_fields
 
 _EPS_S = 1e-9

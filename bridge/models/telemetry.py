@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from groundsim.telemetry import agents_in_range
 from groundsim.checks import check_fields
+from groundsim.telemetry import agents_in_range
 
 _EPS_S = 1e-9
 

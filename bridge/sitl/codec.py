@@ -19,9 +19,21 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 # The unit conversions live in bridge.models.wire (no pymavlink); the sitl modules reach them
 # through this one codec namespace, as before the split.
-from bridge.models.wire import (METRES_PER_DEGE7, AdsbFields, GeodeticOrigin, adsb_to_ground,  # noqa: F401
-                                broadcast_wire, degE7_to_field, f32, field_to_degE7, field_to_ned,
-                                global_to_field_xy, ground_to_adsb, ground_wire, ned_to_field_xy)
+from bridge.models.wire import (  # noqa: F401
+    METRES_PER_DEGE7,
+    AdsbFields,
+    GeodeticOrigin,
+    adsb_to_ground,
+    broadcast_wire,
+    degE7_to_field,
+    f32,
+    field_to_degE7,
+    field_to_ned,
+    global_to_field_xy,
+    ground_to_adsb,
+    ground_wire,
+    ned_to_field_xy,
+)
 
 try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
     from fastcrc.crc16 import mcrf4xx

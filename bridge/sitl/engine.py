@@ -41,8 +41,7 @@ from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import (ClientConfig, FlightMode, VehicleClient, VehicleError, _advance,
-                                        drive)
+from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, VehicleError, _advance, drive
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1

@@ -268,6 +268,8 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         exit status: 0 mission ended, 1 failure (link lost, GCS sequence refused), 130 interrupted
         (LAND sent, the world told, links closed).
     """
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
     from bridge.run.core import PlannerCore, build_planner
     from bridge.run.geometry import geodetic_origin, mission_geometry
     from bridge.run.streams import spawn_streams
@@ -275,7 +277,6 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     from bridge.sitl.node import NodeConfig, PlannerNode
     from bridge.sitl.tlog import TlogWriter
     from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, VehicleError, _advance
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     sc = scenario
     s = sc.sitl

@@ -46,8 +46,16 @@ import socket
 import time
 from typing import Callable
 
-from bridge.models.urls import (DEFAULT_BAUD, SERIAL_BAUDS, URL_FORMS, LinkUrl, LinkUrlError,  # noqa: F401
-                                parse_url, parse_urls, split_urls)
+from bridge.models.urls import (  # noqa: F401
+    DEFAULT_BAUD,
+    SERIAL_BAUDS,
+    URL_FORMS,
+    LinkUrl,
+    LinkUrlError,
+    parse_url,
+    parse_urls,
+    split_urls,
+)
 from bridge.sitl import codec
 from bridge.sitl.tlog import TlogWriter
 

@@ -26,8 +26,8 @@ from typing import Callable
 
 import numpy as np
 
-from bridge.sitl import codec
 from bridge.run.core import PlannerCore, command_wire
+from bridge.sitl import codec
 from bridge.sitl.link import LinkClosed, MavLink
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast

@@ -10,8 +10,15 @@ from __future__ import annotations
 import socket
 from typing import Callable
 
-from bridge.sitl.link import (_MAX_DATAGRAMS_PER_POLL, _UDP_TRANSIENT, LinkClosed, LinkError, MavLink, _Gone,
-                              _sendto_frames)
+from bridge.sitl.link import (
+    _MAX_DATAGRAMS_PER_POLL,
+    _UDP_TRANSIENT,
+    LinkClosed,
+    LinkError,
+    MavLink,
+    _Gone,
+    _sendto_frames,
+)
 
 
 class Server:

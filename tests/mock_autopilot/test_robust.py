@@ -128,7 +128,7 @@ def test_a_controller_that_stops_reading_is_dropped():
                 slow.send(b"time\n" * 1024)
             except (BlockingIOError, OSError):
                 pass
-            for sock, line in server.poll():
+            for sock, _line in server.poll():
                 server.reply(sock, "ok 0")
             for c in server.conns:
                 c.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
@@ -136,7 +136,7 @@ def test_a_controller_that_stops_reading_is_dropped():
         assert server.dropped == 1 and len(server.conns) == 1     # only the slow one
         good.sendall(b"time\n")
         for _ in range(100):
-            for sock, line in server.poll():
+            for sock, _line in server.poll():
                 server.reply(sock, "ok 0")
             server.flush()
             r, _, _ = select.select([good], [], [], 0.01)

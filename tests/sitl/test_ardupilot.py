@@ -24,9 +24,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.cli import main
 from bridge.config import scenario_from_dict
-from bridge.run.geometry import initial_uav_positions
+from bridge.run.geometry import autopilot_homes, initial_uav_positions
 from bridge.sitl.ardupilot import _free_block, command_line, resolve_defaults
-from bridge.run.geometry import autopilot_homes
 from bridge.sitl.engine import run_sitl
 
 pytestmark = [pytest.mark.ardupilot, pytest.mark.e2e, pytest.mark.slow]

@@ -189,8 +189,8 @@ def test_print_homes_gives_each_start_corner_through_the_geodetic_origin(capsys)
 
     from bridge import cli
     from bridge.config import scenario_from_dict
-    from bridge.sitl import codec
     from bridge.run.geometry import autopilot_homes
+    from bridge.sitl import codec
 
     homes = autopilot_homes(scenario_from_dict({}))
     assert len(homes) == 4

@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl import codec
 from bridge.models.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
+from bridge.sitl import codec
 from bridge.sitl.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
 from bridge.sitl.servers import UdpServer, service_planner_links
 from bridge.sitl.tlog import TlogWriter, read_tlog
@@ -652,8 +652,7 @@ def test_sitl_run_over_udp_against_real_time_mocks(tmp_path):
     """The whole sitl engine with ``sitl.autopilots=udpin:...``: one real-time mock per UAV, each
     sending to its own UDP port (as four ArduCopters with ``--serial0 udpclient:``)."""
     from bridge.config import scenario_from_dict
-    from bridge.run.geometry import initial_uav_positions
-    from bridge.run.geometry import geodetic_origin
+    from bridge.run.geometry import geodetic_origin, initial_uav_positions
     from bridge.sitl.engine import run_sitl
 
     n, speedup = 2, 5.0
@@ -779,8 +778,7 @@ def test_sitl_run_against_two_arducopters_over_udp(tmp_path):
     """The whole mission (GUIDED, arm, takeoff, 20 steps of setpoints, LAND) with every autopilot
     link on ``udpin:``, each arducopter sending SERIAL0 there (``--serial0 udpclient:``)."""
     from bridge.config import scenario_from_dict
-    from bridge.run.geometry import initial_uav_positions
-    from bridge.run.geometry import autopilot_homes
+    from bridge.run.geometry import autopilot_homes, initial_uav_positions
     from bridge.sitl.engine import run_sitl
 
     n, speedup = 2, 5

@@ -4,8 +4,8 @@ import numpy as np
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess import run_inprocess
-from bridge.models.telemetry import GroundTelemetryModel, GroundTelemetryParams
 from bridge.models.radio import RadioModel, RadioParams
+from bridge.models.telemetry import GroundTelemetryModel, GroundTelemetryParams
 
 
 def test_ground_telemetry_range_rate_latency():
