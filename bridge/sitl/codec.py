@@ -82,14 +82,37 @@ def pack(enc: mavlink.MAVLink, msg) -> bytes:
     return frame
 
 
-_ADSB_PAYLOAD = struct.Struct("<IiiiHHhHHB9sBB")  # ADSB_VEHICLE wire order (pymavlink's unpacker)
+def wire_dtype(msg_class, text_as_bytes: bool = True) -> np.dtype:
+    """The numpy dtype of a message's MAVLink payload, from pymavlink's own layout (its ``unpacker``
+    format and ``ordered_fieldnames``), so no message layout is written out by hand here.
+
+    Args:
+        text_as_bytes: char arrays (e.g. ADSB_VEHICLE's callsign) as ``S<n>`` (decoding) or as
+            ``(u1, (n,))`` (vectorised packing).
+    """
+    codes = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
+             "f": "<f4", "d": "<f8", "c": "S1"}
+    fmt = msg_class.unpacker.format.lstrip("<")
+    fields, names, i = [], list(msg_class.ordered_fieldnames), 0
+    while i < len(fmt):
+        j = i
+        while fmt[j].isdigit():
+            j += 1
+        count, code = int(fmt[i:j] or 1), fmt[j]
+        name = names[len(fields)]
+        if code == "s":
+            fields.append((name, f"S{count}") if text_as_bytes else (name, "u1", (count,)))
+        else:
+            fields.append((name, codes[code], (count,)) if count > 1 else (name, codes[code]))
+        i = j + 1
+    return np.dtype(fields)
+
+
+_ADSB_PAYLOAD = mavlink.MAVLink_adsb_vehicle_message.unpacker  # ADSB_VEHICLE wire order
 _ADSB_TAIL = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
 
 
-_ADSB_PACK_DTYPE = np.dtype([("icao", "<u4"), ("lat", "<i4"), ("lon", "<i4"), ("altitude", "<i4"),
-                             ("heading", "<u2"), ("hor_velocity", "<u2"), ("ver_velocity", "<i2"), ("flags", "<u2"),
-                             ("squawk", "<u2"), ("altitude_type", "u1"), ("callsign", "u1", (9,)),
-                             ("emitter_type", "u1"), ("tslc", "u1")])
+_ADSB_PACK_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message, text_as_bytes=False)
 _DIGITS = 10 ** np.arange(6, -1, -1, dtype=np.int64)
 _ADSB_PREFIX: dict[tuple[int, int], list[tuple[bytes, int]]] = {}
 
@@ -121,7 +144,7 @@ def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
         return []
     a = np.zeros(n, dtype=_ADSB_PACK_DTYPE)
     icao = np.asarray(f.icao, dtype=np.int64)
-    a["icao"] = icao & 0xFFFFFFFF
+    a["ICAO_address"] = icao & 0xFFFFFFFF
     a["lat"] = f.lat
     a["lon"] = f.lon
     a["altitude"] = f.altitude_mm
@@ -213,9 +236,7 @@ class Decoder:
 
 
 #: ADSB_VEHICLE payload as numpy sees it (wire order, little-endian, 38 bytes untruncated).
-_ADSB_DTYPE = np.dtype([("icao", "<u4"), ("lat", "<i4"), ("lon", "<i4"), ("altitude", "<i4"), ("heading", "<u2"),
-                        ("hor_velocity", "<u2"), ("ver_velocity", "<i2"), ("flags", "<u2"), ("squawk", "<u2"),
-                        ("altitude_type", "u1"), ("callsign", "S9"), ("emitter_type", "u1"), ("tslc", "u1")])
+_ADSB_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message)
 _ADSB_LEN = _ADSB_DTYPE.itemsize
 _ADSB_ID = mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE
 _ADSB_CRC_EXTRA = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
@@ -247,7 +268,7 @@ class AdsbBatch:
     def fields(self) -> AdsbFields:
         """Every row's integer fields, as :func:`adsb_fields_from_messages` of the decoded messages."""
         a = np.frombuffer(b"".join(self.payloads), dtype=_ADSB_DTYPE)
-        return AdsbFields(a["icao"].astype(np.int64), a["lat"].astype(np.int64), a["lon"].astype(np.int64),
+        return AdsbFields(a["ICAO_address"].astype(np.int64), a["lat"].astype(np.int64), a["lon"].astype(np.int64),
                           a["altitude"].astype(np.int64), a["heading"].astype(np.int64),
                           a["hor_velocity"].astype(np.int64), a["ver_velocity"].astype(np.int64))
 
@@ -257,10 +278,9 @@ def adsb_batch_of(msg) -> AdsbBatch:
     b = AdsbBatch(msg.get_srcSystem())
     buf = bytes(msg.get_msgbuf())
     b.frames.append(buf)
-    payload = _ADSB_PAYLOAD.pack(msg.ICAO_address, msg.lat, msg.lon, msg.altitude, msg.heading, msg.hor_velocity,
-                                 msg.ver_velocity, msg.flags, msg.squawk, msg.altitude_type,
-                                 msg.callsign if isinstance(msg.callsign, bytes) else str(msg.callsign).encode(),
-                                 msg.emitter_type, msg.tslc)
+    values = [getattr(msg, name) for name in msg.ordered_fieldnames]
+    values = [v.encode() if isinstance(v, str) else v for v in values]  # the callsign, as pymavlink decoded it
+    payload = _ADSB_PAYLOAD.pack(*values)
     b.payloads.append(payload)
     return b
 
