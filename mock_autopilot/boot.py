@@ -221,7 +221,7 @@ class BootSequence:
         out = [(at, sev, txt) for at, sev, txt in self.boot.early_texts]
         out += [(times.ready_s + at, sev, txt) for at, sev, txt in self.boot.ready_texts]
         if self.boot.texts_at_origin:
-            field_m = round(self.origin.alt_amsl_m)
+            field_m = round(self.origin.alt_m)
             out += [(times.gps_s, Severity.INFO, "GPS 1: probing for u-blox at 230400 baud"),
                     (times.gps_s, Severity.INFO, "GPS 1: detected u-blox"),
                     (times.origin_s, Severity.INFO, "EKF3 IMU0 origin set"),

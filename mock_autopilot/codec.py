@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-# ArduPilot's Location maths (libraries/AP_Common/Location.cpp): metres per 1e-7 degree of
-# latitude, and longitude scaled by cos(latitude).
-LATLON_TO_M = 0.011131884502145034
+# ArduPilot's Location maths live in geodesy.py, shared with the bridge; LATLON_TO_M and GeoOrigin
+# are used through this module by the rest of the mock and its tests.
+from mock_autopilot.geodesy import LATLON_TO_M, GeoOrigin, distance_ne_m, offset_e7  # noqa: F401
+
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF
 GRAVITY = 9.80665   # m/s^2 per g (GRAVITY_MSS), for the IMU's mG
@@ -44,47 +45,16 @@ FTP_ERR_UNKNOWN_COMMAND = 7
 ENOENT = 2
 
 
-@dataclass(frozen=True)
-class GeoOrigin:
-    """Geodetic origin of the local NED frame (the EKF origin, at home)."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-
-    @property
-    def lat_e7(self) -> int:
-        return int(round(self.lat_deg * 1e7))
-
-    @property
-    def lon_e7(self) -> int:
-        return int(round(self.lon_deg * 1e7))
-
-
-def _longitude_scale(lat_e7: float) -> float:
-    return max(math.cos(math.radians(lat_e7 * 1e-7)), 0.01)
-
-
 def ned_to_latlon_e7(origin: GeoOrigin, north_m: float, east_m: float) -> tuple[int, int]:
-    """Local north/east (m) to latitude/longitude in degE7, as ArduPilot's offset()."""
-    # Non-finite input reports the origin rather than raising (never crash on a bad state).
-    north_m = north_m if math.isfinite(north_m) else 0.0
-    east_m = east_m if math.isfinite(east_m) else 0.0
-    lat = origin.lat_e7 + _clamp(north_m, -2e7, 2e7) / LATLON_TO_M
-    lon = origin.lon_e7 + _clamp(east_m, -4e7, 4e7) / (LATLON_TO_M *
-                                                      _longitude_scale(origin.lat_e7))
-    return int(round(_clamp(lat, -900000000, 900000000))), int(round(_wrap_lon_e7(lon)))
+    """Local north/east (m) to latitude/longitude in degE7 (ArduPilot's Location::offset, geodesy.py)."""
+    lat, lon = offset_e7(origin, north_m, east_m)
+    return int(lat), int(lon)
 
 
 def latlon_e7_to_ned(origin: GeoOrigin, lat_e7: float, lon_e7: float) -> tuple[float, float]:
-    """Latitude/longitude in degE7 to local north/east (m), as ArduPilot's get_distance_NE()."""
-    north = (lat_e7 - origin.lat_e7) * LATLON_TO_M
-    east = _wrap_lon_e7(lon_e7 - origin.lon_e7) * LATLON_TO_M * _longitude_scale(origin.lat_e7)
+    """Latitude/longitude in degE7 to local north/east (m) (Location::get_distance_NE, geodesy.py)."""
+    north, east = distance_ne_m(origin, lat_e7, lon_e7)
     return float(north), float(east)
-
-
-def _wrap_lon_e7(lon: float) -> float:
-    return (lon + 1800000000) % 3600000000 - 1800000000
 
 
 def _clamp(x: float, lo: float, hi: float) -> float:
@@ -231,7 +201,7 @@ class Packer:
                             vel_ned_m_s: np.ndarray, home_alt_amsl_m: float,
                             yaw_rad: float) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
-        alt_amsl = origin.alt_amsl_m - float(pos_ned_m[2])
+        alt_amsl = origin.alt_m - float(pos_ned_m[2])
         return self.pack(mavlink2.MAVLink_global_position_int_message(
             time_boot_ms, lat, lon, _i(alt_amsl * 1000.0, -2**31, 2**31 - 1),
             _i((alt_amsl - home_alt_amsl_m) * 1000.0, -2**31, 2**31 - 1),
@@ -268,7 +238,7 @@ class Packer:
     def gps_global_origin(self, origin: GeoOrigin, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN: the EKF origin (degE7, mm AMSL)."""
         return self.pack(mavlink2.MAVLink_gps_global_origin_message(
-            origin.lat_e7, origin.lon_e7, _i(origin.alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
+            origin.lat_e7, origin.lon_e7, _i(origin.alt_m * 1000.0, -2**31, 2**31 - 1),
             int(time_us)))
 
     def global_position_int_unknown(self, time_boot_ms: int) -> bytes:
@@ -357,7 +327,7 @@ class Packer:
               pos_ned_m) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
         return self.pack(mavlink2.MAVLink_ahrs2_message(
-            _f(roll_rad), _f(pitch_rad), _f(yaw_rad), _f(origin.alt_amsl_m - float(pos_ned_m[2])),
+            _f(roll_rad), _f(pitch_rad), _f(yaw_rad), _f(origin.alt_m - float(pos_ned_m[2])),
             lat, lon))
 
     def simstate(self, roll_rad: float, pitch_rad: float, yaw_rad: float, acc_m_s2,
@@ -378,7 +348,7 @@ class Packer:
     def terrain_report(self, origin: GeoOrigin, pos_ned_m, terrain_amsl_m: float,
                        loaded_blocks: int) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
-        alt = origin.alt_amsl_m - float(pos_ned_m[2])
+        alt = origin.alt_m - float(pos_ned_m[2])
         return self.pack(mavlink2.MAVLink_terrain_report_message(
             lat, lon, 100, _f(terrain_amsl_m), _f(alt - terrain_amsl_m), 0,
             int(loaded_blocks) & 0xFFFF))
@@ -433,9 +403,9 @@ def decode_global_setpoint(msg, origin: GeoOrigin, home_alt_amsl_m: float) -> Lo
     north, east = latlon_e7_to_ned(origin, float(msg.lat_int), float(msg.lon_int))
     frame = int(msg.coordinate_frame)
     if frame in (mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_INT):
-        down = origin.alt_amsl_m - float(msg.alt)
+        down = origin.alt_m - float(msg.alt)
     else:
-        down = origin.alt_amsl_m - (home_alt_amsl_m + float(msg.alt))
+        down = origin.alt_m - (home_alt_amsl_m + float(msg.alt))
     local_frame = mavlink2.MAV_FRAME_LOCAL_NED if frame in GLOBAL_FRAMES else -1
     return LocalSetpoint(local_frame, int(msg.type_mask),
                          np.array([north, east, down], dtype=np.float64),

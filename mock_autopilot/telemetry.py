@@ -161,7 +161,7 @@ class Telemetry:
         pos, vel, _ = self._row()
         npos, nvel = self._noisy(pos, vel)
         return p.gps_raw_int(self.uptime_us, 6, self.origin, float(npos[0]), float(npos[1]),
-                             self.origin.alt_amsl_m - float(npos[2]),
+                             self.origin.alt_m - float(npos[2]),
                              math.hypot(nvel[0], nvel[1]), math.atan2(nvel[1], nvel[0]), 10)
 
     @OUTGOING(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
@@ -179,7 +179,7 @@ class Telemetry:
         pos, vel, yaw = self._row()
         thr = 0 if not self.armed or self.land_complete else 38
         return p.vfr_hud(math.hypot(vel[0], vel[1]), yaw, thr,
-                         self.origin.alt_amsl_m - float(pos[2]), -float(vel[2]))
+                         self.origin.alt_m - float(pos[2]), -float(vel[2]))
 
     def _ekf_flags(self) -> int:
         """EKF_STATUS_REPORT flags: uninitialised, aligned (0xa7), using GPS (0x33f)."""
@@ -214,7 +214,7 @@ class Telemetry:
         return roll, pitch, yaw, f_body, gyro, mag
 
     def _alt_amsl(self) -> float:
-        return self.origin.alt_amsl_m - float(self._pos()[2])
+        return self.origin.alt_m - float(self._pos()[2])
 
     def _motor_pwm(self) -> int:
         """Equal output on the four motors: MOT_PWM_MIN disarmed, spin-arm landed, thrust."""
@@ -340,7 +340,7 @@ class Telemetry:
 
     @property
     def home_alt_amsl_m(self) -> float:
-        return self.origin.alt_amsl_m - float(self.home_ned_m[2])
+        return self.origin.alt_m - float(self.home_ned_m[2])
 
     def sensor_bits(self) -> tuple[int, int, int]:
         """SYS_STATUS present/enabled/health (GPS, prearm and geofence as ArduCopter sets)."""

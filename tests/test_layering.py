@@ -101,8 +101,13 @@ def test_bridge_layers():
         mod = path[:-3].replace("/", ".").removesuffix(".__init__")
         ours = {n for n in graph.get(mod, ()) if n.startswith("bridge.")}
         if mod == "bridge.models" or mod.startswith("bridge.models."):
-            # pure models: numpy and the standard library; nothing of the rest of the bridge
-            assert not names & {"pymavlink", "socket", "select", "mock_autopilot"}, (path, names)
+            # pure models: numpy and the standard library; nothing of the rest of the bridge; of the
+            # mock only its geodesy (ArduPilot's Location maths, one copy for both sides)
+            assert not names & {"pymavlink", "socket", "select"}, (path, names)
+            mock = {n for n in graph.get(mod, ()) if n.startswith("mock_autopilot")}
+            assert mock <= {"mock_autopilot.geodesy", "mock_autopilot.geodesy.LATLON_TO_M",
+                            "mock_autopilot.geodesy.GeoOrigin", "mock_autopilot.geodesy.distance_ne_m",
+                            "mock_autopilot.geodesy.offset_e7"}, (path, mock)
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
         if mod == "bridge.run" or mod.startswith("bridge.run."):
             assert not names & {"pymavlink", "socket", "select"}, (path, names)

@@ -2,7 +2,7 @@
 
 Frames. The field is x north, y east, metres from its south-west corner. The bundled mock's NED
 frame uses the same origin (z down, so altitude is ``-z``); an external autopilot has its own EKF
-origin, so the bridge maps its GLOBAL_POSITION_INT through a configured :class:`GeodeticOrigin`
+origin, so the bridge maps its GLOBAL_POSITION_INT through a configured :class:`GeoOrigin`
 (the geodetic position of the field's south-west corner).
 
 Wire types:
@@ -18,53 +18,30 @@ MAVLink codec, ``bridge/sitl/codec.py``, builds on these).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+# The one copy of ArduPilot's Location maths, owned by the mock (it imports nothing of survnet).
+from mock_autopilot.geodesy import LATLON_TO_M, GeoOrigin, distance_ne_m, offset_e7
+
 #: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
-METRES_PER_DEGE7 = 0.011131884502145034
-
-
-@dataclass(frozen=True)
-class GeodeticOrigin:
-    """The geodetic position of the field's south-west corner (the field/NED origin).
-
-    Attributes:
-        lat_deg, lon_deg: WGS84 degrees; alt_m: AMSL metres.
-    """
-
-    lat_deg: float = -35.363261  # ArduPilot SITL's default home (CMAC), so external SITL "just works"
-    lon_deg: float = 149.165230
-    alt_m: float = 584.0
-
-    @property
-    def lon_scale(self) -> float:
-        """ArduPilot's longitude_scale: metres per degE7 of longitude / of latitude."""
-        return max(math.cos(math.radians(self.lat_deg)), 0.01)
+METRES_PER_DEGE7 = LATLON_TO_M
 
 
 # --------------------------------------------------------------------------------------------
-# Geodetic <-> field (flat earth about the origin, as ArduPilot's Location::get_distance_NE)
+# Geodetic <-> field (flat earth about the origin: mock_autopilot/geodesy.py, ArduPilot's Location)
 
 
-def field_to_degE7(xy_m: np.ndarray, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray]:
+def field_to_degE7(xy_m: np.ndarray, origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray]:
     """``(n, 2)`` field metres -> (lat degE7, lon degE7) int64 arrays, rounded to the nearest."""
     xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
-    lat0 = round(origin.lat_deg * 1e7)
-    lon0 = round(origin.lon_deg * 1e7)
-    lat = np.rint(lat0 + xy[:, 0] / METRES_PER_DEGE7).astype(np.int64)
-    lon = np.rint(lon0 + xy[:, 1] / (METRES_PER_DEGE7 * origin.lon_scale)).astype(np.int64)
-    return lat, lon
+    return offset_e7(origin, xy[:, 0], xy[:, 1])
 
 
-def degE7_to_field(lat: np.ndarray, lon: np.ndarray, origin: GeodeticOrigin) -> np.ndarray:
+def degE7_to_field(lat: np.ndarray, lon: np.ndarray, origin: GeoOrigin) -> np.ndarray:
     """(lat, lon) degE7 integers -> ``(n, 2)`` field metres (float64)."""
-    lat0 = round(origin.lat_deg * 1e7)
-    lon0 = round(origin.lon_deg * 1e7)
-    x = (np.asarray(lat, dtype=np.int64) - lat0) * METRES_PER_DEGE7
-    y = (np.asarray(lon, dtype=np.int64) - lon0) * (METRES_PER_DEGE7 * origin.lon_scale)
+    x, y = distance_ne_m(origin, lat, lon)
     return np.stack([x, y], axis=-1).reshape(-1, 2)
 
 
@@ -91,7 +68,7 @@ class AdsbFields:
     ver_velocity_cm_s: np.ndarray
 
 
-def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origin: GeodeticOrigin) -> AdsbFields:
+def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origin: GeoOrigin) -> AdsbFields:
     """Ground agents' field state -> the integer fields their ADSB_VEHICLE messages carry."""
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     v = np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)
@@ -111,7 +88,7 @@ def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origi
     )
 
 
-def adsb_to_ground(f: AdsbFields, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def adsb_to_ground(f: AdsbFields, origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ADSB_VEHICLE integer fields -> (ids ``(n,)``, xy ``(n, 2)`` m, velocity ``(n, 2)`` m/s)."""
     xy = degE7_to_field(f.lat, f.lon, origin)
     speed = np.asarray(f.hor_velocity_cm_s, dtype=np.float64) / 100.0
@@ -120,7 +97,7 @@ def adsb_to_ground(f: AdsbFields, origin: GeodeticOrigin) -> tuple[np.ndarray, n
     return np.asarray(f.icao, dtype=np.int64), xy, vel
 
 
-def ground_wire(ids, xy_m, vel_m_s, origin: GeodeticOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ground_wire(ids, xy_m, vel_m_s, origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What a planner decodes from these agents' ADSB_VEHICLE messages, without a socket."""
     return adsb_to_ground(ground_to_adsb(ids, xy_m, vel_m_s, origin), origin)
 
@@ -146,7 +123,7 @@ def field_to_ned(xy_m, altitude_m: float) -> np.ndarray:
     return np.concatenate([xy, z], axis=-1)
 
 
-def global_to_field_xy(lat_degE7: int, lon_degE7: int, origin: GeodeticOrigin) -> np.ndarray:
+def global_to_field_xy(lat_degE7: int, lon_degE7: int, origin: GeoOrigin) -> np.ndarray:
     """GLOBAL_POSITION_INT lat/lon -> field ``(2,)`` metres through the geodetic origin."""
     return degE7_to_field(np.array([lat_degE7]), np.array([lon_degE7]), origin)[0]
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bridge.models.wire import GeodeticOrigin, field_to_degE7
+from bridge.models.wire import GeoOrigin, field_to_degE7
 
 
 def initial_uav_positions(n_uavs: int, square_m: float, field_size_m: float) -> np.ndarray:
@@ -40,10 +40,10 @@ class MissionGeometry:
     altitude_m: float
 
 
-def geodetic_origin(scenario) -> GeodeticOrigin:
+def geodetic_origin(scenario) -> GeoOrigin:
     """The scenario's geodetic origin of the field (``sitl.origin_*``)."""
     s = scenario.sitl
-    return GeodeticOrigin(s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_m)
+    return GeoOrigin(s.origin_lat_deg, s.origin_lon_deg, s.origin_alt_m)
 
 
 def mission_geometry(scenario) -> MissionGeometry:

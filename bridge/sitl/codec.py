@@ -12,7 +12,6 @@ standard MAVLink 2 (stock pymavlink decodes every frame we send; tests check bot
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -22,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.models.wire import (  # noqa: F401
     METRES_PER_DEGE7,
     AdsbFields,
-    GeodeticOrigin,
+    GeoOrigin,
     adsb_to_ground,
     broadcast_wire,
     degE7_to_field,

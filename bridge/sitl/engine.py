@@ -41,7 +41,7 @@ from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, VehicleError, _advance, drive
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance, drive
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -355,7 +355,7 @@ class SitlRun:
                 why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:g} s)"
             if why is not None:
                 self._lose(i, why)
-            elif client.mode != FlightMode.GUIDED:
+            elif client.mode != CopterMode.GUIDED:
                 self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True

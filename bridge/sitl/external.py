@@ -276,7 +276,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     from bridge.sitl.link import LinkError, connect
     from bridge.sitl.node import NodeConfig, PlannerNode
     from bridge.sitl.tlog import TlogWriter
-    from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, VehicleError, _advance
+    from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance
 
     sc = scenario
     s = sc.sitl
@@ -352,7 +352,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
             try:
                 node.client.link.send(mavlink.MAVLink_command_long_message(
                     node.client.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE,
-                    0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(FlightMode.LAND), 0, 0, 0, 0, 0))
+                    0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(CopterMode.LAND), 0, 0, 0, 0, 0))
                 node.ground.send(codec.sync_message(codec.SYNC_BYE, 0, clock.ms))
             except LinkError:
                 pass

@@ -69,7 +69,7 @@ class GcsForwarder:
 
     Args:
         url: ``udp:HOST:PORT``.
-        origin: the run's :class:`~bridge.sitl.codec.GeodeticOrigin` (field metres -> lat/lon).
+        origin: the run's :class:`~bridge.sitl.codec.GeoOrigin` (field metres -> lat/lon).
         ground_rate_hz: ADSB updates of the whole ground team per wall-clock second.
         clock: wall seconds (injectable for tests).
     """

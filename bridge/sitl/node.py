@@ -54,7 +54,7 @@ class PlannerNode:
     """
 
     def __init__(self, core: PlannerCore, client: VehicleClient, ground: MavLink, radio: MavLink,
-                 origin: codec.GeodeticOrigin, config: NodeConfig) -> None:
+                 origin: codec.GeoOrigin, config: NodeConfig) -> None:
         self.core = core
         self.uav_id = core.uav_id
         self.client = client

@@ -28,7 +28,6 @@ that stops sending or freezes.
 
 from __future__ import annotations
 
-import enum
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -40,16 +39,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.sitl import codec
 from bridge.sitl.link import MavLink
 
-
-class FlightMode(enum.IntEnum):
-    """ArduCopter custom_mode numbers."""
-
-    STABILIZE = 0
-    GUIDED = 4
-    LOITER = 5
-    RTL = 6
-    LAND = 9
-    BRAKE = 17
+# ArduCopter's custom_mode numbers: the one mode enum, the mock's (ArduCopter/mode.h, Mode::Number)
+from mock_autopilot.modes import CopterMode
 
 
 class VehicleError(RuntimeError):
@@ -101,7 +92,7 @@ class ClientConfig:
     takeoff_altitude_m: float = 10.0
     telemetry_rate_hz: float = 2.0
     position_source: str = "local"  # local: LOCAL_POSITION_NED; global: GLOBAL_POSITION_INT via origin
-    origin: codec.GeodeticOrigin = codec.GeodeticOrigin()
+    origin: codec.GeoOrigin = codec.GeoOrigin()
     ready_timeout_s: float = 180.0  # EKF origin and a position after boot (real SITL: ~20 s)
     mode_hold_s: float = 1.0  # GUIDED must hold this long before the client relies on it
     mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
@@ -109,7 +100,7 @@ class ClientConfig:
     clock_rate_hz: float = 1.0  # SYSTEM_TIME stream: the autopilot's clock (10 Hz paces real-time missions)
 
     @classmethod
-    def from_scenario(cls, scenario, origin: codec.GeodeticOrigin) -> "ClientConfig":
+    def from_scenario(cls, scenario, origin: codec.GeoOrigin) -> "ClientConfig":
         """The client settings of a scenario's ``sitl:`` section (one place for engine and ``survnet plan``)."""
         s = scenario.sitl
         return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
@@ -346,12 +337,12 @@ class VehicleClient:
         except LinkTimeout:
             pass  # arming will be tried anyway and its refusal says why
 
-    def set_mode(self, mode: FlightMode) -> Iterator[None]:
+    def set_mode(self, mode: CopterMode) -> Iterator[None]:
         """DO_SET_MODE (custom mode) and wait until the HEARTBEAT shows it."""
         yield from self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
         yield from self._wait(lambda: self.mode == int(mode), self.cfg.command_timeout_s, f"mode {mode.name}")
 
-    def hold_mode(self, mode: FlightMode) -> Iterator[None]:
+    def hold_mode(self, mode: CopterMode) -> Iterator[None]:
         """Set ``mode`` and confirm it holds for ``mode_hold_s`` (and two HEARTBEATs).
 
         ArduCopter reads its flight-mode RC channel shortly after boot and may silently override a
@@ -397,8 +388,8 @@ class VehicleClient:
             if self.autopilot_now() - start > self.cfg.takeoff_timeout_s:
                 raise LinkTimeout(f"altitude {alt:g} m", self.cfg.takeoff_timeout_s,
                                   f"altitude {self.altitude_m:.2f} m; {self.state()}")
-            if self.mode != FlightMode.GUIDED and self.heartbeat is not None:
-                yield from self.hold_mode(FlightMode.GUIDED)
+            if self.mode != CopterMode.GUIDED and self.heartbeat is not None:
+                yield from self.hold_mode(CopterMode.GUIDED)
                 if not self.armed:
                     yield from self.arm()
                 if not self.altitude_m >= 0.5:
@@ -410,7 +401,7 @@ class VehicleClient:
     @property
     def airborne(self) -> bool:
         """Armed, in GUIDED, and above half the takeoff altitude."""
-        return (self.armed and self.mode == FlightMode.GUIDED
+        return (self.armed and self.mode == CopterMode.GUIDED
                 and self.altitude_m >= 0.5 * self.cfg.takeoff_altitude_m)
 
     def prepare(self) -> Iterator[None]:
@@ -420,16 +411,16 @@ class VehicleClient:
         yield from self.wait_ready()
         if self.airborne:
             return
-        yield from self.hold_mode(FlightMode.GUIDED)
+        yield from self.hold_mode(CopterMode.GUIDED)
         if not self.armed:
             yield from self.arm()
-        if self.mode != FlightMode.GUIDED:
-            yield from self.hold_mode(FlightMode.GUIDED)
+        if self.mode != CopterMode.GUIDED:
+            yield from self.hold_mode(CopterMode.GUIDED)
         yield from self.takeoff()
 
     def land(self) -> Iterator[None]:
         """Switch to LAND and wait until disarmed (the autopilot disarms after touchdown)."""
-        yield from self.set_mode(FlightMode.LAND)
+        yield from self.set_mode(CopterMode.LAND)
         yield from self._wait(lambda: not self.armed, self.cfg.takeoff_timeout_s + 60.0, "disarm after landing",
                               last=lambda: f"altitude {self.altitude_m:.2f} m")
 
@@ -447,7 +438,7 @@ def _mode_name(mode: int | None) -> str:
     if mode is None:
         return "unknown"
     try:
-        return FlightMode(mode).name
+        return CopterMode(mode).name
     except ValueError:
         return str(mode)
 

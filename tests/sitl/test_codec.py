@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from bridge.sitl import codec
 from bridge.sitl.tlog import TlogWriter, read_tlog
 
-ORIGIN = codec.GeodeticOrigin()
+ORIGIN = codec.GeoOrigin()
 
 
 def test_degE7_roundtrip_within_a_centimetre():
@@ -195,7 +195,7 @@ def test_print_homes_gives_each_start_corner_through_the_geodetic_origin(capsys)
     homes = autopilot_homes(scenario_from_dict({}))
     assert len(homes) == 4
     lat, lon, alt, yaw = map(float, homes[0].split(","))
-    origin = codec.GeodeticOrigin()
+    origin = codec.GeoOrigin()
     back = codec.degE7_to_field(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), origin)
     np.testing.assert_allclose(np.reshape(back, 2), [350.0, 350.0], atol=0.02)  # degE7 is ~1.1 cm
     assert alt == origin.alt_m and yaw == 0.0

@@ -14,7 +14,7 @@ from bridge.sitl import codec
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.gcs_out import GcsForwarder, gcs_url_problem
 
-ORIGIN = codec.GeodeticOrigin(-35.363261, 149.165230, 584.0)
+ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
 
 
 def _free_udp_port():
@@ -119,7 +119,7 @@ def test_sitl_run_feeds_a_ground_station():
     assert {m.ICAO_address for m in adsb} == set(range(40))
     last = {m.ICAO_address: m for m in adsb}
     got = codec.degE7_to_field(np.array([last[i].lat for i in range(40)]), np.array([last[i].lon for i in range(40)]),
-                               codec.GeodeticOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
+                               codec.GeoOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
     # the last update was at most a few steps before the end (ground speed <= ~2 m/s per step)
     final = r.ground_xy[-1]
     assert np.max(np.hypot(*(got - final).T)) < 30.0

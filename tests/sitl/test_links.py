@@ -28,7 +28,7 @@ from bridge.sitl import codec
 from bridge.sitl.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
 from bridge.sitl.servers import UdpServer, service_planner_links
 from bridge.sitl.tlog import TlogWriter, read_tlog
-from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, drive
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, drive
 from mock_autopilot.fleet import MockFleet
 
 FORMS = "expected tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT (or udp:HOST:PORT), udpout:HOST:PORT"
@@ -537,7 +537,7 @@ def test_vehicle_client_flies_the_mock_through_a_pty_serial_link(pty_pair, tmp_p
         client.send_heartbeat()
         drive([client.prepare()], _lockstep_tick(fleet, 0.002))
         assert client.heartbeat is not None and client.target_system == 1
-        assert client.armed and client.mode == FlightMode.GUIDED and client.altitude_m >= 4.75
+        assert client.armed and client.mode == CopterMode.GUIDED and client.altitude_m >= 4.75
         assert np.isfinite(client.position_ned_m).all()
         assert pump.bytes[0] > 0 and pump.bytes[1] > 0 and link.bytes_in == pump.bytes[1]
         assert link.dropped == 0

@@ -17,7 +17,7 @@ from bridge.run.geometry import geodetic_origin
 from bridge.sitl import codec
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.link import connect
-from bridge.sitl.vehicle_client import ClientConfig, FlightMode, LinkTimeout, VehicleClient, drive
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, LinkTimeout, VehicleClient, drive
 from mock_autopilot.fleet import MockFleet
 
 pytestmark = pytest.mark.e2e
@@ -41,7 +41,7 @@ def _client(fleet, source: str, **cfg) -> VehicleClient:
 def test_careful_start_up_waits_for_the_ekf_and_holds_guided(ap_fleet, source):
     client = _client(ap_fleet, source)
     drive([client.prepare()], lambda: ap_fleet.advance(0.1))
-    assert client.mode == FlightMode.GUIDED and client.armed and client.altitude_m >= 9.5
+    assert client.mode == CopterMode.GUIDED and client.armed and client.altitude_m >= 9.5
     # it waited for the EKF origin (20 s) and GUIDED arming (~42 s), never taking the zeros for a fix
     assert client.home_known and ap_fleet.sim_time_s > 40.0
     assert np.hypot(*client.position_ned_m[:2]) < 1.0  # at the origin, not 3,900 km away at lat 0
@@ -56,12 +56,12 @@ def test_a_flight_mode_switch_moved_during_start_up_is_undone(ap_fleet):
     def tick() -> None:
         ap_fleet.advance(0.1)
         # a pilot flicks the mode switch (RC 5 to position 5, LOITER) once GUIDED has been set
-        if client.mode == FlightMode.GUIDED and not moved:
+        if client.mode == CopterMode.GUIDED and not moved:
             client.link.send(m.MAVLink_param_set_message(1, 1, b"SIM_RCIN5", 1700, m.MAV_PARAM_TYPE_INT16))
             moved.append(ap_fleet.sim_time_s)
 
     drive([task], tick)
-    assert moved and client.mode == FlightMode.GUIDED and client.altitude_m >= 9.5
+    assert moved and client.mode == CopterMode.GUIDED and client.altitude_m >= 9.5
     assert any("replaced GUIDED" in t for t in client.statustext)  # it saw LOITER and set GUIDED again
     client.link.close()
 
@@ -82,4 +82,4 @@ def test_a_sitl_run_against_the_realistic_boot_flies_its_mission(source):
                              "sitl": {"mock_base_port": 0, "mock_boot": "ardupilot", "position_source": source}})
     r = run_sitl(sc)
     assert r.steps_done == 20 and not r.partial and not r.extra["events"], r.extra
-    assert geodetic_origin(sc) == codec.GeodeticOrigin()
+    assert geodetic_origin(sc) == codec.GeoOrigin()
