@@ -102,9 +102,17 @@ class GroundTracker:
         self.last_heard_s = np.zeros(0)
         self.time_s: float | None = None
         self._filters: dict[int, KalmanFilter] = {}
+        self._fq: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
+
+    def _motion(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, Q)`` for a step of ``dt`` s, built once per distinct dt (a run has one or two)."""
+        fq = self._fq.get(dt)
+        if fq is None:
+            fq = self._fq[dt] = (transition(dt), process_noise(dt, self.params.accel_std_m_s2))
+        return fq
 
     def step(self, time_s: float, ids, xy_m, vel_m_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every track to ``time_s``, fold in the reports heard since, drop silent tracks.
@@ -138,10 +146,13 @@ class GroundTracker:
     # -- batched backend -----------------------------------------------------------------------
     def _step_batched(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:
         if dt > 0.0 and len(self):
-            self.x, self.cov = predict(self.x, self.cov, transition(dt), process_noise(dt, self.params.accel_std_m_s2))
-        known = np.isin(ids, self.ids)
+            self.x, self.cov = predict(self.x, self.cov, *self._motion(dt))
+        # both id arrays are sorted and unique: membership by binary search (np.isin sorts again)
+        at = np.searchsorted(self.ids, ids)
+        known = at < len(self.ids)
+        known[known] = self.ids[at[known]] == ids[known]
         if known.any():
-            rows = np.searchsorted(self.ids, ids[known])
+            rows = at[known]
             xu, cu = update(self.x[rows], self.cov[rows], z[known], self._r)
             self.x[rows] = xu
             self.cov[rows] = cu
