@@ -1,4 +1,4 @@
-"""The layering of ARCHITECTURE.md, enforced by parsing imports."""
+"""The packages' layering (groundsim -> planner -> bridge; mock_autopilot alone), enforced by parsing imports."""
 
 import ast
 from pathlib import Path

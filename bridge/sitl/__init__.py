@@ -1,15 +1,19 @@
 """The SITL engine: every command and every telemetry message crosses a real MAVLink link.
 
-Modules, one job each:
+Modules, one job each (the units, link models and URL forms they build on are pure, in
+:mod:`bridge.models`; the step loop is :mod:`bridge.run.loop`):
 
-- :mod:`bridge.sitl.codec`: all unit conversion (degE7, mm, cm/s, float32, NED <-> field x/y) and
-  the transport-free MAVLink 2 encoder/decoder (``pymavlink.dialects.v20.ardupilotmega``);
+- :mod:`bridge.sitl.codec`: the transport-free MAVLink 2 encoder/decoder
+  (``pymavlink.dialects.v20.ardupilotmega``; layouts from pymavlink's own metadata);
 - :mod:`bridge.sitl.tlog`: the MAVProxy ``.tlog`` writer (8-byte big-endian microseconds + frame);
-- :mod:`bridge.sitl.link`: the only module that owns sockets (TCP client/server links);
+- :mod:`bridge.sitl.link`: one link over TCP, UDP or a serial port (the bridge's sockets);
+- :mod:`bridge.sitl.servers`: the world side's TCP and UDP servers;
 - :mod:`bridge.sitl.vehicle_client`: the careful ground-control-script sequence, typed errors;
-- :mod:`bridge.sitl.ground_telemetry`: the world-side ground-telemetry model (range, rate, noise,
-  latency, loss) and its MAVLink server (ADSB_VEHICLE);
-- :mod:`bridge.sitl.radio`: the UAV-to-UAV radio model (range, latency, loss) and its hub;
+- :mod:`bridge.sitl.ground_telemetry`: the ground-telemetry server (ADSB_VEHICLE);
+- :mod:`bridge.sitl.radio`: the UAV-to-UAV radio hub;
 - :mod:`bridge.sitl.node`: one planner as a MAVLink client (three links, nothing else);
+- :mod:`bridge.sitl.external`: planners running elsewhere (``survnet plan``) and the world's sync;
+- :mod:`bridge.sitl.ardupilot`: starting, watching and stopping ArduCopter SITL (``--ardupilot``);
+- :mod:`bridge.sitl.gcs_out`: the UDP feed for a ground station (``sitl.gcs_out``);
 - :mod:`bridge.sitl.engine`: orchestration (lockstep against the bundled mocks, or real time).
 """

@@ -3,8 +3,9 @@
     SURVNET_ARDUPILOT_BIN=/path/to/arducopter [SURVNET_ARDUPILOT_DEFAULTS=/path/copter.parm] \\
         .venv/bin/python -m pytest -m ardupilot tests/sitl/test_ardupilot.py
 
-``SURVNET_ARDUPILOT_DEFAULTS`` defaults to ``../shared/ardupilot/copter.parm`` beside the checkout
-(or a ``copter.parm`` beside the binary, else survnet's own minimal defaults). The SITLs run at
+``SURVNET_ARDUPILOT_DEFAULTS`` defaults to ArduPilot's ``copter.parm`` when one is found (the
+project's shared folder beside the checkout, or beside the binary), else survnet's own minimal
+defaults (bridge/sitl/ardupilot_defaults.parm). The SITLs run at
 ``--speedup 10`` (4 instances keep up to about 25x on 2 cores).
 """
 
@@ -34,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SPEEDUP = 10.0
 needs_bin = pytest.mark.skipif(not (BIN and os.access(BIN, os.X_OK)),
                                reason="SURVNET_ARDUPILOT_BIN not set to an arducopter SITL binary "
-                                      "(see ../shared/ardupilot/README.md)")
+                                      "(an ArduCopter SITL built from ArduPilot's source; docs/SITL.md)")
 
 
 def _defaults() -> str:

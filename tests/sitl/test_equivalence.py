@@ -1,4 +1,4 @@
-"""Item 5: same vehicle, same observations, both engines (loopback MAVLink against the bundled mock)."""
+"""Same vehicle, same observations, both engines (loopback MAVLink against the bundled mock)."""
 
 import numpy as np
 import pytest

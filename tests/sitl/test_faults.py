@@ -1,4 +1,4 @@
-"""Item 7: faults the sitl engine survives, end to end over loopback against the bundled mock."""
+"""Faults the sitl engine survives, end to end over loopback against the bundled mock."""
 
 import numpy as np
 import pytest

@@ -807,7 +807,7 @@ def test_sitl_run_against_two_arducopters_over_udp(tmp_path):
             procs.append(subprocess.Popen(cmd, cwd=d, stdout=logs[-1], stderr=subprocess.STDOUT))
         # With SERIAL0 on UDP they boot without a client. Let them pass "ArduPilot Ready" and the
         # one-off flight-mode RC read that follows it (which silently overrides a GUIDED set
-        # before it; ARCHITECTURE.md, Boot) before the engine sets GUIDED: 3 s wall = 15 s vehicle.
+        # before it; docs/SITL.md) before the engine sets GUIDED: 3 s wall = 15 s vehicle.
         time.sleep(3.0)
         t0 = time.monotonic()
         r = run_sitl(sc, out_dir=tmp_path)

@@ -1,0 +1,76 @@
+"""Benchmark: the three engine compositions on the paper's run, and how they scale. Prints, never asserts.
+
+    .venv/bin/python benchmarks/bench_engines.py [--steps 22000] [--scaling-steps 200] [--skip-full]
+
+1. The 22000-step, 4-UAV paper boids run (paper-ga) in process (kinematic), in process
+   (multicopter: the mock's dynamics and the sitl link models called directly) and over MAVLink
+   (sitl, lockstep against the bundled mocks), with the same-run ratios and sitl's speed as a
+   multiple of real time (issue targets: <= 5 s, <= 10 s, >= 300x and <= 2.5x multicopter).
+2. Scaling: wall time per 1000 steps against ground agents (100, 1,000, 10,000; 4 UAVs) and UAVs
+   (4, 16, 64; 100 agents), in process (kinematic) and sitl, from ``--scaling-steps`` steps each.
+
+The machine is shared (2 cores): the load average is printed at start and end; read ratios from
+one run, and repeat to see the spread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from bridge.config import load_scenario
+from bridge.engines import run_scenario
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper_boids.yaml"
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def timed(overrides: dict) -> float:
+    """Wall seconds of one run with these overrides (no outputs written)."""
+    sc = load_scenario(SCENARIO, {"output.plots": False, "sitl.mock_base_port": 0, **overrides})
+    t = time.perf_counter()
+    r = run_scenario(sc)
+    wall = time.perf_counter() - t
+    assert not r.partial, r.extra
+    return wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=22000)
+    ap.add_argument("--scaling-steps", type=int, default=200)
+    ap.add_argument("--skip-full", action="store_true")
+    ap.add_argument("--skip-scaling", action="store_true")
+    args = ap.parse_args()
+    print(f"cpus={os.cpu_count()} load average at start: {_load()}")
+    timed({"steps": 30})  # compile the numba kernels
+    if not args.skip_full:
+        base = {"steps": args.steps, "planner.kind": "paper-ga", "seed": 1}
+        kin = timed(base)
+        multi = timed({**base, "uav.mobility": "multicopter"})
+        sitl = timed({**base, "uav.mobility": "multicopter", "engine": "sitl"})
+        print(f"\n{args.steps}-step paper run (paper-ga, 4 UAVs, 100 agents):")
+        print(f"  in-process kinematic   {kin:7.1f} s   (target <= 5 s)")
+        print(f"  in-process multicopter {multi:7.1f} s   (target <= 10 s); multicopter/kinematic = {multi / kin:.2f}")
+        print(f"  sitl (lockstep mocks)  {sitl:7.1f} s   = {args.steps / sitl:.0f}x real time (target >= 300x); "
+              f"sitl/multicopter = {sitl / multi:.2f} (target <= 2.5)")
+    if not args.skip_scaling:
+        n = args.scaling_steps
+        print(f"\nscaling, wall s per 1000 steps (from {n}-step runs, paper-ga):")
+        print("| ground agents | UAVs | in-process (kinematic) | sitl |")
+        print("|---|---|---|---|")
+        for agents, uavs in ((100, 4), (1000, 4), (10000, 4), (100, 16), (100, 64)):
+            o = {"steps": n, "ground.n_agents": agents, "uav.n_uavs": uavs, "planner.kind": "paper-ga"}
+            kin = timed(o) * 1000 / n
+            sitl = timed({**o, "uav.mobility": "multicopter", "engine": "sitl"}) * 1000 / n
+            print(f"| {agents} | {uavs} | {kin:.2f} | {sitl:.2f} |", flush=True)
+    print(f"\nload average at end: {_load()}")
+
+
+if __name__ == "__main__":
+    main()
