@@ -261,6 +261,22 @@ def cmd_mock(argv: list[str]) -> int:
     return int(mock_main(argv, prog="survnet") or 0)
 
 
+def cmd_keys(args: argparse.Namespace) -> int:
+    """``survnet keys new FILE``: a new MAVLink 2 signing key file (mode 0600, never overwritten)."""
+    from bridge.sitl.signing import new_key_file
+
+    try:
+        new_key_file(args.file)
+    except FileExistsError:
+        print(f"survnet: error: {args.file}: exists; refusing to overwrite a key file", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"survnet: error: {args.file}: {exc.strerror}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.file}; set sitl.signing.key_file to it (MAVProxy: signing key $(cat {args.file}))")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``survnet`` command."""
     parser = argparse.ArgumentParser(prog="survnet", description=__doc__.splitlines()[0].replace("``", ""))
@@ -322,6 +338,12 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--tlog", help="write the autopilot link's tlog here (e.g. RUN/tlogs/uav<I>.tlog)")
     pl.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to retry connecting (default 30)")
     pl.set_defaults(func=cmd_plan)
+
+    ks = sub.add_parser("keys", help="MAVLink 2 signing keys (sitl.signing.key_file)")
+    ks_sub = ks.add_subparsers(dest="keys_command", required=True)
+    kn = ks_sub.add_parser("new", help="write a new random key file (mode 0600; refuses to overwrite)")
+    kn.add_argument("file", help="where to write it")
+    kn.set_defaults(func=cmd_keys)
 
     from bridge.view.cli import add_view_parser
 

@@ -120,6 +120,23 @@ class ArduPilotSection:
         check_fields(self)
 
 
+def _check_key_file(path: str) -> str | None:
+    from bridge.sitl.signing import key_file_problem  # pymavlink only when signing is asked for
+
+    return key_file_problem(path)
+
+
+@dataclass(frozen=True)
+class SigningSection:
+    """``sitl.signing:`` keys: MAVLink 2 signing of every link the sitl engine and ``survnet plan`` open."""
+
+    # key file from `survnet keys new FILE` (a passphrase, MAVProxy's `signing key`); "" = unsigned
+    key_file: str = field(default="", metadata={"check": _check_key_file})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
 @dataclass(frozen=True)
 class SitlSection:
     """``sitl:`` keys: the flight-controller path (docs/SITL.md).
@@ -167,6 +184,7 @@ class SitlSection:
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)
     ardupilot: ArduPilotSection = field(default_factory=ArduPilotSection)
+    signing: SigningSection = field(default_factory=SigningSection)
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -34,6 +34,7 @@ from bridge.models.wire import (  # noqa: F401
     ground_wire,
     ned_to_field_xy,
 )
+from bridge.sitl import signing as _signing
 
 try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
     from fastcrc.crc16 import mcrf4xx
@@ -371,13 +372,21 @@ class FastDecoder:
     """
 
     def __init__(self) -> None:
-        self._mav = mavlink.MAVLink(None)
+        self._mav = mavlink.MAVLink(None)  # no key here: signatures are checked by ``signing``
         self._mav.robust_parsing = True
         self._buf = bytearray()
         self.dropped = 0
+        #: a :class:`bridge.sitl.signing.LinkSigning` on a signed link (None: signatures ignored)
+        self.signing = None
 
     def feed(self, data: bytes) -> list:
-        """Parse ``data``; return the good messages (and ADSB batches) it completes, in order."""
+        """Parse ``data``; return the good messages (and ADSB batches) it completes, in order.
+
+        On a signed link (:attr:`signing` set) every whole frame's CRC and signature are checked
+        first; frames the link's signing refuses (unsigned, wrong key, replayed, MAVLink 1 where
+        signatures are required) are dropped, the rest take the same fast paths as unsigned ones.
+        Unsigned links pay one ``is None`` test per frame.
+        """
         buf = self._buf
         buf += data
         out: list = []
@@ -385,17 +394,30 @@ class FastDecoder:
         i = 0
         batch = None
         crc = mcrf4xx
+        sig = self.signing
         while i < n:
             magic = buf[i]
             if magic == 0xFD:
                 if n - i < 10:
                     break
                 ln = buf[i + 1]
-                end = i + 12 + ln + (13 if buf[i + 2] & 1 else 0)
+                signed = buf[i + 2] & 1
+                end = i + 12 + ln + (13 if signed else 0)
                 if end > n:
                     break
                 msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-                if msgid == _ADSB_ID and not buf[i + 2] & 1:
+                if sig is not None:
+                    frame = bytes(buf[i:end])
+                    if not _signing.crc_ok(frame):  # garbage or bad CRC: resync one byte on
+                        self.dropped += 1
+                        i += 1
+                        continue
+                    if not sig.accept(frame):  # a whole frame, not authentic: skipped
+                        self.dropped += 1
+                        i = end
+                        continue
+                    signed = 0  # authentic (or allowed): the fast paths below handle the trailer
+                if msgid == _ADSB_ID and not signed:
                     body_end = i + 10 + ln
                     if crc(bytes(buf[i + 1:body_end]) + _ADSB_CRC_EXTRA) != (buf[body_end] | (buf[body_end + 1] << 8)) \
                             or ln > _ADSB_LEN:
@@ -413,7 +435,7 @@ class FastDecoder:
                     i = end
                     continue
                 spec = _LITE.get(msgid)
-                if spec is not None and not buf[i + 2] & 1:
+                if spec is not None and not signed:
                     batch = None
                     m = _lite_decode(spec, bytes(buf[i:end]), ln)
                     if m is None:  # bad CRC: resync one byte on
@@ -432,6 +454,11 @@ class FastDecoder:
                 end = i + 8 + buf[i + 1]
                 if end > n:
                     break
+                if sig is not None and sig.require:  # MAVLink 1 cannot be signed: never authentic
+                    sig.rejected += 1
+                    self.dropped += 1
+                    i += 1
+                    continue
             else:
                 j = _next_magic(buf, i + 1)
                 self.dropped += 1

@@ -34,7 +34,7 @@ from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl import codec
+from bridge.sitl import codec, signing
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, connect
@@ -89,6 +89,7 @@ class SitlRun:
         self.geometry = mission_geometry(scenario)
         self.start_xy = start_positions(scenario)
         self.epoch_us = int(time.time() * 1e6)
+        self.signing_key = signing.scenario_key(scenario)  # None: unsigned links
         self.fleet = None
         self.ardupilot = None  # bridge.sitl.ardupilot.ArduPilotFleet when survnet started the SITLs
         self._closed = False
@@ -216,6 +217,7 @@ class SitlRun:
         self.ground = GroundStation(GroundTelemetryModel(s.ground_telemetry, self.n, self.dt, self.world.ground_telemetry),
                                     self.origin, self.now, port=s.ground_port)
         self.radio = RadioHub(RadioModel(s.radio, self.n, self.world.radio), self.now, port=s.radio_port)
+        signing.sign_world_servers(self.signing_key, self.ground, self.radio)
         if self.out_dir is not None:
             # an external planner owns its autopilot link and writes that tlog itself (survnet plan --tlog)
             self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us)
@@ -242,6 +244,7 @@ class SitlRun:
     def _connect_autopilot(self, i: int) -> VehicleClient:
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
         link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, tlog=tlog)
+        signing.sign_planner_links(self.signing_key, link, None, None)
         return VehicleClient(link, self.now, self._client_config())
 
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
@@ -249,6 +252,7 @@ class SitlRun:
         core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
         ground = connect(self.ground.url, i + 1, codec.PLANNER_COMPID, self.now)
         radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
+        signing.sign_planner_links(self.signing_key, None, ground, radio)
         node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
                            NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
         node.hello()

@@ -43,7 +43,7 @@ from dataclasses import asdict
 from typing import Callable
 
 from bridge.run.loop import RunRefused
-from bridge.sitl import codec
+from bridge.sitl import codec, signing
 
 _ANSWERS = (codec.SYNC_DONE,)
 _LEAVING = (codec.SYNC_FAILED, codec.SYNC_BYE)
@@ -298,6 +298,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         client = VehicleClient(link, clock, ccfg)
         ground = connect(ground_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
         radio = connect(radio_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
+        signing.sign_planner_links(signing.scenario_key(sc), link, ground, radio)
         node = PlannerNode(core, client, ground, radio, origin,
                            NodeConfig(s.setpoint_rate_hz, lockstep=True, marker_timeout_s=s.external_step_timeout_s))
         node.hello()

@@ -57,6 +57,7 @@ from bridge.models.urls import (  # noqa: F401
     split_urls,
 )
 from bridge.sitl import codec
+from bridge.sitl.signing import LinkSigning
 from bridge.sitl.tlog import TlogWriter
 
 try:  # POSIX only; serial URLs are refused without it
@@ -306,6 +307,20 @@ class MavLink:
         self.bytes_in = 0
         self.codec_s = 0.0
         self.frames_unsent = 0
+        self.signing: LinkSigning | None = None
+
+    def sign_with(self, key: bytes, link_id: int, require: bool = True) -> LinkSigning:
+        """Sign every frame sent from now on and check received signatures (``bridge/sitl/signing.py``).
+
+        Args:
+            key: the 32-byte secret key.
+            link_id: the signature's link byte (``signing.LINK_ID_*``).
+            require: drop unsigned/wrong-key/replayed frames at once (False on an autopilot link
+                until the autopilot has the key: ``signing.setup_autopilot``).
+        """
+        self.signing = LinkSigning(key, link_id, require)
+        self._dec.signing = self.signing
+        return self.signing
 
     @property
     def datagram(self) -> bool:
@@ -330,18 +345,25 @@ class MavLink:
         """Encode ``msg`` with this end's identity and send it; returns the frame."""
         t0 = time.perf_counter()
         frame = codec.pack(self._enc, msg)
+        if self.signing is not None:
+            frame = self.signing.sign(frame)
         self.codec_s += time.perf_counter() - t0
         self.send_frame(frame)
         return frame
 
     def send_frame(self, frame: bytes) -> None:
-        """Send one already-encoded frame (logged as one tlog record)."""
+        """Send one already-encoded frame (logged as one tlog record; signed first on a signed link)."""
+        if self.signing is not None:
+            frame = self.signing.sign(frame)
         if self.tlog is not None:
             self.tlog.write(frame, self._clock())
         self._write([frame])
 
     def send_frames(self, frames: list[bytes]) -> None:
         """Send several frames (one write on a stream, packed whole into few datagrams over UDP), each logged."""
+        if self.signing is not None:
+            sign = self.signing.sign
+            frames = [sign(f) for f in frames]
         if self.tlog is not None:
             now = self._clock()
             for f in frames:

@@ -40,6 +40,17 @@ class Server:
         self.port = self._sock.getsockname()[1]
         self._ids = (sysid, compid)
         self._clock = clock
+        self._signing: tuple[bytes, int] | None = None
+
+    def sign_with(self, key: bytes, link_id: int) -> None:
+        """Every link accepted from now on signs and requires signatures (``bridge/sitl/signing.py``)."""
+        self._signing = (bytes(key), link_id)
+
+    def _new_link(self, port, name: str) -> MavLink:
+        link = MavLink(port, *self._ids, self._clock, name=name)
+        if self._signing is not None:
+            link.sign_with(*self._signing, require=True)
+        return link
 
     @property
     def url(self) -> str:
@@ -54,7 +65,7 @@ class Server:
                 sock, _ = self._sock.accept()
             except (BlockingIOError, InterruptedError):
                 return out
-            out.append(MavLink(sock, *self._ids, self._clock, name=f"{self.url}<-client"))
+            out.append(self._new_link(sock, f"{self.url}<-client"))
 
     def close(self) -> None:
         """Stop listening."""
@@ -130,6 +141,10 @@ class UdpServer:
         self._peers: dict[tuple, _PeerPort] = {}
         self._new: list[MavLink] = []
         self.closed = False
+        self._signing: tuple[bytes, int] | None = None
+
+    sign_with = Server.sign_with
+    _new_link = Server._new_link
 
     @property
     def url(self) -> str:
@@ -152,7 +167,7 @@ class UdpServer:
             port = self._peers.get(addr)
             if port is None:
                 port = self._peers[addr] = _PeerPort(self, addr)
-                self._new.append(MavLink(port, *self._ids, self._clock, name=f"{self.url}<-{addr[0]}:{addr[1]}"))
+                self._new.append(self._new_link(port, f"{self.url}<-{addr[0]}:{addr[1]}"))
             port.queue.append(data)
 
     def _forget(self, port: _PeerPort) -> None:

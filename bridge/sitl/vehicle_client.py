@@ -416,6 +416,7 @@ class VehicleClient:
     def prepare(self) -> Iterator[None]:
         """The whole pre-mission sequence (see module doc); resumes a vehicle already flying."""
         yield from self.wait_heartbeat()
+        yield from self.setup_signing()
         yield from self.request_streams()
         yield from self.wait_ready()
         if self.airborne:
@@ -426,6 +427,16 @@ class VehicleClient:
         if self.mode != FlightMode.GUIDED:
             yield from self.hold_mode(FlightMode.GUIDED)
         yield from self.takeoff()
+
+    def setup_signing(self) -> Iterator[None]:
+        """MAVLink 2 signing of a link that has a key: SETUP_SIGNING while disarmed, then only signed
+        frames are taken (``bridge.sitl.signing.setup_autopilot``); nothing without a key."""
+        from bridge.sitl import signing
+
+        try:
+            yield from signing.setup_autopilot(self)
+        except signing.SigningSetupError as exc:
+            raise VehicleError(str(exc)) from None
 
     def land(self) -> Iterator[None]:
         """Switch to LAND and wait until disarmed (the autopilot disarms after touchdown)."""
