@@ -26,6 +26,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 #: GCS_Signing.cpp load_signing_key: timestamp = saved + 60 s (10 us units).
 LOAD_TIMESTAMP_MARGIN = 60 * 100 * 1000
+#: Largest timestamp kept (48 bits, what a signature carries), less the load margin.
+MAX_TIMESTAMP = (1 << 48) - 1 - LOAD_TIMESTAMP_MARGIN
 #: Accepted unsigned on every link (accept_list in GCS_Signing.cpp).
 ACCEPT_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO})
 _KEY_LINE = re.compile(r"^[0-9a-fA-F]{64} \d+$")
@@ -71,7 +73,9 @@ class Signing:
     def setup(self, secret_key: bytes, initial_timestamp: int) -> None:
         """SETUP_SIGNING accepted: store (and save) the key, load it on every link."""
         key = bytes(secret_key)[:32].ljust(32, b"\0")
-        self.timestamp = max(int(initial_timestamp), 0)
+        # The signature carries 48 bits of timestamp; a larger initial_timestamp (fuzzing found
+        # 2**64-1) overflowed pymavlink's packer and silenced every link of the vehicle.
+        self.timestamp = min(max(int(initial_timestamp), 0), MAX_TIMESTAMP)
         off = self.timestamp == 0 and not any(key)
         self.secret_key = None if off else key
         self._save()
@@ -110,7 +114,7 @@ class Signing:
                                       "refusing to use or overwrite it")
         hex_key, ts = text.split()
         self.secret_key = bytes.fromhex(hex_key)
-        self.timestamp = int(ts)
+        self.timestamp = min(int(ts), MAX_TIMESTAMP)
         self._apply()
 
     def _save(self) -> None:
