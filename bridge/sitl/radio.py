@@ -51,7 +51,14 @@ class RadioHub:
             if m.get_srcSystem() != sender + 1 or t not in ("LOCAL_POSITION_NED", "NAMED_VALUE_INT"):
                 continue
             key = (sender, int(m.time_boot_ms))
-            part = self._half.setdefault(key, {})
+            part = self._half.get(key)
+            if part is None:
+                # A planner sends its pair back to back, so a half for another time is stale: at
+                # most one pending half per sender (fuzzing found unbounded growth, ~450 B a frame,
+                # from halves with ever-new times).
+                for old in [k for k in self._half if k[0] == sender]:
+                    del self._half[old]
+                part = self._half[key] = {}
             part[t] = bytes(m.get_msgbuf())
             if len(part) == 2:
                 del self._half[key]
