@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in (PATHS if a.path == "all" else [a.path]):
         r = run_path(name, a.frames, a.seed, a.batch, a.check_every)
         bad |= r["crashes"] > 0 or r["checks_passed"] < r["checks"]
-        extra = f", controller reconnects {r['reconnects']}" if name == "lockstep-port" else ""
+        extra = f", client reconnects {r['reconnects']}" if r["reconnects"] is not None else ""
         print(f"{name}: {r['frames']:,} frames in {r['seconds']:.1f} s ({r['frames_per_s']:,.0f} frames/s), "
               f"crashes {r['crashes']}, still answering {r['checks_passed']}/{r['checks']}, "
               f"RSS {r['rss_before_kib']:,} KiB at start, {r['rss_warm_kib']:,} after the first check, "

@@ -338,13 +338,18 @@ class _ServerTarget(Target):
     sysids = (1, 2, 77)
 
     def __init__(self) -> None:
-        self.fuzz_known = socket.create_connection(("127.0.0.1", self.srv.server.port))
-        self.fuzz_anon = socket.create_connection(("127.0.0.1", self.srv.server.port))
-        for s in (self.fuzz_known, self.fuzz_anon):
-            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.fuzz_known.sendall(heartbeat(1, 191))  # identified as UAV 0: its messages reach the handlers
+        self.reconnects = 0
+        self.fuzz_known = self._fuzz_client(True)
+        self.fuzz_anon = self._fuzz_client(False)
         self._flip = False
-        self._wait_service(lambda: 0 in self.srv.links)
+
+    def _fuzz_client(self, identified: bool) -> socket.socket:
+        s = socket.create_connection(("127.0.0.1", self.srv.server.port))
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if identified:  # as UAV 0's planner: its messages reach the handlers
+            s.sendall(heartbeat(1, 191))
+            self._wait_service(lambda: 0 in self.srv.links)
+        return s
 
     def _wait_service(self, done, timeout_s: float = 5.0) -> bool:
         end = time.monotonic() + timeout_s
@@ -363,8 +368,18 @@ class _ServerTarget(Target):
         sock = self.fuzz_known if self._flip else self.fuzz_anon
         try:
             sock.sendall(data)
-        except OSError as exc:
-            raise Crash(f"{self.name}: the server closed a fuzzing client ({exc})") from None
+        except OSError:
+            # By design a HEARTBEAT from UAV k's sysid on another link replaces UAV k's link (a
+            # restarted planner), closing the old one: what an unsigned world allows anyone to do
+            # and a signed one only key holders. Not a crash: the fuzzing client reconnects.
+            sock.close()
+            self.reconnects += 1
+            sock = self._fuzz_client(self._flip)
+            if self._flip:
+                self.fuzz_known = sock
+            else:
+                self.fuzz_anon = sock
+            sock.sendall(data)  # the batch the old connection lost
         self._service()
 
     def settle(self) -> None:
