@@ -263,7 +263,7 @@ def cmd_mock(argv: list[str]) -> int:
 
 def cmd_keys(args: argparse.Namespace) -> int:
     """``survnet keys new FILE``: a new MAVLink 2 signing key file (mode 0600, never overwritten)."""
-    from bridge.sitl.signing import new_key_file
+    from bridge.models.signing_key import new_key_file
 
     try:
         new_key_file(args.file)

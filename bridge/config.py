@@ -121,7 +121,7 @@ class ArduPilotSection:
 
 
 def _check_key_file(path: str) -> str | None:
-    from bridge.sitl.signing import key_file_problem  # pymavlink only when signing is asked for
+    from bridge.models.signing_key import key_file_problem
 
     return key_file_problem(path)
 

@@ -87,7 +87,7 @@ def test_generated_frames_are_well_formed():
     rx.robust_parsing = True
     seen: list = []
 
-    @settings(max_examples=60, deadline=None, database=None)
+    @settings(max_examples=60, deadline=None, database=None, derandomize=True)
     @given(valid_frame((m.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,)))
     def prop(frame):
         msgs = [x for x in rx.parse_buffer(frame) or [] if x.get_type() != "BAD_DATA"]
@@ -95,8 +95,12 @@ def test_generated_frames_are_well_formed():
         seen.append(msgs[0])
 
     prop()
-    sp = [x for x in seen if x.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-    assert sp and any(not math.isfinite(x.vx) or abs(x.vx) > 1e30 for x in seen if hasattr(x, "vx")) or len(sp) < 5
+
+    def hostile_float(x) -> bool:
+        return any(isinstance(v, float) and (not math.isfinite(v) or abs(v) > 1e30) for v in x.to_dict().values())
+
+    assert any(x.get_type() == "SET_POSITION_TARGET_LOCAL_NED" for x in seen)
+    assert sum(map(hostile_float, seen)) >= 5
 
 
 @pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
