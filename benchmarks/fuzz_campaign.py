@@ -44,7 +44,7 @@ def run_path(name: str, frames: int, seed: int, batch: int, check_every: int) ->
     target = PATHS[name](seed)
     rss0 = F.rss_kib()  # after the target is set up: what follows is the fuzzing's own growth
     rss_warm = None
-    gen = F.FrameGen(seed, target.msg_ids, target.sysids)
+    gen = F.FrameGen(seed, target.msg_ids, target.sysids, target.signers)
     crashes: list[str] = []
     checks = passed = 0
     sent = 0
@@ -75,7 +75,8 @@ def run_path(name: str, frames: int, seed: int, batch: int, check_every: int) ->
     return {"path": name, "frames": sent, "seconds": dt, "frames_per_s": sent / dt if dt > 0 else 0.0,
             "crashes": len(crashes), "first_crashes": crashes[:3], "checks": checks, "checks_passed": passed,
             "rss_before_kib": rss0, "rss_warm_kib": rss_warm, "rss_after_kib": F.rss_kib(), "mix": dict(gen.counts),
-            "reconnects": getattr(target, "reconnects", None)}
+            "reconnects": getattr(target, "reconnects", None),
+            "decoded": getattr(target, "messages", None)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         r = run_path(name, a.frames, a.seed, a.batch, a.check_every)
         bad |= r["crashes"] > 0 or r["checks_passed"] < r["checks"]
         extra = f", client reconnects {r['reconnects']}" if r["reconnects"] is not None else ""
+        if r["decoded"] is not None:
+            extra += f", {r['decoded']:,} messages decoded"
         print(f"{name}: {r['frames']:,} frames in {r['seconds']:.1f} s ({r['frames_per_s']:,.0f} frames/s), "
               f"crashes {r['crashes']}, still answering {r['checks_passed']}/{r['checks']}, "
               f"RSS {r['rss_before_kib']:,} KiB at start, {r['rss_warm_kib']:,} after the first check, "

@@ -94,8 +94,11 @@ class FrameGen:
     KINDS = ("random_bytes", "random_fields", "extreme_fields", "truncated", "interleaved", "mavlink1")
     WEIGHTS = (0.15, 0.30, 0.25, 0.10, 0.10, 0.10)
 
-    def __init__(self, seed: int, msg_ids, sysids=(77,)) -> None:
+    def __init__(self, seed: int, msg_ids, sysids=(77,), signers=()) -> None:
         self.rng = random.Random(seed)
+        # LinkSigning objects; with any, 60% of valid frames are signed by one of them (the right
+        # key and a wrong one, for a path that requires signatures): no RNG drawn without them
+        self.signers = list(signers)
         self.ids = [i for i in msg_ids if i in m.mavlink_map] or sorted(m.mavlink_map)
         self.v1_ids = [i for i in self.ids if i < 256] or [0]
         self.all_ids = sorted(m.mavlink_map)
@@ -143,7 +146,10 @@ class FrameGen:
     def _wrap(self, cls, body: bytes) -> bytes:
         r = self.rng
         sysid = r.choice(self.sysids) if r.random() < 0.9 else r.randrange(256)
-        return v2_frame(cls.id, body, sysid, r.randrange(256), r.randrange(256), cls.crc_extra)
+        frame = v2_frame(cls.id, body, sysid, r.randrange(256), r.randrange(256), cls.crc_extra)
+        if self.signers and r.random() < 0.6:
+            frame = r.choice(self.signers).sign(frame)
+        return frame
 
     def one(self) -> tuple[str, bytes]:
         """One item of the mix: (kind, bytes)."""
@@ -184,6 +190,7 @@ class Target:
     #: message ids worth aiming at (what the path acts on)
     msg_ids: tuple[int, ...] = ()
     sysids: tuple[int, ...] = (77,)
+    signers: tuple = ()  # for FrameGen: who signs the valid frames (signed paths)
 
     def feed(self, data: bytes) -> None:
         raise NotImplementedError
@@ -226,6 +233,9 @@ class DecoderTarget(Target):
             key = signing.passphrase_to_key("fuzz-campaign-key-0123456789")
             self.dec.signing = signing.LinkSigning(key, 0, require=True)
             self._signer = signing.LinkSigning(key, 5)
+            # the right key (on two streams) and a wrong one sign the campaign's valid frames
+            self.signers = (signing.LinkSigning(key, 6), signing.LinkSigning(key, 7),
+                            signing.LinkSigning(signing.passphrase_to_key("a-wrong-key-for-the-fuzzer"), 6))
         self.messages = 0
 
     def feed(self, data: bytes) -> None:

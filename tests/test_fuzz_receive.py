@@ -66,8 +66,13 @@ def hostile(ids: tuple[int, ...], sysids: tuple[int, ...] = (77,)):
 
 
 def _fuzz(target, *, answer_each: bool = False, settings_=_SETTINGS) -> None:
+    items_st = hostile(target.msg_ids, target.sysids)
+    if target.signers:  # a signed path: some items signed with the right key or a wrong one
+        items_st = st.one_of(items_st, st.tuples(valid_frame(target.msg_ids, target.sysids),
+                                                 st.sampled_from(target.signers)).map(lambda a: a[1].sign(a[0])))
+
     @settings_
-    @given(st.lists(hostile(target.msg_ids, target.sysids), min_size=1, max_size=12))
+    @given(st.lists(items_st, min_size=1, max_size=12))
     def prop(items):
         target.feed(b"".join(items))
         target.settle()
