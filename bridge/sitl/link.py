@@ -30,6 +30,10 @@ went away (``poll()`` keeps returning ``[]``; a dead peer shows as telemetry sil
 that cannot be delivered (no peer yet, ICMP refused, socket buffer full) is dropped and counted in
 :attr:`MavLink.frames_unsent`, as UDP drops it.
 
+Signing (:meth:`MavLink.sign_with`, ``bridge/sitl/signing.py``): a signed link signs every frame it
+sends (``send``, ``send_frame`` and ``send_frames`` alike, so pre-packed frames are signed too) and
+its decoder checks every received signature; docs/SITL.md "Signing".
+
 Serial ports are driven through POSIX ``termios`` directly rather than pyserial: the bridge needs
 only raw 8N1 at a standard rate and a file descriptor that ``select()`` accepts next to sockets,
 which is about 30 lines, and that keeps the runtime dependencies to what they were (pyserial is
