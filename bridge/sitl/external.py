@@ -73,7 +73,8 @@ def config_digest(scenario, uav: int) -> int:
     sc = scenario
     s = asdict(sc.sitl)
     for k in ("external_planners", "external_timeout_s", "external_step_timeout_s", "ground_port", "radio_port",
-              "mock_base_port", "autopilots", "land_at_end", "ground_telemetry", "radio"):
+              "mock_base_port", "autopilots", "land_at_end", "ground_telemetry", "radio",
+              "signing"):  # the key file's path may differ per host; a different key cannot connect at all
         s.pop(k, None)
     key = {"seed": sc.seed, "dt": sc.dt_s, "field": sc.field_size_m, "uav": asdict(sc.uav), "uav_id": uav,
            "planner": asdict(sc.planner), "sitl": s}
