@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
 from bridge.sitl import codec, signing
+from bridge.sitl.engine import run_sitl
 from bridge.sitl.link import MavLink, connect
 from bridge.sitl.servers import Server, service_planner_links
 from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, drive
@@ -387,3 +388,63 @@ def _wait(pred, timeout_s: float) -> bool:
 
 def test_flight_mode_enum_matches_the_mock():  # the tests above mix the bridge's and the mock's enums
     assert int(FlightMode.GUIDED) == int(CopterMode.GUIDED) and int(FlightMode.LOITER) == int(CopterMode.LOITER)
+
+
+def _world(sc):
+    """The world (run_sitl) in a thread: (thread, the external planners' URLs, {"r": result or "exc": error})."""
+    urls, started, out = {}, threading.Event(), {}
+
+    def announce(u):
+        urls.update(u)
+        started.set()
+
+    def run():
+        try:
+            out["r"] = run_sitl(sc, announce=announce)
+        except Exception as exc:  # noqa: BLE001 - handed to the test
+            out["exc"] = exc
+            started.set()
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    assert started.wait(30)
+    return t, urls, out
+
+
+def _external_scenario(key_file: str, **sitl):
+    return scenario_from_dict({"seed": 4, "steps": 15, "ground": {"n_agents": 40}, "uav": {"n_uavs": 2,
+                               "mobility": "multicopter"}, "engine": "sitl", "output": {"plots": False},
+                               "sitl": {"mock_base_port": 0, "mock_boot": "fast", "external_planners": [1],
+                                        "signing": {"key_file": key_file}, **sitl}})
+
+
+@pytest.mark.e2e
+def test_survnet_plan_signs_its_links_and_an_unsigned_planner_is_never_let_in(tmp_path):
+    from bridge.sitl.external import run_plan
+
+    key = tmp_path / "k"
+    assert main(["keys", "new", str(key)]) == 0
+    sc = _external_scenario(str(key))
+    world, urls, out = _world(sc)
+    u = urls[1]
+    assert run_plan(sc, 1, u["autopilot"], u["radio"], u["ground"], log=lambda m: None) == 0
+    world.join(120)
+    assert out["r"].steps_done == 15 and not out["r"].partial, out
+    # the same world, and a planner without the key: never identified, so the world gives up on it
+    sc = _external_scenario(str(key), external_timeout_s=3.0)
+    world, urls, out = _world(sc)
+    u = urls[1]
+    unsigned = _external_scenario("", external_step_timeout_s=3.0)
+    plan = threading.Thread(target=lambda: out.update(plan=_try(run_plan, unsigned, 1, u["autopilot"], u["radio"],
+                                                                 u["ground"], log=lambda m: None)), daemon=True)
+    plan.start()
+    world.join(60)
+    plan.join(60)
+    assert "exc" in out and "connect" in str(out["exc"]).lower(), out
+
+
+def _try(fn, *a, **k):
+    try:
+        return fn(*a, **k)
+    except Exception as exc:  # noqa: BLE001
+        return exc
