@@ -87,6 +87,7 @@ class LinkSigning:
         if len(key) != 32:
             raise ValueError("a MAVLink 2 signing key is 32 bytes")
         self.key = bytes(key)
+        self._keyed = hashlib.sha256(self.key)  # copied per frame: the key's block hashed once
         self.link_id = link_id & 0xFF
         self.require = require
         self.timestamp = timestamp_now()
@@ -110,7 +111,9 @@ class LinkSigning:
         crc = mcrf4xx(bytes(body[1:]) + bytes([_crc_extra(msgid)]))
         body += bytes((crc & 0xFF, crc >> 8, self.link_id))
         body += _TS.pack(self.next_timestamp())[:6]
-        body += hashlib.sha256(self.key + body).digest()[:6]
+        h = self._keyed.copy()
+        h.update(body)
+        body += h.digest()[:6]
         return bytes(body)
 
     def accept(self, frame) -> bool:
@@ -130,7 +133,9 @@ class LinkSigning:
 
     def _valid(self, frame) -> bool:
         sig = bytes(frame[-6:])
-        if hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6] != sig:
+        h = self._keyed.copy()
+        h.update(frame[:-6])
+        if h.digest()[:6] != sig:
             return False
         ts = _TS.unpack(bytes(frame[-12:-6]) + b"\0\0")[0]
         stream = (frame[-13], frame[5], frame[6])
