@@ -14,6 +14,10 @@ from bridge.sitl import codec
 from bridge.sitl.link import LinkClosed
 from bridge.sitl.servers import Server, service_planner_links
 
+#: Replies kept per planner (oldest dropped): an external planner sends a few per step and the
+#: world reads them every step; fuzzing found a hosted planner's box growing without bound.
+MAX_REPLIES = 1024
+
 
 class GroundStation:
     """The ground-telemetry source as a MAVLink server: one TCP link per planner.
@@ -55,6 +59,8 @@ class GroundStation:
     def _keep(self, uav: int, msgs: list) -> None:
         box = self.replies.setdefault(uav, [])
         box.extend(m for m in msgs if m.get_type() == "NAMED_VALUE_INT" and m.get_srcSystem() == uav + 1)
+        if len(box) > MAX_REPLIES:  # nobody reads a hosted planner's box: a flood must not grow it forever
+            del box[:len(box) - MAX_REPLIES]
 
     def send_to(self, uav: int, msg) -> bool:
         """Send one message to UAV ``uav``'s planner; False if it is not (or no longer) connected."""
