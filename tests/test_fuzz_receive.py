@@ -144,3 +144,46 @@ def test_lockstep_port_survives_hostile_lines():
         assert target.answering()
     finally:
         target.close()
+
+
+# ---- what the fuzzers found, pinned -----------------------------------------------------------
+
+def test_setup_signing_with_a_huge_timestamp_does_not_silence_the_mock():
+    """initial_timestamp 2**64-1 overflowed pymavlink's packer: every link of the vehicle went silent."""
+    t = F.MockVehicleTarget()
+    try:
+        frame = m.MAVLink_setup_signing_message(0, 0, list(range(32)), 2 ** 64 - 1).pack(m.MAVLink(None, 255, 190))
+        t.feed(frame)
+        t.settle()
+        assert t.v.signing.enabled
+        assert t.answering()
+    finally:
+        t.close()
+
+
+def test_radio_hub_keeps_one_pending_half_per_sender():
+    """LOCAL_POSITION_NED halves with ever-new times grew the hub's table without bound."""
+    t = F.RadioHubTarget()
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=191)
+    try:
+        t.feed(b"".join(m.MAVLink_local_position_ned_message(i, 0, 0, 0, 0, 0, 0).pack(mav) for i in range(500)))
+        assert t._wait_service(lambda: any(k[1] == 499 for k in t.srv._half))  # noqa: SLF001
+        assert len(t.srv._half) == 1  # noqa: SLF001
+        assert t.answering()
+    finally:
+        t.close()
+
+
+def test_ground_station_bounds_a_planners_replies():
+    from bridge.sitl import codec
+    from bridge.sitl.ground_telemetry import MAX_REPLIES
+
+    t = F.GroundStationTarget()
+    enc = codec.new_encoder(1, 191)
+    try:
+        n = MAX_REPLIES + 500
+        t.fuzz_known.sendall(b"".join(codec.pack(enc, codec.sync_message("x", i, 0)) for i in range(n)))
+        assert t._wait_service(lambda: t.srv.replies[0] and t.srv.replies[0][-1].value == n - 1)  # noqa: SLF001
+        assert len(t.srv.replies[0]) == MAX_REPLIES and t.srv.replies[0][0].value == n - MAX_REPLIES
+    finally:
+        t.close()
