@@ -120,6 +120,14 @@ def test_a_signed_decoder_drops_unsigned_wrong_key_and_replayed_frames():
     assert dec.dropped == 5  # the MAVLink 1 frame counts twice: refused, then its tail skipped as garbage
 
 
+def test_a_link_tracks_a_bounded_number_of_signing_streams():
+    rx = signing.LinkSigning(KEY, 0, require=True)
+    tx = signing.LinkSigning(KEY, 4)
+    ok = [rx.accept(tx.sign(_frame(_arm(), sysid, 1))) for sysid in range(signing.MAX_STREAMS + 10)]
+    assert ok == [True] * signing.MAX_STREAMS + [False] * 10 and len(rx.streams) == signing.MAX_STREAMS
+    assert rx.accept(tx.sign(_frame(_arm(), 0, 1)))  # a known stream goes on
+
+
 # ---- the signed autopilot link --------------------------------------------------------------
 
 @pytest.fixture
