@@ -56,8 +56,9 @@ except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
 EPOCH_2015_UNIX_S = 1420070400
 #: A new stream's timestamp may lag this link's own by at most this (10 us units = 60 s).
 NEW_STREAM_WINDOW = 6000 * 1000
-#: Streams (link id, sysid, compid) one link tracks at most; one link has one or two senders, so a
-#: full table means a key holder forging identities (the fuzz campaign grew it to ~130,000).
+#: Streams (link id, sysid, compid) one link tracks at most (the oldest is forgotten); one link has
+#: one or two senders, so a full table means a key holder forging identities (the fuzz campaign grew
+#: an unbounded table by ~4 MB per million frames).
 MAX_STREAMS = 64
 #: Link ids (the signature's link byte) of the bridge's three kinds of link.
 LINK_ID_AUTOPILOT, LINK_ID_GROUND, LINK_ID_RADIO = 0, 1, 2
@@ -146,8 +147,13 @@ class LinkSigning:
         if last is not None:
             if ts <= last:
                 return False
-        elif ts + NEW_STREAM_WINDOW < self.timestamp or len(self.streams) >= MAX_STREAMS:
-            return False  # too old, or the table is full (ArduPilot refuses too: a bounded table)
+        elif ts + NEW_STREAM_WINDOW < self.timestamp:
+            return False
+        elif len(self.streams) >= MAX_STREAMS:
+            # Full: forget the oldest stream rather than refuse the new one (ArduPilot refuses,
+            # which lets a key holder forging identities lock the real peer out; only key holders
+            # can add streams here, as the signature is checked first).
+            del self.streams[next(iter(self.streams))]
         self.streams[stream] = ts
         return True
 

@@ -123,9 +123,13 @@ def test_a_signed_decoder_drops_unsigned_wrong_key_and_replayed_frames():
 def test_a_link_tracks_a_bounded_number_of_signing_streams():
     rx = signing.LinkSigning(KEY, 0, require=True)
     tx = signing.LinkSigning(KEY, 4)
-    ok = [rx.accept(tx.sign(_frame(_arm(), sysid, 1))) for sysid in range(signing.MAX_STREAMS + 10)]
-    assert ok == [True] * signing.MAX_STREAMS + [False] * 10 and len(rx.streams) == signing.MAX_STREAMS
-    assert rx.accept(tx.sign(_frame(_arm(), 0, 1)))  # a known stream goes on
+    peer = tx.sign(_frame(_arm(), 200, 1))
+    assert rx.accept(peer)
+    for sysid in range(signing.MAX_STREAMS + 10):  # a key holder forging identities
+        assert rx.accept(tx.sign(_frame(_arm(), sysid, 1)))
+    assert len(rx.streams) == signing.MAX_STREAMS
+    assert rx.accept(tx.sign(_frame(_arm(), 200, 1)))  # the real peer is not locked out
+    assert not rx.accept(tx.sign(_frame(_arm(), 0, 1))[:-1] + b"\0")  # and a bad signature still fails
 
 
 # ---- the signed autopilot link --------------------------------------------------------------
