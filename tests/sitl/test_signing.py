@@ -129,7 +129,9 @@ def test_a_link_tracks_a_bounded_number_of_signing_streams():
         assert rx.accept(tx.sign(_frame(_arm(), sysid, 1)))
     assert len(rx.streams) == signing.MAX_STREAMS
     assert rx.accept(tx.sign(_frame(_arm(), 200, 1)))  # the real peer is not locked out
-    assert not rx.accept(tx.sign(_frame(_arm(), 0, 1))[:-1] + b"\0")  # and a bad signature still fails
+    forged = bytearray(tx.sign(_frame(_arm(), 0, 1)))
+    forged[-1] ^= 0xFF
+    assert not rx.accept(bytes(forged))  # and a bad signature still fails
 
 
 # ---- the signed autopilot link --------------------------------------------------------------
