@@ -43,7 +43,7 @@ from dataclasses import asdict
 from typing import Callable
 
 from bridge.run.loop import RunRefused
-from bridge.sitl import codec
+from bridge.sitl import codec, signing
 
 _ANSWERS = (codec.SYNC_DONE,)
 _LEAVING = (codec.SYNC_FAILED, codec.SYNC_BYE)
@@ -73,7 +73,8 @@ def config_digest(scenario, uav: int) -> int:
     sc = scenario
     s = asdict(sc.sitl)
     for k in ("external_planners", "external_timeout_s", "external_step_timeout_s", "ground_port", "radio_port",
-              "mock_base_port", "autopilots", "land_at_end", "ground_telemetry", "radio"):
+              "mock_base_port", "autopilots", "land_at_end", "ground_telemetry", "radio",
+              "signing"):  # the key file's path may differ per host; a different key cannot connect at all
         s.pop(k, None)
     key = {"seed": sc.seed, "dt": sc.dt_s, "field": sc.field_size_m, "uav": asdict(sc.uav), "uav_id": uav,
            "planner": asdict(sc.planner), "sitl": s}
@@ -298,6 +299,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         client = VehicleClient(link, clock, ccfg)
         ground = connect(ground_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
         radio = connect(radio_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
+        signing.sign_planner_links(signing.scenario_key(sc), link, ground, radio)
         node = PlannerNode(core, client, ground, radio, origin,
                            NodeConfig(s.setpoint_rate_hz, lockstep=True, marker_timeout_s=s.external_step_timeout_s))
         node.hello()
