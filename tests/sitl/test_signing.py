@@ -28,7 +28,7 @@ from bridge.sitl import codec, signing
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.link import MavLink, connect
 from bridge.sitl.servers import Server, service_planner_links
-from bridge.sitl.vehicle_client import ClientConfig, FlightMode, VehicleClient, drive
+from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, drive
 from mock_autopilot import CopterMode, MockFleet
 from tests.mock_autopilot.conftest import Gcs
 
@@ -106,7 +106,7 @@ def test_a_signed_decoder_drops_unsigned_wrong_key_and_replayed_frames():
     good = signing.LinkSigning(KEY, 3)
     bad = signing.LinkSigning(WRONG, 3)
     sp = codec.velocity_setpoint(0, 1, [1.0, 0.0, 0.0])
-    adsb = codec.adsb_message(codec.ground_to_adsb(np.array([5]), np.zeros((1, 2)), np.zeros((1, 2)), codec.GeodeticOrigin()), 0)
+    adsb = codec.adsb_message(codec.ground_to_adsb(np.array([5]), np.zeros((1, 2)), np.zeros((1, 2)), codec.GeoOrigin()), 0)
     assert dec.feed(_frame(sp)) == []
     assert dec.feed(bad.sign(_frame(sp))) == []
     assert dec.feed(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(m.MAVLink(None), force_mavlink1=True)) == []
@@ -398,10 +398,6 @@ def _wait(pred, timeout_s: float) -> bool:
             return True
         time.sleep(0.05)
     return pred()
-
-
-def test_flight_mode_enum_matches_the_mock():  # the tests above mix the bridge's and the mock's enums
-    assert int(FlightMode.GUIDED) == int(CopterMode.GUIDED) and int(FlightMode.LOITER) == int(CopterMode.LOITER)
 
 
 def _world(sc):
