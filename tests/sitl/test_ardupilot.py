@@ -242,3 +242,23 @@ def test_a_sitl_killed_mid_run_is_a_lost_uav_and_the_others_land(tmp_path):
     assert any("arducopter 1 exited" in e for e in r.extra["events"]), r.extra["events"]
     assert not any("landing UAV 0" in e for e in r.extra["events"]), r.extra["events"]
     assert r.extra["uav_steps_alive"][0] == 40 and r.extra["uav_steps_alive"][1] < 40
+
+
+@needs_bin
+def test_a_signed_run_against_ardupilot_signs_the_autopilot_links(tmp_path):
+    from pymavlink import mavutil
+
+    key = tmp_path / "survnet.key"
+    assert main(["keys", "new", str(key)]) == 0
+    out = tmp_path / "run"
+    sc = scenario_from_dict(_scenario(1, 15, ardupilot={"binary": BIN, "defaults": _defaults()},
+                                      signing={"key_file": str(key)}))
+    r = run_sitl(sc, out_dir=out)
+    assert r.steps_done == 15 and not r.partial and not r.extra["events"], r.extra
+    log = mavutil.mavlink_connection(str(out / "tlogs" / "uav0.tlog"), dialect="ardupilotmega")
+    signed = []
+    while (m := log.recv_match(type="HEARTBEAT")) is not None:
+        if m.get_srcSystem() == 1 and m.type == mavutil.mavlink.MAV_TYPE_QUADROTOR:
+            signed.append(bool(m.get_header().incompat_flags & mavutil.mavlink.MAVLINK_IFLAG_SIGNED))
+    # ArduPilot took the key (SETUP_SIGNING on SERIAL0 at start-up) and signs from then on
+    assert len(signed) > 10 and all(signed[-10:]), signed
