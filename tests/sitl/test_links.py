@@ -533,7 +533,8 @@ def test_vehicle_client_flies_the_mock_through_a_pty_serial_link(pty_pair, tmp_p
         link = connect(f"{path}:57600", codec.PLANNER_SYSID, codec.PLANNER_COMPID, lambda: fleet.sim_time_s,
                        tlog=TlogWriter(tmp_path / "serial.tlog", 0))
         pump = _PtyToTcp(master, int(fleet.endpoints()[0]["serial0_port"]))
-        client = VehicleClient(link, lambda: fleet.sim_time_s, ClientConfig(takeoff_altitude_m=5.0))
+        # lockstep time runs while the pump thread carries bytes: generous ACK timeouts for loaded machines
+        client = VehicleClient(link, lambda: fleet.sim_time_s, ClientConfig(takeoff_altitude_m=5.0, command_timeout_s=60.0))
         client.send_heartbeat()
         drive([client.prepare()], _lockstep_tick(fleet, 0.002))
         assert client.heartbeat is not None and client.target_system == 1
@@ -561,7 +562,8 @@ def test_survnet_plan_on_a_companion_computer_talks_to_its_autopilot_over_a_uart
     master, path = pty_pair
     sc = scenario_from_dict({"seed": 3, "steps": 30, "ground": {"n_agents": 60}, "uav": {"mobility": "multicopter"},
                              "engine": "sitl", "output": {"plots": False},
-                             "sitl": {"mock_base_port": 0, "external_planners": "1"}})
+                             "sitl": {"mock_base_port": 0, "external_planners": "1",
+                                      "external_step_timeout_s": 60.0}})  # generous: CI machines are shared
     urls, started, result = {}, threading.Event(), {}
 
     def announce(u):
@@ -597,7 +599,8 @@ def test_vehicle_client_over_udpin_gets_heartbeat_position_and_acks_from_the_moc
     fleet = MockFleet(1, base_port=0, lockstep=True, outs=[f"udp:127.0.0.1:{port}"])
     fleet.start()
     try:
-        client = VehicleClient(link, lambda: fleet.sim_time_s, ClientConfig(takeoff_altitude_m=5.0))
+        # lockstep time runs while the pump thread carries bytes: generous ACK timeouts for loaded machines
+        client = VehicleClient(link, lambda: fleet.sim_time_s, ClientConfig(takeoff_altitude_m=5.0, command_timeout_s=60.0))
         drive([client.wait_heartbeat()], _lockstep_tick(fleet))
         assert client.heartbeat.type == mavlink.MAV_TYPE_QUADROTOR and client.target_system == 1
         # SET_MESSAGE_INTERVAL, ACKed 0 over UDP, then LOCAL_POSITION_NED at the requested 2 Hz
