@@ -15,6 +15,7 @@ import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
+from bridge.run.checkpoint import CHECKPOINT_NAME
 from bridge.run.loop import RunRefused
 from planner import import_problem
 
@@ -97,6 +98,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"survnet: error: {args.scenario}: planner.kind: {problem}", file=sys.stderr)
         return EXIT_USAGE
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
+    from bridge import outdir
+
+    try:
+        prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume)
+    except outdir.OutDirError as exc:
+        print(f"survnet: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if prepared.complete:
+        print(f"nothing to do: {out_dir} holds this run, complete (summary.json)")
+        return EXIT_OK
     from bridge.view.cli import start_live
 
     try:
@@ -104,12 +115,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (OSError, OverflowError) as exc:
         print(f"survnet: error: --live-port {args.live_port}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    checkpoint = _start_folder(out_dir, scenario, prepared)
     on_step = live.publish if live is not None else None
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
     try:
         result = run_scenario(scenario, out_dir=out_dir, progress=bar, on_step=on_step,
-                              announce=_announcer(args, scenario, out_dir))
+                              announce=_announcer(args, scenario, out_dir), checkpoint=checkpoint,
+                              resume=prepared.resume)
     except RunRefused as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -118,21 +131,66 @@ def cmd_run(args: argparse.Namespace) -> int:
         if live is not None:
             live.close()
         signal.signal(signal.SIGTERM, previous)
-    from bridge.outputs import write_outputs
-
     extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
-    summary = write_outputs(out_dir, scenario, result, scenario.steps, extra)
+    try:
+        summary = _write_uninterrupted(out_dir, scenario, result, extra)
+    except OSError as exc:
+        print(f"survnet: error: writing the outputs to {out_dir}: {exc}; no summary.json was written "
+              f"(the folder is incomplete){'; --resume writes them again' if checkpoint else ''}", file=sys.stderr)
+        return EXIT_FAILED
+    if not result.partial:  # complete: summary.json is the marker now, the checkpoint is not needed
+        (out_dir / CHECKPOINT_NAME).unlink(missing_ok=True)
     stats = summary["statistics"]
     failure = (result.extra or {}).get("failure")
     state = "PARTIAL (failed)" if failure else "PARTIAL (interrupted)" if result.partial else "done"
     print(f"{state}: {result.steps_done} steps in {result.wall_time_s:.1f} s -> {out_dir}")
     if stats:
-        print("  " + ", ".join(f"{k}={v:.3f}" for k, v in stats.items()))
+        print("  " + ", ".join(f"{k}={v:.3f}" if v is not None else f"{k}=null" for k, v in stats.items()))
     _print_faults(result.extra or {})
+    for event in result.checkpoint.get("events", []):
+        print(f"  checkpoint: {event}")
     if failure:
         print(f"survnet: error: run failed {failure}; what was computed is in {out_dir} (partial)", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_INTERRUPTED if result.partial else EXIT_OK
+
+
+def _start_folder(out_dir: Path, scenario: Scenario, prepared):
+    """Make the run's folder (emptied with --force, temporaries of a killed process removed) and
+    its checkpointer (None with ``output.checkpoint_steps: 0``). The last step before the run."""
+    from bridge import outdir
+    from bridge.run.checkpoint import Checkpointer
+    from bridge.run.files import remove_temporaries
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if prepared.empty_first:
+        outdir.empty_folder(out_dir)
+    remove_temporaries(out_dir)
+    if prepared.resume is not None:
+        mode = "by snapshot" if scenario.engine == "inprocess" else "by replay from step 0 (lockstep)"
+        print(f"resuming {out_dir} from step {prepared.resume.step} {mode}", flush=True)
+    every = scenario.output.checkpoint_steps
+    return Checkpointer(out_dir / CHECKPOINT_NAME, every, outdir.identity_of(scenario)) if every else None
+
+
+def _write_uninterrupted(out_dir: Path, scenario: Scenario, result, extra) -> dict:
+    """write_outputs with Ctrl-C and SIGTERM held until it is done: a second interrupt while
+    writing must not leave one run's summary.json beside another's files (or half of either)."""
+    from bridge.outputs import write_outputs
+
+    held: list[int] = []
+
+    def hold(signum, frame):  # noqa: ARG001
+        if not held:
+            print("survnet: still writing the outputs; stopping when they are complete", file=sys.stderr, flush=True)
+        held.append(signum)
+
+    previous = {sig: signal.signal(sig, hold) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return write_outputs(out_dir, scenario, result, scenario.steps, extra)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _print_faults(extra: dict) -> None:
@@ -280,7 +338,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario YAML file, e.g. scenarios/paper_boids.yaml")
     run.add_argument("--steps", type=int, help="number of steps (default: the scenario's)")
     run.add_argument("--seed", type=int, help="the run's single seed (default: the scenario's)")
-    run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>)")
+    run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>); "
+                                   "must be missing or empty unless --force or --resume")
+    again = run.add_mutually_exclusive_group()
+    again.add_argument("--force", action="store_true", help="empty a non-empty --out first, then run")
+    again.add_argument("--resume", action="store_true",
+                       help="continue the run in --out from its last checkpoint (output.checkpoint_steps); "
+                            "nothing to do if it is complete")
     run.add_argument("--engine", help="inprocess (default) or sitl (MAVLink, bundled mocks or --autopilot)")
     run.add_argument("--autopilot", metavar="URL[,URL...]",
                      help="sitl: external autopilots, one link URL per UAV: tcp:HOST:PORT, udpin:HOST:PORT, "

@@ -14,7 +14,8 @@ from bridge.run.result import RunResult
 
 
 def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int], None] | None = None,
-                 on_step=None, announce: Callable[[dict], None] | None = None) -> RunResult:
+                 on_step=None, announce: Callable[[dict], None] | None = None, checkpoint=None,
+                 resume=None) -> RunResult:
     """Run ``scenario`` (all its steps) with the engine it names.
 
     Args:
@@ -22,6 +23,8 @@ def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int]
         progress: called with the number of steps just completed.
         on_step: ``(t, ground_xy, uav_xy, metrics)`` after each step (must not block).
         announce: sitl with external planners: gets the URLs each must be given.
+        checkpoint, resume: a :class:`~bridge.run.checkpoint.Checkpointer` and a loaded
+            :class:`~bridge.run.checkpoint.Checkpoint` (``survnet run --resume``), or None.
 
     Raises:
         bridge.run.loop.RunRefused: the run could not start as asked (nothing to keep).
@@ -31,7 +34,8 @@ def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int]
         # worker never needs
         from bridge.sitl.engine import run_sitl
 
-        return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step)
+        return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step,
+                        checkpoint=checkpoint, resume=resume)
     from bridge.inprocess import run_inprocess
 
-    return run_inprocess(scenario, progress=progress, on_step=on_step)
+    return run_inprocess(scenario, progress=progress, on_step=on_step, checkpoint=checkpoint, resume=resume)

@@ -31,7 +31,7 @@ import numpy as np
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
-from bridge.run.core import PlannerCore, broadcast_wire, build_planner, command_wire
+from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, command_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import run_loop
 from bridge.run.result import RunResult
@@ -137,8 +137,8 @@ class TruthObservation:
             heard = agents_in_range(ground.position_m, own_xy[i], r)
             views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[heard],
                                          ground.velocity_m_s[heard], self.ground_ids[heard], r, sc.field_size_m, dt))
-        broadcasts = [p.broadcast(v) for p, v in zip(self.planners, views)]
-        return [p.decide(make_observation(views[i], _deliver(broadcasts, own_xy, i, r)))
+        broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
+        return [call_planner(i, p, "decide", make_observation(views[i], _deliver(broadcasts, own_xy, i, r)))
                 for i, p in enumerate(self.planners)]
 
 
@@ -176,7 +176,13 @@ class LinkObservation:
 
 
 class InProcessEngine:
-    """Vehicles + observation, stepped by :func:`bridge.run.loop.run_loop` (see the module doc)."""
+    """Vehicles + observation, stepped by :func:`bridge.run.loop.run_loop` (see the module doc).
+
+    Resumable by snapshot: the engine object is its whole state (vehicles, planners, trackers,
+    telemetry and radio queues, their Generators), so :meth:`snapshot` gives itself to pickle.
+    """
+
+    resume_mode = "snapshot"
 
     def __init__(self, scenario, streams: RunStreams) -> None:
         start = start_positions(scenario)
@@ -192,6 +198,19 @@ class InProcessEngine:
 
     def start(self) -> None:
         """Nothing to bring up: the vehicles start airborne at their corners."""
+
+    def snapshot(self) -> "InProcessEngine":
+        """The state a checkpoint pickles: the engine itself (pickled together with the streams)."""
+        return self
+
+    def restore(self, state: "InProcessEngine") -> None:
+        """Take over a snapshot's state (the scenario stays this run's own, equal in every number)."""
+        self.__dict__.update({k: v for k, v in vars(state).items() if k != "sc"})
+
+    def planners(self) -> list:
+        """Each UAV's planner object (to name one that cannot be pickled)."""
+        obs = self.observation
+        return list(obs.planners) if isinstance(obs, TruthObservation) else [c.planner for c in obs.cores]
 
     def step(self, t: int, ground) -> np.ndarray:
         """Observe and decide from one snapshot, then fly ``dt``; ``(U,)`` speed genes."""
@@ -222,7 +241,9 @@ class InProcessEngine:
 
 
 def run_inprocess(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
-                  on_step=None) -> RunResult:
-    """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`."""
+                  on_step=None, checkpoint=None, resume=None) -> RunResult:
+    """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`
+    (``checkpoint``/``resume``: :mod:`bridge.run.checkpoint`)."""
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
-    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, progress, on_step)
+    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, progress, on_step,
+                    checkpoint=checkpoint, resume=resume)

@@ -1,17 +1,30 @@
-"""A run's output folder: metrics.csv, summary.json, trajectories.npz and the paper's figures."""
+"""A run's output folder: metrics.csv, summary.json, trajectories.npz and the paper's figures.
+
+Outputs cannot lie: :func:`write_outputs` first removes ``summary.json`` (the marker of a complete
+folder), writes every other file to a temporary name and renames it into place
+(:mod:`bridge.run.files`), and writes ``summary.json`` last. A folder with a ``summary.json`` holds
+one run's files only; a write cut short (SIGKILL, full disk) leaves no ``summary.json`` and the
+old version or nothing under every other name, never half a file. ``summary.json`` is strict
+JSON: a value that is not finite (NaN, inf) is written as ``null``.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import math
 import os
 import platform
+import shutil
+import tempfile
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
 from bridge.config import Scenario, scenario_to_dict
+from bridge.run.files import atomic_file
 from bridge.run.result import RunResult
 from groundsim.metrics import paper_statistics
 
@@ -47,7 +60,7 @@ def metrics_header(n_uavs: int) -> list[str]:
 def write_metrics_csv(path: Path, result: RunResult) -> None:
     """One row per step: step, components, top-3 sizes, coverage, each UAV's active speed gene (m/s)."""
     n_uavs = result.uav_speed_gene.shape[1] if result.uav_speed_gene.ndim == 2 else 0
-    with open(path, "w", newline="") as fh:
+    with atomic_file(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(metrics_header(n_uavs))
         for t in range(result.steps_done):
@@ -109,29 +122,90 @@ def build_summary(scenario: Scenario, result: RunResult, steps_requested: int, e
     }
 
 
+#: Files derived from a run's outputs by other commands: stale once the outputs are rewritten.
+DERIVED = ("view.html",)
+
+
+def strict_json(obj):
+    """``obj`` with every non-finite float (NaN, inf; numpy's too) replaced by None (JSON ``null``)."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def dump_summary(summary: dict) -> str:
+    """summary.json's text: strict JSON (``allow_nan=False`` after :func:`strict_json`)."""
+    return json.dumps(strict_json(summary), indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def _unmark(out_dir: Path) -> list[str]:
+    """Remove summary.json (the folder is incomplete from now) and what was derived from the old
+    outputs; returns the figures the old summary listed, so figures not redrawn do not linger."""
+    old_figures: list[str] = []
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        old_figures = [str(f) for f in json.loads((out_dir / "summary.json").read_text()).get("figures", [])]
+    (out_dir / "summary.json").unlink(missing_ok=True)
+    for name in DERIVED + tuple(Path(f).name for f in old_figures):
+        (out_dir / name).unlink(missing_ok=True)
+    return old_figures
+
+
+def _write_trajectories(path: Path, scenario: Scenario, result: RunResult) -> None:
+    with atomic_file(path, "wb") as fh:
+        np.savez_compressed(
+            fh,
+            ground_xy=result.ground_xy.astype(np.float32),
+            uav_xy=result.uav_xy.astype(np.float32),
+            step=result.record_steps.astype(np.int64),
+            record_stride=np.int64(scenario.output.record_stride),
+            radio_range_m=np.float64(scenario.uav.radio_range_m),
+            ground_link_range_m=np.float64(scenario.network.ground_link_range_m),
+            field_size_m=np.float64(scenario.field_size_m),
+        )
+
+
+def _write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[str]:
+    """The figures, drawn in a temporary folder and renamed into place one by one."""
+    from bridge import plots  # matplotlib import is slow: only when figures are wanted
+
+    tmp = Path(tempfile.mkdtemp(prefix=".figures.tmp-", dir=out_dir))
+    try:
+        names = plots.write_figures(tmp, scenario, result)
+        for name in names:
+            os.replace(tmp / name, out_dir / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return names
+
+
 def write_outputs(out_dir: Path, scenario: Scenario, result: RunResult, steps_requested: int,
                   extra: dict | None = None) -> dict:
-    """Write every output file of a run into ``out_dir`` (created if needed). Returns the summary."""
+    """Write every output file of a run into ``out_dir`` (created if needed). Returns the summary.
+
+    Order (see the module doc): summary.json removed, each file written atomically, summary.json
+    last. Raises OSError when a file cannot be written; the files not yet replaced keep their
+    old contents and there is no summary.json.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
+    _unmark(out_dir)
     write_metrics_csv(out_dir / "metrics.csv", result)
-    np.savez_compressed(
-        out_dir / "trajectories.npz",
-        ground_xy=result.ground_xy.astype(np.float32),
-        uav_xy=result.uav_xy.astype(np.float32),
-        step=result.record_steps.astype(np.int64),
-        record_stride=np.int64(scenario.output.record_stride),
-        radio_range_m=np.float64(scenario.uav.radio_range_m),
-        ground_link_range_m=np.float64(scenario.network.ground_link_range_m),
-        field_size_m=np.float64(scenario.field_size_m),
-    )
+    _write_trajectories(out_dir / "trajectories.npz", scenario, result)
     summary = build_summary(scenario, result, steps_requested, extra)
+    if result.checkpoint:
+        summary["checkpoint"] = result.checkpoint
     figures: list[str] = []
     if scenario.output.plots and result.steps_done > 0:
-        from bridge import plots  # matplotlib import is slow: only when figures are wanted
-
-        figures = plots.write_figures(out_dir, scenario, result)
+        figures = _write_figures(out_dir, scenario, result)
     summary["figures"] = figures
-    tmp = out_dir / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, out_dir / "summary.json")
-    return summary
+    text = dump_summary(summary)
+    with atomic_file(out_dir / "summary.json", "w") as fh:
+        fh.write(text)
+    return strict_json(summary)

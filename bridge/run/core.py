@@ -19,6 +19,24 @@ from planner.tracking import GroundTracker, TrackerParams
 from planner.types import Decision, LocalView, UavBroadcast, make_local_view, make_observation
 
 
+class PlannerError(RuntimeError):
+    """A planner raised; the message names the UAV, the planner's class, the call and the error."""
+
+
+def call_planner(uav_id: int, planner, method: str, arg):
+    """``planner.<method>(arg)``; an exception becomes a :class:`PlannerError` naming the planner.
+
+    A user's planner is code survnet does not know: the run's failure line must say whose it was.
+    """
+    try:
+        return getattr(planner, method)(arg)
+    except Exception as exc:
+        cls = type(planner)
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        raise PlannerError(f"UAV {uav_id}'s planner {cls.__module__}:{cls.__qualname__}.{method} raised "
+                           f"{type(exc).__name__}{': ' + text if text else ''}") from exc
+
+
 class PlannerCore:
     """A planner plus its ground tracker, fed with decoded link inputs.
 
@@ -59,11 +77,11 @@ class PlannerCore:
 
     def broadcast(self, view: LocalView) -> UavBroadcast:
         """This step's radio message (the planner's own choice of content)."""
-        return self.planner.broadcast(view)
+        return call_planner(self.uav_id, self.planner, "broadcast", view)
 
     def decide(self, view: LocalView, received: list[UavBroadcast]) -> Decision:
         """The planner's decision from the view and the broadcasts received this step."""
-        return self.planner.decide(make_observation(view, received))
+        return call_planner(self.uav_id, self.planner, "decide", make_observation(view, received))
 
 
 def build_planner(section, rng: np.random.Generator):

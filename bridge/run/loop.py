@@ -14,6 +14,11 @@ Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the sam
 a failure's one-line reason is ``extra["failure"]`` (with where: ``at step T: ...``) and
 ``extra["error"]`` (the exception alone). :class:`RunRefused` (the run could not start
 as asked, e.g. external planners that never came) is raised instead, with nothing to keep.
+
+Checkpoints and resume (:mod:`bridge.run.checkpoint`): with a :class:`Checkpointer`, the loop
+writes its whole state after start-up, every ``every_steps`` steps and after the last step; with a
+loaded :class:`Checkpoint` it resumes as the engine's ``resume_mode`` allows (``"snapshot"``:
+restore and go on; ``"replay"``: re-run from step 0, check the replayed rows, go on; ``None``: refused).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from bridge.run.checkpoint import Checkpoint, Checkpointer
 from bridge.run.result import RunRecorder, RunResult
 from bridge.run.streams import RunStreams
 from groundsim import boids
@@ -38,7 +44,11 @@ class RunFailed(RuntimeError):
 
 
 class Engine(Protocol):
-    """What the step loop needs of an engine (see the module doc for the order of calls)."""
+    """What the step loop needs of an engine (see the module doc for the order of calls).
+
+    Checkpoints also read ``resume_mode`` (``"snapshot"``, ``"replay"`` or None; absent = None) and,
+    for ``"snapshot"``, call ``snapshot()`` (a picklable state) and ``restore(state)``.
+    """
 
     def start(self) -> None:
         """Bring the vehicles to the start of the mission (sitl: connect, arm, take off)."""
@@ -69,7 +79,8 @@ OnStep = Callable[[int, np.ndarray, np.ndarray, StepMetrics], None]
 
 
 def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = None,
-             progress: Callable[[int], None] | None = None, on_step: OnStep | None = None) -> RunResult:
+             progress: Callable[[int], None] | None = None, on_step: OnStep | None = None,
+             checkpoint: Checkpointer | None = None, resume: Checkpoint | None = None) -> RunResult:
     """Run ``engine`` for ``steps`` steps of ``scenario`` (default: its own) through the one loop.
 
     Args:
@@ -77,29 +88,53 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         progress: called with the number of steps just completed (a progress bar).
         on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
             counted from 1 as the rows of metrics.csv (the live view); it must not block.
+        checkpoint: writes the loop's state to the run folder (None: no checkpoints).
+        resume: a checkpoint of this run to continue from (see the module doc).
 
     Returns:
         The :class:`RunResult`; partial after an interrupt or a failure (``extra["failure"]``).
 
     Raises:
-        RunRefused: the engine could not start as asked.
+        RunRefused: the engine could not start as asked, or cannot resume.
     """
     sc = scenario
     steps = sc.steps if steps is None else steps
     gp = sc.ground
     ground = boids.initial_state(gp, streams.ground_init)
     rec = RunRecorder(steps, gp.n_agents, sc.uav.n_uavs, sc.output.record_stride)
+    mode = getattr(engine, "resume_mode", None)
+    if resume is not None and mode is None:
+        engine.close()
+        raise RunRefused("this engine cannot resume (external autopilots or planners fly in real time)")
+    if checkpoint is not None and mode is None:
+        checkpoint.off("checkpoints off: external autopilots or planners cannot be resumed")
+    t0, replay_to = 0, 0
+    if resume is not None and mode == "snapshot":
+        t0, rec, ground, streams = resume.step, resume.recorder, resume.ground, resume.streams
+        engine.restore(resume.engine)
+    elif resume is not None:
+        replay_to = resume.step
+    if resume is not None and checkpoint is not None:
+        checkpoint.resumed = {"from_step": resume.step, "mode": mode}
     link_range_m, radio_range_m = sc.network.ground_link_range_m, sc.uav.radio_range_m
     partial, failure, error, started = False, None, None, False
     try:
         engine.start()
         started = True
-        for t in range(steps):
+        if t0 == 0 and replay_to == 0 and checkpoint is not None:
+            checkpoint.save(0, rec, ground, streams, engine)  # marks the folder as this run's at once
+        if t0 and progress is not None:
+            progress(t0)
+        for t in range(t0, steps):
             rec.speed_gene[t] = engine.step(t, ground)
             ground = boids.step(ground, gp, streams.ground_motion)
             uav_xy = engine.truth_xy()
             m = step_metrics(ground.position_m, uav_xy[engine.relays()], link_range_m, radio_range_m)
             rec.record(t, m, ground.position_m, uav_xy)
+            if t + 1 == replay_to:
+                _check_replay(rec, ground, resume, checkpoint)
+            if checkpoint is not None and t + 1 > replay_to and checkpoint.due(t + 1, steps):
+                checkpoint.save(t + 1, rec, ground, streams, engine)
             if on_step is not None:
                 on_step(t + 1, ground.position_m, uav_xy, m)
             if progress is not None:
@@ -122,7 +157,26 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     extra = engine.extra(rec.done)
     if failure is not None:
         extra["failure"], extra["error"] = failure, error
-    return rec.result(partial, extra=extra)
+    result = rec.result(partial, extra=extra)
+    if checkpoint is not None:
+        result.checkpoint = checkpoint.info()
+    return result
+
+
+def _check_replay(rec: RunRecorder, ground, resume: Checkpoint, checkpoint: Checkpointer | None) -> None:
+    """A replay reached the checkpoint's step: its rows and ground state must be the checkpoint's.
+
+    A difference is an event, not a failure: the folder is rewritten from this replay alone, so
+    its files stay one consistent run; the event says the earlier process computed other numbers.
+    """
+    saved, now = resume.recorder.rows(resume.step), rec.rows(resume.step)
+    same = all(np.array_equal(saved[k], now[k]) for k in now)
+    same = same and np.array_equal(resume.ground.position_m, ground.position_m)
+    if checkpoint is not None:
+        checkpoint.resumed["replay_matches_checkpoint"] = bool(same)
+        if not same:
+            checkpoint.events.append(f"step {resume.step}: the replay differs from the checkpoint; "
+                                     "the outputs are the replay's")
 
 
 def one_line(exc: BaseException) -> str:

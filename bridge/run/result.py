@@ -25,6 +25,7 @@ class RunResult:
     ground_xy: np.ndarray  # (T_rec, N, 2) float32
     uav_xy: np.ndarray  # (T_rec, U, 2) float32
     extra: dict = field(default_factory=dict)
+    checkpoint: dict = field(default_factory=dict)  # checkpoints written / resumed from (summary.json)
 
 
 class RunRecorder:
@@ -44,7 +45,37 @@ class RunRecorder:
         self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
         self.speed_gene = np.zeros((steps, n_uavs))
         self.done = 0
+        self.elapsed_before_s = 0.0  # wall time of the steps kept from an earlier process (resume)
         self._start = time.perf_counter()
+
+    def __getstate__(self) -> dict:
+        """Only the rows recorded so far: a checkpoint's size grows with the steps done, not the plan."""
+        done, n_kept = self.done, self.done // self.stride
+        return {"stride": self.stride, "done": done, "steps": len(self.speed_gene),
+                "elapsed_s": self.elapsed_before_s + time.perf_counter() - self._start,
+                "ground": self._ground[:n_kept].copy(), "uav": self._uav[:n_kept].copy(),
+                "n_rec": len(self._ground), "cols": {k: v[:done].copy() for k, v in self._cols.items()},
+                "speed_gene": self.speed_gene[:done].copy()}
+
+    def __setstate__(self, state: dict) -> None:
+        """Reallocate the full-size arrays of the plan and put the recorded rows back."""
+        done, n_kept = state["done"], len(state["ground"])
+        self.stride, self.done = state["stride"], done
+        self._ground = np.zeros((state["n_rec"], *state["ground"].shape[1:]), dtype=np.float32)
+        self._uav = np.zeros((state["n_rec"], *state["uav"].shape[1:]), dtype=np.float32)
+        self._ground[:n_kept], self._uav[:n_kept] = state["ground"], state["uav"]
+        self._cols = {k: np.zeros(state["steps"], dtype=np.int64) for k in self.METRICS}
+        for k, v in state["cols"].items():
+            self._cols[k][:done] = v
+        self.speed_gene = np.zeros((state["steps"], state["speed_gene"].shape[1]))
+        self.speed_gene[:done] = state["speed_gene"]
+        self.elapsed_before_s = state["elapsed_s"]
+        self._start = time.perf_counter()
+
+    def rows(self, done: int | None = None) -> dict[str, np.ndarray]:
+        """The per-step rows of the first ``done`` steps (default: all recorded): metrics and genes."""
+        done = self.done if done is None else done
+        return {**{k: v[:done] for k, v in self._cols.items()}, "speed_gene": self.speed_gene[:done]}
 
     def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
         """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
@@ -63,7 +94,7 @@ class RunRecorder:
         return RunResult(
             steps_done=done,
             partial=partial or done < len(self.speed_gene),
-            wall_time_s=time.perf_counter() - self._start,
+            wall_time_s=self.elapsed_before_s + time.perf_counter() - self._start,
             uav_speed_gene=self.speed_gene[:done],
             record_steps=np.arange(1, n_kept + 1) * self.stride,
             ground_xy=self._ground[:n_kept],

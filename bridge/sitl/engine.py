@@ -519,7 +519,14 @@ class SitlRun:
 
 
 class SitlEngine:
-    """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`."""
+    """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`.
+
+    Resumable by replay only, and only against the bundled mocks in lockstep: the run's state is
+    spread over sockets, the mock fleet and the nodes' state machines, but the engine is its only
+    clock, so the same seed re-flies the same steps (:mod:`bridge.run.checkpoint`). External
+    autopilots, ArduPilot SITL and external planners fly in real time or in other processes:
+    ``resume_mode`` is None there.
+    """
 
     def __init__(self, scenario, streams: RunStreams, out_dir: Path | None = None, faults: Faults | None = None,
                  announce: Callable[[dict], None] | None = None) -> None:
@@ -527,6 +534,9 @@ class SitlEngine:
         self.run = SitlRun(scenario, out_dir, faults, announce, streams)
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
+        s = scenario.sitl
+        lockstep = not (s.autopilots or s.ardupilot.binary or s.external_planners)
+        self.resume_mode = "replay" if lockstep else None
 
     def start(self) -> None:
         """Start the autopilots, the ground station and the radio; prepare every planner."""
@@ -592,7 +602,7 @@ class SitlEngine:
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
              out_dir: Path | None = None, faults: Faults | None = None,
-             announce: Callable[[dict], None] | None = None, on_step=None):
+             announce: Callable[[dict], None] | None = None, on_step=None, checkpoint=None, resume=None):
     """Run ``scenario`` through the sitl engine and the one step loop (:func:`bridge.run.loop.run_loop`).
 
     Args:
@@ -601,6 +611,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
         on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
             :func:`bridge.inprocess.run_inprocess`).
+        checkpoint, resume: checkpoints and ``--resume`` (:mod:`bridge.run.checkpoint`; by replay).
 
     Raises:
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
@@ -610,4 +621,4 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     """
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
     engine = SitlEngine(scenario, streams, out_dir, faults, announce)
-    return run_loop(scenario, engine, streams, steps, progress, on_step)
+    return run_loop(scenario, engine, streams, steps, progress, on_step, checkpoint=checkpoint, resume=resume)

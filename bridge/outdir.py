@@ -1,0 +1,144 @@
+"""``survnet run --out DIR``: checked before the run, never reused silently.
+
+:func:`prepare` decides, writing nothing, what a run may do with its folder:
+
+* missing or empty: the run writes there (after a probe shows it can be created and written);
+* not empty: refused, unless ``--force`` (emptied just before the run starts) or ``--resume``;
+* ``--resume``: a folder whose ``summary.json`` says complete is left alone (nothing to do); a
+  folder with a ``checkpoint.pkl`` of the same run continues from it; anything else is refused:
+  another scenario, seed or number of steps (the resolved scenarios are compared), no checkpoint,
+  or an engine that cannot resume (external autopilots, ArduPilot SITL, external planners).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from bridge.config import Scenario, scenario_to_dict
+from bridge.outputs import package_version, strict_json
+from bridge.run.checkpoint import CHECKPOINT_NAME, Checkpoint, CheckpointError, identity_difference, load_checkpoint
+
+#: ``output`` keys that change no number of a run: a resume may set them differently.
+NEUTRAL_OUTPUT_KEYS = ("plots", "checkpoint_steps")
+
+
+class OutDirError(ValueError):
+    """``--out`` cannot be used as asked; the message is for the user (exit 2, nothing written)."""
+
+
+@dataclass
+class Prepared:
+    """What the run does with its folder.
+
+    Attributes:
+        complete: ``--resume`` found the run complete: nothing to do.
+        empty_first: ``--force`` on a non-empty folder: empty it before the run starts.
+        resume: the checkpoint to continue from (``--resume``), or None.
+    """
+
+    complete: bool = False
+    empty_first: bool = False
+    resume: Checkpoint | None = None
+
+
+def run_identity(scenario_dict: dict, version: str) -> dict:
+    """What names a run for ``--resume``: the resolved scenario minus the neutral keys, and the
+    survnet version (a checkpoint pickles code's objects), normalised as JSON sees it."""
+    sc = json.loads(json.dumps(strict_json(scenario_dict)))
+    for key in NEUTRAL_OUTPUT_KEYS:
+        sc.get("output", {}).pop(key, None)
+    return {"scenario": sc, "survnet_version": version}
+
+
+def identity_of(scenario: Scenario) -> dict:
+    """:func:`run_identity` of a scenario run by this survnet."""
+    return run_identity(scenario_to_dict(scenario), package_version())
+
+
+def cannot_resume(scenario: Scenario) -> str | None:
+    """Why this scenario's engine cannot resume (None if it can)."""
+    s = scenario.sitl
+    if scenario.engine == "sitl" and (s.autopilots or s.ardupilot.binary or s.external_planners):
+        return ("external autopilots, ArduPilot SITL and external planners fly in real time or in other "
+                "processes and cannot be replayed")
+    return None
+
+
+def _probe_writable(out_dir: Path) -> None:
+    """Raise OutDirError unless ``out_dir`` can be created and written; leaves nothing behind."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutDirError(f"--out {out_dir}: exists and is not a folder")
+    base = out_dir
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise OutDirError(f"--out {out_dir}: {base} is a file, not a folder")
+    try:  # os.access says yes to root on a read-only mount: only a real write tells
+        if out_dir.exists():
+            fd, probe = tempfile.mkstemp(prefix=".probe.tmp-", dir=out_dir)
+            os.close(fd)
+            os.unlink(probe)
+        else:
+            os.rmdir(tempfile.mkdtemp(prefix=".probe.tmp-", dir=base))
+    except OSError as exc:
+        raise OutDirError(f"--out {out_dir}: cannot write there ({exc.strerror or exc})") from None
+
+
+def _complete_summary(out_dir: Path) -> dict | None:
+    try:
+        summary = json.loads((out_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if isinstance(summary, dict) and summary.get("partial") is False else None
+
+
+def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
+    why = cannot_resume(scenario)
+    if why:
+        raise OutDirError(f"--resume: {why}; start over with --force")
+    wanted = identity_of(scenario)
+    summary = _complete_summary(out_dir)
+    if summary is not None:
+        diff = identity_difference(run_identity(summary.get("scenario", {}), summary.get("survnet_version")), wanted)
+        if diff:
+            raise OutDirError(f"--resume: {out_dir} holds another run, complete: {diff}")
+        return Prepared(complete=True)
+    if not (out_dir / CHECKPOINT_NAME).exists():
+        raise OutDirError(f"--resume: {out_dir} has no {CHECKPOINT_NAME} to resume from "
+                          "(output.checkpoint_steps was 0, or it is not a run folder); start over with --force")
+    try:
+        cp = load_checkpoint(out_dir / CHECKPOINT_NAME)
+    except CheckpointError as exc:
+        raise OutDirError(f"--resume: {exc}") from None
+    diff = identity_difference(json.loads(json.dumps(cp.identity)), wanted)
+    if diff:
+        raise OutDirError(f"--resume: {out_dir} holds another run: {diff}")
+    return Prepared(resume=cp)
+
+
+def prepare(out_dir: Path, scenario: Scenario, force: bool = False, resume: bool = False) -> Prepared:
+    """Check ``out_dir`` for this run (see the module doc); writes nothing. Raises OutDirError."""
+    _probe_writable(out_dir)
+    busy = out_dir.is_dir() and any(out_dir.iterdir())
+    if resume:
+        if not busy:
+            raise OutDirError(f"--resume: {out_dir} is {'empty' if out_dir.exists() else 'missing'}: nothing to resume")
+        return _prepare_resume(out_dir, scenario)
+    if busy and not force:
+        raise OutDirError(f"--out {out_dir}: not empty; --force empties it and starts over, "
+                          "--resume continues the run it holds")
+    return Prepared(empty_first=busy)
+
+
+def empty_folder(folder: Path) -> None:
+    """Remove everything inside ``folder`` (the folder itself stays: it may be a mount point)."""
+    for p in folder.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
