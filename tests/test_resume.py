@@ -84,6 +84,7 @@ def test_sigkill_at_five_random_points_then_resume_is_byte_identical_multicopter
 
 @pytest.mark.slow
 @pytest.mark.e2e
+@pytest.mark.timeout(1800)  # replay re-flies each killed prefix: ~6x a 3000-step lockstep run (1 min here)
 def test_sigkill_at_five_random_points_then_resume_is_byte_identical_sitl(tmp_path):
     """Lockstep sitl resumes by replay from step 0, checked against the checkpoint."""
     _kill_and_resume(tmp_path, 13, "--engine", "sitl", "--set", "uav.mobility=multicopter",
