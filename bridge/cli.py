@@ -15,7 +15,7 @@ import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
-from bridge.run.checkpoint import CHECKPOINT_NAME
+from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME
 from bridge.run.loop import RunRefused
 from planner import import_problem
 
@@ -139,7 +139,8 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"(the folder is incomplete){'; --resume writes them again' if checkpoint else ''}", file=sys.stderr)
         return EXIT_FAILED
     if not result.partial:  # complete: summary.json is the marker now, the checkpoint is not needed
-        (out_dir / CHECKPOINT_NAME).unlink(missing_ok=True)
+        for name in (CHECKPOINT_NAME, FRAMES_NAME):
+            (out_dir / name).unlink(missing_ok=True)
     stats = summary["statistics"]
     failure = (result.extra or {}).get("failure")
     state = "PARTIAL (failed)" if failure else "PARTIAL (interrupted)" if result.partial else "done"

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from bridge import cli
-from bridge.config import load_scenario
-from bridge.run.checkpoint import CHECKPOINT_NAME, Checkpointer, load_checkpoint
+from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer, load_checkpoint
 from planner.types import Decision, coverage_broadcast
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +68,7 @@ def _kill_and_resume(tmp_path: Path, seed: int, *extra: str) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["partial"] is False and summary["steps_done"] == STEPS
     assert summary["checkpoint"]["resumed"]["from_step"] > 0
-    assert not (out / CHECKPOINT_NAME).exists()  # complete: summary.json is the marker
+    assert not (out / CHECKPOINT_NAME).exists() and not (out / FRAMES_NAME).exists()  # summary.json is the marker
 
 
 def test_sigkill_at_five_random_points_then_resume_is_byte_identical_inprocess(tmp_path):
@@ -202,18 +201,34 @@ def test_an_unpicklable_planner_turns_checkpoints_off_with_an_event(tmp_path, ca
     assert "checkpoints off" in capsys.readouterr().out
 
 
-def test_checkpoint_size_follows_the_steps_done_not_the_plan(tmp_path):
-    """The recorder pickles only its rows so far (a 22000-step plan does not cost 17 MB at step 0)."""
+def test_a_checkpoint_writes_only_the_frames_since_the_last_one(tmp_path):
+    """Frames go to an append-only file: checkpoint k writes k's frames, not all of them again
+    (a 22000-step run would otherwise write ~400 MB of pickles), and a resume gets them all back."""
     from bridge.run.result import RunRecorder
 
-    rec = RunRecorder(22000, 100, 4, 1)
-    cp = Checkpointer(tmp_path / CHECKPOINT_NAME, 500, {})
-    s = load_scenario(BOIDS)
+    rec = RunRecorder(1000, 100, 4, 1)
+    cp = Checkpointer(tmp_path / CHECKPOINT_NAME, 100, {})
 
     class Engine:
         resume_mode = None
 
-    cp.save(0, rec, None, None, Engine())
-    assert (tmp_path / CHECKPOINT_NAME).stat().st_size < 100_000
-    back = load_checkpoint(tmp_path / CHECKPOINT_NAME).recorder
-    assert back.result(False).steps_done == 0 and len(back.speed_gene) == 22000 and s.steps == 22000
+    class M:
+        components = largest = second = third = coverage = 1
+
+    rng = np.random.default_rng(0)
+    for t in range(300):
+        rec.record(t, M, rng.random((100, 2)), rng.random((4, 2)))
+        if (t + 1) % 100 == 0:
+            cp.save(t + 1, rec, None, None, Engine())
+    assert (tmp_path / CHECKPOINT_NAME).stat().st_size < 50_000
+    assert (tmp_path / FRAMES_NAME).stat().st_size == 300 * 104 * 2 * 4
+    with open(tmp_path / FRAMES_NAME, "ab") as fh:  # what a process killed after appending leaves
+        fh.write(b"\0" * 1000)
+    back = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    assert back.frames == 300 and back.recorder.done == 300
+    np.testing.assert_array_equal(back.recorder.frames(0, 300)[0], rec.frames(0, 300)[0])
+    np.testing.assert_array_equal(back.recorder.frames(0, 300)[1], rec.frames(0, 300)[1])
+    cp2 = Checkpointer(tmp_path / CHECKPOINT_NAME, 100, {})
+    cp2.adopt(back)
+    cp2.save(300, back.recorder, None, None, Engine())
+    assert (tmp_path / FRAMES_NAME).stat().st_size == 300 * 104 * 2 * 4  # the stray bytes were cut

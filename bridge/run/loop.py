@@ -116,6 +116,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         replay_to = resume.step
     if resume is not None and checkpoint is not None:
         checkpoint.resumed = {"from_step": resume.step, "mode": mode}
+        checkpoint.adopt(resume)
     link_range_m, radio_range_m = sc.network.ground_link_range_m, sc.uav.radio_range_m
     partial, failure, error, started = False, None, None, False
     try:
@@ -175,6 +176,7 @@ def _check_replay(rec: RunRecorder, ground, resume: Checkpoint, checkpoint: Chec
     if checkpoint is not None:
         checkpoint.resumed["replay_matches_checkpoint"] = bool(same)
         if not same:
+            checkpoint.frames_on_disk = 0  # the frames file holds the other numbers: rewrite it whole
             checkpoint.events.append(f"step {resume.step}: the replay differs from the checkpoint; "
                                      "the outputs are the replay's")
 

@@ -48,29 +48,41 @@ class RunRecorder:
         self.elapsed_before_s = 0.0  # wall time of the steps kept from an earlier process (resume)
         self._start = time.perf_counter()
 
-    def __getstate__(self) -> dict:
-        """Only the rows recorded so far: a checkpoint's size grows with the steps done, not the plan."""
-        done, n_kept = self.done, self.done // self.stride
-        return {"stride": self.stride, "done": done, "steps": len(self.speed_gene),
-                "elapsed_s": self.elapsed_before_s + time.perf_counter() - self._start,
-                "ground": self._ground[:n_kept].copy(), "uav": self._uav[:n_kept].copy(),
-                "n_rec": len(self._ground), "cols": {k: v[:done].copy() for k, v in self._cols.items()},
-                "speed_gene": self.speed_gene[:done].copy()}
+    @property
+    def n_frames(self) -> int:
+        """Trajectory frames recorded so far."""
+        return self.done // self.stride
 
-    def __setstate__(self, state: dict) -> None:
-        """Reallocate the full-size arrays of the plan and put the recorded rows back."""
-        done, n_kept = state["done"], len(state["ground"])
-        self.stride, self.done = state["stride"], done
-        self._ground = np.zeros((state["n_rec"], *state["ground"].shape[1:]), dtype=np.float32)
-        self._uav = np.zeros((state["n_rec"], *state["uav"].shape[1:]), dtype=np.float32)
-        self._ground[:n_kept], self._uav[:n_kept] = state["ground"], state["uav"]
-        self._cols = {k: np.zeros(state["steps"], dtype=np.int64) for k in self.METRICS}
+    def frames(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frames ``start:stop``: ground ``(k, N, 2)`` and UAV ``(k, U, 2)`` positions, float32 metres."""
+        return self._ground[start:stop], self._uav[start:stop]
+
+    def state(self, frames: bool = True) -> dict:
+        """The rows recorded so far as plain arrays (a checkpoint), the frames too unless ``frames``
+        is False (checkpoints keep those in an append-only file: they are most of the bytes)."""
+        done = self.done
+        out = {"stride": self.stride, "done": done, "steps": len(self.speed_gene),
+               "n_ground": self._ground.shape[1], "n_uavs": self._uav.shape[1],
+               "elapsed_s": self.elapsed_before_s + time.perf_counter() - self._start,
+               "cols": {k: v[:done].copy() for k, v in self._cols.items()}, "speed_gene": self.speed_gene[:done].copy()}
+        if frames:
+            out["ground"], out["uav"] = (a.copy() for a in self.frames(0, self.n_frames))
+        return out
+
+    @classmethod
+    def from_state(cls, state: dict, ground: np.ndarray | None = None, uav: np.ndarray | None = None) -> "RunRecorder":
+        """A recorder holding ``state``'s rows (frames from ``state`` or given), ready to go on recording."""
+        rec = cls(state["steps"], state["n_ground"], state["n_uavs"], state["stride"])
+        done = state["done"]
+        rec.done = done
+        ground = state["ground"] if ground is None else ground
+        uav = state["uav"] if uav is None else uav
+        rec._ground[:len(ground)], rec._uav[:len(uav)] = ground, uav
         for k, v in state["cols"].items():
-            self._cols[k][:done] = v
-        self.speed_gene = np.zeros((state["steps"], state["speed_gene"].shape[1]))
-        self.speed_gene[:done] = state["speed_gene"]
-        self.elapsed_before_s = state["elapsed_s"]
-        self._start = time.perf_counter()
+            rec._cols[k][:done] = v
+        rec.speed_gene[:done] = state["speed_gene"]
+        rec.elapsed_before_s = state["elapsed_s"]
+        return rec
 
     def rows(self, done: int | None = None) -> dict[str, np.ndarray]:
         """The per-step rows of the first ``done`` steps (default: all recorded): metrics and genes."""
