@@ -521,11 +521,8 @@ class SitlRun:
 class SitlEngine:
     """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`.
 
-    Resumable by replay only, and only against the bundled mocks in lockstep: the run's state is
-    spread over sockets, the mock fleet and the nodes' state machines, but the engine is its only
-    clock, so the same seed re-flies the same steps (:mod:`bridge.run.checkpoint`). External
-    autopilots, ArduPilot SITL and external planners fly in real time or in other processes:
-    ``resume_mode`` is None there.
+    Resumable by replay in lockstep only (the engine is the mocks' only clock); external autopilots
+    and planners fly in real time or elsewhere: not resumable (:mod:`bridge.run.checkpoint`).
     """
 
     def __init__(self, scenario, streams: RunStreams, out_dir: Path | None = None, faults: Faults | None = None,
@@ -535,8 +532,7 @@ class SitlEngine:
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
         s = scenario.sitl
-        lockstep = not (s.autopilots or s.ardupilot.binary or s.external_planners)
-        self.resume_mode = "replay" if lockstep else None
+        self.resume_mode = None if (s.autopilots or s.ardupilot.binary or s.external_planners) else "replay"
 
     def start(self) -> None:
         """Start the autopilots, the ground station and the radio; prepare every planner."""
