@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bridge import cli
+from bridge.config import load_scenario
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer, load_checkpoint
 from planner.types import Decision, coverage_broadcast
 
@@ -232,3 +233,28 @@ def test_a_checkpoint_writes_only_the_frames_since_the_last_one(tmp_path):
     cp2.adopt(back)
     cp2.save(300, back.recorder, None, None, Engine())
     assert (tmp_path / FRAMES_NAME).stat().st_size == 300 * 104 * 2 * 4  # the stray bytes were cut
+
+
+def test_an_engine_that_cannot_resume_writes_no_checkpoint_and_refuses_to_resume(tmp_path):
+    """What the sitl engine does with external autopilots (resume_mode None), through the one loop."""
+    from bridge.inprocess import InProcessEngine
+    from bridge.run.loop import RunRefused, run_loop
+    from bridge.run.streams import spawn_streams
+
+    def engine():
+        streams = spawn_streams(1, 4)
+        e = InProcessEngine(s, streams)
+        e.resume_mode = None
+        return e, streams
+
+    s = load_scenario(BOIDS, {"steps": 40})
+    cp = Checkpointer(tmp_path / CHECKPOINT_NAME, 10, {})
+    result = run_loop(s, *engine(), checkpoint=cp)
+    assert result.steps_done == 40 and not (tmp_path / CHECKPOINT_NAME).exists()
+    assert result.checkpoint["written"] == 0 and "cannot be resumed" in result.checkpoint["events"][0]
+    ok = Checkpointer(tmp_path / "ok.pkl", 10, {})
+    e, streams = engine()
+    e.resume_mode = "snapshot"
+    run_loop(s, e, streams, checkpoint=ok)
+    with pytest.raises(RunRefused, match="cannot resume"):
+        run_loop(s, *engine(), resume=load_checkpoint(tmp_path / "ok.pkl"))

@@ -122,7 +122,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     try:
         engine.start()
         started = True
-        if t0 == 0 and replay_to == 0 and checkpoint is not None:
+        if t0 == 0 and replay_to == 0 and checkpoint is not None and checkpoint.every:
             checkpoint.save(0, rec, ground, streams, engine)  # marks the folder as this run's at once
         if t0 and progress is not None:
             progress(t0)
