@@ -201,7 +201,7 @@ class OutputSection:
     record_stride: int = field(default=1, metadata={"min": 1})
     plots: bool = True
     # steps between checkpoints of `survnet run` (RUN/checkpoint.pkl, for --resume); 0 = none.
-    # 500 costs ~1% of an in-process paper run (README, "The output folder").
+    # 500 costs ~2% of an in-process 22000-step paper run (README, "The output folder").
     checkpoint_steps: int = field(default=500, metadata={"min": 0})
 
     def __post_init__(self) -> None:
