@@ -97,6 +97,20 @@ def test_out_in_an_unwritable_folder_is_refused_before_the_run(tmp_path, capsys,
         locked.chmod(0o700)
 
 
+def test_an_unwritable_out_found_by_a_real_write_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+    """As root (CI containers) a mode cannot deny writing: the probe's write failing stands in."""
+    monkeypatch.setattr(cli, "run_scenario", _no_run)
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("bridge.outdir.tempfile.mkdtemp", denied)
+    assert _main(tmp_path / "run") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("survnet: error: --out") and "cannot write there (Permission denied)" in err
+    assert not (tmp_path / "run").exists()
+
+
 def test_outputs_have_the_mode_a_plain_open_gives(tmp_path):
     assert _main(tmp_path / "r") == 0
     mask = os.umask(0)
