@@ -58,7 +58,9 @@ def _kill_and_resume(tmp_path: Path, seed: int, *extra: str) -> None:
     ref, out = tmp_path / "ref", tmp_path / "killed"
     rc, err = _run_until(_argv(ref, "--quiet", *extra), None)
     assert rc == 0, err
-    kill_points = sorted(np.random.default_rng(seed).integers(50, STEPS - 50, 5))
+    # kill points up to 5/6 of the run: the bar reports every 0.5 s, and on a fast machine that is
+    # hundreds of steps; a report past the last step still finds the process writing its outputs
+    kill_points = sorted(np.random.default_rng(seed).integers(50, STEPS * 5 // 6, 5))
     for k, step in enumerate(kill_points):
         rc, err = _run_until(_argv(out, *extra, *(["--resume"] if k else [])), int(step))
         assert rc == -signal.SIGKILL, f"kill point {k} (step {step}) missed the run: rc {rc}\n{err[-2000:]}"
@@ -76,6 +78,7 @@ def test_sigkill_at_five_random_points_then_resume_is_byte_identical_inprocess(t
     _kill_and_resume(tmp_path, 11)
 
 
+@pytest.mark.slow
 def test_sigkill_at_five_random_points_then_resume_is_byte_identical_multicopter(tmp_path):
     """The link models' queues and the trackers are in the snapshot too."""
     _kill_and_resume(tmp_path, 12, "--set", "uav.mobility=multicopter", "--set", "sitl.radio.loss=0.2",
