@@ -102,21 +102,9 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     gp = sc.ground
     ground = boids.initial_state(gp, streams.ground_init)
     rec = RunRecorder(steps, gp.n_agents, sc.uav.n_uavs, sc.output.record_stride)
-    mode = getattr(engine, "resume_mode", None)
-    if resume is not None and mode is None:
-        engine.close()
-        raise RunRefused("this engine cannot resume (external autopilots or planners fly in real time)")
-    if checkpoint is not None and mode is None:
-        checkpoint.off("checkpoints off: external autopilots or planners cannot be resumed")
     t0, replay_to = 0, 0
-    if resume is not None and mode == "snapshot":
-        t0, rec, ground, streams = resume.step, resume.recorder, resume.ground, resume.streams
-        engine.restore(resume.engine)
-    elif resume is not None:
-        replay_to = resume.step
-    if resume is not None and checkpoint is not None:
-        checkpoint.resumed = {"from_step": resume.step, "mode": mode}
-        checkpoint.adopt(resume)
+    if resume is not None or checkpoint is not None:
+        t0, replay_to, rec, ground, streams = _resume(engine, checkpoint, resume, rec, ground, streams)
     link_range_m, radio_range_m = sc.network.ground_link_range_m, sc.uav.radio_range_m
     partial, failure, error, started = False, None, None, False
     try:
@@ -162,6 +150,30 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     if checkpoint is not None:
         result.checkpoint = checkpoint.info()
     return result
+
+
+def _resume(engine: Engine, checkpoint: Checkpointer | None, resume: Checkpoint | None, rec: RunRecorder,
+            ground, streams: RunStreams) -> tuple:
+    """Where the loop starts, as the engine's ``resume_mode`` allows (module doc).
+
+    Returns ``(t0, replay_to, recorder, ground, streams)``: the first step to compute, the step a
+    replay must reach before checkpoints resume (0: none), and the state to go on with.
+    """
+    mode = getattr(engine, "resume_mode", None)
+    if resume is not None and mode is None:
+        engine.close()
+        raise RunRefused("this engine cannot resume (external autopilots or planners fly in real time)")
+    if checkpoint is not None and mode is None:
+        checkpoint.off("checkpoints off: external autopilots or planners cannot be resumed")
+    if resume is None:
+        return 0, 0, rec, ground, streams
+    if checkpoint is not None:
+        checkpoint.resumed = {"from_step": resume.step, "mode": mode}
+        checkpoint.adopt(resume)
+    if mode == "replay":
+        return 0, resume.step, rec, ground, streams
+    engine.restore(resume.engine)
+    return resume.step, 0, resume.recorder, resume.ground, resume.streams
 
 
 def _check_replay(rec: RunRecorder, ground, resume: Checkpoint, checkpoint: Checkpointer | None) -> None:
