@@ -25,6 +25,7 @@ class RunResult:
     ground_xy: np.ndarray  # (T_rec, N, 2) float32
     uav_xy: np.ndarray  # (T_rec, U, 2) float32
     extra: dict = field(default_factory=dict)
+    checkpoint: dict = field(default_factory=dict)  # checkpoints written / resumed from (summary.json)
 
 
 class RunRecorder:
@@ -44,7 +45,49 @@ class RunRecorder:
         self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
         self.speed_gene = np.zeros((steps, n_uavs))
         self.done = 0
+        self.elapsed_before_s = 0.0  # wall time of the steps kept from an earlier process (resume)
         self._start = time.perf_counter()
+
+    @property
+    def n_frames(self) -> int:
+        """Trajectory frames recorded so far."""
+        return self.done // self.stride
+
+    def frames(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frames ``start:stop``: ground ``(k, N, 2)`` and UAV ``(k, U, 2)`` positions, float32 metres."""
+        return self._ground[start:stop], self._uav[start:stop]
+
+    def state(self, frames: bool = True) -> dict:
+        """The rows recorded so far as plain arrays (a checkpoint), the frames too unless ``frames``
+        is False (checkpoints keep those in an append-only file: they are most of the bytes)."""
+        done = self.done
+        out = {"stride": self.stride, "done": done, "steps": len(self.speed_gene),
+               "n_ground": self._ground.shape[1], "n_uavs": self._uav.shape[1],
+               "elapsed_s": self.elapsed_before_s + time.perf_counter() - self._start,
+               "cols": {k: v[:done].copy() for k, v in self._cols.items()}, "speed_gene": self.speed_gene[:done].copy()}
+        if frames:
+            out["ground"], out["uav"] = (a.copy() for a in self.frames(0, self.n_frames))
+        return out
+
+    @classmethod
+    def from_state(cls, state: dict, ground: np.ndarray | None = None, uav: np.ndarray | None = None) -> "RunRecorder":
+        """A recorder holding ``state``'s rows (frames from ``state`` or given), ready to go on recording."""
+        rec = cls(state["steps"], state["n_ground"], state["n_uavs"], state["stride"])
+        done = state["done"]
+        rec.done = done
+        ground = state["ground"] if ground is None else ground
+        uav = state["uav"] if uav is None else uav
+        rec._ground[:len(ground)], rec._uav[:len(uav)] = ground, uav
+        for k, v in state["cols"].items():
+            rec._cols[k][:done] = v
+        rec.speed_gene[:done] = state["speed_gene"]
+        rec.elapsed_before_s = state["elapsed_s"]
+        return rec
+
+    def rows(self, done: int | None = None) -> dict[str, np.ndarray]:
+        """The per-step rows of the first ``done`` steps (default: all recorded): metrics and genes."""
+        done = self.done if done is None else done
+        return {**{k: v[:done] for k, v in self._cols.items()}, "speed_gene": self.speed_gene[:done]}
 
     def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
         """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
@@ -63,7 +106,7 @@ class RunRecorder:
         return RunResult(
             steps_done=done,
             partial=partial or done < len(self.speed_gene),
-            wall_time_s=time.perf_counter() - self._start,
+            wall_time_s=self.elapsed_before_s + time.perf_counter() - self._start,
             uav_speed_gene=self.speed_gene[:done],
             record_steps=np.arange(1, n_kept + 1) * self.stride,
             ground_xy=self._ground[:n_kept],

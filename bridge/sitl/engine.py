@@ -22,7 +22,6 @@ With noise, latency and loss off this is the in-process multicopter path step fo
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -36,6 +35,7 @@ from bridge.run.loop import run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec, signing
 from bridge.sitl.external import RemotePlanners, config_digest
+from bridge.sitl.faults import Faults
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
@@ -45,24 +45,6 @@ from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, 
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
-
-
-@dataclass
-class Faults:
-    """Faults to inject (tests): step -> list of UAV ids.
-
-    Attributes:
-        kill_planner: planner of UAV i killed (links closed) at this step...
-        restart_planner: ...and a fresh one started at this step (same seed stream, new tracker).
-        drop_link: UAV i's autopilot link closed at this step and reconnected at the next.
-        lose_uav: UAV i lost for good at this step (its planner stops, the vehicle is left to its
-            failsafe; it no longer relays in the metrics).
-    """
-
-    kill_planner: dict[int, list[int]] = field(default_factory=dict)
-    restart_planner: dict[int, list[int]] = field(default_factory=dict)
-    drop_link: dict[int, list[int]] = field(default_factory=dict)
-    lose_uav: dict[int, list[int]] = field(default_factory=dict)
 
 
 class SitlRun:
@@ -523,7 +505,11 @@ class SitlRun:
 
 
 class SitlEngine:
-    """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`."""
+    """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`.
+
+    Resumable by replay in lockstep only (the engine is the mocks' only clock); external autopilots
+    and planners fly in real time or elsewhere: not resumable (:mod:`bridge.run.checkpoint`).
+    """
 
     def __init__(self, scenario, streams: RunStreams, out_dir: Path | None = None, faults: Faults | None = None,
                  announce: Callable[[dict], None] | None = None) -> None:
@@ -531,6 +517,8 @@ class SitlEngine:
         self.run = SitlRun(scenario, out_dir, faults, announce, streams)
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
+        s = scenario.sitl
+        self.resume_mode = None if (s.autopilots or s.ardupilot.binary or s.external_planners) else "replay"
 
     def start(self) -> None:
         """Start the autopilots, the ground station and the radio; prepare every planner."""
@@ -596,7 +584,7 @@ class SitlEngine:
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
              out_dir: Path | None = None, faults: Faults | None = None,
-             announce: Callable[[dict], None] | None = None, on_step=None):
+             announce: Callable[[dict], None] | None = None, on_step=None, checkpoint=None, resume=None):
     """Run ``scenario`` through the sitl engine and the one step loop (:func:`bridge.run.loop.run_loop`).
 
     Args:
@@ -605,6 +593,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
         on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
             :func:`bridge.inprocess.run_inprocess`).
+        checkpoint, resume: checkpoints and ``--resume`` (:mod:`bridge.run.checkpoint`; by replay).
 
     Raises:
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
@@ -614,4 +603,4 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
     """
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
     engine = SitlEngine(scenario, streams, out_dir, faults, announce)
-    return run_loop(scenario, engine, streams, steps, progress, on_step)
+    return run_loop(scenario, engine, streams, steps, progress, on_step, checkpoint=checkpoint, resume=resume)

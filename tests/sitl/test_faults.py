@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from bridge.config import scenario_from_dict
-from bridge.sitl.engine import Faults, run_sitl
+from bridge.sitl.engine import run_sitl
+from bridge.sitl.faults import Faults
 
 pytestmark = pytest.mark.e2e
 
