@@ -1,0 +1,164 @@
+"""Fast exact evaluation of many UAV layouts against one ground snapshot.
+
+The survivability metric of :mod:`groundsim.metrics` (components over ground agents, UAVs as relays)
+splits into a part that depends on the ground only and a part that depends on the UAVs:
+
+1. ground-only clusters: agents linked within ``ground_link_range_m`` (union-find, once per snapshot,
+   :func:`ground_clusters`);
+2. per layout: a UAV *touches* a cluster if any member is within R of it; two UAVs join when they
+   are within R of each other or touch a common cluster; a component is a set of clusters joined
+   through UAVs (:func:`evaluate_layouts`).
+
+Both steps together equal :func:`groundsim.metrics.step_metrics` exactly (inclusive distances, same
+float64 arithmetic); tests/test_layout_eval.py checks it on thousands of random layouts. Step 2
+costs ``O(U N + U^2)`` per layout, so a GA can score thousands of layouts per millisecond.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _find(parent, i):
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:
+        nxt = parent[i]
+        parent[i] = root
+        i = nxt
+    return root
+
+
+@njit(cache=True)
+def _union(parent, a, b):
+    ra = _find(parent, a)
+    rb = _find(parent, b)
+    if ra != rb:
+        if ra < rb:
+            parent[rb] = ra
+        else:
+            parent[ra] = rb
+
+
+@njit(cache=True)
+def ground_clusters(ground_xy, link_m):
+    """Ground-only clusters.
+
+    Args:
+        ground_xy: ``(N, 2)`` float64 ground positions, metres.
+        link_m: ground-ground link range L, metres (inclusive).
+
+    Returns:
+        ``labels (N,)`` cluster index of each agent in ``0..K-1`` (numbered by first member) and
+        ``sizes (K,)`` agents per cluster.
+    """
+    n = ground_xy.shape[0]
+    parent = np.arange(n)
+    l2 = link_m * link_m
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = ground_xy[i, 0] - ground_xy[j, 0]
+            dy = ground_xy[i, 1] - ground_xy[j, 1]
+            if dx * dx + dy * dy <= l2:
+                _union(parent, i, j)
+    labels = np.empty(n, dtype=np.int64)
+    index = -np.ones(n, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if index[r] < 0:
+            index[r] = k
+            k += 1
+        labels[i] = index[r]
+    sizes = np.zeros(k, dtype=np.int64)
+    for i in range(n):
+        sizes[labels[i]] += 1
+    return labels, sizes
+
+
+@njit(cache=True)
+def _one_layout(ground_xy, labels, sizes, weights, uav_xy, radio_m, out_touch):
+    """(components, largest, coverage, weighted coverage) of one ``(U, 2)`` layout."""
+    n = ground_xy.shape[0]
+    k = sizes.shape[0]
+    u = uav_xy.shape[0]
+    r2 = radio_m * radio_m
+    parent = np.arange(k + u)
+    covered = 0
+    wcov = 0.0
+    for c in range(k):
+        for a in range(u):
+            out_touch[a, c] = False
+    for i in range(n):
+        hit = False
+        for a in range(u):
+            dx = uav_xy[a, 0] - ground_xy[i, 0]
+            dy = uav_xy[a, 1] - ground_xy[i, 1]
+            if dx * dx + dy * dy <= r2:
+                hit = True
+                if not out_touch[a, labels[i]]:
+                    out_touch[a, labels[i]] = True
+                    _union(parent, labels[i], k + a)
+        if hit:
+            covered += 1
+            wcov += weights[i]
+    for a in range(u):
+        for b in range(a + 1, u):
+            dx = uav_xy[a, 0] - uav_xy[b, 0]
+            dy = uav_xy[a, 1] - uav_xy[b, 1]
+            if dx * dx + dy * dy <= r2:
+                _union(parent, k + a, k + b)
+    comp_size = np.zeros(k + u, dtype=np.int64)
+    for c in range(k):
+        comp_size[_find(parent, c)] += sizes[c]
+    components = 0
+    largest = 0
+    for c in range(k + u):
+        if comp_size[c] > 0:
+            components += 1
+            if comp_size[c] > largest:
+                largest = comp_size[c]
+    return components, largest, covered, wcov
+
+
+@njit(cache=True)
+def evaluate_layouts(ground_xy, labels, sizes, weights, layouts, radio_m):
+    """Exact metrics of ``P`` layouts against one ground snapshot.
+
+    Args:
+        ground_xy: ``(N, 2)`` ground positions, metres; ``labels``, ``sizes``: from :func:`ground_clusters`.
+        weights: ``(N,)`` per-agent weight for the weighted coverage (e.g. 1 for lost agents, else 0).
+        layouts: ``(P, U, 2)`` UAV positions, metres.
+        radio_m: R, metres (ground-UAV and UAV-UAV links, inclusive).
+
+    Returns:
+        ``components (P,)``, ``largest (P,)``, ``coverage (P,)`` (ints, as in
+        :func:`groundsim.metrics.step_metrics`) and ``weighted (P,)`` (sum of weights of covered agents).
+    """
+    p = layouts.shape[0]
+    u = layouts.shape[1]
+    comps = np.empty(p, dtype=np.int64)
+    largest = np.empty(p, dtype=np.int64)
+    cov = np.empty(p, dtype=np.int64)
+    wcov = np.empty(p)
+    touch = np.zeros((u, max(sizes.shape[0], 1)), dtype=np.bool_)
+    for q in range(p):
+        c, lg, cv, w = _one_layout(ground_xy, labels, sizes, weights, layouts[q], radio_m, touch)
+        comps[q] = c
+        largest[q] = lg
+        cov[q] = cv
+        wcov[q] = w
+    return comps, largest, cov, wcov
+
+
+def layout_metrics(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_range_m: float,
+                   radio_range_m: float) -> tuple[int, int, int]:
+    """``(components, largest, coverage)`` of one layout via clusters (equals ``step_metrics``)."""
+    g = np.ascontiguousarray(ground_xy_m, dtype=np.float64).reshape(-1, 2)
+    lay = np.ascontiguousarray(uav_xy_m, dtype=np.float64).reshape(1, -1, 2)
+    labels, sizes = ground_clusters(g, float(ground_link_range_m))
+    c, lg, cv, _ = evaluate_layouts(g, labels, sizes, np.zeros(len(g)), lay, float(radio_range_m))
+    return int(c[0]), int(lg[0]), int(cv[0])
