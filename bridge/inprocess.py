@@ -23,8 +23,9 @@ from bridge.config import Scenario
 from groundsim import boids
 from groundsim.metrics import step_metrics
 from groundsim.telemetry import agents_in_range
-from planner import make_planner
-from planner.types import Decision, UavBroadcast, make_local_view, make_observation
+from planner import CENTRAL_KINDS, make_planner
+from planner.types import Decision, make_local_view, make_observation
+from bridge.picture_radio import PayloadRadio, central_commands, make_central
 
 
 @dataclass(frozen=True)
@@ -135,13 +136,6 @@ class RunRecorder:
         )
 
 
-def _deliver(broadcasts: list[UavBroadcast], uav_xy: np.ndarray, receiver: int, range_m: float) -> list[UavBroadcast]:
-    """The radio: broadcasts from UAVs whose true position is within R of the receiver."""
-    d = uav_xy - uav_xy[receiver]
-    near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
-    return [b for j, b in enumerate(broadcasts) if near[j] and j != receiver]
-
-
 def run_inprocess(
     scenario: Scenario,
     steps: int | None = None,
@@ -172,25 +166,30 @@ def run_inprocess(
     ground = boids.initial_state(gp, streams.ground_init)
     uav_xy = initial_uav_positions(n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
     uav_vel = np.zeros_like(uav_xy)
-    planners = [make_planner(scenario.planner, streams.planners[i]) for i in range(n_uavs)]
+    central = make_central(scenario, streams) if scenario.planner.kind in CENTRAL_KINDS else None
+    planners = [] if central else [make_planner(scenario.planner, streams.planners[i]) for i in range(n_uavs)]
     ground_ids = np.arange(gp.n_agents)
+    air = PayloadRadio(scenario, n_uavs)  # range, latency, loss and the payload budget
 
     rec = RunRecorder(steps, gp.n_agents, n_uavs, scenario.output.record_stride)
     partial = False
     try:
         for t in range(steps):
             views = []
-            for i in range(n_uavs):
+            for i in range(n_uavs if central is None else 0):
                 heard = agents_in_range(ground.position_m, uav_xy[i], radio)
                 views.append(make_local_view(
                     i, t, t * dt, uav_xy[i], uav_vel[i], ground.position_m[heard],
                     ground.velocity_m_s[heard], ground_ids[heard], radio, scenario.field_size_m, dt,
+                    air.budget_bytes_s,
                 ))
-            broadcasts = [planners[i].broadcast(views[i]) for i in range(n_uavs)]
-            decisions: list[Decision] = [
-                planners[i].decide(make_observation(views[i], _deliver(broadcasts, uav_xy, i, radio)))
-                for i in range(n_uavs)
-            ]
+            if central is not None:
+                decisions = central_commands(central, scenario, t, ground, uav_xy)
+            else:
+                received = air.exchange(t * dt, [p.broadcast(v) for p, v in zip(planners, views)], uav_xy)
+                decisions: list[Decision] = [
+                    planners[i].decide(make_observation(views[i], received[i])) for i in range(n_uavs)
+                ]
             command = np.array([d.velocity_xy_m_s for d in decisions]).reshape(n_uavs, 2)
             command = np.where(np.isfinite(command), command, 0.0)
             for i, d in enumerate(decisions):

@@ -14,15 +14,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.oracle import OracleParams
 from planner.realtime_ga import GAParams, RealTimeGA
 from planner.relay import RelayParams, RelayPlanner
 from planner.static import StaticPlanner
+from planner.swarm_ga import SwarmGAPlanner, SwarmParams
 from planner.types import Decision, LocalView, Observation, Planner, UavBroadcast
 
 #: ``paper-ga``: the paper's real-time GA, literal; ``static``: hold the initial square (baseline);
 #: ``relay``: survnet's connected-coverage planner (planner/relay.py). Any other kind is a user's
 #: planner class given as ``"package.module:ClassName"`` (see :func:`load_planner_class`).
-PLANNER_KINDS = ("paper-ga", "static", "relay")
+#: ``swarm-ga``: survnet's decentralized GA over a shared picture (planner/swarm_ga.py);
+#: ``oracle``: the CENTRALIZED ceiling that sees the truth (planner/oracle.py), in-process engine only.
+PLANNER_KINDS = ("paper-ga", "static", "relay", "swarm-ga", "oracle")
+CENTRAL_KINDS = ("oracle",)
 _CLASS_REF = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
@@ -71,6 +76,8 @@ class PlannerParams:
     kind: str = field(default="paper-ga", metadata={"check": check_planner_kind})
     ga: GAParams = field(default_factory=GAParams)
     relay: RelayParams = field(default_factory=RelayParams)
+    swarm: SwarmParams = field(default_factory=SwarmParams)
+    oracle: OracleParams = field(default_factory=OracleParams)
 
     def __post_init__(self) -> None:
         problem = check_planner_kind(self.kind)
@@ -86,11 +93,16 @@ def make_planner(params: PlannerParams, rng: np.random.Generator) -> Planner:
         return StaticPlanner()
     if params.kind == "relay":
         return RelayPlanner(params.relay)
+    if params.kind == "swarm-ga":
+        return SwarmGAPlanner(params.swarm, rng)
+    if params.kind in CENTRAL_KINDS:
+        raise ValueError(f"planner {params.kind!r} is centralized (it sees the ground truth): it has no per-UAV "
+                         "planner; only the in-process engine runs it (planner.oracle.OraclePlanner)")
     return load_planner_class(params.kind)(params, rng)
 
 
 __all__ = [
     "PLANNER_KINDS", "PlannerParams", "GAParams", "RealTimeGA", "RelayParams", "RelayPlanner",
-    "StaticPlanner", "Decision", "LocalView", "Observation", "Planner", "UavBroadcast", "make_planner",
+    "StaticPlanner", "SwarmGAPlanner", "SwarmParams", "OracleParams", "CENTRAL_KINDS", "Decision", "LocalView", "Observation", "Planner", "UavBroadcast", "make_planner",
     "load_planner_class",
 ]

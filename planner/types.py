@@ -36,6 +36,8 @@ class UavBroadcast:
         velocity_xy_m_s: ``(2,)`` sender's velocity, m/s.
         coverage: number of ground agents the sender hears (within R of it), |N_i| in the paper.
         time_s: when it was sent, simulated seconds.
+        payload: optional shared picture (:class:`planner.picture.PicturePayload`: relayed ground
+            tracks, UAV states and a plan); the engine cuts it to the sender's radio budget.
     """
 
     uav_id: int
@@ -43,6 +45,7 @@ class UavBroadcast:
     velocity_xy_m_s: np.ndarray
     coverage: int
     time_s: float = 0.0
+    payload: object | None = None
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,8 @@ class LocalView:
         radio_range_m: R, metres.
         field_size_m: side of the field, metres (known mission geometry).
         dt_s: seconds per planning step.
+        radio_budget_bytes_s: this UAV's radio budget for broadcast payloads, bytes/s (mission
+            knowledge, like R; ``planner.picture.UNLIMITED_B_S`` = unlimited).
     """
 
     uav_id: int
@@ -71,13 +76,16 @@ class LocalView:
     radio_range_m: float
     field_size_m: float
     dt_s: float
+    radio_budget_bytes_s: float = 1e9
 
 
 @dataclass(frozen=True)
 class Observation:
     """Everything a planner may use for one decision: its :class:`LocalView` and received broadcasts.
 
-    ``neighbours_*`` arrays have one row per received broadcast (UAVs within R), shape ``(m, 2)``/``(m,)``.
+    ``neighbours_*`` arrays have one row per received broadcast (UAVs within R), shape ``(m, 2)``/``(m,)``;
+    ``neighbours_time_s (m,)`` is when each was sent and ``neighbour_payloads`` its payload (or None),
+    each a copy.
     """
 
     local: LocalView
@@ -85,6 +93,8 @@ class Observation:
     neighbours_xy_m: np.ndarray
     neighbours_velocity_xy_m_s: np.ndarray
     neighbours_coverage: np.ndarray
+    neighbours_time_s: np.ndarray = field(default_factory=lambda: _frozen([], ()))
+    neighbour_payloads: tuple = ()
 
     @property
     def n_neighbours(self) -> int:
@@ -112,6 +122,7 @@ def make_local_view(
     radio_range_m: float,
     field_size_m: float,
     dt_s: float,
+    radio_budget_bytes_s: float = 1e9,
 ) -> LocalView:
     """Build a :class:`LocalView` from copies of the inputs, frozen read-only.
 
@@ -144,6 +155,7 @@ def make_local_view(
         radio_range_m=float(radio_range_m),
         field_size_m=float(field_size_m),
         dt_s=float(dt_s),
+        radio_budget_bytes_s=float(radio_budget_bytes_s),
     )
 
 
@@ -163,7 +175,18 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
         neighbours_xy_m=_frozen([b.position_xy_m for b in others], (2,)),
         neighbours_velocity_xy_m_s=_frozen([b.velocity_xy_m_s for b in others], (2,)),
         neighbours_coverage=_frozen([b.coverage for b in others], (), dtype=np.int64),
+        neighbours_time_s=_frozen([b.time_s for b in others], ()),
+        neighbour_payloads=tuple(_copy_payload(b.payload) for b in others),
     )
+
+
+def _copy_payload(payload):
+    """A receiver's own read-only copy of a payload (None stays None)."""
+    if payload is None:
+        return None
+    from planner.picture import copy_payload
+
+    return copy_payload(payload)
 
 
 def coverage_broadcast(view: LocalView) -> UavBroadcast:

@@ -28,10 +28,14 @@ class RadioParams:
     Attributes:
         latency_s: delay from send to delivery (s).
         loss: probability that one broadcast is lost on one sender -> receiver hop.
+        budget_bytes_s: per-UAV budget for a broadcast's shared-picture payload (bytes/s, token
+            bucket, planner/picture.py); 2000 = a SiK telemetry radio's 64 kbit/s air rate shared
+            by 4 UAVs; 1e9 = unlimited. Both engines cut payloads beyond it.
     """
 
     latency_s: float = field(default=0.0, metadata={"min": 0.0})
     loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
+    budget_bytes_s: float = field(default=2000.0, metadata={"min": 0.0})
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,159 @@
+"""The shared picture: what one UAV knows of the ground and of the other UAVs, and how it travels.
+
+Every UAV keeps a :class:`SharedPicture`: one track per ground agent ever heard (position,
+velocity, the time it was observed, and how many radio hops the observation travelled) and one
+state per other UAV. Its own observations enter with hop 0; everything else arrives only inside
+neighbours' broadcasts (:class:`PicturePayload`, carried in
+:attr:`planner.types.UavBroadcast.payload`), which the engine's radio delivers within R, with its
+latency and loss. A UAV re-broadcasts what it has heard, so knowledge moves one hop per step and
+never faster: there is no other path between UAVs.
+
+Memory: a track not heard again is predicted forward (:func:`predict_track`, a damped
+constant-velocity model) with an uncertainty growing with its age, ``sigma = sigma0 + v_max age``;
+it is dropped at ``drop_age_s`` or when this UAV flies over its predicted position and does not
+hear it (negative information).
+
+Radio budget: each broadcast's payload is sized as the standard MAVLink 2 frames the sitl engine
+sends (docs/MODEL.md): one ADSB_VEHICLE (38-byte payload, 50-byte frame) per ground track, one
+forwarded LOCAL_POSITION_NED (28, 40) per other UAV's state, one SET_POSITION_TARGET_LOCAL_NED
+(53, 65) per UAV of a relayed plan. A token bucket (:class:`RadioBudget`) refills at
+``budget_bytes_s`` and holds at most ``burst_s`` seconds of it; the engine applies the same bucket
+and cuts whatever a payload carries beyond it (:func:`enforce_budget`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ADSB_FRAME_B = 50  # ADSB_VEHICLE: 10-byte MAVLink 2 header + 38-byte payload + 2-byte CRC
+UAV_STATE_FRAME_B = 40  # LOCAL_POSITION_NED forwarded with its sender's sysid: 10 + 28 + 2
+PLAN_ENTRY_FRAME_B = 65  # SET_POSITION_TARGET_LOCAL_NED addressed to one member: 10 + 53 + 2
+UNLIMITED_B_S = 1e9  # a budget this large is "unlimited"
+
+
+def _ro(a, tail=(), dtype=np.float64) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True).reshape((-1, *tail))
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class PicturePayload:
+    """What one broadcast carries besides the sender's own state (read-only arrays).
+
+    Ground tracks: ``ground_ids (k,)``, ``ground_xy_m``/``ground_vel_m_s (k, 2)``, ``ground_t_s (k,)``
+    (time of observation, s), ``ground_hops (k,)`` (hops so far: 0 = the sender heard it itself).
+    UAV states: ``uav_ids (m,)``, ``uav_xy_m``/``uav_vel_m_s (m, 2)``, ``uav_t_s``, ``uav_hops``.
+    Plan: ``plan_leader`` (-1 = none), ``plan_t_s`` (when it was made), ``plan_ids (g,)``,
+    ``plan_xy_m (g, 2)`` target positions, ``plan_hops``.
+    """
+
+    ground_ids: np.ndarray
+    ground_xy_m: np.ndarray
+    ground_vel_m_s: np.ndarray
+    ground_t_s: np.ndarray
+    ground_hops: np.ndarray
+    uav_ids: np.ndarray
+    uav_xy_m: np.ndarray
+    uav_vel_m_s: np.ndarray
+    uav_t_s: np.ndarray
+    uav_hops: np.ndarray
+    plan_leader: int = -1
+    plan_t_s: float = 0.0
+    plan_ids: np.ndarray = None  # type: ignore[assignment]
+    plan_xy_m: np.ndarray = None  # type: ignore[assignment]
+    plan_hops: int = 0
+
+    @property
+    def size_bytes(self) -> int:
+        """Encoded size on the radio, bytes (the MAVLink frames of the module doc)."""
+        g = 0 if self.plan_leader < 0 or self.plan_ids is None else len(self.plan_ids)
+        return ADSB_FRAME_B * len(self.ground_ids) + UAV_STATE_FRAME_B * len(self.uav_ids) + PLAN_ENTRY_FRAME_B * g
+
+
+def make_payload(ground=None, uavs=None, plan=None) -> PicturePayload:
+    """Frozen payload from tuples ``ground=(ids, xy, vel, t, hops)``, ``uavs=(...)``, ``plan=(leader, t, ids, xy, hops)``."""
+    empty = (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64))
+    g = empty if ground is None else ground
+    u = empty if uavs is None else uavs
+    leader, t, ids, xy, hops = (-1, 0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0) if plan is None else plan
+    return PicturePayload(
+        _ro(g[0], (), np.int64), _ro(g[1], (2,)), _ro(g[2], (2,)), _ro(g[3]), _ro(g[4], (), np.int64),
+        _ro(u[0], (), np.int64), _ro(u[1], (2,)), _ro(u[2], (2,)), _ro(u[3]), _ro(u[4], (), np.int64),
+        int(leader), float(t), _ro(ids, (), np.int64), _ro(xy, (2,)), int(hops),
+    )
+
+
+def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePayload:
+    gs, us = slice(0, n_ground), slice(0, n_uav)
+    return make_payload(
+        (p.ground_ids[gs], p.ground_xy_m[gs], p.ground_vel_m_s[gs], p.ground_t_s[gs], p.ground_hops[gs]),
+        (p.uav_ids[us], p.uav_xy_m[us], p.uav_vel_m_s[us], p.uav_t_s[us], p.uav_hops[us]),
+        (p.plan_leader, p.plan_t_s, p.plan_ids, p.plan_xy_m, p.plan_hops) if plan and p.plan_leader >= 0 else None,
+    )
+
+
+def truncate_payload(p: PicturePayload, max_bytes: float) -> PicturePayload:
+    """The longest prefix that fits ``max_bytes``: the plan (whole or not at all), UAV states, ground tracks."""
+    room = float(max_bytes)
+    plan_b = PLAN_ENTRY_FRAME_B * (len(p.plan_ids) if p.plan_leader >= 0 else 0)
+    plan = p.plan_leader >= 0 and plan_b <= room
+    room -= plan_b if plan else 0
+    n_uav = int(min(len(p.uav_ids), room // UAV_STATE_FRAME_B))
+    room -= n_uav * UAV_STATE_FRAME_B
+    n_ground = int(min(len(p.ground_ids), room // ADSB_FRAME_B))
+    if plan == (p.plan_leader >= 0) and n_uav == len(p.uav_ids) and n_ground == len(p.ground_ids):
+        return p
+    return _take(p, n_ground, n_uav, plan)
+
+
+class RadioBudget:
+    """Token bucket of one radio: ``rate_b_s`` bytes/s, at most ``burst_s`` seconds saved (bytes)."""
+
+    def __init__(self, rate_b_s: float, burst_s: float = 2.0) -> None:
+        self.rate = float(rate_b_s)
+        self.cap = self.rate * max(burst_s, 1.0)
+        self.tokens = 0.0
+        self.last_s: float | None = None
+
+    def allowance(self, time_s: float) -> float:
+        """Bytes that may be sent at ``time_s`` (refills first; idempotent for one time)."""
+        if self.rate >= UNLIMITED_B_S:
+            return math.inf
+        if self.last_s is None or time_s > self.last_s:
+            dt = 1.0 if self.last_s is None else time_s - self.last_s
+            self.tokens = min(self.cap, self.tokens + self.rate * dt)
+            self.last_s = time_s
+        return self.tokens
+
+    def spend(self, n_bytes: float) -> None:
+        """Take ``n_bytes`` from the bucket (after :meth:`allowance` at the same time)."""
+        if self.rate < UNLIMITED_B_S:
+            self.tokens = max(0.0, self.tokens - n_bytes)
+
+
+def enforce_budget(payload: PicturePayload | None, budget: RadioBudget, time_s: float) -> PicturePayload | None:
+    """Engine side: cut ``payload`` to the sender's bucket at ``time_s`` and spend what is sent."""
+    if payload is None:
+        return None
+    cut = truncate_payload(payload, budget.allowance(time_s))
+    budget.spend(cut.size_bytes)
+    return cut
+
+
+def predict_track(xy_m, vel_m_s, age_s, field_m: float, tau_s: float) -> np.ndarray:
+    """Damped constant velocity ``xy + v tau (1 - exp(-age/tau))``, folded into the field (bounce-back)."""
+    age = np.asarray(age_s, dtype=np.float64)[..., None]
+    p = np.asarray(xy_m, dtype=np.float64) + np.asarray(vel_m_s) * tau_s * (1.0 - np.exp(-age / tau_s))
+    p = np.mod(p, 2.0 * field_m)
+    return np.where(p > field_m, 2.0 * field_m - p, p)
+
+
+def copy_payload(p: PicturePayload) -> PicturePayload:
+    """A fresh read-only copy (each receiver gets its own)."""
+    return make_payload((p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops),
+                        (p.uav_ids, p.uav_xy_m, p.uav_vel_m_s, p.uav_t_s, p.uav_hops),
+                        (p.plan_leader, p.plan_t_s, p.plan_ids, p.plan_xy_m, p.plan_hops) if p.plan_leader >= 0 else None)

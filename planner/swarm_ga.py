@@ -1,0 +1,210 @@
+"""survnet's decentralized planner `swarm-ga`: a per-UAV real-time GA over its radio group's layout.
+
+Each UAV (docs/MODEL.md, "swarm-ga"):
+
+1. keeps a :class:`~planner.picture_memory.SharedPicture` from its own hearing and from the
+   payloads of the broadcasts it receives, and re-broadcasts it within its radio budget;
+2. takes as its *group* every UAV whose state reached it (directly or relayed) within
+   ``fresh_s``: exactly the UAVs it can reach over the radio, as far as it can know;
+3. **agreement rule** (explicit, over the radio): the group's *leader* is its lowest id. Only the
+   leader runs the GA, whose genome is the target layout of the whole group (other known UAVs
+   held at their predicted positions), scored on the leader's picture with the exact metric
+   (:func:`planner.layout_search.search_layout`); it re-plans every ``replan_steps`` and at once
+   when the group's membership changes. The plan (leader, time, one target per member) travels
+   hop by hop in the payloads; each UAV flies the newest plan of *its* leader that names it. So
+   UAVs of one group fly one plan; a lost plan message only delays it (it is repeated every
+   ``plan_repeat_s``); a split group elects a leader per part; on a merge the higher-id leader
+   sees the lower id, defers, and the lower re-plans for the merged group;
+4. each step moves by :func:`planner.layout_search.greedy_velocity` on its own picture: the
+   reachable move that best keeps the exact metric one step ahead, plus progress to its target.
+
+Nothing forces UAV-UAV links: where the picture says ground agents bridge two UAVs the plan may
+drop the direct link. Everything is deterministic given the observations and the UAV's own rng.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.layout_search import (SearchParams, greedy_velocity, make_snapshot, search_layout,
+                                   step_candidates)
+from planner.picture import RadioBudget
+from planner.picture_memory import SharedPicture
+from planner.types import Decision, LocalView, Observation, UavBroadcast
+
+
+@dataclass(frozen=True)
+class SwarmParams:
+    """``planner.swarm:`` keys (metres, seconds, m/s).
+
+    Attributes:
+        replan_steps: steps between the leader's searches; max_speed_m_s: UAV speed limit.
+        ground_link_range_m: L the plan is scored with (mission knowledge, = network.ground_link_range_m).
+        fresh_s: a UAV heard of within this long is in the group; plan_max_age_s: older plans are ignored.
+        plan_repeat_s: a plan is re-sent this often (loss robustness).
+        share_age_s: tracks older than this are not re-broadcast; drop_age_s: forgotten.
+        lost_age_s: tracks older than this count as lost agents (w_lost in the search).
+        tau_s: damping time of the track prediction; clear_margin_m: a track predicted this far
+            inside R but not heard is dropped.
+        burst_s: radio token bucket depth, seconds of budget.
+        search: layout search and greedy settings.
+    """
+
+    replan_steps: int = field(default=25, metadata={"min": 1})
+    max_speed_m_s: float = field(default=5.0, metadata={"min": 0.0})
+    ground_link_range_m: float = field(default=30.0, metadata={"min": 0.0})
+    fresh_s: float = field(default=6.0, metadata={"min": 0.0})
+    plan_max_age_s: float = field(default=80.0, metadata={"min": 0.0})
+    plan_repeat_s: float = field(default=5.0, metadata={"min": 0.0})
+    share_age_s: float = field(default=60.0, metadata={"min": 0.0})
+    drop_age_s: float = field(default=120.0, metadata={"min": 0.0})
+    lost_age_s: float = field(default=5.0, metadata={"min": 0.0})
+    tau_s: float = field(default=30.0, metadata={"min": 0.1})
+    clear_margin_m: float = field(default=40.0, metadata={"min": 0.0})
+    burst_s: float = field(default=2.0, metadata={"min": 1.0})
+    search: SearchParams = field(default_factory=SearchParams)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A group's target layout: made by ``leader`` at ``time_s``; ``ids (g,)``, ``xy_m (g, 2)``; ``hops`` travelled."""
+
+    leader: int
+    time_s: float
+    ids: tuple[int, ...]
+    xy_m: np.ndarray
+    hops: int = 0
+
+    def target_of(self, uav: int) -> np.ndarray | None:
+        """This plan's target for ``uav``, or None if it does not name it."""
+        return self.xy_m[self.ids.index(uav)] if uav in self.ids else None
+
+
+class SwarmGAPlanner:
+    """One UAV's `swarm-ga` planner (module doc). Built from its params and rng only."""
+
+    def __init__(self, params: SwarmParams, rng: np.random.Generator) -> None:
+        self.p = params
+        self.rng = rng
+        self.picture: SharedPicture | None = None
+        self.budget: RadioBudget | None = None
+        self.plans: dict[int, Plan] = {}
+        self.last_group: tuple[int, ...] = ()
+        self.sent_plan: tuple[int, float, float] = (-1, -1.0, -np.inf)  # leader, plan time, sent at
+        self._cands = step_candidates(params.max_speed_m_s)
+
+    # -- radio -------------------------------------------------------------------------------
+    def broadcast(self, view: LocalView) -> UavBroadcast:
+        """Fold own hearing into the picture; own state + as much of the picture as the budget allows."""
+        if self.picture is None:
+            self.picture = SharedPicture(view.uav_id, view.field_size_m, self.p.tau_s)
+            self.budget = RadioBudget(view.radio_budget_bytes_s, self.p.burst_s)
+        now = view.time_s
+        self.picture.observe(now, view.position_xy_m, view.velocity_xy_m_s, view.ground_ids, view.ground_xy_m,
+                             view.ground_velocity_xy_m_s, view.radio_range_m, self.p.clear_margin_m)
+        plan = self._plan_to_send(view.uav_id, now)
+        room = self.budget.allowance(now)
+        payload = self.picture.payload(now, self.p.share_age_s, self.p.fresh_s, room, plan)
+        self.budget.spend(payload.size_bytes)
+        if payload.plan_leader >= 0:
+            self.sent_plan = (payload.plan_leader, payload.plan_t_s, now)
+        return UavBroadcast(view.uav_id, view.position_xy_m.copy(), view.velocity_xy_m_s.copy(),
+                            int(view.ground_ids.shape[0]), now, payload)
+
+    def _plan_to_send(self, me: int, now: float):
+        plan = self.plans.get(self._leader(me, now)) if self.picture is not None else None
+        if plan is None:
+            return None
+        leader, t_plan, sent_at = self.sent_plan
+        if (leader, t_plan) == (plan.leader, plan.time_s) and now - sent_at < self.p.plan_repeat_s:
+            return None
+        return (plan.leader, plan.time_s, np.array(plan.ids), plan.xy_m, plan.hops)
+
+    def _group(self, me: int, now: float) -> tuple[int, ...]:
+        ids, _, _ = self.picture.uav_states(now, self.p.fresh_s)
+        return tuple(sorted(set(int(i) for i in ids) | {me}))
+
+    def _leader(self, me: int, now: float) -> int:
+        return self._group(me, now)[0]
+
+    # -- decision ----------------------------------------------------------------------------
+    def decide(self, obs: Observation) -> Decision:
+        """Merge what was heard, re-plan if this UAV leads, then the greedy move towards its target."""
+        v = obs.local
+        me, now, pic = v.uav_id, v.time_s, self.picture
+        for k in range(obs.n_neighbours):
+            pic.merge_sender_state(int(obs.neighbour_ids[k]), obs.neighbours_xy_m[k],
+                                   obs.neighbours_velocity_xy_m_s[k], float(obs.neighbours_time_s[k]))
+            pay = obs.neighbour_payloads[k] if k < len(obs.neighbour_payloads) else None
+            if pay is not None:
+                pic.merge(pay)
+                if pay.plan_leader >= 0:
+                    self._take_plan(Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
+                                         np.array(pay.plan_xy_m), pay.plan_hops + 1))
+        group = self._group(me, now)
+        if group[0] == me:
+            mine = self.plans.get(me)
+            due = mine is None or now - mine.time_s >= self.p.replan_steps * v.dt_s - 1e-9
+            if due or group != self.last_group or mine.ids != group:
+                self._replan(v, group)
+        self.last_group = group
+        plan = self.plans.get(group[0])
+        target = None
+        if plan is not None and now - plan.time_s <= self.p.plan_max_age_s:
+            target = plan.target_of(me)
+        if target is None:
+            target = np.asarray(v.position_xy_m, dtype=np.float64)
+        vel = self._step(v, plan, target)
+        return Decision(velocity_xy_m_s=vel, genes=np.array([float(np.hypot(*vel))]))
+
+    def _take_plan(self, plan: Plan) -> None:
+        held = self.plans.get(plan.leader)
+        if held is None or plan.time_s > held.time_s or (plan.time_s == held.time_s and plan.hops < held.hops):
+            self.plans[plan.leader] = plan
+
+    def _snapshots(self, now: float, horizons) -> list:
+        ids, _, age = self.picture.tracks(now, self.p.drop_age_s)
+        snaps = []
+        for h in horizons:
+            _, xy, _ = self.picture.tracks(now + h, self.p.drop_age_s + h)
+            snaps.append(make_snapshot(xy[: len(ids)], self.p.ground_link_range_m,
+                                       (age > self.p.lost_age_s).astype(np.float64)))
+        return snaps
+
+    def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
+        ids, xy, _ = self.picture.uav_states(now, self.p.drop_age_s)
+        return ids, xy
+
+    def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
+        sp = self.p.search
+        ids, xy = self._known_layout(v.time_s)
+        free = np.flatnonzero(np.isin(ids, np.array(group)))
+        snaps = self._snapshots(v.time_s, sp.horizons_s)
+        seeds = []
+        old = self.plans.get(v.uav_id)
+        if old is not None:
+            seed = xy.copy()
+            for j, u in enumerate(ids):
+                t = old.target_of(int(u))
+                if t is not None:
+                    seed[j] = t
+            seeds.append(seed)
+        best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng)
+        self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
+
+    def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
+        ids, xy = self._known_layout(v.time_s)
+        dt, vmax = v.dt_s, self.p.max_speed_m_s
+        nxt = xy.copy()
+        for j, u in enumerate(ids):  # others fly their plan targets (as far as this UAV knows)
+            t = plan.target_of(int(u)) if plan is not None else None
+            if t is not None and int(u) != v.uav_id:
+                d = t - xy[j]
+                n = float(np.hypot(*d))
+                nxt[j] = t if n <= vmax * dt else xy[j] + d / n * vmax * dt
+        me = int(np.flatnonzero(ids == v.uav_id)[0])
+        nxt[me] = v.position_xy_m
+        snap = self._snapshots(v.time_s, (dt,))[0]
+        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search)
