@@ -48,8 +48,8 @@ class _Table:
             if ids.size == 0:
                 return
         self._grow(int(ids.max()))
-        t = np.broadcast_to(np.asarray(t, dtype=np.float64), ids.shape)
-        hops = np.broadcast_to(np.asarray(hops, dtype=np.int64), ids.shape)
+        t = np.full(ids.shape, t, dtype=np.float64) if np.ndim(t) == 0 else np.asarray(t, dtype=np.float64)
+        hops = np.full(ids.shape, hops, dtype=np.int64) if np.ndim(hops) == 0 else np.asarray(hops, dtype=np.int64)
         newer = (t > self.t[ids]) | ((t == self.t[ids]) & (hops < self.hops[ids]) & self.valid[ids])
         # duplicates within one batch: the last newer one wins, as in arrival order
         i = ids[newer]
@@ -82,12 +82,16 @@ class SharedPicture:
         """Fold in own hearing (hop 0) and drop tracks predicted well inside R but not heard now."""
         self.uavs.put([self.uav_id], np.reshape(own_xy, (1, 2)), np.reshape(own_vel, (1, 2)), now_s, 0)
         g = self.ground
+        ids = np.asarray(ids, dtype=np.int64)
         old = np.flatnonzero(g.valid & (g.t < now_s))
         if old.size:
             pred = predict_track(g.xy[old], g.vel[old], now_s - g.t[old], self.field_m, self.tau_s)
             d2 = ((pred - np.asarray(own_xy)) ** 2).sum(axis=1)
-            heard = np.isin(old, np.asarray(ids, dtype=np.int64))
-            g.valid[old[(d2 <= (radio_m - clear_margin_m) ** 2) & ~heard]] = False
+            inside = old[d2 <= (radio_m - clear_margin_m) ** 2]
+            if inside.size:
+                heard = np.zeros(max(int(inside.max()), int(ids.max()) if ids.size else 0) + 1, dtype=bool)
+                heard[ids[ids >= 0]] = True
+                g.valid[inside[~heard[inside]]] = False
         g.put(ids, np.asarray(xy, dtype=np.float64).reshape(-1, 2), np.asarray(vel, dtype=np.float64).reshape(-1, 2),
               now_s, 0)
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from planner.layout_search import (SearchParams, greedy_velocity, make_snapshot, search_layout,
                                    step_candidates)
-from planner.picture import RadioBudget
+from planner.picture import RadioBudget, predict_track
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
 
@@ -94,6 +94,7 @@ class SwarmGAPlanner:
         self.last_group: tuple[int, ...] = ()
         self.sent_plan: tuple[int, float, float] = (-1, -1.0, -np.inf)  # leader, plan time, sent at
         self._cands = step_candidates(params.max_speed_m_s)
+        self._cache = None
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -104,6 +105,7 @@ class SwarmGAPlanner:
         now = view.time_s
         self.picture.observe(now, view.position_xy_m, view.velocity_xy_m_s, view.ground_ids, view.ground_xy_m,
                              view.ground_velocity_xy_m_s, view.radio_range_m, self.p.clear_margin_m)
+        self._cache = None
         plan = self._plan_to_send(view.uav_id, now)
         room = self.budget.allowance(now)
         payload = self.picture.payload(now, self.p.share_age_s, self.p.fresh_s, room, plan)
@@ -124,7 +126,7 @@ class SwarmGAPlanner:
 
     def _group(self, me: int, now: float) -> tuple[int, ...]:
         ids, _, _ = self.picture.uav_states(now, self.p.fresh_s)
-        return tuple(sorted(set(int(i) for i in ids) | {me}))
+        return tuple(sorted(set(ids.tolist()) | {me}))
 
     def _leader(self, me: int, now: float) -> int:
         return self._group(me, now)[0]
@@ -143,6 +145,7 @@ class SwarmGAPlanner:
                 if pay.plan_leader >= 0:
                     self._take_plan(Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
                                          np.array(pay.plan_xy_m), pay.plan_hops + 1))
+        self._cache = None
         group = self._group(me, now)
         if group[0] == me:
             mine = self.plans.get(me)
@@ -165,17 +168,19 @@ class SwarmGAPlanner:
             self.plans[plan.leader] = plan
 
     def _snapshots(self, now: float, horizons) -> list:
-        ids, _, age = self.picture.tracks(now, self.p.drop_age_s)
-        snaps = []
-        for h in horizons:
-            _, xy, _ = self.picture.tracks(now + h, self.p.drop_age_s + h)
-            snaps.append(make_snapshot(xy[: len(ids)], self.p.ground_link_range_m,
-                                       (age > self.p.lost_age_s).astype(np.float64)))
-        return snaps
+        g = self.picture.ground
+        ids = g.alive(now, self.p.drop_age_s)
+        age = now - g.t[ids]
+        lost = (age > self.p.lost_age_s).astype(np.float64)
+        xy, vel = g.xy[ids], g.vel[ids]
+        return [make_snapshot(predict_track(xy, vel, age + h, self.picture.field_m, self.p.tau_s),
+                              self.p.ground_link_range_m, lost) for h in horizons]
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
-        ids, xy, _ = self.picture.uav_states(now, self.p.drop_age_s)
-        return ids, xy
+        if self._cache is None or self._cache[0] != now:
+            ids, xy, _ = self.picture.uav_states(now, self.p.drop_age_s)
+            self._cache = (now, ids, xy)
+        return self._cache[1], self._cache[2].copy()
 
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search
