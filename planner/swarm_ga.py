@@ -31,6 +31,7 @@ import numpy as np
 from planner.layout_search import (SearchParams, greedy_velocity, make_snapshot, search_layout,
                                    step_candidates)
 from planner.picture import RadioBudget, predict_track
+from planner.explore import SeenGrid
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
 
@@ -49,6 +50,9 @@ class SwarmParams:
         tau_s: damping time of the track prediction; clear_margin_m: a track predicted this far
             inside R but not heard is dropped.
         burst_s: radio token bucket depth, seconds of budget.
+        uav_keep_s: other UAVs are remembered this long (at their state, or the target of the newest
+            plan naming them, whichever is newer).
+        explore_cell_m, explore_tau_s: the exploration grid (planner/explore.py).
         search: layout search and greedy settings.
     """
 
@@ -64,6 +68,9 @@ class SwarmParams:
     tau_s: float = field(default=30.0, metadata={"min": 0.1})
     clear_margin_m: float = field(default=40.0, metadata={"min": 0.0})
     burst_s: float = field(default=2.0, metadata={"min": 1.0})
+    uav_keep_s: float = field(default=600.0, metadata={"min": 0.0})
+    explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
+    explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
     search: SearchParams = field(default_factory=SearchParams)
 
 
@@ -102,6 +109,7 @@ class SwarmGAPlanner:
         if self.picture is None:
             self.picture = SharedPicture(view.uav_id, view.field_size_m, self.p.tau_s)
             self.budget = RadioBudget(view.radio_budget_bytes_s, self.p.burst_s)
+            self.seen = SeenGrid(view.field_size_m, self.p.explore_cell_m, view.radio_range_m, self.p.explore_tau_s)
         now = view.time_s
         self.picture.observe(now, view.position_xy_m, view.velocity_xy_m_s, view.ground_ids, view.ground_xy_m,
                              view.ground_velocity_xy_m_s, view.radio_range_m, self.p.clear_margin_m)
@@ -178,7 +186,13 @@ class SwarmGAPlanner:
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
-            ids, xy, _ = self.picture.uav_states(now, self.p.drop_age_s)
+            ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
+            for j, u in enumerate(ids.tolist()):  # a UAV last heard before a plan named it flies that plan
+                if u == self.picture.uav_id:
+                    continue
+                newest = max((pl for pl in self.plans.values() if u in pl.ids), key=lambda pl: pl.time_s, default=None)
+                if newest is not None and newest.time_s > now - age[j]:
+                    xy[j] = newest.target_of(u)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
 
@@ -196,7 +210,12 @@ class SwarmGAPlanner:
                 if t is not None:
                     seed[j] = t
             seeds.append(seed)
-        best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng)
+        u = self.picture.uavs
+        known = u.alive(v.time_s, self.p.uav_keep_s)
+        self.seen.see(u.xy[known], u.t[known])
+        self.seen.update(v.time_s)
+        best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng,
+                                explore=self.seen.value)
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:

@@ -1,0 +1,147 @@
+"""The planner study of docs/RESULTS.md: runs cells one at a time (one core) and reports them.
+
+Run (appends one CSV row per run; rows already present are skipped, so it resumes):
+
+    python benchmarks/planner_study.py run --out docs/results/study.csv --seeds 101-103 --steps 22000 \
+        --scenarios boids,random_walk --links 30,50,100 --planners static,paper-ga,relay,swarm-ga,oracle
+
+Report (markdown, per cell: mean / median / 95% bootstrap interval over seeds of each run's mean
+largest component, mean P(largest > 90), P(1 component), median components, mean coverage, and
+swarm-ga's share of the static-to-oracle gap):
+
+    python benchmarks/planner_study.py report docs/results/study.csv
+
+``--set KEY=VALUE`` overrides any scenario key (e.g. ``sitl.radio.budget_bytes_s=250``); its text
+is stored in the row's ``variant`` column. ``planner.swarm.ground_link_range_m`` always follows L.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bridge.config import load_scenario  # noqa: E402
+from bridge.inprocess import run_inprocess  # noqa: E402
+
+SCENARIOS = {"boids": "scenarios/paper_boids.yaml", "random_walk": "scenarios/paper_random_walk.yaml"}
+FIELDS = ["scenario", "link_m", "planner", "seed", "steps", "variant", "mean_largest", "frac_largest_gt_90",
+          "frac_one_component", "median_components", "mean_coverage", "wall_s"]
+
+
+def _seeds(text: str) -> list[int]:
+    out = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b or a) + 1))
+    return out
+
+
+def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, sets: dict) -> dict:
+    """One run's row (statistics over its steps; largest > 90 means > 0.9 N)."""
+    over = {"planner.kind": planner, "seed": seed, "steps": steps, "network.ground_link_range_m": link_m,
+            "planner.swarm.ground_link_range_m": link_m, "output.plots": False, "output.record_stride": steps}
+    over.update(sets)
+    sc = load_scenario(ROOT / SCENARIOS[scenario], over)
+    t0 = time.perf_counter()
+    r = run_inprocess(sc)
+    n = sc.ground.n_agents
+    return {"mean_largest": float(np.mean(r.largest)), "frac_largest_gt_90": float(np.mean(r.largest > 0.9 * n)),
+            "frac_one_component": float(np.mean(r.components == 1)),
+            "median_components": float(np.median(r.components)), "mean_coverage": float(np.mean(r.coverage)),
+            "wall_s": time.perf_counter() - t0}
+
+
+def cmd_run(a) -> None:
+    out = Path(a.out)
+    done = set()
+    if out.exists():
+        with out.open() as f:
+            done = {(r["scenario"], float(r["link_m"]), r["planner"], int(r["seed"]), int(r["steps"]), r["variant"])
+                    for r in csv.DictReader(f)}
+    sets = {}
+    for kv in a.set or []:
+        k, _, v = kv.partition("=")
+        sets[k] = float(v) if v.replace(".", "", 1).replace("e", "", 1).isdigit() else v
+    variant = ";".join(a.set or [])
+    new = not out.exists()
+    with out.open("a", newline="") as f:
+        w = csv.DictWriter(f, FIELDS)
+        if new:
+            w.writeheader()
+        for seed in _seeds(a.seeds):
+            for scen in a.scenarios.split(","):
+                for link in (float(x) for x in a.links.split(",")):
+                    for pl in a.planners.split(","):
+                        key = (scen, link, pl, seed, a.steps, variant)
+                        if key in done:
+                            continue
+                        row = run_one(scen, link, pl, seed, a.steps, sets)
+                        w.writerow({"scenario": scen, "link_m": link, "planner": pl, "seed": seed, "steps": a.steps,
+                                    "variant": variant, **{k: f"{v:.6g}" for k, v in row.items()}})
+                        f.flush()
+                        print(scen, link, pl, seed, f"{row['mean_largest']:.2f}", f"{row['wall_s']:.1f}s", flush=True)
+
+
+def bootstrap_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile bootstrap interval of the mean of ``x`` (resampling seeds)."""
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), (n, len(x)))].mean(axis=1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def cmd_report(a) -> None:
+    with open(a.csv) as f:
+        rows = [r for r in csv.DictReader(f) if r["variant"] == (a.variant or "")]
+    cells: dict = {}
+    for r in rows:
+        cells.setdefault((r["scenario"], float(r["link_m"]), r["planner"]), []).append(r)
+    order = ["static", "paper-ga", "relay", "swarm-ga", "oracle"]
+    print("| scenario | L (m) | planner | seeds | mean largest | median | 95% CI | P(largest > 90) | P(1 comp.) "
+          "| median comps | mean coverage | gap share |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for scen, link in sorted({(s, l) for s, l, _ in cells}):
+        ml = {p: np.array([float(r["mean_largest"]) for r in cells[(scen, link, p)]])
+              for p in order if (scen, link, p) in cells}
+        for p in order:
+            rs = cells.get((scen, link, p))
+            if not rs:
+                continue
+            x = ml[p]
+            lo, hi = bootstrap_ci(x)
+            col = lambda k: np.array([float(r[k]) for r in rs])  # noqa: E731
+            share = ""
+            if p == "swarm-ga" and "static" in ml and "oracle" in ml:
+                share = f"{(x.mean() - ml['static'].mean()) / (ml['oracle'].mean() - ml['static'].mean()):.0%}"
+            print(f"| {scen} | {link:g} | {p} | {len(rs)} | {x.mean():.1f} | {np.median(x):.1f} | {lo:.1f}-{hi:.1f} "
+                  f"| {col('frac_largest_gt_90').mean():.3f} | {col('frac_one_component').mean():.3f} "
+                  f"| {np.median(col('median_components')):.1f} | {col('mean_coverage').mean():.1f} | {share} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--out", required=True)
+    r.add_argument("--seeds", default="1-3")
+    r.add_argument("--steps", type=int, default=22000)
+    r.add_argument("--scenarios", default="boids,random_walk")
+    r.add_argument("--links", default="30,50,100")
+    r.add_argument("--planners", default="static,paper-ga,relay,swarm-ga,oracle")
+    r.add_argument("--set", action="append")
+    p = sub.add_parser("report")
+    p.add_argument("csv")
+    p.add_argument("--variant", default="")
+    a = ap.parse_args()
+    cmd_run(a) if a.cmd == "run" else cmd_report(a)
+
+
+if __name__ == "__main__":
+    main()
