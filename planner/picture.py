@@ -16,7 +16,8 @@ hear it (negative information).
 Radio budget: each broadcast's payload is sized as the standard MAVLink 2 frames the sitl engine
 sends (docs/MODEL.md): one ADSB_VEHICLE (38-byte payload, 50-byte frame) per ground track, one
 forwarded LOCAL_POSITION_NED (28, 40) per other UAV's state, one SET_POSITION_TARGET_LOCAL_NED
-(53, 65) per UAV of a relayed plan. A token bucket (:class:`RadioBudget`) refills at
+(53, 65) per UAV of a relayed plan, and a NAMED_VALUE_INT 'pic' header (18, 30) in front of a
+non-empty payload. A token bucket (:class:`RadioBudget`) refills at
 ``budget_bytes_s`` and holds at most ``burst_s`` seconds of it; the engine applies the same bucket
 and cuts whatever a payload carries beyond it (:func:`enforce_budget`).
 """
@@ -31,6 +32,7 @@ import numpy as np
 ADSB_FRAME_B = 50  # ADSB_VEHICLE: 10-byte MAVLink 2 header + 38-byte payload + 2-byte CRC
 UAV_STATE_FRAME_B = 40  # LOCAL_POSITION_NED forwarded with its sender's sysid: 10 + 28 + 2
 PLAN_ENTRY_FRAME_B = 65  # SET_POSITION_TARGET_LOCAL_NED addressed to one member: 10 + 53 + 2
+HEADER_FRAME_B = 30  # NAMED_VALUE_INT 'pic' (how many payload frames follow): 10 + 18 + 2, if any
 UNLIMITED_B_S = 1e9  # a budget this large is "unlimited"
 
 
@@ -71,7 +73,8 @@ class PicturePayload:
     def size_bytes(self) -> int:
         """Encoded size on the radio, bytes (the MAVLink frames of the module doc)."""
         g = 0 if self.plan_leader < 0 or self.plan_ids is None else len(self.plan_ids)
-        return ADSB_FRAME_B * len(self.ground_ids) + UAV_STATE_FRAME_B * len(self.uav_ids) + PLAN_ENTRY_FRAME_B * g
+        body = ADSB_FRAME_B * len(self.ground_ids) + UAV_STATE_FRAME_B * len(self.uav_ids) + PLAN_ENTRY_FRAME_B * g
+        return body + HEADER_FRAME_B if body else 0
 
 
 def make_payload(ground=None, uavs=None, plan=None) -> PicturePayload:
@@ -98,7 +101,7 @@ def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePa
 
 def truncate_payload(p: PicturePayload, max_bytes: float) -> PicturePayload:
     """The longest prefix that fits ``max_bytes``: the plan (whole or not at all), UAV states, ground tracks."""
-    room = float(max_bytes)
+    room = float(max_bytes) - HEADER_FRAME_B
     plan_b = PLAN_ENTRY_FRAME_B * (len(p.plan_ids) if p.plan_leader >= 0 else 0)
     plan = p.plan_leader >= 0 and plan_b <= room
     room -= plan_b if plan else 0

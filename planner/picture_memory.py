@@ -126,9 +126,9 @@ class SharedPicture:
         Only what fits ``room_b`` bytes is included (the sitl/in-process engines cut the rest anyway);
         the chosen tracks are marked as sent at ``now_s``.
         """
-        from planner.picture import ADSB_FRAME_B, PLAN_ENTRY_FRAME_B, UAV_STATE_FRAME_B
+        from planner.picture import ADSB_FRAME_B, HEADER_FRAME_B, PLAN_ENTRY_FRAME_B, UAV_STATE_FRAME_B
 
-        room = room_b
+        room = room_b - HEADER_FRAME_B
         if plan is not None:
             need = PLAN_ENTRY_FRAME_B * len(plan[2])
             plan = plan if need <= room else None

@@ -88,8 +88,8 @@ def test_enforce_budget_cuts_to_the_bucket():
     ids = np.arange(10)
     pay = make_payload((ids, np.zeros((10, 2)), np.zeros((10, 2)), np.zeros(10), np.zeros(10, np.int64)))
     sent = [enforce_budget(pay, b, float(t)).size_bytes for t in range(6)]
-    assert sent == [100, 100, 100, 100, 100, 100]
-    assert sum(sent) <= 100.0 * 6
+    assert sent == [80, 80, 130, 80, 130, 80]  # header 30 B + 50 B per track; unused bytes carry over
+    assert all(sum(sent[: t + 1]) <= 100.0 * (t + 1) for t in range(6))
 
 
 def _views(positions, t, ground_xy):
