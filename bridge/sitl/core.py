@@ -46,6 +46,8 @@ class MissionGeometry:
     field_size_m: float
     dt_s: float
     altitude_m: float
+    radio_budget_bytes_s: float = 1e9  # payload budget (sitl.radio.budget_bytes_s)
+    burst_s: float = 2.0  # its token bucket depth (planner.swarm.burst_s)
 
 
 class PlannerCore:
@@ -84,7 +86,7 @@ class PlannerCore:
         near = d[:, 0] ** 2 + d[:, 1] ** 2 <= self.geometry.radio_range_m**2
         g = self.geometry
         return make_local_view(self.uav_id, step, time_s, own_xy_m, own_vel_m_s, t_xy[near], t_vel[near],
-                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s)
+                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s)
 
     def broadcast(self, view: LocalView) -> UavBroadcast:
         """This step's radio message (the planner's own choice of content)."""
@@ -111,8 +113,11 @@ def command_wire(decision: Decision) -> np.ndarray:
     return codec.f32(np.array([v[0], v[1], 0.0]))
 
 
-def broadcast_wire(b: UavBroadcast) -> UavBroadcast:
-    """A broadcast as the receiver decodes it (float32 position/velocity, int coverage)."""
+def broadcast_wire(b: UavBroadcast, payload=None) -> UavBroadcast:
+    """A broadcast as the receiver decodes it (float32 position/velocity, int coverage).
+
+    ``payload``: its shared picture as decoded (``bridge.sitl.picture_codec.WirePayloads``), or None.
+    """
     xy, vel = codec.broadcast_wire(b.position_xy_m, b.velocity_xy_m_s)
     return UavBroadcast(uav_id=b.uav_id, position_xy_m=xy, velocity_xy_m_s=vel, coverage=int(b.coverage),
-                        time_s=round(b.time_s * 1000.0) / 1000.0)
+                        time_s=round(b.time_s * 1000.0) / 1000.0, payload=payload)

@@ -29,6 +29,7 @@ from bridge.sitl import codec
 from bridge.sitl.core import (MissionGeometry, PlannerCore, broadcast_wire, build_planner, command_wire,
                               world_streams)
 from bridge.sitl.ground_telemetry import GroundTelemetryModel
+from bridge.sitl.picture_codec import WirePayloads
 from bridge.sitl.radio import RadioModel
 from groundsim import boids
 from groundsim.metrics import step_metrics
@@ -57,7 +58,8 @@ def autopilot_homes(scenario) -> list[str]:
 
 def mission_geometry(scenario) -> MissionGeometry:
     """What each planner knows in advance."""
-    return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m)
+    return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m,
+                           scenario.sitl.radio.budget_bytes_s, scenario.planner.swarm.burst_s)
 
 
 def mock_dynamics_params() -> dynamics.DynamicsParams:
@@ -99,6 +101,7 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
              for i in range(n)]
     tel = GroundTelemetryModel(scenario.sitl.ground_telemetry, n, dt, wstreams.ground_telemetry)
     radio = RadioModel(scenario.sitl.radio, n, wstreams.radio)
+    payloads = WirePayloads(n, geom.radio_budget_bytes_s, geom.burst_s, origin)  # shared pictures, as sitl sends them
 
     rec = RunRecorder(steps, gp.n_agents, n, scenario.output.record_stride)
     partial = False
@@ -113,7 +116,8 @@ def run_multicopter(scenario, steps: int | None = None, progress: Callable[[int]
                 reports[b.uav].append(codec.ground_wire(b.ids, b.xy_m, b.vel_m_s, origin))
             views = [cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
             for i in range(n):
-                radio.send(now, i, broadcast_wire(cores[i].broadcast(views[i])), own_xy, radio_m)
+                b = cores[i].broadcast(views[i])
+                radio.send(now, i, broadcast_wire(b, payloads(i, b.payload, now)), own_xy, radio_m)
             received: list[list] = [[] for _ in range(n)]
             for receiver, _sender, payload in radio.deliver(now):
                 received[receiver].append(payload)

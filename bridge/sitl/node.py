@@ -29,6 +29,7 @@ import numpy as np
 from bridge.sitl import codec
 from bridge.sitl.core import PlannerCore, command_wire
 from bridge.sitl.link import LinkClosed, MavLink
+from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast
 
@@ -74,6 +75,9 @@ class PlannerNode:
         self.last_decision: Decision | None = None
         self.setpoints_sent = 0
         self.syncs: deque = deque()  # the world's sync messages (external planners, see external.py)
+        g = core.geometry
+        self._pic_out = PayloadSender(g.radio_budget_bytes_s, g.burst_s)  # shared picture: budget + frames
+        self._pic_in = PayloadCollector()
 
     def hello(self) -> None:
         """Identify on the ground and radio links (HEARTBEAT from sysid uav_id + 1)."""
@@ -105,6 +109,8 @@ class PlannerNode:
         for m in self.radio.poll():
             t = m.get_type()
             src = m.get_srcSystem()
+            if self._pic_in.feed(self._pic_src(m), m):
+                continue
             if t == "SYSTEM_TIME" and src == codec.RADIO_HUB_SYSID:
                 self._radio_marker_ms = max(self._radio_marker_ms, int(m.time_boot_ms))
             elif t == "LOCAL_POSITION_NED" and 1 <= src <= 250:
@@ -114,6 +120,14 @@ class PlannerNode:
                 self._cov[(src, int(m.time_boot_ms))] = int(m.value)
                 self._pair(src, int(m.time_boot_ms))
 
+    def _pic_src(self, m) -> int:
+        """The sender whose payload ``m`` may belong to: the open payload's, else ``m``'s own sysid."""
+        return self._pic_open if m.get_type() != "NAMED_VALUE_INT" and self._pic_open else m.get_srcSystem()
+
+    @property
+    def _pic_open(self) -> int:
+        return next(iter(self._pic_in._open), 0)  # noqa: SLF001 - frames of one sender arrive contiguously
+
     def _pair(self, src: int, t_ms: int) -> None:
         key = (src, t_ms)
         if key in self._lpos and key in self._cov:
@@ -121,7 +135,7 @@ class PlannerNode:
             self._radio_ready.append(UavBroadcast(
                 uav_id=src - 1, position_xy_m=np.array([m.x, m.y], dtype=np.float64),
                 velocity_xy_m_s=np.array([m.vx, m.vy], dtype=np.float64), coverage=self._cov.pop(key),
-                time_s=t_ms / 1000.0))
+                time_s=t_ms / 1000.0, payload=decode_payload(self._pic_in.pop(src, t_ms), self.origin)))
 
     def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str) -> None:
         """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump."""
@@ -148,7 +162,8 @@ class PlannerNode:
         own_vel = codec.f32(self.client.velocity_ned_m_s[:2])
         view = self.core.view(step, time_s, own_xy, own_vel, reports)
         b = self.core.broadcast(view)
-        frames = [codec.pack(self._radio_encoder, m) for m in codec.broadcast_messages(
+        frames = self._pic_out.frames(b.payload, time_s, self._radio_encoder, self.origin, self.core.geometry.altitude_m)
+        frames += [codec.pack(self._radio_encoder, m) for m in codec.broadcast_messages(
             t_ms, b.position_xy_m, b.velocity_xy_m_s, self.core.geometry.altitude_m, b.coverage)]
         self.radio.send_frames(frames)
         self._view = view

@@ -109,6 +109,9 @@ class RadioHub:
         self._pending: list = []
         self.links: dict[int, object] = {}
         self._half: dict[tuple[int, int], dict[str, bytes]] = {}
+        from bridge.sitl.picture_codec import PayloadCollector
+
+        self._pic = PayloadCollector()  # shared-picture frames ahead of a broadcast (picture_codec.py)
         self.inbox: dict[int, tuple[int, list[bytes]]] = {}  # sender -> (time ms, frames), this step
 
     @property
@@ -117,8 +120,12 @@ class RadioHub:
         return self.server.url
 
     def _take(self, sender: int, msgs: list) -> None:
+        from bridge.sitl.picture_codec import raw_frames
+
         for m in msgs:
             t = m.get_type()
+            if self._pic.feed(sender + 1, m):
+                continue
             if m.get_srcSystem() != sender + 1 or t not in ("LOCAL_POSITION_NED", "NAMED_VALUE_INT"):
                 continue
             key = (sender, int(m.time_boot_ms))
@@ -126,7 +133,8 @@ class RadioHub:
             part[t] = bytes(m.get_msgbuf())
             if len(part) == 2:
                 del self._half[key]
-                self.inbox[sender] = (key[1], [part["LOCAL_POSITION_NED"], part["NAMED_VALUE_INT"]])
+                pic = raw_frames(self._pic.pop(sender + 1, key[1]))
+                self.inbox[sender] = (key[1], pic + [part["LOCAL_POSITION_NED"], part["NAMED_VALUE_INT"]])
 
     def service(self) -> None:
         """Accept and identify planners; collect the broadcasts that arrived."""
