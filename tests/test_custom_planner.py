@@ -41,7 +41,7 @@ def test_user_planner_flies_over_mavlink(tmp_path):
 @pytest.mark.parametrize("kind, fragment", [
     ("examples.nope:Planner", "cannot import examples.nope"),
     ("examples.centroid_planner:Missing", "Missing is not a planner class"),
-    ("not a ref", "choose one of: paper-ga, static, relay, or a planner class"),
+    ("not a ref", "choose one of: paper-ga, static, relay, swarm-ga, oracle, or a planner class"),
 ])
 def test_bad_user_planner_is_a_config_error_naming_the_key(kind, fragment):
     with pytest.raises(ConfigError) as exc:
