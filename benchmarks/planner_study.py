@@ -47,7 +47,7 @@ def _seeds(text: str) -> list[int]:
 def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, sets: dict) -> dict:
     """One run's row (statistics over its steps; largest > 90 means > 0.9 N)."""
     over = {"planner.kind": planner, "seed": seed, "steps": steps, "network.ground_link_range_m": link_m,
-            "planner.swarm.ground_link_range_m": link_m, "output.plots": False, "output.record_stride": steps}
+            "output.plots": False, "output.record_stride": steps}
     over.update(sets)
     sc = load_scenario(ROOT / SCENARIOS[scenario], over)
     t0 = time.perf_counter()

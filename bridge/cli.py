@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="sitl: UAVs whose planner runs elsewhere (`survnet plan`); prints their URLs and waits")
     run.add_argument("--external-timeout", type=float, metavar="S",
                      help="seconds to wait for the external planners to connect (default 120)")
-    run.add_argument("--planner", help="paper-ga, static, relay, or your own package.module:ClassName (overrides planner.kind)")
+    run.add_argument("--planner", help="paper-ga, static, relay, swarm-ga, oracle (in-process only: the centralized ceiling), or your own package.module:ClassName (overrides planner.kind)")
     run.add_argument("--record-stride", type=int, help="record trajectories every N steps (default 1)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override any scenario key, e.g. --set ground.neighbourhood=global (repeatable)")

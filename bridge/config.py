@@ -117,6 +117,9 @@ class Scenario:
         # The ground model's field and step come from the top level, so they can never disagree.
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
+        # swarm-ga scores layouts with the mission's ground link range (known to the planners, like R)
+        swarm = dataclasses.replace(self.planner.swarm, ground_link_range_m=self.network.ground_link_range_m)
+        object.__setattr__(self, "planner", dataclasses.replace(self.planner, swarm=swarm))
         if self.planner.kind == "oracle" and (self.engine == "sitl" or self.uav.mobility != "kinematic"):
             raise ValueError("planner.kind: oracle is a centralized upper bound that reads the ground truth; only "
                              "the in-process engine with uav.mobility: kinematic runs it (no MAVLink path could)")

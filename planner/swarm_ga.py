@@ -42,7 +42,8 @@ class SwarmParams:
 
     Attributes:
         replan_steps: steps between the leader's searches; max_speed_m_s: UAV speed limit.
-        ground_link_range_m: L the plan is scored with (mission knowledge, = network.ground_link_range_m).
+        ground_link_range_m: L the plan is scored with (mission knowledge; not a key: the scenario
+            sets it to ``network.ground_link_range_m``).
         fresh_s: a UAV heard of within this long is in the group; plan_max_age_s: older plans are ignored.
         plan_repeat_s: a plan is re-sent this often (loss robustness).
         share_age_s: tracks older than this are not re-broadcast; drop_age_s: forgotten.
@@ -58,7 +59,7 @@ class SwarmParams:
 
     replan_steps: int = field(default=25, metadata={"min": 1})
     max_speed_m_s: float = field(default=5.0, metadata={"min": 0.0})
-    ground_link_range_m: float = field(default=30.0, metadata={"min": 0.0})
+    ground_link_range_m: float = field(default=30.0, metadata={"min": 0.0, "config": False})
     fresh_s: float = field(default=6.0, metadata={"min": 0.0})
     plan_max_age_s: float = field(default=80.0, metadata={"min": 0.0})
     plan_repeat_s: float = field(default=5.0, metadata={"min": 0.0})
