@@ -44,8 +44,12 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, sets: dict) -> dict:
-    """One run's row (statistics over its steps; largest > 90 means > 0.9 N)."""
+def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, sets: dict,
+            series: Path | None = None) -> dict:
+    """One run's row (statistics over its steps; largest > 90 means > 0.9 N).
+
+    ``series``: if given, the per-step components and largest component are saved there (.npz).
+    """
     over = {"planner.kind": planner, "seed": seed, "steps": steps, "network.ground_link_range_m": link_m,
             "output.plots": False, "output.record_stride": steps}
     over.update(sets)
@@ -53,6 +57,9 @@ def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, s
     t0 = time.perf_counter()
     r = run_inprocess(sc)
     n = sc.ground.n_agents
+    if series is not None:
+        series.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(series, components=r.components.astype(np.int16), largest=r.largest.astype(np.int16))
     return {"mean_largest": float(np.mean(r.largest)), "frac_largest_gt_90": float(np.mean(r.largest > 0.9 * n)),
             "frac_one_component": float(np.mean(r.components == 1)),
             "median_components": float(np.median(r.components)), "mean_coverage": float(np.mean(r.coverage)),
@@ -83,7 +90,10 @@ def cmd_run(a) -> None:
                         key = (scen, link, pl, seed, a.steps, variant)
                         if key in done:
                             continue
-                        row = run_one(scen, link, pl, seed, a.steps, sets)
+                        series = None
+                        if seed == _seeds(a.seeds)[0]:  # the first seed's time series, for the figure
+                            series = ROOT / "runs" / "study-series" / f"{scen}-L{link:g}-{pl}-seed{seed}-{a.steps}.npz"
+                        row = run_one(scen, link, pl, seed, a.steps, sets, series)
                         w.writerow({"scenario": scen, "link_m": link, "planner": pl, "seed": seed, "steps": a.steps,
                                     "variant": variant, **{k: f"{v:.6g}" for k, v in row.items()}})
                         f.flush()
