@@ -135,6 +135,27 @@ def cmd_report(a) -> None:
                   f"| {np.median(col('median_components')):.1f} | {col('mean_coverage').mean():.1f} | {share} |")
 
 
+def cmd_figure(a) -> None:
+    """Components over time of each planner in ``--planners`` side by side, one seed (from runs/study-series)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = a.planners.split(",")
+    fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 3.6), sharey=True)
+    for ax, pl in zip(np.atleast_1d(axes), names):
+        d = np.load(ROOT / "runs" / "study-series" / f"{a.scenario}-L{a.link:g}-{pl}-seed{a.seed}-{a.steps}.npz")
+        c = d["components"]
+        ax.plot(np.arange(1, len(c) + 1), c, lw=0.4)
+        ax.set_title(f"{pl}: {a.scenario}, L = {a.link:g} m, seed {a.seed}\n"
+                     f"mean largest {d['largest'].mean():.1f}, P(largest > 90) {np.mean(d['largest'] > 90):.3f}")
+        ax.set_xlabel("step")
+    np.atleast_1d(axes)[0].set_ylabel("connected components")
+    fig.tight_layout()
+    fig.savefig(a.out, dpi=110)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -149,8 +170,15 @@ def main() -> None:
     p = sub.add_parser("report")
     p.add_argument("csv")
     p.add_argument("--variant", default="")
+    g = sub.add_parser("figure")
+    g.add_argument("--scenario", default="boids")
+    g.add_argument("--link", type=float, default=30.0)
+    g.add_argument("--seed", type=int, default=101)
+    g.add_argument("--steps", type=int, default=22000)
+    g.add_argument("--planners", default="swarm-ga,oracle")
+    g.add_argument("--out", default=str(ROOT / "docs" / "results" / "swarm_vs_oracle.png"))
     a = ap.parse_args()
-    cmd_run(a) if a.cmd == "run" else cmd_report(a)
+    {"run": cmd_run, "report": cmd_report, "figure": cmd_figure}[a.cmd](a)
 
 
 if __name__ == "__main__":
