@@ -54,6 +54,9 @@ class SwarmParams:
         uav_keep_s: other UAVs are remembered this long (at their state, or the target of the newest
             plan naming them, whichever is newer).
         explore_cell_m, explore_tau_s: the exploration grid (planner/explore.py).
+        virtual_weight: v2 (0 = off, the tuned default): a remembered UAV out of radio contact
+            counts as ``virtual_weight x`` its last directly heard coverage of agents at its believed
+            position, so re-joining it pays in the exact metric (its flock is no longer in the picture).
         search: layout search and greedy settings.
     """
 
@@ -72,6 +75,7 @@ class SwarmParams:
     uav_keep_s: float = field(default=600.0, metadata={"min": 0.0})
     explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
     explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
+    virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
     search: SearchParams = field(default_factory=SearchParams)
 
 
@@ -103,6 +107,7 @@ class SwarmGAPlanner:
         self.sent_plan: tuple[int, float, float] = (-1, -1.0, -np.inf)  # leader, plan time, sent at
         self._cands = step_candidates(params.max_speed_m_s)
         self._cache = None
+        self.coverage_heard: dict[int, int] = {}  # last coverage each UAV broadcast to us directly
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -148,6 +153,7 @@ class SwarmGAPlanner:
         for k in range(obs.n_neighbours):
             pic.merge_sender_state(int(obs.neighbour_ids[k]), obs.neighbours_xy_m[k],
                                    obs.neighbours_velocity_xy_m_s[k], float(obs.neighbours_time_s[k]))
+            self.coverage_heard[int(obs.neighbour_ids[k])] = int(obs.neighbours_coverage[k])
             pay = obs.neighbour_payloads[k] if k < len(obs.neighbour_payloads) else None
             if pay is not None:
                 pic.merge(pay)
@@ -182,8 +188,19 @@ class SwarmGAPlanner:
         age = now - g.t[ids]
         lost = (age > self.p.lost_age_s).astype(np.float64)
         xy, vel = g.xy[ids], g.vel[ids]
-        return [make_snapshot(predict_track(xy, vel, age + h, self.picture.field_m, self.p.tau_s),
+        virt = self._virtual(now) if self.p.virtual_weight > 0.0 else np.zeros((0, 2))
+        if len(virt):
+            lost = np.concatenate([lost, np.zeros(len(virt))])
+        return [make_snapshot(np.vstack([predict_track(xy, vel, age + h, self.picture.field_m, self.p.tau_s), virt]),
                               self.p.ground_link_range_m, lost) for h in horizons]
+
+    def _virtual(self, now: float) -> np.ndarray:
+        """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
+        group = set(self._group(self.picture.uav_id, now))
+        ids, xy = self._known_layout(now)
+        rows = [np.repeat(xy[j][None], int(round(self.p.virtual_weight * self.coverage_heard.get(int(u), 0))), axis=0)
+                for j, u in enumerate(ids.tolist()) if u not in group]
+        return np.vstack(rows) if rows else np.zeros((0, 2))
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
