@@ -110,6 +110,9 @@ def bootstrap_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, f
 def cmd_report(a) -> None:
     with open(a.csv) as f:
         rows = [r for r in csv.DictReader(f) if r["variant"] == (a.variant or "")]
+    if a.seeds:
+        keep = set(_seeds(a.seeds))
+        rows = [r for r in rows if int(r["seed"]) in keep]
     cells: dict = {}
     for r in rows:
         cells.setdefault((r["scenario"], float(r["link_m"]), r["planner"]), []).append(r)
@@ -170,6 +173,7 @@ def main() -> None:
     p = sub.add_parser("report")
     p.add_argument("csv")
     p.add_argument("--variant", default="")
+    p.add_argument("--seeds", default="", help="only these seeds, e.g. 101-103")
     g = sub.add_parser("figure")
     g.add_argument("--scenario", default="boids")
     g.add_argument("--link", type=float, default=30.0)
