@@ -17,6 +17,9 @@ Observation models (what each planner hears, from its own telemetry):
   as LOCAL_POSITION_NED. With noise, latency and loss off, a sitl run with the same seed gives the
   same trajectories (tests/sitl/test_equivalence.py).
 
+- :class:`CentralObservation`: ``planner.kind: oracle`` only, the labelled upper bound: one central
+  planner that reads the ground truth (kinematic UAVs, in process; the config refuses it elsewhere).
+
 ``uav.mobility`` picks the vehicles; the observation follows it (kinematic -> truth, multicopter ->
 links). Every step is two-phase: all UAVs observe and decide from one snapshot, then all move, so
 results do not depend on UAV order.
@@ -31,14 +34,17 @@ import numpy as np
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
+from bridge.picture_radio import PayloadRadio, central_commands, make_central
 from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, command_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
+from bridge.sitl.picture_codec import WirePayloads
 from groundsim.telemetry import agents_in_range
 from mock_autopilot import dynamics
-from planner.types import Decision, UavBroadcast, make_local_view, make_observation
+from planner import CENTRAL_KINDS
+from planner.types import Decision, make_local_view, make_observation
 
 # -- vehicles ------------------------------------------------------------------------------------
 
@@ -113,13 +119,6 @@ class MulticopterVehicles:
 # -- observations --------------------------------------------------------------------------------
 
 
-def _deliver(broadcasts: list[UavBroadcast], uav_xy: np.ndarray, receiver: int, range_m: float) -> list[UavBroadcast]:
-    """The paper's radio: broadcasts from UAVs whose position is within R of the receiver."""
-    d = uav_xy - uav_xy[receiver]
-    near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
-    return [b for j, b in enumerate(broadcasts) if near[j] and j != receiver]
-
-
 class TruthObservation:
     """The paper's reading: each UAV hears the agents within R exactly and its neighbours at once."""
 
@@ -127,6 +126,9 @@ class TruthObservation:
         self.sc = scenario
         self.planners = [build_planner(scenario.planner, rng) for rng in planner_rngs]
         self.ground_ids = np.arange(scenario.ground.n_agents)
+        # range R on the UAVs' positions, sitl.radio latency/loss, payloads cut to the radio budget;
+        # with latency and loss 0 it delivers what the paper's instant radio does
+        self.air = PayloadRadio(scenario, scenario.uav.n_uavs)
 
     def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
         """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions)."""
@@ -136,10 +138,29 @@ class TruthObservation:
         for i in range(len(self.planners)):
             heard = agents_in_range(ground.position_m, own_xy[i], r)
             views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[heard],
-                                         ground.velocity_m_s[heard], self.ground_ids[heard], r, sc.field_size_m, dt))
+                                         ground.velocity_m_s[heard], self.ground_ids[heard], r, sc.field_size_m, dt,
+                                         self.air.budget_bytes_s))
         broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
-        return [call_planner(i, p, "decide", make_observation(views[i], _deliver(broadcasts, own_xy, i, r)))
+        received = self.air.exchange(t * dt, broadcasts, own_xy)
+        return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
                 for i, p in enumerate(self.planners)]
+
+
+class CentralObservation:
+    """The oracle's reading (``planner.kind: oracle``): the whole ground truth, one central planner.
+
+    Not decentralized, by design: the ceiling the UAVs' own planners are measured against
+    (planner/oracle.py). Only this composition hands a planner the truth.
+    """
+
+    def __init__(self, scenario, streams: RunStreams) -> None:
+        self.sc = scenario
+        self.central = make_central(scenario, streams)
+        self.planners = [self.central]
+
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:  # noqa: ARG002
+        """Every UAV's velocity from the oracle's plan on the true positions."""
+        return central_commands(self.central, self.sc, t, ground, own_xy)
 
 
 class LinkObservation:
@@ -155,6 +176,8 @@ class LinkObservation:
                       for i, rng in enumerate(planner_rngs)]
         self.telemetry = GroundTelemetryModel(scenario.sitl.ground_telemetry, n, scenario.dt_s, wstreams.ground_telemetry)
         self.radio = RadioModel(scenario.sitl.radio, n, wstreams.radio)
+        # shared pictures as the sitl node sends and decodes them (budget, MAVLink rounding)
+        self.payloads = WirePayloads(n, geom.radio_budget_bytes_s, geom.burst_s, self.origin)
 
     def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
         """Every planner's decision at step ``t``, in the order the sitl engine runs it over sockets."""
@@ -165,7 +188,8 @@ class LinkObservation:
             reports[b.uav].append(ground_wire(b.ids, b.xy_m, b.vel_m_s, self.origin))
         views = [self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
         for i in range(n):
-            self.radio.send(now, i, broadcast_wire(self.cores[i].broadcast(views[i])), own_xy, r)
+            b = self.cores[i].broadcast(views[i])
+            self.radio.send(now, i, broadcast_wire(b, self.payloads(i, b.payload, now)), own_xy, r)
         received: list[list] = [[] for _ in range(n)]
         for receiver, _sender, payload in self.radio.deliver(now):
             received[receiver].append(payload)
@@ -193,7 +217,9 @@ class InProcessEngine:
             self.observation = LinkObservation(scenario, streams.planners, scenario.seed)
         else:
             self.vehicles = KinematicVehicles(start)
-            self.observation = TruthObservation(scenario, streams.planners)
+            central = scenario.planner.kind in CENTRAL_KINDS  # the oracle: config allows it only here
+            self.observation = (CentralObservation(scenario, streams) if central
+                                else TruthObservation(scenario, streams.planners))
         self._all = np.ones(scenario.uav.n_uavs, dtype=bool)
 
     def start(self) -> None:
@@ -210,7 +236,7 @@ class InProcessEngine:
     def planners(self) -> list:
         """Each UAV's planner object (to name one that cannot be pickled)."""
         obs = self.observation
-        return list(obs.planners) if isinstance(obs, TruthObservation) else [c.planner for c in obs.cores]
+        return list(obs.planners) if not isinstance(obs, LinkObservation) else [c.planner for c in obs.cores]
 
     def step(self, t: int, ground) -> np.ndarray:
         """Observe and decide from one snapshot, then fly ``dt``; ``(U,)`` speed genes."""

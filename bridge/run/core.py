@@ -73,7 +73,7 @@ class PlannerCore:
         near = d[:, 0] ** 2 + d[:, 1] ** 2 <= self.geometry.radio_range_m**2
         g = self.geometry
         return make_local_view(self.uav_id, step, time_s, own_xy_m, own_vel_m_s, t_xy[near], t_vel[near],
-                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s)
+                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s)
 
     def broadcast(self, view: LocalView) -> UavBroadcast:
         """This step's radio message (the planner's own choice of content)."""
@@ -94,7 +94,10 @@ def command_wire(decision: Decision) -> np.ndarray:
     return _command_wire(decision.velocity_xy_m_s)
 
 
-def broadcast_wire(b: UavBroadcast) -> UavBroadcast:
-    """A broadcast as the receiver decodes it (float32 position/velocity, int coverage)."""
+def broadcast_wire(b: UavBroadcast, payload=None) -> UavBroadcast:
+    """A broadcast as the receiver decodes it (float32 position/velocity, int coverage).
+
+    ``payload``: its shared picture as decoded (``bridge.sitl.picture_codec.WirePayloads``), or None.
+    """
     return UavBroadcast(uav_id=b.uav_id, position_xy_m=f32(b.position_xy_m), velocity_xy_m_s=f32(b.velocity_xy_m_s),
-                        coverage=int(b.coverage), time_s=round(b.time_s * 1000.0) / 1000.0)
+                        coverage=int(b.coverage), time_s=round(b.time_s * 1000.0) / 1000.0, payload=payload)

@@ -38,6 +38,8 @@ class MissionGeometry:
     field_size_m: float
     dt_s: float
     altitude_m: float
+    radio_budget_bytes_s: float = 1e9  # payload budget (sitl.radio.budget_bytes_s)
+    burst_s: float = 2.0  # its token bucket depth (planner.swarm.burst_s)
 
 
 def geodetic_origin(scenario) -> GeoOrigin:
@@ -48,7 +50,8 @@ def geodetic_origin(scenario) -> GeoOrigin:
 
 def mission_geometry(scenario) -> MissionGeometry:
     """What each planner knows in advance."""
-    return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m)
+    return MissionGeometry(scenario.uav.radio_range_m, scenario.field_size_m, scenario.dt_s, scenario.uav.altitude_m,
+                           scenario.sitl.radio.budget_bytes_s, scenario.planner.swarm.burst_s)
 
 
 def start_positions(scenario) -> np.ndarray:
