@@ -31,7 +31,7 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import run_loop
+from bridge.run.loop import RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec, signing
 from bridge.sitl.external import RemotePlanners, config_digest
@@ -174,7 +174,12 @@ class SitlRun:
         self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
                                home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m),
                                start_ned_m=start_ned, boot=s.mock_boot)
-        self.fleet.start()
+        try:
+            self.fleet.start()
+        except OSError as exc:  # mock_autopilot.transport.TransportError: a port taken by another run
+            raise RunRefused(f"the bundled mocks cannot start: {exc}; another run may use these ports "
+                             f"(sitl.mock_base_port={s.mock_base_port}): --set sitl.mock_base_port=0 "
+                             "takes free ones") from None
         self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
         self._start_world_and_nodes()
 

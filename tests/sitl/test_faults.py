@@ -40,3 +40,22 @@ def test_uav_lost_for_good_run_goes_on_with_three():
     assert r.steps_done == 40 and not r.partial
     assert r.extra["uavs_alive_at_end"] == 3
     assert r.extra["uav_steps_alive"] == [40, 40, 40, 10]
+
+
+def test_mock_ports_taken_by_another_run_are_a_clear_refusal_with_nothing_written(tmp_path, capsys):
+    import socket
+    from pathlib import Path
+
+    from bridge.cli import main
+
+    with socket.socket() as busy:  # another run's mock on the default SERIAL0 port of UAV 0
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        out = tmp_path / "run"
+        scen = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper_boids.yaml")
+        rc = main(["run", scen, "--engine", "sitl", "--steps", "5", "--out", str(out), "--quiet",
+                   "--set", f"sitl.mock_base_port={port}", "--set", "uav.n_uavs=1"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "survnet: error: the bundled mocks cannot start" in err and "mock_base_port=0" in err
+    assert "Traceback" not in err and not (out / "summary.json").exists()
