@@ -83,12 +83,19 @@ def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    """``survnet run``: one scenario, one seed, one output folder."""
+def _load(args: argparse.Namespace) -> Scenario | None:
+    """The scenario the command line names, or None after printing ``survnet: error: ...``."""
     try:
-        scenario = load_scenario(args.scenario, *_run_overrides(args))
+        return load_scenario(args.scenario, *_run_overrides(args))
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
+        return None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``survnet run``: one scenario, one seed, one output folder."""
+    scenario = _load(args)
+    if scenario is None:
         return EXIT_USAGE
     if args.print_homes:
         _print_homes(scenario)
@@ -250,10 +257,8 @@ def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):
 
 def cmd_config(args: argparse.Namespace) -> int:
     """``survnet config``: the resolved scenario (file, then overrides, then defaults) as YAML."""
-    try:
-        scenario = load_scenario(args.scenario, *_run_overrides(args))
-    except ConfigError as exc:
-        print(f"survnet: error: {exc}", file=sys.stderr)
+    scenario = _load(args)
+    if scenario is None:
         return EXIT_USAGE
     print(yaml.safe_dump(scenario_to_dict(scenario, loadable=True), sort_keys=False), end="")
     return EXIT_OK

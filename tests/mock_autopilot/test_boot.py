@@ -19,14 +19,6 @@ PREARM = m.MAV_SYS_STATUS_PREARM_CHECK
 
 
 @pytest.fixture
-def ap_fleet():
-    f = MockFleet(1, base_port=0, lockstep=True, boot="ardupilot")
-    f.start()
-    yield f
-    f.close()
-
-
-@pytest.fixture
 def ap(ap_fleet):
     g = Gcs(ap_fleet)
     yield g

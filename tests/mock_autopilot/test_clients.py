@@ -8,12 +8,12 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
 
 from mock_autopilot import CopterMode, MockFleet
+from tests.conftest import wait_for
 
 pytestmark = [pytest.mark.clients, pytest.mark.e2e]
 
@@ -21,13 +21,7 @@ needs_mavproxy = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None
                                     reason="MAVProxy not importable")
 
 
-def wait_for(pred, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
+
 
 
 @needs_mavproxy

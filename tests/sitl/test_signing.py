@@ -30,6 +30,7 @@ from bridge.sitl.link import MavLink, connect
 from bridge.sitl.servers import Server, service_planner_links
 from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, drive
 from mock_autopilot import CopterMode, MockFleet
+from tests.conftest import wait_for
 from tests.mock_autopilot.conftest import Gcs
 
 KEY = signing.passphrase_to_key("survnet-test-passphrase-0123456789")
@@ -352,7 +353,7 @@ def test_mavproxy_with_the_key_file_flies_the_mock_over_a_signed_serial1(tmp_pat
     with socket.create_connection(("127.0.0.1", fleet.endpoints()[0]["serial0_port"])) as s0:
         s0.sendall(_frame(m.MAVLink_setup_signing_message(1, 0, list(signing.read_key(str(key_file))),
                                                           signing.timestamp_now()), 255, 190))
-        assert _wait(lambda: v.signing.enabled, 5)
+        assert wait_for(lambda: v.signing.enabled, 5)
     port = fleet.endpoints()[0]["serial1_port"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}", "--nowait",
@@ -368,17 +369,17 @@ def test_mavproxy_with_the_key_file_flies_the_mock_over_a_signed_serial1(tmp_pat
         proc.stdin.flush()
 
     try:
-        assert _wait(lambda: v.ekf_ok, 20)
+        assert wait_for(lambda: v.ekf_ok, 20)
         send("mode guided")  # unsigned (no key yet): ignored on SERIAL1
         time.sleep(2.0)
         assert v.mode != CopterMode.GUIDED
         send(f"signing key {phrase}")
         send("mode guided")
-        assert _wait(lambda: v.mode == CopterMode.GUIDED, 10)
+        assert wait_for(lambda: v.mode == CopterMode.GUIDED, 10)
         send("arm throttle")
-        assert _wait(lambda: v.armed, 10)
+        assert wait_for(lambda: v.armed, 10)
         send("takeoff 10")
-        assert _wait(lambda: fleet.state.position_ned_m[0][2] < -9.5, 20)
+        assert wait_for(lambda: fleet.state.position_ned_m[0][2] < -9.5, 20)
     finally:
         try:
             proc.stdin.close()
@@ -391,13 +392,7 @@ def test_mavproxy_with_the_key_file_flies_the_mock_over_a_signed_serial1(tmp_pat
     assert "Traceback" not in "".join(lines)
 
 
-def _wait(pred, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
+
 
 
 def _world(sc):

@@ -18,17 +18,8 @@ from bridge.sitl import codec
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.link import connect
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, LinkTimeout, VehicleClient, drive
-from mock_autopilot.fleet import MockFleet
 
 pytestmark = pytest.mark.e2e
-
-
-@pytest.fixture
-def ap_fleet():
-    f = MockFleet(1, base_port=0, lockstep=True, boot="ardupilot")
-    f.start()
-    yield f
-    f.close()
 
 
 def _client(fleet, source: str, **cfg) -> VehicleClient:
