@@ -41,7 +41,7 @@ from bridge.run.loop import run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl.picture_codec import WirePayloads
-from groundsim.telemetry import agents_in_range
+from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from planner import CENTRAL_KINDS
 from planner.types import Decision, make_local_view, make_observation
@@ -125,7 +125,6 @@ class TruthObservation:
     def __init__(self, scenario, planner_rngs) -> None:
         self.sc = scenario
         self.planners = [build_planner(scenario.planner, rng) for rng in planner_rngs]
-        self.ground_ids = np.arange(scenario.ground.n_agents)
         # range R on the UAVs' positions, sitl.radio latency/loss, payloads cut to the radio budget;
         # with latency and loss 0 it delivers what the paper's instant radio does
         self.air = PayloadRadio(scenario, scenario.uav.n_uavs)
@@ -134,12 +133,14 @@ class TruthObservation:
         """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions)."""
         sc, r = self.sc, self.sc.uav.radio_range_m
         dt = sc.dt_s
+        heard = hearing(ground.position_m, own_xy, r)
         views = []
         for i in range(len(self.planners)):
-            heard = agents_in_range(ground.position_m, own_xy[i], r)
-            views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[heard],
-                                         ground.velocity_m_s[heard], self.ground_ids[heard], r, sc.field_size_m, dt,
-                                         self.air.budget_bytes_s))
+            idx = np.flatnonzero(heard[i])
+            # indexing makes fresh arrays, made for this view alone: frozen without a second copy
+            views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[idx],
+                                         ground.velocity_m_s[idx], idx, r, sc.field_size_m, dt,
+                                         self.air.budget_bytes_s, copy=False))
         broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
         received = self.air.exchange(t * dt, broadcasts, own_xy)
         return [call_planner(i, p, "decide", make_observation(views[i], received[i]))

@@ -109,3 +109,44 @@ def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, c
         separation[i, 0] = sep_x
         separation[i, 1] = sep_y
     return cohesion, alignment, separation
+
+
+@njit(cache=True)
+def boids_move(pos, vel, cohesion, alignment, separation, w_c, w_a, w_s, max_speed, dt_s, field_m):
+    """Eq. GroundVelocity, the speed limit and Eq. Position with bounce-back, fused per agent.
+
+    The same floating-point operations, in the same order, as ``boids.boids_velocity`` followed by
+    ``boids.integrate`` in numpy (tests/test_groundsim.py checks they agree bit for bit); one pass
+    instead of a dozen temporary arrays, the ground model's main cost at 100 agents.
+
+    Returns:
+        ``(new_pos, new_vel)``, each ``(N, 2)``.
+    """
+    n = pos.shape[0]
+    p_out = np.empty((n, 2))
+    v_out = np.empty((n, 2))
+    for i in range(n):
+        vx = vel[i, 0] + w_c * cohesion[i, 0] + w_a * alignment[i, 0] + w_s * separation[i, 0]
+        vy = vel[i, 1] + w_c * cohesion[i, 1] + w_a * alignment[i, 1] + w_s * separation[i, 1]
+        speed = np.hypot(vx, vy)
+        if speed > max_speed:
+            k = max_speed / speed
+            vx *= k
+            vy *= k
+        _bounce(i, pos[i, 0] + vx * dt_s, vx, 0, field_m, p_out, v_out)
+        _bounce(i, pos[i, 1] + vy * dt_s, vy, 1, field_m, p_out, v_out)
+    return p_out, v_out
+
+
+@njit(cache=True, inline="always")
+def _bounce(i, p, v, axis, field_m, p_out, v_out):
+    low = p < 0.0
+    high = p > field_m
+    if low:
+        p = -p
+    if high:
+        p = 2.0 * field_m - p
+    if low or high:
+        v = -v
+    p_out[i, axis] = min(max(p, 0.0), field_m)
+    v_out[i, axis] = v

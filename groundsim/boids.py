@@ -222,9 +222,15 @@ def step(state: GroundState, params: GroundParams, rng: np.random.Generator) -> 
     """
     cohesion, alignment, separation = boids_forces(state.position_m, state.velocity_m_s, params)
     if params.model == "boids":
-        v = boids_velocity(state.velocity_m_s, cohesion, alignment, separation, params)
-    else:
-        v = random_walk_velocity(state.velocity_m_s, separation, params, rng)
+        # boids_velocity then integrate, fused (bit-identical; _kernels.boids_move)
+        p, v = _kernels.boids_move(
+            np.ascontiguousarray(state.position_m, dtype=np.float64),
+            np.ascontiguousarray(state.velocity_m_s, dtype=np.float64), cohesion, alignment, separation,
+            params.cohesion_weight, params.alignment_weight, params.separation_weight, params.max_speed_m_s,
+            params.dt_s, params.field_size_m,
+        )
+        return GroundState(p, v)
+    v = random_walk_velocity(state.velocity_m_s, separation, params, rng)
     p, v = integrate(state.position_m, v, params.dt_s, params.field_size_m)
     return replace(state, position_m=p, velocity_m_s=v)
 

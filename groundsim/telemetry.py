@@ -22,3 +22,17 @@ def agents_in_range(ground_xy_m: np.ndarray, centre_xy_m: np.ndarray, range_m: f
     """
     d = ground_xy_m - np.asarray(centre_xy_m, dtype=np.float64)[None, :]
     return np.flatnonzero(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= range_m * range_m)
+
+
+def hearing(ground_xy_m: np.ndarray, centres_xy_m: np.ndarray, range_m: float) -> np.ndarray:
+    """``(U, N)`` bool: agent ``n`` within ``range_m`` (inclusive) of listener ``u``; row ``u`` selects
+    exactly the agents :func:`agents_in_range` gives for ``centres_xy_m[u]`` (the same arithmetic).
+
+    Args:
+        ground_xy_m: ``(N, 2)`` positions, metres.
+        centres_xy_m: ``(U, 2)`` the listeners' positions, metres.
+        range_m: radio range, metres.
+    """
+    dx = ground_xy_m[None, :, 0] - centres_xy_m[:, None, 0]
+    dy = ground_xy_m[None, :, 1] - centres_xy_m[:, None, 1]
+    return dx * dx + dy * dy <= range_m * range_m

@@ -203,4 +203,6 @@ def uav_velocity(
 
 
 def _as2(a) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 2 and a.flags.c_contiguous:
+        return a  # the usual case (a view's frozen arrays): no conversion call on the hot path
     return np.ascontiguousarray(np.reshape(a, (-1, 2)), dtype=np.float64)

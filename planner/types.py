@@ -21,9 +21,22 @@ import numpy as np
 
 def _frozen(a, shape_tail: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     """A read-only, contiguous copy with a checked trailing shape (so (0, 2) works for 'none')."""
-    arr = np.array(a, dtype=dtype, copy=True).reshape((-1, *shape_tail))
-    arr.setflags(write=False)
+    arr = np.array(a, dtype=dtype)  # always a copy
+    if arr.shape[1:] != shape_tail or arr.ndim != len(shape_tail) + 1:
+        arr = arr.reshape((-1, *shape_tail))
+    arr.flags.writeable = False
     return arr
+
+
+def _adopt(a: np.ndarray) -> np.ndarray:
+    """Freeze an array the engine made for this view alone (an indexing result), without a copy."""
+    a.flags.writeable = False
+    return a
+
+
+def _finite(*values: float) -> bool:
+    """All finite: one scalar test (a NaN or an inf anywhere makes the sum non-finite)."""
+    return math.isfinite(sum(values))
 
 
 @dataclass(frozen=True)
@@ -123,22 +136,31 @@ def make_local_view(
     field_size_m: float,
     dt_s: float,
     radio_budget_bytes_s: float = 1e9,
+    *,
+    copy: bool = True,
 ) -> LocalView:
     """Build a :class:`LocalView` from copies of the inputs, frozen read-only.
 
     Ground reports with a non-finite position or velocity are dropped here, so no planner ever
     sees a NaN from a garbled report.
 
+    ``copy=False`` is for engines whose ground arrays were made for this view alone (the result of
+    indexing the world's arrays with the agents heard): they are frozen in place, not copied.
+
     Raises:
         ValueError: own position or velocity is not finite (the caller must hold the last good fix).
     """
-    own_xy = _frozen(position_xy_m, ()).reshape(2)
-    own_vel = _frozen(velocity_xy_m_s, ()).reshape(2)
-    if not all(math.isfinite(v) for v in (*own_xy.tolist(), *own_vel.tolist())):
+    own_xy = np.array(position_xy_m, dtype=np.float64).reshape(2)
+    own_vel = np.array(velocity_xy_m_s, dtype=np.float64).reshape(2)
+    own_xy.flags.writeable = own_vel.flags.writeable = False
+    if not _finite(own_xy[0], own_xy[1], own_vel[0], own_vel[1]):
         raise ValueError(f"UAV {uav_id}: own position/velocity not finite: {own_xy}, {own_vel}")
-    g_xy = _frozen(ground_xy_m, (2,))
-    g_vel = _frozen(ground_velocity_xy_m_s, (2,))
-    g_ids = _frozen(ground_ids, (), dtype=np.int64)
+    if copy:
+        g_xy = _frozen(ground_xy_m, (2,))
+        g_vel = _frozen(ground_velocity_xy_m_s, (2,))
+        g_ids = _frozen(ground_ids, (), dtype=np.int64)
+    else:
+        g_xy, g_vel, g_ids = _adopt(ground_xy_m), _adopt(ground_velocity_xy_m_s), _adopt(ground_ids)
     # One scalar test on the hot path (any NaN/inf makes the sum non-finite); filter only then.
     if not math.isfinite(float(g_xy.sum()) + float(g_vel.sum())):
         good = np.isfinite(g_xy).all(axis=1) & np.isfinite(g_vel).all(axis=1)
@@ -164,11 +186,13 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
 
     The UAV's own message and broadcasts with a non-finite position or velocity are dropped.
     """
-    others = [
-        b for b in received
-        if b.uav_id != local.uav_id
-        and all(math.isfinite(v) for v in (*b.position_xy_m.tolist(), *b.velocity_xy_m_s.tolist()))
-    ]
+    others = []
+    for b in received:
+        xy, vel = b.position_xy_m, b.velocity_xy_m_s
+        if b.uav_id != local.uav_id and _finite(xy[0], xy[1], vel[0], vel[1]):
+            others.append(b)
+    if not others:
+        return Observation(local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())
     return Observation(
         local=local,
         neighbour_ids=_frozen([b.uav_id for b in others], (), dtype=np.int64),
@@ -178,6 +202,12 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
         neighbours_time_s=_frozen([b.time_s for b in others], ()),
         neighbour_payloads=tuple(_copy_payload(b.payload) for b in others),
     )
+
+
+# read-only, so one instance serves every observation that heard nobody
+_NO_IDS = _frozen([], (), dtype=np.int64)
+_NO_XY = _frozen([], (2,))
+_NO_TIMES = _frozen([], ())
 
 
 def _copy_payload(payload):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from groundsim import boids
+from groundsim import _kernels, boids
 
 
 def _random_swarm(rng, n, field=1000.0, clustered=False):
@@ -112,3 +112,20 @@ def test_two_phase_update_is_order_independent():
 def test_bad_model_name_is_refused():
     with pytest.raises(ValueError, match="model"):
         boids.GroundParams(model="flock")
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 300), speed=st.floats(0.1, 20.0))
+def test_fused_boids_move_is_bit_identical_to_velocity_then_integrate(seed, n, speed):
+    """The compiled fused step must give the very numbers of the numpy reference (the pinned runs rely
+    on it), including agents over the speed limit and agents bouncing off every edge."""
+    rng = np.random.default_rng(seed)
+    params = boids.GroundParams(n_agents=n, max_speed_m_s=speed)
+    pos = rng.uniform(-5.0, params.field_size_m + 5.0, (n, 2)).clip(0.0, params.field_size_m)
+    vel = rng.normal(0.0, 2.0 * speed, (n, 2))
+    forces = [rng.normal(0.0, 5.0, (n, 2)) for _ in range(3)]
+    ref_v = boids.boids_velocity(vel, *forces, params)
+    ref_p, ref_v = boids.integrate(pos, ref_v, params.dt_s, params.field_size_m)
+    p, v = _kernels.boids_move(pos, vel, *forces, params.cohesion_weight, params.alignment_weight,
+                               params.separation_weight, params.max_speed_m_s, params.dt_s, params.field_size_m)
+    assert p.tobytes() == ref_p.tobytes() and v.tobytes() == ref_v.tobytes()

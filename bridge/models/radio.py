@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -43,8 +43,7 @@ class RadioParams:
         check_fields(self)
 
 
-@dataclass(frozen=True)
-class _InFlight:
+class _InFlight(NamedTuple):
     deliver_s: float
     receiver: int
     sender: int
@@ -70,21 +69,26 @@ class RadioModel:
              alive=None) -> None:
         """Queue ``payload`` for every live UAV within ``range_m`` of ``sender`` (``uav_xy_m (U, 2)``)."""
         d = uav_xy_m - uav_xy_m[sender]
-        near = d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2
+        near = (d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2).tolist()
         receivers = [j for j in range(self.n_uavs) if near[j] and j != sender and (alive is None or alive[j])]
         if self.params.loss > 0.0 and receivers:
             kept = self._rng.random(len(receivers)) >= self.params.loss
             receivers = [j for j, k in zip(receivers, kept) if k]
-        for j in receivers:
-            self._queue.append(_InFlight(time_s + self.params.latency_s, j, sender, payload))
+        due = time_s + self.params.latency_s
+        self._queue.extend(_InFlight(due, j, sender, payload) for j in receivers)
 
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
+        limit = time_s + _EPS_S
+        if all(m.deliver_s <= limit for m in self._queue):  # no latency: everything is due
+            out = [(m.receiver, m.sender, m.payload) for m in self._queue]
+            self._queue.clear()
+            return out
         out = []
         keep: deque[_InFlight] = deque()
         while self._queue:
             m = self._queue.popleft()
-            if m.deliver_s <= time_s + _EPS_S:
+            if m.deliver_s <= limit:
                 out.append((m.receiver, m.sender, m.payload))
             else:
                 keep.append(m)
