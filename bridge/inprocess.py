@@ -44,7 +44,7 @@ from bridge.sitl.picture_codec import WirePayloads
 from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from planner import CENTRAL_KINDS
-from planner.types import Decision, make_local_view, make_observation
+from planner.types import Decision, make_local_views, make_observation
 
 # -- vehicles ------------------------------------------------------------------------------------
 
@@ -133,14 +133,8 @@ class TruthObservation:
         """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions)."""
         sc, r = self.sc, self.sc.uav.radio_range_m
         dt = sc.dt_s
-        heard = hearing(ground.position_m, own_xy, r)
-        views = []
-        for i in range(len(self.planners)):
-            idx = np.flatnonzero(heard[i])
-            # indexing makes fresh arrays, made for this view alone: frozen without a second copy
-            views.append(make_local_view(i, t, t * dt, own_xy[i], own_vel[i], ground.position_m[idx],
-                                         ground.velocity_m_s[idx], idx, r, sc.field_size_m, dt,
-                                         self.air.budget_bytes_s, copy=False))
+        views = make_local_views(t, t * dt, own_xy, own_vel, ground.position_m, ground.velocity_m_s,
+                                 hearing(ground.position_m, own_xy, r), r, sc.field_size_m, dt, self.air.budget_bytes_s)
         broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
         received = self.air.exchange(t * dt, broadcasts, own_xy)
         return [call_planner(i, p, "decide", make_observation(views[i], received[i]))

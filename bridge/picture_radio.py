@@ -36,10 +36,12 @@ class PayloadRadio:
 
     def exchange(self, time_s: float, broadcasts: list[UavBroadcast], uav_xy_m: np.ndarray) -> list[list[UavBroadcast]]:
         """Cut payloads to budget, send every broadcast (senders in id order), deliver what is due."""
+        sent = {}
         for i, b in enumerate(broadcasts):
             if b.payload is not None:
                 b = dataclasses.replace(b, payload=enforce_budget(b.payload, self.budgets[i], time_s))
-            self.model.send(time_s, i, b, uav_xy_m, self.range_m)
+            sent[i] = b
+        self.model.send_all(time_s, sent, uav_xy_m, self.range_m)
         received: list[list[UavBroadcast]] = [[] for _ in range(self.n)]
         for receiver, _sender, b in self.model.deliver(time_s):
             received[receiver].append(b)

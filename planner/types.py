@@ -181,26 +181,71 @@ def make_local_view(
     )
 
 
+def make_local_views(
+    step: int,
+    time_s: float,
+    own_xy_m,
+    own_vel_m_s,
+    ground_xy_m: np.ndarray,
+    ground_velocity_xy_m_s: np.ndarray,
+    heard: np.ndarray,
+    radio_range_m: float,
+    field_size_m: float,
+    dt_s: float,
+    radio_budget_bytes_s: float = 1e9,
+) -> list[LocalView]:
+    """Every UAV's :class:`LocalView` at once (UAV ``i`` is row ``i``), as :func:`make_local_view` gives each.
+
+    The ground arrays are the world's, never handed out: each view gets frozen copies of the rows it
+    hears. Checks for non-finite values run once over the whole arrays instead of once per UAV.
+
+    Args:
+        own_xy_m, own_vel_m_s: ``(U, 2)`` each UAV's own position (m) and velocity (m/s).
+        ground_xy_m, ground_velocity_xy_m_s: ``(N, 2)`` every ground agent (ids are the row numbers).
+        heard: ``(U, N)`` bool, agent ``n`` heard by UAV ``i``.
+
+    Raises:
+        ValueError: a UAV's own position or velocity is not finite.
+    """
+    own_xy = _frozen(own_xy_m, (2,))
+    own_vel = _frozen(own_vel_m_s, (2,))
+    if not math.isfinite(float(own_xy.sum()) + float(own_vel.sum())):
+        bad = int(np.flatnonzero(~(np.isfinite(own_xy).all(axis=1) & np.isfinite(own_vel).all(axis=1)))[0])
+        raise ValueError(f"UAV {bad}: own position/velocity not finite: {own_xy[bad]}, {own_vel[bad]}")
+    if not math.isfinite(float(ground_xy_m.sum()) + float(ground_velocity_xy_m_s.sum())):
+        heard = heard & (np.isfinite(ground_xy_m).all(axis=1) & np.isfinite(ground_velocity_xy_m_s).all(axis=1))
+    step, time_s = int(step), float(time_s)
+    r, field_m, dt_s, budget = float(radio_range_m), float(field_size_m), float(dt_s), float(radio_budget_bytes_s)
+    views = []
+    for i in range(own_xy.shape[0]):
+        idx = np.flatnonzero(heard[i])  # rows of a read-only array are read-only views
+        views.append(LocalView(i, step, time_s, own_xy[i], own_vel[i], _adopt(ground_xy_m[idx]),
+                               _adopt(ground_velocity_xy_m_s[idx]), _adopt(idx), r, field_m, dt_s, budget))
+    return views
+
+
 def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observation:
     """Combine a view with the broadcasts the radio delivered (copies, frozen).
 
     The UAV's own message and broadcasts with a non-finite position or velocity are dropped.
     """
-    others = []
-    for b in received:
-        xy, vel = b.position_xy_m, b.velocity_xy_m_s
-        if b.uav_id != local.uav_id and _finite(xy[0], xy[1], vel[0], vel[1]):
-            others.append(b)
+    others = [b for b in received if b.uav_id != local.uav_id]
     if not others:
         return Observation(local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())
+    xy = _frozen([b.position_xy_m for b in others], (2,))
+    vel = _frozen([b.velocity_xy_m_s for b in others], (2,))
+    if not math.isfinite(float(xy.sum()) + float(vel.sum())):  # rare: drop the garbled ones
+        good = (np.isfinite(xy).all(axis=1) & np.isfinite(vel).all(axis=1)).tolist()
+        others = [b for b, ok in zip(others, good) if ok]
+        xy, vel = _frozen(xy[good], (2,)), _frozen(vel[good], (2,))
     return Observation(
         local=local,
         neighbour_ids=_frozen([b.uav_id for b in others], (), dtype=np.int64),
-        neighbours_xy_m=_frozen([b.position_xy_m for b in others], (2,)),
-        neighbours_velocity_xy_m_s=_frozen([b.velocity_xy_m_s for b in others], (2,)),
+        neighbours_xy_m=xy,
+        neighbours_velocity_xy_m_s=vel,
         neighbours_coverage=_frozen([b.coverage for b in others], (), dtype=np.int64),
         neighbours_time_s=_frozen([b.time_s for b in others], ()),
-        neighbour_payloads=tuple(_copy_payload(b.payload) for b in others),
+        neighbour_payloads=tuple(None if b.payload is None else _copy_payload(b.payload) for b in others),
     )
 
 

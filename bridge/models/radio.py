@@ -77,6 +77,21 @@ class RadioModel:
         due = time_s + self.params.latency_s
         self._queue.extend(_InFlight(due, j, sender, payload) for j in receivers)
 
+    def send_all(self, time_s: float, payloads: dict[int, Any], uav_xy_m: np.ndarray, range_m: float,
+                 alive=None) -> None:
+        """:meth:`send` for every ``sender: payload``, in sender order (the same loss draws), with
+        the UAV-to-UAV distances computed once."""
+        d = uav_xy_m[:, None, :] - uav_xy_m[None, :, :]
+        near = (d[:, :, 0] ** 2 + d[:, :, 1] ** 2 <= range_m**2).tolist()
+        loss, due = self.params.loss, time_s + self.params.latency_s
+        for sender in sorted(payloads):
+            row, payload = near[sender], payloads[sender]
+            receivers = [j for j in range(self.n_uavs) if row[j] and j != sender and (alive is None or alive[j])]
+            if loss > 0.0 and receivers:
+                kept = self._rng.random(len(receivers)) >= loss
+                receivers = [j for j, k in zip(receivers, kept) if k]
+            self._queue.extend(_InFlight(due, j, sender, payload) for j in receivers)
+
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
         limit = time_s + _EPS_S

@@ -92,10 +92,8 @@ class RadioHub:
         """Send this step's broadcasts through the model (senders in id order), then the markers."""
 
         t_ms = int(round(time_s * 1000.0))
-        for sender in sorted(self.inbox):
-            t, frames = self.inbox[sender]
-            if t == t_ms:
-                self.model.send(time_s, sender, frames, uav_xy_m, range_m, alive)
+        self.model.send_all(time_s, {s: frames for s, (t, frames) in self.inbox.items() if t == t_ms},
+                            uav_xy_m, range_m, alive)
         self.inbox = {s: v for s, v in self.inbox.items() if v[0] > t_ms}
         out: dict[int, list[bytes]] = {}
         for receiver, _sender, frames in self.model.deliver(time_s):
