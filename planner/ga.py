@@ -7,6 +7,7 @@ Shapes: a population is ``(P, G)`` float64 (P individuals, G genes); fitness is 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def random_population(bounds: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -87,9 +88,46 @@ def next_generation(
     Returns:
         ``(P, G)`` new population; row 0 is the best individual of ``pop``.
     """
-    size = pop.shape[0]
+    size, n_genes = pop.shape
     order = np.argsort(-fitness, kind="stable")
-    elites = pop[order[:elite]].copy()
-    parents = sel_tournament(pop, fitness, tournament_size, rng, size - elite)
-    offspring = mut_gaussian(cx_one_point(parents, rng, crossover_prob), bounds, rng, mutation_sigma, mutation_prob)
-    return np.vstack([elites, offspring])
+    n_off = size - elite
+    # the draws of sel_tournament, cx_one_point and mut_gaussian, in their order; then one compiled
+    # pass does what those three do with them (tests/test_ga.py checks it equals the composition)
+    contenders = rng.integers(0, size, size=(n_off, tournament_size))
+    n_pairs = n_off // 2
+    if n_pairs and n_genes >= 2:
+        cross = rng.random(n_pairs) < crossover_prob
+        cuts = rng.integers(1, n_genes, size=n_pairs)
+    else:
+        cross, cuts = np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64)
+    mask = rng.random((n_off, n_genes)) < mutation_prob
+    z = rng.normal(0.0, 1.0, size=(n_off, n_genes))
+    low, high = np.ascontiguousarray(bounds[:, 0]), np.ascontiguousarray(bounds[:, 1])
+    return _breed(np.ascontiguousarray(pop, dtype=np.float64), np.ascontiguousarray(fitness, dtype=np.float64),
+                  order, elite, contenders, cross, cuts, mask, z, mutation_sigma * (high - low), low, high)
+
+
+@njit(cache=True)
+def _breed(pop, fitness, order, elite, contenders, cross, cuts, mask, z, scale, low, high):
+    """Elites, then tournament winners crossed in pairs and mutated, from pre-drawn randomness."""
+    size, n_genes = pop.shape
+    out = np.empty((size, n_genes))
+    for e in range(elite):
+        out[e] = pop[order[e]]
+    n_off = size - elite
+    parents = np.empty((n_off, n_genes))
+    for i in range(n_off):
+        best = contenders[i, 0]
+        for j in range(1, contenders.shape[1]):
+            c = contenders[i, j]
+            if fitness[c] > fitness[best]:  # ties keep the first drawn, as argmax does
+                best = c
+        parents[i] = pop[best]
+    for i in range(n_off):
+        pair, second = i // 2, i % 2
+        crossed = pair < cross.shape[0] and cross[pair]
+        for g in range(n_genes):
+            src = 2 * pair + 1 - second if crossed and g >= cuts[pair] else i  # tails swapped after the cut
+            x = parents[src, g] + (1.0 if mask[i, g] else 0.0) * (z[i, g] * scale[g])
+            out[elite + i, g] = min(max(x, low[g]), high[g])
+    return out

@@ -65,3 +65,26 @@ def test_next_generation_keeps_the_elite_first_and_never_mutates_input(rng):
     order = np.argsort(-fit)
     np.testing.assert_array_equal(new[0], pop[order[0]])
     np.testing.assert_array_equal(new[1], pop[order[1]])
+
+
+def _next_generation_by_operators(pop, fitness, bounds, rng, *, tournament_size, elite, crossover_prob,
+                                  mutation_prob, mutation_sigma):
+    """The generation as the composition of the three operators (what the compiled pass must equal)."""
+    order = np.argsort(-fitness, kind="stable")
+    parents = ga.sel_tournament(pop, fitness, tournament_size, rng, pop.shape[0] - elite)
+    offspring = ga.mut_gaussian(ga.cx_one_point(parents, rng, crossover_prob), bounds, rng, mutation_sigma, mutation_prob)
+    return np.vstack([pop[order[:elite]], offspring])
+
+
+@pytest.mark.parametrize("size,elite,k,genes", [(50, 1, 3, 6), (7, 2, 1, 6), (10, 1, 5, 1), (2, 1, 2, 3), (31, 4, 3, 8)])
+def test_next_generation_equals_the_operators_composed_bit_for_bit(size, elite, k, genes):
+    """Same rng draws, same numbers: the pinned runs and every GA's reproducibility depend on it."""
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        bounds = np.sort(rng.uniform(-3.0, 3.0, (genes, 2)), axis=1)
+        pop = bounds[:, 0] + (bounds[:, 1] - bounds[:, 0]) * rng.random((size, genes))
+        fit = rng.integers(0, 4, size).astype(float)  # ties on purpose
+        kw = dict(tournament_size=k, elite=elite, crossover_prob=0.6, mutation_prob=0.4, mutation_sigma=0.8)
+        a = ga.next_generation(pop, fit, bounds, np.random.default_rng(seed + 100), **kw)
+        b = _next_generation_by_operators(pop, fit, bounds, np.random.default_rng(seed + 100), **kw)
+        assert a.tobytes() == b.tobytes()
