@@ -178,9 +178,7 @@ class LinkObservation:
         """Every planner's decision at step ``t``, in the order the sitl engine runs it over sockets."""
         n, now, r = len(self.cores), t * self.sc.dt_s, self.sc.uav.radio_range_m
         self.telemetry.measure(t, now, ground.position_m, ground.velocity_m_s, own_xy, r)
-        reports: list[list] = [[] for _ in range(n)]
-        for b in self.telemetry.deliver(now):
-            reports[b.uav].append(ground_wire(b.ids, b.xy_m, b.vel_m_s, self.origin))
+        reports = self._reports(self.telemetry.deliver(now), n)
         views = [self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
         for i in range(n):
             b = self.cores[i].broadcast(views[i])
@@ -189,6 +187,22 @@ class LinkObservation:
         for receiver, _sender, payload in self.radio.deliver(now):
             received[receiver].append(payload)
         return [self.cores[i].decide(views[i], received[i]) for i in range(n)]
+
+
+    def _reports(self, batches: list, n: int) -> list[list]:
+        """Per UAV, its ground reports as decoded from ADSB_VEHICLE (all batches rounded in one go:
+        the rounding is per value, so it is the same as one batch at a time)."""
+        reports: list[list] = [[] for _ in range(n)]
+        if not batches:
+            return reports
+        ids, xy, vel = ground_wire(np.concatenate([b.ids for b in batches]), np.concatenate([b.xy_m for b in batches]),
+                                   np.concatenate([b.vel_m_s for b in batches]), self.origin)
+        start = 0
+        for b in batches:
+            end = start + len(b.ids)
+            reports[b.uav].append((ids[start:end], xy[start:end], vel[start:end]))
+            start = end
+        return reports
 
 
 # -- the engine ----------------------------------------------------------------------------------

@@ -77,12 +77,81 @@ def predict(x: np.ndarray, cov: np.ndarray, f: np.ndarray, q: np.ndarray) -> tup
 
 def update(x: np.ndarray, cov: np.ndarray, z: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Batched update with ``H = I``: ``z (k, 4)`` reports; Joseph-form covariance like filterpy."""
+    gain, cov_new = gain_and_covariance(cov, r)
+    return x + np.einsum("kij,kj->ki", gain, z - x), cov_new
+
+
+def gain_and_covariance(cov: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance half of :func:`update`: ``(gain, updated covariance)``, each ``(k, 4, 4)``.
+
+    It depends on the covariance alone (not on the reports), which is what lets the tracker compute
+    it once per distinct covariance.
+    """
     s = cov + r
     gain = cov @ np.linalg.inv(s)
-    x_new = x + np.einsum("kij,kj->ki", gain, z - x)
     i_kh = np.eye(4) - gain
-    cov_new = i_kh @ cov @ np.swapaxes(i_kh, 1, 2) + gain @ r @ np.swapaxes(gain, 1, 2)
-    return x_new, cov_new
+    return gain, i_kh @ cov @ np.swapaxes(i_kh, 1, 2) + gain @ r @ np.swapaxes(gain, 1, 2)
+
+
+class _CovarianceTable:
+    """The distinct track covariances, and where predict and update take each one (memoized).
+
+    With ``H = I`` and fixed F, Q, R the covariance evolves independently of the reports, so the
+    tracks of one planner share a few dozen distinct covariances (a fresh track, one update, ...,
+    the steady state). Each is computed once, by the same numpy expressions on a stack of the new
+    ones, so the numbers are the ones a per-track computation gives, bit for bit.
+    """
+
+    def __init__(self, r: np.ndarray) -> None:
+        self._r = r
+        self._index: dict[bytes, int] = {}
+        self.covs = np.zeros((0, 4, 4))
+        self.gains = np.zeros((0, 4, 4))
+        self._updated = np.zeros(0, dtype=np.int64)  # id -> id after an update, -1 unknown
+        self._predicted: dict[float, np.ndarray] = {}  # dt -> (id -> id after a predict)
+
+    def intern(self, mats: np.ndarray) -> np.ndarray:
+        """``(m,)`` ids of ``mats (m, 4, 4)``, adding the new ones."""
+        out = np.empty(mats.shape[0], dtype=np.int64)
+        fresh = []
+        for i, m in enumerate(mats):
+            key = m.tobytes()
+            j = self._index.get(key)
+            if j is None:
+                j = self._index[key] = len(self._index)
+                fresh.append(m)
+            out[i] = j
+        if fresh:
+            n = len(fresh)
+            self.covs = np.concatenate([self.covs, np.array(fresh)])
+            self.gains = np.concatenate([self.gains, np.zeros((n, 4, 4))])
+            self._updated = np.concatenate([self._updated, np.full(n, -1, dtype=np.int64)])
+            for dt, table in self._predicted.items():
+                self._predicted[dt] = np.concatenate([table, np.full(n, -1, dtype=np.int64)])
+        return out
+
+    def predicted(self, ids: np.ndarray, f: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
+        """Ids of the predicted covariances ``F P F' + Q`` of ``ids``."""
+        table = self._predicted.setdefault(dt, np.full(len(self._index), -1, dtype=np.int64))
+        missing = table[ids] < 0
+        if missing.any():
+            unknown = np.unique(ids[missing])
+            cov = self.covs[unknown]
+            new = self.intern(f @ cov @ f.T + q)
+            table = self._predicted[dt]
+            table[unknown] = new
+        return table[ids]
+
+    def updated(self, ids: np.ndarray) -> np.ndarray:
+        """Ids of the covariances after an update of ``ids``; their gains are in :attr:`gains`."""
+        missing = self._updated[ids] < 0
+        if missing.any():
+            unknown = np.unique(ids[missing])
+            gain, cov_new = gain_and_covariance(self.covs[unknown], self._r)
+            new = self.intern(cov_new)
+            self._updated[unknown] = new
+            self.gains[unknown] = gain
+        return self._updated[ids]
 
 
 class GroundTracker:
@@ -98,7 +167,10 @@ class GroundTracker:
         self._p0 = np.diag([self.params.position_std_m**2] * 2 + [self.params.velocity_std_m_s**2] * 2)
         self.ids = np.zeros(0, dtype=np.int64)
         self.x = np.zeros((0, 4))
-        self.cov = np.zeros((0, 4, 4))
+        self._table = _CovarianceTable(self._r)
+        self._p0_id = int(self._table.intern(self._p0[None])[0])
+        self.cov_id = np.zeros(0, dtype=np.int64)  # batched backend: each track's covariance, by id
+        self._fp_cov = np.zeros((0, 4, 4))  # filterpy backend: the covariances themselves
         self.last_heard_s = np.zeros(0)
         self.time_s: float | None = None
         self._filters: dict[int, KalmanFilter] = {}
@@ -106,6 +178,11 @@ class GroundTracker:
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
+
+    @property
+    def cov(self) -> np.ndarray:
+        """``(k, 4, 4)`` each track's covariance, in ``ids`` order."""
+        return self._fp_cov if self.params.backend == "filterpy" else self._table.covs[self.cov_id]
 
     def _motion(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(F, Q)`` for a step of ``dt`` s, built once per distinct dt (a run has one or two)."""
@@ -130,8 +207,9 @@ class GroundTracker:
                             np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)], axis=1)
         ok = np.all(np.isfinite(z), axis=1)
         ids, z = ids[ok], z[ok]
-        # last report per id: unique on the reversed order keeps the last occurrence
-        if ids.size:
+        # last report per id: unique on the reversed order keeps the last occurrence (already
+        # strictly ascending, the usual case of one report batch, needs neither)
+        if ids.size > 1 and not (ids[1:] > ids[:-1]).all():
             uniq, first_rev = np.unique(ids[::-1], return_index=True)
             ids, z = uniq, z[::-1][first_rev]
         dt = 0.0 if self.time_s is None else max(time_s - self.time_s, 0.0)
@@ -146,26 +224,31 @@ class GroundTracker:
     # -- batched backend -----------------------------------------------------------------------
     def _step_batched(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:
         if dt > 0.0 and len(self):
-            self.x, self.cov = predict(self.x, self.cov, *self._motion(dt))
+            f, q = self._motion(dt)
+            self.x = self.x @ f.T
+            self.cov_id = self._table.predicted(self.cov_id, f, q, dt)
         # both id arrays are sorted and unique: membership by binary search (np.isin sorts again)
         at = np.searchsorted(self.ids, ids)
         known = at < len(self.ids)
         known[known] = self.ids[at[known]] == ids[known]
         if known.any():
             rows = at[known]
-            xu, cu = update(self.x[rows], self.cov[rows], z[known], self._r)
-            self.x[rows] = xu
-            self.cov[rows] = cu
+            cid = self.cov_id[rows]
+            after = self._table.updated(cid)
+            x = self.x[rows]
+            self.x[rows] = x + np.einsum("kij,kj->ki", self._table.gains[cid], z[known] - x)
+            self.cov_id[rows] = after
             self.last_heard_s[rows] = self.time_s
         new = ~known
         if new.any():
+            n_new = int(new.sum())
             self.ids = np.concatenate([self.ids, ids[new]])
             self.x = np.concatenate([self.x, z[new]])
-            self.cov = np.concatenate([self.cov, np.broadcast_to(self._p0, (int(new.sum()), 4, 4))])
-            self.last_heard_s = np.concatenate([self.last_heard_s, np.full(int(new.sum()), self.time_s)])
+            self.cov_id = np.concatenate([self.cov_id, np.full(n_new, self._p0_id, dtype=np.int64)])
+            self.last_heard_s = np.concatenate([self.last_heard_s, np.full(n_new, self.time_s)])
             order = np.argsort(self.ids, kind="stable")
-            self.ids, self.x, self.cov, self.last_heard_s = (
-                self.ids[order], self.x[order], self.cov[order], self.last_heard_s[order])
+            self.ids, self.x, self.cov_id, self.last_heard_s = (
+                self.ids[order], self.x[order], self.cov_id[order], self.last_heard_s[order])
 
     # -- reference backend: one filterpy KalmanFilter per agent -------------------------------
     def _new_filter(self, z: np.ndarray) -> KalmanFilter:
@@ -191,7 +274,7 @@ class GroundTracker:
         order = sorted(self._filters)
         self.ids = np.array(order, dtype=np.int64)
         self.x = np.array([self._filters[a].x.reshape(4) for a in order]).reshape(-1, 4)
-        self.cov = np.array([self._filters[a].P for a in order]).reshape(-1, 4, 4)
+        self._fp_cov = np.array([self._filters[a].P for a in order]).reshape(-1, 4, 4)
         self.last_heard_s = np.array([heard[a] for a in order], dtype=np.float64)
 
     def _drop_silent(self) -> None:
@@ -200,5 +283,8 @@ class GroundTracker:
             return
         for agent in self.ids[~keep].tolist():
             self._filters.pop(agent, None)
-        self.ids, self.x, self.cov, self.last_heard_s = (
-            self.ids[keep], self.x[keep], self.cov[keep], self.last_heard_s[keep])
+        self.ids, self.x, self.last_heard_s = self.ids[keep], self.x[keep], self.last_heard_s[keep]
+        if self.params.backend == "filterpy":
+            self._fp_cov = self._fp_cov[keep]
+        else:
+            self.cov_id = self.cov_id[keep]

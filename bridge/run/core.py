@@ -73,7 +73,8 @@ class PlannerCore:
         near = d[:, 0] ** 2 + d[:, 1] ** 2 <= self.geometry.radio_range_m**2
         g = self.geometry
         return make_local_view(self.uav_id, step, time_s, own_xy_m, own_vel_m_s, t_xy[near], t_vel[near],
-                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s)
+                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s,
+                               copy=False)  # indexing made these arrays for this view alone
 
     def broadcast(self, view: LocalView) -> UavBroadcast:
         """This step's radio message (the planner's own choice of content)."""
