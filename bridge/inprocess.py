@@ -180,9 +180,11 @@ class LinkObservation:
         self.telemetry.measure(t, now, ground.position_m, ground.velocity_m_s, own_xy, r)
         reports = self._reports(self.telemetry.deliver(now), n)
         views = [self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
+        sent = {}
         for i in range(n):
             b = self.cores[i].broadcast(views[i])
-            self.radio.send(now, i, broadcast_wire(b, self.payloads(i, b.payload, now)), own_xy, r)
+            sent[i] = broadcast_wire(b, self.payloads(i, b.payload, now))
+        self.radio.send_all(now, sent, own_xy, r)
         received: list[list] = [[] for _ in range(n)]
         for receiver, _sender, payload in self.radio.deliver(now):
             received[receiver].append(payload)

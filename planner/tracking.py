@@ -132,7 +132,9 @@ class _CovarianceTable:
 
     def predicted(self, ids: np.ndarray, f: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
         """Ids of the predicted covariances ``F P F' + Q`` of ``ids``."""
-        table = self._predicted.setdefault(dt, np.full(len(self._index), -1, dtype=np.int64))
+        table = self._predicted.get(dt)
+        if table is None:
+            table = self._predicted[dt] = np.full(len(self._index), -1, dtype=np.int64)
         missing = table[ids] < 0
         if missing.any():
             unknown = np.unique(ids[missing])
@@ -205,8 +207,9 @@ class GroundTracker:
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         z = np.concatenate([np.asarray(xy_m, dtype=np.float64).reshape(-1, 2),
                             np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)], axis=1)
-        ok = np.all(np.isfinite(z), axis=1)
-        ids, z = ids[ok], z[ok]
+        if not np.isfinite(z.sum()):
+            ok = np.all(np.isfinite(z), axis=1)
+            ids, z = ids[ok], z[ok]
         # last report per id: unique on the reversed order keeps the last occurrence (already
         # strictly ascending, the usual case of one report batch, needs neither)
         if ids.size > 1 and not (ids[1:] > ids[:-1]).all():

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
-from groundsim.telemetry import agents_in_range
+from groundsim.telemetry import hearing
 
 _EPS_S = 1e-9
 
@@ -92,10 +92,11 @@ class GroundTelemetryModel:
         p = self.params
         g_xy = np.asarray(ground_xy_m, dtype=np.float64)
         g_vel = np.asarray(ground_vel_m_s, dtype=np.float64)
+        heard = hearing(g_xy, np.asarray(uav_xy_m, dtype=np.float64), range_m)
         for i in range(self.n_uavs):
             if alive is not None and not alive[i]:
                 continue
-            idx = agents_in_range(g_xy, uav_xy_m[i], range_m)
+            idx = np.flatnonzero(heard[i])
             if p.loss > 0.0:
                 idx = idx[self._rng.random(idx.shape[0]) >= p.loss]
             xy = g_xy[idx].copy()

@@ -61,7 +61,9 @@ class PlannerCore:
             own_xy_m, own_vel_m_s: ``(2,)`` own position/velocity from own autopilot telemetry.
             reports: ``[(ids (k,), xy (k, 2), vel (k, 2)), ...]`` decoded ground reports, in arrival order.
         """
-        if reports:
+        if len(reports) == 1:
+            ids, xy, vel = reports[0]
+        elif reports:
             ids = np.concatenate([r[0] for r in reports])
             xy = np.concatenate([r[1] for r in reports])
             vel = np.concatenate([r[2] for r in reports])
