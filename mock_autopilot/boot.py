@@ -183,6 +183,8 @@ class BootSequence:
 
     def _boot(self) -> None:
         """Boot events due now (ready, GPS fix, EKF origin, EKF using GPS), then texts."""
+        if self._boot_complete:
+            return  # every event and text is out; nothing resets them (there is no reboot)
         times = self.boot_times()
 
         def due(at_s: float) -> bool:     # whole microseconds: 41.7 s is due at 41.7 s
@@ -198,10 +200,12 @@ class BootSequence:
             self._send_home_and_origin()
         if self.origin_set and not self.ekf_ok and due(times.ekf_s):
             self.ekf_ok = True
-        for key, (at_s, severity, text) in enumerate(self._boot_texts(times)):
+        texts = self._boot_texts(times)
+        for key, (at_s, severity, text) in enumerate(texts):
             if due(at_s) and key not in self._boot_done:
                 self._boot_done.add(key)
                 self.text(severity, text)
+        self._boot_complete = self.ekf_ok and len(self._boot_done) == len(texts)
 
     def _on_ready(self) -> None:
         """init_ardupilot done: "ArduPilot Ready", INITIAL_MODE, mode switch reset."""

@@ -80,6 +80,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self.ekf_ok = False         # EKF uses GPS: LOCAL_POSITION_NED, position modes arm
         self.home_set = False
         self._boot_done: set[int] = set()   # boot texts already sent (by index)
+        self._boot_complete = False          # all of boot is done: the tick skips it
         self.rc = RcInput()
         self.mode_switch = ModeSwitch()
         if not boot.read_mode_switch_at_ready:
