@@ -9,8 +9,9 @@
 2. Scaling: wall time per 1000 steps against ground agents (100, 1,000, 10,000; 4 UAVs) and UAVs
    (4, 16, 64; 100 agents), in process (kinematic) and sitl, from ``--scaling-steps`` steps each.
 
-The machine is shared (2 cores): the load average is printed at start and end; read ratios from
-one run, and repeat to see the spread.
+The machine is shared (2 cores): the load average is printed at start and end, and each full run's
+CPU seconds beside its wall seconds (CPU time is what a busy machine inflates least); read ratios
+from one run, and repeat to see the spread.
 """
 
 from __future__ import annotations
@@ -30,12 +31,17 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def timed(overrides: dict) -> float:
-    """Wall seconds of one run with these overrides (no outputs written)."""
+CPU: dict[str, float] = {}
+
+
+def timed(overrides: dict, label: str = "") -> float:
+    """Wall seconds of one run with these overrides (no outputs written); its CPU seconds (this
+    process, every thread: the bundled mocks run in it) go to ``CPU[label]``."""
     sc = load_scenario(SCENARIO, {"output.plots": False, "sitl.mock_base_port": 0, **overrides})
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = run_scenario(sc)
     wall = time.perf_counter() - t
+    CPU[label] = time.process_time() - c
     assert not r.partial, r.extra
     return wall
 
@@ -51,14 +57,16 @@ def main() -> None:
     timed({"steps": 30})  # compile the numba kernels
     if not args.skip_full:
         base = {"steps": args.steps, "planner.kind": "paper-ga", "seed": 1}
-        kin = timed(base)
-        multi = timed({**base, "uav.mobility": "multicopter"})
-        sitl = timed({**base, "uav.mobility": "multicopter", "engine": "sitl"})
-        print(f"\n{args.steps}-step paper run (paper-ga, 4 UAVs, 100 agents):")
-        print(f"  in-process kinematic   {kin:7.1f} s   (target <= 5 s)")
-        print(f"  in-process multicopter {multi:7.1f} s   (target <= 10 s); multicopter/kinematic = {multi / kin:.2f}")
-        print(f"  sitl (lockstep mocks)  {sitl:7.1f} s   = {args.steps / sitl:.0f}x real time (target >= 300x); "
-              f"sitl/multicopter = {sitl / multi:.2f} (target <= 2.5)")
+        kin = timed(base, "kin")
+        multi = timed({**base, "uav.mobility": "multicopter"}, "multi")
+        sitl = timed({**base, "uav.mobility": "multicopter", "engine": "sitl"}, "sitl")
+        cpu = CPU
+        print(f"\n{args.steps}-step paper run (paper-ga, 4 UAVs, 100 agents), wall s (CPU s of this process):")
+        print(f"  in-process kinematic   {kin:7.1f} s ({cpu['kin']:.1f})   (target <= 5 s)")
+        print(f"  in-process multicopter {multi:7.1f} s ({cpu['multi']:.1f})   (target <= 10 s); "
+              f"multicopter/kinematic = {multi / kin:.2f}")
+        print(f"  sitl (lockstep mocks)  {sitl:7.1f} s ({cpu['sitl']:.1f})   = {args.steps / sitl:.0f}x real time "
+              f"(target >= 300x); sitl/multicopter = {sitl / multi:.2f} (target <= 2.5)")
     if not args.skip_scaling:
         n = args.scaling_steps
         print(f"\nscaling, wall s per 1000 steps (from {n}-step runs, paper-ga):")
