@@ -218,7 +218,7 @@ def make_local_views(
     r, field_m, dt_s, budget = float(radio_range_m), float(field_size_m), float(dt_s), float(radio_budget_bytes_s)
     views = []
     for i in range(own_xy.shape[0]):
-        idx = np.flatnonzero(heard[i])  # rows of a read-only array are read-only views
+        idx = heard[i].nonzero()[0]  # (flatnonzero costs 3x as much)
         views.append(LocalView(i, step, time_s, own_xy[i], own_vel[i], _adopt(ground_xy_m[idx]),
                                _adopt(ground_velocity_xy_m_s[idx]), _adopt(idx), r, field_m, dt_s, budget))
     return views

@@ -96,7 +96,7 @@ class GroundTelemetryModel:
         for i in range(self.n_uavs):
             if alive is not None and not alive[i]:
                 continue
-            idx = np.flatnonzero(heard[i])
+            idx = heard[i].nonzero()[0]
             if p.loss > 0.0:
                 idx = idx[self._rng.random(idx.shape[0]) >= p.loss]
             xy = g_xy[idx].copy()
