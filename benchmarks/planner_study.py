@@ -11,8 +11,9 @@ swarm-ga's share of the static-to-oracle gap):
 
     python benchmarks/planner_study.py report docs/results/study.csv
 
-``--set KEY=VALUE`` overrides any scenario key (e.g. ``sitl.radio.budget_bytes_s=250``); its text
-is stored in the row's ``variant`` column. ``planner.swarm.ground_link_range_m`` always follows L.
+``--set KEY=VALUE`` overrides any scenario key (e.g. ``sitl.radio.budget_bytes_s=250``, or
+``engine=sitl`` with ``uav.mobility=multicopter`` and ``sitl.mock_base_port=0`` to fly the bundled
+mocks over MAVLink); its text is stored in the row's ``variant`` column. ``planner.swarm.ground_link_range_m`` always follows L.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bridge.config import load_scenario  # noqa: E402
-from bridge.inprocess import run_inprocess  # noqa: E402
+from bridge.config import load_scenario, parse_value  # noqa: E402
+from bridge.engines import run_scenario  # noqa: E402
 
 SCENARIOS = {"boids": "scenarios/paper_boids.yaml", "random_walk": "scenarios/paper_random_walk.yaml"}
 FIELDS = ["scenario", "link_m", "planner", "seed", "steps", "variant", "mean_largest", "frac_largest_gt_90",
@@ -55,7 +56,9 @@ def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, s
     over.update(sets)
     sc = load_scenario(ROOT / SCENARIOS[scenario], over)
     t0 = time.perf_counter()
-    r = run_inprocess(sc)
+    r = run_scenario(sc)
+    if r.partial:
+        raise SystemExit(f"planner_study: {scenario} L={link_m:g} {planner} seed {seed}: partial run: {r.extra}")
     n = sc.ground.n_agents
     if series is not None:
         series.parent.mkdir(parents=True, exist_ok=True)
@@ -76,7 +79,7 @@ def cmd_run(a) -> None:
     sets = {}
     for kv in a.set or []:
         k, _, v = kv.partition("=")
-        sets[k] = float(v) if v.replace(".", "", 1).replace("e", "", 1).isdigit() else v
+        sets[k] = parse_value(v)  # as `survnet run --set` reads it
     variant = ";".join(a.set or [])
     new = not out.exists()
     with out.open("a", newline="") as f:
