@@ -348,7 +348,9 @@ def _lite_spec(cls) -> tuple:
 #: Types decoded by :class:`LiteMessage` (no arrays but strings): the radio's and the streams' bulk.
 _LITE = {c.id: _lite_spec(c) for c in (mavlink.MAVLink_local_position_ned_message,
                                        mavlink.MAVLink_named_value_int_message,
-                                       mavlink.MAVLink_system_time_message)}
+                                       mavlink.MAVLink_system_time_message,
+                                       mavlink.MAVLink_heartbeat_message,
+                                       mavlink.MAVLink_sys_status_message)}
 
 
 _NON_FINITE = object()
@@ -420,6 +422,10 @@ class FastDecoder:
                 if n - i < 10:
                     break
                 ln = buf[i + 1]
+                if buf[i + 2] & 0xFE:  # unknown incompat_flags: pymavlink refuses the frame, so do we
+                    self.dropped += 1
+                    i += 1
+                    continue
                 signed = buf[i + 2] & 1
                 end = i + 12 + ln + (13 if signed else 0)
                 if end > n:

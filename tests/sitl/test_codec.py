@@ -121,6 +121,12 @@ def _mixed_stream(rng, n=400, garbage=False):
             chunks.append(codec.pack(other, mavlink.MAVLink_statustext_message(4, b"hello")))
         elif k == 8:
             chunks.append(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(v1))
+            chunks.append(codec.pack(other, mavlink.MAVLink_heartbeat_message(
+                2, 3, int(rng.integers(0, 256)), int(rng.integers(0, 2**32)), 4, 3)))
+            u32, u16 = (int(rng.integers(0, 2**32)) for _ in range(3)), (int(rng.integers(0, 2**16)) for _ in range(6))
+            chunks.append(codec.pack(other, mavlink.MAVLink_sys_status_message(
+                *u32, int(rng.integers(0, 1000)), int(rng.integers(0, 2**16)), int(rng.integers(-1, 2**15)),
+                int(rng.integers(-1, 101)), *u16)))
             if garbage:
                 chunks.append(bytes(rng.integers(0, 256, int(rng.integers(1, 30))).astype(np.uint8)))
         else:
