@@ -68,14 +68,7 @@ class RadioModel:
     def send(self, time_s: float, sender: int, payload: Any, uav_xy_m: np.ndarray, range_m: float,
              alive=None) -> None:
         """Queue ``payload`` for every live UAV within ``range_m`` of ``sender`` (``uav_xy_m (U, 2)``)."""
-        d = uav_xy_m - uav_xy_m[sender]
-        near = (d[:, 0] ** 2 + d[:, 1] ** 2 <= range_m**2).tolist()
-        receivers = [j for j in range(self.n_uavs) if near[j] and j != sender and (alive is None or alive[j])]
-        if self.params.loss > 0.0 and receivers:
-            kept = self._rng.random(len(receivers)) >= self.params.loss
-            receivers = [j for j, k in zip(receivers, kept) if k]
-        due = time_s + self.params.latency_s
-        self._queue.extend(_InFlight(due, j, sender, payload) for j in receivers)
+        self.send_all(time_s, {sender: payload}, uav_xy_m, range_m, alive)
 
     def send_all(self, time_s: float, payloads: dict[int, Any], uav_xy_m: np.ndarray, range_m: float,
                  alive=None) -> None:
