@@ -20,13 +20,11 @@ def agents_in_range(ground_xy_m: np.ndarray, centre_xy_m: np.ndarray, range_m: f
     Returns:
         ``(k,)`` int64 indices in increasing order.
     """
-    d = ground_xy_m - np.asarray(centre_xy_m, dtype=np.float64)[None, :]
-    return np.flatnonzero(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= range_m * range_m)
+    return hearing(ground_xy_m, np.asarray(centre_xy_m, dtype=np.float64).reshape(1, 2), range_m)[0].nonzero()[0]
 
 
 def hearing(ground_xy_m: np.ndarray, centres_xy_m: np.ndarray, range_m: float) -> np.ndarray:
-    """``(U, N)`` bool: agent ``n`` within ``range_m`` (inclusive) of listener ``u``; row ``u`` selects
-    exactly the agents :func:`agents_in_range` gives for ``centres_xy_m[u]`` (the same arithmetic).
+    """``(U, N)`` bool: agent ``n`` within ``range_m`` (inclusive) of listener ``u`` (all listeners at once).
 
     Args:
         ground_xy_m: ``(N, 2)`` positions, metres.
