@@ -141,3 +141,30 @@ def layout_metrics(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_ra
     labels, sizes = ground_clusters(g, float(ground_link_range_m))
     c, lg, cv, _ = evaluate_layouts(g, labels, sizes, np.zeros(len(g)), lay, float(radio_range_m))
     return int(c[0]), int(lg[0]), int(cv[0])
+
+
+@njit(cache=True)
+def uav_components(layouts, link_m, rows):
+    """``(P,)`` number of radio components (UAV-UAV links within ``link_m``, inclusive) among ``rows``.
+
+    Args:
+        layouts: ``(P, U, 2)`` UAV positions, metres; rows: ``(k,)`` int64 indices of the UAVs counted.
+    """
+    p = layouts.shape[0]
+    k = rows.shape[0]
+    l2 = link_m * link_m
+    out = np.empty(p, dtype=np.int64)
+    for q in range(p):
+        parent = np.arange(k)
+        for a in range(k):
+            for b in range(a + 1, k):
+                dx = layouts[q, rows[a], 0] - layouts[q, rows[b], 0]
+                dy = layouts[q, rows[a], 1] - layouts[q, rows[b], 1]
+                if dx * dx + dy * dy <= l2:
+                    _union(parent, a, b)
+        n = 0
+        for a in range(k):
+            if _find(parent, a) == a:
+                n += 1
+        out[q] = n
+    return out

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from groundsim.layout_eval import evaluate_layouts, ground_clusters
+from groundsim.layout_eval import evaluate_layouts, ground_clusters, uav_components
 from planner.ga import next_generation
 
 
@@ -37,6 +37,9 @@ class SearchParams:
         mutation_sigma: Gaussian mutation sd, fraction of the field side; mutation_prob: per gene.
         jump_prob: per UAV, probability of moving it onto a random ground cluster.
         progress_weight: per-step greedy, agents per metre of progress towards the target.
+        w_split: agents' worth of one radio component fewer among the UAVs (UAV-UAV links within
+            ``R - split_margin_m``): keeps a group in radio contact, so it keeps one shared picture
+            (decentralized only; 0 = off).
     """
 
     population: int = field(default=40, metadata={"min": 4})
@@ -51,6 +54,8 @@ class SearchParams:
     mutation_prob: float = field(default=0.3, metadata={"min": 0.0, "max": 1.0})
     jump_prob: float = field(default=0.15, metadata={"min": 0.0, "max": 1.0})
     progress_weight: float = field(default=0.05, metadata={"min": 0.0})
+    w_split: float = field(default=0.0, metadata={"min": 0.0})
+    split_margin_m: float = field(default=0.0, metadata={"min": 0.0})
 
 
 @dataclass(frozen=True)
@@ -80,8 +85,11 @@ def make_snapshot(xy_m: np.ndarray, link_m: float, lost=None) -> Snapshot:
 
 
 def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p: SearchParams,
-                  explore=None) -> np.ndarray:
-    """``(P,)`` scores S of ``(P, U, 2)`` layouts (module doc); ``explore(layouts) -> (P,)`` optional."""
+                  explore=None, split_rows=None) -> np.ndarray:
+    """``(P,)`` scores S of ``(P, U, 2)`` layouts (module doc); ``explore(layouts) -> (P,)`` optional.
+
+    ``split_rows``: the UAVs whose radio components ``w_split`` counts (default all).
+    """
     lay = np.ascontiguousarray(layouts, dtype=np.float64)
     total = np.zeros(lay.shape[0])
     for s in snaps:
@@ -90,6 +98,9 @@ def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p:
     total /= max(len(snaps), 1)
     if explore is not None and p.w_explore > 0.0:
         total += p.w_explore * explore(lay)
+    if p.w_split > 0.0 and lay.shape[1] > 1:
+        rows = np.arange(lay.shape[1], dtype=np.int64) if split_rows is None else np.asarray(split_rows, dtype=np.int64)
+        total -= p.w_split * (uav_components(lay, float(radio_m) - p.split_margin_m, rows) - 1)
     return total
 
 
@@ -102,7 +113,7 @@ def _assemble(genomes: np.ndarray, base: np.ndarray, free: np.ndarray) -> np.nda
 
 def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, seeds_xy: list[np.ndarray],
                   radio_m: float, field_m: float, p: SearchParams, rng: np.random.Generator,
-                  explore=None) -> tuple[np.ndarray, float]:
+                  explore=None, split_rows=None) -> tuple[np.ndarray, float]:
     """GA over the free UAVs' positions; returns the best ``(U, 2)`` layout and its score.
 
     Args:
@@ -111,12 +122,13 @@ def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, 
         free: indices of the UAVs in the genome.
         seeds_xy: extra ``(U, 2)`` layouts to start from (e.g. the previous plan).
         rng: the only source of randomness; same inputs and stream give the same layout.
+        split_rows: UAVs the ``w_split`` penalty counts (default all).
     """
     base = np.asarray(base_xy, dtype=np.float64)
     free = np.asarray(free, dtype=np.int64)
     g = 2 * len(free)
     if g == 0:
-        return base.copy(), float(score_layouts(snaps, base[None], radio_m, p, explore)[0])
+        return base.copy(), float(score_layouts(snaps, base[None], radio_m, p, explore, split_rows)[0])
     bounds = np.tile([[0.0, field_m]], (g, 1))
     starts = [base[free].reshape(-1)] + [np.asarray(s, dtype=np.float64)[free].reshape(-1) for s in seeds_xy]
     targets = np.vstack([s.xy for s in snaps[:1]]) if snaps and len(snaps[0].xy) else np.full((1, 2), field_m / 2)
@@ -124,7 +136,7 @@ def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, 
     pop = np.vstack(starts + [base[free].reshape(-1) + rng.normal(0, p.mutation_sigma * field_m, (n_rand, g))])
     pop = np.clip(pop[: p.population], 0.0, field_m)
     move_cost = lambda gen: p.w_move * np.hypot(*(gen.reshape(len(gen), -1, 2) - base[free][None]).transpose(2, 0, 1)).sum(axis=1)  # noqa: E731
-    fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore) - move_cost(pop)
+    fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore, split_rows) - move_cost(pop)
     for _ in range(p.generations):
         pop = next_generation(pop, fit, bounds, rng, tournament_size=3, elite=2, crossover_prob=0.7,
                               mutation_prob=p.mutation_prob, mutation_sigma=p.mutation_sigma)
@@ -133,7 +145,7 @@ def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, 
         picks = targets[rng.integers(0, len(targets), size=jump.shape)] + rng.normal(0, 60.0, jump.shape + (2,))
         view = pop.reshape(len(pop), len(free), 2)
         view[jump] = np.clip(picks[jump], 0.0, field_m)
-        fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore) - move_cost(pop)
+        fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore, split_rows) - move_cost(pop)
     best = int(np.argmax(fit))
     return _assemble(pop[best : best + 1], base, free)[0], float(fit[best])
 
@@ -146,7 +158,7 @@ def step_candidates(max_speed_m_s: float, n_headings: int = 16) -> np.ndarray:
 
 
 def greedy_velocity(snap: Snapshot, layout_xy: np.ndarray, me: int, target_xy: np.ndarray, cands_m_s: np.ndarray,
-                    dt_s: float, radio_m: float, field_m: float, p: SearchParams) -> np.ndarray:
+                    dt_s: float, radio_m: float, field_m: float, p: SearchParams, split_rows=None) -> np.ndarray:
     """One UAV's per-step move: the candidate maximizing the exact score next step plus progress to target.
 
     ``layout_xy (U, 2)`` holds every UAV's expected position next step (``me``'s row is replaced by
@@ -164,7 +176,7 @@ def greedy_velocity(snap: Snapshot, layout_xy: np.ndarray, me: int, target_xy: n
     nxt = np.clip(own[None] + cands * dt_s, 0.0, field_m)
     lay = np.repeat(np.asarray(layout_xy, dtype=np.float64)[None], len(cands), axis=0)
     lay[:, me, :] = nxt
-    score = score_layouts([snap], lay, radio_m, p)
+    score = score_layouts([snap], lay, radio_m, p, split_rows=split_rows)
     progress = dist - np.hypot(*(np.asarray(target_xy)[None] - nxt).T)
     value = score + p.progress_weight * progress
     best = int(np.argmax(value + 1e-9 * (np.arange(len(cands)) == len(cands) - 1)))

@@ -56,6 +56,9 @@ class SwarmParams:
         virtual_weight: v2 (0 = off, the tuned default): a remembered UAV out of radio contact
             counts as ``virtual_weight x`` its last directly heard coverage of agents at its believed
             position, so re-joining it pays in the exact metric (its flock is no longer in the picture).
+        rejoin: the search's ``w_split`` penalty also counts remembered UAVs out of radio contact
+            (at their believed positions), so a split group is pulled back together; otherwise it
+            counts the radio group only (keeps a group from splitting).
         search: layout search and greedy settings.
     """
 
@@ -75,6 +78,7 @@ class SwarmParams:
     explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
     explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
     virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
+    rejoin: bool = False
     search: SearchParams = field(default_factory=SearchParams)
 
 
@@ -232,7 +236,7 @@ class SwarmGAPlanner:
         self.seen.see(u.xy[known], u.t[known])
         self.seen.update(v.time_s)
         best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng,
-                                explore=self.seen.value)
+                                explore=self.seen.value, split_rows=self._split_rows(ids, group))
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
@@ -248,4 +252,12 @@ class SwarmGAPlanner:
         me = int(np.flatnonzero(ids == v.uav_id)[0])
         nxt[me] = v.position_xy_m
         snap = self._snapshots(v.time_s, (dt,))[0]
-        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search)
+        rows = self._split_rows(ids, self.last_group)
+        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search,
+                               split_rows=rows)
+
+    def _split_rows(self, ids: np.ndarray, group: tuple[int, ...]) -> np.ndarray | None:
+        """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
+        if self.p.rejoin:
+            return None
+        return np.flatnonzero(np.isin(ids, np.array(group, dtype=np.int64)))
