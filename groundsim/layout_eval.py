@@ -143,28 +143,116 @@ def layout_metrics(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_ra
     return int(c[0]), int(lg[0]), int(cv[0])
 
 
+
 @njit(cache=True)
-def uav_components(layouts, link_m, rows):
-    """``(P,)`` number of radio components (UAV-UAV links within ``link_m``, inclusive) among ``rows``.
+def uav_links(layouts, link_m, rows):
+    """Radio components and link shortfall among ``rows`` of each layout (UAV-UAV links within ``link_m``).
+
+    On the minimum spanning tree of the counted UAVs' distances, ``components - 1`` is the number of
+    tree edges longer than ``link_m`` and ``excess`` the metres by which they are longer (a smooth
+    measure of how far the UAVs are from one radio group).
 
     Args:
         layouts: ``(P, U, 2)`` UAV positions, metres; rows: ``(k,)`` int64 indices of the UAVs counted.
+
+    Returns:
+        ``components (P,)`` int64 and ``excess (P,)`` metres.
     """
     p = layouts.shape[0]
     k = rows.shape[0]
-    l2 = link_m * link_m
-    out = np.empty(p, dtype=np.int64)
+    comps = np.ones(p, dtype=np.int64)
+    excess = np.zeros(p)
+    if k < 2:
+        return comps, excess
+    best = np.empty(k)
+    done = np.zeros(k, dtype=np.bool_)
     for q in range(p):
-        parent = np.arange(k)
+        for a in range(k):
+            done[a] = False
+            best[a] = np.inf
+        best[0] = 0.0
+        for _ in range(k):
+            m = -1
+            for a in range(k):
+                if not done[a] and (m < 0 or best[a] < best[m]):
+                    m = a
+            done[m] = True
+            d = np.sqrt(best[m])
+            if d > link_m:
+                comps[q] += 1
+                excess[q] += d - link_m
+            for a in range(k):
+                if not done[a]:
+                    dx = layouts[q, rows[a], 0] - layouts[q, rows[m], 0]
+                    dy = layouts[q, rows[a], 1] - layouts[q, rows[m], 1]
+                    d2 = dx * dx + dy * dy
+                    if d2 < best[a]:
+                        best[a] = d2
+    return comps, excess
+
+
+
+@njit(cache=True)
+def uav_links_bridged(ground_xy, labels, n_clusters, fresh, layouts, radio_m, link_m, rows):
+    """:func:`uav_links` where two UAVs touching a common ground cluster also count as linked.
+
+    Only agents with ``fresh[i]`` touch (a cluster the picture can vouch for now); a UAV touches a
+    cluster if a fresh member is within ``radio_m`` of it.
+    """
+    p = layouts.shape[0]
+    k = rows.shape[0]
+    n = ground_xy.shape[0]
+    comps = np.ones(p, dtype=np.int64)
+    excess = np.zeros(p)
+    if k < 2:
+        return comps, excess
+    r2 = radio_m * radio_m
+    touch = np.zeros((k, max(n_clusters, 1)), dtype=np.bool_)
+    d2m = np.empty((k, k))
+    best = np.empty(k)
+    done = np.zeros(k, dtype=np.bool_)
+    for q in range(p):
+        touch[:, :] = False
+        for i in range(n):
+            if not fresh[i]:
+                continue
+            for a in range(k):
+                dx = layouts[q, rows[a], 0] - ground_xy[i, 0]
+                dy = layouts[q, rows[a], 1] - ground_xy[i, 1]
+                if dx * dx + dy * dy <= r2:
+                    touch[a, labels[i]] = True
         for a in range(k):
             for b in range(a + 1, k):
                 dx = layouts[q, rows[a], 0] - layouts[q, rows[b], 0]
                 dy = layouts[q, rows[a], 1] - layouts[q, rows[b], 1]
-                if dx * dx + dy * dy <= l2:
-                    _union(parent, a, b)
-        n = 0
+                d2 = dx * dx + dy * dy
+                for c in range(n_clusters):
+                    if touch[a, c] and touch[b, c]:
+                        d2 = 0.0
+                        break
+                d2m[a, b] = d2
+                d2m[b, a] = d2
         for a in range(k):
-            if _find(parent, a) == a:
-                n += 1
-        out[q] = n
-    return out
+            done[a] = False
+            best[a] = np.inf
+        best[0] = 0.0
+        for _ in range(k):
+            m = -1
+            for a in range(k):
+                if not done[a] and (m < 0 or best[a] < best[m]):
+                    m = a
+            done[m] = True
+            d = np.sqrt(best[m])
+            if d > link_m:
+                comps[q] += 1
+                excess[q] += d - link_m
+            for a in range(k):
+                if not done[a] and d2m[m, a] < best[a]:
+                    best[a] = d2m[m, a]
+    return comps, excess
+
+
+def uav_components(layouts, link_m, rows) -> np.ndarray:
+    """``(P,)`` number of radio components among ``rows`` (:func:`uav_links`)."""
+    lay = np.ascontiguousarray(layouts, dtype=np.float64)
+    return uav_links(lay, float(link_m), np.ascontiguousarray(rows, dtype=np.int64))[0]

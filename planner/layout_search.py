@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from groundsim.layout_eval import evaluate_layouts, ground_clusters, uav_components
+from groundsim.layout_eval import evaluate_layouts, ground_clusters, uav_links, uav_links_bridged
 from planner.ga import next_generation
 
 
@@ -39,7 +39,11 @@ class SearchParams:
         progress_weight: per-step greedy, agents per metre of progress towards the target.
         w_split: agents' worth of one radio component fewer among the UAVs (UAV-UAV links within
             ``R - split_margin_m``): keeps a group in radio contact, so it keeps one shared picture
-            (decentralized only; 0 = off).
+            (decentralized only; 0 = off). w_stretch: agents per metre by which those UAVs' links
+            (minimum spanning tree) exceed that range: the pull back into contact.
+        split_bridged: two UAVs that touch one ground cluster of fresh (not lost) agents in the
+            first snapshot count as linked for ``w_split``/``w_stretch`` (the picture proves the
+            ground bridges them).
     """
 
     population: int = field(default=40, metadata={"min": 4})
@@ -56,6 +60,8 @@ class SearchParams:
     progress_weight: float = field(default=0.05, metadata={"min": 0.0})
     w_split: float = field(default=0.0, metadata={"min": 0.0})
     split_margin_m: float = field(default=0.0, metadata={"min": 0.0})
+    w_stretch: float = field(default=0.0, metadata={"min": 0.0})
+    split_bridged: bool = False
 
 
 @dataclass(frozen=True)
@@ -98,9 +104,16 @@ def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p:
     total /= max(len(snaps), 1)
     if explore is not None and p.w_explore > 0.0:
         total += p.w_explore * explore(lay)
-    if p.w_split > 0.0 and lay.shape[1] > 1:
+    if (p.w_split > 0.0 or p.w_stretch > 0.0) and lay.shape[1] > 1:
         rows = np.arange(lay.shape[1], dtype=np.int64) if split_rows is None else np.asarray(split_rows, dtype=np.int64)
-        total -= p.w_split * (uav_components(lay, float(radio_m) - p.split_margin_m, rows) - 1)
+        link = float(radio_m) - p.split_margin_m
+        if p.split_bridged and snaps:
+            s0 = snaps[0]
+            comps, excess = uav_links_bridged(s0.xy, s0.labels, len(s0.sizes), s0.lost <= 0.0, lay, float(radio_m),
+                                              link, rows)
+        else:
+            comps, excess = uav_links(lay, link, rows)
+        total -= p.w_split * (comps - 1) + p.w_stretch * excess
     return total
 
 

@@ -165,6 +165,8 @@ class SwarmGAPlanner:
                                          np.array(pay.plan_xy_m), pay.plan_hops + 1))
         self._cache = None
         group = self._group(me, now)
+        if self.p.rejoin or self.p.virtual_weight > 0.0:
+            self._forget_absent(v, group)
         if group[0] == me:
             mine = self.plans.get(me)
             due = mine is None or now - mine.time_s >= self.p.replan_steps * v.dt_s - 1e-9
@@ -179,6 +181,15 @@ class SwarmGAPlanner:
             target = np.asarray(v.position_xy_m, dtype=np.float64)
         vel = self._step(v, plan, target)
         return Decision(velocity_xy_m_s=vel, genes=np.array([float(np.hypot(*vel))]))
+
+    def _forget_absent(self, v: LocalView, group: tuple[int, ...]) -> None:
+        """Negative information: a remembered UAV believed well inside R but not heard is not there."""
+        ids, xy = self._known_layout(v.time_s)
+        d = np.hypot(*(xy - np.asarray(v.position_xy_m)).T)
+        gone = [int(u) for u, dj in zip(ids.tolist(), d) if u not in group and dj <= v.radio_range_m - self.p.clear_margin_m]
+        if gone:
+            self.picture.uavs.valid[np.array(gone)] = False
+            self._cache = None
 
     def _take_plan(self, plan: Plan) -> None:
         held = self.plans.get(plan.leader)

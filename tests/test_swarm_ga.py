@@ -1,10 +1,13 @@
 """swarm-ga and its shared picture: nothing unheard, nothing beyond budget, one plan per group, re-merge."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from bridge.config import ConfigError, load_scenario
 from bridge.inprocess import run_inprocess
+from groundsim.layout_eval import uav_components
 from planner import PlannerParams, make_planner
 from planner.picture import RadioBudget, enforce_budget, make_payload
 from planner.swarm_ga import SwarmGAPlanner, SwarmParams
@@ -160,3 +163,49 @@ def test_oracle_and_swarm_ga_are_deterministic():
         sc = load_scenario("scenarios/paper_boids.yaml", {"planner.kind": kind, "steps": 60, "output.plots": False})
         a, b = run_inprocess(sc), run_inprocess(sc)
         assert np.array_equal(a.largest, b.largest) and np.array_equal(a.uav_xy, b.uav_xy)
+
+
+def _fly(planners, pos, ground, steps, t0=0, linked=None):
+    """Closed loop: each step the UAVs decide and move; the radio links UAVs within R (or ``linked``)."""
+    for t in range(t0, t0 + steps):
+        near = lambda i, j: np.hypot(*(pos[i] - pos[j])) <= 300.0  # noqa: E731
+        dec = _exchange(planners, pos, t, ground, linked or near)
+        pos = pos + np.array([d.velocity_xy_m_s for d in dec])
+    return pos
+
+
+def _two_clumps():
+    rng = np.random.default_rng(5)
+    return np.vstack([rng.normal([150.0, 500.0], 8.0, (50, 2)), rng.normal([850.0, 500.0], 8.0, (50, 2))])
+
+
+def test_split_penalty_keeps_the_uavs_in_radio_contact():
+    """boids run: without w_split the UAVs fan out of radio range at once; with it they stay one radio group."""
+
+    def split_share(w_split):
+        sc = load_scenario("scenarios/paper_boids.yaml", {
+            "planner.kind": "swarm-ga", "steps": 300, "output.plots": False, "output.record_stride": 1, "seed": 3,
+            "planner.swarm.search.w_split": w_split, "planner.swarm.search.split_margin_m": 20.0})
+        u = run_inprocess(sc).uav_xy.astype(np.float64)
+        return float(np.mean(uav_components(u, sc.uav.radio_range_m, np.arange(u.shape[1])) > 1))
+
+    assert split_share(0.0) > 0.5
+    assert split_share(5.0) == 0.0
+
+
+def test_split_group_flies_back_and_re_merges():
+    """Groups {0,1} and {2,3}, out of radio range over their own clumps, find each other again (rejoin)."""
+    ground = _two_clumps()
+    pos = np.array([[150.0, 450], [150, 550], [850, 450], [850, 550]])
+
+    def run(rejoin):
+        search = dataclasses.replace(SwarmParams().search, w_split=5.0, split_margin_m=20.0)
+        ps = [SwarmGAPlanner(SwarmParams(rejoin=rejoin, search=search), np.random.default_rng(i)) for i in range(4)]
+        p = _fly(ps, pos, ground, 3, linked=lambda i, j: True)  # they knew each other once
+        p = _fly(ps, p, ground, 10, t0=3, linked=lambda i, j: (i < 2) == (j < 2))  # then the radio split them
+        assert [q.last_group for q in ps] == [(0, 1), (0, 1), (2, 3), (2, 3)]
+        _fly(ps, p, ground, 200, t0=13)
+        return [q.last_group for q in ps]
+
+    assert run(rejoin=False) == [(0, 1), (0, 1), (2, 3), (2, 3)]  # on its own a part never looks for the other
+    assert run(rejoin=True) == [(0, 1, 2, 3)] * 4
