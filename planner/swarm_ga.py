@@ -74,12 +74,12 @@ class SwarmParams:
     tau_s: float = field(default=30.0, metadata={"min": 0.1})
     clear_margin_m: float = field(default=40.0, metadata={"min": 0.0})
     burst_s: float = field(default=2.0, metadata={"min": 1.0})
-    uav_keep_s: float = field(default=600.0, metadata={"min": 0.0})
+    uav_keep_s: float = field(default=3000.0, metadata={"min": 0.0})
     explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
     explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
     virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
-    rejoin: bool = False
-    search: SearchParams = field(default_factory=SearchParams)
+    rejoin: bool = True
+    search: SearchParams = field(default_factory=lambda: SearchParams(w_split=2.0, w_stretch=0.02, split_bridged=True))
 
 
 @dataclass(frozen=True)

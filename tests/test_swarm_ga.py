@@ -185,7 +185,8 @@ def test_split_penalty_keeps_the_uavs_in_radio_contact():
     def split_share(w_split):
         sc = load_scenario("scenarios/paper_boids.yaml", {
             "planner.kind": "swarm-ga", "steps": 300, "output.plots": False, "output.record_stride": 1, "seed": 3,
-            "planner.swarm.search.w_split": w_split, "planner.swarm.search.split_margin_m": 20.0})
+            "planner.swarm.search.w_split": w_split, "planner.swarm.search.w_stretch": w_split / 100.0,
+            "planner.swarm.search.split_margin_m": 20.0})
         u = run_inprocess(sc).uav_xy.astype(np.float64)
         return float(np.mean(uav_components(u, sc.uav.radio_range_m, np.arange(u.shape[1])) > 1))
 
@@ -199,8 +200,9 @@ def test_split_group_flies_back_and_re_merges():
     pos = np.array([[150.0, 450], [150, 550], [850, 450], [850, 550]])
 
     def run(rejoin):
-        search = dataclasses.replace(SwarmParams().search, w_split=5.0, split_margin_m=20.0)
-        ps = [SwarmGAPlanner(SwarmParams(rejoin=rejoin, search=search), np.random.default_rng(i)) for i in range(4)]
+        search = dataclasses.replace(SwarmParams().search, w_split=2.0, w_stretch=0.02, split_bridged=True)
+        params = SwarmParams(rejoin=rejoin, uav_keep_s=3000.0, search=search)
+        ps = [SwarmGAPlanner(params, np.random.default_rng(i)) for i in range(4)]
         p = _fly(ps, pos, ground, 3, linked=lambda i, j: True)  # they knew each other once
         p = _fly(ps, p, ground, 10, t0=3, linked=lambda i, j: (i < 2) == (j < 2))  # then the radio split them
         assert [q.last_group for q in ps] == [(0, 1), (0, 1), (2, 3), (2, 3)]
