@@ -51,14 +51,16 @@ class SwarmParams:
             inside R but not heard is dropped.
         burst_s: radio token bucket depth, seconds of budget.
         uav_keep_s: other UAVs are remembered this long (at their state, or the target of the newest
-            plan naming them, whichever is newer).
+            plan naming them, whichever is newer); 1500 s tuned (600 s before: boids groups forgot
+            each other; 3000 s: random walk worse, see docs/MODEL.md).
         explore_cell_m, explore_tau_s: the exploration grid (planner/explore.py).
         virtual_weight: v2 (0 = off, the tuned default): a remembered UAV out of radio contact
             counts as ``virtual_weight x`` its last directly heard coverage of agents at its believed
             position, so re-joining it pays in the exact metric (its flock is no longer in the picture).
-        rejoin: the search's ``w_split`` penalty also counts remembered UAVs out of radio contact
-            (at their believed positions), so a split group is pulled back together; otherwise it
-            counts the radio group only (keeps a group from splitting).
+        rejoin: the search's ``w_split``/``w_stretch`` penalty (``search``) also counts remembered
+            UAVs out of radio contact (at their believed positions), so a split group is pulled back
+            together, and a remembered UAV believed well inside R but not heard is forgotten;
+            otherwise the penalty counts the radio group only. Off by default (unproven, see MODEL.md).
         search: layout search and greedy settings.
     """
 
@@ -74,12 +76,12 @@ class SwarmParams:
     tau_s: float = field(default=30.0, metadata={"min": 0.1})
     clear_margin_m: float = field(default=40.0, metadata={"min": 0.0})
     burst_s: float = field(default=2.0, metadata={"min": 1.0})
-    uav_keep_s: float = field(default=3000.0, metadata={"min": 0.0})
+    uav_keep_s: float = field(default=1500.0, metadata={"min": 0.0})
     explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
     explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
     virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
-    rejoin: bool = True
-    search: SearchParams = field(default_factory=lambda: SearchParams(w_split=2.0, w_stretch=0.02, split_bridged=True))
+    rejoin: bool = False
+    search: SearchParams = field(default_factory=SearchParams)
 
 
 @dataclass(frozen=True)

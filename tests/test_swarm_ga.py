@@ -168,7 +168,7 @@ def test_oracle_and_swarm_ga_are_deterministic():
 def _fly(planners, pos, ground, steps, t0=0, linked=None):
     """Closed loop: each step the UAVs decide and move; the radio links UAVs within R (or ``linked``)."""
     for t in range(t0, t0 + steps):
-        near = lambda i, j: np.hypot(*(pos[i] - pos[j])) <= 300.0  # noqa: E731
+        near = lambda i, j, p=pos: np.hypot(*(p[i] - p[j])) <= 300.0  # noqa: E731
         dec = _exchange(planners, pos, t, ground, linked or near)
         pos = pos + np.array([d.velocity_xy_m_s for d in dec])
     return pos

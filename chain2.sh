@@ -1,4 +1,0 @@
-export PYTHONPATH=/work/wt-ga
-PY=/work/main/.venv/bin/python
-cd /work/wt-ga
-$PY benchmarks/swarm_tune.py --out t22.csv --seeds 1-6 --steps 22000 --scenario boids --link 30 --tag A --set planner.swarm.search.w_split=5 --set planner.swarm.search.split_margin_m=20 --set planner.swarm.search.w_stretch=0.05 --set planner.swarm.rejoin=true
