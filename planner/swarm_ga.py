@@ -51,11 +51,16 @@ class SwarmParams:
             inside R but not heard is dropped.
         burst_s: radio token bucket depth, seconds of budget.
         uav_keep_s: other UAVs are remembered this long (at their state, or the target of the newest
-            plan naming them, whichever is newer).
+            plan naming them, whichever is newer); 1500 s tuned (600 s before: boids groups forgot
+            each other; 3000 s: random walk worse, see docs/MODEL.md).
         explore_cell_m, explore_tau_s: the exploration grid (planner/explore.py).
         virtual_weight: v2 (0 = off, the tuned default): a remembered UAV out of radio contact
             counts as ``virtual_weight x`` its last directly heard coverage of agents at its believed
             position, so re-joining it pays in the exact metric (its flock is no longer in the picture).
+        rejoin: the search's ``w_split``/``w_stretch`` penalty (``search``) also counts remembered
+            UAVs out of radio contact (at their believed positions), so a split group is pulled back
+            together, and a remembered UAV believed well inside R but not heard is forgotten;
+            otherwise the penalty counts the radio group only. Off by default (unproven, see MODEL.md).
         search: layout search and greedy settings.
     """
 
@@ -71,10 +76,11 @@ class SwarmParams:
     tau_s: float = field(default=30.0, metadata={"min": 0.1})
     clear_margin_m: float = field(default=40.0, metadata={"min": 0.0})
     burst_s: float = field(default=2.0, metadata={"min": 1.0})
-    uav_keep_s: float = field(default=600.0, metadata={"min": 0.0})
+    uav_keep_s: float = field(default=1500.0, metadata={"min": 0.0})
     explore_cell_m: float = field(default=100.0, metadata={"min": 1.0})
     explore_tau_s: float = field(default=300.0, metadata={"min": 0.1})
     virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
+    rejoin: bool = False
     search: SearchParams = field(default_factory=SearchParams)
 
 
@@ -161,6 +167,8 @@ class SwarmGAPlanner:
                                          np.array(pay.plan_xy_m), pay.plan_hops + 1))
         self._cache = None
         group = self._group(me, now)
+        if self.p.rejoin or self.p.virtual_weight > 0.0:
+            self._forget_absent(v, group)
         if group[0] == me:
             mine = self.plans.get(me)
             due = mine is None or now - mine.time_s >= self.p.replan_steps * v.dt_s - 1e-9
@@ -175,6 +183,15 @@ class SwarmGAPlanner:
             target = np.asarray(v.position_xy_m, dtype=np.float64)
         vel = self._step(v, plan, target)
         return Decision(velocity_xy_m_s=vel, genes=np.array([float(np.hypot(*vel))]))
+
+    def _forget_absent(self, v: LocalView, group: tuple[int, ...]) -> None:
+        """Negative information: a remembered UAV believed well inside R but not heard is not there."""
+        ids, xy = self._known_layout(v.time_s)
+        d = np.hypot(*(xy - np.asarray(v.position_xy_m)).T)
+        gone = [int(u) for u, dj in zip(ids.tolist(), d) if u not in group and dj <= v.radio_range_m - self.p.clear_margin_m]
+        if gone:
+            self.picture.uavs.valid[np.array(gone)] = False
+            self._cache = None
 
     def _take_plan(self, plan: Plan) -> None:
         held = self.plans.get(plan.leader)
@@ -232,7 +249,7 @@ class SwarmGAPlanner:
         self.seen.see(u.xy[known], u.t[known])
         self.seen.update(v.time_s)
         best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng,
-                                explore=self.seen.value)
+                                explore=self.seen.value, split_rows=self._split_rows(ids, group))
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
@@ -248,4 +265,12 @@ class SwarmGAPlanner:
         me = int(np.flatnonzero(ids == v.uav_id)[0])
         nxt[me] = v.position_xy_m
         snap = self._snapshots(v.time_s, (dt,))[0]
-        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search)
+        rows = self._split_rows(ids, self.last_group)
+        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search,
+                               split_rows=rows)
+
+    def _split_rows(self, ids: np.ndarray, group: tuple[int, ...]) -> np.ndarray | None:
+        """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
+        if self.p.rejoin:
+            return None
+        return np.flatnonzero(np.isin(ids, np.array(group, dtype=np.int64)))
