@@ -317,7 +317,9 @@ def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:
     return value
 
 
-def _build(cls: type, data: Any, where: str) -> Any:
+def _build(cls: type, data: Any, where: str, base: Any = None) -> Any:
+    """``cls`` from a YAML mapping; keys not given keep ``base``'s values (the enclosing section's own
+    default for this field, e.g. the oracle's bigger search), else the class defaults."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where or 'top level'}: expected a mapping of keys, got {data!r}")
     hints = typing.get_type_hints(cls)
@@ -334,7 +336,7 @@ def _build(cls: type, data: Any, where: str) -> Any:
         if "parse" in meta:
             kwargs[name] = meta["parse"](value, key)
         elif dataclasses.is_dataclass(tp):
-            kwargs[name] = _build(tp, value if value is not None else {}, key)
+            kwargs[name] = _build(tp, value if value is not None else {}, key, _field_default(fields[name]))
         elif typing.get_origin(tp) is dict:
             kwargs[name] = _check_mapping(value, key)
         elif "shape" in meta:
@@ -344,11 +346,18 @@ def _build(cls: type, data: Any, where: str) -> Any:
         else:
             kwargs[name] = _check_scalar(value, tp, key, meta)
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except FieldError as exc:  # a field's limits (checked by the class itself, whatever the source)
         raise ConfigError(f"{where}.{exc.key}: {exc.problem}" if where else str(exc)) from None
     except (TypeError, ValueError) as exc:  # cross-field checks in __post_init__
         raise ConfigError(f"{where or 'top level'}: {exc}") from None
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    """A dataclass field's default value (None if it has none)."""
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None if f.default is dataclasses.MISSING else f.default
 
 
 def _check_matrix(value: Any, shape: tuple[int, int], where: str) -> tuple:

@@ -130,3 +130,13 @@ def test_version_flag(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--version"])
     assert exc.value.code == 0 and capsys.readouterr().out.startswith("survnet ")
+
+
+def test_setting_one_nested_key_keeps_the_sections_own_defaults_for_the_others():
+    """The oracle's search is bigger than the class default; setting one of its keys must not
+    silently shrink the rest back to the class defaults."""
+    default = load_scenario(ROOT / "scenarios" / "paper_boids.yaml").planner.oracle.search
+    sc = load_scenario(ROOT / "scenarios" / "paper_boids.yaml", {"planner.oracle.search.generations": 10})
+    got = sc.planner.oracle.search
+    assert got.generations == 10
+    assert got.population == default.population == 60 and got.w_lost == default.w_lost
