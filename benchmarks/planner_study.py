@@ -95,12 +95,18 @@ def cmd_run(a) -> None:
                             continue
                         series = None
                         if seed == _seeds(a.seeds)[0]:  # the first seed's time series, for the figure
-                            series = ROOT / "runs" / "study-series" / f"{scen}-L{link:g}-{pl}-seed{seed}-{a.steps}.npz"
+                            series = _series_path(scen, link, pl, seed, a.steps, variant)
                         row = run_one(scen, link, pl, seed, a.steps, sets, series)
                         w.writerow({"scenario": scen, "link_m": link, "planner": pl, "seed": seed, "steps": a.steps,
                                     "variant": variant, **{k: f"{v:.6g}" for k, v in row.items()}})
                         f.flush()
                         print(scen, link, pl, seed, f"{row['mean_largest']:.2f}", f"{row['wall_s']:.1f}s", flush=True)
+
+
+def _series_path(scen: str, link: float, planner: str, seed: int, steps: int, variant: str) -> Path:
+    """Where a run's time series is kept; a variant (e.g. the sitl engine) gets its own file."""
+    tag = "" if not variant else "-" + "".join(c if c.isalnum() or c in "._=" else "_" for c in variant)
+    return ROOT / "runs" / "study-series" / f"{scen}-L{link:g}-{planner}-seed{seed}-{steps}{tag}.npz"
 
 
 def bootstrap_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
@@ -151,7 +157,7 @@ def cmd_figure(a) -> None:
     names = a.planners.split(",")
     fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 3.6), sharey=True)
     for ax, pl in zip(np.atleast_1d(axes), names):
-        d = np.load(ROOT / "runs" / "study-series" / f"{a.scenario}-L{a.link:g}-{pl}-seed{a.seed}-{a.steps}.npz")
+        d = np.load(_series_path(a.scenario, a.link, pl, a.seed, a.steps, ""))
         c = d["components"]
         ax.plot(np.arange(1, len(c) + 1), c, lw=0.4)
         ax.set_title(f"{pl}: {a.scenario}, L = {a.link:g} m, seed {a.seed}\n"
