@@ -15,12 +15,20 @@ the genome hold fixed positions. Breeding reuses the GA operators of :mod:`plann
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from groundsim.checks import check_fields
 from groundsim.layout_eval import evaluate_layouts, ground_clusters, uav_links, uav_links_bridged
 from planner.ga import next_generation
+
+
+def _check_horizons(h) -> str | None:
+    if len(h) == 0 or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0.0 for x in h):
+        return f"expected one or more finite horizons >= 0 s, got {list(h)}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -48,7 +56,7 @@ class SearchParams:
 
     population: int = field(default=40, metadata={"min": 4})
     generations: int = field(default=15, metadata={"min": 1})
-    horizons_s: tuple[float, ...] = field(default=(0.0, 20.0), metadata={"min": 0.0})
+    horizons_s: tuple[float, ...] = field(default=(0.0, 20.0), metadata={"min": 0.0, "check": _check_horizons})
     w_components: float = field(default=0.2, metadata={"min": 0.0})
     w_coverage: float = field(default=0.05, metadata={"min": 0.0})
     w_lost: float = field(default=0.3, metadata={"min": 0.0})
@@ -62,6 +70,9 @@ class SearchParams:
     split_margin_m: float = field(default=0.0, metadata={"min": 0.0})
     w_stretch: float = field(default=0.0, metadata={"min": 0.0})
     split_bridged: bool = False
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

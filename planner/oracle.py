@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from groundsim.checks import check_fields
 from planner.layout_search import SearchParams, greedy_velocity, make_snapshot, predict_bounce, search_layout, step_candidates
 
 
@@ -70,6 +71,9 @@ class OracleParams:
     replan_steps: int = field(default=25, metadata={"min": 1})
     max_speed_m_s: float = field(default=5.0, metadata={"min": 0.0})
     search: SearchParams = field(default_factory=lambda: SearchParams(population=60, generations=30, w_lost=0.0))
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 class OraclePlanner:

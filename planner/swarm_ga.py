@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from groundsim.checks import check_fields
 from planner.explore import SeenGrid
 from planner.layout_search import SearchParams, greedy_velocity, make_snapshot, search_layout, step_candidates
 from planner.picture import RadioBudget, predict_track
@@ -82,6 +83,9 @@ class SwarmParams:
     virtual_weight: float = field(default=0.0, metadata={"min": 0.0})
     rejoin: bool = False
     search: SearchParams = field(default_factory=SearchParams)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

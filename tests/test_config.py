@@ -140,3 +140,38 @@ def test_setting_one_nested_key_keeps_the_sections_own_defaults_for_the_others()
     got = sc.planner.oracle.search
     assert got.generations == 10
     assert got.population == default.population == 60 and got.w_lost == default.w_lost
+
+
+def _config_classes(cls, seen=None):
+    """Every parameter class reachable from ``cls`` through its dataclass fields."""
+    import dataclasses
+    import typing
+
+    seen = [] if seen is None else seen
+    if cls not in seen:
+        seen.append(cls)
+        for tp in typing.get_type_hints(cls).values():
+            if dataclasses.is_dataclass(tp):
+                _config_classes(tp, seen)
+    return seen
+
+
+def test_every_limit_is_checked_at_construction_in_every_section():
+    """A limit declared in a field's metadata must be refused from Python too, whatever the section
+    (the swarm-ga and oracle sections once declared limits that nothing checked)."""
+    import dataclasses
+    import typing
+
+    from bridge.config import Scenario
+
+    unchecked = []
+    for cls in _config_classes(Scenario):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if "min" in f.metadata and hints[f.name] in (int, float):
+                try:
+                    dataclasses.replace(cls(), **{f.name: f.metadata["min"] - 1})
+                except ValueError:
+                    continue
+                unchecked.append(f"{cls.__name__}.{f.name}")
+    assert unchecked == []
