@@ -93,6 +93,12 @@ def gain_and_covariance(cov: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.
     return gain, i_kh @ cov @ np.swapaxes(i_kh, 1, 2) + gain @ r @ np.swapaxes(gain, 1, 2)
 
 
+#: distinct covariances, and distinct step lengths, kept before the table starts afresh (a
+#: lockstep run has one step length; a tracker fed on a real-time clock may see a new one each step)
+_TABLE_LIMIT = 100_000
+_DT_LIMIT = 16
+
+
 class _CovarianceTable:
     """The distinct track covariances, and where predict and update take each one (memoized).
 
@@ -109,6 +115,14 @@ class _CovarianceTable:
         self.gains = np.zeros((0, 4, 4))
         self._updated = np.zeros(0, dtype=np.int64)  # id -> id after an update, -1 unknown
         self._predicted: dict[float, np.ndarray] = {}  # dt -> (id -> id after a predict)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    @property
+    def n_steps(self) -> int:
+        """Distinct step lengths (dt) with a predict table."""
+        return len(self._predicted)
 
     def intern(self, mats: np.ndarray) -> np.ndarray:
         """``(m,)`` ids of ``mats (m, 4, 4)``, adding the new ones."""
@@ -190,6 +204,8 @@ class GroundTracker:
         """``(F, Q)`` for a step of ``dt`` s, built once per distinct dt (a run has one or two)."""
         fq = self._fq.get(dt)
         if fq is None:
+            if len(self._fq) > _DT_LIMIT:
+                self._fq.clear()
             fq = self._fq[dt] = (transition(dt), process_noise(dt, self.params.accel_std_m_s2))
         return fq
 
@@ -226,6 +242,11 @@ class GroundTracker:
 
     # -- batched backend -----------------------------------------------------------------------
     def _step_batched(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:
+        if len(self._table) > _TABLE_LIMIT or self._table.n_steps > _DT_LIMIT:  # (a real-time clock)
+            covs = self._table.covs[self.cov_id]
+            self._table = _CovarianceTable(self._r)
+            self._p0_id = int(self._table.intern(self._p0[None])[0])
+            self.cov_id = self._table.intern(covs)
         if dt > 0.0 and len(self):
             f, q = self._motion(dt)
             self.x = self.x @ f.T

@@ -40,3 +40,25 @@ def test_nan_reports_ignored():
     tr = GroundTracker()
     ids, xy, _ = tr.step(0.0, [1, 2], [[np.nan, 0.0], [1.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]])
     assert ids.tolist() == [2] and np.all(np.isfinite(xy))
+
+
+def test_covariance_table_starting_afresh_changes_no_number(monkeypatch):
+    """The memo of distinct covariances is bounded; emptying it must not change any estimate."""
+    import planner.tracking as tracking
+
+    ref = _feed(GroundTracker(), np.random.default_rng(5), steps=60)
+    monkeypatch.setattr(tracking, "_TABLE_LIMIT", 3)
+    small = _feed(GroundTracker(), np.random.default_rng(5), steps=60)
+    for x, y in zip(ref, small):
+        assert x.tobytes() == y.tobytes()
+
+
+def test_a_new_step_length_every_step_keeps_the_memo_bounded():
+    """Reports on a real-time clock: every dt differs; the memo must not grow with the run."""
+    tr = GroundTracker()
+    t = 0.0
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        t += 1.0 + rng.uniform(-0.05, 0.05)
+        tr.step(t, np.arange(5), rng.uniform(0, 100, (5, 2)), np.zeros((5, 2)))
+    assert tr._table.n_steps <= 17 and len(tr._fq) <= 17  # noqa: SLF001
