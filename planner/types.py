@@ -219,8 +219,10 @@ def make_local_views(
     views = []
     for i in range(own_xy.shape[0]):
         idx = heard[i].nonzero()[0]  # (flatnonzero costs 3x as much)
-        views.append(LocalView(i, step, time_s, own_xy[i], own_vel[i], _adopt(ground_xy_m[idx]),
-                               _adopt(ground_velocity_xy_m_s[idx]), _adopt(idx), r, field_m, dt_s, budget))
+        # every array its own (no shared base): a planner cannot reach other UAVs' data through .base
+        views.append(LocalView(i, step, time_s, _adopt(own_xy[i].copy()), _adopt(own_vel[i].copy()),
+                               _adopt(ground_xy_m[idx]), _adopt(ground_velocity_xy_m_s[idx]), _adopt(idx.copy()),
+                               r, field_m, dt_s, budget))
     return views
 
 

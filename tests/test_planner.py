@@ -143,3 +143,22 @@ def test_garbled_reports_never_reach_a_planner(kind):
         assert np.all(np.isfinite(planner.decide(obs).velocity_xy_m_s))
     with pytest.raises(ValueError, match="not finite"):
         make_local_view(0, 0, 0.0, [np.nan, 500.0], [0.0, 0.0], ground, vel, np.arange(4), R, 1000.0, 1.0)
+
+
+def test_views_built_at_once_share_no_memory_between_uavs():
+    """Each UAV's arrays are its own: nothing reachable from one view (not even through ``.base``)
+    holds another UAV's state or agents it did not hear."""
+    from groundsim.telemetry import hearing
+    from planner.types import make_local_views
+
+    rng = np.random.default_rng(0)
+    ground, vel = rng.uniform(0, 1000, (100, 2)), rng.normal(0, 1, (100, 2))
+    uavs = np.array([[200.0, 200.0], [800.0, 200.0], [200.0, 800.0], [800.0, 800.0]])
+    views = make_local_views(3, 3.0, uavs, np.zeros((4, 2)), ground, vel, hearing(ground, uavs, R), R, 1000.0, 1.0)
+    for i, v in enumerate(views):
+        arrays = (v.position_xy_m, v.velocity_xy_m_s, v.ground_xy_m, v.ground_velocity_xy_m_s, v.ground_ids)
+        for a in arrays:
+            assert not a.flags.writeable
+            assert a.base is None or a.base.size == a.size
+        np.testing.assert_array_equal(v.position_xy_m, uavs[i])
+        assert np.all(np.hypot(*(v.ground_xy_m - uavs[i]).T) <= R)
