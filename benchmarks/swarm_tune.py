@@ -21,32 +21,23 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bridge.config import load_scenario  # noqa: E402
+from bridge.config import load_scenario, parse_value  # noqa: E402
 from bridge.inprocess import run_inprocess  # noqa: E402
 from groundsim.layout_eval import uav_components  # noqa: E402
 
-SCENARIOS = {"boids": "scenarios/paper_boids.yaml", "random_walk": "scenarios/paper_random_walk.yaml"}
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from planner_study import SCENARIOS  # noqa: E402
+from planner_study import _seeds as study_seeds  # noqa: E402
+
 FIELDS = ["tag", "scenario", "link_m", "planner", "seed", "steps", "mean_largest", "frac_largest_gt_90",
           "frac_uav_split", "wall_s", "sets"]
 
 
 def _seeds(text: str) -> list[int]:
-    out = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b or a) + 1))
+    out = study_seeds(text)
     if max(out) >= 100:
         raise SystemExit("seeds >= 100 are held out: tune on 1-20 only")
     return out
-
-
-def _value(v: str):
-    if v in ("true", "false"):
-        return v == "true"
-    try:
-        return float(v)
-    except ValueError:
-        return v
 
 
 def main() -> None:
@@ -78,7 +69,7 @@ def main() -> None:
                     "output.plots": False, "output.record_stride": 10}
             for kv in a.set:
                 k, _, v = kv.partition("=")
-                over[k] = _value(v)
+                over[k] = parse_value(v)  # as `survnet run --set` reads it
             sc = load_scenario(ROOT / SCENARIOS[a.scenario], over)
             t0 = time.perf_counter()
             r = run_inprocess(sc)
