@@ -164,32 +164,15 @@ def uav_links(layouts, link_m, rows):
     excess = np.zeros(p)
     if k < 2:
         return comps, excess
-    best = np.empty(k)
-    done = np.zeros(k, dtype=np.bool_)
+    d2m = np.empty((k, k))
     for q in range(p):
         for a in range(k):
-            done[a] = False
-            best[a] = np.inf
-        best[0] = 0.0
-        for _ in range(k):
-            m = -1
-            for a in range(k):
-                if not done[a] and (m < 0 or best[a] < best[m]):
-                    m = a
-            done[m] = True
-            d = np.sqrt(best[m])
-            if d > link_m:
-                comps[q] += 1
-                excess[q] += d - link_m
-            for a in range(k):
-                if not done[a]:
-                    dx = layouts[q, rows[a], 0] - layouts[q, rows[m], 0]
-                    dy = layouts[q, rows[a], 1] - layouts[q, rows[m], 1]
-                    d2 = dx * dx + dy * dy
-                    if d2 < best[a]:
-                        best[a] = d2
+            for b in range(a + 1, k):
+                dx = layouts[q, rows[a], 0] - layouts[q, rows[b], 0]
+                dy = layouts[q, rows[a], 1] - layouts[q, rows[b], 1]
+                d2m[a, b] = d2m[b, a] = dx * dx + dy * dy
+        comps[q], excess[q] = _tree_gaps(d2m, link_m)
     return comps, excess
-
 
 
 @njit(cache=True)
@@ -209,8 +192,6 @@ def uav_links_bridged(ground_xy, labels, n_clusters, fresh, layouts, radio_m, li
     r2 = radio_m * radio_m
     touch = np.zeros((k, max(n_clusters, 1)), dtype=np.bool_)
     d2m = np.empty((k, k))
-    best = np.empty(k)
-    done = np.zeros(k, dtype=np.bool_)
     for q in range(p):
         touch[:, :] = False
         for i in range(n):
@@ -230,25 +211,33 @@ def uav_links_bridged(ground_xy, labels, n_clusters, fresh, layouts, radio_m, li
                     if touch[a, c] and touch[b, c]:
                         d2 = 0.0
                         break
-                d2m[a, b] = d2
-                d2m[b, a] = d2
+                d2m[a, b] = d2m[b, a] = d2
+        comps[q], excess[q] = _tree_gaps(d2m, link_m)
+    return comps, excess
+
+
+@njit(cache=True)
+def _tree_gaps(d2m, link_m):
+    """Prim's minimum spanning tree over squared distances ``d2m (k, k)``: ``(1 + edges longer than
+    link_m, metres by which they are longer)``."""
+    k = d2m.shape[0]
+    best = np.full(k, np.inf)
+    done = np.zeros(k, dtype=np.bool_)
+    best[0] = 0.0
+    comps, excess = 1, 0.0
+    for _ in range(k):
+        m = -1
         for a in range(k):
-            done[a] = False
-            best[a] = np.inf
-        best[0] = 0.0
-        for _ in range(k):
-            m = -1
-            for a in range(k):
-                if not done[a] and (m < 0 or best[a] < best[m]):
-                    m = a
-            done[m] = True
-            d = np.sqrt(best[m])
-            if d > link_m:
-                comps[q] += 1
-                excess[q] += d - link_m
-            for a in range(k):
-                if not done[a] and d2m[m, a] < best[a]:
-                    best[a] = d2m[m, a]
+            if not done[a] and (m < 0 or best[a] < best[m]):
+                m = a
+        done[m] = True
+        d = np.sqrt(best[m])
+        if d > link_m:
+            comps += 1
+            excess += d - link_m
+        for a in range(k):
+            if not done[a] and d2m[m, a] < best[a]:
+                best[a] = d2m[m, a]
     return comps, excess
 
 
