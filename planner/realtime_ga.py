@@ -105,29 +105,34 @@ class RealTimeGA:
         """Advance the shadows one step, breed at a window's end, and command the active chromosome."""
         view = obs.local
         p = self.params
-        g_xy = np.ascontiguousarray(view.ground_xy_m)
-        g_vel = np.ascontiguousarray(view.ground_velocity_xy_m_s)
-        n_xy = np.ascontiguousarray(obs.neighbours_xy_m)
-        n_vel = np.ascontiguousarray(obs.neighbours_velocity_xy_m_s)
-        n_cov = np.ascontiguousarray(obs.neighbours_coverage, dtype=np.int64)
+        # a view's and an observation's arrays are already C-contiguous float64 (int64 coverage)
+        g_xy, g_vel = view.ground_xy_m, view.ground_velocity_xy_m_s
+        n_xy, n_vel, n_cov = obs.neighbours_xy_m, obs.neighbours_velocity_xy_m_s, obs.neighbours_coverage
         distinct = p.fitness == "distinct"
         if self._window_step == 0:
             self._shadow_pos[:] = view.position_xy_m
             self._shadow_vel[:] = view.velocity_xy_m_s
             self._fitness[:] = 0.0
+        self._window_step += 1
+        if self._window_step < p.window_steps:  # no breeding this step: one compiled call
+            own = np.concatenate((view.position_xy_m, view.velocity_xy_m_s))
+            ng, velocity = mobility.shadow_step_and_command(
+                self._shadow_pos, self._shadow_vel, self.population, self.active, own, g_xy, g_vel,
+                n_xy, n_vel, n_cov, view.radio_range_m, p.uav_safe_distance_m, view.dt_s, distinct,
+            )
+            self._fitness += ng
+            return Decision(velocity_xy_m_s=velocity, genes=self.population[self.active].copy())
         self._fitness += mobility.shadow_step(
             self._shadow_pos, self._shadow_vel, self.population, g_xy, g_vel, n_xy, n_vel, n_cov,
             view.radio_range_m, p.uav_safe_distance_m, view.dt_s, distinct,
         )
-        self._window_step += 1
-        if self._window_step >= p.window_steps:
-            if p.predict:
-                self._fitness += mobility.predicted_coverage(
-                    self._shadow_pos, self._shadow_vel, g_xy, g_vel, n_xy, n_vel, n_cov,
-                    view.radio_range_m, p.window_steps * view.dt_s, view.field_size_m, distinct,
-                )
-            self._breed()
-            self._window_step = 0
+        if p.predict:
+            self._fitness += mobility.predicted_coverage(
+                self._shadow_pos, self._shadow_vel, g_xy, g_vel, n_xy, n_vel, n_cov,
+                view.radio_range_m, p.window_steps * view.dt_s, view.field_size_m, distinct,
+            )
+        self._breed()
+        self._window_step = 0
         genes = self.population[self.active]
         velocity = mobility.uav_velocity(
             view.position_xy_m, view.velocity_xy_m_s, genes, g_xy, g_vel, n_xy, n_vel,

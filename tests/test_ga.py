@@ -88,3 +88,24 @@ def test_next_generation_equals_the_operators_composed_bit_for_bit(size, elite, 
         a = ga.next_generation(pop, fit, bounds, np.random.default_rng(seed + 100), **kw)
         b = _next_generation_by_operators(pop, fit, bounds, np.random.default_rng(seed + 100), **kw)
         assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_fused_shadow_step_and_command_is_the_two_calls_bit_for_bit(seed):
+    """The GA's one-call step must move the shadows and command the UAV exactly as the two calls do."""
+    from planner import mobility
+
+    r = np.random.default_rng(seed)
+    p, k, m = int(r.integers(2, 60)), int(r.integers(0, 40)), int(r.integers(0, 5))
+    pos, vel = r.uniform(0, 1000, (p, 2)), r.uniform(-10, 10, (p, 2))
+    genes = ga.random_population(PAPER_BOUNDS, p, r)
+    g_xy, g_vel = r.uniform(0, 1000, (k, 2)), r.uniform(-3, 3, (k, 2))
+    n_xy, n_vel, n_cov = r.uniform(0, 1000, (m, 2)), r.uniform(-10, 10, (m, 2)), r.integers(0, 50, m)
+    own, active, distinct = r.uniform(-10, 1000, 4), int(r.integers(p)), bool(seed % 2)
+    args = (g_xy, g_vel, n_xy, n_vel, n_cov, 300.0, 30.0, 1.0, distinct)
+    pos2, vel2 = pos.copy(), vel.copy()
+    ng, cmd = mobility.shadow_step_and_command(pos, vel, genes, active, own, *args)
+    ng2 = mobility.shadow_step(pos2, vel2, genes, *args)
+    cmd2 = mobility.uav_velocity(own[:2], own[2:], genes[active], g_xy, g_vel, n_xy, n_vel, 300.0, 30.0)
+    assert ng.tobytes() == ng2.tobytes() and cmd.tobytes() == cmd2.tobytes()
+    assert pos.tobytes() == pos2.tobytes() and vel.tobytes() == vel2.tobytes()

@@ -150,10 +150,15 @@ def test_sitls_started_by_hand_on_free_ports_then_at_once_autopilot_urls(tmp_pat
         urls = ",".join(f"tcp:127.0.0.1:{b}" for b in bases)
         sc = scenario_from_dict(_scenario(4, 30, autopilots=urls))
         r = run_sitl(sc, out_dir=tmp_path / "run")
-        assert r.steps_done == 30 and not r.partial, r.extra
-        assert r.extra["uavs_alive_at_end"] == 4 and not r.extra["events"], r.extra
+        assert r.steps_done == 30 and not r.partial, (r.extra, _logs(tmp_path))
+        assert r.extra["uavs_alive_at_end"] == 4 and not r.extra["events"], (r.extra, _logs(tmp_path))
     finally:
         _stop(procs)
+
+
+def _logs(tmp_path: Path) -> dict[str, str]:
+    """The tail of each hand-started arducopter's console, for a failure message."""
+    return {p.parent.name: p.read_text(errors="replace")[-600:] for p in sorted(tmp_path.glob("sitl*/arducopter.log"))}
 
 
 def _rc_override_when_guided(port: int, stop: threading.Event, seen: list) -> None:
