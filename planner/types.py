@@ -22,15 +22,15 @@ import numpy as np
 def _frozen(a, shape_tail: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     """A read-only, contiguous copy with a checked trailing shape (so (0, 2) works for 'none')."""
     arr = np.array(a, dtype=dtype)  # always a copy
-    if arr.shape[1:] != shape_tail or arr.ndim != len(shape_tail) + 1:
+    if arr.ndim != len(shape_tail) + 1 or arr.shape[1:] != shape_tail:
         arr = arr.reshape((-1, *shape_tail))
-    arr.flags.writeable = False
+    arr.setflags(write=False)  # (half the cost of assigning flags.writeable)
     return arr
 
 
 def _adopt(a: np.ndarray) -> np.ndarray:
     """Freeze an array the engine made for this view alone (an indexing result), without a copy."""
-    a.flags.writeable = False
+    a.setflags(write=False)
     return a
 
 
@@ -236,7 +236,8 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
         return Observation(local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())
     xy = _frozen([b.position_xy_m for b in others], (2,))
     vel = _frozen([b.velocity_xy_m_s for b in others], (2,))
-    if not math.isfinite(float(xy.sum()) + float(vel.sum())):  # rare: drop the garbled ones
+    # rare: drop the garbled ones (a few values: a Python sum beats two ufunc reductions)
+    if not math.isfinite(sum(xy.ravel().tolist()) + sum(vel.ravel().tolist())):
         good = (np.isfinite(xy).all(axis=1) & np.isfinite(vel).all(axis=1)).tolist()
         others = [b for b, ok in zip(others, good) if ok]
         xy, vel = _frozen(xy[good], (2,)), _frozen(vel[good], (2,))
