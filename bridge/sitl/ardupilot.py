@@ -5,16 +5,20 @@ Each instance runs in its own working directory (it writes ``eeprom.bin``, ``log
 ``--base-port P`` puts SERIAL0 on tcp P, SERIAL1/2 on P+2/P+3 (given before ``-I``, so ``-I`` no
 longer shifts it), and ``--rc-in-port`` moves the simulated RC input off the shared 5501+10i.
 
-ArduPilot SITL does not boot until a client connects to SERIAL0. A few starts of several
-instances at once were seen to exit silently within seconds of that first connection (cause not
-found upstream), so :meth:`ArduPilotFleet.start` connects a probe to each, waits for a HEARTBEAT
-and for SERIAL1 to listen (the boot got past the point where those deaths happen), and starts an
-instance again, up to ``retries`` times, saying which one died and the tail of its output.
+ArduPilot SITL does not boot until a client connects to SERIAL0, and binds SERIAL1/2 only then.
+Starts of several instances at once used to exit within seconds of that first connection: the
+free ports had been chosen in the kernel's ephemeral range, and an outgoing connection took
+SERIAL2's port meanwhile ("bind failed ... Address already in use"). Ports are now chosen
+outside that range (:func:`_candidate_ports`). As a guard against anything else,
+:meth:`ArduPilotFleet.start` connects a probe to each, waits for a HEARTBEAT and for SERIAL1 to
+listen, and starts an instance again, up to ``retries`` times, saying which one died and the
+tail of its output.
 """
 
 from __future__ import annotations
 
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -59,31 +63,72 @@ def command_line(binary: str, instance: int, sysid: int, home: str, speedup: flo
     return cmd + ["-I", str(instance), "--sysid", str(sysid), "--home", home, "-w"]
 
 
-def _free_block() -> int:
-    """A base port P with tcp P, P+2, P+3 free a moment ago (the instance's three serial ports)."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + 3 > 65535:
-            continue
-        ok = True
-        for p in (base, base + 2, base + 3):
-            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-                try:
-                    s.bind(("127.0.0.1", p))
-                except OSError:
-                    ok = False
-                    break
-        if ok:
+#: where free ports are looked for when the kernel's ephemeral range cannot be read (Linux's default)
+_EPHEMERAL_DEFAULT = (32768, 60999)
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for outgoing connections' local ports (``ip_local_port_range``)."""
+    try:
+        lo, hi = (int(x) for x in Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+    except (OSError, ValueError):
+        return _EPHEMERAL_DEFAULT
+    return lo, hi
+
+
+def _candidate_ports() -> list[tuple[int, int]]:
+    """Port ranges ``[lo, hi]`` outside the ephemeral range (and above the well-known and SITL defaults).
+
+    Why: arducopter binds SERIAL1 and SERIAL2 only once a client has connected to SERIAL0, seconds
+    after start. A port of the ephemeral range that was free when chosen can be taken meanwhile
+    as the local port of any outgoing connection, ours included (survnet connects to the other
+    instances and its servers in that time); arducopter then prints "bind failed" and exits
+    (seen: about 1 start of 4 instances in 25). Ports outside that range are only ever taken
+    on purpose.
+    """
+    lo, hi = _ephemeral_range()
+    ranges = [(10000, lo - 4)] if lo - 4 > 10000 else []
+    if hi + 1 < 65532:
+        ranges.append((hi + 1, 65532))
+    return ranges or [(10000, 65532)]
+
+
+def _bindable(port: int, kind: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _free_ports(offsets: tuple[int, ...], kind: int, taken: set[int] | None) -> int:
+    """A port P with P + each offset free now and not in ``taken``, outside the ephemeral range.
+
+    The chosen ports are added to ``taken``, so the instances of one start (none of which has
+    bound anything yet) never get overlapping blocks. Random within the ranges, so two survnet
+    runs starting at once are unlikely to pick the same block.
+    """
+    ranges, taken = _candidate_ports(), taken if taken is not None else set()
+    pick = random.SystemRandom()  # port choice has no part in a run's numbers (not the run's seed)
+    for _ in range(500):
+        lo, hi = pick.choice(ranges)
+        base = pick.randint(lo, hi - max(offsets))
+        block = [base + o for o in offsets]
+        if not taken.intersection(block) and all(_bindable(p, kind) for p in block):
+            taken.update(block)
             return base
-    raise LaunchError("no free block of TCP ports for arducopter")
+    raise LaunchError("no free block of ports for arducopter")
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _free_block(taken: set[int] | None = None) -> int:
+    """A base port P with tcp P, P+2, P+3 free (the instance's three serial ports); see :func:`_candidate_ports`."""
+    return _free_ports((0, 2, 3), socket.SOCK_STREAM, taken)
+
+
+def _free_udp_port(taken: set[int] | None = None) -> int:
+    """A UDP port for ``--rc-in-port`` (free, outside the ephemeral range)."""
+    return _free_ports((0,), socket.SOCK_DGRAM, taken)
 
 
 def _listening(port: int) -> bool:
@@ -155,6 +200,8 @@ class ArduPilotFleet:
         self.boot_timeout_s = boot_timeout_s
         self.instances: list[Instance | None] = [None] * len(homes)
         self.events: list[str] = []
+        self._taken: set[int] = set()  # ports given to this fleet's instances (none bound at first)
+        self._taken_udp: set[int] = set()
 
     def start(self) -> list[str]:
         """Start every instance (all at once, then each probed); returns their SERIAL0 URLs.
@@ -179,8 +226,8 @@ class ArduPilotFleet:
     def _spawn(self, i: int) -> Instance:
         wd = self.workdir / f"uav{i}"
         wd.mkdir(parents=True, exist_ok=True)
-        base = _free_block() if self.base_port == 0 else self.base_port + 10 * i
-        rc_in = _free_udp_port() if self.base_port == 0 else None
+        base = _free_block(self._taken) if self.base_port == 0 else self.base_port + 10 * i
+        rc_in = _free_udp_port(self._taken_udp) if self.base_port == 0 else None
         cmd = command_line(self.binary, i, i + 1, self.homes[i], self.speedup, self.defaults, base, rc_in)
         (wd / "command.txt").write_text(" ".join(cmd) + "\n")
         with open(wd / "arducopter.log", "ab") as log:

@@ -120,9 +120,9 @@ def _ports(out: Path) -> list[int]:
 def _start_by_hand(tmp_path: Path, n: int) -> tuple[list[subprocess.Popen], list[int]]:
     """What a user does with --print-homes: each arducopter cold, in its own folder, on free ports."""
     homes = autopilot_homes(scenario_from_dict({"uav": {"n_uavs": n}}))
-    procs, bases = [], []
+    procs, bases, taken = [], [], set()
     for i in range(n):
-        base = _free_block()
+        base = _free_block(taken)
         wd = tmp_path / f"sitl{i}"
         wd.mkdir()
         cmd = command_line(BIN, i, i + 1, homes[i], SPEEDUP, Path(_defaults()), base)
