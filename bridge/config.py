@@ -433,6 +433,8 @@ def load_scenario(path: str | Path, overrides: dict | None = None, flags: dict |
         return scenario_from_dict(data, str(path))
     except ConfigError as exc:
         problem = str(exc)[len(str(path)) + 2:]
+        # a cross-field check says "top level: KEY: ...": the key it names is the one to blame
+        problem = problem.removeprefix("top level: ")
         key = problem.split(":")[0].strip()
         for dotted in overrides:
             if key == dotted or key.startswith(dotted + ".") or dotted.startswith(key + "."):

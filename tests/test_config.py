@@ -88,6 +88,11 @@ def test_set_errors_name_the_flag_not_the_file(tmp_path):
         load_scenario(BOIDS, {"engine": "warp"}, {"engine": "--engine warp"})
     assert str(exc.value).startswith("--engine warp: engine: 'warp' is not allowed")
     assert load_scenario(BOIDS, {"dt_s": parse_value("1e-3")}).dt_s == 0.001  # a number, not a string
+    # a check across sections names the flag whose key it reports, not the file
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(BOIDS, {"planner.kind": "oracle", "engine": "sitl"},
+                      {"planner.kind": "--planner oracle", "engine": "--engine sitl"})
+    assert str(exc.value).startswith("--planner oracle: planner.kind: oracle is a centralized upper bound")
 
 
 def test_empty_duplicate_non_utf8_and_huge_scenarios_are_clear_errors(tmp_path):
