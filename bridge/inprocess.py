@@ -136,7 +136,7 @@ class TruthObservation:
         views = make_local_views(t, t * dt, own_xy, own_vel, ground.position_m, ground.velocity_m_s,
                                  hearing(ground.position_m, own_xy, r), r, sc.field_size_m, dt, self.air.budget_bytes_s)
         broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
-        received = self.air.exchange(t * dt, broadcasts, own_xy)
+        received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m))
         return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
                 for i, p in enumerate(self.planners)]
 
@@ -184,7 +184,7 @@ class LinkObservation:
         for i in range(n):
             b = self.cores[i].broadcast(views[i])
             sent[i] = broadcast_wire(b, self.payloads(i, b.payload, now))
-        self.radio.send_all(now, sent, own_xy, r)
+        self.radio.send_all(now, sent, own_xy, r, ground=(ground.position_m, self.sc.network.ground_link_range_m))
         received: list[list] = [[] for _ in range(n)]
         for receiver, _sender, payload in self.radio.deliver(now):
             received[receiver].append(payload)

@@ -34,14 +34,18 @@ class PayloadRadio:
         self.budgets = [RadioBudget(params.budget_bytes_s, _burst_s(scenario)) for _ in range(n_uavs)]
         self.n = n_uavs
 
-    def exchange(self, time_s: float, broadcasts: list[UavBroadcast], uav_xy_m: np.ndarray) -> list[list[UavBroadcast]]:
-        """Cut payloads to budget, send every broadcast (senders in id order), deliver what is due."""
+    def exchange(self, time_s: float, broadcasts: list[UavBroadcast], uav_xy_m: np.ndarray,
+                 ground=None) -> list[list[UavBroadcast]]:
+        """Cut payloads to budget, send every broadcast (senders in id order), deliver what is due.
+
+        ``ground``: ``(ground_xy_m, ground_link_m)`` for ``sitl.radio.ground_relay``.
+        """
         sent = {}
         for i, b in enumerate(broadcasts):
             if b.payload is not None:
                 b = dataclasses.replace(b, payload=enforce_budget(b.payload, self.budgets[i], time_s))
             sent[i] = b
-        self.model.send_all(time_s, sent, uav_xy_m, self.range_m)
+        self.model.send_all(time_s, sent, uav_xy_m, self.range_m, ground=ground)
         received: list[list[UavBroadcast]] = [[] for _ in range(self.n)]
         for receiver, _sender, b in self.model.deliver(time_s):
             received[receiver].append(b)

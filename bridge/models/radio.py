@@ -8,6 +8,11 @@ engines, so the loss draws line up.
 
 Range is decided on the positions the world knows at send time (the true ones, as the in-process
 engine's original radio); nothing else passes between planners.
+
+With ``ground_relay`` the ground team's radios forward the UAVs' broadcasts too, as a mesh network
+does: a broadcast then also reaches every UAV in the sender's network component (the graph the
+survivability metric counts: ground agents within L of each other, UAVs within R of an agent or
+of each other), in the same step. UAVs a ground cluster bridges then share one picture.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from groundsim.checks import check_fields
+from groundsim.metrics import component_labels
 
 _EPS_S = 1e-9
 
@@ -33,11 +39,14 @@ class RadioParams:
         budget_bytes_s: per-UAV budget for a broadcast's shared-picture payload (bytes/s, token
             bucket, planner/picture.py); 2000 = a SiK telemetry radio's 64 kbit/s air rate shared
             by 4 UAVs; 1e9 = unlimited. Both engines cut payloads beyond it.
+        ground_relay: the ground network forwards UAV broadcasts (module doc); off: UAV to UAV
+            within R only.
     """
 
     latency_s: float = field(default=0.0, metadata={"min": 0.0})
     loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
     budget_bytes_s: float = field(default=2000.0, metadata={"min": 0.0})
+    ground_relay: bool = False
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -66,16 +75,25 @@ class RadioModel:
         self._queue: deque[_InFlight] = deque()
 
     def send(self, time_s: float, sender: int, payload: Any, uav_xy_m: np.ndarray, range_m: float,
-             alive=None) -> None:
-        """Queue ``payload`` for every live UAV within ``range_m`` of ``sender`` (``uav_xy_m (U, 2)``)."""
-        self.send_all(time_s, {sender: payload}, uav_xy_m, range_m, alive)
+             alive=None, ground=None) -> None:
+        """Queue ``payload`` for every live UAV within ``range_m`` of ``sender`` (``uav_xy_m (U, 2)``).
+
+        ``ground``: ``(ground_xy_m (N, 2), ground_link_m)``, the ground network now; with
+        ``ground_relay`` the UAVs of the sender's network component receive it too.
+        """
+        self.send_all(time_s, {sender: payload}, uav_xy_m, range_m, alive, ground)
 
     def send_all(self, time_s: float, payloads: dict[int, Any], uav_xy_m: np.ndarray, range_m: float,
-                 alive=None) -> None:
+                 alive=None, ground=None) -> None:
         """:meth:`send` for every ``sender: payload``, in sender order (the same loss draws), with
         the UAV-to-UAV distances computed once."""
         d = uav_xy_m[:, None, :] - uav_xy_m[None, :, :]
-        near = (d[:, :, 0] ** 2 + d[:, :, 1] ** 2 <= range_m**2).tolist()
+        near = d[:, :, 0] ** 2 + d[:, :, 1] ** 2 <= range_m**2
+        if self.params.ground_relay:
+            if ground is None:
+                raise ValueError("sitl.radio.ground_relay: the radio needs the ground network's positions")
+            near |= network_linked(ground[0], uav_xy_m, ground[1], range_m, alive)
+        near = near.tolist()
         loss, due = self.params.loss, time_s + self.params.latency_s
         for sender in sorted(payloads):
             row, payload = near[sender], payloads[sender]
@@ -102,3 +120,22 @@ class RadioModel:
                 keep.append(m)
         self._queue = keep
         return out
+
+
+def network_linked(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_m: float, range_m: float,
+                   alive=None) -> np.ndarray:
+    """``(U, U)`` bool: UAVs ``a`` and ``b`` are in one network component (metres).
+
+    The components are those of the survivability metric (``groundsim.metrics``), over the live
+    UAVs only: a lost UAV relays nothing and is linked to nobody.
+    """
+    u = uav_xy_m.shape[0]
+    live = np.ones(u, dtype=bool) if alive is None else np.asarray(alive, dtype=bool)
+    out = np.zeros((u, u), dtype=bool)
+    idx = np.flatnonzero(live)
+    if idx.size:
+        labels = component_labels(np.ascontiguousarray(ground_xy_m, dtype=np.float64),
+                                  np.ascontiguousarray(uav_xy_m[idx], dtype=np.float64),
+                                  float(ground_link_m), float(range_m))[ground_xy_m.shape[0]:]
+        out[np.ix_(idx, idx)] = labels[:, None] == labels[None, :]
+    return out

@@ -400,7 +400,8 @@ class SitlRun:
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
             r.wait(ext, "view", t, t_ms)
-        self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.alive)
+        self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.alive,
+                         (ground.position_m, self.sc.network.ground_link_range_m))
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
         for i in live:

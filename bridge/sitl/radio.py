@@ -88,12 +88,15 @@ class RadioHub:
                 return
             select.select([self.links[s].sock for s in missing], [], [], 0.01)
 
-    def relay(self, time_s: float, uav_xy_m: np.ndarray, range_m: float, alive=None) -> None:
-        """Send this step's broadcasts through the model (senders in id order), then the markers."""
+    def relay(self, time_s: float, uav_xy_m: np.ndarray, range_m: float, alive=None, ground=None) -> None:
+        """Send this step's broadcasts through the model (senders in id order), then the markers.
+
+        ``ground``: ``(ground_xy_m, ground_link_m)``, for ``sitl.radio.ground_relay``.
+        """
 
         t_ms = int(round(time_s * 1000.0))
         self.model.send_all(time_s, {s: frames for s, (t, frames) in self.inbox.items() if t == t_ms},
-                            uav_xy_m, range_m, alive)
+                            uav_xy_m, range_m, alive, ground)
         self.inbox = {s: v for s, v in self.inbox.items() if v[0] > t_ms}
         out: dict[int, list[bytes]] = {}
         for receiver, _sender, frames in self.model.deliver(time_s):

@@ -57,11 +57,13 @@ def test_budget_cuts_frames_on_the_sending_node():
 
 
 @pytest.mark.e2e
-def test_swarm_ga_sitl_equals_inprocess_multicopter(tmp_path):
+@pytest.mark.parametrize("ground_relay", [False, True])
+def test_swarm_ga_sitl_equals_inprocess_multicopter(tmp_path, ground_relay):
     from bridge.sitl.engine import run_sitl
 
+    radio = {"budget_bytes_s": 1000.0, "ground_relay": ground_relay}
     d = {"seed": 4, "steps": 120, "ground": {"n_agents": 100}, "uav": {"mobility": "multicopter"},
-         "planner": {"kind": "swarm-ga"}, "engine": "sitl", "sitl": {"mock_base_port": 0, "radio": {"budget_bytes_s": 1000.0}},
+         "planner": {"kind": "swarm-ga"}, "engine": "sitl", "sitl": {"mock_base_port": 0, "radio": radio},
          "output": {"plots": False}}
     sc = scenario_from_dict(d)
     a = run_sitl(sc, out_dir=tmp_path)
