@@ -15,7 +15,9 @@ Model (state ``[x, y, vx, vy]``, filterpy's conventions):
 Two backends compute the same filter: ``"filterpy"`` keeps one ``filterpy.kalman.KalmanFilter``
 per agent (the reference), ``"batched"`` (default) runs all tracks as ``(k, 4)``/``(k, 4, 4)``
 arrays, because a Python object per agent costs ~50 us per agent per step and the SITL benchmark
-budget is ~10 ms per step for four UAVs. tests/sitl/test_tracking.py checks they agree.
+budget is ~10 ms per step for four UAVs; its step is one compiled call (planner/_track_kernel.py,
+numpy's numbers bit for bit: tests/test_tracking_kernel.py). tests/sitl/test_tracking.py checks
+the two backends agree.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from groundsim.checks import check_fields
+from planner._track_kernel import NEED_PREDICTED, NEED_UPDATED, clean_reports, track_step
 
 TRACKER_BACKENDS = ("batched", "filterpy")
 
@@ -97,6 +100,7 @@ def gain_and_covariance(cov: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.
 #: lockstep run has one step length; a tracker fed on a real-time clock may see a new one each step)
 _TABLE_LIMIT = 100_000
 _DT_LIMIT = 16
+_NO_TABLE = np.zeros(0, dtype=np.int64)
 
 
 class _CovarianceTable:
@@ -144,11 +148,16 @@ class _CovarianceTable:
                 self._predicted[dt] = np.concatenate([table, np.full(n, -1, dtype=np.int64)])
         return out
 
-    def predicted(self, ids: np.ndarray, f: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
-        """Ids of the predicted covariances ``F P F' + Q`` of ``ids``."""
+    def predict_table(self, dt: float) -> np.ndarray:
+        """``(T,)`` id after a predict over ``dt`` of each covariance id, -1 where not yet computed."""
         table = self._predicted.get(dt)
         if table is None:
             table = self._predicted[dt] = np.full(len(self._index), -1, dtype=np.int64)
+        return table
+
+    def predicted(self, ids: np.ndarray, f: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
+        """Ids of the predicted covariances ``F P F' + Q`` of ``ids``."""
+        table = self.predict_table(dt)
         missing = table[ids] < 0
         if missing.any():
             unknown = np.unique(ids[missing])
@@ -157,6 +166,11 @@ class _CovarianceTable:
             table = self._predicted[dt]
             table[unknown] = new
         return table[ids]
+
+    @property
+    def updated_ids(self) -> np.ndarray:
+        """``(T,)`` id after an update of each covariance id, -1 where not yet computed."""
+        return self._updated
 
     def updated(self, ids: np.ndarray) -> np.ndarray:
         """Ids of the covariances after an update of ``ids``; their gains are in :attr:`gains`."""
@@ -168,6 +182,19 @@ class _CovarianceTable:
             self._updated[unknown] = new
             self.gains[unknown] = gain
         return self._updated[ids]
+
+
+def _clean_reports_numpy(ids: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference backend's :func:`planner._track_kernel.clean_reports`: ``(ids, z (m, 4))``."""
+    z = np.concatenate([xy, vel], axis=1)
+    if not np.isfinite(z.sum()):
+        ok = np.all(np.isfinite(z), axis=1)
+        ids, z = ids[ok], z[ok]
+    # last report per id: unique on the reversed order keeps the last occurrence
+    if ids.size > 1 and not (ids[1:] > ids[:-1]).all():
+        uniq, first_rev = np.unique(ids[::-1], return_index=True)
+        ids, z = uniq, z[::-1][first_rev]
+    return ids, z
 
 
 class GroundTracker:
@@ -221,23 +248,15 @@ class GroundTracker:
             ``(ids (k,), xy (k, 2), vel (k, 2))`` the current estimates, ids ascending.
         """
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-        z = np.concatenate([np.asarray(xy_m, dtype=np.float64).reshape(-1, 2),
-                            np.asarray(vel_m_s, dtype=np.float64).reshape(-1, 2)], axis=1)
-        if not np.isfinite(z.sum()):
-            ok = np.all(np.isfinite(z), axis=1)
-            ids, z = ids[ok], z[ok]
-        # last report per id: unique on the reversed order keeps the last occurrence (already
-        # strictly ascending, the usual case of one report batch, needs neither)
-        if ids.size > 1 and not (ids[1:] > ids[:-1]).all():
-            uniq, first_rev = np.unique(ids[::-1], return_index=True)
-            ids, z = uniq, z[::-1][first_rev]
+        xy = np.ascontiguousarray(xy_m, dtype=np.float64).reshape(-1, 2)
+        vel = np.ascontiguousarray(vel_m_s, dtype=np.float64).reshape(-1, 2)
         dt = 0.0 if self.time_s is None else max(time_s - self.time_s, 0.0)
         self.time_s = time_s if self.time_s is None else max(time_s, self.time_s)
         if self.params.backend == "filterpy":
-            self._step_filterpy(dt, ids, z)
+            self._step_filterpy(dt, *_clean_reports_numpy(ids, xy, vel))
+            self._drop_silent()
         else:
-            self._step_batched(dt, ids, z)
-        self._drop_silent()
+            self._step_batched(dt, *clean_reports(ids, xy, vel))  # drops the silent itself
         return self.ids.copy(), self.x[:, :2].copy(), self.x[:, 2:].copy()
 
     # -- batched backend -----------------------------------------------------------------------
@@ -247,32 +266,24 @@ class GroundTracker:
             self._table = _CovarianceTable(self._r)
             self._p0_id = int(self._table.intern(self._p0[None])[0])
             self.cov_id = self._table.intern(covs)
+        predict_x = dt == 1.0  # other step lengths: numpy's matmul, for its rounding (_track_kernel)
         if dt > 0.0 and len(self):
             f, q = self._motion(dt)
-            self.x = self.x @ f.T
-            self.cov_id = self._table.predicted(self.cov_id, f, q, dt)
-        # both id arrays are sorted and unique: membership by binary search (np.isin sorts again)
-        at = np.searchsorted(self.ids, ids)
-        known = at < len(self.ids)
-        known[known] = self.ids[at[known]] == ids[known]
-        if known.any():
-            rows = at[known]
-            cid = self.cov_id[rows]
-            after = self._table.updated(cid)
-            x = self.x[rows]
-            self.x[rows] = x + np.einsum("kij,kj->ki", self._table.gains[cid], z[known] - x)
-            self.cov_id[rows] = after
-            self.last_heard_s[rows] = self.time_s
-        new = ~known
-        if new.any():
-            n_new = int(new.sum())
-            self.ids = np.concatenate([self.ids, ids[new]])
-            self.x = np.concatenate([self.x, z[new]])
-            self.cov_id = np.concatenate([self.cov_id, np.full(n_new, self._p0_id, dtype=np.int64)])
-            self.last_heard_s = np.concatenate([self.last_heard_s, np.full(n_new, self.time_s)])
-            order = np.argsort(self.ids, kind="stable")
-            self.ids, self.x, self.cov_id, self.last_heard_s = (
-                self.ids[order], self.x[order], self.cov_id[order], self.last_heard_s[order])
+            if not predict_x:
+                self.x = self.x @ f.T
+        while True:
+            t = self._table
+            status, missing, ids_, x, cov_id, heard = track_step(
+                self.ids, self.x, self.cov_id, self.last_heard_s, ids, z, self.time_s, dt, predict_x,
+                t.predict_table(dt) if dt > 0.0 and len(self) else _NO_TABLE, t.updated_ids, t.gains, self._p0_id,
+                self.params.timeout_s)
+            if status == NEED_PREDICTED:
+                t.predicted(missing, f, q, dt)
+            elif status == NEED_UPDATED:
+                t.updated(missing)
+            else:
+                break
+        self.ids, self.x, self.cov_id, self.last_heard_s = ids_, x, cov_id, heard
 
     # -- reference backend: one filterpy KalmanFilter per agent -------------------------------
     def _new_filter(self, z: np.ndarray) -> KalmanFilter:
@@ -302,13 +313,11 @@ class GroundTracker:
         self.last_heard_s = np.array([heard[a] for a in order], dtype=np.float64)
 
     def _drop_silent(self) -> None:
+        """The reference backend's drop of silent tracks (the batched kernel does its own)."""
         keep = (self.time_s - self.last_heard_s) <= self.params.timeout_s
         if keep.all():
             return
         for agent in self.ids[~keep].tolist():
             self._filters.pop(agent, None)
         self.ids, self.x, self.last_heard_s = self.ids[keep], self.x[keep], self.last_heard_s[keep]
-        if self.params.backend == "filterpy":
-            self._fp_cov = self._fp_cov[keep]
-        else:
-            self.cov_id = self.cov_id[keep]
+        self._fp_cov = self._fp_cov[keep]
