@@ -115,8 +115,10 @@ class _CovarianceTable:
     def __init__(self, r: np.ndarray) -> None:
         self._r = r
         self._index: dict[bytes, int] = {}
-        self.covs = np.zeros((0, 4, 4))
-        self.gains = np.zeros((0, 4, 4))
+        # storage grows by doubling (a long run interns tens of thousands: copying on every
+        # intern was quadratic); rows past len(self) are unused, their table entries -1
+        self._covs = np.zeros((0, 4, 4))
+        self._gains = np.zeros((0, 4, 4))
         self._updated = np.zeros(0, dtype=np.int64)  # id -> id after an update, -1 unknown
         self._predicted: dict[float, np.ndarray] = {}  # dt -> (id -> id after a predict)
 
@@ -128,31 +130,45 @@ class _CovarianceTable:
         """Distinct step lengths (dt) with a predict table."""
         return len(self._predicted)
 
+    @property
+    def covs(self) -> np.ndarray:
+        """``(T, 4, 4)`` the covariance of each id."""
+        return self._covs[: len(self._index)]
+
+    @property
+    def gains(self) -> np.ndarray:
+        """``(capacity, 4, 4)`` the Kalman gain of each id (valid where :attr:`updated_ids` is known)."""
+        return self._gains
+
+    def _grow(self, size: int) -> None:
+        cap = max(2 * self._covs.shape[0], size, 64)
+        extra = cap - self._covs.shape[0]
+        self._covs = np.concatenate([self._covs, np.zeros((extra, 4, 4))])
+        self._gains = np.concatenate([self._gains, np.zeros((extra, 4, 4))])
+        self._updated = np.concatenate([self._updated, np.full(extra, -1, dtype=np.int64)])
+        for dt, table in self._predicted.items():
+            self._predicted[dt] = np.concatenate([table, np.full(extra, -1, dtype=np.int64)])
+
     def intern(self, mats: np.ndarray) -> np.ndarray:
         """``(m,)`` ids of ``mats (m, 4, 4)``, adding the new ones."""
         out = np.empty(mats.shape[0], dtype=np.int64)
-        fresh = []
         for i, m in enumerate(mats):
             key = m.tobytes()
             j = self._index.get(key)
             if j is None:
-                j = self._index[key] = len(self._index)
-                fresh.append(m)
+                j = len(self._index)
+                if j >= self._covs.shape[0]:
+                    self._grow(j + 1)
+                self._index[key] = j
+                self._covs[j] = m
             out[i] = j
-        if fresh:
-            n = len(fresh)
-            self.covs = np.concatenate([self.covs, np.array(fresh)])
-            self.gains = np.concatenate([self.gains, np.zeros((n, 4, 4))])
-            self._updated = np.concatenate([self._updated, np.full(n, -1, dtype=np.int64)])
-            for dt, table in self._predicted.items():
-                self._predicted[dt] = np.concatenate([table, np.full(n, -1, dtype=np.int64)])
         return out
 
     def predict_table(self, dt: float) -> np.ndarray:
-        """``(T,)`` id after a predict over ``dt`` of each covariance id, -1 where not yet computed."""
+        """``(capacity,)`` id after a predict over ``dt`` of each covariance id, -1 where not yet computed."""
         table = self._predicted.get(dt)
         if table is None:
-            table = self._predicted[dt] = np.full(len(self._index), -1, dtype=np.int64)
+            table = self._predicted[dt] = np.full(self._covs.shape[0], -1, dtype=np.int64)
         return table
 
     def predicted(self, ids: np.ndarray, f: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
@@ -169,7 +185,7 @@ class _CovarianceTable:
 
     @property
     def updated_ids(self) -> np.ndarray:
-        """``(T,)`` id after an update of each covariance id, -1 where not yet computed."""
+        """``(capacity,)`` id after an update of each covariance id, -1 where not yet computed."""
         return self._updated
 
     def updated(self, ids: np.ndarray) -> np.ndarray:
@@ -180,7 +196,7 @@ class _CovarianceTable:
             gain, cov_new = gain_and_covariance(self.covs[unknown], self._r)
             new = self.intern(cov_new)
             self._updated[unknown] = new
-            self.gains[unknown] = gain
+            self._gains[unknown] = gain
         return self._updated[ids]
 
 
