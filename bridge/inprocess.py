@@ -35,7 +35,7 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
 from bridge.picture_radio import PayloadRadio, central_commands, make_central
-from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, command_wire
+from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, commands_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import run_loop
 from bridge.run.result import RunResult
@@ -98,6 +98,9 @@ class MulticopterVehicles:
         self.delay_s = mock_command_delay_s()
         self.state = dynamics.initial_state(field_to_ned(start_xy_m, altitude_m), params=self.params)
         self.previous = np.zeros((len(start_xy_m), 3))
+        # one target and one packed parameter array, reused: per step they cost more than the physics
+        self._target = dynamics.velocity_target(self.previous)
+        self._packed = self.params.as_array()
 
     def reported(self) -> tuple[np.ndarray, np.ndarray]:
         """``(U, 2)`` own position and velocity as LOCAL_POSITION_NED carries them (float32)."""
@@ -109,10 +112,12 @@ class MulticopterVehicles:
 
     def fly(self, decisions: list[Decision], dt_s: float) -> None:
         """Advance ``dt_s``: the old setpoint until the next logic tick, then the new one."""
-        command = np.array([command_wire(d) for d in decisions]).reshape(len(decisions), 3)
-        p = self.params
-        self.state = dynamics.advance(self.state, dynamics.velocity_target(self.previous), self.delay_s, p)
-        self.state = dynamics.advance(self.state, dynamics.velocity_target(command), dt_s - self.delay_s, p)
+        command = commands_wire(decisions)
+        p, target = self.params, self._target
+        target.velocity_ned_m_s[:] = self.previous
+        dynamics.advance_in_place(self.state, target, self.delay_s, p, packed=self._packed)
+        target.velocity_ned_m_s[:] = command
+        dynamics.advance_in_place(self.state, target, dt_s - self.delay_s, p, packed=self._packed)
         self.previous = command
 
 

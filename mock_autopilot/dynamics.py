@@ -419,21 +419,31 @@ def advance(state: DynamicsState, target: Target, duration_s: float, params: Dyn
     Returns:
         The new state (fresh arrays).
     """
-    nsteps = int(round(float(duration_s) * params.physics_rate_hz))
     new = state.copy()
-    if nsteps <= 0 or new.n == 0:
-        return new
-    _kernel(new.position_ned_m, new.velocity_ned_m_s, new.accel_ned_m_s2,
-            new.shaped_velocity_ned_m_s, new.shaped_accel_ned_m_s2, new.yaw_rad,
-            new.delay_buffer_m_s, new.delay_head,
+    advance_in_place(new, target, duration_s, params, rng)
+    return new
+
+
+def advance_in_place(state: DynamicsState, target: Target, duration_s: float, params: DynamicsParams,
+                     rng: np.random.Generator | None = None, packed: np.ndarray | None = None) -> None:
+    """:func:`advance` writing into ``state``'s own arrays (C-contiguous float64, as
+    :func:`initial_state` makes them): for a caller that owns its state and steps it thousands of
+    times, where the copies cost more than the physics. ``packed``: ``params.as_array()``, if the
+    caller keeps it."""
+    nsteps = int(round(float(duration_s) * params.physics_rate_hz))
+    if nsteps <= 0 or state.n == 0:
+        return
+    _kernel(state.position_ned_m, state.velocity_ned_m_s, state.accel_ned_m_s2,
+            state.shaped_velocity_ned_m_s, state.shaped_accel_ned_m_s2, state.yaw_rad,
+            state.delay_buffer_m_s, state.delay_head,
             np.ascontiguousarray(target.velocity_ned_m_s, dtype=np.float64),
             np.ascontiguousarray(target.position_ned_m, dtype=np.float64),
             np.ascontiguousarray(target.yaw_rad, dtype=np.float64),
             np.ascontiguousarray(target.yaw_rate_rad_s, dtype=np.float64),
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
-            _limit(target.climb_limit_m_s, new.n), _limit(target.descent_limit_m_s, new.n),
-            _disturbance(new, params, rng), nsteps, params.dt_s, params.as_array())
-    return new
+            _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
+            _disturbance(state, params, rng), nsteps, params.dt_s,
+            params.as_array() if packed is None else packed)
 
 
 def step(state: DynamicsState, target: Target, dt_s: float, params: DynamicsParams,

@@ -137,6 +137,12 @@ def broadcast_wire(xy_m, vel_m_s) -> tuple[np.ndarray, np.ndarray]:
 
 def command_wire(velocity_xy_m_s) -> np.ndarray:
     """``(3,)`` NED velocity setpoint as it goes on the wire: float32, non-finite -> 0, vz = 0."""
-    v = np.asarray(velocity_xy_m_s, dtype=np.float64).reshape(2)
-    v = np.where(np.isfinite(v), v, 0.0)
-    return f32(np.array([v[0], v[1], 0.0]))
+    return commands_wire(np.asarray(velocity_xy_m_s, dtype=np.float64).reshape(1, 2))[0]
+
+
+def commands_wire(velocities_xy_m_s: np.ndarray) -> np.ndarray:
+    """``(U, 3)`` :func:`command_wire` of ``(U, 2)`` velocities (m/s; the rounding is per value)."""
+    v = np.asarray(velocities_xy_m_s, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros((v.shape[0], 3))
+    out[:, :2] = np.where(np.isfinite(v), v, 0.0)
+    return f32(out)

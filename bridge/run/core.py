@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from bridge.models.wire import command_wire as _command_wire
+from bridge.models.wire import commands_wire as _commands_wire
 from bridge.models.wire import f32
 from bridge.run.geometry import MissionGeometry
 from planner import make_planner
@@ -95,6 +96,11 @@ def build_planner(section, rng: np.random.Generator):
 def command_wire(decision: Decision) -> np.ndarray:
     """``(3,)`` NED velocity setpoint of a decision as it goes on the wire (float32, NaN -> 0, vz = 0)."""
     return _command_wire(decision.velocity_xy_m_s)
+
+
+def commands_wire(decisions: list[Decision]) -> np.ndarray:
+    """``(U, 3)`` :func:`command_wire` of every decision (one rounding for all: it is per value)."""
+    return _commands_wire([np.asarray(d.velocity_xy_m_s, dtype=np.float64).reshape(2) for d in decisions])
 
 
 def broadcast_wire(b: UavBroadcast, payload=None) -> UavBroadcast:
