@@ -150,3 +150,18 @@ def _bounce(i, p, v, axis, field_m, p_out, v_out):
         v = -v
     p_out[i, axis] = min(max(p, 0.0), field_m)
     v_out[i, axis] = v
+
+
+@njit(cache=True)
+def hearing_kernel(ground_xy, centres_xy, range_m):
+    """``(U, N)`` bool, ``dx*dx + dy*dy <= r*r`` (groundsim.telemetry.hearing, the same arithmetic)."""
+    u, n = centres_xy.shape[0], ground_xy.shape[0]
+    r2 = range_m * range_m
+    out = np.empty((u, n), dtype=np.bool_)
+    for i in range(u):
+        cx, cy = centres_xy[i, 0], centres_xy[i, 1]
+        for j in range(n):
+            dx = ground_xy[j, 0] - cx
+            dy = ground_xy[j, 1] - cy
+            out[i, j] = dx * dx + dy * dy <= r2
+    return out

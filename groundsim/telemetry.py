@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from groundsim._kernels import hearing_kernel
+
 
 def agents_in_range(ground_xy_m: np.ndarray, centre_xy_m: np.ndarray, range_m: float) -> np.ndarray:
     """Indices of ground agents within ``range_m`` (inclusive) of ``centre_xy_m``.
@@ -31,6 +33,6 @@ def hearing(ground_xy_m: np.ndarray, centres_xy_m: np.ndarray, range_m: float) -
         centres_xy_m: ``(U, 2)`` the listeners' positions, metres.
         range_m: radio range, metres.
     """
-    dx = ground_xy_m[None, :, 0] - centres_xy_m[:, None, 0]
-    dy = ground_xy_m[None, :, 1] - centres_xy_m[:, None, 1]
-    return dx * dx + dy * dy <= range_m * range_m
+    # compiled: the broadcasting version was six array calls on a few hundred values per step
+    return hearing_kernel(np.ascontiguousarray(ground_xy_m, dtype=np.float64),
+                          np.ascontiguousarray(centres_xy_m, dtype=np.float64).reshape(-1, 2), float(range_m))

@@ -154,23 +154,27 @@ def shadow_step(pos, vel, genes, g_xy, g_vel, n_xy, n_vel, n_cov, range_m, safe_
 
 
 @njit(cache=True)
-def shadow_step_and_command(pos, vel, genes, active, own, g_xy, g_vel, n_xy, n_vel, n_cov, range_m, safe_m,
-                            dt_s, distinct):
-    """:func:`shadow_step`, then the real UAV's velocity from chromosome ``active``, in one call.
+def shadow_step_and_command(pos, vel, genes, active, own_xy, own_vel, g_xy, g_vel, n_xy, n_vel, n_cov, range_m,
+                            safe_m, dt_s, distinct, fitness):
+    """:func:`shadow_step` added into ``fitness``, then the real UAV's velocity from chromosome
+    ``active``, in one call.
 
     One compiled call per UAV step instead of two (the per-call dispatch cost is most of a small
-    GA's step). ``own``: ``(4,)`` the UAV's x, y (m) and vx, vy (m/s). The command is
-    :func:`uav_velocity` of ``genes[active]`` bit for bit; use it only when the population does
-    not change between the shadows' step and the command (not at a window's end).
+    GA's step). ``own_xy``/``own_vel``: ``(2,)`` the UAV's position (m) and velocity (m/s). The
+    command is :func:`uav_velocity` of ``genes[active]`` bit for bit; use it only when the population
+    does not change between the shadows' step and the command (not at a window's end).
 
     Returns:
-        ``(ng, command)``: ``(P,)`` as :func:`shadow_step`, and the ``(2,)`` velocity (m/s).
+        ``(command, active_genes)``: the ``(2,)`` velocity (m/s) and a copy of ``genes[active]``;
+        ``fitness (P,)`` has had :func:`shadow_step`'s counts added, as ``fitness += ng`` would.
     """
     ng = shadow_step(pos, vel, genes, g_xy, g_vel, n_xy, n_vel, n_cov, range_m, safe_m, dt_s, distinct)
+    for p in range(fitness.shape[0]):
+        fitness[p] += ng[p]
     cmd = np.empty(2)
-    cmd[0], cmd[1] = _velocity_one(own[0], own[1], own[2], own[3], genes[active], g_xy, g_vel, n_xy, n_vel,
-                                   range_m, safe_m)
-    return ng, cmd
+    cmd[0], cmd[1] = _velocity_one(own_xy[0], own_xy[1], own_vel[0], own_vel[1], genes[active], g_xy, g_vel,
+                                   n_xy, n_vel, range_m, safe_m)
+    return cmd, genes[active].copy()
 
 
 @njit(cache=True)

@@ -115,13 +115,12 @@ class RealTimeGA:
             self._fitness[:] = 0.0
         self._window_step += 1
         if self._window_step < p.window_steps:  # no breeding this step: one compiled call
-            own = np.concatenate((view.position_xy_m, view.velocity_xy_m_s))
-            ng, velocity = mobility.shadow_step_and_command(
-                self._shadow_pos, self._shadow_vel, self.population, self.active, own, g_xy, g_vel,
-                n_xy, n_vel, n_cov, view.radio_range_m, p.uav_safe_distance_m, view.dt_s, distinct,
+            velocity, genes = mobility.shadow_step_and_command(
+                self._shadow_pos, self._shadow_vel, self.population, self.active, view.position_xy_m,
+                view.velocity_xy_m_s, g_xy, g_vel, n_xy, n_vel, n_cov, view.radio_range_m,
+                p.uav_safe_distance_m, view.dt_s, distinct, self._fitness,
             )
-            self._fitness += ng
-            return Decision(velocity_xy_m_s=velocity, genes=self.population[self.active].copy())
+            return Decision(velocity_xy_m_s=velocity, genes=genes)
         self._fitness += mobility.shadow_step(
             self._shadow_pos, self._shadow_vel, self.population, g_xy, g_vel, n_xy, n_vel, n_cov,
             view.radio_range_m, p.uav_safe_distance_m, view.dt_s, distinct,

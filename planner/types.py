@@ -231,23 +231,33 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
 
     The UAV's own message and broadcasts with a non-finite position or velocity are dropped.
     """
-    others = [b for b in received if b.uav_id != local.uav_id]
+    me = local.uav_id
+    others = [b for b in received if b.uav_id != me]
     if not others:
         return Observation(local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())
-    xy = _frozen([b.position_xy_m for b in others], (2,))
-    vel = _frozen([b.velocity_xy_m_s for b in others], (2,))
+    m = len(others)
+    # np.array over the (2,) rows is the fast path; anything else gets _frozen's shape handling
+    xy = np.array([b.position_xy_m for b in others], dtype=np.float64)
+    vel = np.array([b.velocity_xy_m_s for b in others], dtype=np.float64)
+    if xy.shape != (m, 2) or vel.shape != (m, 2):
+        xy, vel = xy.reshape(-1, 2), vel.reshape(-1, 2)
     # rare: drop the garbled ones (a few values: a Python sum beats two ufunc reductions)
     if not math.isfinite(sum(xy.ravel().tolist()) + sum(vel.ravel().tolist())):
         good = (np.isfinite(xy).all(axis=1) & np.isfinite(vel).all(axis=1)).tolist()
         others = [b for b, ok in zip(others, good) if ok]
-        xy, vel = _frozen(xy[good], (2,)), _frozen(vel[good], (2,))
+        xy, vel = xy[good], vel[good]
+    ids = np.array([b.uav_id for b in others], dtype=np.int64)
+    cov = np.array([b.coverage for b in others], dtype=np.int64)
+    times = np.array([b.time_s for b in others], dtype=np.float64)
+    for a in (xy, vel, ids, cov, times):
+        a.setflags(write=False)
     return Observation(
         local=local,
-        neighbour_ids=_frozen([b.uav_id for b in others], (), dtype=np.int64),
+        neighbour_ids=ids,
         neighbours_xy_m=xy,
         neighbours_velocity_xy_m_s=vel,
-        neighbours_coverage=_frozen([b.coverage for b in others], (), dtype=np.int64),
-        neighbours_time_s=_frozen([b.time_s for b in others], ()),
+        neighbours_coverage=cov,
+        neighbours_time_s=times,
         neighbour_payloads=tuple(None if b.payload is None else _copy_payload(b.payload) for b in others),
     )
 
@@ -268,11 +278,14 @@ def _copy_payload(payload):
 
 
 def coverage_broadcast(view: LocalView) -> UavBroadcast:
-    """The default radio message: own position, velocity and number of ground agents heard."""
+    """The default radio message: own position, velocity and number of ground agents heard.
+
+    It carries the view's own read-only arrays (no copy needed: nobody can write them, and every
+    receiver gets copies, :func:`make_observation`)."""
     return UavBroadcast(
         uav_id=view.uav_id,
-        position_xy_m=view.position_xy_m.copy(),
-        velocity_xy_m_s=view.velocity_xy_m_s.copy(),
+        position_xy_m=view.position_xy_m,
+        velocity_xy_m_s=view.velocity_xy_m_s,
         coverage=int(view.ground_xy_m.shape[0]),
         time_s=view.time_s,
     )

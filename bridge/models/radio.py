@@ -25,6 +25,7 @@ import numpy as np
 
 from groundsim.checks import check_fields
 from groundsim.metrics import component_labels
+from groundsim.telemetry import hearing
 
 _EPS_S = 1e-9
 
@@ -87,8 +88,7 @@ class RadioModel:
                  alive=None, ground=None) -> None:
         """:meth:`send` for every ``sender: payload``, in sender order (the same loss draws), with
         the UAV-to-UAV distances computed once."""
-        d = uav_xy_m[:, None, :] - uav_xy_m[None, :, :]
-        near = d[:, :, 0] ** 2 + d[:, :, 1] ** 2 <= range_m**2
+        near = hearing(uav_xy_m, uav_xy_m, range_m)  # (symmetric: the same squares either way round)
         if self.params.ground_relay:
             if ground is None:
                 raise ValueError("sitl.radio.ground_relay: the radio needs the ground network's positions")
