@@ -4,8 +4,8 @@
 north/east metres) about an origin, with ``LOCATION_SCALING_FACTOR`` metres per 1e-7 degree of
 latitude and the origin's longitude scale. The mock owns this module (it imports nothing of
 survnet); the bridge imports it for its own conversions (``bridge/models/wire.py``), so the
-vehicle and the ground station can never disagree about where a degree is. numpy only; arrays
-or scalars in, arrays out.
+vehicle and the ground station can never disagree about where a degree is. numpy, with 1-D
+arrays (every ADSB batch) in one compiled call each way; arrays or scalars in, arrays out.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 #: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
 LATLON_TO_M = 0.011131884502145034
@@ -66,6 +67,16 @@ def offset_e7(origin: GeoOrigin, north_m, east_m) -> tuple[np.ndarray, np.ndarra
     """
     n = np.asarray(north_m, dtype=np.float64)
     e = np.asarray(east_m, dtype=np.float64)
+    if n.ndim == 1 and e.shape == n.shape:  # the hot path (every ADSB batch): one compiled call
+        ok, lat, lon = _offset_kernel(n, e, float(origin.lat_e7), float(origin.lon_e7),
+                                      LATLON_TO_M * origin.lon_scale)
+        if ok:
+            return lat, lon
+    return _offset_numpy(origin, n, e)
+
+
+def _offset_numpy(origin: GeoOrigin, n: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`offset_e7` in numpy, any shape (and the reference the compiled path is tested against)."""
     n = np.where(np.isfinite(n), n, 0.0)
     e = np.where(np.isfinite(e), e, 0.0)
     lat = np.clip(origin.lat_e7 + n / LATLON_TO_M, -_LAT_MAX_E7, _LAT_MAX_E7)
@@ -73,8 +84,53 @@ def offset_e7(origin: GeoOrigin, north_m, east_m) -> tuple[np.ndarray, np.ndarra
     return np.rint(lat).astype(np.int64), np.rint(lon).astype(np.int64)
 
 
+@njit(cache=True)
+def _offset_kernel(n, e, lat0, lon0, lon_m_per_e7):
+    """:func:`_offset_numpy` for 1-D arrays, the same operations in the same order; ``ok`` False
+    (and the caller falls back to numpy) when a longitude needs wrapping."""
+    k = n.shape[0]
+    lat = np.empty(k, dtype=np.int64)
+    lon = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        nn = n[i] if np.isfinite(n[i]) else 0.0
+        ee = e[i] if np.isfinite(e[i]) else 0.0
+        la = min(max(lat0 + nn / LATLON_TO_M, -_LAT_MAX_E7), _LAT_MAX_E7)
+        lo = lon0 + ee / lon_m_per_e7
+        if abs(lo) > _LON_HALF_E7:
+            return False, lat, lon
+        lat[i] = np.rint(la)
+        lon[i] = np.rint(lo)
+    return True, lat, lon
+
+
 def distance_ne_m(origin: GeoOrigin, lat_e7, lon_e7) -> tuple[np.ndarray, np.ndarray]:
     """(lat, lon) degE7 -> north/east metres from ``origin``, as ``Location::get_distance_NE``."""
-    dlat = np.asarray(lat_e7, dtype=np.int64) - origin.lat_e7
-    dlon = _wrap_lon_e7(np.asarray(lon_e7, dtype=np.int64) - origin.lon_e7)
+    lat = np.asarray(lat_e7, dtype=np.int64)
+    lon = np.asarray(lon_e7, dtype=np.int64)
+    if lat.ndim == 1 and lon.shape == lat.shape:
+        ok, north, east = _distance_kernel(lat, lon, origin.lat_e7, origin.lon_e7, LATLON_TO_M * origin.lon_scale)
+        if ok:
+            return north, east
+    return _distance_numpy(origin, lat, lon)
+
+
+def _distance_numpy(origin: GeoOrigin, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`distance_ne_m` in numpy, any shape (the compiled path's reference)."""
+    dlat = lat - origin.lat_e7
+    dlon = _wrap_lon_e7(lon - origin.lon_e7)
     return dlat * LATLON_TO_M, dlon * (LATLON_TO_M * origin.lon_scale)
+
+
+@njit(cache=True)
+def _distance_kernel(lat, lon, lat0, lon0, lon_m_per_e7):
+    """:func:`_distance_numpy` for 1-D arrays; ``ok`` False when a longitude difference needs wrapping."""
+    k = lat.shape[0]
+    north = np.empty(k)
+    east = np.empty(k)
+    for i in range(k):
+        dlon = lon[i] - lon0
+        if abs(dlon) > _LON_HALF_E7:
+            return False, north, east
+        north[i] = float(lat[i] - lat0) * LATLON_TO_M
+        east[i] = float(dlon) * lon_m_per_e7
+    return True, north, east

@@ -12,8 +12,9 @@ Wire types:
   hor_velocity uint16 cm/s, ver_velocity int16 cm/s.
 
 Every ``*_wire`` function returns exactly what the receiving side decodes, so the in-process
-engine and the sitl engine see bit-identical values. numpy only: no pymavlink, no sockets (the
-MAVLink codec, ``bridge/sitl/codec.py``, builds on these).
+engine and the sitl engine see bit-identical values. numpy (with a few compiled loops that repeat
+numpy's operations where the call count made it slow); no pymavlink, no sockets (the MAVLink
+codec, ``bridge/sitl/codec.py``, builds on these).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 # The one copy of ArduPilot's Location maths, owned by the mock (it imports nothing of survnet).
 from mock_autopilot.geodesy import LATLON_TO_M, GeoOrigin, distance_ne_m, offset_e7
@@ -75,7 +77,10 @@ def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origi
     lat, lon = field_to_degE7(xy_m, origin)
     speed = np.hypot(v[:, 0], v[:, 1])
     heading = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
-    heading_cdeg = np.rint(heading * 100.0).astype(np.int64) % 36000
+    ok, heading_cdeg, hor_velocity = _adsb_integers(heading, speed)
+    if not ok:  # a non-finite velocity: numpy's own casts, whatever they give
+        heading_cdeg = np.rint(heading * 100.0).astype(np.int64) % 36000
+        hor_velocity = np.clip(np.rint(speed * 100.0), 0, 65535).astype(np.int64)
     n = ids.shape[0]
     return AdsbFields(
         icao=ids,
@@ -83,9 +88,26 @@ def ground_to_adsb(ids: np.ndarray, xy_m: np.ndarray, vel_m_s: np.ndarray, origi
         lon=lon,
         altitude_mm=np.full(n, int(round(origin.alt_m * 1000.0)), dtype=np.int64),
         heading_cdeg=heading_cdeg,
-        hor_velocity_cm_s=np.clip(np.rint(speed * 100.0), 0, 65535).astype(np.int64),
+        hor_velocity_cm_s=hor_velocity,
         ver_velocity_cm_s=np.zeros(n, dtype=np.int64),
     )
+
+
+@njit(cache=True)
+def _adsb_integers(heading_deg, speed_m_s):
+    """``rint(heading * 100) % 36000`` and ``clip(rint(speed * 100), 0, 65535)`` as int64, numpy's
+    operations in one call; ``ok`` False on a non-finite value (the caller uses numpy then)."""
+    n = heading_deg.shape[0]
+    cdeg = np.empty(n, dtype=np.int64)
+    cm_s = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        h = np.rint(heading_deg[i] * 100.0)
+        s = np.rint(speed_m_s[i] * 100.0)
+        if not (np.isfinite(h) and np.isfinite(s)):
+            return False, cdeg, cm_s
+        cdeg[i] = int(h) % 36000
+        cm_s[i] = int(min(max(s, 0.0), 65535.0))
+    return True, cdeg, cm_s
 
 
 def adsb_to_ground(f: AdsbFields, origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -93,8 +115,17 @@ def adsb_to_ground(f: AdsbFields, origin: GeoOrigin) -> tuple[np.ndarray, np.nda
     xy = degE7_to_field(f.lat, f.lon, origin)
     speed = np.asarray(f.hor_velocity_cm_s, dtype=np.float64) / 100.0
     h = np.radians(np.asarray(f.heading_cdeg, dtype=np.float64) / 100.0)
-    vel = np.stack([speed * np.cos(h), speed * np.sin(h)], axis=-1).reshape(-1, 2)
-    return np.asarray(f.icao, dtype=np.int64), xy, vel
+    return np.asarray(f.icao, dtype=np.int64), xy, _polar_to_xy(speed, np.cos(h), np.sin(h))
+
+
+@njit(cache=True)
+def _polar_to_xy(speed, cos_h, sin_h):
+    """``(n, 2)`` rows ``(speed * cos, speed * sin)`` (np.stack of the two products, in one call)."""
+    out = np.empty((speed.shape[0], 2))
+    for i in range(speed.shape[0]):
+        out[i, 0] = speed[i] * cos_h[i]
+        out[i, 1] = speed[i] * sin_h[i]
+    return out
 
 
 def ground_wire(ids, xy_m, vel_m_s, origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
