@@ -181,3 +181,28 @@ def track_step(ids, x, cov_id, last_heard, rep_ids, z, time_s, dt, predict_x, pr
             out_heard[o] = time_s
             o += 1
     return OK, empty, out_ids[:o].copy(), out_x[:o].copy(), out_cid[:o].copy(), out_heard[:o].copy()
+
+
+@njit(cache=True)
+def within(ids, x, cx, cy, r2):
+    """Tracks whose estimated position is within ``sqrt(r2)`` of ``(cx, cy)`` (inclusive), as fresh
+    ``(ids (j,), xy (j, 2), vel (j, 2))``; the test is numpy's ``d ** 2`` (a square) summed, ``<= r2``."""
+    k = ids.shape[0]
+    near = np.empty(k, dtype=np.bool_)
+    j = 0
+    for i in range(k):
+        dx = x[i, 0] - cx
+        dy = x[i, 1] - cy
+        near[i] = dx * dx + dy * dy <= r2
+        j += near[i]
+    out_ids = np.empty(j, dtype=np.int64)
+    xy = np.empty((j, 2))
+    vel = np.empty((j, 2))
+    j = 0
+    for i in range(k):
+        if near[i]:
+            out_ids[j] = ids[i]
+            xy[j, 0], xy[j, 1] = x[i, 0], x[i, 1]
+            vel[j, 0], vel[j, 1] = x[i, 2], x[i, 3]
+            j += 1
+    return out_ids, xy, vel

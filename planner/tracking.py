@@ -22,6 +22,7 @@ the two backends agree.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from groundsim.checks import check_fields
-from planner._track_kernel import NEED_PREDICTED, NEED_UPDATED, clean_reports, track_step
+from planner._track_kernel import NEED_PREDICTED, NEED_UPDATED, clean_reports, track_step, within
 
 TRACKER_BACKENDS = ("batched", "filterpy")
 
@@ -213,6 +214,26 @@ def _clean_reports_numpy(ids: np.ndarray, xy: np.ndarray, vel: np.ndarray) -> tu
     return ids, z
 
 
+#: the memo tables in use, by the settings they depend on (weak: a table lives while a tracker holds it)
+_TABLES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def _shared_table(p: TrackerParams, r: np.ndarray) -> _CovarianceTable:
+    """The covariance memo for trackers with these settings, shared by every one alive.
+
+    The table is a memo of a pure function (the covariance after a predict or an update, from the
+    settings alone: it holds no report, track or position), so sharing it between the UAVs'
+    trackers tells no planner anything; they just compute each covariance once instead of once
+    each (about 0.75 new covariances per step for four UAVs on the paper run, tens of
+    microseconds each).
+    """
+    key = (p.position_std_m, p.velocity_std_m_s, p.accel_std_m_s2)
+    table = _TABLES.get(key)
+    if table is None:
+        table = _TABLES[key] = _CovarianceTable(r)
+    return table
+
+
 class GroundTracker:
     """Tracks of the ground agents one planner hears (state between steps only; maths above).
 
@@ -226,7 +247,7 @@ class GroundTracker:
         self._p0 = np.diag([self.params.position_std_m**2] * 2 + [self.params.velocity_std_m_s**2] * 2)
         self.ids = np.zeros(0, dtype=np.int64)
         self.x = np.zeros((0, 4))
-        self._table = _CovarianceTable(self._r)
+        self._table = _shared_table(self.params, self._r)
         self._p0_id = int(self._table.intern(self._p0[None])[0])
         self.cov_id = np.zeros(0, dtype=np.int64)  # batched backend: each track's covariance, by id
         self._fp_cov = np.zeros((0, 4, 4))  # filterpy backend: the covariances themselves
@@ -263,6 +284,11 @@ class GroundTracker:
         Returns:
             ``(ids (k,), xy (k, 2), vel (k, 2))`` the current estimates, ids ascending.
         """
+        self.update(time_s, ids, xy_m, vel_m_s)
+        return self.ids.copy(), self.x[:, :2].copy(), self.x[:, 2:].copy()
+
+    def update(self, time_s: float, ids, xy_m, vel_m_s) -> None:
+        """:meth:`step` without returning the estimates (:meth:`within` reads them)."""
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         xy = np.ascontiguousarray(xy_m, dtype=np.float64).reshape(-1, 2)
         vel = np.ascontiguousarray(vel_m_s, dtype=np.float64).reshape(-1, 2)
@@ -273,7 +299,12 @@ class GroundTracker:
             self._drop_silent()
         else:
             self._step_batched(dt, *clean_reports(ids, xy, vel))  # drops the silent itself
-        return self.ids.copy(), self.x[:, :2].copy(), self.x[:, 2:].copy()
+
+    def within(self, centre_xy_m, range_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The current estimates within ``range_m`` (m) of ``centre_xy_m`` ``(2,)``, as fresh arrays
+        ``(ids (j,), xy (j, 2), vel (j, 2))``, ids ascending."""
+        c = np.asarray(centre_xy_m, dtype=np.float64).reshape(2)
+        return within(self.ids, np.ascontiguousarray(self.x), float(c[0]), float(c[1]), float(range_m) ** 2)
 
     # -- batched backend -----------------------------------------------------------------------
     def _step_batched(self, dt: float, ids: np.ndarray, z: np.ndarray) -> None:

@@ -89,3 +89,17 @@ def test_einsum_sums_a_row_as_the_kernel_does():
     g, d = rng.normal(size=(20000, 4, 4)), rng.normal(size=(20000, 4)) * rng.uniform(0, 1e3, (20000, 1))
     pair = (g[:, :, 0] * d[:, None, 0] + g[:, :, 2] * d[:, None, 2]) + (g[:, :, 1] * d[:, None, 1] + g[:, :, 3] * d[:, None, 3])
     assert np.einsum("kij,kj->ki", g, d).tobytes() == pair.tobytes()
+
+
+def test_within_is_the_numpy_range_filter():
+    rng = np.random.default_rng(4)
+    tr = GroundTracker()
+    xy = rng.uniform(0, 1000, (300, 2))
+    xy[:4] = [[800.0, 500.0], [500.0, 800.0], [500.0 + 300.0 / np.sqrt(2), 500.0 + 300.0 / np.sqrt(2)], [200.0, 500.0]]
+    tr.step(0.0, np.arange(300), xy, rng.normal(0, 1, (300, 2)))
+    ids, est, vel = tr.step(1.0, [], np.zeros((0, 2)), np.zeros((0, 2)))
+    for centre in ([500.0, 500.0], [0.0, 0.0], [999.9, 1.0]):
+        d = est - np.asarray(centre)
+        near = d[:, 0] ** 2 + d[:, 1] ** 2 <= 300.0**2
+        got = tr.within(centre, 300.0)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(got, (ids[near], est[near], vel[near])))

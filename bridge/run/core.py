@@ -70,14 +70,13 @@ class PlannerCore:
             vel = np.concatenate([r[2] for r in reports])
         else:
             ids, xy, vel = np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2))
-        t_ids, t_xy, t_vel = self.tracker.step(time_s, ids, xy, vel)
+        self.tracker.update(time_s, ids, xy, vel)
         # the tracks cover agents heard lately; the view keeps those estimated within R, as heard
-        d = t_xy - np.asarray(own_xy_m, dtype=np.float64)
-        near = d[:, 0] ** 2 + d[:, 1] ** 2 <= self.geometry.radio_range_m**2
         g = self.geometry
-        return make_local_view(self.uav_id, step, time_s, own_xy_m, own_vel_m_s, t_xy[near], t_vel[near],
-                               t_ids[near], g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s,
-                               copy=False)  # indexing made these arrays for this view alone
+        t_ids, t_xy, t_vel = self.tracker.within(own_xy_m, g.radio_range_m)
+        return make_local_view(self.uav_id, step, time_s, own_xy_m, own_vel_m_s, t_xy, t_vel, t_ids,
+                               g.radio_range_m, g.field_size_m, g.dt_s, g.radio_budget_bytes_s,
+                               copy=False)  # within() made these arrays for this view alone
 
     def broadcast(self, view: LocalView) -> UavBroadcast:
         """This step's radio message (the planner's own choice of content)."""
