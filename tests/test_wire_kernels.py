@@ -45,3 +45,13 @@ def test_adsb_integers_equal_numpy():
 def test_a_garbled_velocity_still_encodes():
     f = wire.ground_to_adsb(np.array([1, 2]), np.zeros((2, 2)), np.array([[np.nan, 1.0], [1.0, 0.0]]), GeoOrigin())
     assert f.heading_cdeg[1] == 0 and f.hor_velocity_cm_s[1] == 100
+
+
+def test_setpoints_round_through_float32_as_numpy():
+    rng = np.random.default_rng(3)
+    v = rng.normal(0, 3, (5000, 2)) * rng.choice([1e-40, 1e-3, 1.0, 1e3], (5000, 1))
+    v[:3] = [[np.nan, np.inf], [-np.inf, -0.0], [1e-46, -1e-46]]
+    ref = np.zeros((5000, 3))
+    ref[:, :2] = np.where(np.isfinite(v), v, 0.0)
+    assert wire.commands_wire(v).tobytes() == wire.f32(ref).tobytes()
+    assert wire.command_wire(v[0]).tolist() == [0.0, 0.0, 0.0]

@@ -99,8 +99,8 @@ class GroundTelemetryModel:
             idx = heard[i].nonzero()[0]
             if p.loss > 0.0:
                 idx = idx[self._rng.random(idx.shape[0]) >= p.loss]
-            xy = g_xy[idx].copy()
-            vel = g_vel[idx].copy()
+            xy = g_xy[idx]  # (fancy indexing copies)
+            vel = g_vel[idx]
             if p.position_noise_m > 0.0:
                 xy += self._rng.normal(0.0, p.position_noise_m, xy.shape)
             if p.velocity_noise_m_s > 0.0:

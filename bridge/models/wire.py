@@ -173,7 +173,15 @@ def command_wire(velocity_xy_m_s) -> np.ndarray:
 
 def commands_wire(velocities_xy_m_s: np.ndarray) -> np.ndarray:
     """``(U, 3)`` :func:`command_wire` of ``(U, 2)`` velocities (m/s; the rounding is per value)."""
-    v = np.asarray(velocities_xy_m_s, dtype=np.float64).reshape(-1, 2)
+    return _setpoints(np.ascontiguousarray(velocities_xy_m_s, dtype=np.float64).reshape(-1, 2))
+
+
+@njit(cache=True)
+def _setpoints(v):
+    """``(U, 3)``: non-finite -> 0, rounded through float32 (numpy's cast), vz = 0."""
     out = np.zeros((v.shape[0], 3))
-    out[:, :2] = np.where(np.isfinite(v), v, 0.0)
-    return f32(out)
+    for i in range(v.shape[0]):
+        for c in range(2):
+            x = v[i, c]
+            out[i, c] = np.float64(np.float32(x)) if np.isfinite(x) else 0.0
+    return out
