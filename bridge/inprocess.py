@@ -100,6 +100,8 @@ class MulticopterVehicles:
         self.previous = np.zeros((len(start_xy_m), 3))
         # one target and one packed parameter array, reused: per step they cost more than the physics
         self._target = dynamics.velocity_target(self.previous)
+        n = len(start_xy_m)
+        self._target.climb_limit_m_s, self._target.descent_limit_m_s = np.full(n, np.inf), np.full(n, np.inf)
         self._packed = self.params.as_array()
 
     def reported(self) -> tuple[np.ndarray, np.ndarray]:

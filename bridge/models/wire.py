@@ -44,7 +44,9 @@ def field_to_degE7(xy_m: np.ndarray, origin: GeoOrigin) -> tuple[np.ndarray, np.
 def degE7_to_field(lat: np.ndarray, lon: np.ndarray, origin: GeoOrigin) -> np.ndarray:
     """(lat, lon) degE7 integers -> ``(n, 2)`` field metres (float64)."""
     x, y = distance_ne_m(origin, lat, lon)
-    return np.stack([x, y], axis=-1).reshape(-1, 2)
+    out = np.empty((np.size(x), 2))  # (np.stack's values, a quarter of its cost)
+    out[:, 0], out[:, 1] = np.reshape(x, -1), np.reshape(y, -1)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
