@@ -71,19 +71,19 @@ def clean_reports(ids, xy, vel):
 @njit(cache=True)
 def _missing(ids, table):
     """Ascending unique ``ids`` whose ``table`` entry is unknown (-1)."""
-    flag = np.zeros(table.shape[0], dtype=np.bool_)
     n = 0
     for i in ids:
-        if table[i] < 0 and not flag[i]:
-            flag[i] = True
+        if table[i] < 0:
             n += 1
     out = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return out  # the usual case: no pass over the (large) table
     j = 0
-    for i in range(table.shape[0]):
-        if flag[i]:
+    for i in ids:
+        if table[i] < 0:
             out[j] = i
             j += 1
-    return out
+    return np.unique(out)
 
 
 @njit(cache=True)
