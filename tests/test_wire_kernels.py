@@ -42,6 +42,7 @@ def test_adsb_integers_equal_numpy():
     assert not wire._adsb_integers(np.array([np.nan]), np.array([1.0]))[0]
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast:RuntimeWarning")
 def test_a_garbled_velocity_still_encodes():
     f = wire.ground_to_adsb(np.array([1, 2]), np.zeros((2, 2)), np.array([[np.nan, 1.0], [1.0, 0.0]]), GeoOrigin())
     assert f.heading_cdeg[1] == 0 and f.hor_velocity_cm_s[1] == 100
