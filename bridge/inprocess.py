@@ -103,14 +103,19 @@ class MulticopterVehicles:
         n = len(start_xy_m)
         self._target.climb_limit_m_s, self._target.descent_limit_m_s = np.full(n, np.inf), np.full(n, np.inf)
         self._packed = self.params.as_array()
+        self._report()
+
+    def _report(self) -> None:
+        # LOCAL_POSITION_NED's float32 values, once per move (fresh arrays each time: callers may keep them)
+        self._xy, self._vel = f32(self.state.position_ned_m[:, :2]), f32(self.state.velocity_ned_m_s[:, :2])
 
     def reported(self) -> tuple[np.ndarray, np.ndarray]:
         """``(U, 2)`` own position and velocity as LOCAL_POSITION_NED carries them (float32)."""
-        return f32(self.state.position_ned_m[:, :2]), f32(self.state.velocity_ned_m_s[:, :2])
+        return self._xy, self._vel
 
     def truth_xy(self) -> np.ndarray:
         """``(U, 2)`` positions as the autopilots report them (float32 of the state)."""
-        return f32(self.state.position_ned_m[:, :2])
+        return self._xy
 
     def fly(self, decisions: list[Decision], dt_s: float) -> None:
         """Advance ``dt_s``: the old setpoint until the next logic tick, then the new one."""
@@ -121,6 +126,7 @@ class MulticopterVehicles:
         target.velocity_ned_m_s[:] = command
         dynamics.advance_in_place(self.state, target, dt_s - self.delay_s, p, packed=self._packed)
         self.previous = command
+        self._report()
 
 
 # -- observations --------------------------------------------------------------------------------

@@ -47,7 +47,7 @@ from bridge.run.result import RunRecorder
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 FRAMES_NAME = "checkpoint.frames"
-FORMAT = 2  # bumped when the pickled layout changes: older checkpoints are then refused
+FORMAT = 3  # bumped when the pickled layout changes: older checkpoints are then refused
 
 
 class CheckpointError(ValueError):
