@@ -35,7 +35,7 @@ from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
 from mock_autopilot.signing import Signing, SigningKeyFileError
-from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
+from mock_autopilot.transport import ControlServer, Readiness, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
 #: ArduPilot SITL's default home (CMAC, Canberra).
@@ -112,6 +112,7 @@ class MockFleet:
         self._thread: threading.Thread | None = None
         self._running = False
         self._started = False
+        self._readiness = Readiness()
         self._build()
 
     # ---- construction ------------------------------------------------------------------
@@ -240,16 +241,27 @@ class MockFleet:
     # ---- I/O ---------------------------------------------------------------------------
 
     def _drain(self) -> None:
-        """Read and process every message already received, instance by instance."""
+        """Read and process every message already received, instance by instance.
+
+        One ``poll()`` tells which sockets have anything (a pending connection, bytes, a
+        hang-up); only those are read, so an idle port costs no accept()/recv() each turn.
+        """
+        fds: list[int] = []
+        for inst in self.instances:
+            for srv in inst.servers:
+                fds += srv.fds()
+            fds += [u.fd for u in inst.udp]
+        ready = self._readiness.snapshot(tuple(fds))
         for inst in self.instances:
             v = inst.vehicle
             v.now_us = self.now_us
             for srv in inst.servers:
-                for msg in srv.read():
+                for msg in srv.read(ready):
                     v.handle(msg, srv.channel)
             for u in inst.udp:
-                for msg in u.read():
-                    v.handle(msg, u.channel)
+                if ready is None or u.fd in ready:
+                    for msg in u.read():
+                        v.handle(msg, u.channel)
 
     def _flush(self) -> None:
         for inst in self.instances:

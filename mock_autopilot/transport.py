@@ -8,6 +8,7 @@ sends junk or stops reading affects only itself.
 from __future__ import annotations
 
 import errno
+import select
 import socket
 import time
 from dataclasses import dataclass
@@ -19,6 +20,33 @@ from mock_autopilot.channel import Channel
 #: serial link drops what its buffer cannot hold.
 MAX_QUEUED_BYTES = 1 << 20
 _RECV_BYTES = 65536
+#: poll() events after which a socket must be read to its end (EOF or error), not just once.
+_POLL_END = select.POLLHUP | select.POLLERR | select.POLLNVAL | getattr(select, "POLLRDHUP", 0) \
+    if hasattr(select, "poll") else 0
+
+
+class Readiness:
+    """Which of the fleet's sockets have something to read, from one ``poll()`` per turn.
+
+    ``snapshot(fds)`` returns ``{fd: events}`` for the ready ones (the others would only answer
+    EAGAIN), or None where ``select.poll`` is missing (then every socket is tried, as before).
+    """
+
+    def __init__(self) -> None:
+        self._fds: tuple[int, ...] | None = None
+        self._poll = None
+
+    def snapshot(self, fds: tuple[int, ...]) -> dict[int, int] | None:
+        if not hasattr(select, "poll"):  # pragma: no cover - Windows
+            return None
+        if fds != self._fds:
+            self._poll = select.poll()
+            mask = select.POLLIN | getattr(select, "POLLRDHUP", 0)
+            for fd in fds:
+                if fd >= 0:
+                    self._poll.register(fd, mask)
+            self._fds = fds
+        return dict(self._poll.poll(0))
 
 
 class TransportError(OSError):
@@ -55,6 +83,7 @@ class TcpClient:
         self.parser = channel.new_parser()
         self.out = bytearray()
         self.closed = False
+        self.fd = sock.fileno()
         sock.setblocking(False)
         try:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -79,9 +108,15 @@ class TcpClient:
                 return
             del self.out[:sent]
 
-    def read(self) -> list:
-        """All messages readable now (non-blocking); closes on EOF or error."""
+    def read(self, events: int | None = None) -> list:
+        """All messages readable now (non-blocking); closes on EOF or error.
+
+        ``events``: what ``poll()`` reported for this socket just before (None: unknown). With
+        plain POLLIN (no hang-up, no error), a read shorter than the buffer took everything
+        there was, so the EAGAIN read that would follow is skipped.
+        """
         msgs: list = []
+        once = events is not None and not events & _POLL_END
         while not self.closed:
             try:
                 data = self.sock.recv(_RECV_BYTES)
@@ -94,6 +129,8 @@ class TcpClient:
                 self.close()
                 break
             msgs.extend(codec.parse(self.parser, data))
+            if once and len(data) < _RECV_BYTES:
+                break
         return msgs
 
     def close(self) -> None:
@@ -134,30 +171,52 @@ class TcpServer:
         self.channel = channel
         self.clients: list[TcpClient] = []
         self.sock = _listen(host, port, backlog=16)
+        self.fd = self.sock.fileno()
         self.host, self.port = self.sock.getsockname()[:2]
 
     @property
     def endpoint(self) -> str:
         return f"tcp:{self.host}:{self.port}"
 
-    def accept(self) -> None:
-        """Accept every pending connection."""
+    def fds(self) -> list[int]:
+        """The listening socket's and every client's file descriptor (for :class:`Readiness`)."""
+        return [self.fd] + [c.fd for c in self.clients]
+
+    def accept(self) -> list[TcpClient]:
+        """Accept every pending connection; returns the new clients."""
+        new: list[TcpClient] = []
         while True:
             try:
                 sock, _ = self.sock.accept()
             except (BlockingIOError, InterruptedError):
-                return
+                return new
             except OSError:
-                return
+                return new
             client = TcpClient(sock, self.channel)
             self.clients.append(client)
             self.channel.sinks.append(client)
+            new.append(client)
 
-    def read(self) -> list:
-        self.accept()
+    def read(self, ready: dict[int, int] | None = None) -> list:
+        """Accept, then every message from every client (in order).
+
+        ``ready``: :meth:`Readiness.snapshot` taken just before; sockets it does not list have
+        nothing to read and are skipped (a client accepted now is always read). None: try all.
+        """
         msgs: list = []
-        for c in self.clients:
-            msgs.extend(c.read())
+        if ready is None:
+            self.accept()
+            for c in self.clients:
+                msgs.extend(c.read())
+        else:
+            new = self.accept() if self.fd in ready else ()
+            for c in self.clients:
+                if c in new:
+                    msgs.extend(c.read())
+                else:
+                    ev = ready.get(c.fd)
+                    if ev:
+                        msgs.extend(c.read(ev))
         self.clients = [c for c in self.clients if not c.closed]
         return msgs
 
@@ -195,6 +254,7 @@ class UdpOut:
             raise TransportError(exc.errno or errno.EADDRNOTAVAIL,
                                  f"--out {spec.host}:{spec.port} from {bind_host}: {exc.strerror or exc}") from exc
         self.sock.setblocking(False)
+        self.fd = self.sock.fileno()
         self.dest = (spec.host, spec.port)
         self.queue: list[bytes] = []
         channel.sinks.append(self)
