@@ -37,7 +37,7 @@ from bridge.sitl import codec, signing
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults
 from bridge.sitl.ground_telemetry import GroundStation
-from bridge.sitl.link import LinkError, connect
+from bridge.sitl.link import LinkError, Readiness, connect
 from bridge.sitl.node import NodeConfig, PlannerNode
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
@@ -95,6 +95,7 @@ class SitlRun:
         self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
+        self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
             from bridge.sitl.gcs_out import GcsForwarder
@@ -329,17 +330,19 @@ class SitlRun:
         """
         limit = self.sc.sitl.telemetry_timeout_s
         self._t = t
-        for i in np.flatnonzero(self.released & self.alive):
-            if self.nodes[i] is not None:  # keep reading it: its position is still truth for the metrics
-                try:
-                    self.nodes[i].client.pump()
-                except LinkError:
-                    pass
-        for i in self.live_nodes():
+        released = [i for i in np.flatnonzero(self.released & self.alive) if self.nodes[i] is not None]
+        live = self.live_nodes()
+        events = self._client_events(released + live)
+        for i in released:  # keep reading it: its position is still truth for the metrics
+            try:
+                self.nodes[i].client.pump(events[i])
+            except LinkError:
+                pass
+        for i in live:
             client = self.nodes[i].client
             why = None
             try:
-                client.pump()
+                client.pump(events[i])
             except LinkError as exc:
                 why = f"autopilot link closed ({exc})"
             if why is None and self.now() - client.last_rx_clock > limit:
@@ -350,6 +353,12 @@ class SitlRun:
                 self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True
+
+    def _client_events(self, ids: list[int]) -> dict[int, int | None]:
+        """Readiness of nodes ``ids``' autopilot links (:meth:`MavLink.poll`'s ``events``), one poll()."""
+        if not ids:
+            return {}
+        return dict(zip(ids, self._readiness.events([self.nodes[i].client.link for i in ids])))
 
     def _lose(self, i: int, why: str) -> None:
         """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
@@ -423,8 +432,10 @@ class SitlRun:
                     self._guard(i, self._pump_and_resend, i)
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
-        for i in self.live_nodes():
-            self._guard(i, self.nodes[i].client.pump)
+        live = self.live_nodes()
+        events = self._client_events(live)
+        for i in live:
+            self._guard(i, self.nodes[i].client.pump, events[i])
 
     def apply_faults(self, t: int) -> None:
         """Inject the faults scheduled at step ``t``."""

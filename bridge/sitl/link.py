@@ -87,6 +87,8 @@ class _StreamPort:
     """Bytes over a connected TCP socket or a serial fd: frames may be split anywhere."""
 
     datagram = False
+    #: :meth:`recv` reads at most this much: a shorter read took everything that was there
+    RECV_BYTES = 1 << 16
 
     def __init__(self, selectable, recv: Callable[[], bytes], send: Callable[[bytes], int],
                  close: Callable[[], None]) -> None:
@@ -94,6 +96,7 @@ class _StreamPort:
         self._recv, self._send, self._close = recv, send, close
         self._out = bytearray()
         self.bytes_out = 0
+        self.fd = selectable.fileno()  # its own descriptor: poll() readiness is this link's
 
     def recv(self) -> bytes | None:
         try:
@@ -139,7 +142,7 @@ def _tcp_port(sock: socket.socket) -> _StreamPort:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     except OSError:
         pass
-    return _StreamPort(sock, lambda: sock.recv(1 << 16), sock.send, sock.close)
+    return _StreamPort(sock, lambda: sock.recv(_StreamPort.RECV_BYTES), sock.send, sock.close)
 
 
 #: Datagrams read per poll at most, so a flooding peer cannot keep poll() from returning.
@@ -162,6 +165,7 @@ class _DatagramPort:
         self._learn = learn_peer
         self.bytes_out = 0
         self._n = 0  # datagrams read in the current poll
+        self.fd = sock.fileno()
 
     def recv(self) -> bytes | None:
         if self._n >= _MAX_DATAGRAMS_PER_POLL:
@@ -279,6 +283,38 @@ def _serial_port(device: str, baud: int) -> _StreamPort:
     return _StreamPort(dev, dev.read, dev.write, dev.close)
 
 
+#: poll() events after which a link must be read to its end (EOF or error), not just once.
+_POLL_END = (select.POLLHUP | select.POLLERR | select.POLLNVAL | getattr(select, "POLLRDHUP", 0)
+             if hasattr(select, "poll") else 0)
+
+
+class Readiness:
+    """One ``poll()`` over several links: which of them have anything to read now.
+
+    ``events(links)`` gives, per link, the poll events of its own descriptor (0: nothing to
+    read, the poll would find nothing) or None when that cannot be told (a UDP server's peer
+    link shares the server's socket; no ``select.poll``); pass it to :meth:`MavLink.poll`.
+    """
+
+    def __init__(self) -> None:
+        self._fds: tuple[int, ...] | None = None
+        self._poll = None
+
+    def events(self, links) -> list[int | None]:
+        fds = tuple(getattr(link, "poll_fd", -1) for link in links)
+        if not hasattr(select, "poll"):  # pragma: no cover - Windows
+            return [None] * len(fds)
+        if fds != self._fds:
+            self._poll = select.poll()
+            mask = select.POLLIN | getattr(select, "POLLRDHUP", 0)
+            for fd in set(fds):
+                if fd >= 0:
+                    self._poll.register(fd, mask)
+            self._fds = fds
+        ready = dict(self._poll.poll(0))
+        return [None if fd < 0 else ready.get(fd, 0) for fd in fds]
+
+
 class MavLink:
     """One MAVLink link over any transport (the same interface for TCP, UDP and serial).
 
@@ -302,6 +338,8 @@ class MavLink:
                  tlog: TlogWriter | None = None, name: str = "link") -> None:
         self._port = _tcp_port(sock) if isinstance(sock, socket.socket) else sock
         self.sock = self._port.selectable
+        #: this link's own descriptor for :class:`Readiness` (-1: shared or unknown, always read)
+        self.poll_fd = getattr(self._port, "fd", -1)
         self.name = name
         self._enc = codec.new_encoder(sysid, compid)
         self._dec = codec.FastDecoder()
@@ -383,8 +421,14 @@ class MavLink:
             self.closed = True
             raise LinkClosed(f"{self.name}: {exc}") from None
 
-    def poll(self, timeout_s: float = 0.0) -> list:
+    def poll(self, timeout_s: float = 0.0, events: int | None = None) -> list:
         """Messages that arrived (waiting up to ``timeout_s`` wall seconds for the first bytes).
+
+        Args:
+            events: what :class:`Readiness` saw on this link just before (None: not known). 0
+                means nothing to read: no read is tried. Plain POLLIN on a stream (no hang-up,
+                no error): a read shorter than the buffer took all there was, so the read that
+                would only answer EAGAIN is skipped.
 
         Raises:
             LinkClosed: the link was closed here, or a stream's peer went away (never for UDP
@@ -394,7 +438,10 @@ class MavLink:
             raise LinkClosed(f"{self.name}: closed")
         if timeout_s > 0.0:
             select.select([self.sock], [], [], timeout_s)
+        elif events is not None and not events:
+            return []
         chunks = []
+        once = events is not None and not events & _POLL_END and not self._port.datagram
         while True:
             try:
                 data = self._port.recv()
@@ -406,6 +453,8 @@ class MavLink:
             if data is None:
                 break
             chunks.append(data)
+            if once and len(data) < _StreamPort.RECV_BYTES:
+                break
         if not chunks:
             return []
         data = b"".join(chunks)

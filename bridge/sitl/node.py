@@ -28,7 +28,7 @@ import numpy as np
 
 from bridge.run.core import PlannerCore, command_wire
 from bridge.sitl import codec
-from bridge.sitl.link import LinkClosed, MavLink
+from bridge.sitl.link import LinkClosed, MavLink, Readiness
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast
@@ -78,6 +78,7 @@ class PlannerNode:
         g = core.geometry
         self._pic_out = PayloadSender(g.radio_budget_bytes_s, g.burst_s)  # shared picture: budget + frames
         self._pic_in = PayloadCollector()
+        self._readiness = Readiness()  # one poll() tells which of the three links to read
 
     def hello(self) -> None:
         """Identify on the ground and radio links (HEARTBEAT from sysid uav_id + 1)."""
@@ -86,14 +87,17 @@ class PlannerNode:
 
     # -- reading -------------------------------------------------------------------------------
     def pump(self) -> None:
-        """Read all three links and sort what arrived."""
-        self.client.pump()
-        self.pump_ground()
-        self.pump_radio()
+        """Read all three links and sort what arrived (a link with nothing waiting is not read)."""
+        ev_client, ev_ground, ev_radio = self._readiness.events((self.client.link, self.ground, self.radio))
+        self.client.pump(ev_client)
+        self.pump_ground(ev_ground)
+        self.pump_radio(ev_radio)
 
-    def pump_ground(self) -> None:
-        """Read the ground link (ADSB batches, step markers, the world's syncs)."""
-        for m in self.ground.poll():
+    def pump_ground(self, events: int | None = None) -> None:
+        """Read the ground link (ADSB batches, step markers, the world's syncs).
+
+        ``events``: :class:`~bridge.sitl.link.Readiness` of the link just before (None: read)."""
+        for m in self.ground.poll(events=events):
             t = m.get_type()
             if t == "ADSB_BATCH":  # codec.FastDecoder: the agents' reports, still as bytes
                 self._adsb.append(m)
@@ -104,9 +108,9 @@ class PlannerNode:
             elif t == "NAMED_VALUE_INT" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
                 self.syncs.append(m)
 
-    def pump_radio(self) -> None:
-        """Read the radio link (neighbours' broadcasts, the hub's markers)."""
-        for m in self.radio.poll():
+    def pump_radio(self, events: int | None = None) -> None:
+        """Read the radio link (neighbours' broadcasts, the hub's markers); ``events``: as pump_ground."""
+        for m in self.radio.poll(events=events):
             t = m.get_type()
             src = m.get_srcSystem()
             if self._pic_in.feed(self._pic_src(m), m):

@@ -16,6 +16,7 @@ from bridge.sitl.link import (
     LinkClosed,
     LinkError,
     MavLink,
+    Readiness,
     _Gone,
     _sendto_frames,
 )
@@ -41,6 +42,9 @@ class Server:
         self._ids = (sysid, compid)
         self._clock = clock
         self._signing: tuple[bytes, int] | None = None
+        #: the listening socket for :class:`Readiness` (a pending connection reads as POLLIN)
+        self.poll_fd = self._sock.fileno()
+        self.readiness = Readiness()
 
     def sign_with(self, key: bytes, link_id: int) -> None:
         """Every link accepted from now on signs and requires signatures (``bridge/sitl/signing.py``)."""
@@ -142,6 +146,8 @@ class UdpServer:
         self._new: list[MavLink] = []
         self.closed = False
         self._signing: tuple[bytes, int] | None = None
+        self.poll_fd = -1  # one socket for every peer: accept() and each peer link always read
+        self.readiness = Readiness()
 
     sign_with = Server.sign_with
     _new_link = Server._new_link
@@ -209,9 +215,18 @@ def service_planner_links(server: "Server", pending: list, links: dict, on_messa
         The links still waiting to identify themselves.
     """
     still = []
-    for link in pending + server.accept():
+    known = pending + list(links.values())
+    rd = getattr(server, "readiness", None)
+    if rd is not None:  # one poll(): the listening socket and every known link
+        evs = rd.events([server, *known])
+        events = {id(link): e for link, e in zip(known, evs[1:])}
+        new = server.accept() if evs[0] is None or evs[0] else []
+    else:
+        events = {}
+        new = server.accept()
+    for link in pending + new:
         try:
-            msgs = link.poll()
+            msgs = link.poll(events=events.get(id(link)))
         except LinkClosed:
             continue
         ids = [m.get_srcSystem() for m in msgs if m.get_type() == "HEARTBEAT"]
@@ -228,7 +243,7 @@ def service_planner_links(server: "Server", pending: list, links: dict, on_messa
         on_messages(uav, msgs)
     for uav, link in list(links.items()):
         try:
-            msgs = link.poll()
+            msgs = link.poll(events=events.get(id(link)))
         except LinkClosed:
             del links[uav]
             continue

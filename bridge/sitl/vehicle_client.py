@@ -184,9 +184,9 @@ class VehicleClient:
                 self.statustext.append(str(m.text))
                 self._n_text += 1
 
-    def pump(self) -> list:
-        """Read the link and fold in what arrived."""
-        msgs = self.link.poll()
+    def pump(self, events: int | None = None) -> list:
+        """Read the link and fold in what arrived (``events``: see :meth:`MavLink.poll`)."""
+        msgs = self.link.poll(events=events) if events is not None else self.link.poll()
         if msgs:
             self.last_rx_wall = time.monotonic()
             self.last_rx_clock = self.clock()
