@@ -11,9 +11,20 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
+    from fastcrc.crc16 import mcrf4xx
+except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
+    def mcrf4xx(data: bytes, initial: int = 0xFFFF) -> int:
+        """CRC-16/MCRF4XX of ``data``, continuing from ``initial``."""
+        c = mavlink2.x25crc()
+        c.crc = initial
+        c.accumulate(data)
+        return c.crc
 
 # ArduPilot's Location maths live in geodesy.py, shared with the bridge; LATLON_TO_M and GeoOrigin
 # are used through this module by the rest of the mock and its tests.
@@ -83,6 +94,40 @@ def heading_cdeg(yaw_rad: float) -> int:
     return int(round(math.degrees(yaw_rad) * 100.0)) % 36000
 
 
+def _fast_pack_spec(cls) -> tuple:
+    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid) of ``cls``."""
+    wire = cls.ordered_fieldnames
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    # scalars and char strings only: pymavlink's pack passes exactly these attributes in this order
+    # (a char field as the bytes it was given, ``_<name>_raw``)
+    assert len(wire) > 1 and all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
+    attrs = [f"_{k}_raw" if types[k] == "char" else k for k in wire]
+    return (cls.unpacker.pack, attrgetter(*attrs), bytes([cls.crc_extra]),
+            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)))
+
+
+#: Stream and reply messages framed here without pymavlink's per-frame objects, byte for byte as
+#: pymavlink's MAVLink 2 ``_pack`` (tests/sitl/test_fast_codec.py); others (arrays) and every
+#: signed frame go through pymavlink.
+_FAST_PACK = {c: _fast_pack_spec(c) for c in (
+    mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_sys_status_message,
+    mavlink2.MAVLink_system_time_message, mavlink2.MAVLink_local_position_ned_message,
+    mavlink2.MAVLink_global_position_int_message, mavlink2.MAVLink_command_ack_message,
+    mavlink2.MAVLink_statustext_message, mavlink2.MAVLink_attitude_message,
+    mavlink2.MAVLink_vfr_hud_message, mavlink2.MAVLink_gps_raw_int_message,
+    mavlink2.MAVLink_extended_sys_state_message, mavlink2.MAVLink_position_target_local_ned_message,
+    mavlink2.MAVLink_raw_imu_message, mavlink2.MAVLink_scaled_imu2_message,
+    mavlink2.MAVLink_scaled_pressure_message, mavlink2.MAVLink_nav_controller_output_message,
+    mavlink2.MAVLink_rc_channels_message, mavlink2.MAVLink_servo_output_raw_message,
+    mavlink2.MAVLink_ahrs_message, mavlink2.MAVLink_ahrs2_message, mavlink2.MAVLink_simstate_message,
+    mavlink2.MAVLink_wind_message, mavlink2.MAVLink_vibration_message,
+    mavlink2.MAVLink_power_status_message, mavlink2.MAVLink_meminfo_message,
+    mavlink2.MAVLink_mission_current_message, mavlink2.MAVLink_gps_global_origin_message,
+    mavlink2.MAVLink_ekf_status_report_message, mavlink2.MAVLink_terrain_report_message,
+    mavlink2.MAVLink_param_value_message, mavlink2.MAVLink_timesync_message,
+    mavlink2.MAVLink_message_interval_message, mavlink2.MAVLink_hwstatus_message)}
+
+
 class Packer:
     """Packs outgoing messages for one channel (own sequence numbers), MAVLink 2 framing."""
 
@@ -101,8 +146,18 @@ class Packer:
         advanced here: one counter per channel, as ArduPilot keeps one per link, so GCS loss
         counters (mav_loss / packet_loss) read 0 on a clean link.
         """
-        data = bytes(msg.pack(self.mav))
-        self.mav.seq = (self.mav.seq + 1) % 256
+        mav = self.mav
+        spec = _FAST_PACK.get(type(msg))
+        if spec is None or mav.signing.sign_outgoing:
+            data = bytes(msg.pack(mav))
+        else:  # pymavlink's MAVLink 2 framing (trailing zeros cut to one byte, crc_extra), unsigned
+            pack_payload, fields, extra, msgid = spec
+            payload = pack_payload(*fields(msg))
+            body = payload.rstrip(b"\x00") or payload[:1]
+            head = bytes((len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent)) + msgid
+            c = mcrf4xx(extra, mcrf4xx(head + body))
+            data = b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
+        mav.seq = (mav.seq + 1) % 256
         return data
 
     # ---- identity and status -------------------------------------------------------------

@@ -12,6 +12,7 @@ standard MAVLink 2 (stock pymavlink decodes every frame we send; tests check bot
 from __future__ import annotations
 
 import math
+from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -38,9 +39,12 @@ from bridge.sitl import signing as _signing
 try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
     from fastcrc.crc16 import mcrf4xx
 except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
-    def mcrf4xx(data: bytes) -> int:
-        """CRC-16/MCRF4XX of ``data``."""
-        return mavlink.x25crc(data).crc
+    def mcrf4xx(data: bytes, initial: int = 0xFFFF) -> int:
+        """CRC-16/MCRF4XX of ``data``, continuing from ``initial``."""
+        c = mavlink.x25crc()
+        c.crc = initial
+        c.accumulate(data)
+        return c.crc
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).
 TYPE_MASK_VELOCITY_ONLY = 3527
@@ -75,9 +79,45 @@ def new_encoder(sysid: int, compid: int) -> mavlink.MAVLink:
     return mavlink.MAVLink(_Sink(), srcSystem=int(sysid), srcComponent=int(compid))
 
 
+def _fast_pack_spec(cls) -> tuple:
+    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid) of ``cls``."""
+    wire = cls.ordered_fieldnames
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    # scalars and char strings only: pymavlink's pack passes exactly these attributes in this order
+    # (a char field as the bytes it was given, ``_<name>_raw``)
+    assert len(wire) > 1 and all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
+    attrs = [f"_{k}_raw" if types[k] == "char" else k for k in wire]
+    return (cls.unpacker.pack, attrgetter(*attrs), bytes([cls.crc_extra]),
+            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)))
+
+
+#: What the bridge sends every step, packed without pymavlink's per-frame objects (same bytes:
+#: tests/sitl/test_codec.py); any other message, and any signing encoder, goes through pymavlink.
+_FAST_PACK = {c: _fast_pack_spec(c) for c in (mavlink.MAVLink_set_position_target_local_ned_message,
+                                                mavlink.MAVLink_heartbeat_message,
+                                                mavlink.MAVLink_local_position_ned_message,
+                                                mavlink.MAVLink_named_value_int_message,
+                                                mavlink.MAVLink_system_time_message,
+                                                mavlink.MAVLink_command_long_message)}
+
+
 def pack(enc: mavlink.MAVLink, msg) -> bytes:
-    """Encode one message with ``enc``'s identity and next sequence number; returns its frame."""
-    frame = msg.pack(enc)
+    """Encode one message with ``enc``'s identity and next sequence number; returns its frame.
+
+    The frequent types (:data:`_FAST_PACK`) are framed here exactly as pymavlink's MAVLink 2
+    ``_pack`` does (payload by the message's own struct, trailing zeros cut down to one byte,
+    CRC-16/MCRF4XX with crc_extra); the rest by pymavlink.
+    """
+    spec = _FAST_PACK.get(type(msg))
+    if spec is None or enc.signing.sign_outgoing:
+        frame = msg.pack(enc)
+    else:
+        pack_payload, fields, extra, msgid = spec
+        payload = pack_payload(*fields(msg))
+        body = payload.rstrip(b"\x00") or payload[:1]
+        head = bytes((len(body), 0, 0, enc.seq, enc.srcSystem, enc.srcComponent)) + msgid
+        c = mcrf4xx(extra, mcrf4xx(head + body))
+        frame = b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
     enc.seq = (enc.seq + 1) % 256
     return frame
 

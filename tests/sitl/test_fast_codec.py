@@ -1,0 +1,89 @@
+"""The fast MAVLink packers (bridge and mock) write exactly pymavlink's bytes.
+
+Each side packs its frequent message types itself (``bridge.sitl.codec.pack``,
+``mock_autopilot.codec.Packer.pack``); these tests pack random field values both ways, including
+zero tails (MAVLink 2 truncation), NaN, strings and every sequence number, and check the bytes.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import random
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from bridge.sitl import codec
+from mock_autopilot import codec as mock_codec
+
+_INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
+               "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1), "uint64_t": (0, 2**64 - 1),
+               "int64_t": (-2**63, 2**63 - 1)}
+
+
+def _value(rng: random.Random, ftype: str, length: int, all_zero: bool = False):
+    zero = all_zero or rng.random() < 0.3  # zero tails exercise the payload truncation
+    if ftype == "char":
+        return b"" if zero else bytes(rng.randrange(1, 128) for _ in range(rng.randrange(1, length + 1)))
+    if ftype in ("float", "double"):
+        return 0.0 if zero else rng.choice([rng.uniform(-1e6, 1e6), math.nan, math.inf, -0.0, 1e-40])
+    lo, hi = _INT_RANGES[ftype]
+    return 0 if zero else rng.randint(lo, hi)
+
+
+def _random_message(cls, rng: random.Random, all_zero: bool = False):
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    args = [_value(rng, t, lengths[n], all_zero) for n, t in zip(cls.fieldnames, cls.fieldtypes)]
+    return cls(*args)
+
+
+def _pymavlink_frame(mav, msg) -> bytes:
+    return bytes(msg.pack(mav))
+
+
+@pytest.mark.parametrize("cls", list(codec._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
+def test_bridge_pack_is_pymavlinks_bytes(cls):
+    rng = random.Random(cls.id)
+    enc = codec.new_encoder(42, 191)
+    ref = mavlink.MAVLink(None, srcSystem=42, srcComponent=191)
+    for k in range(600):
+        msg = _random_message(cls, rng, all_zero=k == 0)  # all zero: a one-byte payload
+        ref.seq = enc.seq
+        want = _pymavlink_frame(ref, msg)
+        assert codec.pack(enc, msg) == want, k
+        assert enc.seq == (ref.seq + 1) % 256
+
+
+@pytest.mark.parametrize("cls", sorted(mock_codec._FAST_PACK, key=lambda c: c.id),  # noqa: SLF001
+                         ids=lambda c: c.msgname)
+def test_mock_pack_is_pymavlinks_bytes(cls):
+    rng = random.Random(cls.id)
+    packer = mock_codec.Packer(7, 1)
+    ref = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    for k in range(600):
+        msg = _random_message(cls, rng, all_zero=k == 0)  # all zero: a one-byte payload
+        ref.seq = packer.mav.seq
+        want = _pymavlink_frame(ref, msg)
+        assert packer.pack(msg) == want, k
+
+
+@pytest.mark.parametrize("cls", sorted(set(codec._FAST_PACK) | set(mock_codec._FAST_PACK),  # noqa: SLF001
+                                       key=lambda c: c.id), ids=lambda c: c.msgname)
+def test_fast_types_pack_their_wire_fields_in_order(cls):
+    """pymavlink's generated pack passes exactly ``self.<field>`` in wire order (a char field as
+    ``self._<field>_raw``, no arrays): what the fast packers read."""
+    src = inspect.getsource(cls.pack)
+    args = src.split("self.unpacker.pack(", 1)[1].split(")", 1)[0]
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    want = [f"self._{n}_raw" if types[n] == "char" else f"self.{n}" for n in cls.ordered_fieldnames]
+    assert [a.strip() for a in args.split(",")] == want
+
+
+def test_signing_encoders_still_sign():
+    """A packer that signs (the mock's, once a key is set) goes through pymavlink's signing."""
+    packer = mock_codec.Packer(1, 1)
+    s = packer.mav.signing
+    s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = bytes(range(32)), True, 0, 1000
+    frame = packer.heartbeat(81, 4, 4)
+    assert frame[2] & 1 and len(frame) == 12 + frame[1] + 13
