@@ -178,10 +178,12 @@ class MockFleet:
             self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0
+        self._vehicles = [inst.vehicle for inst in self.instances]
+        self._dyn_params_seen: tuple[list, bool] | None = None
 
     @property
     def vehicles(self) -> list[Vehicle]:
-        return [inst.vehicle for inst in self.instances]
+        return list(self._vehicles)
 
     @property
     def sim_time_s(self) -> float:
@@ -274,13 +276,22 @@ class MockFleet:
 
     def _next_stream_us(self) -> int | None:
         best = None
-        for inst in self.instances:
-            for ch in inst.vehicle.channels:
-                if ch.active and ch.next_due_us:
+        for v in self._vehicles:
+            for ch in v.channels:
+                if ch.sinks and ch.next_due_us:
                     t = min(ch.next_due_us.values())
                     if best is None or t < best:
                         best = t
         return best
+
+    def _same_dyn_params(self, vehicles: list[Vehicle]) -> bool:
+        """All vehicles' dynamics parameters equal (compared again only when one is replaced)."""
+        current = [v.dyn_params for v in vehicles]
+        cached = self._dyn_params_seen
+        if cached is None or any(a is not b for a, b in zip(cached[0], current)):
+            p0 = current[0]
+            self._dyn_params_seen = cached = (current, all(p == p0 for p in current))
+        return cached[1]
 
     def _physics_to(self, t_us: int) -> None:
         nsteps = (t_us - self.phys_us) // self.dt_us
@@ -289,7 +300,7 @@ class MockFleet:
         duration = nsteps * self.dt_us * 1e-6
         vehicles = self.vehicles
         p0 = vehicles[0].dyn_params
-        if all(v.dyn_params == p0 for v in vehicles):
+        if self._same_dyn_params(vehicles):
             self.state = dyn.advance(self.state, self.target, duration, self._kin(p0))
         else:
             for i, v in enumerate(vehicles):
@@ -317,14 +328,15 @@ class MockFleet:
             self._physics_to(t_next)
             self.now_us = t_next
             if t_next >= self.next_logic_us:
-                for v in self.vehicles:
+                for v in self._vehicles:
                     v.tick(t_next, logic_dt)
                 self.next_logic_us += logic_dt
-            for inst in self.instances:
-                v = inst.vehicle
+            for v in self._vehicles:
                 v.now_us = t_next
                 for ch in v.channels:
-                    if ch.active and ch.next_due_us:
+                    due = ch.next_due_us
+                    # nothing due on a channel: send_due_streams would do nothing at all
+                    if ch.sinks and due and min(due.values()) <= t_next:
                         v.send_due_streams(ch, t_next)
             if t_next >= t_end_us and self.next_logic_us > t_end_us:
                 break

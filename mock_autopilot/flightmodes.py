@@ -19,6 +19,11 @@ from mock_autopilot.rc import six_pos_position
 LAND_DETECT_US = 1_000_000
 #: Measured: LAND disarms 2.9 s after touchdown (land detector, then spool-down).
 LAND_DISARM_US = 2_900_000
+#: Read-only rows written into the target (a row assignment copies them): no velocity, no position.
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+_NAN3 = np.full(3, np.nan)
+_NAN3.flags.writeable = False
 
 
 @dataclass
@@ -135,17 +140,17 @@ class FlightModes:
         if mask & codec.FORCE_SET and not acc_ignore:
             self.guided_stop()
             return
-        values = [v for v, ign in ((sp.position_m, pos_ignore), (sp.velocity_m_s, vel_ignore),
-                                   (sp.accel_m_s2, acc_ignore)) if not ign]
-        # sane_vel_or_acc_vector: velocity components must be numbers below 1000 m/s.
-        if (not vel_ignore and np.any(~(np.abs(sp.velocity_m_s) <= 1000.0))) or \
-                any(not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e6) for v in values) or \
+        values = [v.tolist() for v, ign in ((sp.position_m, pos_ignore), (sp.velocity_m_s, vel_ignore),
+                                            (sp.accel_m_s2, acc_ignore)) if not ign]
+        # sane_vel_or_acc_vector: velocity components must be numbers below 1000 m/s (NaN is not).
+        if (not vel_ignore and not all(abs(x) <= 1000.0 for x in sp.velocity_m_s.tolist())) or \
+                any(not math.isfinite(x) or abs(x) > 1e6 for v in values for x in v) or \
                 (not yaw_ignore and not math.isfinite(sp.yaw_rad)) or \
                 (not rate_ignore and not math.isfinite(sp.yaw_rate_rad_s)):
             self.guided_stop()
             return
-        yaw_now = float(self._state().yaw_rad[self.index])
         body = sp.frame in codec.BODY_FRAMES
+        yaw_now = float(self._state().yaw_rad[self.index]) if body else 0.0
         rot = _rotate_body(yaw_now) if body else None
         pos = sp.position_m.copy()
         vel = sp.velocity_m_s.copy()
@@ -188,8 +193,9 @@ class FlightModes:
         return stop
 
     def _land_detector(self) -> None:
-        pos = self._pos()
-        on_ground = pos[2] >= -0.02 and float(np.linalg.norm(self._vel())) < 0.15
+        st = self._state()
+        on_ground = st.position_ned_m[self.index, 2] >= -0.02 and \
+            float(np.linalg.norm(st.velocity_ned_m_s[self.index])) < 0.15
         if not self.armed:
             self.land_complete = True
             self.touchdown_us = None
@@ -219,11 +225,12 @@ class FlightModes:
     def _write_target(self) -> None:
         i = self.index
         tg = self.target
-        vel, pos = np.zeros(3), np.full(3, np.nan)
+        vel, pos = _ZERO3, _NAN3  # row assignments below copy them
         yaw, rate = math.nan, 0.0
-        speed = self.params["WPNAV_SPEED"] / 100.0
-        up = self.params["WPNAV_SPEED_UP"] / 100.0
-        dn = self.params["WPNAV_SPEED_DN"] / 100.0
+        params = self.params
+        speed = params["WPNAV_SPEED"] / 100.0
+        up = params["WPNAV_SPEED_UP"] / 100.0
+        dn = params["WPNAV_SPEED_DN"] / 100.0
         airborne = self.armed and not self.land_complete
         if self.armed and self.takeoff_climb_us is not None:
             if self.now_us >= self.takeoff_climb_us:
@@ -247,11 +254,11 @@ class FlightModes:
         tg.speed_limit_m_s[i] = speed
         tg.climb_limit_m_s[i] = up
         tg.descent_limit_m_s[i] = dn
-        if math.isnan(yaw) and airborne and int(self.params["WP_YAW_BEHAVIOR"]) != 0:
+        if math.isnan(yaw) and airborne and int(params["WP_YAW_BEHAVIOR"]) != 0:
             # Default auto-yaw: face the direction of travel once moving (WP_YAW_BEHAVIOR).
-            v = self._vel()
-            if math.hypot(v[0], v[1]) > 1.0 and rate == 0.0:
-                yaw = math.atan2(v[1], v[0])
+            vn, ve, _ = self._vel().tolist()
+            if math.hypot(vn, ve) > 1.0 and rate == 0.0:
+                yaw = math.atan2(ve, vn)
         tg.yaw_rad[i] = yaw
         tg.yaw_rate_rad_s[i] = rate
 
@@ -268,13 +275,13 @@ class FlightModes:
         timed_out = self.now_us - g.update_us > timeout_us
         if g.speed_xy_m_s is not None:
             speed = g.speed_xy_m_s
-        nan3 = np.full(3, np.nan)
+        nan3 = _NAN3  # only ever copied into the target row
         if g.submode == GuidedSubmode.VEL:
-            return (np.zeros(3) if timed_out else g.vel_ned_m_s), nan3, g.yaw_rad, \
+            return (_ZERO3 if timed_out else g.vel_ned_m_s), nan3, g.yaw_rad, \
                 g.yaw_rate_rad_s, speed
         if g.submode == GuidedSubmode.ACCEL:
             if timed_out:
-                return np.zeros(3), nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
+                return _ZERO3, nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
             g.vel_ned_m_s = g.vel_ned_m_s + g.acc_ned_m_s2 * 0.1
             g.vel_ned_m_s = np.clip(g.vel_ned_m_s, -30.0, 30.0)
             return g.vel_ned_m_s, nan3, g.yaw_rad, g.yaw_rate_rad_s, speed

@@ -29,6 +29,8 @@ SWITCH_DEBOUNCE_US = 200_000
 #: Upper bounds (PWM, exclusive) of switch positions 0..4 (read_6pos_switch); above is 5.
 _SIX_POS_EDGES = (1231, 1361, 1491, 1621, 1750)
 UINT16_MAX = 0xFFFF
+#: SIM_RCIN<n> parameter names by channel number (index 0 unused).
+_RCIN_NAMES = tuple(f"SIM_RCIN{c}" for c in range(len(SITL_RC_DEFAULTS) + 1))
 
 
 def six_pos_position(pwm: int) -> int | None:
@@ -61,7 +63,7 @@ class RcInput:
         if ov is not None and _override_valid(ov[1], params, now_us):
             return ov[0]
         if 1 <= channel <= len(SITL_RC_DEFAULTS):
-            return int(params.get(f"SIM_RCIN{channel}", SITL_RC_DEFAULTS[channel - 1]))
+            return int(params.get(_RCIN_NAMES[channel], SITL_RC_DEFAULTS[channel - 1]))
         return 0
 
     def all_pwm(self, params, now_us: int, count: int = 8) -> list[int]:
