@@ -360,6 +360,17 @@ class SitlRun:
             return {}
         return dict(zip(ids, self._readiness.events([self.nodes[i].client.link for i in ids])))
 
+    def _node_events(self, ids: list[int]) -> dict[int, tuple]:
+        """Readiness of all three links of nodes ``ids`` (:meth:`PlannerNode.pump`'s ``events``), one poll().
+
+        Taken before a phase loops over the nodes: what one node does in its phase (sending to the
+        world's servers or to its autopilot) never makes another node's links readable.
+        """
+        if not ids:
+            return {}
+        ev = self._readiness.events([link for i in ids for link in self.nodes[i].links])
+        return {i: tuple(ev[3 * k:3 * k + 3]) for k, i in enumerate(ids)}
+
     def _lose(self, i: int, why: str) -> None:
         """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
         self.events.append(f"step {self._t}: UAV {i} lost: {why}")
@@ -376,13 +387,13 @@ class SitlRun:
             self._lose(i, f"link closed ({exc})")
             return None
 
-    def _pump_and_resend(self, i: int) -> None:
-        self.nodes[i].pump()
+    def _pump_and_resend(self, i: int, events: tuple | None = None) -> None:
+        self.nodes[i].pump(events)
         if self.nodes[i].last_decision is not None:
             self.nodes[i].service_setpoint(self.now())
 
-    def _decide(self, i: int, t: int, now_mission: float) -> None:
-        self.nodes[i].decide_phase(t, now_mission, self.now())
+    def _decide(self, i: int, t: int, now_mission: float, events: tuple | None = None) -> None:
+        self.nodes[i].decide_phase(t, now_mission, self.now(), events)
         if (t % max(1, int(round(1.0 / self.dt)))) == 0:
             self.nodes[i].client.send_heartbeat()
 
@@ -403,8 +414,9 @@ class SitlRun:
         ext: list[int] = []
         if r is not None and r.live:
             ext, t_ms = r.send(sorted(r.live), "view", t)
+        events = self._node_events(live)
         for i in live:
-            self._guard(i, self.nodes[i].view_phase, t, now_mission)
+            self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
         live = self.live_nodes()
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
@@ -413,8 +425,9 @@ class SitlRun:
                          (ground.position_m, self.sc.network.ground_link_range_m))
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
+        events = self._node_events(live)
         for i in live:
-            self._guard(i, self._decide, i, t, now_mission)
+            self._guard(i, self._decide, i, t, now_mission, events[i])
         live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
@@ -428,8 +441,10 @@ class SitlRun:
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
-                for i in self.live_nodes():
-                    self._guard(i, self._pump_and_resend, i)
+                live = self.live_nodes()
+                events = self._node_events(live)
+                for i in live:
+                    self._guard(i, self._pump_and_resend, i, events[i])
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
         live = self.live_nodes()

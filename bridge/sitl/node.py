@@ -86,9 +86,18 @@ class PlannerNode:
         self.radio.send(codec.heartbeat_gcs())
 
     # -- reading -------------------------------------------------------------------------------
-    def pump(self) -> None:
-        """Read all three links and sort what arrived (a link with nothing waiting is not read)."""
-        ev_client, ev_ground, ev_radio = self._readiness.events((self.client.link, self.ground, self.radio))
+    @property
+    def links(self) -> tuple[MavLink, MavLink, MavLink]:
+        """The autopilot, ground and radio links, in :meth:`pump`'s order."""
+        return self.client.link, self.ground, self.radio
+
+    def pump(self, events: tuple | None = None) -> None:
+        """Read all three links and sort what arrived (a link with nothing waiting is not read).
+
+        ``events``: :class:`~bridge.sitl.link.Readiness` of :attr:`links` taken since anything
+        last arrived (the engine polls every node's links at once); None: poll them here.
+        """
+        ev_client, ev_ground, ev_radio = self._readiness.events(self.links) if events is None else events
         self.client.pump(ev_client)
         self.pump_ground(ev_ground)
         self.pump_radio(ev_radio)
@@ -141,9 +150,9 @@ class PlannerNode:
                 velocity_xy_m_s=np.array([m.vx, m.vy], dtype=np.float64), coverage=self._cov.pop(key),
                 time_s=t_ms / 1000.0, payload=decode_payload(self._pic_in.pop(src, t_ms), self.origin)))
 
-    def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str) -> None:
-        """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump."""
-        self.pump()
+    def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str, events: tuple | None = None) -> None:
+        """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump (``events``: see pump)."""
+        self.pump(events)
         if not self.cfg.lockstep:
             return
         deadline = time.monotonic() + self.cfg.marker_timeout_s
@@ -154,10 +163,10 @@ class PlannerNode:
             self.pump()
 
     # -- phases --------------------------------------------------------------------------------
-    def view_phase(self, step: int, time_s: float) -> LocalView:
-        """Tracks and view for step ``step``; sends the broadcast to the radio."""
+    def view_phase(self, step: int, time_s: float, events: tuple | None = None) -> LocalView:
+        """Tracks and view for step ``step``; sends the broadcast to the radio (``events``: see pump)."""
         t_ms = int(round(time_s * 1000.0))
-        self._wait_for(lambda: self._ground_marker_ms >= t_ms, self.ground, f"ground marker {t_ms} ms")
+        self._wait_for(lambda: self._ground_marker_ms >= t_ms, self.ground, f"ground marker {t_ms} ms", events)
         msgs, self._adsb = self._adsb, []
         reports = []
         if msgs:
@@ -178,10 +187,11 @@ class PlannerNode:
         # the radio link's own encoder carries this node's identity (sysid uav_id + 1)
         return self.radio._enc  # noqa: SLF001 - same module family, one encoder per link
 
-    def decide_phase(self, step: int, time_s: float, now_s: float) -> Decision:
-        """Decision for step ``step`` from the view and the broadcasts delivered; sends the setpoint."""
+    def decide_phase(self, step: int, time_s: float, now_s: float, events: tuple | None = None) -> Decision:
+        """Decision for step ``step`` from the view and the broadcasts delivered; sends the setpoint
+        (``events``: see pump)."""
         t_ms = int(round(time_s * 1000.0))
-        self._wait_for(lambda: self._radio_marker_ms >= t_ms, self.radio, f"radio marker {t_ms} ms")
+        self._wait_for(lambda: self._radio_marker_ms >= t_ms, self.radio, f"radio marker {t_ms} ms", events)
         received, self._radio_ready = self._radio_ready, []
         received = [b for b in received if b.time_s <= time_s + 1e-9]
         received.sort(key=lambda b: (b.time_s, b.uav_id))
