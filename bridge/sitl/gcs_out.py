@@ -55,6 +55,10 @@ class _Tap:
             self._tlog.write(frame, time_s)
         self._fwd.forward(frame)
 
+    def write_all(self, frames: list[bytes], time_s: float) -> None:
+        for frame in frames:
+            self.write(frame, time_s)
+
     def flush(self) -> None:
         if self._tlog is not None:
             self._tlog.flush()

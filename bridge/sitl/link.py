@@ -407,9 +407,7 @@ class MavLink:
             sign = self.signing.sign
             frames = [sign(f) for f in frames]
         if self.tlog is not None:
-            now = self._clock()
-            for f in frames:
-                self.tlog.write(f, now)
+            _log_all(self.tlog, frames, self._clock())
         self._write(list(frames))
 
     def _write(self, frames: list[bytes]) -> None:
@@ -463,13 +461,13 @@ class MavLink:
         msgs = self._dec.feed(data)
         self.codec_s += time.perf_counter() - t0
         if self.tlog is not None and msgs:
-            now = self._clock()
+            frames: list[bytes] = []
             for m in msgs:
                 if isinstance(m, codec.AdsbBatch):
-                    for f in m.frames:
-                        self.tlog.write(f, now)
+                    frames += m.frames
                 else:
-                    self.tlog.write(bytes(m.get_msgbuf()), now)
+                    frames.append(bytes(m.get_msgbuf()))
+            _log_all(self.tlog, frames, self._clock())
         return msgs
 
     def close(self) -> None:
@@ -478,6 +476,16 @@ class MavLink:
         self.closed = True
         if self.tlog is not None:
             self.tlog.flush()
+
+
+def _log_all(tlog, frames: list[bytes], time_s: float) -> None:
+    """Log ``frames`` at ``time_s``: one write_all() on a TlogWriter, else frame by frame."""
+    write_all = getattr(tlog, "write_all", None)
+    if write_all is not None:
+        write_all(frames, time_s)
+    else:
+        for f in frames:
+            tlog.write(f, time_s)
 
 
 def _is_loopback(host: str) -> bool:

@@ -36,6 +36,14 @@ class TlogWriter:
         self._fh.write(frame)
         self.frames += 1
 
+    def write_all(self, frames: list[bytes], time_s: float) -> None:
+        """Log several complete frames, all at ``time_s`` (one record each, as :meth:`write` would)."""
+        if self._fh.closed or not frames:
+            return
+        head = _HEADER.pack(self._epoch_us + int(round(time_s * 1e6)))
+        self._fh.write(head + head.join(frames))
+        self.frames += len(frames)
+
     def flush(self) -> None:
         """Push buffered frames to the file (called on shutdown and on faults)."""
         if not self._fh.closed:
