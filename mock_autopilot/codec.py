@@ -418,8 +418,74 @@ def new_parser() -> mavlink2.MAVLink:
     return mav
 
 
+def _fast_decode_spec(cls) -> tuple:
+    """(class, payload unpacker, crc_extra, wire -> constructor order, char positions) of ``cls``."""
+    types = dict(zip(cls.fieldnames, cls.fieldtypes))
+    assert sum(cls.lengths) == len(cls.lengths), cls.msgname  # no arrays: pymavlink's simple path
+    chars = tuple(k for k, name in enumerate(cls.fieldnames) if types[name] == "char")
+    return cls, cls.unpacker, cls.crc_extra, tuple(cls.orders), chars
+
+
+#: What a GCS sends a vehicle most (setpoints, heartbeats, commands): decoded here when a whole
+#: read is nothing but such unsigned MAVLink 2 frames, into the very message objects pymavlink's
+#: parser makes (tests/sitl/test_fast_codec.py); anything else goes through pymavlink's parser.
+_FAST_DECODE = {c.id: _fast_decode_spec(c) for c in (
+    mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_set_position_target_local_ned_message,
+    mavlink2.MAVLink_set_position_target_global_int_message, mavlink2.MAVLink_command_long_message,
+    mavlink2.MAVLink_command_int_message, mavlink2.MAVLink_rc_channels_override_message)}
+
+
+def _parse_fast(parser: mavlink2.MAVLink, data: bytes) -> list | None:
+    """``parser.parse_buffer(data)``'s messages when ``data`` is whole :data:`_FAST_DECODE` frames
+    and the parser holds nothing; None (nothing done) otherwise."""
+    if parser.buf_len() or parser.callback is not None or parser.signing.secret_key is not None:
+        return None
+    n = len(data)
+    frames = []
+    i = 0
+    while i < n:
+        if n - i < 12 or data[i] != 0xFD or data[i + 2]:
+            return None  # MAVLink 1, signed or unknown flags, or a cut frame: pymavlink's parser
+        ln = data[i + 1]
+        end = i + 12 + ln
+        spec = _FAST_DECODE.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+        if end > n or spec is None or ln > spec[1].size:
+            return None
+        crc = data[end - 2] | (data[end - 1] << 8)
+        if mcrf4xx(bytes((spec[2],)), mcrf4xx(data[i + 1:end - 2])) != crc:
+            return None
+        frames.append((spec, i, end, crc))
+        i = end
+    out = []
+    for (cls, unpacker, _, orders, chars), i, end, crc in frames:
+        buf = bytearray(data[i:end])
+        payload = bytes(buf[10:-2])
+        if len(payload) < unpacker.size:
+            payload += bytes(unpacker.size - len(payload))
+        t = unpacker.unpack(payload)
+        values = [t[o] for o in orders]
+        for k in chars:
+            values[k] = values[k].rstrip(b"\x00")
+        m = cls(*values)
+        m._signed = False
+        m._msgbuf = buf
+        m._payload = buf[6:-2]  # sic: what pymavlink's decode stores for MAVLink 2 too
+        m._crc = crc
+        m._header = mavlink2.MAVLink_header(cls.id, 0, buf[3], buf[1], buf[4], buf[5], buf[6])
+        out.append(m)
+    # the parser's state after parse_buffer() of the same bytes
+    parser.total_bytes_received += n
+    parser.total_packets_received += len(out)
+    parser.expected_length = mavlink2.HEADER_LEN_V2 + 2
+    parser.have_prefix_error = False
+    return out
+
+
 def parse(parser: mavlink2.MAVLink, data: bytes) -> list[mavlink2.MAVLink_message]:
     """Every complete, valid message in ``data`` (bad CRC, unknown ids and junk dropped)."""
+    fast = _parse_fast(parser, data) if data else None
+    if fast is not None:
+        return fast
     try:
         msgs = parser.parse_buffer(data) or []
     except Exception:  # pymavlink raises on some malformed input even in robust mode

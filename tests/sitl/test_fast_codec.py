@@ -87,3 +87,53 @@ def test_signing_encoders_still_sign():
     s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = bytes(range(32)), True, 0, 1000
     frame = packer.heartbeat(81, 4, 4)
     assert frame[2] & 1 and len(frame) == 12 + frame[1] + 13
+
+
+def _msg_state(m) -> tuple:
+    return (type(m), m.get_msgId(), m.get_srcSystem(), m.get_srcComponent(), m.get_seq(), m.get_crc(),
+            bytes(m.get_msgbuf()), bytes(m.get_payload()), m.get_signed(), type(m.get_msgbuf()),
+            type(m.get_payload()), repr(m.to_dict()), m._header.incompat_flags, m._header.compat_flags,  # noqa: SLF001
+            m._header.mlen)  # noqa: SLF001
+
+
+def _parser_state(p) -> tuple:
+    return (p.total_bytes_received, p.total_packets_received, p.total_receive_errors, p.expected_length,
+            p.have_prefix_error, p.buf_len())
+
+
+def test_mock_parse_gives_pymavlinks_messages():
+    """Reads of whole fast-type frames decode to pymavlink's very objects; anything else (junk, a
+    cut frame, another type, MAVLink 1) falls back to pymavlink for the whole read."""
+    rng = random.Random(5)
+    classes = [spec[0] for spec in mock_codec._FAST_DECODE.values()]  # noqa: SLF001
+    senders = [mavlink.MAVLink(None, srcSystem=s, srcComponent=c) for s, c in ((255, 190), (1, 1), (42, 7))]
+    fast = mock_codec.new_parser()
+    ref = mock_codec.new_parser()
+    fast_used = 0
+    for k in range(1500):
+        data = b""
+        for _ in range(rng.randrange(1, 5)):
+            enc = rng.choice(senders)
+            msg = _random_message(rng.choice(classes), rng, all_zero=rng.random() < 0.05)
+            data += bytes(msg.pack(enc))
+            enc.seq = (enc.seq + 1) % 256
+        r = rng.random()
+        if r < 0.05:
+            data = data[:-3]  # a cut frame: the rest comes with the next read
+        elif r < 0.1:
+            data = data[:5] + bytes([data[5] ^ 0xFF]) + data[6:]  # bad CRC
+        elif r < 0.15:
+            data += bytes(mavlink.MAVLink_attitude_message(1, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0).pack(senders[0]))
+        elif r < 0.2:
+            data = b"\x00junk" + data
+        elif r < 0.25:
+            data += bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(senders[0], force_mavlink1=True))
+        fast_used += mock_codec._parse_fast(mock_codec.new_parser(), data) is not None  # noqa: SLF001
+        got = mock_codec.parse(fast, data)
+        try:
+            want = [m for m in (ref.parse_buffer(data) or []) if not isinstance(m, mavlink.MAVLink_bad_data)]
+        except Exception:  # noqa: BLE001 - as mock_codec.parse
+            want = []
+        assert [_msg_state(m) for m in got] == [_msg_state(m) for m in want], k
+        assert _parser_state(fast) == _parser_state(ref), k
+    assert fast_used > 1000
