@@ -376,13 +376,14 @@ class LiteMessage:
 
 
 def _lite_spec(cls) -> tuple:
-    """(name, unpacker, crc_extra byte, wire-order field names, fieldnames, float names, char names)."""
+    """(name, unpacker, crc_extra byte, wire-order field names, fieldnames, wire positions of the
+    float fields, of the char fields)."""
     wire = cls.ordered_fieldnames
     types = dict(zip(cls.fieldnames, cls.fieldtypes))
     assert all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
     return (cls.msgname, cls.unpacker, bytes([cls.crc_extra]), tuple(wire), tuple(cls.fieldnames),
-            frozenset(n for n in wire if types[n] in ("float", "double")),
-            frozenset(n for n in wire if types[n] == "char"))
+            tuple(j for j, n in enumerate(wire) if types[n] in ("float", "double")),
+            tuple(j for j, n in enumerate(wire) if types[n] == "char"))
 
 
 #: Types decoded by :class:`LiteMessage` (no arrays but strings): the radio's and the streams' bulk.
@@ -408,14 +409,16 @@ def _lite_decode(spec: tuple, frame: bytes, ln: int):
         payload += bytes(size - ln)
     elif ln > size:
         payload = payload[:size]
+    values = unpacker.unpack(payload)
+    isfinite = math.isfinite
+    for j in floats:
+        if not isfinite(values[j]):
+            return _NON_FINITE
     m = LiteMessage(name, fieldnames, frame[5], frame[6], frame)
     d = m.__dict__
-    for k, v in zip(wire, unpacker.unpack(payload)):
-        if k in chars:
-            v = v.rstrip(b"\x00").split(b"\x00", 1)[0].decode("ascii", errors="replace")
-        elif k in floats and not math.isfinite(v):
-            return _NON_FINITE
-        d[k] = v
+    d.update(zip(wire, values))
+    for j in chars:
+        d[wire[j]] = values[j].rstrip(b"\x00").split(b"\x00", 1)[0].decode("ascii", errors="replace")
     return m
 
 
@@ -448,8 +451,8 @@ class FastDecoder:
         signatures are required) are dropped, the rest take the same fast paths as unsigned ones.
         Unsigned links pay one ``is None`` test per frame.
         """
-        buf = self._buf
-        buf += data
+        self._buf += data
+        buf = bytes(self._buf)  # one immutable copy: every frame below is a slice of it
         out: list = []
         n = len(buf)
         i = 0
@@ -472,7 +475,7 @@ class FastDecoder:
                     break
                 msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
                 if sig is not None:
-                    frame = bytes(buf[i:end])
+                    frame = buf[i:end]
                     if not _signing.crc_ok(frame):  # garbage or bad CRC: resync one byte on
                         self.dropped += 1
                         i += 1
@@ -483,26 +486,26 @@ class FastDecoder:
                         continue
                     signed = 0  # authentic (or allowed): the fast paths below handle the trailer
                 if msgid == _ADSB_ID and not signed:
-                    body_end = i + 10 + ln
-                    if crc(bytes(buf[i + 1:body_end]) + _ADSB_CRC_EXTRA) != (buf[body_end] | (buf[body_end + 1] << 8)) \
+                    frame = buf[i:end]
+                    body_end = 10 + ln
+                    if crc(_ADSB_CRC_EXTRA, crc(frame[1:body_end])) != (frame[body_end] | (frame[body_end + 1] << 8)) \
                             or ln > _ADSB_LEN:
                         self.dropped += 1
                         i += 1
                         continue
-                    src = buf[i + 5]
+                    src = frame[5]
                     if batch is None or batch.src_system != src:
                         batch = AdsbBatch(src)
                         out.append(batch)
-                    frame = bytes(buf[i:end])
                     batch.frames.append(frame)
-                    payload = frame[10:10 + ln]
+                    payload = frame[10:body_end]
                     batch.payloads.append(payload + _ZEROS[ln:] if ln < _ADSB_LEN else payload)
                     i = end
                     continue
                 spec = _LITE.get(msgid)
                 if spec is not None and not signed:
                     batch = None
-                    m = _lite_decode(spec, bytes(buf[i:end]), ln)
+                    m = _lite_decode(spec, buf[i:end], ln)
                     if m is None:  # bad CRC: resync one byte on
                         self.dropped += 1
                         i += 1
@@ -541,7 +544,7 @@ class FastDecoder:
                 self.dropped += 1
                 continue
             out.append(m)
-        del buf[:i]
+        del self._buf[:i]
         return out
 
 
