@@ -12,6 +12,7 @@ standard MAVLink 2 (stock pymavlink decodes every frame we send; tests check bot
 from __future__ import annotations
 
 import math
+import struct
 from operator import attrgetter
 
 import numpy as np
@@ -155,17 +156,18 @@ _ADSB_TAIL = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
 _ADSB_PACK_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message, text_as_bytes=False)
 _DIGITS = 10 ** np.arange(6, -1, -1, dtype=np.int64)
 _ADSB_PREFIX: dict[tuple[int, int], list[tuple[bytes, int]]] = {}
+_CRC16 = struct.Struct("<H")  # a frame's CRC as it goes on the wire
 
 
 def _adsb_prefixes(sysid: int, compid: int) -> list[tuple[bytes, int]]:
-    """Per sequence number: the v2 header after the magic byte, and its running CRC."""
+    """Per sequence number: the v2 header (magic included), and the running CRC of all but the magic."""
     key = (sysid & 0xFF, compid & 0xFF)
     pre = _ADSB_PREFIX.get(key)
     if pre is None:
         pre = []
         for seq in range(256):
             h = bytes([_ADSB_PACK_DTYPE.itemsize, 0, 0, seq, key[0], key[1], 246, 0, 0])
-            pre.append((h, mcrf4xx(h)))
+            pre.append((b"\xfd" + h, mcrf4xx(h)))
         _ADSB_PREFIX[key] = pre
     return pre
 
@@ -203,13 +205,13 @@ def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
     pre = _adsb_prefixes(enc.srcSystem, enc.srcComponent)
     tail = _ADSB_TAIL
     crc = mcrf4xx
+    crc_bytes = _CRC16.pack
     seq = enc.seq
     out = []
     for k in range(0, n * size, size):
         payload = raw[k:k + size]
-        h, c0 = pre[seq]
-        c = crc(tail, crc(payload, c0))
-        out.append(b"\xfd" + h + payload + bytes((c & 0xFF, c >> 8)))
+        head, c0 = pre[seq]
+        out.append(head + payload + crc_bytes(crc(tail, crc(payload, c0))))
         seq = (seq + 1) & 0xFF
     enc.seq = seq
     return out
