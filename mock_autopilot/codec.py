@@ -95,7 +95,8 @@ def heading_cdeg(yaw_rad: float) -> int:
 
 
 def _fast_pack_spec(cls) -> tuple:
-    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid) of ``cls``."""
+    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid, wire order as
+    positions of the constructor's arguments) of ``cls``."""
     wire = cls.ordered_fieldnames
     types = dict(zip(cls.fieldnames, cls.fieldtypes))
     # scalars and char strings only: pymavlink's pack passes exactly these attributes in this order
@@ -103,7 +104,8 @@ def _fast_pack_spec(cls) -> tuple:
     assert len(wire) > 1 and all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
     attrs = [f"_{k}_raw" if types[k] == "char" else k for k in wire]
     return (cls.unpacker.pack, attrgetter(*attrs), bytes([cls.crc_extra]),
-            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)))
+            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)),
+            tuple(cls.fieldnames.index(k) for k in wire))
 
 
 #: Stream and reply messages framed here without pymavlink's per-frame objects, byte for byte as
@@ -150,79 +152,92 @@ class Packer:
         spec = _FAST_PACK.get(type(msg))
         if spec is None or mav.signing.sign_outgoing:
             data = bytes(msg.pack(mav))
-        else:  # pymavlink's MAVLink 2 framing (trailing zeros cut to one byte, crc_extra), unsigned
-            pack_payload, fields, extra, msgid = spec
-            payload = pack_payload(*fields(msg))
-            body = payload.rstrip(b"\x00") or payload[:1]
-            head = bytes((len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent)) + msgid
-            c = mcrf4xx(extra, mcrf4xx(head + body))
-            data = b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
+        else:
+            data = self._frame(spec, spec[1](msg))
         mav.seq = (mav.seq + 1) % 256
         return data
+
+    def fields(self, cls, *args) -> bytes:
+        """``pack(cls(*args))`` without building the message object when ``cls`` can be framed here."""
+        spec = _FAST_PACK.get(cls)
+        if spec is None or self.mav.signing.sign_outgoing:
+            return self.pack(cls(*args))
+        data = self._frame(spec, [args[k] for k in spec[4]])
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return data
+
+    def _frame(self, spec: tuple, wire_values) -> bytes:
+        """pymavlink's unsigned MAVLink 2 framing: trailing zeros cut to one byte, crc_extra."""
+        mav = self.mav
+        payload = spec[0](*wire_values)
+        body = payload.rstrip(b"\x00") or payload[:1]
+        head = bytes((len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent)) + spec[3]
+        c = mcrf4xx(spec[2], mcrf4xx(head + body))
+        return b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
 
     # ---- identity and status -------------------------------------------------------------
 
     def heartbeat(self, base_mode: int, custom_mode: int, system_status: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_heartbeat_message(
+        return self.fields(mavlink2.MAVLink_heartbeat_message,
             mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
-            base_mode, custom_mode, system_status, 3))
+            base_mode, custom_mode, system_status, 3)
 
     def autopilot_version(self, sysid: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_autopilot_version_message(
+        return self.fields(mavlink2.MAVLink_autopilot_version_message,
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
-            0, 0, sysid, [0] * 18))
+            0, 0, sysid, [0] * 18)
 
     def statustext(self, severity: int, text: str) -> bytes:
         """STATUSTEXT; longer than 50 chars goes in chunks sharing a non-zero id (MAVLink 2)."""
         raw = text.encode("ascii", "replace")[:250]
         if len(raw) <= 50:
-            return self.pack(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+            return self.fields(mavlink2.MAVLink_statustext_message, severity, raw, 0, 0)
         self._text_id = self._text_id % 0xFFFF + 1
         chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
-        return b"".join(self.pack(mavlink2.MAVLink_statustext_message(severity, c, self._text_id, n))
+        return b"".join(self.fields(mavlink2.MAVLink_statustext_message, severity, c, self._text_id, n)
                         for n, c in enumerate(chunks))
 
     def sys_status(self, present: int, enabled: int, health: int, load_permille: int,
                    voltage_v: float, current_a: float, remaining_pct: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_sys_status_message(
+        return self.fields(mavlink2.MAVLink_sys_status_message,
             present, enabled, health, load_permille, _i(voltage_v * 1000.0, 0, UINT16_MAX - 1),
             _i(current_a * 100.0, -1, INT16_MAX), _i(remaining_pct, -1, 100), 0, 0, 0, 0, 0, 0,
-            0, 0, 0))
+            0, 0, 0)
 
     def battery_status(self, voltage_v: float, current_a: float, consumed_mah: float,
                        energy_hj: float, remaining_pct: int) -> bytes:
         volts = [_i(voltage_v * 1000.0, 0, UINT16_MAX - 1)] + [UINT16_MAX] * 9
-        return self.pack(mavlink2.MAVLink_battery_status_message(
+        return self.fields(mavlink2.MAVLink_battery_status_message,
             0, mavlink2.MAV_BATTERY_FUNCTION_UNKNOWN, mavlink2.MAV_BATTERY_TYPE_UNKNOWN,
             INT16_MAX, volts, _i(current_a * 100.0, -1, INT16_MAX),
             _i(consumed_mah, -1, 2**31 - 1), _i(energy_hj, -1, 2**31 - 1),
-            _i(remaining_pct, -1, 100), 0, 0, [0] * 4, 0, 0))
+            _i(remaining_pct, -1, 100), 0, 0, [0] * 4, 0, 0)
 
     def gps_raw_int(self, time_us: int, fix_type: int, origin: GeoOrigin, north_m: float,
                     east_m: float, alt_amsl_m: float, ground_speed_m_s: float,
                     course_rad: float, satellites: int) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, north_m, east_m)
         cog = heading_cdeg(course_rad) if ground_speed_m_s > 0.2 else 0
-        return self.pack(mavlink2.MAVLink_gps_raw_int_message(
+        return self.fields(mavlink2.MAVLink_gps_raw_int_message,
             time_us, fix_type, lat, lon, _i(alt_amsl_m * 1000.0, -2**31, 2**31 - 1), 121, 200,
             _i(ground_speed_m_s * 100.0, 0, UINT16_MAX - 1), cog, satellites,
-            _i(alt_amsl_m * 1000.0, -2**31, 2**31 - 1), 300, 400, 150, 0, 0))
+            _i(alt_amsl_m * 1000.0, -2**31, 2**31 - 1), 300, 400, 150, 0, 0)
 
     def command_ack(self, command: int, result: int, target_system: int,
                     target_component: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_command_ack_message(
-            command & 0xFFFF, result, 0, 0, target_system & 0xFF, target_component & 0xFF))
+        return self.fields(mavlink2.MAVLink_command_ack_message,
+            command & 0xFFFF, result, 0, 0, target_system & 0xFF, target_component & 0xFF)
 
     def param_value(self, name: str, value: float, ptype: int, count: int, index: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_param_value_message(
-            name.encode("ascii"), _f(value), ptype, count, index & 0xFFFF))
+        return self.fields(mavlink2.MAVLink_param_value_message,
+            name.encode("ascii"), _f(value), ptype, count, index & 0xFFFF)
 
     def message_interval(self, msg_id: int, interval_us: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_message_interval_message(
-            msg_id & 0xFFFF, _i(interval_us, -2**31, 2**31 - 1)))
+        return self.fields(mavlink2.MAVLink_message_interval_message,
+            msg_id & 0xFFFF, _i(interval_us, -2**31, 2**31 - 1))
 
     def timesync(self, tc1_ns: int, ts1_ns: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_timesync_message(int(tc1_ns), int(ts1_ns)))
+        return self.fields(mavlink2.MAVLink_timesync_message, int(tc1_ns), int(ts1_ns))
 
     def ftp_nak(self, request_payload: bytes, error: int, errno: int | None,
                 target_system: int, target_component: int) -> bytes:
@@ -241,79 +256,79 @@ class Packer:
         head = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, opcode, len(data),
                            req_opcode, 0, 0, offset)
         payload = list((head + data).ljust(251, b"\0"))
-        return self.pack(mavlink2.MAVLink_file_transfer_protocol_message(0, ts & 0xFF, tc & 0xFF,
-                                                                          payload))
+        return self.fields(mavlink2.MAVLink_file_transfer_protocol_message, 0, ts & 0xFF, tc & 0xFF,
+                                                                          payload)
 
     # ---- position and attitude -----------------------------------------------------------
 
     def local_position_ned(self, time_boot_ms: int, pos_ned_m: np.ndarray,
                            vel_ned_m_s: np.ndarray) -> bytes:
-        return self.pack(mavlink2.MAVLink_local_position_ned_message(
+        return self.fields(mavlink2.MAVLink_local_position_ned_message,
             time_boot_ms, _f(pos_ned_m[0]), _f(pos_ned_m[1]), _f(pos_ned_m[2]),
-            _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2])))
+            _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2]))
 
     def global_position_int(self, time_boot_ms: int, origin: GeoOrigin, pos_ned_m: np.ndarray,
                             vel_ned_m_s: np.ndarray, home_alt_amsl_m: float,
                             yaw_rad: float) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
         alt_amsl = origin.alt_m - float(pos_ned_m[2])
-        return self.pack(mavlink2.MAVLink_global_position_int_message(
+        return self.fields(mavlink2.MAVLink_global_position_int_message,
             time_boot_ms, lat, lon, _i(alt_amsl * 1000.0, -2**31, 2**31 - 1),
             _i((alt_amsl - home_alt_amsl_m) * 1000.0, -2**31, 2**31 - 1),
             _i(vel_ned_m_s[0] * 100.0, -32768, 32767), _i(vel_ned_m_s[1] * 100.0, -32768, 32767),
-            _i(vel_ned_m_s[2] * 100.0, -32768, 32767), heading_cdeg(yaw_rad)))
+            _i(vel_ned_m_s[2] * 100.0, -32768, 32767), heading_cdeg(yaw_rad))
 
     def attitude(self, time_boot_ms: int, roll_rad: float, pitch_rad: float, yaw_rad: float,
                  yaw_rate_rad_s: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_attitude_message(
+        return self.fields(mavlink2.MAVLink_attitude_message,
             time_boot_ms, _f(roll_rad), _f(pitch_rad), _f(yaw_rad), 0.0, 0.0,
-            _f(yaw_rate_rad_s)))
+            _f(yaw_rate_rad_s))
 
     def vfr_hud(self, ground_speed_m_s: float, yaw_rad: float, throttle_pct: int,
                 alt_amsl_m: float, climb_m_s: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_vfr_hud_message(
+        return self.fields(mavlink2.MAVLink_vfr_hud_message,
             _f(ground_speed_m_s), _f(ground_speed_m_s), heading_cdeg(yaw_rad) // 100,
-            _i(throttle_pct, 0, 100), _f(alt_amsl_m), _f(climb_m_s)))
+            _i(throttle_pct, 0, 100), _f(alt_amsl_m), _f(climb_m_s))
 
     def extended_sys_state(self, landed_state: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_extended_sys_state_message(0, landed_state))
+        return self.fields(mavlink2.MAVLink_extended_sys_state_message, 0, landed_state)
 
     def system_time(self, unix_us: int, time_boot_ms: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_system_time_message(unix_us, time_boot_ms))
+        return self.fields(mavlink2.MAVLink_system_time_message, unix_us, time_boot_ms)
 
     def home_position(self, origin: GeoOrigin, home_ned_m: np.ndarray, home_alt_amsl_m: float,
                       time_us: int) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(home_ned_m[0]), float(home_ned_m[1]))
-        return self.pack(mavlink2.MAVLink_home_position_message(
+        return self.fields(mavlink2.MAVLink_home_position_message,
             lat, lon, _i(home_alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
             _f(home_ned_m[0]), _f(home_ned_m[1]), _f(home_ned_m[2]), [math.nan] * 4,
-            0.0, 0.0, 0.0, time_us))
+            0.0, 0.0, 0.0, time_us)
         # q is NaN: ArduPilot 4.7 sends no home orientation (measured on SITL).
 
     def gps_global_origin(self, origin: GeoOrigin, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN: the EKF origin (degE7, mm AMSL)."""
-        return self.pack(mavlink2.MAVLink_gps_global_origin_message(
+        return self.fields(mavlink2.MAVLink_gps_global_origin_message,
             origin.lat_e7, origin.lon_e7, _i(origin.alt_m * 1000.0, -2**31, 2**31 - 1),
-            int(time_us)))
+            int(time_us))
 
     def global_position_int_unknown(self, time_boot_ms: int) -> bytes:
         """GLOBAL_POSITION_INT before any position: ArduPilot's never-set location, all 0."""
-        return self.pack(mavlink2.MAVLink_global_position_int_message(
-            time_boot_ms, 0, 0, 0, 0, 0, 0, 0, 0))
+        return self.fields(mavlink2.MAVLink_global_position_int_message,
+            time_boot_ms, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def gps_raw_int_no_fix(self) -> bytes:
         """GPS_RAW_INT with no GPS detected yet (measured: fix 0, zeros, eph/epv 65535)."""
-        return self.pack(mavlink2.MAVLink_gps_raw_int_message(
-            0, 0, 0, 0, 0, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+        return self.fields(mavlink2.MAVLink_gps_raw_int_message,
+            0, 0, 0, 0, 0, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def position_target_local_ned(self, time_boot_ms: int, type_mask: int, pos_ned_m: np.ndarray,
                                   vel_ned_m_s: np.ndarray, yaw_rad: float,
                                   yaw_rate_rad_s: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_position_target_local_ned_message(
+        return self.fields(mavlink2.MAVLink_position_target_local_ned_message,
             time_boot_ms, mavlink2.MAV_FRAME_LOCAL_NED, type_mask & 0xFFFF,
             _f(pos_ned_m[0]), _f(pos_ned_m[1]), _f(pos_ned_m[2]),
             _f(vel_ned_m_s[0]), _f(vel_ned_m_s[1]), _f(vel_ned_m_s[2]),
-            0.0, 0.0, 0.0, _f(yaw_rad), _f(yaw_rate_rad_s)))
+            0.0, 0.0, 0.0, _f(yaw_rad), _f(yaw_rate_rad_s))
 
 
     # ---- sensors, outputs and estimator (REQUEST_DATA_STREAM groups) ----------------------
@@ -323,35 +338,35 @@ class Packer:
         a = [_i(x * 1000.0 / GRAVITY, -32768, 32767) for x in acc_m_s2]
         g = [_i(x * 1000.0, -32768, 32767) for x in gyro_rad_s]
         mg = [_i(x * 1000.0, -32768, 32767) for x in mag_gauss]
-        return self.pack(mavlink2.MAVLink_raw_imu_message(
-            int(time_us), *a, *g, *mg, 0, _i(temp_c * 100.0, -32767, 32767)))
+        return self.fields(mavlink2.MAVLink_raw_imu_message,
+            int(time_us), *a, *g, *mg, 0, _i(temp_c * 100.0, -32767, 32767))
 
     def scaled_imu2(self, time_boot_ms: int, acc_m_s2, gyro_rad_s, mag_gauss,
                     temp_c: float) -> bytes:
         a = [_i(x * 1000.0 / GRAVITY, -32768, 32767) for x in acc_m_s2]
         g = [_i(x * 1000.0, -32768, 32767) for x in gyro_rad_s]
         mg = [_i(x * 1000.0, -32768, 32767) for x in mag_gauss]
-        return self.pack(mavlink2.MAVLink_scaled_imu2_message(
-            time_boot_ms, *a, *g, *mg, _i(temp_c * 100.0, -32767, 32767)))
+        return self.fields(mavlink2.MAVLink_scaled_imu2_message,
+            time_boot_ms, *a, *g, *mg, _i(temp_c * 100.0, -32767, 32767))
 
     def scaled_pressure(self, time_boot_ms: int, pressure_pa: float, temp_c: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_scaled_pressure_message(
-            time_boot_ms, _f(pressure_pa / 100.0), 0.0, _i(temp_c * 100.0, -32768, 32767), 0))
+        return self.fields(mavlink2.MAVLink_scaled_pressure_message,
+            time_boot_ms, _f(pressure_pa / 100.0), 0.0, _i(temp_c * 100.0, -32768, 32767), 0)
 
     def power_status(self, vcc_v: float, vservo_v: float, flags: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_power_status_message(
-            _i(vcc_v * 1000.0, 0, UINT16_MAX), _i(vservo_v * 1000.0, 0, UINT16_MAX), flags))
+        return self.fields(mavlink2.MAVLink_power_status_message,
+            _i(vcc_v * 1000.0, 0, UINT16_MAX), _i(vservo_v * 1000.0, 0, UINT16_MAX), flags)
 
     def meminfo(self, free_bytes: int) -> bytes:
-        return self.pack(mavlink2.MAVLink_meminfo_message(
-            0, min(int(free_bytes), UINT16_MAX), int(free_bytes) & 0xFFFFFFFF))
+        return self.fields(mavlink2.MAVLink_meminfo_message,
+            0, min(int(free_bytes), UINT16_MAX), int(free_bytes) & 0xFFFFFFFF)
 
     def hwstatus(self, vcc_v: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_hwstatus_message(_i(vcc_v * 1000.0, 0, UINT16_MAX), 0))
+        return self.fields(mavlink2.MAVLink_hwstatus_message, _i(vcc_v * 1000.0, 0, UINT16_MAX), 0)
 
     def mission_current(self, seq: int, total: int, state: int, in_mission_mode: bool) -> bytes:
-        return self.pack(mavlink2.MAVLink_mission_current_message(
-            seq & 0xFFFF, total & 0xFFFF, state, 1 if in_mission_mode else 0))
+        return self.fields(mavlink2.MAVLink_mission_current_message,
+            seq & 0xFFFF, total & 0xFFFF, state, 1 if in_mission_mode else 0)
 
     def nav_controller_output(self, nav_roll_rad: float, nav_pitch_rad: float,
                               nav_bearing_rad: float, target_bearing_rad: float,
@@ -359,54 +374,54 @@ class Packer:
         def deg(x: float) -> int:
             d = math.degrees(x) if math.isfinite(x) else 0.0
             return _i((d + 180.0) % 360.0 - 180.0, -180, 180)
-        return self.pack(mavlink2.MAVLink_nav_controller_output_message(
+        return self.fields(mavlink2.MAVLink_nav_controller_output_message,
             _f(math.degrees(nav_roll_rad)), _f(math.degrees(nav_pitch_rad)),
             deg(nav_bearing_rad), deg(target_bearing_rad), _i(wp_dist_m, 0, UINT16_MAX),
-            _f(alt_error_m), 0.0, 0.0))
+            _f(alt_error_m), 0.0, 0.0)
 
     def rc_channels(self, time_boot_ms: int, pwm: list[int], rssi: int) -> bytes:
         ch = [_i(x, 0, UINT16_MAX) for x in pwm[:18]] + [0] * (18 - min(len(pwm), 18))
-        return self.pack(mavlink2.MAVLink_rc_channels_message(
-            time_boot_ms, min(len(pwm), 18), *ch, rssi & 0xFF))
+        return self.fields(mavlink2.MAVLink_rc_channels_message,
+            time_boot_ms, min(len(pwm), 18), *ch, rssi & 0xFF)
 
     def servo_output_raw(self, time_us: int, pwm: list[int]) -> bytes:
         ch = [_i(x, 0, UINT16_MAX) for x in pwm[:16]] + [0] * (16 - min(len(pwm), 16))
-        return self.pack(mavlink2.MAVLink_servo_output_raw_message(
-            int(time_us) & 0xFFFFFFFF, 0, *ch))
+        return self.fields(mavlink2.MAVLink_servo_output_raw_message,
+            int(time_us) & 0xFFFFFFFF, 0, *ch)
 
     def ahrs(self, error_rp: float, error_yaw: float) -> bytes:
-        return self.pack(mavlink2.MAVLink_ahrs_message(0.0, 0.0, 0.0, 0.0, 0.0, _f(error_rp),
-                                                       _f(error_yaw)))
+        return self.fields(mavlink2.MAVLink_ahrs_message, 0.0, 0.0, 0.0, 0.0, 0.0, _f(error_rp),
+                                                       _f(error_yaw))
 
     def ahrs2(self, roll_rad: float, pitch_rad: float, yaw_rad: float, origin: GeoOrigin,
               pos_ned_m) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
-        return self.pack(mavlink2.MAVLink_ahrs2_message(
+        return self.fields(mavlink2.MAVLink_ahrs2_message,
             _f(roll_rad), _f(pitch_rad), _f(yaw_rad), _f(origin.alt_m - float(pos_ned_m[2])),
-            lat, lon))
+            lat, lon)
 
     def simstate(self, roll_rad: float, pitch_rad: float, yaw_rad: float, acc_m_s2,
                  gyro_rad_s, origin: GeoOrigin, pos_ned_m) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
-        return self.pack(mavlink2.MAVLink_simstate_message(
+        return self.fields(mavlink2.MAVLink_simstate_message,
             _f(roll_rad), _f(pitch_rad), _f(yaw_rad), *[_f(x) for x in acc_m_s2],
-            *[_f(x) for x in gyro_rad_s], lat, lon))
+            *[_f(x) for x in gyro_rad_s], lat, lon)
 
     def wind(self, from_direction_rad: float, speed_m_s: float, speed_z_m_s: float) -> bytes:
         d = math.degrees(from_direction_rad) if math.isfinite(from_direction_rad) else 0.0
-        return self.pack(mavlink2.MAVLink_wind_message(_f(d), _f(speed_m_s), _f(speed_z_m_s)))
+        return self.fields(mavlink2.MAVLink_wind_message, _f(d), _f(speed_m_s), _f(speed_z_m_s))
 
     def vibration(self, time_us: int, vib_m_s2) -> bytes:
-        return self.pack(mavlink2.MAVLink_vibration_message(
-            int(time_us), *[_f(x) for x in vib_m_s2], 0, 0, 0))
+        return self.fields(mavlink2.MAVLink_vibration_message,
+            int(time_us), *[_f(x) for x in vib_m_s2], 0, 0, 0)
 
     def terrain_report(self, origin: GeoOrigin, pos_ned_m, terrain_amsl_m: float,
                        loaded_blocks: int) -> bytes:
         lat, lon = ned_to_latlon_e7(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
         alt = origin.alt_m - float(pos_ned_m[2])
-        return self.pack(mavlink2.MAVLink_terrain_report_message(
+        return self.fields(mavlink2.MAVLink_terrain_report_message,
             lat, lon, 100, _f(terrain_amsl_m), _f(alt - terrain_amsl_m), 0,
-            int(loaded_blocks) & 0xFFFF))
+            int(loaded_blocks) & 0xFFFF)
 
 
 # ---- decoding ---------------------------------------------------------------------------

@@ -137,3 +137,15 @@ def test_mock_parse_gives_pymavlinks_messages():
         assert [_msg_state(m) for m in got] == [_msg_state(m) for m in want], k
         assert _parser_state(fast) == _parser_state(ref), k
     assert fast_used > 1000
+
+
+@pytest.mark.parametrize("cls", sorted(mock_codec._FAST_PACK, key=lambda c: c.id),  # noqa: SLF001
+                         ids=lambda c: c.msgname)
+def test_mock_fields_is_pack_of_the_message(cls):
+    """``Packer.fields(cls, *args)`` (no message object) frames exactly ``Packer.pack(cls(*args))``."""
+    rng = random.Random(cls.id + 1)
+    a, b = mock_codec.Packer(9, 1), mock_codec.Packer(9, 1)
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    for k in range(300):
+        args = [_value(rng, t, lengths[n], k == 0) for n, t in zip(cls.fieldnames, cls.fieldtypes)]
+        assert a.fields(cls, *args) == b.pack(cls(*args)), k
