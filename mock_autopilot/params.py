@@ -125,14 +125,18 @@ def coerce(spec: ParamSpec, value: float) -> float:
     return float(value)
 
 
-class ParamStore:
-    """Current values, by name; optionally persisted to a text file ("NAME VALUE" lines)."""
+class ParamStore(dict):
+    """Current values, by name; optionally persisted to a text file ("NAME VALUE" lines).
+
+    A dict of every parameter's value (``store[name]`` and ``get`` are the dict's own, so the
+    autopilot's many reads per tick cost no Python call); change values only with :meth:`set`.
+    """
 
     def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None,
                  defaults: dict[str, float] | None = None):
         """``defaults`` replace the table's defaults (a boot profile's timings); ``overrides``
         (file values, --set) go on top."""
-        self._values = {s.name: float(s.default) for s in SPECS}
+        super().__init__((s.name, float(s.default)) for s in SPECS)
         for name, value in (defaults or {}).items():
             self.set(name, value, save=False)
         self.path = path
@@ -142,24 +146,24 @@ class ParamStore:
         for name, value in (overrides or {}).items():
             self.set(name, value, save=False)
 
-    def __getitem__(self, name: str) -> float:
-        return self._values[name]
-
     def get(self, name: str, default: float = 0.0) -> float:
-        return self._values.get(name, default)
+        return dict.get(self, name, default)
+
+    def __setitem__(self, name: str, value: float) -> None:
+        raise TypeError("parameters change through ParamStore.set() (type coercion, saving)")
 
     def __len__(self) -> int:
         return len(SPECS)
 
     def as_dict(self) -> dict[str, float]:
-        return dict(self._values)
+        return dict(self)
 
     def by_index(self, index: int) -> tuple[ParamSpec, float]:
         """(spec, value) at ``index``; raises ParamError when out of range."""
         if not 0 <= index < len(SPECS):
             raise ParamError(index)
         spec = SPECS[index]
-        return spec, self._values[spec.name]
+        return spec, dict.__getitem__(self, spec.name)
 
     def set(self, name: str, value: float, save: bool = True) -> float:
         """Set and return the stored value; ParamError for unknown names, ValueError for NaN/inf."""
@@ -169,7 +173,7 @@ class ParamStore:
         if not math.isfinite(float(value)):
             raise ValueError(f"{name}: non-finite value")
         stored = coerce(spec, float(value))
-        self._values[name] = stored
+        dict.__setitem__(self, name, stored)
         if save and self.path:
             self.save(self.path)
         return stored
@@ -180,7 +184,7 @@ class ParamStore:
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="ascii") as fh:
             for spec in SPECS:
-                fh.write(f"{spec.name} {self._values[spec.name]:.7g}\n")
+                fh.write(f"{spec.name} {self[spec.name]:.7g}\n")
             for line in self.foreign_lines:
                 fh.write(line + "\n")
         os.replace(tmp, path)
