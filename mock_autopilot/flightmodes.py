@@ -24,6 +24,9 @@ _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
 _NAN3 = np.full(3, np.nan)
 _NAN3.flags.writeable = False
+#: Mode sets tested every tick, built once (an enum member lookup costs more than the test).
+_RTL_MODES = frozenset({CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL})
+_LAND, _GUIDED, _RTL_LAND = CopterMode.LAND, CopterMode.GUIDED, RtlPhase.LAND
 
 
 @dataclass
@@ -212,9 +215,7 @@ class FlightModes:
                 self.landed_since_us = self.now_us
         elif not on_ground and not self.land_complete:
             self.touchdown_us = None
-        landing = self.mode == CopterMode.LAND or (
-            self.mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL)
-            and self.rtl_phase == RtlPhase.LAND)
+        landing = self.mode == _LAND or (self.mode in _RTL_MODES and self.rtl_phase == _RTL_LAND)
         if landing and on_ground and self.touchdown_us is None:
             self.touchdown_us = self.now_us
         if landing and self.touchdown_us is not None and \
@@ -241,11 +242,11 @@ class FlightModes:
                     self._takeoff_done(pos)
         elif airborne:
             m = self.mode
-            if m == CopterMode.GUIDED:
+            if m == _GUIDED:
                 vel, pos, yaw, rate, speed = self._guided_target(speed)
-            elif m in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
+            elif m in _RTL_MODES:
                 vel, pos, speed, dn = self._rtl_target()
-            elif m == CopterMode.LAND:
+            elif m == _LAND:
                 pos, dn = self._land_target(self.hold_ned_m)
             else:
                 vel, pos = self._brake_then_hold()
