@@ -176,14 +176,20 @@ def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
     """ADSB_VEHICLE frames for every row of ``f``, byte-identical to pymavlink's ``pack``, much faster.
 
     The ground station sends one frame per heard agent per UAV per step (the benchmark's hottest
-    path): every payload is laid out at once in a numpy structured array (wire order), the header
-    and its CRC come from a per-sender table, and the CRC is finished with fastcrc, exactly as
-    pymavlink's MAVLink 2 ``_pack`` does (unsigned; the last byte, tslc = 1, is never zero, so
-    pymavlink's trailing-zero truncation never applies).
+    path): every payload is laid out at once in a numpy structured array (wire order,
+    :func:`adsb_payloads`), the header and its CRC come from a per-sender table, and the CRC is
+    finished with fastcrc, exactly as pymavlink's MAVLink 2 ``_pack`` does (unsigned; the last
+    byte, tslc = 1, is never zero, so pymavlink's trailing-zero truncation never applies).
     """
     n = int(np.asarray(f.icao).shape[0])
     if n == 0:
         return []
+    return frame_adsb_payloads(enc, adsb_payloads(f), 0, n)
+
+
+def adsb_payloads(f: AdsbFields) -> bytes:
+    """The ADSB_VEHICLE payloads (wire order, 38 bytes each) of every row of ``f``, back to back."""
+    n = int(np.asarray(f.icao).shape[0])
     a = np.zeros(n, dtype=_ADSB_PACK_DTYPE)
     icao = np.asarray(f.icao, dtype=np.int64)
     a["ICAO_address"] = icao & 0xFFFFFFFF
@@ -200,7 +206,11 @@ def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
     cs[:, 1:8] = (icao % 10_000_000)[:, None] // _DIGITS % 10 + ord("0")
     a["emitter_type"] = mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE
     a["tslc"] = 1
-    raw = a.tobytes()
+    return a.tobytes()
+
+
+def frame_adsb_payloads(enc: mavlink.MAVLink, raw: bytes, start: int, stop: int) -> list[bytes]:
+    """Frames (``enc``'s identity and next sequence numbers) of rows ``start:stop`` of :func:`adsb_payloads`."""
     size = _ADSB_PACK_DTYPE.itemsize
     pre = _adsb_prefixes(enc.srcSystem, enc.srcComponent)
     tail = _ADSB_TAIL
@@ -208,7 +218,7 @@ def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
     crc_bytes = _CRC16.pack
     seq = enc.seq
     out = []
-    for k in range(0, n * size, size):
+    for k in range(start * size, stop * size, size):
         payload = raw[k:k + size]
         head, c0 = pre[seq]
         out.append(head + payload + crc_bytes(crc(tail, crc(payload, c0))))

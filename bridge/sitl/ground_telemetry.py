@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.sitl import codec
 from bridge.sitl.link import LinkClosed
@@ -90,14 +92,22 @@ class GroundStation:
         self.model.measure(step, time_s, ground_xy_m, ground_vel_m_s, uav_xy_m, range_m, alive)
         marker = c.marker_message(int(round(time_s * 1000.0)))
         per_uav: dict[int, list[bytes]] = {}
-        for b in self.model.deliver(time_s):
-            link = self.links.get(b.uav)
-            if link is None:
-                continue
+        due = [(b, link) for b in self.model.deliver(time_s) if (link := self.links.get(b.uav)) is not None]
+        if due:
+            # every batch of the step converted and laid out at once (elementwise, so each row is
+            # what a conversion of its batch alone gives), then framed per link, in delivery order
             t0 = time.perf_counter()
-            f = c.ground_to_adsb(b.ids, b.xy_m, b.vel_m_s, self.origin)
-            enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
-            per_uav.setdefault(b.uav, []).extend(c.pack_adsb_frames(enc, f))
+            sizes = [np.asarray(b.ids).reshape(-1).shape[0] for b, _ in due]
+            f = c.ground_to_adsb(np.concatenate([np.asarray(b.ids, dtype=np.int64).reshape(-1) for b, _ in due]),
+                                 np.concatenate([np.asarray(b.xy_m, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
+                                 np.concatenate([np.asarray(b.vel_m_s, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
+                                 self.origin)
+            raw = c.adsb_payloads(f)
+            k = 0
+            for (b, link), n in zip(due, sizes):
+                enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
+                per_uav.setdefault(b.uav, []).extend(c.frame_adsb_payloads(enc, raw, k, k + n))
+                k += n
             self.codec_s += time.perf_counter() - t0
         for uav, link in list(self.links.items()):
             try:

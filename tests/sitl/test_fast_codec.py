@@ -149,3 +149,28 @@ def test_mock_fields_is_pack_of_the_message(cls):
     for k in range(300):
         args = [_value(rng, t, lengths[n], k == 0) for n, t in zip(cls.fieldnames, cls.fieldtypes)]
         assert a.fields(cls, *args) == b.pack(cls(*args)), k
+
+
+def test_ground_station_step_conversion_is_per_batch_conversion():
+    """The ground station converts a step's batches in one call: every frame is what converting and
+    packing its batch alone gives (elementwise numpy), empty batches and far-off agents included."""
+    import numpy as np
+
+    origin = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        sizes = rng.integers(0, 40, rng.integers(1, 6))
+        batches = [(rng.integers(0, 10**8, k), rng.normal(500, 400, (k, 2)) * rng.choice([1, 1e4]),
+                    rng.normal(0, 2, (k, 2)).astype(rng.choice([np.float32, np.float64]))) for k in sizes]
+        want_enc, got_enc = [codec.new_encoder(250, 1) for _ in batches], [codec.new_encoder(250, 1) for _ in batches]
+        for e, g in zip(want_enc, got_enc):
+            e.seq = g.seq = int(rng.integers(0, 256))
+        want = [codec.pack_adsb_frames(e, codec.ground_to_adsb(*b, origin)) for e, b in zip(want_enc, batches)]
+        f = codec.ground_to_adsb(np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches]),
+                                 np.concatenate([b[2].astype(np.float64) for b in batches]), origin)
+        raw, k, got = codec.adsb_payloads(f), 0, []
+        for g, n in zip(got_enc, sizes):
+            got.append(codec.frame_adsb_payloads(g, raw, k, k + int(n)))
+            k += int(n)
+        assert got == want
+        assert [e.seq for e in want_enc] == [g.seq for g in got_enc]
