@@ -393,9 +393,11 @@ class SitlRun:
             self.nodes[i].service_setpoint(self.now())
 
     def _decide(self, i: int, t: int, now_mission: float, events: tuple | None = None) -> None:
-        self.nodes[i].decide_phase(t, now_mission, self.now(), events)
-        if (t % max(1, int(round(1.0 / self.dt)))) == 0:
-            self.nodes[i].client.send_heartbeat()
+        client = self.nodes[i].client
+        with client.link.corked():  # the setpoint and the heartbeat right after it: one write
+            self.nodes[i].decide_phase(t, now_mission, self.now(), events)
+            if (t % max(1, int(round(1.0 / self.dt)))) == 0:
+                client.send_heartbeat()
 
     def step(self, t: int, ground) -> None:
         """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""

@@ -48,6 +48,7 @@ import os
 import select
 import socket
 import time
+from contextlib import contextmanager
 from typing import Callable
 
 from bridge.models.urls import (  # noqa: F401
@@ -350,6 +351,7 @@ class MavLink:
         self.codec_s = 0.0
         self.frames_unsent = 0
         self.signing: LinkSigning | None = None
+        self._corked: list[list[bytes]] | None = None  # writes held back by corked()
 
     def sign_with(self, key: bytes, link_id: int, require: bool = True) -> LinkSigning:
         """Sign every frame sent from now on and check received signatures (``bridge/sitl/signing.py``).
@@ -410,9 +412,32 @@ class MavLink:
             _log_all(self.tlog, frames, self._clock())
         self._write(list(frames))
 
+    @contextmanager
+    def corked(self):
+        """Frames sent inside go out together when the block ends: one write on a stream (the
+        same bytes in the same order), each send's frames as their own datagrams over UDP (as
+        without the cork). Logged as they are sent; a closed link still raises at once."""
+        if self._corked is not None:  # already corked: the outer block writes
+            yield
+            return
+        self._corked = []
+        try:
+            yield
+        finally:
+            held, self._corked = self._corked, None
+            if held:
+                if self._port.datagram:
+                    for frames in held:
+                        self._write(frames)
+                else:
+                    self._write([f for frames in held for f in frames])
+
     def _write(self, frames: list[bytes]) -> None:
         if self.closed:
             raise LinkClosed(f"{self.name}: closed")
+        if self._corked is not None:
+            self._corked.append(frames)
+            return
         try:
             self.frames_unsent += self._port.write(frames)
         except _Gone as exc:
