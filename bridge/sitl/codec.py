@@ -89,7 +89,8 @@ def _fast_pack_spec(cls) -> tuple:
     assert len(wire) > 1 and all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
     attrs = [f"_{k}_raw" if types[k] == "char" else k for k in wire]
     return (cls.unpacker.pack, attrgetter(*attrs), bytes([cls.crc_extra]),
-            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)))
+            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)),
+            tuple(cls.fieldnames.index(k) for k in wire))
 
 
 #: What the bridge sends every step, packed without pymavlink's per-frame objects (same bytes:
@@ -113,14 +114,28 @@ def pack(enc: mavlink.MAVLink, msg) -> bytes:
     if spec is None or enc.signing.sign_outgoing:
         frame = msg.pack(enc)
     else:
-        pack_payload, fields, extra, msgid = spec
-        payload = pack_payload(*fields(msg))
-        body = payload.rstrip(b"\x00") or payload[:1]
-        head = bytes((len(body), 0, 0, enc.seq, enc.srcSystem, enc.srcComponent)) + msgid
-        c = mcrf4xx(extra, mcrf4xx(head + body))
-        frame = b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
+        frame = _frame(enc, spec, spec[1](msg))
     enc.seq = (enc.seq + 1) % 256
     return frame
+
+
+def pack_fields(enc: mavlink.MAVLink, cls, *args) -> bytes:
+    """``pack(enc, cls(*args))`` without building the message object when ``cls`` is framed here."""
+    spec = _FAST_PACK.get(cls)
+    if spec is None or enc.signing.sign_outgoing:
+        return pack(enc, cls(*args))
+    frame = _frame(enc, spec, [args[k] for k in spec[4]])
+    enc.seq = (enc.seq + 1) % 256
+    return frame
+
+
+def _frame(enc: mavlink.MAVLink, spec: tuple, wire_values) -> bytes:
+    """pymavlink's unsigned MAVLink 2 framing: trailing zeros cut to one byte, crc_extra."""
+    payload = spec[0](*wire_values)
+    body = payload.rstrip(b"\x00") or payload[:1]
+    head = bytes((len(body), 0, 0, enc.seq, enc.srcSystem, enc.srcComponent)) + spec[3]
+    c = mcrf4xx(spec[2], mcrf4xx(head + body))
+    return b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
 
 
 def wire_dtype(msg_class, text_as_bytes: bool = True) -> np.dtype:
@@ -588,13 +603,26 @@ def adsb_fields_from_messages(msgs: list) -> AdsbFields:
                       col("hor_velocity"), col("ver_velocity"))
 
 
+SETPOINT_CLASS = mavlink.MAVLink_set_position_target_local_ned_message
+
+
+def velocity_setpoint_args(time_boot_ms: int, target_system: int, velocity_ned_m_s) -> tuple:
+    """The :data:`SETPOINT_CLASS` arguments of :func:`velocity_setpoint` (for :func:`pack_fields`)."""
+    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
+    return (int(time_boot_ms) & 0xFFFFFFFF, int(target_system), 1, mavlink.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_VELOCITY_ONLY, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 def velocity_setpoint(time_boot_ms: int, target_system: int, velocity_ned_m_s) -> object:
     """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, velocity only (type_mask 3527)."""
-    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
-    return mavlink.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, int(target_system), 1, mavlink.MAV_FRAME_LOCAL_NED,
-        TYPE_MASK_VELOCITY_ONLY, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0,
-    )
+    return SETPOINT_CLASS(*velocity_setpoint_args(time_boot_ms, target_system, velocity_ned_m_s))
+
+
+def _broadcast_args(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list[tuple]:
+    t = int(time_ms) & 0xFFFFFFFF
+    return [(mavlink.MAVLink_local_position_ned_message,
+             (t, float(xy_m[0]), float(xy_m[1]), -float(altitude_m), float(vel_m_s[0]), float(vel_m_s[1]), 0.0)),
+            (mavlink.MAVLink_named_value_int_message, (t, COVERAGE_NAME, int(coverage)))]
 
 
 def broadcast_messages(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list:
@@ -602,12 +630,12 @@ def broadcast_messages(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage:
 
     Both carry the same ``time_boot_ms`` (the mission time of the broadcast) so a receiver pairs them.
     """
-    t = int(time_ms) & 0xFFFFFFFF
-    return [
-        mavlink.MAVLink_local_position_ned_message(t, float(xy_m[0]), float(xy_m[1]), -float(altitude_m),
-                                                   float(vel_m_s[0]), float(vel_m_s[1]), 0.0),
-        mavlink.MAVLink_named_value_int_message(t, COVERAGE_NAME, int(coverage)),
-    ]
+    return [cls(*args) for cls, args in _broadcast_args(time_ms, xy_m, vel_m_s, altitude_m, coverage)]
+
+
+def broadcast_frames(enc: mavlink.MAVLink, time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list:
+    """:func:`broadcast_messages` packed with ``enc`` (the same frames as packing them one by one)."""
+    return [pack_fields(enc, cls, *args) for cls, args in _broadcast_args(time_ms, xy_m, vel_m_s, altitude_m, coverage)]
 
 
 def marker_message(time_ms: int):
@@ -615,10 +643,13 @@ def marker_message(time_ms: int):
     return mavlink.MAVLink_system_time_message(0, int(time_ms) & 0xFFFFFFFF)
 
 
+HEARTBEAT_GCS_ARGS = (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                      mavlink.MAV_STATE_ACTIVE, 3)
+
+
 def heartbeat_gcs():
     """The HEARTBEAT a planner sends on each link (a GCS/companion identity)."""
-    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
-                                             0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+    return mavlink.MAVLink_heartbeat_message(*HEARTBEAT_GCS_ARGS)
 
 
 # --------------------------------------------------------------------------------------------

@@ -395,6 +395,16 @@ class MavLink:
         self.send_frame(frame)
         return frame
 
+    def send_fields(self, cls, *args) -> bytes:
+        """``send(cls(*args))`` without building the message object (codec.pack_fields); returns the frame."""
+        t0 = time.perf_counter()
+        frame = codec.pack_fields(self._enc, cls, *args)
+        if self.signing is not None:
+            frame = self.signing.sign(frame)
+        self.codec_s += time.perf_counter() - t0
+        self.send_frame(frame)
+        return frame
+
     def send_frame(self, frame: bytes) -> None:
         """Send one already-encoded frame (logged as one tlog record; signed first on a signed link)."""
         if self.signing is not None:

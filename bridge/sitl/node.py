@@ -176,8 +176,8 @@ class PlannerNode:
         view = self.core.view(step, time_s, own_xy, own_vel, reports)
         b = self.core.broadcast(view)
         frames = self._pic_out.frames(b.payload, time_s, self._radio_encoder, self.origin, self.core.geometry.altitude_m)
-        frames += [codec.pack(self._radio_encoder, m) for m in codec.broadcast_messages(
-            t_ms, b.position_xy_m, b.velocity_xy_m_s, self.core.geometry.altitude_m, b.coverage)]
+        frames += codec.broadcast_frames(self._radio_encoder, t_ms, b.position_xy_m, b.velocity_xy_m_s,
+                                         self.core.geometry.altitude_m, b.coverage)
         self.radio.send_frames(frames)
         self._view = view
         return view

@@ -438,11 +438,12 @@ class VehicleClient:
     # -- mission -------------------------------------------------------------------------------
     def send_velocity(self, velocity_ned_m_s, time_boot_ms: int = 0) -> bytes:
         """SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED, type_mask 3527 (velocity only)."""
-        return self.link.send(codec.velocity_setpoint(time_boot_ms, self.target_system, velocity_ned_m_s))
+        return self.link.send_fields(codec.SETPOINT_CLASS,
+                                     *codec.velocity_setpoint_args(time_boot_ms, self.target_system, velocity_ned_m_s))
 
     def send_heartbeat(self) -> None:
         """A GCS heartbeat (ArduPilot's GCS failsafe watches it)."""
-        self.link.send(codec.heartbeat_gcs())
+        self.link.send_fields(mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS)
 
 
 def _mode_name(mode: int | None) -> str:

@@ -174,3 +174,23 @@ def test_ground_station_step_conversion_is_per_batch_conversion():
             k += int(n)
         assert got == want
         assert [e.seq for e in want_enc] == [g.seq for g in got_enc]
+
+
+@pytest.mark.parametrize("cls", list(codec._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
+def test_bridge_pack_fields_is_pack_of_the_message(cls):
+    rng = random.Random(cls.id + 2)
+    a, b = codec.new_encoder(5, 191), codec.new_encoder(5, 191)
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    for k in range(300):
+        args = [_value(rng, t, lengths[n], k == 0) for n, t in zip(cls.fieldnames, cls.fieldtypes)]
+        assert codec.pack_fields(a, cls, *args) == codec.pack(b, cls(*args)), k
+
+
+def test_bridge_per_step_messages_pack_as_their_messages():
+    a, b = codec.new_encoder(2, 191), codec.new_encoder(2, 191)
+    frames = codec.broadcast_frames(a, 12000, (1.5, -2.25), (0.5, 0.0), 10.0, 7)
+    assert frames == [codec.pack(b, m) for m in codec.broadcast_messages(12000, (1.5, -2.25), (0.5, 0.0), 10.0, 7)]
+    args = codec.velocity_setpoint_args(1234, 1, [1.5, -2.25, 0.0])
+    assert codec.pack_fields(a, codec.SETPOINT_CLASS, *args) == codec.pack(b, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
+    assert codec.pack_fields(a, mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS) == \
+        codec.pack(b, codec.heartbeat_gcs())
