@@ -258,6 +258,8 @@ class MockFleet:
             v = inst.vehicle
             v.now_us = self.now_us
             for srv in inst.servers:
+                if ready is not None and not srv.clients and srv.fd not in ready:
+                    continue  # no client and nobody connecting: read() would find nothing
                 for msg in srv.read(ready):
                     v.handle(msg, srv.channel)
             for u in inst.udp:
