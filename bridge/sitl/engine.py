@@ -38,7 +38,7 @@ from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, Readiness, connect
-from bridge.sitl.node import NodeConfig, PlannerNode
+from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance, drive
@@ -331,8 +331,7 @@ class SitlRun:
         limit = self.sc.sitl.telemetry_timeout_s
         self._t = t
         released = [i for i in np.flatnonzero(self.released & self.alive) if self.nodes[i] is not None]
-        live = self.live_nodes()
-        events = self._client_events(released + live)
+        events = nodes_events(self._readiness, self.nodes, released + (live := self.live_nodes()), clients_only=True)
         for i in released:  # keep reading it: its position is still truth for the metrics
             try:
                 self.nodes[i].client.pump(events[i])
@@ -353,23 +352,6 @@ class SitlRun:
                 self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True
-
-    def _client_events(self, ids: list[int]) -> dict[int, int | None]:
-        """Readiness of nodes ``ids``' autopilot links (:meth:`MavLink.poll`'s ``events``), one poll()."""
-        if not ids:
-            return {}
-        return dict(zip(ids, self._readiness.events([self.nodes[i].client.link for i in ids])))
-
-    def _node_events(self, ids: list[int]) -> dict[int, tuple]:
-        """Readiness of all three links of nodes ``ids`` (:meth:`PlannerNode.pump`'s ``events``), one poll().
-
-        Taken before a phase loops over the nodes: what one node does in its phase (sending to the
-        world's servers or to its autopilot) never makes another node's links readable.
-        """
-        if not ids:
-            return {}
-        ev = self._readiness.events([link for i in ids for link in self.nodes[i].links])
-        return {i: tuple(ev[3 * k:3 * k + 3]) for k, i in enumerate(ids)}
 
     def _lose(self, i: int, why: str) -> None:
         """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
@@ -416,7 +398,7 @@ class SitlRun:
         ext: list[int] = []
         if r is not None and r.live:
             ext, t_ms = r.send(sorted(r.live), "view", t)
-        events = self._node_events(live)
+        events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
         live = self.live_nodes()
@@ -427,7 +409,7 @@ class SitlRun:
                          (ground.position_m, self.sc.network.ground_link_range_m))
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
-        events = self._node_events(live)
+        events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self._decide, i, t, now_mission, events[i])
         live = self.live_nodes()
@@ -443,14 +425,12 @@ class SitlRun:
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
-                live = self.live_nodes()
-                events = self._node_events(live)
+                events = nodes_events(self._readiness, self.nodes, live := self.live_nodes())
                 for i in live:
                     self._guard(i, self._pump_and_resend, i, events[i])
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
-        live = self.live_nodes()
-        events = self._client_events(live)
+        events = nodes_events(self._readiness, self.nodes, live := self.live_nodes(), clients_only=True)
         for i in live:
             self._guard(i, self.nodes[i].client.pump, events[i])
 

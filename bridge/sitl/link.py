@@ -290,12 +290,9 @@ _POLL_END = (select.POLLHUP | select.POLLERR | select.POLLNVAL | getattr(select,
 
 
 class Readiness:
-    """One ``poll()`` over several links: which of them have anything to read now.
-
-    ``events(links)`` gives, per link, the poll events of its own descriptor (0: nothing to
-    read, the poll would find nothing) or None when that cannot be told (a UDP server's peer
-    link shares the server's socket; no ``select.poll``); pass it to :meth:`MavLink.poll`.
-    """
+    """One ``poll()`` over several links: ``events(links)`` gives per link its descriptor's poll
+    events (0: nothing to read) or None when that cannot be told (a UDP server's peer link shares
+    the server's socket; no ``select.poll``); pass it to :meth:`MavLink.poll`."""
 
     def __init__(self) -> None:
         self._fds: tuple[int, ...] | None = None

@@ -218,3 +218,18 @@ class PlannerNode:
                 link.close()
             except (OSError, LinkClosed):
                 pass
+
+
+def nodes_events(readiness: Readiness, nodes: list, ids: list[int], clients_only: bool = False) -> dict:
+    """Readiness of nodes ``ids``' links from one poll(): per node its three links' events
+    (:meth:`PlannerNode.pump`'s ``events``), or its autopilot link's only (``VehicleClient.pump``'s).
+
+    Taken before a phase loops over the nodes: what one node does in its phase (sending to the
+    world's servers or to its autopilot) never makes another node's links readable.
+    """
+    if not ids:
+        return {}
+    if clients_only:
+        return dict(zip(ids, readiness.events([nodes[i].client.link for i in ids])))
+    ev = readiness.events([link for i in ids for link in nodes[i].links])
+    return {i: tuple(ev[3 * k:3 * k + 3]) for k, i in enumerate(ids)}
