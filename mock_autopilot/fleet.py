@@ -35,7 +35,7 @@ from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
 from mock_autopilot.signing import Signing, SigningKeyFileError
-from mock_autopilot.transport import ControlServer, TcpServer, UdpOut, UdpOutSpec
+from mock_autopilot.transport import ControlServer, Readiness, TcpServer, UdpOut, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
 #: ArduPilot SITL's default home (CMAC, Canberra).
@@ -112,6 +112,7 @@ class MockFleet:
         self._thread: threading.Thread | None = None
         self._running = False
         self._started = False
+        self._readiness = Readiness()
         self._build()
 
     # ---- construction ------------------------------------------------------------------
@@ -177,10 +178,12 @@ class MockFleet:
             self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0
+        self._vehicles = [inst.vehicle for inst in self.instances]
+        self._dyn_params_seen: tuple[list, bool] | None = None
 
     @property
     def vehicles(self) -> list[Vehicle]:
-        return [inst.vehicle for inst in self.instances]
+        return list(self._vehicles)
 
     @property
     def sim_time_s(self) -> float:
@@ -240,16 +243,29 @@ class MockFleet:
     # ---- I/O ---------------------------------------------------------------------------
 
     def _drain(self) -> None:
-        """Read and process every message already received, instance by instance."""
+        """Read and process every message already received, instance by instance.
+
+        One ``poll()`` tells which sockets have anything (a pending connection, bytes, a
+        hang-up); only those are read, so an idle port costs no accept()/recv() each turn.
+        """
+        fds: list[int] = []
+        for inst in self.instances:
+            for srv in inst.servers:
+                fds += srv.fds()
+            fds += [u.fd for u in inst.udp]
+        ready = self._readiness.snapshot(tuple(fds))
         for inst in self.instances:
             v = inst.vehicle
             v.now_us = self.now_us
             for srv in inst.servers:
-                for msg in srv.read():
+                if ready is not None and not srv.clients and srv.fd not in ready:
+                    continue  # no client and nobody connecting: read() would find nothing
+                for msg in srv.read(ready):
                     v.handle(msg, srv.channel)
             for u in inst.udp:
-                for msg in u.read():
-                    v.handle(msg, u.channel)
+                if ready is None or u.fd in ready:
+                    for msg in u.read():
+                        v.handle(msg, u.channel)
 
     def _flush(self) -> None:
         for inst in self.instances:
@@ -262,13 +278,22 @@ class MockFleet:
 
     def _next_stream_us(self) -> int | None:
         best = None
-        for inst in self.instances:
-            for ch in inst.vehicle.channels:
-                if ch.active and ch.next_due_us:
+        for v in self._vehicles:
+            for ch in v.channels:
+                if ch.sinks and ch.next_due_us:
                     t = min(ch.next_due_us.values())
                     if best is None or t < best:
                         best = t
         return best
+
+    def _same_dyn_params(self, vehicles: list[Vehicle]) -> bool:
+        """All vehicles' dynamics parameters equal (compared again only when one is replaced)."""
+        current = [v.dyn_params for v in vehicles]
+        cached = self._dyn_params_seen
+        if cached is None or any(a is not b for a, b in zip(cached[0], current)):
+            p0 = current[0]
+            self._dyn_params_seen = cached = (current, all(p == p0 for p in current))
+        return cached[1]
 
     def _physics_to(self, t_us: int) -> None:
         nsteps = (t_us - self.phys_us) // self.dt_us
@@ -277,7 +302,7 @@ class MockFleet:
         duration = nsteps * self.dt_us * 1e-6
         vehicles = self.vehicles
         p0 = vehicles[0].dyn_params
-        if all(v.dyn_params == p0 for v in vehicles):
+        if self._same_dyn_params(vehicles):
             self.state = dyn.advance(self.state, self.target, duration, self._kin(p0))
         else:
             for i, v in enumerate(vehicles):
@@ -305,14 +330,15 @@ class MockFleet:
             self._physics_to(t_next)
             self.now_us = t_next
             if t_next >= self.next_logic_us:
-                for v in self.vehicles:
+                for v in self._vehicles:
                     v.tick(t_next, logic_dt)
                 self.next_logic_us += logic_dt
-            for inst in self.instances:
-                v = inst.vehicle
+            for v in self._vehicles:
                 v.now_us = t_next
                 for ch in v.channels:
-                    if ch.active and ch.next_due_us:
+                    due = ch.next_due_us
+                    # nothing due on a channel: send_due_streams would do nothing at all
+                    if ch.sinks and due and min(due.values()) <= t_next:
                         v.send_due_streams(ch, t_next)
             if t_next >= t_end_us and self.next_logic_us > t_end_us:
                 break

@@ -34,13 +34,22 @@ from bridge.models.wire import (  # noqa: F401
     ned_to_field_xy,
 )
 from bridge.sitl import signing as _signing
-
-try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
-    from fastcrc.crc16 import mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
-    def mcrf4xx(data: bytes) -> int:
-        """CRC-16/MCRF4XX of ``data``."""
-        return mavlink.x25crc(data).crc
+from bridge.sitl.framing import (  # noqa: F401 - the encoding half of this codec
+    _ADSB_PACK_DTYPE,
+    _ADSB_PAYLOAD,
+    _FAST_PACK,
+    ADSB_FLAGS,
+    _adsb_prefixes,
+    _Sink,
+    adsb_payloads,
+    frame_adsb_payloads,
+    mcrf4xx,
+    new_encoder,
+    pack,
+    pack_adsb_frames,
+    pack_fields,
+    wire_dtype,
+)
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).
 TYPE_MASK_VELOCITY_ONLY = 3527
@@ -51,128 +60,6 @@ PLANNER_SYSID = 255  # a planner as a GCS on its autopilot link (SYSID_MYGCS def
 PLANNER_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 #: NAMED_VALUE_INT name carrying a UAV's coverage |N_i| on the radio.
 COVERAGE_NAME = b"cov"
-ADSB_FLAGS = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
-              | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
-              | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
-
-
-# --------------------------------------------------------------------------------------------
-# pymavlink, transport-free
-
-
-class _Sink:
-    """A ``.write`` target collecting encoded bytes (pymavlink's MAVLink(file) needs one)."""
-
-    def __init__(self) -> None:
-        self.buf = bytearray()
-
-    def write(self, data: bytes) -> None:
-        self.buf += data
-
-
-def new_encoder(sysid: int, compid: int) -> mavlink.MAVLink:
-    """A MAVLink 2 encoder for one sender; ``pack(msg)`` via :func:`pack`."""
-    return mavlink.MAVLink(_Sink(), srcSystem=int(sysid), srcComponent=int(compid))
-
-
-def pack(enc: mavlink.MAVLink, msg) -> bytes:
-    """Encode one message with ``enc``'s identity and next sequence number; returns its frame."""
-    frame = msg.pack(enc)
-    enc.seq = (enc.seq + 1) % 256
-    return frame
-
-
-def wire_dtype(msg_class, text_as_bytes: bool = True) -> np.dtype:
-    """The numpy dtype of a message's MAVLink payload, from pymavlink's own layout (its ``unpacker``
-    format and ``ordered_fieldnames``), so no message layout is written out by hand here.
-
-    Args:
-        text_as_bytes: char arrays (e.g. ADSB_VEHICLE's callsign) as ``S<n>`` (decoding) or as
-            ``(u1, (n,))`` (vectorised packing).
-    """
-    codes = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
-             "f": "<f4", "d": "<f8", "c": "S1"}
-    fmt = msg_class.unpacker.format.lstrip("<")
-    fields, names, i = [], list(msg_class.ordered_fieldnames), 0
-    while i < len(fmt):
-        j = i
-        while fmt[j].isdigit():
-            j += 1
-        count, code = int(fmt[i:j] or 1), fmt[j]
-        name = names[len(fields)]
-        if code == "s":
-            fields.append((name, f"S{count}") if text_as_bytes else (name, "u1", (count,)))
-        else:
-            fields.append((name, codes[code], (count,)) if count > 1 else (name, codes[code]))
-        i = j + 1
-    return np.dtype(fields)
-
-
-_ADSB_PAYLOAD = mavlink.MAVLink_adsb_vehicle_message.unpacker  # ADSB_VEHICLE wire order
-_ADSB_TAIL = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
-
-
-_ADSB_PACK_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message, text_as_bytes=False)
-_DIGITS = 10 ** np.arange(6, -1, -1, dtype=np.int64)
-_ADSB_PREFIX: dict[tuple[int, int], list[tuple[bytes, int]]] = {}
-
-
-def _adsb_prefixes(sysid: int, compid: int) -> list[tuple[bytes, int]]:
-    """Per sequence number: the v2 header after the magic byte, and its running CRC."""
-    key = (sysid & 0xFF, compid & 0xFF)
-    pre = _ADSB_PREFIX.get(key)
-    if pre is None:
-        pre = []
-        for seq in range(256):
-            h = bytes([_ADSB_PACK_DTYPE.itemsize, 0, 0, seq, key[0], key[1], 246, 0, 0])
-            pre.append((h, mcrf4xx(h)))
-        _ADSB_PREFIX[key] = pre
-    return pre
-
-
-def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
-    """ADSB_VEHICLE frames for every row of ``f``, byte-identical to pymavlink's ``pack``, much faster.
-
-    The ground station sends one frame per heard agent per UAV per step (the benchmark's hottest
-    path): every payload is laid out at once in a numpy structured array (wire order), the header
-    and its CRC come from a per-sender table, and the CRC is finished with fastcrc, exactly as
-    pymavlink's MAVLink 2 ``_pack`` does (unsigned; the last byte, tslc = 1, is never zero, so
-    pymavlink's trailing-zero truncation never applies).
-    """
-    n = int(np.asarray(f.icao).shape[0])
-    if n == 0:
-        return []
-    a = np.zeros(n, dtype=_ADSB_PACK_DTYPE)
-    icao = np.asarray(f.icao, dtype=np.int64)
-    a["ICAO_address"] = icao & 0xFFFFFFFF
-    a["lat"] = f.lat
-    a["lon"] = f.lon
-    a["altitude"] = f.altitude_mm
-    a["heading"] = f.heading_cdeg
-    a["hor_velocity"] = f.hor_velocity_cm_s
-    a["ver_velocity"] = f.ver_velocity_cm_s
-    a["flags"] = ADSB_FLAGS
-    a["altitude_type"] = mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC
-    cs = a["callsign"]
-    cs[:, 0] = ord("G")
-    cs[:, 1:8] = (icao % 10_000_000)[:, None] // _DIGITS % 10 + ord("0")
-    a["emitter_type"] = mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE
-    a["tslc"] = 1
-    raw = a.tobytes()
-    size = _ADSB_PACK_DTYPE.itemsize
-    pre = _adsb_prefixes(enc.srcSystem, enc.srcComponent)
-    tail = _ADSB_TAIL
-    crc = mcrf4xx
-    seq = enc.seq
-    out = []
-    for k in range(0, n * size, size):
-        payload = raw[k:k + size]
-        h, c0 = pre[seq]
-        c = crc(tail, crc(payload, c0))
-        out.append(b"\xfd" + h + payload + bytes((c & 0xFF, c >> 8)))
-        seq = (seq + 1) & 0xFF
-    enc.seq = seq
-    return out
 
 
 def _crc16(data: bytes) -> int:
@@ -336,13 +223,14 @@ class LiteMessage:
 
 
 def _lite_spec(cls) -> tuple:
-    """(name, unpacker, crc_extra byte, wire-order field names, fieldnames, float names, char names)."""
+    """(name, unpacker, crc_extra byte, wire-order field names, fieldnames, wire positions of the
+    float fields, of the char fields)."""
     wire = cls.ordered_fieldnames
     types = dict(zip(cls.fieldnames, cls.fieldtypes))
     assert all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
     return (cls.msgname, cls.unpacker, bytes([cls.crc_extra]), tuple(wire), tuple(cls.fieldnames),
-            frozenset(n for n in wire if types[n] in ("float", "double")),
-            frozenset(n for n in wire if types[n] == "char"))
+            tuple(j for j, n in enumerate(wire) if types[n] in ("float", "double")),
+            tuple(j for j, n in enumerate(wire) if types[n] == "char"))
 
 
 #: Types decoded by :class:`LiteMessage` (no arrays but strings): the radio's and the streams' bulk.
@@ -368,14 +256,16 @@ def _lite_decode(spec: tuple, frame: bytes, ln: int):
         payload += bytes(size - ln)
     elif ln > size:
         payload = payload[:size]
+    values = unpacker.unpack(payload)
+    isfinite = math.isfinite
+    for j in floats:
+        if not isfinite(values[j]):
+            return _NON_FINITE
     m = LiteMessage(name, fieldnames, frame[5], frame[6], frame)
     d = m.__dict__
-    for k, v in zip(wire, unpacker.unpack(payload)):
-        if k in chars:
-            v = v.rstrip(b"\x00").split(b"\x00", 1)[0].decode("ascii", errors="replace")
-        elif k in floats and not math.isfinite(v):
-            return _NON_FINITE
-        d[k] = v
+    d.update(zip(wire, values))
+    for j in chars:
+        d[wire[j]] = values[j].rstrip(b"\x00").split(b"\x00", 1)[0].decode("ascii", errors="replace")
     return m
 
 
@@ -408,8 +298,8 @@ class FastDecoder:
         signatures are required) are dropped, the rest take the same fast paths as unsigned ones.
         Unsigned links pay one ``is None`` test per frame.
         """
-        buf = self._buf
-        buf += data
+        self._buf += data
+        buf = bytes(self._buf)  # one immutable copy: every frame below is a slice of it
         out: list = []
         n = len(buf)
         i = 0
@@ -432,7 +322,7 @@ class FastDecoder:
                     break
                 msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
                 if sig is not None:
-                    frame = bytes(buf[i:end])
+                    frame = buf[i:end]
                     if not _signing.crc_ok(frame):  # garbage or bad CRC: resync one byte on
                         self.dropped += 1
                         i += 1
@@ -443,26 +333,26 @@ class FastDecoder:
                         continue
                     signed = 0  # authentic (or allowed): the fast paths below handle the trailer
                 if msgid == _ADSB_ID and not signed:
-                    body_end = i + 10 + ln
-                    if crc(bytes(buf[i + 1:body_end]) + _ADSB_CRC_EXTRA) != (buf[body_end] | (buf[body_end + 1] << 8)) \
+                    frame = buf[i:end]
+                    body_end = 10 + ln
+                    if crc(_ADSB_CRC_EXTRA, crc(frame[1:body_end])) != (frame[body_end] | (frame[body_end + 1] << 8)) \
                             or ln > _ADSB_LEN:
                         self.dropped += 1
                         i += 1
                         continue
-                    src = buf[i + 5]
+                    src = frame[5]
                     if batch is None or batch.src_system != src:
                         batch = AdsbBatch(src)
                         out.append(batch)
-                    frame = bytes(buf[i:end])
                     batch.frames.append(frame)
-                    payload = frame[10:10 + ln]
+                    payload = frame[10:body_end]
                     batch.payloads.append(payload + _ZEROS[ln:] if ln < _ADSB_LEN else payload)
                     i = end
                     continue
                 spec = _LITE.get(msgid)
                 if spec is not None and not signed:
                     batch = None
-                    m = _lite_decode(spec, bytes(buf[i:end]), ln)
+                    m = _lite_decode(spec, buf[i:end], ln)
                     if m is None:  # bad CRC: resync one byte on
                         self.dropped += 1
                         i += 1
@@ -501,7 +391,7 @@ class FastDecoder:
                 self.dropped += 1
                 continue
             out.append(m)
-        del buf[:i]
+        del self._buf[:i]
         return out
 
 
@@ -533,13 +423,26 @@ def adsb_fields_from_messages(msgs: list) -> AdsbFields:
                       col("hor_velocity"), col("ver_velocity"))
 
 
+SETPOINT_CLASS = mavlink.MAVLink_set_position_target_local_ned_message
+
+
+def velocity_setpoint_args(time_boot_ms: int, target_system: int, velocity_ned_m_s) -> tuple:
+    """The :data:`SETPOINT_CLASS` arguments of :func:`velocity_setpoint` (for :func:`pack_fields`)."""
+    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
+    return (int(time_boot_ms) & 0xFFFFFFFF, int(target_system), 1, mavlink.MAV_FRAME_LOCAL_NED,
+            TYPE_MASK_VELOCITY_ONLY, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 def velocity_setpoint(time_boot_ms: int, target_system: int, velocity_ned_m_s) -> object:
     """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, velocity only (type_mask 3527)."""
-    vn, ve, vd = (float(v) for v in velocity_ned_m_s)
-    return mavlink.MAVLink_set_position_target_local_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, int(target_system), 1, mavlink.MAV_FRAME_LOCAL_NED,
-        TYPE_MASK_VELOCITY_ONLY, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, 0.0,
-    )
+    return SETPOINT_CLASS(*velocity_setpoint_args(time_boot_ms, target_system, velocity_ned_m_s))
+
+
+def _broadcast_args(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list[tuple]:
+    t = int(time_ms) & 0xFFFFFFFF
+    return [(mavlink.MAVLink_local_position_ned_message,
+             (t, float(xy_m[0]), float(xy_m[1]), -float(altitude_m), float(vel_m_s[0]), float(vel_m_s[1]), 0.0)),
+            (mavlink.MAVLink_named_value_int_message, (t, COVERAGE_NAME, int(coverage)))]
 
 
 def broadcast_messages(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list:
@@ -547,12 +450,12 @@ def broadcast_messages(time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage:
 
     Both carry the same ``time_boot_ms`` (the mission time of the broadcast) so a receiver pairs them.
     """
-    t = int(time_ms) & 0xFFFFFFFF
-    return [
-        mavlink.MAVLink_local_position_ned_message(t, float(xy_m[0]), float(xy_m[1]), -float(altitude_m),
-                                                   float(vel_m_s[0]), float(vel_m_s[1]), 0.0),
-        mavlink.MAVLink_named_value_int_message(t, COVERAGE_NAME, int(coverage)),
-    ]
+    return [cls(*args) for cls, args in _broadcast_args(time_ms, xy_m, vel_m_s, altitude_m, coverage)]
+
+
+def broadcast_frames(enc: mavlink.MAVLink, time_ms: int, xy_m, vel_m_s, altitude_m: float, coverage: int) -> list:
+    """:func:`broadcast_messages` packed with ``enc`` (the same frames as packing them one by one)."""
+    return [pack_fields(enc, cls, *args) for cls, args in _broadcast_args(time_ms, xy_m, vel_m_s, altitude_m, coverage)]
 
 
 def marker_message(time_ms: int):
@@ -560,10 +463,13 @@ def marker_message(time_ms: int):
     return mavlink.MAVLink_system_time_message(0, int(time_ms) & 0xFFFFFFFF)
 
 
+HEARTBEAT_GCS_ARGS = (mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                      mavlink.MAV_STATE_ACTIVE, 3)
+
+
 def heartbeat_gcs():
     """The HEARTBEAT a planner sends on each link (a GCS/companion identity)."""
-    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
-                                             0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+    return mavlink.MAVLink_heartbeat_message(*HEARTBEAT_GCS_ARGS)
 
 
 # --------------------------------------------------------------------------------------------

@@ -37,8 +37,8 @@ from bridge.sitl import codec, signing
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults
 from bridge.sitl.ground_telemetry import GroundStation
-from bridge.sitl.link import LinkError, connect
-from bridge.sitl.node import NodeConfig, PlannerNode
+from bridge.sitl.link import LinkError, Readiness, connect
+from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance, drive
@@ -95,6 +95,7 @@ class SitlRun:
         self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
+        self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
             from bridge.sitl.gcs_out import GcsForwarder
@@ -329,17 +330,18 @@ class SitlRun:
         """
         limit = self.sc.sitl.telemetry_timeout_s
         self._t = t
-        for i in np.flatnonzero(self.released & self.alive):
-            if self.nodes[i] is not None:  # keep reading it: its position is still truth for the metrics
-                try:
-                    self.nodes[i].client.pump()
-                except LinkError:
-                    pass
-        for i in self.live_nodes():
+        released = [i for i in np.flatnonzero(self.released & self.alive) if self.nodes[i] is not None]
+        events = nodes_events(self._readiness, self.nodes, released + (live := self.live_nodes()), clients_only=True)
+        for i in released:  # keep reading it: its position is still truth for the metrics
+            try:
+                self.nodes[i].client.pump(events[i])
+            except LinkError:
+                pass
+        for i in live:
             client = self.nodes[i].client
             why = None
             try:
-                client.pump()
+                client.pump(events[i])
             except LinkError as exc:
                 why = f"autopilot link closed ({exc})"
             if why is None and self.now() - client.last_rx_clock > limit:
@@ -367,15 +369,17 @@ class SitlRun:
             self._lose(i, f"link closed ({exc})")
             return None
 
-    def _pump_and_resend(self, i: int) -> None:
-        self.nodes[i].pump()
+    def _pump_and_resend(self, i: int, events: tuple | None = None) -> None:
+        self.nodes[i].pump(events)
         if self.nodes[i].last_decision is not None:
             self.nodes[i].service_setpoint(self.now())
 
-    def _decide(self, i: int, t: int, now_mission: float) -> None:
-        self.nodes[i].decide_phase(t, now_mission, self.now())
-        if (t % max(1, int(round(1.0 / self.dt)))) == 0:
-            self.nodes[i].client.send_heartbeat()
+    def _decide(self, i: int, t: int, now_mission: float, events: tuple | None = None) -> None:
+        client = self.nodes[i].client
+        with client.link.corked():  # the setpoint and the heartbeat right after it: one write
+            self.nodes[i].decide_phase(t, now_mission, self.now(), events)
+            if (t % max(1, int(round(1.0 / self.dt)))) == 0:
+                client.send_heartbeat()
 
     def step(self, t: int, ground) -> None:
         """Mission step ``t`` (see module doc), ground at step-t state; the fleet advances dt."""
@@ -394,8 +398,9 @@ class SitlRun:
         ext: list[int] = []
         if r is not None and r.live:
             ext, t_ms = r.send(sorted(r.live), "view", t)
+        events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
-            self._guard(i, self.nodes[i].view_phase, t, now_mission)
+            self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
         live = self.live_nodes()
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
@@ -404,8 +409,9 @@ class SitlRun:
                          (ground.position_m, self.sc.network.ground_link_range_m))
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
+        events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
-            self._guard(i, self._decide, i, t, now_mission)
+            self._guard(i, self._decide, i, t, now_mission, events[i])
         live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
@@ -419,12 +425,14 @@ class SitlRun:
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
-                for i in self.live_nodes():
-                    self._guard(i, self._pump_and_resend, i)
+                events = nodes_events(self._readiness, self.nodes, live := self.live_nodes())
+                for i in live:
+                    self._guard(i, self._pump_and_resend, i, events[i])
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
-        for i in self.live_nodes():
-            self._guard(i, self.nodes[i].client.pump)
+        events = nodes_events(self._readiness, self.nodes, live := self.live_nodes(), clients_only=True)
+        for i in live:
+            self._guard(i, self.nodes[i].client.pump, events[i])
 
     def apply_faults(self, t: int) -> None:
         """Inject the faults scheduled at step ``t``."""

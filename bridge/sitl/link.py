@@ -48,6 +48,7 @@ import os
 import select
 import socket
 import time
+from contextlib import contextmanager
 from typing import Callable
 
 from bridge.models.urls import (  # noqa: F401
@@ -87,6 +88,8 @@ class _StreamPort:
     """Bytes over a connected TCP socket or a serial fd: frames may be split anywhere."""
 
     datagram = False
+    #: :meth:`recv` reads at most this much: a shorter read took everything that was there
+    RECV_BYTES = 1 << 16
 
     def __init__(self, selectable, recv: Callable[[], bytes], send: Callable[[bytes], int],
                  close: Callable[[], None]) -> None:
@@ -94,6 +97,7 @@ class _StreamPort:
         self._recv, self._send, self._close = recv, send, close
         self._out = bytearray()
         self.bytes_out = 0
+        self.fd = selectable.fileno()  # its own descriptor: poll() readiness is this link's
 
     def recv(self) -> bytes | None:
         try:
@@ -139,7 +143,7 @@ def _tcp_port(sock: socket.socket) -> _StreamPort:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     except OSError:
         pass
-    return _StreamPort(sock, lambda: sock.recv(1 << 16), sock.send, sock.close)
+    return _StreamPort(sock, lambda: sock.recv(_StreamPort.RECV_BYTES), sock.send, sock.close)
 
 
 #: Datagrams read per poll at most, so a flooding peer cannot keep poll() from returning.
@@ -162,6 +166,7 @@ class _DatagramPort:
         self._learn = learn_peer
         self.bytes_out = 0
         self._n = 0  # datagrams read in the current poll
+        self.fd = sock.fileno()
 
     def recv(self) -> bytes | None:
         if self._n >= _MAX_DATAGRAMS_PER_POLL:
@@ -279,6 +284,35 @@ def _serial_port(device: str, baud: int) -> _StreamPort:
     return _StreamPort(dev, dev.read, dev.write, dev.close)
 
 
+#: poll() events after which a link must be read to its end (EOF or error), not just once.
+_POLL_END = (select.POLLHUP | select.POLLERR | select.POLLNVAL | getattr(select, "POLLRDHUP", 0)
+             if hasattr(select, "poll") else 0)
+
+
+class Readiness:
+    """One ``poll()`` over several links: ``events(links)`` gives per link its descriptor's poll
+    events (0: nothing to read) or None when that cannot be told (a UDP server's peer link shares
+    the server's socket; no ``select.poll``); pass it to :meth:`MavLink.poll`."""
+
+    def __init__(self) -> None:
+        self._fds: tuple[int, ...] | None = None
+        self._poll = None
+
+    def events(self, links) -> list[int | None]:
+        fds = tuple(getattr(link, "poll_fd", -1) for link in links)
+        if not hasattr(select, "poll"):  # pragma: no cover - Windows
+            return [None] * len(fds)
+        if fds != self._fds:
+            self._poll = select.poll()
+            mask = select.POLLIN | getattr(select, "POLLRDHUP", 0)
+            for fd in set(fds):
+                if fd >= 0:
+                    self._poll.register(fd, mask)
+            self._fds = fds
+        ready = dict(self._poll.poll(0))
+        return [None if fd < 0 else ready.get(fd, 0) for fd in fds]
+
+
 class MavLink:
     """One MAVLink link over any transport (the same interface for TCP, UDP and serial).
 
@@ -302,6 +336,8 @@ class MavLink:
                  tlog: TlogWriter | None = None, name: str = "link") -> None:
         self._port = _tcp_port(sock) if isinstance(sock, socket.socket) else sock
         self.sock = self._port.selectable
+        #: this link's own descriptor for :class:`Readiness` (-1: shared or unknown, always read)
+        self.poll_fd = getattr(self._port, "fd", -1)
         self.name = name
         self._enc = codec.new_encoder(sysid, compid)
         self._dec = codec.FastDecoder()
@@ -312,6 +348,7 @@ class MavLink:
         self.codec_s = 0.0
         self.frames_unsent = 0
         self.signing: LinkSigning | None = None
+        self._corked: list[list[bytes]] | None = None  # writes held back by corked()
 
     def sign_with(self, key: bytes, link_id: int, require: bool = True) -> LinkSigning:
         """Sign every frame sent from now on and check received signatures (``bridge/sitl/signing.py``).
@@ -355,6 +392,16 @@ class MavLink:
         self.send_frame(frame)
         return frame
 
+    def send_fields(self, cls, *args) -> bytes:
+        """``send(cls(*args))`` without building the message object (codec.pack_fields); returns the frame."""
+        t0 = time.perf_counter()
+        frame = codec.pack_fields(self._enc, cls, *args)
+        if self.signing is not None:
+            frame = self.signing.sign(frame)
+        self.codec_s += time.perf_counter() - t0
+        self.send_frame(frame)
+        return frame
+
     def send_frame(self, frame: bytes) -> None:
         """Send one already-encoded frame (logged as one tlog record; signed first on a signed link)."""
         if self.signing is not None:
@@ -369,22 +416,49 @@ class MavLink:
             sign = self.signing.sign
             frames = [sign(f) for f in frames]
         if self.tlog is not None:
-            now = self._clock()
-            for f in frames:
-                self.tlog.write(f, now)
+            _log_all(self.tlog, frames, self._clock())
         self._write(list(frames))
+
+    @contextmanager
+    def corked(self):
+        """Frames sent inside go out together when the block ends: one write on a stream (the
+        same bytes in the same order), each send's frames as their own datagrams over UDP (as
+        without the cork). Logged as they are sent; a closed link still raises at once."""
+        if self._corked is not None:  # already corked: the outer block writes
+            yield
+            return
+        self._corked = []
+        try:
+            yield
+        finally:
+            held, self._corked = self._corked, None
+            if held:
+                if self._port.datagram:
+                    for frames in held:
+                        self._write(frames)
+                else:
+                    self._write([f for frames in held for f in frames])
 
     def _write(self, frames: list[bytes]) -> None:
         if self.closed:
             raise LinkClosed(f"{self.name}: closed")
+        if self._corked is not None:
+            self._corked.append(frames)
+            return
         try:
             self.frames_unsent += self._port.write(frames)
         except _Gone as exc:
             self.closed = True
             raise LinkClosed(f"{self.name}: {exc}") from None
 
-    def poll(self, timeout_s: float = 0.0) -> list:
+    def poll(self, timeout_s: float = 0.0, events: int | None = None) -> list:
         """Messages that arrived (waiting up to ``timeout_s`` wall seconds for the first bytes).
+
+        Args:
+            events: what :class:`Readiness` saw on this link just before (None: not known). 0
+                means nothing to read: no read is tried. Plain POLLIN on a stream (no hang-up,
+                no error): a read shorter than the buffer took all there was, so the read that
+                would only answer EAGAIN is skipped.
 
         Raises:
             LinkClosed: the link was closed here, or a stream's peer went away (never for UDP
@@ -394,7 +468,10 @@ class MavLink:
             raise LinkClosed(f"{self.name}: closed")
         if timeout_s > 0.0:
             select.select([self.sock], [], [], timeout_s)
+        elif events is not None and not events:
+            return []
         chunks = []
+        once = events is not None and not events & _POLL_END and not self._port.datagram
         while True:
             try:
                 data = self._port.recv()
@@ -406,6 +483,8 @@ class MavLink:
             if data is None:
                 break
             chunks.append(data)
+            if once and len(data) < _StreamPort.RECV_BYTES:
+                break
         if not chunks:
             return []
         data = b"".join(chunks)
@@ -414,13 +493,13 @@ class MavLink:
         msgs = self._dec.feed(data)
         self.codec_s += time.perf_counter() - t0
         if self.tlog is not None and msgs:
-            now = self._clock()
+            frames: list[bytes] = []
             for m in msgs:
                 if isinstance(m, codec.AdsbBatch):
-                    for f in m.frames:
-                        self.tlog.write(f, now)
+                    frames += m.frames
                 else:
-                    self.tlog.write(bytes(m.get_msgbuf()), now)
+                    frames.append(bytes(m.get_msgbuf()))
+            _log_all(self.tlog, frames, self._clock())
         return msgs
 
     def close(self) -> None:
@@ -429,6 +508,16 @@ class MavLink:
         self.closed = True
         if self.tlog is not None:
             self.tlog.flush()
+
+
+def _log_all(tlog, frames: list[bytes], time_s: float) -> None:
+    """Log ``frames`` at ``time_s``: one write_all() on a TlogWriter, else frame by frame."""
+    write_all = getattr(tlog, "write_all", None)
+    if write_all is not None:
+        write_all(frames, time_s)
+    else:
+        for f in frames:
+            tlog.write(f, time_s)
 
 
 def _is_loopback(host: str) -> bool:

@@ -28,7 +28,7 @@ import numpy as np
 
 from bridge.run.core import PlannerCore, command_wire
 from bridge.sitl import codec
-from bridge.sitl.link import LinkClosed, MavLink
+from bridge.sitl.link import LinkClosed, MavLink, Readiness
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast
@@ -78,6 +78,7 @@ class PlannerNode:
         g = core.geometry
         self._pic_out = PayloadSender(g.radio_budget_bytes_s, g.burst_s)  # shared picture: budget + frames
         self._pic_in = PayloadCollector()
+        self._readiness = Readiness()  # one poll() tells which of the three links to read
 
     def hello(self) -> None:
         """Identify on the ground and radio links (HEARTBEAT from sysid uav_id + 1)."""
@@ -85,15 +86,27 @@ class PlannerNode:
         self.radio.send(codec.heartbeat_gcs())
 
     # -- reading -------------------------------------------------------------------------------
-    def pump(self) -> None:
-        """Read all three links and sort what arrived."""
-        self.client.pump()
-        self.pump_ground()
-        self.pump_radio()
+    @property
+    def links(self) -> tuple[MavLink, MavLink, MavLink]:
+        """The autopilot, ground and radio links, in :meth:`pump`'s order."""
+        return self.client.link, self.ground, self.radio
 
-    def pump_ground(self) -> None:
-        """Read the ground link (ADSB batches, step markers, the world's syncs)."""
-        for m in self.ground.poll():
+    def pump(self, events: tuple | None = None) -> None:
+        """Read all three links and sort what arrived (a link with nothing waiting is not read).
+
+        ``events``: :class:`~bridge.sitl.link.Readiness` of :attr:`links` taken since anything
+        last arrived (the engine polls every node's links at once); None: poll them here.
+        """
+        ev_client, ev_ground, ev_radio = self._readiness.events(self.links) if events is None else events
+        self.client.pump(ev_client)
+        self.pump_ground(ev_ground)
+        self.pump_radio(ev_radio)
+
+    def pump_ground(self, events: int | None = None) -> None:
+        """Read the ground link (ADSB batches, step markers, the world's syncs).
+
+        ``events``: :class:`~bridge.sitl.link.Readiness` of the link just before (None: read)."""
+        for m in self.ground.poll(events=events):
             t = m.get_type()
             if t == "ADSB_BATCH":  # codec.FastDecoder: the agents' reports, still as bytes
                 self._adsb.append(m)
@@ -104,9 +117,9 @@ class PlannerNode:
             elif t == "NAMED_VALUE_INT" and m.get_srcSystem() == codec.GROUND_STATION_SYSID:
                 self.syncs.append(m)
 
-    def pump_radio(self) -> None:
-        """Read the radio link (neighbours' broadcasts, the hub's markers)."""
-        for m in self.radio.poll():
+    def pump_radio(self, events: int | None = None) -> None:
+        """Read the radio link (neighbours' broadcasts, the hub's markers); ``events``: as pump_ground."""
+        for m in self.radio.poll(events=events):
             t = m.get_type()
             src = m.get_srcSystem()
             if self._pic_in.feed(self._pic_src(m), m):
@@ -137,9 +150,9 @@ class PlannerNode:
                 velocity_xy_m_s=np.array([m.vx, m.vy], dtype=np.float64), coverage=self._cov.pop(key),
                 time_s=t_ms / 1000.0, payload=decode_payload(self._pic_in.pop(src, t_ms), self.origin)))
 
-    def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str) -> None:
-        """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump."""
-        self.pump()
+    def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str, events: tuple | None = None) -> None:
+        """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump (``events``: see pump)."""
+        self.pump(events)
         if not self.cfg.lockstep:
             return
         deadline = time.monotonic() + self.cfg.marker_timeout_s
@@ -150,10 +163,10 @@ class PlannerNode:
             self.pump()
 
     # -- phases --------------------------------------------------------------------------------
-    def view_phase(self, step: int, time_s: float) -> LocalView:
-        """Tracks and view for step ``step``; sends the broadcast to the radio."""
+    def view_phase(self, step: int, time_s: float, events: tuple | None = None) -> LocalView:
+        """Tracks and view for step ``step``; sends the broadcast to the radio (``events``: see pump)."""
         t_ms = int(round(time_s * 1000.0))
-        self._wait_for(lambda: self._ground_marker_ms >= t_ms, self.ground, f"ground marker {t_ms} ms")
+        self._wait_for(lambda: self._ground_marker_ms >= t_ms, self.ground, f"ground marker {t_ms} ms", events)
         msgs, self._adsb = self._adsb, []
         reports = []
         if msgs:
@@ -163,8 +176,8 @@ class PlannerNode:
         view = self.core.view(step, time_s, own_xy, own_vel, reports)
         b = self.core.broadcast(view)
         frames = self._pic_out.frames(b.payload, time_s, self._radio_encoder, self.origin, self.core.geometry.altitude_m)
-        frames += [codec.pack(self._radio_encoder, m) for m in codec.broadcast_messages(
-            t_ms, b.position_xy_m, b.velocity_xy_m_s, self.core.geometry.altitude_m, b.coverage)]
+        frames += codec.broadcast_frames(self._radio_encoder, t_ms, b.position_xy_m, b.velocity_xy_m_s,
+                                         self.core.geometry.altitude_m, b.coverage)
         self.radio.send_frames(frames)
         self._view = view
         return view
@@ -174,10 +187,11 @@ class PlannerNode:
         # the radio link's own encoder carries this node's identity (sysid uav_id + 1)
         return self.radio._enc  # noqa: SLF001 - same module family, one encoder per link
 
-    def decide_phase(self, step: int, time_s: float, now_s: float) -> Decision:
-        """Decision for step ``step`` from the view and the broadcasts delivered; sends the setpoint."""
+    def decide_phase(self, step: int, time_s: float, now_s: float, events: tuple | None = None) -> Decision:
+        """Decision for step ``step`` from the view and the broadcasts delivered; sends the setpoint
+        (``events``: see pump)."""
         t_ms = int(round(time_s * 1000.0))
-        self._wait_for(lambda: self._radio_marker_ms >= t_ms, self.radio, f"radio marker {t_ms} ms")
+        self._wait_for(lambda: self._radio_marker_ms >= t_ms, self.radio, f"radio marker {t_ms} ms", events)
         received, self._radio_ready = self._radio_ready, []
         received = [b for b in received if b.time_s <= time_s + 1e-9]
         received.sort(key=lambda b: (b.time_s, b.uav_id))
@@ -204,3 +218,18 @@ class PlannerNode:
                 link.close()
             except (OSError, LinkClosed):
                 pass
+
+
+def nodes_events(readiness: Readiness, nodes: list, ids: list[int], clients_only: bool = False) -> dict:
+    """Readiness of nodes ``ids``' links from one poll(): per node its three links' events
+    (:meth:`PlannerNode.pump`'s ``events``), or its autopilot link's only (``VehicleClient.pump``'s).
+
+    Taken before a phase loops over the nodes: what one node does in its phase (sending to the
+    world's servers or to its autopilot) never makes another node's links readable.
+    """
+    if not ids:
+        return {}
+    if clients_only:
+        return dict(zip(ids, readiness.events([nodes[i].client.link for i in ids])))
+    ev = readiness.events([link for i in ids for link in nodes[i].links])
+    return {i: tuple(ev[3 * k:3 * k + 3]) for k, i in enumerate(ids)}
