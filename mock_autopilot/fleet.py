@@ -303,7 +303,7 @@ class MockFleet:
         vehicles = self.vehicles
         p0 = vehicles[0].dyn_params
         if self._same_dyn_params(vehicles):
-            self.state = dyn.advance(self.state, self.target, duration, self._kin(p0))
+            dyn.advance_in_place(self.state, self.target, duration, self._kin(p0))  # (vehicles read it via a closure)
         else:
             for i, v in enumerate(vehicles):
                 sub = _take(self.state, i)
