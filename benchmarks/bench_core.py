@@ -108,9 +108,10 @@ def profile_breakdown(steps: int) -> list[tuple[str, float]]:
         "planner GA (decide)": ("realtime_ga.py", "decide"),
         "ground sim (boids.step)": ("boids.py", "step"),
         "metrics (step_metrics)": ("metrics.py", "step_metrics"),
-        "observations (views, radio)": ("types.py", "make_observation"),
-        "local views": ("types.py", "make_local_view"),
-        "range filter": ("telemetry.py", "agents_in_range"),
+        "observations (make_observation)": ("types.py", "make_observation"),
+        "local views (make_local_views)": ("types.py", "make_local_views"),
+        "radio (PayloadRadio.exchange)": ("picture_radio.py", "exchange"),
+        "range filter (hearing)": ("telemetry.py", "hearing"),
     }
     out = []
     for label, (file, func) in groups.items():
