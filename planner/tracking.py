@@ -22,6 +22,7 @@ the two backends agree.
 
 from __future__ import annotations
 
+import threading
 import weakref
 from dataclasses import dataclass, field
 
@@ -219,7 +220,7 @@ _TABLES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
 def _shared_table(p: TrackerParams, r: np.ndarray) -> _CovarianceTable:
-    """The covariance memo for trackers with these settings, shared by every one alive.
+    """The covariance memo for trackers with these settings, shared by every one alive in this thread.
 
     The table is a memo of a pure function (the covariance after a predict or an update, from the
     settings alone: it holds no report, track or position), so sharing it between the UAVs'
@@ -227,7 +228,8 @@ def _shared_table(p: TrackerParams, r: np.ndarray) -> _CovarianceTable:
     each (about 0.75 new covariances per step for four UAVs on the paper run, tens of
     microseconds each).
     """
-    key = (p.position_std_m, p.velocity_std_m_s, p.accel_std_m_s2)
+    # per thread: a Dask worker may run two runs at once in one process, and interning is not atomic
+    key = (threading.get_ident(), p.position_std_m, p.velocity_std_m_s, p.accel_std_m_s2)
     table = _TABLES.get(key)
     if table is None:
         table = _TABLES[key] = _CovarianceTable(r)

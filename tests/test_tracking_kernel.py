@@ -103,3 +103,16 @@ def test_within_is_the_numpy_range_filter():
         near = d[:, 0] ** 2 + d[:, 1] ** 2 <= 300.0**2
         got = tr.within(centre, 300.0)
         assert all(a.tobytes() == b.tobytes() for a, b in zip(got, (ids[near], est[near], vel[near])))
+
+
+def test_trackers_share_a_memo_only_within_a_thread():
+    """Two runs in two threads of one process (a Dask worker) must not intern into one table."""
+    import threading
+
+    here = [GroundTracker(), GroundTracker()]
+    there = []
+    t = threading.Thread(target=lambda: there.append(GroundTracker()))
+    t.start()
+    t.join()
+    assert here[0]._table is here[1]._table
+    assert there[0]._table is not here[0]._table
