@@ -7,7 +7,8 @@ Modules, one job each (the units, link models and URL forms they build on are pu
   (``pymavlink.dialects.v20.ardupilotmega``; layouts from pymavlink's own metadata);
   its framing half (frames without pymavlink's per-frame objects) is :mod:`bridge.sitl.framing`;
 - :mod:`bridge.sitl.tlog`: the MAVProxy ``.tlog`` writer (8-byte big-endian microseconds + frame);
-- :mod:`bridge.sitl.link`: one link over TCP, UDP or a serial port (the bridge's sockets);
+- :mod:`bridge.sitl.link`: one link over TCP, UDP or a serial port (the bridge's sockets; the
+  transports under it are :mod:`bridge.sitl.ports`);
 - :mod:`bridge.sitl.servers`: the world side's TCP and UDP servers;
 - :mod:`bridge.sitl.vehicle_client`: the careful ground-control-script sequence, typed errors;
 - :mod:`bridge.sitl.ground_telemetry`: the ground-telemetry server (ADSB_VEHICLE);

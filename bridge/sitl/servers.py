@@ -10,16 +10,8 @@ from __future__ import annotations
 import socket
 from typing import Callable
 
-from bridge.sitl.link import (
-    _MAX_DATAGRAMS_PER_POLL,
-    _UDP_TRANSIENT,
-    LinkClosed,
-    LinkError,
-    MavLink,
-    Readiness,
-    _Gone,
-    _sendto_frames,
-)
+from bridge.sitl.link import LinkClosed, LinkError, MavLink, Readiness
+from bridge.sitl.ports import _MAX_DATAGRAMS_PER_POLL, _UDP_TRANSIENT, _Gone, _sendto_frames
 
 
 class Server:
