@@ -17,16 +17,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.models.wire import AdsbFields
-
-try:  # CRC-16/MCRF4XX (MAVLink's X.25 checksum): fastcrc's C function, as pymavlink uses it
-    from fastcrc.crc16 import mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
-    def mcrf4xx(data: bytes, initial: int = 0xFFFF) -> int:
-        """CRC-16/MCRF4XX of ``data``, continuing from ``initial``."""
-        c = mavlink.x25crc()
-        c.crc = initial
-        c.accumulate(data)
-        return c.crc
+from bridge.sitl.signing import mcrf4xx  # (CRC-16/MCRF4XX: fastcrc's C function, as pymavlink uses it)
 
 ADSB_FLAGS = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
               | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
