@@ -5,7 +5,8 @@ Modules, one job each (the units, link models and URL forms they build on are pu
 
 - :mod:`bridge.sitl.codec`: the transport-free MAVLink 2 encoder/decoder
   (``pymavlink.dialects.v20.ardupilotmega``; layouts from pymavlink's own metadata);
-  its framing half (frames without pymavlink's per-frame objects) is :mod:`bridge.sitl.framing`;
+  its framing half (frames without pymavlink's per-frame objects) is :mod:`bridge.sitl.framing`,
+  and ADSB_VEHICLE frames are built and cut in compiled loops (:mod:`bridge.sitl._adsb_kernel`);
 - :mod:`bridge.sitl.tlog`: the MAVProxy ``.tlog`` writer (8-byte big-endian microseconds + frame);
 - :mod:`bridge.sitl.link`: one link over TCP, UDP or a serial port (the bridge's sockets; the
   transports under it are :mod:`bridge.sitl.ports`);

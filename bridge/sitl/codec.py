@@ -34,14 +34,15 @@ from bridge.models.wire import (  # noqa: F401
     ned_to_field_xy,
 )
 from bridge.sitl import signing as _signing
+from bridge.sitl._adsb_kernel import scan_frames
 from bridge.sitl.framing import (  # noqa: F401 - the encoding half of this codec
     _ADSB_PACK_DTYPE,
     _ADSB_PAYLOAD,
     _FAST_PACK,
     ADSB_FLAGS,
-    _adsb_prefixes,
     _Sink,
     adsb_payloads,
+    frame_adsb_block,
     frame_adsb_payloads,
     mcrf4xx,
     new_encoder,
@@ -133,15 +134,34 @@ _ZEROS = bytes(_ADSB_LEN)
 class AdsbBatch:
     """Consecutive ADSB_VEHICLE frames from one sender, kept as bytes (no message object per agent).
 
-    ``get_type()`` is ``"ADSB_BATCH"``; :meth:`fields` decodes every row at once with numpy.
+    ``get_type()`` is ``"ADSB_BATCH"``; :meth:`fields` decodes every row at once with numpy;
+    :attr:`frames` (the tlog's and the shared picture's view) is cut from the received bytes only
+    when asked for.
     """
 
-    __slots__ = ("src_system", "frames", "payloads")
+    __slots__ = ("src_system", "_frames", "_blocks", "payloads")
 
     def __init__(self, src_system: int) -> None:
         self.src_system = src_system
-        self.frames: list[bytes] = []
-        self.payloads: list[bytes] = []  # zero-padded to 38 bytes
+        self._frames: list[bytes] = []
+        self._blocks: list[tuple[bytes, np.ndarray, int]] = []  # (buffer, frame starts, end): not yet cut
+        self.payloads: list[bytes] = []  # zero-padded to 38 bytes each (one element may hold several)
+
+    @property
+    def frames(self) -> list[bytes]:
+        """Every frame, in arrival order (cut from the buffers on first use)."""
+        if self._blocks:
+            for buf, starts, end in self._blocks:
+                bounds = starts.tolist() + [end]
+                self._frames += [buf[a:b] for a, b in zip(bounds, bounds[1:])]
+            self._blocks = []
+        return self._frames
+
+    def add_block(self, buf: bytes, starts: np.ndarray, end: int, payloads: bytes) -> None:
+        """Frames ``buf[starts[k]:starts[k+1]]`` (the last ends at ``end``) with their padded payloads."""
+        self.frames  # noqa: B018 - frames kept before these stay first
+        self._blocks.append((buf, starts, end))
+        self.payloads.append(payloads)
 
     def get_type(self) -> str:
         return "ADSB_BATCH"
@@ -150,7 +170,7 @@ class AdsbBatch:
         return self.src_system
 
     def __len__(self) -> int:
-        return len(self.frames)
+        return sum(len(p) for p in self.payloads) // _ADSB_LEN
 
     def fields(self) -> AdsbFields:
         """Every row's integer fields, as :func:`adsb_fields_from_messages` of the decoded messages."""
@@ -306,6 +326,7 @@ class FastDecoder:
         batch = None
         crc = mcrf4xx
         sig = self.signing
+        arr = pay = starts = None
         while i < n:
             magic = buf[i]
             if magic == 0xFD:
@@ -333,6 +354,19 @@ class FastDecoder:
                         continue
                     signed = 0  # authentic (or allowed): the fast paths below handle the trailer
                 if msgid == _ADSB_ID and not signed:
+                    if sig is None:  # the bulk: every good frame of this run cut in one compiled loop
+                        if arr is None:
+                            arr = np.frombuffer(buf, dtype=np.uint8)
+                            pay = np.empty((n // 12 + 1, _ADSB_LEN), dtype=np.uint8)
+                            starts = np.empty(n // 12 + 1, dtype=np.int64)
+                        j, k, src = scan_frames(arr, i, _ADSB_ID, _ADSB_LEN, _ADSB_CRC_EXTRA[0], pay, starts)
+                        if k:
+                            if batch is None or batch.src_system != src:
+                                batch = AdsbBatch(src)
+                                out.append(batch)
+                            batch.add_block(buf, starts[:k].copy(), j, pay[:k].tobytes())
+                            i = j
+                            continue
                     frame = buf[i:end]
                     body_end = 10 + ln
                     if crc(_ADSB_CRC_EXTRA, crc(frame[1:body_end])) != (frame[body_end] | (frame[body_end + 1] << 8)) \

@@ -10,13 +10,13 @@ pymavlink itself.
 
 from __future__ import annotations
 
-import struct
 from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.models.wire import AdsbFields
+from bridge.sitl._adsb_kernel import frame_block
 from bridge.sitl.signing import mcrf4xx  # (CRC-16/MCRF4XX: fastcrc's C function, as pymavlink uses it)
 
 ADSB_FLAGS = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
@@ -129,35 +129,20 @@ def wire_dtype(msg_class, text_as_bytes: bool = True) -> np.dtype:
 
 _ADSB_PAYLOAD = mavlink.MAVLink_adsb_vehicle_message.unpacker  # ADSB_VEHICLE wire order
 _ADSB_TAIL = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
+_ADSB_ID = mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE
 
 
 _ADSB_PACK_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message, text_as_bytes=False)
 _DIGITS = 10 ** np.arange(6, -1, -1, dtype=np.int64)
-_ADSB_PREFIX: dict[tuple[int, int], list[tuple[bytes, int]]] = {}
-_CRC16 = struct.Struct("<H")  # a frame's CRC as it goes on the wire
-
-
-def _adsb_prefixes(sysid: int, compid: int) -> list[tuple[bytes, int]]:
-    """Per sequence number: the v2 header (magic included), and the running CRC of all but the magic."""
-    key = (sysid & 0xFF, compid & 0xFF)
-    pre = _ADSB_PREFIX.get(key)
-    if pre is None:
-        pre = []
-        for seq in range(256):
-            h = bytes([_ADSB_PACK_DTYPE.itemsize, 0, 0, seq, key[0], key[1], 246, 0, 0])
-            pre.append((b"\xfd" + h, mcrf4xx(h)))
-        _ADSB_PREFIX[key] = pre
-    return pre
-
-
 def pack_adsb_frames(enc: mavlink.MAVLink, f: AdsbFields) -> list[bytes]:
     """ADSB_VEHICLE frames for every row of ``f``, byte-identical to pymavlink's ``pack``, much faster.
 
     The ground station sends one frame per heard agent per UAV per step (the benchmark's hottest
     path): every payload is laid out at once in a numpy structured array (wire order,
-    :func:`adsb_payloads`), the header and its CRC come from a per-sender table, and the CRC is
-    finished with fastcrc, exactly as pymavlink's MAVLink 2 ``_pack`` does (unsigned; the last
-    byte, tslc = 1, is never zero, so pymavlink's trailing-zero truncation never applies).
+    :func:`adsb_payloads`), and the frames, headers and CRCs are written by one compiled loop
+    (:func:`bridge.sitl._adsb_kernel.frame_block`), exactly as pymavlink's MAVLink 2 ``_pack`` does
+    (unsigned; the last byte, tslc = 1, is never zero, so pymavlink's trailing-zero truncation
+    never applies).
     """
     n = int(np.asarray(f.icao).shape[0])
     if n == 0:
@@ -187,19 +172,24 @@ def adsb_payloads(f: AdsbFields) -> bytes:
     return a.tobytes()
 
 
+def frame_adsb_block(enc: mavlink.MAVLink, raw: bytes, start: int, stop: int) -> bytes:
+    """Frames (``enc``'s identity and next sequence numbers) of rows ``start:stop`` of
+    :func:`adsb_payloads`, back to back: what :func:`frame_adsb_payloads` gives, joined."""
+    size = _ADSB_PACK_DTYPE.itemsize
+    n = stop - start
+    if n <= 0:
+        return b""
+    payloads = np.frombuffer(raw, dtype=np.uint8, count=n * size, offset=start * size)
+    block = frame_block(payloads, n, size, enc.srcSystem & 0xFF, enc.srcComponent & 0xFF, enc.seq,
+                        _ADSB_ID, _ADSB_TAIL[0]).tobytes()
+    enc.seq = (enc.seq + n) & 0xFF
+    return block
+
+
 def frame_adsb_payloads(enc: mavlink.MAVLink, raw: bytes, start: int, stop: int) -> list[bytes]:
     """Frames (``enc``'s identity and next sequence numbers) of rows ``start:stop`` of :func:`adsb_payloads`."""
-    size = _ADSB_PACK_DTYPE.itemsize
-    pre = _adsb_prefixes(enc.srcSystem, enc.srcComponent)
-    tail = _ADSB_TAIL
-    crc = mcrf4xx
-    crc_bytes = _CRC16.pack
-    seq = enc.seq
-    out = []
-    for k in range(start * size, stop * size, size):
-        payload = raw[k:k + size]
-        head, c0 = pre[seq]
-        out.append(head + payload + crc_bytes(crc(tail, crc(payload, c0))))
-        seq = (seq + 1) & 0xFF
-    enc.seq = seq
-    return out
+    if stop <= start:
+        return []
+    block = frame_adsb_block(enc, raw, start, stop)
+    flen = len(block) // (stop - start)
+    return [block[k:k + flen] for k in range(0, len(block), flen)]

@@ -106,7 +106,11 @@ class GroundStation:
             k = 0
             for (b, link), n in zip(due, sizes):
                 enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
-                per_uav.setdefault(b.uav, []).extend(c.frame_adsb_payloads(enc, raw, k, k + n))
+                if link.signing is None and link.tlog is None and not link.datagram:
+                    # a plain stream: the frames go out back to back, so one block is the same bytes
+                    per_uav.setdefault(b.uav, []).append(c.frame_adsb_block(enc, raw, k, k + n))
+                else:  # each frame signed, logged or fitted into datagrams on its own
+                    per_uav.setdefault(b.uav, []).extend(c.frame_adsb_payloads(enc, raw, k, k + n))
                 k += n
             self.codec_s += time.perf_counter() - t0
         for uav, link in list(self.links.items()):

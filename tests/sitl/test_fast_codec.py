@@ -194,3 +194,34 @@ def test_bridge_per_step_messages_pack_as_their_messages():
     assert codec.pack_fields(a, codec.SETPOINT_CLASS, *args) == codec.pack(b, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
     assert codec.pack_fields(a, mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS) == \
         codec.pack(b, codec.heartbeat_gcs())
+
+
+def test_adsb_block_and_cut_frames_are_the_frames_on_the_wire():
+    """The ground station's one-block send is its frames joined, and the decoder's compiled cut
+    gives back those very frames (the tlog's and the shared picture's view) and their rows, whatever
+    the read boundaries and with other senders' frames between."""
+    import numpy as np
+
+    origin = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+    rng = np.random.default_rng(5)
+    f = codec.ground_to_adsb(rng.integers(0, 10**8, 60), rng.uniform(0, 1000, (60, 2)),
+                             rng.normal(0, 2, (60, 2)), origin)
+    raw = codec.adsb_payloads(f)
+    a, b, other = codec.new_encoder(250, 1), codec.new_encoder(250, 1), codec.new_encoder(3, 1)
+    a.seq = b.seq = 230
+    block = codec.frame_adsb_block(a, raw, 0, 60)
+    frames = codec.frame_adsb_payloads(b, raw, 0, 60)
+    assert block == b"".join(frames) and a.seq == b.seq == (230 + 60) % 256
+    theirs = codec.frame_adsb_payloads(other, raw, 10, 20)
+    stream = b"".join(frames[:25] + theirs + frames[25:])
+    got, i = [], 0
+    dec = codec.FastDecoder()
+    while i < len(stream):
+        j = i + int(rng.integers(1, 400))
+        got += dec.feed(stream[i:j])
+        i = j
+    assert [f for m in got for f in m.frames] == frames[:25] + theirs + frames[25:]
+    srcs = [m.get_srcSystem() for m in got]
+    assert [s for k, s in enumerate(srcs) if k == 0 or srcs[k - 1] != s] == [250, 3, 250] and dec.dropped == 0
+    icao = np.concatenate([m.fields().icao for m in got])
+    assert icao.tolist() == np.concatenate([f.icao[:25], f.icao[10:20], f.icao[25:]]).tolist()
