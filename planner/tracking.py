@@ -27,8 +27,6 @@ import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from groundsim.checks import check_fields
 from planner._track_kernel import NEED_PREDICTED, NEED_UPDATED, clean_reports, track_step, within
@@ -66,8 +64,13 @@ def transition(dt_s: float) -> np.ndarray:
 
 
 def process_noise(dt_s: float, accel_std_m_s2: float) -> np.ndarray:
-    """``(4, 4)`` discrete white-noise acceleration Q for ``[x, y, vx, vy]`` (filterpy's)."""
-    return Q_discrete_white_noise(dim=2, dt=dt_s, var=accel_std_m_s2**2, block_size=2, order_by_dim=False)
+    """``(4, 4)`` discrete white-noise acceleration Q for ``[x, y, vx, vy]``: filterpy's
+    ``Q_discrete_white_noise(dim=2, dt, var, block_size=2, order_by_dim=False)``, the same operations
+    in the same order (bit for bit: tests/test_tracking_kernel.py), written out because importing filterpy
+    (and the scipy.stats it loads) took about 0.9 s of every survnet command."""
+    dt = dt_s
+    q = np.array([[.25 * dt**4, .5 * dt**3], [.5 * dt**3, dt**2]])
+    return np.kron(q, np.eye(2)) * accel_std_m_s2**2
 
 
 def measurement_noise(p: TrackerParams) -> np.ndarray:
@@ -255,7 +258,7 @@ class GroundTracker:
         self._fp_cov = np.zeros((0, 4, 4))  # filterpy backend: the covariances themselves
         self.last_heard_s = np.zeros(0)
         self.time_s: float | None = None
-        self._filters: dict[int, KalmanFilter] = {}
+        self._filters: dict = {}  # agent id -> filterpy KalmanFilter
         self._fq: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def __len__(self) -> int:
@@ -335,7 +338,11 @@ class GroundTracker:
         self.ids, self.x, self.cov_id, self.last_heard_s = ids_, x, cov_id, heard
 
     # -- reference backend: one filterpy KalmanFilter per agent -------------------------------
-    def _new_filter(self, z: np.ndarray) -> KalmanFilter:
+    def _new_filter(self, z: np.ndarray):
+        # imported here, not at the top: filterpy loads scipy.stats (~0.9 s), and only this
+        # reference backend needs it
+        from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=4, dim_z=4)
         kf.x = z.reshape(4, 1).copy()
         kf.P = self._p0.copy()

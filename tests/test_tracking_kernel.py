@@ -116,3 +116,16 @@ def test_trackers_share_a_memo_only_within_a_thread():
     t.join()
     assert here[0]._table is here[1]._table
     assert there[0]._table is not here[0]._table
+
+
+def test_process_noise_is_filterpys_bit_for_bit():
+    """Q is written out (filterpy's import is slow); it must stay filterpy's to the last bit."""
+    from filterpy.common import Q_discrete_white_noise
+
+    from planner.tracking import process_noise
+
+    rng = np.random.default_rng(7)
+    for dt, std in [(1.0, 0.3), (0.25, 0.3), (0.1, 2.0), *zip(rng.uniform(1e-3, 5, 50), rng.uniform(1e-3, 3, 50))]:
+        want = Q_discrete_white_noise(dim=2, dt=dt, var=std**2, block_size=2, order_by_dim=False)
+        got = process_noise(float(dt), float(std))
+        assert got.tobytes() == want.tobytes(), (dt, std)
