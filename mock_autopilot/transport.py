@@ -221,6 +221,8 @@ class TcpServer:
         return msgs
 
     def flush(self) -> None:
+        if not self.clients:  # most ports have nobody connected: nothing to send or forget
+            return
         for c in self.clients:
             c.flush()
         self.clients = [c for c in self.clients if not c.closed]
