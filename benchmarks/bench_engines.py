@@ -11,7 +11,9 @@
 
 The machine is shared (2 cores): the load average is printed at start and end, and each full run's
 CPU seconds beside its wall seconds (CPU time is what a busy machine inflates least); read ratios
-from one run, and repeat to see the spread.
+from one run, and repeat to see the spread. Machines also differ between sessions (up to 2x seen):
+a machine reference (a fixed pure-Python loop and a fixed small-array numpy workload) is printed
+first, so figures from two machines can be compared.
 """
 
 from __future__ import annotations
@@ -46,6 +48,34 @@ def timed(overrides: dict, label: str = "") -> float:
     return wall
 
 
+def machine_reference() -> str:
+    """A fixed pure-Python loop and a fixed numpy workload (ms, best of 5), printed beside the figures:
+    the issue's targets are seconds on whatever machine runs this, and machines here differ by up
+    to 2x from one session to the next, so a figure is read against these two."""
+    import numpy as np
+
+    def py_loop() -> None:
+        sum(range(1_000_000))
+
+    rng = np.random.default_rng(0)
+    a = rng.random((200, 2))
+
+    def small_numpy() -> None:  # the run's kind of numpy: many calls on a few hundred values
+        for _ in range(2000):
+            d = a[:, None, :] - a[None, :4, :]
+            np.hypot(d[..., 0], d[..., 1]).min(axis=1)
+
+    out = []
+    for fn in (py_loop, small_numpy):
+        best = float("inf")
+        for _ in range(5):
+            t = time.perf_counter()
+            fn()
+            best = min(best, time.perf_counter() - t)
+        out.append(best * 1000.0)
+    return f"pure-Python loop {out[0]:.1f} ms, small-array numpy {out[1]:.1f} ms"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=22000)
@@ -54,6 +84,7 @@ def main() -> None:
     ap.add_argument("--skip-scaling", action="store_true")
     args = ap.parse_args()
     print(f"cpus={os.cpu_count()} load average at start: {_load()}")
+    print(f"machine reference (best of 5): {machine_reference()}")
     timed({"steps": 30})  # compile the numba kernels
     if not args.skip_full:
         base = {"steps": args.steps, "planner.kind": "paper-ga", "seed": 1}
