@@ -117,8 +117,8 @@ def test_bridge_layers():
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
 
 
-@pytest.mark.parametrize("package", ["bridge"])
+@pytest.mark.parametrize("package", ["bridge", "mock_autopilot"])
 def test_files_stay_readable_in_one_sitting(package):
     long = {str(p.relative_to(ROOT)): n for p in (ROOT / package).rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 620}
+            if (n := len(p.read_text().splitlines())) > 600}
     assert not long, long

@@ -41,7 +41,7 @@ from bridge.sitl.link import LinkError, Readiness, connect
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance, drive
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -92,7 +92,6 @@ class SitlRun:
         self.hosted_ids = [i for i in range(self.n) if i not in self.external_ids]
         self.remote: RemotePlanners | None = None
         self.announce = announce
-        self._sync_n = 0
         self._last_xy = self.start_xy.copy()
         self._wall0 = time.monotonic()
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
@@ -251,28 +250,11 @@ class SitlRun:
 
     def _drive(self, tasks: list, ext: list[int], phase: str, tick: Callable[[], None],
                max_ticks: int = 10_000_000) -> None:
-        """:func:`drive` with external planners: each round, every external one does its round too.
-
-        ``phase`` (prepare/land) starts their task; afterwards each tick is followed by a ``tick``
-        sync, and the world waits for every answer before the next tick.
-        """
-        if not ext or self.remote is None:
+        """:func:`drive`, or with external planners :meth:`RemotePlanners.drive` (they do each round too)."""
+        if ext and self.remote is not None:
+            self.remote.drive(tasks, ext, phase, tick, max_ticks)
+        else:
             drive(tasks, tick, max_ticks)
-            return
-        r = self.remote
-        self._sync_n += 1
-        sent, t_ms = r.send(ext, phase, self._sync_n)
-        live = [t for t in tasks if _advance(t)]
-        running = [i for i, a in r.wait(sent, phase, self._sync_n, t_ms).items() if a != "done"]
-        for _ in range(max_ticks):
-            if not live and not running:
-                return
-            tick()
-            self._sync_n += 1
-            sent, t_ms = r.send(running, "tick", self._sync_n)
-            live = [t for t in live if _advance(t)]
-            running = [i for i, a in r.wait(sent, "tick", self._sync_n, t_ms).items() if a != "done"]
-        raise RuntimeError("drive: tasks did not finish")
 
     def _prepare(self, ids: list[int], ext: list[int] = ()) -> None:
         """Run the GCS sequence of these nodes (and external planners) concurrently, ticking the fleet."""
@@ -458,17 +440,14 @@ class SitlRun:
             node.client.link.close()
             self.tick(0.0)
             node.client = self._connect_autopilot(i)
-            self._prepare_client(node)
+            node.client.send_heartbeat()
+            drive([node.client.prepare()], self.tick)
         for i in f.lose_uav.get(t, []):
             self.events.append(f"step {t}: UAV {i} lost")
             if self.nodes[i] is not None:
                 self.nodes[i].close()
                 self.nodes[i] = None
             self.alive[i] = False
-
-    def _prepare_client(self, node: PlannerNode) -> None:
-        node.client.send_heartbeat()
-        drive([node.client.prepare()], self.tick)
 
     def land(self) -> None:
         """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.

@@ -44,6 +44,7 @@ from typing import Callable
 
 from bridge.run.loop import RunRefused
 from bridge.sitl import codec, signing
+from bridge.sitl.vehicle_client import advance_task
 
 _ANSWERS = (codec.SYNC_DONE,)
 _LEAVING = (codec.SYNC_FAILED, codec.SYNC_BYE)
@@ -106,6 +107,7 @@ class RemotePlanners:
         self.step = -1  # for event messages
         self.genes: dict[int, float] = {}  # uav -> speed gene of its last decision (as reported)
         self._gene_bits: dict[int, dict[str, int]] = {}
+        self.sync_n = 0  # the last prepare/land/tick sync's number
 
     # -- connection ----------------------------------------------------------------------------
     def connected(self, i: int) -> bool:
@@ -239,6 +241,26 @@ class RemotePlanners:
         sent, t_ms = self.send(ids, phase, value)
         return self.wait(sent, phase, value, t_ms)
 
+    def drive(self, tasks: list, ext: list[int], phase: str, tick: Callable[[], None],
+              max_ticks: int = 10_000_000) -> None:
+        """:func:`~bridge.sitl.vehicle_client.drive` of the hosted ``tasks``, with planners ``ext``
+        outside doing their round too: ``phase`` (prepare/land) starts their task; after that each
+        ``tick`` is followed by a ``tick`` sync, and the world waits for every answer before the
+        next tick (each sync numbered by :attr:`sync_n`, counting over the whole run)."""
+        self.sync_n += 1
+        sent, t_ms = self.send(ext, phase, self.sync_n)
+        live = [t for t in tasks if advance_task(t)]
+        running = [i for i, a in self.wait(sent, phase, self.sync_n, t_ms).items() if a != "done"]
+        for _ in range(max_ticks):
+            if not live and not running:
+                return
+            tick()
+            self.sync_n += 1
+            sent, t_ms = self.send(running, "tick", self.sync_n)
+            live = [t for t in live if advance_task(t)]
+            running = [i for i, a in self.wait(sent, "tick", self.sync_n, t_ms).items() if a != "done"]
+        raise RuntimeError("drive: tasks did not finish")
+
     def end(self) -> None:
         """Tell every live planner the mission is over (they close and exit)."""
         self.send(sorted(self.live), "end", max(self.step, 0))
@@ -277,7 +299,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     from bridge.sitl.link import LinkError, connect
     from bridge.sitl.node import NodeConfig, PlannerNode
     from bridge.sitl.tlog import TlogWriter
-    from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, _advance
+    from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError
 
     sc = scenario
     s = sc.sitl
@@ -322,7 +344,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
                     last_hb = clock()
                     client.send_heartbeat()
                 try:
-                    if task is None or not _advance(task):
+                    if task is None or not advance_task(task):
                         task, reply = None, codec.SYNC_DONE
                 except (VehicleError, LinkError) as exc:
                     log(f"planner {uav}: {exc}")

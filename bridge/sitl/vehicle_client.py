@@ -462,14 +462,15 @@ def drive(tasks: list[Iterator[None]], tick: Callable[[], None], max_ticks: int 
     """
     live = list(tasks)
     for _ in range(max_ticks):
-        live = [t for t in live if _advance(t)]
+        live = [t for t in live if advance_task(t)]
         if not live:
             return
         tick()
     raise RuntimeError("drive: tasks did not finish")
 
 
-def _advance(task: Iterator[None]) -> bool:
+def advance_task(task: Iterator[None]) -> bool:
+    """One step of a generator task; False when it has finished."""
     try:
         next(task)
         return True
