@@ -158,8 +158,8 @@ class AdsbBatch:
         return self._frames
 
     def add_block(self, buf: bytes, starts: np.ndarray, end: int, payloads: bytes) -> None:
-        """Frames ``buf[starts[k]:starts[k+1]]`` (the last ends at ``end``) with their padded payloads."""
-        self.frames  # noqa: B018 - frames kept before these stay first
+        """Frames ``buf[starts[k]:starts[k+1]]`` (the last ends at ``end``) with their padded payloads
+        (kept after every frame added before: :attr:`frames` cuts in order)."""
         self._blocks.append((buf, starts, end))
         self.payloads.append(payloads)
 
