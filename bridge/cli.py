@@ -7,16 +7,26 @@ written and marked partial).
 from __future__ import annotations
 
 import argparse
+import shlex
 import signal
 import sys
+from importlib import metadata
 from pathlib import Path
 
 import yaml
 
+from bridge import outdir
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
-from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME
+from bridge.models.signing_key import new_key_file
+from bridge.outputs import write_outputs
+from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
+from bridge.run.files import remove_temporaries
+from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
+from bridge.sweep_cli import add_arguments as add_sweep_arguments
+from bridge.sweep_cli import cmd_sweep as sweep_main
+from bridge.view.cli import add_live_args, add_view_parser, start_live, view_main
 from planner import import_problem
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -66,7 +76,7 @@ class _Progress:
     def __init__(self, total: int, quiet: bool, desc: str) -> None:
         self._bar = None
         if not quiet:
-            from tqdm import tqdm
+            from tqdm import tqdm  # noqa: PLC0415 - 75 ms, only with a progress bar
 
             self._bar = tqdm(total=total, unit="step", desc=desc, mininterval=0.5, dynamic_ncols=True)
 
@@ -105,7 +115,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"survnet: error: {args.scenario}: planner.kind: {problem}", file=sys.stderr)
         return EXIT_USAGE
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
-    from bridge import outdir
 
     try:
         prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume)
@@ -115,7 +124,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if prepared.complete:
         print(f"nothing to do: {out_dir} holds this run, complete (summary.json)")
         return EXIT_OK
-    from bridge.view.cli import start_live
 
     try:
         live = start_live(args, scenario)  # None without --live
@@ -166,9 +174,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _start_folder(out_dir: Path, scenario: Scenario, prepared):
     """Make the run's folder (emptied with --force, temporaries of a killed process removed) and
     its checkpointer (None with ``output.checkpoint_steps: 0``). The last step before the run."""
-    from bridge import outdir
-    from bridge.run.checkpoint import Checkpointer
-    from bridge.run.files import remove_temporaries
 
     out_dir.mkdir(parents=True, exist_ok=True)
     if prepared.empty_first:
@@ -184,7 +189,6 @@ def _start_folder(out_dir: Path, scenario: Scenario, prepared):
 def _write_uninterrupted(out_dir: Path, scenario: Scenario, result, extra) -> dict:
     """write_outputs with Ctrl-C and SIGTERM held until it is done: a second interrupt while
     writing must not leave one run's summary.json beside another's files (or half of either)."""
-    from bridge.outputs import write_outputs
 
     held: list[int] = []
 
@@ -217,10 +221,8 @@ def _print_faults(extra: dict) -> None:
 
 def _print_homes(scenario: Scenario) -> None:
     """Runnable arducopter command lines, one per UAV, for users who start the SITLs themselves."""
-    import shlex
 
-    from bridge.run.geometry import autopilot_homes
-    from bridge.sitl.ardupilot import command_line, resolve_defaults
+    from bridge.sitl.ardupilot import command_line, resolve_defaults  # noqa: PLC0415 - pymavlink, 70 ms
 
     a = scenario.sitl.ardupilot
     binary = a.binary or "arducopter"
@@ -265,7 +267,6 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 
 def _version() -> str:
-    from importlib import metadata
 
     try:
         return metadata.version("survnet")
@@ -275,7 +276,7 @@ def _version() -> str:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """``survnet plan``: one UAV's planner alone (as on a companion computer), over its three links."""
-    from bridge.sitl.external import run_plan
+    from bridge.sitl.external import run_plan  # noqa: PLC0415 - the sitl stack, 150 ms
 
     overrides = _parse_set(args.set or [])
     if args.seed is not None:
@@ -285,7 +286,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    from bridge.sitl.link import parse_url
+    from bridge.sitl.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
 
     try:  # refuse a bad link URL before anything (tlog, planner) is made
         for flag in ("autopilot", "radio", "ground"):
@@ -306,28 +307,25 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``survnet sweep``: see bridge/sweep_cli.py."""
-    from bridge.sweep_cli import cmd_sweep as sweep_main
 
     return sweep_main(args)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
     """``survnet view``: write RUN_DIR/view.html (self-contained) and open it, or export a video."""
-    from bridge.view.cli import view_main
 
     return view_main(args)
 
 
 def cmd_mock(argv: list[str]) -> int:
     """``survnet mock ...``: the bundled MAVLink autopilot (same flags as ``python -m mock_autopilot``)."""
-    from mock_autopilot.__main__ import main as mock_main
+    from mock_autopilot.__main__ import main as mock_main  # noqa: PLC0415 - the whole mock, only for `survnet mock`
 
     return int(mock_main(argv, prog="survnet") or 0)
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
     """``survnet keys new FILE``: a new MAVLink 2 signing key file (mode 0600, never overwritten)."""
-    from bridge.models.signing_key import new_key_file
 
     try:
         new_key_file(args.file)
@@ -386,13 +384,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--print-homes", action="store_true",
                      help="print each UAV's start corner as an ArduPilot SITL --home, then exit (nothing run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    from bridge.view.cli import add_live_args
 
     add_live_args(run)
     run.set_defaults(func=cmd_run)
 
     sw = sub.add_parser("sweep", help="run a grid of scenarios, planners, config values and seeds")
-    from bridge.sweep_cli import add_arguments as add_sweep_arguments
 
     add_sweep_arguments(sw)
     sw.set_defaults(func=cmd_sweep)
@@ -416,7 +412,6 @@ def build_parser() -> argparse.ArgumentParser:
     kn.add_argument("file", help="where to write it")
     kn.set_defaults(func=cmd_keys)
 
-    from bridge.view.cli import add_view_parser
 
     add_view_parser(sub, cmd_view)
 

@@ -23,7 +23,7 @@ POLL_S = 1.0  # progress refresh period while runs go on
 
 def _import_dask():
     try:
-        from dask import distributed
+        from dask import distributed  # noqa: PLC0415 - optional (survnet[dask]) and 0.3 s: only with --scheduler
     except ImportError:
         raise SweepError("--scheduler needs Dask, which is not installed: pip install survnet[dask]") from None
     return distributed

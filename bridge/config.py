@@ -24,6 +24,7 @@ from typing import Any
 import yaml
 
 from bridge.models.radio import RadioParams
+from bridge.models.signing_key import key_file_problem
 from bridge.models.telemetry import GroundTelemetryParams
 from bridge.models.urls import gcs_url_problem, parse_url, split_urls
 from groundsim.boids import GroundParams
@@ -120,18 +121,12 @@ class ArduPilotSection:
         check_fields(self)
 
 
-def _check_key_file(path: str) -> str | None:
-    from bridge.models.signing_key import key_file_problem
-
-    return key_file_problem(path)
-
-
 @dataclass(frozen=True)
 class SigningSection:
     """``sitl.signing:`` keys: MAVLink 2 signing of every link the sitl engine and ``survnet plan`` open."""
 
     # key file from `survnet keys new FILE` (a passphrase, MAVProxy's `signing key`); "" = unsigned
-    key_file: str = field(default="", metadata={"check": _check_key_file})
+    key_file: str = field(default="", metadata={"check": key_file_problem})
 
     def __post_init__(self) -> None:
         check_fields(self)

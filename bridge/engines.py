@@ -32,10 +32,10 @@ def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int]
     if scenario.engine == "sitl":
         # imported here: pymavlink and the mock take ~0.3 s to import, which an in-process sweep
         # worker never needs
-        from bridge.sitl.engine import run_sitl
+        from bridge.sitl.engine import run_sitl  # noqa: PLC0415 - see above
 
         return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step,
                         checkpoint=checkpoint, resume=resume)
-    from bridge.inprocess import run_inprocess
+    from bridge.inprocess import run_inprocess  # noqa: PLC0415 - 60 ms (pymavlink for the wire models): only when a run runs
 
     return run_inprocess(scenario, progress=progress, on_step=on_step, checkpoint=checkpoint, resume=resume)

@@ -43,6 +43,7 @@ from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl.picture_codec import WirePayloads
 from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
+from mock_autopilot.params import ParamStore
 from planner import CENTRAL_KINDS
 from planner.types import Decision, make_local_views, make_observation
 
@@ -74,14 +75,14 @@ class KinematicVehicles:
 
 def mock_dynamics_params() -> dynamics.DynamicsParams:
     """The bundled mock's vehicle model with its default parameters (as MockFleet builds it)."""
-    from mock_autopilot.params import ParamStore
-
     return dynamics.DynamicsParams.from_arducopter(ParamStore({"SYSID_THISMAV": 1}).as_dict())
 
 
 def mock_command_delay_s() -> float:
     """A setpoint received at a step boundary reaches the mock's dynamics at its next logic tick."""
-    from mock_autopilot.fleet import LOGIC_RATE_HZ
+    # the fleet module (sockets, every vehicle module: about 95 ms) only for this constant, and
+    # only in the multicopter composition
+    from mock_autopilot.fleet import LOGIC_RATE_HZ  # noqa: PLC0415 - see above
 
     return 1.0 / LOGIC_RATE_HZ
 

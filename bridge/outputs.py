@@ -174,7 +174,7 @@ def _write_trajectories(path: Path, scenario: Scenario, result: RunResult) -> No
 
 def _write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[str]:
     """The figures, drawn in a temporary folder and renamed into place one by one."""
-    from bridge import plots  # matplotlib import is slow: only when figures are wanted
+    from bridge import plots  # noqa: PLC0415 - matplotlib (about 0.4 s) only when figures are wanted
 
     tmp = Path(tempfile.mkdtemp(prefix=".figures.tmp-", dir=out_dir))
     try:

@@ -18,6 +18,8 @@ import time
 import traceback
 from pathlib import Path
 
+from bridge.engines import run_scenario
+from bridge.outputs import write_outputs
 from bridge.run.loop import RunFailed
 
 RUN_JSON = "run.json"
@@ -32,9 +34,6 @@ def run_one(scenario, out_dir: Path) -> dict:
 
     The sweep's only call into the engines: re-point this one function to change how a run runs.
     """
-    from bridge.engines import run_scenario
-    from bridge.outputs import write_outputs
-
     result = run_scenario(scenario, out_dir=out_dir)
     if result.extra.get("error"):
         raise RunFailed(result.extra["error"])  # a failed run publishes no folder

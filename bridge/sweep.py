@@ -13,11 +13,15 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from bridge.config import ConfigError, Scenario, load_scenario, scenario_to_dict
+from bridge.outputs import package_version
 from bridge.rundir import is_complete
 from planner import import_problem
 
@@ -49,8 +53,6 @@ class SweepJob:
 
 def survnet_version() -> str:
     """The installed survnet version: part of every run's identity."""
-    from bridge.outputs import package_version
-
     return package_version()
 
 
@@ -91,8 +93,6 @@ def parse_seeds(text: str) -> list[int]:
 
 def parse_grid(items: list[str]) -> list[tuple[str, list]]:
     """``["ground.neighbourhood=vision,global"]`` -> [("ground.neighbourhood", ["vision", "global"])]."""
-    import yaml
-
     grid = []
     for item in items:
         key, eq, values = item.partition("=")
@@ -167,6 +167,4 @@ def rows_from_folders(jobs: list[SweepJob], out_root: Path) -> list[dict]:
 
 def default_workers() -> int:
     """One worker per available core."""
-    import os
-
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)

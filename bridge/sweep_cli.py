@@ -11,6 +11,11 @@ import signal
 import sys
 from pathlib import Path
 
+from bridge import sweep
+from bridge.cluster import DaskCluster
+from bridge.config import ConfigError
+from bridge.sweep_exec import LocalPool, run_sweep
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
@@ -38,9 +43,6 @@ def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
 
 
 def _executor(args: argparse.Namespace):
-    from bridge import sweep
-    from bridge.sweep_exec import LocalPool
-
     if args.collect and not args.scheduler:
         raise sweep.SweepError("--collect needs --scheduler (local processes write --out themselves)")
     if args.jobs is not None and args.jobs < 1:
@@ -48,18 +50,12 @@ def _executor(args: argparse.Namespace):
     if args.scheduler and args.jobs is not None:
         raise sweep.SweepError("--jobs sets local processes; with --scheduler the cluster's workers run the runs")
     if args.scheduler:
-        from bridge.cluster import DaskCluster
-
         return DaskCluster(args.scheduler, collect=args.collect)
     return LocalPool(args.jobs or sweep.default_workers())
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``survnet sweep``: scenarios x planners x grid values x seeds, on local processes or Dask."""
-    from bridge import sweep
-    from bridge.config import ConfigError
-    from bridge.sweep_exec import run_sweep
-
     out = Path(args.out)
     try:
         seeds = sweep.parse_seeds(args.seeds)

@@ -14,8 +14,9 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bridge.rundir import execute_job, remove_stale_tmp
+from bridge.rundir import _one_line, execute_job, remove_stale_tmp
 from bridge.sweep import SweepError, SweepJob, complete_jobs, rows_from_folders
+from bridge.sweep_report import write_tables
 
 MAX_POOL_RESTARTS = 1  # a worker process that dies (OOM kill) breaks the pool; retry the rest this often
 DIED = "BrokenProcessPool: the process running it died (killed by a signal, or out of memory)"
@@ -29,7 +30,7 @@ class Progress:
         self.done, self.failed, self._running = skipped, 0, 0
         self._bar = None
         if not quiet:
-            from tqdm import tqdm
+            from tqdm import tqdm  # noqa: PLC0415 - 75 ms, only with a progress bar
 
             self._bar = tqdm(total=total, initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
             self._show()
@@ -178,8 +179,6 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
         SweepError: ``resume`` with nothing to resume, or the executor refuses the folder; in
             both cases nothing is left behind that was not there before.
     """
-    from bridge.sweep_report import write_tables
-
     existed = out_root.exists()
     complete = complete_jobs(jobs, out_root) if existed else set()
     if resume and not complete:
@@ -201,8 +200,6 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     except KeyboardInterrupt:
         interrupted = True
     except Exception as exc:  # e.g. the Dask scheduler went away: the tables still tell what is done
-        from bridge.rundir import _one_line
-
         aborted = _one_line(exc)
     finally:
         progress.close()

@@ -102,7 +102,7 @@ def write_tables(out_root: Path, jobs: list[SweepJob], result) -> None:
     (out_root / "sweep.json").write_text(json.dumps(_plain(doc), indent=2) + "\n")
     (out_root / "sweep.md").write_text(markdown(jobs, result, table, diffs, cell_keys))
     if result.rows:
-        from bridge import sweep_plots
+        from bridge import sweep_plots  # noqa: PLC0415 - matplotlib (about 0.4 s) only when there is a plot
 
         sweep_plots.write_box_plots(out_root / "sweep.png", result.rows, cell_keys, STAT_KEYS)
         grid_keys = cell_keys[2:]  # after scenario and planner.kind

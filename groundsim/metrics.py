@@ -151,7 +151,7 @@ def step_metrics_networkx(
     ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_range_m: float, radio_range_m: float
 ) -> StepMetrics:
     """Reference implementation of :func:`step_metrics` with networkx, for tests."""
-    import networkx as nx
+    import networkx as nx  # noqa: PLC0415 - 0.2 s, for this test reference only
 
     n, u = len(ground_xy_m), len(uav_xy_m)
     graph = nx.Graph()

@@ -6,7 +6,18 @@ ports, in real time (scaled) or in lockstep; ``mock_autopilot.dynamics`` is the 
 vectorised flight model that the in-process engine calls directly.
 """
 
-from mock_autopilot.fleet import DEFAULT_HOME, FleetError, MockFleet
 from mock_autopilot.modes import CopterMode
 
 __all__ = ["MockFleet", "FleetError", "CopterMode", "DEFAULT_HOME"]
+
+_FLEET_NAMES = ("MockFleet", "FleetError", "DEFAULT_HOME")
+
+
+def __getattr__(name: str):
+    # The fleet (pymavlink, sockets, every vehicle module: about 95 ms) is imported on first use,
+    # so a user of the pure parts (mock_autopilot.geodesy, .dynamics) does not pay for it.
+    if name in _FLEET_NAMES:
+        from mock_autopilot import fleet  # noqa: PLC0415 - see above
+
+        return getattr(fleet, name)
+    raise AttributeError(f"module 'mock_autopilot' has no attribute {name!r}")

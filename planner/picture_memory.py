@@ -9,7 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.picture import PicturePayload, make_payload, predict_track
+from planner.picture import (
+    ADSB_FRAME_B,
+    HEADER_FRAME_B,
+    PLAN_ENTRY_FRAME_B,
+    UAV_STATE_FRAME_B,
+    PicturePayload,
+    make_payload,
+    predict_track,
+)
 
 
 class _Table:
@@ -126,8 +134,6 @@ class SharedPicture:
         Only what fits ``room_b`` bytes is included (the sitl/in-process engines cut the rest anyway);
         the chosen tracks are marked as sent at ``now_s``.
         """
-        from planner.picture import ADSB_FRAME_B, HEADER_FRAME_B, PLAN_ENTRY_FRAME_B, UAV_STATE_FRAME_B
-
         room = room_b - HEADER_FRAME_B
         if plan is not None:
             need = PLAN_ENTRY_FRAME_B * len(plan[2])

@@ -341,7 +341,7 @@ class GroundTracker:
     def _new_filter(self, z: np.ndarray):
         # imported here, not at the top: filterpy loads scipy.stats (~0.9 s), and only this
         # reference backend needs it
-        from filterpy.kalman import KalmanFilter
+        from filterpy.kalman import KalmanFilter  # noqa: PLC0415 - see above
 
         kf = KalmanFilter(dim_x=4, dim_z=4)
         kf.x = z.reshape(4, 1).copy()

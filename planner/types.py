@@ -18,6 +18,8 @@ from typing import Protocol
 
 import numpy as np
 
+from planner.picture import copy_payload
+
 
 def _frozen(a, shape_tail: tuple[int, ...], dtype=np.float64) -> np.ndarray:
     """A read-only, contiguous copy with a checked trailing shape (so (0, 2) works for 'none')."""
@@ -272,8 +274,6 @@ def _copy_payload(payload):
     """A receiver's own read-only copy of a payload (None stays None)."""
     if payload is None:
         return None
-    from planner.picture import copy_payload
-
     return copy_payload(payload)
 
 

@@ -192,7 +192,7 @@ def test_a_write_failure_is_an_error_naming_the_folder(tmp_path, capsys, monkeyp
     def full_disk(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("bridge.outputs.write_outputs", full_disk)
+    monkeypatch.setattr(cli, "write_outputs", full_disk)
     assert _main(tmp_path / "r") == 1
     err = capsys.readouterr().err
     assert "survnet: error: writing the outputs to" in err and "No space left" in err and "--resume" in err

@@ -21,6 +21,7 @@ With noise, latency and loss off this is the in-process multicopter path step fo
 
 from __future__ import annotations
 
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -34,14 +35,17 @@ from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geomet
 from bridge.run.loop import RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec, signing
+from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults
+from bridge.sitl.gcs_out import GcsForwarder
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, Readiness, connect
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive
+from mock_autopilot.fleet import MockFleet
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -97,8 +101,6 @@ class SitlRun:
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
-            from bridge.sitl.gcs_out import GcsForwarder
-
             self.gcs = GcsForwarder(scenario.sitl.gcs_out, self.origin, scenario.sitl.gcs_ground_rate_hz)
 
     # -- clock ---------------------------------------------------------------------------------
@@ -154,8 +156,6 @@ class SitlRun:
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
         """Start the mocks, the ground station and the radio; connect and prepare every planner."""
-        from mock_autopilot.fleet import MockFleet
-
         s = self.sc.sitl
         self._wall0 = time.monotonic()
         if s.ardupilot.binary:
@@ -185,10 +185,6 @@ class SitlRun:
 
     def _launch_ardupilot(self) -> None:
         """Start one arducopter per UAV at its start corner (``sitl.ardupilot``), cold, in its own folder."""
-        import tempfile
-
-        from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
-
         a = self.sc.sitl.ardupilot
         workdir = self.out_dir / "ardupilot" if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-ap-"))
         self.ardupilot = ArduPilotFleet(a.binary, autopilot_homes(self.sc), self.sc.sitl.speedup, workdir,

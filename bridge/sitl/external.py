@@ -42,9 +42,17 @@ import zlib
 from dataclasses import asdict
 from typing import Callable
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from bridge.run.core import PlannerCore, build_planner
+from bridge.run.geometry import geodetic_origin, mission_geometry
 from bridge.run.loop import RunRefused
+from bridge.run.streams import spawn_streams
 from bridge.sitl import codec, signing
-from bridge.sitl.vehicle_client import advance_task
+from bridge.sitl.link import LinkClosed, LinkError, connect
+from bridge.sitl.node import NodeConfig, PlannerNode
+from bridge.sitl.tlog import TlogWriter
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, advance_task
 
 _ANSWERS = (codec.SYNC_DONE,)
 _LEAVING = (codec.SYNC_FAILED, codec.SYNC_BYE)
@@ -291,16 +299,6 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         exit status: 0 mission ended, 1 failure (link lost, GCS sequence refused), 130 interrupted
         (LAND sent, the world told, links closed).
     """
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    from bridge.run.core import PlannerCore, build_planner
-    from bridge.run.geometry import geodetic_origin, mission_geometry
-    from bridge.run.streams import spawn_streams
-    from bridge.sitl.link import LinkError, connect
-    from bridge.sitl.node import NodeConfig, PlannerNode
-    from bridge.sitl.tlog import TlogWriter
-    from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError
-
     sc = scenario
     s = sc.sitl
     n = sc.uav.n_uavs
@@ -394,8 +392,6 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
 
 def _next_sync(node) -> object:
     """Pump the node's links until the world's next sync message (blocks; the world may be slow)."""
-    from bridge.sitl.link import LinkClosed
-
     while True:
         if node.syncs:
             return node.syncs.popleft()

@@ -18,9 +18,10 @@ from typing import Callable
 from bridge.models.urls import SERIAL_BAUDS
 
 try:  # POSIX only; serial URLs are refused without it
+    import fcntl
     import termios
 except ImportError:  # pragma: no cover - Windows
-    termios = None  # type: ignore[assignment]
+    fcntl = termios = None  # type: ignore[assignment]
 
 
 class _Gone(Exception):
@@ -197,10 +198,8 @@ class _SerialFd:
             speed = SERIAL_BAUDS[baud]
             termios.tcsetattr(fd, termios.TCSANOW, [iflag, oflag, cflag, lflag, speed, speed, cc])
             try:  # one owner per UART (as pyserial's exclusive=True): a second survnet gets EBUSY
-                import fcntl
-
                 fcntl.ioctl(fd, termios.TIOCEXCL)
-            except (ImportError, OSError, AttributeError):
+            except (OSError, AttributeError):
                 pass
         except BaseException:
             os.close(fd)

@@ -15,6 +15,7 @@ import numpy as np
 from bridge.models.radio import RadioModel
 from bridge.sitl import codec
 from bridge.sitl.link import LinkClosed
+from bridge.sitl.picture_codec import PayloadCollector, raw_frames
 from bridge.sitl.servers import Server, service_planner_links
 
 
@@ -38,8 +39,6 @@ class RadioHub:
         self._pending: list = []
         self.links: dict[int, object] = {}
         self._half: dict[tuple[int, int], dict[str, bytes]] = {}
-        from bridge.sitl.picture_codec import PayloadCollector
-
         self._pic = PayloadCollector()  # shared-picture frames ahead of a broadcast (picture_codec.py)
         self.inbox: dict[int, tuple[int, list[bytes]]] = {}  # sender -> (time ms, frames), this step
 
@@ -49,8 +48,6 @@ class RadioHub:
         return self.server.url
 
     def _take(self, sender: int, msgs: list) -> None:
-        from bridge.sitl.picture_codec import raw_frames
-
         for m in msgs:
             t = m.get_type()
             if self._pic.feed(sender + 1, m):

@@ -8,6 +8,7 @@ HEARTBEAT they send first (:func:`service_planner_links`). Every accepted link i
 from __future__ import annotations
 
 import socket
+from collections import deque
 from typing import Callable
 
 from bridge.sitl.link import LinkClosed, LinkError, MavLink, Readiness
@@ -82,8 +83,6 @@ class _PeerPort:
     datagram = True
 
     def __init__(self, server: "UdpServer", peer: tuple) -> None:
-        from collections import deque
-
         self._srv = server
         self.selectable = server._sock  # noqa: SLF001 - the server's socket wakes every peer's select
         self.peer = peer

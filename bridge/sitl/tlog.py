@@ -9,6 +9,8 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 _HEADER = struct.Struct(">Q")
 
 
@@ -57,8 +59,6 @@ class TlogWriter:
 
 def read_tlog(path: str | Path) -> list[tuple[int, bytes]]:
     """``(timestamp_us, frame)`` pairs of a tlog written by :class:`TlogWriter` (for tests)."""
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
     data = Path(path).read_bytes()
     out = []
     mav = mavlink.MAVLink(None)

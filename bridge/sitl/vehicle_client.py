@@ -36,7 +36,7 @@ from typing import Callable, Iterator
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl import codec
+from bridge.sitl import codec, signing
 from bridge.sitl.link import MavLink
 
 # ArduCopter's custom_mode numbers: the one mode enum, the mock's (ArduCopter/mode.h, Mode::Number)
@@ -422,8 +422,6 @@ class VehicleClient:
     def setup_signing(self) -> Iterator[None]:
         """MAVLink 2 signing of a link that has a key: SETUP_SIGNING while disarmed, then only signed
         frames are taken (``bridge.sitl.signing.setup_autopilot``); nothing without a key."""
-        from bridge.sitl import signing
-
         try:
             yield from signing.setup_autopilot(self)
         except signing.SigningSetupError as exc:

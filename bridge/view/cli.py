@@ -6,6 +6,8 @@ import argparse
 import sys
 import webbrowser
 
+from bridge.view.live import LivePublisher
+from bridge.view.page import write_page
 from bridge.view.payload import MAX_FRAMES, ViewError
 
 EXIT_OK, EXIT_USAGE = 0, 2
@@ -32,15 +34,13 @@ def view_main(args: argparse.Namespace) -> int:
         return _error("--max-frames must be >= 2, --export-frames and --fps >= 1")
     try:
         if args.export:
-            from bridge.view.export import export_video
+            from bridge.view.export import export_video  # noqa: PLC0415 - matplotlib (0.4 s) only for --export
 
             path, note = export_video(args.run_dir, args.export, args.export_frames, args.fps)
             if note:
                 print(note, file=sys.stderr)
             print(f"wrote {path}")
             return EXIT_OK
-        from bridge.view.page import write_page
-
         path = write_page(args.run_dir, args.out, args.max_frames)
     except ViewError as exc:
         return _error(str(exc))
@@ -67,8 +67,6 @@ def start_live(args: argparse.Namespace, scenario):
     """The :class:`~bridge.view.live.LivePublisher` of ``survnet run --live`` (started), or None."""
     if not getattr(args, "live", False):
         return None
-    from bridge.view.live import LivePublisher
-
     pub = LivePublisher.for_scenario(scenario, port=args.live_port)
     pub.start()
     print(f"live view: {pub.url}", flush=True)

@@ -10,9 +10,17 @@ dependency) next to the requested name.
 from __future__ import annotations
 
 import shutil
+import subprocess
 from pathlib import Path
 
-import numpy as np
+import matplotlib
+
+matplotlib.use("Agg")  # before pyplot: files only, no display (as bridge/plots.py)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from bridge.view.payload import ViewData, ViewError, load_run, prepare
 
@@ -35,13 +43,6 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
 
     Returns the number of frames written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-    from matplotlib.patches import Circle
-
     n_frames = len(vd.steps)
     if n_frames == 0:
         raise ViewError("the run has no recorded frames")
@@ -109,16 +110,12 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
 
 
 def _write_gif(path: Path, frames, fps: int) -> None:
-    from PIL import Image
-
     # palette images (1 byte/pixel) as they come, so a 300-frame GIF holds ~100 MB, not ~500
     imgs = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE, colors=256) for f in frames]
     imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=round(1000 / fps), loop=0)
 
 
 def _write_mp4(path: Path, frames, fps: int, size: tuple[int, int]) -> None:
-    import subprocess
-
     w, h = size
     cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
            "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", str(path)]

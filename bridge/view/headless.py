@@ -35,8 +35,9 @@ def make_driver(profile_dir: str | Path, width: int = 1100, height: int = 1000):
     found = find_browser()
     if found is None:
         raise RuntimeError("chromium/chromedriver not found: apt-get install chromium chromium-driver (make browser)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
+    # selenium comes with the test extra only: the viewer itself never needs it
+    from selenium import webdriver  # noqa: PLC0415 - see above
+    from selenium.webdriver.chrome.service import Service  # noqa: PLC0415 - see above
 
     chromium, driver = found
     Path(profile_dir).mkdir(parents=True, exist_ok=True)
