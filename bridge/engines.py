@@ -30,8 +30,8 @@ def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int]
         bridge.run.loop.RunRefused: the run could not start as asked (nothing to keep).
     """
     if scenario.engine == "sitl":
-        # imported here: pymavlink and the mock take ~0.3 s to import, which an in-process sweep
-        # worker never needs
+        # imported here: the sitl stack (pymavlink, the mock) takes about 0.15 s to import, which an
+        # in-process sweep worker never needs
         from bridge.sitl.engine import run_sitl  # noqa: PLC0415 - see above
 
         return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step,

@@ -36,8 +36,10 @@ from bridge.models.wire import (  # noqa: F401
 from bridge.sitl import signing as _signing
 from bridge.sitl._adsb_kernel import scan_frames
 from bridge.sitl.framing import (  # noqa: F401 - the encoding half of this codec
+    _ADSB_ID,
     _ADSB_PACK_DTYPE,
     _ADSB_PAYLOAD,
+    _ADSB_TAIL,
     _FAST_PACK,
     ADSB_FLAGS,
     _Sink,
@@ -126,8 +128,6 @@ class Decoder:
 #: ADSB_VEHICLE payload as numpy sees it (wire order, little-endian, 38 bytes untruncated).
 _ADSB_DTYPE = wire_dtype(mavlink.MAVLink_adsb_vehicle_message)
 _ADSB_LEN = _ADSB_DTYPE.itemsize
-_ADSB_ID = mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE
-_ADSB_CRC_EXTRA = bytes([mavlink.MAVLink_adsb_vehicle_message.crc_extra])
 _ZEROS = bytes(_ADSB_LEN)
 
 
@@ -359,7 +359,7 @@ class FastDecoder:
                             arr = np.frombuffer(buf, dtype=np.uint8)
                             pay = np.empty((n // 12 + 1, _ADSB_LEN), dtype=np.uint8)
                             starts = np.empty(n // 12 + 1, dtype=np.int64)
-                        j, k, src = scan_frames(arr, i, _ADSB_ID, _ADSB_LEN, _ADSB_CRC_EXTRA[0], pay, starts)
+                        j, k, src = scan_frames(arr, i, _ADSB_ID, _ADSB_LEN, _ADSB_TAIL[0], pay, starts)
                         if k:
                             if batch is None or batch.src_system != src:
                                 batch = AdsbBatch(src)
@@ -369,7 +369,7 @@ class FastDecoder:
                             continue
                     frame = buf[i:end]
                     body_end = 10 + ln
-                    if crc(_ADSB_CRC_EXTRA, crc(frame[1:body_end])) != (frame[body_end] | (frame[body_end + 1] << 8)) \
+                    if crc(_ADSB_TAIL, crc(frame[1:body_end])) != (frame[body_end] | (frame[body_end + 1] << 8)) \
                             or ln > _ADSB_LEN:
                         self.dropped += 1
                         i += 1

@@ -106,8 +106,7 @@ class GroundStation:
             k = 0
             for (b, link), n in zip(due, sizes):
                 enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
-                if link.signing is None and link.tlog is None and not link.datagram:
-                    # a plain stream: the frames go out back to back, so one block is the same bytes
+                if link.joins_frames:
                     per_uav.setdefault(b.uav, []).append(c.frame_adsb_block(enc, raw, k, k + n))
                 else:  # each frame signed, logged or fitted into datagrams on its own
                     per_uav.setdefault(b.uav, []).extend(c.frame_adsb_payloads(enc, raw, k, k + n))

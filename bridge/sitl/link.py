@@ -167,6 +167,13 @@ class MavLink:
         return self._port.datagram
 
     @property
+    def joins_frames(self) -> bool:
+        """True when frames sent back to back may go as one pre-joined block (the same bytes): an
+        unsigned, unlogged stream (signing and the tlog take each frame on its own, UDP fits whole
+        frames into datagrams)."""
+        return self.signing is None and self.tlog is None and not self._port.datagram
+
+    @property
     def bytes_out(self) -> int:
         """Bytes handed to the kernel so far."""
         return self._port.bytes_out
