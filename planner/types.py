@@ -125,6 +125,9 @@ class Decision:
     genes: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
+_FIELDS = {cls: tuple(cls.__dataclass_fields__) for cls in (UavBroadcast, LocalView, Observation, Decision)}
+
+
 def make_local_view(
     uav_id: int,
     step: int,
@@ -167,20 +170,8 @@ def make_local_view(
     if not math.isfinite(float(g_xy.sum()) + float(g_vel.sum())):
         good = np.isfinite(g_xy).all(axis=1) & np.isfinite(g_vel).all(axis=1)
         g_xy, g_vel, g_ids = (_frozen(a[good], a.shape[1:], a.dtype) for a in (g_xy, g_vel, g_ids))
-    return LocalView(
-        uav_id=int(uav_id),
-        step=int(step),
-        time_s=float(time_s),
-        position_xy_m=own_xy,
-        velocity_xy_m_s=own_vel,
-        ground_xy_m=g_xy,
-        ground_velocity_xy_m_s=g_vel,
-        ground_ids=g_ids,
-        radio_range_m=float(radio_range_m),
-        field_size_m=float(field_size_m),
-        dt_s=float(dt_s),
-        radio_budget_bytes_s=float(radio_budget_bytes_s),
-    )
+    return _build(LocalView, (int(uav_id), int(step), float(time_s), own_xy, own_vel, g_xy, g_vel, g_ids,
+                              float(radio_range_m), float(field_size_m), float(dt_s), float(radio_budget_bytes_s)))
 
 
 def make_local_views(
@@ -218,14 +209,36 @@ def make_local_views(
         heard = heard & (np.isfinite(ground_xy_m).all(axis=1) & np.isfinite(ground_velocity_xy_m_s).all(axis=1))
     step, time_s = int(step), float(time_s)
     r, field_m, dt_s, budget = float(radio_range_m), float(field_size_m), float(dt_s), float(radio_budget_bytes_s)
+    n, u = ground_xy_m.shape[0], own_xy.shape[0]
+    # one table of every row a view takes (agents, then the UAVs themselves), so each view is one
+    # gather: [own; agents heard] for position and velocity, in a buffer of its own
+    table = np.empty((2, n + u, 2))
+    table[0, :n], table[1, :n], table[0, n:], table[1, n:] = ground_xy_m, ground_velocity_xy_m_s, own_xy, own_vel
     views = []
-    for i in range(own_xy.shape[0]):
+    for i in range(u):
         idx = heard[i].nonzero()[0]  # (flatnonzero costs 3x as much)
-        # every array its own (no shared base): a planner cannot reach other UAVs' data through .base
-        views.append(LocalView(i, step, time_s, _adopt(own_xy[i].copy()), _adopt(own_vel[i].copy()),
-                               _adopt(ground_xy_m[idx]), _adopt(ground_velocity_xy_m_s[idx]), _adopt(idx.copy()),
-                               r, field_m, dt_s, budget))
+        if idx.base is not None:  # nonzero's own (k, 1) array: frozen too, nothing writable is reachable
+            idx.base.setflags(write=False)
+        rows = np.empty(idx.shape[0] + 1, dtype=np.int64)
+        rows[0], rows[1:] = n + i, idx
+        # the buffer holds this view's values and nothing else (no other UAV's state, no agent it
+        # did not hear); frozen before it is sliced, so every slice is read-only too
+        buf = _adopt(table.take(rows, axis=1))
+        views.append(_build(LocalView, (i, step, time_s, buf[0, 0], buf[1, 0], buf[0, 1:], buf[1, 1:], _adopt(idx),
+                                        r, field_m, dt_s, budget)))
     return views
+
+
+def _build(cls, values: tuple):
+    """A frozen dataclass from all its field values in order, without its ``__init__``.
+
+    For the engines' per-step views, observations and broadcasts: a frozen ``__init__`` sets each
+    field through ``object.__setattr__`` (1.7 us for a LocalView, about 0.6 us this way). The
+    object is the same (fields, equality, pickling); only the values' checks are the caller's.
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(zip(_FIELDS[cls], values))
+    return obj
 
 
 def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observation:
@@ -236,32 +249,25 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
     me = local.uav_id
     others = [b for b in received if b.uav_id != me]
     if not others:
-        return Observation(local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())
+        return _build(Observation, (local, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ()))
     m = len(others)
-    # np.array over the (2,) rows is the fast path; anything else gets _frozen's shape handling
-    xy = np.array([b.position_xy_m for b in others], dtype=np.float64)
-    vel = np.array([b.velocity_xy_m_s for b in others], dtype=np.float64)
-    if xy.shape != (m, 2) or vel.shape != (m, 2):
-        xy, vel = xy.reshape(-1, 2), vel.reshape(-1, 2)
-    # rare: drop the garbled ones (a few values: a Python sum beats two ufunc reductions)
-    if not math.isfinite(sum(xy.ravel().tolist()) + sum(vel.ravel().tolist())):
-        good = (np.isfinite(xy).all(axis=1) & np.isfinite(vel).all(axis=1)).tolist()
-        others = [b for b, ok in zip(others, good) if ok]
-        xy, vel = xy[good], vel[good]
-    ids = np.array([b.uav_id for b in others], dtype=np.int64)
-    cov = np.array([b.coverage for b in others], dtype=np.int64)
+    # positions then velocities in one array, this observation's own buffer
+    flat = np.array([b.position_xy_m for b in others] + [b.velocity_xy_m_s for b in others], dtype=np.float64)
+    if flat.shape != (2 * m, 2):
+        flat = flat.reshape(2 * m, 2)  # e.g. (1, 2) rows; a row without two values is refused here
+    # rare: drop the garbled ones (a few values: a Python sum beats a ufunc reduction)
+    if not math.isfinite(sum(flat.ravel().tolist())):
+        good = np.isfinite(flat[:m]).all(axis=1) & np.isfinite(flat[m:]).all(axis=1)
+        others = [b for b, ok in zip(others, good.tolist()) if ok]
+        flat = np.concatenate((flat[:m][good], flat[m:][good]))
+        m = len(others)
+    counts = np.array([b.uav_id for b in others] + [b.coverage for b in others], dtype=np.int64)
     times = np.array([b.time_s for b in others], dtype=np.float64)
-    for a in (xy, vel, ids, cov, times):
-        a.setflags(write=False)
-    return Observation(
-        local=local,
-        neighbour_ids=ids,
-        neighbours_xy_m=xy,
-        neighbours_velocity_xy_m_s=vel,
-        neighbours_coverage=cov,
-        neighbours_time_s=times,
-        neighbour_payloads=tuple(None if b.payload is None else _copy_payload(b.payload) for b in others),
-    )
+    for a in (flat, counts, times):
+        a.setflags(write=False)  # before slicing: the slices are read-only too
+    payloads = [b.payload for b in others]
+    return _build(Observation, (local, counts[:m], flat[:m], flat[m:], counts[m:], times,
+                                tuple(None if p is None else copy_payload(p) for p in payloads)))
 
 
 # read-only, so one instance serves every observation that heard nobody
@@ -270,25 +276,13 @@ _NO_XY = _frozen([], (2,))
 _NO_TIMES = _frozen([], ())
 
 
-def _copy_payload(payload):
-    """A receiver's own read-only copy of a payload (None stays None)."""
-    if payload is None:
-        return None
-    return copy_payload(payload)
-
-
 def coverage_broadcast(view: LocalView) -> UavBroadcast:
     """The default radio message: own position, velocity and number of ground agents heard.
 
     It carries the view's own read-only arrays (no copy needed: nobody can write them, and every
     receiver gets copies, :func:`make_observation`)."""
-    return UavBroadcast(
-        uav_id=view.uav_id,
-        position_xy_m=view.position_xy_m,
-        velocity_xy_m_s=view.velocity_xy_m_s,
-        coverage=int(view.ground_xy_m.shape[0]),
-        time_s=view.time_s,
-    )
+    return _build(UavBroadcast, (view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
+                                 int(view.ground_xy_m.shape[0]), view.time_s, None))
 
 
 class Planner(Protocol):

@@ -157,8 +157,16 @@ def test_views_built_at_once_share_no_memory_between_uavs():
     views = make_local_views(3, 3.0, uavs, np.zeros((4, 2)), ground, vel, hearing(ground, uavs, R), R, 1000.0, 1.0)
     for i, v in enumerate(views):
         arrays = (v.position_xy_m, v.velocity_xy_m_s, v.ground_xy_m, v.ground_velocity_xy_m_s, v.ground_ids)
+        # everything a view can reach is its own values: own state and the agents it heard, no more
+        own = np.concatenate([v.position_xy_m, v.velocity_xy_m_s, v.ground_xy_m.ravel(),
+                              v.ground_velocity_xy_m_s.ravel()])
         for a in arrays:
             assert not a.flags.writeable
-            assert a.base is None or a.base.size == a.size
+            reach = a if a.base is None else a.base
+            assert not reach.flags.writeable
+            if a.dtype == np.float64:
+                assert reach.size <= own.size and np.isin(reach.ravel(), own).all()
+            else:
+                assert reach.size == v.ground_ids.size
         np.testing.assert_array_equal(v.position_xy_m, uavs[i])
         assert np.all(np.hypot(*(v.ground_xy_m - uavs[i]).T) <= R)
