@@ -34,10 +34,8 @@ PAPER_BOUNDS = np.array([[0.0, 5.0], [0.0, 0.5], [0.0, 0.5], [0.0, 0.5], [0.0, 0
 
 
 @njit(cache=True)
-def _velocity_one(px, py, vx, vy, genes, g_xy, g_vel, n_xy, n_vel, range_m, safe_m):
-    """Eq. AirVelocity for one agent at (px, py), using only neighbours within range of it."""
-    r2 = range_m * range_m
-    s2 = safe_m * safe_m
+def _ground_pass(px, py, g_xy, g_vel, r2):
+    """Sums over the ground agents within R of (px, py): positions, velocities, and their number."""
     gcx = 0.0
     gcy = 0.0
     gax = 0.0
@@ -52,6 +50,12 @@ def _velocity_one(px, py, vx, vy, genes, g_xy, g_vel, n_xy, n_vel, range_m, safe
             gax += g_vel[j, 0]
             gay += g_vel[j, 1]
             ng += 1
+    return gcx, gcy, gax, gay, ng
+
+
+@njit(cache=True)
+def _air_pass(px, py, n_xy, n_vel, r2, s2):
+    """Sums over the UAV neighbours within R of (px, py), and the separation from those within SD_A."""
     acx = 0.0
     acy = 0.0
     aax = 0.0
@@ -72,6 +76,14 @@ def _velocity_one(px, py, vx, vy, genes, g_xy, g_vel, n_xy, n_vel, range_m, safe
             if d2 < s2:
                 sx -= dx
                 sy -= dy
+    return acx, acy, aax, aay, na, sx, sy
+
+
+@njit(cache=True)
+def _steer(px, py, vx, vy, genes, ground, air):
+    """Eq. AirVelocity from the two passes' sums."""
+    gcx, gcy, gax, gay, ng = ground
+    acx, acy, aax, aay, na, sx, sy = air
     wx = vx
     wy = vy
     if ng > 0:
@@ -89,6 +101,26 @@ def _velocity_one(px, py, vx, vy, genes, g_xy, g_vel, n_xy, n_vel, range_m, safe
 
 
 @njit(cache=True)
+def _velocity_one(px, py, vx, vy, genes, g_xy, g_vel, n_xy, n_vel, range_m, safe_m):
+    """Eq. AirVelocity for one agent at (px, py), using only neighbours within range of it."""
+    r2 = range_m * range_m
+    return _steer(px, py, vx, vy, genes, _ground_pass(px, py, g_xy, g_vel, r2),
+                  _air_pass(px, py, n_xy, n_vel, r2, safe_m * safe_m))
+
+
+@njit(cache=True)
+def _nbr_total(px, py, n_xy, n_cov, r2):
+    """Sum of the broadcast coverages of the UAV neighbours within R of (px, py)."""
+    total = 0
+    for j in range(n_xy.shape[0]):
+        dx = n_xy[j, 0] - px
+        dy = n_xy[j, 1] - py
+        if dx * dx + dy * dy <= r2:
+            total += n_cov[j]
+    return total
+
+
+@njit(cache=True)
 def _covered(px, py, g_xy, n_xy, n_cov, range_m, distinct):
     """N_G at (px, py): ground agents within R plus the coverage of UAV neighbours within R.
 
@@ -96,12 +128,7 @@ def _covered(px, py, g_xy, n_xy, n_cov, range_m, distinct):
     an agent seen by two UAVs counts once (the paper's formula counts it twice).
     """
     r2 = range_m * range_m
-    nbr_total = 0
-    for j in range(n_xy.shape[0]):
-        dx = n_xy[j, 0] - px
-        dy = n_xy[j, 1] - py
-        if dx * dx + dy * dy <= r2:
-            nbr_total += n_cov[j]
+    nbr_total = _nbr_total(px, py, n_xy, n_cov, r2)
     own = 0
     for i in range(g_xy.shape[0]):
         dx = g_xy[i, 0] - px
@@ -141,11 +168,16 @@ def shadow_step(pos, vel, genes, g_xy, g_vel, n_xy, n_vel, n_cov, range_m, safe_
     """
     n_shadows = pos.shape[0]
     ng = np.empty(n_shadows)
+    r2 = range_m * range_m
+    s2 = safe_m * safe_m
     for p in range(n_shadows):
         px = pos[p, 0]
         py = pos[p, 1]
-        ng[p] = _covered(px, py, g_xy, n_xy, n_cov, range_m, distinct)
-        nvx, nvy = _velocity_one(px, py, vel[p, 0], vel[p, 1], genes[p], g_xy, g_vel, n_xy, n_vel, range_m, safe_m)
+        # one pass over the agents serves the paper's count and the velocity (the same within-R test)
+        ground = _ground_pass(px, py, g_xy, g_vel, r2)
+        ng[p] = _covered(px, py, g_xy, n_xy, n_cov, range_m, distinct) if distinct else ground[4] + _nbr_total(
+            px, py, n_xy, n_cov, r2)
+        nvx, nvy = _steer(px, py, vel[p, 0], vel[p, 1], genes[p], ground, _air_pass(px, py, n_xy, n_vel, r2, s2))
         vel[p, 0] = nvx
         vel[p, 1] = nvy
         pos[p, 0] = px + nvx * dt_s
