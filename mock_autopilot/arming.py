@@ -16,39 +16,56 @@ MAGIC_FORCE_DISARM = 21196.0
 #: after they start failing again (report_immediately).
 PREARM_DISPLAY_US = 30_000_000
 PREARM_REPORT_US = 4_000_000
+#: The sensors' pre-arm failures (INS checks) that ARMING_CHECK 0 skips; the rest are mandatory.
+_SENSOR_CHECKS = frozenset({"Accels inconsistent", "Gyros inconsistent"})
 
 
 class Arming:
     """Arming state changes and the checks in front of them."""
 
-    def prearm_failures(self, mode: CopterMode | None = None) -> list[str]:
+    def prearm_failures(self, mode: CopterMode | None = None, mandatory_only: bool | None = None) -> list[str]:
         """Failing pre-arm checks for ``mode`` (default: the current one), worded as
-        ArduCopter's, in its order; empty when arming would pass."""
+        ArduCopter's, in its order; empty when arming would pass.
+
+        ``mandatory_only`` (default: ARMING_CHECK is 0): only the checks ArduCopter runs whatever
+        ARMING_CHECK says (AP_Arming_Copter::mandatory_checks: initialised, AHRS, and a position
+        estimate in a mode that needs one); the sensors' checks (INS) are skipped (measured).
+        """
         mode = self.mode if mode is None else mode
+        if mandatory_only is None:
+            mandatory_only = int(self.params["ARMING_CHECK"]) == 0
         if not self.booted:
             return ["System not initialised"]
+        failures: list[str] = []
         times = self.boot_times()
-        t_s = self.uptime_us * 1e-6
-        if self.uptime_us < round(times.arm_s * 1e6):
-            since_ready = t_s - times.ready_s
+        if self.uptime_us < round(times.arm_s * 1e6):  # the sensors are still settling
+            since_ready = self.uptime_us * 1e-6 - times.ready_s
             for end_s, texts in self.boot.settling_checks:
                 if end_s is None or since_ready < end_s:
-                    return list(texts)
-            return ["Need Position Estimate"]
-        if mode in POSITION_MODES and not self.ekf_ok:
-            return ["Need Position Estimate"]
-        return []
+                    failures = list(texts)
+                    break
+            if mandatory_only:
+                failures = [f for f in failures if f not in _SENSOR_CHECKS]
+            elif not failures:  # a profile that lists no settling texts
+                failures = ["Need Position Estimate"]
+        if not failures and mode in POSITION_MODES and not self.ekf_ok:
+            failures = ["Need Position Estimate"]
+        return failures
 
     def arm(self, force: bool = False) -> bool:
         if self.mode in NOT_ARMABLE_MODES:
             self.text(Severity.CRITICAL, "Arm: Mode not armable")
             return False
-        if not force and int(self.params["ARMING_CHECK"]) != 0:
-            failures = self.prearm_failures()
-            for failure in failures:
+        # AP_Arming::arm: ``(forced and mandatory_checks()) or pre_arm_checks()``, so a forced arm
+        # still needs the mandatory checks, and when they fail every failure is shown (measured on
+        # ArduCopter 4.7: the mandatory ones, then all); ARMING_CHECK 0 runs the mandatory ones only
+        failures = self.prearm_failures(mandatory_only=True) if force else self.prearm_failures()
+        if failures:
+            for failure in failures + (self.prearm_failures() if force else []):
                 self.text(Severity.CRITICAL, f"Arm: {failure}")
-            if failures:
-                return False
+            return False
+        if not force and int(self.params["ARMING_CHECK"]) == 0:
+            self.text(Severity.WARNING, "Warning: Arming Checks Disabled")
         self.armed = True
         self.land_complete = True
         self.landed_since_us = self.now_us
@@ -81,7 +98,7 @@ class Arming:
     def _show_prearm_failures(self) -> None:
         """AP_Arming::update: "PreArm: ..." every 30 s while disarmed and failing, or 4 s
         after the checks start failing again."""
-        if self.armed or not self.booted or int(self.params["ARMING_CHECK"]) == 0:
+        if self.armed or not self.booted:  # (ARMING_CHECK 0 shows the mandatory ones: measured)
             return
         failures = self.prearm_failures()
         if failures and self.prearm_passed:

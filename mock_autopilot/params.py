@@ -43,7 +43,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SYSID_MYGCS", 255, INT16, "GCS sysid whose HEARTBEAT feeds the GCS failsafe"),
     ParamSpec("SCHED_LOOP_RATE", 400, INT16, "Hz; caps SET_MESSAGE_INTERVAL"),
     ParamSpec("ANGLE_MAX", 3000, INT16, "cdeg; tilt limit, sets the speed ceiling"),
-    ParamSpec("ARMING_CHECK", 1, INT32, "0 skips pre-arm checks"),
+    ParamSpec("ARMING_CHECK", 1, INT32, "0: only the mandatory pre-arm checks"),
     ParamSpec("DISARM_DELAY", 10, INT8, "s; auto-disarm when landed and armed"),
     ParamSpec("GUID_TIMEOUT", 3.0, REAL32, "s; GUIDED velocity/accel setpoint timeout"),
     ParamSpec("WPNAV_SPEED", 1000, REAL32, "cm/s; GUIDED position target speed"),

@@ -344,8 +344,11 @@ class Telemetry:
 
     def sensor_bits(self) -> tuple[int, int, int]:
         """SYS_STATUS present/enabled/health (GPS, prearm and geofence as ArduCopter sets)."""
+        checks_on = int(self.params["ARMING_CHECK"]) != 0
         present = _SENSORS_BASE | _PREARM
-        enabled = _SENSORS_BASE | _PREARM
+        # GCS::update_sensor_status_flags: pre-arm enabled only while arming checks are on,
+        # healthy when armed or the checks pass (measured: ARMING_CHECK 0 gives present only)
+        enabled = _SENSORS_BASE | (_PREARM if checks_on else 0)
         health = _SENSORS_BASE
         if not self.gps_ok:
             health &= ~_GPS
@@ -359,7 +362,7 @@ class Telemetry:
                 enabled |= _FENCE
             if not self.fence_breaches:
                 health |= _FENCE
-        if not self.prearm_failures():
+        if checks_on and (self.armed or not self.prearm_failures()):
             health |= _PREARM
         return present, enabled, health
 

@@ -175,9 +175,13 @@ class VehicleClient:
             elif t in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
                 self.home_known = True
             elif t == "SYS_STATUS":
+                # ArduPilot marks the pre-arm bit present always, enabled only while some arming
+                # check is on (ARMING_CHECK != 0), and healthy when armed or the checks pass
+                # (GCS::update_sensor_status_flags): with the checks off it is never healthy, and
+                # nothing is to be waited for
                 bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-                if m.onboard_control_sensors_present & bit:
-                    self.prearm_ok = bool(m.onboard_control_sensors_health & bit)
+                enabled = m.onboard_control_sensors_present & m.onboard_control_sensors_enabled & bit
+                self.prearm_ok = bool(m.onboard_control_sensors_health & bit) if enabled else None
             elif t == "COMMAND_ACK":
                 self._acks.append(m)
             elif t == "STATUSTEXT":

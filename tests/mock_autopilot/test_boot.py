@@ -325,3 +325,47 @@ def test_realtime_boot_is_not_compressed_into_a_burst():
         assert ready_at is not None and 0.35 <= ready_at <= 2.0
     finally:
         f.close()
+
+
+def _prearm_bits(x) -> tuple[bool, bool, bool]:
+    return (bool(x.onboard_control_sensors_present & PREARM), bool(x.onboard_control_sensors_enabled & PREARM),
+            bool(x.onboard_control_sensors_health & PREARM))
+
+
+def test_arming_checks_off_as_arducopter():
+    """ARMING_CHECK 0, measured on ArduCopter 4.7 SITL: SYS_STATUS's pre-arm bit present only (never
+    enabled or healthy, armed or not); GUIDED still refused without a position estimate (a
+    mandatory check), "PreArm: ..." still shown at 30 s; arming warns that the checks are off."""
+    fleet = MockFleet(1, base_port=0, lockstep=True, boot="ardupilot", param_overrides={"ARMING_CHECK": 0})
+    fleet.start()
+    g = Gcs(fleet)
+    try:
+        g.command(511, m.MAVLINK_MSG_ID_SYS_STATUS, 5e5)
+        g.step(3.0)
+        assert g.command(176, 1, GUIDED).result == 0
+        got = g.step(27.5)
+        assert g.command(400, 1).result == 4
+        assert _arm_texts(g, g.msgs[-5:]) == ["Arm: Need Position Estimate"]
+        assert "PreArm: Need Position Estimate" in g.texts(got)
+        got += g.step(12.0)  # the EKF uses GPS at 41.7 s
+        before = len(g.msgs)
+        assert g.command(400, 1).result == 0
+        texts = g.texts(g.msgs[before:])
+        assert texts.index("Warning: Arming Checks Disabled") < texts.index("Arming motors")
+        got += g.step(2.0)
+        bits = {_prearm_bits(x) for x in got if x.get_type() == "SYS_STATUS"}
+        assert bits == {(True, False, False)}
+    finally:
+        g.close()
+        fleet.close()
+
+
+def test_pre_arm_bit_is_healthy_while_armed(ap):
+    """GCS::update_sensor_status_flags: healthy when armed or the checks pass."""
+    ap.command(511, m.MAVLINK_MSG_ID_SYS_STATUS, 5e5)
+    ap.step(3.0)
+    ap.command(176, 1, GUIDED)
+    ap.step(40.0)
+    assert ap.command(400, 1).result == 0
+    got = ap.step(2.0)
+    assert {_prearm_bits(x) for x in got if x.get_type() == "SYS_STATUS"} == {(True, True, True)}

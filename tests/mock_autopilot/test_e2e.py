@@ -76,8 +76,13 @@ def test_arm_refused_before_ekf_and_in_rtl(fleet):
     assert g.command(176, 1, 6).result == 0          # every known mode accepted disarmed
     assert g.command(400, 1).result == 4
     assert "Arm: Mode not armable" in g.texts()
+    # forced arm (2989) skips the sensors' checks but not the mandatory ones (ArduCopter 4.7, measured):
+    # GUIDED still needs a position estimate, STABILIZE arms
     g.command(176, 1, 4)
-    assert g.command(400, 1, 2989).result == 0        # forced arm skips the checks
+    assert g.command(400, 1, 2989).result == 4
+    assert g.texts()[-1] == "Arm: Need Position Estimate"
+    g.command(176, 1, 0)
+    assert g.command(400, 1, 2989).result == 0
     g.close()
 
 

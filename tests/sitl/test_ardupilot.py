@@ -28,6 +28,7 @@ from bridge.config import scenario_from_dict
 from bridge.run.geometry import autopilot_homes, initial_uav_positions
 from bridge.sitl.ardupilot import _free_block, command_line, resolve_defaults
 from bridge.sitl.engine import run_sitl
+from bridge.sitl.tlog import read_tlog
 
 pytestmark = [pytest.mark.ardupilot, pytest.mark.e2e, pytest.mark.slow]
 BIN = os.environ.get("SURVNET_ARDUPILOT_BIN", "")
@@ -267,3 +268,29 @@ def test_a_signed_run_against_ardupilot_signs_the_autopilot_links(tmp_path):
             signed.append(bool(m.get_header().incompat_flags & mavutil.mavlink.MAVLINK_IFLAG_SIGNED))
     # ArduPilot took the key (SETUP_SIGNING on SERIAL0 at start-up) and signs from then on
     assert len(signed) > 10 and all(signed[-10:]), signed
+
+
+@needs_bin
+def test_with_arming_checks_off_survnet_arms_as_soon_as_arducopter_can(tmp_path):
+    """ARMING_CHECK 0: ArduCopter never reports the pre-arm bit healthy (it is not enabled), so a
+    start-up that waits for it would wait ``arm_timeout_s`` (90 s of vehicle time) before arming."""
+    defaults = tmp_path / "no_checks.parm"
+    defaults.write_text(Path(_defaults()).read_text() + "\nARMING_CHECK 0\n")
+    sc = scenario_from_dict(_scenario(1, 5, ardupilot={"binary": BIN, "defaults": str(defaults)}))
+    r = run_sitl(sc, out_dir=tmp_path / "run")
+    assert r.steps_done == 5 and not r.partial, r.extra
+    mav = mavlink.MAVLink(None)
+    mav.robust_parsing = True
+    boot_ms, armed_at_ms, texts = 0, None, []
+    for _, frame in read_tlog(tmp_path / "run" / "tlogs" / "uav0.tlog"):
+        for m in mav.parse_buffer(frame) or []:
+            if m.get_srcSystem() != 1:
+                continue
+            if m.get_type() == "SYSTEM_TIME":
+                boot_ms = m.time_boot_ms
+            elif m.get_type() == "STATUSTEXT":
+                texts.append(m.text)
+            elif m.get_type() == "HEARTBEAT" and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and armed_at_ms is None:
+                armed_at_ms = boot_ms
+    assert "Warning: Arming Checks Disabled" in texts  # the build honoured the setting
+    assert armed_at_ms is not None and armed_at_ms < 60_000, armed_at_ms  # GUIDED arms at ~42 s

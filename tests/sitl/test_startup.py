@@ -74,3 +74,22 @@ def test_a_sitl_run_against_the_realistic_boot_flies_its_mission(source):
     r = run_sitl(sc)
     assert r.steps_done == 20 and not r.partial and not r.extra["events"], r.extra
     assert geodetic_origin(sc) == codec.GeoOrigin()
+
+
+def test_arming_checks_off_start_up_does_not_wait_for_a_pre_arm_bit_that_never_comes():
+    """ARMING_CHECK 0 (a common SITL setting): ArduCopter then reports the pre-arm bit present but
+    neither enabled nor healthy, armed or not (measured). The client used to wait ``arm_timeout_s``
+    (90 s of vehicle time) for it before arming; it must arm as soon as the vehicle can (~42 s)."""
+    from mock_autopilot.fleet import MockFleet
+
+    fleet = MockFleet(1, base_port=0, lockstep=True, boot="ardupilot", param_overrides={"ARMING_CHECK": 0})
+    fleet.start()
+    try:
+        client = _client(fleet, "global")
+        drive([client.prepare()], lambda: fleet.advance(0.1))
+        assert client.armed and client.altitude_m >= 9.5 and client.prearm_ok is None
+        assert fleet.sim_time_s < 60.0, fleet.sim_time_s
+        assert "Warning: Arming Checks Disabled" in client.statustext
+        client.link.close()
+    finally:
+        fleet.close()
