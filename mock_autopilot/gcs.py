@@ -10,6 +10,7 @@ import math
 from dataclasses import replace
 from typing import Callable
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import codec
@@ -23,6 +24,25 @@ from mock_autopilot.rc import decode_override
 from mock_autopilot.telemetry import STREAMABLE, is_known_message
 
 M = mavlink2
+#: Location::LOCATION_ALT_MAX_M: the largest altitude a location command may carry (m).
+_LOCATION_ALT_MAX_M = 83000.0
+#: Commands whose param5..7 are a location (GCS_MAVLINK::command_long_stores_location), and the
+#: frame ArduPilot assumes for them over COMMAND_LONG (mav_frame_for_command_long; missing = none).
+_LOCATION_COMMANDS = frozenset({M.MAV_CMD_DO_SET_HOME, M.MAV_CMD_DO_SET_ROI, M.MAV_CMD_DO_SET_ROI_LOCATION,
+                                M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_EXTERNAL_POSITION_ESTIMATE,
+                                48002})  # MAV_CMD_DO_SET_GLOBAL_ORIGIN (newer than this pymavlink)
+_LONG_LOCATION_FRAMES = {M.MAV_CMD_DO_SET_HOME: M.MAV_FRAME_GLOBAL,
+                         M.MAV_CMD_DO_SET_ROI: M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                         M.MAV_CMD_DO_SET_ROI_LOCATION: M.MAV_FRAME_GLOBAL_RELATIVE_ALT}
+#: SET_POSITION_TARGET type_mask: position only (velocity, acceleration, yaw, yaw rate ignored).
+_POSITION_ONLY = codec.VEL_IGNORE | codec.ACC_IGNORE | codec.YAW_IGNORE | codec.YAW_RATE_IGNORE
+
+
+class CommandParams(list):
+    """A command's param1..7 (COMMAND_INT: param1..4, x, y, z) and the frame of the location in
+    them (COMMAND_INT's own; the one ArduPilot assumes over COMMAND_LONG; None: no location)."""
+
+    frame: int | None = None
 
 
 class GcsLink:
@@ -60,19 +80,30 @@ class GcsLink:
     def _on_command_long(self, msg, ch: Channel) -> None:
         if not self._for_us(msg):
             return
-        p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        self._command(int(msg.command), p, msg, ch)
+        command = int(msg.command)
+        p = CommandParams([msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                           msg.param7])
+        if command in _LOCATION_COMMANDS:
+            # try_command_long_as_command_int: a location command needs an assumed frame
+            # (DO_REPOSITION has none: COMMAND_INT only), its lat/lon become degE7
+            p.frame = _LONG_LOCATION_FRAMES.get(command)
+            if p.frame is None:
+                self._command(command, p, msg, ch, unsupported=True)
+                return
+            p[4], p[5] = (float(int(v * 1e7)) if math.isfinite(v) else 0.0 for v in (p[4], p[5]))
+        self._command(command, p, msg, ch)
 
     @INCOMING(M.MAVLINK_MSG_ID_COMMAND_INT)
     def _on_command_int(self, msg, ch: Channel) -> None:
         if not self._for_us(msg):
             return
-        p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
-             float(msg.z)]
+        p = CommandParams([msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                           float(msg.z)])
+        p.frame = int(msg.frame)
         self._command(int(msg.command), p, msg, ch)
 
-    def _command(self, command: int, p: list[float], msg, ch: Channel) -> None:
-        handler = COMMANDS.get(command)
+    def _command(self, command: int, p: "CommandParams", msg, ch: Channel, unsupported: bool = False) -> None:
+        handler = None if unsupported else COMMANDS.get(command)
         post: list[Callable[[], None]] = []
         result = MavResult.UNSUPPORTED if handler is None else handler(self, p, ch, post)
         ch.send(ch.packer.command_ack(command, int(result), msg.get_srcSystem(),
@@ -278,9 +309,8 @@ class GcsLink:
         if not math.isfinite(p[0]):
             return MavResult.DENIED
         mid = int(p[0])
-        if not is_known_message(mid):
-            self.text(Severity.INFO, f"No ap_message for mavlink id ({mid})")
-            return MavResult.DENIED
+        if not is_known_message(mid):  # handle_command_request_message: FAILED, no text (measured)
+            return MavResult.FAILED
 
         def send_once() -> None:
             data = self.build(mid, ch.packer) if mid in STREAMABLE else None
@@ -288,6 +318,59 @@ class GcsLink:
                 ch.send(data)
         post.append(send_once)
         return MavResult.ACCEPTED
+
+    @COMMANDS(M.MAV_CMD_DO_REPOSITION)
+    def _cmd_reposition(self, p, ch, post) -> MavResult:
+        """GCS_MAVLINK_Copter::handle_command_int_do_reposition (COMMAND_INT only): fly to
+        (x, y, z) in GUIDED, entering GUIDED when param2 has MAV_DO_REPOSITION_FLAGS_CHANGE_MODE.
+        Ground speed (param1) and yaw (param4) are not used there either."""
+        change_mode = math.isfinite(p[1]) and int(p[1]) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if self.mode != CopterMode.GUIDED and not change_mode:
+            return MavResult.DENIED
+        lat, lon, alt = p[4], p[5], p[6]
+        if not (abs(lat) <= 90e7 and abs(lon) <= 180e7):  # check_latlng
+            return MavResult.DENIED
+        if math.isnan(alt) or abs(alt) > _LOCATION_ALT_MAX_M or p.frame not in codec.GLOBAL_FRAMES:
+            return MavResult.DENIED  # location_from_command_t
+        relative = p.frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+        if (lat == 0 and lon == 0) or (relative and round(alt * 100.0) == 0):
+            return MavResult.DENIED  # Location::sanitize changed it: "not valid"
+        north, east = codec.latlon_e7_to_ned(self.origin, float(lat), float(lon))
+        down = self.origin.alt_m - (alt if not relative else self.home_alt_amsl_m + alt)
+        if self.mode != CopterMode.GUIDED and not self.set_mode(CopterMode.GUIDED):
+            return MavResult.FAILED
+        self.apply_setpoint(codec.LocalSetpoint(M.MAV_FRAME_LOCAL_NED, _POSITION_ONLY,
+                                                np.array([north, east, down]), np.zeros(3), np.zeros(3),
+                                                0.0, 0.0))
+        return MavResult.ACCEPTED
+
+    @COMMANDS(M.MAV_CMD_CONDITION_YAW)
+    def _cmd_condition_yaw(self, p, ch, post) -> MavResult:
+        """handle_MAV_CMD_CONDITION_YAW: heading param1 deg (0..360), param3 direction, param4
+        1 = relative to the current heading; in GUIDED the heading is held until the next
+        setpoint. (The turn rate, param2, is the mock's own yaw rate; a turn asked the long
+        way round is flown the short way.)"""
+        angle, direction, relative = p[0], p[2], p[3]
+        if not (0.0 <= angle <= 360.0 and relative in (0.0, 1.0)):
+            return MavResult.FAILED
+        if self.mode == CopterMode.GUIDED:
+            yaw_now = float(self._state().yaw_rad[self.index])
+            offset = math.radians(angle) * (-1.0 if direction < 0 else 1.0) if relative \
+                else math.radians(angle) - yaw_now
+            self.guided.yaw_rad = math.atan2(math.sin(yaw_now + offset), math.cos(yaw_now + offset))
+            self.guided.yaw_rate_rad_s = 0.0
+        return MavResult.ACCEPTED
+
+    @COMMANDS(M.MAV_CMD_DO_SET_ROI_NONE)
+    def _cmd_roi_none(self, p, ch, post) -> MavResult:
+        return MavResult.ACCEPTED  # clears the mount's ROI: the mock has no mount, nothing to clear
+
+    @COMMANDS(M.MAV_CMD_MISSION_START)
+    def _cmd_mission_start(self, p, ch, post) -> MavResult:
+        if p[0] != 0.0 or p[1] != 0.0:  # first/last item: not supported
+            return MavResult.DENIED
+        # the mock holds no mission: AUTO's init fails ("Mode change to AUTO failed: init failed")
+        return MavResult.ACCEPTED if self.set_mode(CopterMode.AUTO) else MavResult.FAILED
 
     @COMMANDS(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES)
     def _cmd_autopilot_caps(self, p, ch, post) -> MavResult:

@@ -364,7 +364,7 @@ def test_request_message_and_home(fleet):
     assert g.command(410).result == 0
     home = g.last("HOME_POSITION")
     assert home.latitude == -353632610 and home.altitude == 584000
-    assert g.command(512, 9999).result == 2
+    assert g.command(512, 9999).result == 4  # FAILED (measured on ArduCopter 4.7; it was DENIED here)
     g.close()
 
 

@@ -1,0 +1,92 @@
+"""Commands a ground station or a user's script sends in GUIDED, answered as ArduCopter 4.7 SITL
+answered them (measured side by side on the real binary, docs/MOCK_AUTOPILOT.md "Commands")."""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as m
+
+from mock_autopilot.codec import latlon_e7_to_ned, ned_to_latlon_e7
+from tests.mock_autopilot.conftest import airborne
+
+REL_ALT_INT = m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+CHANGE_MODE = m.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+
+
+def _reposition(gcs, north_m: float, east_m: float, alt_m: float, flags: int = CHANGE_MODE,
+                frame: int = REL_ALT_INT, latlon=None):
+    """MAV_CMD_DO_REPOSITION as COMMAND_INT (what MAVSDK's goto_location and QGC send); its ACK."""
+    lat, lon = latlon if latlon is not None else ned_to_latlon_e7(gcs.fleet.origin, north_m, east_m)
+    gcs.send(m.MAVLink_command_int_message(1, 1, frame, m.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0,
+                                           math.nan, lat, lon, alt_m))
+    acks = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() == "COMMAND_ACK"]
+    assert acks and acks[0].command == m.MAV_CMD_DO_REPOSITION
+    return acks[0].result
+
+
+def _where(gcs) -> tuple[float, float, float]:
+    p = gcs.last("GLOBAL_POSITION_INT")
+    north, east = latlon_e7_to_ned(gcs.fleet.origin, p.lat, p.lon)
+    return north, east, p.relative_alt / 1000.0
+
+
+def test_do_reposition_flies_there_in_guided_and_is_command_int_only(gcs):
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    assert _reposition(gcs, 29.0, 0.0, 15.0) == m.MAV_RESULT_ACCEPTED
+    gcs.step(25.0)
+    north, east, alt = _where(gcs)
+    assert abs(north - 29.0) < 0.5 and abs(east) < 0.5 and abs(alt - 15.0) < 0.3
+    # over COMMAND_LONG ArduPilot has no frame for it: UNSUPPORTED
+    assert gcs.command(m.MAV_CMD_DO_REPOSITION, -1, CHANGE_MODE, 0, math.nan, -35.36, 149.16, 12).result == \
+        m.MAV_RESULT_UNSUPPORTED
+
+
+def test_do_reposition_outside_guided_needs_the_change_mode_flag(gcs):
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    assert gcs.command(176, 1, 5).result == 0  # LOITER
+    assert _reposition(gcs, 0.0, 18.0, 12.0, flags=0) == m.MAV_RESULT_DENIED
+    assert gcs.last("HEARTBEAT").custom_mode == 5
+    assert _reposition(gcs, 0.0, 18.0, 12.0) == m.MAV_RESULT_ACCEPTED
+    gcs.step(1.0)
+    assert gcs.last("HEARTBEAT").custom_mode == 4  # GUIDED
+    gcs.step(25.0)
+    north, east, alt = _where(gcs)
+    assert abs(north) < 0.5 and abs(east - 18.0) < 0.5 and abs(alt - 12.0) < 0.3
+
+
+def test_do_reposition_refuses_what_location_sanitize_would_change(gcs):
+    airborne(gcs)
+    assert _reposition(gcs, 0, 0, 12.0, latlon=(0, 0)) == m.MAV_RESULT_DENIED       # lat = lon = 0
+    assert _reposition(gcs, 10.0, 0.0, 0.0) == m.MAV_RESULT_DENIED                  # relative alt 0
+    assert _reposition(gcs, 0, 0, 12.0, latlon=(91 * 10**7, 0)) == m.MAV_RESULT_DENIED
+    assert _reposition(gcs, 10.0, 0.0, math.nan) == m.MAV_RESULT_DENIED
+    assert _reposition(gcs, 10.0, 0.0, 12.0, frame=m.MAV_FRAME_LOCAL_NED) == m.MAV_RESULT_DENIED
+
+
+def test_condition_yaw_turns_in_guided(gcs):
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    assert gcs.command(m.MAV_CMD_CONDITION_YAW, 90, 0, 1, 0).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(6.0)
+    assert abs(gcs.last("GLOBAL_POSITION_INT").hdg / 100.0 - 90.0) < 2.0
+    assert gcs.command(m.MAV_CMD_CONDITION_YAW, 45, 0, -1, 1).result == m.MAV_RESULT_ACCEPTED  # 45 ccw
+    gcs.step(6.0)
+    assert abs(gcs.last("GLOBAL_POSITION_INT").hdg / 100.0 - 45.0) < 2.0
+    for bad in ((400, 0, 1, 0), (90, 0, 1, 2), (math.nan, 0, 1, 0)):
+        assert gcs.command(m.MAV_CMD_CONDITION_YAW, *bad).result == m.MAV_RESULT_FAILED
+
+
+def test_request_message_roi_and_mission_start_answers(gcs):
+    airborne(gcs)
+    before = len(gcs.msgs)
+    assert gcs.command(m.MAV_CMD_REQUEST_MESSAGE, 9999).result == m.MAV_RESULT_FAILED
+    assert not gcs.texts(gcs.msgs[before:])  # no "No ap_message" text here (SET_MESSAGE_INTERVAL has one)
+    assert gcs.command(m.MAV_CMD_DO_SET_ROI_NONE).result == m.MAV_RESULT_ACCEPTED
+    assert gcs.command(m.MAV_CMD_MISSION_START, 1, 0).result == m.MAV_RESULT_DENIED
+    before = len(gcs.msgs)
+    assert gcs.command(m.MAV_CMD_MISSION_START, 0, 0).result == m.MAV_RESULT_FAILED  # no mission
+    assert "Mode change to AUTO failed: init failed" in gcs.texts(gcs.msgs[before:])
+    assert gcs.last("HEARTBEAT").custom_mode == 4
