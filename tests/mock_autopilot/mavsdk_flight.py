@@ -4,9 +4,10 @@ Usage: python mavsdk_flight.py tcpout://127.0.0.1:PORT SPEEDUP
 
 Connects, asks for the telemetry ArduCopter does not stream unasked, waits for health, arms,
 takes off to 3 m (Action: GUIDED + NAV_TAKEOFF), flies 2 m/s north for 3 simulated seconds
-with Offboard velocity setpoints (GUIDED on ArduCopter), stops offboard (Hold), lands and waits
-for the auto-disarm. Every MAVSDK log record (all levels) and every step is printed to stdout
-as one JSON object per line; the test judges them. Exit code 0 when the script ran to the end.
+with Offboard velocity setpoints (GUIDED on ArduCopter), stops offboard (Hold), flies to a point
+10 m north of home with Action.goto_location (DO_REPOSITION), lands and waits for the
+auto-disarm. Every MAVSDK log record (all levels) and every step is printed to stdout as one
+JSON object per line; the test judges them. Exit code 0 when the script ran to the end.
 """
 
 from __future__ import annotations
@@ -89,6 +90,19 @@ def main(argv: list[str]) -> int:
     time.sleep(1.0 / speedup)
     off.stop()
     out(step="offboard_stopped", mode=tel.flight_mode().name)
+
+    # Action.goto_location: MAV_CMD_DO_REPOSITION (COMMAND_INT), 10 m north of home at 4 m
+    home = tel.home()
+    lat = home.latitude_deg + 10.0 / 111_319.5
+    act.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 4.0, float("nan"))
+    out(step="goto_sent", mode=tel.flight_mode().name)
+
+    def there() -> bool:
+        p = tel.position()
+        return abs(p.latitude_deg - lat) * 111_319.5 < 0.5 and abs(p.relative_altitude_m - 4.0) < 0.3
+    out(step="goto", arrived=wait(there, 30.0), mode=tel.flight_mode().name,
+        north_m=(tel.position().latitude_deg - home.latitude_deg) * 111_319.5,
+        alt=tel.position().relative_altitude_m)
 
     act.land()
     out(step="landing", mode=tel.flight_mode().name)

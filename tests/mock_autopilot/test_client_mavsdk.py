@@ -1,7 +1,7 @@
 """MAVSDK (PyPI `mavsdk`, pinned in the test extra) against the mock, in a child process.
 
-The acceptance criterion: MAVSDK connects, changes mode, arms, takes off, flies a velocity and
-lands against the mock with no warnings it would not print against ArduCopter. The flight is
+The acceptance criterion: MAVSDK connects, changes mode, arms, takes off, flies a velocity, goes
+to a location and lands against the mock with no warnings it would not print against ArduCopter. The flight is
 `mavsdk_flight.py` (MAVSDK's sync API; its C++ core runs its own threads and wall-clock
 timeouts), so the mock runs in real time at a modest speed-up here.
 
@@ -86,10 +86,12 @@ def test_mavsdk_guided_flight():
     fl = steps["flew"]
     assert fl["vn"] == pytest.approx(2.0, abs=0.15) and abs(fl["ve"]) < 0.1
     assert fl["north_m"] > 3.0
+    # Action.goto_location (DO_REPOSITION over COMMAND_INT; ArduCopter 4.7 flies it: measured)
+    assert steps["goto"]["arrived"] is True and steps["goto"]["mode"] == "OFFBOARD", steps["goto"]
     assert steps["disarmed"]["in_air"] is False
     # ... and as the mock flew it: GUIDED (takeoff and offboard), LAND, moved north, landed.
     assert int(CopterMode.GUIDED) in modes and int(CopterMode.LAND) in modes
-    assert final_pos[0] > 4.0 and abs(final_pos[1]) < 0.5 and final_pos[2] == 0.0
+    assert final_pos[0] > 9.0 and abs(final_pos[1]) < 0.5 and final_pos[2] == 0.0
     assert not armed and errors == 0
 
     # No warnings MAVSDK would not print against ArduCopter (see the module docstring).
