@@ -26,6 +26,8 @@ _NAN3 = np.full(3, np.nan)
 _NAN3.flags.writeable = False
 #: Mode sets tested every tick, built once (an enum member lookup costs more than the test).
 _RTL_MODES = frozenset({CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL})
+#: Modes whose altitude follows the pilot's throttle stick (get_pilot_desired_climb_rate).
+_PILOT_CLIMB_MODES = frozenset({CopterMode.ALT_HOLD, CopterMode.LOITER, CopterMode.POSHOLD, CopterMode.SPORT})
 _LAND, _GUIDED, _RTL_LAND = CopterMode.LAND, CopterMode.GUIDED, RtlPhase.LAND
 
 
@@ -250,6 +252,11 @@ class FlightModes:
                 pos, dn = self._land_target(self.hold_ned_m)
             else:
                 vel, pos = self._brake_then_hold()
+                climb = self._pilot_climb_rate() if m in _PILOT_CLIMB_MODES else 0.0
+                if climb:  # the pilot's throttle stick moves the altitude; the hold follows it
+                    vel, pos = np.array([0.0, 0.0, -climb]), _NAN3
+                    self.hold_ned_m[2] = self._pos()[2]
+                    up = dn = params["PILOT_SPEED_UP"] / 100.0
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
         tg.speed_limit_m_s[i] = speed
@@ -314,6 +321,24 @@ class FlightModes:
             else:
                 return np.zeros(3), np.full(3, np.nan)
         return np.zeros(3), self.hold_ned_m
+
+    def _pilot_climb_rate(self) -> float:
+        """Copter::get_pilot_desired_climb_rate (m/s, up positive) from the throttle channel.
+
+        SITL's throttle stick sits at its minimum (RC 3 = 1000), so ArduCopter SITL in LOITER or
+        ALT_HOLD descends at PILOT_SPEED_DN (0: PILOT_SPEED_UP, 2.5 m/s) and lands (measured).
+        """
+        # RC3 1000..2000 us as the channel's control_in, 0..1000 (RC3_MIN/RC3_MAX at their defaults)
+        throttle = min(max(float(self.rc.pwm(3, self.params, self.now_us)) - 1000.0, 0.0), 1000.0)
+        deadzone = min(max(float(self.params.get("THR_DZ", 100.0)), 0.0), 400.0)
+        bottom, top = 500.0 - deadzone, 500.0 + deadzone
+        up = self.params["PILOT_SPEED_UP"] / 100.0
+        down = self.params["PILOT_SPEED_DN"] / 100.0 or up
+        if throttle < bottom:
+            return down * (throttle - bottom) / bottom
+        if throttle > top:
+            return up * (throttle - top) / (1000.0 - top)
+        return 0.0
 
     def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
         alt = -float(self._pos()[2] - self.home_ned_m[2])

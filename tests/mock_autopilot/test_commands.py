@@ -90,3 +90,24 @@ def test_request_message_roi_and_mission_start_answers(gcs):
     assert gcs.command(m.MAV_CMD_MISSION_START, 0, 0).result == m.MAV_RESULT_FAILED  # no mission
     assert "Mode change to AUTO failed: init failed" in gcs.texts(gcs.msgs[before:])
     assert gcs.last("HEARTBEAT").custom_mode == 4
+
+
+def test_loiter_follows_sitls_throttle_stick_down_and_lands(gcs):
+    """SITL's throttle stick sits at its minimum (RC 3 = 1000): in LOITER ArduCopter 4.7 SITL
+    descends at PILOT_SPEED_UP (2.5 m/s; PILOT_SPEED_DN 0), lands about 5 s after the switch from
+    10 m and disarms DISARM_DELAY later (measured); a stick at mid (an RC override) holds."""
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10)
+    def mid_stick() -> None:
+        gcs.send(m.MAVLink_rc_channels_override_message(1, 1, 0, 0, 1500, 0, 0, 0, 0, 0))
+
+    mid_stick()
+    assert gcs.command(176, 1, 5).result == 0  # LOITER, throttle at mid
+    gcs.step(5.0, each=mid_stick)
+    assert abs(_where(gcs)[2] - 10.0) < 0.3
+    got = gcs.step(5.0)  # the override times out (RC_OVERRIDE_TIME 3 s): SITL's stick, at its minimum
+    fast = max(x.vz for x in got if x.get_type() == "GLOBAL_POSITION_INT") / 100.0
+    assert abs(fast - 2.5) < 0.15
+    got = gcs.step(16.0)
+    assert abs(_where(gcs)[2]) < 0.1
+    assert "Disarming motors" in gcs.texts(got) and gcs.last("HEARTBEAT").custom_mode == 5
