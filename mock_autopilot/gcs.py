@@ -34,6 +34,10 @@ _LOCATION_COMMANDS = frozenset({M.MAV_CMD_DO_SET_HOME, M.MAV_CMD_DO_SET_ROI, M.M
 _LONG_LOCATION_FRAMES = {M.MAV_CMD_DO_SET_HOME: M.MAV_FRAME_GLOBAL,
                          M.MAV_CMD_DO_SET_ROI: M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                          M.MAV_CMD_DO_SET_ROI_LOCATION: M.MAV_FRAME_GLOBAL_RELATIVE_ALT}
+#: Mission commands whose x, y, z are a location (AP_Mission::stored_in_location), among those
+#: the mock knows: NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH.
+_ITEM_LOCATIONS = frozenset({M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF,
+                             M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_RETURN_TO_LAUNCH})
 #: SET_POSITION_TARGET type_mask: position only (velocity, acceleration, yaw, yaw rate ignored).
 _POSITION_ONLY = codec.VEL_IGNORE | codec.ACC_IGNORE | codec.YAW_IGNORE | codec.YAW_RATE_IGNORE
 
@@ -254,6 +258,61 @@ class GcsLink:
             msg.get_srcSystem(), msg.get_srcComponent(), 0, M.MAV_FRAME_GLOBAL, 16, 0, 1,
             0, 0, 0, 0, lat, lon, float(self.home_alt_amsl_m), 0)))
 
+    @INCOMING(M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_ITEM)
+    def _on_mission_item(self, msg, ch: Channel) -> None:
+        """GCS_MAVLINK::handle_mission_item: ``current`` 2 is a GUIDED-mode waypoint (what
+        DroneKit's ``simple_goto`` and MAVProxy's ``guided`` send), 3 an altitude change; any other
+        item is part of an upload, which the mock does not take (no upload open: ERROR)."""
+        if not self._for_us(msg):
+            return
+        mtype = int(getattr(msg, "mission_type", 0))
+        current, command = int(msg.current), int(msg.command)
+        x, y, result = msg.x, msg.y, M.MAV_MISSION_ERROR
+        if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM and command in _ITEM_LOCATIONS:
+            # convert_MISSION_ITEM_to_MISSION_ITEM_INT: degrees checked, then * 1e7 in float32
+            result = _check_latlon_deg(x, y)
+            x, y = (int(np.float32(v) * np.float32(1e7)) if math.isfinite(v) else 0 for v in (x, y))
+        elif msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM:
+            result = M.MAV_MISSION_ACCEPTED
+        if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM_INT or result == M.MAV_MISSION_ACCEPTED:
+            result = self._guided_item(current, command, int(msg.frame), x, y, float(msg.z),
+                                       (msg.param1, msg.param2, msg.param3, msg.param4)) \
+                if mtype == M.MAV_MISSION_TYPE_MISSION and current in (2, 3) else M.MAV_MISSION_ERROR
+        ch.send(ch.packer.pack(M.MAVLink_mission_ack_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), result, mtype)))
+
+    def _guided_item(self, current: int, command: int, frame: int, lat: int, lon: int, alt: float,
+                     params: tuple) -> int:
+        """A GUIDED-mode mission item: AP_Mission::mavlink_int_to_mission_cmd, then (current 2)
+        ModeAuto::do_guided; returns the MAV_MISSION_RESULT."""
+        if command not in _ITEM_LOCATIONS and command != M.MAV_CMD_CONDITION_YAW:
+            return M.MAV_MISSION_UNSUPPORTED  # (the mock knows no other mission command)
+        if command in _ITEM_LOCATIONS:
+            if not abs(lat) <= 90e7:
+                return M.MAV_MISSION_INVALID_PARAM5_X
+            if not abs(lon) <= 180e7:
+                return M.MAV_MISSION_INVALID_PARAM6_Y
+            if math.isnan(alt) or abs(alt) >= _LOCATION_ALT_MAX_M:
+                return M.MAV_MISSION_INVALID_PARAM7
+            if frame not in codec.GLOBAL_FRAMES and frame != M.MAV_FRAME_MISSION:
+                return M.MAV_MISSION_UNSUPPORTED_FRAME
+        if current == 3:
+            return M.MAV_MISSION_ACCEPTED  # an altitude change: in GUIDED nothing moves (measured)
+        if self.mode != CopterMode.GUIDED:
+            return M.MAV_MISSION_ERROR
+        if command == M.MAV_CMD_CONDITION_YAW:
+            self._condition_yaw(params[0], params[2], params[3])
+            return M.MAV_MISSION_ACCEPTED
+        if command != M.MAV_CMD_NAV_WAYPOINT:
+            return M.MAV_MISSION_ERROR  # do_guided: "reject unrecognised command"
+        north, east = codec.latlon_e7_to_ned(self.origin, float(lat), float(lon))
+        amsl = frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_MISSION)
+        down = self.origin.alt_m - (alt if amsl else self.home_alt_amsl_m + alt)
+        self.apply_setpoint(codec.LocalSetpoint(M.MAV_FRAME_LOCAL_NED, _POSITION_ONLY,
+                                                np.array([north, east, down]), np.zeros(3), np.zeros(3),
+                                                0.0, 0.0))
+        return M.MAV_MISSION_ACCEPTED
+
     # ---- commands ----
 
     @COMMANDS(M.MAV_CMD_COMPONENT_ARM_DISARM)
@@ -350,16 +409,19 @@ class GcsLink:
         1 = relative to the current heading; in GUIDED the heading is held until the next
         setpoint. (The turn rate, param2, is the mock's own yaw rate; a turn asked the long
         way round is flown the short way.)"""
-        angle, direction, relative = p[0], p[2], p[3]
+        return MavResult.ACCEPTED if self._condition_yaw(p[0], p[2], p[3]) else MavResult.FAILED
+
+    def _condition_yaw(self, angle: float, direction: float, relative: float) -> bool:
+        """Mode::AutoYaw::set_fixed_yaw_rad's target (deg); False for values ArduCopter refuses."""
         if not (0.0 <= angle <= 360.0 and relative in (0.0, 1.0)):
-            return MavResult.FAILED
+            return False
         if self.mode == CopterMode.GUIDED:
             yaw_now = float(self._state().yaw_rad[self.index])
             offset = math.radians(angle) * (-1.0 if direction < 0 else 1.0) if relative \
                 else math.radians(angle) - yaw_now
             self.guided.yaw_rad = math.atan2(math.sin(yaw_now + offset), math.cos(yaw_now + offset))
             self.guided.yaw_rate_rad_s = 0.0
-        return MavResult.ACCEPTED
+        return True
 
     @COMMANDS(M.MAV_CMD_DO_SET_ROI_NONE)
     def _cmd_roi_none(self, p, ch, post) -> MavResult:
@@ -404,3 +466,12 @@ def _param_name(raw) -> str:
     if isinstance(raw, bytes):
         raw = raw.decode("ascii", "replace")
     return str(raw).split("\x00", 1)[0]
+
+
+def _check_latlon_deg(lat: float, lon: float) -> int:
+    """MISSION_ITEM's lat/lon (degrees) as convert_MISSION_ITEM_to_MISSION_ITEM_INT checks them."""
+    if not abs(lat) <= 90.0:
+        return M.MAV_MISSION_INVALID_PARAM5_X
+    if not abs(lon) <= 180.0:
+        return M.MAV_MISSION_INVALID_PARAM6_Y
+    return M.MAV_MISSION_ACCEPTED

@@ -111,3 +111,42 @@ def test_loiter_follows_sitls_throttle_stick_down_and_lands(gcs):
     got = gcs.step(16.0)
     assert abs(_where(gcs)[2]) < 0.1
     assert "Disarming motors" in gcs.texts(got) and gcs.last("HEARTBEAT").custom_mode == 5
+
+
+def _item(gcs, current: int, north_m: float, east_m: float, alt_m: float, command: int = 16,
+          frame: int = REL_ALT_INT, as_float: bool = False) -> int:
+    """A MISSION_ITEM(_INT) as DroneKit's simple_goto / MAVProxy's guided send it; its MISSION_ACK type."""
+    lat, lon = ned_to_latlon_e7(gcs.fleet.origin, north_m, east_m)
+    if as_float:
+        gcs.send(m.MAVLink_mission_item_message(1, 1, 0, m.MAV_FRAME_GLOBAL_RELATIVE_ALT, command, current, 0,
+                                                0, 0, 0, 0, lat / 1e7, lon / 1e7, alt_m))
+    else:
+        gcs.send(m.MAVLink_mission_item_int_message(1, 1, 0, frame, command, current, 0, 0, 0, 0, 0, lat, lon,
+                                                    alt_m))
+    acks = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() == "MISSION_ACK"]
+    assert acks and (acks[0].target_system, acks[0].target_component) == (255, 190)
+    return acks[0].type
+
+
+def test_guided_mode_waypoint_items_as_arducopter(gcs):
+    """``current`` 2: a GUIDED waypoint; 3: an altitude change (nothing moves in GUIDED); any other
+    item would belong to an upload the mock does not open (measured answers of ArduCopter 4.7)."""
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    assert _item(gcs, 2, 29.0, 0.0, 14.0) == m.MAV_MISSION_ACCEPTED
+    gcs.step(25.0)
+    north, east, alt = _where(gcs)
+    assert abs(north - 29.0) < 0.5 and abs(east) < 0.5 and abs(alt - 14.0) < 0.3
+    # MISSION_ITEM's float32 degrees: 18.15 m east lands 19.0 m east on ArduCopter (measured)
+    assert _item(gcs, 2, 0.0, 18.15, 12.0, as_float=True) == m.MAV_MISSION_ACCEPTED
+    gcs.step(25.0)
+    north, east, alt = _where(gcs)
+    assert abs(north) < 0.5 and abs(east - 19.0) < 0.5 and abs(alt - 12.0) < 0.3
+    assert _item(gcs, 3, 0.0, 0.0, 20.0) == m.MAV_MISSION_ACCEPTED
+    assert _item(gcs, 0, 29.0, 0.0, 14.0) == m.MAV_MISSION_ERROR
+    assert _item(gcs, 2, 29.0, 0.0, 14.0, frame=m.MAV_FRAME_LOCAL_NED) == m.MAV_MISSION_UNSUPPORTED_FRAME
+    assert _item(gcs, 2, 29.0, 0.0, 14.0, command=m.MAV_CMD_NAV_LAND) == m.MAV_MISSION_ERROR
+    gcs.step(3.0)
+    assert abs(_where(gcs)[2] - 12.0) < 0.3  # neither the altitude change nor the refused items moved it
+    assert gcs.command(176, 1, 5).result == 0
+    assert _item(gcs, 2, 0.0, 0.0, 14.0) == m.MAV_MISSION_ERROR  # not in GUIDED
