@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from mock_autopilot import CopterMode, MockFleet
+from mock_autopilot.codec import ned_to_latlon_e7
 from tests.conftest import wait_for
 
 pytestmark = [pytest.mark.clients, pytest.mark.e2e]
@@ -88,6 +89,14 @@ def test_mavproxy_guided_flight(tmp_path):
         x0 = float(pos()[0])
         send("position 10 0 0")
         assert wait_for(lambda: abs(pos()[0] - (x0 + 10.0)) < 0.3, 20)
+        # MAVProxy's "guided LAT LON ALT": DO_REPOSITION (its default), then, with
+        # guided_use_reposition off, a GUIDED-mode MISSION_ITEM_INT (current 2)
+        for use_reposition, north, east, alt in ((1, 10.0, 15.0, 12.0), (0, 18.0, 15.0, 14.0)):
+            send(f"set guided_use_reposition {use_reposition}")
+            lat, lon = ned_to_latlon_e7(fleet.origin, x0 + north, east)
+            send(f"guided {lat / 1e7:.7f} {lon / 1e7:.7f} {alt}")
+            target = np.array([x0 + north, east, -alt])
+            assert wait_for(lambda t=target: np.abs(pos() - t).max() < 0.5, 30), (use_reposition, pos())
         send("mode land")
         assert wait_for(lambda: v.mode == CopterMode.LAND, 10)
         assert wait_for(lambda: not v.armed, 30)
