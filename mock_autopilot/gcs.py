@@ -271,7 +271,8 @@ class GcsLink:
         if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM and command in _ITEM_LOCATIONS:
             # convert_MISSION_ITEM_to_MISSION_ITEM_INT: degrees checked, then * 1e7 in float32
             result = _check_latlon_deg(x, y)
-            x, y = (int(np.float32(v) * np.float32(1e7)) if math.isfinite(v) else 0 for v in (x, y))
+            if result == M.MAV_MISSION_ACCEPTED:
+                x, y = (int(np.float32(v) * np.float32(1e7)) for v in (x, y))
         elif msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM:
             result = M.MAV_MISSION_ACCEPTED
         if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM_INT or result == M.MAV_MISSION_ACCEPTED:

@@ -150,3 +150,16 @@ def test_guided_mode_waypoint_items_as_arducopter(gcs):
     assert abs(_where(gcs)[2] - 12.0) < 0.3  # neither the altitude change nor the refused items moved it
     assert gcs.command(176, 1, 5).result == 0
     assert _item(gcs, 2, 0.0, 0.0, 14.0) == m.MAV_MISSION_ERROR  # not in GUIDED
+
+
+def test_extreme_mission_item_values_are_answered_not_dropped(gcs):
+    airborne(gcs)
+    for x, y, z, want in ((1e38, 149.0, 10.0, m.MAV_MISSION_INVALID_PARAM5_X),
+                          (-35.0, -1e38, 10.0, m.MAV_MISSION_INVALID_PARAM6_Y),
+                          (math.nan, 149.0, 10.0, m.MAV_MISSION_INVALID_PARAM5_X),
+                          (-35.36, 149.16, math.inf, m.MAV_MISSION_INVALID_PARAM7)):
+        gcs.send(m.MAVLink_mission_item_message(1, 1, 0, m.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 2, 0,
+                                                0, 0, 0, 0, x, y, z))
+        acks = [a for a in gcs.step(0.02, dt=0.02) if a.get_type() == "MISSION_ACK"]
+        assert [a.type for a in acks] == [want], (x, y, z)
+    assert gcs.fleet.vehicles[0].handler_errors == 0
