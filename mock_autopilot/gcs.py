@@ -306,13 +306,18 @@ class GcsLink:
             return M.MAV_MISSION_ACCEPTED
         if command != M.MAV_CMD_NAV_WAYPOINT:
             return M.MAV_MISSION_ERROR  # do_guided: "reject unrecognised command"
+        self._set_destination(frame, lat, lon, alt)
+        return M.MAV_MISSION_ACCEPTED
+
+    def _set_destination(self, frame: int, lat: float, lon: float, alt_m: float) -> None:
+        """ModeGuided::set_destination: hold position at (lat, lon degE7, alt_m), the altitude
+        AMSL in the GLOBAL frames, else above home (flat terrain)."""
         north, east = codec.latlon_e7_to_ned(self.origin, float(lat), float(lon))
         amsl = frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_MISSION)
-        down = self.origin.alt_m - (alt if amsl else self.home_alt_amsl_m + alt)
+        down = self.origin.alt_m - (alt_m if amsl else self.home_alt_amsl_m + alt_m)
         self.apply_setpoint(codec.LocalSetpoint(M.MAV_FRAME_LOCAL_NED, _POSITION_ONLY,
                                                 np.array([north, east, down]), np.zeros(3), np.zeros(3),
                                                 0.0, 0.0))
-        return M.MAV_MISSION_ACCEPTED
 
     # ---- commands ----
 
@@ -395,13 +400,9 @@ class GcsLink:
         relative = p.frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
         if (lat == 0 and lon == 0) or (relative and round(alt * 100.0) == 0):
             return MavResult.DENIED  # Location::sanitize changed it: "not valid"
-        north, east = codec.latlon_e7_to_ned(self.origin, float(lat), float(lon))
-        down = self.origin.alt_m - (alt if not relative else self.home_alt_amsl_m + alt)
         if self.mode != CopterMode.GUIDED and not self.set_mode(CopterMode.GUIDED):
             return MavResult.FAILED
-        self.apply_setpoint(codec.LocalSetpoint(M.MAV_FRAME_LOCAL_NED, _POSITION_ONLY,
-                                                np.array([north, east, down]), np.zeros(3), np.zeros(3),
-                                                0.0, 0.0))
+        self._set_destination(p.frame, lat, lon, alt)
         return MavResult.ACCEPTED
 
     @COMMANDS(M.MAV_CMD_CONDITION_YAW)
