@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep, 10-30 s after setup);
+# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep; 10-40 s after setup, the first run compiles the kernels);
 # the full 22000-step run: see README (survnet run scenarios/paper_boids.yaml --engine sitl).
 run: $(STAMP)
 	$(BIN)/survnet run scenarios/paper_boids.yaml --engine sitl --steps 2000 --out runs/quickstart
