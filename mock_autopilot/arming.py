@@ -70,8 +70,9 @@ class Arming:
         self.land_complete = True
         self.landed_since_us = self.now_us
         self.touchdown_us = None
-        if self.home_set:
-            # ArduCopter moves home to the arming position and re-sends home and origin.
+        if self.home_set and not self.home_locked:
+            # ArduCopter moves home to the arming position (unless a GCS set and locked it) and
+            # re-sends home and origin.
             self.home_ned_m = self._pos().copy()
             self.home_ned_m[2] = min(self.home_ned_m[2], 0.0)
             self._send_home_and_origin()

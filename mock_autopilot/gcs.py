@@ -94,7 +94,7 @@ class GcsLink:
             if p.frame is None:
                 self._command(command, p, msg, ch, unsupported=True)
                 return
-            p[4], p[5] = (float(int(v * 1e7)) if math.isfinite(v) else 0.0 for v in (p[4], p[5]))
+            p[4], p[5] = _long_loc_param(p[4]), _long_loc_param(p[5])
         self._command(command, p, msg, ch)
 
     @INCOMING(M.MAVLINK_MSG_ID_COMMAND_INT)
@@ -345,6 +345,8 @@ class GcsLink:
 
     @COMMANDS(M.MAV_CMD_NAV_TAKEOFF)
     def _cmd_takeoff(self, p, ch, post) -> MavResult:
+        if p.frame is not None and p.frame != M.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+            return MavResult.DENIED  # over COMMAND_INT only this frame (handle_MAV_CMD_NAV_TAKEOFF)
         alt = p[6]
         if (not self.armed or not self.land_complete or self.mode not in TAKEOFF_MODES
                 or not math.isfinite(alt) or alt <= 0.0):
@@ -429,6 +431,51 @@ class GcsLink:
     def _cmd_roi_none(self, p, ch, post) -> MavResult:
         return MavResult.ACCEPTED  # clears the mount's ROI: the mock has no mount, nothing to clear
 
+    @COMMANDS(M.MAV_CMD_DO_SET_ROI_LOCATION, M.MAV_CMD_DO_SET_ROI)
+    def _cmd_roi(self, p, ch, post) -> MavResult:
+        # handle_command_do_set_roi: a location is checked, then given to the mount (none here)
+        return MavResult.ACCEPTED if abs(p[4]) <= 90e7 and abs(p[5]) <= 180e7 else MavResult.FAILED
+
+    @COMMANDS(M.MAV_CMD_NAV_LOITER_UNLIM)
+    def _cmd_loiter_unlim(self, p, ch, post) -> MavResult:
+        return MavResult.ACCEPTED if self.set_mode(CopterMode.LOITER) else MavResult.FAILED
+
+    @COMMANDS(M.MAV_CMD_DO_SET_SERVO)
+    def _cmd_set_servo(self, p, ch, post) -> MavResult:
+        """AP_ServoRelayEvents::do_set_servo: a free output takes the PWM (the mock drives no
+        servo, so nothing else changes); a motor's output (1-4 on a quad) is refused."""
+        channel = int(p[0]) & 0xFF if math.isfinite(p[0]) else 0
+        if not 1 <= channel <= 32:
+            return MavResult.FAILED
+        if channel <= 4:
+            self.text(Severity.INFO, f"ServoRelayEvent: Channel {channel} is already in use")
+            return MavResult.FAILED
+        return MavResult.ACCEPTED
+
+    @COMMANDS(M.MAV_CMD_DO_SET_HOME)
+    def _cmd_set_home(self, p, ch, post) -> MavResult:
+        """handle_command_do_set_home: param1 1 (or lat = lon = 0) = the current location, else
+        the location given (COMMAND_LONG: AMSL); home is then locked (arming no longer moves it)
+        and HOME_POSITION and GPS_GLOBAL_ORIGIN go out, as AP_AHRS::set_home sends them."""
+        if p[0] == 1.0 or (p[4] == 0 and p[5] == 0):
+            if not self.ekf_ok:
+                return MavResult.FAILED  # no location yet
+            home = self._pos().copy()
+        elif p[0] != 0.0:
+            return MavResult.FAILED
+        else:
+            alt = p[6]
+            if math.isnan(alt) or abs(alt) > _LOCATION_ALT_MAX_M or p.frame not in codec.GLOBAL_FRAMES:
+                return MavResult.DENIED
+            if not self.origin_set or not (abs(p[4]) <= 90e7 and abs(p[5]) <= 180e7):
+                return MavResult.FAILED  # Copter::set_home: no EKF origin; AP_AHRS::set_home: check_latlng
+            north, east = codec.latlon_e7_to_ned(self.origin, float(p[4]), float(p[5]))
+            amsl = p.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+            home = np.array([north, east, self.origin.alt_m - (alt if amsl else self.home_alt_amsl_m + alt)])
+        self.home_ned_m, self.home_set, self.home_locked = home, True, True
+        post.append(self._send_home_and_origin)
+        return MavResult.ACCEPTED
+
     @COMMANDS(M.MAV_CMD_MISSION_START)
     def _cmd_mission_start(self, p, ch, post) -> MavResult:
         if p[0] != 0.0 or p[1] != 0.0:  # first/last item: not supported
@@ -477,3 +524,14 @@ def _check_latlon_deg(lat: float, lon: float) -> int:
     if not abs(lon) <= 180.0:
         return M.MAV_MISSION_INVALID_PARAM6_Y
     return M.MAV_MISSION_ACCEPTED
+
+
+def _long_loc_param(deg: float) -> float:
+    """convert_COMMAND_LONG_loc_param: degrees to degE7 in float32, as ArduPilot builds it
+    (-fsingle-precision-constant: -35.3630 arrives as -353629984, measured); NaN is 0; a value
+    int32 cannot hold comes out as x86's conversion gives it, INT32_MIN."""
+    if math.isnan(deg):
+        return 0.0
+    if not abs(deg) < 214.0:
+        return float(-2**31)
+    return float(int(np.float32(deg) * np.float32(1e7)))

@@ -79,6 +79,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self.origin_set = False     # EKF origin (GPS_GLOBAL_ORIGIN) and home
         self.ekf_ok = False         # EKF uses GPS: LOCAL_POSITION_NED, position modes arm
         self.home_set = False
+        self.home_locked = False    # DO_SET_HOME locks it: arming does not move it (AP_AHRS::lock_home)
         self._boot_done: set[int] = set()   # boot texts already sent (by index)
         self._boot_complete = False          # all of boot is done: the tick skips it
         self.rc = RcInput()

@@ -163,3 +163,35 @@ def test_extreme_mission_item_values_are_answered_not_dropped(gcs):
         acks = [a for a in gcs.step(0.02, dt=0.02) if a.get_type() == "MISSION_ACK"]
         assert [a.type for a in acks] == [want], (x, y, z)
     assert gcs.fleet.vehicles[0].handler_errors == 0
+
+
+def test_servo_roi_loiter_and_takeoff_frame_answers(gcs):
+    gcs.step(2.5)
+    assert gcs.command(m.MAV_CMD_DO_SET_SERVO, 9, 1500).result == m.MAV_RESULT_ACCEPTED
+    before = len(gcs.msgs)
+    assert gcs.command(m.MAV_CMD_DO_SET_SERVO, 1, 1500).result == m.MAV_RESULT_FAILED  # a motor
+    assert "ServoRelayEvent: Channel 1 is already in use" in gcs.texts(gcs.msgs[before:])
+    assert gcs.command(m.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0, 0, -35.36, 149.16, 10).result == 0
+    # NAV_TAKEOFF over COMMAND_INT: only MAV_FRAME_GLOBAL_RELATIVE_ALT, else DENIED (before any check)
+    assert gcs.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10, use_int=True).result == m.MAV_RESULT_DENIED
+    airborne(gcs)
+    assert gcs.command(m.MAV_CMD_NAV_LOITER_UNLIM).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(1.0)
+    assert gcs.last("HEARTBEAT").custom_mode == 5
+
+
+def test_do_set_home_moves_home_locks_it_and_says_so(gcs):
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 5)
+    before = len(gcs.msgs)
+    # COMMAND_LONG: AMSL, degrees converted in float32 (-35.3630 -> -353629984, as ArduCopter)
+    assert gcs.command(m.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, -35.3630, 149.1652, 590.0).result == 0
+    gcs.step(1.0)
+    homes = [x for x in gcs.msgs[before:] if x.get_type() == "HOME_POSITION"]
+    assert homes and (homes[-1].latitude, homes[-1].altitude) == (-353629984, 590000)
+    assert abs(gcs.last("GLOBAL_POSITION_INT").relative_alt / 1000.0 - 4.0) < 0.3  # 594 m AMSL over 590
+    assert gcs.command(m.MAV_CMD_DO_SET_HOME, 1).result == 0  # here
+    gcs.step(1.0)
+    assert abs(gcs.last("GLOBAL_POSITION_INT").relative_alt / 1000.0) < 0.3
+    assert gcs.command(m.MAV_CMD_DO_SET_HOME, 2, 0, 0, 0, -35.36, 149.16, 590).result == m.MAV_RESULT_FAILED
+    assert gcs.command(m.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, -35.36, 149.16, math.nan).result == m.MAV_RESULT_DENIED
