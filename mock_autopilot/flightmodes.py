@@ -81,6 +81,7 @@ class FlightModes:
         if mode == CopterMode.GUIDED:
             self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self.hold_ned_m.copy(),
                                  update_us=self.now_us)
+            self.guided_paused = False  # ModeGuided::init clears the pause
         elif mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
             self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
             self.rtl_phase_us = self.now_us
@@ -244,7 +245,9 @@ class FlightModes:
                     self._takeoff_done(pos)
         elif airborne:
             m = self.mode
-            if m == _GUIDED:
+            if m == _GUIDED and self.guided_paused:
+                vel = _ZERO3  # ModeGuided::pause_control_run: zero velocity, the target kept for resume
+            elif m == _GUIDED:
                 vel, pos, yaw, rate, speed = self._guided_target(speed)
             elif m in _RTL_MODES:
                 vel, pos, speed, dn = self._rtl_target()

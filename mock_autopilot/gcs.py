@@ -436,6 +436,20 @@ class GcsLink:
         # handle_command_do_set_roi: a location is checked, then given to the mount (none here)
         return MavResult.ACCEPTED if abs(p[4]) <= 90e7 and abs(p[5]) <= 180e7 else MavResult.FAILED
 
+    @COMMANDS(M.MAV_CMD_DO_PAUSE_CONTINUE)
+    def _cmd_pause_continue(self, p, ch, post) -> MavResult:
+        """handle_command_pause_continue: 0 pauses, 1 resumes; only GUIDED can (here: the mock has
+        no mission to pause in AUTO). A paused GUIDED stops and stays stopped, new setpoints
+        included, until resumed or GUIDED is entered again, as ModeGuided's pause does."""
+        what = int(p[0]) & 0xFF if math.isfinite(p[0]) else 0
+        if what not in (0, 1):
+            return MavResult.DENIED
+        if self.mode != CopterMode.GUIDED:
+            self.text(Severity.INFO, "Failed to pause" if what == 0 else "Failed to resume")
+            return MavResult.FAILED
+        self.guided_paused = what == 0
+        return MavResult.ACCEPTED
+
     @COMMANDS(M.MAV_CMD_NAV_LOITER_UNLIM)
     def _cmd_loiter_unlim(self, p, ch, post) -> MavResult:
         return MavResult.ACCEPTED if self.set_mode(CopterMode.LOITER) else MavResult.FAILED

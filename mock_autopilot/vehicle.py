@@ -93,6 +93,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self.prearm_passed = False          # AP_Arming::last_prearm_checks_result
         self.home_ned_m = np.zeros(3)
         self.guided = Guided()
+        self.guided_paused = False  # DO_PAUSE_CONTINUE 0 in GUIDED (ModeGuided::_paused)
         self.hold_ned_m = np.zeros(3)
         self.braking = False
         self.takeoff_alt_m = 0.0

@@ -195,3 +195,21 @@ def test_do_set_home_moves_home_locks_it_and_says_so(gcs):
     assert abs(gcs.last("GLOBAL_POSITION_INT").relative_alt / 1000.0) < 0.3
     assert gcs.command(m.MAV_CMD_DO_SET_HOME, 2, 0, 0, 0, -35.36, 149.16, 590).result == m.MAV_RESULT_FAILED
     assert gcs.command(m.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, -35.36, 149.16, math.nan).result == m.MAV_RESULT_DENIED
+
+
+def test_pause_in_guided_holds_through_new_setpoints_until_continue(gcs):
+    """DO_PAUSE_CONTINUE as ArduCopter 4.7 answered and flew it (measured): paused, GUIDED stops and
+    stays stopped though velocity setpoints keep coming; resumed, it flies them; elsewhere FAILED."""
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10)
+    assert gcs.command(m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(4.0, each=lambda: gcs.velocity(2.0, 0.0, 0.0))
+    assert abs(gcs.last("LOCAL_POSITION_NED").vx) < 0.05
+    assert gcs.command(m.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(3.0, each=lambda: gcs.velocity(2.0, 0.0, 0.0))
+    assert abs(gcs.last("LOCAL_POSITION_NED").vx - 2.0) < 0.1
+    assert gcs.command(m.MAV_CMD_DO_PAUSE_CONTINUE, 2).result == m.MAV_RESULT_DENIED
+    assert gcs.command(176, 1, 5).result == 0
+    before = len(gcs.msgs)
+    assert gcs.command(m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_FAILED
+    assert "Failed to pause" in gcs.texts(gcs.msgs[before:])
