@@ -267,18 +267,17 @@ class GcsLink:
             return
         mtype = int(getattr(msg, "mission_type", 0))
         current, command = int(msg.current), int(msg.command)
-        x, y, result = msg.x, msg.y, M.MAV_MISSION_ERROR
+        x, y, result = msg.x, msg.y, M.MAV_MISSION_ACCEPTED
         if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM and command in _ITEM_LOCATIONS:
             # convert_MISSION_ITEM_to_MISSION_ITEM_INT: degrees checked, then * 1e7 in float32
             result = _check_latlon_deg(x, y)
             if result == M.MAV_MISSION_ACCEPTED:
                 x, y = (int(np.float32(v) * np.float32(1e7)) for v in (x, y))
-        elif msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM:
-            result = M.MAV_MISSION_ACCEPTED
-        if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM_INT or result == M.MAV_MISSION_ACCEPTED:
+        if result == M.MAV_MISSION_ACCEPTED:
+            guided = mtype == M.MAV_MISSION_TYPE_MISSION and current in (2, 3)
             result = self._guided_item(current, command, int(msg.frame), x, y, float(msg.z),
                                        (msg.param1, msg.param2, msg.param3, msg.param4)) \
-                if mtype == M.MAV_MISSION_TYPE_MISSION and current in (2, 3) else M.MAV_MISSION_ERROR
+                if guided else M.MAV_MISSION_ERROR
         ch.send(ch.packer.pack(M.MAVLink_mission_ack_message(
             msg.get_srcSystem(), msg.get_srcComponent(), result, mtype)))
 
