@@ -44,7 +44,7 @@ from bridge.sitl.link import LinkError, Readiness, connect
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive
+from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
 from mock_autopilot.fleet import MockFleet
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
@@ -273,6 +273,7 @@ class SitlRun:
     def _check_speedup(self, ids: list[int]) -> None:
         """External autopilots: the mission is paced by ``sitl.speedup``; a vehicle that runs at
         another rate would fly each step for the wrong time, so that is a failure, not a warning."""
+        wait_for_clock_rates([self.nodes[i].client for i in ids], self.tick)
         for i in ids:
             rate = self.nodes[i].client.clock_rate()
             if rate is not None and abs(rate - 1.0) > 0.25:

@@ -42,6 +42,9 @@ from bridge.sitl.link import MavLink
 # ArduCopter's custom_mode numbers: the one mode enum, the mock's (ArduCopter/mode.h, Mode::Number)
 from mock_autopilot.modes import CopterMode
 
+#: Wall seconds the autopilot's clock is watched before its rate is judged (see clock_rate).
+_CLOCK_WINDOW_WALL_S = 3.0
+
 
 class VehicleError(RuntimeError):
     """Base of the client's typed failures."""
@@ -134,7 +137,8 @@ class VehicleClient:
         self.home_known = False  # HOME_POSITION or GPS_GLOBAL_ORIGIN seen (EKF has an origin)
         self.prearm_ok: bool | None = None  # SYS_STATUS pre-arm bit; None = not reported
         self.boot_ms = -1  # the autopilot's own clock (latest time_boot_ms seen)
-        self._sync0: tuple[float, float] | None = None  # (engine clock, autopilot clock) at first sight
+        # (engine clock, autopilot clock, wall clock) at first sight
+        self._sync0: tuple[float, float, float] | None = None
         self.last_rx_wall = time.monotonic()
         self.last_rx_clock = clock()  # engine clock when anything last arrived (the mission watchdog)
         self._n_text = 0  # STATUSTEXTs received so far (to pick those that came with an ACK)
@@ -151,7 +155,7 @@ class VehicleClient:
             if boot_ms is not None and t != "SET_POSITION_TARGET_LOCAL_NED":
                 self.boot_ms = max(self.boot_ms, int(boot_ms))
                 if self._sync0 is None:
-                    self._sync0 = (self.clock(), self.boot_ms / 1000.0)
+                    self._sync0 = (self.clock(), self.boot_ms / 1000.0, time.monotonic())
             if t == "HEARTBEAT":
                 if m.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                     continue
@@ -211,7 +215,10 @@ class VehicleClient:
         if self._sync0 is None:
             return None
         dt_engine = self.clock() - self._sync0[0]
-        if dt_engine < 5.0:
+        # The first clock read can be a message that waited in the socket while the engine was busy
+        # (connecting the others): its lag, ~0.1-0.2 wall s, is 1-2 vehicle s at 10x, so a window
+        # of 5 engine s (0.5 wall s there) read 13-18x for a mock at 10x. 3 wall s keeps it < 7%.
+        if dt_engine < 5.0 or time.monotonic() - self._sync0[2] < _CLOCK_WINDOW_WALL_S:
             return None
         return (self.boot_ms / 1000.0 - self._sync0[1]) / dt_engine
 
@@ -478,3 +485,17 @@ def advance_task(task: Iterator[None]) -> bool:
         return True
     except StopIteration:
         return False
+
+
+def wait_for_clock_rates(clients: list[VehicleClient], tick: Callable[[], None], timeout_s: float = 10.0) -> None:
+    """Pump ``clients`` (GCS heartbeats at 1 Hz of ``tick``'s 0.1 s) until each knows its
+    autopilot's clock rate (:meth:`VehicleClient.clock_rate`) or ``timeout_s`` wall seconds pass:
+    a start-up shorter than the rate's window (a fast-booting vehicle) waits here, hovering."""
+    give_up, n = time.monotonic() + timeout_s, 0
+    while any(c.clock_rate() is None for c in clients) and time.monotonic() < give_up:
+        tick()
+        n += 1
+        for c in clients:
+            c.pump()
+            if n % 10 == 0:
+                c.send_heartbeat()

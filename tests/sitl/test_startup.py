@@ -8,6 +8,12 @@ The mock boots as ArduCopter SITL was measured to: zeros in GLOBAL_POSITION_INT,
 
 from __future__ import annotations
 
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
@@ -93,3 +99,27 @@ def test_arming_checks_off_start_up_does_not_wait_for_a_pre_arm_bit_that_never_c
         client.link.close()
     finally:
         fleet.close()
+
+
+@pytest.mark.parametrize("run_speedup, fails", [(10.0, False), (5.0, True)])
+def test_the_speed_up_check_of_external_autopilots_is_right_at_10x(run_speedup, fails):
+    """Four mocks in their own process at --speedup 10 (`survnet mock`), flown with --autopilot:
+    the start-up's clock check read 13-18x for them (its window, 0.5 wall s at 10x, was no longer
+    than the lag of the first clock message read) and refused the run. A real mismatch still fails."""
+    mock = subprocess.Popen([str(Path(sys.executable).parent / "survnet"), "mock", "--instances", "4",
+                             "--base-port", "0", "--speedup", "10"], stdout=subprocess.PIPE, text=True)
+    try:
+        urls = [re.search(r"(tcp:\S+) \(SERIAL0\)", mock.stdout.readline()).group(1) for _ in range(4)]
+        time.sleep(3.0)  # as a user would start it, then the run (its clock has been running for a while)
+        sc = scenario_from_dict({"seed": 2, "steps": 10, "engine": "sitl", "uav": {"mobility": "multicopter"},
+                                 "ground": {"n_agents": 40}, "output": {"plots": False},
+                                 "sitl": {"autopilots": ",".join(urls), "speedup": run_speedup,
+                                          "position_source": "global"}})
+        r = run_sitl(sc)
+    finally:
+        mock.kill()
+        mock.wait()
+    if fails:
+        assert r.partial and "runs at 10x real time but sitl.speedup is 5" in r.extra["failure"], r.extra
+    else:
+        assert r.steps_done == 10 and not r.partial, r.extra
