@@ -54,7 +54,7 @@ class Arming:
 
     def arm(self, force: bool = False) -> bool:
         if self.mode in NOT_ARMABLE_MODES:
-            self.text(Severity.CRITICAL, "Arm: Mode not armable")
+            self.text(Severity.CRITICAL, f"Arm: {self.mode.ardupilot_name} mode not armable")
             return False
         # AP_Arming::arm: ``(forced and mandatory_checks()) or pre_arm_checks()``, so a forced arm
         # still needs the mandatory checks, and when they fail every failure is shown (measured on

@@ -28,7 +28,7 @@ _NAN3.flags.writeable = False
 _RTL_MODES = frozenset({CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL})
 #: Modes whose altitude follows the pilot's throttle stick (get_pilot_desired_climb_rate).
 _PILOT_CLIMB_MODES = frozenset({CopterMode.ALT_HOLD, CopterMode.LOITER, CopterMode.POSHOLD, CopterMode.SPORT})
-_LAND, _GUIDED, _RTL_LAND = CopterMode.LAND, CopterMode.GUIDED, RtlPhase.LAND
+_LAND, _GUIDED, _AUTO, _RTL_LAND = CopterMode.LAND, CopterMode.GUIDED, CopterMode.AUTO, RtlPhase.LAND
 
 
 @dataclass
@@ -64,10 +64,14 @@ class FlightModes:
             if mode in POSITION_MODES and not self.ekf_ok:
                 self.text(Severity.WARNING, f"Mode change to {mode.name} failed: requires position")
                 return False
-            if mode == CopterMode.AUTO:
+            if mode == CopterMode.AUTO and self.mode != CopterMode.AUTO and not self.auto_init_checks():
                 self.text(Severity.WARNING, "Mode change to AUTO failed: init failed")
                 return False
         changed = mode != self.mode
+        if not changed and mode == CopterMode.AUTO:
+            return True  # Copter::set_mode: the same mode is not entered again (the mission goes on)
+        if self.mode == CopterMode.AUTO:
+            self._auto_exit()
         self.mode = mode
         self._enter_mode(mode)
         if changed:
@@ -82,6 +86,8 @@ class FlightModes:
             self.guided = Guided(submode=GuidedSubmode.STOP, pos_ned_m=self.hold_ned_m.copy(),
                                  update_us=self.now_us)
             self.guided_paused = False  # ModeGuided::init clears the pause
+        elif mode == CopterMode.AUTO:
+            self._auto_enter()
         elif mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
             self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
             self.rtl_phase_us = self.now_us
@@ -115,6 +121,7 @@ class FlightModes:
         self.takeoff_climb_us = self.now_us + int(self.params["SIM_TKOFF_DELAY"] * 1e6)
         self.hold_ned_m = self._pos().copy()
         self.landed_since_us = self.now_us
+        self.auto_armed = True  # Mode::do_user_takeoff / auto takeoff: set_auto_armed(true)
         if self.mode == CopterMode.GUIDED:
             self.guided.submode = GuidedSubmode.TAKEOFF
             self.guided.update_us = self.now_us
@@ -218,7 +225,8 @@ class FlightModes:
                 self.landed_since_us = self.now_us
         elif not on_ground and not self.land_complete:
             self.touchdown_us = None
-        landing = self.mode == _LAND or (self.mode in _RTL_MODES and self.rtl_phase == _RTL_LAND)
+        landing = self.mode == _LAND or (self.mode in _RTL_MODES and self.rtl_phase == _RTL_LAND) or \
+            (self.mode == _AUTO and self.auto_landing())
         if landing and on_ground and self.touchdown_us is None:
             self.touchdown_us = self.now_us
         if landing and self.touchdown_us is not None and \
@@ -253,6 +261,8 @@ class FlightModes:
                 vel, pos, speed, dn = self._rtl_target()
             elif m == _LAND:
                 pos, dn = self._land_target(self.hold_ned_m)
+            elif m == _AUTO:
+                vel, pos, speed, dn = self._auto_target(speed, dn)
             else:
                 vel, pos = self._brake_then_hold()
                 climb = self._pilot_climb_rate() if m in _PILOT_CLIMB_MODES else 0.0

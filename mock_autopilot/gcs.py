@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mock_autopilot import codec
+from mock_autopilot import codec, mission
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.arming import MAGIC_FORCE_ARM, MAGIC_FORCE_DISARM
 from mock_autopilot.channel import Channel
@@ -238,46 +238,32 @@ class GcsLink:
             return
         self.signing.setup(bytes(msg.secret_key), int(msg.initial_timestamp))
 
-    @INCOMING(M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST)
-    def _on_mission_request_list(self, msg, ch: Channel) -> None:
-        if not self._for_us(msg):
-            return
-        mtype = int(getattr(msg, "mission_type", 0))
-        # ArduCopter's mission always holds home as item 0; fence/rally lists are empty.
-        count = 1 if mtype == 0 else 0
-        ch.send(ch.packer.pack(M.MAVLink_mission_count_message(
-            msg.get_srcSystem(), msg.get_srcComponent(), count, mtype)))
-
-    @INCOMING(M.MAVLINK_MSG_ID_MISSION_REQUEST_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST)
-    def _on_mission_request_int(self, msg, ch: Channel) -> None:
-        if not self._for_us(msg) or int(msg.seq) != 0 or int(getattr(msg, "mission_type", 0)):
-            return
-        lat, lon = codec.ned_to_latlon_e7(self.origin, float(self.home_ned_m[0]),
-                                          float(self.home_ned_m[1]))
-        ch.send(ch.packer.pack(M.MAVLink_mission_item_int_message(
-            msg.get_srcSystem(), msg.get_srcComponent(), 0, M.MAV_FRAME_GLOBAL, 16, 0, 1,
-            0, 0, 0, 0, lat, lon, float(self.home_alt_amsl_m), 0)))
-
     @INCOMING(M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_ITEM)
     def _on_mission_item(self, msg, ch: Channel) -> None:
         """GCS_MAVLINK::handle_mission_item: ``current`` 2 is a GUIDED-mode waypoint (what
         DroneKit's ``simple_goto`` and MAVProxy's ``guided`` send), 3 an altitude change; any other
-        item is part of an upload, which the mock does not take (no upload open: ERROR)."""
+        item is part of an upload (mock_autopilot.mission; none open: ERROR)."""
         if not self._for_us(msg):
             return
         mtype = int(getattr(msg, "mission_type", 0))
         current, command = int(msg.current), int(msg.command)
         x, y, result = msg.x, msg.y, M.MAV_MISSION_ACCEPTED
-        if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM and command in _ITEM_LOCATIONS:
+        is_float = msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM
+        if is_float and (command in _ITEM_LOCATIONS or command in mission.LOCATION_COMMANDS):
             # convert_MISSION_ITEM_to_MISSION_ITEM_INT: degrees checked, then * 1e7 in float32
             result = _check_latlon_deg(x, y)
             if result == M.MAV_MISSION_ACCEPTED:
                 x, y = (int(np.float32(v) * np.float32(1e7)) for v in (x, y))
+        elif is_float:
+            x, y = (int(v) if math.isfinite(v) and abs(v) < 2**31 else 0 for v in (x, y))
+        guided = mtype == M.MAV_MISSION_TYPE_MISSION and current in (2, 3)
+        params = (msg.param1, msg.param2, msg.param3, msg.param4)
+        if result == M.MAV_MISSION_ACCEPTED and not guided:
+            self.mission_upload_item(msg, ch, int(msg.seq), command, int(msg.frame), params, x, y, float(msg.z),
+                                     is_float)
+            return
         if result == M.MAV_MISSION_ACCEPTED:
-            guided = mtype == M.MAV_MISSION_TYPE_MISSION and current in (2, 3)
-            result = self._guided_item(current, command, int(msg.frame), x, y, float(msg.z),
-                                       (msg.param1, msg.param2, msg.param3, msg.param4)) \
-                if guided else M.MAV_MISSION_ERROR
+            result = self._guided_item(current, command, int(msg.frame), x, y, float(msg.z), params)
         ch.send(ch.packer.pack(M.MAVLink_mission_ack_message(
             msg.get_srcSystem(), msg.get_srcComponent(), result, mtype)))
 
@@ -493,8 +479,29 @@ class GcsLink:
     def _cmd_mission_start(self, p, ch, post) -> MavResult:
         if p[0] != 0.0 or p[1] != 0.0:  # first/last item: not supported
             return MavResult.DENIED
-        # the mock holds no mission: AUTO's init fails ("Mode change to AUTO failed: init failed")
-        return MavResult.ACCEPTED if self.set_mode(CopterMode.AUTO) else MavResult.FAILED
+        # without a mission AUTO's init fails ("Mode change to AUTO failed: init failed")
+        if not self.set_mode(CopterMode.AUTO):
+            return MavResult.FAILED
+        self.auto_armed = True
+        if not self.mission_running() and not self.auto_waiting:
+            self._start_or_resume()
+        return MavResult.ACCEPTED
+
+    @COMMANDS(M.MAV_CMD_DO_SET_MISSION_CURRENT)
+    def _cmd_set_mission_current(self, p, ch, post) -> MavResult:
+        # GCS_MAVLINK::handle_command_do_set_mission_current; MISSION_CURRENT to everyone after
+        seq = int(p[0]) if math.isfinite(p[0]) and 0 <= p[0] < 2**16 else -1
+        if not 0 <= seq < self.mission_count:
+            return MavResult.DENIED
+        reset = p[1] == 1.0
+        if reset:
+            self.mission_reset()
+        if not self.mission_set_current(seq):
+            return MavResult.FAILED
+        if reset and self.mode == CopterMode.AUTO and not self.mission_running():
+            self._start_or_resume()
+        post.append(lambda: self.broadcast(self.build_mission_current))
+        return MavResult.ACCEPTED
 
     @COMMANDS(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES)
     def _cmd_autopilot_caps(self, p, ch, post) -> MavResult:

@@ -40,13 +40,18 @@ class CopterMode(enum.IntEnum):
         except (ValueError, OverflowError, TypeError):
             return None
 
+    @property
+    def ardupilot_name(self) -> str:
+        """Mode::name() in ArduCopter's texts ("AUTO", "SMARTRTL", "AUTO RTL", ...)."""
+        return {"SMART_RTL": "SMARTRTL", "AUTO_RTL": "AUTO RTL"}.get(self.name, self.name)
+
 
 #: Modes whose HEARTBEAT carries MAV_MODE_FLAG_GUIDED_ENABLED (Mode::is_autopilot()).
 AUTOPILOT_MODES = frozenset({CopterMode.AUTO, CopterMode.GUIDED, CopterMode.RTL, CopterMode.CIRCLE,
                              CopterMode.LAND, CopterMode.AVOID_ADSB, CopterMode.GUIDED_NOGPS,
                              CopterMode.SMART_RTL, CopterMode.FOLLOW, CopterMode.AUTO_RTL})
 
-#: Modes that refuse arming ("Arm: Mode not armable"), Mode::allows_arming() false.
+#: Modes that refuse arming ("Arm: <MODE> mode not armable"), Mode::allows_arming() false.
 NOT_ARMABLE_MODES = frozenset({CopterMode.AUTO, CopterMode.RTL, CopterMode.CIRCLE,
                                CopterMode.LAND, CopterMode.AVOID_ADSB, CopterMode.SMART_RTL,
                                CopterMode.FOLLOW, CopterMode.AUTO_RTL, CopterMode.BRAKE})

@@ -274,8 +274,7 @@ class Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_MISSION_CURRENT)
     def _b_mission_current(self, p: codec.Packer) -> bytes:
-        # The mission holds only home: total 0, MISSION_STATE_NO_MISSION.
-        return p.mission_current(0, 0, M.MISSION_STATE_NO_MISSION, self.mode == CopterMode.AUTO)
+        return self.build_mission_current(p)
 
     @OUTGOING(M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT)
     def _b_nav_controller_output(self, p: codec.Packer) -> bytes:

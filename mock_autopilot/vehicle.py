@@ -32,11 +32,13 @@ from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.arming import Arming
+from mock_autopilot.auto import ModeAuto
 from mock_autopilot.boot import BootSequence
 from mock_autopilot.channel import Channel
 from mock_autopilot.failsafe import Failsafes
 from mock_autopilot.flightmodes import FlightModes, Guided
 from mock_autopilot.gcs import GcsLink
+from mock_autopilot.mission import MissionProtocol
 from mock_autopilot.modes import AUTOPILOT_MODES, CopterMode, MavState, RtlPhase
 from mock_autopilot.params import ParamStore
 from mock_autopilot.rc import ModeSwitch, RcInput
@@ -48,7 +50,7 @@ M = mavlink2
 __all__ = ["Vehicle", "Guided", "STREAM_GROUPS", "STREAMABLE", "KNOWN_SILENT"]
 
 
-class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
+class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsafes, ModeAuto, FlightModes):
     """The autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
     def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
@@ -110,6 +112,8 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self.consumed_mah = 0.0
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
+        self._mission_init()
+        self._auto_init()
 
     @property
     def sysid(self) -> int:
@@ -177,6 +181,11 @@ class Vehicle(BootSequence, Telemetry, GcsLink, Arming, Failsafes, FlightModes):
         self._failsafe_gcs()
         self._fence()
         self._auto_disarm()
+        self._mission_tick()
+        if not self.armed:
+            self.auto_armed = False
+        if self.mode == CopterMode.AUTO:
+            self._auto_tick()
         if self.armed:
             self.consumed_mah += 12.0 * 1000.0 / 3600.0 * dt_us * 1e-6
         self._write_target()

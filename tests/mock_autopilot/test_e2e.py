@@ -75,7 +75,7 @@ def test_arm_refused_before_ekf_and_in_rtl(fleet):
     assert st[-1].text == "Arm: Need Position Estimate" and st[-1].severity == 2
     assert g.command(176, 1, 6).result == 0          # every known mode accepted disarmed
     assert g.command(400, 1).result == 4
-    assert "Arm: Mode not armable" in g.texts()
+    assert "Arm: RTL mode not armable" in g.texts()  # "%s mode not armable" (AP_Arming_Copter)
     # forced arm (2989) skips the sensors' checks but not the mandatory ones (ArduCopter 4.7, measured):
     # GUIDED still needs a position estimate, STABILIZE arms
     g.command(176, 1, 4)
