@@ -138,7 +138,7 @@ class ModeAuto:
         """MIS_RESTART 0: resume at the current command; from the start after completion."""
         if self.mission_count < 2:
             return
-        if self.mission_state == COMPLETE or self.mission_current_seq == 0:
+        if self.mission_state == COMPLETE or self.mission_current_seq == 0:  # from the first command
             self._jumps.clear()
             self.mission_state = RUNNING
             self._advance(0)
@@ -190,6 +190,7 @@ class ModeAuto:
     def _mission_complete(self) -> None:
         """AP_Mission::complete, then ModeAuto::exit_mission: hold if airborne, else disarm."""
         self.mission_state = COMPLETE
+        self.mission_current_seq = 0  # no current nav command: MISSION_CURRENT seq 0 (measured)
         if self.land_complete:
             self.disarm(force=True)
             self.auto_sub = None

@@ -119,3 +119,79 @@ def test_mavproxy_guided_flight(tmp_path):
     for bad in ("Arming checks disabled", "Traceback", "Exception", "UNSUPPORTED", "DENIED",
                 "FAILED", "timeout"):
         assert bad not in out, (bad, out[-3000:])
+
+
+@needs_mavproxy
+def test_mavproxy_mission_upload_list_and_auto_flight(tmp_path):
+    """`wp load` (a QGC WPL file), `wp list`, then AUTO with MISSION_START, as on ArduCopter SITL:
+    take off, fly the waypoint, RTL, land and disarm at home."""
+    fleet = MockFleet(1, base_port=0, speedup=4.0)
+    fleet.start()
+    v = fleet.vehicles[0]
+    lat, lon = ned_to_latlon_e7(fleet.origin, 20.0, 10.0)
+    mission = tmp_path / "mission.txt"
+    mission.write_text("QGC WPL 110\n"
+                       "0\t1\t0\t16\t0\t0\t0\t0\t-35.363261\t149.165230\t584.0\t1\n"
+                       "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t8\t1\n"
+                       f"2\t0\t3\t16\t0\t0\t0\t0\t{lat / 1e7:.7f}\t{lon / 1e7:.7f}\t8\t1\n"
+                       "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
+    port = fleet.endpoints()[0]["serial0_port"]
+    env = dict(os.environ, HOME=str(tmp_path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
+         "--nowait", f"--state-basedir={tmp_path}", "--no-state",
+         "--default-modules=cmdlong,mode,arm,param,wp"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+        cwd=str(tmp_path), text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
+
+    def printed(text: str) -> bool:
+        return any(text in line for line in list(lines))
+
+    def send(line: str) -> None:
+        proc.stdin.write(line + "\n")
+        proc.stdin.flush()
+
+    reached_wp = []
+    try:
+        assert wait_for(lambda: v.ekf_ok and v.gcs_last_seen_us is not None, 20)
+        assert wait_for(lambda: printed("Received") and printed("parameters"), 30)
+        send(f"wp load {mission}")
+        assert wait_for(lambda: printed("Flight plan received"), 20)
+        assert v.mission_count == 4
+        send("wp list")  # the download prints each stored item (command, frame, lat, lon, alt)
+        assert wait_for(lambda: printed("20 0 0.0000000000 0.0000000000 0.000000"), 15)
+        send("mode guided")
+        assert wait_for(lambda: v.mode == CopterMode.GUIDED, 10)
+        send("arm throttle")
+        assert wait_for(lambda: v.armed, 10)
+        send("mode auto")
+        assert wait_for(lambda: v.mode == CopterMode.AUTO, 10)
+        send("long MISSION_START")
+        target = np.array([20.0, 10.0, -8.0])
+
+        def at_wp() -> bool:
+            if np.abs(fleet.state.position_ned_m[0] - target).max() < 2.0:
+                reached_wp.append(True)
+            return bool(reached_wp)
+
+        assert wait_for(at_wp, 40)
+        assert wait_for(lambda: not v.armed, 60)  # RTL: home, land, disarm
+        assert np.abs(fleet.state.position_ned_m[0, :2]).max() < 1.0
+        assert wait_for(lambda: printed("Mission: 3 RTL"), 5)
+    finally:
+        try:
+            send("exit")
+            proc.stdin.close()
+            proc.wait(timeout=10)
+        except Exception:
+            proc.kill()
+            proc.wait()
+        reader.join(timeout=5)
+        fleet.close()
+    out = "".join(lines)
+    assert "Mission: 1 Takeoff" in out and "Reached command #2" in out
+    for bad in ("Traceback", "Exception", "UNSUPPORTED", "DENIED", "FAILED", "timeout", "ERROR"):
+        assert bad not in out, (bad, out[-3000:])

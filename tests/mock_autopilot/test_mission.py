@@ -144,8 +144,11 @@ def test_auto_flies_the_uploaded_mission_after_mission_start(gcs):
         assert t in texts, (t, texts)
     # the waypoint and its DO command complete in one tick: one MISSION_ITEM_REACHED, the DO's index
     assert [x.seq for x in _of(got, "MISSION_ITEM_REACHED")][:3] == [1, 2, 4]
+    gcs.set_interval(m.MAVLINK_MSG_ID_MISSION_CURRENT, 2)
     got = gcs.step(40.0)
     assert not gcs.last("HEARTBEAT").base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED  # RTL landed and disarmed
+    done = gcs.last("MISSION_CURRENT")
+    assert (done.seq, done.mission_state) == (0, m.MISSION_STATE_COMPLETE)
     p = gcs.last("GLOBAL_POSITION_INT")
     north, east = latlon_e7_to_ned(gcs.fleet.origin, p.lat, p.lon)
     assert abs(north) < 1.0 and abs(east) < 1.0 and p.relative_alt < 300
