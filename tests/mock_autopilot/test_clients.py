@@ -22,7 +22,42 @@ needs_mavproxy = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None
                                     reason="MAVProxy not importable")
 
 
+class _MavProxy:
+    """MAVProxy from PyPI as a subprocess on ``port``, its console collected line by line."""
 
+    def __init__(self, tmp_path, port: int, modules: str) -> None:
+        env = dict(os.environ, HOME=str(tmp_path))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
+             # --no-state: no tlog, hence no tlog-writer thread (1.8.74's can raise on a closed
+             # file at exit, a MAVProxy shutdown race that has nothing to do with the vehicle).
+             "--nowait", f"--state-basedir={tmp_path}", "--no-state", f"--default-modules={modules}"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+            cwd=str(tmp_path), text=True)
+        self.lines: list[str] = []
+        self.reader = threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")),
+                                       daemon=True)
+        self.reader.start()
+
+    def printed(self, text: str) -> bool:
+        return any(text in line for line in list(self.lines))
+
+    def send(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def stop(self) -> str:
+        """End MAVProxy (EOF: `exit` needs requireexit); everything it printed."""
+        try:
+            self.send("exit")
+            self.proc.stdin.close()
+            self.proc.wait(timeout=10)
+        except Exception:
+            self.proc.kill()
+            self.proc.wait()
+        self.reader.join(timeout=5)
+        return "".join(self.lines)
 
 
 @needs_mavproxy
@@ -34,28 +69,8 @@ def test_mavproxy_guided_flight(tmp_path):
     def pos():
         return fleet.state.position_ned_m[0]
 
-    port = fleet.endpoints()[0]["serial0_port"]
-    env = dict(os.environ, HOME=str(tmp_path))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
-         # --no-state: no tlog, hence no tlog-writer thread (1.8.74's can raise on a closed
-         # file at exit, a MAVProxy shutdown race that has nothing to do with the vehicle).
-         "--nowait", f"--state-basedir={tmp_path}", "--no-state",
-         "--default-modules=cmdlong,mode,arm,param,message"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-        cwd=str(tmp_path), text=True)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
-                              daemon=True)
-    reader.start()
-
-    def printed(text: str) -> bool:
-        return any(text in line for line in list(lines))
-
-    def send(line: str) -> None:
-        assert proc.stdin is not None
-        proc.stdin.write(line + "\n")
-        proc.stdin.flush()
+    mp = _MavProxy(tmp_path, fleet.endpoints()[0]["serial0_port"], "cmdlong,mode,arm,param,message")
+    printed, send = mp.printed, mp.send
 
     try:
         assert wait_for(lambda: v.ekf_ok and v.gcs_last_seen_us is not None, 20)
@@ -103,16 +118,8 @@ def test_mavproxy_guided_flight(tmp_path):
         assert pos()[2] == 0.0
         assert wait_for(lambda: printed("DISARMED"), 10)
     finally:
-        try:
-            send("exit")
-            proc.stdin.close()            # EOF ends MAVProxy (`exit` needs requireexit)
-            proc.wait(timeout=10)
-        except Exception:
-            proc.kill()
-            proc.wait()
-        reader.join(timeout=5)
+        out = mp.stop()
         fleet.close()
-    out = "".join(lines)
     assert "Received" in out and "parameters" in out      # PARAM protocol after FTP NAK
     assert "ARMED" in out and "DISARMED" in out
     # Nothing MAVProxy would not print against ArduCopter in this flight.
@@ -135,25 +142,8 @@ def test_mavproxy_mission_upload_list_and_auto_flight(tmp_path):
                        "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t8\t1\n"
                        f"2\t0\t3\t16\t0\t0\t0\t0\t{lat / 1e7:.7f}\t{lon / 1e7:.7f}\t8\t1\n"
                        "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
-    port = fleet.endpoints()[0]["serial0_port"]
-    env = dict(os.environ, HOME=str(tmp_path))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=tcp:127.0.0.1:{port}",
-         "--nowait", f"--state-basedir={tmp_path}", "--no-state",
-         "--default-modules=cmdlong,mode,arm,param,wp"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-        cwd=str(tmp_path), text=True)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
-    reader.start()
-
-    def printed(text: str) -> bool:
-        return any(text in line for line in list(lines))
-
-    def send(line: str) -> None:
-        proc.stdin.write(line + "\n")
-        proc.stdin.flush()
-
+    mp = _MavProxy(tmp_path, fleet.endpoints()[0]["serial0_port"], "cmdlong,mode,arm,param,wp")
+    printed, send = mp.printed, mp.send
     reached_wp = []
     try:
         assert wait_for(lambda: v.ekf_ok and v.gcs_last_seen_us is not None, 20)
@@ -182,16 +172,8 @@ def test_mavproxy_mission_upload_list_and_auto_flight(tmp_path):
         assert np.abs(fleet.state.position_ned_m[0, :2]).max() < 1.0
         assert wait_for(lambda: printed("Mission: 3 RTL"), 5)
     finally:
-        try:
-            send("exit")
-            proc.stdin.close()
-            proc.wait(timeout=10)
-        except Exception:
-            proc.kill()
-            proc.wait()
-        reader.join(timeout=5)
+        out = mp.stop()
         fleet.close()
-    out = "".join(lines)
     assert "Mission: 1 Takeoff" in out and "Reached command #2" in out
     for bad in ("Traceback", "Exception", "UNSUPPORTED", "DENIED", "FAILED", "timeout", "ERROR"):
         assert bad not in out, (bad, out[-3000:])
