@@ -28,6 +28,7 @@ from pathlib import Path
 import pytest
 
 from mock_autopilot import CopterMode, MockFleet
+from mock_autopilot.codec import ned_to_latlon_e7
 
 pytestmark = [pytest.mark.clients, pytest.mark.e2e]
 
@@ -98,3 +99,36 @@ def test_mavsdk_guided_flight():
     assert [(lv, m) for lv, m in logs if lv in ("WARN", "ERROR")] == []
     assert [m for _, m in logs if SUSPECT.search(m)] == []
     assert "Error in" not in out + err and "Traceback" not in err, err[-3000:]
+
+
+@needs_mavsdk
+def test_mavsdk_mission_upload_download_and_flight():
+    """MissionRaw against the mock as against ArduCopter SITL (mavsdk_mission.py): the download
+    gives back what AP_Mission stores, and start_mission flies it to the end, disarmed at home."""
+    fleet = MockFleet(1, base_port=0, speedup=4.0)
+    fleet.start()
+    v = fleet.vehicles[0]
+    lat0, lon0 = ned_to_latlon_e7(fleet.origin, 0.0, 0.0)
+    try:
+        port = fleet.endpoints()[0]["serial0_port"]
+        proc = subprocess.run([sys.executable, str(FLIGHT.with_name("mavsdk_mission.py")),
+                               f"tcpout://127.0.0.1:{port}", "4.0", str(lat0), str(lon0)],
+                              capture_output=True, text=True, timeout=120)
+        final_pos = fleet.state.position_ned_m[0].copy()
+        current = v.mission_current_seq  # the mission finished: no current command
+    finally:
+        fleet.close()
+    records = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    steps = [r for r in records if "step" in r]
+    assert proc.returncode == 0 and steps[-1]["step"] == "done", (records, proc.stderr[-2000:])
+    assert not [r for r in records if "log" in r], records
+    down = next(r for r in steps if r["step"] == "downloaded")["items"]
+    # home item from home; the _INT frames come back as GLOBAL_RELATIVE_ALT; RTL without a location
+    assert [d[:3] for d in down] == [[0, 0, 16], [1, 3, 22], [2, 3, 16], [3, 0, 20]]
+    assert down[2][3:] == [lat0 + 1800, lon0 + 1000, 8.0] and down[3][3:] == [0, 0, 0.0]
+    fly = [r for r in steps if r["step"] == "fly"]
+    assert {r["mode"] for r in fly} == {"MISSION"}
+    assert max(r["alt"] for r in fly) >= 14.0           # RTL climbs to RTL_ALT on its way home
+    far = max(abs(r["lat"] * 1e7 - lat0) for r in fly)
+    assert far > 1500                                   # it went to the waypoint
+    assert not fly[-1]["armed"] and abs(final_pos[:2]).max() < 1.0 and current == 0
