@@ -59,7 +59,8 @@ class FlightModes:
         return self.set_mode(mode)
 
     def set_mode(self, mode: CopterMode) -> bool:
-        """Enter ``mode``; an extra HEARTBEAT goes out on change (measured)."""
+        """Enter ``mode``; an extra HEARTBEAT goes out on change, after the handling message's
+        answer (:meth:`flush_heartbeat`)."""
         if self.armed:
             if mode in POSITION_MODES and not self.ekf_ok:
                 self.text(Severity.WARNING, f"Mode change to {mode.name} failed: requires position")
@@ -75,8 +76,16 @@ class FlightModes:
         self.mode = mode
         self._enter_mode(mode)
         if changed:
-            self.send_heartbeat()
+            # GCS::send_message(MSG_HEARTBEAT) is deferred: a COMMAND_ACK for the change goes out
+            # first (measured), so a client reading the mode right after the ACK still sees the old one
+            self.heartbeat_pending = True
         return True
+
+    def flush_heartbeat(self) -> None:
+        """Send the HEARTBEAT a mode change asked for, once the message or tick that changed it is done."""
+        if self.heartbeat_pending:
+            self.heartbeat_pending = False
+            self.send_heartbeat()
 
     def _enter_mode(self, mode: CopterMode) -> None:
         self.hold_ned_m = self._stopping_point()

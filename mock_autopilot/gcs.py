@@ -61,10 +61,10 @@ class GcsLink:
             if handler is not None:
                 handler(self, msg, ch)
         except (ValueError, OverflowError, TypeError, ZeroDivisionError, ParamError):
-            # Out-of-range input: dropped, as ArduPilot drops what it cannot decode.
-            return
+            pass  # out-of-range input: dropped, as ArduPilot drops what it cannot decode
         except Exception:  # noqa: BLE001 - a vehicle must never die on input; count it
             self.handler_errors += 1
+        self.flush_heartbeat()
 
     def _for_us(self, msg, comp_field: str | None = "target_component") -> bool:
         ts = getattr(msg, "target_system", 0)

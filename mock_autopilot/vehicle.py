@@ -112,6 +112,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsaf
         self.consumed_mah = 0.0
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
+        self.heartbeat_pending = False  # a mode change's extra HEARTBEAT, sent after the answer
         self._mission_init()
         self._auto_init()
 
@@ -189,3 +190,4 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsaf
         if self.armed:
             self.consumed_mah += 12.0 * 1000.0 / 3600.0 * dt_us * 1e-6
         self._write_target()
+        self.flush_heartbeat()

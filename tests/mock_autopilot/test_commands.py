@@ -213,3 +213,14 @@ def test_pause_in_guided_holds_through_new_setpoints_until_continue(gcs):
     before = len(gcs.msgs)
     assert gcs.command(m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_FAILED
     assert "Failed to pause" in gcs.texts(gcs.msgs[before:])
+
+
+def test_a_mode_change_is_acked_before_its_heartbeat(gcs):
+    """ArduCopter sends the COMMAND_ACK at once and the mode change's HEARTBEAT deferred (measured
+    2026-12-22): a client that reads the mode right after the ACK sees the old one on the real
+    vehicle, so the mock must not show the new one first."""
+    gcs.step(2.5)
+    gcs.send(m.MAVLink_command_long_message(1, 1, m.MAV_CMD_DO_SET_MODE, 0, 1, 5, 0, 0, 0, 0, 0))
+    got = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() in ("COMMAND_ACK", "HEARTBEAT")]
+    kinds = [(x.get_type(), getattr(x, "custom_mode", None)) for x in got]
+    assert kinds.index(("COMMAND_ACK", None)) < kinds.index(("HEARTBEAT", 5)), kinds
