@@ -54,6 +54,9 @@ import numba
 import numpy as np
 
 GRAVITY_M_S2 = 9.80665
+#: Quadratic drag of a falling vehicle (1/m): SITL's quad, disarmed at 5 m, hits the ground at
+#: 9.1 m/s ("SIM Hit ground at 9.114562 m/s", measured 2026-12-22; free fall would be 9.9 m/s).
+FALL_DRAG_PER_M = 0.035
 
 # The measured speed ceiling of a velocity setpoint above the tilt limit: 10.3 m/s at
 # ANGLE_MAX 30 deg and 15.2 m/s at 45 deg. A power law in tan(angle) passes through both.
@@ -208,6 +211,7 @@ class Target:
         speed_limit_m_s: (n,) horizontal speed limit in position mode (inf = model ceiling).
         climb_limit_m_s: (n,) or None; climb rate limit in position mode (inf = ceiling).
         descent_limit_m_s: (n,) or None; descent rate limit in position mode.
+        motors_off: (n,) bool or None; True: no thrust, the vehicle falls (disarmed in the air).
     """
 
     velocity_ned_m_s: np.ndarray
@@ -217,6 +221,7 @@ class Target:
     speed_limit_m_s: np.ndarray
     climb_limit_m_s: np.ndarray | None = None
     descent_limit_m_s: np.ndarray | None = None
+    motors_off: np.ndarray | None = None
 
 
 def velocity_target(velocity_ned_m_s: np.ndarray) -> Target:
@@ -274,7 +279,7 @@ def _wrap_pi(a: float) -> float:
 
 @numba.njit(cache=True)
 def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_rate,
-            t_speed, t_up, t_dn, dist, nsteps, dt, p):  # pragma: no cover - compiled
+            t_speed, t_up, t_dn, off, dist, nsteps, dt, p):  # pragma: no cover - compiled
     tau, kv, a_max, j_max, az_max, jz_max, vmax_h, vmax_z, kp, pos_acc, yaw_slew, ground_z = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
     kpv = p[12]
@@ -285,6 +290,9 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
     cmd = np.zeros(3)
     for _ in range(nsteps):
         for i in range(n):
+            if off[i]:
+                _fall(i, pos, vel, acc, vs, as_, buf, head, dt, ground_z)
+                continue
             # 1. command (velocity or position mode)
             pos_mode = not (math.isnan(t_pos[i, 0]) or math.isnan(t_pos[i, 1])
                             or math.isnan(t_pos[i, 2]))
@@ -392,11 +400,43 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 yaw[i] = _wrap_pi(yaw[i] + max(min(err, stepmax), -stepmax))
 
 
+@numba.njit(cache=True)
+def _fall(i, pos, vel, acc, vs, as_, buf, head, dt, ground_z):  # pragma: no cover - compiled
+    """Vehicle ``i`` with its motors stopped: gravity and quadratic drag, until the ground.
+
+    The dead-time buffer still advances (with zero commands) and the shaper follows the vehicle,
+    so nothing jumps if thrust comes back."""
+    h = head[i]
+    for k in range(3):
+        buf[i, h, k] = 0.0
+    head[i] = (h + 1) % buf.shape[1]
+    speed = math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + vel[i, 2] * vel[i, 2])
+    for k in range(3):
+        a = -FALL_DRAG_PER_M * vel[i, k] * speed + (GRAVITY_M_S2 if k == 2 else 0.0)
+        acc[i, k] = a
+        vel[i, k] += a * dt
+        pos[i, k] += vel[i, k] * dt
+        vs[i, k] = vel[i, k]
+        as_[i, k] = 0.0
+    if pos[i, 2] >= ground_z:
+        pos[i, 2] = ground_z
+        for k in range(3):
+            vel[i, k] = 0.0
+            acc[i, k] = 0.0
+            vs[i, k] = 0.0
+
+
 def _disturbance(state: DynamicsState, params: DynamicsParams,
                  rng: np.random.Generator | None) -> np.ndarray:
     if rng is None or params.gust_std_m_s2 <= 0.0:
         return np.zeros((state.n, 3))
     return rng.normal(0.0, params.gust_std_m_s2, size=(state.n, 3))
+
+
+def _motors_off(values: np.ndarray | None, n: int) -> np.ndarray:
+    if values is None:
+        return np.zeros(n, dtype=np.bool_)
+    return np.ascontiguousarray(values, dtype=np.bool_)
 
 
 def _limit(values: np.ndarray | None, n: int) -> np.ndarray:
@@ -442,7 +482,7 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
             np.ascontiguousarray(target.yaw_rate_rad_s, dtype=np.float64),
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
             _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
-            _disturbance(state, params, rng), nsteps, params.dt_s,
+            _motors_off(target.motors_off, state.n), _disturbance(state, params, rng), nsteps, params.dt_s,
             params.as_array() if packed is None else packed)
 
 

@@ -160,6 +160,7 @@ class MockFleet:
         self.target = dyn.velocity_target(np.zeros((self.n, 3)))
         self.target.climb_limit_m_s = np.full(self.n, np.inf)
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
+        self.target.motors_off = np.zeros(self.n, dtype=bool)
         for i, store in enumerate(stores):
             sysid = int(store["SYSID_THISMAV"])
             try:
@@ -492,4 +493,4 @@ def _take_target(t: dyn.Target, i: int) -> dyn.Target:
         return None if a is None else np.array(a[i:i + 1])
     return dyn.Target(sl(t.velocity_ned_m_s), sl(t.position_ned_m), sl(t.yaw_rad),
                       sl(t.yaw_rate_rad_s), sl(t.speed_limit_m_s), sl(t.climb_limit_m_s),
-                      sl(t.descent_limit_m_s))
+                      sl(t.descent_limit_m_s), sl(t.motors_off))

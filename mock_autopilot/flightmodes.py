@@ -214,6 +214,22 @@ class FlightModes:
         stop[2] = pos[2] + vel[2] * abs(vel[2]) / 2.0
         return stop
 
+    def _sim_ground_contact(self) -> None:
+        """SITL's "SIM Hit ground at V m/s" (SIM_Aircraft: on touching down after more than 1 s
+        off the ground, V the descent speed at contact), from this tick's samples."""
+        z, vz = float(self._pos()[2]), float(self._vel()[2])
+        if z < -0.02:
+            if self.sim_airborne_us is None:
+                self.sim_airborne_us = self.now_us
+            self._sim_last = (-z, vz, bool(self.target.motors_off is not None and self.target.motors_off[self.index]))
+            return
+        if self.sim_airborne_us is not None and self.now_us - self.sim_airborne_us > 1_000_000:
+            height, v, falling = self._sim_last
+            if falling:  # the last 0.1 s of a fall, from the sample before contact
+                v = math.sqrt(max(v, 0.0) ** 2 + 2.0 * 9.80665 * height)
+            self.text(Severity.INFO, f"SIM Hit ground at {v:f} m/s")
+        self.sim_airborne_us = None
+
     def _land_detector(self) -> None:
         st = self._state()
         on_ground = st.position_ned_m[self.index, 2] >= -0.02 and \
@@ -281,6 +297,9 @@ class FlightModes:
                     up = dn = params["PILOT_SPEED_UP"] / 100.0
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
+        # disarmed above the ground (a forced disarm, a flight termination): no thrust, it falls
+        if tg.motors_off is not None:
+            tg.motors_off[i] = not self.armed and self._pos()[2] < -0.05
         tg.speed_limit_m_s[i] = speed
         tg.climb_limit_m_s[i] = up
         tg.descent_limit_m_s[i] = dn

@@ -289,7 +289,8 @@ class Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
     def _b_servo_output_raw(self, p: codec.Packer) -> bytes:
-        return p.servo_output_raw(self.uptime_us, [self._motor_pwm()] * 4 + [0] * 12)
+        motors = self.motor_test_outputs() or [self._motor_pwm()] * 4
+        return p.servo_output_raw(self.uptime_us, motors + [0] * 12)
 
     @OUTGOING(M.MAVLINK_MSG_ID_AHRS)
     def _b_ahrs(self, p: codec.Packer) -> bytes:

@@ -42,6 +42,7 @@ from mock_autopilot.mission import MissionProtocol
 from mock_autopilot.modes import AUTOPILOT_MODES, CopterMode, MavState, RtlPhase
 from mock_autopilot.params import ParamStore
 from mock_autopilot.rc import ModeSwitch, RcInput
+from mock_autopilot.service import ServiceCommands
 from mock_autopilot.signing import Signing
 from mock_autopilot.telemetry import KNOWN_SILENT, STREAM_GROUPS, STREAMABLE, Telemetry
 
@@ -50,7 +51,8 @@ M = mavlink2
 __all__ = ["Vehicle", "Guided", "STREAM_GROUPS", "STREAMABLE", "KNOWN_SILENT"]
 
 
-class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsafes, ModeAuto, FlightModes):
+class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands, Arming, Failsafes, ModeAuto,
+              FlightModes):
     """The autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
     def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
@@ -113,8 +115,11 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsaf
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
         self.heartbeat_pending = False  # a mode change's extra HEARTBEAT, sent after the answer
+        self.sim_airborne_us: int | None = None  # first tick seen off the ground (SIM Hit ground)
+        self._sim_last = (0.0, 0.0, False)
         self._mission_init()
         self._auto_init()
+        self._service_init()
 
     @property
     def sysid(self) -> int:
@@ -135,7 +140,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsaf
                 | M.MAV_MODE_FLAG_STABILIZE_ENABLED)
         if not self.booted or self.mode in AUTOPILOT_MODES:
             mode |= M.MAV_MODE_FLAG_GUIDED_ENABLED
-        if self.armed:
+        if self.armed or self.motor_test is not None:  # a motor test arms the motors
             mode |= M.MAV_MODE_FLAG_SAFETY_ARMED
         return mode
 
@@ -178,11 +183,13 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, Arming, Failsaf
         if self.booted:
             self._read_mode_switch()
             self._show_prearm_failures()
+        self._sim_ground_contact()
         self._land_detector()
         self._failsafe_gcs()
         self._fence()
         self._auto_disarm()
         self._mission_tick()
+        self._motor_test_tick()
         if not self.armed:
             self.auto_armed = False
         if self.mode == CopterMode.AUTO:

@@ -149,6 +149,8 @@ def test_auto_flies_the_uploaded_mission_after_mission_start(gcs):
     assert not gcs.last("HEARTBEAT").base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED  # RTL landed and disarmed
     done = gcs.last("MISSION_CURRENT")
     assert (done.seq, done.mission_state) == (0, m.MISSION_STATE_COMPLETE)
+    hit = [t for t in gcs.texts(got) if t.startswith("SIM Hit ground at ")]
+    assert len(hit) == 1 and 0.3 < float(hit[0].split()[4]) < 0.7, hit  # SITL: "... at 0.499187 m/s"
     p = gcs.last("GLOBAL_POSITION_INT")
     north, east = latlon_e7_to_ned(gcs.fleet.origin, p.lat, p.lon)
     assert abs(north) < 1.0 and abs(east) < 1.0 and p.relative_alt < 300
