@@ -239,7 +239,24 @@ class ModeAuto:
             self.auto_dest_ned = self._cmd_destination(cmd)
 
     def _auto_tick(self) -> None:
-        """ModeAuto::run's mission part, once per logic tick (before the target is written)."""
+        """ModeAuto::run's mission part, once per logic tick (before the target is written).
+
+        Its texts are queued behind the tick's MISSION_ITEM_REACHED, as ArduPilot's deferred
+        messages go out before its text queue (measured: REACHED 2, "Reached command #2", "Mission: 3 WP").
+        """
+        own_queue = self.texts_deferred is None
+        if own_queue:
+            self.texts_deferred = []
+        try:
+            self._auto_progress()
+            if self._reached is not None:
+                reached, self._reached = self._reached, None
+                self.broadcast(lambda p: p.pack(M.MAVLink_mission_item_reached_message(reached)))
+        finally:
+            if own_queue:
+                self.flush_deferred()
+
+    def _auto_progress(self) -> None:
         if self.armed and not self.auto_armed and self.rc.pwm(3, self.params, self.now_us) > 1050:
             self.auto_armed = True  # throttle raised (update_auto_armed)
         if self.auto_waiting:
@@ -264,9 +281,6 @@ class ModeAuto:
         if done:
             self._reached = seq
             self._advance(seq)
-        if self._reached is not None:
-            reached, self._reached = self._reached, None
-            self.broadcast(lambda p: p.pack(M.MAVLink_mission_item_reached_message(reached)))
 
     def _near(self, dest: np.ndarray, radius_m: float) -> bool:
         pos = self._pos()

@@ -56,6 +56,7 @@ class GcsLink:
         """Process one decoded message from ``ch`` (never raises)."""
         if not self._powered():
             return              # not powered up: nobody reads the port yet
+        self.texts_deferred = []  # texts follow the answer (gcs().send_text queues them)
         try:
             handler = INCOMING.get(msg.get_msgId())
             if handler is not None:
@@ -64,7 +65,7 @@ class GcsLink:
             pass  # out-of-range input: dropped, as ArduPilot drops what it cannot decode
         except Exception:  # noqa: BLE001 - a vehicle must never die on input; count it
             self.handler_errors += 1
-        self.flush_heartbeat()
+        self.flush_deferred()
 
     def _for_us(self, msg, comp_field: str | None = "target_component") -> bool:
         ts = getattr(msg, "target_system", 0)

@@ -65,7 +65,6 @@ class ServiceCommands:
         if self.motor_test is not None and self.now_us >= self.motor_test[3]:
             self.motor_test = None
             self.text(Severity.INFO, "finished motor test")
-            self.heartbeat_pending = True  # motors disarmed again
 
     @COMMANDS(M.MAV_CMD_DO_MOTOR_TEST)
     def _cmd_motor_test(self, p, ch, post) -> MavResult:
@@ -84,8 +83,7 @@ class ServiceCommands:
             pwm = int(low + (high - low) * min(max(value, 0.0), 100.0) * 0.01)
         step_us = int(min(max(timeout_s, 0.0), MOTOR_TEST_MAX_S) * 1e6)
         if self.motor_test is None:
-            self.text(Severity.INFO, "starting motor test")
-            self.heartbeat_pending = True  # the motors are armed for the test
+            self.text(Severity.INFO, "starting motor test")  # (armed shows in the next 1 Hz HEARTBEAT)
         self._motor_test_start_us, self._motor_test_step_us = self.now_us, step_us
         self.motor_test = (seq, count, pwm, self.now_us + step_us * count)
         return MavResult.ACCEPTED
@@ -98,7 +96,7 @@ class ServiceCommands:
             self.text(Severity.NOTICE, "Disarm to allow calibration")
             return MavResult.FAILED
         if p[0] == 1.0 or p[4] == 4.0:  # gyro, simple accel: SITL's loop blocks, its keep-alive text
-            self.text(Severity.INFO, "Initialising ArduPilot")
+            self.text(Severity.INFO, "Initialising ArduPilot", at_once=True)  # before the ACK (measured)
             return MavResult.ACCEPTED
         if p[2] == 1.0:
             self.text(Severity.INFO, "Updating barometer calibration")

@@ -115,6 +115,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
         self.heartbeat_pending = False  # a mode change's extra HEARTBEAT, sent after the answer
+        self.texts_deferred: list[tuple[int, str]] | None = None  # STATUSTEXTs queued during handle()
         self.sim_airborne_us: int | None = None  # first tick seen off the ground (SIM Hit ground)
         self._sim_last = (0.0, 0.0, False)
         self._mission_init()
@@ -157,9 +158,22 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
             if ch.active:
                 ch.send(build(ch.packer))
 
-    def text(self, severity: int, text: str) -> None:
-        """STATUSTEXT to every channel, as ArduPilot's gcs().send_text()."""
-        self.broadcast(lambda p: p.statustext(severity, text))
+    def text(self, severity: int, text: str, at_once: bool = False) -> None:
+        """STATUSTEXT to every channel, as ArduPilot's gcs().send_text(): queued while a received
+        message is handled, so it follows that message's answer (a refusal's COMMAND_ACK comes
+        before its "Arm: ..." reason, measured), else at once. ``at_once``: sent before the answer
+        (a text the main loop flushes while it blocks in the handler)."""
+        if self.texts_deferred is not None and not at_once:
+            self.texts_deferred.append((severity, text))
+        else:
+            self.broadcast(lambda p: p.statustext(severity, text))
+
+    def flush_deferred(self) -> None:
+        """After a received message's answer: the mode change's HEARTBEAT, then the queued texts."""
+        self.flush_heartbeat()
+        queued, self.texts_deferred = self.texts_deferred, None
+        for severity, text in queued or ():
+            self.broadcast(lambda p, s=severity, t=text: p.statustext(s, t))
 
     def send_heartbeat(self, ch: Channel | None = None) -> None:
         bm, cm, ss = self.base_mode(), int(self.mode), int(self.system_status())

@@ -224,3 +224,14 @@ def test_a_mode_change_is_acked_before_its_heartbeat(gcs):
     got = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() in ("COMMAND_ACK", "HEARTBEAT")]
     kinds = [(x.get_type(), getattr(x, "custom_mode", None)) for x in got]
     assert kinds.index(("COMMAND_ACK", None)) < kinds.index(("HEARTBEAT", 5)), kinds
+
+
+def test_a_refusal_is_acked_before_its_reason(gcs):
+    """gcs().send_text queues: ArduCopter's COMMAND_ACK FAILED comes before "Arm: RTL mode not
+    armable" (measured 2026-12-22), so a client must not rely on the reason preceding the answer."""
+    gcs.step(2.5)
+    assert gcs.command(m.MAV_CMD_DO_SET_MODE, 1, 6).result == m.MAV_RESULT_ACCEPTED  # RTL
+    gcs.send(m.MAVLink_command_long_message(1, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    got = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() in ("COMMAND_ACK", "STATUSTEXT")]
+    kinds = [x.get_type() if x.get_type() == "COMMAND_ACK" else x.text for x in got]
+    assert kinds.index("COMMAND_ACK") < kinds.index("Arm: RTL mode not armable"), kinds

@@ -144,6 +144,10 @@ def test_auto_flies_the_uploaded_mission_after_mission_start(gcs):
         assert t in texts, (t, texts)
     # the waypoint and its DO command complete in one tick: one MISSION_ITEM_REACHED, the DO's index
     assert [x.seq for x in _of(got, "MISSION_ITEM_REACHED")][:3] == [1, 2, 4]
+    # deferred messages go before the text queue: REACHED 2, then "Reached command #2" (measured)
+    order = [("R", x.seq) if x.get_type() == "MISSION_ITEM_REACHED" else x.text for x in got
+             if x.get_type() in ("MISSION_ITEM_REACHED", "STATUSTEXT")]
+    assert order.index(("R", 2)) < order.index("Reached command #2") < order.index("Mission: 3 WP")
     gcs.set_interval(m.MAVLINK_MSG_ID_MISSION_CURRENT, 2)
     got = gcs.step(40.0)
     assert not gcs.last("HEARTBEAT").base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED  # RTL landed and disarmed
