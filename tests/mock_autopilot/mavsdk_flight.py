@@ -17,6 +17,8 @@ import sys
 import threading
 import time
 
+from mavsdk_common import wait  # (this folder: see mavsdk_common.py)
+
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
@@ -39,14 +41,6 @@ def main(argv: list[str]) -> int:
         return True                      # recorded here instead of MAVSDK's own print
 
     log_subscribe(on_log)
-
-    def wait(pred, timeout_s: float) -> bool:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if pred():
-                return True
-            time.sleep(0.05)
-        return bool(pred())
 
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     out(step="connect", result=str(sdk.add_any_connection(url)))

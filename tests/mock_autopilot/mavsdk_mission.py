@@ -15,6 +15,8 @@ import json
 import sys
 import time
 
+from mavsdk_common import wait as wait_wall  # (this folder: see mavsdk_common.py)
+
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
@@ -38,12 +40,7 @@ def main(argv: list[str]) -> int:
     log_subscribe(on_log)
 
     def wait(pred, sim_s: float) -> bool:
-        end = time.monotonic() + sim_s / speedup
-        while time.monotonic() < end:
-            if pred():
-                return True
-            time.sleep(0.05)
-        return bool(pred())
+        return wait_wall(pred, sim_s / speedup)
 
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     sdk.add_any_connection(url)
