@@ -168,3 +168,43 @@ def test_auto_refuses_to_engage_armed_on_the_ground_without_a_takeoff(gcs):
     assert gcs.command(176, 1, 3).result == 4
     texts = gcs.texts()
     assert "Auto: Missing Takeoff Cmd" in texts and "Mode change to AUTO failed: init failed" in texts
+
+
+def test_hostile_mission_traffic_never_breaks_the_vehicle(gcs):
+    """Seeded random mission messages (counts, items out of order, NaN/huge values, unknown
+    commands and frames, set-current anywhere, AUTO and MISSION_START in between): no handler error,
+    a finite state, and the vehicle still answers a download."""
+    import random
+
+    rng = random.Random(8)
+    gcs.step(2.5)
+    nasty = [0.0, -1.0, 1e38, -1e38, float("nan"), float("inf"), 3.0, 65535.0]
+    for _ in range(400):
+        k = rng.randrange(9)
+        if k == 0:
+            gcs.send(m.MAVLink_mission_count_message(1, 1, rng.choice([0, 1, 2, 5, 651, 65535]), rng.choice([0, 0, 1, 2, 255])))
+        elif k in (1, 2, 3):
+            cmd = rng.choice([16, 17, 19, 20, 21, 22, 177, 178, 112, 31000, 0, 1, 65535])
+            gcs.send(m.MAVLink_mission_item_int_message(
+                1, 1, rng.randrange(8), rng.choice([0, 2, 3, 5, 6, 10, 11, 1, 99]), cmd, rng.choice([0, 1, 2, 3]), 1,
+                *(rng.choice(nasty) for _ in range(4)), rng.randint(-2**31, 2**31 - 1), rng.randint(-2**31, 2**31 - 1),
+                rng.choice(nasty), rng.choice([0, 0, 1])))
+        elif k == 4:
+            gcs.send(m.MAVLink_mission_item_message(1, 1, rng.randrange(8), 3, rng.choice([16, 177, 22]), 0, 1,
+                                                    *(rng.choice(nasty) for _ in range(7)), 0))
+        elif k == 5:
+            gcs.send(m.MAVLink_mission_request_int_message(1, 1, rng.randrange(10), rng.choice([0, 1])))
+        elif k == 6:
+            gcs.send(m.MAVLink_mission_set_current_message(1, 1, rng.randrange(12)))
+        elif k == 7:
+            gcs.send(m.MAVLink_command_long_message(1, 1, rng.choice([224, 300, 176, 400]), 0,
+                                                    *(rng.choice(nasty + [1.0, 3.0, 4.0]) for _ in range(7))))
+        else:
+            gcs.send(m.MAVLink_mission_clear_all_message(1, 1, rng.choice([0, 255])))
+        gcs.step(0.1)
+    v = gcs.fleet.vehicles[0]
+    assert v.handler_errors == 0
+    assert all(map(lambda x: x == x and abs(x) < 1e6, gcs.fleet.state.position_ned_m[0].tolist()))
+    gcs.step(10.0)  # an upload left open times out
+    gcs.send(m.MAVLink_mission_request_list_message(1, 1, 0))
+    assert _of(gcs.step(0.2), "MISSION_COUNT")
