@@ -74,7 +74,7 @@ def _port(text: str) -> int:
 def build_parser(prog: str = "mock_autopilot") -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=prog,
-        description="MAVLink multicopter(s) that fly like ArduCopter 4.7 in GUIDED.")
+        description="MAVLink multicopter(s) that fly like ArduCopter 4.7 SITL: GUIDED, and AUTO missions.")
     ap.add_argument("--instances", "-n", type=int, default=1, help="number of vehicles (1..250)")
     ap.add_argument("--base-port", type=_port, default=5760,
                     help="SERIAL0 of instance i listens on base+10*i, SERIAL1/2 on +2/+3 "
