@@ -44,6 +44,11 @@ class Guided:
     update_us: int = 0
     type_mask: int = 0
     speed_xy_m_s: float | None = None
+    #: CONDITION_YAW with a turn rate: the signed turn still to go (rad), its rate (rad/s, signed)
+    #: and the heading last seen; 0 = none (the heading target ``yaw_rad`` holds)
+    yaw_turn_rad: float = 0.0
+    yaw_turn_rate_rad_s: float = 0.0
+    yaw_turn_last_rad: float = 0.0
 
 
 class FlightModes:
@@ -326,27 +331,40 @@ class FlightModes:
             speed = g.speed_xy_m_s
         nan3 = _NAN3  # only ever copied into the target row
         if g.submode == GuidedSubmode.VEL:
-            return (_ZERO3 if timed_out else g.vel_ned_m_s), nan3, g.yaw_rad, \
-                g.yaw_rate_rad_s, speed
+            return (_ZERO3 if timed_out else g.vel_ned_m_s), nan3, *self._guided_yaw(g), speed
         if g.submode == GuidedSubmode.ACCEL:
             if timed_out:
-                return _ZERO3, nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
+                return _ZERO3, nan3, *self._guided_yaw(g), speed
             g.vel_ned_m_s = g.vel_ned_m_s + g.acc_ned_m_s2 * 0.1
             g.vel_ned_m_s = np.clip(g.vel_ned_m_s, -30.0, 30.0)
-            return g.vel_ned_m_s, nan3, g.yaw_rad, g.yaw_rate_rad_s, speed
+            return g.vel_ned_m_s, nan3, *self._guided_yaw(g), speed
         if g.submode == GuidedSubmode.POSVEL:
             ff = np.zeros(3) if timed_out else g.vel_ned_m_s
             if not timed_out:
                 # The position target moves with the feed-forward velocity (ArduCopter
                 # advances guided_pos_target by guided_vel_target each loop).
                 g.pos_ned_m = g.pos_ned_m + g.vel_ned_m_s * 0.1
-            return ff, g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, max(speed, float(
+            return ff, g.pos_ned_m, *self._guided_yaw(g), max(speed, float(
                 np.linalg.norm(ff[:2])))
         if g.submode == GuidedSubmode.STOP:
             vel, pos = self._brake_then_hold()
             g.pos_ned_m = self.hold_ned_m
-            return vel, pos, g.yaw_rad, g.yaw_rate_rad_s, speed
-        return np.zeros(3), g.pos_ned_m, g.yaw_rad, g.yaw_rate_rad_s, speed
+            return vel, pos, *self._guided_yaw(g), speed
+        return np.zeros(3), g.pos_ned_m, *self._guided_yaw(g), speed
+
+    def _guided_yaw(self, g: Guided) -> tuple[float, float]:
+        """``(yaw target, yaw rate)`` for the dynamics: a CONDITION_YAW turn at its rate (the way
+        it was asked, the long way too) until one tick from its heading, then the heading."""
+        if g.yaw_turn_rad == 0.0:
+            return g.yaw_rad, g.yaw_rate_rad_s
+        yaw = float(self._state().yaw_rad[self.index])
+        step = math.atan2(math.sin(yaw - g.yaw_turn_last_rad), math.cos(yaw - g.yaw_turn_last_rad))
+        g.yaw_turn_last_rad = yaw
+        g.yaw_turn_rad -= step
+        if g.yaw_turn_rad * math.copysign(1.0, g.yaw_turn_rate_rad_s) <= abs(g.yaw_turn_rate_rad_s) * 0.1:
+            g.yaw_turn_rad = 0.0
+            return g.yaw_rad, 0.0
+        return math.nan, g.yaw_turn_rate_rad_s
 
     def _brake_then_hold(self) -> tuple[np.ndarray, np.ndarray]:
         """Stop: command zero velocity until slow, then hold the position reached.

@@ -288,7 +288,7 @@ class GcsLink:
         if self.mode != CopterMode.GUIDED:
             return M.MAV_MISSION_ERROR
         if command == M.MAV_CMD_CONDITION_YAW:
-            self._condition_yaw(params[0], params[2], params[3])
+            self._condition_yaw(params[0], params[2], params[3], params[1])
             return M.MAV_MISSION_ACCEPTED
         if command != M.MAV_CMD_NAV_WAYPOINT:
             return M.MAV_MISSION_ERROR  # do_guided: "reject unrecognised command"
@@ -395,22 +395,36 @@ class GcsLink:
 
     @COMMANDS(M.MAV_CMD_CONDITION_YAW)
     def _cmd_condition_yaw(self, p, ch, post) -> MavResult:
-        """handle_MAV_CMD_CONDITION_YAW: heading param1 deg (0..360), param3 direction, param4
-        1 = relative to the current heading; in GUIDED the heading is held until the next
-        setpoint. (The turn rate, param2, is the mock's own yaw rate; a turn asked the long
-        way round is flown the short way.)"""
-        return MavResult.ACCEPTED if self._condition_yaw(p[0], p[2], p[3]) else MavResult.FAILED
+        """handle_MAV_CMD_CONDITION_YAW: heading param1 deg (0..360), param2 turn rate deg/s (0: the
+        default), param3 direction (-1 ccw, 1 cw, 0 the short way), param4 1 = relative to the
+        current heading; in GUIDED the heading is held until the next setpoint. Measured: 90 deg
+        at 10 deg/s takes 9 s; 90 -> 0 clockwise at 30 deg/s turns 270 deg."""
+        return MavResult.ACCEPTED if self._condition_yaw(p[0], p[2], p[3], p[1]) else MavResult.FAILED
 
-    def _condition_yaw(self, angle: float, direction: float, relative: float) -> bool:
+    def _condition_yaw(self, angle: float, direction: float, relative: float, rate_deg_s: float = 0.0) -> bool:
         """Mode::AutoYaw::set_fixed_yaw_rad's target (deg); False for values ArduCopter refuses."""
         if not (0.0 <= angle <= 360.0 and relative in (0.0, 1.0)):
             return False
         if self.mode == CopterMode.GUIDED:
             yaw_now = float(self._state().yaw_rad[self.index])
-            offset = math.radians(angle) * (-1.0 if direction < 0 else 1.0) if relative \
-                else math.radians(angle) - yaw_now
-            self.guided.yaw_rad = math.atan2(math.sin(yaw_now + offset), math.cos(yaw_now + offset))
-            self.guided.yaw_rate_rad_s = 0.0
+            if relative:
+                turn = math.radians(angle) * (-1.0 if direction < 0 else 1.0)
+            else:
+                d = math.radians(angle) - yaw_now
+                turn = math.atan2(math.sin(d), math.cos(d))  # the short way, unless a direction is asked
+                if direction > 0 and turn < 0.0:
+                    turn += 2.0 * math.pi
+                elif direction < 0 and turn > 0.0:
+                    turn -= 2.0 * math.pi
+            g = self.guided
+            g.yaw_rad = math.atan2(math.sin(yaw_now + turn), math.cos(yaw_now + turn))
+            g.yaw_rate_rad_s = 0.0
+            rate = math.radians(rate_deg_s) if math.isfinite(rate_deg_s) and rate_deg_s > 0.0 else 0.0
+            if rate == 0.0 and abs(turn) > math.pi:
+                rate = self.dyn_params.yaw_slew_rad_s  # the long way at the default rate
+            g.yaw_turn_rad = turn if rate > 0.0 and turn != 0.0 else 0.0
+            g.yaw_turn_rate_rad_s = math.copysign(rate, turn)
+            g.yaw_turn_last_rad = yaw_now
         return True
 
     @COMMANDS(M.MAV_CMD_DO_SET_ROI_NONE)

@@ -235,3 +235,26 @@ def test_a_refusal_is_acked_before_its_reason(gcs):
     got = [x for x in gcs.step(0.02, dt=0.02) if x.get_type() in ("COMMAND_ACK", "STATUSTEXT")]
     kinds = [x.get_type() if x.get_type() == "COMMAND_ACK" else x.text for x in got]
     assert kinds.index("COMMAND_ACK") < kinds.index("Arm: RTL mode not armable"), kinds
+
+
+def test_condition_yaw_keeps_its_turn_rate_and_direction(gcs):
+    """Measured on ArduCopter 4.7: 90 deg at 10 deg/s takes 9 s; 90 -> 0 deg clockwise at 30 deg/s
+    turns the long way, through 180 and 270, in 9 s."""
+    airborne(gcs)
+    gcs.set_interval(m.MAVLINK_MSG_ID_ATTITUDE, 10)
+
+    def heading() -> float:
+        return math.degrees(gcs.last("ATTITUDE").yaw) % 360.0
+
+    start = heading()
+    assert gcs.command(m.MAV_CMD_CONDITION_YAW, (start + 90.0) % 360.0, 10, 1, 0).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(4.5)
+    assert abs((heading() - start) % 360.0 - 45.0) < 5.0
+    gcs.step(6.0)
+    assert abs((heading() - start) % 360.0 - 90.0) < 1.0
+    here = heading()
+    assert gcs.command(m.MAV_CMD_CONDITION_YAW, (here - 90.0) % 360.0, 30, 1, 0).result == m.MAV_RESULT_ACCEPTED
+    gcs.step(4.5)
+    assert abs((heading() - here) % 360.0 - 135.0) < 8.0   # clockwise, half of the 270 deg
+    gcs.step(6.0)
+    assert abs((heading() - here) % 360.0 - 270.0) < 1.0
