@@ -101,6 +101,9 @@ class ClientConfig:
     mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
     silence_timeout_s: float = 10.0  # wall seconds without any message = autopilot gone
     clock_rate_hz: float = 1.0  # SYSTEM_TIME stream: the autopilot's clock (10 Hz paces real-time missions)
+    #: wall seconds a wait lasts at least before it times out: an autopilot running at 10x makes a
+    #: 5 s command timeout half a wall second, shorter than a loaded machine's pause (0 in lockstep)
+    min_wait_wall_s: float = 0.0
 
     @classmethod
     def from_scenario(cls, scenario, origin: codec.GeoOrigin) -> "ClientConfig":
@@ -108,7 +111,8 @@ class ClientConfig:
         s = scenario.sitl
         return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
                    scenario.uav.altitude_m, s.telemetry_rate_hz, s.resolved_position_source, origin,
-                   ready_timeout_s=s.boot_timeout_s, clock_rate_hz=10.0 if s.external else 1.0)
+                   ready_timeout_s=s.boot_timeout_s, clock_rate_hz=10.0 if s.external else 1.0,
+                   min_wait_wall_s=2.0 if s.external else 0.0)
 
 
 class VehicleClient:
@@ -249,12 +253,12 @@ class VehicleClient:
     # -- waits ---------------------------------------------------------------------------------
     def _wait(self, done: Callable[[], bool], timeout_s: float, what: str, last=None) -> Iterator[None]:
         """Pump until ``done()``; ``timeout_s`` on the autopilot's clock, plus the wall-time silence limit."""
-        start = self.autopilot_now()
+        start, wall_start = self.autopilot_now(), time.monotonic()
         while True:
             self.pump()
             if done():
                 return
-            if self.autopilot_now() - start > timeout_s:
+            if self.autopilot_now() - start > timeout_s and time.monotonic() - wall_start >= self.cfg.min_wait_wall_s:
                 raise LinkTimeout(what, timeout_s, last() if last else self.state())
             if self.silent_s > self.cfg.silence_timeout_s:
                 raise LinkTimeout(f"{what}: nothing from the autopilot for {self.silent_s:.0f} wall s",
