@@ -222,11 +222,14 @@ class FlightModes:
     def _sim_ground_contact(self) -> None:
         """SITL's "SIM Hit ground at V m/s" (SIM_Aircraft: on touching down after more than 1 s
         off the ground, V the descent speed at contact), from this tick's samples."""
-        z, vz = float(self._pos()[2]), float(self._vel()[2])
+        st, i = self._state(), self.index
+        z = float(st.position_ned_m[i, 2])
         if z < -0.02:
             if self.sim_airborne_us is None:
                 self.sim_airborne_us = self.now_us
-            self._sim_last = (-z, vz, bool(self.target.motors_off is not None and self.target.motors_off[self.index]))
+            if z > -2.0:  # the last samples before a touchdown (at most 1 m in a tick's fall)
+                off = self.target.motors_off
+                self._sim_last = (-z, float(st.velocity_ned_m_s[i, 2]), bool(off is not None and off[i]))
             return
         if self.sim_airborne_us is not None and self.now_us - self.sim_airborne_us > 1_000_000:
             height, v, falling = self._sim_last
