@@ -105,6 +105,7 @@ class ModeAuto:
             self.mission_state = STOPPED
 
     def mission_changed(self) -> None:
+        """The stored mission changed (an upload finished, a clear): without one, no current command."""
         if self.mission_count < 2:
             self.mission_current_seq = 0
             self.mission_state = STOPPED

@@ -289,9 +289,6 @@ class MissionProtocol:
         self.text(Severity.INFO, "Flight plan received")
         self.mission_changed()
 
-    def mission_changed(self) -> None:
-        """Hook: AUTO's mission change detector (mock_autopilot.auto)."""
-
     def _mission_tick(self) -> None:
         """MissionItemProtocol::update: re-ask every second, give up 8 s after the last item."""
         up = self.mission_upload

@@ -208,3 +208,18 @@ def test_hostile_mission_traffic_never_breaks_the_vehicle(gcs):
     gcs.step(10.0)  # an upload left open times out
     gcs.send(m.MAVLink_mission_request_list_message(1, 1, 0))
     assert _of(gcs.step(0.2), "MISSION_COUNT")
+
+
+def test_clearing_the_mission_forgets_its_current_command(gcs):
+    """After MISSION_CLEAR_ALL ArduCopter reports MISSION_CURRENT seq 0, total 0, NO_MISSION (measured),
+    whatever command was current."""
+    gcs.step(2.5)
+    _upload(gcs, _mission(gcs))
+    gcs.send(m.MAVLink_mission_set_current_message(1, 1, 3))
+    gcs.step(0.1)
+    gcs.send(m.MAVLink_mission_clear_all_message(1, 1, 0))
+    gcs.step(0.1)
+    gcs.set_interval(m.MAVLINK_MSG_ID_MISSION_CURRENT, 2)
+    gcs.step(1.0)
+    now = gcs.last("MISSION_CURRENT")
+    assert (now.seq, now.total, now.mission_state) == (0, 0, m.MISSION_STATE_NO_MISSION)
