@@ -226,7 +226,8 @@ class ModeAuto:
             self._auto_takeoff_begun = False
         elif c in (M.MAV_CMD_NAV_RETURN_TO_LAUNCH,):
             self.auto_sub = _RTL
-            self._enter_rtl_phases()
+            self.hold_ned_m = self._pos().copy()
+            self._start_rtl()
         elif c in (M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_VTOL_LAND):
             self.auto_sub = _LAND
             here = cmd.x == 0 and cmd.y == 0
@@ -319,13 +320,6 @@ class ModeAuto:
                 return False
             self.auto_arrived_us = self.now_us
         return (self.now_us - self.auto_arrived_us) // 1_000_000 >= int(cmd.params[0])
-
-    def _enter_rtl_phases(self) -> None:
-        self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
-        self.rtl_phase_us = self.now_us
-        self.hold_ned_m = self._pos().copy()
-        alt = -float(self._pos()[2] - self.home_ned_m[2])
-        self.rtl_alt_m = max(alt + self.params["RTL_CLIMB_MIN"] / 100.0, self.params["RTL_ALT"] / 100.0)
 
     def auto_landing(self) -> bool:
         """In AUTO's final descent (the land detector then disarms on touchdown, as in LAND)."""

@@ -103,13 +103,17 @@ class FlightModes:
         elif mode == CopterMode.AUTO:
             self._auto_enter()
         elif mode in (CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL):
-            self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
-            self.rtl_phase_us = self.now_us
-            alt = -float(self._pos()[2] - self.home_ned_m[2])
-            self.rtl_alt_m = max(alt + self.params["RTL_CLIMB_MIN"] / 100.0,
-                                 self.params["RTL_ALT"] / 100.0)
+            self._start_rtl()
         # A takeoff belongs to the mode that started it.
         self.takeoff_climb_us = None
+
+    def _start_rtl(self) -> None:
+        """ModeRTL::init: climb first (to RTL_ALT, or RTL_CLIMB_MIN above here), or land if landed."""
+        self.rtl_phase = RtlPhase.LAND if self.land_complete else RtlPhase.CLIMB
+        self.rtl_phase_us = self.now_us
+        alt = -float(self._pos()[2] - self.home_ned_m[2])
+        self.rtl_alt_m = max(alt + self.params["RTL_CLIMB_MIN"] / 100.0,
+                             self.params["RTL_ALT"] / 100.0)
 
     def _read_mode_switch(self) -> None:
         """rc().read_mode_switch(): a debounced new position sets FLTMODE<pos+1>, silently."""

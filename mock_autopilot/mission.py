@@ -240,9 +240,6 @@ class MissionProtocol:
         self.mission_upload = None
         return True
 
-    def _mission_truncate(self, count: int) -> None:
-        del self.mission[count:]
-
     def _mission_store(self, seq: int, cmd: StoredCommand) -> int:
         """replace_item / append_item: ``seq`` within the list or one past its end."""
         if seq < len(self.mission):
@@ -319,7 +316,7 @@ class MissionProtocol:
             self._mission_ack(ch, msg, M.MAV_MISSION_NO_SPACE)
             self.text(Severity.WARNING, f"Only {MAX_ITEMS} items are supported")
             return
-        self._mission_truncate(count)
+        del self.mission[count:]  # AP_Mission::truncate, at once
         if count == 0:
             self._upload_complete(ch, msg)
             return
