@@ -196,7 +196,8 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     progress = Progress(len(jobs), len(complete), quiet)
     interrupted, aborted = False, None
     try:
-        executor.run(todo, out_root, progress)
+        if todo:  # a complete sweep run again only rebuilds its tables (a pool of 0 workers is an error)
+            executor.run(todo, out_root, progress)
     except KeyboardInterrupt:
         interrupted = True
     except Exception as exc:  # e.g. the Dask scheduler went away: the tables still tell what is done

@@ -234,3 +234,19 @@ def test_a_dying_worker_process_breaks_the_pool_but_not_the_sweep(tmp_path, caps
     assert [(r["planner.kind"], r["seed"]) for r in _rows(out)] == [("static", "1"), ("static", "2")]
     assert capsys.readouterr().err.count("BrokenProcessPool: the process running it died") == 2
     assert _run_folders(out) == {r["run_dir"] for r in _rows(out)}  # the killed runs' .tmp-* folders are gone
+
+
+@pytest.mark.parametrize("again", [[], ["--resume"]])
+def test_rerunning_a_complete_sweep_prints_its_tables_again_and_exits_0(tmp_path, capsys, again):
+    """Issue 25 item 4: the pool was asked for 0 workers (ValueError: max_workers must be greater than 0)."""
+    args = ["sweep", BOIDS, "--planners", "static", "--seeds", "1-2", "--steps", "10", "--out", str(tmp_path / "sw"),
+            "--jobs", "2"]
+    assert cli.main(args) == 0
+    first = capsys.readouterr()
+    table = first.out.split("2 of 2 runs complete")[0]
+    assert "| static |" in table
+    assert cli.main(args + again) == 0
+    second = capsys.readouterr()
+    assert "Traceback" not in second.err and "error" not in second.err
+    assert second.out.split("2 of 2 runs complete")[0] == table
+    assert "2 of 2 runs complete (2 already complete), 0 failed" in second.out

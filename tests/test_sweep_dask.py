@@ -161,3 +161,17 @@ def test_the_readme_two_terminal_example_works_on_loopback(tmp_path):
     out = tmp_path / words[words.index("--out") + 1]
     assert "runs complete, 0 failed" in run.stdout
     assert len(list(csv.DictReader(open(out / "sweep.csv")))) > 0
+
+
+def test_rerunning_a_complete_dask_sweep_prints_its_tables_again(tmp_path, capsys, reference, local_cluster):
+    """Issue 25 item 4 on the Dask path: nothing to submit, the tables again, exit 0."""
+    out = tmp_path / "sw"
+    args = ["sweep", *SWEEP, "--out", str(out), "--scheduler", local_cluster.scheduler_address]
+    assert cli.main(args) == 0
+    capsys.readouterr()
+    for again in ([], ["--resume"]):
+        assert cli.main(args + again) == 0
+        res = capsys.readouterr()
+        assert "6 of 6 runs complete (6 already complete), 0 failed" in res.out, res.err
+        assert "Traceback" not in res.err and "error" not in res.err
+    _same_runs(out, reference)
