@@ -408,13 +408,7 @@ def load_scenario(path: str | Path, overrides: dict | None = None, flags: dict |
             error in an override names its flag instead of the file.
     """
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): a scenario is a YAML file") from None
-    data = _parse_yaml(text, str(path))
+    data = _parse_yaml(_read_text(path), str(path))
     overrides = overrides or {}
     for dotted, value in overrides.items():
         node = data
@@ -441,7 +435,18 @@ def _flag(dotted: str, overrides: dict, flags: dict | None) -> str:
     return (flags or {}).get(dotted) or f"--set {dotted}={_short(overrides[dotted], 40)}"
 
 
-class _StrictLoader(yaml.SafeLoader):
+#: Limits of a scenario file (README, "Scenario file limits"). A real scenario is a few KB and about 120
+#: nodes; the limits bound what a hostile or mistaken file (a data dump, a log, an alias bomb) costs
+#: before it is refused: at most 4 MiB read and 10,000 parse events, about 0.2 s and 8 MiB.
+MAX_SCENARIO_BYTES = 4 << 20
+MAX_SCENARIO_NODES = 10_000  # YAML nodes: each key, value and list item; an alias counts as what it repeats
+MAX_SCENARIO_DEPTH = 64  # nested mappings and lists (the bundled scenarios: 5 levels)
+
+# libyaml's parser (in PyYAML's wheels) scans 4 MiB in ~0.05 s, the pure-Python one in ~5 s.
+_Base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _StrictLoader(_Base):
     """SafeLoader that refuses duplicate keys (YAML's last-wins would silently drop a section)."""
 
 
@@ -470,14 +475,72 @@ def parse_value(raw: str):
         return raw
 
 
+def _read_text(path: Path) -> str:
+    """The scenario file's text, reading at most :data:`MAX_SCENARIO_BYTES` + 1 bytes (so a huge
+    file or a device such as /dev/zero is refused without being read)."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read scenario: {exc.strerror}") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_SCENARIO_BYTES >> 20} MiB, the limit of a scenario file "
+                          "(a scenario is a few KB of YAML)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): a scenario is a YAML file") from None
+
+
+def _check_shape(text: str) -> None:
+    """Walk the YAML event stream (no objects built) and stop at the first limit exceeded: more
+    than :data:`MAX_SCENARIO_NODES` nodes (an alias counted as the nodes it repeats, so an alias
+    bomb is refused unexpanded), nesting deeper than :data:`MAX_SCENARIO_DEPTH`, or an alias of
+    a collection inside itself. Raises ConfigError (yaml.YAMLError for bad YAML)."""
+    nodes, sizes, open_ = 0, {}, []  # open_: (anchor, nodes before it) of each unclosed collection
+    for ev in yaml.parse(text, Loader=_StrictLoader):  # noqa: S506 - events only, nothing constructed
+        if isinstance(ev, yaml.AliasEvent):
+            if any(anchor == ev.anchor for anchor, _ in open_):
+                raise ConfigError(f"line {ev.start_mark.line + 1}: alias *{ev.anchor[:40]} inside its own "
+                                  "anchor (a recursive structure)")
+            nodes += sizes.get(ev.anchor, 1)
+        elif isinstance(ev, yaml.ScalarEvent):
+            nodes += 1
+            if ev.anchor:
+                sizes[ev.anchor] = 1
+        elif isinstance(ev, yaml.CollectionStartEvent):
+            open_.append((ev.anchor, nodes))
+            nodes += 1
+            if len(open_) > MAX_SCENARIO_DEPTH:
+                raise ConfigError(f"line {ev.start_mark.line + 1}: nested deeper than {MAX_SCENARIO_DEPTH} levels, "
+                                  "the limit of a scenario file")
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            anchor, before = open_.pop()
+            if anchor:
+                sizes[anchor] = nodes - before
+        if nodes > MAX_SCENARIO_NODES:
+            raise ConfigError(f"line {ev.start_mark.line + 1}: more than {MAX_SCENARIO_NODES} YAML nodes (keys, "
+                              "values, list items; aliases expanded), the limit of a scenario file")
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """Where and what, in one line: ``line 4, column 9: found character '\\t' that cannot start any token``."""
+    mark, problem = getattr(exc, "problem_mark", None), getattr(exc, "problem", None)
+    if mark is None or not problem:
+        return short_repr(str(exc), 300)
+    context = getattr(exc, "context", None)
+    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}" + (f" ({context})" if context else "")
+
+
 def _parse_yaml(text: str, source: str) -> dict:
     """The scenario's top-level mapping; an empty file is an error (it would silently run defaults)."""
     try:
+        _check_shape(text)  # before anything is built: the limits bound the load's cost
         data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {_short(str(exc), 300)}") from None
+        raise ConfigError(f"{source}: not valid YAML: {_yaml_problem(exc)}") from None
     if data is None:
         raise ConfigError(f"{source}: the scenario is empty; give at least its name (see scenarios/)")
     if not isinstance(data, dict):

@@ -180,3 +180,90 @@ def test_every_limit_is_checked_at_construction_in_every_section():
                     continue
                 unchecked.append(f"{cls.__name__}.{f.name}")
     assert unchecked == []
+
+
+# -- limits of a scenario file (issue 25 item 6) --------------------------------------------------------
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _many_keys(path: Path) -> Path:  # the issue's 1.5 million keys, 27 MB
+    with open(path, "w") as fh:
+        fh.writelines(f"key{i:012d}: {i}\n" for i in range(1_500_000))
+    return path
+
+
+_BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+
+#: the issue's hostile files, each past a limit (name -> (what writes it, what the error says))
+HOSTILE = {
+    "27 MB of keys": (_many_keys, "larger than 4 MiB, the limit of a scenario file"),
+    "comments past 4 MiB": (lambda p: _write(p, Path(BOIDS).read_text() + ("# " + "x" * 77 + "\n") * 52_500),
+                            "larger than 4 MiB"),
+    "20,000 nodes in 150 KB": (lambda p: _write(p, "name: x\nplanner:\n  options:\n" + "".join(
+        f"    k{i}: {i}\n" for i in range(10_000))), "more than 10000 YAML nodes"),
+    "deep block nesting": (lambda p: _write(p, "name: x\nplanner:\n  options:\n" + "".join(
+        "  " * (i + 2) + "x:\n" for i in range(200))), "nested deeper than 64 levels"),
+    # libyaml's own limit (1000 flow levels) may speak first: either way refused before any object is built
+    "deep flow nesting": (lambda p: _write(p, "name: x\nplanner:\n  options:\n    x: " + "[" * 100_000
+                                           + "]" * 100_000 + "\n"), ("nested deeper than 64 levels", "not valid YAML")),
+    "alias bomb": (lambda p: _write(p, _BOMB), "more than 10000 YAML nodes"),
+    "recursive alias": (lambda p: _write(p, "name: x\nplanner:\n  options: &o\n    x: [*o]\n"),
+                        "alias *o inside its own anchor"),
+}
+
+
+@pytest.mark.parametrize("what", list(HOSTILE))
+def test_hostile_scenarios_are_refused_by_the_limits_at_a_small_cost(tmp_path, what):
+    import tracemalloc
+
+    make, fragment = HOSTILE[what]
+    path = make(tmp_path / "hostile.yaml")
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError) as exc:
+            load_scenario(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    fragments = (fragment,) if isinstance(fragment, str) else fragment
+    assert str(exc.value).startswith(f"{path}: ") and any(f in str(exc.value) for f in fragments), str(exc.value)
+    assert peak < 40 << 20, peak  # bytes: the file read (at most 4 MiB + 1) and the parse events
+
+
+def test_a_scenario_up_to_the_limits_loads(tmp_path):
+    from bridge.config import MAX_SCENARIO_BYTES
+
+    text = Path(BOIDS).read_text()
+    filler = "# " + "x" * 77 + "\n"
+    text += filler * ((MAX_SCENARIO_BYTES - len(text.encode())) // len(filler))
+    text += "#" * (MAX_SCENARIO_BYTES - len(text.encode()) - 1) + "\n"
+    path = _write(tmp_path / "big_but_fine.yaml", text)
+    assert path.stat().st_size == MAX_SCENARIO_BYTES
+    assert load_scenario(path) == load_scenario(BOIDS)
+    # nesting and aliases within the limits are YAML as usual
+    ok = _write(tmp_path / "alias.yaml", "name: x\nplanner:\n  options: &o {gain: 2}\nuav:\n  n_uavs: 4\n")
+    assert load_scenario(ok).planner.options == {"gain": 2}
+
+
+def test_a_device_is_read_no_further_than_the_limit():
+    with pytest.raises(ConfigError, match="/dev/zero: larger than 4 MiB"):
+        load_scenario("/dev/zero")
+
+
+@pytest.mark.parametrize("command", ["run", "config", "sweep", "plan"])
+def test_every_command_refuses_an_oversized_scenario(tmp_path, command):
+    from bridge.config import MAX_SCENARIO_BYTES
+
+    path = _write(tmp_path / "big.yaml", "name: x\n" + "#" * MAX_SCENARIO_BYTES + "\n")
+    extra = {"run": ["--out", str(tmp_path / "out")], "config": [], "sweep": ["--out", str(tmp_path / "out")],
+             "plan": ["--uav", "0", "--autopilot", "tcp:127.0.0.1:1", "--radio", "tcp:127.0.0.1:1",
+                      "--ground", "tcp:127.0.0.1:1"]}[command]
+    proc = subprocess.run([sys.executable, "-m", "bridge.cli", command, str(path), *extra], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(f"survnet: error: {path}: larger than 4 MiB") and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
