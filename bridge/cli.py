@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from bridge import outdir
+from bridge import outdir, runfolder
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
 from bridge.models.signing_key import new_key_file
@@ -117,7 +117,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
 
     try:
-        prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume)
+        prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume, protect=(Path(args.scenario),))
     except outdir.OutDirError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -172,12 +172,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _start_folder(out_dir: Path, scenario: Scenario, prepared):
-    """Make the run's folder (emptied with --force, temporaries of a killed process removed) and
-    its checkpointer (None with ``output.checkpoint_steps: 0``). The last step before the run."""
+    """Make the run's folder (marked as one; survnet's own files removed with --force, temporaries
+    of a killed process removed) and its checkpointer (None with ``output.checkpoint_steps: 0``).
+    The last step before the run."""
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    if prepared.empty_first:
-        outdir.empty_folder(out_dir)
+    if prepared.remove is not None:
+        runfolder.remove_ours(prepared.remove)
+    runfolder.mark(out_dir)
     remove_temporaries(out_dir)
     if prepared.resume is not None:
         mode = "by snapshot" if scenario.engine == "inprocess" else "by replay from step 0 (lockstep)"
@@ -361,7 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>); "
                                    "must be missing or empty unless --force or --resume")
     again = run.add_mutually_exclusive_group()
-    again.add_argument("--force", action="store_true", help="empty a non-empty --out first, then run")
+    again.add_argument("--force", action="store_true", help="delete survnet's own files in --out first (only in a run folder: "
+                                                       "see README), then run")
     again.add_argument("--resume", action="store_true",
                        help="continue the run in --out from its last checkpoint (output.checkpoint_steps); "
                             "nothing to do if it is complete")

@@ -3,7 +3,10 @@
 :func:`prepare` decides, writing nothing, what a run may do with its folder:
 
 * missing or empty: the run writes there (after a probe shows it can be created and written);
-* not empty: refused, unless ``--force`` (emptied just before the run starts) or ``--resume``;
+* not empty: refused, unless ``--force`` or ``--resume``. ``--force`` removes survnet's own files
+  just before the run starts, and only if the folder is a run folder (:mod:`bridge.runfolder`:
+  nothing but survnet's files, or marked ``.survnet-run``; never the run's scenario file);
+  otherwise it is refused naming what it would have deleted;
 * ``--resume``: a folder whose ``summary.json`` says complete is left alone (nothing to do); a
   folder with a ``checkpoint.pkl`` of the same run continues from it; anything else is refused:
   another scenario, seed or number of steps (the resolved scenarios are compared), no checkpoint,
@@ -14,14 +17,15 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.config import Scenario, scenario_to_dict
 from bridge.outputs import package_version, strict_json
 from bridge.run.checkpoint import CHECKPOINT_NAME, Checkpoint, CheckpointError, identity_difference, load_checkpoint
+from bridge.runfolder import MARKER as MARKER_NAME
+from bridge.runfolder import Contents, is_empty, run_contents
 
 #: ``output`` keys that change no number of a run: a resume may set them differently.
 NEUTRAL_OUTPUT_KEYS = ("plots", "checkpoint_steps")
@@ -37,12 +41,13 @@ class Prepared:
 
     Attributes:
         complete: ``--resume`` found the run complete: nothing to do.
-        empty_first: ``--force`` on a non-empty folder: empty it before the run starts.
+        remove: ``--force`` on a non-empty run folder: its survnet entries, removed before the run
+            starts (:func:`bridge.runfolder.remove_ours`); None: nothing to remove.
         resume: the checkpoint to continue from (``--resume``), or None.
     """
 
     complete: bool = False
-    empty_first: bool = False
+    remove: Contents | None = field(default=None, repr=False)
     resume: Checkpoint | None = None
 
 
@@ -121,10 +126,15 @@ def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
     return Prepared(resume=cp)
 
 
-def prepare(out_dir: Path, scenario: Scenario, force: bool = False, resume: bool = False) -> Prepared:
-    """Check ``out_dir`` for this run (see the module doc); writes nothing. Raises OutDirError."""
+def prepare(out_dir: Path, scenario: Scenario, force: bool = False, resume: bool = False,
+            protect: tuple[Path, ...] = ()) -> Prepared:
+    """Check ``out_dir`` for this run (see the module doc); writes nothing. Raises OutDirError.
+
+    Args:
+        protect: files ``--force`` must never delete nor write over (the scenario file).
+    """
     _probe_writable(out_dir)
-    busy = out_dir.is_dir() and any(out_dir.iterdir())
+    busy = out_dir.is_dir() and not is_empty(out_dir)
     if resume:
         if not busy:
             raise OutDirError(f"--resume: {out_dir} is {'empty' if out_dir.exists() else 'missing'}: nothing to resume")
@@ -132,13 +142,11 @@ def prepare(out_dir: Path, scenario: Scenario, force: bool = False, resume: bool
     if busy and not force:
         raise OutDirError(f"--out {out_dir}: not empty; --force empties it and starts over, "
                           "--resume continues the run it holds")
-    return Prepared(empty_first=busy)
-
-
-def empty_folder(folder: Path) -> None:
-    """Remove everything inside ``folder`` (the folder itself stays: it may be a mount point)."""
-    for p in folder.iterdir():
-        if p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p)
-        else:
-            p.unlink()
+    if not busy:
+        return Prepared()
+    contents = run_contents(out_dir, protect)
+    why = contents.refusal(out_dir)
+    if why:
+        raise OutDirError(f"--out {why}: --force deletes only survnet's own files, in a folder holding nothing "
+                          f"else or marked {MARKER_NAME}; give another --out, or move them away")
+    return Prepared(remove=contents)

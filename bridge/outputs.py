@@ -124,6 +124,9 @@ def build_summary(scenario: Scenario, result: RunResult, steps_requested: int, e
 
 #: Files derived from a run's outputs by other commands: stale once the outputs are rewritten.
 DERIVED = ("view.html",)
+#: The figures' file names (bridge.plots draws them; tests/test_runfolder.py checks the two agree).
+FIGURES = ("components.png", "components_histogram.png", "top3_sizes.png", "largest_histogram.png",
+           "field_snapshot.png")
 
 
 def strict_json(obj):
@@ -148,12 +151,14 @@ def dump_summary(summary: dict) -> str:
 
 def _unmark(out_dir: Path) -> list[str]:
     """Remove summary.json (the folder is incomplete from now) and what was derived from the old
-    outputs; returns the figures the old summary listed, so figures not redrawn do not linger."""
+    outputs; returns the figures the old summary listed, so figures not redrawn do not linger
+    (only names survnet draws: a summary.json is never a list of files to delete)."""
     old_figures: list[str] = []
-    with contextlib.suppress(OSError, ValueError, AttributeError):
-        old_figures = [str(f) for f in json.loads((out_dir / "summary.json").read_text()).get("figures", [])]
+    with contextlib.suppress(OSError, ValueError, AttributeError, TypeError):
+        old_figures = [str(f) for f in json.loads((out_dir / "summary.json").read_text()).get("figures", [])
+                       if f in FIGURES]
     (out_dir / "summary.json").unlink(missing_ok=True)
-    for name in DERIVED + tuple(Path(f).name for f in old_figures):
+    for name in DERIVED + tuple(old_figures):
         (out_dir / name).unlink(missing_ok=True)
     return old_figures
 

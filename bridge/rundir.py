@@ -21,9 +21,8 @@ from pathlib import Path
 from bridge.engines import run_scenario
 from bridge.outputs import write_outputs
 from bridge.run.loop import RunFailed
+from bridge.runfolder import OWNER, RUN_JSON, check_replaceable, mark
 
-RUN_JSON = "run.json"
-OWNER = ".owner"  # host and pid of the process writing a .tmp-* folder, so stale ones can be removed
 TMP_PREFIX = ".tmp-"
 STALE_UNOWNED_S = 600.0  # a .tmp-* folder without an owner file this old (s) is abandoned
 COLLECT_DIR = "survnet-collect"  # --collect: runs are written under <system temp>/survnet-collect/
@@ -55,21 +54,28 @@ def _new_tmp(parent: Path) -> Path:
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=parent))
     (tmp / OWNER).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid()}))
+    mark(tmp)  # published as it is: the run folder is marked as survnet's
     return tmp
 
 
 def publish(tmp: Path, final: Path, run_id: str) -> None:
-    """Rename the finished ``tmp`` folder to ``final``; an existing complete copy wins (same bytes)."""
+    """Rename the finished ``tmp`` folder to ``final``; an existing complete copy wins (same bytes).
+
+    Raises:
+        bridge.runfolder.NotOurs: ``final`` is in the way and holds something survnet did not
+            write (it is left as it is; the run fails, naming it).
+    """
     (tmp / OWNER).unlink(missing_ok=True)
     try:
         os.rename(tmp, final)
         return
-    except OSError:  # final exists and is not empty
+    except OSError:  # final exists and is not empty (or is not a folder)
         pass
     if is_complete(final, run_id):  # a duplicate attempt (a retried task) published first
         shutil.rmtree(tmp, ignore_errors=True)
         return
-    shutil.rmtree(final)  # a half folder from an older survnet or an interrupted copy
+    check_replaceable(final)  # a half or corrupt run folder of survnet's only, never anything else
+    shutil.rmtree(final)
     os.rename(tmp, final)
 
 

@@ -14,6 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bridge import runfolder
 from bridge.rundir import _one_line, execute_job, remove_stale_tmp
 from bridge.sweep import SweepError, SweepJob, complete_jobs, rows_from_folders
 from bridge.sweep_report import write_tables
@@ -171,6 +172,18 @@ class SweepResult:
     aborted: str | None = None  # why the executor stopped early (one line), if it did
 
 
+def _check_out(out_root: Path) -> None:
+    """Refuse (SweepError) a ``--out`` that is not a sweep folder: it must be empty, marked, or
+    hold nothing but sweep files and run folders (bridge.runfolder), so that the tables written
+    and the run folders replaced there are survnet's."""
+    if not out_root.is_dir():
+        raise SweepError(f"--out {out_root}: exists and is not a folder")
+    why = runfolder.sweep_contents(out_root).refusal(out_root)
+    if why:
+        raise SweepError(f"--out {why}: a sweep writes only into an empty folder or one of its own "
+                         f"(marked {runfolder.SWEEP_MARKER}); give another --out")
+
+
 def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = False,
               resume: bool = False) -> SweepResult:
     """Run the jobs whose folder is not complete yet and rebuild the tables from every folder.
@@ -180,11 +193,14 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
             both cases nothing is left behind that was not there before.
     """
     existed = out_root.exists()
+    if existed:
+        _check_out(out_root)
     complete = complete_jobs(jobs, out_root) if existed else set()
     if resume and not complete:
         raise SweepError(f"--resume: none of the {len(jobs)} runs of these arguments is complete in {out_root} "
                          "(did the arguments or the survnet version change?)")
     out_root.mkdir(parents=True, exist_ok=True)
+    runfolder.mark(out_root, runfolder.SWEEP_MARKER)
     try:
         executor.prepare(out_root)
     except SweepError:

@@ -55,7 +55,7 @@ def test_force_empties_the_folder_before_the_run(tmp_path):
     (out / "tlogs").mkdir()
     (out / "tlogs" / "uav0.tlog").write_bytes(b"old flight")
     assert _main(out, "--force", "--seed", "3") == 0
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "summary.json", "trajectories.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".survnet-run", "metrics.csv", "summary.json", "trajectories.npz"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed"] == 3 and summary["figures"] == []
 
