@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.config import Scenario, scenario_to_dict
-from bridge.outputs import package_version, strict_json
+from bridge.outputs import package_version, read_summary, strict_json
 from bridge.run.checkpoint import CHECKPOINT_NAME, Checkpoint, CheckpointError, identity_difference, load_checkpoint
+from bridge.run.files import RunFileError
 from bridge.runfolder import MARKER as MARKER_NAME
 from bridge.runfolder import Contents, is_empty, run_contents
 
@@ -95,11 +96,19 @@ def _probe_writable(out_dir: Path) -> None:
 
 
 def _complete_summary(out_dir: Path) -> dict | None:
+    """The folder's summary.json if it says complete; None if there is none or it is partial.
+    A corrupt one is an error (naming it): the folder's state is then unknown."""
+    path = out_dir / "summary.json"
     try:
-        summary = json.loads((out_dir / "summary.json").read_text())
-    except (OSError, ValueError):
+        summary = read_summary(path)
+    except RunFileError as exc:
+        raise OutDirError(f"{exc}; --resume cannot tell what this folder holds (--force starts over)") from None
+    if summary is None or summary.get("partial") is not False:
         return None
-    return summary if isinstance(summary, dict) and summary.get("partial") is False else None
+    if not isinstance(summary.get("scenario"), dict):
+        raise OutDirError(f"{path}: corrupt: no scenario; --resume cannot tell what this folder holds "
+                          "(--force starts over)")
+    return summary
 
 
 def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
@@ -118,8 +127,8 @@ def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
                           "(output.checkpoint_steps was 0, or it is not a run folder); start over with --force")
     try:
         cp = load_checkpoint(out_dir / CHECKPOINT_NAME)
-    except CheckpointError as exc:
-        raise OutDirError(f"--resume: {exc}") from None
+    except CheckpointError as exc:  # the message starts with the file's path
+        raise OutDirError(f"{exc}; --resume cannot continue from it (--force starts over)") from None
     diff = identity_difference(json.loads(json.dumps(cp.identity)), wanted)
     if diff:
         raise OutDirError(f"--resume: {out_dir} holds another run: {diff}")

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bridge.config import Scenario, scenario_to_dict
-from bridge.run.files import atomic_file
+from bridge.run.files import RunFileError, atomic_file, file_sha256, read_json, sha256_hex
 from bridge.run.result import RunResult
 from groundsim.metrics import paper_statistics
 
@@ -210,7 +210,44 @@ def write_outputs(out_dir: Path, scenario: Scenario, result: RunResult, steps_re
     if scenario.output.plots and result.steps_done > 0:
         figures = _write_figures(out_dir, scenario, result)
     summary["figures"] = figures
-    text = dump_summary(summary)
+    summary["files"] = {name: file_sha256(out_dir / name) for name in SEALED}
+    text = seal_summary(summary)
     with atomic_file(out_dir / "summary.json", "w") as fh:
         fh.write(text)
-    return strict_json(summary)
+    return json.loads(text)
+
+
+#: The files whose sha256 summary.json records (``files``): what `survnet view` reads.
+SEALED = ("metrics.csv", "trajectories.npz")
+
+
+def seal_summary(summary: dict) -> str:
+    """summary.json's text with its own digest as the last key, ``sha256``: the sha256 of the text
+    the summary has without that key (:func:`dump_summary`), so an altered summary is told from one
+    survnet wrote."""
+    body = {k: v for k, v in strict_json(summary).items() if k != "sha256"}
+    return dump_summary({**body, "sha256": sha256_hex(dump_summary(body).encode())})
+
+
+def read_summary(path: Path) -> dict | None:
+    """A run's summary.json, checked against its own digest; None if there is none.
+
+    A summary.json of a survnet before digests (no ``sha256`` and no ``files`` key) is read as it
+    is. Raises :class:`~bridge.run.files.RunFileError` (naming the file) if it is unreadable,
+    truncated or altered.
+    """
+    try:
+        data = read_json(path)
+    except FileNotFoundError:
+        return None
+    if not isinstance(data, dict):
+        raise RunFileError(f"{path}: corrupt: not the JSON object survnet writes")
+    if "sha256" not in data and "files" not in data:
+        return data  # an older survnet's
+    body = {k: v for k, v in data.items() if k != "sha256"}
+    if data.get("sha256") != sha256_hex(dump_summary(body).encode()):
+        raise RunFileError(f"{path}: corrupt: its contents do not match its sha256 (truncated or altered since "
+                           "the run wrote it)")
+    if not isinstance(data.get("files"), dict):
+        raise RunFileError(f"{path}: corrupt: no 'files' digests")
+    return data

@@ -19,7 +19,8 @@ import traceback
 from pathlib import Path
 
 from bridge.engines import run_scenario
-from bridge.outputs import write_outputs
+from bridge.outputs import read_summary, write_outputs
+from bridge.run.files import RunFileError, read_json
 from bridge.run.loop import RunFailed
 from bridge.runfolder import OWNER, RUN_JSON, check_replaceable, mark
 
@@ -40,14 +41,45 @@ def run_one(scenario, out_dir: Path) -> dict:
     return write_outputs(out_dir, scenario, result, scenario.steps, extra)
 
 
-def is_complete(folder: Path, run_id: str) -> bool:
-    """True if ``folder`` holds the finished, non-partial run ``run_id``."""
+def run_marker(job) -> dict:
+    """run.json's contents for ``job``: written last into a finished run's folder."""
+    return {"run_id": job.run_id, "name": job.name, "seed": job.seed}
+
+
+def read_complete(folder: Path, job) -> dict | None:
+    """The summary of ``folder`` if it holds ``job``'s run, finished and not partial; None if it
+    holds no finished run (missing, never published, or an interrupted copy without run.json).
+
+    Raises:
+        RunFileError: run.json or summary.json is there but corrupt (unreadable, truncated,
+            altered: checked against summary.json's own digest), or names another run.
+    """
+    path = folder / RUN_JSON
     try:
-        marker = json.loads((folder / RUN_JSON).read_text())
-        summary = json.loads((folder / "summary.json").read_text())
-    except (OSError, ValueError):
+        marker = read_json(path)
+    except FileNotFoundError:
+        return None
+    except NotADirectoryError:
+        raise RunFileError(f"{folder}: not a folder") from None
+    if marker != run_marker(job):
+        raise RunFileError(f"{path}: corrupt: does not name this run ({_short(marker)})")
+    summary = read_summary(folder / "summary.json")
+    if summary is None or summary.get("partial") is not False:
+        return None
+    return summary
+
+
+def is_complete(folder: Path, job) -> bool:
+    """True if ``folder`` holds ``job``'s finished, non-partial run (a corrupt one is not)."""
+    try:
+        return read_complete(folder, job) is not None
+    except RunFileError:
         return False
-    return marker.get("run_id") == run_id and summary.get("partial") is False
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
 
 
 def _new_tmp(parent: Path) -> Path:
@@ -58,7 +90,7 @@ def _new_tmp(parent: Path) -> Path:
     return tmp
 
 
-def publish(tmp: Path, final: Path, run_id: str) -> None:
+def publish(tmp: Path, final: Path, job) -> None:
     """Rename the finished ``tmp`` folder to ``final``; an existing complete copy wins (same bytes).
 
     Raises:
@@ -71,7 +103,7 @@ def publish(tmp: Path, final: Path, run_id: str) -> None:
         return
     except OSError:  # final exists and is not empty (or is not a folder)
         pass
-    if is_complete(final, run_id):  # a duplicate attempt (a retried task) published first
+    if is_complete(final, job):  # a duplicate attempt (a retried task) published first
         shutil.rmtree(tmp, ignore_errors=True)
         return
     check_replaceable(final)  # a half or corrupt run folder of survnet's only, never anything else
@@ -99,7 +131,7 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     """
     started = time.perf_counter()
     outcome = {"name": job.name, "status": "done", "error": None, "traceback": None, "files": None}
-    if not collect and is_complete(Path(out_root) / job.name, job.run_id):
+    if not collect and is_complete(Path(out_root) / job.name, job):
         # A retried task whose first attempt published before its worker was lost: nothing to redo.
         outcome["wall_time_s"] = time.perf_counter() - started
         return outcome
@@ -112,12 +144,12 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
         if summary.get("partial"):
             outcome["status"] = "interrupted"
         else:
-            (tmp / RUN_JSON).write_text(json.dumps({"run_id": job.run_id, "name": job.name, "seed": job.seed}) + "\n")
+            (tmp / RUN_JSON).write_text(json.dumps(run_marker(job)) + "\n")
             if collect:
                 (tmp / OWNER).unlink(missing_ok=True)
                 outcome["files"] = {str(p.relative_to(tmp)): p.read_bytes() for p in sorted(tmp.rglob("*")) if p.is_file()}
             else:
-                publish(tmp, Path(out_root) / job.name, job.run_id)
+                publish(tmp, Path(out_root) / job.name, job)
     except RunFailed as exc:  # already one line: the exception that ended the run
         outcome.update(status="failed", error=str(exc))
     except Exception as exc:  # a failing run is reported, and the other runs go on
@@ -136,7 +168,7 @@ def publish_files(out_root: Path, job, files: dict[str, bytes]) -> None:
             path = tmp / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
-        publish(tmp, out_root / job.name, job.run_id)
+        publish(tmp, out_root / job.name, job)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -22,7 +22,8 @@ import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario, scenario_to_dict
 from bridge.outputs import package_version
-from bridge.rundir import is_complete
+from bridge.run.files import RunFileError
+from bridge.rundir import read_complete
 from planner import import_problem
 
 STAT_KEYS = (
@@ -142,24 +143,47 @@ def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, l
     return list(jobs.values())
 
 
-def complete_jobs(jobs: list[SweepJob], out_root: Path) -> set[str]:
-    """Names of the jobs whose folder under ``out_root`` is complete (resume skips them)."""
-    return {j.name for j in jobs if is_complete(out_root / j.name, j.run_id)}
+def complete_summaries(jobs: list[SweepJob], out_root: Path) -> tuple[dict[str, dict], list[str]]:
+    """The summaries of the jobs whose folder under ``out_root`` is complete (by name), and one
+    line per folder that is there but corrupt (``FILE: why``): such a run counts as not done, and
+    is done again, replacing the folder (a sweep does not die of one bad folder)."""
+    done, corrupt = {}, []
+    for job in jobs:
+        try:
+            summary = read_complete(out_root / job.name, job)
+        except RunFileError as exc:
+            corrupt.append(str(exc))
+            continue
+        problem = None if summary is None else _row_problem(summary)
+        if problem:
+            corrupt.append(f"{out_root / job.name / 'summary.json'}: corrupt: {problem}")
+        elif summary is not None:
+            done[job.name] = summary
+    return done, corrupt
+
+
+def _row_problem(summary: dict) -> str | None:
+    """Why a summary cannot give a sweep.csv row (an older survnet's summary, unchecked, may be anything)."""
+    if not isinstance(summary.get("statistics"), dict) or not isinstance(summary.get("diagnostics", {}), dict):
+        return "no statistics"
+    if not isinstance(summary.get("steps_done"), int):
+        return "no steps_done"
+    return None
 
 
 def rows_from_folders(jobs: list[SweepJob], out_root: Path) -> list[dict]:
     """One sweep.csv row per complete run folder, in plan order, read from its summary.json.
 
-    Only deterministic values (no wall time, no absolute paths), so the same sweep gives the same
+    Only deterministic values (no wall times, no absolute paths), so the same sweep gives the same
     sweep.csv whatever executed it.
     """
+    summaries, _ = complete_summaries(jobs, out_root)
     rows = []
     for job in jobs:
-        folder = out_root / job.name
-        if not is_complete(folder, job.run_id):
+        summary = summaries.get(job.name)
+        if summary is None:
             continue
-        summary = json.loads((folder / "summary.json").read_text())
-        stats, diag = summary.get("statistics", {}), summary.get("diagnostics", {})
+        stats, diag = summary["statistics"], summary.get("diagnostics", {})
         rows.append({**dict(job.label), "seed": job.seed, "steps": summary["steps_done"],
                      **{k: stats.get(k, diag.get(k)) for k in STAT_KEYS}, "run_dir": job.name, "run_id": job.run_id})
     return rows

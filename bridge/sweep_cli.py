@@ -87,6 +87,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def _report(result, jobs, out: Path, quiet: bool) -> int:
     if not quiet:  # the overview table; sweep.md has the per-statistic and paired tables too
         print((out / "sweep.md").read_text().split("\n## Per statistic")[0].rstrip("\n") + "\n")
+    for line in result.corrupt:  # found before the runs: each was done again (or failed, listed below)
+        print(f"corrupt: {line}; its run counts as not done (run again by this sweep)", file=sys.stderr)
     for f in result.failed:
         print(f"failed: {f['run_dir']} (seed {f['seed']}): {f['error']}", file=sys.stderr)
     done = len(result.rows)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from bridge import runfolder
 from bridge.rundir import _one_line, execute_job, remove_stale_tmp
-from bridge.sweep import SweepError, SweepJob, complete_jobs, rows_from_folders
+from bridge.sweep import SweepError, SweepJob, complete_summaries, rows_from_folders
 from bridge.sweep_report import write_tables
 
 MAX_POOL_RESTARTS = 1  # a worker process that dies (OOM kill) breaks the pool; retry the rest this often
@@ -170,6 +170,7 @@ class SweepResult:
     interrupted: bool = False
     outcomes: list[dict] = field(default_factory=list)  # this invocation's, with each run's wall_time_s
     aborted: str | None = None  # why the executor stopped early (one line), if it did
+    corrupt: list[str] = field(default_factory=list)  # run folders found corrupt, done again: "FILE: why"
 
 
 def _check_out(out_root: Path) -> None:
@@ -195,7 +196,7 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     existed = out_root.exists()
     if existed:
         _check_out(out_root)
-    complete = complete_jobs(jobs, out_root) if existed else set()
+    complete, corrupt = complete_summaries(jobs, out_root) if existed else ({}, [])
     if resume and not complete:
         raise SweepError(f"--resume: none of the {len(jobs)} runs of these arguments is complete in {out_root} "
                          "(did the arguments or the survnet version change?)")
@@ -227,6 +228,6 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
               for o in progress.outcomes if o["status"] == "failed"]
     listed = {r["run_dir"] for r in rows} | {f["run_dir"] for f in failed}
     result = SweepResult(rows, failed, [j.name for j in jobs if j.name not in listed], len(complete), interrupted,
-                         progress.outcomes, aborted)
+                         progress.outcomes, aborted, corrupt)
     write_tables(out_root, jobs, result)
     return result

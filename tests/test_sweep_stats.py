@@ -106,7 +106,7 @@ def test_publishing_replaces_a_half_folder_and_keeps_a_complete_one(tmp_path):
     final.mkdir()
     (final / "metrics.csv").write_text("half a run from an older survnet")
     assert rundir.execute_job(job, str(tmp_path))["status"] == "done"
-    assert rundir.is_complete(final, job.run_id)
+    assert rundir.is_complete(final, job)
     good = (final / "metrics.csv").read_bytes()
     # a retried task starting after the first attempt published does not run again
     assert rundir.execute_job(job, str(tmp_path))["status"] == "done"
@@ -114,7 +114,8 @@ def test_publishing_replaces_a_half_folder_and_keeps_a_complete_one(tmp_path):
     # two attempts racing: the one publishing second finds the complete copy and drops its own
     late = rundir._new_tmp(tmp_path)
     (late / "metrics.csv").write_text("the same run, written again")
-    rundir.publish(late, final, job.run_id)
+    rundir.publish(late, final, job)
     assert (final / "metrics.csv").read_bytes() == good
     assert sorted(p.name for p in tmp_path.iterdir()) == [job.name]
-    assert not rundir.is_complete(final, "another-run-id")
+    other = rundir.run_marker(job) | {"run_id": "another-run-id"}
+    assert not rundir.is_complete(final, type("Job", (), other)())

@@ -30,24 +30,29 @@ How a run resumes depends on the engine's ``resume_mode``:
   no checkpoint is written and ``--resume`` is refused.
 
 ``checkpoint.pkl`` is a pickle: loading it runs code, so only resume folders you wrote yourself.
+Its first line is ``survnet-checkpoint <FORMAT> sha256:<hex>``, the digest of the pickle after
+it, and the pickle holds the digest of the valid frames: a file truncated or altered afterwards is
+refused (:class:`CheckpointError` naming it) before anything is unpickled.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from bridge.run.files import atomic_bytes
+from bridge.run.files import atomic_bytes, sha256_hex
 from bridge.run.result import RunRecorder
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 FRAMES_NAME = "checkpoint.frames"
-FORMAT = 3  # bumped when the pickled layout changes: older checkpoints are then refused
+FORMAT = 4  # bumped when the layout changes: older checkpoints are then refused
+_MAGIC = b"survnet-checkpoint "
 
 
 class CheckpointError(ValueError):
@@ -65,6 +70,7 @@ class Checkpoint:
     streams: object
     engine: object | None
     identity: dict
+    frames_sha: object = field(default=None, repr=False)  # hashlib sha256 of the valid frames' bytes
 
 
 def planner_label(planner) -> str:
@@ -96,6 +102,7 @@ class Checkpointer:
         self.path = Path(path)
         self.frames_path = self.path.with_name(FRAMES_NAME)
         self.frames_on_disk = 0  # frames of this run already in frames_path
+        self._frames_sha = hashlib.sha256()  # of those frames' bytes, recorded in each checkpoint
         self.every = every_steps
         self.identity = identity
         self.written = 0
@@ -117,23 +124,30 @@ class Checkpointer:
     def adopt(self, resume: Checkpoint) -> None:
         """Go on from a loaded checkpoint: its frames are on disk already."""
         self.frames_on_disk = resume.frames
+        self._frames_sha = resume.frames_sha.copy()
 
     def save(self, step: int, recorder: RunRecorder, ground, streams, engine) -> None:
         """Write the checkpoint of ``step`` steps done. An unpicklable state turns checkpoints off
         (an event, not a failure); a write error keeps the previous checkpoint (an event)."""
         t0 = time.perf_counter()
         state = engine.snapshot() if getattr(engine, "resume_mode", None) == "snapshot" else None
+        new_frames, frame_bytes = self._new_frames(recorder)
+        frames_sha = self._frames_sha.copy()
+        frames_sha.update(new_frames)
         try:
             data = pickle.dumps({"format": FORMAT, "step": step, "recorder": recorder.state(frames=False),
-                                 "frames": recorder.n_frames, "ground": ground, "streams": streams,
-                                 "engine": state, "identity": self.identity}, protocol=pickle.HIGHEST_PROTOCOL)
+                                 "frames": recorder.n_frames, "frames_sha256": frames_sha.hexdigest(),
+                                 "ground": ground, "streams": streams, "engine": state, "identity": self.identity},
+                                protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as exc:  # noqa: BLE001 - a user's planner may hold anything (sockets, locks, lambdas)
             why = _unpicklable_planner(engine) or f"{type(exc).__name__}: {exc}"
             self.off(f"step {step}: checkpoints off, the run's state cannot be pickled: {why}")
             return
         try:
-            self._append_frames(recorder)  # first: the pickle must never count frames not on disk
-            atomic_bytes(self.path, data)
+            # first: the pickle must never count frames not on disk
+            self._append_frames(new_frames, frame_bytes, recorder.n_frames)
+            self._frames_sha = frames_sha
+            atomic_bytes(self.path, _MAGIC + f"{FORMAT} {sha256_hex(data)}\n".encode() + data)
         except OSError as exc:
             self.events.append(f"step {step}: checkpoint not written ({exc}); the previous one is kept")
             return
@@ -141,17 +155,20 @@ class Checkpointer:
         self.last_step = step
         self.seconds += time.perf_counter() - t0
 
-    def _append_frames(self, recorder: RunRecorder) -> None:
-        """Write the frames recorded since the last checkpoint after the ones on disk (and cut what
-        a killed process may have appended beyond them)."""
-        n = recorder.n_frames
-        ground, uav = recorder.frames(self.frames_on_disk, n)
-        per = _frame_floats(ground.shape[1], uav.shape[1])
+    def _new_frames(self, recorder: RunRecorder) -> tuple[bytes, int]:
+        """The frames recorded since the last checkpoint as they go to the frames file (float32
+        rows), and the bytes of one frame."""
+        ground, uav = recorder.frames(self.frames_on_disk, recorder.n_frames)
         rows = np.concatenate([ground.reshape(len(ground), 2 * ground.shape[1]),
                                uav.reshape(len(uav), 2 * uav.shape[1])], axis=1)
+        return rows.astype(np.float32).tobytes(), 4 * _frame_floats(ground.shape[1], uav.shape[1])
+
+    def _append_frames(self, data: bytes, frame_bytes: int, n: int) -> None:
+        """Write ``data`` (the frames since the last checkpoint) after the frames on disk, ``n`` in
+        all then (and cut what a killed process may have appended beyond them)."""
         with open(self.frames_path, "r+b" if self.frames_on_disk and self.frames_path.exists() else "wb") as fh:
-            fh.seek(self.frames_on_disk * per * 4)
-            fh.write(rows.astype(np.float32).tobytes())
+            fh.seek(self.frames_on_disk * frame_bytes)
+            fh.write(data)
             fh.truncate()
             fh.flush()
             os.fsync(fh.fileno())
@@ -173,30 +190,56 @@ def _frame_floats(n_ground: int, n_uavs: int) -> int:
 
 
 def load_checkpoint(path: Path) -> Checkpoint:
-    """Read ``path`` (and its frames file); raises :class:`CheckpointError` when it cannot be used."""
+    """Read ``path`` (and its frames file), checking both digests first; raises
+    :class:`CheckpointError` (naming the file) when it cannot be used."""
     path = Path(path)
     try:
-        data = pickle.loads(path.read_bytes())
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise CheckpointError(f"{path}: no checkpoint") from None
-    except Exception as exc:  # noqa: BLE001 - a truncated or foreign file: any unpickling error
-        raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: checkpoint of another format (survnet version changed?)")
-    st, n = data["recorder"], data["frames"]
-    per = _frame_floats(st["n_ground"], st["n_uavs"])
-    try:
-        flat = np.fromfile(path.with_name(FRAMES_NAME), dtype=np.float32, count=n * per)
     except OSError as exc:
-        raise CheckpointError(f"{path.with_name(FRAMES_NAME)}: unreadable ({exc})") from None
-    if flat.size != n * per:
-        raise CheckpointError(f"{path.with_name(FRAMES_NAME)}: {flat.size // per} frames, the checkpoint needs {n}")
-    rows = flat.reshape(n, per)
-    split = 2 * st["n_ground"]
-    recorder = RunRecorder.from_state(st, rows[:, :split].reshape(n, st["n_ground"], 2),
-                                      rows[:, split:].reshape(n, st["n_uavs"], 2))
-    return Checkpoint(step=data["step"], recorder=recorder, frames=n, ground=data["ground"],
-                      streams=data["streams"], engine=data["engine"], identity=data["identity"])
+        raise CheckpointError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    head, newline, payload = raw.partition(b"\n")
+    fields = head[len(_MAGIC):].split(b" ") if head.startswith(_MAGIC) else []
+    if len(fields) != 2 or not newline:
+        raise CheckpointError(f"{path}: not a checkpoint of this survnet version (or corrupt)")
+    if fields[0] != str(FORMAT).encode():
+        raise CheckpointError(f"{path}: checkpoint of another format (survnet version changed?)")
+    if fields[1] != sha256_hex(payload).encode():
+        raise CheckpointError(f"{path}: corrupt: its contents do not match its sha256 (truncated or altered)")
+    try:  # the digest matched: a pickle this survnet wrote (only a wrong layout can fail from here)
+        data = pickle.loads(payload)
+        st, n = data["recorder"], int(data["frames"])
+        n_ground, n_uavs = int(st["n_ground"]), int(st["n_uavs"])
+        step, wanted_sha = int(data["step"]), data["frames_sha256"]
+    except Exception as exc:  # noqa: BLE001 - any unpickling or layout error
+        raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+    rows, frames_sha = _read_frames(path.with_name(FRAMES_NAME), n, _frame_floats(n_ground, n_uavs), wanted_sha)
+    split = 2 * n_ground
+    try:
+        recorder = RunRecorder.from_state(st, rows[:, :split].reshape(n, n_ground, 2),
+                                          rows[:, split:].reshape(n, n_uavs, 2))
+    except Exception as exc:  # noqa: BLE001 - a layout error
+        raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+    return Checkpoint(step=step, recorder=recorder, frames=n, ground=data["ground"], streams=data["streams"],
+                      engine=data["engine"], identity=data["identity"], frames_sha=frames_sha)
+
+
+def _read_frames(path: Path, n: int, per: int, wanted_sha: str):
+    """The first ``n`` frames of ``path`` as ``(n, per)`` float32 rows, and the sha256 object of
+    their bytes (checked against ``wanted_sha``). Bytes after them (appended by a process killed
+    after its last checkpoint) are not read."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(n * per * 4)
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(data) != n * per * 4:
+        raise CheckpointError(f"{path}: truncated: {len(data) // (per * 4)} frames, the checkpoint needs {n}")
+    sha = hashlib.sha256(data)
+    if sha.hexdigest() != wanted_sha:
+        raise CheckpointError(f"{path}: corrupt: its frames do not match the checkpoint's sha256 (altered)")
+    return np.frombuffer(data, dtype=np.float32).reshape(n, per), sha
 
 
 def identity_difference(saved: dict, wanted: dict, prefix: str = "") -> str | None:

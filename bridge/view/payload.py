@@ -20,6 +20,8 @@ from typing import Mapping
 
 import numpy as np
 
+from bridge.outputs import read_summary
+from bridge.run.files import RunFileError, check_digest
 from groundsim.metrics import component_labels
 
 #: Default cap on frames sent to the page (see module doc for the size it gives).
@@ -138,44 +140,89 @@ def to_payload(vd: ViewData, title: str = "") -> dict:
 
 
 def read_metrics_csv(path: Path) -> dict[str, np.ndarray]:
-    """metrics.csv -> columns by header name (ints, except the speed genes in m/s)."""
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    """metrics.csv -> columns by header name (ints, except the speed genes in m/s).
+
+    Raises:
+        ViewError: not a metrics.csv as survnet writes it (naming the file and the line).
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ViewError(f"{path}: cannot read: {type(exc).__name__}: {exc}") from None
     if not rows:
         raise ViewError(f"{path}: empty (no header)")
     header, body = rows[0], rows[1:]
-    if "step" not in header or "components" not in header:
+    if "step" not in header or "components" not in header or len(set(header)) != len(header):
         raise ViewError(f"{path}: not a survnet metrics.csv (header {header[:3]}...)")
-    cols = list(zip(*body)) if body else [() for _ in header]
-    out = {}
-    for name, col in zip(header, cols):
-        kind = float if name.startswith("speed_gene") else int
-        out[name] = np.array([kind(x) for x in col], dtype=np.float64 if kind is float else np.int64)
+    out = {name: np.empty(len(body), dtype=np.float64 if name.startswith("speed_gene") else np.int64)
+           for name in header}
+    for line, row in enumerate(body, start=2):
+        if len(row) != len(header):
+            raise ViewError(f"{path}: line {line}: {len(row)} fields, the header has {len(header)} (truncated?)")
+        for name, x in zip(header, row):
+            try:
+                out[name][line - 2] = float(x) if name.startswith("speed_gene") else int(x)
+            except (ValueError, OverflowError):
+                raise ViewError(f"{path}: line {line}: {name} = {x[:20]!r} is not a number") from None
+    if len(out["step"]) and not np.array_equal(out["step"], np.arange(1, len(body) + 1)):
+        raise ViewError(f"{path}: the steps are not 1, 2, 3, ... (altered?)")
     return out
+
+
+#: trajectories.npz's arrays: name -> number of dimensions (0: a number)
+_TRAJ_ARRAYS = {"ground_xy": 3, "uav_xy": 3, "step": 1, "radio_range_m": 0, "ground_link_range_m": 0,
+                "field_size_m": 0}
+
+
+def read_trajectories(path: Path) -> dict[str, np.ndarray]:
+    """trajectories.npz -> its arrays, checked for the shapes :func:`bridge.outputs.write_outputs` writes.
+
+    Raises:
+        ViewError: unreadable (not a zip, truncated, a bad member) or not survnet's arrays.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            traj = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - zipfile, zlib, numpy's format reader: a corrupt file raises any of them
+        raise ViewError(f"{path}: cannot read: {type(exc).__name__}: {str(exc)[:200]}") from None
+    missing = [k for k in _TRAJ_ARRAYS if k not in traj]
+    if missing:
+        raise ViewError(f"{path}: missing arrays {', '.join(missing)}")
+    bad = [k for k, nd in _TRAJ_ARRAYS.items() if traj[k].ndim != nd or traj[k].dtype.kind not in "fiu"]
+    g, u, st = traj["ground_xy"], traj["uav_xy"], traj["step"]
+    if bad or g.shape[2:] != (2,) or u.shape[2:] != (2,) or not (len(g) == len(u) == len(st)):
+        raise ViewError(f"{path}: not survnet's trajectories ({', '.join(bad) or 'shapes'} do not fit: "
+                        f"ground_xy {g.shape}, uav_xy {u.shape}, step {st.shape})")
+    if not all(np.isfinite(traj[k]) and traj[k] > 0 for k in ("radio_range_m", "ground_link_range_m", "field_size_m")):
+        raise ViewError(f"{path}: not survnet's trajectories (ranges must be positive numbers)")
+    return traj
 
 
 def load_run(run_dir: str | Path) -> tuple[dict, dict]:
     """Read a run folder: (trajectories.npz arrays, metrics.csv columns).
 
+    When the folder has a summary.json (a run that ended, complete or partial), it is checked
+    against its own digest and both files against the digests it records, so a file truncated or
+    altered since is refused even where its format still parses.
+
     Raises:
-        ViewError: the folder, trajectories.npz or metrics.csv is missing or unreadable.
+        ViewError: the folder, trajectories.npz or metrics.csv is missing, unreadable or corrupt
+            (the message starts with the file's path).
     """
     d = Path(run_dir)
     if not d.is_dir():
         raise ViewError(f"{d}: no such run folder")
-    npz = d / "trajectories.npz"
+    npz, csv_path = d / "trajectories.npz", d / "metrics.csv"
     if not npz.is_file():
         raise ViewError(f"{d}: no trajectories.npz (is this a survnet run folder?)")
-    try:
-        with np.load(npz) as z:
-            traj = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ViewError(f"{npz}: cannot read: {exc}") from None
-    missing = [k for k in ("ground_xy", "uav_xy", "step", "radio_range_m", "ground_link_range_m", "field_size_m")
-               if k not in traj]
-    if missing:
-        raise ViewError(f"{npz}: missing arrays {', '.join(missing)}")
-    csv_path = d / "metrics.csv"
     if not csv_path.is_file():
         raise ViewError(f"{d}: no metrics.csv")
-    return traj, read_metrics_csv(csv_path)
+    try:
+        summary = read_summary(d / "summary.json")  # None: a run killed before it ended
+        digests = summary.get("files", {}) if summary else {}
+        for path in (npz, csv_path):
+            check_digest(path, digests.get(path.name))
+    except RunFileError as exc:
+        raise ViewError(str(exc)) from None
+    return read_trajectories(npz), read_metrics_csv(csv_path)
