@@ -130,7 +130,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (OSError, OverflowError) as exc:
         print(f"survnet: error: --live-port {args.live_port}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    checkpoint = _start_folder(out_dir, scenario, prepared)
+    try:
+        checkpoint = _start_folder(out_dir, scenario, prepared)
+    except OSError as exc:  # a file --force was to delete, or the marker, cannot be
+        if live is not None:
+            live.close()
+        print(f"survnet: error: --out {out_dir}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
+        return EXIT_USAGE
     on_step = live.publish if live is not None else None
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")

@@ -182,14 +182,18 @@ def check_replaceable(folder: Path) -> None:
 
 
 def remove_ours(contents: Contents) -> None:
-    """Delete the *ours* entries of a sorted folder (the marker stays: the folder is still survnet's)."""
+    """Delete the *ours* entries of a sorted folder (the marker stays: the folder is still survnet's).
+    An entry gone meanwhile is fine; OSError if one cannot be deleted."""
     for p in contents.ours:
         if p.name in (MARKER, SWEEP_MARKER):
             continue
-        if _is_dir(p):
-            shutil.rmtree(p)
-        else:
-            p.unlink(missing_ok=True)
+        try:
+            if _is_dir(p):
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+        except FileNotFoundError:
+            pass
 
 
 def mark(folder: Path, marker: str = MARKER) -> None:

@@ -193,3 +193,17 @@ def test_a_sweep_replaces_a_run_folder_only_if_it_holds_nothing_else(tmp_path, c
     (redo / "notes.txt").unlink()
     assert _sweep(out) == 0
     assert json.loads((redo / "summary.json").read_text())["partial"] is False
+
+
+def test_a_file_force_cannot_delete_is_an_error_not_a_traceback(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "r"
+    assert _run(BOIDS, out) == 0
+    (out / "tlogs").mkdir()
+    (out / "tlogs" / "uav0.tlog").write_bytes(b"old")
+
+    def refuse(path, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(runfolder.shutil, "rmtree", refuse)
+    assert _run(BOIDS, out, "--force") == 2
+    assert capsys.readouterr().err.startswith(f"survnet: error: --out {out}: Permission denied: {out / 'tlogs'}")
