@@ -24,7 +24,7 @@ from pathlib import Path
 from bridge.config import Scenario, scenario_to_dict
 from bridge.outputs import package_version, read_summary, strict_json
 from bridge.run.checkpoint import CHECKPOINT_NAME, Checkpoint, CheckpointError, identity_difference, load_checkpoint
-from bridge.run.files import RunFileError
+from bridge.run.files import RunFileError, check_digest
 from bridge.runfolder import MARKER as MARKER_NAME
 from bridge.runfolder import Contents, is_empty, run_contents
 
@@ -121,6 +121,11 @@ def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
         diff = identity_difference(run_identity(summary.get("scenario", {}), summary.get("survnet_version")), wanted)
         if diff:
             raise OutDirError(f"--resume: {out_dir} holds another run, complete: {diff}")
+        try:  # "complete" only if its files are still the ones the run wrote
+            for name, digest in summary.get("files", {}).items():
+                check_digest(out_dir / name, digest)
+        except RunFileError as exc:
+            raise OutDirError(f"{exc}; the run is not complete any more (--force runs it again)") from None
         return Prepared(complete=True)
     if not (out_dir / CHECKPOINT_NAME).exists():
         raise OutDirError(f"--resume: {out_dir} has no {CHECKPOINT_NAME} to resume from "

@@ -174,3 +174,15 @@ def test_a_sweep_redoes_a_run_whose_file_is_corrupt_and_says_so(tmp_path, capsys
         else:  # harmless: the same JSON (whitespace)
             assert json.loads(data) == json.loads(src.read_bytes()), (what, err)
     assert said >= 5, said
+
+
+@pytest.mark.parametrize("name", ["trajectories.npz", "metrics.csv"])
+def test_resume_does_not_call_a_run_with_a_corrupt_file_complete(tmp_path, capsys, run_folder, name):
+    src, _ = run_folder
+    run = tmp_path / "run"
+    shutil.copytree(src, run)
+    data = (run / name).read_bytes()
+    (run / name).write_bytes(data[: len(data) // 2])
+    rc, err = _call(capsys, ["run", BOIDS, "--steps", "30", "--quiet", "--no-plots", "--out", str(run), "--resume"])
+    assert rc == 2 and err.startswith(f"survnet: error: {run / name}: corrupt"), err
+    assert "the run is not complete any more (--force runs it again)" in err
