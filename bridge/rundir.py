@@ -23,8 +23,8 @@ from bridge.outputs import read_summary, write_outputs
 from bridge.run.files import RunFileError, read_json
 from bridge.run.loop import RunFailed
 from bridge.runfolder import OWNER, RUN_JSON, check_replaceable, mark
+from bridge.runfolder import SWEEP_TMP as TMP_PREFIX
 
-TMP_PREFIX = ".tmp-"
 STALE_UNOWNED_S = 600.0  # a .tmp-* folder without an owner file this old (s) is abandoned
 COLLECT_DIR = "survnet-collect"  # --collect: runs are written under <system temp>/survnet-collect/
 

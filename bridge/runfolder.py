@@ -8,7 +8,8 @@ a sweep writes into its ``--out`` or replaces a run folder, the folder's entries
   and ``px4/`` holding only ``uav<i>/`` folders, the working folders of the SITLs survnet starts,
   whose contents are the SITL's), or a temporary of a killed writer (``.NAME.tmp-*``);
 * **clash**: a survnet name holding something else (a folder named ``metrics.csv``, a symlink,
-  ``tlogs/notes.txt``), or the run's own scenario file: survnet would write over it;
+  ``tlogs/notes.txt``), or the run's own scenario file under a survnet name (YAML reads JSON: a
+  scenario may be called ``summary.json``): survnet would delete or write over it;
 * **foreign**: every other name (``notes.txt``, ``thesis.tex``, ``sub/``, ``my.yaml``).
 
 A folder survnet starts a run in gets the marker :data:`MARKER` (``.survnet-run``), a sweep's
@@ -51,7 +52,8 @@ RUN_DIRS = {"tlogs": (_TLOG, False), "ardupilot": (_UAV_DIR, True), "px4": (_UAV
 
 SWEEP_FILES = frozenset({"sweep.csv", "sweep.md", "sweep.json", "sweep.png", SWEEP_MARKER})
 _SWEEP_FIGURE = re.compile(r"sweep_.+\.png")  # one per numeric --grid key
-SWEEP_TMP_PREFIXES = (".tmp-", ".probe-")  # a run being written (bridge.rundir), Dask's probe (bridge.cluster)
+SWEEP_TMP = ".tmp-"  # prefix of a sweep's run folder being written (bridge.rundir)
+SWEEP_TMP_PREFIXES = (SWEEP_TMP, ".probe-")  # and of Dask's probe of the folder (bridge.cluster)
 
 MARKER_TEXT = ("This folder was written by survnet. `survnet run --force` deletes only the files survnet writes "
                "here (see README, The output folder); anything else you put here stays.\n")

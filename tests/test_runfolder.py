@@ -11,7 +11,7 @@ import pytest
 from bridge import cli, runfolder
 from bridge.config import load_scenario
 from bridge.inprocess import run_inprocess
-from bridge.outputs import FIGURES, write_outputs
+from bridge.outputs import FIGURES, seal_summary, write_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
@@ -182,7 +182,7 @@ def test_a_sweep_replaces_a_run_folder_only_if_it_holds_nothing_else(tmp_path, c
     rows = list(csv.DictReader(open(out / "sweep.csv")))
     redo = out / rows[1]["run_dir"]
     summary = json.loads((redo / "summary.json").read_text())
-    (redo / "summary.json").write_text(json.dumps(summary | {"partial": True}))  # to be redone
+    (redo / "summary.json").write_text(seal_summary(summary | {"partial": True}))  # to be redone
     (redo / "notes.txt").write_text("mine")
     before = _snapshot(redo)
     capsys.readouterr()

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from bridge import cli
+from bridge.outputs import seal_summary
 from planner.types import coverage_broadcast
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -136,7 +137,7 @@ def test_a_rerun_skips_complete_runs_and_redoes_partial_ones(tmp_path):
     metrics = (second / "metrics.csv").read_bytes()
     # an interrupted older copy: marked partial, and a folder of another survnet without run.json
     summary = json.loads((second / "summary.json").read_text())
-    (second / "summary.json").write_text(json.dumps(summary | {"partial": True}))
+    (second / "summary.json").write_text(seal_summary(summary | {"partial": True}))  # as survnet writes one
     (third / "run.json").unlink(missing_ok=True)
     assert cli.main(args) == 0
     assert (first / "metrics.csv").stat().st_mtime_ns == before  # skipped
