@@ -117,9 +117,23 @@ class Observation:
         return int(self.neighbour_ids.shape[0])
 
 
+#: The fastest horizontal velocity a :class:`Decision` may ask for (m/s). A multicopter cannot fly
+#: it: ArduCopter levels off at 10.3 m/s at its default 30 degree tilt limit (15.2 m/s at 45), and
+#: about 30 m/s at the largest tilt it allows (80 degrees); the paper's speed gene stops at 5 m/s.
+#: So a setpoint past this bound is not a choice a planner made but a bug (a unit slip, an
+#: overflow, a division by a vanishing distance), and the engines treat it as one: the run stops
+#: with a PlannerError before any autopilot sees it (bridge.run.core.call_planner).
+MAX_SPEED_M_S = 100.0
+
+
 @dataclass(frozen=True)
 class Decision:
-    """A planner's output for one step: a horizontal velocity setpoint and its active genes."""
+    """A planner's output for one step: a horizontal velocity setpoint and its active genes.
+
+    ``velocity_xy_m_s`` must be two finite numbers with a speed of at most :data:`MAX_SPEED_M_S`;
+    anything else (NaN, an infinity, 1e6 m/s) ends the run as a planner error, as an exception
+    would, and never reaches a vehicle.
+    """
 
     velocity_xy_m_s: np.ndarray
     genes: np.ndarray = field(default_factory=lambda: np.zeros(0))

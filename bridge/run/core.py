@@ -9,33 +9,73 @@ cannot drift apart here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bridge.models.wire import command_wire as _command_wire
 from bridge.models.wire import commands_wire as _commands_wire
 from bridge.models.wire import f32
 from bridge.run.geometry import MissionGeometry
+from groundsim.checks import short_repr
 from planner import make_planner
 from planner.tracking import GroundTracker, TrackerParams
-from planner.types import Decision, LocalView, UavBroadcast, make_local_view, make_observation
+from planner.types import MAX_SPEED_M_S, Decision, LocalView, UavBroadcast, make_local_view, make_observation
 
 
 class PlannerError(RuntimeError):
-    """A planner raised; the message names the UAV, the planner's class, the call and the error."""
+    """A planner raised, or decided what no vehicle may be sent; the message names the UAV, the
+    planner's class, the call and the error."""
 
 
 def call_planner(uav_id: int, planner, method: str, arg):
     """``planner.<method>(arg)``; an exception becomes a :class:`PlannerError` naming the planner.
 
     A user's planner is code survnet does not know: the run's failure line must say whose it was.
+    ``decide``'s :class:`Decision` is checked here too, the one place every engine (in process,
+    sitl, ``survnet plan``) calls a planner through: a non-finite velocity or a speed beyond
+    :data:`planner.types.MAX_SPEED_M_S` is a :class:`PlannerError` as a raise is, so no
+    SET_POSITION_TARGET_LOCAL_NED is ever built from it (before, NaN was sent as 0: the UAV hovered
+    and the run looked like ``static``).
     """
     try:
-        return getattr(planner, method)(arg)
+        out = getattr(planner, method)(arg)
     except Exception as exc:
-        cls = type(planner)
         text = str(exc).splitlines()[0] if str(exc) else ""
-        raise PlannerError(f"UAV {uav_id}'s planner {cls.__module__}:{cls.__qualname__}.{method} raised "
+        raise PlannerError(f"UAV {uav_id}'s planner {_planner_name(planner)}.{method} raised "
                            f"{type(exc).__name__}{': ' + text if text else ''}") from exc
+    if method == "decide":
+        problem = decision_problem(out)
+        if problem is not None:
+            raise PlannerError(f"UAV {uav_id}'s planner {_planner_name(planner)}.decide returned {problem}")
+    return out
+
+
+def _planner_name(planner) -> str:
+    cls = type(planner)
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def decision_problem(decision) -> str | None:
+    """Why ``decision`` may not be flown (``"a non-finite velocity (nan, 0.0)"``), or None.
+
+    Flyable: a ``velocity_xy_m_s`` of two finite numbers whose speed is at most
+    :data:`planner.types.MAX_SPEED_M_S` (m/s).
+    """
+    v = getattr(decision, "velocity_xy_m_s", None)
+    if v is None:
+        return f"{short_repr(decision)}, not a planner.types.Decision"
+    try:
+        vx, vy = (float(x) for x in np.ravel(v))
+    except (TypeError, ValueError):
+        return f"a velocity {short_repr(v)}, not two numbers (m/s north, east)"
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        return f"a non-finite velocity ({vx!r}, {vy!r})"
+    speed = math.hypot(vx, vy)
+    if speed > MAX_SPEED_M_S:
+        return (f"a velocity of {speed:.4g} m/s ({vx:.4g}, {vy:.4g}), beyond the {MAX_SPEED_M_S:g} m/s "
+                "any planner may ask for (planner.types.MAX_SPEED_M_S)")
+    return None
 
 
 class PlannerCore:

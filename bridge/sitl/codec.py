@@ -513,6 +513,9 @@ def heartbeat_gcs():
 SYNC_PHASES = ("prepare", "tick", "view", "decide", "resend", "land", "end")
 #: What an external planner says besides echoing a sync: task finished, failed, leaving, config digest.
 SYNC_DONE, SYNC_FAILED, SYNC_BYE, SYNC_CFG = "done", "failed", "bye", "cfg"
+#: An external planner's planner raised or decided what no vehicle may fly (value = the step): the
+#: world's run fails as it does when a hosted planner does (bridge.run.core.PlannerError).
+SYNC_PLANNER_ERROR = "plan_err"
 
 
 def sync_message(name: str, value: int, time_ms: int):

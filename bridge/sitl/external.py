@@ -13,7 +13,9 @@ the setpoint between setpoint periods), ``end`` (the mission is over: close and 
 
 planner (sysid i+1) -> world: the same message echoed (name, value, time) when the round is done,
 ``done`` when its prepare/land task finished in this round, ``failed`` when it raised, ``bye`` when
-it leaves (SIGTERM/Ctrl-C), ``cfg`` once at connection (a digest of the scenario + seed it runs, so
+it leaves (SIGTERM/Ctrl-C), ``plan_err`` when its planner raised or returned a decision no vehicle
+may fly (it lands its own vehicle; the world's run fails, as with a hosted planner), ``cfg`` once
+at connection (a digest of the scenario + seed it runs, so
 a planner started with other settings is refused with a clear error), and before each ``decide``
 answer ``gene_hi``/``gene_lo``: the float64 bits of its decision's first gene (the speed gene that
 metrics.csv records per UAV; a planner's private state, reported exactly so the file is the same).
@@ -44,7 +46,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.run.core import PlannerCore, build_planner
+from bridge.run.core import PlannerCore, PlannerError, build_planner
 from bridge.run.geometry import geodetic_origin, mission_geometry
 from bridge.run.loop import RunRefused
 from bridge.run.streams import spawn_streams
@@ -181,11 +183,14 @@ class RemotePlanners:
         """Handle planner ``i`` as killed: close its links; its UAV is left to its failsafe."""
         if i not in self.live:
             return
+        self._drop(i)
+        self.events.append(f"step {self.step}: external planner {i} {why}: handled as a killed planner")
+
+    def _drop(self, i: int) -> None:
         self.live.discard(i)
         self.dead.add(i)
         self.ground.drop(i)
         self.radio.drop(i)
-        self.events.append(f"step {self.step}: external planner {i} {why}: handled as a killed planner")
 
     def send(self, ids, phase: str, value: int) -> tuple[list[int], int]:
         """Send sync ``phase`` to the live planners among ``ids``; returns (those reached, time ms)."""
@@ -204,6 +209,10 @@ class RemotePlanners:
         """Wait for each planner's answer to sync (phase, value, t_ms): ``{i: phase | 'done'}``.
 
         Silent (``step_timeout_s``), leaving or disconnected planners are killed and left out.
+
+        Raises:
+            PlannerError: a planner said its planner failed (``plan_err``): the run fails, as with
+                a hosted planner (that planner has landed its own vehicle and left).
         """
         deadline = time.monotonic() + self.step_timeout_s
         pending = [i for i in ids if i in self.live]
@@ -222,6 +231,11 @@ class RemotePlanners:
                             self.genes[i] = _bits_to_float(bits["gene_hi"], bits["gene_lo"])
                             self._gene_bits[i] = {}
                         continue
+                    if name == codec.SYNC_PLANNER_ERROR:
+                        self._drop(i)
+                        raise PlannerError(f"UAV {i}'s external planner (survnet plan) failed: "
+                                           "its planner raised or returned a decision no vehicle may fly "
+                                           "(its own output names which); it landed its vehicle")
                     if name in _LEAVING:
                         self.kill(i, "said " + name)
                         break
@@ -296,8 +310,9 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     gets (``spawn_streams(seed, n_uavs).planners[uav]``), so the run is the same run.
 
     Returns:
-        exit status: 0 mission ended, 1 failure (link lost, GCS sequence refused), 130 interrupted
-        (LAND sent, the world told, links closed).
+        exit status: 0 mission ended, 1 failure (link lost, GCS sequence refused; or its planner
+        raised or decided what no vehicle may fly: LAND sent, the world told, links closed),
+        130 interrupted (LAND sent, the world told, links closed).
     """
     sc = scenario
     s = sc.sitl
@@ -327,7 +342,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         client.send_heartbeat()
         log(f"planner {uav}: connected (autopilot {autopilot_url}, ground {ground_url}, radio {radio_url})")
         task = None
-        last_hb = 0.0
+        last_hb, value = 0.0, -1
         while True:
             m = _next_sync(node)
             clock.ms = int(m.time_boot_ms)
@@ -370,16 +385,15 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     except KeyboardInterrupt:
         # Land: the world owns the clock, so LAND is sent and the world told we leave; the vehicle
         # lands as the world keeps time (it handles us as a killed planner).
-        if node is not None:
-            try:
-                node.client.link.send(mavlink.MAVLink_command_long_message(
-                    node.client.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE,
-                    0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(CopterMode.LAND), 0, 0, 0, 0, 0))
-                node.ground.send(codec.sync_message(codec.SYNC_BYE, 0, clock.ms))
-            except LinkError:
-                pass
+        _land_and_leave(node, codec.SYNC_BYE, 0, clock.ms)
         log(f"planner {uav}: interrupted: LAND sent")
         return 130
+    except PlannerError as exc:
+        # no setpoint was built from it (call_planner checks before the node encodes one); the
+        # vehicle lands and the world fails the run, as it does for a hosted planner
+        _land_and_leave(node, codec.SYNC_PLANNER_ERROR, value, clock.ms)
+        log(f"planner {uav}: failed at step {value + 1}: PlannerError: {exc}; LAND sent")
+        return 1
     except (LinkError, VehicleError) as exc:
         log(f"planner {uav}: {exc}")
         return 1
@@ -388,6 +402,19 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
             node.close()
         if tlog is not None:
             tlog.close()
+
+
+def _land_and_leave(node, say: str, value: int, time_ms: int) -> None:
+    """LAND this planner's vehicle (DO_SET_MODE, not awaited: the world owns the clock) and tell the world ``say``."""
+    if node is None:
+        return
+    try:
+        node.client.link.send(mavlink.MAVLink_command_long_message(
+            node.client.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE,
+            0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(CopterMode.LAND), 0, 0, 0, 0, 0))
+        node.ground.send(codec.sync_message(say, value, time_ms))
+    except LinkError:
+        pass
 
 
 def _next_sync(node) -> object:
