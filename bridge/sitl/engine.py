@@ -50,6 +50,19 @@ from mock_autopilot.fleet import MockFleet
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
 
+#: An external autopilot's measured clock rate, as a fraction of ``sitl.speedup``, that start-up
+#: accepts. A SITL's speed-up is a ceiling, not a promise: on a loaded machine it falls behind
+#: (4 ArduCopter SITLs at --speedup 10 on 2 busy cores measured 7.1x, 0.71), and the mission is
+#: paced by the vehicles' own clocks (_sleep_until_autopilots), so a slower vehicle makes a slower
+#: run, not a wrong one; below 0.9 that is a warning with the measured rate. None runs faster than
+#: asked, but the start-up measurement reads high when the first clock message waited in the
+#: socket (13-14x for a mock at 10x on a loaded machine, 1.3-1.4): up to 1.5 is that jitter. Outside
+#: the band it is a clear mismatch (a SITL at 1x for a scenario at 10x: 0.1; at 10x for 5x: 2) and
+#: start-up fails naming both rates. 0.3 still catches a SITL at 2x for 10x (0.2).
+SPEEDUP_BAND = (0.3, 1.5)
+#: Below this fraction of ``sitl.speedup`` a vehicle is reported as slow (an event).
+SPEEDUP_SLOW = 0.9
+
 
 class SitlRun:
     """One sitl run's wiring and state (composition root of the engine).
@@ -89,6 +102,8 @@ class SitlRun:
         self.events: list[str] = []
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
+        # external autopilots: each one's measured clock rate as a fraction of sitl.speedup (start-up)
+        self.clock_rates: dict[int, float] = {}
         self._planner_rngs = list(self.streams.planners)
         self.external_ids = list(scenario.sitl.external_planners)
         if self.external_ids and scenario.sitl.external:
@@ -140,16 +155,23 @@ class SitlRun:
         Pacing by the vehicles' clocks (SYSTEM_TIME at 10 Hz), not by wall time x ``sitl.speedup``,
         keeps each step ``dt`` long for the vehicle even when a loaded machine slows a SITL down;
         the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would).
-        A vehicle whose clock stops is left to the watchdog (bounded by ``telemetry_timeout_s``).
+        A vehicle whose clock stops is left to the watchdog: the wait ends once no lagging clock
+        has moved for ``telemetry_timeout_s`` of nominal speed-up (plus a wall second), however slow
+        the vehicles run (a fixed wall deadline cut a slow vehicle's long steps short).
         """
         target = steps * self.dt
-        give_up = time.monotonic() + self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1.0
+        stall_s = self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1.0
+        moved, seen = time.monotonic(), {}
         while True:
             for i in self.live_nodes():
                 self._guard(i, self._pump_and_resend, i)
-            behind = [i for i in self.live_nodes()
-                      if self.nodes[i].client.autopilot_now() - self._mission_t0_ap.get(i, 0.0) < target - 1e-6]
-            if not behind or time.monotonic() > give_up:
+            clocks = {i: self.nodes[i].client.autopilot_now() for i in self.live_nodes()}
+            behind = [i for i, c in clocks.items() if c - self._mission_t0_ap.get(i, 0.0) < target - 1e-6]
+            if not behind:
+                return
+            if any(clocks[i] > seen.get(i, -1e18) for i in behind):
+                moved, seen = time.monotonic(), clocks
+            elif time.monotonic() - moved > stall_s:
                 return
             time.sleep(0.002)
 
@@ -264,23 +286,39 @@ class SitlRun:
                 last_hb[0] = self.now()
                 for i in ids:
                     self.nodes[i].client.send_heartbeat()
+            if self.fleet is None:  # judged as soon as measured: a wrong speed-up is refused before arming
+                self._check_speedup(ids)
 
         self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
         if self.fleet is None:
+            wait_for_clock_rates([self.nodes[i].client for i in ids if i not in self.clock_rates], self.tick)
             self._check_speedup(ids)
 
     def _check_speedup(self, ids: list[int]) -> None:
-        """External autopilots: the mission is paced by ``sitl.speedup``; a vehicle that runs at
-        another rate would fly each step for the wrong time, so that is a failure, not a warning."""
-        wait_for_clock_rates([self.nodes[i].client for i in ids], self.tick)
+        """External autopilots: judge each one's clock rate against ``sitl.speedup`` once it is
+        measured (:data:`SPEEDUP_BAND`): slower is a warning event (the mission is paced by the
+        vehicles' clocks), a clear mismatch a start-up failure naming both rates.
+
+        Raises:
+            VehicleError: an autopilot runs outside the band.
+        """
+        nominal = self.sc.sitl.speedup
         for i in ids:
-            rate = self.nodes[i].client.clock_rate()
-            if rate is not None and abs(rate - 1.0) > 0.25:
-                actual = rate * self.sc.sitl.speedup
-                raise VehicleError(f"autopilot {i} runs at {actual:.2g}x real time but sitl.speedup is "
-                                   f"{self.sc.sitl.speedup:g}: start it with --speedup {self.sc.sitl.speedup:g} "
-                                   f"or set sitl.speedup={actual:.2g}")
+            rate = None if i in self.clock_rates else self.nodes[i].client.clock_rate()
+            if rate is None:
+                continue
+            self.clock_rates[i] = rate
+            actual = rate * nominal
+            lo, hi = SPEEDUP_BAND
+            if not lo <= rate <= hi:
+                raise VehicleError(f"autopilot {i} runs at {actual:.2g}x real time but sitl.speedup is {nominal:g} "
+                                   f"(accepted: {lo * nominal:.2g}x to {hi * nominal:.2g}x): start it with "
+                                   f"--speedup {nominal:g} or set sitl.speedup={actual:.2g}")
+            if rate < SPEEDUP_SLOW:
+                self.events.append(f"start-up: autopilot {i} runs at {actual:.2g}x real time, below sitl.speedup "
+                                   f"{nominal:g} (a loaded machine?): the mission is paced by the vehicles' own "
+                                   "clocks, so it takes longer")
 
     # -- mission -------------------------------------------------------------------------------
     def truth_xy(self) -> np.ndarray:
@@ -307,7 +345,6 @@ class SitlRun:
         * a mode other than GUIDED set by anyone but us: the planner stops commanding that UAV (it
           keeps relaying where its autopilot flies it).
         """
-        limit = self.sc.sitl.telemetry_timeout_s
         self._t = t
         released = [i for i in np.flatnonzero(self.released & self.alive) if self.nodes[i] is not None]
         events = nodes_events(self._readiness, self.nodes, released + (live := self.live_nodes()), clients_only=True)
@@ -318,6 +355,9 @@ class SitlRun:
                 pass
         for i in live:
             client = self.nodes[i].client
+            # telemetry_timeout_s of the vehicle's own clock: one measured slower than sitl.speedup
+            # sends its messages that much more rarely on the engine clock
+            limit = self.sc.sitl.telemetry_timeout_s / min(1.0, self.clock_rates.get(i, 1.0))
             why = None
             try:
                 client.pump(events[i])
@@ -568,6 +608,10 @@ class SitlEngine:
                 "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
                 "uav_steps_alive": [int(x) for x in alive.sum(axis=0)],
                 "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
+                # external autopilots: each one's speed-up as measured at start-up (None: not measured)
+                **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
+                                           if i in run.clock_rates else None for i in range(run.n)]}
+                   if run.fleet is None else {}),
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 

@@ -44,6 +44,8 @@ from mock_autopilot.modes import CopterMode
 
 #: Wall seconds the autopilot's clock is watched before its rate is judged (see clock_rate).
 _CLOCK_WINDOW_WALL_S = 3.0
+#: Wall seconds after first sight during which the rate's start point may move to a fresher sample.
+_CLOCK_ANCHOR_WALL_S = 1.0
 
 
 class VehicleError(RuntimeError):
@@ -141,8 +143,10 @@ class VehicleClient:
         self.home_known = False  # HOME_POSITION or GPS_GLOBAL_ORIGIN seen (EKF has an origin)
         self.prearm_ok: bool | None = None  # SYS_STATUS pre-arm bit; None = not reported
         self.boot_ms = -1  # the autopilot's own clock (latest time_boot_ms seen)
-        # (engine clock, autopilot clock, wall clock) at first sight
+        # (engine clock, autopilot clock, wall clock) at the start of the clock-rate window
         self._sync0: tuple[float, float, float] | None = None
+        self._first_sight_wall = 0.0
+        self._anchoring = True  # the start point may still move (_anchor_clock)
         self.last_rx_wall = time.monotonic()
         self.last_rx_clock = clock()  # engine clock when anything last arrived (the mission watchdog)
         self._n_text = 0  # STATUSTEXTs received so far (to pick those that came with an ACK)
@@ -158,8 +162,8 @@ class VehicleClient:
             boot_ms = getattr(m, "time_boot_ms", None)
             if boot_ms is not None and t != "SET_POSITION_TARGET_LOCAL_NED":
                 self.boot_ms = max(self.boot_ms, int(boot_ms))
-                if self._sync0 is None:
-                    self._sync0 = (self.clock(), self.boot_ms / 1000.0, time.monotonic())
+                if self._anchoring:
+                    self._anchor_clock()
             if t == "HEARTBEAT":
                 if m.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
                     continue
@@ -196,6 +200,24 @@ class VehicleClient:
                 self.statustext.append(str(m.text))
                 self._n_text += 1
 
+    def _anchor_clock(self) -> None:
+        """The start point of :meth:`clock_rate`: the freshest clock sample of the first second.
+
+        A time_boot_ms is never newer than its arrival, but it can be much older: a message that
+        waited in the socket while the engine was busy, or one of a burst an autopilot sends when it
+        catches up after a stall (the mock steps its missed simulated time at once). Taking the
+        first sample read 13-16x for a mock at 10x on a loaded machine. Of the samples of the first
+        :data:`_CLOCK_ANCHOR_WALL_S`, the one whose clock is furthest ahead of the engine's is the
+        least delayed; the window is then measured from it.
+        """
+        engine_s, boot_s, wall = self.clock(), self.boot_ms / 1000.0, time.monotonic()
+        if self._sync0 is None:
+            self._sync0, self._first_sight_wall = (engine_s, boot_s, wall), wall
+        elif wall - self._first_sight_wall >= _CLOCK_ANCHOR_WALL_S:
+            self._anchoring = False
+        elif boot_s - engine_s > self._sync0[1] - self._sync0[0]:
+            self._sync0 = (engine_s, boot_s, wall)
+
     def pump(self, events: int | None = None) -> list:
         """Read the link and fold in what arrived (``events``: see :meth:`MavLink.poll`)."""
         msgs = self.link.poll(events=events) if events is not None else self.link.poll()
@@ -212,7 +234,8 @@ class VehicleClient:
         return self.boot_ms / 1000.0
 
     def clock_rate(self) -> float | None:
-        """Autopilot seconds per engine second since its clock was first seen (None: too early to tell).
+        """Autopilot seconds per engine second since its clock was first seen (None: too early to tell;
+        the start point: :meth:`_anchor_clock`).
 
         1.0 when the engine's idea of the autopilot's speed-up (``sitl.speedup``) is right.
         """
@@ -282,14 +305,18 @@ class VehicleClient:
             yield
 
     def wait_heartbeat(self) -> Iterator[None]:
-        """Wait for the autopilot's HEARTBEAT (sets the target system)."""
-        self.last_rx_wall = time.monotonic()
+        """Wait for the autopilot's HEARTBEAT (sets the target system).
+
+        Its clock is not known yet: ``heartbeat_timeout_s`` runs on the engine's, and at least
+        ``min_wait_wall_s`` of wall time (10 s at 10x is one wall second, shorter than a mock
+        process's start on a loaded machine)."""
+        self.last_rx_wall = wall_start = time.monotonic()
         deadline = self.clock() + self.cfg.heartbeat_timeout_s
         while True:
             self.pump()
             if self.heartbeat is not None:
                 return
-            if self.clock() > deadline:
+            if self.clock() > deadline and time.monotonic() - wall_start >= self.cfg.min_wait_wall_s:
                 raise LinkTimeout("autopilot HEARTBEAT", self.cfg.heartbeat_timeout_s)
             yield
 

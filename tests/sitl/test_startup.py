@@ -123,3 +123,60 @@ def test_the_speed_up_check_of_external_autopilots_is_right_at_10x(run_speedup, 
         assert r.partial and "runs at 10x real time but sitl.speedup is 5" in r.extra["failure"], r.extra
     else:
         assert r.steps_done == 10 and not r.partial, r.extra
+
+
+def _external_run(urls, speedup, steps=5, **sitl):
+    sc = scenario_from_dict({"seed": 2, "steps": steps, "engine": "sitl", "uav": {"mobility": "multicopter",
+                                                                                   "n_uavs": len(urls)},
+                             "ground": {"n_agents": 40}, "output": {"plots": False},
+                             "sitl": {"autopilots": ",".join(urls), "speedup": speedup, "position_source": "global",
+                                      **sitl}})
+    return run_sitl(sc)
+
+
+def test_an_autopilot_slower_than_sitl_speedup_starts_with_a_warning_and_flies():
+    """A SITL falls behind its --speedup on a loaded machine (7.1x at 10 was refused before): the
+    run starts, says the measured rate, and is paced by the vehicle's clock."""
+    from tests.sitl.mock_process import mock_process
+
+    with mock_process(1, speedup=7) as mock:
+        r = _external_run(mock.serial0, 10.0)
+    assert r.steps_done == 5 and not r.partial, r.extra
+    slow = [e for e in r.extra["events"] if "runs at" in e]
+    assert len(slow) == 1 and "autopilot 0 runs at 7" in slow[0] and "below sitl.speedup 10" in slow[0], slow
+    assert 6.0 < r.extra["autopilot_speedups"][0] < 8.0, r.extra["autopilot_speedups"]
+
+
+@pytest.mark.parametrize("mock_speedup, run_speedup", [(1, 10), (10, 1)])
+def test_a_clear_speedup_mismatch_fails_at_start_up_naming_both_rates(mock_speedup, run_speedup):
+    from tests.sitl.mock_process import mock_process
+
+    with mock_process(1, speedup=mock_speedup) as mock:
+        r = _external_run(mock.serial0, float(run_speedup))
+    failure = r.extra.get("failure", "")
+    assert r.partial and r.steps_done == 0 and failure.startswith("at start-up: VehicleError: "), r.extra
+    assert f"autopilot 0 runs at {mock_speedup}x real time but sitl.speedup is {run_speedup}" in failure, failure
+
+
+def test_the_clock_rate_starts_from_the_freshest_sample_not_a_stale_first_one(monkeypatch):
+    """The first clock message read can be seconds old (it waited in the socket, or came in a burst
+    of an autopilot catching up): measured from it, a mock at 10x read 12.6-16x on a loaded machine.
+    Here the autopilot runs exactly at sitl.speedup (rate 1) and its first message is 5 vehicle s old."""
+    from bridge.sitl import vehicle_client as vc
+
+    wall = [100.0]
+    monkeypatch.setattr(vc.time, "monotonic", lambda: wall[0])
+    engine = lambda: (wall[0] - 100.0) * 10.0 + 20.0  # noqa: E731 - the engine clock at 10x
+    client = VehicleClient(None, engine, ClientConfig())
+    mav = m.MAVLink(None, srcSystem=1)
+
+    def arrive(boot_s: float) -> None:
+        msg = m.MAVLink_system_time_message(0, int(boot_s * 1000))
+        msg.pack(mav)  # (sets its source system, as received)
+        client.handle([msg])
+
+    arrive(15.0)  # read at engine 20 s, sent at 15 s
+    for _ in range(100):  # then fresh ones every 0.05 wall s (0.5 vehicle s), 5 wall s in all
+        wall[0] += 0.05
+        arrive(engine())
+    assert client.clock_rate() is not None and abs(client.clock_rate() - 1.0) < 0.01, client.clock_rate()
