@@ -209,6 +209,11 @@ def _print_faults(extra: dict) -> None:
     """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
     events = [e for e in extra.get("events", []) if "connected again" not in e]
     dead = extra.get("external_planners_dead") or []
+    lost_steps = extra.get("uav_steps_lost") or 0
+    if lost_steps:
+        n = len(extra.get("uav_steps_alive", []))
+        print(f"  {lost_steps} UAV-step(s) flown without relays (lost UAVs); {extra.get('uavs_alive_at_end', 0)} "
+              f"of {n} UAVs alive at the end (summary.json sitl.uav_steps_lost)")
     if dead:
         print(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
     if events:

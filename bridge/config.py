@@ -165,6 +165,9 @@ class SitlSection:
     # mission watchdog: an autopilot silent this long (engine clock s) is a lost UAV
     telemetry_timeout_s: float = field(default=5.0, metadata={"min": 0.1})
     land_at_end: bool = True
+    # what a lost UAV (silent autopilot, closed link) is told when its autopilot answers again
+    # (bridge/sitl/lost.py): it is never left armed in GUIDED holding its last setpoint
+    lost_uav_action: str = field(default="land", metadata={"choices": ("land", "rtl")})
     # planners running elsewhere (`survnet plan`), bundled mocks only: UAV ids, e.g. [0, 2]
     external_planners: tuple[int, ...] = field(default=(), metadata={"parse": _id_list})
     external_timeout_s: float = field(default=120.0, metadata={"min": 0.1})  # wall s to wait for them to connect

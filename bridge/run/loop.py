@@ -38,6 +38,11 @@ class RunRefused(RuntimeError):
     """The run could not start as asked (nothing was flown; the CLI writes nothing)."""
 
 
+class NothingToFly(RuntimeError):
+    """The engine has no vehicle left (every UAV lost): the run fails at once, partial, as any
+    failure. The message is the whole reason (no type name): ``at step T: every UAV lost (...)``."""
+
+
 class RunFailed(RuntimeError):
     """A run ended by a failure (raised by callers that want an exception, e.g. a sweep worker);
     the message is the failure's one line."""
@@ -197,6 +202,8 @@ def one_line(exc: BaseException) -> str:
     """``Type: message`` on one line (typed bridge errors already name what they waited for)."""
     text = str(exc).splitlines()[0] if str(exc) else ""
     name = type(exc).__name__
+    if isinstance(exc, NothingToFly) and text:
+        return text
     return f"{name}: {text}" if text else name
 
 

@@ -32,7 +32,7 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import RunRefused, run_loop
+from bridge.run.loop import NothingToFly, RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec, signing
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
@@ -41,6 +41,7 @@ from bridge.sitl.faults import Faults
 from bridge.sitl.gcs_out import GcsForwarder
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, Readiness, connect
+from bridge.sitl.lost import LostUavs
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
@@ -100,6 +101,9 @@ class SitlRun:
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
+        # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py)
+        self.lost = LostUavs(scenario.sitl.lost_uav_action, self._reopen_autopilot, self.events)
+        self.lost_why: dict[int, str] = {}
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
         # external autopilots: each one's measured clock rate as a fraction of sitl.speedup (start-up)
@@ -246,11 +250,17 @@ class SitlRun:
     def _client_config(self) -> ClientConfig:
         return ClientConfig.from_scenario(self.sc, self.origin)
 
-    def _connect_autopilot(self, i: int) -> VehicleClient:
+    def _connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
-        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, tlog=tlog)
+        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, timeout_s, tlog)
         signing.sign_planner_links(self.signing_key, link, None, None)
         return VehicleClient(link, self.now, self._client_config())
+
+    def _reopen_autopilot(self, i: int) -> VehicleClient:
+        """A lost UAV's autopilot link again: one attempt, no waiting (a refused TCP connect fails at once)."""
+        if self._closed or not self.autopilot_urls:
+            raise LinkError("the run is closed")
+        return self._connect_autopilot(i, timeout_s=0.0)
 
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
@@ -364,7 +374,7 @@ class SitlRun:
             except LinkError as exc:
                 why = f"autopilot link closed ({exc})"
             if why is None and self.now() - client.last_rx_clock > limit:
-                why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:g} s)"
+                why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:.3g} s)"
             if why is not None:
                 self._lose(i, why)
             elif client.mode != CopterMode.GUIDED:
@@ -373,12 +383,22 @@ class SitlRun:
                 self.released[i] = True
 
     def _lose(self, i: int, why: str) -> None:
-        """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
+        """UAV ``i`` is lost: an event, its planner stops, it no longer relays; its autopilot link
+        stays open, so the vehicle is told to LAND/RTL if it answers again (:class:`LostUavs`)."""
         self.events.append(f"step {self._t}: UAV {i} lost: {why}")
-        if self.nodes[i] is not None:
-            self.nodes[i].close()
+        node = self.nodes[i]
+        if node is not None:
+            node.close(keep_autopilot=True)
+            self.lost.add(i, self._t, node.client)
             self.nodes[i] = None
         self.alive[i] = False
+        self.lost_why[i] = why
+
+    def check_alive(self) -> None:
+        """Raises :class:`NothingToFly` when every UAV is lost: a run with no relay left is over."""
+        if self.n and not self.alive.any():
+            why = "; ".join(f"UAV {i}: {w}" for i, w in sorted(self.lost_why.items()))
+            raise NothingToFly(f"every UAV lost ({why or 'lost by a fault'})")
 
     def _guard(self, i: int, fn: Callable, *args):
         """``fn(*args)`` for node ``i``; a link failure makes UAV ``i`` lost instead of ending the run."""
@@ -486,13 +506,15 @@ class SitlRun:
                 self.nodes[i] = None
             self.alive[i] = False
 
-    def land(self) -> None:
+    def land(self, lost_only: bool = False) -> None:
         """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.
 
-        A UAV that cannot be landed (link gone, refused) is an event; the others still land.
+        A UAV that cannot be landed (link gone, refused) is an event; the others still land. Lost
+        UAVs get one more try too (:meth:`LostUavs.final_tasks`); ``lost_only``: only they
+        (``sitl.land_at_end: false`` leaves the others flying).
         """
-        live = [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
-        ext = sorted(self.remote.live) if self.remote is not None else []
+        live = [] if lost_only else [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
+        ext = sorted(self.remote.live) if self.remote is not None and not lost_only else []
 
         def one(i: int):
             try:
@@ -501,7 +523,8 @@ class SitlRun:
                 self.events.append(f"landing UAV {i}: {exc}")
 
         try:
-            self._drive([one(i) for i in live], ext, "land", lambda: self.tick(0.5), max_ticks=2000)
+            tasks = [one(i) for i in live] + self.lost.final_tasks()
+            self._drive(tasks, ext, "land", lambda: self.tick(0.5), max_ticks=2000)
         except (VehicleError, LinkError, RuntimeError) as exc:
             self.events.append(f"landing: {exc}")
 
@@ -518,6 +541,7 @@ class SitlRun:
         for node in self.nodes:
             if node is not None:
                 node.close()
+        self.lost.close()
         for w in self.tlogs:
             if w is not None:
                 w.close()
@@ -561,7 +585,10 @@ class SitlEngine:
             run.gcs.ground(ground.position_m, ground.velocity_m_s)
         run.apply_faults(t)
         run.watchdog(t)
+        run.lost.service(t)
+        run.check_alive()
         run.step(t, ground)
+        run.check_alive()  # a link that closed during the step
         genes = np.zeros(run.n)
         for i in run.live_nodes():
             d = run.nodes[i].last_decision
@@ -583,9 +610,8 @@ class SitlEngine:
         return self.run.alive.copy()
 
     def finish(self) -> None:
-        """Land every UAV (``sitl.land_at_end``)."""
-        if self.sc.sitl.land_at_end:
-            self.run.land()
+        """Land every UAV (``sitl.land_at_end``; lost ones that can be reached always)."""
+        self.run.land(lost_only=not self.sc.sitl.land_at_end)
 
     def abort(self) -> None:
         """Land every reachable UAV."""
@@ -604,9 +630,13 @@ class SitlEngine:
         """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
         run = self.run
         alive = np.array(self._alive[:steps_done]).reshape(-1, run.n)
+        steps_alive = alive.sum(axis=0)
         return {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
                 "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
-                "uav_steps_alive": [int(x) for x in alive.sum(axis=0)],
+                "uav_steps_alive": [int(x) for x in steps_alive],
+                # UAV-steps flown without the relays of lost UAVs (steps done x UAVs - steps alive)
+                "uav_steps_lost": int(alive.shape[0] * run.n - steps_alive.sum()),
+                "lost_uavs": run.lost.outcomes(),
                 "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
                 # external autopilots: each one's speed-up as measured at start-up (None: not measured)
                 **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)

@@ -44,8 +44,6 @@ import zlib
 from dataclasses import asdict
 from typing import Callable
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
 from bridge.run.core import PlannerCore, PlannerError, build_planner
 from bridge.run.geometry import geodetic_origin, mission_geometry
 from bridge.run.loop import RunRefused
@@ -409,9 +407,7 @@ def _land_and_leave(node, say: str, value: int, time_ms: int) -> None:
     if node is None:
         return
     try:
-        node.client.link.send(mavlink.MAVLink_command_long_message(
-            node.client.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE,
-            0, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(CopterMode.LAND), 0, 0, 0, 0, 0))
+        node.client.send_mode(CopterMode.LAND)
         node.ground.send(codec.sync_message(say, value, time_ms))
     except LinkError:
         pass

@@ -211,9 +211,10 @@ class PlannerNode:
         if now_s - self._last_setpoint_s >= 1.0 / self.cfg.setpoint_rate_hz - 1e-9:
             self._send_setpoint(now_s)
 
-    def close(self) -> None:
-        """Close every link (flushes their tlogs)."""
-        for link in (self.client.link, self.ground, self.radio):
+    def close(self, keep_autopilot: bool = False) -> None:
+        """Close every link (flushes their tlogs); ``keep_autopilot``: all but the autopilot link
+        (a lost UAV's vehicle must stay reachable, bridge/sitl/lost.py)."""
+        for link in (self.ground, self.radio) if keep_autopilot else (self.client.link, self.ground, self.radio):
             try:
                 link.close()
             except (OSError, LinkClosed):

@@ -481,6 +481,12 @@ class VehicleClient:
         return self.link.send_fields(codec.SETPOINT_CLASS,
                                      *codec.velocity_setpoint_args(time_boot_ms, self.target_system, velocity_ned_m_s))
 
+    def send_mode(self, mode: CopterMode) -> None:
+        """DO_SET_MODE ``mode``, not awaited (the caller watches the HEARTBEAT, or cannot wait)."""
+        self.link.send(mavlink.MAVLink_command_long_message(
+            self.target_system, 1, mavlink.MAV_CMD_DO_SET_MODE, 0,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode), 0, 0, 0, 0, 0))
+
     def send_heartbeat(self) -> None:
         """A GCS heartbeat (ArduPilot's GCS failsafe watches it)."""
         self.link.send_fields(mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS)

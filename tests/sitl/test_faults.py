@@ -35,11 +35,22 @@ def test_autopilot_link_dropped_and_reconnected():
     assert max(_speed(r.uav_xy, 2, t) for t in range(20, 38)) > 0.3
 
 
-def test_uav_lost_for_good_run_goes_on_with_three():
+def test_uav_lost_for_good_run_goes_on_with_three(capsys):
+    from bridge.cli import _print_faults
+
     r = run_sitl(_scenario(40), faults=Faults(lose_uav={10: [3]}))
     assert r.steps_done == 40 and not r.partial
     assert r.extra["uavs_alive_at_end"] == 3
     assert r.extra["uav_steps_alive"] == [40, 40, 40, 10]
+    assert r.extra["uav_steps_lost"] == 30  # flown without UAV 3's relay
+    _print_faults(r.extra)
+    assert "30 UAV-step(s) flown without relays (lost UAVs); 3 of 4 UAVs alive at the end" in capsys.readouterr().out
+
+
+def test_every_uav_lost_ends_the_run_at_once():
+    r = run_sitl(_scenario(40), faults=Faults(lose_uav={10: [0, 1], 12: [2, 3]}))
+    assert r.partial and r.steps_done == 12, r.extra
+    assert r.extra["failure"] == "at step 13: every UAV lost (lost by a fault)"
 
 
 def test_mock_ports_taken_by_another_run_are_a_clear_refusal_with_nothing_written(tmp_path, capsys):
