@@ -146,3 +146,77 @@ def test_the_lost_uav_action_is_validated_like_every_key(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "sitl.lost_uav_action: 'hover' is not allowed; choose one of: land, rtl" in err, err
     assert not (tmp_path / "r").exists()
+
+
+class _CuttableLink:
+    """A TCP relay in front of an autopilot's SERIAL0: :meth:`cut` closes the connections through
+    it (the bridge sees its link closed); new ones are relayed again at once (the link comes back)."""
+
+    def __init__(self, target_url: str) -> None:
+        import socket
+        import threading
+
+        host, port = target_url.split(":")[1:]
+        self.target = (host, int(port))
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.url = f"tcp:127.0.0.1:{self.server.getsockname()[1]}"
+        self.socks: list = []
+        self._threading = threading
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        import socket
+
+        while True:
+            try:
+                client, _ = self.server.accept()
+            except OSError:
+                return
+            upstream = socket.create_connection(self.target)
+            self.socks += [client, upstream]
+            for a, b in ((client, upstream), (upstream, client)):
+                self._threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pump(a, b) -> None:
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for s in (a, b):
+            try:
+                s.close()
+            except OSError:
+                pass
+
+    def cut(self) -> None:
+        import socket
+
+        for s in self.socks:
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+        self.socks = []
+
+    def close(self) -> None:
+        self.cut()
+        self.server.close()
+
+
+def test_a_closed_link_that_comes_back_is_opened_again_and_its_uav_told_to_land():
+    with mock_process(1) as a, mock_process(1) as b:
+        relay = _CuttableLink(b.serial0[0])
+        try:
+            sc = _scenario(a.serial0 + [relay.url], 40)
+            r = run_sitl(sc, on_step=lambda step, *_: relay.cut() if step == 5 else None)
+        finally:
+            relay.close()
+        ev = r.extra["events"]
+        assert r.steps_done == 40 and not r.partial, r.extra
+        assert any("UAV 1 lost: autopilot link closed" in e for e in ev), ev
+        assert any("UAV 1 answered again: LAND sent" in e for e in ev), ev
+        assert r.extra["lost_uavs"] == {"1": "landed"}, ev
+        got = _vehicle_state(b.serial1[0], want=lambda m, armed: m == LAND and not armed)
+        assert got == (LAND, False), got
