@@ -106,6 +106,10 @@ class ClientConfig:
     #: wall seconds a wait lasts at least before it times out: an autopilot running at 10x makes a
     #: 5 s command timeout half a wall second, shorter than a loaded machine's pause (0 in lockstep)
     min_wait_wall_s: float = 0.0
+    #: wall seconds the first HEARTBEAT is waited for at least: a process starts in wall time,
+    #: whatever its speed-up (a mock started just before the run took over 2 wall s on a loaded
+    #: machine; 10 s at 10x is one wall second)
+    heartbeat_wall_s: float = 0.0
 
     @classmethod
     def from_scenario(cls, scenario, origin: codec.GeoOrigin) -> "ClientConfig":
@@ -114,7 +118,8 @@ class ClientConfig:
         return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,
                    scenario.uav.altitude_m, s.telemetry_rate_hz, s.resolved_position_source, origin,
                    ready_timeout_s=s.boot_timeout_s, clock_rate_hz=10.0 if s.external else 1.0,
-                   min_wait_wall_s=2.0 if s.external else 0.0)
+                   min_wait_wall_s=2.0 if s.external else 0.0,
+                   heartbeat_wall_s=s.heartbeat_timeout_s if s.external else 0.0)
 
 
 class VehicleClient:
@@ -308,15 +313,14 @@ class VehicleClient:
         """Wait for the autopilot's HEARTBEAT (sets the target system).
 
         Its clock is not known yet: ``heartbeat_timeout_s`` runs on the engine's, and at least
-        ``min_wait_wall_s`` of wall time (10 s at 10x is one wall second, shorter than a mock
-        process's start on a loaded machine)."""
+        ``heartbeat_wall_s`` of wall time (see there)."""
         self.last_rx_wall = wall_start = time.monotonic()
         deadline = self.clock() + self.cfg.heartbeat_timeout_s
         while True:
             self.pump()
             if self.heartbeat is not None:
                 return
-            if self.clock() > deadline and time.monotonic() - wall_start >= self.cfg.min_wait_wall_s:
+            if self.clock() > deadline and time.monotonic() - wall_start >= self.cfg.heartbeat_wall_s:
                 raise LinkTimeout("autopilot HEARTBEAT", self.cfg.heartbeat_timeout_s)
             yield
 

@@ -215,7 +215,8 @@ def test_a_closed_link_that_comes_back_is_opened_again_and_its_uav_told_to_land(
             relay.close()
         ev = r.extra["events"]
         assert r.steps_done == 40 and not r.partial, r.extra
-        assert any("UAV 1 lost: autopilot link closed" in e for e in ev), ev
+        # (seen by the watchdog, or by the step that reads the link: 'autopilot link closed' / 'link closed')
+        assert any("UAV 1 lost: " in e and "link closed" in e for e in ev), ev
         assert any("UAV 1 answered again: LAND sent" in e for e in ev), ev
         assert r.extra["lost_uavs"] == {"1": "landed"}, ev
         got = _vehicle_state(b.serial1[0], want=lambda m, armed: m == LAND and not armed)
