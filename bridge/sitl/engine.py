@@ -37,12 +37,13 @@ from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl import codec, signing
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
 from bridge.sitl.external import RemotePlanners, config_digest
-from bridge.sitl.faults import Faults
+from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
 from bridge.sitl.ground_telemetry import GroundStation
 from bridge.sitl.link import LinkError, Readiness, connect
 from bridge.sitl.lost import LostUavs
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
+from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
 from bridge.sitl.radio import RadioHub
 from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
@@ -50,19 +51,6 @@ from mock_autopilot.fleet import MockFleet
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
-
-#: An external autopilot's measured clock rate, as a fraction of ``sitl.speedup``, that start-up
-#: accepts. A SITL's speed-up is a ceiling, not a promise: on a loaded machine it falls behind
-#: (4 ArduCopter SITLs at --speedup 10 on 2 busy cores measured 7.1x, 0.71), and the mission is
-#: paced by the vehicles' own clocks (_sleep_until_autopilots), so a slower vehicle makes a slower
-#: run, not a wrong one; below 0.9 that is a warning with the measured rate. None runs faster than
-#: asked, but the start-up measurement reads high when the first clock message waited in the
-#: socket (13-14x for a mock at 10x on a loaded machine, 1.3-1.4): up to 1.5 is that jitter. Outside
-#: the band it is a clear mismatch (a SITL at 1x for a scenario at 10x: 0.1; at 10x for 5x: 2) and
-#: start-up fails naming both rates. 0.3 still catches a SITL at 2x for 10x (0.2).
-SPEEDUP_BAND = (0.3, 1.5)
-#: Below this fraction of ``sitl.speedup`` a vehicle is reported as slow (an event).
-SPEEDUP_SLOW = 0.9
 
 
 class SitlRun:
@@ -101,8 +89,9 @@ class SitlRun:
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
-        # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py)
-        self.lost = LostUavs(scenario.sitl.lost_uav_action, self._reopen_autopilot, self.events)
+        # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py); a
+        # closed link is opened again in one attempt, no waiting (a refused TCP connect fails at once)
+        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self._connect_autopilot(i, 0.0), self.events)
         self.lost_why: dict[int, str] = {}
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
@@ -143,11 +132,14 @@ class SitlRun:
         self.ground.service()
         self.radio.service()
 
+    def _pump_live(self) -> None:
+        for i in self.live_nodes():
+            self._guard(i, self._pump_and_resend, i)
+
     def _sleep_until(self, t_s: float) -> None:
         """Real time: pump every node (setpoints re-sent on time) until clock time ``t_s``."""
         while True:
-            for i in self.live_nodes():
-                self._guard(i, self._pump_and_resend, i)
+            self._pump_live()
             left = (t_s - self.now()) / self.sc.sitl.speedup
             if left <= 0:
                 return
@@ -158,26 +150,16 @@ class SitlRun:
 
         Pacing by the vehicles' clocks (SYSTEM_TIME at 10 Hz), not by wall time x ``sitl.speedup``,
         keeps each step ``dt`` long for the vehicle even when a loaded machine slows a SITL down;
-        the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would).
-        A vehicle whose clock stops is left to the watchdog: the wait ends once no lagging clock
-        has moved for ``telemetry_timeout_s`` of nominal speed-up (plus a wall second), however slow
-        the vehicles run (a fixed wall deadline cut a slow vehicle's long steps short).
+        the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would). A
+        stopped clock is the watchdog's, after ``telemetry_timeout_s`` of nominal speed-up (+1 wall s).
         """
         target = steps * self.dt
-        stall_s = self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1.0
-        moved, seen = time.monotonic(), {}
-        while True:
-            for i in self.live_nodes():
-                self._guard(i, self._pump_and_resend, i)
+
+        def behind() -> dict[int, float]:
             clocks = {i: self.nodes[i].client.autopilot_now() for i in self.live_nodes()}
-            behind = [i for i, c in clocks.items() if c - self._mission_t0_ap.get(i, 0.0) < target - 1e-6]
-            if not behind:
-                return
-            if any(clocks[i] > seen.get(i, -1e18) for i in behind):
-                moved, seen = time.monotonic(), clocks
-            elif time.monotonic() - moved > stall_s:
-                return
-            time.sleep(0.002)
+            return {i: c for i, c in clocks.items() if c - self._mission_t0_ap.get(i, 0.0) < target - 1e-6}
+
+        wait_for_clocks(self._pump_live, behind, self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1)
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -256,12 +238,6 @@ class SitlRun:
         signing.sign_planner_links(self.signing_key, link, None, None)
         return VehicleClient(link, self.now, self._client_config())
 
-    def _reopen_autopilot(self, i: int) -> VehicleClient:
-        """A lost UAV's autopilot link again: one attempt, no waiting (a refused TCP connect fails at once)."""
-        if self._closed or not self.autopilot_urls:
-            raise LinkError("the run is closed")
-        return self._connect_autopilot(i, timeout_s=0.0)
-
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
         core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
@@ -306,29 +282,15 @@ class SitlRun:
             self._check_speedup(ids)
 
     def _check_speedup(self, ids: list[int]) -> None:
-        """External autopilots: judge each one's clock rate against ``sitl.speedup`` once it is
-        measured (:data:`SPEEDUP_BAND`): slower is a warning event (the mission is paced by the
-        vehicles' clocks), a clear mismatch a start-up failure naming both rates.
-
-        Raises:
-            VehicleError: an autopilot runs outside the band.
-        """
-        nominal = self.sc.sitl.speedup
+        """External autopilots: judge each one's clock rate once measured (:func:`judge_clock_rate`:
+        slower is an event, a clear mismatch raises VehicleError naming both rates)."""
         for i in ids:
             rate = None if i in self.clock_rates else self.nodes[i].client.clock_rate()
-            if rate is None:
-                continue
-            self.clock_rates[i] = rate
-            actual = rate * nominal
-            lo, hi = SPEEDUP_BAND
-            if not lo <= rate <= hi:
-                raise VehicleError(f"autopilot {i} runs at {actual:.2g}x real time but sitl.speedup is {nominal:g} "
-                                   f"(accepted: {lo * nominal:.2g}x to {hi * nominal:.2g}x): start it with "
-                                   f"--speedup {nominal:g} or set sitl.speedup={actual:.2g}")
-            if rate < SPEEDUP_SLOW:
-                self.events.append(f"start-up: autopilot {i} runs at {actual:.2g}x real time, below sitl.speedup "
-                                   f"{nominal:g} (a loaded machine?): the mission is paced by the vehicles' own "
-                                   "clocks, so it takes longer")
+            if rate is not None:
+                self.clock_rates[i] = rate
+                warning = judge_clock_rate(i, rate, self.sc.sitl.speedup)
+                if warning:
+                    self.events.append(warning)
 
     # -- mission -------------------------------------------------------------------------------
     def truth_xy(self) -> np.ndarray:
@@ -473,39 +435,6 @@ class SitlRun:
         for i in live:
             self._guard(i, self.nodes[i].client.pump, events[i])
 
-    def apply_faults(self, t: int) -> None:
-        """Inject the faults scheduled at step ``t``."""
-        f = self.faults
-        for i in f.lose_uav.get(t, []):
-            if self.remote is not None and i in self.external_ids:
-                self.remote.step = t
-                self.remote.kill(i, "lost with its UAV")
-        for i in [i for i in f.kill_planner.get(t, []) if i not in self.external_ids]:
-            self.events.append(f"step {t}: planner {i} killed")
-            self.nodes[i].close()
-            self.nodes[i] = None
-        for i in [i for i in f.restart_planner.get(t, []) if i not in self.external_ids]:
-            self.events.append(f"step {t}: planner {i} restarted")
-            rng = np.random.default_rng(np.random.SeedSequence(self.sc.seed, spawn_key=(5, i, t)))
-            self.nodes[i] = self._new_node(i, rng)
-            self._prepare([i])
-        for i in [i for i in f.drop_link.get(t, []) if i not in self.external_ids]:
-            node = self.nodes[i]
-            if node is None:
-                continue
-            self.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
-            node.client.link.close()
-            self.tick(0.0)
-            node.client = self._connect_autopilot(i)
-            node.client.send_heartbeat()
-            drive([node.client.prepare()], self.tick)
-        for i in f.lose_uav.get(t, []):
-            self.events.append(f"step {t}: UAV {i} lost")
-            if self.nodes[i] is not None:
-                self.nodes[i].close()
-                self.nodes[i] = None
-            self.alive[i] = False
-
     def land(self, lost_only: bool = False) -> None:
         """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.
 
@@ -583,7 +512,7 @@ class SitlEngine:
         run = self.run
         if run.gcs is not None:  # the ground team as ADSB_VEHICLE for a ground station (sitl.gcs_out)
             run.gcs.ground(ground.position_m, ground.velocity_m_s)
-        run.apply_faults(t)
+        apply_faults(run, t)
         run.watchdog(t)
         run.lost.service(t)
         run.check_alive()

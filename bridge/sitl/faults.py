@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from bridge.sitl.vehicle_client import drive
+
 
 @dataclass
 class Faults:
@@ -21,3 +25,40 @@ class Faults:
     restart_planner: dict[int, list[int]] = field(default_factory=dict)
     drop_link: dict[int, list[int]] = field(default_factory=dict)
     lose_uav: dict[int, list[int]] = field(default_factory=dict)
+
+
+def apply_faults(run, t: int) -> None:
+    """Inject ``run.faults`` scheduled at step ``t`` into a :class:`bridge.sitl.engine.SitlRun`.
+
+    ``lose_uav`` is a UAV gone (shot down, crashed): nothing of it is reached again, unlike a UAV
+    the watchdog loses (bridge/sitl/lost.py)."""
+    f = run.faults
+    for i in f.lose_uav.get(t, []):
+        if run.remote is not None and i in run.external_ids:
+            run.remote.step = t
+            run.remote.kill(i, "lost with its UAV")
+    for i in [i for i in f.kill_planner.get(t, []) if i not in run.external_ids]:
+        run.events.append(f"step {t}: planner {i} killed")
+        run.nodes[i].close()
+        run.nodes[i] = None
+    for i in [i for i in f.restart_planner.get(t, []) if i not in run.external_ids]:
+        run.events.append(f"step {t}: planner {i} restarted")
+        rng = np.random.default_rng(np.random.SeedSequence(run.sc.seed, spawn_key=(5, i, t)))
+        run.nodes[i] = run._new_node(i, rng)
+        run._prepare([i])
+    for i in [i for i in f.drop_link.get(t, []) if i not in run.external_ids]:
+        node = run.nodes[i]
+        if node is None:
+            continue
+        run.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
+        node.client.link.close()
+        run.tick(0.0)
+        node.client = run._connect_autopilot(i)
+        node.client.send_heartbeat()
+        drive([node.client.prepare()], run.tick)
+    for i in f.lose_uav.get(t, []):
+        run.events.append(f"step {t}: UAV {i} lost")
+        if run.nodes[i] is not None:
+            run.nodes[i].close()
+            run.nodes[i] = None
+        run.alive[i] = False
