@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bridge.config import load_scenario  # noqa: E402
-from bridge.inprocess import run_inprocess  # noqa: E402
+from bridge.inprocess.engine import run_inprocess  # noqa: E402
 from bridge.run.geometry import initial_uav_positions  # noqa: E402
 from groundsim import boids  # noqa: E402
 from groundsim.metrics import step_metrics  # noqa: E402

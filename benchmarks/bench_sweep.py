@@ -31,9 +31,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bridge import sweep  # noqa: E402
-from bridge.rundir import run_one  # noqa: E402
-from bridge.sweep_exec import LocalPool, run_sweep  # noqa: E402
+from bridge.sweep import plan as sweep  # noqa: E402
+from bridge.sweep.job import run_one  # noqa: E402
+from bridge.sweep.pool import LocalPool, run_sweep  # noqa: E402
 
 BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
 
@@ -91,8 +91,8 @@ def _dask_workers(n: int, tmp: Path):
 def _dask(address: str, n: int, tmp: Path):
     """A DaskCluster executor whose ``n`` workers have each run one task (the first task on a fresh
     worker costs about a second outside the run: reported, then excluded from the figures)."""
-    from bridge import cluster
-    from bridge.rundir import execute_job
+    from bridge.sweep import dask_cluster as cluster
+    from bridge.sweep.job import execute_job
 
     executor = cluster.DaskCluster(address)
     client = executor.client

@@ -3,7 +3,7 @@
     python benchmarks/fuzz_campaign.py --path decoder --frames 1000000
     python benchmarks/fuzz_campaign.py --path all --frames 1000000   # one path after another
 
-Paths (tests/fuzzing.py): ``decoder`` and ``decoder-signed`` (bridge.sitl.codec.FastDecoder),
+Paths (tests/fuzzing.py): ``decoder`` and ``decoder-signed`` (bridge.sitl.mavlink.codec.FastDecoder),
 ``mock-vehicle`` (the mock's parser and handlers), ``ground-station`` and ``radio-hub`` (the world's
 servers over loopback TCP), ``lockstep-port`` (the mock's control port; a "frame" is a line). The
 mix per frame: random bytes, valid frames with random payload bytes, valid frames with

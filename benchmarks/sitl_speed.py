@@ -17,7 +17,7 @@ import os
 import time
 
 from bridge.config import load_scenario
-from bridge.inprocess import run_inprocess
+from bridge.inprocess.engine import run_inprocess
 from bridge.sitl.engine import run_sitl
 
 

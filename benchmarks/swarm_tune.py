@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bridge.config import load_scenario, parse_value  # noqa: E402
-from bridge.inprocess import run_inprocess  # noqa: E402
+from bridge.inprocess.engine import run_inprocess  # noqa: E402
 from groundsim.layout_eval import uav_components  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "benchmarks"))

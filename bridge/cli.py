@@ -15,17 +15,18 @@ from pathlib import Path
 
 import yaml
 
-from bridge import outdir, runfolder
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
-from bridge.models.signing_key import new_key_file
-from bridge.outputs import write_outputs
+from bridge.run import folder as outdir
+from bridge.run import owned_files as runfolder
+from bridge.run.atomic import remove_temporaries
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
-from bridge.run.files import remove_temporaries
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
-from bridge.sweep_cli import add_arguments as add_sweep_arguments
-from bridge.sweep_cli import cmd_sweep as sweep_main
+from bridge.run.outputs import write_outputs
+from bridge.sitl.mavlink.key_file import new_key_file
+from bridge.sweep.cli import add_arguments as add_sweep_arguments
+from bridge.sweep.cli import cmd_sweep as sweep_main
 from bridge.view.cli import add_live_args, add_view_parser, start_live, view_main
 from planner import import_problem
 
@@ -299,7 +300,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    from bridge.sitl.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
+    from bridge.sitl.mavlink.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
 
     try:  # refuse a bad link URL before anything (tlog, planner) is made
         for flag in ("autopilot", "radio", "ground"):
@@ -319,7 +320,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``survnet sweep``: see bridge/sweep_cli.py."""
+    """``survnet sweep``: see bridge/sweep/cli.py."""
 
     return sweep_main(args)
 

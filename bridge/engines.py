@@ -1,6 +1,6 @@
 """The one place an engine is chosen: ``scenario.engine`` -> a composition run by the one step loop.
 
-``inprocess`` composes a vehicle model and an observation model (:mod:`bridge.inprocess`);
+``inprocess`` composes a vehicle model and an observation model (:mod:`bridge.inprocess.engine`);
 ``sitl`` flies autopilots over MAVLink (:mod:`bridge.sitl.engine`). Both run through
 :func:`bridge.run.loop.run_loop` and return the same :class:`~bridge.run.result.RunResult`.
 """
@@ -36,6 +36,6 @@ def run_scenario(scenario, out_dir: Path | None = None, progress: Callable[[int]
 
         return run_sitl(scenario, progress=progress, out_dir=out_dir, announce=announce, on_step=on_step,
                         checkpoint=checkpoint, resume=resume)
-    from bridge.inprocess import run_inprocess  # noqa: PLC0415 - 60 ms (pymavlink for the wire models): only when a run runs
+    from bridge.inprocess.engine import run_inprocess  # noqa: PLC0415 - 60 ms (pymavlink for the wire models): only when a run runs
 
     return run_inprocess(scenario, progress=progress, on_step=on_step, checkpoint=checkpoint, resume=resume)

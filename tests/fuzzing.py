@@ -206,7 +206,7 @@ class Target:
 
 
 def _nan_free(msg) -> bool:
-    from bridge.sitl import codec
+    from bridge.sitl.mavlink import codec
 
     if msg.get_type() == "ADSB_BATCH":
         f = msg.fields()  # integers only; must decode
@@ -215,7 +215,7 @@ def _nan_free(msg) -> bool:
 
 
 class DecoderTarget(Target):
-    """``bridge.sitl.codec.FastDecoder.feed``, the bytes split anywhere (signed: with a required key)."""
+    """``bridge.sitl.mavlink.codec.FastDecoder.feed``, the bytes split anywhere (signed: with a required key)."""
 
     msg_ids = (m.MAVLINK_MSG_ID_ADSB_VEHICLE, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, m.MAVLINK_MSG_ID_NAMED_VALUE_INT,
                m.MAVLINK_MSG_ID_SYSTEM_TIME, m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_COMMAND_ACK,
@@ -223,7 +223,7 @@ class DecoderTarget(Target):
                m.MAVLINK_MSG_ID_SYS_STATUS, m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
     def __init__(self, signed: bool = False, seed: int = 0) -> None:
-        from bridge.sitl import codec, signing
+        from bridge.sitl.mavlink import codec, signing
 
         self.name = "decoder-signed" if signed else "decoder"
         self.dec = codec.FastDecoder()
@@ -396,8 +396,8 @@ class _ServerTarget(Target):
         self._service()
 
     def _client(self, sysid: int):
-        from bridge.sitl import codec
-        from bridge.sitl.link import connect
+        from bridge.sitl.mavlink import codec
+        from bridge.sitl.mavlink.link import connect
 
         return connect(self.srv.url, sysid, codec.PLANNER_COMPID, time.monotonic, 5.0)
 
@@ -408,20 +408,20 @@ class _ServerTarget(Target):
 
 
 class GroundStationTarget(_ServerTarget):
-    """``bridge.sitl.ground_telemetry.GroundStation`` (planners' HEARTBEAT, NAMED_VALUE_INT replies)."""
+    """``bridge.sitl.ground_station.GroundStation`` (planners' HEARTBEAT, NAMED_VALUE_INT replies)."""
 
     name = "ground-station"
     msg_ids = (m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_NAMED_VALUE_INT, m.MAVLINK_MSG_ID_SYSTEM_TIME)
 
     def __init__(self) -> None:
-        from bridge.sitl.ground_telemetry import GroundStation
+        from bridge.sitl.ground_station import GroundStation
 
         self.srv = GroundStation(None, None, time.monotonic)  # model/origin: only publish() needs them
         super().__init__()
 
     def answering(self) -> bool:
         """A new planner (UAV 7) joins, its reply is kept, and what the station sends reaches it."""
-        from bridge.sitl import codec
+        from bridge.sitl.mavlink import codec
 
         link = self._client(8)
         try:
@@ -442,13 +442,13 @@ class GroundStationTarget(_ServerTarget):
 
 
 class RadioHubTarget(_ServerTarget):
-    """``bridge.sitl.radio.RadioHub`` (planners' broadcasts: LOCAL_POSITION_NED + NAMED_VALUE_INT)."""
+    """``bridge.sitl.radio_hub.RadioHub`` (planners' broadcasts: LOCAL_POSITION_NED + NAMED_VALUE_INT)."""
 
     name = "radio-hub"
     msg_ids = (m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_NAMED_VALUE_INT, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 
     def __init__(self) -> None:
-        from bridge.sitl.radio import RadioHub
+        from bridge.sitl.radio_hub import RadioHub
 
         self.srv = RadioHub(None, time.monotonic)  # model: only relay() needs it
         super().__init__()
@@ -459,7 +459,7 @@ class RadioHubTarget(_ServerTarget):
 
     def answering(self) -> bool:
         """A new planner (UAV 7) joins and its broadcast pair is collected."""
-        from bridge.sitl import codec
+        from bridge.sitl.mavlink import codec
 
         link = self._client(8)
         try:

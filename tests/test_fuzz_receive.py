@@ -175,8 +175,8 @@ def test_radio_hub_keeps_one_pending_half_per_sender():
 
 
 def test_ground_station_bounds_a_planners_replies():
-    from bridge.sitl import codec
-    from bridge.sitl.ground_telemetry import MAX_REPLIES
+    from bridge.sitl.ground_station import MAX_REPLIES
+    from bridge.sitl.mavlink import codec
 
     t = F.GroundStationTarget()
     enc = codec.new_encoder(1, 191)

@@ -65,7 +65,7 @@ def _module_imports(package: str) -> dict[str, set[str]]:
 
 
 def _resolve(name: str, modules: set[str]) -> str | None:
-    """The module a dotted import name lands in (``from bridge.sitl import codec`` -> bridge.sitl.codec)."""
+    """The module a dotted import name lands in (``from bridge.sitl import codec`` -> bridge.sitl.mavlink.codec)."""
     while name and name not in modules:
         name = name.rpartition(".")[0]
     return name or None
@@ -110,11 +110,30 @@ def test_bridge_layers():
                             "mock_autopilot.geodesy.offset_e7"}, (path, mock)
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
         if mod == "bridge.run" or mod.startswith("bridge.run."):
+            # the run layer both engines build on: nothing of either engine, of the sweeps or the CLI
             assert not names & {"pymavlink", "socket", "select"}, (path, names)
+            assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.sweep", "bridge.engines",
+                                         "bridge.view", "bridge.cli")) for n in ours), (path, ours)
+        if mod.startswith("bridge.sitl.mavlink"):
+            # MAVLink plumbing: below the sitl engine, knows nothing of runs
+            assert not any(n.startswith(("bridge.run", "bridge.inprocess", "bridge.engines", "bridge.cli"))
+                           or (n.startswith("bridge.sitl.") and not n.startswith("bridge.sitl.mavlink"))
+                           for n in ours), (path, ours)
+        if mod.startswith(("bridge.sitl", "bridge.inprocess")):
+            # an engine never reaches into the other, the sweeps, the engine choice or the CLI
+            other = "bridge.inprocess" if mod.startswith("bridge.sitl") else "bridge.sitl.engine"
+            assert not any(n.startswith((other, "bridge.sweep", "bridge.engines", "bridge.cli")) for n in ours), (path, ours)
+        if mod.startswith("bridge.sweep"):
+            # a sweep runs scenarios through the engine choice, never an engine directly
             assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.cli")) for n in ours), (path, ours)
+        if mod.startswith("bridge.view"):
+            assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.sweep", "bridge.engines"))
+                           for n in ours), (path, ours)
         if mod == "bridge.config":
-            # config checks values with the pure models only: no sockets, no engine
-            assert all(n.startswith("bridge.models") for n in ours), (path, ours)
+            # config checks values with the pure models only (and the link URL and key-file forms,
+            # which are plain text): no sockets, no engine
+            allowed = ("bridge.models", "bridge.sitl.mavlink.urls", "bridge.sitl.mavlink.key_file")
+            assert all(n.startswith(allowed) for n in ours), (path, ours)
 
 
 @pytest.mark.parametrize("package", ["bridge", "mock_autopilot"])

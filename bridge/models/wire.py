@@ -14,7 +14,7 @@ Wire types:
 Every ``*_wire`` function returns exactly what the receiving side decodes, so the in-process
 engine and the sitl engine see bit-identical values. numpy (with a few compiled loops that repeat
 numpy's operations where the call count made it slow); no pymavlink, no sockets (the MAVLink
-codec, ``bridge/sitl/codec.py``, builds on these).
+codec, ``bridge/sitl/mavlink/codec.py``, builds on these).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Checkpoints of a running run, and what ``survnet run --resume`` continues from.
 
 Every ``output.checkpoint_steps`` steps (and once after start-up, and after the last step) the
-step loop writes ``RUN/checkpoint.pkl`` atomically (:mod:`bridge.run.files`): one pickle of
+step loop writes ``RUN/checkpoint.pkl`` atomically (:mod:`bridge.run.atomic`): one pickle of
 
 * ``step``: the steps done (the loop continues at this step);
 * ``recorder``: the :class:`~bridge.run.result.RunRecorder` rows so far (metrics, speed genes);
@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge.run.files import atomic_bytes, sha256_hex
+from bridge.run.atomic import atomic_bytes, sha256_hex
 from bridge.run.result import RunRecorder
 
 CHECKPOINT_NAME = "checkpoint.pkl"

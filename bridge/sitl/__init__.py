@@ -3,17 +3,17 @@
 Modules, one job each (the units, link models and URL forms they build on are pure, in
 :mod:`bridge.models`; the step loop is :mod:`bridge.run.loop`):
 
-- :mod:`bridge.sitl.codec`: the transport-free MAVLink 2 encoder/decoder
+- :mod:`bridge.sitl.mavlink.codec`: the transport-free MAVLink 2 encoder/decoder
   (``pymavlink.dialects.v20.ardupilotmega``; layouts from pymavlink's own metadata);
-  its framing half (frames without pymavlink's per-frame objects) is :mod:`bridge.sitl.framing`,
-  and ADSB_VEHICLE frames are built and cut in compiled loops (:mod:`bridge.sitl._adsb_kernel`);
-- :mod:`bridge.sitl.tlog`: the MAVProxy ``.tlog`` writer (8-byte big-endian microseconds + frame);
-- :mod:`bridge.sitl.link`: one link over TCP, UDP or a serial port (the bridge's sockets; the
-  transports under it are :mod:`bridge.sitl.ports`);
-- :mod:`bridge.sitl.servers`: the world side's TCP and UDP servers;
+  its framing half (frames without pymavlink's per-frame objects) is :mod:`bridge.sitl.mavlink.framing`,
+  and ADSB_VEHICLE frames are built and cut in compiled loops (:mod:`bridge.sitl.mavlink._adsb_kernel`);
+- :mod:`bridge.sitl.mavlink.tlog`: the MAVProxy ``.tlog`` writer (8-byte big-endian microseconds + frame);
+- :mod:`bridge.sitl.mavlink.link`: one link over TCP, UDP or a serial port (the bridge's sockets; the
+  transports under it are :mod:`bridge.sitl.mavlink.ports`);
+- :mod:`bridge.sitl.mavlink.servers`: the world side's TCP and UDP servers;
 - :mod:`bridge.sitl.vehicle_client`: the careful ground-control-script sequence, typed errors;
-- :mod:`bridge.sitl.ground_telemetry`: the ground-telemetry server (ADSB_VEHICLE);
-- :mod:`bridge.sitl.radio`: the UAV-to-UAV radio hub;
+- :mod:`bridge.sitl.ground_station`: the ground-telemetry server (ADSB_VEHICLE);
+- :mod:`bridge.sitl.radio_hub`: the UAV-to-UAV radio hub;
 - :mod:`bridge.sitl.node`: one planner as a MAVLink client (three links, nothing else);
 - :mod:`bridge.sitl.external`: planners running elsewhere (``survnet plan``) and the world's sync;
 - :mod:`bridge.sitl.ardupilot`: starting, watching and stopping ArduCopter SITL (``--ardupilot``);

@@ -1,8 +1,8 @@
 """The sitl engine: the paper's swarm flown through real MAVLink command paths.
 
 Composition (all on loopback TCP): the bundled :class:`mock_autopilot.fleet.MockFleet` (or
-external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_telemetry.GroundStation`,
-a :class:`~bridge.sitl.radio.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
+external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_station.GroundStation`,
+a :class:`~bridge.sitl.radio_hub.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
 hosted here as objects that talk to the world only through their three links.
 
 Lockstep (bundled mocks): the engine is the only clock. Startup ticks the fleet by 0.1 s while
@@ -16,7 +16,7 @@ every node runs the careful GCS sequence concurrently; the mission step ``t`` is
 6. the ground swarm steps; metrics on the truth.
 
 With noise, latency and loss off this is the in-process multicopter path step for step
-(``uav.mobility: multicopter``, bridge/inprocess.py), so trajectories agree up to float32.
+(``uav.mobility: multicopter``, bridge/inprocess/engine.py), so trajectories agree up to float32.
 """
 
 from __future__ import annotations
@@ -34,18 +34,18 @@ from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import NothingToFly, RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl import codec, signing
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
-from bridge.sitl.ground_telemetry import GroundStation
-from bridge.sitl.link import LinkError, Readiness, connect
+from bridge.sitl.ground_station import GroundStation
 from bridge.sitl.lost import LostUavs
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import LinkError, Readiness, connect
+from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
-from bridge.sitl.radio import RadioHub
-from bridge.sitl.tlog import TlogWriter
+from bridge.sitl.radio_hub import RadioHub
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
 from mock_autopilot.fleet import MockFleet
 
@@ -585,7 +585,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         faults: injected faults (tests).
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
         on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
-            :func:`bridge.inprocess.run_inprocess`).
+            :func:`bridge.inprocess.engine.run_inprocess`).
         checkpoint, resume: checkpoints and ``--resume`` (:mod:`bridge.run.checkpoint`; by replay).
 
     Raises:

@@ -48,10 +48,10 @@ from bridge.run.core import PlannerCore, PlannerError, build_planner
 from bridge.run.geometry import geodetic_origin, mission_geometry
 from bridge.run.loop import RunRefused
 from bridge.run.streams import spawn_streams
-from bridge.sitl import codec, signing
-from bridge.sitl.link import LinkClosed, LinkError, connect
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect
+from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode
-from bridge.sitl.tlog import TlogWriter
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, advance_task
 
 _ANSWERS = (codec.SYNC_DONE,)
@@ -95,8 +95,8 @@ class RemotePlanners:
 
     Args:
         ids: UAVs planned outside.
-        ground: the :class:`~bridge.sitl.ground_telemetry.GroundStation` (carries the handshake).
-        radio: the :class:`~bridge.sitl.radio.RadioHub` (an external planner must be on it too).
+        ground: the :class:`~bridge.sitl.ground_station.GroundStation` (carries the handshake).
+        radio: the :class:`~bridge.sitl.radio_hub.RadioHub` (an external planner must be on it too).
         clock_ms: the world clock in ms (sync ``time_boot_ms``).
         step_timeout_s: wall seconds an answer may take before the planner counts as killed.
         events: the run's event log (appended to).

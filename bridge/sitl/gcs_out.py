@@ -8,7 +8,7 @@ A :class:`GcsForwarder` sends over UDP (``udp:HOST:PORT``, like MAVProxy's ``--o
   ground station does not see a second GCS;
 * the ground agents' true positions as ADSB_VEHICLE (ICAO address = agent id, callsign
   ``G0000017``), ``ground_rate_hz`` times per wall-clock second, encoded by the codec's
-  :func:`~bridge.sitl.codec.pack_adsb_frames`. They are sent as the first vehicle's ADS-B
+  :func:`~bridge.sitl.mavlink.codec.pack_adsb_frames`. They are sent as the first vehicle's ADS-B
   receiver (its sysid, component MAV_COMP_ID_ADSB): ground stations take ADSB_VEHICLE from a
   vehicle they know, as ArduPilot forwards what its ADS-B-in hears.
 
@@ -26,8 +26,8 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.models.urls import gcs_url_problem
-from bridge.sitl import codec
+from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink.urls import gcs_url_problem
 
 #: Largest datagram of packed ADSB frames (bytes): fits an Ethernet MTU without fragmentation.
 MAX_DATAGRAM = 1400
@@ -73,7 +73,7 @@ class GcsForwarder:
 
     Args:
         url: ``udp:HOST:PORT``.
-        origin: the run's :class:`~bridge.sitl.codec.GeoOrigin` (field metres -> lat/lon).
+        origin: the run's :class:`~bridge.sitl.mavlink.codec.GeoOrigin` (field metres -> lat/lon).
         ground_rate_hz: ADSB updates of the whole ground team per wall-clock second.
         clock: wall seconds (injectable for tests).
     """

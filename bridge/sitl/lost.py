@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
-from bridge.sitl.link import LinkError
+from bridge.sitl.mavlink.link import LinkError
 from bridge.sitl.vehicle_client import CopterMode, VehicleClient, VehicleError
 
 #: DO_SET_MODE commands sent to a lost vehicle that answered again before giving up on it.

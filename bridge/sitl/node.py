@@ -27,8 +27,8 @@ from typing import Callable
 import numpy as np
 
 from bridge.run.core import PlannerCore, command_wire
-from bridge.sitl import codec
-from bridge.sitl.link import LinkClosed, MavLink, Readiness
+from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink.link import LinkClosed, MavLink, Readiness
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast
@@ -94,7 +94,7 @@ class PlannerNode:
     def pump(self, events: tuple | None = None) -> None:
         """Read all three links and sort what arrived (a link with nothing waiting is not read).
 
-        ``events``: :class:`~bridge.sitl.link.Readiness` of :attr:`links` taken since anything
+        ``events``: :class:`~bridge.sitl.mavlink.link.Readiness` of :attr:`links` taken since anything
         last arrived (the engine polls every node's links at once); None: poll them here.
         """
         ev_client, ev_ground, ev_radio = self._readiness.events(self.links) if events is None else events
@@ -105,7 +105,7 @@ class PlannerNode:
     def pump_ground(self, events: int | None = None) -> None:
         """Read the ground link (ADSB batches, step markers, the world's syncs).
 
-        ``events``: :class:`~bridge.sitl.link.Readiness` of the link just before (None: read)."""
+        ``events``: :class:`~bridge.sitl.mavlink.link.Readiness` of the link just before (None: read)."""
         for m in self.ground.poll(events=events):
             t = m.get_type()
             if t == "ADSB_BATCH":  # codec.FastDecoder: the agents' reports, still as bytes

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bridge.sitl import codec
+from bridge.sitl.mavlink import codec
 from planner.picture import PicturePayload, RadioBudget, enforce_budget, make_payload
 
 mavlink = codec.mavlink

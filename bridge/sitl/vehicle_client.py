@@ -36,8 +36,8 @@ from typing import Callable, Iterator
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl import codec, signing
-from bridge.sitl.link import MavLink
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import MavLink
 
 # ArduCopter's custom_mode numbers: the one mode enum, the mock's (ArduCopter/mode.h, Mode::Number)
 from mock_autopilot.modes import CopterMode
@@ -467,7 +467,7 @@ class VehicleClient:
 
     def setup_signing(self) -> Iterator[None]:
         """MAVLink 2 signing of a link that has a key: SETUP_SIGNING while disarmed, then only signed
-        frames are taken (``bridge.sitl.signing.setup_autopilot``); nothing without a key."""
+        frames are taken (``bridge.sitl.mavlink.signing.setup_autopilot``); nothing without a key."""
         try:
             yield from signing.setup_autopilot(self)
         except signing.SigningSetupError as exc:

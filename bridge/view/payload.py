@@ -2,7 +2,7 @@
 
 :func:`prepare` and :func:`to_payload` are pure (arrays in, arrays / JSON-able dict out), so the
 page's data is tested without a browser. :func:`load_run` is the only I/O: it reads
-``trajectories.npz`` and ``metrics.csv`` exactly as :mod:`bridge.outputs` writes them.
+``trajectories.npz`` and ``metrics.csv`` exactly as :mod:`bridge.run.outputs` writes them.
 
 Sizes: a 22000-step x 100-agent run is 22000 frames x 104 positions; the page gets at most
 ``max_frames`` of them (every k-th frame plus the last), as base64 float32, so the HTML stays a
@@ -20,8 +20,8 @@ from typing import Mapping
 
 import numpy as np
 
-from bridge.outputs import read_summary
-from bridge.run.files import RunFileError, check_digest
+from bridge.run.atomic import RunFileError, check_digest
+from bridge.run.outputs import read_summary
 from groundsim.metrics import component_labels
 
 #: Default cap on frames sent to the page (see module doc for the size it gives).
@@ -85,7 +85,7 @@ def prepare(traj: Mapping[str, np.ndarray], metrics: Mapping[str, np.ndarray], m
 
     Args:
         traj: ``ground_xy``, ``uav_xy``, ``step``, ``radio_range_m``, ``ground_link_range_m``,
-            ``field_size_m`` (as :func:`bridge.outputs.write_outputs` saves them).
+            ``field_size_m`` (as :func:`bridge.run.outputs.write_outputs` saves them).
         metrics: metrics.csv columns by header name.
         max_frames: keep at most this many frames (>= 2): every k-th one and always the last.
     """
@@ -176,7 +176,7 @@ _TRAJ_ARRAYS = {"ground_xy": 3, "uav_xy": 3, "step": 1, "radio_range_m": 0, "gro
 
 
 def read_trajectories(path: Path) -> dict[str, np.ndarray]:
-    """trajectories.npz -> its arrays, checked for the shapes :func:`bridge.outputs.write_outputs` writes.
+    """trajectories.npz -> its arrays, checked for the shapes :func:`bridge.run.outputs.write_outputs` writes.
 
     Raises:
         ViewError: unreadable (not a zip, truncated, a bad member) or not survnet's arrays.

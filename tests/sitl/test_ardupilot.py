@@ -28,7 +28,7 @@ from bridge.config import scenario_from_dict
 from bridge.run.geometry import autopilot_homes, initial_uav_positions
 from bridge.sitl.ardupilot import _free_block, command_line, resolve_defaults
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.tlog import read_tlog
+from bridge.sitl.mavlink.tlog import read_tlog
 
 pytestmark = [pytest.mark.ardupilot, pytest.mark.e2e, pytest.mark.slow]
 BIN = os.environ.get("SURVNET_ARDUPILOT_BIN", "")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from bridge.config import scenario_from_dict
-from bridge.inprocess import run_inprocess
+from bridge.inprocess.engine import run_inprocess
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.tlog import read_tlog
+from bridge.sitl.mavlink.tlog import read_tlog
 
 pytestmark = pytest.mark.e2e
 

@@ -13,7 +13,7 @@ import pytest
 from bridge.config import scenario_from_dict
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.external import ExternalPlannerError, config_digest
-from bridge.sitl.tlog import read_tlog
+from bridge.sitl.mavlink.tlog import read_tlog
 
 SURVNET = str(Path(sys.executable).parent / "survnet")
 SETS = ["sitl.mock_base_port=0", "ground.n_agents=100", "uav.mobility=multicopter"]

@@ -10,9 +10,9 @@ from pymavlink import mavutil
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
-from bridge.sitl import codec
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.gcs_out import GcsForwarder, gcs_url_problem
+from bridge.sitl.mavlink import codec
 
 ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bridge.sitl.tlog import read_tlog
+from bridge.sitl.mavlink.tlog import read_tlog
 
 pytestmark = pytest.mark.e2e
 ROOT = Path(__file__).resolve().parents[2]

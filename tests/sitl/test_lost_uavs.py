@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge import cli
 from bridge.config import scenario_from_dict
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.link import connect
+from bridge.sitl.mavlink.link import connect
 from tests.sitl.mock_process import mock_process
 
 pytestmark = pytest.mark.e2e

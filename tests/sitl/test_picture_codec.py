@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from bridge.config import scenario_from_dict
-from bridge.inprocess import run_inprocess
-from bridge.sitl import codec
+from bridge.inprocess.engine import run_inprocess
+from bridge.sitl.mavlink import codec
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload, payload_wire
 from planner.picture import make_payload
 

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing of the bridge's links (bridge/sitl/signing.py, docs/SITL.md "Signing").
+"""MAVLink 2 signing of the bridge's links (bridge/sitl/mavlink/signing.py, docs/SITL.md "Signing").
 
 Once the bridge has given its autopilot the key (SETUP_SIGNING on SERIAL0, disarmed), unsigned,
 wrong-key and replayed ARM / DO_SET_MODE / SET_POSITION_TARGET_LOCAL_NED have no effect on SERIAL1;
@@ -24,10 +24,10 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
-from bridge.sitl import codec, signing
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.link import MavLink, connect
-from bridge.sitl.servers import Server, service_planner_links
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import MavLink, connect
+from bridge.sitl.mavlink.servers import Server, service_planner_links
 from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, drive
 from mock_autopilot import CopterMode, MockFleet
 from tests.conftest import wait_for

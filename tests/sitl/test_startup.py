@@ -20,9 +20,9 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 
 from bridge.config import scenario_from_dict
 from bridge.run.geometry import geodetic_origin
-from bridge.sitl import codec
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.link import connect
+from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink.link import connect
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, LinkTimeout, VehicleClient, drive
 
 pytestmark = pytest.mark.e2e
