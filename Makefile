@@ -29,7 +29,7 @@ lint: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow and not clients"
 
-# Debian's headless Chromium and its driver, for the viewer's browser tests (tests/test_view_browser.py
+# Debian's headless Chromium and its driver, for the viewer's browser tests (tests/view/test_browser.py
 # skip without them); ffmpeg is optional (survnet view --export run.mp4; GIF works without it).
 browser:
 	apt-get update && apt-get install -y chromium chromium-driver

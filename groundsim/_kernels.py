@@ -116,7 +116,7 @@ def boids_move(pos, vel, cohesion, alignment, separation, w_c, w_a, w_s, max_spe
     """Eq. GroundVelocity, the speed limit and Eq. Position with bounce-back, fused per agent.
 
     The same floating-point operations, in the same order, as ``boids.boids_velocity`` followed by
-    ``boids.integrate`` in numpy (tests/test_groundsim.py checks they agree bit for bit); one pass
+    ``boids.integrate`` in numpy (tests/groundsim/test_groundsim.py checks they agree bit for bit); one pass
     instead of a dozen temporary arrays, the ground model's main cost at 100 agents.
 
     Returns:

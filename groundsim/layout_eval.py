@@ -10,7 +10,7 @@ splits into a part that depends on the ground only and a part that depends on th
    through UAVs (:func:`evaluate_layouts`).
 
 Both steps together equal :func:`groundsim.metrics.step_metrics` exactly (inclusive distances, same
-float64 arithmetic); tests/test_layout_eval.py checks it on thousands of random layouts. Step 2
+float64 arithmetic); tests/groundsim/test_layout_eval.py checks it on thousands of random layouts. Step 2
 costs ``O(U N + U^2)`` per layout, so a GA can score thousands of layouts per millisecond.
 """
 

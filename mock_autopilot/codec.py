@@ -109,7 +109,7 @@ def _fast_pack_spec(cls) -> tuple:
 
 
 #: Stream and reply messages framed here without pymavlink's per-frame objects, byte for byte as
-#: pymavlink's MAVLink 2 ``_pack`` (tests/sitl/test_fast_codec.py); others (arrays) and every
+#: pymavlink's MAVLink 2 ``_pack`` (tests/sitl/mavlink/test_fast_codec.py); others (arrays) and every
 #: signed frame go through pymavlink.
 _FAST_PACK = {c: _fast_pack_spec(c) for c in (
     mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_sys_status_message,
@@ -443,7 +443,7 @@ def _fast_decode_spec(cls) -> tuple:
 
 #: What a GCS sends a vehicle most (setpoints, heartbeats, commands): decoded here when a whole
 #: read is nothing but such unsigned MAVLink 2 frames, into the very message objects pymavlink's
-#: parser makes (tests/sitl/test_fast_codec.py); anything else goes through pymavlink's parser.
+#: parser makes (tests/sitl/mavlink/test_fast_codec.py); anything else goes through pymavlink's parser.
 _FAST_DECODE = {c.id: _fast_decode_spec(c) for c in (
     mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_set_position_target_local_ned_message,
     mavlink2.MAVLink_set_position_target_global_int_message, mavlink2.MAVLink_command_long_message,

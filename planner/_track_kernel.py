@@ -9,7 +9,7 @@ expression here repeats numpy's own order of operations:
   in any summation order; other step lengths stay with numpy (OpenBLAS fuses the multiply-add
   there, which plain compiled code does not), see :func:`planner.tracking.GroundTracker._step_batched`;
 - update ``x + einsum("kij,kj->ki", K, z - x)``: numpy's einsum sums a 4-term row as
-  ``(a0 + a2) + (a1 + a3)``; tests/test_tracking_kernel.py checks that against numpy on random input.
+  ``(a0 + a2) + (a1 + a3)``; tests/planner/test_tracking_kernel.py checks that against numpy on random input.
 
 The covariances are not touched here: they live in the tracker's memo table as ids, and this kernel
 only looks ids up; when an entry is missing it returns which, the tracker computes them with numpy

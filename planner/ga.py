@@ -92,7 +92,7 @@ def next_generation(
     order = np.argsort(-fitness, kind="stable")
     n_off = size - elite
     # the draws of sel_tournament, cx_one_point and mut_gaussian, in their order; then one compiled
-    # pass does what those three do with them (tests/test_ga.py checks it equals the composition)
+    # pass does what those three do with them (tests/planner/test_ga.py checks it equals the composition)
     contenders = rng.integers(0, size, size=(n_off, tournament_size))
     n_pairs = n_off // 2
     if n_pairs and n_genes >= 2:

@@ -16,7 +16,7 @@ Two backends compute the same filter: ``"filterpy"`` keeps one ``filterpy.kalman
 per agent (the reference), ``"batched"`` (default) runs all tracks as ``(k, 4)``/``(k, 4, 4)``
 arrays, because a Python object per agent costs ~50 us per agent per step and the SITL benchmark
 budget is ~10 ms per step for four UAVs; its step is one compiled call (planner/_track_kernel.py,
-numpy's numbers bit for bit: tests/test_tracking_kernel.py). tests/sitl/test_tracking.py checks
+numpy's numbers bit for bit: tests/planner/test_tracking_kernel.py). tests/planner/test_tracking.py checks
 the two backends agree.
 """
 
@@ -66,7 +66,7 @@ def transition(dt_s: float) -> np.ndarray:
 def process_noise(dt_s: float, accel_std_m_s2: float) -> np.ndarray:
     """``(4, 4)`` discrete white-noise acceleration Q for ``[x, y, vx, vy]``: filterpy's
     ``Q_discrete_white_noise(dim=2, dt, var, block_size=2, order_by_dim=False)``, the same operations
-    in the same order (bit for bit: tests/test_tracking_kernel.py), written out because importing filterpy
+    in the same order (bit for bit: tests/planner/test_tracking_kernel.py), written out because importing filterpy
     (and the scipy.stats it loads) took about 0.9 s of every survnet command."""
     dt = dt_s
     q = np.array([[.25 * dt**4, .5 * dt**3], [.5 * dt**3, dt**2]])
