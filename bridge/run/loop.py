@@ -143,8 +143,9 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         raise
     except Exception as exc:  # noqa: BLE001 - any failure: make the vehicles safe, keep what was computed
         partial = True
-        error = one_line(exc)
-        failure = f"at {f'step {rec.done + 1}' if started else 'start-up'}: {error}"
+        if not _from_interrupt(exc):
+            error = one_line(exc)
+            failure = f"at {f'step {rec.done + 1}' if started else 'start-up'}: {error}"
         _safely(engine.abort)
     finally:
         engine.close()
@@ -205,6 +206,19 @@ def one_line(exc: BaseException) -> str:
     if isinstance(exc, NothingToFly) and text:
         return text
     return f"{name}: {text}" if text else name
+
+
+def _from_interrupt(exc: BaseException) -> bool:
+    """True when ``exc`` only wraps a Ctrl-C or SIGTERM: a KeyboardInterrupt raised while a numba
+    kernel was being called comes back as ``SystemError: ... returned a result with an exception
+    set`` whose cause is the interrupt. The user asked to stop; that is not a failure."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _safely(fn: Callable[[], None]) -> None:

@@ -94,6 +94,34 @@ def test_interrupt_keeps_what_was_computed_and_marks_partial(tmp_path, monkeypat
     assert len((tmp_path / "p" / "metrics.csv").read_text().splitlines()) == 31
 
 
+def test_an_interrupt_that_lands_inside_a_compiled_kernel_is_still_an_interrupt(tmp_path, monkeypatch):
+    """Ctrl-C or SIGTERM while a numba kernel is being called comes back as a SystemError caused by
+    the KeyboardInterrupt (seen in the sitl SIGTERM test): still exit 130 and partial, not a failure."""
+    calls = {"n": 0}
+
+    class Interrupting:
+        def __init__(self, total, quiet, desc):
+            pass
+
+        def __call__(self, n):
+            calls["n"] += n
+            if calls["n"] == 30:
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt as exc:
+                    raise SystemError("CPUDispatcher(<function within>) returned a result with an "
+                                      "exception set") from exc
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(cli, "_Progress", Interrupting)
+    rc = cli.main(["run", BOIDS, "--steps", "100", "--out", str(tmp_path / "p"), "--no-plots"])
+    assert rc == 130
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert summary["partial"] is True and summary["steps_done"] == 30 and "failure" not in summary
+
+
 @pytest.mark.parametrize("scenario", [BOIDS, RW])
 def test_both_ground_readings_run(scenario):
     for reading in ("vision", "global"):
