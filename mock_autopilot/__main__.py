@@ -16,7 +16,10 @@ import sys
 
 from mock_autopilot.fleet import DEFAULT_HOME, FleetError, MockFleet
 from mock_autopilot.params import SPEC_BY_NAME
+from mock_autopilot.px4.params import TABLE as PX4_TABLE
 from mock_autopilot.transport import TransportError
+
+_FIRMWARES = ("ardupilot", "px4")
 
 #: Options whose value may start with "-" (a southern latitude): argparse would take
 #: "--home -35.3,149.1,584" for two options, so such values are glued on as "--home=VALUE".
@@ -50,7 +53,7 @@ def _param(text: str) -> tuple[str, float]:
     name = name.strip().upper()
     if not sep:
         raise argparse.ArgumentTypeError(f"--set wants NAME=VALUE, got {text!r}")
-    if name not in SPEC_BY_NAME:
+    if name not in SPEC_BY_NAME and name not in PX4_TABLE.by_name:
         raise argparse.ArgumentTypeError(f"--set {name}: no such parameter")
     try:
         v = float(value)
@@ -71,14 +74,29 @@ def _port(text: str) -> int:
     return port
 
 
+def _firmware(text: str) -> list[str]:
+    names = [x.strip().lower() for x in text.split(",")]
+    bad = [x for x in names if x not in _FIRMWARES]
+    if bad:
+        raise argparse.ArgumentTypeError(f"--firmware {bad[0]!r}: not one of {', '.join(_FIRMWARES)}")
+    return names
+
+
 def build_parser(prog: str = "mock_autopilot") -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=prog,
-        description="MAVLink multicopter(s) that fly like ArduCopter 4.7 SITL: GUIDED, and AUTO missions.")
-    ap.add_argument("--instances", "-n", type=int, default=1, help="number of vehicles (1..250)")
+        description="MAVLink multicopter(s) that fly like ArduCopter 4.7 SITL (GUIDED, AUTO missions) "
+                    "or, with --firmware px4, like PX4 v1.15.2 SIH (OFFBOARD, over UDP).")
+    ap.add_argument("--instances", "-n", type=int, help="number of vehicles (1..250; default 1, or "
+                                                        "as many as --firmware names)")
+    ap.add_argument("--firmware", type=_firmware, default=["ardupilot"], metavar="NAME[,NAME...]",
+                    help="ardupilot (default) or px4, or one name per instance (a mixed fleet); "
+                         "instance i of either kind has sysid i+1")
     ap.add_argument("--base-port", type=_port, default=5760,
-                    help="SERIAL0 of instance i listens on base+10*i, SERIAL1/2 on +2/+3 "
-                         "(0 = any free port)")
+                    help="ArduPilot: SERIAL0 of instance i listens on base+10*i, SERIAL1/2 on "
+                         "+2/+3; PX4 instances use PX4 SITL's ports (offboard link on 14580+i "
+                         "sending to 14540+i, GCS link on 18570+i sending to 14550); 0 = any "
+                         "free port for both (a PX4 link then answers whoever sends to it first)")
     ap.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                     help="extra UDP output per instance (repeatable); only that peer is heard")
     ap.add_argument("--speedup", type=float, default=1.0, help="simulated/wall time ratio")
@@ -91,10 +109,11 @@ def build_parser(prog: str = "mock_autopilot") -> argparse.ArgumentParser:
     ap.add_argument("--lockstep-port", type=_port, metavar="P",
                     help="lockstep: time advances only on 'step S' lines on this TCP port")
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    ap.add_argument("--boot", choices=("fast", "ardupilot"), default="fast",
-                    help="boot profile: fast (EKF at 2 s, for sweeps) or ardupilot (ArduCopter "
-                         "SITL's measured boot: EKF origin ~20 s, GUIDED armable ~42 s, mode "
-                         "switch read 0.2 s after \"ArduPilot Ready\")")
+    ap.add_argument("--boot", choices=("fast", "ardupilot", "px4"),
+                    help="boot profile: fast (EKF at 2 s, for sweeps; ArduPilot's default) or "
+                         "ardupilot (ArduCopter SITL's measured boot: EKF origin ~20 s, GUIDED "
+                         "armable ~42 s, mode switch read 0.2 s after \"ArduPilot Ready\") or px4 "
+                         "(PX4 SIH's measured boot, PX4's default: arming refused for ~35 s)")
     return ap
 
 
@@ -124,14 +143,23 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     argv = _glue_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = ap.parse_args(argv)
+        firmware = args.firmware
+        if args.instances is None:
+            args.instances = len(firmware)
+        elif len(firmware) == 1:
+            firmware = firmware * args.instances
         if not 1 <= args.instances <= 250:
             ap.error("--instances must be 1..250")
+        if len(firmware) != args.instances:
+            ap.error(f"--firmware names {len(firmware)} instance(s), --instances says {args.instances}")
+        if args.out and "ardupilot" not in firmware:
+            ap.error("--out adds outputs to ArduPilot instances; PX4 instances have their own UDP links")
         lockstep = args.lockstep_port is not None
         try:
             fleet = MockFleet(args.instances, base_port=args.base_port, lockstep=lockstep,
                               speedup=args.speedup, home=args.home, params_file=args.params,
                               outs=args.out, param_overrides=dict(args.set), host=args.host,
-                              boot=args.boot)
+                              boot=args.boot, firmware=firmware)
             fleet.start(lockstep_port=args.lockstep_port, background=False)
         except (FleetError, TransportError, OSError, ValueError) as exc:
             ap.error(str(exc))

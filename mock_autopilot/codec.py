@@ -127,7 +127,8 @@ _FAST_PACK = {c: _fast_pack_spec(c) for c in (
     mavlink2.MAVLink_mission_current_message, mavlink2.MAVLink_gps_global_origin_message,
     mavlink2.MAVLink_ekf_status_report_message, mavlink2.MAVLink_terrain_report_message,
     mavlink2.MAVLink_param_value_message, mavlink2.MAVLink_timesync_message,
-    mavlink2.MAVLink_message_interval_message, mavlink2.MAVLink_hwstatus_message)}
+    mavlink2.MAVLink_message_interval_message, mavlink2.MAVLink_hwstatus_message,
+    mavlink2.MAVLink_estimator_status_message, mavlink2.MAVLink_altitude_message)}
 
 
 class Packer:
@@ -177,24 +178,49 @@ class Packer:
 
     # ---- identity and status -------------------------------------------------------------
 
-    def heartbeat(self, base_mode: int, custom_mode: int, system_status: int) -> bytes:
+    def heartbeat(self, base_mode: int, custom_mode: int, system_status: int,
+                  autopilot: int = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA) -> bytes:
+        """HEARTBEAT of a quadrotor; ``autopilot`` MAV_AUTOPILOT (ArduPilot's 3, PX4's 12)."""
         return self.fields(mavlink2.MAVLink_heartbeat_message,
-            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            mavlink2.MAV_TYPE_QUADROTOR, autopilot,
             base_mode, custom_mode, system_status, 3)
 
-    def autopilot_version(self, sysid: int) -> bytes:
+    def autopilot_version(self, sysid: int, capabilities: int = CAPABILITIES,
+                          flight_sw_version: int = FLIGHT_SW_VERSION) -> bytes:
+        """AUTOPILOT_VERSION (defaults: ArduCopter 4.7 SITL's, measured)."""
         return self.fields(mavlink2.MAVLink_autopilot_version_message,
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+            capabilities, flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
             0, 0, sysid, [0] * 18)
 
-    def statustext(self, severity: int, text: str) -> bytes:
-        """STATUSTEXT; longer than 50 chars goes in chunks sharing a non-zero id (MAVLink 2)."""
+    def estimator_status(self, time_us: int, flags: int, pos_horiz_accuracy_m: float,
+                         pos_vert_accuracy_m: float) -> bytes:
+        """ESTIMATOR_STATUS (PX4): solution flags (ESTIMATOR_STATUS_FLAGS), small test ratios."""
+        return self.fields(mavlink2.MAVLink_estimator_status_message,
+            int(time_us), flags & 0xFFFF, 0.05, 0.05, 0.05, 0.05, 0.0, 0.0,
+            _f(pos_horiz_accuracy_m), _f(pos_vert_accuracy_m))
+
+    def altitude(self, time_us: int, amsl_m: float, local_m: float, relative_m: float) -> bytes:
+        """ALTITUDE (PX4): monotonic/AMSL/local/relative altitude (m); no terrain estimate (NaN)."""
+        return self.fields(mavlink2.MAVLink_altitude_message,
+            int(time_us), _f(amsl_m), _f(amsl_m), _f(local_m), _f(relative_m), math.nan, math.nan)
+
+    def attitude_quaternion(self, time_boot_ms: int, q, yaw_rate_rad_s: float) -> bytes:
+        """ATTITUDE_QUATERNION (w, x, y, z), body rates (only yaw here)."""
+        return self.fields(mavlink2.MAVLink_attitude_quaternion_message,
+            time_boot_ms, *[_f(x) for x in q], 0.0, 0.0, _f(yaw_rate_rad_s), [0.0] * 4)
+
+    def statustext(self, severity: int, text: str, text_id: int | None = None) -> bytes:
+        """STATUSTEXT; longer than 50 chars goes in chunks sharing a non-zero id (MAVLink 2), as
+        ArduPilot sends them. ``text_id``: the id of every chunk, short texts included (PX4
+        numbers each text, 0, 1, 2, ...)."""
         raw = text.encode("ascii", "replace")[:250]
-        if len(raw) <= 50:
+        if len(raw) <= 50 and text_id is None:
             return self.fields(mavlink2.MAVLink_statustext_message, severity, raw, 0, 0)
-        self._text_id = self._text_id % 0xFFFF + 1
-        chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
-        return b"".join(self.fields(mavlink2.MAVLink_statustext_message, severity, c, self._text_id, n)
+        if text_id is None:
+            self._text_id = self._text_id % 0xFFFF + 1
+            text_id = self._text_id
+        chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)] or [raw]
+        return b"".join(self.fields(mavlink2.MAVLink_statustext_message, severity, c, int(text_id) & 0xFFFF, n)
                         for n, c in enumerate(chunks))
 
     def sys_status(self, present: int, enabled: int, health: int, load_permille: int,
@@ -297,13 +323,18 @@ class Packer:
         return self.fields(mavlink2.MAVLink_system_time_message, unix_us, time_boot_ms)
 
     def home_position(self, origin: GeoOrigin, home_ned_m: np.ndarray, home_alt_amsl_m: float,
-                      time_us: int) -> bytes:
+                      time_us: int, local_ned_m: np.ndarray | None = None,
+                      yaw_rad: float | None = None) -> bytes:
+        """HOME_POSITION at ``home_ned_m`` from ``origin``; x, y, z are ``local_ned_m`` (default
+        the same point: ArduPilot reports them from its origin). ``yaw_rad`` None: q is NaN, as
+        ArduPilot 4.7 sends no home orientation (measured on SITL); PX4 sends its yaw."""
         lat, lon = ned_to_latlon_e7(origin, float(home_ned_m[0]), float(home_ned_m[1]))
+        xyz = home_ned_m if local_ned_m is None else local_ned_m
+        q = [math.nan] * 4 if yaw_rad is None else \
+            [math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)]
         return self.fields(mavlink2.MAVLink_home_position_message,
             lat, lon, _i(home_alt_amsl_m * 1000.0, -2**31, 2**31 - 1),
-            _f(home_ned_m[0]), _f(home_ned_m[1]), _f(home_ned_m[2]), [math.nan] * 4,
-            0.0, 0.0, 0.0, time_us)
-        # q is NaN: ArduPilot 4.7 sends no home orientation (measured on SITL).
+            _f(xyz[0]), _f(xyz[1]), _f(xyz[2]), q, 0.0, 0.0, 0.0, time_us)
 
     def gps_global_origin(self, origin: GeoOrigin, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN: the EKF origin (degE7, mm AMSL)."""

@@ -92,6 +92,14 @@ class DynamicsParams:
         yaw_slew_rad_s: yaw rate limit towards a yaw target.
         ground_z_m: NED z of the ground (0 = EKF origin height).
         gust_std_m_s2: std of a random disturbance acceleration per call (0 = off).
+        speed_deficit_m_s: a horizontal velocity setpoint settles this far below its command
+            (PX4 SIH: 5 m/s settles at 4.4-4.7, 3 at 2.5); 0 = none (ArduCopter).
+        speed_knee_m_s: below about this commanded speed the deficit shrinks in proportion
+            (deficit * v / hypot(v, knee)), so a slow command is not reversed.
+        alt_couple_s: altitude lost (m) per m/s of horizontal speed gained or lost in velocity
+            mode (PX4 SIH drifts 1.2-2.0 m in a 5 m/s step); 0 = none (ArduCopter).
+        speed_max_dn_m_s: descent ceiling when it differs from the climb's (PX4: MPC_Z_VEL_MAX_DN);
+            NaN = ``speed_max_z_m_s`` both ways (ArduCopter).
     """
 
     physics_rate_hz: float = 50.0
@@ -112,6 +120,10 @@ class DynamicsParams:
     yaw_slew_rad_s: float = math.radians(60.0)
     ground_z_m: float = 0.0
     gust_std_m_s2: float = 0.0
+    speed_deficit_m_s: float = 0.0
+    speed_knee_m_s: float = 1.0
+    alt_couple_s: float = 0.0
+    speed_max_dn_m_s: float = math.nan
 
     @classmethod
     def from_defaults(cls) -> "DynamicsParams":
@@ -144,6 +156,32 @@ class DynamicsParams:
                 changes[attr] = max(float(params[name]), lo)
         return dataclasses.replace(b, **changes)
 
+    @classmethod
+    def from_px4(cls, params: dict[str, float]) -> "DynamicsParams":
+        """The PX4 profile's model from PX4 parameter names (mock_autopilot.px4.params): fitted to
+        PX4 v1.15.2 SIH's measured step response (SIM_* knobs), limited by MPC_XY_VEL_MAX,
+        MPC_Z_VEL_MAX_UP/DN, MPC_XY_P, MPC_ACC_HOR (m/s^2) and MPC_YAWRAUTO_MAX (deg/s)."""
+        def get(name: str, default: float, lo: float = 0.0) -> float:
+            return max(float(params.get(name, default)), lo)
+        return dataclasses.replace(
+            PX4_BASE,
+            physics_rate_hz=get("SIM_PHYS_RATE", PX4_BASE.physics_rate_hz, 5.0),
+            delay_s=get("SIM_VEL_DELAY", PX4_BASE.delay_s),
+            tau_s=get("SIM_VEL_TAU", PX4_BASE.tau_s, 0.01),
+            jerk_max_m_s3=get("SIM_JERK", PX4_BASE.jerk_max_m_s3, 0.5),
+            accel_max_m_s2=get("SIM_ACCEL", PX4_BASE.accel_max_m_s2, 0.5),
+            speed_deficit_m_s=get("SIM_SPD_DEFICIT", PX4_BASE.speed_deficit_m_s),
+            speed_knee_m_s=get("SIM_SPD_KNEE", PX4_BASE.speed_knee_m_s, 0.01),
+            alt_couple_s=get("SIM_ALT_COUPLE", PX4_BASE.alt_couple_s),
+            gust_std_m_s2=get("SIM_GUST_STD", 0.0),
+            speed_max_h_m_s=min(get("MPC_XY_VEL_MAX", 12.0, 0.5),
+                                speed_ceiling_m_s(get("MPC_TILTMAX_AIR", 45.0))),
+            speed_max_z_m_s=get("MPC_Z_VEL_MAX_UP", 3.0, 0.1),
+            speed_max_dn_m_s=get("MPC_Z_VEL_MAX_DN", 1.5, 0.1),
+            pos_kp_1_s=get("MPC_XY_P", PX4_BASE.pos_kp_1_s, 0.05),
+            pos_accel_m_s2=get("MPC_ACC_HOR", PX4_BASE.pos_accel_m_s2, 0.1),
+            yaw_slew_rad_s=math.radians(get("MPC_YAWRAUTO_MAX", 45.0, 1.0)))
+
     @property
     def dt_s(self) -> float:
         """Physics substep (s)."""
@@ -160,8 +198,19 @@ class DynamicsParams:
                          self.accel_z_max_m_s2, self.jerk_z_max_m_s3, self.speed_max_h_m_s,
                          self.speed_max_z_m_s, self.pos_kp_1_s, self.pos_accel_m_s2,
                          self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s,
-                         self.pos_accel_z_m_s2],
+                         self.pos_accel_z_m_s2, self.speed_deficit_m_s, self.speed_knee_m_s,
+                         self.alt_couple_s, self.speed_max_dn_m_s],
                         dtype=np.float64)
+
+
+#: The PX4 profile's fitted model (PX4 v1.15.2 SIH quad; mock_autopilot.step_response.PX4_MEASURED);
+#: DynamicsParams.from_px4 puts the parameters' values on top.
+PX4_BASE = DynamicsParams(delay_s=0.18, tau_s=0.12, vel_kp_1_s=2.5, kv_1_s=2.6, accel_max_m_s2=4.4,
+                          jerk_max_m_s3=30.0, accel_z_max_m_s2=3.0, jerk_z_max_m_s3=8.0,
+                          speed_max_h_m_s=12.0, speed_max_z_m_s=3.0, speed_max_dn_m_s=1.5,
+                          pos_kp_1_s=0.95, pos_accel_m_s2=3.0, pos_accel_z_m_s2=0.5,
+                          yaw_slew_rad_s=math.radians(45.0), speed_deficit_m_s=0.5,
+                          speed_knee_m_s=1.0, alt_couple_s=0.3)
 
 
 @dataclass
@@ -284,6 +333,8 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
     kpv = p[12]
     pos_acc_z = p[13]
+    deficit, knee, couple = p[14], p[15], p[16]
+    vmax_dn = p[17] if math.isfinite(p[17]) else vmax_z
     n = pos.shape[0]
     k_len = buf.shape[1]
     alpha = dt / (tau + dt)
@@ -324,10 +375,18 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             if hh > vmax_h:
                 cmd[0] *= vmax_h / hh
                 cmd[1] *= vmax_h / hh
-            if cmd[2] > vmax_z:
-                cmd[2] = vmax_z
+            if cmd[2] > vmax_dn:
+                cmd[2] = vmax_dn
             elif cmd[2] < -vmax_z:
                 cmd[2] = -vmax_z
+            if deficit > 0.0 and not pos_mode and hh > 0.0:
+                # PX4 SIH's velocity setpoints settle below the command (a fitted imitation)
+                hh = math.sqrt(cmd[0] * cmd[0] + cmd[1] * cmd[1])
+                keep = 1.0 - deficit / math.sqrt(hh * hh + knee * knee)
+                if keep < 0.0:
+                    keep = 0.0
+                cmd[0] *= keep
+                cmd[1] *= keep
             # 3. dead time: write the newest command, read the one written K-1 steps ago
             h = head[i]
             buf[i, h, 0] = cmd[0]
@@ -378,6 +437,11 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 acc[i, k] += alpha * (a_cmd - acc[i, k])
                 vel[i, k] += (acc[i, k] + dist[i, k]) * dt
                 pos[i, k] += vel[i, k] * dt
+            if couple > 0.0 and not pos_mode:
+                # tilting to change speed costs thrust: a sink the vertical velocity loop then
+                # stops, about alt_couple_s m per m/s of horizontal speed change (PX4 SIH)
+                ah = math.sqrt(acc[i, 0] * acc[i, 0] + acc[i, 1] * acc[i, 1])
+                vel[i, 2] += kpv * couple * ah * dt
             # 6. ground contact: sitting unless commanded to climb
             if pos[i, 2] >= ground_z and d2 >= 0.0:
                 pos[i, 0] = p_n0

@@ -24,24 +24,20 @@ import os
 import selectors
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import boot as boot_profiles
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
-from mock_autopilot.channel import Channel
+from mock_autopilot.firmware import FirmwareError, Instance, resolve
 from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
-from mock_autopilot.signing import Signing, SigningKeyFileError
-from mock_autopilot.transport import ControlServer, Readiness, TcpServer, UdpOut, UdpOutSpec
+from mock_autopilot.px4.link import Px4Ports
+from mock_autopilot.transport import ControlServer, Readiness, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
 
 #: ArduPilot SITL's default home (CMAC, Canberra).
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
-#: SERIAL0, SERIAL1, SERIAL2 port offsets from 5760 + 10 * instance, as ArduPilot SITL.
-SERIAL_OFFSETS = (0, 2, 3)
 LOGIC_RATE_HZ = 10
 #: Fixed SYSTEM_TIME epoch in lockstep (2025-01-01T00:00:00Z), so runs are reproducible.
 LOCKSTEP_EPOCH_US = 1_735_689_600_000_000
@@ -51,11 +47,7 @@ class FleetError(RuntimeError):
     """Misuse of the fleet API (e.g. advance() on a real-time fleet)."""
 
 
-@dataclass
-class _Instance:
-    vehicle: Vehicle
-    servers: list[TcpServer]
-    udp: list[UdpOut]
+_Instance = Instance  # (the name the fleet used before the firmware profiles)
 
 
 class MockFleet:
@@ -72,25 +64,40 @@ class MockFleet:
                  params_file: str | None = None, outs: list[str] | tuple[str, ...] = (),
                  param_overrides: dict[str, float] | None = None, host: str = "127.0.0.1",
                  epoch_unix_us: int | None = None, start_ned_m=None,
-                 boot: "str | boot_profiles.BootProfile" = "fast") -> None:
-        """See the module doc. ``boot``: "fast" (short boot for sweeps, the default) or
-        "ardupilot" (ArduCopter SITL's measured boot: EKF origin at ~20 s, GUIDED armable at
-        ~42 s, the flight-mode switch read 0.2 s after "ArduPilot Ready"); mock_autopilot.boot."""
+                 boot: "str | boot_profiles.BootProfile | None" = None,
+                 firmware: "str | list[str] | tuple[str, ...]" = "ardupilot",
+                 px4_ports: Px4Ports | None = None) -> None:
+        """See the module doc.
+
+        ``firmware``: "ardupilot" (ArduCopter 4.7, the default), "px4" (PX4 v1.15.2 SIH: UDP
+        links, mock_autopilot.px4) or one name per instance for a mixed fleet. ``boot``: None
+        (each firmware's default: "fast" for ArduPilot, PX4's measured "px4" boot with its 35 s
+        health gate), "fast" (short boot for sweeps, both), "ardupilot" (ArduCopter SITL's
+        measured boot: EKF origin at ~20 s, GUIDED armable at ~42 s, the flight-mode switch read
+        0.2 s after "ArduPilot Ready"; mock_autopilot.boot) or "px4". ``px4_ports``: the PX4
+        links' ports (default as PX4 SITL: 14580+i -> 14540+i and 18570+i -> 14550;
+        ``base_port=0`` makes them ``Px4Ports.free()``)."""
         if n_instances < 1:
             raise FleetError("n_instances must be >= 1")
         if not (speedup > 0 and math.isfinite(speedup)):
             raise FleetError("speedup must be a finite number > 0")
         self.n = int(n_instances)
+        if px4_ports is None:
+            px4_ports = Px4Ports.free() if int(base_port) == 0 else Px4Ports()
+        self.px4_ports = px4_ports
         try:
-            self.boot = boot_profiles.profile(boot)
-        except ValueError as exc:
+            self.firmwares = resolve(firmware, self.n, boot, px4_ports)
+        except FirmwareError as exc:
             raise FleetError(str(exc)) from None
+        ap = [f for f in self.firmwares if f.name == "ardupilot"]
+        #: the ArduPilot boot profile (None in a PX4-only fleet)
+        self.boot = ap[0].boot if ap else None
         start = np.zeros((self.n, 3)) if start_ned_m is None else np.array(start_ned_m, dtype=float)
         if start.shape != (self.n, 3) or not np.all(np.isfinite(start)) or np.any(start[:, 2] > 0.0):
             raise FleetError("start_ned_m: finite (n, 3) metres from the origin, on or above the ground (z <= 0)")
         self.start_ned_m = start
         self.base_port = int(base_port)
-        last = self.base_port + 10 * (self.n - 1) + max(SERIAL_OFFSETS)
+        last = max(fw.last_port(self.base_port, i) for i, fw in enumerate(self.firmwares))
         if self.base_port < 0 or (self.base_port and last > 65535):
             raise FleetError(f"base port {self.base_port} with {self.n} instance(s) needs ports up to "
                              f"{last}; ports are 1..65535 (0 = any free port)")
@@ -121,9 +128,13 @@ class MockFleet:
         """Instance i's parameters: defaults < params file < overrides; sysid i+1 unless set.
 
         With ``params_file`` F, instance 0 loads and saves F and instance i > 0 uses F.i
-        (first run: F's values, without its SYSID_THISMAV).
+        (first run: F's values, without its sysid). Parameters are the instance's firmware's
+        (ArduCopter's or PX4's names); an override only its firmware knows applies to that
+        firmware's vehicles.
         """
-        values: dict[str, float] = {"SYSID_THISMAV": i + 1}
+        fw = self.firmwares[i]
+        sysid = fw.sysid_param
+        values: dict[str, float] = {sysid: i + 1}
         path = None
         foreign: list[str] = []
         if self.params_file:
@@ -133,16 +144,18 @@ class MockFleet:
             except ParamFileError as exc:
                 raise FleetError(str(exc)) from None
             if os.path.exists(path):
-                values.update(load_file(path))
-                foreign = foreign_lines(path)
+                values.update(load_file(path, fw.table))
+                foreign = foreign_lines(path, fw.table)
             elif i > 0 and os.path.exists(self.params_file):
-                shared = load_file(self.params_file)
-                shared.pop("SYSID_THISMAV", None)
+                shared = load_file(self.params_file, fw.table)
+                shared.pop(sysid, None)
                 values.update(shared)
         for name, value in self.param_overrides.items():
-            values[name] = float(value) + (i if name == "SYSID_THISMAV" else 0)
+            if name not in fw.table.by_name and any(name in f.table.by_name for f in self.firmwares):
+                continue  # another firmware's parameter in a mixed fleet
+            values[name] = float(value) + (i if name == sysid else 0)
         try:
-            store = ParamStore(values, path=path, defaults=self.boot.param_defaults)
+            store = ParamStore(values, path=path, defaults=fw.param_defaults, table=fw.table)
             store.foreign_lines = foreign
             return store
         except ParamError as exc:
@@ -153,7 +166,7 @@ class MockFleet:
     def _build(self) -> None:
         stores = [self._param_store(i) for i in range(self.n)]
         # Physics rate and dead time are fleet-wide (the ring buffer shape is shared).
-        base = dyn.DynamicsParams.from_arducopter(stores[0].as_dict())
+        base = self.firmwares[0].dynamics(stores[0])
         self.kin_params = base
         self.dt_us = int(round(1e6 / base.physics_rate_hz))
         self.state = dyn.initial_state(self.start_ned_m, params=base)
@@ -162,21 +175,10 @@ class MockFleet:
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
         self.target.motors_off = np.zeros(self.n, dtype=bool)
         for i, store in enumerate(stores):
-            sysid = int(store["SYSID_THISMAV"])
             try:
-                signing = Signing(f"{store.path}.key" if store.path else None)
-            except SigningKeyFileError as exc:
+                self.instances.append(self.firmwares[i].build(self, i, store))
+            except FirmwareError as exc:
                 raise FleetError(str(exc)) from None
-            names = [f"SERIAL{k}" for k in range(len(SERIAL_OFFSETS))]
-            names += [f"UDP{k}" for k in range(len(self.out_specs))]
-            channels = [Channel(name, sysid, link_index=k, signing=signing)
-                        for k, name in enumerate(names)]
-            for ch in channels:
-                # HEARTBEAT 1 Hz, unasked
-                ch.set_interval(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, 1_000_000, 0)
-            v = Vehicle(i, store, self.origin, channels, lambda: self.state, self.target,
-                        self.epoch_unix_us, boot=self.boot, signing=signing)
-            self.instances.append(_Instance(v, [], []))
         self.next_logic_us = 0
         self.phys_us = 0
         self._vehicles = [inst.vehicle for inst in self.instances]
@@ -203,12 +205,7 @@ class MockFleet:
         self._started = True
         try:
             for i, inst in enumerate(self.instances):
-                for k, off in enumerate(SERIAL_OFFSETS):
-                    port = 0 if self.base_port == 0 else self.base_port + 10 * i + off
-                    inst.servers.append(TcpServer(self.host, port, inst.vehicle.channels[k]))
-                for k, spec in enumerate(self.out_specs):
-                    inst.udp.append(UdpOut(spec, inst.vehicle.channels[len(SERIAL_OFFSETS) + k],
-                                           self.host))
+                inst.firmware.open(self, i, inst)
             if lockstep_port is not None:
                 self.control = ControlServer(self.host, lockstep_port)
         except Exception:
@@ -220,26 +217,13 @@ class MockFleet:
             self._thread.start()
 
     def endpoints(self) -> list[dict[str, object]]:
-        """Per instance: sysid and its endpoint strings."""
-        out = []
-        for i, inst in enumerate(self.instances):
-            d: dict[str, object] = {"instance": i, "sysid": inst.vehicle.sysid}
-            for k, srv in enumerate(inst.servers):
-                d[f"serial{k}"] = srv.endpoint
-                d[f"serial{k}_port"] = srv.port
-            d["udp"] = [u.endpoint for u in inst.udp]
-            out.append(d)
-        return out
+        """Per instance: sysid, firmware, its endpoint strings and ``url`` (what a client opens:
+        ``tcp:HOST:PORT`` for ArduPilot's SERIAL0, ``udpout:HOST:PORT`` for PX4's offboard link)."""
+        return [inst.firmware.endpoint(i, inst) for i, inst in enumerate(self.instances)]
 
     def describe(self) -> list[str]:
         """One human-readable line per instance."""
-        lines = []
-        for e in self.endpoints():
-            parts = [f"{e[f'serial{k}']} (SERIAL{k})" for k in range(len(SERIAL_OFFSETS))
-                     if f"serial{k}" in e]
-            parts += [f"{u} (out)" for u in e["udp"]]  # type: ignore[union-attr]
-            lines.append(f"instance {e['instance']} sysid {e['sysid']}: " + " ".join(parts))
-        return lines
+        return [inst.firmware.describe(e) for inst, e in zip(self.instances, self.endpoints())]
 
     # ---- I/O ---------------------------------------------------------------------------
 

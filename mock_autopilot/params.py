@@ -113,8 +113,21 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
 )
 
-SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
-INDEX_BY_NAME: dict[str, int] = {s.name: i for i, s in enumerate(SPECS)}
+class ParamTable:
+    """One firmware's parameter table: its specs in PARAM_VALUE index order, by name and index."""
+
+    def __init__(self, specs: tuple[ParamSpec, ...]) -> None:
+        self.specs = tuple(specs)
+        self.by_name: dict[str, ParamSpec] = {s.name: s for s in self.specs}
+        self.index_by_name: dict[str, int] = {s.name: i for i, s in enumerate(self.specs)}
+        if len(self.by_name) != len(self.specs):
+            raise ValueError("a parameter name appears twice")
+
+
+#: ArduCopter's table (the module-level SPECS, SPEC_BY_NAME and INDEX_BY_NAME are its parts).
+ARDUPILOT_TABLE = ParamTable(SPECS)
+SPEC_BY_NAME: dict[str, ParamSpec] = ARDUPILOT_TABLE.by_name
+INDEX_BY_NAME: dict[str, int] = ARDUPILOT_TABLE.index_by_name
 
 
 def coerce(spec: ParamSpec, value: float) -> float:
@@ -133,10 +146,12 @@ class ParamStore(dict):
     """
 
     def __init__(self, overrides: dict[str, float] | None = None, path: str | None = None,
-                 defaults: dict[str, float] | None = None):
+                 defaults: dict[str, float] | None = None, table: ParamTable = ARDUPILOT_TABLE):
         """``defaults`` replace the table's defaults (a boot profile's timings); ``overrides``
-        (file values, --set) go on top."""
-        super().__init__((s.name, float(s.default)) for s in SPECS)
+        (file values, --set) go on top. ``table``: the firmware's parameters (ArduCopter's by
+        default; mock_autopilot.px4.params for PX4)."""
+        self.table = table
+        super().__init__((s.name, float(s.default)) for s in table.specs)
         for name, value in (defaults or {}).items():
             self.set(name, value, save=False)
         self.path = path
@@ -153,21 +168,22 @@ class ParamStore(dict):
         raise TypeError("parameters change through ParamStore.set() (type coercion, saving)")
 
     def __len__(self) -> int:
-        return len(SPECS)
+        return len(self.table.specs)
 
     def as_dict(self) -> dict[str, float]:
         return dict(self)
 
     def by_index(self, index: int) -> tuple[ParamSpec, float]:
         """(spec, value) at ``index``; raises ParamError when out of range."""
-        if not 0 <= index < len(SPECS):
+        specs = self.table.specs
+        if not 0 <= index < len(specs):
             raise ParamError(index)
-        spec = SPECS[index]
+        spec = specs[index]
         return spec, dict.__getitem__(self, spec.name)
 
     def set(self, name: str, value: float, save: bool = True) -> float:
         """Set and return the stored value; ParamError for unknown names, ValueError for NaN/inf."""
-        spec = SPEC_BY_NAME.get(name)
+        spec = self.table.by_name.get(name)
         if spec is None:
             raise ParamError(name)
         if not math.isfinite(float(value)):
@@ -183,33 +199,35 @@ class ParamStore(dict):
         then the file's lines for parameters the mock does not know, so none is lost."""
         tmp = f"{path}.tmp"
         with open(tmp, "w", encoding="ascii") as fh:
-            for spec in SPECS:
+            for spec in self.table.specs:
                 fh.write(f"{spec.name} {self[spec.name]:.7g}\n")
             for line in self.foreign_lines:
                 fh.write(line + "\n")
         os.replace(tmp, path)
 
 
-def foreign_lines(path: str) -> list[str]:
-    """The parameter lines of ``path`` whose names are not mock parameters (stripped)."""
+def foreign_lines(path: str, table: ParamTable = ARDUPILOT_TABLE) -> list[str]:
+    """The parameter lines of ``path`` whose names are not in ``table`` (stripped)."""
+    known = table.by_name
     out = []
     with open(path, encoding="ascii", errors="replace") as fh:
         for line in fh:
             text = line.split("#", 1)[0].strip()
             name = text.replace(",", " ").split()[0] if text else ""
-            if name and name not in SPEC_BY_NAME:
+            if name and name not in known:
                 out.append(text)
     return out
 
 
-def load_file(path: str) -> dict[str, float]:
-    """Read a .parm file ("NAME VALUE" or "NAME,VALUE", # comments); unknown names kept out."""
+def load_file(path: str, table: ParamTable = ARDUPILOT_TABLE) -> dict[str, float]:
+    """Read a .parm file ("NAME VALUE" or "NAME,VALUE", # comments); names not in ``table`` kept out."""
+    known = table.by_name
     values: dict[str, float] = {}
     with open(path, encoding="ascii", errors="replace") as fh:
         for line in fh:
             line = line.split("#", 1)[0].strip().replace(",", " ")
             parts = line.split()
-            if len(parts) >= 2 and parts[0] in SPEC_BY_NAME:
+            if len(parts) >= 2 and parts[0] in known:
                 try:
                     values[parts[0]] = float(parts[1])
                 except ValueError:

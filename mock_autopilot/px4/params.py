@@ -1,0 +1,70 @@
+"""PX4's parameter table (names, v1.15 defaults, MAVLink types) for the parameters the PX4 profile
+reads, plus the mock's own SIM_* knobs (boot timeline and the fitted flight model).
+
+Defaults are PX4 v1.15.2's (``PARAM_DEFINE_*`` at upstream 4817c061) as SITL runs them: the
+posix ``rcS`` sets COM_RC_IN_MODE 1 and MAV_SYS_ID = instance + 1.
+"""
+
+from __future__ import annotations
+
+from mock_autopilot.params import INT32, REAL32, ParamSpec, ParamTable
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("MAV_SYS_ID", 1, INT32, "MAVLink system id (SITL: instance + 1)"),
+    ParamSpec("MAV_COMP_ID", 1, INT32),
+    ParamSpec("SYS_AUTOSTART", 10040, INT32, "airframe: SIH quadrotor X"),
+    ParamSpec("COM_RC_IN_MODE", 1, INT32, "SITL: 1 (MAVLink joystick only; none here, so no RC)"),
+    ParamSpec("COM_OF_LOSS_T", 1.0, REAL32, "s without setpoints before offboard is lost"),
+    ParamSpec("COM_OBL_RC_ACT", 0, INT32, "offboard loss: 0 Position, 1 Altitude, 2 Manual, 3 Return, "
+                                          "4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
+    ParamSpec("COM_DISARM_LAND", 2.0, REAL32, "s landed before the auto-disarm (<= 0 off)"),
+    ParamSpec("COM_DISARM_PRFLT", 10.0, REAL32, "s armed on the ground without a takeoff before disarm"),
+    ParamSpec("COM_SPOOLUP_TIME", 1.0, REAL32, "s of motor spool-up before a takeoff climbs"),
+    ParamSpec("COM_HOME_EN", 1, INT32, "set home automatically"),
+    ParamSpec("NAV_DLL_ACT", 0, INT32, "GCS connection loss action (0 disabled)"),
+    ParamSpec("NAV_RCL_ACT", 2, INT32, "RC loss action (ignored: no RC at arming)"),
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, "m above the ground of a takeoff without altitude"),
+    ParamSpec("MPC_TKO_SPEED", 1.5, REAL32, "m/s takeoff climb below MPC_LAND_ALT1"),
+    ParamSpec("MPC_TKO_RAMP_T", 3.0, REAL32, "s takeoff ramp (acceleration MPC_TKO_SPEED / this)"),
+    ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, "m/s final landing descent (and the failsafe descend)"),
+    ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, "m: above, land at MPC_Z_V_AUTO_DN"),
+    ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, "m: below, land at MPC_LAND_SPEED"),
+    ParamSpec("MPC_Z_V_AUTO_UP", 3.0, REAL32, "m/s"),
+    ParamSpec("MPC_Z_V_AUTO_DN", 1.5, REAL32, "m/s"),
+    ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, REAL32, "m/s"),
+    ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, REAL32, "m/s"),
+    ParamSpec("MPC_XY_VEL_MAX", 12.0, REAL32, "m/s horizontal speed limit"),
+    ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, "m/s in AUTO (RTL)"),
+    ParamSpec("MPC_ACC_HOR", 3.0, REAL32, "m/s^2 in AUTO"),
+    ParamSpec("MPC_TILTMAX_AIR", 45.0, REAL32, "deg tilt limit"),
+    ParamSpec("NAV_ACC_RAD", 10.0, REAL32, "m"),
+    ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, "m: a takeoff is done this close to its altitude"),
+    ParamSpec("LNDMC_TRIG_TIME", 1.0, REAL32, "s of landed conditions (three stages of a third each)"),
+    ParamSpec("RTL_RETURN_ALT", 60.0, REAL32, "m above home"),
+    ParamSpec("RTL_DESCEND_ALT", 30.0, REAL32, "m above home after the return"),
+    ParamSpec("RTL_LAND_DELAY", 0.0, REAL32, "s at RTL_DESCEND_ALT before landing (< 0: never)"),
+    ParamSpec("RTL_CONE_ANG", 45, INT32, "deg: near home the return climbs less (0 = always RTL_RETURN_ALT)"),
+    ParamSpec("BAT1_CAPACITY", 5000.0, REAL32, "mAh (SIH's simulated battery)"),
+    # The mock's own knobs (not PX4's): the boot timeline in s of vehicle time (defaults from
+    # the boot profile, mock_autopilot/px4/boot.py) ...
+    ParamSpec("SIM_MAV_TIME", 1.5, REAL32, "s until MAVLink starts (first HEARTBEAT)"),
+    ParamSpec("SIM_GPS_TIME", 6.0, REAL32, "s until the GPS has a 3D fix"),
+    ParamSpec("SIM_POS_TIME", 20.0, REAL32, "s until the EKF has a global position (home, origin)"),
+    ParamSpec("SIM_ARM_TIME", 35.0, REAL32, "s until the health checks pass (arming allowed)"),
+    # ... and the flight model, fitted to PX4 SIH (docs/MOCK_AUTOPILOT.md, "PX4 profile").
+    ParamSpec("SIM_PHYS_RATE", 50, INT32, "Hz physics substeps"),
+    ParamSpec("SIM_VEL_DELAY", 0.18, REAL32, "s command dead time"),
+    ParamSpec("SIM_VEL_TAU", 0.12, REAL32, "s attitude lag"),
+    ParamSpec("SIM_JERK", 30.0, REAL32, "m/s^3"),
+    ParamSpec("SIM_ACCEL", 4.4, REAL32, "m/s^2 horizontal acceleration of a velocity setpoint"),
+    ParamSpec("SIM_SPD_DEFICIT", 0.5, REAL32, "m/s a velocity setpoint settles below its command"),
+    ParamSpec("SIM_SPD_KNEE", 1.0, REAL32, "m/s: slower commands lose proportionally less"),
+    ParamSpec("SIM_ALT_COUPLE", 0.3, REAL32, "s: altitude lost per m/s of horizontal speed change"),
+    ParamSpec("SIM_GUST_STD", 0.0, REAL32, "m/s^2 disturbance (wind turbulence)"),
+    ParamSpec("SIM_GPS_NOISE", 0.0, REAL32, "m std of reported position"),
+    ParamSpec("SIM_VEL_NOISE", 0.0, REAL32, "m/s std of reported velocity"),
+    ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
+)
+
+TABLE = ParamTable(SPECS)
+SYSID_PARAM = "MAV_SYS_ID"

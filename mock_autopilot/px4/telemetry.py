@@ -1,0 +1,263 @@
+"""PX4's streams: the message builders of the PX4 profile, from the vehicle's dynamics row.
+
+Mixed into :class:`mock_autopilot.px4.vehicle.Px4Vehicle`; every builder is registered in this
+profile's :data:`mock_autopilot.px4.mavlink.OUTGOING` and packs through the shared codec. Content
+follows PX4 v1.15.2's ``src/modules/mavlink/streams/*.hpp``: positions in this vehicle's own EKF
+frame (origin where it booted, GPS_GLOBAL_ORIGIN), SYS_STATUS from the health report (PREARM in
+the health bits only), EXTENDED_SYS_STATE from the land detector, HOME_POSITION only when valid,
+GPS_GLOBAL_ORIGIN once when the origin is set and when asked for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mock_autopilot import codec
+from mock_autopilot import dynamics as dyn
+from mock_autopilot.channel import Channel
+from mock_autopilot.modes import LandedState
+from mock_autopilot.px4.mavlink import OUTGOING
+from mock_autopilot.px4.modes import NavState, base_mode, custom_mode
+from mock_autopilot.telemetry import _isa_pressure_pa, _isa_temp_c
+
+M = mavlink2
+#: AUTOPILOT_VERSION (Mavlink::send_autopilot_capabilities): MISSION_FLOAT|MISSION_INT|PARAM_FLOAT|
+#: COMMAND_INT|PARAM_ENCODE_BYTEWISE|FTP|SET_ATTITUDE_TARGET|SET_POSITION_TARGET_LOCAL_NED|
+#: FLIGHT_TERMINATION|MAVLINK2|MISSION_FENCE|MISSION_RALLY; version 1.15.2 (type byte: release).
+CAPABILITIES = 59647
+FLIGHT_SW_VERSION = 0x010F02FF
+# SYS_STATUS sensors SIH simulates (health_report: present flags).
+_S = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG | \
+    M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+_GPS, _AHRS, _PREARM = M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_AHRS, M.MAV_SYS_STATUS_PREARM_CHECK
+# ESTIMATOR_STATUS solution flags: attitude, vertical velocity and position before GPS; then all
+# of the horizontal ones too.
+_EKF_NO_GPS = 0x01 | 0x04 | 0x20 | 0x80
+_EKF_GPS = 0x01 | 0x02 | 0x04 | 0x08 | 0x10 | 0x20 | 0x100 | 0x200
+
+
+class Px4Telemetry:
+    """Message builders of the PX4 profile."""
+
+    def build(self, msg_id: int, p: codec.Packer, force: bool = False) -> bytes | None:
+        """Pack ``msg_id`` now; None when there is nothing to send. ``force``: a REQUEST_MESSAGE
+        (messages sent only on a change are sent anyway)."""
+        builder = OUTGOING.get(msg_id)
+        return None if builder is None else builder(self, p, force)
+
+    def send_due_streams(self, ch: Channel, now_us: int) -> None:
+        """Every stream message due on ``ch`` (nothing before the mavlink module starts)."""
+        due = ch.due(now_us)
+        if self.uptime_us < self.mavlink_start_us():
+            return
+        for msg_id in due:
+            data = self.build(msg_id, ch.packer)
+            if data is not None:
+                ch.send(data)
+
+    def _local(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(position in the EKF frame m, velocity m/s, yaw rad) of this vehicle."""
+        st, i = self._state(), self.index
+        pos, vel = self._noisy(st.position_ned_m[i] - self.ekf_origin_ned_m, st.velocity_ned_m_s[i])
+        return pos, vel, float(st.yaw_rad[i])
+
+    def _noisy(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sp, sv = self.params["SIM_GPS_NOISE"], self.params["SIM_VEL_NOISE"]
+        if sp <= 0.0 and sv <= 0.0:
+            return pos, vel
+        return (pos + self.rng.normal(0.0, max(sp, 0.0), 3), vel + self.rng.normal(0.0, max(sv, 0.0), 3))
+
+    def _attitude(self) -> tuple[float, float, float]:
+        st, i = self._state(), self.index
+        roll, pitch = dyn.attitude_rad(st, self.dyn_params)
+        return float(roll[i]), float(pitch[i]), float(st.yaw_rad[i])
+
+    @property
+    def home_alt_amsl_m(self) -> float:
+        return self.origin.alt_m - float(self.home_ned_m[2])
+
+    # ---- status ------------------------------------------------------------------------
+
+    @OUTGOING(M.MAVLINK_MSG_ID_HEARTBEAT)
+    def _b_heartbeat(self, p: codec.Packer, force: bool = False) -> bytes:
+        offboard_active = self.offboard.position or self.offboard.velocity or self.offboard.acceleration
+        return p.heartbeat(base_mode(self.nav_state, self.armed, offboard_active), custom_mode(self.nav_state),
+                           int(self.system_status()), M.MAV_AUTOPILOT_PX4)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_SYS_STATUS)
+    def _b_sys_status(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.sys_status(*self.sensor_bits(), 150, *self._battery())
+
+    def sensor_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS present / enabled / health as MavlinkStreamSysStatus fills them: GPS and the
+        estimator (AHRS) unhealthy while their checks fail; PREARM_CHECK only as a health bit,
+        set when the current mode can arm."""
+        h = self.health
+        present = _S | (_GPS if self.uptime_us >= self.boot_times().gps_s * 1e6 else 0) | _AHRS
+        health = _S
+        if h.checks_pass:
+            health |= _GPS | _AHRS
+        enabled = present | (~health & (_S | _GPS | _AHRS))
+        if self.can_arm():
+            health |= _PREARM
+        return present, enabled, health
+
+    def _battery(self) -> tuple[float, float, int]:
+        cap = max(self.params["BAT1_CAPACITY"], 1.0)
+        rem = int(max(0.0, 100.0 * (1.0 - self.consumed_mah / cap)))
+        return 16.8 - 1.6 * (self.consumed_mah / cap), (10.0 if self.armed else 0.5), rem
+
+    @OUTGOING(M.MAVLINK_MSG_ID_BATTERY_STATUS)
+    def _b_battery_status(self, p: codec.Packer, force: bool = False) -> bytes:
+        v, a, rem = self._battery()
+        return p.battery_status(v, a, self.consumed_mah, self.consumed_mah * 0.6, rem)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+    def _b_extended_sys_state(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.extended_sys_state(int(self.landed_state()))
+
+    def landed_state(self) -> LandedState:
+        """MAV_LANDED_STATE from the land detector and the AUTO setpoint type."""
+        if self.landed:
+            return LandedState.ON_GROUND
+        if self.nav_state == NavState.AUTO_TAKEOFF:
+            return LandedState.TAKEOFF
+        if self.nav_state == NavState.AUTO_LAND or (self.nav_state == NavState.AUTO_RTL and self.rtl_phase == "land"):
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ESTIMATOR_STATUS)
+    def _b_estimator_status(self, p: codec.Packer, force: bool = False) -> bytes:
+        gps = not self.health.global_position_invalid
+        return p.estimator_status(self.uptime_us, _EKF_GPS if gps else _EKF_NO_GPS,
+                                  0.4 if gps else 999.0, 0.6)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    def _b_autopilot_version(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.autopilot_version(self.sysid, CAPABILITIES, FLIGHT_SW_VERSION)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_SYSTEM_TIME)
+    def _b_system_time(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.system_time(self.epoch_unix_us + self.now_us, self.time_boot_ms)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_TIMESYNC)
+    def _b_timesync(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.timesync(0, self.uptime_us * 1000)   # a request: clients answer with tc1
+
+    # ---- position, home and origin -----------------------------------------------------
+
+    @OUTGOING(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+    def _b_local_position_ned(self, p: codec.Packer, force: bool = False) -> bytes:
+        pos, vel, _ = self._local()
+        return p.local_position_ned(self.time_boot_ms, pos, vel)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    def _b_global_position_int(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if self.health.global_position_invalid:
+            return None                  # vehicle_global_position is not published yet
+        st, i = self._state(), self.index
+        pos, vel = self._noisy(st.position_ned_m[i], st.velocity_ned_m_s[i])
+        return p.global_position_int(self.time_boot_ms, self.origin, pos, vel, self.home_alt_amsl_m,
+                                     float(st.yaw_rad[i]))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_GPS_RAW_INT)
+    def _b_gps_raw_int(self, p: codec.Packer, force: bool = False) -> bytes:
+        if self.uptime_us < self.boot_times().gps_s * 1e6:
+            return p.gps_raw_int_no_fix()
+        st, i = self._state(), self.index
+        pos, vel = self._noisy(st.position_ned_m[i], st.velocity_ned_m_s[i])
+        return p.gps_raw_int(self.uptime_us, 3, self.origin, float(pos[0]), float(pos[1]),
+                             self.origin.alt_m - float(pos[2]), math.hypot(vel[0], vel[1]),
+                             math.atan2(vel[1], vel[0]), 10)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_HOME_POSITION)
+    def _b_home_position(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if not self.home_set:
+            return None
+        return p.home_position(self.origin, self.home_ned_m, self.home_alt_amsl_m, self.home_us,
+                               local_ned_m=self.home_ned_m - self.ekf_origin_ned_m, yaw_rad=self.home_yaw_rad)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
+    def _b_gps_global_origin(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if self.health.global_position_invalid:
+            return None
+        if not force and p in self.origin_sent:
+            return None                  # sent again only when the origin changes
+        self.origin_sent.add(p)
+        return p.gps_global_origin(self.ekf_origin, self.origin_us)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ALTITUDE)
+    def _b_altitude(self, p: codec.Packer, force: bool = False) -> bytes:
+        z = float(self._state().position_ned_m[self.index, 2])
+        return p.altitude(self.uptime_us, self.origin.alt_m - z, -(z - float(self.ekf_origin_ned_m[2])),
+                          -(z - float(self.home_ned_m[2])))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
+    def _b_position_target_local_ned(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if not self.armed:
+            return None                  # the position controller is not running
+        i, tg = self.index, self.target
+        pos = tg.position_ned_m[i] - self.ekf_origin_ned_m
+        mask = 0 if not np.isnan(pos).any() else codec.POS_IGNORE
+        return p.position_target_local_ned(self.time_boot_ms, mask, np.nan_to_num(pos, nan=0.0),
+                                           tg.velocity_ned_m_s[i], float(np.nan_to_num(tg.yaw_rad[i])),
+                                           float(tg.yaw_rate_rad_s[i]))
+
+    # ---- attitude, sensors, outputs ----------------------------------------------------
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE)
+    def _b_attitude(self, p: codec.Packer, force: bool = False) -> bytes:
+        roll, pitch, yaw = self._attitude()
+        return p.attitude(self.time_boot_ms, roll, pitch, yaw, self._yaw_rate())
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
+    def _b_attitude_quaternion(self, p: codec.Packer, force: bool = False) -> bytes:
+        roll, pitch, yaw = self._attitude()
+        cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+        q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+             cr * cp * sy - sr * sp * cy)
+        return p.attitude_quaternion(self.time_boot_ms, q, self._yaw_rate())
+
+    def _yaw_rate(self) -> float:
+        r = float(self.target.yaw_rate_rad_s[self.index])
+        return r if math.isnan(self.target.yaw_rad[self.index]) and math.isfinite(r) else 0.0
+
+    @OUTGOING(M.MAVLINK_MSG_ID_VFR_HUD)
+    def _b_vfr_hud(self, p: codec.Packer, force: bool = False) -> bytes:
+        st, i = self._state(), self.index
+        vel = st.velocity_ned_m_s[i]
+        thr = 0 if not self.armed else (8 if self.landed else 55)
+        return p.vfr_hud(math.hypot(vel[0], vel[1]), float(st.yaw_rad[i]), thr,
+                         self.origin.alt_m - float(st.position_ned_m[i, 2]), -float(vel[2]))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_HIGHRES_IMU)
+    def _b_highres_imu(self, p: codec.Packer, force: bool = False) -> bytes:
+        st, i = self._state(), self.index
+        roll, pitch, yaw = self._attitude()
+        f = np.asarray(st.accel_ned_m_s2[i]) - np.array([0.0, 0.0, dyn.GRAVITY_M_S2])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        fb = (cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1], f[2])   # level-frame approximation
+        h = self.origin.alt_m - float(st.position_ned_m[i, 2])
+        return p.pack(M.MAVLink_highres_imu_message(
+            self.uptime_us, *[codec._f(x) for x in fb], 0.0, 0.0, codec._f(self._yaw_rate()),
+            0.21, 0.0, 0.43, codec._f(_isa_pressure_pa(h) / 100.0), 0.0, codec._f(h),
+            codec._f(_isa_temp_c(h)), 0x1FFF, 0))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_SCALED_PRESSURE)
+    def _b_scaled_pressure(self, p: codec.Packer, force: bool = False) -> bytes:
+        h = self.origin.alt_m - float(self._state().position_ned_m[self.index, 2])
+        return p.scaled_pressure(self.time_boot_ms, _isa_pressure_pa(h), _isa_temp_c(h))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
+    def _b_servo_output_raw(self, p: codec.Packer, force: bool = False) -> bytes:
+        pwm = 900 if not self.armed else (1100 if self.landed else 1500)
+        return p.servo_output_raw(self.uptime_us, [pwm] * 4 + [0] * 12)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_VIBRATION)
+    def _b_vibration(self, p: codec.Packer, force: bool = False) -> bytes:
+        level = 0.02 if self.armed and not self.landed else 0.003
+        return p.vibration(self.uptime_us, (level, level, 1.5 * level))
