@@ -102,6 +102,12 @@ def default_streams(ch: Channel, rates_hz: dict[int, float], now_us: int) -> Non
         ch.set_interval(mid, int(round(1e6 / hz)), now_us)
 
 
+def _own(fn):
+    """Marks a command the mavlink module answers itself (on the link it came on)."""
+    fn.mavlink_own = True
+    return fn
+
+
 class Px4Mavlink:
     """Message and command handling of the PX4 profile."""
 
@@ -183,7 +189,8 @@ class Px4Mavlink:
         if handler is not None:
             post: list[Callable[[], None]] = []
             result = handler(self, p, ch, post)
-            self._ack(command, result, src, ch if getattr(handler, "mavlink_own", False) else None)
+            if result is not None:      # (None: Commander answers nothing)
+                self._ack(command, result, src, ch if getattr(handler, "mavlink_own", False) else None)
             for fn in post:
                 fn()
         elif command not in _IGNORED_COMMANDS:
@@ -199,10 +206,6 @@ class Px4Mavlink:
             return MavResult.DENIED
         ch.send(data)
         return MavResult.ACCEPTED
-
-    def _own(fn):  # noqa: N805 - a decorator marking mavlink's own commands
-        fn.mavlink_own = True
-        return fn
 
     @COMMANDS(M.MAV_CMD_REQUEST_MESSAGE)
     @_own
@@ -245,23 +248,23 @@ class Px4Mavlink:
     @_own
     def _cmd_get_interval(self, p, ch, post) -> MavResult:
         mid = int(round(p[0])) & 0xFFFF if math.isfinite(p[0]) else 0
-        post.insert(0, lambda: None)
         ch.send(ch.packer.message_interval(mid, ch.intervals_us.get(mid, 0)))
         return MavResult.ACCEPTED
 
     # ---- Commander's commands (ACK on every link that has seen the sender) ----
 
     @COMMANDS(M.MAV_CMD_COMPONENT_ARM_DISARM)
-    def _cmd_arm(self, p, ch, post) -> MavResult:
-        action = round(p[0]) if math.isfinite(p[0]) and abs(p[0]) < 128 else None
-        forced = math.isfinite(p[1]) and round(p[1]) == 21196
+    def _cmd_arm(self, p, ch, post) -> MavResult | None:
+        """static_cast<int8_t>(lroundf(param1)): 1 arms, 0 disarms (NaN and huge values come out
+        as 0 on x86); anything else "Unsupported ARM_DISARM param" and no COMMAND_ACK at all."""
+        action = _int8_lround(p[0])
+        forced = math.isfinite(p[1]) and math.floor(p[1] + 0.5) == 21196   # lroundf(param2) == 21196
         if action == 1:
             return self.arm()
         if action == 0:
             return self.disarm(forced=forced)
-        shown = p[0] if math.isfinite(p[0]) else float("nan")
-        self.text(2, f"Unsupported ARM_DISARM param: {shown:.3f}\t")
-        return MavResult.UNSUPPORTED
+        self.text(2, f"Unsupported ARM_DISARM param: {p[0]:.3f}\t")
+        return None
 
     @COMMANDS(M.MAV_CMD_DO_SET_MODE)
     def _cmd_set_mode(self, p, ch, post) -> MavResult:
@@ -465,6 +468,15 @@ class Px4Mavlink:
         self.params_changed()
         spec = table.by_name[name]
         ch.send(ch.packer.param_value(name, stored, spec.ptype, len(self.params), table.index_by_name[name]))
+
+
+def _int8_lround(x: float) -> int:
+    """``static_cast<int8_t>(lroundf(x))`` on x86-64: NaN and values beyond a long give LONG_MIN,
+    whose low byte is 0; others wrap to int8."""
+    if not math.isfinite(x) or abs(x) >= 2.0**63:
+        return 0
+    n = int(math.floor(abs(x) + 0.5)) * (1 if x >= 0 else -1) & 0xFF
+    return n - 256 if n >= 128 else n
 
 
 def _param_name(raw) -> str:

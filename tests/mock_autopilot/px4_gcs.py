@@ -39,6 +39,7 @@ class Px4Gcs:
         self.heartbeats = gcs_heartbeat
         self._hb_due = 0.0
         self.streaming: tuple[float, float, float] | None = None   # velocity setpoints each step
+        self.last_setpoint_s = float("nan")     # simulated time the last streamed setpoint went
 
     def send(self, msg) -> None:
         self.sock.sendto(msg.pack(self.mav), self.addr)
@@ -63,6 +64,7 @@ class Px4Gcs:
                 self._hb_due = self.fleet.sim_time_s + 1.0
             if self.streaming is not None:
                 self.velocity(*self.streaming)
+                self.last_setpoint_s = self.fleet.sim_time_s
             self.fleet.advance(dt)
             got += self.pump()
         return got
@@ -75,6 +77,9 @@ class Px4Gcs:
         got = self.step(0.2, dt=0.02)
         acks = [x for x in got if x.get_type() == "COMMAND_ACK" and x.command == command]
         return acks[0] if acks else None
+
+    def acks_for(self, command: int) -> list:
+        return [x for x in self.msgs if x.get_type() == "COMMAND_ACK" and x.command == command]
 
     def set_mode(self, main: int, sub: int = 0):
         return self.command(176, 1, main, sub)
@@ -94,7 +99,18 @@ class Px4Gcs:
         return (hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF
 
     def texts(self) -> list[str]:
-        return [x.text for x in self.msgs if x.get_type() == "STATUSTEXT"]
+        """STATUSTEXT strings, chunks of one text (same id, chunk_seq > 0) joined."""
+        out: list[str] = []
+        last_id = None
+        for x in self.msgs:
+            if x.get_type() != "STATUSTEXT":
+                continue
+            if x.chunk_seq > 0 and x.id == last_id:
+                out[-1] += x.text
+            else:
+                out.append(x.text)
+            last_id = x.id
+        return out
 
     def altitude(self) -> float:
         return -self.last("LOCAL_POSITION_NED").z
@@ -114,12 +130,16 @@ class Px4Gcs:
         self.wait_armable()
         assert self.command(400, 1).result == 0
         amsl = math.nan if math.isnan(alt_m) else self.last("HOME_POSITION").altitude * 1e-3 + alt_m
+        n = len(self.msgs)
         assert self.command(22, 0, 0, 0, math.nan, math.nan, math.nan, amsl).result == 0
-        for _ in range(200):
+        seen: list[tuple[int, int]] = []
+        for _ in range(300):
             self.step(0.1)
-            if self.mode() == (4, 3):
+            seen = [((x.custom_mode >> 16) & 0xFF, (x.custom_mode >> 24) & 0xFF) for x in self.msgs[n:]
+                    if x.get_type() == "HEARTBEAT"]
+            if (4, 2) in seen and seen[-1] == (4, 3):
                 break
-        assert self.mode() == (4, 3)
+        assert (4, 2) in seen and seen[-1] == (4, 3), seen
 
     def close(self) -> None:
         self.sock.close()
