@@ -65,7 +65,13 @@ class Probe:
         self.hb: list[tuple[float, int, int, int]] = []   # (vt, custom_mode, base_mode, system_status)
         self.acks: list = []
         self.stream: tuple[float, float, float] | None = None
-        self._next_hb = self._next_sp = 0.0
+        self._next_hb = self._next_sp = self._next_trace = 0.0
+        #: (vt, x, y, z, vx, vy, vz, GLOBAL_POSITION_INT relative_alt, main mode) at 10 Hz
+        self.trace: list[tuple] = []
+        self.sys_status: list[tuple] = []         # (vt, present, health) at each change
+        self.first_seen: dict[str, float] = {}
+        self.gps_fix: list[tuple] = []
+        self.ekf: list[tuple] = []
 
     # ---- wire ----
     def send(self, msg) -> None:
@@ -88,6 +94,23 @@ class Probe:
                 self.last[t] = x
                 if hasattr(x, "time_boot_ms") and t in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
                     self.vt = max(self.vt, x.time_boot_ms / 1000.0)
+                if t == "LOCAL_POSITION_NED" and self.vt >= self._next_trace:
+                    g = self.last.get("GLOBAL_POSITION_INT")
+                    self.trace.append((round(self.vt, 2), round(x.x, 3), round(x.y, 3), round(x.z, 3),
+                                       round(x.vx, 3), round(x.vy, 3), round(x.vz, 3),
+                                       None if g is None else g.relative_alt / 1000.0, self.mode()[0]))
+                    self._next_trace = self.vt + 0.1
+                if t == "SYS_STATUS":
+                    bits = (x.onboard_control_sensors_present, x.onboard_control_sensors_health)
+                    if not self.sys_status or self.sys_status[-1][1:] != bits:
+                        self.sys_status.append((round(self.vt, 1), *bits))
+                if t in ("HOME_POSITION", "GLOBAL_POSITION_INT", "GPS_GLOBAL_ORIGIN", "ATTITUDE") \
+                        and t not in self.first_seen:
+                    self.first_seen[t] = round(self.vt, 1)
+                if t == "GPS_RAW_INT" and (not self.gps_fix or self.gps_fix[-1][1] != x.fix_type):
+                    self.gps_fix.append((round(self.vt, 1), x.fix_type))
+                if t == "ESTIMATOR_STATUS" and (not self.ekf or self.ekf[-1][1] != x.flags):
+                    self.ekf.append((round(self.vt, 1), x.flags))
                 if t == "HEARTBEAT" and x.autopilot != m.MAV_AUTOPILOT_INVALID:
                     self.sysid = x.get_srcSystem()
                     self.hb.append((self.vt, x.custom_mode, x.base_mode, x.system_status))
@@ -209,6 +232,7 @@ def fly(pr: Probe) -> dict[str, object]:
     pr.command(m.MAV_CMD_DO_SET_MODE, 1, AUTO, LOITER)
     pr.wait(0.5)
     R["ARM in AUTO.LOITER"] = pr.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    z_rest = -pr.alt()
     t_cmd = pr.vt
     R["NAV_TAKEOFF (NaN alt) ack"] = pr.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
     t_loiter = pr.until(lambda: pr.mode() == (AUTO, LOITER) and pr.alt() > 0.5, 30.0)
@@ -216,7 +240,14 @@ def fly(pr: Probe) -> dict[str, object]:
     pr.wait(4.0)
     R["takeoff: to AUTO.LOITER / to 95% of 2.5 m (s)"] = \
         f"{(t_loiter or math.nan) - t_cmd:.1f} / {(t_climb or math.nan) - t_cmd:.1f}"
-    R["takeoff: altitude 4 s later (m)"] = round(pr.alt(), 2)
+    R["takeoff: altitude 4 s later (m above rest; GLOBAL relative)"] = \
+        f"{pr.alt() + z_rest:.2f}; {pr.last['GLOBAL_POSITION_INT'].relative_alt / 1000.0:.2f}"
+    pr.counts.clear()
+    t0 = pr.vt
+    pr.wait(3.0)
+    span = max(pr.vt - t0, 1e-3)
+    R["streams in the air (Hz)"] = ", ".join(f"{k} {v / span:.0f}" for k, v in sorted(pr.counts.items())
+                                             if k not in ("COMMAND_ACK", "STATUSTEXT"))
     R["OFFBOARD in air w/o setpoints: ack, main.sub"] = f"{pr.command(m.MAV_CMD_DO_SET_MODE, 1, OFFBOARD)}, " \
                                                         "%d.%d" % main_sub(pr.hb_now()[0])
     pr.stream = (0.0, 0.0, 0.0)
@@ -229,10 +260,10 @@ def fly(pr: Probe) -> dict[str, object]:
     pr.stream = (0.0, 0.0, 0.0)
     pr.wait(3.0)
     R["offboard climb 1.5 m/s for 5 s: altitude (m)"] = round(pr.alt(), 2)
-    R.update(step(pr, 5.0, 10.0, "0 -> 5 m/s"))
+    R.update(step(pr, 5.0, 15.0, "0 -> 5 m/s"))
     pr.stream = (0.0, 0.0, 0.0)
     pr.wait(5.0)
-    R.update(step(pr, 3.0, 8.0, "0 -> 3 m/s"))
+    R.update(step(pr, 3.0, 15.0, "0 -> 3 m/s"))
     pr.stream = (0.0, 0.0, 0.0)
     pr.wait(5.0)
     # offboard loss
@@ -266,12 +297,17 @@ def fly(pr: Probe) -> dict[str, object]:
     pr.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     home = pr.last.get("HOME_POSITION")
     amsl = (home.altitude / 1000.0 if home else float("nan")) + 5.0
+    gp = pr.last["GLOBAL_POSITION_INT"]
+    R["before 2nd takeoff: home AMSL, GLOBAL alt AMSL, relative, LOCAL z"] = \
+        f"{amsl - 5.0:.2f}, {gp.alt / 1000.0:.2f}, {gp.relative_alt / 1000.0:.2f}, {-pr.alt():.2f}"
+    z_rest = -pr.alt()
     t_cmd = pr.vt
     R["NAV_TAKEOFF 5 m ack"] = pr.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, amsl)
     t5 = pr.until(lambda: pr.alt() >= 0.95 * 5.0, 40.0)
     R["takeoff 5 m: to 95% (s)"] = None if t5 is None else round(t5 - t_cmd, 1)
     pr.wait(5.0)
-    R["takeoff 5 m: altitude (m)"] = round(pr.alt(), 2)
+    R["takeoff 5 m: altitude (m above rest; GLOBAL relative)"] = \
+        f"{pr.alt() + z_rest:.2f}; {pr.last['GLOBAL_POSITION_INT'].relative_alt / 1000.0:.2f}"
     t_land = pr.vt
     R["NAV_LAND ack"] = pr.command(m.MAV_CMD_NAV_LAND)
     a1, t1 = pr.alt(), pr.vt
@@ -297,6 +333,14 @@ def fly(pr: Probe) -> dict[str, object]:
     R["NaN setpoint: STATUSTEXT"] = "; ".join(t for _, t in pr.texts[n:]) or "-"
     R["still answering (HEARTBEAT)"] = pr.hb_now(1.5) is not None
     R["STATUSTEXTs seen"] = len(pr.texts)
+    R["boot: first ATTITUDE / GLOBAL_POSITION_INT / HOME / ORIGIN (s)"] = \
+        " / ".join(str(pr.first_seen.get(k, "-")) for k in ("ATTITUDE", "GLOBAL_POSITION_INT", "HOME_POSITION",
+                                                             "GPS_GLOBAL_ORIGIN"))
+    R["boot: GPS fix_type changes (s, fix)"] = str(pr.gps_fix[:6])
+    R["boot: ESTIMATOR_STATUS flags changes (s, flags)"] = str([(t, hex(f)) for t, f in pr.ekf[:6]])
+    R["boot: SYS_STATUS changes (s, present, health)"] = str([(t, hex(a), hex(b)) for t, a, b in pr.sys_status[:8]])
+    R["_trace"] = pr.trace
+    R["_texts"] = pr.texts
     return R
 
 
@@ -312,10 +356,15 @@ def step(pr: Probe, v: float, seconds: float, name: str) -> dict[str, object]:
         lp = pr.last["LOCAL_POSITION_NED"]
         trace.append((pr.vt - t0, lp.vx, -lp.z))
     t63 = next((t for t, vx, _ in trace if vx >= 0.632 * v), math.nan)
-    late = [vx for t, vx, _ in trace if t >= seconds - 2.0]
+    t90 = next((t for t, vx, _ in trace if vx >= 0.9 * v), math.nan)
+
+    def at(ts: float) -> str:
+        vals = [vx for t, vx, _ in trace if ts - 0.5 <= t <= ts + 0.5]
+        return f"{sum(vals) / len(vals):.2f}" if vals else "-"
     drift = max((abs(a - z0) for _, _, a in trace), default=math.nan)
-    return {f"{name}: t63 (s)": round(t63, 2), f"{name}: settled (m/s)": round(sum(late) / max(len(late), 1), 2),
-            f"{name}: max altitude change (m)": round(drift, 2)}
+    return {f"{name}: t63 / t90 (s)": f"{t63:.2f} / {t90:.2f}",
+            f"{name}: speed at 3, 6, 10, {seconds - 0.5:g} s (m/s)": ", ".join(at(x) for x in (3, 6, 10, seconds - 0.5)),
+            f"{name}: max altitude change (m)": round(drift, 2), f"_{name} t0": round(t0, 2)}
 
 
 def run_px4(binary: str, instance: int, speed: float, log) -> dict[str, object]:
@@ -378,7 +427,7 @@ def main() -> int:
     if args.only != "px4":
         results["mock (px4 profile)"] = run_mock(args.instance, args.speed, log)
     names = list(results)
-    keys = list(dict.fromkeys(k for r in results.values() for k in r))
+    keys = [k for k in dict.fromkeys(k for r in results.values() for k in r) if not k.startswith("_")]
     print("| probe | " + " | ".join(names) + " |")
     print("|---|" + "---|" * len(names))
     for k in keys:

@@ -5,7 +5,8 @@
 * :mod:`mock_autopilot.px4.commander` (``Commander``): health, arming, intended mode, failsafes,
   land detector, auto-disarm;
 * :mod:`mock_autopilot.px4.navigator` (``Navigator``): what each nav state flies;
-* :mod:`mock_autopilot.px4.mavlink` (``Px4Mavlink``): received messages, commands, intervals;
+* :mod:`mock_autopilot.px4.mavlink` (``Px4Mavlink``): received messages, streams, who hears what;
+* :mod:`mock_autopilot.px4.commands` (``Px4Commands``): commands and their results;
 * :mod:`mock_autopilot.px4.telemetry` (``Px4Telemetry``): message builders.
 
 It shares with the ArduPilot profile the transport, the channels, the codec, the dispatch
@@ -25,13 +26,14 @@ from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamStore
 from mock_autopilot.px4.boot import Px4BootProfile
 from mock_autopilot.px4.commander import Commander, Px4Health
+from mock_autopilot.px4.commands import Px4Commands
 from mock_autopilot.px4.mavlink import Px4Mavlink
 from mock_autopilot.px4.modes import NavState
 from mock_autopilot.px4.navigator import Navigator, Offboard
 from mock_autopilot.px4.telemetry import Px4Telemetry
 
 
-class Px4Vehicle(Px4Mavlink, Px4Telemetry, Commander, Navigator):
+class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
     """The PX4 autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
     firmware = "px4"

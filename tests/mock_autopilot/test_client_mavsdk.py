@@ -132,3 +132,58 @@ def test_mavsdk_mission_upload_download_and_flight():
     far = max(abs(r["lat"] * 1e7 - lat0) for r in fly)
     assert far > 1500                                   # it went to the waypoint
     assert not fly[-1]["armed"] and abs(final_pos[:2]).max() < 1.0 and current == 0
+
+
+@needs_mavsdk
+def test_mavsdk_flies_the_px4_profile_as_it_flies_px4():
+    """MAVSDK listening where PX4 sends (udpin), as PX4 users connect: health, arm, takeoff,
+    Offboard velocity, Hold, land and disarm against MockFleet(firmware="px4"), with no warning."""
+    import socket
+
+    from mock_autopilot.px4.link import Px4Ports
+    from mock_autopilot.px4.modes import NavState
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()                        # MAVSDK binds it next (a race only with another binder)
+    speedup = 2.0
+    fleet = MockFleet(1, speedup=speedup, firmware="px4", boot="fast",
+                      px4_ports=Px4Ports(0, port, 0, None, gcs=False))
+    fleet.start()
+    v = fleet.vehicles[0]
+    states: list[int] = []
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, str(FLIGHT.with_name("mavsdk_px4_flight.py")), f"udpin://127.0.0.1:{port}", str(speedup)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < end:
+            if not states or states[-1] != int(v.nav_state):
+                states.append(int(v.nav_state))
+            time.sleep(0.02)
+        if proc.poll() is None:
+            proc.kill()
+        out, err = proc.communicate(timeout=10)
+        final_pos = fleet.state.position_ned_m[0].copy()
+        armed, errors = v.armed, v.handler_errors
+    finally:
+        fleet.close()
+    records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    steps = {r["step"]: r for r in records if "step" in r}
+    logs = [(r["log"], r["msg"]) for r in records if "log" in r]
+    assert proc.returncode == 0, (steps, logs, err[-3000:])
+    assert steps["system"]["autopilot"] == "PX4" and steps["system"]["sysid"] == 1
+    assert all(steps["health"]["health"].values())
+    assert steps["takeoff_altitude"]["alt"] == pytest.approx(3.0)    # MIS_TAKEOFF_ALT, set by parameter
+    assert steps["airborne"]["in_air"] is True and steps["airborne"]["mode"] == "HOLD"
+    assert steps["offboard"]["mode"] == "OFFBOARD"
+    fl = steps["flew"]
+    assert 1.3 <= fl["vn"] <= 1.8 and abs(fl["ve"]) < 0.1        # PX4 settles below the command (2 m/s)
+    assert steps["offboard_stopped"]["mode"] == "HOLD" and steps["landing"]["mode"] == "LAND"
+    assert steps["disarmed"]["in_air"] is False
+    assert {int(NavState.AUTO_TAKEOFF), int(NavState.AUTO_LOITER), int(NavState.OFFBOARD),
+            int(NavState.AUTO_LAND)} <= set(states)
+    assert final_pos[0] > 3.0 and final_pos[2] == 0.0 and not armed and errors == 0
+    assert [(lv, msg) for lv, msg in logs if lv in ("WARN", "ERROR")] == []
+    assert [msg for _, msg in logs if SUSPECT.search(msg)] == []
+    assert "Error in" not in out + err and "Traceback" not in err, err[-3000:]
