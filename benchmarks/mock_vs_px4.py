@@ -72,6 +72,7 @@ class Probe:
         self.first_seen: dict[str, float] = {}
         self.gps_fix: list[tuple] = []
         self.ekf: list[tuple] = []
+        self.landed_states: list[tuple] = []
 
     # ---- wire ----
     def send(self, msg) -> None:
@@ -107,6 +108,9 @@ class Probe:
                 if t in ("HOME_POSITION", "GLOBAL_POSITION_INT", "GPS_GLOBAL_ORIGIN", "ATTITUDE") \
                         and t not in self.first_seen:
                     self.first_seen[t] = round(self.vt, 1)
+                if t == "EXTENDED_SYS_STATE" and (not self.landed_states
+                                                  or self.landed_states[-1][1] != x.landed_state):
+                    self.landed_states.append((round(self.vt, 2), x.landed_state))
                 if t == "GPS_RAW_INT" and (not self.gps_fix or self.gps_fix[-1][1] != x.fix_type):
                     self.gps_fix.append((round(self.vt, 1), x.fix_type))
                 if t == "ESTIMATOR_STATUS" and (not self.ekf or self.ekf[-1][1] != x.flags):
@@ -341,6 +345,8 @@ def fly(pr: Probe) -> dict[str, object]:
     R["boot: SYS_STATUS changes (s, present, health)"] = str([(t, hex(a), hex(b)) for t, a, b in pr.sys_status[:8]])
     R["_trace"] = pr.trace
     R["_texts"] = pr.texts
+    R["_heartbeats"] = [(round(t, 2), "%d.%d" % main_sub(cm), bm, ss) for t, cm, bm, ss in pr.hb]
+    R["_extended_sys_state"] = pr.landed_states
     return R
 
 

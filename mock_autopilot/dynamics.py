@@ -92,12 +92,15 @@ class DynamicsParams:
         yaw_slew_rad_s: yaw rate limit towards a yaw target.
         ground_z_m: NED z of the ground (0 = EKF origin height).
         gust_std_m_s2: std of a random disturbance acceleration per call (0 = off).
-        speed_deficit_m_s: a horizontal velocity setpoint settles this far below its command
-            (PX4 SIH: 5 m/s settles at 4.4-4.7, 3 at 2.5); 0 = none (ArduCopter).
-        speed_knee_m_s: below about this commanded speed the deficit shrinks in proportion
-            (deficit * v / hypot(v, knee)), so a slow command is not reversed.
-        alt_couple_s: altitude lost (m) per m/s of horizontal speed gained or lost in velocity
-            mode (PX4 SIH drifts 1.2-2.0 m in a 5 m/s step); 0 = none (ArduCopter).
+        drag_per_m: quadratic horizontal drag (1/m: deceleration drag * v * |v|) that the velocity
+            loop does not feed forward, so a velocity setpoint first settles below its command
+            and the integral term then closes the gap slowly (PX4 SIH: 5 m/s reaches 3.9 in 3 s,
+            4.5 in 10 s); 0 = none (ArduCopter).
+        vel_ki_1_s2: velocity loop integral gain (m/s^2 per m of accumulated velocity error,
+            like MPC_XY_VEL_I_ACC); 0 = none (ArduCopter).
+        int_max_m_s2: limit of the integral term's acceleration (m/s^2).
+        alt_couple_s: altitude change (m, up) per m/s of horizontal speed gained or lost in
+            velocity mode (PX4 SIH's altitude wanders 0.7-2.0 m in a velocity step); 0 = none.
         speed_max_dn_m_s: descent ceiling when it differs from the climb's (PX4: MPC_Z_VEL_MAX_DN);
             NaN = ``speed_max_z_m_s`` both ways (ArduCopter).
     """
@@ -120,8 +123,9 @@ class DynamicsParams:
     yaw_slew_rad_s: float = math.radians(60.0)
     ground_z_m: float = 0.0
     gust_std_m_s2: float = 0.0
-    speed_deficit_m_s: float = 0.0
-    speed_knee_m_s: float = 1.0
+    drag_per_m: float = 0.0
+    vel_ki_1_s2: float = 0.0
+    int_max_m_s2: float = 0.0
     alt_couple_s: float = 0.0
     speed_max_dn_m_s: float = math.nan
 
@@ -170,8 +174,10 @@ class DynamicsParams:
             tau_s=get("SIM_VEL_TAU", PX4_BASE.tau_s, 0.01),
             jerk_max_m_s3=get("SIM_JERK", PX4_BASE.jerk_max_m_s3, 0.5),
             accel_max_m_s2=get("SIM_ACCEL", PX4_BASE.accel_max_m_s2, 0.5),
-            speed_deficit_m_s=get("SIM_SPD_DEFICIT", PX4_BASE.speed_deficit_m_s),
-            speed_knee_m_s=get("SIM_SPD_KNEE", PX4_BASE.speed_knee_m_s, 0.01),
+            drag_per_m=get("SIM_DRAG", PX4_BASE.drag_per_m),
+            vel_kp_1_s=get("SIM_VEL_KP", PX4_BASE.vel_kp_1_s, 0.05),
+            vel_ki_1_s2=get("SIM_VEL_KI", PX4_BASE.vel_ki_1_s2),
+            kv_1_s=get("SIM_SHAPER_K", PX4_BASE.kv_1_s, 0.05),
             alt_couple_s=get("SIM_ALT_COUPLE", PX4_BASE.alt_couple_s),
             gust_std_m_s2=get("SIM_GUST_STD", 0.0),
             speed_max_h_m_s=min(get("MPC_XY_VEL_MAX", 12.0, 0.5),
@@ -198,19 +204,19 @@ class DynamicsParams:
                          self.accel_z_max_m_s2, self.jerk_z_max_m_s3, self.speed_max_h_m_s,
                          self.speed_max_z_m_s, self.pos_kp_1_s, self.pos_accel_m_s2,
                          self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s,
-                         self.pos_accel_z_m_s2, self.speed_deficit_m_s, self.speed_knee_m_s,
-                         self.alt_couple_s, self.speed_max_dn_m_s],
+                         self.pos_accel_z_m_s2, self.drag_per_m, self.vel_ki_1_s2,
+                         self.alt_couple_s, self.speed_max_dn_m_s, self.int_max_m_s2],
                         dtype=np.float64)
 
 
 #: The PX4 profile's fitted model (PX4 v1.15.2 SIH quad; mock_autopilot.step_response.PX4_MEASURED);
 #: DynamicsParams.from_px4 puts the parameters' values on top.
-PX4_BASE = DynamicsParams(delay_s=0.18, tau_s=0.12, vel_kp_1_s=2.5, kv_1_s=2.6, accel_max_m_s2=4.4,
-                          jerk_max_m_s3=30.0, accel_z_max_m_s2=3.0, jerk_z_max_m_s3=8.0,
+PX4_BASE = DynamicsParams(delay_s=0.09, tau_s=0.01, vel_kp_1_s=2.29, kv_1_s=1.54, accel_max_m_s2=9.8,
+                          jerk_max_m_s3=220.0, accel_z_max_m_s2=3.0, jerk_z_max_m_s3=8.0,
                           speed_max_h_m_s=12.0, speed_max_z_m_s=3.0, speed_max_dn_m_s=1.5,
                           pos_kp_1_s=0.95, pos_accel_m_s2=3.0, pos_accel_z_m_s2=0.5,
-                          yaw_slew_rad_s=math.radians(45.0), speed_deficit_m_s=0.5,
-                          speed_knee_m_s=1.0, alt_couple_s=0.3)
+                          yaw_slew_rad_s=math.radians(45.0), drag_per_m=0.147, vel_ki_1_s2=0.276,
+                          int_max_m_s2=5.0, alt_couple_s=0.4)
 
 
 @dataclass
@@ -226,6 +232,7 @@ class DynamicsState:
         yaw_rad: (n,) heading, 0 = north, positive clockwise.
         delay_buffer_m_s: (n, K, 3) ring buffer of past velocity commands.
         delay_head: (n,) int64 index of the newest entry.
+        vel_integral_m_s: (n, 3) the velocity loop's accumulated error (zero without vel_ki_1_s2).
     """
 
     position_ned_m: np.ndarray
@@ -236,6 +243,7 @@ class DynamicsState:
     yaw_rad: np.ndarray
     delay_buffer_m_s: np.ndarray
     delay_head: np.ndarray
+    vel_integral_m_s: np.ndarray
 
     @property
     def n(self) -> int:
@@ -302,7 +310,7 @@ def initial_state(position_ned_m: np.ndarray, yaw_rad: np.ndarray | float | None
         np.broadcast_to(np.asarray(yaw_rad, dtype=np.float64), (n,)).copy()
     z3 = lambda: np.zeros((n, 3))  # noqa: E731 - fresh arrays, never shared
     return DynamicsState(p, z3(), z3(), z3(), z3(), yaw,
-                         np.zeros((n, prm.delay_steps, 3)), np.zeros(n, dtype=np.int64))
+                         np.zeros((n, prm.delay_steps, 3)), np.zeros(n, dtype=np.int64), z3())
 
 
 @numba.njit(cache=True)
@@ -327,14 +335,15 @@ def _wrap_pi(a: float) -> float:
 
 
 @numba.njit(cache=True)
-def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_rate,
-            t_speed, t_up, t_dn, off, dist, nsteps, dt, p):  # pragma: no cover - compiled
+def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, t_yaw_rate,
+            t_speed, t_up, t_dn, off, dist, nsteps, dt, p, d_steps):  # pragma: no cover - compiled
     tau, kv, a_max, j_max, az_max, jz_max, vmax_h, vmax_z, kp, pos_acc, yaw_slew, ground_z = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
     kpv = p[12]
     pos_acc_z = p[13]
-    deficit, knee, couple = p[14], p[15], p[16]
+    drag, ki, couple = p[14], p[15], p[16]
     vmax_dn = p[17] if math.isfinite(p[17]) else vmax_z
+    int_max = p[18]
     n = pos.shape[0]
     k_len = buf.shape[1]
     alpha = dt / (tau + dt)
@@ -379,21 +388,13 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 cmd[2] = vmax_dn
             elif cmd[2] < -vmax_z:
                 cmd[2] = -vmax_z
-            if deficit > 0.0 and not pos_mode and hh > 0.0:
-                # PX4 SIH's velocity setpoints settle below the command (a fitted imitation)
-                hh = math.sqrt(cmd[0] * cmd[0] + cmd[1] * cmd[1])
-                keep = 1.0 - deficit / math.sqrt(hh * hh + knee * knee)
-                if keep < 0.0:
-                    keep = 0.0
-                cmd[0] *= keep
-                cmd[1] *= keep
             # 3. dead time: write the newest command, read the one written K-1 steps ago
             h = head[i]
             buf[i, h, 0] = cmd[0]
             buf[i, h, 1] = cmd[1]
             buf[i, h, 2] = cmd[2]
-            h = (h + 1) % k_len
-            head[i] = h
+            head[i] = (h + 1) % k_len
+            h = (h - d_steps) % k_len          # the command written d_steps substeps ago
             d0 = buf[i, h, 0]
             d1 = buf[i, h, 1]
             d2 = buf[i, h, 2]
@@ -432,16 +433,33 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             #    this second-order loop gives the small measured overshoot.
             p_n0 = pos[i, 0]
             p_e0 = pos[i, 1]
+            v_n0 = vel[i, 0]
+            v_e0 = vel[i, 1]
+            vh = math.sqrt(v_n0 * v_n0 + v_e0 * v_e0)
             for k in range(3):
-                a_cmd = as_[i, k] + kpv * (vs[i, k] - vel[i, k])
+                err = vs[i, k] - vel[i, k]
+                a_cmd = as_[i, k] + kpv * err
+                if ki > 0.0:
+                    # the integral term (PX4's MPC_XY_VEL_I_ACC), limited like its tilt
+                    integ[i, k] += err * dt
+                    lim = int_max / ki
+                    if integ[i, k] > lim:
+                        integ[i, k] = lim
+                    elif integ[i, k] < -lim:
+                        integ[i, k] = -lim
+                    a_cmd += ki * integ[i, k]
                 acc[i, k] += alpha * (a_cmd - acc[i, k])
-                vel[i, k] += (acc[i, k] + dist[i, k]) * dt
+                if drag > 0.0 and k < 2:
+                    vel[i, k] += (acc[i, k] - drag * vel[i, k] * vh + dist[i, k]) * dt
+                else:
+                    vel[i, k] += (acc[i, k] + dist[i, k]) * dt
                 pos[i, k] += vel[i, k] * dt
             if couple > 0.0 and not pos_mode:
-                # tilting to change speed costs thrust: a sink the vertical velocity loop then
-                # stops, about alt_couple_s m per m/s of horizontal speed change (PX4 SIH)
-                ah = math.sqrt(acc[i, 0] * acc[i, 0] + acc[i, 1] * acc[i, 1])
-                vel[i, 2] += kpv * couple * ah * dt
+                # PX4 SIH's altitude wanders up while the horizontal speed changes: a climb the
+                # vertical velocity loop then stops, about alt_couple_s m per m/s of change
+                dvn = vel[i, 0] - v_n0
+                dve = vel[i, 1] - v_e0
+                vel[i, 2] -= kpv * couple * math.sqrt(dvn * dvn + dve * dve)
             # 6. ground contact: sitting unless commanded to climb
             if pos[i, 2] >= ground_z and d2 >= 0.0:
                 pos[i, 0] = p_n0
@@ -452,6 +470,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                     acc[i, k] = 0.0
                     vs[i, k] = 0.0
                     as_[i, k] = 0.0
+                    integ[i, k] = 0.0
             # yaw: slew to target, or follow the commanded rate
             if math.isnan(t_yaw[i]):
                 r = t_yaw_rate[i]
@@ -539,7 +558,7 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
         return
     _kernel(state.position_ned_m, state.velocity_ned_m_s, state.accel_ned_m_s2,
             state.shaped_velocity_ned_m_s, state.shaped_accel_ned_m_s2, state.yaw_rad,
-            state.delay_buffer_m_s, state.delay_head,
+            state.delay_buffer_m_s, state.delay_head, state.vel_integral_m_s,
             np.ascontiguousarray(target.velocity_ned_m_s, dtype=np.float64),
             np.ascontiguousarray(target.position_ned_m, dtype=np.float64),
             np.ascontiguousarray(target.yaw_rad, dtype=np.float64),
@@ -547,7 +566,8 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
             _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
             _motors_off(target.motors_off, state.n), _disturbance(state, params, rng), nsteps, params.dt_s,
-            params.as_array() if packed is None else packed)
+            params.as_array() if packed is None else packed,
+            min(params.delay_steps, state.delay_buffer_m_s.shape[1]) - 1)
 
 
 def step(state: DynamicsState, target: Target, dt_s: float, params: DynamicsParams,

@@ -165,11 +165,14 @@ class MockFleet:
 
     def _build(self) -> None:
         stores = [self._param_store(i) for i in range(self.n)]
-        # Physics rate and dead time are fleet-wide (the ring buffer shape is shared).
+        # The physics rate is fleet-wide; each vehicle keeps the dead time it starts with (the
+        # ring buffer is sized for the longest one: ArduCopter's and PX4's differ).
         base = self.firmwares[0].dynamics(stores[0])
         self.kin_params = base
+        self._start_delay_s = [fw.dynamics(st).delay_s for fw, st in zip(self.firmwares, stores)]
         self.dt_us = int(round(1e6 / base.physics_rate_hz))
-        self.state = dyn.initial_state(self.start_ned_m, params=base)
+        longest = dataclasses.replace(base, delay_s=max(self._start_delay_s))
+        self.state = dyn.initial_state(self.start_ned_m, params=longest)
         self.target = dyn.velocity_target(np.zeros((self.n, 3)))
         self.target.climb_limit_m_s = np.full(self.n, np.inf)
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
@@ -287,22 +290,23 @@ class MockFleet:
         duration = nsteps * self.dt_us * 1e-6
         vehicles = self.vehicles
         p0 = vehicles[0].dyn_params
-        if self._same_dyn_params(vehicles):
-            dyn.advance_in_place(self.state, self.target, duration, self._kin(p0))  # (vehicles read it via a closure)
+        if self._same_dyn_params(vehicles) and len(set(self._start_delay_s)) == 1:
+            dyn.advance_in_place(self.state, self.target, duration, self._kin(p0, 0))  # (vehicles read it via a closure)
         else:
             for i, v in enumerate(vehicles):
                 sub = _take(self.state, i)
                 tg = _take_target(self.target, i)
-                sub = dyn.advance(sub, tg, duration, self._kin(v.dyn_params))
+                sub = dyn.advance(sub, tg, duration, self._kin(v.dyn_params, i))
                 _put(self.state, i, sub)
         self.phys_us += nsteps * self.dt_us
 
-    def _kin(self, p: dyn.DynamicsParams) -> dyn.DynamicsParams:
-        if p.physics_rate_hz == self.kin_params.physics_rate_hz and \
-                p.delay_s == self.kin_params.delay_s:
+    def _kin(self, p: dyn.DynamicsParams, i: int) -> dyn.DynamicsParams:
+        """Vehicle i's parameters with the fleet's physics rate and its own starting dead time
+        (SIM_PHYS_RATE and SIM_VEL_DELAY are read once at start)."""
+        delay = self._start_delay_s[i]
+        if p.physics_rate_hz == self.kin_params.physics_rate_hz and p.delay_s == delay:
             return p
-        return dataclasses.replace(p, physics_rate_hz=self.kin_params.physics_rate_hz,
-                                   delay_s=self.kin_params.delay_s)
+        return dataclasses.replace(p, physics_rate_hz=self.kin_params.physics_rate_hz, delay_s=delay)
 
     def _run_until(self, t_end_us: int) -> None:
         logic_dt = 1_000_000 // LOGIC_RATE_HZ
@@ -383,7 +387,7 @@ class MockFleet:
         starts: its first call compiles or loads the numba kernel (up to ~1 s without a
         cache), which the clock would otherwise catch up as a jump of simulated time."""
         dyn.advance(_take(self.state, 0), _take_target(self.target, 0), self.dt_us * 1e-6,
-                    self._kin(self.vehicles[0].dyn_params))
+                    self._kin(self.vehicles[0].dyn_params, 0))
 
     def _serve_realtime(self, sel: selectors.BaseSelector) -> None:
         self._warm_up()

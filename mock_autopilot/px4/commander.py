@@ -75,12 +75,11 @@ class Commander:
         t = self.boot_times()
         up_s = self.uptime_us * 1e-6
         h = self.health
-        h.attitude_invalid = up_s < t.mavlink_s
         h.local_altitude_invalid = up_s < t.mavlink_s
-        h.local_position_invalid = h.global_position_invalid = up_s < t.position_s
+        h.attitude_invalid = h.local_position_invalid = h.global_position_invalid = up_s < t.position_s
         h.checks_pass = up_s >= t.arm_s
-        if not h.global_position_invalid and not self.home_set and int(self.params["COM_HOME_EN"]):
-            self._set_home()
+        if up_s >= t.home_s and not self.home_set and int(self.params["COM_HOME_EN"]):
+            self._set_home()          # (SIH: home comes long before EKF2 fuses GPS, measured)
         h.home_position_invalid = not self.home_set
         # OffboardChecks: a setpoint with a position, velocity or acceleration within COM_OF_LOSS_T
         # (a position setpoint also needs a valid local position)

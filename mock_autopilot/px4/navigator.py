@@ -56,6 +56,7 @@ class Climb:
     start_z_m: float
     target_z_m: float
     xy_m: np.ndarray
+    request_us: int = 0     # when the takeoff was asked for
     h_m: float = 0.0
     v_m_s: float = 0.0
 
@@ -72,9 +73,10 @@ class Navigator:
             self._start_takeoff()
         elif nav in _HOLD_STATES:
             if prev == NavState.AUTO_TAKEOFF and self.climb is not None:
-                # Takeoff::on_active: loiter at the takeoff setpoint (it goes on to the altitude)
+                # Takeoff::on_active: loiter at the takeoff setpoint; the rest of the climb closes
+                # gently (measured: ~0.6 of the remaining height per second)
                 self.hold_ned_m = np.array([*self.climb.xy_m, self.climb.target_z_m])
-                self.braking = False
+                self.braking, self.approach = False, True
             else:
                 self.hold_ned_m, self.braking = pos, True
         elif nav == NavState.AUTO_RTL:
@@ -83,6 +85,8 @@ class Navigator:
             self.hold_ned_m, self.braking = pos, True
         if nav != NavState.AUTO_TAKEOFF:
             self.climb = None
+        if nav not in _HOLD_STATES:
+            self.approach = False
 
     # ---- takeoff -----------------------------------------------------------------------
 
@@ -109,18 +113,22 @@ class Navigator:
         xy = pos[:2].copy()
         if self.takeoff_latlon is not None:
             xy = np.array(self.latlon_to_ne(*self.takeoff_latlon))
-        self.climb = Climb(float(pos[2]), self.origin.alt_m - alt, xy)
+        self.climb = Climb(float(pos[2]), self.origin.alt_m - alt, xy, self.now_us)
         self.takeoff_alt_amsl_m, self.takeoff_latlon = math.nan, None
 
     def _climb_target(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(position, velocity feed-forward, climb limit) of the takeoff plan, advanced one tick:
-        after spool-up, at most MPC_TKO_SPEED with MPC_TKO_SPEED / MPC_TKO_RAMP_T acceleration
-        below MPC_LAND_ALT1 (MPC_Z_V_AUTO_UP / MPC_ACC_UP_MAX above), stopping at the altitude."""
+        """(position, velocity feed-forward, climb limit) of the takeoff plan, advanced one tick.
+
+        TakeoffHandling: the motors spool up for COM_SPOOLUP_TIME after arming, then thrust ramps
+        (MPC_TKO_RAMP_T) and the vehicle lifts off SIM_TKO_LIFT s after the request or the
+        spool-up, whichever is later (measured: 4.1-4.4 s after a NAV_TAKEOFF sent just after
+        arming); then it climbs at most MPC_TKO_SPEED with MPC_TKO_SPEED / MPC_TKO_RAMP_T
+        acceleration below MPC_LAND_ALT1 (MPC_Z_V_AUTO_UP above), stopping at the altitude."""
         c, p = self.climb, self.params
-        spooled = self.armed_us is not None and \
-            self.now_us - self.armed_us >= p["COM_SPOOLUP_TIME"] * 1e6
+        spooled_us = (self.armed_us or 0) + p["COM_SPOOLUP_TIME"] * 1e6
+        lift_us = max(spooled_us, c.request_us) + p["SIM_TKO_LIFT"] * 1e6
         goal = c.start_z_m - c.target_z_m           # metres to climb
-        if spooled and goal > 0.0:
+        if self.armed_us is not None and self.now_us >= lift_us and goal > 0.0:
             low = c.h_m < p["MPC_LAND_ALT1"]
             v_max = p["MPC_TKO_SPEED"] if low else p["MPC_Z_V_AUTO_UP"]
             a_max = p["MPC_TKO_SPEED"] / max(p["MPC_TKO_RAMP_T"], 0.1) if low else 4.0
@@ -181,12 +189,15 @@ class Navigator:
 
     def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
         """FlightTaskAuto's landing: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
-        MPC_LAND_ALT2, linear between (height above home; flat ground)."""
+        MPC_LAND_ALT2, linear between, and MPC_LAND_CRWL below MPC_LAND_ALT3 (SIH has a distance
+        sensor); height above home, flat ground."""
         p = self.params
         h = -float(self._pos()[2] - self.home_ned_m[2])
         hi, lo = float(p["MPC_LAND_ALT1"]), float(p["MPC_LAND_ALT2"])
         fast, slow = float(p["MPC_Z_V_AUTO_DN"]), float(p["MPC_LAND_SPEED"])
-        if h >= hi:
+        if h <= float(p["MPC_LAND_ALT3"]):
+            speed = float(p["MPC_LAND_CRWL"])
+        elif h >= hi:
             speed = fast
         elif h <= lo or hi <= lo:
             speed = slow
@@ -243,6 +254,10 @@ class Navigator:
             pass                                    # armed on the ground: idle until a takeoff
         elif nav in _HOLD_STATES or nav == NavState.AUTO_TAKEOFF:
             vel, pos = self._brake_then_hold()
+            if self.approach and not np.isnan(pos).any():
+                err = float(self._pos()[2]) - float(pos[2])         # (> 0: below the hold point)
+                up = max(float(p["SIM_TKO_APPR"]) * abs(err), 0.05)
+                self.approach = abs(err) > 0.03
         elif nav == NavState.AUTO_LAND:
             vel, pos = self._brake_then_hold()
             if not np.isnan(pos).any():

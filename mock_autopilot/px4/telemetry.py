@@ -29,14 +29,16 @@ M = mavlink2
 #: FLIGHT_TERMINATION|MAVLINK2|MISSION_FENCE|MISSION_RALLY; version 1.15.2 (type byte: release).
 CAPABILITIES = 59647
 FLIGHT_SW_VERSION = 0x010F02FF
-# SYS_STATUS sensors SIH simulates (health_report: present flags).
-_S = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG | \
-    M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-_GPS, _AHRS, _PREARM = M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_AHRS, M.MAV_SYS_STATUS_PREARM_CHECK
-# ESTIMATOR_STATUS solution flags: attitude, vertical velocity and position before GPS; then all
-# of the horizontal ones too.
-_EKF_NO_GPS = 0x01 | 0x04 | 0x20 | 0x80
-_EKF_GPS = 0x01 | 0x02 | 0x04 | 0x08 | 0x10 | 0x20 | 0x100 | 0x200
+# SYS_STATUS as PX4 SIH reports it (measured): present gyro, mag, baro, AHRS and battery (no
+# accel), GPS only once the health checks pass; healthy everything PX4 does not flag (GPS included
+# before it is present), PREARM when the current mode can arm.
+_PRESENT = 0x0220000D
+_GPS, _PREARM = M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_PREARM_CHECK
+_HEALTH = 0x2220803F
+# ESTIMATOR_STATUS solution flags (measured): vertical velocity, vertical position (absolute and
+# above ground) and constant-position mode before EKF2 fuses GPS; then attitude and everything.
+_EKF_NO_GPS = 0xE4
+_EKF_GPS = 0x37F
 
 
 class Px4Telemetry:
@@ -95,14 +97,9 @@ class Px4Telemetry:
         """SYS_STATUS present / enabled / health as MavlinkStreamSysStatus fills them: GPS and the
         estimator (AHRS) unhealthy while their checks fail; PREARM_CHECK only as a health bit,
         set when the current mode can arm."""
-        h = self.health
-        present = _S | (_GPS if self.uptime_us >= self.boot_times().gps_s * 1e6 else 0) | _AHRS
-        health = _S
-        if h.checks_pass:
-            health |= _GPS | _AHRS
-        enabled = present | (~health & (_S | _GPS | _AHRS))
-        if self.can_arm():
-            health |= _PREARM
+        present = _PRESENT | (_GPS if self.health.checks_pass else 0)
+        health = _HEALTH | (_PREARM if self.can_arm() else 0)
+        enabled = present | (~health & 0xFFFFFFFF)      # "enabled if present or unhealthy"
         return present, enabled, health
 
     def _battery(self) -> tuple[float, float, int]:
@@ -165,9 +162,7 @@ class Px4Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_GPS_RAW_INT)
     def _b_gps_raw_int(self, p: codec.Packer, force: bool = False) -> bytes:
-        if self.uptime_us < self.boot_times().gps_s * 1e6:
-            return p.gps_raw_int_no_fix()
-        st, i = self._state(), self.index
+        st, i = self._state(), self.index          # (SIH's GPS has a 3D fix from the start)
         pos, vel = self._noisy(st.position_ned_m[i], st.velocity_ned_m_s[i])
         return p.gps_raw_int(self.uptime_us, 3, self.origin, float(pos[0]), float(pos[1]),
                              self.origin.alt_m - float(pos[2]), math.hypot(vel[0], vel[1]),
@@ -182,8 +177,6 @@ class Px4Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
     def _b_gps_global_origin(self, p: codec.Packer, force: bool = False) -> bytes | None:
-        if self.health.global_position_invalid:
-            return None
         if not force and p in self.origin_sent:
             return None                  # sent again only when the origin changes
         self.origin_sent.add(p)
@@ -196,10 +189,8 @@ class Px4Telemetry:
                           -(z - float(self.home_ned_m[2])))
 
     @OUTGOING(M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
-    def _b_position_target_local_ned(self, p: codec.Packer, force: bool = False) -> bytes | None:
-        if not self.armed:
-            return None                  # the position controller is not running
-        i, tg = self.index, self.target
+    def _b_position_target_local_ned(self, p: codec.Packer, force: bool = False) -> bytes:
+        i, tg = self.index, self.target  # (sent disarmed too, measured)
         pos = tg.position_ned_m[i] - self.ekf_origin_ned_m
         mask = 0 if not np.isnan(pos).any() else codec.POS_IGNORE
         return p.position_target_local_ned(self.time_boot_ms, mask, np.nan_to_num(pos, nan=0.0),
@@ -209,18 +200,70 @@ class Px4Telemetry:
     # ---- attitude, sensors, outputs ----------------------------------------------------
 
     @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE)
-    def _b_attitude(self, p: codec.Packer, force: bool = False) -> bytes:
+    def _b_attitude(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if self.health.attitude_invalid:
+            return None                  # vehicle_attitude is not published before EKF2 fuses GPS
         roll, pitch, yaw = self._attitude()
         return p.attitude(self.time_boot_ms, roll, pitch, yaw, self._yaw_rate())
 
-    @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
-    def _b_attitude_quaternion(self, p: codec.Packer, force: bool = False) -> bytes:
+    def _quaternion(self) -> tuple[float, float, float, float]:
+        """(w, x, y, z) of the attitude (3-2-1 Euler)."""
         roll, pitch, yaw = self._attitude()
         cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
         cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-        q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-             cr * cp * sy - sr * sp * cy)
-        return p.attitude_quaternion(self.time_boot_ms, q, self._yaw_rate())
+        return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
+    def _b_attitude_quaternion(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        if self.health.attitude_invalid:
+            return None
+        return p.attitude_quaternion(self.time_boot_ms, self._quaternion(), self._yaw_rate())
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ODOMETRY)
+    def _b_odometry(self, p: codec.Packer, force: bool = False) -> bytes:
+        """ODOMETRY (LOCAL_FRD... as PX4 fills it: pose in the EKF's NED frame, velocity NED)."""
+        pos, vel, _ = self._local()
+        q = self._quaternion() if not self.health.attitude_invalid else (math.nan,) * 4
+        return p.pack(M.MAVLink_odometry_message(
+            self.uptime_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, *[codec._f(x) for x in pos],
+            list(q), *[codec._f(x) for x in vel], 0.0, 0.0, codec._f(self._yaw_rate()),
+            [math.nan] * 21, [math.nan] * 21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_ATTITUDE_TARGET)
+    def _b_attitude_target(self, p: codec.Packer, force: bool = False) -> bytes:
+        thrust = 0.0 if not self.armed else (0.1 if self.landed else 0.5)
+        q = self._quaternion() if not self.health.attitude_invalid else (1.0, 0.0, 0.0, 0.0)
+        return p.pack(M.MAVLink_attitude_target_message(self.time_boot_ms, 0, list(q), 0.0, 0.0,
+                                                         codec._f(self._yaw_rate()), thrust))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_DISTANCE_SENSOR)
+    def _b_distance_sensor(self, p: codec.Packer, force: bool = False) -> bytes:
+        """SIH's downward distance sensor (0.1-40 m): the height above the (flat) ground, cm."""
+        h = -(float(self._state().position_ned_m[self.index, 2]) - float(self.home_ned_m[2]))
+        cm = int(round(min(max(h, 0.1), 40.0) * 100.0))
+        return p.pack(M.MAVLink_distance_sensor_message(self.time_boot_ms, 10, 4000, cm,
+                                                         M.MAV_DISTANCE_SENSOR_LASER, 0,
+                                                         M.MAV_SENSOR_ROTATION_PITCH_270, 0))
+
+    @OUTGOING(M.MAVLINK_MSG_ID_MISSION_CURRENT)
+    def _b_mission_current(self, p: codec.Packer, force: bool = False) -> bytes:
+        return p.mission_current(0, 0, M.MISSION_STATE_NO_MISSION, self.nav_state == NavState.AUTO_MISSION)
+
+    @OUTGOING(M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT)
+    def _b_position_target_global_int(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        """The position setpoint in the air (measured: not sent on the ground)."""
+        if not self.armed or self.landed:
+            return None
+        i, tg = self.index, self.target
+        pos = tg.position_ned_m[i]
+        if np.isnan(pos).any():
+            pos = self._pos()
+        lat, lon = codec.ned_to_latlon_e7(self.origin, float(pos[0]), float(pos[1]))
+        return p.pack(M.MAVLink_position_target_global_int_message(
+            self.time_boot_ms, M.MAV_FRAME_GLOBAL_INT, 0, lat, lon, codec._f(self.origin.alt_m - float(pos[2])),
+            *[codec._f(x) for x in tg.velocity_ned_m_s[i]], 0.0, 0.0, 0.0,
+            float(np.nan_to_num(tg.yaw_rad[i])), codec._f(tg.yaw_rate_rad_s[i])))
 
     def _yaw_rate(self) -> float:
         r = float(self.target.yaw_rate_rad_s[self.index])

@@ -77,6 +77,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         self.home_us = 0
         self.hold_ned_m = self.ekf_origin_ned_m.copy()
         self.braking = False
+        self.approach = False                  # closing the last of a takeoff's climb in loiter
         self.climb = None
         self.takeoff_alt_amsl_m = float("nan")
         self.takeoff_latlon = None

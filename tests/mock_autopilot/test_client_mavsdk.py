@@ -178,7 +178,7 @@ def test_mavsdk_flies_the_px4_profile_as_it_flies_px4():
     assert steps["airborne"]["in_air"] is True and steps["airborne"]["mode"] == "HOLD"
     assert steps["offboard"]["mode"] == "OFFBOARD"
     fl = steps["flew"]
-    assert 1.3 <= fl["vn"] <= 1.8 and abs(fl["ve"]) < 0.1        # PX4 settles below the command (2 m/s)
+    assert 1.4 <= fl["vn"] < 1.97 and abs(fl["ve"]) < 0.15       # PX4 settles below the command (2 m/s)
     assert steps["offboard_stopped"]["mode"] == "HOLD" and steps["landing"]["mode"] == "LAND"
     assert steps["disarmed"]["in_air"] is False
     assert {int(NavState.AUTO_TAKEOFF), int(NavState.AUTO_LOITER), int(NavState.OFFBOARD),

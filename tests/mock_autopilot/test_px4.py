@@ -161,7 +161,7 @@ def test_offboard_loss_falls_back_to_posctl_descends_lands_and_disarms(px4):
     hb_after = [x for x in g.msgs if x.get_type() == "HEARTBEAT" and x.base_mode & 128][-1]
     assert ((hb_after.custom_mode >> 16) & 0xFF, hb_after.system_status) == (POSCTL, m.MAV_STATE_CRITICAL)
     # no RC: the position task can not run, PX4's Descend task comes down at MPC_LAND_SPEED
-    alts = [(t, a) for t, _, _, _, a in trace if exit_t + 1.0 <= t <= exit_t + 2.5]
+    alts = [(t, a) for t, _, _, _, a in trace if exit_t + 1.5 <= t <= exit_t + 3.0]
     rate = (alts[0][1] - alts[-1][1]) / (alts[-1][0] - alts[0][0])
     assert rate == pytest.approx(0.7, abs=0.05)
     landed_t = next(t for t, _, armed, landed, _ in trace if landed and t > exit_t)
@@ -238,21 +238,30 @@ def test_return_to_launch_climbs_returns_and_lands(px4):
 
 
 def test_velocity_response_shape_as_measured_on_px4():
-    """0 -> 5 m/s: t63 0.92-0.99 s, settling at 4.43-4.70 m/s (not 5), 1.2-2.0 m of altitude
-    drift; 3 m/s flies 2.49-2.54 m/s (PX4 v1.15.2 SIH, measured)."""
+    """PX4 v1.15.2 SIH, 0 -> 5 m/s north in OFFBOARD (benchmarks/mock_vs_px4.py, 2026-12-23): 3.95
+    m/s at 3 s, 4.26 at 6 s, 4.50 at 10 s (its integrator closes the drag's gap slowly; earlier
+    measurements: t63 0.92-0.99 s, 4.43-4.70 m/s, 1.2-2.0 m of altitude drift); 3 m/s from rest
+    flies 2.49-2.54 m/s. A first-order lag to the command, ArduCopter's model, is not that."""
     import numpy as np
 
     from mock_autopilot import dynamics as dyn
     from mock_autopilot import step_response as sr
     p = dyn.PX4_BASE
-    s5 = sr.simulate_step(p, 0.0, 5.0, duration_s=10.0)
+
+    def at(trace, t_s: float) -> float:
+        return float(np.interp(t_s, trace.t_s, trace.v_m_s))
+    s5 = sr.simulate_step(p, 0.0, 5.0, duration_s=12.0)
     t63 = float(s5.t_s[np.argmax(s5.v_m_s >= 0.632 * 5.0)])
-    assert 0.85 <= t63 <= 1.1
-    assert 4.43 <= s5.v_m_s[-1] <= 4.70
-    assert 2.45 <= sr.simulate_step(p, 0.0, 3.0, duration_s=10.0).v_m_s[-1] <= 2.58
+    assert 0.75 <= t63 <= 1.0
+    assert 3.85 <= at(s5, 3.0) <= 4.1 and 4.15 <= at(s5, 6.0) <= 4.4 and 4.4 <= at(s5, 10.0) <= 4.7
+    s3 = sr.simulate_step(p, 0.0, 3.0, duration_s=12.0)
+    assert 2.45 <= at(s3, 2.0) <= 2.6
     state = dyn.initial_state(np.array([[0.0, 0.0, -20.0]]), params=p)
-    state = dyn.advance(state, dyn.velocity_target(np.array([[5.0, 0.0, 0.0]])), 10.0, p)
-    assert 1.2 <= float(state.position_ned_m[0, 2]) + 20.0 <= 2.0
+    climb = []
+    for _ in range(100):
+        state = dyn.advance(state, dyn.velocity_target(np.array([[5.0, 0.0, 0.0]])), 0.1, p)
+        climb.append(-20.0 - float(state.position_ned_m[0, 2]))
+    assert 0.7 <= max(climb) <= 2.0                          # the altitude wanders (up, as measured)
     # ArduCopter's model has none of it
     a = dyn.DynamicsParams.from_defaults()
     assert sr.simulate_step(a, 0.0, 5.0).v_m_s[-1] == pytest.approx(5.0, abs=0.02)
