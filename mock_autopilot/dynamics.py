@@ -98,11 +98,14 @@ class DynamicsParams:
             4.5 in 10 s); 0 = none (ArduCopter).
         vel_ki_1_s2: velocity loop integral gain (m/s^2 per m of accumulated velocity error,
             like MPC_XY_VEL_I_ACC); 0 = none (ArduCopter).
-        int_max_m_s2: limit of the integral term's acceleration (m/s^2).
+        int_max_m_s2: horizontal acceleration limit of the PI velocity loop (m/s^2, PX4's tilt
+            limit; the integral unwinds while it is reached).
         alt_couple_s: altitude change (m, up) per m/s of horizontal speed gained or lost in
             velocity mode (PX4 SIH's altitude wanders 0.7-2.0 m in a velocity step); 0 = none.
         speed_max_dn_m_s: descent ceiling when it differs from the climb's (PX4: MPC_Z_VEL_MAX_DN);
             NaN = ``speed_max_z_m_s`` both ways (ArduCopter).
+        kv_z_1_s: the vertical shaper's gain when it differs from ``kv_1_s`` (PX4 shapes only
+            its vertical setpoints); NaN = ``kv_1_s``.
     """
 
     physics_rate_hz: float = 50.0
@@ -128,6 +131,7 @@ class DynamicsParams:
     int_max_m_s2: float = 0.0
     alt_couple_s: float = 0.0
     speed_max_dn_m_s: float = math.nan
+    kv_z_1_s: float = math.nan
 
     @classmethod
     def from_defaults(cls) -> "DynamicsParams":
@@ -172,12 +176,10 @@ class DynamicsParams:
             physics_rate_hz=get("SIM_PHYS_RATE", PX4_BASE.physics_rate_hz, 5.0),
             delay_s=get("SIM_VEL_DELAY", PX4_BASE.delay_s),
             tau_s=get("SIM_VEL_TAU", PX4_BASE.tau_s, 0.01),
-            jerk_max_m_s3=get("SIM_JERK", PX4_BASE.jerk_max_m_s3, 0.5),
-            accel_max_m_s2=get("SIM_ACCEL", PX4_BASE.accel_max_m_s2, 0.5),
+            int_max_m_s2=get("SIM_ACCEL", PX4_BASE.int_max_m_s2, 0.5),
             drag_per_m=get("SIM_DRAG", PX4_BASE.drag_per_m),
             vel_kp_1_s=get("SIM_VEL_KP", PX4_BASE.vel_kp_1_s, 0.05),
-            vel_ki_1_s2=get("SIM_VEL_KI", PX4_BASE.vel_ki_1_s2),
-            kv_1_s=get("SIM_SHAPER_K", PX4_BASE.kv_1_s, 0.05),
+            vel_ki_1_s2=get("SIM_VEL_KI", PX4_BASE.vel_ki_1_s2, 1e-6),
             alt_couple_s=get("SIM_ALT_COUPLE", PX4_BASE.alt_couple_s),
             gust_std_m_s2=get("SIM_GUST_STD", 0.0),
             speed_max_h_m_s=min(get("MPC_XY_VEL_MAX", 12.0, 0.5),
@@ -205,18 +207,22 @@ class DynamicsParams:
                          self.speed_max_z_m_s, self.pos_kp_1_s, self.pos_accel_m_s2,
                          self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s,
                          self.pos_accel_z_m_s2, self.drag_per_m, self.vel_ki_1_s2,
-                         self.alt_couple_s, self.speed_max_dn_m_s, self.int_max_m_s2],
+                         self.alt_couple_s, self.speed_max_dn_m_s, self.int_max_m_s2,
+                         self.kv_z_1_s],
                         dtype=np.float64)
 
 
-#: The PX4 profile's fitted model (PX4 v1.15.2 SIH quad; mock_autopilot.step_response.PX4_MEASURED);
-#: DynamicsParams.from_px4 puts the parameters' values on top.
-PX4_BASE = DynamicsParams(delay_s=0.09, tau_s=0.01, vel_kp_1_s=2.29, kv_1_s=1.54, accel_max_m_s2=9.8,
-                          jerk_max_m_s3=220.0, accel_z_max_m_s2=3.0, jerk_z_max_m_s3=8.0,
+#: The PX4 profile's model, fitted (Nelder-Mead) to two 0 -> 5 -> 0 -> 3 m/s OFFBOARD traces of PX4
+#: v1.15.2 SIH (benchmarks/mock_vs_px4.py, 2026-12-23): no setpoint shaping, a PI velocity loop
+#: (P 2.1, I 0.34 as PX4's MPC_XY_VEL_I_ACC 0.4) with anti-windup at a 6.5 m/s^2 horizontal
+#: limit, unmodelled quadratic drag 0.11/m, 0.06 s dead time. DynamicsParams.from_px4 puts the
+#: parameters' values on top.
+PX4_BASE = DynamicsParams(delay_s=0.06, tau_s=0.02, vel_kp_1_s=2.1, vel_ki_1_s2=0.34, drag_per_m=0.11,
+                          int_max_m_s2=6.5, kv_1_s=60.0, accel_max_m_s2=60.0, jerk_max_m_s3=2000.0,
+                          accel_z_max_m_s2=3.0, jerk_z_max_m_s3=8.0, kv_z_1_s=2.0,
                           speed_max_h_m_s=12.0, speed_max_z_m_s=3.0, speed_max_dn_m_s=1.5,
                           pos_kp_1_s=0.95, pos_accel_m_s2=3.0, pos_accel_z_m_s2=0.5,
-                          yaw_slew_rad_s=math.radians(45.0), drag_per_m=0.147, vel_ki_1_s2=0.276,
-                          int_max_m_s2=5.0, alt_couple_s=0.4)
+                          yaw_slew_rad_s=math.radians(45.0), alt_couple_s=0.4)
 
 
 @dataclass
@@ -344,6 +350,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
     drag, ki, couple = p[14], p[15], p[16]
     vmax_dn = p[17] if math.isfinite(p[17]) else vmax_z
     int_max = p[18]
+    kvz = p[19] if math.isfinite(p[19]) else kv
     n = pos.shape[0]
     k_len = buf.shape[1]
     alpha = dt / (tau + dt)
@@ -414,7 +421,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
                 je *= jlim / jm
             as_[i, 0] += jn
             as_[i, 1] += je
-            az = kv * (d2 - vs[i, 2])
+            az = kvz * (d2 - vs[i, 2])
             if az > az_max:
                 az = az_max
             elif az < -az_max:
@@ -436,19 +443,12 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
             v_n0 = vel[i, 0]
             v_e0 = vel[i, 1]
             vh = math.sqrt(v_n0 * v_n0 + v_e0 * v_e0)
+            if ki > 0.0:
+                _pi_loop(i, vs, vel, as_, integ, acc, kpv, ki, int_max, alpha, dt)
             for k in range(3):
-                err = vs[i, k] - vel[i, k]
-                a_cmd = as_[i, k] + kpv * err
-                if ki > 0.0:
-                    # the integral term (PX4's MPC_XY_VEL_I_ACC), limited like its tilt
-                    integ[i, k] += err * dt
-                    lim = int_max / ki
-                    if integ[i, k] > lim:
-                        integ[i, k] = lim
-                    elif integ[i, k] < -lim:
-                        integ[i, k] = -lim
-                    a_cmd += ki * integ[i, k]
-                acc[i, k] += alpha * (a_cmd - acc[i, k])
+                if ki <= 0.0:
+                    a_cmd = as_[i, k] + kpv * (vs[i, k] - vel[i, k])
+                    acc[i, k] += alpha * (a_cmd - acc[i, k])
                 if drag > 0.0 and k < 2:
                     vel[i, k] += (acc[i, k] - drag * vel[i, k] * vh + dist[i, k]) * dt
                 else:
@@ -481,6 +481,28 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
                 err = _wrap_pi(t_yaw[i] - yaw[i])
                 stepmax = yaw_slew * dt
                 yaw[i] = _wrap_pi(yaw[i] + max(min(err, stepmax), -stepmax))
+
+
+@numba.njit(cache=True)
+def _pi_loop(i, vs, vel, as_, integ, acc, kpv, ki, a_lim, alpha, dt):  # pragma: no cover - compiled
+    """PX4's velocity loop (PositionControl::_velocityControl): shaped acceleration + P + I, the
+    horizontal acceleration limited to ``a_lim`` (the tilt limit) with anti-windup (the integral
+    is fed the error less 2/P times the acceleration cut off), through the attitude lag."""
+    e = np.empty(3)
+    a = np.empty(3)
+    for k in range(3):
+        e[k] = vs[i, k] - vel[i, k]
+        a[k] = as_[i, k] + kpv * e[k] + ki * integ[i, k]
+    ah = math.sqrt(a[0] * a[0] + a[1] * a[1])
+    if ah > a_lim:
+        arw = 2.0 / kpv
+        for k in range(2):
+            cut = a[k] * (1.0 - a_lim / ah)
+            e[k] -= arw * cut
+            a[k] -= cut
+    for k in range(3):
+        integ[i, k] += e[k] * dt
+        acc[i, k] += alpha * (a[k] - acc[i, k])
 
 
 @numba.njit(cache=True)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from mock_autopilot.modes import MavResult, Severity
 from mock_autopilot.px4.boot import Px4BootTimes
-from mock_autopilot.px4.modes import REQUIREMENTS, MavState, NavState, Req
+from mock_autopilot.px4.modes import NAMES, REQUIREMENTS, MavState, NavState, Req
 
 #: Vertical speed (m/s) and height (m) below which the land detector sees ground contact.
 _GROUND_Z_VEL_M_S = 0.25   # LNDMC_Z_VEL_MAX
@@ -139,9 +139,13 @@ class Commander:
 
     # ---- modes -------------------------------------------------------------------------
 
-    def change_mode(self, nav: NavState) -> bool:
-        """UserModeIntention::change: any mode while disarmed; armed, only one that can run."""
+    def change_mode(self, nav: NavState, report: bool = False) -> bool:
+        """UserModeIntention::change: any mode while disarmed; armed, only one that can run.
+        ``report``: a refusal says so (Commander::printRejectMode, at most once a second)."""
         if self.armed and not self.can_run(nav):
+            if report and self.now_us - self.reject_shown_us > 1_000_000:
+                self.reject_shown_us = self.now_us
+                self.text(Severity.CRITICAL, f"Switching to {NAMES.get(nav, nav.name)} is currently not available\t")
             return False
         self.user_intended = nav
         if not REQUIREMENTS.get(nav, Req.NONE) & Req.PREVENT_ARMING:
@@ -152,6 +156,8 @@ class Commander:
     def _resolve_nav_state(self) -> None:
         """The nav state from the intended mode and the failsafe framework's selected action."""
         action = self._select_action() if self.armed else "none"
+        if ACTIONS.index(action) > 1 >= ACTIONS.index(self.failsafe_action):
+            self.text(Severity.WARNING, "Failsafe activated\t")      # FailsafeBase::notifyUser
         self.failsafe_action = action
         nav = _ACTION_MODE.get(action, self.user_intended)
         if action == "disarm":
@@ -197,17 +203,26 @@ class Commander:
         if not self.armed:
             self.landed, self.ground_since_us = True, None
             return
-        if not on_ground:
+        ramping = self.climb is not None and self.nav_state == NavState.AUTO_TAKEOFF and \
+            self.now_us >= self.takeoff_detect_us()
+        if not on_ground or ramping:
+            # (a takeoff's thrust ramp counts as airborne: measured, "Takeoff detected" about
+            # 0.7 s after the spool-up, 2.3-2.7 s before the lift-off)
             self.ground_since_us = None
-            if self.landed and z < -_GROUND_HEIGHT_M:
+            if self.landed and (z < -_GROUND_HEIGHT_M or ramping):
                 self.landed = False
                 self.taken_off = True
+                self.text(Severity.INFO, "Takeoff detected\t")
             return
         if self.ground_since_us is None:
             self.ground_since_us = self.now_us
-        if not self.landed and self.now_us - self.ground_since_us >= self.params["LNDMC_TRIG_TIME"] * 1e6:
+        # ground contact, maybe landed, landed (a third of LNDMC_TRIG_TIME each), and SIH's
+        # thrust winding down first (SIM_LAND_EXTRA; measured 1.4-2.3 s in all)
+        wait_s = self.params["LNDMC_TRIG_TIME"] + self.params["SIM_LAND_EXTRA"]
+        if not self.landed and self.now_us - self.ground_since_us >= wait_s * 1e6:
             self.landed = True
             self.landed_us = self.now_us
+            self.text(Severity.INFO, "Landing detected\t")
 
     def _auto_disarm(self) -> None:
         """Commander: disarm COM_DISARM_LAND s after landing, or COM_DISARM_PRFLT s after arming

@@ -120,7 +120,9 @@ class Px4Commands:
             return MavResult.TEMPORARILY_REJECTED
         if want is None:
             return MavResult.ACCEPTED
-        return MavResult.ACCEPTED if self.change_mode(want) else MavResult.TEMPORARILY_REJECTED
+        # (Commander prints the refusal only for a command from compid 190, QGC's)
+        ok = self.change_mode(want, report=self.command_src[1] == 190)
+        return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
 
     @COMMANDS(M.MAV_CMD_NAV_TAKEOFF)
     def _cmd_takeoff(self, p, ch, post) -> MavResult:
@@ -128,18 +130,18 @@ class Px4Commands:
         lon = p[5] if lat is not None else None
         self.takeoff_request(float(p[6]), None if lat is None else lat * 1e7,
                              None if lon is None else lon * 1e7)
-        return MavResult.ACCEPTED if self.change_mode(NavState.AUTO_TAKEOFF) else MavResult.TEMPORARILY_REJECTED
+        return MavResult.ACCEPTED if self.change_mode(NavState.AUTO_TAKEOFF, report=True) else MavResult.TEMPORARILY_REJECTED
 
     @COMMANDS(M.MAV_CMD_NAV_LAND)
     def _cmd_land(self, p, ch, post) -> MavResult:
-        ok = self.change_mode(NavState.AUTO_LAND)
+        ok = self.change_mode(NavState.AUTO_LAND, report=True)
         if ok:
             self.text(6, "Landing at current position\t")
         return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
 
     @COMMANDS(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
     def _cmd_rtl(self, p, ch, post) -> MavResult:
-        ok = self.change_mode(NavState.AUTO_RTL)
+        ok = self.change_mode(NavState.AUTO_RTL, report=True)
         if ok:
             self.text(6, "Returning to launch\t")
         return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
@@ -151,7 +153,7 @@ class Px4Commands:
         flags = int(p[1]) if math.isfinite(p[1]) and abs(p[1]) < 2**31 else 0
         if not flags & 1 or flags & ~1:
             return MavResult.UNSUPPORTED
-        if not self.change_mode(NavState.AUTO_LOITER):
+        if not self.change_mode(NavState.AUTO_LOITER, report=True):
             return MavResult.TEMPORARILY_REJECTED
         pos = self._pos().copy()
         if math.isfinite(p[4]) and math.isfinite(p[5]):

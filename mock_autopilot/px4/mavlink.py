@@ -185,6 +185,7 @@ class Px4Mavlink:
             self._ack(command, MavResult.FAILED, src, ch)
             return
         handler = COMMANDS.get(command)
+        self.command_src = src
         if handler is not None:
             post: list[Callable[[], None]] = []
             result = handler(self, p, ch, post)

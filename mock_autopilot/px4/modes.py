@@ -216,8 +216,11 @@ class MavState(enum.IntEnum):
     FLIGHT_TERMINATION = 7
 
 
-def name(nav: NavState) -> str:
-    """PX4's display name of a nav state (QGC / MAVSDK: "Hold", "Offboard", ...)."""
-    return {NavState.AUTO_LOITER: "AUTO.LOITER", NavState.AUTO_TAKEOFF: "AUTO.TAKEOFF",
-            NavState.AUTO_LAND: "AUTO.LAND", NavState.AUTO_RTL: "AUTO.RTL",
-            NavState.AUTO_MISSION: "AUTO.MISSION", NavState.DESCEND: "DESCEND"}.get(nav, nav.name)
+#: mode_util::nav_state_names (src/lib/modes/ui.hpp), as Commander's texts name the modes.
+NAMES = {NavState.MANUAL: "Manual", NavState.ALTCTL: "Altitude", NavState.POSCTL: "Position",
+         NavState.AUTO_MISSION: "Mission", NavState.AUTO_LOITER: "Hold", NavState.AUTO_RTL: "Return",
+         NavState.POSITION_SLOW: "Position Slow", NavState.ACRO: "Acro", NavState.DESCEND: "Descend",
+         NavState.TERMINATION: "Termination", NavState.OFFBOARD: "Offboard", NavState.STAB: "Stabilized",
+         NavState.AUTO_TAKEOFF: "Takeoff", NavState.AUTO_LAND: "Land",
+         NavState.AUTO_FOLLOW_TARGET: "Follow Target", NavState.AUTO_PRECLAND: "Precision Landing",
+         NavState.ORBIT: "Orbit"}

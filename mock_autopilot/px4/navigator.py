@@ -116,6 +116,12 @@ class Navigator:
         self.climb = Climb(float(pos[2]), self.origin.alt_m - alt, xy, self.now_us)
         self.takeoff_alt_amsl_m, self.takeoff_latlon = math.nan, None
 
+    def takeoff_detect_us(self) -> float:
+        """When the takeoff's thrust ramp makes PX4's land detector say airborne: 0.7 s after the
+        ramp starts (the spool-up's end or the request, whichever is later); measured."""
+        spooled_us = (self.armed_us or 0) + self.params["COM_SPOOLUP_TIME"] * 1e6
+        return max(spooled_us, self.climb.request_us) + 0.7e6
+
     def _climb_target(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(position, velocity feed-forward, climb limit) of the takeoff plan, advanced one tick.
 
