@@ -362,3 +362,30 @@ def socket_bind_free():
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     return s
+
+
+def test_an_ardupilot_style_startup_fails_against_the_px4_profile_and_the_px4_way_flies(px4):
+    """What survnet's ArduPilot start-up does (GUIDED by number, arm, NAV_TAKEOFF, setpoints after)
+    against PX4 (issue 21: "waiting for mode GUIDED (last: mode 67371008)"), and the same with
+    OFFBOARD but no setpoints before it; then the PX4 way (setpoints first) flies."""
+    g = gcs(px4())
+    g.wait_armable()
+    # ArduPilot's GUIDED is custom mode 4: PX4 reads param2 4 as AUTO with sub mode 0 = MISSION
+    assert g.command(176, 1, 4).result == 0
+    g.step(3.0)
+    assert g.last("HEARTBEAT").custom_mode == 67371008 != 4       # the mode an ArduPilot client waits for never comes
+    assert g.command(400, 1).result == 1                          # and arming there is refused (no mission)
+    # OFFBOARD first, setpoints only after arming and takeoff (ArduPilot's order): refused
+    assert g.set_mode(OFFBOARD).result == 0
+    assert g.command(400, 1).result == 1
+    assert g.command(22, 0, 0, 0, 0, 0, 0, 10).result == 0        # (a mode change: accepted disarmed)
+    g.step(1.2)
+    assert g.mode() == (AUTO, TAKEOFF) and not g.last("HEARTBEAT").base_mode & 128
+    # the PX4 way: a takeoff, then setpoints streaming before OFFBOARD
+    g.airborne()
+    g.streaming = (0.0, 0.0, 0.0)
+    g.step(1.0)
+    assert g.set_mode(OFFBOARD).result == 0
+    g.streaming = (2.0, 0.0, 0.0)
+    g.step(3.0)
+    assert g.mode() == (OFFBOARD, 0) and g.last("LOCAL_POSITION_NED").vx > 1.2
