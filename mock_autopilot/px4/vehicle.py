@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
@@ -31,6 +32,8 @@ from mock_autopilot.px4.mavlink import Px4Mavlink
 from mock_autopilot.px4.modes import NavState
 from mock_autopilot.px4.navigator import Navigator, Offboard
 from mock_autopilot.px4.telemetry import Px4Telemetry
+
+M = mavlink2
 
 
 class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
@@ -132,6 +135,9 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         self.home_set, self.home_us = True, self.uptime_us
         if not self.origin_us:
             self.origin_us = self.uptime_us
+        for ch in self.channels:        # home_position updated: the stream sends it at once
+            if M.MAVLINK_MSG_ID_HOME_POSITION in ch.next_due_us:
+                ch.next_due_us[M.MAVLINK_MSG_ID_HOME_POSITION] = self.now_us
 
     def params_changed(self) -> None:
         """A PARAM_SET: the flight model follows its parameters."""

@@ -246,7 +246,8 @@ def test_velocity_response_shape_as_measured_on_px4():
 
     from mock_autopilot import dynamics as dyn
     from mock_autopilot import step_response as sr
-    p = dyn.PX4_BASE
+    from mock_autopilot.px4.flight import PX4_BASE
+    p = PX4_BASE
 
     def at(trace, t_s: float) -> float:
         return float(np.interp(t_s, trace.t_s, trace.v_m_s))
