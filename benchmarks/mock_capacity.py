@@ -3,6 +3,10 @@ highest lockstep speed-up for 4 instances (LOCAL_POSITION_NED at 4 Hz, 1 s steps
 velocity setpoint and GCS heartbeat per vehicle, as the SITL engine drives it).
 
     .venv/bin/python benchmarks/mock_capacity.py [--lockstep-seconds 2000] [--max-instances 64]
+    .venv/bin/python benchmarks/mock_capacity.py --firmware px4 [--lockstep-seconds 300]
+
+With ``--firmware px4``: the lockstep speed-up of 4 PX4-profile vehicles with a client each,
+streaming what PX4 sends unasked (no rates asked for), and the bytes they send.
 """
 
 from __future__ import annotations
@@ -70,6 +74,31 @@ def lockstep_speedup(n: int, sim_s: int, rate_hz: float) -> tuple[float, float]:
     return sim_s / mock_wall, mock_wall / (sim_s * n) * 1e6
 
 
+def px4_lockstep_speedup(n: int, sim_s: int) -> tuple[float, float]:
+    """(speed-up, kB sent per vehicle-second) of n PX4-profile vehicles, one UDP client each."""
+    fleet = MockFleet(n, base_port=0, lockstep=True, firmware="px4", boot="fast")
+    fleet.start()
+    socks = []
+    for e in fleet.endpoints():
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.setblocking(False)
+        s.sendto(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(m.MAVLink(None, 255, 190)),
+                 ("127.0.0.1", e["offboard_port"]))
+        socks.append(s)
+    fleet.advance(1.0)
+    got = 0
+    t0 = time.perf_counter()
+    for _ in range(sim_s):
+        fleet.advance(1.0)
+        for s in socks:
+            while select.select([s], [], [], 0)[0]:
+                got += len(s.recv(1 << 20))
+    wall = time.perf_counter() - t0
+    fleet.close()
+    return sim_s / wall, got / 1000.0 / (sim_s * n)
+
+
 def realtime_load(n: int, seconds: float = 3.0) -> float:
     """Fraction of one core the real-time loop uses for n vehicles at 10 Hz x 4 messages."""
     fleet = MockFleet(n, base_port=0, lockstep=False, speedup=1.0)
@@ -101,7 +130,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--lockstep-seconds", type=int, default=2000)
     ap.add_argument("--max-instances", type=int, default=256)
+    ap.add_argument("--firmware", choices=("ardupilot", "px4"), default="ardupilot")
     args = ap.parse_args()
+    if args.firmware == "px4":
+        sp, kb = px4_lockstep_speedup(4, args.lockstep_seconds)
+        print(f"lockstep 4 PX4-profile instances, PX4's unasked streams: {sp:.1f}x real time, "
+              f"{kb:.1f} kB/s per vehicle")
+        return
     for rate in (4.0, 10.0):
         sp, per = lockstep_speedup(4, args.lockstep_seconds, rate)
         print(f"lockstep 4 instances, LOCAL_POSITION_NED {rate:g} Hz, 1 s steps: "

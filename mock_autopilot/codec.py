@@ -128,7 +128,7 @@ _FAST_PACK = {c: _fast_pack_spec(c) for c in (
     mavlink2.MAVLink_ekf_status_report_message, mavlink2.MAVLink_terrain_report_message,
     mavlink2.MAVLink_param_value_message, mavlink2.MAVLink_timesync_message,
     mavlink2.MAVLink_message_interval_message, mavlink2.MAVLink_hwstatus_message,
-    mavlink2.MAVLink_estimator_status_message, mavlink2.MAVLink_altitude_message)}
+    mavlink2.MAVLink_estimator_status_message, mavlink2.MAVLink_altitude_message, mavlink2.MAVLink_highres_imu_message)}
 
 
 class Packer:

@@ -73,9 +73,19 @@ class Px4Telemetry:
         return (pos + self.rng.normal(0.0, max(sp, 0.0), 3), vel + self.rng.normal(0.0, max(sv, 0.0), 3))
 
     def _attitude(self) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) rad: the tilt of the thrust acceleration (the PX4 model's drag is
+        separate, so unlike ArduCopter's no drag term), once per instant for all the messages
+        that carry it."""
+        cached = self._att_cache
+        if cached[0] == self.now_us:
+            return cached[1]
         st, i = self._state(), self.index
-        roll, pitch = dyn.attitude_rad(st, self.dyn_params)
-        return float(roll[i]), float(pitch[i]), float(st.yaw_rad[i])
+        a_n, a_e = float(st.accel_ned_m_s2[i, 0]), float(st.accel_ned_m_s2[i, 1])
+        yaw = float(st.yaw_rad[i])
+        c, s = math.cos(yaw), math.sin(yaw)
+        att = (math.atan2(-a_n * s + a_e * c, dyn.GRAVITY_M_S2), -math.atan2(a_n * c + a_e * s, dyn.GRAVITY_M_S2), yaw)
+        self._att_cache = (self.now_us, att)
+        return att
 
     @property
     def home_alt_amsl_m(self) -> float:
@@ -285,10 +295,10 @@ class Px4Telemetry:
         cy, sy = math.cos(yaw), math.sin(yaw)
         fb = (cy * f[0] + sy * f[1], -sy * f[0] + cy * f[1], f[2])   # level-frame approximation
         h = self.origin.alt_m - float(st.position_ned_m[i, 2])
-        return p.pack(M.MAVLink_highres_imu_message(
+        return p.fields(M.MAVLink_highres_imu_message,
             self.uptime_us, *[codec._f(x) for x in fb], 0.0, 0.0, codec._f(self._yaw_rate()),
             0.21, 0.0, 0.43, codec._f(_isa_pressure_pa(h) / 100.0), 0.0, codec._f(h),
-            codec._f(_isa_temp_c(h)), 0x1FFF, 0))
+            codec._f(_isa_temp_c(h)), 0x1FFF, 0)
 
     @OUTGOING(M.MAVLINK_MSG_ID_SCALED_PRESSURE)
     def _b_scaled_pressure(self, p: codec.Packer, force: bool = False) -> bytes:

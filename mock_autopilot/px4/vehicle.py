@@ -92,6 +92,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         self.seen: dict[str, set[tuple[int, int]]] = {ch.name: set() for ch in channels}
         self.gcs_heartbeat_us: dict[str, int] = {}
         self.text_ids: dict[str, int] = {}
+        self._att_cache: tuple = (-1, (0.0, 0.0, 0.0))     # (now_us, attitude) for the streams
         self.reject_shown_us = -10**9              # last "Switching to ... not available"
         self.command_src: tuple[int, int] = (0, 0)  # the command being handled came from
         self.link_streams: dict[str, dict[int, float]] = {}
