@@ -92,6 +92,20 @@ class DynamicsParams:
         yaw_slew_rad_s: yaw rate limit towards a yaw target.
         ground_z_m: NED z of the ground (0 = EKF origin height).
         gust_std_m_s2: std of a random disturbance acceleration per call (0 = off).
+        drag_per_m: quadratic horizontal drag (1/m: deceleration drag * v * |v|) that the velocity
+            loop does not feed forward, so a velocity setpoint first settles below its command
+            and the integral term then closes the gap slowly (PX4 SIH: 5 m/s reaches 3.9 in 3 s,
+            4.5 in 10 s); 0 = none (ArduCopter).
+        vel_ki_1_s2: velocity loop integral gain (m/s^2 per m of accumulated velocity error,
+            like MPC_XY_VEL_I_ACC); 0 = none (ArduCopter).
+        int_max_m_s2: horizontal acceleration limit of the PI velocity loop (m/s^2, PX4's tilt
+            limit; the integral unwinds while it is reached).
+        alt_couple_s: altitude change (m, up) per m/s of horizontal speed gained or lost in
+            velocity mode (PX4 SIH's altitude wanders 0.7-2.0 m in a velocity step); 0 = none.
+        speed_max_dn_m_s: descent ceiling when it differs from the climb's (PX4: MPC_Z_VEL_MAX_DN);
+            NaN = ``speed_max_z_m_s`` both ways (ArduCopter).
+        kv_z_1_s: the vertical shaper's gain when it differs from ``kv_1_s`` (PX4 shapes only
+            its vertical setpoints); NaN = ``kv_1_s``.
     """
 
     physics_rate_hz: float = 50.0
@@ -112,6 +126,12 @@ class DynamicsParams:
     yaw_slew_rad_s: float = math.radians(60.0)
     ground_z_m: float = 0.0
     gust_std_m_s2: float = 0.0
+    drag_per_m: float = 0.0
+    vel_ki_1_s2: float = 0.0
+    int_max_m_s2: float = 0.0
+    alt_couple_s: float = 0.0
+    speed_max_dn_m_s: float = math.nan
+    kv_z_1_s: float = math.nan
 
     @classmethod
     def from_defaults(cls) -> "DynamicsParams":
@@ -144,6 +164,13 @@ class DynamicsParams:
                 changes[attr] = max(float(params[name]), lo)
         return dataclasses.replace(b, **changes)
 
+    @classmethod
+    def from_px4(cls, params: dict[str, float]) -> "DynamicsParams":
+        """The PX4 profile's model from PX4 parameter names (mock_autopilot.px4.flight)."""
+        from mock_autopilot.px4.flight import px4_dynamics  # noqa: PLC0415 - PX4's fit lives with PX4
+
+        return px4_dynamics(params)
+
     @property
     def dt_s(self) -> float:
         """Physics substep (s)."""
@@ -160,7 +187,9 @@ class DynamicsParams:
                          self.accel_z_max_m_s2, self.jerk_z_max_m_s3, self.speed_max_h_m_s,
                          self.speed_max_z_m_s, self.pos_kp_1_s, self.pos_accel_m_s2,
                          self.yaw_slew_rad_s, self.ground_z_m, self.vel_kp_1_s,
-                         self.pos_accel_z_m_s2],
+                         self.pos_accel_z_m_s2, self.drag_per_m, self.vel_ki_1_s2,
+                         self.alt_couple_s, self.speed_max_dn_m_s, self.int_max_m_s2,
+                         self.kv_z_1_s],
                         dtype=np.float64)
 
 
@@ -177,6 +206,7 @@ class DynamicsState:
         yaw_rad: (n,) heading, 0 = north, positive clockwise.
         delay_buffer_m_s: (n, K, 3) ring buffer of past velocity commands.
         delay_head: (n,) int64 index of the newest entry.
+        vel_integral_m_s: (n, 3) the velocity loop's accumulated error (zero without vel_ki_1_s2).
     """
 
     position_ned_m: np.ndarray
@@ -187,6 +217,7 @@ class DynamicsState:
     yaw_rad: np.ndarray
     delay_buffer_m_s: np.ndarray
     delay_head: np.ndarray
+    vel_integral_m_s: np.ndarray
 
     @property
     def n(self) -> int:
@@ -253,7 +284,7 @@ def initial_state(position_ned_m: np.ndarray, yaw_rad: np.ndarray | float | None
         np.broadcast_to(np.asarray(yaw_rad, dtype=np.float64), (n,)).copy()
     z3 = lambda: np.zeros((n, 3))  # noqa: E731 - fresh arrays, never shared
     return DynamicsState(p, z3(), z3(), z3(), z3(), yaw,
-                         np.zeros((n, prm.delay_steps, 3)), np.zeros(n, dtype=np.int64))
+                         np.zeros((n, prm.delay_steps, 3)), np.zeros(n, dtype=np.int64), z3())
 
 
 @numba.njit(cache=True)
@@ -278,12 +309,16 @@ def _wrap_pi(a: float) -> float:
 
 
 @numba.njit(cache=True)
-def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_rate,
-            t_speed, t_up, t_dn, off, dist, nsteps, dt, p):  # pragma: no cover - compiled
+def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, t_yaw_rate,
+            t_speed, t_up, t_dn, off, dist, nsteps, dt, p, d_steps):  # pragma: no cover - compiled
     tau, kv, a_max, j_max, az_max, jz_max, vmax_h, vmax_z, kp, pos_acc, yaw_slew, ground_z = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
     kpv = p[12]
     pos_acc_z = p[13]
+    drag, ki, couple = p[14], p[15], p[16]
+    vmax_dn = p[17] if math.isfinite(p[17]) else vmax_z
+    int_max = p[18]
+    kvz = p[19] if math.isfinite(p[19]) else kv
     n = pos.shape[0]
     k_len = buf.shape[1]
     alpha = dt / (tau + dt)
@@ -324,8 +359,8 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             if hh > vmax_h:
                 cmd[0] *= vmax_h / hh
                 cmd[1] *= vmax_h / hh
-            if cmd[2] > vmax_z:
-                cmd[2] = vmax_z
+            if cmd[2] > vmax_dn:
+                cmd[2] = vmax_dn
             elif cmd[2] < -vmax_z:
                 cmd[2] = -vmax_z
             # 3. dead time: write the newest command, read the one written K-1 steps ago
@@ -333,8 +368,8 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             buf[i, h, 0] = cmd[0]
             buf[i, h, 1] = cmd[1]
             buf[i, h, 2] = cmd[2]
-            h = (h + 1) % k_len
-            head[i] = h
+            head[i] = (h + 1) % k_len
+            h = (h - d_steps) % k_len          # the command written d_steps substeps ago
             d0 = buf[i, h, 0]
             d1 = buf[i, h, 1]
             d2 = buf[i, h, 2]
@@ -354,7 +389,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 je *= jlim / jm
             as_[i, 0] += jn
             as_[i, 1] += je
-            az = kv * (d2 - vs[i, 2])
+            az = kvz * (d2 - vs[i, 2])
             if az > az_max:
                 az = az_max
             elif az < -az_max:
@@ -373,11 +408,26 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
             #    this second-order loop gives the small measured overshoot.
             p_n0 = pos[i, 0]
             p_e0 = pos[i, 1]
+            v_n0 = vel[i, 0]
+            v_e0 = vel[i, 1]
+            vh = math.sqrt(v_n0 * v_n0 + v_e0 * v_e0)
+            if ki > 0.0:
+                _pi_loop(i, vs, vel, as_, integ, acc, kpv, ki, int_max, alpha, dt)
             for k in range(3):
-                a_cmd = as_[i, k] + kpv * (vs[i, k] - vel[i, k])
-                acc[i, k] += alpha * (a_cmd - acc[i, k])
-                vel[i, k] += (acc[i, k] + dist[i, k]) * dt
+                if ki <= 0.0:
+                    a_cmd = as_[i, k] + kpv * (vs[i, k] - vel[i, k])
+                    acc[i, k] += alpha * (a_cmd - acc[i, k])
+                if drag > 0.0 and k < 2:
+                    vel[i, k] += (acc[i, k] - drag * vel[i, k] * vh + dist[i, k]) * dt
+                else:
+                    vel[i, k] += (acc[i, k] + dist[i, k]) * dt
                 pos[i, k] += vel[i, k] * dt
+            if couple > 0.0 and not pos_mode:
+                # PX4 SIH's altitude wanders up while the horizontal speed changes: a climb the
+                # vertical velocity loop then stops, about alt_couple_s m per m/s of change
+                dvn = vel[i, 0] - v_n0
+                dve = vel[i, 1] - v_e0
+                vel[i, 2] -= kpv * couple * math.sqrt(dvn * dvn + dve * dve)
             # 6. ground contact: sitting unless commanded to climb
             if pos[i, 2] >= ground_z and d2 >= 0.0:
                 pos[i, 0] = p_n0
@@ -388,6 +438,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                     acc[i, k] = 0.0
                     vs[i, k] = 0.0
                     as_[i, k] = 0.0
+                    integ[i, k] = 0.0
             # yaw: slew to target, or follow the commanded rate
             if math.isnan(t_yaw[i]):
                 r = t_yaw_rate[i]
@@ -398,6 +449,28 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, t_vel, t_pos, t_yaw, t_yaw_r
                 err = _wrap_pi(t_yaw[i] - yaw[i])
                 stepmax = yaw_slew * dt
                 yaw[i] = _wrap_pi(yaw[i] + max(min(err, stepmax), -stepmax))
+
+
+@numba.njit(cache=True)
+def _pi_loop(i, vs, vel, as_, integ, acc, kpv, ki, a_lim, alpha, dt):  # pragma: no cover - compiled
+    """PX4's velocity loop (PositionControl::_velocityControl): shaped acceleration + P + I, the
+    horizontal acceleration limited to ``a_lim`` (the tilt limit) with anti-windup (the integral
+    is fed the error less 2/P times the acceleration cut off), through the attitude lag."""
+    e = np.empty(3)
+    a = np.empty(3)
+    for k in range(3):
+        e[k] = vs[i, k] - vel[i, k]
+        a[k] = as_[i, k] + kpv * e[k] + ki * integ[i, k]
+    ah = math.sqrt(a[0] * a[0] + a[1] * a[1])
+    if ah > a_lim:
+        arw = 2.0 / kpv
+        for k in range(2):
+            cut = a[k] * (1.0 - a_lim / ah)
+            e[k] -= arw * cut
+            a[k] -= cut
+    for k in range(3):
+        integ[i, k] += e[k] * dt
+        acc[i, k] += alpha * (a[k] - acc[i, k])
 
 
 @numba.njit(cache=True)
@@ -475,7 +548,7 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
         return
     _kernel(state.position_ned_m, state.velocity_ned_m_s, state.accel_ned_m_s2,
             state.shaped_velocity_ned_m_s, state.shaped_accel_ned_m_s2, state.yaw_rad,
-            state.delay_buffer_m_s, state.delay_head,
+            state.delay_buffer_m_s, state.delay_head, state.vel_integral_m_s,
             np.ascontiguousarray(target.velocity_ned_m_s, dtype=np.float64),
             np.ascontiguousarray(target.position_ned_m, dtype=np.float64),
             np.ascontiguousarray(target.yaw_rad, dtype=np.float64),
@@ -483,7 +556,8 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
             _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
             _motors_off(target.motors_off, state.n), _disturbance(state, params, rng), nsteps, params.dt_s,
-            params.as_array() if packed is None else packed)
+            params.as_array() if packed is None else packed,
+            min(params.delay_steps, state.delay_buffer_m_s.shape[1]) - 1)
 
 
 def step(state: DynamicsState, target: Target, dt_s: float, params: DynamicsParams,
