@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -73,6 +74,14 @@ def _modes_in_tlog(path: Path, sysid: int) -> list[int]:
     return modes
 
 
+
+def _unexpected(events: list[str]) -> list[str]:
+    """The events a clean run must not have: all but the start-up note that a SITL keeps below its
+    --speedup on a loaded machine (a ceiling, not a promise: the mission is paced by the vehicles'
+    clocks and only takes longer)."""
+    slow = re.compile(r"^start-up: autopilot \d+ runs at [\d.]+x real time, below sitl\.speedup [\d.]+ ")
+    return [e for e in events if not slow.match(e)]
+
 @needs_bin
 def test_four_cold_sitls_started_by_survnet_take_off_fly_and_land(tmp_path):
     out = tmp_path / "run"
@@ -81,7 +90,7 @@ def test_four_cold_sitls_started_by_survnet_take_off_fly_and_land(tmp_path):
                "--set", f"sitl.ardupilot.defaults={_defaults()}", "--set", "planner.kind=relay"])
     s = _summary(out)
     assert rc == 0 and not s["partial"], s["sitl"]
-    assert s["sitl"]["uavs_alive_at_end"] == 4 and not s["sitl"]["events"], s["sitl"]
+    assert s["sitl"]["uavs_alive_at_end"] == 4 and not _unexpected(s["sitl"]["events"]), s["sitl"]
     rows = (out / "metrics.csv").read_text().splitlines()
     assert len(rows) == 41
     start = initial_uav_positions(4, 300.0, 1000.0)
@@ -152,7 +161,7 @@ def test_sitls_started_by_hand_on_free_ports_then_at_once_autopilot_urls(tmp_pat
         sc = scenario_from_dict(_scenario(4, 30, autopilots=urls))
         r = run_sitl(sc, out_dir=tmp_path / "run")
         assert r.steps_done == 30 and not r.partial, (r.extra, _logs(tmp_path))
-        assert r.extra["uavs_alive_at_end"] == 4 and not r.extra["events"], (r.extra, _logs(tmp_path))
+        assert r.extra["uavs_alive_at_end"] == 4 and not _unexpected(r.extra["events"]), (r.extra, _logs(tmp_path))
     finally:
         _stop(procs)
 
@@ -221,7 +230,7 @@ def test_a_flight_mode_switch_moved_during_start_up_is_undone_and_the_mission_fl
     assert any(m != 4 for m in seen[first_guided:]), seen
     # ... and the run still flew its whole mission in GUIDED
     assert r.steps_done == 20 and not r.partial, r.extra
-    assert not r.extra["uavs_released"] and not r.extra["events"], r.extra
+    assert not r.extra["uavs_released"] and not _unexpected(r.extra["events"]), r.extra
 
 
 @needs_bin
@@ -260,7 +269,7 @@ def test_a_signed_run_against_ardupilot_signs_the_autopilot_links(tmp_path):
     sc = scenario_from_dict(_scenario(1, 15, ardupilot={"binary": BIN, "defaults": _defaults()},
                                       signing={"key_file": str(key)}))
     r = run_sitl(sc, out_dir=out)
-    assert r.steps_done == 15 and not r.partial and not r.extra["events"], r.extra
+    assert r.steps_done == 15 and not r.partial and not _unexpected(r.extra["events"]), r.extra
     log = mavutil.mavlink_connection(str(out / "tlogs" / "uav0.tlog"), dialect="ardupilotmega")
     signed = []
     while (m := log.recv_match(type="HEARTBEAT")) is not None:
