@@ -1,4 +1,5 @@
-# Quick start: `make run` and `make test` both build .venv from nothing.
+# Quick start: `make run` and `make test` both build .venv from nothing (install, then compile the numba
+# kernels once into their cache, so no run waits for them: bridge/warmup.py).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -10,11 +11,12 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip >/dev/null
 	$(BIN)/python -m pip install -e '.[test]'
+	$(BIN)/python -m bridge.warmup
 	touch $(STAMP)
 
 setup: $(STAMP)
 
-# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep; 10-40 s after setup, the first run compiles the kernels);
+# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep; about 10 s);
 # the full 22000-step run: see README (survnet run scenarios/paper_boids.yaml --engine sitl).
 run: $(STAMP)
 	$(BIN)/survnet run scenarios/paper_boids.yaml --engine sitl --steps 2000 --out runs/quickstart
