@@ -6,12 +6,15 @@ put a UAV within R of the cell's centre at t. The exploration value of a layout 
     E(layout) = sum over cells within R of any UAV of min(1, age_cell / tau_s)  /  cells per circle,
 
 i.e. the number of fully stale radio circles the layout would look into (used by
-``planner.layout_search.score_layouts`` with weight ``w_explore``, in agents per stale circle).
+``planner.layout_search.score_layouts``, which is given the grid itself, with weight ``w_explore``,
+in agents per stale circle).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from planner._layout_kernels import explore_value
 
 
 class SeenGrid:
@@ -39,7 +42,6 @@ class SeenGrid:
         self.staleness = np.minimum(1.0, (now_s - self.last_s) / self.tau_s)
 
     def value(self, layouts: np.ndarray) -> np.ndarray:
-        """``(P,)`` exploration value E of ``(P, U, 2)`` layouts (module doc)."""
-        d2 = ((layouts[:, :, None, :] - self.centres[None, None, :, :]) ** 2).sum(axis=3)
-        covered = (d2 <= self.r2).any(axis=1)
-        return (covered * self.staleness[None, :]).sum(axis=1) / self.per_circle
+        """``(P,)`` exploration value E of ``(P, U, 2)`` layouts (module doc; compiled, as the search reads it)."""
+        return explore_value(np.ascontiguousarray(layouts, dtype=np.float64), self.centres, self.staleness,
+                             float(self.r2), float(self.per_circle))

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
-from groundsim.layout_eval import evaluate_layouts, ground_clusters, uav_links, uav_links_bridged
-from planner.ga import next_generation
+from groundsim.layout_eval import ground_clusters
+from planner import _layout_kernels as kernels
 
 
 def _check_horizons(h) -> str | None:
@@ -101,38 +101,58 @@ def make_snapshot(xy_m: np.ndarray, link_m: float, lost=None) -> Snapshot:
     return Snapshot(xy, labels, sizes, w)
 
 
+def score_weights(p: SearchParams, radio_m: float) -> np.ndarray:
+    """The weights of S as the compiled scorer reads them (planner/_layout_kernels.py's ``W_*``)."""
+    return np.array([p.w_components, p.w_coverage, p.w_lost, p.w_explore, p.w_split, p.w_stretch,
+                     float(radio_m) - p.split_margin_m])
+
+
+def _flat(snaps: list[Snapshot]) -> tuple:
+    """The snapshots one after the other (the kernels' flat stack: xy, labels, lost, noff, sizes, koff);
+    no snapshot scores S's explore and split terms alone."""
+    if len(snaps) == 1:
+        s = snaps[0]
+        return (s.xy, s.labels, s.lost, np.array([0, len(s.xy)], dtype=np.int64), s.sizes,
+                np.array([0, len(s.sizes)], dtype=np.int64))
+    noff = np.zeros(len(snaps) + 1, dtype=np.int64)
+    koff = np.zeros(len(snaps) + 1, dtype=np.int64)
+    noff[1:] = np.cumsum([len(s.xy) for s in snaps])
+    koff[1:] = np.cumsum([len(s.sizes) for s in snaps])
+    cat = lambda arrays, dtype, shape: np.concatenate(arrays).astype(dtype) if arrays else np.zeros(shape, dtype)  # noqa: E731
+    return (cat([s.xy for s in snaps], np.float64, (0, 2)), cat([s.labels for s in snaps], np.int64, 0),
+            cat([s.lost for s in snaps], np.float64, 0), noff, cat([s.sizes for s in snaps], np.int64, 0), koff)
+
+
+_NO_CELLS = (False, np.zeros((0, 2)), np.zeros(0), 0.0, 1.0)
+
+
+def _explore_args(explore, p: SearchParams) -> tuple:
+    """``(on, centres, staleness, r2, per_circle)`` of a :class:`planner.explore.SeenGrid` (or None)."""
+    if explore is None or p.w_explore <= 0.0:
+        return _NO_CELLS
+    return True, explore.centres, explore.staleness, float(explore.r2), float(explore.per_circle)
+
+
+def _split_args(p: SearchParams, n_uavs: int, split_rows, n_snaps: int) -> tuple[int, np.ndarray]:
+    """``(mode, rows)``: which radio-link penalty S carries (off, UAV-UAV, or bridged by the first
+    snapshot's ground clusters)."""
+    if not (p.w_split > 0.0 or p.w_stretch > 0.0) or n_uavs <= 1:
+        return kernels.SPLIT_OFF, np.zeros(0, dtype=np.int64)
+    rows = np.arange(n_uavs, dtype=np.int64) if split_rows is None else np.ascontiguousarray(split_rows, dtype=np.int64)
+    return (kernels.SPLIT_BRIDGED if p.split_bridged and n_snaps else kernels.SPLIT_RADIO), rows
+
+
 def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p: SearchParams,
                   explore=None, split_rows=None) -> np.ndarray:
-    """``(P,)`` scores S of ``(P, U, 2)`` layouts (module doc); ``explore(layouts) -> (P,)`` optional.
+    """``(P,)`` scores S of ``(P, U, 2)`` layouts (module doc).
 
-    ``split_rows``: the UAVs whose radio components ``w_split`` counts (default all).
+    ``explore``: a :class:`planner.explore.SeenGrid` whose value counts with ``w_explore`` (None: not
+    counted). ``split_rows``: the UAVs whose radio components ``w_split`` counts (default all).
     """
     lay = np.ascontiguousarray(layouts, dtype=np.float64)
-    total = np.zeros(lay.shape[0])
-    for s in snaps:
-        comps, largest, cov, lost = evaluate_layouts(s.xy, s.labels, s.sizes, s.lost, lay, float(radio_m))
-        total += largest - p.w_components * comps + p.w_coverage * cov + p.w_lost * lost
-    total /= max(len(snaps), 1)
-    if explore is not None and p.w_explore > 0.0:
-        total += p.w_explore * explore(lay)
-    if (p.w_split > 0.0 or p.w_stretch > 0.0) and lay.shape[1] > 1:
-        rows = np.arange(lay.shape[1], dtype=np.int64) if split_rows is None else np.asarray(split_rows, dtype=np.int64)
-        link = float(radio_m) - p.split_margin_m
-        if p.split_bridged and snaps:
-            s0 = snaps[0]
-            comps, excess = uav_links_bridged(s0.xy, s0.labels, len(s0.sizes), s0.lost <= 0.0, lay, float(radio_m),
-                                              link, rows)
-        else:
-            comps, excess = uav_links(lay, link, rows)
-        total -= p.w_split * (comps - 1) + p.w_stretch * excess
-    return total
-
-
-def _assemble(genomes: np.ndarray, base: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """``(P, U, 2)`` layouts: ``base (U, 2)`` with the free UAVs' rows taken from ``genomes (P, 2G)``."""
-    lay = np.repeat(base[None, :, :], genomes.shape[0], axis=0)
-    lay[:, free, :] = genomes.reshape(genomes.shape[0], len(free), 2)
-    return lay
+    mode, rows = _split_args(p, lay.shape[1], split_rows, len(snaps))
+    return kernels.score_core(*_flat(snaps), lay, float(radio_m), score_weights(p, radio_m),
+                              *_explore_args(explore, p), mode, rows)
 
 
 def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, seeds_xy: list[np.ndarray],
@@ -140,38 +160,32 @@ def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, 
                   explore=None, split_rows=None) -> tuple[np.ndarray, float]:
     """GA over the free UAVs' positions; returns the best ``(U, 2)`` layout and its score.
 
+    Population ``p.population``: the current positions, the seeds, then the current positions plus
+    Gaussian noise; each of ``p.generations`` generations is :func:`planner.ga.next_generation`
+    (tournament 3, 2 elites, crossover 0.7) followed by the jump mutation; the score is S minus
+    ``w_move`` x the free UAVs' travel. One compiled call (planner/_layout_kernels.py).
+
     Args:
         snaps: ground picture over the horizon (:func:`make_snapshot`).
         base_xy: ``(U, 2)`` current positions (fixed UAVs stay there; the free ones start there).
         free: indices of the UAVs in the genome.
         seeds_xy: extra ``(U, 2)`` layouts to start from (e.g. the previous plan).
         rng: the only source of randomness; same inputs and stream give the same layout.
+        explore: a :class:`planner.explore.SeenGrid` (``w_explore``), or None.
         split_rows: UAVs the ``w_split`` penalty counts (default all).
     """
-    base = np.asarray(base_xy, dtype=np.float64)
-    free = np.asarray(free, dtype=np.int64)
-    g = 2 * len(free)
-    if g == 0:
+    base = np.ascontiguousarray(base_xy, dtype=np.float64)
+    free = np.ascontiguousarray(free, dtype=np.int64)
+    if len(free) == 0:
         return base.copy(), float(score_layouts(snaps, base[None], radio_m, p, explore, split_rows)[0])
-    bounds = np.tile([[0.0, field_m]], (g, 1))
-    starts = [base[free].reshape(-1)] + [np.asarray(s, dtype=np.float64)[free].reshape(-1) for s in seeds_xy]
-    targets = np.vstack([s.xy for s in snaps[:1]]) if snaps and len(snaps[0].xy) else np.full((1, 2), field_m / 2)
-    n_rand = max(p.population - len(starts), 0)
-    pop = np.vstack(starts + [base[free].reshape(-1) + rng.normal(0, p.mutation_sigma * field_m, (n_rand, g))])
-    pop = np.clip(pop[: p.population], 0.0, field_m)
-    move_cost = lambda gen: p.w_move * np.hypot(*(gen.reshape(len(gen), -1, 2) - base[free][None]).transpose(2, 0, 1)).sum(axis=1)  # noqa: E731
-    fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore, split_rows) - move_cost(pop)
-    for _ in range(p.generations):
-        pop = next_generation(pop, fit, bounds, rng, tournament_size=3, elite=2, crossover_prob=0.7,
-                              mutation_prob=p.mutation_prob, mutation_sigma=p.mutation_sigma)
-        jump = rng.random((len(pop), len(free))) < p.jump_prob
-        jump[:2] = False  # elites stay
-        picks = targets[rng.integers(0, len(targets), size=jump.shape)] + rng.normal(0, 60.0, jump.shape + (2,))
-        view = pop.reshape(len(pop), len(free), 2)
-        view[jump] = np.clip(picks[jump], 0.0, field_m)
-        fit = score_layouts(snaps, _assemble(pop, base, free), radio_m, p, explore, split_rows) - move_cost(pop)
-    best = int(np.argmax(fit))
-    return _assemble(pop[best : best + 1], base, free)[0], float(fit[best])
+    starts = np.vstack([base[free].reshape(-1)] + [np.asarray(s, dtype=np.float64)[free].reshape(-1) for s in seeds_xy])
+    targets = np.ascontiguousarray(snaps[0].xy if snaps and len(snaps[0].xy) else np.full((1, 2), field_m / 2))
+    mode, rows = _split_args(p, len(base), split_rows, len(snaps))
+    best, score = kernels.search_core(*_flat(snaps), base, free, starts, targets, float(radio_m),
+                                      float(field_m), score_weights(p, radio_m), *_explore_args(explore, p), mode, rows,
+                                      p.population, p.generations, p.mutation_sigma, p.mutation_prob, p.jump_prob,
+                                      p.w_move, rng)
+    return best, float(score)
 
 
 def step_candidates(max_speed_m_s: float, n_headings: int = 16) -> np.ndarray:
@@ -186,22 +200,14 @@ def greedy_velocity(snap: Snapshot, layout_xy: np.ndarray, me: int, target_xy: n
     """One UAV's per-step move: the candidate maximizing the exact score next step plus progress to target.
 
     ``layout_xy (U, 2)`` holds every UAV's expected position next step (``me``'s row is replaced by
-    each candidate); the direct move towards the target (capped at the top speed) is a candidate too.
+    each candidate); the direct move towards the target (capped at the top speed) is a candidate too,
+    and wins ties. Score: S on ``snap`` plus ``progress_weight`` x metres of progress. One compiled call.
 
     Returns:
         ``(2,)`` velocity, m/s.
     """
-    own = np.asarray(layout_xy[me], dtype=np.float64)
-    to_target = np.asarray(target_xy, dtype=np.float64) - own
-    dist = float(np.hypot(*to_target))
-    vmax = float(np.hypot(*cands_m_s[1]))
-    direct = to_target / dt_s if dist <= vmax * dt_s else to_target / dist * vmax
-    cands = np.vstack([cands_m_s, direct[None]])
-    nxt = np.clip(own[None] + cands * dt_s, 0.0, field_m)
-    lay = np.repeat(np.asarray(layout_xy, dtype=np.float64)[None], len(cands), axis=0)
-    lay[:, me, :] = nxt
-    score = score_layouts([snap], lay, radio_m, p, split_rows=split_rows)
-    progress = dist - np.hypot(*(np.asarray(target_xy)[None] - nxt).T)
-    value = score + p.progress_weight * progress
-    best = int(np.argmax(value + 1e-9 * (np.arange(len(cands)) == len(cands) - 1)))
-    return (nxt[best] - own) / dt_s
+    lay = np.ascontiguousarray(layout_xy, dtype=np.float64)
+    mode, rows = _split_args(p, len(lay), split_rows, 1)
+    return kernels.greedy_core(*_flat([snap]), lay, int(me), np.ascontiguousarray(target_xy, dtype=np.float64),
+                               np.ascontiguousarray(cands_m_s, dtype=np.float64), float(dt_s), float(radio_m),
+                               float(field_m), score_weights(p, radio_m), p.progress_weight, mode, rows)

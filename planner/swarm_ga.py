@@ -253,7 +253,7 @@ class SwarmGAPlanner:
         self.seen.see(u.xy[known], u.t[known])
         self.seen.update(v.time_s)
         best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng,
-                                explore=self.seen.value, split_rows=self._split_rows(ids, group))
+                                explore=self.seen, split_rows=self._split_rows(ids, group))
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:

@@ -1,0 +1,315 @@
+"""Compiled core of the layout search (planner/layout_search.py): scoring, the GA and the greedy move.
+
+Why compiled: a `swarm-ga` UAV scores 34 candidate moves every step and runs a 15-generation GA of 40
+layouts every ``replan_steps``; in numpy that was about 40 small array calls per generation and 20 per
+move, most of a swarm-ga run. These kernels do the same arithmetic in the same order, so the numbers
+are numpy's bit for bit (tests/test_layout_search.py checks them against the numpy reference):
+
+* sums over an axis use numpy's pairwise summation (:func:`pairwise_sum`), in its order;
+* the random draws are the ones ``planner.ga.next_generation`` and the search made, in their order,
+  from the UAV's own Generator (numba's Generator gives numpy's streams bit for bit);
+* no ``exp`` here: numpy's and the C library's differ in the last bit, so callers predict tracks in
+  numpy (``planner.picture.predict_track``) and pass the positions.
+
+A stack of ground snapshots is passed flat: ``xy (N, 2)``, ``labels (N,)``, ``lost (N,)`` of every
+snapshot one after the other with ``noff (S + 1,)`` row offsets, and ``sizes`` with ``koff (S + 1,)``.
+The weights ``w`` are :func:`planner.layout_search.score_weights`' array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from groundsim.layout_eval import _one_layout, _tree_gaps
+from planner.ga import _breed
+
+# indices into the weights array w (planner.layout_search.score_weights)
+W_COMPONENTS, W_COVERAGE, W_LOST, W_EXPLORE, W_SPLIT, W_STRETCH, SPLIT_LINK_M = range(7)
+SPLIT_OFF, SPLIT_RADIO, SPLIT_BRIDGED = 0, 1, 2
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    """numpy's pairwise sum of a block of at most 128: 8 partial sums, combined as a tree, then the rest."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _half(n):
+    n2 = n // 2
+    return n2 - n2 % 8
+
+
+@njit(cache=True)
+def pairwise_sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` in numpy's pairwise order: blocks of at most 128 (:func:`_block_sum`),
+    longer runs split in two halves (a multiple of 8 first) and the halves' sums added.
+
+    The halving is walked with an explicit stack: numba cannot load a self-recursive function
+    from its cache (the cached code refers to a symbol that is never defined, and the process aborts).
+    """
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    los = np.empty(64, dtype=np.int64)
+    ns = np.empty(64, dtype=np.int64)
+    state = np.zeros(64, dtype=np.int64)  # 0: not started, 1: left half running, 2: right half running
+    left = np.empty(64)
+    top = 0
+    los[0], ns[0], state[0] = lo, n, 0
+    while True:
+        if ns[top] > 128:  # descend into the left half
+            state[top] = 1
+            los[top + 1], ns[top + 1], state[top + 1] = los[top], _half(ns[top]), 0
+            top += 1
+            continue
+        ret = _block_sum(a, los[top], ns[top])
+        top -= 1
+        while top >= 0:
+            if state[top] == 1:  # the left half is done: keep it, run the right half
+                left[top] = ret
+                state[top] = 2
+                h = _half(ns[top])
+                los[top + 1], ns[top + 1], state[top + 1] = los[top] + h, ns[top] - h, 0
+                top += 1
+                break
+            ret = left[top] + ret  # both halves done
+            top -= 1
+        if top < 0:
+            return ret
+
+
+@njit(cache=True)
+def explore_value(layouts, centres, staleness, r2, per_circle):
+    """``(P,)`` exploration value of ``(P, U, 2)`` layouts (planner/explore.py's E)."""
+    p, u, c = layouts.shape[0], layouts.shape[1], centres.shape[0]
+    out = np.empty(p)
+    row = np.empty(c)
+    for q in range(p):
+        for k in range(c):
+            covered = False
+            for a in range(u):
+                dx = layouts[q, a, 0] - centres[k, 0]
+                dy = layouts[q, a, 1] - centres[k, 1]
+                if dx * dx + dy * dy <= r2:
+                    covered = True
+                    break
+            row[k] = staleness[k] if covered else 0.0
+        out[q] = pairwise_sum(row, 0, c) / per_circle
+    return out
+
+
+@njit(cache=True)
+def _split_penalty(xy, labels, lost, noff, koff, layouts, radio_m, w, split_mode, rows):
+    """``(components (P,), excess (P,))`` of the radio links among ``rows`` (layout_eval.uav_links*)."""
+    p, k = layouts.shape[0], rows.shape[0]
+    comps = np.ones(p, dtype=np.int64)
+    excess = np.zeros(p)
+    if k < 2:
+        return comps, excess
+    link = w[SPLIT_LINK_M]
+    d2m = np.empty((k, k))
+    bridged = split_mode == SPLIT_BRIDGED  # only with a snapshot (the caller's rule)
+    n0, n1 = (noff[0], noff[1]) if bridged else (0, 0)
+    n_clusters = koff[1] - koff[0] if bridged else 0
+    touch = np.zeros((k, max(n_clusters, 1)), dtype=np.bool_)
+    r2 = radio_m * radio_m
+    for q in range(p):
+        if bridged:  # snapshot 0's fresh clusters bridge the UAVs touching them
+            touch[:, :] = False
+            for i in range(n0, n1):
+                if not lost[i] <= 0.0:
+                    continue
+                for a in range(k):
+                    dx = layouts[q, rows[a], 0] - xy[i, 0]
+                    dy = layouts[q, rows[a], 1] - xy[i, 1]
+                    if dx * dx + dy * dy <= r2:
+                        touch[a, labels[i]] = True
+        for a in range(k):
+            for b in range(a + 1, k):
+                dx = layouts[q, rows[a], 0] - layouts[q, rows[b], 0]
+                dy = layouts[q, rows[a], 1] - layouts[q, rows[b], 1]
+                d2 = dx * dx + dy * dy
+                if bridged:
+                    for c in range(n_clusters):
+                        if touch[a, c] and touch[b, c]:
+                            d2 = 0.0
+                            break
+                d2m[a, b] = d2m[b, a] = d2
+        comps[q], excess[q] = _tree_gaps(d2m, link)
+    return comps, excess
+
+
+@njit(cache=True)
+def score_core(xy, labels, lost, noff, sizes, koff, layouts, radio_m, w, explore_on, centres, staleness, r2_explore,
+               per_circle, split_mode, rows):
+    """``(P,)`` scores S of ``(P, U, 2)`` layouts (planner/layout_search.py's module doc)."""
+    p, u = layouts.shape[0], layouts.shape[1]
+    n_snaps = noff.shape[0] - 1
+    total = np.zeros(p)
+    k_max = 1
+    for s in range(n_snaps):
+        k_max = max(k_max, koff[s + 1] - koff[s])
+    touch = np.zeros((u, k_max), dtype=np.bool_)
+    for s in range(n_snaps):
+        n0, n1, k0, k1 = noff[s], noff[s + 1], koff[s], koff[s + 1]
+        g, lab, wt, sz = xy[n0:n1], labels[n0:n1], lost[n0:n1], sizes[k0:k1]
+        for q in range(p):
+            comps, largest, cov, wlost = _one_layout(g, lab, sz, wt, layouts[q], radio_m, touch)
+            total[q] += float(largest) - w[W_COMPONENTS] * comps + w[W_COVERAGE] * cov + w[W_LOST] * wlost
+    div = max(n_snaps, 1)
+    for q in range(p):
+        total[q] /= div
+    if explore_on:
+        ev = explore_value(layouts, centres, staleness, r2_explore, per_circle)
+        for q in range(p):
+            total[q] += w[W_EXPLORE] * ev[q]
+    if split_mode != SPLIT_OFF and u > 1:
+        comps, excess = _split_penalty(xy, labels, lost, noff, koff, layouts, radio_m, w, split_mode, rows)
+        for q in range(p):
+            total[q] -= w[W_SPLIT] * (comps[q] - 1) + w[W_STRETCH] * excess[q]
+    return total
+
+
+@njit(cache=True)
+def _assemble(genomes, base, free):
+    """``(P, U, 2)`` layouts: ``base`` with the free UAVs' rows from ``genomes (P, 2F)``."""
+    p, u, f = genomes.shape[0], base.shape[0], free.shape[0]
+    lay = np.empty((p, u, 2))
+    for q in range(p):
+        lay[q] = base
+        for j in range(f):
+            lay[q, free[j], 0] = genomes[q, 2 * j]
+            lay[q, free[j], 1] = genomes[q, 2 * j + 1]
+    return lay
+
+
+@njit(cache=True)
+def _move_cost(genomes, base, free, w_move):
+    """``(P,)`` ``w_move`` x metres the free UAVs travel to each genome's layout."""
+    p, f = genomes.shape[0], free.shape[0]
+    out = np.empty(p)
+    d = np.empty(f)
+    for q in range(p):
+        for j in range(f):
+            d[j] = np.hypot(genomes[q, 2 * j] - base[free[j], 0], genomes[q, 2 * j + 1] - base[free[j], 1])
+        out[q] = w_move * pairwise_sum(d, 0, f)
+    return out
+
+
+@njit(cache=True)
+def next_generation_drawn(pop, fitness, low, high, rng, tournament_size, elite, crossover_prob, mutation_prob,
+                          mutation_sigma):
+    """``planner.ga.next_generation`` with the same draws from ``rng`` in the same order (tested equal)."""
+    size, n_genes = pop.shape
+    order = np.argsort(-fitness, kind="mergesort")
+    n_off = size - elite
+    contenders = rng.integers(0, size, size=(n_off, tournament_size))
+    n_pairs = n_off // 2
+    if n_pairs > 0 and n_genes >= 2:
+        cross = rng.random(n_pairs) < crossover_prob
+        cuts = rng.integers(1, n_genes, size=n_pairs)
+    else:
+        cross, cuts = np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64)
+    mask = rng.random((n_off, n_genes)) < mutation_prob
+    z = rng.normal(0.0, 1.0, size=(n_off, n_genes))
+    return _breed(pop, fitness, order, elite, contenders, cross, cuts, mask, z, mutation_sigma * (high - low), low, high)
+
+
+@njit(cache=True)
+def search_core(xy, labels, lost, noff, sizes, koff, base, free, starts, targets, radio_m, field_m, w, explore_on,
+                centres, staleness, r2_explore, per_circle, split_mode, rows, population, generations,
+                mutation_sigma, mutation_prob, jump_prob, w_move, rng):
+    """The layout GA of ``planner.layout_search.search_layout`` (its doc); returns ``(best (U, 2), score)``."""
+    f = free.shape[0]
+    g = 2 * f
+    n_start = starts.shape[0]
+    n_rand = max(population - n_start, 0)
+    noise = rng.normal(0.0, mutation_sigma * field_m, (n_rand, g))
+    n_pop = min(n_start + n_rand, population)
+    pop = np.empty((n_pop, g))
+    for i in range(n_pop):
+        for j in range(g):
+            x = starts[i, j] if i < n_start else base[free[j // 2], j % 2] + noise[i - n_start, j]
+            pop[i, j] = min(max(x, 0.0), field_m)
+    fit = score_core(xy, labels, lost, noff, sizes, koff, _assemble(pop, base, free), radio_m, w, explore_on, centres,
+                     staleness, r2_explore, per_circle, split_mode, rows) - _move_cost(pop, base, free, w_move)
+    low, high = np.zeros(g), np.full(g, field_m)
+    n_targets = targets.shape[0]
+    for _ in range(generations):
+        pop = next_generation_drawn(pop, fit, low, high, rng, 3, 2, 0.7, mutation_prob, mutation_sigma)
+        jump = rng.random((n_pop, f)) < jump_prob
+        jump[:2] = False  # elites stay
+        idx = rng.integers(0, n_targets, size=(n_pop, f))
+        pick = rng.normal(0.0, 60.0, (n_pop, f, 2))
+        for i in range(n_pop):
+            for j in range(f):
+                if jump[i, j]:
+                    for c in range(2):
+                        pop[i, 2 * j + c] = min(max(targets[idx[i, j], c] + pick[i, j, c], 0.0), field_m)
+        fit = score_core(xy, labels, lost, noff, sizes, koff, _assemble(pop, base, free), radio_m, w, explore_on,
+                         centres, staleness, r2_explore, per_circle, split_mode, rows) - _move_cost(pop, base, free,
+                                                                                                    w_move)
+    best = np.argmax(fit)
+    return _assemble(pop[best : best + 1], base, free)[0], fit[best]
+
+
+@njit(cache=True)
+def greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, dt_s, radio_m, field_m, w,
+                progress_weight, split_mode, rows):
+    """``planner.layout_search.greedy_velocity`` (its doc): the chosen ``(2,)`` velocity, m/s."""
+    u, n_c = layout.shape[0], cands.shape[0] + 1
+    own_x, own_y = layout[me, 0], layout[me, 1]
+    tx, ty = target[0] - own_x, target[1] - own_y
+    dist = np.hypot(tx, ty)
+    vmax = np.hypot(cands[1, 0], cands[1, 1])
+    nxt = np.empty((n_c, 2))
+    lay = np.empty((n_c, u, 2))
+    for c in range(n_c):
+        if c < n_c - 1:
+            vx, vy = cands[c, 0], cands[c, 1]
+        elif dist <= vmax * dt_s:  # the direct move to the target, capped at the top speed
+            vx, vy = tx / dt_s, ty / dt_s
+        else:
+            vx, vy = tx / dist * vmax, ty / dist * vmax
+        nxt[c, 0] = min(max(own_x + vx * dt_s, 0.0), field_m)
+        nxt[c, 1] = min(max(own_y + vy * dt_s, 0.0), field_m)
+        lay[c] = layout
+        lay[c, me, 0] = nxt[c, 0]
+        lay[c, me, 1] = nxt[c, 1]
+    empty = np.zeros((0, 2))
+    score = score_core(xy, labels, lost, noff, sizes, koff, lay, radio_m, w, False, empty, np.zeros(0), 0.0, 1.0,
+                       split_mode, rows)
+    best, best_v = 0, -np.inf
+    for c in range(n_c):
+        progress = dist - np.hypot(target[0] - nxt[c, 0], target[1] - nxt[c, 1])
+        v = score[c] + progress_weight * progress + (1e-9 if c == n_c - 1 else 0.0)
+        if v > best_v or c == 0:
+            best, best_v = c, v
+    out = np.empty(2)
+    out[0] = (nxt[best, 0] - own_x) / dt_s
+    out[1] = (nxt[best, 1] - own_y) / dt_s
+    return out
+
