@@ -36,8 +36,8 @@ HEADER_FRAME_B = 30  # NAMED_VALUE_INT 'pic' (how many payload frames follow): 1
 UNLIMITED_B_S = 1e9  # a budget this large is "unlimited"
 
 
-def _ro(a, tail=(), dtype=np.float64) -> np.ndarray:
-    arr = np.array(a, dtype=dtype, copy=True).reshape((-1, *tail))
+def _ro(a, tail=(), dtype=np.float64, copy: bool = True) -> np.ndarray:
+    arr = (np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)).reshape((-1, *tail))
     arr.setflags(write=False)
     return arr
 
@@ -77,15 +77,21 @@ class PicturePayload:
         return body + HEADER_FRAME_B if body else 0
 
 
-def make_payload(ground=None, uavs=None, plan=None) -> PicturePayload:
-    """Frozen payload from tuples ``ground=(ids, xy, vel, t, hops)``, ``uavs=(...)``, ``plan=(leader, t, ids, xy, hops)``."""
+def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> PicturePayload:
+    """Frozen payload from tuples ``ground=(ids, xy, vel, t, hops)``, ``uavs=(...)``, ``plan=(leader, t, ids, xy, hops)``.
+
+    ``copy=False``: the ground and UAV arrays are fresh ones nobody else holds (e.g. fancy-indexed
+    from a table) and are frozen in place instead of copied; the plan is always copied.
+    """
     empty = (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64))
+    c = copy
     g = empty if ground is None else ground
     u = empty if uavs is None else uavs
     leader, t, ids, xy, hops = (-1, 0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0) if plan is None else plan
     return PicturePayload(
-        _ro(g[0], (), np.int64), _ro(g[1], (2,)), _ro(g[2], (2,)), _ro(g[3]), _ro(g[4], (), np.int64),
-        _ro(u[0], (), np.int64), _ro(u[1], (2,)), _ro(u[2], (2,)), _ro(u[3]), _ro(u[4], (), np.int64),
+        _ro(g[0], (), np.int64, c), _ro(g[1], (2,), copy=c), _ro(g[2], (2,), copy=c), _ro(g[3], copy=c),
+        _ro(g[4], (), np.int64, c), _ro(u[0], (), np.int64, c), _ro(u[1], (2,), copy=c), _ro(u[2], (2,), copy=c),
+        _ro(u[3], copy=c), _ro(u[4], (), np.int64, c),
         int(leader), float(t), _ro(ids, (), np.int64), _ro(xy, (2,)), int(hops),
     )
 
@@ -147,10 +153,15 @@ def enforce_budget(payload: PicturePayload | None, budget: RadioBudget, time_s: 
     return cut
 
 
+def track_damping(age_s, tau_s: float) -> np.ndarray:
+    """``1 - exp(-age / tau)``: the fraction of ``v tau`` a track has moved after ``age_s`` (numpy's
+    exp, also for the compiled picture kernels: the C library's differs in the last bit)."""
+    return 1.0 - np.exp(-np.asarray(age_s, dtype=np.float64) / tau_s)
+
+
 def predict_track(xy_m, vel_m_s, age_s, field_m: float, tau_s: float) -> np.ndarray:
     """Damped constant velocity ``xy + v tau (1 - exp(-age/tau))``, folded into the field (bounce-back)."""
-    age = np.asarray(age_s, dtype=np.float64)[..., None]
-    p = np.asarray(xy_m, dtype=np.float64) + np.asarray(vel_m_s) * tau_s * (1.0 - np.exp(-age / tau_s))
+    p = np.asarray(xy_m, dtype=np.float64) + np.asarray(vel_m_s) * tau_s * track_damping(age_s, tau_s)[..., None]
     p = np.mod(p, 2.0 * field_m)
     return np.where(p > field_m, 2.0 * field_m - p, p)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner._picture_kernels import alive_rows, drop_unheard, predicted_states, put_rows, share_order
 from planner.picture import (
     ADSB_FRAME_B,
     HEADER_FRAME_B,
@@ -17,6 +18,7 @@ from planner.picture import (
     PicturePayload,
     make_payload,
     predict_track,
+    track_damping,
 )
 
 
@@ -30,6 +32,7 @@ class _Table:
         self.hops = np.zeros(0, dtype=np.int64)
         self.valid = np.zeros(0, dtype=bool)
         self.sent_s = np.zeros(0)
+        self.version = 0  # bumped by every change, so readers can cache what they derive
 
     def _grow(self, max_id: int) -> None:
         n = len(self.t)
@@ -58,18 +61,25 @@ class _Table:
         self._grow(int(ids.max()))
         t = np.full(ids.shape, t, dtype=np.float64) if np.ndim(t) == 0 else np.asarray(t, dtype=np.float64)
         hops = np.full(ids.shape, hops, dtype=np.int64) if np.ndim(hops) == 0 else np.asarray(hops, dtype=np.int64)
-        newer = (t > self.t[ids]) | ((t == self.t[ids]) & (hops < self.hops[ids]) & self.valid[ids])
         # duplicates within one batch: the last newer one wins, as in arrival order
-        i = ids[newer]
-        self.xy[i] = np.asarray(xy)[newer]
-        self.vel[i] = np.asarray(vel)[newer]
-        self.t[i] = t[newer]
-        self.hops[i] = hops[newer]
-        self.valid[i] = True
+        put_rows(self.xy, self.vel, self.t, self.hops, self.valid, ids, _rows2(xy), _rows2(vel), t, hops)
+        self.version += 1
+
+    def forget(self, ids) -> None:
+        """Invalidate these records (negative information)."""
+        self.valid[np.asarray(ids, dtype=np.int64)] = False
+        self.version += 1
 
     def alive(self, now_s: float, max_age_s: float) -> np.ndarray:
         """Ids of valid records no older than ``max_age_s``."""
-        return np.flatnonzero(self.valid & (now_s - self.t <= max_age_s))
+        return alive_rows(self.valid, self.t, float(now_s), float(max_age_s))
+
+
+def _rows2(a) -> np.ndarray:
+    """``(k, 2)`` float64 C rows (the kernels' layout), without a copy when already so."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.reshape(a, (-1, 2)), dtype=np.float64)
 
 
 class SharedPicture:
@@ -85,23 +95,21 @@ class SharedPicture:
         self.tau_s = tau_s
         self.ground = _Table()
         self.uavs = _Table()
+        self._states_key: tuple | None = None
+        self._states: tuple = ()
 
     def observe(self, now_s: float, own_xy, own_vel, ids, xy, vel, radio_m: float, clear_margin_m: float) -> None:
         """Fold in own hearing (hop 0) and drop tracks predicted well inside R but not heard now."""
         self.uavs.put([self.uav_id], np.reshape(own_xy, (1, 2)), np.reshape(own_vel, (1, 2)), now_s, 0)
         g = self.ground
         ids = np.asarray(ids, dtype=np.int64)
-        old = np.flatnonzero(g.valid & (g.t < now_s))
-        if old.size:
-            pred = predict_track(g.xy[old], g.vel[old], now_s - g.t[old], self.field_m, self.tau_s)
-            d2 = ((pred - np.asarray(own_xy)) ** 2).sum(axis=1)
-            inside = old[d2 <= (radio_m - clear_margin_m) ** 2]
-            if inside.size:
-                heard = np.zeros(max(int(inside.max()), int(ids.max()) if ids.size else 0) + 1, dtype=bool)
-                heard[ids[ids >= 0]] = True
-                g.valid[inside[~heard[inside]]] = False
-        g.put(ids, np.asarray(xy, dtype=np.float64).reshape(-1, 2), np.asarray(vel, dtype=np.float64).reshape(-1, 2),
-              now_s, 0)
+        if len(g.t):
+            own = np.asarray(own_xy, dtype=np.float64)
+            drop_unheard(g.xy, g.vel, g.t, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
+                         float(own[0]), float(own[1]), (radio_m - clear_margin_m) ** 2, float(self.field_m),
+                         float(self.tau_s), ids)
+            g.version += 1
+        g.put(ids, xy, vel, now_s, 0)
 
     def merge(self, p: PicturePayload) -> None:
         """Fold in one received payload: every record one hop further than the sender had it."""
@@ -121,12 +129,18 @@ class SharedPicture:
         return ids, predict_track(g.xy[ids], g.vel[ids], age, self.field_m, self.tau_s), age
 
     def uav_states(self, now_s: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``ids``, positions predicted to ``now_s`` (constant velocity, at most 5 s) and ages of known UAVs."""
+        """``ids``, positions predicted to ``now_s`` (constant velocity, at most 5 s) and ages of known UAVs.
+
+        Fresh arrays each call; the same call on an unchanged table is answered from a cache.
+        """
         u = self.uavs
-        ids = u.alive(now_s, max_age_s)
-        age = now_s - u.t[ids]
-        xy = np.clip(u.xy[ids] + u.vel[ids] * np.minimum(age, 5.0)[:, None], 0.0, self.field_m)
-        return ids, xy, age
+        key = (u.version, now_s, max_age_s)
+        if self._states_key != key:
+            ids = u.alive(now_s, max_age_s)
+            xy, age = predicted_states(u.xy, u.vel, u.t, ids, float(now_s), float(self.field_m))
+            self._states_key, self._states = key, (ids, xy, age)
+        ids, xy, age = self._states
+        return ids.copy(), xy.copy(), age.copy()
 
     def payload(self, now_s: float, share_age_s: float, uav_age_s: float, room_b: float, plan=None) -> PicturePayload:
         """A broadcast payload: the plan, other UAVs' states, then ground tracks least recently sent first.
@@ -140,14 +154,14 @@ class SharedPicture:
             plan = plan if need <= room else None
             room -= need if plan is not None else 0
         u = self.uavs
-        uid = np.array([i for i in u.alive(now_s, uav_age_s) if i != self.uav_id], dtype=np.int64)
+        uid = u.alive(now_s, uav_age_s)
+        uid = uid[uid != self.uav_id]
         uid = uid[: int(max(room, 0) // UAV_STATE_FRAME_B)] if np.isfinite(room) else uid
         room -= UAV_STATE_FRAME_B * len(uid)
         g = self.ground
-        gid = g.alive(now_s, share_age_s)
-        gid = gid[np.lexsort((gid, -g.t[gid], g.sent_s[gid]))]  # least recently sent, then freshest
+        gid = share_order(g.alive(now_s, share_age_s), g.t, g.sent_s)  # least recently sent, then freshest
         if np.isfinite(room):
             gid = gid[: int(max(room, 0) // ADSB_FRAME_B)]
         g.sent_s[gid] = now_s
         return make_payload((gid, g.xy[gid], g.vel[gid], g.t[gid], g.hops[gid]),
-                            (uid, u.xy[uid], u.vel[uid], u.t[uid], u.hops[uid]), plan)
+                            (uid, u.xy[uid], u.vel[uid], u.t[uid], u.hops[uid]), plan, copy=False)

@@ -194,7 +194,7 @@ class SwarmGAPlanner:
         d = np.hypot(*(xy - np.asarray(v.position_xy_m)).T)
         gone = [int(u) for u, dj in zip(ids.tolist(), d) if u not in group and dj <= v.radio_range_m - self.p.clear_margin_m]
         if gone:
-            self.picture.uavs.valid[np.array(gone)] = False
+            self.picture.uavs.forget(gone)
             self._cache = None
 
     def _take_plan(self, plan: Plan) -> None:
@@ -237,7 +237,7 @@ class SwarmGAPlanner:
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search
         ids, xy = self._known_layout(v.time_s)
-        free = np.flatnonzero(np.isin(ids, np.array(group)))
+        free = _rows_of(ids, group)
         snaps = self._snapshots(v.time_s, sp.horizons_s)
         seeds = []
         old = self.plans.get(v.uav_id)
@@ -277,4 +277,10 @@ class SwarmGAPlanner:
         """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
         if self.p.rejoin:
             return None
-        return np.flatnonzero(np.isin(ids, np.array(group, dtype=np.int64)))
+        return _rows_of(ids, group)
+
+
+def _rows_of(ids: np.ndarray, members: tuple[int, ...]) -> np.ndarray:
+    """Positions in ``ids`` of the UAVs in ``members`` (a few UAVs: a set beats ``np.isin``)."""
+    wanted = set(members)
+    return np.array([j for j, u in enumerate(ids.tolist()) if u in wanted], dtype=np.int64)
