@@ -43,7 +43,9 @@ class PayloadRadio:
         sent = {}
         for i, b in enumerate(broadcasts):
             if b.payload is not None:
-                b = dataclasses.replace(b, payload=enforce_budget(b.payload, self.budgets[i], time_s))
+                cut = enforce_budget(b.payload, self.budgets[i], time_s)
+                if cut is not b.payload:  # usually the planner kept within its budget: nothing cut
+                    b = dataclasses.replace(b, payload=cut)
             sent[i] = b
         self.model.send_all(time_s, sent, uav_xy_m, self.range_m, ground=ground)
         received: list[list[UavBroadcast]] = [[] for _ in range(self.n)]

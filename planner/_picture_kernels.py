@@ -16,18 +16,27 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from planner.picture import ADSB_FRAME_B, UAV_STATE_FRAME_B
+
 
 @njit(cache=True)
 def put_rows(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
     """Keep each record ``k`` if newer than the table's (or as new over fewer hops); in place.
 
-    ``ids (k,)`` must index the table (non-negative, grown already); ``t``/``hops`` are ``(k,)``.
+    Negative ids are skipped. ``t``/``hops`` are ``(k,)``. Returns -1 when done, or the largest id
+    if it is beyond the table (nothing written: grow the table, then call again).
     """
     n = ids.shape[0]
-    newer = np.empty(n, dtype=np.bool_)
+    top = -1
+    for k in range(n):
+        top = max(top, ids[k])
+    if top >= tt.shape[0]:
+        return top
+    newer = np.zeros(n, dtype=np.bool_)
     for k in range(n):
         i = ids[k]
-        newer[k] = t[k] > tt[i] or (t[k] == tt[i] and hops[k] < thops[i] and tvalid[i])
+        if i >= 0:
+            newer[k] = t[k] > tt[i] or (t[k] == tt[i] and hops[k] < thops[i] and tvalid[i])
     for k in range(n):
         if newer[k]:
             i = ids[k]
@@ -36,6 +45,14 @@ def put_rows(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
             tt[i] = t[k]
             thops[i] = hops[k]
             tvalid[i] = True
+    return -1
+
+
+@njit(cache=True)
+def put_rows_at(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
+    """:func:`put_rows` with one time ``t`` (s) and hop count ``hops`` for every record."""
+    n = ids.shape[0]
+    return put_rows(txy, tvel, tt, thops, tvalid, ids, xy, vel, np.full(n, t), np.full(n, hops, dtype=np.int64))
 
 
 @njit(cache=True)
@@ -115,3 +132,47 @@ def _before(i, j, gt, gsent):
     if gt[i] != gt[j]:
         return gt[i] > gt[j]
     return i < j
+
+
+@njit(cache=True)
+def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uvalid, me, now_s, share_age_s,
+                 uav_age_s, room_b):
+    """The records a payload carries with ``room_b`` bytes (inf: no limit) after the header and plan:
+    other UAVs' states in id order, then ground tracks in :func:`share_order`; the tracks taken are
+    marked as sent at ``now_s``. Returns fresh ``(gid, gxy, gvel, gt, ghops, uid, uxy, uvel, ut, uhops)``."""
+    uid = alive_rows(uvalid, ut, now_s, uav_age_s)
+    uid = uid[uid != me]
+    room = room_b
+    if np.isfinite(room):
+        uid = uid[: int(max(room, 0.0) // UAV_STATE_FRAME_B)]
+    room -= UAV_STATE_FRAME_B * uid.shape[0]
+    gid = share_order(alive_rows(gvalid, gt, now_s, share_age_s), gt, gsent)
+    if np.isfinite(room):
+        gid = gid[: int(max(room, 0.0) // ADSB_FRAME_B)]
+    for i in gid:
+        gsent[i] = now_s
+    return (gid.copy(), _take2(gxy, gid), _take2(gvel, gid), gt[gid], ghops[gid],
+            uid.copy(), _take2(uxy, uid), _take2(uvel, uid), ut[uid], uhops[uid])
+
+
+@njit(cache=True)
+def _take2(a, rows):
+    out = np.empty((rows.shape[0], 2))
+    for j in range(rows.shape[0]):
+        out[j, 0], out[j, 1] = a[rows[j], 0], a[rows[j], 1]
+    return out
+
+
+@njit(cache=True)
+def predicted_tracks(gxy, gvel, ids, damp, tau_s, field_m, extra_xy):
+    """``(k + e, 2)``: tracks ``ids`` predicted with their damping ``damp (k,)``
+    (:func:`planner.picture.predict_track`), then the rows ``extra_xy (e, 2)`` as they are."""
+    k, e = ids.shape[0], extra_xy.shape[0]
+    out = np.empty((k + e, 2))
+    for j in range(k):
+        i = ids[j]
+        for c in range(2):
+            out[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[j], field_m)
+    for j in range(e):
+        out[k + j, 0], out[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
+    return out

@@ -25,7 +25,7 @@ and cuts whatever a payload carries beyond it (:func:`enforce_budget`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -77,6 +77,9 @@ class PicturePayload:
         return body + HEADER_FRAME_B if body else 0
 
 
+_PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
+
+
 def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> PicturePayload:
     """Frozen payload from tuples ``ground=(ids, xy, vel, t, hops)``, ``uavs=(...)``, ``plan=(leader, t, ids, xy, hops)``.
 
@@ -88,12 +91,16 @@ def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> Pictur
     g = empty if ground is None else ground
     u = empty if uavs is None else uavs
     leader, t, ids, xy, hops = (-1, 0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0) if plan is None else plan
-    return PicturePayload(
+    # the dataclass's own __init__ sets its 15 fields one object.__setattr__ at a time (a payload
+    # per UAV per step and per receiver): the same object, built directly
+    obj = object.__new__(PicturePayload)
+    obj.__dict__.update(zip(_PAYLOAD_FIELDS, (
         _ro(g[0], (), np.int64, c), _ro(g[1], (2,), copy=c), _ro(g[2], (2,), copy=c), _ro(g[3], copy=c),
         _ro(g[4], (), np.int64, c), _ro(u[0], (), np.int64, c), _ro(u[1], (2,), copy=c), _ro(u[2], (2,), copy=c),
         _ro(u[3], copy=c), _ro(u[4], (), np.int64, c),
         int(leader), float(t), _ro(ids, (), np.int64), _ro(xy, (2,)), int(hops),
-    )
+    )))
+    return obj
 
 
 def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePayload:

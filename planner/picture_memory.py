@@ -9,12 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._picture_kernels import alive_rows, drop_unheard, predicted_states, put_rows, share_order
+from planner._picture_kernels import alive_rows, drop_unheard, payload_rows, predicted_states, put_rows, put_rows_at
 from planner.picture import (
-    ADSB_FRAME_B,
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
-    UAV_STATE_FRAME_B,
     PicturePayload,
     make_payload,
     predict_track,
@@ -49,20 +47,23 @@ class _Table:
         self.sent_s = np.concatenate([self.sent_s, np.full(extra, -np.inf)])
 
     def put(self, ids, xy, vel, t, hops) -> None:
-        """Keep each record if newer than what is held (or as new over fewer hops)."""
-        ids = np.asarray(ids, dtype=np.int64)
+        """Keep each record if newer than what is held (or as new over fewer hops); negative ids are ignored."""
+        if type(ids) is not np.ndarray or ids.dtype != np.int64:
+            ids = np.asarray(ids, dtype=np.int64)
         if ids.size == 0:
             return
-        if ids.min() < 0:
-            keep = ids >= 0
-            ids, xy, vel, t, hops = ids[keep], xy[keep], vel[keep], np.asarray(t)[keep], np.asarray(hops)[keep]
-            if ids.size == 0:
-                return
-        self._grow(int(ids.max()))
-        t = np.full(ids.shape, t, dtype=np.float64) if np.ndim(t) == 0 else np.asarray(t, dtype=np.float64)
-        hops = np.full(ids.shape, hops, dtype=np.int64) if np.ndim(hops) == 0 else np.asarray(hops, dtype=np.int64)
+        xy, vel = _rows2(xy), _rows2(vel)
+        if np.ndim(t) == 0 and np.ndim(hops) == 0:
+            put, args = put_rows_at, (float(t), int(hops))
+        else:
+            put = put_rows
+            args = (np.full(ids.shape, t, dtype=np.float64) if np.ndim(t) == 0 else np.asarray(t, dtype=np.float64),
+                    np.full(ids.shape, hops, dtype=np.int64) if np.ndim(hops) == 0 else np.asarray(hops, dtype=np.int64))
         # duplicates within one batch: the last newer one wins, as in arrival order
-        put_rows(self.xy, self.vel, self.t, self.hops, self.valid, ids, _rows2(xy), _rows2(vel), t, hops)
+        top = put(self.xy, self.vel, self.t, self.hops, self.valid, ids, xy, vel, *args)
+        if top >= 0:  # an id beyond the table: grow it, then write
+            self._grow(top)
+            put(self.xy, self.vel, self.t, self.hops, self.valid, ids, xy, vel, *args)
         self.version += 1
 
     def forget(self, ids) -> None:
@@ -153,15 +154,7 @@ class SharedPicture:
             need = PLAN_ENTRY_FRAME_B * len(plan[2])
             plan = plan if need <= room else None
             room -= need if plan is not None else 0
-        u = self.uavs
-        uid = u.alive(now_s, uav_age_s)
-        uid = uid[uid != self.uav_id]
-        uid = uid[: int(max(room, 0) // UAV_STATE_FRAME_B)] if np.isfinite(room) else uid
-        room -= UAV_STATE_FRAME_B * len(uid)
-        g = self.ground
-        gid = share_order(g.alive(now_s, share_age_s), g.t, g.sent_s)  # least recently sent, then freshest
-        if np.isfinite(room):
-            gid = gid[: int(max(room, 0) // ADSB_FRAME_B)]
-        g.sent_s[gid] = now_s
-        return make_payload((gid, g.xy[gid], g.vel[gid], g.t[gid], g.hops[gid]),
-                            (uid, u.xy[uid], u.vel[uid], u.t[uid], u.hops[uid]), plan, copy=False)
+        u, g = self.uavs, self.ground
+        rows = payload_rows(g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s, u.xy, u.vel, u.t, u.hops, u.valid,
+                            self.uav_id, float(now_s), float(share_age_s), float(uav_age_s), float(room))
+        return make_payload(rows[:5], rows[5:], plan, copy=False)

@@ -29,11 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
+from planner._picture_kernels import predicted_tracks
 from planner.explore import SeenGrid
 from planner.layout_search import SearchParams, greedy_velocity, make_snapshot, search_layout, step_candidates
-from planner.picture import RadioBudget, predict_track
+from planner.picture import RadioBudget, track_damping
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
+
+_NO_XY = np.zeros((0, 2))
+_NO_XY.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -117,6 +121,8 @@ class SwarmGAPlanner:
         self._cands = step_candidates(params.max_speed_m_s)
         self._cache = None
         self.coverage_heard: dict[int, int] = {}  # last coverage each UAV broadcast to us directly
+        self._group_key: tuple | None = None  # the group, cached per (UAV table version, time, own id)
+        self._group_ids: tuple[int, ...] = ()
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -148,8 +154,11 @@ class SwarmGAPlanner:
         return (plan.leader, plan.time_s, np.array(plan.ids), plan.xy_m, plan.hops)
 
     def _group(self, me: int, now: float) -> tuple[int, ...]:
-        ids, _, _ = self.picture.uav_states(now, self.p.fresh_s)
-        return tuple(sorted(set(ids.tolist()) | {me}))
+        key = (self.picture.uavs.version, now, me)
+        if self._group_key != key:
+            ids = self.picture.uavs.alive(now, self.p.fresh_s)
+            self._group_key, self._group_ids = key, tuple(sorted(set(ids.tolist()) | {me}))
+        return self._group_ids
 
     def _leader(self, me: int, now: float) -> int:
         return self._group(me, now)[0]
@@ -207,11 +216,11 @@ class SwarmGAPlanner:
         ids = g.alive(now, self.p.drop_age_s)
         age = now - g.t[ids]
         lost = (age > self.p.lost_age_s).astype(np.float64)
-        xy, vel = g.xy[ids], g.vel[ids]
-        virt = self._virtual(now) if self.p.virtual_weight > 0.0 else np.zeros((0, 2))
+        virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
         if len(virt):
             lost = np.concatenate([lost, np.zeros(len(virt))])
-        return [make_snapshot(np.vstack([predict_track(xy, vel, age + h, self.picture.field_m, self.p.tau_s), virt]),
+        tau, field_m = float(self.p.tau_s), float(self.picture.field_m)
+        return [make_snapshot(predicted_tracks(g.xy, g.vel, ids, track_damping(age + h, tau), tau, field_m, virt),
                               self.p.ground_link_range_m, lost) for h in horizons]
 
     def _virtual(self, now: float) -> np.ndarray:
@@ -220,7 +229,7 @@ class SwarmGAPlanner:
         ids, xy = self._known_layout(now)
         rows = [np.repeat(xy[j][None], int(round(self.p.virtual_weight * self.coverage_heard.get(int(u), 0))), axis=0)
                 for j, u in enumerate(ids.tolist()) if u not in group]
-        return np.vstack(rows) if rows else np.zeros((0, 2))
+        return np.ascontiguousarray(np.vstack(rows), dtype=np.float64) if rows else _NO_XY
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
