@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from groundsim.layout_eval import _one_layout, _tree_gaps
+from groundsim.layout_eval import _tree_gaps
+from groundsim.metrics import _find, _union
 from planner.ga import _breed
 
 # indices into the weights array w (planner.layout_search.score_weights)
@@ -163,21 +164,105 @@ def _split_penalty(xy, labels, lost, noff, koff, layouts, radio_m, w, split_mode
 
 
 @njit(cache=True)
+def _fixed_part(g, lab, k, base, free_mask, r2):
+    """What the UAVs outside the genome contribute to every layout of one snapshot: ``(covered (n,),
+    parent (k + U,))``, the agents they cover and the union-find of clusters and UAVs they link."""
+    n, u = g.shape[0], base.shape[0]
+    parent = np.arange(k + u)
+    cov = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for a in range(u):
+            if not free_mask[a]:
+                dx = base[a, 0] - g[i, 0]
+                dy = base[a, 1] - g[i, 1]
+                if dx * dx + dy * dy <= r2:
+                    cov[i] = True
+                    _union(parent, lab[i], k + a)
+    for a in range(u):
+        for b in range(a + 1, u):
+            if not free_mask[a] and not free_mask[b]:
+                dx = base[a, 0] - base[b, 0]
+                dy = base[a, 1] - base[b, 1]
+                if dx * dx + dy * dy <= r2:
+                    _union(parent, k + a, k + b)
+    return cov, parent
+
+
+@njit(cache=True)
+def _free_layout(g, lab, sz, wt, lay, free, free_mask, cov0, parent0, r2, parent, touch, comp_size):
+    """``groundsim.layout_eval._one_layout`` of ``lay (U, 2)`` whose UAVs outside ``free`` are the
+    fixed part's: only the free UAVs are measured. The same components, largest and coverage (they
+    depend on the partition and the covered set only), and the weighted coverage summed in agent order."""
+    n, k, u = g.shape[0], sz.shape[0], lay.shape[0]
+    parent[:] = parent0
+    for j in range(free.shape[0]):
+        for c in range(k):
+            touch[j, c] = False
+    covered = 0
+    wcov = 0.0
+    for i in range(n):
+        hit = cov0[i]
+        for j in range(free.shape[0]):
+            a = free[j]
+            dx = lay[a, 0] - g[i, 0]
+            dy = lay[a, 1] - g[i, 1]
+            if dx * dx + dy * dy <= r2:
+                hit = True
+                if not touch[j, lab[i]]:
+                    touch[j, lab[i]] = True
+                    _union(parent, lab[i], k + a)
+        if hit:
+            covered += 1
+            wcov += wt[i]
+    for j in range(free.shape[0]):
+        a = free[j]
+        for b in range(u):
+            if b != a and (not free_mask[b] or b > a):
+                dx = lay[a, 0] - lay[b, 0]
+                dy = lay[a, 1] - lay[b, 1]
+                if dx * dx + dy * dy <= r2:
+                    _union(parent, k + a, k + b)
+    comp_size[:] = 0
+    for c in range(k):
+        comp_size[_find(parent, c)] += sz[c]
+    components = 0
+    largest = 0
+    for c in range(k + u):
+        if comp_size[c] > 0:
+            components += 1
+            largest = max(largest, comp_size[c])
+    return components, largest, covered, wcov
+
+
+@njit(cache=True)
 def score_core(xy, labels, lost, noff, sizes, koff, layouts, radio_m, w, explore_on, centres, staleness, r2_explore,
-               per_circle, split_mode, rows):
-    """``(P,)`` scores S of ``(P, U, 2)`` layouts (planner/layout_search.py's module doc)."""
+               per_circle, split_mode, rows, base, free):
+    """``(P,)`` scores S of ``(P, U, 2)`` layouts (planner/layout_search.py's module doc).
+
+    Every layout equals ``base (U, 2)`` outside the UAVs ``free``: the others' part of the metric is
+    computed once per snapshot (pass every UAV as free when layouts differ everywhere).
+    """
     p, u = layouts.shape[0], layouts.shape[1]
     n_snaps = noff.shape[0] - 1
     total = np.zeros(p)
+    r2 = radio_m * radio_m
+    free_mask = np.zeros(u, dtype=np.bool_)
+    for a in free:
+        free_mask[a] = True
     k_max = 1
     for s in range(n_snaps):
         k_max = max(k_max, koff[s + 1] - koff[s])
-    touch = np.zeros((u, k_max), dtype=np.bool_)
+    touch = np.zeros((free.shape[0], k_max), dtype=np.bool_)
+    parent = np.empty(k_max + u, dtype=np.int64)
+    comp_size = np.empty(k_max + u, dtype=np.int64)
     for s in range(n_snaps):
         n0, n1, k0, k1 = noff[s], noff[s + 1], koff[s], koff[s + 1]
         g, lab, wt, sz = xy[n0:n1], labels[n0:n1], lost[n0:n1], sizes[k0:k1]
+        k = k1 - k0
+        cov0, parent0 = _fixed_part(g, lab, k, base, free_mask, r2)
         for q in range(p):
-            comps, largest, cov, wlost = _one_layout(g, lab, sz, wt, layouts[q], radio_m, touch)
+            comps, largest, cov, wlost = _free_layout(g, lab, sz, wt, layouts[q], free, free_mask, cov0, parent0, r2,
+                                                      parent[: k + u], touch, comp_size[: k + u])
             total[q] += float(largest) - w[W_COMPONENTS] * comps + w[W_COVERAGE] * cov + w[W_LOST] * wlost
     div = max(n_snaps, 1)
     for q in range(p):
@@ -255,7 +340,7 @@ def search_core(xy, labels, lost, noff, sizes, koff, base, free, starts, targets
             x = starts[i, j] if i < n_start else base[free[j // 2], j % 2] + noise[i - n_start, j]
             pop[i, j] = min(max(x, 0.0), field_m)
     fit = score_core(xy, labels, lost, noff, sizes, koff, _assemble(pop, base, free), radio_m, w, explore_on, centres,
-                     staleness, r2_explore, per_circle, split_mode, rows) - _move_cost(pop, base, free, w_move)
+                     staleness, r2_explore, per_circle, split_mode, rows, base, free) - _move_cost(pop, base, free, w_move)
     low, high = np.zeros(g), np.full(g, field_m)
     n_targets = targets.shape[0]
     for _ in range(generations):
@@ -270,8 +355,8 @@ def search_core(xy, labels, lost, noff, sizes, koff, base, free, starts, targets
                     for c in range(2):
                         pop[i, 2 * j + c] = min(max(targets[idx[i, j], c] + pick[i, j, c], 0.0), field_m)
         fit = score_core(xy, labels, lost, noff, sizes, koff, _assemble(pop, base, free), radio_m, w, explore_on,
-                         centres, staleness, r2_explore, per_circle, split_mode, rows) - _move_cost(pop, base, free,
-                                                                                                    w_move)
+                         centres, staleness, r2_explore, per_circle, split_mode, rows, base,
+                         free) - _move_cost(pop, base, free, w_move)
     best = np.argmax(fit)
     return _assemble(pop[best : best + 1], base, free)[0], fit[best]
 
@@ -301,7 +386,7 @@ def greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, 
         lay[c, me, 1] = nxt[c, 1]
     empty = np.zeros((0, 2))
     score = score_core(xy, labels, lost, noff, sizes, koff, lay, radio_m, w, False, empty, np.zeros(0), 0.0, 1.0,
-                       split_mode, rows)
+                       split_mode, rows, layout, np.full(1, me, dtype=np.int64))
     best, best_v = 0, -np.inf
     for c in range(n_c):
         progress = dist - np.hypot(target[0] - nxt[c, 0], target[1] - nxt[c, 1])

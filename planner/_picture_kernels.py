@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from groundsim.layout_eval import ground_clusters
 from planner.picture import ADSB_FRAME_B, UAV_STATE_FRAME_B
 
 
@@ -164,15 +165,45 @@ def _take2(a, rows):
 
 
 @njit(cache=True)
-def predicted_tracks(gxy, gvel, ids, damp, tau_s, field_m, extra_xy):
-    """``(k + e, 2)``: tracks ``ids`` predicted with their damping ``damp (k,)``
-    (:func:`planner.picture.predict_track`), then the rows ``extra_xy (e, 2)`` as they are."""
+def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
+                 field_m, tau_s, ids, xy, vel):
+    """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
+    table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
+    into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
+    tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
+    top = -1
+    for k in range(ids.shape[0]):
+        top = max(top, ids[k])
+    grow_u = me if me >= ut.shape[0] else -1
+    grow_g = top if top >= gt.shape[0] else -1
+    if grow_u >= 0 or grow_g >= 0:
+        return grow_u, grow_g
+    mine = np.full(1, me, dtype=np.int64)
+    put_rows(uxy, uvel, ut, uhops, uvalid, mine, own.reshape(1, 2), own_vel.reshape(1, 2), np.full(1, now_s),
+             np.zeros(1, dtype=np.int64))
+    drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
+    n = ids.shape[0]
+    put_rows(gxy, gvel, gt, ghops, gvalid, ids, xy, vel, np.full(n, now_s), np.zeros(n, dtype=np.int64))
+    return -1, -1
+
+
+@njit(cache=True)
+def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, field_m, extra_xy, link_m):
+    """The ground picture one horizon ahead, as ``planner.layout_search.make_snapshot`` of the
+    tracks alive within ``drop_age_s`` predicted with ``damp (n,)`` per ground row (then the rows
+    ``extra_xy`` as they are): ``(xy (k + e, 2), labels, sizes, lost (k + e,))``, ``lost`` 1 for a
+    track older than ``lost_age_s``, else 0."""
+    ids = alive_rows(gvalid, gt, now_s, drop_age_s)
     k, e = ids.shape[0], extra_xy.shape[0]
-    out = np.empty((k + e, 2))
+    xy = np.empty((k + e, 2))
+    lost = np.zeros(k + e)
     for j in range(k):
         i = ids[j]
         for c in range(2):
-            out[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[j], field_m)
+            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[i], field_m)
+        if now_s - gt[i] > lost_age_s:
+            lost[j] = 1.0
     for j in range(e):
-        out[k + j, 0], out[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
-    return out
+        xy[k + j, 0], xy[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
+    labels, sizes = ground_clusters(xy, link_m)
+    return xy, labels, sizes, lost

@@ -151,8 +151,10 @@ def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p:
     """
     lay = np.ascontiguousarray(layouts, dtype=np.float64)
     mode, rows = _split_args(p, lay.shape[1], split_rows, len(snaps))
+    every = np.arange(lay.shape[1], dtype=np.int64)  # layouts that may differ in every UAV: all free
+    base = lay[0] if len(lay) else np.zeros((lay.shape[1], 2))
     return kernels.score_core(*_flat(snaps), lay, float(radio_m), score_weights(p, radio_m),
-                              *_explore_args(explore, p), mode, rows)
+                              *_explore_args(explore, p), mode, rows, base, every)
 
 
 def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, seeds_xy: list[np.ndarray],

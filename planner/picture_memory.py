@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._picture_kernels import alive_rows, drop_unheard, payload_rows, predicted_states, put_rows, put_rows_at
+from planner._picture_kernels import alive_rows, observe_rows, payload_rows, predicted_states, put_rows, put_rows_at
 from planner.picture import (
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
@@ -76,6 +76,13 @@ class _Table:
         return alive_rows(self.valid, self.t, float(now_s), float(max_age_s))
 
 
+def _vec2(a) -> np.ndarray:
+    """``(2,)`` float64 C vector (the kernels' layout), without a copy when already so."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (2,) and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.reshape(a, 2), dtype=np.float64)
+
+
 def _rows2(a) -> np.ndarray:
     """``(k, 2)`` float64 C rows (the kernels' layout), without a copy when already so."""
     if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
@@ -101,16 +108,21 @@ class SharedPicture:
 
     def observe(self, now_s: float, own_xy, own_vel, ids, xy, vel, radio_m: float, clear_margin_m: float) -> None:
         """Fold in own hearing (hop 0) and drop tracks predicted well inside R but not heard now."""
-        self.uavs.put([self.uav_id], np.reshape(own_xy, (1, 2)), np.reshape(own_vel, (1, 2)), now_s, 0)
-        g = self.ground
+        u, g = self.uavs, self.ground
         ids = np.asarray(ids, dtype=np.int64)
-        if len(g.t):
-            own = np.asarray(own_xy, dtype=np.float64)
-            drop_unheard(g.xy, g.vel, g.t, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
-                         float(own[0]), float(own[1]), (radio_m - clear_margin_m) ** 2, float(self.field_m),
-                         float(self.tau_s), ids)
-            g.version += 1
-        g.put(ids, xy, vel, now_s, 0)
+        own, own_vel = _vec2(own_xy), _vec2(own_vel)
+        xy, vel = _rows2(xy), _rows2(vel)
+        clear2 = (radio_m - clear_margin_m) ** 2
+        while True:  # one compiled call; twice when a table must first grow
+            grow_u, grow_g = observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
+                                          g.t, g.hops, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
+                                          clear2, float(self.field_m), float(self.tau_s), ids, xy, vel)
+            if grow_u < 0 and grow_g < 0:
+                break
+            u._grow(grow_u)
+            g._grow(grow_g)
+        u.version += 1
+        g.version += 1
 
     def merge(self, p: PicturePayload) -> None:
         """Fold in one received payload: every record one hop further than the sender had it."""
@@ -157,4 +169,4 @@ class SharedPicture:
         u, g = self.uavs, self.ground
         rows = payload_rows(g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s, u.xy, u.vel, u.t, u.hops, u.valid,
                             self.uav_id, float(now_s), float(share_age_s), float(uav_age_s), float(room))
-        return make_payload(rows[:5], rows[5:], plan, copy=False)
+        return make_payload(rows[:5], rows[5:], plan, copy=False)  # fresh arrays: frozen in place

@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
-from planner._picture_kernels import predicted_tracks
+from planner._picture_kernels import track_snapshot
 from planner.explore import SeenGrid
-from planner.layout_search import SearchParams, greedy_velocity, make_snapshot, search_layout, step_candidates
+from planner.layout_search import SearchParams, Snapshot, greedy_velocity, search_layout, step_candidates
 from planner.picture import RadioBudget, track_damping
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
@@ -213,15 +213,12 @@ class SwarmGAPlanner:
 
     def _snapshots(self, now: float, horizons) -> list:
         g = self.picture.ground
-        ids = g.alive(now, self.p.drop_age_s)
-        age = now - g.t[ids]
-        lost = (age > self.p.lost_age_s).astype(np.float64)
         virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
-        if len(virt):
-            lost = np.concatenate([lost, np.zeros(len(virt))])
         tau, field_m = float(self.p.tau_s), float(self.picture.field_m)
-        return [make_snapshot(predicted_tracks(g.xy, g.vel, ids, track_damping(age + h, tau), tau, field_m, virt),
-                              self.p.ground_link_range_m, lost) for h in horizons]
+        age = now - g.t  # per table row; the rows alive within drop_age_s are taken in the kernel
+        return [Snapshot(*track_snapshot(g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s),
+                                         float(self.p.lost_age_s), track_damping(age + h, tau), tau, field_m, virt,
+                                         float(self.p.ground_link_range_m))) for h in horizons]
 
     def _virtual(self, now: float) -> np.ndarray:
         """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
