@@ -15,17 +15,18 @@ from pathlib import Path
 
 import yaml
 
-from bridge import outdir
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import run_scenario
-from bridge.models.signing_key import new_key_file
-from bridge.outputs import write_outputs
+from bridge.run import folder as outdir
+from bridge.run import owned_files as runfolder
+from bridge.run.atomic import remove_temporaries
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
-from bridge.run.files import remove_temporaries
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
-from bridge.sweep_cli import add_arguments as add_sweep_arguments
-from bridge.sweep_cli import cmd_sweep as sweep_main
+from bridge.run.outputs import write_outputs
+from bridge.sitl.mavlink.key_file import new_key_file
+from bridge.sweep.cli import add_arguments as add_sweep_arguments
+from bridge.sweep.cli import cmd_sweep as sweep_main
 from bridge.view.cli import add_live_args, add_view_parser, start_live, view_main
 from planner import import_problem
 
@@ -117,7 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
 
     try:
-        prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume)
+        prepared = outdir.prepare(out_dir, scenario, force=args.force, resume=args.resume, protect=(Path(args.scenario),))
     except outdir.OutDirError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -130,7 +131,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (OSError, OverflowError) as exc:
         print(f"survnet: error: --live-port {args.live_port}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    checkpoint = _start_folder(out_dir, scenario, prepared)
+    try:
+        checkpoint = _start_folder(out_dir, scenario, prepared)
+    except OSError as exc:  # a file --force was to delete, or the marker, cannot be
+        if live is not None:
+            live.close()
+        print(f"survnet: error: --out {out_dir}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
+        return EXIT_USAGE
     on_step = live.publish if live is not None else None
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
@@ -172,12 +179,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _start_folder(out_dir: Path, scenario: Scenario, prepared):
-    """Make the run's folder (emptied with --force, temporaries of a killed process removed) and
-    its checkpointer (None with ``output.checkpoint_steps: 0``). The last step before the run."""
+    """Make the run's folder (marked as one; survnet's own files removed with --force, temporaries
+    of a killed process removed) and its checkpointer (None with ``output.checkpoint_steps: 0``).
+    The last step before the run."""
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    if prepared.empty_first:
-        outdir.empty_folder(out_dir)
+    if prepared.remove is not None:
+        runfolder.remove_ours(prepared.remove)
+    runfolder.mark(out_dir)
     remove_temporaries(out_dir)
     if prepared.resume is not None:
         mode = "by snapshot" if scenario.engine == "inprocess" else "by replay from step 0 (lockstep)"
@@ -209,6 +218,11 @@ def _print_faults(extra: dict) -> None:
     """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
     events = [e for e in extra.get("events", []) if "connected again" not in e]
     dead = extra.get("external_planners_dead") or []
+    lost_steps = extra.get("uav_steps_lost") or 0
+    if lost_steps:
+        n = len(extra.get("uav_steps_alive", []))
+        print(f"  {lost_steps} UAV-step(s) flown without relays (lost UAVs); {extra.get('uavs_alive_at_end', 0)} "
+              f"of {n} UAVs alive at the end (summary.json sitl.uav_steps_lost)")
     if dead:
         print(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
     if events:
@@ -286,7 +300,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    from bridge.sitl.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
+    from bridge.sitl.mavlink.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
 
     try:  # refuse a bad link URL before anything (tlog, planner) is made
         for flag in ("autopilot", "radio", "ground"):
@@ -306,7 +320,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``survnet sweep``: see bridge/sweep_cli.py."""
+    """``survnet sweep``: see bridge/sweep/cli.py."""
 
     return sweep_main(args)
 
@@ -361,7 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default: runs/<scenario>-<planner>-<engine>-seed<S>); "
                                    "must be missing or empty unless --force or --resume")
     again = run.add_mutually_exclusive_group()
-    again.add_argument("--force", action="store_true", help="empty a non-empty --out first, then run")
+    again.add_argument("--force", action="store_true", help="delete survnet's own files in --out first (only in a run folder: "
+                                                       "see README), then run")
     again.add_argument("--resume", action="store_true",
                        help="continue the run in --out from its last checkpoint (output.checkpoint_steps); "
                             "nothing to do if it is complete")

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from bridge.config import load_scenario
-from bridge.rundir import run_one
+from bridge.sweep.job import run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

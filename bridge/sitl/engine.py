@@ -1,8 +1,8 @@
 """The sitl engine: the paper's swarm flown through real MAVLink command paths.
 
 Composition (all on loopback TCP): the bundled :class:`mock_autopilot.fleet.MockFleet` (or
-external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_telemetry.GroundStation`,
-a :class:`~bridge.sitl.radio.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
+external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_station.GroundStation`,
+a :class:`~bridge.sitl.radio_hub.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
 hosted here as objects that talk to the world only through their three links.
 
 Lockstep (bundled mocks): the engine is the only clock. Startup ticks the fleet by 0.1 s while
@@ -16,7 +16,7 @@ every node runs the careful GCS sequence concurrently; the mission step ``t`` is
 6. the ground swarm steps; metrics on the truth.
 
 With noise, latency and loss off this is the in-process multicopter path step for step
-(``uav.mobility: multicopter``, bridge/inprocess.py), so trajectories agree up to float32.
+(``uav.mobility: multicopter``, bridge/inprocess/engine.py), so trajectories agree up to float32.
 """
 
 from __future__ import annotations
@@ -32,18 +32,20 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import RunRefused, run_loop
+from bridge.run.loop import NothingToFly, RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl import codec, signing
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
 from bridge.sitl.external import RemotePlanners, config_digest
-from bridge.sitl.faults import Faults
+from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
-from bridge.sitl.ground_telemetry import GroundStation
-from bridge.sitl.link import LinkError, Readiness, connect
+from bridge.sitl.ground_station import GroundStation
+from bridge.sitl.lost import LostUavs
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import LinkError, Readiness, connect
+from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
-from bridge.sitl.radio import RadioHub
-from bridge.sitl.tlog import TlogWriter
+from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
+from bridge.sitl.radio_hub import RadioHub
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
 from mock_autopilot.fleet import MockFleet
 
@@ -87,8 +89,14 @@ class SitlRun:
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
+        # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py); a
+        # closed link is opened again in one attempt, no waiting (a refused TCP connect fails at once)
+        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self._connect_autopilot(i, 0.0), self.events)
+        self.lost_why: dict[int, str] = {}
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
+        # external autopilots: each one's measured clock rate as a fraction of sitl.speedup (start-up)
+        self.clock_rates: dict[int, float] = {}
         self._planner_rngs = list(self.streams.planners)
         self.external_ids = list(scenario.sitl.external_planners)
         if self.external_ids and scenario.sitl.external:
@@ -124,11 +132,14 @@ class SitlRun:
         self.ground.service()
         self.radio.service()
 
+    def _pump_live(self) -> None:
+        for i in self.live_nodes():
+            self._guard(i, self._pump_and_resend, i)
+
     def _sleep_until(self, t_s: float) -> None:
         """Real time: pump every node (setpoints re-sent on time) until clock time ``t_s``."""
         while True:
-            for i in self.live_nodes():
-                self._guard(i, self._pump_and_resend, i)
+            self._pump_live()
             left = (t_s - self.now()) / self.sc.sitl.speedup
             if left <= 0:
                 return
@@ -139,19 +150,16 @@ class SitlRun:
 
         Pacing by the vehicles' clocks (SYSTEM_TIME at 10 Hz), not by wall time x ``sitl.speedup``,
         keeps each step ``dt`` long for the vehicle even when a loaded machine slows a SITL down;
-        the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would).
-        A vehicle whose clock stops is left to the watchdog (bounded by ``telemetry_timeout_s``).
+        the slowest vehicle sets the pace (the others fly on meanwhile, as real ones would). A
+        stopped clock is the watchdog's, after ``telemetry_timeout_s`` of nominal speed-up (+1 wall s).
         """
         target = steps * self.dt
-        give_up = time.monotonic() + self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1.0
-        while True:
-            for i in self.live_nodes():
-                self._guard(i, self._pump_and_resend, i)
-            behind = [i for i in self.live_nodes()
-                      if self.nodes[i].client.autopilot_now() - self._mission_t0_ap.get(i, 0.0) < target - 1e-6]
-            if not behind or time.monotonic() > give_up:
-                return
-            time.sleep(0.002)
+
+        def behind() -> dict[int, float]:
+            clocks = {i: self.nodes[i].client.autopilot_now() for i in self.live_nodes()}
+            return {i: c for i, c in clocks.items() if c - self._mission_t0_ap.get(i, 0.0) < target - 1e-6}
+
+        wait_for_clocks(self._pump_live, behind, self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1)
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -224,9 +232,9 @@ class SitlRun:
     def _client_config(self) -> ClientConfig:
         return ClientConfig.from_scenario(self.sc, self.origin)
 
-    def _connect_autopilot(self, i: int) -> VehicleClient:
+    def _connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
-        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, tlog=tlog)
+        link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, timeout_s, tlog)
         signing.sign_planner_links(self.signing_key, link, None, None)
         return VehicleClient(link, self.now, self._client_config())
 
@@ -264,23 +272,25 @@ class SitlRun:
                 last_hb[0] = self.now()
                 for i in ids:
                     self.nodes[i].client.send_heartbeat()
+            if self.fleet is None:  # judged as soon as measured: a wrong speed-up is refused before arming
+                self._check_speedup(ids)
 
         self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
         if self.fleet is None:
+            wait_for_clock_rates([self.nodes[i].client for i in ids if i not in self.clock_rates], self.tick)
             self._check_speedup(ids)
 
     def _check_speedup(self, ids: list[int]) -> None:
-        """External autopilots: the mission is paced by ``sitl.speedup``; a vehicle that runs at
-        another rate would fly each step for the wrong time, so that is a failure, not a warning."""
-        wait_for_clock_rates([self.nodes[i].client for i in ids], self.tick)
+        """External autopilots: judge each one's clock rate once measured (:func:`judge_clock_rate`:
+        slower is an event, a clear mismatch raises VehicleError naming both rates)."""
         for i in ids:
-            rate = self.nodes[i].client.clock_rate()
-            if rate is not None and abs(rate - 1.0) > 0.25:
-                actual = rate * self.sc.sitl.speedup
-                raise VehicleError(f"autopilot {i} runs at {actual:.2g}x real time but sitl.speedup is "
-                                   f"{self.sc.sitl.speedup:g}: start it with --speedup {self.sc.sitl.speedup:g} "
-                                   f"or set sitl.speedup={actual:.2g}")
+            rate = None if i in self.clock_rates else self.nodes[i].client.clock_rate()
+            if rate is not None:
+                self.clock_rates[i] = rate
+                warning = judge_clock_rate(i, rate, self.sc.sitl.speedup)
+                if warning:
+                    self.events.append(warning)
 
     # -- mission -------------------------------------------------------------------------------
     def truth_xy(self) -> np.ndarray:
@@ -307,7 +317,6 @@ class SitlRun:
         * a mode other than GUIDED set by anyone but us: the planner stops commanding that UAV (it
           keeps relaying where its autopilot flies it).
         """
-        limit = self.sc.sitl.telemetry_timeout_s
         self._t = t
         released = [i for i in np.flatnonzero(self.released & self.alive) if self.nodes[i] is not None]
         events = nodes_events(self._readiness, self.nodes, released + (live := self.live_nodes()), clients_only=True)
@@ -318,13 +327,16 @@ class SitlRun:
                 pass
         for i in live:
             client = self.nodes[i].client
+            # telemetry_timeout_s of the vehicle's own clock: one measured slower than sitl.speedup
+            # sends its messages that much more rarely on the engine clock
+            limit = self.sc.sitl.telemetry_timeout_s / min(1.0, self.clock_rates.get(i, 1.0))
             why = None
             try:
                 client.pump(events[i])
             except LinkError as exc:
                 why = f"autopilot link closed ({exc})"
             if why is None and self.now() - client.last_rx_clock > limit:
-                why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:g} s)"
+                why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:.3g} s)"
             if why is not None:
                 self._lose(i, why)
             elif client.mode != CopterMode.GUIDED:
@@ -333,12 +345,22 @@ class SitlRun:
                 self.released[i] = True
 
     def _lose(self, i: int, why: str) -> None:
-        """UAV ``i`` is lost for good: an event, its planner stops, it no longer relays."""
+        """UAV ``i`` is lost: an event, its planner stops, it no longer relays; its autopilot link
+        stays open, so the vehicle is told to LAND/RTL if it answers again (:class:`LostUavs`)."""
         self.events.append(f"step {self._t}: UAV {i} lost: {why}")
-        if self.nodes[i] is not None:
-            self.nodes[i].close()
+        node = self.nodes[i]
+        if node is not None:
+            node.close(keep_autopilot=True)
+            self.lost.add(i, self._t, node.client)
             self.nodes[i] = None
         self.alive[i] = False
+        self.lost_why[i] = why
+
+    def check_alive(self) -> None:
+        """Raises :class:`NothingToFly` when every UAV is lost: a run with no relay left is over."""
+        if self.n and not self.alive.any():
+            why = "; ".join(f"UAV {i}: {w}" for i, w in sorted(self.lost_why.items()))
+            raise NothingToFly(f"every UAV lost ({why or 'lost by a fault'})")
 
     def _guard(self, i: int, fn: Callable, *args):
         """``fn(*args)`` for node ``i``; a link failure makes UAV ``i`` lost instead of ending the run."""
@@ -413,46 +435,15 @@ class SitlRun:
         for i in live:
             self._guard(i, self.nodes[i].client.pump, events[i])
 
-    def apply_faults(self, t: int) -> None:
-        """Inject the faults scheduled at step ``t``."""
-        f = self.faults
-        for i in f.lose_uav.get(t, []):
-            if self.remote is not None and i in self.external_ids:
-                self.remote.step = t
-                self.remote.kill(i, "lost with its UAV")
-        for i in [i for i in f.kill_planner.get(t, []) if i not in self.external_ids]:
-            self.events.append(f"step {t}: planner {i} killed")
-            self.nodes[i].close()
-            self.nodes[i] = None
-        for i in [i for i in f.restart_planner.get(t, []) if i not in self.external_ids]:
-            self.events.append(f"step {t}: planner {i} restarted")
-            rng = np.random.default_rng(np.random.SeedSequence(self.sc.seed, spawn_key=(5, i, t)))
-            self.nodes[i] = self._new_node(i, rng)
-            self._prepare([i])
-        for i in [i for i in f.drop_link.get(t, []) if i not in self.external_ids]:
-            node = self.nodes[i]
-            if node is None:
-                continue
-            self.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
-            node.client.link.close()
-            self.tick(0.0)
-            node.client = self._connect_autopilot(i)
-            node.client.send_heartbeat()
-            drive([node.client.prepare()], self.tick)
-        for i in f.lose_uav.get(t, []):
-            self.events.append(f"step {t}: UAV {i} lost")
-            if self.nodes[i] is not None:
-                self.nodes[i].close()
-                self.nodes[i] = None
-            self.alive[i] = False
-
-    def land(self) -> None:
+    def land(self, lost_only: bool = False) -> None:
         """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.
 
-        A UAV that cannot be landed (link gone, refused) is an event; the others still land.
+        A UAV that cannot be landed (link gone, refused) is an event; the others still land. Lost
+        UAVs get one more try too (:meth:`LostUavs.final_tasks`); ``lost_only``: only they
+        (``sitl.land_at_end: false`` leaves the others flying).
         """
-        live = [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
-        ext = sorted(self.remote.live) if self.remote is not None else []
+        live = [] if lost_only else [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i]]
+        ext = sorted(self.remote.live) if self.remote is not None and not lost_only else []
 
         def one(i: int):
             try:
@@ -461,7 +452,8 @@ class SitlRun:
                 self.events.append(f"landing UAV {i}: {exc}")
 
         try:
-            self._drive([one(i) for i in live], ext, "land", lambda: self.tick(0.5), max_ticks=2000)
+            tasks = [one(i) for i in live] + self.lost.final_tasks()
+            self._drive(tasks, ext, "land", lambda: self.tick(0.5), max_ticks=2000)
         except (VehicleError, LinkError, RuntimeError) as exc:
             self.events.append(f"landing: {exc}")
 
@@ -478,6 +470,7 @@ class SitlRun:
         for node in self.nodes:
             if node is not None:
                 node.close()
+        self.lost.close()
         for w in self.tlogs:
             if w is not None:
                 w.close()
@@ -519,9 +512,12 @@ class SitlEngine:
         run = self.run
         if run.gcs is not None:  # the ground team as ADSB_VEHICLE for a ground station (sitl.gcs_out)
             run.gcs.ground(ground.position_m, ground.velocity_m_s)
-        run.apply_faults(t)
+        apply_faults(run, t)
         run.watchdog(t)
+        run.lost.service(t)
+        run.check_alive()
         run.step(t, ground)
+        run.check_alive()  # a link that closed during the step
         genes = np.zeros(run.n)
         for i in run.live_nodes():
             d = run.nodes[i].last_decision
@@ -543,9 +539,8 @@ class SitlEngine:
         return self.run.alive.copy()
 
     def finish(self) -> None:
-        """Land every UAV (``sitl.land_at_end``)."""
-        if self.sc.sitl.land_at_end:
-            self.run.land()
+        """Land every UAV (``sitl.land_at_end``; lost ones that can be reached always)."""
+        self.run.land(lost_only=not self.sc.sitl.land_at_end)
 
     def abort(self) -> None:
         """Land every reachable UAV."""
@@ -564,10 +559,18 @@ class SitlEngine:
         """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
         run = self.run
         alive = np.array(self._alive[:steps_done]).reshape(-1, run.n)
+        steps_alive = alive.sum(axis=0)
         return {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
                 "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
-                "uav_steps_alive": [int(x) for x in alive.sum(axis=0)],
+                "uav_steps_alive": [int(x) for x in steps_alive],
+                # UAV-steps flown without the relays of lost UAVs (steps done x UAVs - steps alive)
+                "uav_steps_lost": int(alive.shape[0] * run.n - steps_alive.sum()),
+                "lost_uavs": run.lost.outcomes(),
                 "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
+                # external autopilots: each one's speed-up as measured at start-up (None: not measured)
+                **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
+                                           if i in run.clock_rates else None for i in range(run.n)]}
+                   if run.fleet is None else {}),
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 
@@ -582,7 +585,7 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         faults: injected faults (tests).
         announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
         on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
-            :func:`bridge.inprocess.run_inprocess`).
+            :func:`bridge.inprocess.engine.run_inprocess`).
         checkpoint, resume: checkpoints and ``--resume`` (:mod:`bridge.run.checkpoint`; by replay).
 
     Raises:
