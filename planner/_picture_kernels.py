@@ -111,28 +111,10 @@ def predicted_states(uxy, uvel, ut, ids, now_s, field_m):
 
 @njit(cache=True)
 def share_order(gid, gt, gsent):
-    """``gid`` ordered least recently sent first, then freshest, then by id (numpy's lexsort of
-    ``(gid, -t, sent)``; ids are unique, so the order is total)."""
-    k = gid.shape[0]
-    order = np.arange(k)
-    # insertion sort: a few hundred rows at most, already nearly in order from step to step
-    for a in range(1, k):
-        cur = order[a]
-        b = a - 1
-        while b >= 0 and _before(gid[cur], gid[order[b]], gt, gsent):
-            order[b + 1] = order[b]
-            b -= 1
-        order[b + 1] = cur
-    return gid[order]
-
-
-@njit(cache=True)
-def _before(i, j, gt, gsent):
-    if gsent[i] != gsent[j]:
-        return gsent[i] < gsent[j]
-    if gt[i] != gt[j]:
-        return gt[i] > gt[j]
-    return i < j
+    """``gid`` (ascending) ordered least recently sent first, then freshest, then by id: numpy's
+    ``lexsort((gid, -t, sent))`` as two stable sorts (ids are unique, so the order is total)."""
+    by_t = gid[np.argsort(-gt[gid], kind="mergesort")]
+    return by_t[np.argsort(gsent[by_t], kind="mergesort")]
 
 
 @njit(cache=True)

@@ -37,6 +37,9 @@ UNLIMITED_B_S = 1e9  # a budget this large is "unlimited"
 
 
 def _ro(a, tail=(), dtype=np.float64, copy: bool = True) -> np.ndarray:
+    if not copy and type(a) is np.ndarray and a.dtype == dtype and a.shape[1:] == tail and a.ndim == len(tail) + 1:
+        a.setflags(write=False)  # a fresh array of the right form: frozen in place
+        return a
     arr = (np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)).reshape((-1, *tail))
     arr.setflags(write=False)
     return arr
@@ -78,6 +81,9 @@ class PicturePayload:
 
 
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
+# read-only, so one instance of each serves every empty part of every payload (copied when asked to)
+_EMPTY = tuple(_ro(np.zeros((0, *tail), dtype)) for tail, dtype in
+               (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
 
 
 def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> PicturePayload:
@@ -86,11 +92,10 @@ def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> Pictur
     ``copy=False``: the ground and UAV arrays are fresh ones nobody else holds (e.g. fancy-indexed
     from a table) and are frozen in place instead of copied; the plan is always copied.
     """
-    empty = (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64))
     c = copy
-    g = empty if ground is None else ground
-    u = empty if uavs is None else uavs
-    leader, t, ids, xy, hops = (-1, 0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0) if plan is None else plan
+    g = _EMPTY if ground is None else ground
+    u = _EMPTY if uavs is None else uavs
+    leader, t, ids, xy, hops = (-1, 0.0, _EMPTY[0], _EMPTY[1], 0) if plan is None else plan
     # the dataclass's own __init__ sets its 15 fields one object.__setattr__ at a time (a payload
     # per UAV per step and per receiver): the same object, built directly
     obj = object.__new__(PicturePayload)
