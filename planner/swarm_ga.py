@@ -29,11 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
+from planner._picture_kernels import track_snapshot
 from planner.explore import SeenGrid
-from planner.layout_search import SearchParams, greedy_velocity, make_snapshot, search_layout, step_candidates
-from planner.picture import RadioBudget, predict_track
+from planner.layout_search import SearchParams, Snapshot, greedy_velocity, search_layout, step_candidates
+from planner.picture import RadioBudget, track_damping
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
+
+_NO_XY = np.zeros((0, 2))
+_NO_XY.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -117,6 +121,8 @@ class SwarmGAPlanner:
         self._cands = step_candidates(params.max_speed_m_s)
         self._cache = None
         self.coverage_heard: dict[int, int] = {}  # last coverage each UAV broadcast to us directly
+        self._group_key: tuple | None = None  # the group, cached per (UAV table version, time, own id)
+        self._group_ids: tuple[int, ...] = ()
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -148,8 +154,11 @@ class SwarmGAPlanner:
         return (plan.leader, plan.time_s, np.array(plan.ids), plan.xy_m, plan.hops)
 
     def _group(self, me: int, now: float) -> tuple[int, ...]:
-        ids, _, _ = self.picture.uav_states(now, self.p.fresh_s)
-        return tuple(sorted(set(ids.tolist()) | {me}))
+        key = (self.picture.uavs.version, now, me)
+        if self._group_key != key:
+            ids = self.picture.uavs.alive(now, self.p.fresh_s)
+            self._group_key, self._group_ids = key, tuple(sorted(set(ids.tolist()) | {me}))
+        return self._group_ids
 
     def _leader(self, me: int, now: float) -> int:
         return self._group(me, now)[0]
@@ -194,7 +203,7 @@ class SwarmGAPlanner:
         d = np.hypot(*(xy - np.asarray(v.position_xy_m)).T)
         gone = [int(u) for u, dj in zip(ids.tolist(), d) if u not in group and dj <= v.radio_range_m - self.p.clear_margin_m]
         if gone:
-            self.picture.uavs.valid[np.array(gone)] = False
+            self.picture.uavs.forget(gone)
             self._cache = None
 
     def _take_plan(self, plan: Plan) -> None:
@@ -204,15 +213,12 @@ class SwarmGAPlanner:
 
     def _snapshots(self, now: float, horizons) -> list:
         g = self.picture.ground
-        ids = g.alive(now, self.p.drop_age_s)
-        age = now - g.t[ids]
-        lost = (age > self.p.lost_age_s).astype(np.float64)
-        xy, vel = g.xy[ids], g.vel[ids]
-        virt = self._virtual(now) if self.p.virtual_weight > 0.0 else np.zeros((0, 2))
-        if len(virt):
-            lost = np.concatenate([lost, np.zeros(len(virt))])
-        return [make_snapshot(np.vstack([predict_track(xy, vel, age + h, self.picture.field_m, self.p.tau_s), virt]),
-                              self.p.ground_link_range_m, lost) for h in horizons]
+        virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
+        tau, field_m = float(self.p.tau_s), float(self.picture.field_m)
+        age = now - g.t  # per table row; the rows alive within drop_age_s are taken in the kernel
+        return [Snapshot(*track_snapshot(g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s),
+                                         float(self.p.lost_age_s), track_damping(age + h, tau), tau, field_m, virt,
+                                         float(self.p.ground_link_range_m))) for h in horizons]
 
     def _virtual(self, now: float) -> np.ndarray:
         """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
@@ -220,7 +226,7 @@ class SwarmGAPlanner:
         ids, xy = self._known_layout(now)
         rows = [np.repeat(xy[j][None], int(round(self.p.virtual_weight * self.coverage_heard.get(int(u), 0))), axis=0)
                 for j, u in enumerate(ids.tolist()) if u not in group]
-        return np.vstack(rows) if rows else np.zeros((0, 2))
+        return np.ascontiguousarray(np.vstack(rows), dtype=np.float64) if rows else _NO_XY
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
@@ -237,7 +243,7 @@ class SwarmGAPlanner:
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search
         ids, xy = self._known_layout(v.time_s)
-        free = np.flatnonzero(np.isin(ids, np.array(group)))
+        free = _rows_of(ids, group)
         snaps = self._snapshots(v.time_s, sp.horizons_s)
         seeds = []
         old = self.plans.get(v.uav_id)
@@ -253,7 +259,7 @@ class SwarmGAPlanner:
         self.seen.see(u.xy[known], u.t[known])
         self.seen.update(v.time_s)
         best, _ = search_layout(snaps, xy, free, seeds, v.radio_range_m, v.field_size_m, sp, self.rng,
-                                explore=self.seen.value, split_rows=self._split_rows(ids, group))
+                                explore=self.seen, split_rows=self._split_rows(ids, group))
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
@@ -277,4 +283,10 @@ class SwarmGAPlanner:
         """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
         if self.p.rejoin:
             return None
-        return np.flatnonzero(np.isin(ids, np.array(group, dtype=np.int64)))
+        return _rows_of(ids, group)
+
+
+def _rows_of(ids: np.ndarray, members: tuple[int, ...]) -> np.ndarray:
+    """Positions in ``ids`` of the UAVs in ``members`` (a few UAVs: a set beats ``np.isin``)."""
+    wanted = set(members)
+    return np.array([j for j, u in enumerate(ids.tolist()) if u in wanted], dtype=np.int64)

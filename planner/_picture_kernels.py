@@ -1,0 +1,191 @@
+"""Compiled loops of the shared picture (planner/picture_memory.py): the same records, the same numbers.
+
+Why compiled: a swarm-ga UAV folds its hearing and every payload it receives into its tables and
+builds a payload every step; in numpy each of those was 15-40 calls on arrays of a few to a hundred
+rows, most of a swarm-ga step. Each kernel here does what the numpy it replaced did, in its order
+(tests/test_picture_memory.py checks them against it):
+
+* :func:`put_rows`: "newer" is judged against the table as it was before the batch, then the rows
+  are written in order (a later duplicate wins), as numpy's fancy-index assignment did;
+* no ``exp`` (numpy's and the C library's differ in the last bit): a track's damping factor
+  ``1 - exp(-age / tau)`` comes in from :func:`planner.picture.track_damping`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from groundsim.layout_eval import ground_clusters
+from planner.picture import ADSB_FRAME_B, UAV_STATE_FRAME_B
+
+
+@njit(cache=True)
+def put_rows(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
+    """Keep each record ``k`` if newer than the table's (or as new over fewer hops); in place.
+
+    Negative ids are skipped. ``t``/``hops`` are ``(k,)``. Returns -1 when done, or the largest id
+    if it is beyond the table (nothing written: grow the table, then call again).
+    """
+    n = ids.shape[0]
+    top = -1
+    for k in range(n):
+        top = max(top, ids[k])
+    if top >= tt.shape[0]:
+        return top
+    newer = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        i = ids[k]
+        if i >= 0:
+            newer[k] = t[k] > tt[i] or (t[k] == tt[i] and hops[k] < thops[i] and tvalid[i])
+    for k in range(n):
+        if newer[k]:
+            i = ids[k]
+            txy[i, 0], txy[i, 1] = xy[k, 0], xy[k, 1]
+            tvel[i, 0], tvel[i, 1] = vel[k, 0], vel[k, 1]
+            tt[i] = t[k]
+            thops[i] = hops[k]
+            tvalid[i] = True
+    return -1
+
+
+@njit(cache=True)
+def put_rows_at(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
+    """:func:`put_rows` with one time ``t`` (s) and hop count ``hops`` for every record."""
+    n = ids.shape[0]
+    return put_rows(txy, tvel, tt, thops, tvalid, ids, xy, vel, np.full(n, t), np.full(n, hops, dtype=np.int64))
+
+
+@njit(cache=True)
+def _predicted(x, v, tau_s, damp, field_m):
+    """One coordinate of :func:`planner.picture.predict_track` given its damping factor."""
+    p = x + v * tau_s * damp
+    p = np.mod(p, 2.0 * field_m)
+    return 2.0 * field_m - p if p > field_m else p
+
+
+@njit(cache=True)
+def drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own_x, own_y, clear2, field_m, tau_s, heard_ids):
+    """Negative information: invalidate the older tracks predicted within ``sqrt(clear2)`` of the UAV
+    that it does not hear now (``heard_ids``); ``damp (n,)`` per table row."""
+    n = gt.shape[0]
+    heard = np.zeros(n, dtype=np.bool_)
+    for k in range(heard_ids.shape[0]):
+        if 0 <= heard_ids[k] < n:
+            heard[heard_ids[k]] = True
+    for i in range(n):
+        if gvalid[i] and gt[i] < now_s and not heard[i]:
+            dx = _predicted(gxy[i, 0], gvel[i, 0], tau_s, damp[i], field_m) - own_x
+            dy = _predicted(gxy[i, 1], gvel[i, 1], tau_s, damp[i], field_m) - own_y
+            if dx * dx + dy * dy <= clear2:
+                gvalid[i] = False
+
+
+@njit(cache=True)
+def alive_rows(valid, t, now_s, max_age_s):
+    """Indices of valid records no older than ``max_age_s`` (ascending)."""
+    n = t.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if valid[i] and now_s - t[i] <= max_age_s:
+            out[k] = i
+            k += 1
+    return out[:k]
+
+
+@njit(cache=True)
+def predicted_states(uxy, uvel, ut, ids, now_s, field_m):
+    """``(xy (k, 2), age (k,))`` of UAV records ``ids``: constant velocity for at most 5 s, in the field."""
+    k = ids.shape[0]
+    xy = np.empty((k, 2))
+    age = np.empty(k)
+    for j in range(k):
+        i = ids[j]
+        age[j] = now_s - ut[i]
+        m = min(age[j], 5.0)
+        for c in range(2):
+            xy[j, c] = min(max(uxy[i, c] + uvel[i, c] * m, 0.0), field_m)
+    return xy, age
+
+
+@njit(cache=True)
+def share_order(gid, gt, gsent):
+    """``gid`` (ascending) ordered least recently sent first, then freshest, then by id: numpy's
+    ``lexsort((gid, -t, sent))`` as two stable sorts (ids are unique, so the order is total)."""
+    by_t = gid[np.argsort(-gt[gid], kind="mergesort")]
+    return by_t[np.argsort(gsent[by_t], kind="mergesort")]
+
+
+@njit(cache=True)
+def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uvalid, me, now_s, share_age_s,
+                 uav_age_s, room_b):
+    """The records a payload carries with ``room_b`` bytes (inf: no limit) after the header and plan:
+    other UAVs' states in id order, then ground tracks in :func:`share_order`; the tracks taken are
+    marked as sent at ``now_s``. Returns fresh ``(gid, gxy, gvel, gt, ghops, uid, uxy, uvel, ut, uhops)``."""
+    uid = alive_rows(uvalid, ut, now_s, uav_age_s)
+    uid = uid[uid != me]
+    room = room_b
+    if np.isfinite(room):
+        uid = uid[: int(max(room, 0.0) // UAV_STATE_FRAME_B)]
+    room -= UAV_STATE_FRAME_B * uid.shape[0]
+    gid = share_order(alive_rows(gvalid, gt, now_s, share_age_s), gt, gsent)
+    if np.isfinite(room):
+        gid = gid[: int(max(room, 0.0) // ADSB_FRAME_B)]
+    for i in gid:
+        gsent[i] = now_s
+    return (gid.copy(), _take2(gxy, gid), _take2(gvel, gid), gt[gid], ghops[gid],
+            uid.copy(), _take2(uxy, uid), _take2(uvel, uid), ut[uid], uhops[uid])
+
+
+@njit(cache=True)
+def _take2(a, rows):
+    out = np.empty((rows.shape[0], 2))
+    for j in range(rows.shape[0]):
+        out[j, 0], out[j, 1] = a[rows[j], 0], a[rows[j], 1]
+    return out
+
+
+@njit(cache=True)
+def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
+                 field_m, tau_s, ids, xy, vel):
+    """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
+    table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
+    into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
+    tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
+    top = -1
+    for k in range(ids.shape[0]):
+        top = max(top, ids[k])
+    grow_u = me if me >= ut.shape[0] else -1
+    grow_g = top if top >= gt.shape[0] else -1
+    if grow_u >= 0 or grow_g >= 0:
+        return grow_u, grow_g
+    mine = np.full(1, me, dtype=np.int64)
+    put_rows(uxy, uvel, ut, uhops, uvalid, mine, own.reshape(1, 2), own_vel.reshape(1, 2), np.full(1, now_s),
+             np.zeros(1, dtype=np.int64))
+    drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
+    n = ids.shape[0]
+    put_rows(gxy, gvel, gt, ghops, gvalid, ids, xy, vel, np.full(n, now_s), np.zeros(n, dtype=np.int64))
+    return -1, -1
+
+
+@njit(cache=True)
+def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, field_m, extra_xy, link_m):
+    """The ground picture one horizon ahead, as ``planner.layout_search.make_snapshot`` of the
+    tracks alive within ``drop_age_s`` predicted with ``damp (n,)`` per ground row (then the rows
+    ``extra_xy`` as they are): ``(xy (k + e, 2), labels, sizes, lost (k + e,))``, ``lost`` 1 for a
+    track older than ``lost_age_s``, else 0."""
+    ids = alive_rows(gvalid, gt, now_s, drop_age_s)
+    k, e = ids.shape[0], extra_xy.shape[0]
+    xy = np.empty((k + e, 2))
+    lost = np.zeros(k + e)
+    for j in range(k):
+        i = ids[j]
+        for c in range(2):
+            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[i], field_m)
+        if now_s - gt[i] > lost_age_s:
+            lost[j] = 1.0
+    for j in range(e):
+        xy[k + j, 0], xy[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
+    labels, sizes = ground_clusters(xy, link_m)
+    return xy, labels, sizes, lost
