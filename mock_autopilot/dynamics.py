@@ -243,6 +243,7 @@ class Target:
         climb_limit_m_s: (n,) or None; climb rate limit in position mode (inf = ceiling).
         descent_limit_m_s: (n,) or None; descent rate limit in position mode.
         motors_off: (n,) bool or None; True: no thrust, the vehicle falls (disarmed in the air).
+        disturbance_m_s2: (n, 3) or None; an acceleration the vehicle does not command (wind).
     """
 
     velocity_ned_m_s: np.ndarray
@@ -253,6 +254,7 @@ class Target:
     climb_limit_m_s: np.ndarray | None = None
     descent_limit_m_s: np.ndarray | None = None
     motors_off: np.ndarray | None = None
+    disturbance_m_s2: np.ndarray | None = None
 
 
 def velocity_target(velocity_ned_m_s: np.ndarray) -> Target:
@@ -499,11 +501,12 @@ def _fall(i, pos, vel, acc, vs, as_, buf, head, dt, ground_z):  # pragma: no cov
             vs[i, k] = 0.0
 
 
-def _disturbance(state: DynamicsState, params: DynamicsParams,
-                 rng: np.random.Generator | None) -> np.ndarray:
+def _disturbance(state: DynamicsState, params: DynamicsParams, rng: np.random.Generator | None,
+                 held: np.ndarray | None = None) -> np.ndarray:
+    base = np.zeros((state.n, 3)) if held is None else np.array(held, dtype=np.float64).reshape(state.n, 3)
     if rng is None or params.gust_std_m_s2 <= 0.0:
-        return np.zeros((state.n, 3))
-    return rng.normal(0.0, params.gust_std_m_s2, size=(state.n, 3))
+        return base
+    return base + rng.normal(0.0, params.gust_std_m_s2, size=(state.n, 3))
 
 
 def _motors_off(values: np.ndarray | None, n: int) -> np.ndarray:
@@ -555,7 +558,7 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
             np.ascontiguousarray(target.yaw_rate_rad_s, dtype=np.float64),
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
             _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
-            _motors_off(target.motors_off, state.n), _disturbance(state, params, rng), nsteps, params.dt_s,
+            _motors_off(target.motors_off, state.n), _disturbance(state, params, rng, target.disturbance_m_s2), nsteps, params.dt_s,
             params.as_array() if packed is None else packed,
             min(params.delay_steps, state.delay_buffer_m_s.shape[1]) - 1)
 

@@ -36,15 +36,17 @@ class Failsafes:
             self.failsafe_gcs = False
             self.text(Severity.WARNING, "GCS Failsafe Cleared")
 
-    def _failsafe_action(self, action: str) -> None:
+    def _failsafe_action(self, action: str) -> bool:
+        """Enter the failsafe's mode; False if the mode change was refused."""
         if action == "LAND":
-            self.set_mode(CopterMode.LAND)
-        elif action in ("RTL", "SMARTRTL"):
-            self.set_mode(CopterMode.RTL if action == "RTL" else CopterMode.SMART_RTL)
-        elif action == "SMARTRTL_LAND":
-            self.set_mode(CopterMode.SMART_RTL)
-        elif action == "BRAKE_LAND":
-            self.set_mode(CopterMode.BRAKE)
+            return self.set_mode(CopterMode.LAND)
+        if action in ("RTL", "SMARTRTL"):
+            return self.set_mode(CopterMode.RTL if action == "RTL" else CopterMode.SMART_RTL)
+        if action == "SMARTRTL_LAND":
+            return self.set_mode(CopterMode.SMART_RTL)
+        if action == "BRAKE_LAND":
+            return self.set_mode(CopterMode.BRAKE)
+        return False
 
     def _fence(self) -> None:
         if not int(self.params["FENCE_ENABLE"]) or not self.home_set:

@@ -177,6 +177,7 @@ class MockFleet:
         self.target.climb_limit_m_s = np.full(self.n, np.inf)
         self.target.descent_limit_m_s = np.full(self.n, np.inf)
         self.target.motors_off = np.zeros(self.n, dtype=bool)
+        self.target.disturbance_m_s2 = np.zeros((self.n, 3))   # wind (mock_autopilot/wind.py)
         for i, store in enumerate(stores):
             try:
                 self.instances.append(self.firmwares[i].build(self, i, store))
@@ -481,4 +482,4 @@ def _take_target(t: dyn.Target, i: int) -> dyn.Target:
         return None if a is None else np.array(a[i:i + 1])
     return dyn.Target(sl(t.velocity_ned_m_s), sl(t.position_ned_m), sl(t.yaw_rad),
                       sl(t.yaw_rate_rad_s), sl(t.speed_limit_m_s), sl(t.climb_limit_m_s),
-                      sl(t.descent_limit_m_s), sl(t.motors_off))
+                      sl(t.descent_limit_m_s), sl(t.motors_off), sl(t.disturbance_m_s2))

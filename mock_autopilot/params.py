@@ -74,6 +74,23 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_RADIUS", 300.0, REAL32, "m"),
     ParamSpec("FENCE_MARGIN", 2.0, REAL32, "m"),
     ParamSpec("BATT_CAPACITY", 3300, INT32, "mAh"),
+    # AP_BattMonitor's failsafe (Copter defaults) and SITL's pack and wind (mock_autopilot/battery.py, wind.py)
+    ParamSpec("BATT_MONITOR", 4, INT8, "4: analog voltage and current (copter.parm)"),
+    ParamSpec("BATT_LOW_VOLT", 10.5, REAL32, "V; low failsafe below this for BATT_LOW_TIMER s"),
+    ParamSpec("BATT_LOW_MAH", 0, REAL32, "mAh left; low failsafe below this, 0 = off"),
+    ParamSpec("BATT_CRT_VOLT", 0, REAL32, "V; critical failsafe, 0 = off"),
+    ParamSpec("BATT_CRT_MAH", 0, REAL32, "mAh left; critical failsafe, 0 = off"),
+    ParamSpec("BATT_LOW_TIMER", 10, INT8, "s a low voltage must last"),
+    ParamSpec("BATT_FS_LOW_ACT", 0, INT8, "0 none, 1 Land, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/Land, 5 Terminate"),
+    ParamSpec("BATT_FS_CRT_ACT", 0, INT8, "as BATT_FS_LOW_ACT"),
+    ParamSpec("SIM_BATT_VOLTAGE", 12.6, REAL32, "V; SITL's full (or, without capacity, constant) pack voltage"),
+    ParamSpec("SIM_BATT_CAP_AH", 0, REAL32, "Ah; > 0: SIM_Battery's voltage curve (0: constant voltage)"),
+    ParamSpec("SIM_WIND_SPD", 0, REAL32, "m/s"),
+    ParamSpec("SIM_WIND_DIR", 180, REAL32, "deg the wind comes from"),
+    ParamSpec("SIM_WIND_TURB", 0, REAL32, "m/s std of turbulence"),
+    ParamSpec("SIM_WIND_T", 0, INT8, "0 square law below SIM_WIND_T_ALT, 1 none, 2 linear"),
+    ParamSpec("SIM_WIND_T_ALT", 60, REAL32, "m; full wind from this height"),
+    ParamSpec("SIM_WIND_T_COEF", 0.01, REAL32, "1/s; linear profile's slope"),
     ParamSpec("SR0_POSITION", 0, INT16, "Hz; unused by the mock, for GCS compatibility"),
     # Flight-mode switch: ArduCopter's FLTMODE_CH and FLTMODE1..6 with the values SITL runs
     # with (Tools/autotest/default_params/copter.parm; firmware defaults are all STABILIZE).

@@ -82,7 +82,7 @@ class Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_SYS_STATUS)
     def _b_sys_status(self, p: codec.Packer) -> bytes:
-        return p.sys_status(*self.sensor_bits(), 200, *self._battery())
+        return p.sys_status(*self.sensor_bits(), 200, *self.battery_reading())
 
     @OUTGOING(M.MAVLINK_MSG_ID_SYSTEM_TIME)
     def _b_system_time(self, p: codec.Packer) -> bytes:
@@ -93,8 +93,8 @@ class Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_BATTERY_STATUS)
     def _b_battery_status(self, p: codec.Packer) -> bytes:
-        v, a, rem = self._battery()
-        return p.battery_status(v, a, self.consumed_mah, self.consumed_mah * 0.4, rem)
+        v, a, rem = self.battery_reading()
+        return p.battery_status(v, a, self.consumed_mah, self.consumed_wh * 36.0, rem)
 
     @OUTGOING(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     def _b_autopilot_version(self, p: codec.Packer) -> bytes:
@@ -331,12 +331,6 @@ class Telemetry:
             return pos, vel
         return (pos + self.rng.normal(0.0, max(sp, 0.0), 3),
                 vel + self.rng.normal(0.0, max(sv, 0.0), 3))
-
-    def _battery(self) -> tuple[float, float, int]:
-        current = 0.0 if not self.armed else 12.0
-        cap = max(self.params["BATT_CAPACITY"], 1.0)
-        rem = int(max(0.0, 100.0 * (1.0 - self.consumed_mah / cap)))
-        return 12.6 - 0.6 * (self.consumed_mah / cap), current, rem
 
     @property
     def home_alt_amsl_m(self) -> float:

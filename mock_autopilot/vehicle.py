@@ -9,6 +9,8 @@ one mixin per module, all working on that state:
 * :mod:`mock_autopilot.gcs` (``GcsLink``): received messages and commands;
 * :mod:`mock_autopilot.arming` (``Arming``): pre-arm checks, arm, disarm;
 * :mod:`mock_autopilot.failsafe` (``Failsafes``): GCS failsafe and fence;
+* :mod:`mock_autopilot.battery` (``BatteryMonitor``): SITL's pack, AP_BattMonitor, battery failsafe;
+* :mod:`mock_autopilot.wind` (``WindModel``): SITL's SIM_WIND_* wind on the dynamics;
 * :mod:`mock_autopilot.flightmodes` (``FlightModes``): mode changes, GUIDED, LAND, RTL and
   the dynamics target.
 
@@ -33,6 +35,7 @@ from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.arming import Arming
 from mock_autopilot.auto import ModeAuto
+from mock_autopilot.battery import BatteryMonitor
 from mock_autopilot.boot import BootSequence
 from mock_autopilot.channel import Channel
 from mock_autopilot.failsafe import Failsafes
@@ -45,14 +48,15 @@ from mock_autopilot.rc import ModeSwitch, RcInput
 from mock_autopilot.service import ServiceCommands
 from mock_autopilot.signing import Signing
 from mock_autopilot.telemetry import KNOWN_SILENT, STREAM_GROUPS, STREAMABLE, Telemetry
+from mock_autopilot.wind import WindModel
 
 M = mavlink2
 
 __all__ = ["Vehicle", "Guided", "STREAM_GROUPS", "STREAMABLE", "KNOWN_SILENT"]
 
 
-class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands, Arming, Failsafes, ModeAuto,
-              FlightModes):
+class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands, Arming, Failsafes,
+              BatteryMonitor, WindModel, ModeAuto, FlightModes):
     """The autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
     def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
@@ -111,7 +115,8 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
         self.failsafe_gcs = False
         self.fence_breaches = 0
         self.fence_backup_m = {1: 0.0, 2: 0.0}
-        self.consumed_mah = 0.0
+        self._battery_init()
+        self._wind_init()
         self.handler_errors = 0   # unexpected exceptions while handling input (should stay 0)
         self.dyn_params = dyn.DynamicsParams.from_arducopter(params.as_dict())
         self.heartbeat_pending = False  # a mode change's extra HEARTBEAT, sent after the answer
@@ -208,7 +213,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
             self.auto_armed = False
         if self.mode == CopterMode.AUTO:
             self._auto_tick()
-        if self.armed:
-            self.consumed_mah += 12.0 * 1000.0 / 3600.0 * dt_us * 1e-6
+        self._battery_tick(dt_us)
         self._write_target()
+        self._wind_tick(dt_us)
         self.flush_heartbeat()
