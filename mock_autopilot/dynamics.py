@@ -558,7 +558,8 @@ def advance_in_place(state: DynamicsState, target: Target, duration_s: float, pa
             np.ascontiguousarray(target.yaw_rate_rad_s, dtype=np.float64),
             np.ascontiguousarray(target.speed_limit_m_s, dtype=np.float64),
             _limit(target.climb_limit_m_s, state.n), _limit(target.descent_limit_m_s, state.n),
-            _motors_off(target.motors_off, state.n), _disturbance(state, params, rng, target.disturbance_m_s2), nsteps, params.dt_s,
+            _motors_off(target.motors_off, state.n), _disturbance(state, params, rng, target.disturbance_m_s2),
+            nsteps, params.dt_s,
             params.as_array() if packed is None else packed,
             min(params.delay_steps, state.delay_buffer_m_s.shape[1]) - 1)
 

@@ -170,3 +170,24 @@ def test_no_wind_draws_nothing_from_the_random_stream(flying):
     assert v.rng.bit_generator.state == state
     assert not np.any(flying.fleet.target.disturbance_m_s2)
     assert math.isfinite(v.batt_current_a)
+
+
+def test_the_pure_model_spends_what_the_mock_spends_on_a_flight(flying):
+    """bridge/models/energy.py from the flown velocities (10 Hz) against the mock's own BATTERY_STATUS."""
+    from bridge.models import energy as pure
+
+    start = flying.last("BATTERY_STATUS").current_consumed
+    vel, dt = [], 0.1
+    for v in [(0, 0, 0)] * 50 + [(5, 0, 0)] * 150 + [(10, 3, 0)] * 200 + [(0, 0, -2)] * 40 + [(0, 0, 0)] * 60:
+        got = flying.step(dt, each=lambda v=v: flying.velocity(*v))
+        g = [x for x in got if x.get_type() == "GLOBAL_POSITION_INT"]
+        vel.append((g[-1].vx / 100, g[-1].vy / 100, g[-1].vz / 100))
+    vel = np.array(vel)
+    accel = np.gradient(vel, dt, axis=0)
+    used = float(np.sum(pure.discharge_mah(pure.current_from_motion_a(vel, accel), dt)))
+    mock = flying.last("BATTERY_STATUS").current_consumed - start
+    assert used == pytest.approx(mock, rel=0.02)
+    steady = pure.current_from_speed_a(np.array([0.0, 5.0, 10.0]), np.array([0.0, 0.0, 0.0]))
+    assert steady[0] == pytest.approx(28.1, abs=0.1) and steady[0] < steady[1] < steady[2]
+    assert pure.remaining_pct(np.array([0.0, 1650.0, 4000.0]), 3300).tolist() == [100.0, 50.0, 0.0]
+    assert pure.endurance_s(3300, steady[0]) == pytest.approx(3300 * 3.6 / 28.1, rel=0.01)
