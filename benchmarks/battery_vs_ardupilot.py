@@ -139,6 +139,8 @@ def take_off(link: Link, alt_m: float = 10.0) -> float:
             raise RuntimeError("could not arm")
         link.wait(2.0)
     armed_t = link.t
+    for msg_id, hz in ((147, 4), (1, 4), (33, 10), (32, 10)):   # again: SITL drops what came while it booted
+        link.command(511, msg_id, 1e6 / hz)
     link.command(176, 1, 4)
     assert link.command(22, 0, 0, 0, 0, 0, 0, alt_m) == 0, "takeoff refused"
     while link.last.get("GLOBAL_POSITION_INT") is None or link.last["GLOBAL_POSITION_INT"].relative_alt < 950 * alt_m:

@@ -64,6 +64,12 @@ def _area_cd_m2() -> float:
 
 #: Body drag area times Cd (m^2): 0.1745.
 AREA_CD_M2 = _area_cd_m2()
+#: Fitted to ArduCopter SITL's measured current (benchmarks/battery_vs_ardupilot.py, 2026-12-23:
+#: 28.33 A at 5 m/s, 30.32 at 10, 29.03 hovering in 8 m/s of wind, 30.62 at 10.3 m/s airspeed):
+#: the drag those currents imply is 0.87 of SIM_Frame's body drag and 0.41 of the momentum drag
+#: as this module sums them (SITL applies it per motor, in body axes, on the tilted rotors).
+BODY_DRAG_FIT = 0.87
+MOMENTUM_DRAG_FIT = 0.41
 
 
 def drag_n(v_air_ned_m_s: np.ndarray, thrust_n: np.ndarray | float,
@@ -82,7 +88,7 @@ def drag_n(v_air_ned_m_s: np.ndarray, thrust_n: np.ndarray | float,
     v = np.asarray(v_air_ned_m_s, dtype=np.float64).reshape(-1, 3)
     t = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=np.float64), 0.0)).reshape(-1, 1)
     momentum = MDRAG_COEF * math.sqrt(rho_kg_m3 * DISC_AREA_M2 / NUM_MOTORS) * 2.0 * t * v
-    return AREA_CD_M2 * 0.5 * rho_kg_m3 * v * np.abs(v) + momentum
+    return BODY_DRAG_FIT * AREA_CD_M2 * 0.5 * rho_kg_m3 * v * np.abs(v) + MOMENTUM_DRAG_FIT * momentum
 
 
 def motor_thrust_n(accel_ned_m_s2: np.ndarray, v_air_ned_m_s: np.ndarray,
