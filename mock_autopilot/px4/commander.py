@@ -148,6 +148,7 @@ class Commander:
                 self.text(Severity.CRITICAL, f"Switching to {NAMES.get(nav, nav.name)} is currently not available\t")
             return False
         self.user_intended = nav
+        self.had_mode_change = True            # UserModeIntention::_had_mode_change (same mode too)
         if not REQUIREMENTS.get(nav, Req.NONE) & Req.PREVENT_ARMING:
             self.nav_after_disarm = nav
         self._resolve_nav_state()
@@ -156,7 +157,10 @@ class Commander:
     def _resolve_nav_state(self) -> None:
         """The nav state from the intended mode and the failsafe framework's selected action."""
         action = self._select_action() if self.armed else "none"
-        if ACTIONS.index(action) > 1 >= ACTIONS.index(self.failsafe_action):
+        action, note = self._battery_failsafe(action, ACTIONS)   # (mock_autopilot.px4.battery)
+        if note is not None:
+            self.text(Severity.CRITICAL, note)     # FailsafeBase::notifyUser: mavlink_log_critical
+        elif ACTIONS.index(action) > 1 >= ACTIONS.index(self.failsafe_action):
             self.text(Severity.WARNING, "Failsafe activated\t")      # FailsafeBase::notifyUser
         self.failsafe_action = action
         nav = _ACTION_MODE.get(action, self.user_intended)
@@ -180,7 +184,10 @@ class Commander:
             action = "rtl"
         if action in ("none", "disarm"):
             return action
-        # the chain: each action falls through to the next one whose mode can run
+        return self._fallback_chain(action)
+
+    def _fallback_chain(self, action: str) -> str:
+        """getSelectedAction's chain: each action falls through to the next one whose mode can run."""
         for candidate in ACTIONS[ACTIONS.index(action):ACTIONS.index("descend") + 1]:
             if self.can_run(_ACTION_MODE[candidate], manual_control_counts=False):
                 return candidate

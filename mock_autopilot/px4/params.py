@@ -46,7 +46,22 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("RTL_DESCEND_ALT", 30.0, REAL32, "m above home after the return"),
     ParamSpec("RTL_LAND_DELAY", 0.0, REAL32, "s at RTL_DESCEND_ALT before landing (< 0: never)"),
     ParamSpec("RTL_CONE_ANG", 45, INT32, "deg: near home the return climbs less (0 = always RTL_RETURN_ALT)"),
-    ParamSpec("BAT1_CAPACITY", 5000.0, REAL32, "mAh (SIH's simulated battery)"),
+    # battery (lib/battery, commander; SITL's rcS sets BAT1_N_CELLS 4 and COM_LOW_BAT_ACT 2)
+    ParamSpec("BAT1_CAPACITY", -1.0, REAL32, "mAh (-1: unknown, the state of charge from the volts)"),
+    ParamSpec("BAT1_N_CELLS", 4, INT32, "cells in series"),
+    ParamSpec("BAT1_V_EMPTY", 3.6, REAL32, "V per cell empty"),
+    ParamSpec("BAT1_V_CHARGED", 4.05, REAL32, "V per cell full"),
+    ParamSpec("BAT1_V_LOAD_DROP", 0.1, REAL32, "V per cell at full throttle (used without a current)"),
+    ParamSpec("BAT1_R_INTERNAL", 0.005, REAL32, "ohm per cell (< 0: use BAT1_V_LOAD_DROP)"),
+    ParamSpec("BAT_LOW_THR", 0.15, REAL32, "state of charge of the LOW warning"),
+    ParamSpec("BAT_CRIT_THR", 0.07, REAL32, "state of charge of the CRITICAL warning"),
+    ParamSpec("BAT_EMERGEN_THR", 0.05, REAL32, "state of charge of the EMERGENCY warning"),
+    ParamSpec("BAT_AVRG_CURRENT", 15.0, REAL32, "A: the average current's start (time remaining)"),
+    ParamSpec("COM_LOW_BAT_ACT", 2, INT32, "battery failsafe: 0 Warning, 2 Land, 3 Return then Land"),
+    ParamSpec("COM_FAIL_ACT_T", 5.0, REAL32, "s in Hold before a failsafe action"),
+    ParamSpec("SIM_BAT_ENABLE", 1, INT32, "battery simulator"),
+    ParamSpec("SIM_BAT_DRAIN", 60.0, REAL32, "s to drain the simulated pack (armed)"),
+    ParamSpec("SIM_BAT_MIN_PCT", 50.0, REAL32, "% the simulated pack stops at"),
     # The mock's own knobs (not PX4's): the boot timeline in s of vehicle time (defaults from
     # the boot profile, mock_autopilot/px4/boot.py) ...
     ParamSpec("SIM_MAV_TIME", 1.5, REAL32, "s until MAVLink starts (first HEARTBEAT, EKF origin)"),
@@ -69,6 +84,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_GPS_NOISE", 0.0, REAL32, "m std of reported position"),
     ParamSpec("SIM_VEL_NOISE", 0.0, REAL32, "m/s std of reported velocity"),
     ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
+    ParamSpec("SIM_BAT_PHYS", 0, INT32, "mock: 1 = a power module, current from the thrust (the energy "
+                                        "model), charge from BAT1_CAPACITY mAh (5000 unset)"),
 )
 
 TABLE = ParamTable(SPECS)

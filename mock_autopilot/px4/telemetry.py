@@ -101,7 +101,7 @@ class Px4Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_SYS_STATUS)
     def _b_sys_status(self, p: codec.Packer, force: bool = False) -> bytes:
-        return p.sys_status(*self.sensor_bits(), 150, *self._battery())
+        return self.sys_status_msg(p, *self.sensor_bits())
 
     def sensor_bits(self) -> tuple[int, int, int]:
         """SYS_STATUS present / enabled / health as MavlinkStreamSysStatus fills them: GPS and the
@@ -112,15 +112,9 @@ class Px4Telemetry:
         enabled = present | (~health & 0xFFFFFFFF)      # "enabled if present or unhealthy"
         return present, enabled, health
 
-    def _battery(self) -> tuple[float, float, int]:
-        cap = max(self.params["BAT1_CAPACITY"], 1.0)
-        rem = int(max(0.0, 100.0 * (1.0 - self.consumed_mah / cap)))
-        return 16.8 - 1.6 * (self.consumed_mah / cap), (10.0 if self.armed else 0.5), rem
-
     @OUTGOING(M.MAVLINK_MSG_ID_BATTERY_STATUS)
-    def _b_battery_status(self, p: codec.Packer, force: bool = False) -> bytes:
-        v, a, rem = self._battery()
-        return p.battery_status(v, a, self.consumed_mah, self.consumed_mah * 0.6, rem)
+    def _b_battery_status(self, p: codec.Packer, force: bool = False) -> bytes | None:
+        return self.battery_status_msg(p)          # (mock_autopilot.px4.battery)
 
     @OUTGOING(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
     def _b_extended_sys_state(self, p: codec.Packer, force: bool = False) -> bytes:

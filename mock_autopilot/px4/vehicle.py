@@ -7,7 +7,8 @@
 * :mod:`mock_autopilot.px4.navigator` (``Navigator``): what each nav state flies;
 * :mod:`mock_autopilot.px4.mavlink` (``Px4Mavlink``): received messages, streams, who hears what;
 * :mod:`mock_autopilot.px4.commands` (``Px4Commands``): commands and their results;
-* :mod:`mock_autopilot.px4.telemetry` (``Px4Telemetry``): message builders.
+* :mod:`mock_autopilot.px4.telemetry` (``Px4Telemetry``): message builders;
+* :mod:`mock_autopilot.px4.battery` (``Px4Battery``): the pack, its estimate, the battery failsafe.
 
 It shares with the ArduPilot profile the transport, the channels, the codec, the dispatch
 mechanism (its own tables) and the dynamics core; the fleet drives it through the same calls
@@ -25,6 +26,7 @@ from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamStore
+from mock_autopilot.px4.battery import Px4Battery
 from mock_autopilot.px4.boot import Px4BootProfile
 from mock_autopilot.px4.commander import Commander, Px4Health
 from mock_autopilot.px4.commands import Px4Commands
@@ -36,7 +38,7 @@ from mock_autopilot.px4.telemetry import Px4Telemetry
 M = mavlink2
 
 
-class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
+class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px4Battery):
     """The PX4 autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
     firmware = "px4"
@@ -87,7 +89,6 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         self.rtl_alt_m = 0.0
         self.rtl_phase = "climb"
         self.offboard = Offboard()
-        self.consumed_mah = 0.0
         self.handler_errors = 0
         self.seen: dict[str, set[tuple[int, int]]] = {ch.name: set() for ch in channels}
         self.gcs_heartbeat_us: dict[str, int] = {}
@@ -97,6 +98,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         self.command_src: tuple[int, int] = (0, 0)  # the command being handled came from
         self.link_streams: dict[str, dict[int, float]] = {}
         self.dyn_params = dyn.DynamicsParams.from_px4(params.as_dict())
+        self._bat_init()
 
     @property
     def sysid(self) -> int:
@@ -149,12 +151,11 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
     def tick(self, now_us: int, dt_us: int) -> None:
         """Commander and navigator at the fleet's logic rate (10 Hz, PX4's health-check rate)."""
         self.now_us = now_us
+        self._bat_tick(dt_us)
         self._update_health()
         self._land_detector()
         if self.nav_state == NavState.AUTO_TAKEOFF and self.armed and self._takeoff_reached():
             self.change_mode(NavState.AUTO_LOITER)   # mission_result.finished: loiter
         self._resolve_nav_state()
         self._auto_disarm()
-        if self.armed:
-            self.consumed_mah += 10.0 * 1000.0 / 3600.0 * dt_us * 1e-6
         self._write_target()
