@@ -1,0 +1,275 @@
+"""Relief from a base: when each UAV hands over, goes home, turns around and flies out again.
+
+A per-UAV state machine, decided by every UAV from what it knows itself and nothing else: its
+own battery (remaining mAh), its own position and landed state, the base (configured), its own
+wind estimate, and the relief messages it has heard on the radio. No central scheduler: a spare
+answers a call it heard, and two spares that answered the same call settle it between themselves
+(the lower id flies). Pure: numpy and :mod:`bridge.models.energy` only, no I/O; the engines move
+the UAVs, carry the messages over their radio and refill a battery on ``swap``.
+
+Why here (``bridge/models``) and not in ``planner/``: the decision needs the energy model
+(:mod:`bridge.models.energy`, the mock's physics), which the planner package may not import (the
+bridge imports the planner, not the other way round); like the radio and the energy it is one
+model both engines share. A planner flies an ON_STATION UAV; every other phase flies to
+:attr:`Decision.goto_xy_m` (the base, or the station it relieves).
+
+Phases::
+
+    ON_STATION --(slack <= what waiting for a spare costs)--> HANDING_OVER (says CALL)
+    HANDING_OVER --(heard ARRIVED for it, or slack for 2 more steps only)--> TRANSIT_HOME
+    TRANSIT_HOME --(landed at the base)--> TURNAROUND --(turnaround_s; swap)--> READY
+    READY --(heard a CALL, CLAIM stood claim_s unchallenged; takeoff)--> TRANSIT_OUT
+    TRANSIT_OUT --(at the station; says ARRIVED)--> ON_STATION
+
+``slack`` = remaining - energy home at cruise (wind included) - reserve (``reserve_pct`` of the
+capacity). Units: m, s, m/s, mAh, A; positions on the field (x north, y east).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from bridge.models.energy import current_from_motion_a, current_from_speed_a
+
+
+class Phase(IntEnum):
+    ON_STATION = 0
+    HANDING_OVER = 1
+    TRANSIT_HOME = 2
+    TURNAROUND = 3
+    READY = 4
+    TRANSIT_OUT = 5
+
+
+class Kind(IntEnum):
+    CALL = 1        # "I need relief at (x, y)" (repeated until claimed)
+    CLAIM = 2       # "I (a spare) will relieve ``subject``"
+    ARRIVED = 3     # "I am on station in place of ``subject``"
+
+
+class ReliefMsg(NamedTuple):
+    """One relief broadcast: what it says, who says it, about whom, which call (the time the
+    caller began handing over: a UAV may call again on a later battery), where (field m)."""
+
+    kind: int
+    sender: int
+    subject: int
+    episode_s: float
+    x_m: float
+    y_m: float
+
+
+@dataclass(frozen=True)
+class ReliefParams:
+    """The operation's settings (what every UAV is configured with)."""
+
+    capacity_mah: float
+    reserve_pct: float
+    base_xy_m: tuple[float, float]
+    turnaround_s: float
+    cruise_m_s: float = 5.0
+    altitude_m: float = 30.0
+    climb_m_s: float = 2.5
+    descend_m_s: float = 1.5
+    arrive_m: float = 5.0        # a target this close (horizontally) is reached
+    claim_s: float = 1.0         # a spare's claim stands this long unchallenged before it takes off
+    takeoff_s: float = 8.0       # arming and spool-up before the climb (ArduCopter: ~5-8 s)
+
+    @property
+    def reserve_mah(self) -> float:
+        return self.capacity_mah * self.reserve_pct / 100.0
+
+
+def capacity_for_endurance_mah(endurance_min: float) -> float:
+    """The pack (mAh) that hovers ``endurance_min`` minutes (uav.endurance_min's meaning)."""
+    return float(current_from_speed_a(0.0)) * endurance_min * 60.0 / 3.6
+
+
+@dataclass
+class ReliefState:
+    """What each UAV remembers (row i: UAV i's own memory)."""
+
+    phase: np.ndarray                  # (n,) Phase
+    since_s: np.ndarray                # (n,) when the phase began
+    target_xy_m: np.ndarray            # (n, 2) where a non-planner phase flies (nan: none)
+    relieving: np.ndarray              # (n,) the UAV this one claimed or relieves (-1)
+    relieving_ep: np.ndarray           # (n,) that call's episode
+    claim_s: np.ndarray                # (n,) when its claim was made (nan)
+    claimed: np.ndarray                # (n,) a HANDING_OVER UAV heard a CLAIM for its call
+    relieved: np.ndarray               # (n,) it heard ARRIVED for its call
+    call_ep: np.ndarray = field(repr=False)      # (n, n) episode of j's latest call i heard (-inf)
+    call_xy_m: np.ndarray = field(repr=False)    # (n, n, 2) where j called from, as i heard it
+    answered_ep: np.ndarray = field(repr=False)  # (n, n) latest episode of j's i heard taken (-inf)
+
+    @property
+    def n(self) -> int:
+        return int(self.phase.shape[0])
+
+
+def initial_state(n_on_station: int, n_spares: int, t_s: float = 0.0) -> ReliefState:
+    """UAVs 0..n_on_station-1 on station (their planners fly them), then the spares READY at the base."""
+    n = n_on_station + n_spares
+    phase = np.array([Phase.ON_STATION] * n_on_station + [Phase.READY] * n_spares, dtype=np.int8)
+    return ReliefState(phase=phase, since_s=np.full(n, float(t_s)), target_xy_m=np.full((n, 2), np.nan),
+                       relieving=np.full(n, -1, dtype=np.int64), relieving_ep=np.full(n, np.nan),
+                       claim_s=np.full(n, np.nan), claimed=np.zeros(n, dtype=bool),
+                       relieved=np.zeros(n, dtype=bool), call_ep=np.full((n, n), -np.inf),
+                       call_xy_m=np.full((n, n, 2), np.nan), answered_ep=np.full((n, n), -np.inf))
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What each UAV knows this step (row i: UAV i's own readings; ``heard[i]``: what it heard)."""
+
+    t_s: float
+    remaining_mah: np.ndarray          # (n,) its battery
+    xy_m: np.ndarray                   # (n, 2) its position
+    alt_m: np.ndarray                  # (n,) its height above the base
+    landed: np.ndarray                 # (n,) its autopilot says landed
+    heard: Sequence[Sequence[ReliefMsg]]
+    wind_xy_m_s: np.ndarray | None = None   # (n, 2) its own wind estimate (None: still air)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What each UAV does now."""
+
+    phase: np.ndarray                  # (n,) after this step
+    goto_xy_m: np.ndarray              # (n, 2) fly here (nan: the planner flies it / on the ground)
+    land: np.ndarray                   # (n,) land now (at the base)
+    takeoff: np.ndarray                # (n,) arm and take off now
+    swap: np.ndarray                   # (n,) its battery was swapped (the engine refills it)
+    say: tuple[ReliefMsg, ...]         # broadcasts, in UAV order
+
+
+def home_need_mah(xy_m: np.ndarray, alt_m: np.ndarray, p: ReliefParams,
+                  wind_xy_m_s: np.ndarray | None = None) -> np.ndarray:
+    """Charge (mAh, ``(n,)``) to fly home at ``cruise_m_s`` ground speed (into the UAV's wind
+    estimate), descend and land at the hover current (a little more than a descent draws)."""
+    xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    d = np.asarray(p.base_xy_m, dtype=np.float64) - xy
+    dist = np.hypot(d[:, 0], d[:, 1])
+    unit = d / np.maximum(dist, 1e-9)[:, None]
+    vel = np.zeros((xy.shape[0], 3))
+    vel[:, :2] = unit * p.cruise_m_s
+    wind = None
+    if wind_xy_m_s is not None:
+        wind = np.zeros((xy.shape[0], 3))
+        wind[:, :2] = np.asarray(wind_xy_m_s, dtype=np.float64).reshape(-1, 2)
+    cruise_a = current_from_motion_a(vel, wind_ned_m_s=wind)
+    hover_a = float(current_from_speed_a(0.0))
+    down_s = np.maximum(np.asarray(alt_m, dtype=np.float64), 0.0) / p.descend_m_s + 5.0
+    return (cruise_a * dist / p.cruise_m_s + hover_a * down_s) / 3.6
+
+
+def station_current_a(p: ReliefParams) -> float:
+    """What flying on station draws (A): the worse of hovering and cruising."""
+    return float(max(current_from_speed_a(0.0), current_from_speed_a(p.cruise_m_s)))
+
+
+def spare_lead_s(xy_m: np.ndarray, p: ReliefParams) -> np.ndarray:
+    """Seconds (``(n,)``) a spare at the base needs to reach ``xy_m``: claim, takeoff, climb, cruise."""
+    d = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2) - np.asarray(p.base_xy_m, dtype=np.float64)
+    return p.claim_s + p.takeoff_s + p.altitude_m / p.climb_m_s + np.hypot(d[:, 0], d[:, 1]) / p.cruise_m_s
+
+
+def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]]) -> np.ndarray:
+    """Fold what each UAV heard into its own memory. Returns ``(n,)``: the lowest id of another
+    spare heard claiming the same call as UAV i's own claim (n when none)."""
+    n = s.n
+    rival = np.full(n, n, dtype=np.int64)
+    for i, msgs in enumerate(heard):
+        for msg in msgs:
+            j, subj, ep = int(msg.sender), int(msg.subject), float(msg.episode_s)
+            if not (0 <= j < n and 0 <= subj < n) or j == i or not np.isfinite(ep):
+                continue
+            if msg.kind == Kind.CALL and ep >= s.call_ep[i, subj]:
+                s.call_ep[i, subj] = ep
+                s.call_xy_m[i, subj] = (msg.x_m, msg.y_m)
+            elif msg.kind in (Kind.CLAIM, Kind.ARRIVED):
+                s.answered_ep[i, subj] = max(s.answered_ep[i, subj], ep)
+                mine = subj == i and ep == s.since_s[i] and s.phase[i] == Phase.HANDING_OVER
+                if msg.kind == Kind.CLAIM:
+                    s.claimed[i] |= mine
+                    if subj == s.relieving[i] and ep == s.relieving_ep[i]:
+                        rival[i] = min(rival[i], j)
+                else:
+                    s.relieved[i] |= mine
+    return rival
+
+
+def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tuple[ReliefState, Decision]:
+    """One decision step for every UAV (each from its own row and its own ``heard`` only)."""
+    s = ReliefState(**{k: np.array(v, copy=True) for k, v in vars(s).items()})
+    n, t = s.n, float(obs.t_s)
+    rival = _listen(s, obs.heard)
+    xy = np.asarray(obs.xy_m, dtype=np.float64).reshape(n, 2)
+    base = np.asarray(p.base_xy_m, dtype=np.float64)
+    landed = np.asarray(obs.landed, dtype=bool)
+    rem = np.asarray(obs.remaining_mah, dtype=np.float64)
+    slack = rem - home_need_mah(xy, obs.alt_m, p, obs.wind_xy_m_s) - p.reserve_mah
+    per_s = station_current_a(p) / 3.6                        # mAh per second on station
+    land = np.zeros(n, dtype=bool)
+    takeoff = np.zeros(n, dtype=bool)
+    swap = np.zeros(n, dtype=bool)
+    say: list[ReliefMsg] = []
+    phase = s.phase
+
+    def enter(mask: np.ndarray, to: Phase) -> None:
+        phase[mask] = to
+        s.since_s[mask] = t
+
+    # on station: call for relief while a spare can still arrive before it must leave
+    call = (phase == Phase.ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + dt_s))
+    s.claimed[call] = s.relieved[call] = False
+    enter(call, Phase.HANDING_OVER)
+    # handing over: go when relieved or when two more steps would dip into the reserve
+    go = (phase == Phase.HANDING_OVER) & (s.relieved | (slack <= per_s * 2.0 * dt_s))
+    enter(go, Phase.TRANSIT_HOME)
+    s.target_xy_m[go] = base
+    # home: land over the base; landed there, the turnaround starts
+    at_base = np.hypot(*(xy - base).T) <= p.arrive_m
+    home = (phase == Phase.TRANSIT_HOME) & at_base
+    land[home & ~landed] = True
+    down = home & landed
+    enter(down, Phase.TURNAROUND)
+    s.target_xy_m[down] = np.nan
+    ready = (phase == Phase.TURNAROUND) & (t - s.since_s >= p.turnaround_s)
+    swap[ready] = True
+    enter(ready, Phase.READY)
+    s.relieving[ready], s.relieving_ep[ready], s.claim_s[ready] = -1, np.nan, np.nan
+    # out: at the station it is on station (its planner takes over) and says so
+    arrived = (phase == Phase.TRANSIT_OUT) & (np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m)
+    enter(arrived, Phase.ON_STATION)
+    s.target_xy_m[arrived] = np.nan
+    for i in np.flatnonzero(arrived):
+        say.append(ReliefMsg(Kind.ARRIVED, int(i), int(s.relieving[i]), float(s.relieving_ep[i]),
+                             float(xy[i, 0]), float(xy[i, 1])))
+    # spares: claim the oldest open call; a lower id heard claiming the same call flies instead
+    for i in np.flatnonzero(phase == Phase.READY):
+        c = int(s.relieving[i])
+        if c >= 0:
+            if rival[i] < i:
+                s.relieving[i], s.relieving_ep[i], s.claim_s[i] = -1, np.nan, np.nan
+            elif t - s.claim_s[i] >= p.claim_s:
+                enter(np.arange(n) == i, Phase.TRANSIT_OUT)
+                takeoff[i] = True
+                s.target_xy_m[i] = s.call_xy_m[i, c]
+            continue
+        open_calls = np.flatnonzero(s.call_ep[i] > s.answered_ep[i])
+        if open_calls.size:
+            c = int(open_calls[np.lexsort((open_calls, s.call_ep[i, open_calls]))][0])
+            s.relieving[i], s.relieving_ep[i], s.claim_s[i] = c, s.call_ep[i, c], t
+            s.answered_ep[i, c] = s.call_ep[i, c]
+            say.append(ReliefMsg(Kind.CLAIM, int(i), c, float(s.call_ep[i, c]),
+                                 float(s.call_xy_m[i, c, 0]), float(s.call_xy_m[i, c, 1])))
+    # callers repeat their call until a spare claims it (a lost broadcast is heard next time)
+    for i in np.flatnonzero(((phase == Phase.HANDING_OVER) & ~s.claimed) | call):
+        say.append(ReliefMsg(Kind.CALL, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
+    say.sort(key=lambda m: m.sender)
+    goto = np.where(np.isin(phase, (Phase.TRANSIT_HOME, Phase.TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
+    return s, Decision(phase=phase.copy(), goto_xy_m=goto, land=land, takeoff=takeoff, swap=swap, say=tuple(say))

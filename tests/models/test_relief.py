@@ -1,0 +1,176 @@
+"""bridge/models/relief.py: the per-UAV relief state machine, flown by a small kinematic world in
+the test (UAVs fly at cruise to where the machine says, climb and land at the set rates, drain the
+energy model's current; every UAV hears every broadcast one step later)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bridge.models import relief as rl
+from bridge.models.energy import current_from_speed_a
+from bridge.models.relief import Kind, Phase, ReliefMsg
+
+DT = 1.0
+
+
+def params(**kw) -> rl.ReliefParams:
+    base = dict(capacity_mah=rl.capacity_for_endurance_mah(10.0), reserve_pct=20.0, base_xy_m=(0.0, 0.0),
+                turnaround_s=120.0)
+    base.update(kw)
+    return rl.ReliefParams(**base)
+
+
+class World:
+    """Kinematic UAVs for the machine: position, height, landed, battery; a lossless radio."""
+
+    def __init__(self, p: rl.ReliefParams, stations: list[tuple[float, float]], spares: int) -> None:
+        self.p = p
+        n = len(stations) + spares
+        self.n = n
+        self.xy = np.array(list(stations) + [p.base_xy_m] * spares, dtype=float)
+        self.station = self.xy.copy()
+        self.alt = np.array([p.altitude_m] * len(stations) + [0.0] * spares)
+        self.rem = np.full(n, p.capacity_mah)
+        self.flying = self.alt > 0
+        self.climbing = np.zeros(n, dtype=bool)
+        self.landing = np.zeros(n, dtype=bool)
+        self.state = rl.initial_state(len(stations), spares)
+        self.inbox: list[list[ReliefMsg]] = [[] for _ in range(n)]
+        self.t = 0.0
+        self.log: list[tuple[float, rl.Decision]] = []
+        self.landings: list[tuple[int, float]] = []        # (uav, remaining mAh at touchdown)
+
+    def observation(self) -> rl.Observation:
+        return rl.Observation(t_s=self.t, remaining_mah=self.rem.copy(), xy_m=self.xy.copy(), alt_m=self.alt.copy(),
+                              landed=~self.flying, heard=[list(m) for m in self.inbox])
+
+    def run(self, seconds: float) -> None:
+        for _ in range(int(seconds / DT)):
+            self.state, d = rl.step(self.state, self.observation(), self.p, DT)
+            self.log.append((self.t, d))
+            self.inbox = [[m for m in d.say if m.sender != i] for i in range(self.n)]
+            self.rem[d.swap] = self.p.capacity_mah
+            self.climbing |= d.takeoff
+            self.landing |= d.land
+            self.flying |= d.takeoff
+            for i in range(self.n):
+                if not self.flying[i]:
+                    continue
+                amps = float(current_from_speed_a(0.0))
+                if self.landing[i]:
+                    self.alt[i] = max(self.alt[i] - self.p.descend_m_s * DT, 0.0)
+                    if self.alt[i] == 0.0:
+                        self.flying[i] = self.landing[i] = False
+                        self.landings.append((i, float(self.rem[i])))
+                elif self.climbing[i] and self.alt[i] < self.p.altitude_m:
+                    self.alt[i] = min(self.alt[i] + self.p.climb_m_s * DT, self.p.altitude_m)
+                else:
+                    self.climbing[i] = False
+                    goal = d.goto_xy_m[i] if np.all(np.isfinite(d.goto_xy_m[i])) else self.station[i]
+                    if d.phase[i] == Phase.ON_STATION:
+                        self.station[i] = self.xy[i] if not np.all(np.isfinite(d.goto_xy_m[i])) else goal
+                        goal = self.station[i]
+                    step = goal - self.xy[i]
+                    dist = float(np.hypot(*step))
+                    if dist > 1e-9:
+                        self.xy[i] += step * min(1.0, self.p.cruise_m_s * DT / dist)
+                        amps = float(current_from_speed_a(self.p.cruise_m_s))
+                self.rem[i] -= amps * DT / 3.6
+            self.t += DT
+
+    def phases(self, i: int) -> list[int]:
+        out: list[int] = []
+        for _, d in self.log:
+            if not out or out[-1] != d.phase[i]:
+                out.append(int(d.phase[i]))
+        return out
+
+
+def test_alone_it_hands_over_and_lands_at_the_base_with_its_reserve():
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=0)
+    w.run(900)
+    assert w.phases(0) == [Phase.ON_STATION, Phase.HANDING_OVER, Phase.TRANSIT_HOME, Phase.TURNAROUND, Phase.READY]
+    (uav, left), = w.landings
+    assert left >= p.reserve_mah                                      # home without its reserve touched
+    assert left <= p.reserve_mah + 0.05 * p.capacity_mah             # ...and it did not come home early
+    calls = [m for _, d in w.log for m in d.say if m.kind == Kind.CALL]
+    assert calls and all(m.sender == 0 for m in calls)                # it said so (no spare: repeatedly)
+    assert w.rem[0] == p.capacity_mah                                  # swapped after the turnaround
+
+
+def test_a_spare_relieves_it_and_after_the_turnaround_the_first_one_is_the_spare():
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=1)
+    w.run(1500)
+    t_claim = next(t for t, d in w.log if any(m.kind == Kind.CLAIM and m.sender == 1 for m in d.say))
+    t_up = next(t for t, d in w.log if d.takeoff[1])
+    assert t_up - t_claim == pytest.approx(p.claim_s, abs=DT)
+    t_arrive = next(t for t, d in w.log if any(m.kind == Kind.ARRIVED and m.sender == 1 for m in d.say))
+    t_leave = next(t for t, d in w.log if d.phase[0] == Phase.TRANSIT_HOME)
+    assert t_leave == pytest.approx(t_arrive + DT, abs=DT)          # it goes as soon as it hears the relief
+    assert all(left >= p.reserve_mah for _, left in w.landings)
+    # UAV 0, turned around, is the spare that takes off when UAV 1 calls in its turn
+    t_ready = next(t for t, d in w.log if d.swap[0])
+    t_up0 = next(t for t, d in w.log if d.takeoff[0])
+    assert t_ready < t_up0
+    assert w.phases(1)[:5] == [Phase.READY, Phase.TRANSIT_OUT, Phase.ON_STATION, Phase.HANDING_OVER, Phase.TRANSIT_HOME]
+
+
+def test_two_spares_answer_one_call_only_the_lower_id_flies():
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=2)
+    w.run(600)
+    claims = [(t, m.sender) for t, d in w.log for m in d.say if m.kind == Kind.CLAIM]
+    assert {s for _, s in claims} == {1, 2} and claims[0][0] == claims[1][0]   # both claimed at once
+    assert [i for _, d in w.log for i in np.flatnonzero(d.takeoff)] == [1]
+
+
+def test_headwind_home_calls_earlier():
+    p = params()
+    xy, alt = np.array([[300.0, 0.0]]), np.array([30.0])
+    still = rl.home_need_mah(xy, alt, p)
+    head = rl.home_need_mah(xy, alt, p, np.array([[8.0, 0.0]]))     # blowing away from home
+    tail = rl.home_need_mah(xy, alt, p, np.array([[-8.0, 0.0]]))
+    assert head > still > tail * 0.99
+
+
+def test_each_decision_uses_only_that_uavs_own_knowledge():
+    p = params()
+    rng = np.random.default_rng(3)
+    n = 5
+    s = rl.initial_state(3, 2)
+    s.phase[:] = [Phase.ON_STATION, Phase.HANDING_OVER, Phase.TRANSIT_HOME, Phase.READY, Phase.TURNAROUND]
+    s.since_s[:] = [0.0, 90.0, 50.0, 0.0, 0.0]
+    s.target_xy_m[2] = p.base_xy_m
+    heard = [[], [], [], [ReliefMsg(Kind.CALL, 1, 1, 90.0, 250.0, 10.0)], []]
+    obs = rl.Observation(t_s=100.0, remaining_mah=np.array([2000.0, 3000.0, 1500.0, 4685.0, 400.0]),
+                         xy_m=np.array([[300.0, 0.0], [250.0, 10.0], [2.0, 1.0], [0.0, 0.0], [0.0, 0.0]]),
+                         alt_m=np.array([30.0, 30.0, 10.0, 0.0, 0.0]), landed=np.array([0, 0, 0, 1, 1], bool),
+                         heard=heard)
+    s0, d0 = rl.step(s, obs, p, DT)
+    for i in range(n):
+        others = np.arange(n) != i
+        for _ in range(5):
+            s2 = rl.initial_state(3, 2)
+            for k, v in vars(s).items():
+                getattr(s2, k)[i] = v[i]                       # UAV i's memory kept, the others' random
+            s2.phase[others] = rng.integers(0, 6, others.sum())
+            s2.since_s[others] = rng.uniform(0, 100, others.sum())
+            rem, xy = obs.remaining_mah.copy(), obs.xy_m.copy()
+            rem[others] = rng.uniform(0, 5000, others.sum())
+            xy[others] = rng.uniform(-500, 500, (others.sum(), 2))
+            landed = obs.landed.copy()
+            landed[others] = rng.integers(0, 2, others.sum()).astype(bool)
+            h = [list(heard[i]) if j == i else [ReliefMsg(Kind.CALL, (j + 1) % n, (j + 1) % n, 5.0, 1.0, 1.0)]
+                 for j in range(n)]
+            o2 = rl.Observation(t_s=100.0, remaining_mah=rem, xy_m=xy, alt_m=obs.alt_m, landed=landed, heard=h)
+            _, d2 = rl.step(s2, o2, p, DT)
+            for f in ("phase", "land", "takeoff", "swap"):
+                assert getattr(d2, f)[i] == getattr(d0, f)[i], (i, f)
+            np.testing.assert_array_equal(d2.goto_xy_m[i], d0.goto_xy_m[i])
+            assert [m for m in d2.say if m.sender == i] == [m for m in d0.say if m.sender == i]
+    # and the situation does decide something: 0 calls, 3 claims 1's call, 2 lands
+    assert d0.phase[0] == Phase.HANDING_OVER and d0.land[2]
+    assert any(m.kind == Kind.CLAIM and m.sender == 3 and m.subject == 1 for m in d0.say)
