@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from bridge.models import operations as ops
 from bridge.models.radio import RadioParams
 from bridge.models.telemetry import GroundTelemetryParams
 from bridge.sitl.mavlink.key_file import key_file_problem
@@ -88,6 +89,12 @@ class UavSection:
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
+    # relief from a base (issue 22; bridge/models/operations.py): checked, not yet flown by the engines
+    endurance_min: float | None = field(default=None, metadata={"check": ops.check_endurance_min})
+    reserve_pct: float = field(default=20.0, metadata={"min": 0.0, "max": 90.0})
+    base_m: tuple[float, ...] | None = field(default=None, metadata={"parse": ops.as_tuple, "check": ops.check_base_m})
+    spares: int = field(default=0, metadata={"min": 0, "max": 250})
+    turnaround_min: float = field(default=10.0, metadata={"min": 0.0, "max": 1440.0})
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -240,6 +247,8 @@ class Scenario:
     network: NetworkSection = field(default_factory=NetworkSection)
     output: OutputSection = field(default_factory=OutputSection)
     sitl: SitlSection = field(default_factory=SitlSection)
+    world: ops.WorldParams = field(default_factory=ops.WorldParams)
+    faults: ops.FaultParams = field(default_factory=ops.FaultParams)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -247,6 +256,7 @@ class Scenario:
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
         _check_sitl_links(self)
+        _check_operations(self)
         _check_memory(self)
         # swarm-ga scores layouts with the mission's ground link range (known to the planners, like R)
         swarm = dataclasses.replace(self.planner.swarm, ground_link_range_m=self.network.ground_link_range_m)
@@ -294,6 +304,20 @@ def _check_sitl_links(sc: "Scenario") -> None:
         if s.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
                              "sitl.autopilots or sitl.ardupilot.binary is set")
+
+
+# ---- operations (issue 22): the relief, wind and loss keys across sections ------------------------------
+
+def _check_operations(sc: "Scenario") -> None:
+    """The base on the field, the fleet within the limit, the losses within the run."""
+    u = sc.uav
+    if u.base_m is not None and not all(0.0 <= c <= sc.field_size_m for c in u.base_m):
+        raise ValueError(f"uav.base_m: {list(u.base_m)} is off the {sc.field_size_m:g} m field")
+    if u.n_uavs + u.spares > 250:
+        raise ValueError(f"uav.spares: {u.n_uavs} UAVs + {u.spares} spares is more than 250")
+    late = [k for k in sc.faults.loss_steps if k >= sc.steps]
+    if late:
+        raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

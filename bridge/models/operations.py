@@ -1,0 +1,86 @@
+"""The operation's scenario values (issue 22): wind (``world:``), losses (``faults:``) and the checks
+of the ``uav:`` relief keys. Checked; not yet flown by the engines.
+
+Parameter classes checked at construction (:func:`groundsim.checks.check_fields`), like the ground
+and planner sections, so a value is refused from Python exactly as from a scenario file;
+``bridge/config.py`` uses them as its ``world:`` and ``faults:`` sections and their checks for
+``uav.endurance_min``, ``uav.base_m`` (the config layer adds the file and key names). A ``parse``
+only normalises the YAML form (a list becomes a tuple); its ``check`` says why a value is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from groundsim.checks import check_fields, short_repr
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def as_tuple(value: Any, where: str = "") -> Any:
+    """A YAML list as a tuple (anything else as given, for the check to judge)."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+def check_endurance_min(v: Any) -> str | None:
+    """``uav.endurance_min``: absent (None, unlimited: today's behaviour) or 1-1440 minutes."""
+    if v is None:
+        return None
+    if not _number(v):
+        return f"expected a number of minutes (or no key: unlimited), got {short_repr(v)}"
+    return None if 1.0 <= v <= 1440.0 else f"{short_repr(v)} is outside 1-1440 minutes"
+
+
+def check_base_m(v: Any) -> str | None:
+    """``uav.base_m``: absent (None: the field's centre) or ``[x, y]`` metres."""
+    if v is None or (isinstance(v, tuple) and len(v) == 2 and all(_number(x) for x in v)):
+        return None
+    return f"expected [x, y] in metres on the field, got {short_repr(v)}"
+
+
+def check_uav_loss(v: Any) -> str | None:
+    """``faults.uav_loss``: a list of steps (whole numbers >= 0, one UAV lost at each) or a rate
+    (losses per UAV-hour, 0-60)."""
+    if isinstance(v, tuple):
+        if all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v):
+            return None
+        return f"expected a list of steps (whole numbers >= 0), got {short_repr(v)}"
+    if _number(v):
+        return None if 0.0 <= v <= 60.0 else f"{short_repr(v)} losses per UAV-hour is outside 0-60"
+    return f"expected a list of steps or a rate per UAV-hour, got {short_repr(v)}"
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    """``world:`` keys: the wind, blowing from ``wind_dir_deg`` (as ArduPilot's SIM_WIND_DIR:
+    0 from the north, 90 from the east) at ``wind_m_s``."""
+
+    wind_m_s: float = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
+    wind_dir_deg: float = field(default=0.0, metadata={"min": 0.0, "max": 360.0})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class FaultParams:
+    """``faults:`` keys: UAV losses (a lost UAV falls silent; its motors stop)."""
+
+    uav_loss: tuple[int, ...] | float = field(default=(), metadata={"parse": as_tuple, "check": check_uav_loss})
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+    @property
+    def loss_steps(self) -> tuple[int, ...]:
+        """The given loss steps, sorted (none when a rate is given)."""
+        return tuple(sorted(self.uav_loss)) if isinstance(self.uav_loss, tuple) else ()
+
+    @property
+    def loss_rate_per_uav_h(self) -> float:
+        """Losses per UAV-hour (0 when steps are given)."""
+        return 0.0 if isinstance(self.uav_loss, tuple) else float(self.uav_loss)
