@@ -373,7 +373,8 @@ def step(pr: Probe, v: float, seconds: float, name: str) -> dict[str, object]:
             f"{name}: max altitude change (m)": round(drift, 2), f"_{name} t0": round(t0, 2)}
 
 
-def run_px4(binary: str, instance: int, speed: float, log) -> dict[str, object]:
+def run_px4(binary: str, instance: int, speed: float, log, script=None) -> dict[str, object]:
+    """``script(probe)`` (default :func:`fly`) against PX4 SITL started in a temporary folder."""
     etc = Path(binary).resolve().parent.parent / "etc"
     work = tempfile.mkdtemp(prefix="px4-probe-")
     env = dict(os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIM_MODEL="sihsim_quadx")
@@ -384,7 +385,7 @@ def run_px4(binary: str, instance: int, speed: float, log) -> dict[str, object]:
         proc = subprocess.Popen([binary, "-i", str(instance), "-d", str(etc)], cwd=work, env=env, stdout=out,
                                 stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        return fly(pr)
+        return (script or fly)(pr)
     finally:
         os.killpg(proc.pid, signal.SIGINT)
         try:
@@ -396,7 +397,8 @@ def run_px4(binary: str, instance: int, speed: float, log) -> dict[str, object]:
         log(f"px4 output kept in {work}/px4.out")
 
 
-def run_mock(instance: int, speed: float, log) -> dict[str, object]:
+def run_mock(instance: int, speed: float, log, script=None) -> dict[str, object]:
+    """``script(probe)`` (default :func:`fly`) against the PX4-profile mock in real time."""
     from mock_autopilot import MockFleet
     from mock_autopilot.px4.link import Px4Ports
     overrides = {"MAV_SYS_ID": instance + 1}
@@ -407,7 +409,7 @@ def run_mock(instance: int, speed: float, log) -> dict[str, object]:
     pr = Probe(14540 + instance, speed, log)
     fleet.start()
     try:
-        return fly(pr)
+        return (script or fly)(pr)
     finally:
         fleet.close()
         pr.sock.close()

@@ -31,6 +31,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import codec, energy
 from mock_autopilot.modes import Severity
+from mock_autopilot.px4.commander import _GROUND_HEIGHT_M
 from mock_autopilot.px4.modes import NavState
 
 M = mavlink2
@@ -70,6 +71,8 @@ class Px4Battery:
         self.bat_initialized = False
         self.had_mode_change = False         # set by Commander.change_mode, read by the failsafe
         self._bat_start_us: int | None = None
+        self._bat_report_due = False
+        self._bat_report_us = -10**12
         self._bat_last_us: int | None = None
         self._bat_fs_reset()
 
@@ -87,9 +90,9 @@ class Px4Battery:
 
     def _bat_throttle(self) -> float:
         """Normalised thrust (SIH hover 0.49), from the thrust the energy model needs now."""
-        if not self.armed or self.landed:
-            return 0.0
         st = self._state()
+        if not self.armed or float(st.position_ned_m[self.index, 2]) >= -_GROUND_HEIGHT_M:
+            return 0.0                       # disarmed or on the ground: idle
         thrust = energy.motor_thrust_n(st.accel_ned_m_s2[self.index], st.velocity_ned_m_s[self.index])
         return HOVER_THROTTLE * float(thrust[0]) / energy.HOVER_THRUST_N
 
@@ -167,12 +170,20 @@ class Px4Battery:
             s = self.bat_soc
             self.bat_warning = (EMERGENCY if s < p["BAT_EMERGEN_THR"] else CRITICAL if s < p["BAT_CRIT_THR"]
                                 else LOW if s < p["BAT_LOW_THR"] else NONE)
-        # BatteryChecks: armed, only a rise; disarmed, the pack's warning. A new LOW or CRITICAL
-        # changes the health report, which the commander re-sends with its legacy texts.
+        # BatteryChecks: armed, only a rise; disarmed, the pack's warning
         before = self.bat_fs_warning
         self.bat_fs_warning = max(before, self.bat_warning) if self.armed else self.bat_warning
-        if self.bat_fs_warning != before and self.bat_fs_warning in (LOW, CRITICAL):
-            self.text(Severity.EMERGENCY, "Low battery level\t")
+        if self.bat_fs_warning == EMERGENCY != before:
+            # Commander::battery_status_check: SITL cannot power itself off
+            self.text(Severity.CRITICAL, "System does not support shutdown\t")
+        # The health report changes with the class of the warning (none / low / critical and
+        # worse); Report::report re-sends it, at most every 2 s, with its legacy text.
+        cls = min(self.bat_fs_warning, CRITICAL)
+        self._bat_report_due |= cls != min(before, CRITICAL)
+        if self._bat_report_due and self.now_us - self._bat_report_us >= 2_000_000:
+            self._bat_report_due, self._bat_report_us = False, self.now_us
+            if self.bat_fs_warning > NONE:
+                self.text(Severity.EMERGENCY, "Low battery level\t")
 
     # ---- failsafe --------------------------------------------------------------------------
 

@@ -86,8 +86,10 @@ def test_critical_battery_holds_5_s_then_lands_as_sitl_configures_it(flying):
     assert "Low battery level\t" in texts[i + 2:]                   # CRITICAL re-reports
     g.step(1.0)
     assert g.mode() == (AUTO, LOITER)                                # the Hold delay (COM_FAIL_ACT_T)
+    g.step(2.0)                                                      # (BATTERY_STATUS is 0.5 Hz)
     assert g.last("BATTERY_STATUS").charge_state >= m.MAV_BATTERY_CHARGE_STATE_CRITICAL
-    g.step(5.0)
+    assert g.mode() == (AUTO, LOITER)
+    g.step(3.0)
     assert g.mode() == (AUTO, LAND)                                  # COM_LOW_BAT_ACT 2 (SITL's rcS)
     fly_until(g, lambda: not g.fleet.vehicles[0].armed)
     assert "Disarmed by landing\t" in g.texts()
