@@ -1,11 +1,13 @@
 """Issue 22's scenario keys (relief, wind, losses): checked in bridge/config.py, not yet flown by the
 engines. Absent, a run is today's: unlimited endurance, still air, no losses."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from bridge.config import ConfigError, load_scenario, scenario_from_dict
 from bridge.models.operations import FaultParams, WorldParams
@@ -48,12 +50,10 @@ def test_the_keys_load_and_mean_what_they_say():
     ("faults:\n  uav_loss: -1\n", "faults.uav_loss: -1 losses per UAV-hour is outside 0-60"),
     ("faults:\n  uav_loss: lots\n", "faults.uav_loss: expected a list of steps or a rate per UAV-hour"),
 ])
-def test_bad_values_name_the_key(tmp_path, text, fragment):
-    path = tmp_path / "bad.yaml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as exc:
-        load_scenario(path)
-    assert str(path) in str(exc.value) and fragment in str(exc.value)
+def test_bad_values_name_the_key(text, fragment):
+    # (that a file's errors also name the file is tests/test_config.py's)
+    with pytest.raises(ConfigError, match=re.escape(fragment)):
+        scenario_from_dict(yaml.safe_load(text), "ops.yaml")
 
 
 def test_cli_refuses_a_bad_value_with_exit_2_and_no_traceback(tmp_path):
