@@ -22,7 +22,9 @@ Phases::
     TRANSIT_OUT --(at the station; says ARRIVED)--> ON_STATION
 
 ``slack`` = remaining - energy home at cruise (wind included) - reserve (``reserve_pct`` of the
-capacity). Units: m, s, m/s, mAh, A; positions on the field (x north, y east).
+capacity). The estimate holds when the engine flies home at ``cruise_m_s`` and descends at
+``descend_m_s`` (or faster); a slower flight home would spend more than was kept for it. Units: m,
+s, m/s, mAh, A; positions on the field (x north, y east).
 """
 
 from __future__ import annotations
