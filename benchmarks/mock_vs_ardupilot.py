@@ -26,6 +26,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from bridge.config import load_scenario
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 
 
@@ -78,7 +79,7 @@ def main() -> None:
                         ("ardupilot", {"sitl.ardupilot.binary": args.binary, "sitl.speedup": args.speedup,
                                        "sitl.ardupilot.defaults": args.defaults})):
         sc = load_scenario(args.scenario, {**common, **extra})
-        runs[name] = (sc, run_sitl(sc, out_dir=out / name))
+        runs[name] = (sc, run_sitl(sc, RunHooks(out_dir=out / name)))
         r = runs[name][1]
         np.savez(out / name / "uav_xy.npz", uav_xy=r.uav_xy, speed_gene=r.uav_speed_gene)
         print(f"{name}: {r.steps_done} steps, partial={r.partial}, wall {r.wall_time_s:.1f} s, "

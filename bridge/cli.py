@@ -10,19 +10,20 @@ import argparse
 import shlex
 import signal
 import sys
+from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
 
 import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
-from bridge.engines import run_scenario
+from bridge.engines import make_engine
 from bridge.run import folder as outdir
 from bridge.run import owned_files as runfolder
 from bridge.run.atomic import remove_temporaries
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
 from bridge.run.geometry import autopilot_homes
-from bridge.run.loop import RunRefused
+from bridge.run.loop import RunHooks, RunRefused, run_loop
 from bridge.run.outputs import write_outputs
 from bridge.sitl.mavlink.key_file import new_key_file
 from bridge.sweep.cli import add_arguments as add_sweep_arguments
@@ -138,24 +139,27 @@ def cmd_run(args: argparse.Namespace) -> int:
             live.close()
         print(f"survnet: error: --out {out_dir}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
         return EXIT_USAGE
-    on_step = live.publish if live is not None else None
+    hooks = RunHooks(on_step=live.publish if live is not None else None, announce=_announcer(args, scenario, out_dir),
+                     checkpoint=checkpoint, resume=prepared.resume, out_dir=out_dir)
     previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
-    bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
+    bar = None
     try:
-        result = run_scenario(scenario, out_dir=out_dir, progress=bar, on_step=on_step,
-                              announce=_announcer(args, scenario, out_dir), checkpoint=checkpoint,
-                              resume=prepared.resume)
+        engine, streams = make_engine(scenario, hooks)
+        if prepared.resume is not None:
+            print(f"resuming {out_dir} from step {prepared.resume.step} {engine.resume_how()}", flush=True)
+        bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
+        result = run_loop(scenario, engine, streams, hooks=replace(hooks, progress=bar))
     except RunRefused as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if live is not None:
             live.close()
         signal.signal(signal.SIGTERM, previous)
-    extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
     try:
-        summary = _write_uninterrupted(out_dir, scenario, result, extra)
+        summary = _write_uninterrupted(out_dir, scenario, result, result.summary_block)
     except OSError as exc:
         print(f"survnet: error: writing the outputs to {out_dir}: {exc}; no summary.json was written "
               f"(the folder is incomplete){'; --resume writes them again' if checkpoint else ''}", file=sys.stderr)
@@ -169,7 +173,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{state}: {result.steps_done} steps in {result.wall_time_s:.1f} s -> {out_dir}")
     if stats:
         print("  " + ", ".join(f"{k}={v:.3f}" if v is not None else f"{k}=null" for k, v in stats.items()))
-    _print_faults(result.extra or {})
+    for line in engine.console_lines(result.extra or {}):
+        print(line)
     for event in result.checkpoint.get("events", []):
         print(f"  checkpoint: {event}")
     if failure:
@@ -188,9 +193,6 @@ def _start_folder(out_dir: Path, scenario: Scenario, prepared):
         runfolder.remove_ours(prepared.remove)
     runfolder.mark(out_dir)
     remove_temporaries(out_dir)
-    if prepared.resume is not None:
-        mode = "by snapshot" if scenario.engine == "inprocess" else "by replay from step 0 (lockstep)"
-        print(f"resuming {out_dir} from step {prepared.resume.step} {mode}", flush=True)
     every = scenario.output.checkpoint_steps
     return Checkpointer(out_dir / CHECKPOINT_NAME, every, outdir.identity_of(scenario)) if every else None
 
@@ -212,25 +214,6 @@ def _write_uninterrupted(out_dir: Path, scenario: Scenario, result, extra) -> di
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-
-
-def _print_faults(extra: dict) -> None:
-    """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
-    events = [e for e in extra.get("events", []) if "connected again" not in e]
-    dead = extra.get("external_planners_dead") or []
-    lost_steps = extra.get("uav_steps_lost") or 0
-    if lost_steps:
-        n = len(extra.get("uav_steps_alive", []))
-        print(f"  {lost_steps} UAV-step(s) flown without relays (lost UAVs); {extra.get('uavs_alive_at_end', 0)} "
-              f"of {n} UAVs alive at the end (summary.json sitl.uav_steps_lost)")
-    if dead:
-        print(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
-    if events:
-        print(f"  {len(events)} fault event(s) (summary.json sitl.events):")
-        for e in events[:8]:
-            print(f"    {e}")
-        if len(events) > 8:
-            print(f"    ... and {len(events) - 8} more")
 
 
 def _print_homes(scenario: Scenario) -> None:

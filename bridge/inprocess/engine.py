@@ -27,8 +27,6 @@ results do not depend on UAV order.
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
 from bridge.inprocess.radio import PayloadRadio, central_commands, make_central
@@ -37,7 +35,7 @@ from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
 from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, commands_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import run_loop
+from bridge.run.loop import NO_HOOKS, RunHooks, run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl.picture_codec import WirePayloads
@@ -290,11 +288,21 @@ class InProcessEngine:
         """``{"mobility": "multicopter"}`` for the multicopter composition."""
         return {"mobility": "multicopter"} if self.multicopter else {}
 
+    def resume_how(self) -> str:
+        """``--resume`` restores the pickled engine and goes on from the checkpoint's step."""
+        return "by snapshot"
 
-def run_inprocess(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
-                  on_step=None, checkpoint=None, resume=None) -> RunResult:
+    def summary_block(self, extra: dict) -> dict | None:
+        """``extra`` at the top of ``summary.json`` (``mobility``, a failure's lines), or nothing."""
+        return extra or None
+
+    def console_lines(self, extra: dict) -> list[str]:  # noqa: ARG002 - the Engine signature
+        """Nothing goes wrong in process without stopping the run: no lines."""
+        return []
+
+
+def run_inprocess(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None) -> RunResult:
     """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`
-    (``checkpoint``/``resume``: :mod:`bridge.run.checkpoint`)."""
+    (``hooks.checkpoint``/``hooks.resume``: :mod:`bridge.run.checkpoint`; announce and out_dir unused)."""
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
-    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, progress, on_step,
-                    checkpoint=checkpoint, resume=resume)
+    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, hooks)

@@ -81,7 +81,7 @@ def planner_label(planner) -> str:
 
 def _unpicklable_planner(engine) -> str | None:
     """Which of the engine's planners cannot be pickled (the usual culprit), if any."""
-    for i, p in enumerate(getattr(engine, "planners", lambda: [])()):
+    for i, p in enumerate(engine.planners()):
         try:
             pickle.dumps(p, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as exc:  # noqa: BLE001 - any reason pickle gives
@@ -130,7 +130,7 @@ class Checkpointer:
         """Write the checkpoint of ``step`` steps done. An unpicklable state turns checkpoints off
         (an event, not a failure); a write error keeps the previous checkpoint (an event)."""
         t0 = time.perf_counter()
-        state = engine.snapshot() if getattr(engine, "resume_mode", None) == "snapshot" else None
+        state = engine.snapshot() if engine.resume_mode == "snapshot" else None
         new_frames, frame_bytes = self._new_frames(recorder)
         frames_sha = self._frames_sha.copy()
         frames_sha.update(new_frames)

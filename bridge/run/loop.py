@@ -23,6 +23,8 @@ restore and go on; ``"replay"``: re-run from step 0, check the replayed rows, go
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
@@ -49,11 +51,14 @@ class RunFailed(RuntimeError):
 
 
 class Engine(Protocol):
-    """What the step loop needs of an engine (see the module doc for the order of calls).
-
-    Checkpoints also read ``resume_mode`` (``"snapshot"``, ``"replay"`` or None; absent = None) and,
-    for ``"snapshot"``, call ``snapshot()`` (a picklable state) and ``restore(state)``.
+    """Everything the step loop, the checkpoints and the CLI call on an engine, resuming included
+    (see the module doc for the order of calls). Nothing else is asked of an engine, and nothing
+    is probed: an engine that cannot resume says so with ``resume_mode = None``.
     """
+
+    #: how a checkpointed run of this engine resumes: ``"snapshot"`` (:meth:`snapshot` /
+    #: :meth:`restore`), ``"replay"`` (re-run from step 0 and check) or None (it cannot)
+    resume_mode: str | None
 
     def start(self) -> None:
         """Bring the vehicles to the start of the mission (sitl: connect, arm, take off)."""
@@ -77,24 +82,64 @@ class Engine(Protocol):
         """Release everything (sockets, processes); idempotent."""
 
     def extra(self, steps_done: int) -> dict:
-        """Engine-specific results for ``summary.json`` (events, alive counts, ...)."""
+        """Engine-specific results (events, alive counts, ...): :attr:`RunResult.extra`."""
+
+    def snapshot(self) -> object:
+        """``resume_mode == "snapshot"`` only: the engine's whole state, picklable (a checkpoint)."""
+
+    def restore(self, state: object) -> None:
+        """``resume_mode == "snapshot"`` only: take over a :meth:`snapshot`'s state."""
+
+    def planners(self) -> list:
+        """The planner objects whose state a snapshot pickles (to name one that cannot be)."""
+
+    def resume_how(self) -> str:
+        """How ``--resume`` continues this run, for the console (``"by snapshot"``)."""
+
+    def summary_block(self, extra: dict) -> dict | None:
+        """What of ``extra`` (the result's) goes into ``summary.json``, under which key; None: nothing."""
+
+    def console_lines(self, extra: dict) -> list[str]:
+        """Lines the CLI prints under a run's result line (faults that did not stop the run)."""
 
 
 OnStep = Callable[[int, np.ndarray, np.ndarray, StepMetrics], None]
 
 
+@dataclass(frozen=True)
+class RunHooks:
+    """What a caller plugs into a run, one value for every engine and the loop (all optional).
+
+    Args:
+        progress: called with the number of steps just completed (a progress bar).
+        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
+            counted from 1 as the rows of metrics.csv (the live view); it must not block.
+        announce: sitl with external planners: gets ``{uav: {"autopilot", "ground", "radio": url}}``,
+            the URLs each outside planner must be given, before the world waits for them.
+        checkpoint: writes the loop's state to the run folder (None: no checkpoints).
+        resume: a loaded checkpoint of this run to continue from (``survnet run --resume``).
+        out_dir: the run folder (sitl: tlogs, launched SITLs' folders); None: nothing written there.
+    """
+
+    progress: Callable[[int], None] | None = None
+    on_step: OnStep | None = None
+    announce: Callable[[dict], None] | None = None
+    checkpoint: Checkpointer | None = None
+    resume: Checkpoint | None = None
+    out_dir: Path | None = None
+
+
+NO_HOOKS = RunHooks()
+
+
 def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = None,
-             progress: Callable[[int], None] | None = None, on_step: OnStep | None = None,
-             checkpoint: Checkpointer | None = None, resume: Checkpoint | None = None) -> RunResult:
+             hooks: RunHooks = NO_HOOKS) -> RunResult:
     """Run ``engine`` for ``steps`` steps of ``scenario`` (default: its own) through the one loop.
 
     Args:
         streams: the run's streams (the engine was built from the same ones).
-        progress: called with the number of steps just completed (a progress bar).
-        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
-            counted from 1 as the rows of metrics.csv (the live view); it must not block.
-        checkpoint: writes the loop's state to the run folder (None: no checkpoints).
-        resume: a checkpoint of this run to continue from (see the module doc).
+        hooks: progress, on_step, checkpoint and resume are the loop's (see :class:`RunHooks`;
+            resume: see the module doc); announce and out_dir were the engine's to use.
 
     Returns:
         The :class:`RunResult`; partial after an interrupt or a failure (``extra["failure"]``).
@@ -103,6 +148,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         RunRefused: the engine could not start as asked, or cannot resume.
     """
     sc = scenario
+    progress, on_step, checkpoint, resume = hooks.progress, hooks.on_step, hooks.checkpoint, hooks.resume
     steps = sc.steps if steps is None else steps
     gp = sc.ground
     ground = boids.initial_state(gp, streams.ground_init)
@@ -153,6 +199,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     if failure is not None:
         extra["failure"], extra["error"] = failure, error
     result = rec.result(partial, extra=extra)
+    result.summary_block = engine.summary_block(extra)
     if checkpoint is not None:
         result.checkpoint = checkpoint.info()
     return result
@@ -165,7 +212,7 @@ def _resume(engine: Engine, checkpoint: Checkpointer | None, resume: Checkpoint 
     Returns ``(t0, replay_to, recorder, ground, streams)``: the first step to compute, the step a
     replay must reach before checkpoints resume (0: none), and the state to go on with.
     """
-    mode = getattr(engine, "resume_mode", None)
+    mode = engine.resume_mode
     if resume is not None and mode is None:
         engine.close()
         raise RunRefused("this engine cannot resume (external autopilots or planners fly in real time)")

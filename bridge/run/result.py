@@ -26,6 +26,7 @@ class RunResult:
     uav_xy: np.ndarray  # (T_rec, U, 2) float32
     extra: dict = field(default_factory=dict)
     checkpoint: dict = field(default_factory=dict)  # checkpoints written / resumed from (summary.json)
+    summary_block: dict | None = None  # the engine's part of summary.json (Engine.summary_block)
 
 
 class RunRecorder:

@@ -32,9 +32,10 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import NothingToFly, RunRefused, run_loop
+from bridge.run.loop import NO_HOOKS, NothingToFly, RunHooks, RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
+from bridge.sitl.contract import SitlContract
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
@@ -487,17 +488,16 @@ class SitlRun:
             self.ardupilot.stop()
 
 
-class SitlEngine:
+class SitlEngine(SitlContract):
     """The sitl engine as the step loop sees it (:class:`bridge.run.loop.Engine`): a :class:`SitlRun`.
 
     Resumable by replay in lockstep only (the engine is the mocks' only clock); external autopilots
     and planners fly in real time or elsewhere: not resumable (:mod:`bridge.run.checkpoint`).
     """
 
-    def __init__(self, scenario, streams: RunStreams, out_dir: Path | None = None, faults: Faults | None = None,
-                 announce: Callable[[dict], None] | None = None) -> None:
+    def __init__(self, scenario, streams: RunStreams, hooks: RunHooks = NO_HOOKS, faults: Faults | None = None) -> None:
         self.sc = scenario
-        self.run = SitlRun(scenario, out_dir, faults, announce, streams)
+        self.run = SitlRun(scenario, hooks.out_dir, faults, hooks.announce, streams)
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
         s = scenario.sitl
@@ -575,18 +575,14 @@ class SitlEngine:
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 
 
-def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
-             out_dir: Path | None = None, faults: Faults | None = None,
-             announce: Callable[[dict], None] | None = None, on_step=None, checkpoint=None, resume=None):
+def run_sitl(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None, faults: Faults | None = None):
     """Run ``scenario`` through the sitl engine and the one step loop (:func:`bridge.run.loop.run_loop`).
 
     Args:
-        out_dir: output folder (tlogs go to ``out_dir/tlogs``, launched SITLs to ``out_dir/ardupilot``).
+        hooks: :class:`~bridge.run.loop.RunHooks`; ``out_dir``: tlogs go to ``out_dir/tlogs``,
+            launched SITLs to ``out_dir/ardupilot``; ``announce``: with ``sitl.external_planners``,
+            gets the URLs each outside planner must be given; checkpoints resume by replay.
         faults: injected faults (tests).
-        announce: with ``sitl.external_planners``: gets the URLs each outside planner must be given.
-        on_step: called ``(step, ground_xy, uav_xy, StepMetrics)`` after each step (live view; see
-            :func:`bridge.inprocess.engine.run_inprocess`).
-        checkpoint, resume: checkpoints and ``--resume`` (:mod:`bridge.run.checkpoint`; by replay).
 
     Raises:
         ExternalPlannerError: external planners did not connect in time, or run another scenario.
@@ -595,5 +591,4 @@ def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None]
         RunResult; ``partial`` on KeyboardInterrupt/SIGTERM or a failure (UAVs landed, logs flushed).
     """
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
-    engine = SitlEngine(scenario, streams, out_dir, faults, announce)
-    return run_loop(scenario, engine, streams, steps, progress, on_step, checkpoint=checkpoint, resume=resume)
+    return run_loop(scenario, SitlEngine(scenario, streams, hooks, faults), streams, steps, hooks)

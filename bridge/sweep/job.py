@@ -20,7 +20,7 @@ from pathlib import Path
 
 from bridge.engines import run_scenario
 from bridge.run.atomic import RunFileError, read_json
-from bridge.run.loop import RunFailed
+from bridge.run.loop import RunFailed, RunHooks
 from bridge.run.outputs import read_summary, write_outputs
 from bridge.run.owned_files import OWNER, RUN_JSON, check_replaceable, mark
 from bridge.run.owned_files import SWEEP_TMP as TMP_PREFIX
@@ -34,11 +34,10 @@ def run_one(scenario, out_dir: Path) -> dict:
 
     The sweep's only call into the engines: re-point this one function to change how a run runs.
     """
-    result = run_scenario(scenario, out_dir=out_dir)
+    result = run_scenario(scenario, RunHooks(out_dir=out_dir))
     if result.extra.get("error"):
         raise RunFailed(result.extra["error"])  # a failed run publishes no folder
-    extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
-    return write_outputs(out_dir, scenario, result, scenario.steps, extra)
+    return write_outputs(out_dir, scenario, result, scenario.steps, result.summary_block)
 
 
 def run_marker(job) -> dict:

@@ -67,7 +67,7 @@ def test_force_and_resume_together_are_refused(tmp_path):
 
 
 def test_out_that_is_a_file_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "run_scenario", _no_run)
+    monkeypatch.setattr(cli, "make_engine", _no_run)
     (tmp_path / "f").write_text("a file")
     assert _main(tmp_path / "f") == 2
     err = capsys.readouterr().err
@@ -76,7 +76,7 @@ def test_out_that_is_a_file_is_refused_before_the_run(tmp_path, capsys, monkeypa
 
 
 def test_out_below_a_file_is_refused_before_the_run_writing_nothing(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "run_scenario", _no_run)
+    monkeypatch.setattr(cli, "make_engine", _no_run)
     (tmp_path / "f").write_text("a file")
     assert _main(tmp_path / "f" / "sub" / "run") == 2
     err = capsys.readouterr().err
@@ -86,7 +86,7 @@ def test_out_below_a_file_is_refused_before_the_run_writing_nothing(tmp_path, ca
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only-mode folder")
 def test_out_in_an_unwritable_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "run_scenario", _no_run)
+    monkeypatch.setattr(cli, "make_engine", _no_run)
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
@@ -99,7 +99,7 @@ def test_out_in_an_unwritable_folder_is_refused_before_the_run(tmp_path, capsys,
 
 def test_an_unwritable_out_found_by_a_real_write_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
     """As root (CI containers) a mode cannot deny writing: the probe's write failing stands in."""
-    monkeypatch.setattr(cli, "run_scenario", _no_run)
+    monkeypatch.setattr(cli, "make_engine", _no_run)
 
     def denied(*args, **kwargs):
         raise PermissionError(13, "Permission denied")

@@ -16,6 +16,7 @@ import pytest
 from bridge import cli
 from bridge.config import load_scenario
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer, load_checkpoint
+from bridge.run.loop import RunHooks
 from planner.types import Decision, coverage_broadcast
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -252,12 +253,12 @@ def test_an_engine_that_cannot_resume_writes_no_checkpoint_and_refuses_to_resume
 
     s = load_scenario(BOIDS, {"steps": 40})
     cp = Checkpointer(tmp_path / CHECKPOINT_NAME, 10, {})
-    result = run_loop(s, *engine(), checkpoint=cp)
+    result = run_loop(s, *engine(), hooks=RunHooks(checkpoint=cp))
     assert result.steps_done == 40 and not (tmp_path / CHECKPOINT_NAME).exists()
     assert result.checkpoint["written"] == 0 and "cannot be resumed" in result.checkpoint["events"][0]
     ok = Checkpointer(tmp_path / "ok.pkl", 10, {})
     e, streams = engine()
     e.resume_mode = "snapshot"
-    run_loop(s, e, streams, checkpoint=ok)
+    run_loop(s, e, streams, hooks=RunHooks(checkpoint=ok))
     with pytest.raises(RunRefused, match="cannot resume"):
-        run_loop(s, *engine(), resume=load_checkpoint(tmp_path / "ok.pkl"))
+        run_loop(s, *engine(), hooks=RunHooks(resume=load_checkpoint(tmp_path / "ok.pkl")))

@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.cli import main
 from bridge.config import scenario_from_dict
 from bridge.run.geometry import autopilot_homes, initial_uav_positions
+from bridge.run.loop import RunHooks
 from bridge.sitl.ardupilot import _free_block, command_line, resolve_defaults
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink.tlog import read_tlog
@@ -150,7 +151,7 @@ def test_sitls_started_by_hand_on_free_ports_then_at_once_autopilot_urls(tmp_pat
     try:
         urls = ",".join(f"tcp:127.0.0.1:{b}" for b in bases)
         sc = scenario_from_dict(_scenario(4, 30, autopilots=urls))
-        r = run_sitl(sc, out_dir=tmp_path / "run")
+        r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"))
         assert r.steps_done == 30 and not r.partial, (r.extra, _logs(tmp_path))
         assert r.extra["uavs_alive_at_end"] == 4 and not r.extra["events"], (r.extra, _logs(tmp_path))
     finally:
@@ -211,7 +212,7 @@ def test_a_flight_mode_switch_moved_during_start_up_is_undone_and_the_mission_fl
     spy.start()
     try:
         sc = scenario_from_dict(_scenario(1, 20, autopilots=f"tcp:127.0.0.1:{bases[0]}"))
-        r = run_sitl(sc, out_dir=tmp_path / "run")
+        r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"))
     finally:
         stop.set()
         spy.join(timeout=5)
@@ -239,7 +240,7 @@ def test_a_sitl_killed_mid_run_is_a_lost_uav_and_the_others_land(tmp_path):
 
     sc = scenario_from_dict(_scenario(2, 40, ardupilot={"binary": BIN, "defaults": _defaults()},
                                       telemetry_timeout_s=3.0))
-    r = run_sitl(sc, out_dir=out, progress=progress)
+    r = run_sitl(sc, RunHooks(out_dir=out, progress=progress))
     assert killed
     assert r.steps_done == 40 and not r.partial, r.extra
     assert r.extra["uavs_alive_at_end"] == 1
@@ -259,7 +260,7 @@ def test_a_signed_run_against_ardupilot_signs_the_autopilot_links(tmp_path):
     out = tmp_path / "run"
     sc = scenario_from_dict(_scenario(1, 15, ardupilot={"binary": BIN, "defaults": _defaults()},
                                       signing={"key_file": str(key)}))
-    r = run_sitl(sc, out_dir=out)
+    r = run_sitl(sc, RunHooks(out_dir=out))
     assert r.steps_done == 15 and not r.partial and not r.extra["events"], r.extra
     log = mavutil.mavlink_connection(str(out / "tlogs" / "uav0.tlog"), dialect="ardupilotmega")
     signed = []
@@ -277,7 +278,7 @@ def test_with_arming_checks_off_survnet_arms_as_soon_as_arducopter_can(tmp_path)
     defaults = tmp_path / "no_checks.parm"
     defaults.write_text(Path(_defaults()).read_text() + "\nARMING_CHECK 0\n")
     sc = scenario_from_dict(_scenario(1, 5, ardupilot={"binary": BIN, "defaults": str(defaults)}))
-    r = run_sitl(sc, out_dir=tmp_path / "run")
+    r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"))
     assert r.steps_done == 5 and not r.partial, r.extra
     mav = mavlink.MAVLink(None)
     mav.robust_parsing = True

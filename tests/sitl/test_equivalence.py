@@ -5,6 +5,7 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink.tlog import read_tlog
 
@@ -20,7 +21,7 @@ def _scenario(steps=300, **over):
 
 def test_sitl_equals_inprocess_multicopter_path(tmp_path):
     sc = _scenario()
-    a = run_sitl(sc, out_dir=tmp_path)
+    a = run_sitl(sc, RunHooks(out_dir=tmp_path))
     b = run_inprocess(sc)
     assert a.steps_done == b.steps_done == 300 and not a.partial
     # up to float32 (the wire type); in practice bit-identical

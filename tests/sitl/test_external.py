@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bridge.config import scenario_from_dict
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.external import ExternalPlannerError, config_digest
 from bridge.sitl.mavlink.tlog import read_tlog
@@ -90,7 +91,7 @@ def _world_in_thread(sc):
         box.update(urls)
         started.set()
 
-    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, RunHooks(announce=announce))))
     world.start()
     assert started.wait(30)
     return world, box, result
@@ -116,7 +117,7 @@ def test_world_gives_a_clear_error_when_external_planners_never_come():
     sc = _scenario(external_planners="2", external_timeout_s=0.5)
     got = {}
     with pytest.raises(ExternalPlannerError, match=r"UAV\(s\) \[2\] did not connect within 0.5 s"):
-        run_sitl(sc, announce=got.update)
+        run_sitl(sc, RunHooks(announce=got.update))
     assert set(got) == {2} and got[2]["autopilot"].startswith("tcp:127.0.0.1:")
 
 

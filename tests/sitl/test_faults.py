@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bridge.config import scenario_from_dict
-from bridge.sitl.engine import run_sitl
+from bridge.sitl.engine import SitlEngine, run_sitl
 from bridge.sitl.faults import Faults
 
 pytestmark = pytest.mark.e2e
@@ -35,16 +35,14 @@ def test_autopilot_link_dropped_and_reconnected():
     assert max(_speed(r.uav_xy, 2, t) for t in range(20, 38)) > 0.3
 
 
-def test_uav_lost_for_good_run_goes_on_with_three(capsys):
-    from bridge.cli import _print_faults
-
+def test_uav_lost_for_good_run_goes_on_with_three():
     r = run_sitl(_scenario(40), faults=Faults(lose_uav={10: [3]}))
     assert r.steps_done == 40 and not r.partial
     assert r.extra["uavs_alive_at_end"] == 3
     assert r.extra["uav_steps_alive"] == [40, 40, 40, 10]
     assert r.extra["uav_steps_lost"] == 30  # flown without UAV 3's relay
-    _print_faults(r.extra)
-    assert "30 UAV-step(s) flown without relays (lost UAVs); 3 of 4 UAVs alive at the end" in capsys.readouterr().out
+    lines = SitlEngine.console_lines(r.extra)  # what `survnet run` prints under its result line
+    assert "30 UAV-step(s) flown without relays (lost UAVs); 3 of 4 UAVs alive at the end" in "\n".join(lines)
 
 
 def test_every_uav_lost_ends_the_run_at_once():

@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge import cli
 from bridge.config import scenario_from_dict
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink.link import connect
 from tests.sitl.mock_process import mock_process
@@ -71,7 +72,7 @@ def test_a_frozen_autopilot_that_resumes_is_told_to_land_and_the_run_goes_on(act
     with mock_process(1) as a, mock_process(1) as b:
         # (land is the default: the key left out, the test runs on code that has none)
         sc = _scenario(a.serial0 + b.serial0, 70, **({"lost_uav_action": action} if action != "land" else {}))
-        r = run_sitl(sc, on_step=_signals_at(b.proc, {5: signal.SIGSTOP, 25: signal.SIGCONT}))
+        r = run_sitl(sc, RunHooks(on_step=_signals_at(b.proc, {5: signal.SIGSTOP, 25: signal.SIGCONT})))
         ev = r.extra["events"]
         assert r.steps_done == 70 and not r.partial, r.extra
         assert any("UAV 1 lost: no telemetry" in e for e in ev), ev
@@ -92,7 +93,7 @@ def test_every_uav_frozen_ends_the_run_at_once_and_they_land_when_resumed():
     """The issue's frozen mock: the run used to exit 0 with every UAV lost, and the vehicles, once
     resumed, hovered armed in GUIDED. LAND now waits in their sockets."""
     with mock_process(2) as mock:
-        r = run_sitl(_scenario(mock.serial0, 200), on_step=_signals_at(mock.proc, {5: signal.SIGSTOP}))
+        r = run_sitl(_scenario(mock.serial0, 200), RunHooks(on_step=_signals_at(mock.proc, {5: signal.SIGSTOP})))
         assert r.partial and r.steps_done < 200, r.extra
         failure = r.extra["failure"]
         assert failure.startswith(f"at step {r.steps_done + 1}: every UAV lost (UAV 0: no telemetry"), failure
@@ -210,7 +211,7 @@ def test_a_closed_link_that_comes_back_is_opened_again_and_its_uav_told_to_land(
         relay = _CuttableLink(b.serial0[0])
         try:
             sc = _scenario(a.serial0 + [relay.url], 40)
-            r = run_sitl(sc, on_step=lambda step, *_: relay.cut() if step == 5 else None)
+            r = run_sitl(sc, RunHooks(on_step=lambda step, *_: relay.cut() if step == 5 else None))
         finally:
             relay.close()
         ev = r.extra["events"]

@@ -5,6 +5,7 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
+from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload, payload_wire
 from planner.picture import make_payload
@@ -66,7 +67,7 @@ def test_swarm_ga_sitl_equals_inprocess_multicopter(tmp_path, ground_relay):
          "planner": {"kind": "swarm-ga"}, "engine": "sitl", "sitl": {"mock_base_port": 0, "radio": radio},
          "output": {"plots": False}}
     sc = scenario_from_dict(d)
-    a = run_sitl(sc, out_dir=tmp_path)
+    a = run_sitl(sc, RunHooks(out_dir=tmp_path))
     b = run_inprocess(sc)
     assert a.steps_done == b.steps_done == 120
     np.testing.assert_allclose(a.uav_xy, b.uav_xy, atol=1e-3)

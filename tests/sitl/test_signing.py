@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import MavLink, connect
@@ -405,7 +406,7 @@ def _world(sc):
 
     def run():
         try:
-            out["r"] = run_sitl(sc, announce=announce)
+            out["r"] = run_sitl(sc, RunHooks(announce=announce))
         except Exception as exc:  # noqa: BLE001 - handed to the test
             out["exc"] = exc
             started.set()

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
 from bridge.sitl.mavlink.servers import UdpServer, service_planner_links
@@ -571,7 +572,7 @@ def test_survnet_plan_on_a_companion_computer_talks_to_its_autopilot_over_a_uart
         urls.update(u)
         started.set()
 
-    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, announce=announce)))
+    world = threading.Thread(target=lambda: result.update(r=run_sitl(sc, RunHooks(announce=announce))))
     world.start()
     pump = None
     try:
@@ -677,7 +678,7 @@ def test_sitl_run_over_udp_against_real_time_mocks(tmp_path):
             f.start()
             fleets.append(f)
         t0 = time.monotonic()
-        r = run_sitl(sc, out_dir=tmp_path)
+        r = run_sitl(sc, RunHooks(out_dir=tmp_path))
         wall = time.monotonic() - t0
         assert r.steps_done == 15 and not r.partial, r.extra
         assert np.all(np.abs(r.uav_xy[0] - start) < 20.0)
@@ -814,7 +815,7 @@ def test_sitl_run_against_two_arducopters_over_udp(tmp_path):
         # before it; docs/SITL.md) before the engine sets GUIDED: 3 s wall = 15 s vehicle.
         time.sleep(3.0)
         t0 = time.monotonic()
-        r = run_sitl(sc, out_dir=tmp_path)
+        r = run_sitl(sc, RunHooks(out_dir=tmp_path))
         wall = time.monotonic() - t0
         dead = [(i, p.returncode) for i, p in enumerate(procs) if p.poll() is not None]
         assert not dead, (dead, [(tmp_path / f"ap{i}" / "arducopter.log").read_bytes()[-1500:] for i, _ in dead])

@@ -1,0 +1,51 @@
+"""The parts of the :class:`bridge.run.loop.Engine` contract the sitl engine answers the same way
+whatever flies: how it resumes, what goes into ``summary.json`` and onto the console.
+
+Apart from :mod:`bridge.sitl.engine` (its composition) so each reads in one sitting.
+"""
+
+from __future__ import annotations
+
+
+class SitlContract:
+    """Mixed into :class:`bridge.sitl.engine.SitlEngine` (``resume_mode`` is set per run there)."""
+
+    def snapshot(self) -> object:
+        """Not an engine that snapshots: sockets and autopilots are not state to pickle (replay)."""
+        raise TypeError("the sitl engine resumes by replay, not by snapshot")
+
+    def restore(self, state: object) -> None:
+        """Not an engine that snapshots (see :meth:`snapshot`)."""
+        raise TypeError("the sitl engine resumes by replay, not by snapshot")
+
+    def planners(self) -> list:
+        """None pickled: a replay builds its planners again."""
+        return []
+
+    def resume_how(self) -> str:
+        """``--resume`` re-flies the mission from step 0 in lockstep and checks the replayed rows."""
+        return "by replay from step 0 (lockstep)"
+
+    def summary_block(self, extra: dict) -> dict:
+        """``summary.json``'s ``sitl`` block: all of ``extra``."""
+        return {"sitl": extra}
+
+    @staticmethod
+    def console_lines(extra: dict) -> list[str]:
+        """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
+        events = [e for e in extra.get("events", []) if "connected again" not in e]
+        dead = extra.get("external_planners_dead") or []
+        lost_steps = extra.get("uav_steps_lost") or 0
+        lines = []
+        if lost_steps:
+            n = len(extra.get("uav_steps_alive", []))
+            lines.append(f"  {lost_steps} UAV-step(s) flown without relays (lost UAVs); {extra.get('uavs_alive_at_end', 0)} "
+                         f"of {n} UAVs alive at the end (summary.json sitl.uav_steps_lost)")
+        if dead:
+            lines.append(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
+        if events:
+            lines.append(f"  {len(events)} fault event(s) (summary.json sitl.events):")
+            lines += [f"    {e}" for e in events[:8]]
+            if len(events) > 8:
+                lines.append(f"    ... and {len(events) - 8} more")
+        return lines
