@@ -18,6 +18,7 @@ import yaml
 
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import make_engine
+from bridge.forms.key_file import new_key_file
 from bridge.run import folder as outdir
 from bridge.run import owned_files as runfolder
 from bridge.run.atomic import remove_temporaries
@@ -25,7 +26,6 @@ from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunHooks, RunRefused, run_loop
 from bridge.run.outputs import write_outputs
-from bridge.sitl.mavlink.key_file import new_key_file
 from bridge.sweep.cli import add_arguments as add_sweep_arguments
 from bridge.sweep.cli import cmd_sweep as sweep_main
 from bridge.view.cli import add_live_args, add_view_parser, start_live, view_main

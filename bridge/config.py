@@ -23,10 +23,10 @@ from typing import Any
 
 import yaml
 
+from bridge.forms.key_file import key_file_problem
+from bridge.forms.urls import gcs_url_problem, parse_url, split_urls
 from bridge.models.radio import RadioParams
 from bridge.models.telemetry import GroundTelemetryParams
-from bridge.sitl.mavlink.key_file import key_file_problem
-from bridge.sitl.mavlink.urls import gcs_url_problem, parse_url, split_urls
 from groundsim.boids import GroundParams
 from groundsim.checks import FieldError, check_fields, short_repr
 from planner import PlannerParams
@@ -41,7 +41,7 @@ class ConfigError(ValueError):
 
 
 def _check_link_urls(value: tuple) -> str | None:
-    """Why a list of link URLs is refused (:func:`bridge.sitl.mavlink.urls.parse_url`'s one-line reason), or None."""
+    """Why a list of link URLs is refused (:func:`bridge.forms.urls.parse_url`'s one-line reason), or None."""
     try:
         for url in value:
             parse_url(url)

@@ -1,6 +1,8 @@
 """The packages' layering (groundsim -> planner -> bridge; mock_autopilot alone), enforced by parsing imports."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -121,8 +123,15 @@ def test_bridge_layers():
                            for n in ours), (path, ours)
         if mod.startswith(("bridge.sitl", "bridge.inprocess")):
             # an engine never reaches into the other, the sweeps, the engine choice or the CLI
-            other = "bridge.inprocess" if mod.startswith("bridge.sitl") else "bridge.sitl.engine"
+            other = "bridge.inprocess" if mod.startswith("bridge.sitl") else "bridge.sitl"
             assert not any(n.startswith((other, "bridge.sweep", "bridge.engines", "bridge.cli")) for n in ours), (path, ours)
+        if mod.startswith(("bridge.run", "bridge.models", "bridge.forms", "bridge.inprocess", "bridge.sitl")):
+            # the engine choice sits above both engines and the run layer: none of them imports it
+            assert not any(n.startswith("bridge.engines") for n in ours), (path, ours)
+        if mod.startswith("bridge.forms"):
+            # plain-text forms (link URLs, key files): the standard library only
+            assert all(n.startswith("bridge.forms") for n in ours), (path, ours)
+            assert not names & (OURS | {"pymavlink", "numpy", "socket", "select"}) - {"bridge"}, (path, names)
         if mod.startswith("bridge.sweep"):
             # a sweep runs scenarios through the engine choice, never an engine directly
             assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.cli")) for n in ours), (path, ours)
@@ -130,10 +139,18 @@ def test_bridge_layers():
             assert not any(n.startswith(("bridge.sitl", "bridge.inprocess", "bridge.sweep", "bridge.engines"))
                            for n in ours), (path, ours)
         if mod == "bridge.config":
-            # config checks values with the pure models only (and the link URL and key-file forms,
-            # which are plain text): no sockets, no engine
-            allowed = ("bridge.models", "bridge.sitl.mavlink.urls", "bridge.sitl.mavlink.key_file")
+            # config checks values with the pure models and the plain-text forms only: nothing of
+            # the sitl package (no MAVLink, no sockets), no engine
+            allowed = ("bridge.models", "bridge.forms")
             assert all(n.startswith(allowed) for n in ours), (path, ours)
+
+
+def test_an_inprocess_run_and_the_config_load_nothing_of_the_sitl_package():
+    """Running without MAVLink must not pay for the sitl stack: checked in a fresh interpreter."""
+    code = ("import sys, bridge.config, bridge.inprocess.engine, bridge.engines; "
+            "print(sorted(m for m in sys.modules if m.startswith('bridge.sitl')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
 
 
 @pytest.mark.parametrize("package", ["bridge", "mock_autopilot"])
@@ -141,3 +158,11 @@ def test_files_stay_readable_in_one_sitting(package):
     long = {str(p.relative_to(ROOT)): n for p in (ROOT / package).rglob("*.py")
             if (n := len(p.read_text().splitlines())) > 600}
     assert not long, long
+
+
+def test_the_readme_layout_table_matches_the_bridge_folder():
+    listed = {line.split("`")[1] for line in (ROOT / "README.md").read_text().splitlines()
+              if line.startswith("| `bridge/") and line.split("`")[1] != "bridge/"}
+    present = {f"bridge/{p.name}" + ("/" if p.is_dir() else "") for p in (ROOT / "bridge").iterdir()
+               if p.name not in ("__init__.py", "__pycache__")}
+    assert listed == present, {"not in README": sorted(present - listed), "not in bridge/": sorted(listed - present)}

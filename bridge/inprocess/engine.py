@@ -17,8 +17,9 @@ Observation models (what each planner hears, from its own telemetry):
   as LOCAL_POSITION_NED. With noise, latency and loss off, a sitl run with the same seed gives the
   same trajectories (tests/sitl/test_equivalence.py).
 
-- :class:`CentralObservation`: ``planner.kind: oracle`` only, the labelled upper bound: one central
-  planner that reads the ground truth (kinematic UAVs, in process; the config refuses it elsewhere).
+- :class:`~bridge.inprocess.oracle.CentralObservation`: ``planner.kind: oracle`` only, the labelled
+  upper bound: one central planner that reads the ground truth (kinematic UAVs, in process; the
+  config refuses it elsewhere), in its own module so the one reader of the truth stands apart.
 
 ``uav.mobility`` picks the vehicles; the observation follows it (kinematic -> truth, multicopter ->
 links). Every step is two-phase: all UAVs observe and decide from one snapshot, then all move, so
@@ -29,7 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bridge.inprocess.radio import PayloadRadio, central_commands, make_central
+from bridge.inprocess.oracle import CentralObservation
+from bridge.inprocess.radio import PayloadRadio
+from bridge.models.picture import WirePayloads
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
@@ -38,7 +41,6 @@ from bridge.run.geometry import geodetic_origin, mission_geometry, start_positio
 from bridge.run.loop import NO_HOOKS, RunHooks, run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl.picture_codec import WirePayloads
 from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
@@ -151,23 +153,6 @@ class TruthObservation:
         received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m))
         return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
                 for i, p in enumerate(self.planners)]
-
-
-class CentralObservation:
-    """The oracle's reading (``planner.kind: oracle``): the whole ground truth, one central planner.
-
-    Not decentralized, by design: the ceiling the UAVs' own planners are measured against
-    (planner/oracle.py). Only this composition hands a planner the truth.
-    """
-
-    def __init__(self, scenario, streams: RunStreams) -> None:
-        self.sc = scenario
-        self.central = make_central(scenario, streams)
-        self.planners = [self.central]
-
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:  # noqa: ARG002
-        """Every UAV's velocity from the oracle's plan on the true positions."""
-        return central_commands(self.central, self.sc, t, ground, own_xy)
 
 
 class LinkObservation:

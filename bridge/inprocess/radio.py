@@ -1,13 +1,10 @@
-"""In-process hooks for survnet's planners: the radio that carries shared-picture payloads, and the oracle.
+"""The in-process radio that carries the planners' broadcasts and shared-picture payloads.
 
-The in-process engine's compositions (bridge/inprocess/engine.py) call these:
-
-* :class:`PayloadRadio`: every broadcast goes through :class:`bridge.models.radio.RadioModel` (range R
-  on true UAV positions, ``sitl.radio.latency_s``, ``sitl.radio.loss``), after its payload is cut
-  to the sender's token bucket (``sitl.radio.budget_bytes_s``, :func:`planner.picture.enforce_budget`).
-  With latency and loss 0 it delivers exactly what the original in-process radio did.
-* :func:`make_central` / :func:`central_commands`: the centralized oracle (planner/oracle.py), which
-  alone is handed the ground truth.
+:class:`PayloadRadio` (used by bridge/inprocess/engine.py's truth composition): every broadcast goes
+through :class:`bridge.models.radio.RadioModel` (range R on true UAV positions,
+``sitl.radio.latency_s``, ``sitl.radio.loss``), after its payload is cut to the sender's token
+bucket (``sitl.radio.budget_bytes_s``, :func:`planner.picture.enforce_budget`). With latency and
+loss 0 it delivers exactly what the original in-process radio did.
 """
 
 from __future__ import annotations
@@ -18,9 +15,8 @@ import numpy as np
 
 from bridge.models.radio import RadioModel
 from bridge.run.streams import world_streams
-from planner.oracle import GroundTruth, OraclePlanner
 from planner.picture import RadioBudget, enforce_budget
-from planner.types import Decision, UavBroadcast
+from planner.types import UavBroadcast
 
 
 class PayloadRadio:
@@ -55,19 +51,3 @@ class PayloadRadio:
 def _burst_s(scenario) -> float:
     """The bucket depth the planners assume (planner.swarm.burst_s), so engine and planner agree."""
     return scenario.planner.swarm.burst_s
-
-
-def make_central(scenario, streams) -> OraclePlanner:
-    """The oracle, with the first planner stream (``planner.oracle`` settings)."""
-    if scenario.planner.kind != "oracle":
-        raise ValueError(f"no central planner {scenario.planner.kind!r}")
-    return OraclePlanner(scenario.planner.oracle, streams.planners[0])
-
-
-def central_commands(central: OraclePlanner, scenario, t: int, ground, uav_xy_m: np.ndarray) -> list[Decision]:
-    """One step of the oracle on the truth: a Decision per UAV."""
-    truth = GroundTruth(t, t * scenario.dt_s, ground.position_m.copy(), ground.velocity_m_s.copy(), uav_xy_m.copy(),
-                        scenario.uav.radio_range_m, scenario.network.ground_link_range_m, scenario.field_size_m,
-                        scenario.dt_s)
-    vel = central.decide_all(truth)
-    return [Decision(velocity_xy_m_s=v, genes=np.array([float(np.hypot(*v))])) for v in vel]

@@ -145,7 +145,7 @@ def commands_wire(decisions: list[Decision]) -> np.ndarray:
 def broadcast_wire(b: UavBroadcast, payload=None) -> UavBroadcast:
     """A broadcast as the receiver decodes it (float32 position/velocity, int coverage).
 
-    ``payload``: its shared picture as decoded (``bridge.sitl.picture_codec.WirePayloads``), or None.
+    ``payload``: its shared picture as decoded (:class:`bridge.models.picture.WirePayloads`), or None.
     """
     return UavBroadcast(uav_id=b.uav_id, position_xy_m=f32(b.position_xy_m), velocity_xy_m_s=f32(b.velocity_xy_m_s),
                         coverage=int(b.coverage), time_s=round(b.time_s * 1000.0) / 1000.0, payload=payload)

@@ -26,8 +26,8 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.forms.urls import gcs_url_problem
 from bridge.sitl.mavlink import codec
-from bridge.sitl.mavlink.urls import gcs_url_problem
 
 #: Largest datagram of packed ADSB frames (bytes): fits an Ethernet MTU without fragmentation.
 MAX_DATAGRAM = 1400

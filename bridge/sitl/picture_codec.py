@@ -19,15 +19,17 @@ A broadcast with a payload is, in this order, on the sender's radio link:
      type_mask) = hop count;
 3. the usual LOCAL_POSITION_NED + NAMED_VALUE_INT 'cov' pair of the sender's own state.
 
-:func:`payload_wire` computes, without a socket, exactly what a receiver decodes, so the in-process
-multicopter path gives the same pictures as sitl. The sender's token bucket is applied on the
-sending node before encoding (:class:`PayloadSender`), in both engines.
+:func:`bridge.models.picture.payload_wire` computes, without a socket, exactly what a receiver
+decodes of these messages, so the in-process multicopter path gives the same pictures as sitl. The
+sender's token bucket is applied on the sending node before encoding (:class:`PayloadSender`), in
+both engines.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bridge.models.picture import payload_ages
 from bridge.sitl.mavlink import codec
 from planner.picture import PicturePayload, RadioBudget, enforce_budget, make_payload
 
@@ -36,32 +38,12 @@ PIC_NAME = b"pic"
 TYPE_MASK_POSITION_ONLY = 3576  # ignore velocity, acceleration, yaw and yaw rate
 
 
-def _ages(payload: PicturePayload, time_s: float) -> np.ndarray:
-    return np.clip(np.rint(time_s - payload.ground_t_s), 0, 255).astype(np.int64)
-
-
-def payload_wire(payload: PicturePayload | None, time_s: float, origin: codec.GeoOrigin) -> PicturePayload | None:
-    """What a receiver decodes of ``payload`` sent at ``time_s`` (degE7, cm/s, whole-second ages, float32, ms)."""
-    if payload is None:
-        return None
-    ids, xy, vel = codec.ground_wire(payload.ground_ids, payload.ground_xy_m, payload.ground_vel_m_s, origin)
-    t = time_s - _ages(payload, time_s)
-    ms = lambda x: np.rint(np.asarray(x, dtype=np.float64) * 1000.0) / 1000.0  # noqa: E731
-    plan = None
-    if payload.plan_leader >= 0:
-        plan = (payload.plan_leader, float(ms(payload.plan_t_s)), payload.plan_ids, codec.f32(payload.plan_xy_m),
-                int(np.float32(payload.plan_hops)))
-    return make_payload((ids, xy, vel, t, np.minimum(payload.ground_hops, 65535)),
-                        (payload.uav_ids, codec.f32(payload.uav_xy_m), codec.f32(payload.uav_vel_m_s), ms(payload.uav_t_s),
-                         np.zeros(len(payload.uav_ids), np.int64)), plan)
-
-
 def payload_messages(payload: PicturePayload, time_s: float, origin: codec.GeoOrigin,
                      altitude_m: float) -> list[tuple[int | None, object]]:
     """``[(sysid or None = the sender's, message), ...]``: the 'pic' header, then the payload frames."""
     body: list[tuple[int | None, object]] = []
     f = codec.ground_to_adsb(payload.ground_ids, payload.ground_xy_m, payload.ground_vel_m_s, origin)
-    ages = _ages(payload, time_s)
+    ages = payload_ages(payload, time_s)
     for k in range(len(f.icao)):
         icao = int(f.icao[k])
         body.append((None, mavlink.MAVLink_adsb_vehicle_message(
@@ -176,18 +158,3 @@ def decode_payload(items: list, origin: codec.GeoOrigin) -> PicturePayload | Non
     plan = (sp[0].target_component - 1, sp[0].time_boot_ms / 1000.0, [m.target_system - 1 for m in sp],
             [[m.x, m.y] for m in sp], int(sp[0].yaw_rate)) if sp else None
     return make_payload(ground, uavs, plan)
-
-
-class WirePayloads:
-    """The in-process multicopter path's equivalent of :class:`PayloadSender` + decoding, per UAV."""
-
-    def __init__(self, n_uavs: int, budget_bytes_s: float, burst_s: float, origin: codec.GeoOrigin) -> None:
-        self.budgets = [RadioBudget(budget_bytes_s, burst_s) for _ in range(n_uavs)]
-        self.origin = origin
-
-    def __call__(self, sender: int, payload: PicturePayload | None, time_s: float) -> PicturePayload | None:
-        """Budget-cut and wire-rounded ``payload`` as the receivers decode it (None if nothing is sent)."""
-        cut = enforce_budget(payload, self.budgets[sender], time_s)
-        if cut is None or cut.size_bytes == 0:
-            return None
-        return payload_wire(cut, time_s, self.origin)

@@ -5,9 +5,10 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
+from bridge.models.picture import payload_wire
 from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
-from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload, payload_wire
+from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from planner.picture import make_payload
 
 ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)

@@ -50,6 +50,16 @@ import time
 from contextlib import contextmanager
 from typing import Callable
 
+from bridge.forms.urls import (  # noqa: F401
+    DEFAULT_BAUD,
+    SERIAL_BAUDS,
+    URL_FORMS,
+    LinkUrl,
+    LinkUrlError,
+    parse_url,
+    parse_urls,
+    split_urls,
+)
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.ports import (  # noqa: F401 - MAX_DATAGRAM_BYTES is part of this module's interface
     MAX_DATAGRAM_BYTES,
@@ -62,16 +72,6 @@ from bridge.sitl.mavlink.ports import (  # noqa: F401 - MAX_DATAGRAM_BYTES is pa
 )
 from bridge.sitl.mavlink.signing import LinkSigning
 from bridge.sitl.mavlink.tlog import TlogWriter
-from bridge.sitl.mavlink.urls import (  # noqa: F401
-    DEFAULT_BAUD,
-    SERIAL_BAUDS,
-    URL_FORMS,
-    LinkUrl,
-    LinkUrlError,
-    parse_url,
-    parse_urls,
-    split_urls,
-)
 
 
 class LinkError(RuntimeError):

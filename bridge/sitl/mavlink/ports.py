@@ -15,7 +15,7 @@ import socket
 import time
 from typing import Callable
 
-from bridge.sitl.mavlink.urls import SERIAL_BAUDS
+from bridge.forms.urls import SERIAL_BAUDS
 
 try:  # POSIX only; serial URLs are refused without it
     import fcntl

@@ -33,7 +33,7 @@ from typing import Iterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl.mavlink.key_file import (  # noqa: F401 - the key file API, re-exported here
+from bridge.forms.key_file import (  # noqa: F401 - the key file API, re-exported here
     KeyFileError,
     key_file_problem,
     new_key_file,

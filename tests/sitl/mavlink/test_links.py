@@ -23,12 +23,12 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.forms.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
 from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
 from bridge.sitl.mavlink.servers import UdpServer, service_planner_links
 from bridge.sitl.mavlink.tlog import TlogWriter, read_tlog
-from bridge.sitl.mavlink.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, drive
 from mock_autopilot.fleet import MockFleet
 
