@@ -6,7 +6,8 @@ autopilots over MAVLink (sitl); the loop does what every run does, in one place:
 1. ``engine.step(t, ground)``: the planners decide from what their UAVs can know at step ``t`` and
    the vehicles fly ``dt`` (returns each UAV's active speed gene, 0 where none);
 2. the ground swarm steps (two-phase boids, its own stream);
-3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``;
+3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``
+   (each metric as :mod:`bridge.run.metrics` declares it);
 4. record (every step's metrics, every ``record_stride``-th positions), ``on_step``, progress.
 
 Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the same safe way:
@@ -30,10 +31,11 @@ from typing import Callable, Protocol
 import numpy as np
 
 from bridge.run.checkpoint import Checkpoint, Checkpointer
+from bridge.run.metrics import StepInputs, step_row
 from bridge.run.result import RunRecorder, RunResult
 from bridge.run.streams import RunStreams
 from groundsim import boids
-from groundsim.metrics import StepMetrics, step_metrics
+from groundsim.metrics import step_metrics
 
 
 class RunRefused(RuntimeError):
@@ -103,7 +105,7 @@ class Engine(Protocol):
         """Lines the CLI prints under a run's result line (faults that did not stop the run)."""
 
 
-OnStep = Callable[[int, np.ndarray, np.ndarray, StepMetrics], None]
+OnStep = Callable[[int, np.ndarray, np.ndarray, dict], None]
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,8 @@ class RunHooks:
 
     Args:
         progress: called with the number of steps just completed (a progress bar).
-        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
+        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step (``metrics``:
+            the step's row, ``{name: value}`` of :data:`bridge.run.metrics.METRICS`), ``step``
             counted from 1 as the rows of metrics.csv (the live view); it must not block.
         announce: sitl with external planners: gets ``{uav: {"autopilot", "ground", "radio": url}}``,
             the URLs each outside planner must be given, before the world waits for them.
@@ -169,14 +172,16 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
             rec.speed_gene[t] = engine.step(t, ground)
             ground = boids.step(ground, gp, streams.ground_motion)
             uav_xy = engine.truth_xy()
-            m = step_metrics(ground.position_m, uav_xy[engine.relays()], link_range_m, radio_range_m)
-            rec.record(t, m, ground.position_m, uav_xy)
+            relays = engine.relays()
+            m = step_metrics(ground.position_m, uav_xy[relays], link_range_m, radio_range_m)
+            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays))
+            rec.record(t, row, ground.position_m, uav_xy)
             if t + 1 == replay_to:
                 _check_replay(rec, ground, resume, checkpoint)
             if checkpoint is not None and t + 1 > replay_to and checkpoint.due(t + 1, steps):
                 checkpoint.save(t + 1, rec, ground, streams, engine)
             if on_step is not None:
-                on_step(t + 1, ground.position_m, uav_xy, m)
+                on_step(t + 1, ground.position_m, uav_xy, row)
             if progress is not None:
                 progress(1)
         engine.finish()

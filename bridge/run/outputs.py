@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bridge.config import Scenario, scenario_to_dict
+from bridge.run import metrics as declared
 from bridge.run.atomic import RunFileError, atomic_file, file_sha256, read_json, sha256_hex
 from bridge.run.result import RunResult
 from groundsim.metrics import paper_statistics
@@ -51,24 +52,19 @@ def package_version() -> str:
 
 
 def metrics_header(n_uavs: int) -> list[str]:
-    """Column names of metrics.csv."""
-    return ["step", "components", "largest", "second", "third", "coverage"] + [
-        f"speed_gene_uav{i}" for i in range(n_uavs)
-    ]
+    """Column names of metrics.csv: ``step``, each declared metric (bridge/run/metrics.py), each UAV's gene."""
+    return ["step", *declared.names()] + [f"speed_gene_uav{i}" for i in range(n_uavs)]
 
 
 def write_metrics_csv(path: Path, result: RunResult) -> None:
-    """One row per step: step, components, top-3 sizes, coverage, each UAV's active speed gene (m/s)."""
+    """One row per step: step, each declared metric (integers), each UAV's active speed gene (m/s)."""
     n_uavs = result.uav_speed_gene.shape[1] if result.uav_speed_gene.ndim == 2 else 0
+    cols = [result.metrics[k] for k in declared.names()]
     with atomic_file(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(metrics_header(n_uavs))
         for t in range(result.steps_done):
-            w.writerow(
-                [t + 1, int(result.components[t]), int(result.largest[t]), int(result.second[t]),
-                 int(result.third[t]), int(result.coverage[t])]
-                + [f"{s:.6f}" for s in result.uav_speed_gene[t]]
-            )
+            w.writerow([t + 1, *(int(c[t]) for c in cols)] + [f"{s:.6f}" for s in result.uav_speed_gene[t]])
 
 
 def claims_report(stats: dict, model: str) -> list[dict]:
@@ -80,12 +76,13 @@ def claims_report(stats: dict, model: str) -> list[dict]:
 
 
 def diagnostics(result: RunResult, radio_range_m: float) -> dict[str, float]:
-    """Why a planner scores what it scores: mean coverage, UAV spread, airborne connectivity.
+    """Why a planner scores what it scores: the metrics' own statistics (``mean_coverage``,
+    bridge/run/metrics.py), UAV spread, airborne connectivity.
 
     ``mean_uav_pair_distance_m`` is over recorded frames; stacked UAVs (small spread) cover about
     one circle's area. ``frac_uav_network_connected``: frames whose UAV-UAV graph is connected.
     """
-    out = {"mean_coverage": float(np.mean(result.coverage)) if result.steps_done else 0.0}
+    out = declared.summary_statistics(result.metrics, result.steps_done)
     u = result.uav_xy.astype(np.float64)
     if u.ndim == 3 and u.shape[0] and u.shape[1] >= 2:
         d = np.linalg.norm(u[:, :, None, :] - u[:, None, :, :], axis=3)

@@ -1,4 +1,8 @@
-"""What a run produced, and the one recorder every engine's step loop writes into."""
+"""What a run produced, and the one recorder every engine's step loop writes into.
+
+The per-step metrics are the ones :data:`bridge.run.metrics.METRICS` declares: the recorder keeps
+one column each, the result gives each as an attribute (``result.largest``).
+"""
 
 from __future__ import annotations
 
@@ -7,19 +11,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bridge.run import metrics as declared
+
 
 @dataclass
 class RunResult:
-    """What a run produced. Arrays cover the steps actually run (fewer if interrupted)."""
+    """What a run produced. Arrays cover the steps actually run (fewer if interrupted).
+
+    ``metrics`` holds one ``(T,)`` int64 column per declared metric, also read as an attribute:
+    ``result.components`` is ``result.metrics["components"]``.
+    """
 
     steps_done: int
     partial: bool
     wall_time_s: float
-    components: np.ndarray
-    largest: np.ndarray
-    second: np.ndarray
-    third: np.ndarray
-    coverage: np.ndarray
+    metrics: dict  # name -> (T,) int64, in bridge.run.metrics.METRICS order
     uav_speed_gene: np.ndarray  # (T, U) active speed gene (m/s); 0 for non-GA planners
     record_steps: np.ndarray  # (T_rec,) step numbers of the recorded frames
     ground_xy: np.ndarray  # (T_rec, N, 2) float32
@@ -27,6 +33,14 @@ class RunResult:
     extra: dict = field(default_factory=dict)
     checkpoint: dict = field(default_factory=dict)  # checkpoints written / resumed from (summary.json)
     summary_block: dict | None = None  # the engine's part of summary.json (Engine.summary_block)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # only for names not found otherwise: the declared metrics (via __dict__: pickle and copy
+        # probe attributes before the fields exist)
+        metrics = self.__dict__.get("metrics")
+        if metrics is not None and name in metrics:
+            return metrics[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
 
 class RunRecorder:
@@ -36,14 +50,12 @@ class RunRecorder:
         steps: steps planned; n_ground, n_uavs: array widths; stride: record every ``stride`` steps.
     """
 
-    METRICS = ("components", "largest", "second", "third", "coverage")
-
     def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int) -> None:
         self.stride = stride
         n_rec = steps // stride
         self._ground = np.zeros((n_rec, n_ground, 2), dtype=np.float32)
         self._uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
-        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in self.METRICS}
+        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in declared.names()}
         self.speed_gene = np.zeros((steps, n_uavs))
         self.done = 0
         self.elapsed_before_s = 0.0  # wall time of the steps kept from an earlier process (resume)
@@ -90,10 +102,10 @@ class RunRecorder:
         done = self.done if done is None else done
         return {**{k: v[:done] for k, v in self._cols.items()}, "speed_gene": self.speed_gene[:done]}
 
-    def record(self, t: int, metrics, ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
-        """Store step ``t``'s metrics (a StepMetrics) and, on stride steps, the positions (metres)."""
-        for k in self.METRICS:
-            self._cols[k][t] = getattr(metrics, k)
+    def record(self, t: int, row: dict[str, int], ground_xy_m: np.ndarray, uav_xy_m: np.ndarray) -> None:
+        """Store step ``t``'s metrics (``bridge.run.metrics.step_row``) and, on stride steps, the positions (metres)."""
+        for k, col in self._cols.items():
+            col[t] = row[k]
         if (t + 1) % self.stride == 0:
             self._ground[(t + 1) // self.stride - 1] = ground_xy_m
             self._uav[(t + 1) // self.stride - 1] = uav_xy_m
@@ -113,5 +125,5 @@ class RunRecorder:
             ground_xy=self._ground[:n_kept],
             uav_xy=self._uav[:n_kept],
             extra=extra or {},
-            **cols,
+            metrics=cols,
         )

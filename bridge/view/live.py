@@ -18,6 +18,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
+from bridge.run import metrics as declared
 from bridge.view.page import render_html
 from bridge.view.payload import frame_ranks
 
@@ -43,9 +44,7 @@ class LivePublisher:
         self.meta = dict(meta)
         self.rate_hz = float(rate_hz)
         self._host, self._port = host, int(port)
-        self._comp: list[int] = []
-        self._largest: list[int] = []
-        self._coverage: list[int] = []
+        self._metrics: dict[str, list[int]] = {k: [] for k in declared.viewed()}  # bridge/run/metrics.py: the viewed ones
         self._step0: int | None = None
         self._latest: tuple | None = None  # (seq, step, ground (N,2) f32, uav (U,2) f32)
         self._seq = 0
@@ -67,15 +66,14 @@ class LivePublisher:
 
     # -- run side ------------------------------------------------------------------------------
     def publish(self, step: int, ground_xy, uav_xy, metrics_row) -> None:
-        """Record step ``step``: ``(N, 2)`` and ``(U, 2)`` positions (m), its metrics (a StepMetrics or dict).
+        """Record step ``step``: ``(N, 2)`` and ``(U, 2)`` positions (m), its metrics (the loop's row, a dict; or a StepMetrics).
 
-        Never blocks: O(N) copy of the positions, three list appends.
+        Never blocks: O(N) copy of the positions, one list append per viewed metric.
         """
         if self._step0 is None:
             self._step0 = int(step)
-        self._comp.append(_field(metrics_row, "components"))
-        self._largest.append(_field(metrics_row, "largest"))
-        self._coverage.append(_field(metrics_row, "coverage"))
+        for k, values in self._metrics.items():
+            values.append(_field(metrics_row, k))
         self._seq += 1
         # copies: the caller may reuse its arrays; float32 is what the page draws
         self._latest = (self._seq, int(step), np.array(ground_xy, dtype=np.float32), np.array(uav_xy, dtype=np.float32))
@@ -131,10 +129,10 @@ class LivePublisher:
             msg["frame"] = {"step": step, "ground": np.round(g, 2).ravel().tolist(),
                             "uav": np.round(u, 2).ravel().tolist(), "rank": rank.tolist()}
             sent_seq = seq
-        n = len(self._comp)
+        n = min((len(v) for v in self._metrics.values()), default=0)
         if n > sent_metrics:
-            msg["metrics"] = {"from": sent_metrics, "step0": self._step0, "components": self._comp[sent_metrics:n],
-                              "largest": self._largest[sent_metrics:n], "coverage": self._coverage[sent_metrics:n]}
+            msg["metrics"] = {"from": sent_metrics, "step0": self._step0,
+                              **{k: v[sent_metrics:n] for k, v in self._metrics.items()}}
             sent_metrics = n
         return msg, sent_seq, sent_metrics
 

@@ -20,6 +20,7 @@ from typing import Mapping
 
 import numpy as np
 
+from bridge.run import metrics as declared
 from bridge.run.atomic import RunFileError, check_digest
 from bridge.run.outputs import read_summary
 from groundsim.metrics import component_labels
@@ -133,7 +134,7 @@ def to_payload(vd: ViewData, title: str = "") -> dict:
         "ground": _b64(vd.ground_xy, "<f4"), "uav": _b64(vd.uav_xy, "<f4"), "rank": _b64(vd.rank, "u1"),
         "metrics": {
             "step": [int(x) for x in m.get("step", [])],
-            **{k: [int(x) for x in m[k]] for k in ("components", "largest", "coverage") if k in m},
+            **{k: [int(x) for x in m[k]] for k in declared.viewed() if k in m},
             "speed_gene": genes,
         },
     }

@@ -217,8 +217,7 @@ def test_a_checkpoint_writes_only_the_frames_since_the_last_one(tmp_path):
     class Engine:
         resume_mode = None
 
-    class M:
-        components = largest = second = third = coverage = 1
+    M = dict.fromkeys(("components", "largest", "second", "third", "coverage"), 1)  # one step's row
 
     rng = np.random.default_rng(0)
     for t in range(300):
