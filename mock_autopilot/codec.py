@@ -94,9 +94,9 @@ def heading_cdeg(yaw_rad: float) -> int:
     return int(round(math.degrees(yaw_rad) * 100.0)) % 36000
 
 
-def _fast_pack_spec(cls) -> tuple:
-    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid, wire order as
-    positions of the constructor's arguments) of ``cls``."""
+def fast_pack_spec(cls) -> tuple:
+    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid, wire order as positions
+    of the constructor's arguments) of ``cls``, for :func:`frame_unsigned` (the bridge's framing too)."""
     wire = cls.ordered_fieldnames
     types = dict(zip(cls.fieldnames, cls.fieldtypes))
     # scalars and char strings only: pymavlink's pack passes exactly these attributes in this order
@@ -111,7 +111,7 @@ def _fast_pack_spec(cls) -> tuple:
 #: Stream and reply messages framed here without pymavlink's per-frame objects, byte for byte as
 #: pymavlink's MAVLink 2 ``_pack`` (tests/sitl/mavlink/test_fast_codec.py); others (arrays) and every
 #: signed frame go through pymavlink.
-_FAST_PACK = {c: _fast_pack_spec(c) for c in (
+_FAST_PACK = {c: fast_pack_spec(c) for c in (
     mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_sys_status_message,
     mavlink2.MAVLink_system_time_message, mavlink2.MAVLink_local_position_ned_message,
     mavlink2.MAVLink_global_position_int_message, mavlink2.MAVLink_command_ack_message,
@@ -129,6 +129,15 @@ _FAST_PACK = {c: _fast_pack_spec(c) for c in (
     mavlink2.MAVLink_param_value_message, mavlink2.MAVLink_timesync_message,
     mavlink2.MAVLink_message_interval_message, mavlink2.MAVLink_hwstatus_message,
     mavlink2.MAVLink_estimator_status_message, mavlink2.MAVLink_altitude_message, mavlink2.MAVLink_highres_imu_message)}
+
+
+def frame_unsigned(spec: tuple, wire_values, seq: int, sysid: int, compid: int) -> bytes:
+    """pymavlink's unsigned MAVLink 2 frame of a :func:`fast_pack_spec` message (trailing zeros cut to one byte)."""
+    payload = spec[0](*wire_values)
+    body = payload.rstrip(b"\x00") or payload[:1]
+    head = bytes((len(body), 0, 0, seq, sysid, compid)) + spec[3]
+    c = mcrf4xx(spec[2], mcrf4xx(head + body))
+    return b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
 
 
 class Packer:
@@ -154,27 +163,18 @@ class Packer:
         if spec is None or mav.signing.sign_outgoing:
             data = bytes(msg.pack(mav))
         else:
-            data = self._frame(spec, spec[1](msg))
+            data = frame_unsigned(spec, spec[1](msg), mav.seq, mav.srcSystem, mav.srcComponent)
         mav.seq = (mav.seq + 1) % 256
         return data
 
     def fields(self, cls, *args) -> bytes:
         """``pack(cls(*args))`` without building the message object when ``cls`` can be framed here."""
-        spec = _FAST_PACK.get(cls)
-        if spec is None or self.mav.signing.sign_outgoing:
+        spec, mav = _FAST_PACK.get(cls), self.mav
+        if spec is None or mav.signing.sign_outgoing:
             return self.pack(cls(*args))
-        data = self._frame(spec, [args[k] for k in spec[4]])
-        self.mav.seq = (self.mav.seq + 1) % 256
+        data = frame_unsigned(spec, [args[k] for k in spec[4]], mav.seq, mav.srcSystem, mav.srcComponent)
+        mav.seq = (mav.seq + 1) % 256
         return data
-
-    def _frame(self, spec: tuple, wire_values) -> bytes:
-        """pymavlink's unsigned MAVLink 2 framing: trailing zeros cut to one byte, crc_extra."""
-        mav = self.mav
-        payload = spec[0](*wire_values)
-        body = payload.rstrip(b"\x00") or payload[:1]
-        head = bytes((len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent)) + spec[3]
-        c = mcrf4xx(spec[2], mcrf4xx(head + body))
-        return b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
 
     # ---- identity and status -------------------------------------------------------------
 

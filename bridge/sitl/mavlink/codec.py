@@ -46,13 +46,13 @@ from bridge.sitl.mavlink.framing import (  # noqa: F401 - the encoding half of t
     adsb_payloads,
     frame_adsb_block,
     frame_adsb_payloads,
-    mcrf4xx,
     new_encoder,
     pack,
     pack_adsb_frames,
     pack_fields,
     wire_dtype,
 )
+from mock_autopilot.codec import mcrf4xx  # CRC-16/MCRF4XX: the one copy, the mock's
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).
 TYPE_MASK_VELOCITY_ONLY = 3527
@@ -63,10 +63,6 @@ PLANNER_SYSID = 255  # a planner as a GCS on its autopilot link (SYSID_MYGCS def
 PLANNER_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 #: NAMED_VALUE_INT name carrying a UAV's coverage |N_i| on the radio.
 COVERAGE_NAME = b"cov"
-
-
-def _crc16(data: bytes) -> int:
-    return mavlink.x25crc(data).crc
 
 
 _FLOAT_FIELDS: dict[type, tuple[str, ...]] = {}

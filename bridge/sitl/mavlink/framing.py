@@ -3,21 +3,22 @@
 Re-exported by :mod:`bridge.sitl.mavlink.codec` (the bridge's one codec: encode with ``codec.pack``,
 ``codec.pack_fields``, ``codec.pack_adsb_frames``); here so that each module reads in one sitting.
 Every frame is byte for byte what pymavlink's MAVLink 2 ``_pack`` writes (tests/sitl/mavlink/test_codec.py,
-tests/sitl/mavlink/test_fast_codec.py): payload by the message's own struct, trailing zeros cut down to one
-byte, CRC-16/MCRF4XX with the message's crc_extra; other messages and signing encoders go through
-pymavlink itself.
+tests/sitl/mavlink/test_fast_codec.py): the framing itself (pack specs, CRC, the frame) is the
+mock's, :func:`mock_autopilot.codec.frame_unsigned`, written once for both sides; other messages
+and signing encoders go through pymavlink itself.
 """
 
 from __future__ import annotations
-
-from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.models.wire import AdsbFields
 from bridge.sitl.mavlink._adsb_kernel import frame_block
-from bridge.sitl.mavlink.signing import mcrf4xx  # (CRC-16/MCRF4XX: fastcrc's C function, as pymavlink uses it)
+
+# The one copy of MAVLink 2 framing (pack specs, CRC-16/MCRF4XX, unsigned frames) is the mock's:
+# Links -> Mock is an allowed direction and the mock imports nothing of survnet.
+from mock_autopilot.codec import fast_pack_spec, frame_unsigned
 
 ADSB_FLAGS = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
               | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
@@ -43,22 +44,9 @@ def new_encoder(sysid: int, compid: int) -> mavlink.MAVLink:
     return mavlink.MAVLink(_Sink(), srcSystem=int(sysid), srcComponent=int(compid))
 
 
-def _fast_pack_spec(cls) -> tuple:
-    """(payload packer, field getter in wire order, crc_extra byte, 3-byte msgid) of ``cls``."""
-    wire = cls.ordered_fieldnames
-    types = dict(zip(cls.fieldnames, cls.fieldtypes))
-    # scalars and char strings only: pymavlink's pack passes exactly these attributes in this order
-    # (a char field as the bytes it was given, ``_<name>_raw``)
-    assert len(wire) > 1 and all(n == 0 or types[k] == "char" for k, n in zip(wire, cls.array_lengths)), cls.msgname
-    attrs = [f"_{k}_raw" if types[k] == "char" else k for k in wire]
-    return (cls.unpacker.pack, attrgetter(*attrs), bytes([cls.crc_extra]),
-            bytes((cls.id & 0xFF, (cls.id >> 8) & 0xFF, cls.id >> 16)),
-            tuple(cls.fieldnames.index(k) for k in wire))
-
-
 #: What the bridge sends every step, packed without pymavlink's per-frame objects (same bytes:
 #: tests/sitl/mavlink/test_codec.py); any other message, and any signing encoder, goes through pymavlink.
-_FAST_PACK = {c: _fast_pack_spec(c) for c in (mavlink.MAVLink_set_position_target_local_ned_message,
+_FAST_PACK = {c: fast_pack_spec(c) for c in (mavlink.MAVLink_set_position_target_local_ned_message,
                                                 mavlink.MAVLink_heartbeat_message,
                                                 mavlink.MAVLink_local_position_ned_message,
                                                 mavlink.MAVLink_named_value_int_message,
@@ -77,7 +65,7 @@ def pack(enc: mavlink.MAVLink, msg) -> bytes:
     if spec is None or enc.signing.sign_outgoing:
         frame = msg.pack(enc)
     else:
-        frame = _frame(enc, spec, spec[1](msg))
+        frame = frame_unsigned(spec, spec[1](msg), enc.seq, enc.srcSystem, enc.srcComponent)
     enc.seq = (enc.seq + 1) % 256
     return frame
 
@@ -87,18 +75,9 @@ def pack_fields(enc: mavlink.MAVLink, cls, *args) -> bytes:
     spec = _FAST_PACK.get(cls)
     if spec is None or enc.signing.sign_outgoing:
         return pack(enc, cls(*args))
-    frame = _frame(enc, spec, [args[k] for k in spec[4]])
+    frame = frame_unsigned(spec, [args[k] for k in spec[4]], enc.seq, enc.srcSystem, enc.srcComponent)
     enc.seq = (enc.seq + 1) % 256
     return frame
-
-
-def _frame(enc: mavlink.MAVLink, spec: tuple, wire_values) -> bytes:
-    """pymavlink's unsigned MAVLink 2 framing: trailing zeros cut to one byte, crc_extra."""
-    payload = spec[0](*wire_values)
-    body = payload.rstrip(b"\x00") or payload[:1]
-    head = bytes((len(body), 0, 0, enc.seq, enc.srcSystem, enc.srcComponent)) + spec[3]
-    c = mcrf4xx(spec[2], mcrf4xx(head + body))
-    return b"\xfd" + head + body + bytes((c & 0xFF, c >> 8))
 
 
 def wire_dtype(msg_class, text_as_bytes: bool = True) -> np.dtype:

@@ -41,16 +41,7 @@ from bridge.forms.key_file import (  # noqa: F401 - the key file API, re-exporte
     read_key,
     read_passphrase,
 )
-
-try:
-    from fastcrc.crc16 import mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
-    def mcrf4xx(data: bytes, init: int = 0xFFFF) -> int:
-        """CRC-16/MCRF4XX of ``data``."""
-        c = mavlink.x25crc()
-        c.crc = init
-        c.accumulate(data)
-        return c.crc
+from mock_autopilot.codec import mcrf4xx  # CRC-16/MCRF4XX: the one copy (fastcrc, pymavlink's fallback)
 
 #: 2015-01-01 00:00:00 UTC as Unix seconds: the MAVLink 2 signing epoch.
 EPOCH_2015_UNIX_S = 1420070400
