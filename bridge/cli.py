@@ -11,7 +11,6 @@ import shlex
 import signal
 import sys
 from dataclasses import replace
-from importlib import metadata
 from pathlib import Path
 
 import yaml
@@ -19,13 +18,15 @@ import yaml
 from bridge.config import ConfigError, Scenario, load_scenario, parse_value, scenario_to_dict
 from bridge.engines import make_engine
 from bridge.forms.key_file import new_key_file
+from bridge.forms.urls import parse_url
 from bridge.run import folder as outdir
 from bridge.run import owned_files as runfolder
 from bridge.run.atomic import remove_temporaries
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
 from bridge.run.geometry import autopilot_homes
+from bridge.run.interrupts import sigterm_as_interrupt
 from bridge.run.loop import RunHooks, RunRefused, run_loop
-from bridge.run.outputs import write_outputs
+from bridge.run.outputs import package_version, write_outputs
 from bridge.sweep.cli import add_arguments as add_sweep_arguments
 from bridge.sweep.cli import cmd_sweep as sweep_main
 from bridge.view.cli import add_live_args, add_view_parser, start_live, view_main
@@ -91,10 +92,6 @@ class _Progress:
             self._bar.close()
 
 
-def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
-
-
 def _load(args: argparse.Namespace) -> Scenario | None:
     """The scenario the command line names, or None after printing ``survnet: error: ...``."""
     try:
@@ -141,14 +138,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     hooks = RunHooks(on_step=live.publish if live is not None else None, announce=_announcer(args, scenario, out_dir),
                      checkpoint=checkpoint, resume=prepared.resume, out_dir=out_dir)
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     bar = None
     try:
-        engine, streams = make_engine(scenario, hooks)
-        if prepared.resume is not None:
-            print(f"resuming {out_dir} from step {prepared.resume.step} {engine.resume_how()}", flush=True)
-        bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
-        result = run_loop(scenario, engine, streams, hooks=replace(hooks, progress=bar))
+        with sigterm_as_interrupt():
+            engine, streams = make_engine(scenario, hooks)
+            if prepared.resume is not None:
+                print(f"resuming {out_dir} from step {prepared.resume.step} {engine.resume_how()}", flush=True)
+            bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
+            result = run_loop(scenario, engine, streams, hooks=replace(hooks, progress=bar))
     except RunRefused as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -157,7 +154,6 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.close()
         if live is not None:
             live.close()
-        signal.signal(signal.SIGTERM, previous)
     try:
         summary = _write_uninterrupted(out_dir, scenario, result, result.summary_block)
     except OSError as exc:
@@ -263,14 +259,6 @@ def cmd_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _version() -> str:
-
-    try:
-        return metadata.version("survnet")
-    except metadata.PackageNotFoundError:  # a checkout that was never installed
-        return "unknown"
-
-
 def cmd_plan(args: argparse.Namespace) -> int:
     """``survnet plan``: one UAV's planner alone (as on a companion computer), over its three links."""
     from bridge.sitl.external import run_plan  # noqa: PLC0415 - the sitl stack, 150 ms
@@ -283,23 +271,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    from bridge.sitl.mavlink.link import parse_url  # noqa: PLC0415 - pymavlink, 70 ms
-
     try:  # refuse a bad link URL before anything (tlog, planner) is made
         for flag in ("autopilot", "radio", "ground"):
             parse_url(getattr(args, flag))
     except ValueError as exc:
         print(f"survnet: error: --{flag}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
-        return run_plan(scenario, args.uav, args.autopilot, args.radio, args.ground, tlog_path=args.tlog,
-                        connect_timeout_s=args.connect_timeout, log=lambda m: print(m, file=sys.stderr, flush=True))
+        with sigterm_as_interrupt():
+            return run_plan(scenario, args.uav, args.autopilot, args.radio, args.ground, tlog_path=args.tlog,
+                            connect_timeout_s=args.connect_timeout, log=lambda m: print(m, file=sys.stderr, flush=True))
     except ValueError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -339,7 +323,7 @@ def cmd_keys(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``survnet`` command."""
     parser = argparse.ArgumentParser(prog="survnet", description=__doc__.splitlines()[0].replace("``", ""))
-    parser.add_argument("--version", action="version", version=f"survnet {_version()}")
+    parser.add_argument("--version", action="version", version=f"survnet {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     cf = sub.add_parser("config", help="print the resolved scenario as YAML (nothing run)")

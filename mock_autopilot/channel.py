@@ -68,10 +68,6 @@ class Channel:
             if msg_id not in keep:
                 self.next_due_us[msg_id] = int(now_us)
 
-    def next_event_us(self) -> int | None:
-        """Earliest due time of any stream, or None."""
-        return min(self.next_due_us.values()) if self.next_due_us else None
-
     def due(self, now_us: int) -> list[int]:
         """Message ids due at ``now_us``; their next due times move on by one interval."""
         out = []

@@ -223,6 +223,7 @@ class DecoderTarget(Target):
                m.MAVLINK_MSG_ID_SYS_STATUS, m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, m.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
     def __init__(self, signed: bool = False, seed: int = 0) -> None:
+        from bridge.forms.key_file import passphrase_to_key
         from bridge.sitl.mavlink import codec, signing
 
         self.name = "decoder-signed" if signed else "decoder"
@@ -230,12 +231,12 @@ class DecoderTarget(Target):
         self._rng = np.random.default_rng(seed)
         self._signer = None
         if signed:
-            key = signing.passphrase_to_key("fuzz-campaign-key-0123456789")
+            key = passphrase_to_key("fuzz-campaign-key-0123456789")
             self.dec.signing = signing.LinkSigning(key, 0, require=True)
             self._signer = signing.LinkSigning(key, 5)
             # the right key (on two streams) and a wrong one sign the campaign's valid frames
             self.signers = (signing.LinkSigning(key, 6), signing.LinkSigning(key, 7),
-                            signing.LinkSigning(signing.passphrase_to_key("a-wrong-key-for-the-fuzzer"), 6))
+                            signing.LinkSigning(passphrase_to_key("a-wrong-key-for-the-fuzzer"), 6))
         self.messages = 0
 
     def feed(self, data: bytes) -> None:

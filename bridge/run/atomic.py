@@ -21,6 +21,8 @@ import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
+from bridge.run.errors import one_line
+
 TMP_MARK = ".tmp-"
 MAX_JSON_BYTES = 256 << 20  # a summary.json / run.json larger than this is not one survnet wrote
 
@@ -74,12 +76,7 @@ def read_json(path: Path) -> object:
     try:
         return json.loads(raw.decode("utf-8"), parse_constant=refuse)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise RunFileError(f"{path}: corrupt: not the JSON survnet writes ({_one_line(exc)})") from None
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0][:200]}" if text else type(exc).__name__
+        raise RunFileError(f"{path}: corrupt: not the JSON survnet writes ({one_line(exc, 200)})") from None
 
 
 def _umask() -> int:

@@ -73,19 +73,3 @@ def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[
         ax.legend(loc="upper right", fontsize=8)
         names.append(_save(fig, out_dir / "field_snapshot.png"))
     return names
-
-
-def write_sweep_figure(path: Path, table: list[dict], stat_keys: tuple[str, ...]) -> str:
-    """One bar chart per statistic: each sweep cell's mean over seeds, with ±1 sd error bars."""
-    labels = [" | ".join(str(v) for k, v in cell.items() if k not in stat_keys and k != "n_seeds") for cell in table]
-    shown = [k for k in stat_keys if any(cell.get(k) is not None for cell in table)]
-    fig, axes = plt.subplots(len(shown), 1, figsize=(max(6.0, 0.9 * len(table) + 3), 2.2 * len(shown)), squeeze=False)
-    x = np.arange(len(table))
-    for ax, key in zip(axes[:, 0], shown):
-        mean = [cell[key][0] for cell in table]
-        sd = [cell[key][1] for cell in table]
-        ax.bar(x, mean, yerr=sd, capsize=3, color="tab:blue", alpha=0.8)
-        ax.set_ylabel(key.replace("_", " "), fontsize=8)
-        ax.set_xticks(x, [] if ax is not axes[-1, 0] else labels, rotation=30, ha="right", fontsize=7)
-    axes[0, 0].set_title(f"sweep: mean ± sd over seeds ({table[0]['n_seeds']} per cell)")
-    return _save(fig, path)

@@ -31,6 +31,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from bridge.run.checkpoint import Checkpoint, Checkpointer
+from bridge.run.errors import one_line
 from bridge.run.metrics import StepInputs, step_row
 from bridge.run.result import RunRecorder, RunResult
 from bridge.run.streams import RunStreams
@@ -195,7 +196,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     except Exception as exc:  # noqa: BLE001 - any failure: make the vehicles safe, keep what was computed
         partial = True
         if not _from_interrupt(exc):
-            error = one_line(exc)
+            error = failure_line(exc)
             failure = f"at {f'step {rec.done + 1}' if started else 'start-up'}: {error}"
         _safely(engine.abort)
     finally:
@@ -251,13 +252,11 @@ def _check_replay(rec: RunRecorder, ground, resume: Checkpoint, checkpoint: Chec
                                      "the outputs are the replay's")
 
 
-def one_line(exc: BaseException) -> str:
-    """``Type: message`` on one line (typed bridge errors already name what they waited for)."""
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    name = type(exc).__name__
-    if isinstance(exc, NothingToFly) and text:
-        return text
-    return f"{name}: {text}" if text else name
+def failure_line(exc: BaseException) -> str:
+    """:func:`~bridge.run.errors.one_line` of a run's failure; a :class:`NothingToFly` is its message alone."""
+    if isinstance(exc, NothingToFly) and str(exc).strip():
+        return str(exc).strip().splitlines()[0]
+    return one_line(exc)
 
 
 def _from_interrupt(exc: BaseException) -> bool:

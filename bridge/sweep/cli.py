@@ -7,11 +7,11 @@ interrupted (the complete runs are in the tables; the same command finishes the 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
 from bridge.config import ConfigError
+from bridge.run.interrupts import sigterm_as_interrupt
 from bridge.sweep import plan as sweep
 from bridge.sweep.dask_cluster import DaskCluster
 from bridge.sweep.pool import LocalPool, run_sweep
@@ -36,10 +36,6 @@ def add_arguments(sw: argparse.ArgumentParser) -> None:
     sw.add_argument("--resume", action="store_true",
                     help="continue the sweep in --out; refuse if none of its runs is there yet (arguments changed?)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _sigterm_as_interrupt(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
 
 
 def _executor(args: argparse.Namespace):
@@ -70,16 +66,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:  # while connecting to a scheduler: nothing was written yet
         print("interrupted: nothing was run", file=sys.stderr)
         return EXIT_INTERRUPTED
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
-        if not args.quiet:
-            print(f"sweep: {len(jobs)} runs on {executor.describe()} -> {out}", file=sys.stderr, flush=True)
-        result = run_sweep(jobs, out, executor, args.quiet, args.resume)
+        with sigterm_as_interrupt():
+            if not args.quiet:
+                print(f"sweep: {len(jobs)} runs on {executor.describe()} -> {out}", file=sys.stderr, flush=True)
+            result = run_sweep(jobs, out, executor, args.quiet, args.resume)
     except sweep.SweepError as exc:
         print(f"survnet: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     finally:
-        signal.signal(signal.SIGTERM, previous)
         getattr(executor, "close", lambda: None)()
     return _report(result, jobs, out, args.quiet)
 

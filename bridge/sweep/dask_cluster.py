@@ -12,9 +12,11 @@ import os
 import secrets
 from pathlib import Path
 
-from bridge.sweep import plan as _sweep
-from bridge.sweep.job import _one_line, execute_job, publish_files
-from bridge.sweep.plan import SweepError, SweepJob, survnet_version
+from bridge.run import outputs as _outputs
+from bridge.run.errors import one_line
+from bridge.run.outputs import package_version
+from bridge.sweep.job import execute_job, publish_files
+from bridge.sweep.plan import SweepError, SweepJob
 
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler
 WORKER_WAIT_S = 30.0  # for a first worker to join it
@@ -42,7 +44,7 @@ class DaskCluster:
         try:
             self.client = dd.Client(address, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
         except Exception as exc:  # OSError, TimeoutError, ValueError (bad address): all one message
-            raise SweepError(f"--scheduler {address}: cannot reach a Dask scheduler ({_one_line(exc)})") from None
+            raise SweepError(f"--scheduler {address}: cannot reach a Dask scheduler ({one_line(exc)})") from None
         try:
             self._check_workers()
         except BaseException:
@@ -55,11 +57,11 @@ class DaskCluster:
         except Exception:
             raise SweepError(f"--scheduler {self.address}: no worker joined in {WORKER_WAIT_S:g} s; "
                              f"start one with `dask worker {self.address} --nthreads 1`") from None
-        mine = survnet_version()
+        mine = package_version()
         try:
-            versions = self.client.run(_sweep.survnet_version)  # the workers' own, whatever this client says
+            versions = self.client.run(_outputs.package_version)  # the workers' own, whatever this client says
         except Exception as exc:  # the worker cannot even unpickle a survnet function
-            raise SweepError(f"--scheduler {self.address}: a worker cannot run survnet ({_one_line(exc)}); "
+            raise SweepError(f"--scheduler {self.address}: a worker cannot run survnet ({one_line(exc)}); "
                              "pip install survnet[dask] on every worker") from None
         other = {w: v for w, v in versions.items() if v != mine}
         if other:
@@ -114,7 +116,7 @@ class DaskCluster:
         try:
             outcome = fut.result()
         except Exception as exc:  # KilledWorker after too many lost workers, a cancelled task
-            return {"name": job.name, "status": "failed", "error": _one_line(exc), "traceback": None, "wall_time_s": 0.0}
+            return {"name": job.name, "status": "failed", "error": one_line(exc), "traceback": None, "wall_time_s": 0.0}
         if self.collect and outcome["status"] == "done":
             publish_files(out_root, job, outcome.pop("files"))
         return outcome

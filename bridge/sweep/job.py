@@ -20,6 +20,7 @@ from pathlib import Path
 
 from bridge.engines import run_scenario
 from bridge.run.atomic import RunFileError, read_json
+from bridge.run.errors import one_line
 from bridge.run.loop import RunFailed, RunHooks
 from bridge.run.outputs import read_summary, write_outputs
 from bridge.run.owned_files import OWNER, RUN_JSON, check_replaceable, mark
@@ -110,11 +111,6 @@ def publish(tmp: Path, final: Path, job) -> None:
     os.rename(tmp, final)
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
 def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     """Run ``job`` (a :class:`bridge.sweep.plan.SweepJob`) on this machine and report its outcome.
 
@@ -152,7 +148,7 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     except RunFailed as exc:  # already one line: the exception that ended the run
         outcome.update(status="failed", error=str(exc))
     except Exception as exc:  # a failing run is reported, and the other runs go on
-        outcome.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc())
+        outcome.update(status="failed", error=one_line(exc), traceback=traceback.format_exc())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)  # no-op once published
     outcome["wall_time_s"] = time.perf_counter() - started

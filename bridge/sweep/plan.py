@@ -52,11 +52,6 @@ class SweepJob:
         return self.scenario.seed
 
 
-def survnet_version() -> str:
-    """The installed survnet version: part of every run's identity."""
-    return package_version()
-
-
 def run_identity(scenario: Scenario, version: str) -> dict:
     """What fixes a run's results: the resolved scenario (its seed included), steps and version."""
     return {"scenario": scenario_to_dict(scenario), "seed": scenario.seed, "steps": scenario.steps,
@@ -110,7 +105,7 @@ def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, l
     Raises:
         ConfigError: a bad key or value (naming file and key), or external autopilots in a sweep.
     """
-    version = survnet_version()
+    version = package_version()
     keys = [k for k, _ in grid]
     jobs: dict[str, SweepJob] = {}
     for scenario_path, planner in itertools.product(scenarios, planners):

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.run import owned_files as runfolder
-from bridge.sweep.job import _one_line, execute_job, remove_stale_tmp
+from bridge.run.errors import one_line
+from bridge.sweep.job import execute_job, remove_stale_tmp
 from bridge.sweep.plan import SweepError, SweepJob, complete_summaries, rows_from_folders
 from bridge.sweep.report import write_tables
 
@@ -218,7 +219,7 @@ def run_sweep(jobs: list[SweepJob], out_root: Path, executor, quiet: bool = Fals
     except KeyboardInterrupt:
         interrupted = True
     except Exception as exc:  # e.g. the Dask scheduler went away: the tables still tell what is done
-        aborted = _one_line(exc)
+        aborted = one_line(exc)
     finally:
         progress.close()
     remove_stale_tmp(out_root)

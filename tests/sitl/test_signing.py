@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
+from bridge.forms.key_file import passphrase_to_key, read_key
 from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink import codec, signing
@@ -34,8 +35,8 @@ from mock_autopilot import CopterMode, MockFleet
 from tests.conftest import wait_for
 from tests.mock_autopilot.conftest import Gcs
 
-KEY = signing.passphrase_to_key("survnet-test-passphrase-0123456789")
-WRONG = signing.passphrase_to_key("not-the-key-passphrase-9876543210")
+KEY = passphrase_to_key("survnet-test-passphrase-0123456789")
+WRONG = passphrase_to_key("not-the-key-passphrase-9876543210")
 
 
 # ---- key files ------------------------------------------------------------------------------
@@ -46,7 +47,7 @@ def test_keys_new_writes_0600_and_never_overwrites(tmp_path, capsys):
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
     text = path.read_text()
     assert len(text.strip()) == 64 and text.endswith("\n")
-    assert signing.read_key(str(path)) == hashlib.sha256(text.strip().encode()).digest()
+    assert read_key(str(path)) == hashlib.sha256(text.strip().encode()).digest()
     assert main(["keys", "new", str(path)]) == 2
     assert "refusing to overwrite" in capsys.readouterr().err
     assert path.read_text() == text
@@ -60,7 +61,7 @@ def test_the_key_is_what_mavproxy_makes_of_the_passphrase():
     from MAVProxy.modules.mavproxy_signing import SigningModule
 
     phrase = "0f" * 32
-    assert signing.passphrase_to_key(phrase) == SigningModule.passphrase_to_key(None, phrase)
+    assert passphrase_to_key(phrase) == SigningModule.passphrase_to_key(None, phrase)
 
 
 @pytest.mark.parametrize("content, why", [(None, "No such file"), (b"", "passphrase of"),
@@ -352,7 +353,7 @@ def test_mavproxy_with_the_key_file_flies_the_mock_over_a_signed_serial1(tmp_pat
     v = fleet.vehicles[0]
     # the bridge's way in: SETUP_SIGNING on SERIAL0 (accepts unsigned), disarmed
     with socket.create_connection(("127.0.0.1", fleet.endpoints()[0]["serial0_port"])) as s0:
-        s0.sendall(_frame(m.MAVLink_setup_signing_message(1, 0, list(signing.read_key(str(key_file))),
+        s0.sendall(_frame(m.MAVLink_setup_signing_message(1, 0, list(read_key(str(key_file))),
                                                           signing.timestamp_now()), 255, 190))
         assert wait_for(lambda: v.signing.enabled, 5)
     port = fleet.endpoints()[0]["serial1_port"]

@@ -91,7 +91,7 @@ def test_a_worker_killed_mid_run_is_retried_elsewhere(tmp_path, reference):
 
 
 def test_workers_on_another_survnet_version_are_refused(tmp_path, capsys, monkeypatch, local_cluster):
-    monkeypatch.setattr(cluster, "survnet_version", lambda: "9.9.9")  # this client only
+    monkeypatch.setattr(cluster, "package_version", lambda: "9.9.9")  # this client only
     out = tmp_path / "sw"
     rc = cli.main(["sweep", *SWEEP, "--out", str(out), "--scheduler", local_cluster.scheduler_address])
     err = capsys.readouterr().err

@@ -50,19 +50,9 @@ import time
 from contextlib import contextmanager
 from typing import Callable
 
-from bridge.forms.urls import (  # noqa: F401
-    DEFAULT_BAUD,
-    SERIAL_BAUDS,
-    URL_FORMS,
-    LinkUrl,
-    LinkUrlError,
-    parse_url,
-    parse_urls,
-    split_urls,
-)
+from bridge.forms.urls import LinkUrl, LinkUrlError, parse_url
 from bridge.sitl.mavlink import codec
-from bridge.sitl.mavlink.ports import (  # noqa: F401 - MAX_DATAGRAM_BYTES is part of this module's interface
-    MAX_DATAGRAM_BYTES,
+from bridge.sitl.mavlink.ports import (
     _DatagramPort,
     _Gone,
     _serial_port,

@@ -33,14 +33,7 @@ from typing import Iterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.forms.key_file import (  # noqa: F401 - the key file API, re-exported here
-    KeyFileError,
-    key_file_problem,
-    new_key_file,
-    passphrase_to_key,
-    read_key,
-    read_passphrase,
-)
+from bridge.forms.key_file import read_key
 from mock_autopilot.codec import mcrf4xx  # CRC-16/MCRF4XX: the one copy (fastcrc, pymavlink's fallback)
 
 #: 2015-01-01 00:00:00 UTC as Unix seconds: the MAVLink 2 signing epoch.

@@ -26,7 +26,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.forms.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
 from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
-from bridge.sitl.mavlink.link import MAX_DATAGRAM_BYTES, LinkClosed, LinkError, connect, free_port
+from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect, free_port
+from bridge.sitl.mavlink.ports import MAX_DATAGRAM_BYTES
 from bridge.sitl.mavlink.servers import UdpServer, service_planner_links
 from bridge.sitl.mavlink.tlog import TlogWriter, read_tlog
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, drive
