@@ -52,9 +52,13 @@ class Prepared:
     resume: Checkpoint | None = None
 
 
-def run_identity(scenario_dict: dict, version: str) -> dict:
+def resume_identity(scenario_dict: dict, version: str) -> dict:
     """What names a run for ``--resume``: the resolved scenario minus the neutral keys, and the
-    survnet version (a checkpoint pickles code's objects), normalised as JSON sees it."""
+    survnet version (a checkpoint pickles code's objects), normalised as JSON sees it.
+
+    Not a sweep's run id (:func:`bridge.sweep.plan.run_identity`, what fixes a run's results and
+    names its folder): that one keeps every key, so changing it would rename existing sweeps' runs.
+    """
     sc = json.loads(json.dumps(strict_json(scenario_dict)))
     for key in NEUTRAL_OUTPUT_KEYS:
         sc.get("output", {}).pop(key, None)
@@ -62,8 +66,8 @@ def run_identity(scenario_dict: dict, version: str) -> dict:
 
 
 def identity_of(scenario: Scenario) -> dict:
-    """:func:`run_identity` of a scenario run by this survnet."""
-    return run_identity(scenario_to_dict(scenario), package_version())
+    """:func:`resume_identity` of a scenario run by this survnet."""
+    return resume_identity(scenario_to_dict(scenario), package_version())
 
 
 def cannot_resume(scenario: Scenario) -> str | None:
@@ -118,7 +122,7 @@ def _prepare_resume(out_dir: Path, scenario: Scenario) -> Prepared:
     wanted = identity_of(scenario)
     summary = _complete_summary(out_dir)
     if summary is not None:
-        diff = identity_difference(run_identity(summary.get("scenario", {}), summary.get("survnet_version")), wanted)
+        diff = identity_difference(resume_identity(summary.get("scenario", {}), summary.get("survnet_version")), wanted)
         if diff:
             raise OutDirError(f"--resume: {out_dir} holds another run, complete: {diff}")
         try:  # "complete" only if its files are still the ones the run wrote

@@ -53,7 +53,11 @@ class SweepJob:
 
 
 def run_identity(scenario: Scenario, version: str) -> dict:
-    """What fixes a run's results: the resolved scenario (its seed included), steps and version."""
+    """What fixes a run's results: the resolved scenario (its seed included), steps and version.
+
+    Hashed into the sweep's run ids (:func:`run_hash`), so it stays as it is; ``--resume`` of one
+    run compares another identity (:func:`bridge.run.folder.resume_identity`: neutral keys dropped).
+    """
     return {"scenario": scenario_to_dict(scenario), "seed": scenario.seed, "steps": scenario.steps,
             "survnet_version": version}
 
