@@ -44,7 +44,7 @@ from bridge.sitl.lost import LostUavs
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkError, Readiness, connect
 from bridge.sitl.mavlink.tlog import TlogWriter
-from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
+from bridge.sitl.node import NodeConfig, PlannerNode, join_world, nodes_events
 from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
 from bridge.sitl.radio_hub import RadioHub
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
@@ -242,13 +242,8 @@ class SitlRun:
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
         core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
-        ground = connect(self.ground.url, i + 1, codec.PLANNER_COMPID, self.now)
-        radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
-        signing.sign_planner_links(self.signing_key, None, ground, radio)
-        node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
-                           NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
-        node.hello()
-        return node
+        return join_world(core, self._connect_autopilot(i), self.ground.url, self.radio.url, self.now, self.origin,
+                          self.signing_key, NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
 
     def _clock_ms(self) -> int:
         return int(round(self.now() * 1000.0))

@@ -51,7 +51,7 @@ from bridge.run.streams import spawn_streams
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect
 from bridge.sitl.mavlink.tlog import TlogWriter
-from bridge.sitl.node import NodeConfig, PlannerNode
+from bridge.sitl.node import NodeConfig, join_world
 from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, advance_task
 
 _ANSWERS = (codec.SYNC_DONE,)
@@ -330,12 +330,12 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
     try:
         link = connect(autopilot_url, codec.PLANNER_SYSID, codec.PLANNER_COMPID, clock, connect_timeout_s, tlog)
         client = VehicleClient(link, clock, ccfg)
-        ground = connect(ground_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
-        radio = connect(radio_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
-        signing.sign_planner_links(signing.scenario_key(sc), link, ground, radio)
-        node = PlannerNode(core, client, ground, radio, origin,
-                           NodeConfig(s.setpoint_rate_hz, lockstep=True, marker_timeout_s=s.external_step_timeout_s))
-        node.hello()
+        key = signing.scenario_key(sc)
+        signing.sign_planner_links(key, link, None, None)
+        node = join_world(core, client, ground_url, radio_url, clock, origin, key,
+                          NodeConfig(s.setpoint_rate_hz, lockstep=True, marker_timeout_s=s.external_step_timeout_s),
+                          connect_timeout_s)
+        ground = node.ground
         ground.send(codec.sync_message(codec.SYNC_CFG, config_digest(sc, uav), 0))
         client.send_heartbeat()
         log(f"planner {uav}: connected (autopilot {autopilot_url}, ground {ground_url}, radio {radio_url})")

@@ -27,8 +27,8 @@ from typing import Callable
 import numpy as np
 
 from bridge.run.core import PlannerCore, command_wire
-from bridge.sitl.mavlink import codec
-from bridge.sitl.mavlink.link import LinkClosed, MavLink, Readiness
+from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink.link import LinkClosed, MavLink, Readiness, connect
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
 from planner.types import Decision, LocalView, UavBroadcast
@@ -219,6 +219,18 @@ class PlannerNode:
                 link.close()
             except (OSError, LinkClosed):
                 pass
+
+
+def join_world(core: PlannerCore, client: VehicleClient, ground_url: str, radio_url: str, clock: Callable[[], float],
+               origin, key: bytes | None, config: NodeConfig, timeout_s: float = 10.0) -> PlannerNode:
+    """UAV ``core.uav_id``'s node beside its autopilot client: ground and radio links connected (as sysid
+    ``uav + 1``) and signed with ``key``, its hello sent. The one way the sitl engine and ``survnet plan`` do it."""
+    ground = connect(ground_url, core.uav_id + 1, codec.PLANNER_COMPID, clock, timeout_s)
+    radio = connect(radio_url, core.uav_id + 1, codec.PLANNER_COMPID, clock, timeout_s)
+    signing.sign_planner_links(key, None, ground, radio)
+    node = PlannerNode(core, client, ground, radio, origin, config)
+    node.hello()
+    return node
 
 
 def nodes_events(readiness: Readiness, nodes: list, ids: list[int], clients_only: bool = False) -> dict:
