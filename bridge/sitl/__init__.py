@@ -1,7 +1,7 @@
 """The SITL engine: every command and every telemetry message crosses a real MAVLink link.
 
-Modules, one job each (the units, link models and URL forms they build on are pure, in
-:mod:`bridge.models`; the step loop is :mod:`bridge.run.loop`):
+Modules, one job each (the units and link models they build on are pure, in :mod:`bridge.models`;
+the URL and key-file forms in :mod:`bridge.forms`; the step loop is :mod:`bridge.run.loop`):
 
 - :mod:`bridge.sitl.mavlink.codec`: the transport-free MAVLink 2 encoder/decoder
   (``pymavlink.dialects.v20.ardupilotmega``; layouts from pymavlink's own metadata);
