@@ -26,9 +26,8 @@ except ImportError:  # pragma: no cover - fastcrc is a pymavlink dependency here
         c.accumulate(data)
         return c.crc
 
-# ArduPilot's Location maths live in geodesy.py, shared with the bridge; LATLON_TO_M and GeoOrigin
-# are used through this module by the rest of the mock and its tests.
-from mock_autopilot.geodesy import LATLON_TO_M, GeoOrigin, distance_ne_m, offset_e7  # noqa: F401
+# ArduPilot's Location maths live in geodesy.py, shared with the bridge (imported from there, not from here).
+from mock_autopilot.geodesy import GeoOrigin, distance_ne_m, offset_e7
 
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF

@@ -28,8 +28,8 @@ import time
 import numpy as np
 
 from mock_autopilot import boot as boot_profiles
-from mock_autopilot import codec
 from mock_autopilot import dynamics as dyn
+from mock_autopilot import geodesy
 from mock_autopilot.firmware import FirmwareError, Instance, resolve
 from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
 from mock_autopilot.px4.link import Px4Ports
@@ -104,7 +104,7 @@ class MockFleet:
         self.lockstep = bool(lockstep)
         self.speedup = float(speedup)
         self.host = host
-        self.origin = codec.GeoOrigin(*home)
+        self.origin = geodesy.GeoOrigin(*home)
         try:
             self.out_specs = [UdpOutSpec.parse(o) for o in outs]
         except ValueError as exc:

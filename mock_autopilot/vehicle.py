@@ -29,7 +29,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mock_autopilot import boot as boot_profiles
-from mock_autopilot import codec
+from mock_autopilot import codec, geodesy
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.arming import Arming
 from mock_autopilot.auto import ModeAuto
@@ -55,7 +55,7 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
               FlightModes):
     """The autopilot logic of instance ``index`` (dynamics row ``index`` of the fleet)."""
 
-    def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
+    def __init__(self, index: int, params: ParamStore, origin: geodesy.GeoOrigin,
                  channels: list[Channel], state_ref: Callable[[], dyn.DynamicsState],
                  target: dyn.Target, epoch_unix_us: int,
                  boot: boot_profiles.BootProfile = boot_profiles.FAST,

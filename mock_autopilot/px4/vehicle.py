@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mock_autopilot import codec
+from mock_autopilot import codec, geodesy
 from mock_autopilot import dynamics as dyn
 from mock_autopilot.channel import Channel
 from mock_autopilot.params import ParamStore
@@ -41,7 +41,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
 
     firmware = "px4"
 
-    def __init__(self, index: int, params: ParamStore, origin: codec.GeoOrigin,
+    def __init__(self, index: int, params: ParamStore, origin: geodesy.GeoOrigin,
                  channels: list[Channel], state_ref: Callable[[], dyn.DynamicsState],
                  target: dyn.Target, epoch_unix_us: int, boot: Px4BootProfile) -> None:
         self.index = index
@@ -58,7 +58,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator):
         #: EKF2's local origin: where it booted (LOCAL_POSITION_NED, setpoints, GPS_GLOBAL_ORIGIN)
         self.ekf_origin_ned_m = state_ref().position_ned_m[index].copy()
         lat, lon = codec.ned_to_latlon_e7(origin, float(self.ekf_origin_ned_m[0]), float(self.ekf_origin_ned_m[1]))
-        self.ekf_origin = codec.GeoOrigin(lat * 1e-7, lon * 1e-7, origin.alt_m - float(self.ekf_origin_ned_m[2]))
+        self.ekf_origin = geodesy.GeoOrigin(lat * 1e-7, lon * 1e-7, origin.alt_m - float(self.ekf_origin_ned_m[2]))
         self.origin_us = 0
         self.origin_sent: set = set()          # packers (links) GPS_GLOBAL_ORIGIN went out on
         self.health = Px4Health()

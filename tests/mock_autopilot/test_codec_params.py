@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from mock_autopilot import codec
+from mock_autopilot import codec, geodesy
 from mock_autopilot.params import SPECS, ParamError, ParamStore, load_file
 
-ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+ORIGIN = geodesy.GeoOrigin(-35.363261, 149.165230, 584.0)
 
 
 @pytest.mark.parametrize("n,e", [(0.0, 0.0), (100.0, -250.0), (-1234.5, 987.6)])
@@ -28,7 +28,7 @@ def test_global_position_int_units():
     assert msg.get_srcSystem() == 3
     assert msg.relative_alt == 20000 and msg.alt == 604000
     assert (msg.vx, msg.vy, msg.vz) == (150, -200, 25) and msg.hdg == 9000
-    assert msg.lat == pytest.approx(-353632610 + 10 / codec.LATLON_TO_M, abs=1)
+    assert msg.lat == pytest.approx(-353632610 + 10 / geodesy.LATLON_TO_M, abs=1)
 
 
 def test_parse_drops_junk_and_bad_crc():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
 
-from mock_autopilot import codec
+from mock_autopilot import codec, geodesy
 from tests.mock_autopilot.conftest import Gcs, airborne
 
 pytestmark = pytest.mark.e2e
@@ -130,7 +130,7 @@ def test_client_that_never_reads_does_not_block_others(fleet):
 
 def test_codec_packs_non_finite_as_zero():
     p = codec.Packer(1)
-    frame = p.global_position_int(0, codec.GeoOrigin(0, 0, 0), np.array([math.nan, 1e30, -1e30]),
+    frame = p.global_position_int(0, geodesy.GeoOrigin(0, 0, 0), np.array([math.nan, 1e30, -1e30]),
                                   np.array([math.inf, 0, 0]), 0.0, math.nan)
     parser = codec.new_parser()
     (msg,) = codec.parse(parser, frame)
