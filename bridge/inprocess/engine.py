@@ -17,8 +17,9 @@ Observation models (what each planner hears, from its own telemetry):
   as LOCAL_POSITION_NED. With noise, latency and loss off, a sitl run with the same seed gives the
   same trajectories (tests/sitl/test_equivalence.py).
 
-- :class:`CentralObservation`: ``planner.kind: oracle`` only, the labelled upper bound: one central
-  planner that reads the ground truth (kinematic UAVs, in process; the config refuses it elsewhere).
+- :class:`~bridge.inprocess.oracle.CentralObservation`: ``planner.kind: oracle`` only, the labelled
+  upper bound: one central planner that reads the ground truth (kinematic UAVs, in process; the
+  config refuses it elsewhere), in its own module so the one reader of the truth stands apart.
 
 ``uav.mobility`` picks the vehicles; the observation follows it (kinematic -> truth, multicopter ->
 links). Every step is two-phase: all UAVs observe and decide from one snapshot, then all move, so
@@ -27,20 +28,19 @@ results do not depend on UAV order.
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
-from bridge.inprocess.radio import PayloadRadio, central_commands, make_central
+from bridge.inprocess.oracle import CentralObservation
+from bridge.inprocess.radio import PayloadRadio
+from bridge.models.picture import WirePayloads
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.models.wire import f32, field_to_ned, ground_wire
 from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, commands_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import run_loop
+from bridge.run.loop import NO_HOOKS, RunHooks, run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl.picture_codec import WirePayloads
 from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
@@ -153,23 +153,6 @@ class TruthObservation:
         received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m))
         return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
                 for i, p in enumerate(self.planners)]
-
-
-class CentralObservation:
-    """The oracle's reading (``planner.kind: oracle``): the whole ground truth, one central planner.
-
-    Not decentralized, by design: the ceiling the UAVs' own planners are measured against
-    (planner/oracle.py). Only this composition hands a planner the truth.
-    """
-
-    def __init__(self, scenario, streams: RunStreams) -> None:
-        self.sc = scenario
-        self.central = make_central(scenario, streams)
-        self.planners = [self.central]
-
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:  # noqa: ARG002
-        """Every UAV's velocity from the oracle's plan on the true positions."""
-        return central_commands(self.central, self.sc, t, ground, own_xy)
 
 
 class LinkObservation:
@@ -290,11 +273,21 @@ class InProcessEngine:
         """``{"mobility": "multicopter"}`` for the multicopter composition."""
         return {"mobility": "multicopter"} if self.multicopter else {}
 
+    def resume_how(self) -> str:
+        """``--resume`` restores the pickled engine and goes on from the checkpoint's step."""
+        return "by snapshot"
 
-def run_inprocess(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,
-                  on_step=None, checkpoint=None, resume=None) -> RunResult:
+    def summary_block(self, extra: dict) -> dict | None:
+        """``extra`` at the top of ``summary.json`` (``mobility``, a failure's lines), or nothing."""
+        return extra or None
+
+    def console_lines(self, extra: dict) -> list[str]:  # noqa: ARG002 - the Engine signature
+        """Nothing goes wrong in process without stopping the run: no lines."""
+        return []
+
+
+def run_inprocess(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None) -> RunResult:
     """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`
-    (``checkpoint``/``resume``: :mod:`bridge.run.checkpoint`)."""
+    (``hooks.checkpoint``/``hooks.resume``: :mod:`bridge.run.checkpoint`; announce and out_dir unused)."""
     streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
-    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, progress, on_step,
-                    checkpoint=checkpoint, resume=resume)
+    return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, hooks)

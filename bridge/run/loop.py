@@ -6,7 +6,8 @@ autopilots over MAVLink (sitl); the loop does what every run does, in one place:
 1. ``engine.step(t, ground)``: the planners decide from what their UAVs can know at step ``t`` and
    the vehicles fly ``dt`` (returns each UAV's active speed gene, 0 where none);
 2. the ground swarm steps (two-phase boids, its own stream);
-3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``;
+3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``
+   (each metric as :mod:`bridge.run.metrics` declares it);
 4. record (every step's metrics, every ``record_stride``-th positions), ``on_step``, progress.
 
 Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the same safe way:
@@ -23,15 +24,19 @@ restore and go on; ``"replay"``: re-run from step 0, check the replayed rows, go
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
 
 from bridge.run.checkpoint import Checkpoint, Checkpointer
+from bridge.run.errors import one_line
+from bridge.run.metrics import StepInputs, step_row
 from bridge.run.result import RunRecorder, RunResult
 from bridge.run.streams import RunStreams
 from groundsim import boids
-from groundsim.metrics import StepMetrics, step_metrics
+from groundsim.metrics import step_metrics
 
 
 class RunRefused(RuntimeError):
@@ -49,11 +54,14 @@ class RunFailed(RuntimeError):
 
 
 class Engine(Protocol):
-    """What the step loop needs of an engine (see the module doc for the order of calls).
-
-    Checkpoints also read ``resume_mode`` (``"snapshot"``, ``"replay"`` or None; absent = None) and,
-    for ``"snapshot"``, call ``snapshot()`` (a picklable state) and ``restore(state)``.
+    """Everything the step loop, the checkpoints and the CLI call on an engine, resuming included
+    (see the module doc for the order of calls). Nothing else is asked of an engine, and nothing
+    is probed: an engine that cannot resume says so with ``resume_mode = None``.
     """
+
+    #: how a checkpointed run of this engine resumes: ``"snapshot"`` (:meth:`snapshot` /
+    #: :meth:`restore`), ``"replay"`` (re-run from step 0 and check) or None (it cannot)
+    resume_mode: str | None
 
     def start(self) -> None:
         """Bring the vehicles to the start of the mission (sitl: connect, arm, take off)."""
@@ -77,24 +85,65 @@ class Engine(Protocol):
         """Release everything (sockets, processes); idempotent."""
 
     def extra(self, steps_done: int) -> dict:
-        """Engine-specific results for ``summary.json`` (events, alive counts, ...)."""
+        """Engine-specific results (events, alive counts, ...): :attr:`RunResult.extra`."""
+
+    def snapshot(self) -> object:
+        """``resume_mode == "snapshot"`` only: the engine's whole state, picklable (a checkpoint)."""
+
+    def restore(self, state: object) -> None:
+        """``resume_mode == "snapshot"`` only: take over a :meth:`snapshot`'s state."""
+
+    def planners(self) -> list:
+        """The planner objects whose state a snapshot pickles (to name one that cannot be)."""
+
+    def resume_how(self) -> str:
+        """How ``--resume`` continues this run, for the console (``"by snapshot"``)."""
+
+    def summary_block(self, extra: dict) -> dict | None:
+        """What of ``extra`` (the result's) goes into ``summary.json``, under which key; None: nothing."""
+
+    def console_lines(self, extra: dict) -> list[str]:
+        """Lines the CLI prints under a run's result line (faults that did not stop the run)."""
 
 
-OnStep = Callable[[int, np.ndarray, np.ndarray, StepMetrics], None]
+OnStep = Callable[[int, np.ndarray, np.ndarray, dict], None]
+
+
+@dataclass(frozen=True)
+class RunHooks:
+    """What a caller plugs into a run, one value for every engine and the loop (all optional).
+
+    Args:
+        progress: called with the number of steps just completed (a progress bar).
+        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step (``metrics``:
+            the step's row, ``{name: value}`` of :data:`bridge.run.metrics.METRICS`), ``step``
+            counted from 1 as the rows of metrics.csv (the live view); it must not block.
+        announce: sitl with external planners: gets ``{uav: {"autopilot", "ground", "radio": url}}``,
+            the URLs each outside planner must be given, before the world waits for them.
+        checkpoint: writes the loop's state to the run folder (None: no checkpoints).
+        resume: a loaded checkpoint of this run to continue from (``survnet run --resume``).
+        out_dir: the run folder (sitl: tlogs, launched SITLs' folders); None: nothing written there.
+    """
+
+    progress: Callable[[int], None] | None = None
+    on_step: OnStep | None = None
+    announce: Callable[[dict], None] | None = None
+    checkpoint: Checkpointer | None = None
+    resume: Checkpoint | None = None
+    out_dir: Path | None = None
+
+
+NO_HOOKS = RunHooks()
 
 
 def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = None,
-             progress: Callable[[int], None] | None = None, on_step: OnStep | None = None,
-             checkpoint: Checkpointer | None = None, resume: Checkpoint | None = None) -> RunResult:
+             hooks: RunHooks = NO_HOOKS) -> RunResult:
     """Run ``engine`` for ``steps`` steps of ``scenario`` (default: its own) through the one loop.
 
     Args:
         streams: the run's streams (the engine was built from the same ones).
-        progress: called with the number of steps just completed (a progress bar).
-        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step, ``step``
-            counted from 1 as the rows of metrics.csv (the live view); it must not block.
-        checkpoint: writes the loop's state to the run folder (None: no checkpoints).
-        resume: a checkpoint of this run to continue from (see the module doc).
+        hooks: progress, on_step, checkpoint and resume are the loop's (see :class:`RunHooks`;
+            resume: see the module doc); announce and out_dir were the engine's to use.
 
     Returns:
         The :class:`RunResult`; partial after an interrupt or a failure (``extra["failure"]``).
@@ -103,6 +152,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
         RunRefused: the engine could not start as asked, or cannot resume.
     """
     sc = scenario
+    progress, on_step, checkpoint, resume = hooks.progress, hooks.on_step, hooks.checkpoint, hooks.resume
     steps = sc.steps if steps is None else steps
     gp = sc.ground
     ground = boids.initial_state(gp, streams.ground_init)
@@ -123,14 +173,16 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
             rec.speed_gene[t] = engine.step(t, ground)
             ground = boids.step(ground, gp, streams.ground_motion)
             uav_xy = engine.truth_xy()
-            m = step_metrics(ground.position_m, uav_xy[engine.relays()], link_range_m, radio_range_m)
-            rec.record(t, m, ground.position_m, uav_xy)
+            relays = engine.relays()
+            m = step_metrics(ground.position_m, uav_xy[relays], link_range_m, radio_range_m)
+            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays))
+            rec.record(t, row, ground.position_m, uav_xy)
             if t + 1 == replay_to:
                 _check_replay(rec, ground, resume, checkpoint)
             if checkpoint is not None and t + 1 > replay_to and checkpoint.due(t + 1, steps):
                 checkpoint.save(t + 1, rec, ground, streams, engine)
             if on_step is not None:
-                on_step(t + 1, ground.position_m, uav_xy, m)
+                on_step(t + 1, ground.position_m, uav_xy, row)
             if progress is not None:
                 progress(1)
         engine.finish()
@@ -144,7 +196,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     except Exception as exc:  # noqa: BLE001 - any failure: make the vehicles safe, keep what was computed
         partial = True
         if not _from_interrupt(exc):
-            error = one_line(exc)
+            error = failure_line(exc)
             failure = f"at {f'step {rec.done + 1}' if started else 'start-up'}: {error}"
         _safely(engine.abort)
     finally:
@@ -153,6 +205,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     if failure is not None:
         extra["failure"], extra["error"] = failure, error
     result = rec.result(partial, extra=extra)
+    result.summary_block = engine.summary_block(extra)
     if checkpoint is not None:
         result.checkpoint = checkpoint.info()
     return result
@@ -165,7 +218,7 @@ def _resume(engine: Engine, checkpoint: Checkpointer | None, resume: Checkpoint 
     Returns ``(t0, replay_to, recorder, ground, streams)``: the first step to compute, the step a
     replay must reach before checkpoints resume (0: none), and the state to go on with.
     """
-    mode = getattr(engine, "resume_mode", None)
+    mode = engine.resume_mode
     if resume is not None and mode is None:
         engine.close()
         raise RunRefused("this engine cannot resume (external autopilots or planners fly in real time)")
@@ -199,13 +252,11 @@ def _check_replay(rec: RunRecorder, ground, resume: Checkpoint, checkpoint: Chec
                                      "the outputs are the replay's")
 
 
-def one_line(exc: BaseException) -> str:
-    """``Type: message`` on one line (typed bridge errors already name what they waited for)."""
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    name = type(exc).__name__
-    if isinstance(exc, NothingToFly) and text:
-        return text
-    return f"{name}: {text}" if text else name
+def failure_line(exc: BaseException) -> str:
+    """:func:`~bridge.run.errors.one_line` of a run's failure; a :class:`NothingToFly` is its message alone."""
+    if isinstance(exc, NothingToFly) and str(exc).strip():
+        return str(exc).strip().splitlines()[0]
+    return one_line(exc)
 
 
 def _from_interrupt(exc: BaseException) -> bool:

@@ -20,7 +20,8 @@ from pathlib import Path
 
 from bridge.engines import run_scenario
 from bridge.run.atomic import RunFileError, read_json
-from bridge.run.loop import RunFailed
+from bridge.run.errors import one_line
+from bridge.run.loop import RunFailed, RunHooks
 from bridge.run.outputs import read_summary, write_outputs
 from bridge.run.owned_files import OWNER, RUN_JSON, check_replaceable, mark
 from bridge.run.owned_files import SWEEP_TMP as TMP_PREFIX
@@ -34,11 +35,10 @@ def run_one(scenario, out_dir: Path) -> dict:
 
     The sweep's only call into the engines: re-point this one function to change how a run runs.
     """
-    result = run_scenario(scenario, out_dir=out_dir)
+    result = run_scenario(scenario, RunHooks(out_dir=out_dir))
     if result.extra.get("error"):
         raise RunFailed(result.extra["error"])  # a failed run publishes no folder
-    extra = {"sitl": result.extra} if scenario.engine == "sitl" else (result.extra or None)
-    return write_outputs(out_dir, scenario, result, scenario.steps, extra)
+    return write_outputs(out_dir, scenario, result, scenario.steps, result.summary_block)
 
 
 def run_marker(job) -> dict:
@@ -111,11 +111,6 @@ def publish(tmp: Path, final: Path, job) -> None:
     os.rename(tmp, final)
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
 def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     """Run ``job`` (a :class:`bridge.sweep.plan.SweepJob`) on this machine and report its outcome.
 
@@ -153,7 +148,7 @@ def execute_job(job, out_root: str | None, collect: bool = False) -> dict:
     except RunFailed as exc:  # already one line: the exception that ended the run
         outcome.update(status="failed", error=str(exc))
     except Exception as exc:  # a failing run is reported, and the other runs go on
-        outcome.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc())
+        outcome.update(status="failed", error=one_line(exc), traceback=traceback.format_exc())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)  # no-op once published
     outcome["wall_time_s"] = time.perf_counter() - started
