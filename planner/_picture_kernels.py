@@ -170,6 +170,33 @@ def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, 
 
 
 @njit(cache=True)
+def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                 gid, gxy_in, gvel_in, gt_in, ghops_in, uid, uxy_in, uvel_in, ut_in, uhops_in):
+    """One received broadcast in one call: the sender's own state into the UAV table (hop 1; none if
+    ``sender`` < 0), then the payload's ground tracks and its UAV states other than ``me``, each
+    one hop further than the sender had it (:func:`put_rows` per batch, in that order). Returns
+    ``(-1, -1)`` when done, or nothing is written and the tables must first hold ids up to
+    ``(uav id, ground id)`` (-1: that table is big enough)."""
+    top_u, top_g = sender, -1
+    for k in range(uid.shape[0]):
+        if uid[k] != me:
+            top_u = max(top_u, uid[k])
+    for k in range(gid.shape[0]):
+        top_g = max(top_g, gid[k])
+    grow_u = top_u if top_u >= ut.shape[0] else -1
+    grow_g = top_g if top_g >= gt.shape[0] else -1
+    if grow_u >= 0 or grow_g >= 0:
+        return grow_u, grow_g
+    if sender >= 0:
+        put_rows(uxy, uvel, ut, uhops, uvalid, np.full(1, sender, dtype=np.int64), sxy.reshape(1, 2),
+                 svel.reshape(1, 2), np.full(1, st), np.ones(1, dtype=np.int64))
+    put_rows(gxy, gvel, gt, ghops, gvalid, gid, gxy_in, gvel_in, gt_in, ghops_in + 1)
+    rows = np.nonzero(uid != me)[0]
+    put_rows(uxy, uvel, ut, uhops, uvalid, uid[rows], uxy_in[rows], uvel_in[rows], ut_in[rows], uhops_in[rows] + 1)
+    return -1, -1
+
+
+@njit(cache=True)
 def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, field_m, extra_xy, link_m):
     """The ground picture one horizon ahead, as ``planner.layout_search.make_snapshot`` of the
     tracks alive within ``drop_age_s`` predicted with ``damp (n,)`` per ground row (then the rows

@@ -40,7 +40,11 @@ def _ro(a, tail=(), dtype=np.float64, copy: bool = True) -> np.ndarray:
     if not copy and type(a) is np.ndarray and a.dtype == dtype and a.shape[1:] == tail and a.ndim == len(tail) + 1:
         a.setflags(write=False)  # a fresh array of the right form: frozen in place
         return a
-    arr = (np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)).reshape((-1, *tail))
+    arr = np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)
+    if arr.ndim != len(tail) + 1 or arr.shape[1:] != tail:
+        arr = arr.reshape((-1, *tail))
+    if copy and isinstance(arr.base, np.ndarray):  # a reshaped copy: its own buffer frozen too
+        arr.base.setflags(write=False)
     arr.setflags(write=False)
     return arr
 
@@ -81,6 +85,8 @@ class PicturePayload:
 
 
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
+_ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
+_SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
 _EMPTY = tuple(_ro(np.zeros((0, *tail), dtype)) for tail, dtype in
                (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
@@ -105,6 +111,7 @@ def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> Pictur
         _ro(u[3], copy=c), _ro(u[4], (), np.int64, c),
         int(leader), float(t), _ro(ids, (), np.int64), _ro(xy, (2,)), int(hops),
     )))
+    obj.__dict__[_SEALED] = True  # every array is survnet's own and frozen (copy_payload may share it)
     return obj
 
 
@@ -179,7 +186,12 @@ def predict_track(xy_m, vel_m_s, age_s, field_m: float, tau_s: float) -> np.ndar
 
 
 def copy_payload(p: PicturePayload) -> PicturePayload:
-    """A fresh read-only copy (each receiver gets its own)."""
+    """A read-only copy for one receiver: ``p`` itself when :func:`make_payload` built it and all
+    its arrays are still frozen (nobody can change them: every receiver may hold the same one),
+    else a fresh copy (e.g. a user's planner built the payload from arrays it may still write)."""
+    d = p.__dict__
+    if d.get(_SEALED) and not any(d[name].flags.writeable for name in _ARRAY_FIELDS):
+        return p
     return make_payload((p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops),
                         (p.uav_ids, p.uav_xy_m, p.uav_vel_m_s, p.uav_t_s, p.uav_hops),
                         (p.plan_leader, p.plan_t_s, p.plan_ids, p.plan_xy_m, p.plan_hops) if p.plan_leader >= 0 else None)

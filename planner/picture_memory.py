@@ -9,7 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._picture_kernels import alive_rows, observe_rows, payload_rows, predicted_states, put_rows, put_rows_at
+from planner._picture_kernels import (
+    alive_rows,
+    observe_rows,
+    payload_rows,
+    predicted_states,
+    put_rows,
+    put_rows_at,
+    receive_rows,
+)
 from planner.picture import (
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
@@ -90,6 +98,25 @@ def _rows2(a) -> np.ndarray:
     return np.ascontiguousarray(np.reshape(a, (-1, 2)), dtype=np.float64)
 
 
+def _ids(a) -> np.ndarray:
+    """``(k,)`` int64 C vector (the kernels' layout), without a copy when already so."""
+    if type(a) is np.ndarray and a.dtype == np.int64 and a.ndim == 1 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.reshape(a, -1), dtype=np.int64)
+
+
+def _times(a) -> np.ndarray:
+    """``(k,)`` float64 C vector, without a copy when already so."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.reshape(a, -1), dtype=np.float64)
+
+
+_EMPTY_PAYLOAD = make_payload()
+_NO_VEC = np.zeros(2)
+_NO_VEC.setflags(write=False)
+
+
 class SharedPicture:
     """One UAV's ground tracks and UAV states (module doc).
 
@@ -124,15 +151,33 @@ class SharedPicture:
         u.version += 1
         g.version += 1
 
+    def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:
+        """One received broadcast: the sender's own state from its header (hop 1 for us, at ``t_s``),
+        then its payload (if any), every record one hop further than the sender had it."""
+        self._receive(sender, _vec2(xy), _vec2(vel), float(t_s), _EMPTY_PAYLOAD if p is None else p)
+
     def merge(self, p: PicturePayload) -> None:
         """Fold in one received payload: every record one hop further than the sender had it."""
-        self.ground.put(p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops + 1)
-        mine = p.uav_ids != self.uav_id
-        self.uavs.put(p.uav_ids[mine], p.uav_xy_m[mine], p.uav_vel_m_s[mine], p.uav_t_s[mine], p.uav_hops[mine] + 1)
+        self._receive(-1, _NO_VEC, _NO_VEC, 0.0, p)
 
     def merge_sender_state(self, sender: int, xy, vel, t_s: float) -> None:
         """The sender's own state from its broadcast header (hop 1 for us)."""
-        self.uavs.put([sender], np.reshape(xy, (1, 2)), np.reshape(vel, (1, 2)), t_s, 1)
+        self._receive(int(sender), _vec2(xy), _vec2(vel), float(t_s), _EMPTY_PAYLOAD)
+
+    def _receive(self, sender: int, xy: np.ndarray, vel: np.ndarray, t_s: float, p: PicturePayload) -> None:
+        u, g = self.uavs, self.ground
+        gp = (_ids(p.ground_ids), _rows2(p.ground_xy_m), _rows2(p.ground_vel_m_s), _times(p.ground_t_s),
+              _ids(p.ground_hops))
+        up = (_ids(p.uav_ids), _rows2(p.uav_xy_m), _rows2(p.uav_vel_m_s), _times(p.uav_t_s), _ids(p.uav_hops))
+        while True:  # one compiled call; twice when a table must first grow
+            grow_u, grow_g = receive_rows(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
+                                          self.uav_id, sender, xy, vel, t_s, *gp, *up)
+            if grow_u < 0 and grow_g < 0:
+                break
+            u._grow(grow_u)
+            g._grow(grow_g)
+        u.version += 1
+        g.version += 1
 
     def tracks(self, now_s: float, drop_age_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``ids (k,)``, predicted ``xy (k, 2)`` at ``now_s`` and ``age (k,)`` s of tracks younger than ``drop_age_s``."""

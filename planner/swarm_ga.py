@@ -169,15 +169,13 @@ class SwarmGAPlanner:
         v = obs.local
         me, now, pic = v.uav_id, v.time_s, self.picture
         for k in range(obs.n_neighbours):
-            pic.merge_sender_state(int(obs.neighbour_ids[k]), obs.neighbours_xy_m[k],
-                                   obs.neighbours_velocity_xy_m_s[k], float(obs.neighbours_time_s[k]))
-            self.coverage_heard[int(obs.neighbour_ids[k])] = int(obs.neighbours_coverage[k])
             pay = obs.neighbour_payloads[k] if k < len(obs.neighbour_payloads) else None
-            if pay is not None:
-                pic.merge(pay)
-                if pay.plan_leader >= 0:
-                    self._take_plan(Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
-                                         np.array(pay.plan_xy_m), pay.plan_hops + 1))
+            pic.receive(int(obs.neighbour_ids[k]), obs.neighbours_xy_m[k], obs.neighbours_velocity_xy_m_s[k],
+                        float(obs.neighbours_time_s[k]), pay)
+            self.coverage_heard[int(obs.neighbour_ids[k])] = int(obs.neighbours_coverage[k])
+            if pay is not None and pay.plan_leader >= 0:
+                self._take_plan(Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
+                                     np.array(pay.plan_xy_m), pay.plan_hops + 1))
         self._cache = None
         group = self._group(me, now)
         if self.p.rejoin or self.p.virtual_weight > 0.0:

@@ -7,6 +7,8 @@ negative ids, equal times over fewer hops), sender states, payload building and 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from planner.picture import (
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
     UAV_STATE_FRAME_B,
+    copy_payload,
     make_payload,
     predict_track,
 )
@@ -170,9 +173,16 @@ def test_compiled_picture_equals_the_numpy_picture(seed):
             pay = _random_payload(r, now, n_ids)
             sender = int(r.integers(0, 6))
             sxy, svel, st = r.uniform(0, 1000, 2), r.normal(0, 3, 2), now - float(r.integers(0, 3))
-            for pic in (new, ref):
-                pic.merge(pay)
-                pic.merge_sender_state(sender, sxy, svel, st)
+            if r.random() < 0.5:
+                for pic in (new, ref):
+                    pic.merge(pay)
+                    pic.merge_sender_state(sender, sxy, svel, st)
+            else:  # as swarm-ga receives a broadcast: the header's state, then the payload (if any)
+                pay = pay if r.random() < 0.8 else None
+                new.receive(sender, sxy, svel, st, pay)
+                ref.merge_sender_state(sender, sxy, svel, st)
+                if pay is not None:
+                    ref.merge(pay)
         if step % 7 == 3:  # negative information about UAVs (swarm-ga's rejoin)
             gone = r.integers(0, 6, 2)
             new.uavs.forget(gone)
@@ -194,3 +204,21 @@ def test_uav_states_are_fresh_arrays_each_call():
     ids, xy, _ = pic.uav_states(0.0, 6.0)
     xy[:] = -1.0  # a caller may scribble on what it got ...
     assert pic.uav_states(0.0, 6.0)[1].tolist() == [[10.0, 20.0]]  # ... and the next caller is not affected
+
+
+def test_receivers_share_a_built_payload_but_copy_one_whose_arrays_are_writable():
+    """A payload built by make_payload is frozen through and through, so every receiver may hold
+    the same one; a payload made from arrays its maker can still write is copied per receiver."""
+    r = np.random.default_rng(0)
+    built = _random_payload(r, 10.0, 50)
+    assert copy_payload(built) is built
+    assert all(not getattr(built, f).flags.writeable for f in PAYLOAD_FIELDS)
+    for f in PAYLOAD_FIELDS:  # nor through a reshaped copy's own buffer
+        base = getattr(built, f).base
+        assert not isinstance(base, np.ndarray) or not base.flags.writeable
+    xy = np.zeros((1, 2))
+    own = dataclasses.replace(built, ground_ids=np.array([3]), ground_xy_m=xy, ground_vel_m_s=np.zeros((1, 2)),
+                              ground_t_s=np.array([1.0]), ground_hops=np.array([0]))
+    got = copy_payload(own)
+    xy[0] = 7.0  # the maker writes its array after sending: the receiver's copy does not change
+    assert got is not own and got.ground_xy_m.tolist() == [[0.0, 0.0]] and not got.ground_xy_m.flags.writeable
