@@ -1,0 +1,160 @@
+"""Issue 23's speed targets as the ratios it names, each measured in this one run. Prints, never asserts.
+
+    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--scaling-steps 200] [--only 1,2,3,4,5]
+
+1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
+   and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
+2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table.
+3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
+4. the first `survnet run` after set-up: first step within 3 s, at most 2 s slower than the second.
+5. ``survnet sweep`` of 8 runs: 2 jobs / 1 job on the local pool and on a Dask LocalCluster with 2
+   workers (target <= 0.6).
+
+Absolute seconds measure the machine (its speed moved 1.7x in a week here), so every target is a
+ratio of two figures taken minutes apart; each line also gives the seconds, the CPU seconds and the
+load average, and the machine reference (bench_engines.machine_reference) is printed first. On a
+shared machine read a ratio from one invocation and run it twice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_engines import CPU, machine_reference, timed  # noqa: E402
+
+
+def _load() -> str:
+    return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def _ratio(name: str, num: float, den: float, target: float, detail: str) -> None:
+    verdict = "met" if num / den <= target else "NOT met"
+    print(f"RATIO {name} = {num / den:.2f} (target <= {target}: {verdict})  [{detail}; {_load()}]", flush=True)
+
+
+def _best(overrides: dict, label: str, repeat: int) -> tuple[float, float]:
+    """(wall s, CPU s) of the fastest of ``repeat`` runs."""
+    best = (float("inf"), float("inf"))
+    for _ in range(repeat):
+        wall = timed(overrides, label)
+        best = min(best, (wall, CPU[label]))
+    return best
+
+
+def item1(steps: int, repeat: int) -> None:
+    base = {"steps": steps, "seed": 1}
+    print(f"\n1. {steps}-step paper boids run in process (kinematic, 4 UAVs, 100 agents), best of {repeat}:")
+    paper = _best({**base, "planner.kind": "paper-ga"}, "paper", repeat)
+    print(f"   paper-ga {paper[0]:.1f} s wall ({paper[1]:.1f} CPU s)  [{_load()}]", flush=True)
+    for relay in (False, True):
+        swarm = _best({**base, "planner.kind": "swarm-ga", "sitl.radio.ground_relay": relay}, "swarm", repeat)
+        tag = "swarm-ga/paper-ga" + (" ground relay" if relay else "")
+        _ratio(tag, swarm[0], paper[0], 2.0, f"{swarm[0]:.1f} s / {paper[0]:.1f} s wall; CPU "
+               f"{swarm[1]:.1f} / {paper[1]:.1f} s = {swarm[1] / paper[1]:.2f}")
+
+
+def _per_unit(overrides: dict, units: int, steps: int) -> float:
+    """Wall ms per unit-step (unit: a UAV or a ground agent) of one run."""
+    return timed({**overrides, "steps": steps}) * 1000.0 / (steps * units)
+
+
+def item2(steps: int) -> None:
+    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents, {steps} steps), in process (kinematic) and sitl:")
+    print("| UAVs | in process ms | sitl ms |\n|---|---|---|")
+    figures = {}
+    for uavs in (4, 16, 64, 256):
+        o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
+        try:
+            kin = _per_unit(o, uavs, steps)
+            sitl = _per_unit({**o, "uav.mobility": "multicopter", "engine": "sitl"}, uavs, steps)
+        except (ValueError, OSError) as e:  # e.g. more UAVs than the scenario allows
+            print(f"| {uavs} | fails: {e} | |", flush=True)
+            continue
+        figures[uavs] = (kin, sitl)
+        print(f"| {uavs} | {kin:.3f} | {sitl:.3f} |", flush=True)
+    for k, engine in enumerate(("in process", "sitl")):
+        _ratio(f"per UAV-step 64/4 {engine}", figures[64][k], figures[4][k], 1.25,
+               f"{figures[64][k]:.3f} / {figures[4][k]:.3f} ms")
+
+
+def item3(steps: int) -> None:
+    print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, {steps} steps, in process):")
+    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps) * 1000.0
+           for n in (1000, 10000)}
+    _ratio("per agent-step 10000/1000", per[10000], per[1000], 1.5, f"{per[10000]:.2f} / {per[1000]:.2f} us")
+
+
+def item4(steps: int) -> None:
+    from bench_first_run import measure
+
+    print(f"\n4. first `survnet run` (sitl, {steps} steps) after set-up's warm-up, on a cache-less copy:")
+    r = measure(steps)
+    (f1, w1, c1), (f2, w2, c2) = r["first"], r["second"]
+    print(f"   warm-up {r['warmup_s']:.0f} s; first run: first step at {f1:.2f} s, {w1:.2f} s, {c1} kernels "
+          f"compiled; second: {f2:.2f} s, {w2:.2f} s, {c2} compiled  [{_load()}]")
+    verdict = "met" if f1 <= 3.0 and w1 - w2 <= 2.0 else "NOT met"
+    print(f"RATIO first-run: first step {f1:.2f} s (target <= 3 s), first - second {w1 - w2:+.2f} s "
+          f"(target <= 2 s): {verdict}  [{_load()}]", flush=True)
+
+
+def item5(steps: int) -> None:
+    from bench_sweep import _dask, _time, _warm
+    from dask.distributed import LocalCluster
+
+    from bridge.sweep.pool import LocalPool
+
+    print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs:")
+    _warm()
+    walls = {}
+    with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                             host="127.0.0.1", dashboard_address=":0") as lc:
+        lc_exec = _dask(lc.scheduler_address, 2, Path(tmp))
+        try:
+            for name, executor, workers in (("jobs 1", LocalPool(1), 1), ("jobs 2", LocalPool(2), 2),
+                                            ("LocalCluster 2", lc_exec, 2)):
+                walls[name] = _time(executor, workers, steps, 4)["wall_s"]
+                print(f"   {name:<15} {walls[name]:.1f} s  [{_load()}]", flush=True)
+        finally:
+            lc_exec.close()
+    for name in ("jobs 2", "LocalCluster 2"):
+        _ratio(f"sweep {name}/jobs 1", walls[name], walls["jobs 1"], 0.6, f"{walls[name]:.1f} / {walls['jobs 1']:.1f} s")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=22000, help="item 1's run length (default 22000)")
+    ap.add_argument("--repeat", type=int, default=1, help="item 1: best of this many runs each")
+    ap.add_argument("--scaling-steps", type=int, default=200, help="items 2, 3: steps per run")
+    ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
+    ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
+    ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"reference (best of 5): {machine_reference()}  [{_load()}]", flush=True)
+    timed({"steps": 30})  # numba's cached kernels loaded into this process
+    only = {int(x) for x in args.only.split(",")}
+    started = time.perf_counter()
+    if 1 in only:
+        item1(args.steps, args.repeat)
+    if 2 in only:
+        item2(args.scaling_steps)
+    if 3 in only:
+        item3(args.scaling_steps)
+    if 4 in only:
+        item4(args.first_steps)
+    if 5 in only:
+        item5(args.sweep_steps)
+    print(f"\ndone in {time.perf_counter() - started:.0f} s  [{_load()}]")
+
+
+if __name__ == "__main__":
+    main()
