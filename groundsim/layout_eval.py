@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from groundsim.metrics import _find, _union  # the one union-find (numba), shared with the metrics
+from groundsim.metrics import _find, _union, union_links  # the one union-find (numba), shared with the metrics
 
 
 @njit(cache=True)
@@ -36,13 +36,7 @@ def ground_clusters(ground_xy, link_m):
     """
     n = ground_xy.shape[0]
     parent = np.arange(n)
-    l2 = link_m * link_m
-    for i in range(n):
-        for j in range(i + 1, n):
-            dx = ground_xy[i, 0] - ground_xy[j, 0]
-            dy = ground_xy[i, 1] - ground_xy[j, 1]
-            if dx * dx + dy * dy <= l2:
-                _union(parent, i, j)
+    union_links(parent, ground_xy, link_m)  # a cell grid: the all-pairs partition (and numbering)
     labels = np.empty(n, dtype=np.int64)
     index = -np.ones(n, dtype=np.int64)
     k = 0

@@ -68,19 +68,71 @@ def _union(parent, a, b):
 
 
 @njit(cache=True)
+def union_links(parent, xy, link_m):
+    """Union every pair of rows of ``xy (N, 2)`` within ``link_m`` (inclusive), metres, in ``parent``.
+
+    A cell grid (cells at least ``link_m`` wide, so a linked pair sits in the same or adjacent
+    cells) instead of all N^2 pairs: 10,000 agents cost ~N x neighbours. The partition is the
+    all-pairs one, and :func:`_union` makes each root its set's smallest index whatever the order,
+    so the labels are too. A non-finite position links to nothing (every comparison with it fails).
+    """
+    n = xy.shape[0]
+    l2 = link_m * link_m
+    lo_x, lo_y, hi_x, hi_y = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        x, y = xy[i, 0], xy[i, 1]
+        if np.isfinite(x) and np.isfinite(y):
+            lo_x, lo_y, hi_x, hi_y = min(lo_x, x), min(lo_y, y), max(hi_x, x), max(hi_y, y)
+    if not hi_x >= lo_x:  # no finite position
+        return
+    per_axis = 2 * int(np.sqrt(n)) + 1  # at most ~4N cells, whatever link_m is
+    span = max(hi_x - lo_x, hi_y - lo_y)
+    cell = max(link_m, span / per_axis)
+    if not cell > 0.0:
+        cell = 1.0
+    nx = min(int((hi_x - lo_x) / cell) + 1, per_axis + 1)
+    ny = min(int((hi_y - lo_y) / cell) + 1, per_axis + 1)
+    cell_of = np.full(n, -1, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        x, y = xy[i, 0], xy[i, 1]
+        if np.isfinite(x) and np.isfinite(y):
+            c = min(int((x - lo_x) / cell), nx - 1) * ny + min(int((y - lo_y) / cell), ny - 1)
+            cell_of[i] = c
+            start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    members = np.empty(start[nx * ny], dtype=np.int64)
+    fill = start[:-1].copy()
+    for i in range(n):
+        if cell_of[i] >= 0:
+            members[fill[cell_of[i]]] = i
+            fill[cell_of[i]] += 1
+    for i in range(n):
+        c = cell_of[i]
+        if c < 0:
+            continue
+        cx, cy = c // ny, c % ny
+        for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
+            for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
+                d = ax * ny + ay
+                for k in range(start[d], start[d + 1]):
+                    j = members[k]
+                    if j > i:
+                        dx = xy[i, 0] - xy[j, 0]
+                        dy = xy[i, 1] - xy[j, 1]
+                        if dx * dx + dy * dy <= l2:
+                            _union(parent, i, j)
+
+
+@njit(cache=True)
 def component_labels(ground_xy, uav_xy, ground_link_m, radio_m):
     """Union-find over ground agents (0..N-1) and UAVs (N..N+U-1); returns (N+U,) root labels."""
     n = ground_xy.shape[0]
     u = uav_xy.shape[0]
     parent = np.arange(n + u)
-    gl2 = ground_link_m * ground_link_m
     r2 = radio_m * radio_m
-    for i in range(n):
-        for j in range(i + 1, n):
-            dx = ground_xy[i, 0] - ground_xy[j, 0]
-            dy = ground_xy[i, 1] - ground_xy[j, 1]
-            if dx * dx + dy * dy <= gl2:
-                _union(parent, i, j)
+    union_links(parent, ground_xy, ground_link_m)
     for a in range(u):
         for b in range(a + 1, u):
             dx = uav_xy[a, 0] - uav_xy[b, 0]

@@ -47,3 +47,30 @@ def test_paper_statistics_thresholds():
     assert s["frac_components_lt_20"] == 0.75
     assert s["frac_largest_gt_70pct"] == 0.75
     assert s["median_components"] == 1.5
+
+
+def _all_pairs_parent(xy, link):
+    """The all-pairs union the cell grid replaced (survnet before issue 23)."""
+    parent = np.arange(len(xy))
+    for i in range(len(xy)):
+        for j in range(i + 1, len(xy)):
+            d = xy[i] - xy[j]
+            if d[0] * d[0] + d[1] * d[1] <= link * link:
+                metrics._union(parent, i, j)
+    return np.array([metrics._find(parent, i) for i in range(len(xy))])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(0, 300), link=st.sampled_from([0.0, 0.5, 7.0, 30.0, 1e4]),
+       spread=st.sampled_from([1.0, 100.0, 1000.0, 1e6]))
+def test_the_cell_grid_links_exactly_the_pairs_all_pairs_links(seed, n, link, spread):
+    """Clustered and spread-out agents, duplicates, links of 0 and wider than the field, NaN and inf
+    positions: the grid's labels (each component's smallest index) are the all-pairs ones."""
+    r = np.random.default_rng(seed)
+    xy = np.round(r.uniform(0, spread, (n, 2)) * r.choice([1.0, 0.001], (n, 1)), 1)  # some near 0, ties
+    if n > 3:
+        xy[1] = xy[0]
+        xy[2, 0], xy[3, 1] = np.nan, np.inf
+    parent = np.arange(n)
+    metrics.union_links(parent, xy, link)
+    assert [metrics._find(parent, i) for i in range(n)] == _all_pairs_parent(xy, link).tolist()
