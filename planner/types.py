@@ -284,6 +284,50 @@ def make_observation(local: LocalView, received: list[UavBroadcast]) -> Observat
                                 tuple(None if p is None else copy_payload(p) for p in payloads)))
 
 
+def make_observations(views: list[LocalView], received: list[list[UavBroadcast]]) -> list[Observation]:
+    """:func:`make_observation` of ``views[i]`` and ``received[i]`` for every ``i``, the same
+    Observations (fields, values, order, read-only buffers of their own), built at once.
+
+    A step's broadcasts are few (one per UAV) but each reaches many receivers: their positions,
+    velocities, ids, coverages and times are stacked once, and each observation is a gather of the
+    rows it received, instead of a Python pass over every received message (64 UAVs within R of
+    each other: 4032 messages a step). Nothing but what ``received[i]`` holds enters observation ``i``.
+    """
+    row: dict[int, int] = {}
+    casts: list[UavBroadcast] = []
+    for heard in received:
+        for b in heard:
+            if id(b) not in row:
+                row[id(b)] = len(casts)
+                casts.append(b)
+    k = len(casts)
+    if k == 0:
+        return [make_observation(v, []) for v in views]
+    pv = np.array([b.position_xy_m for b in casts] + [b.velocity_xy_m_s for b in casts], dtype=np.float64)
+    if pv.shape != (2 * k, 2):  # e.g. (1, 2) rows or garbled shapes: one at a time, as ever
+        return [make_observation(v, r) for v, r in zip(views, received)]
+    ints = np.array([b.uav_id for b in casts] + [b.coverage for b in casts], dtype=np.int64)
+    times = np.array([b.time_s for b in casts], dtype=np.float64)
+    finite = np.isfinite(pv).all(axis=1)
+    good = (finite[:k] & finite[k:]).tolist()  # a garbled broadcast is dropped by every receiver
+    out = []
+    for v, heard in zip(views, received):
+        me = v.uav_id
+        rows = [j for j in (row[id(b)] for b in heard if b.uav_id != me) if good[j]]
+        if not rows:
+            out.append(_build(Observation, (v, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())))
+            continue
+        m = len(rows)
+        ix = np.array(rows + [j + k for j in rows], dtype=np.int64)
+        flat, counts, t = pv[ix], ints[ix], times[ix[:m]]  # fresh arrays: this observation's own
+        for a in (flat, counts, t):
+            a.setflags(write=False)  # before slicing: the slices are read-only too
+        out.append(_build(Observation, (v, counts[:m], flat[:m], flat[m:], counts[m:], t,
+                                        tuple(None if (p := casts[j].payload) is None else copy_payload(p)
+                                              for j in rows))))
+    return out
+
+
 # read-only, so one instance serves every observation that heard nobody
 _NO_IDS = _frozen([], (), dtype=np.int64)
 _NO_XY = _frozen([], (2,))
