@@ -45,7 +45,7 @@ from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
 from planner import CENTRAL_KINDS
-from planner.types import Decision, make_local_views, make_observation
+from planner.types import Decision, make_local_views, make_observations
 
 # -- vehicles ------------------------------------------------------------------------------------
 
@@ -151,8 +151,8 @@ class TruthObservation:
                                  hearing(ground.position_m, own_xy, r), r, sc.field_size_m, dt, self.air.budget_bytes_s)
         broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
         received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m))
-        return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
-                for i, p in enumerate(self.planners)]
+        return [call_planner(i, p, "decide", obs)
+                for i, (p, obs) in enumerate(zip(self.planners, make_observations(views, received)))]
 
 
 class CentralObservation:
