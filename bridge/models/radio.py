@@ -54,8 +54,10 @@ class RadioParams:
 
 
 class _InFlight(NamedTuple):
+    """One broadcast on its way: due at ``deliver_s`` to each of ``receivers`` (ascending ids)."""
+
     deliver_s: float
-    receiver: int
+    receivers: list[int]
     sender: int
     payload: Any
 
@@ -93,29 +95,25 @@ class RadioModel:
             if ground is None:
                 raise ValueError("sitl.radio.ground_relay: the radio needs the ground network's positions")
             near |= network_linked(ground[0], uav_xy_m, ground[1], range_m, alive)
-        near = near.tolist()
+        np.fill_diagonal(near, False)  # nobody hears itself
+        if alive is not None:
+            near &= np.asarray(alive, dtype=bool)[None, :]
         loss, due = self.params.loss, time_s + self.params.latency_s
         for sender in sorted(payloads):
-            row, payload = near[sender], payloads[sender]
-            receivers = [j for j in range(self.n_uavs) if row[j] and j != sender and (alive is None or alive[j])]
-            if loss > 0.0 and receivers:
-                kept = self._rng.random(len(receivers)) >= loss
-                receivers = [j for j, k in zip(receivers, kept) if k]
-            self._queue.extend(_InFlight(due, j, sender, payload) for j in receivers)
+            receivers = near[sender].nonzero()[0]  # ascending, as the messages were queued one by one
+            if loss > 0.0 and receivers.size:
+                receivers = receivers[self._rng.random(receivers.size) >= loss]
+            if receivers.size:  # one entry per broadcast: its receivers in an array, not a message each
+                self._queue.append(_InFlight(due, receivers.tolist(), sender, payloads[sender]))
 
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
         limit = time_s + _EPS_S
-        if all(m.deliver_s <= limit for m in self._queue):  # no latency: everything is due
-            out = [(m.receiver, m.sender, m.payload) for m in self._queue]
-            self._queue.clear()
-            return out
         out = []
         keep: deque[_InFlight] = deque()
-        while self._queue:
-            m = self._queue.popleft()
+        for m in self._queue:
             if m.deliver_s <= limit:
-                out.append((m.receiver, m.sender, m.payload))
+                out.extend([(r, m.sender, m.payload) for r in m.receivers])
             else:
                 keep.append(m)
         self._queue = keep
