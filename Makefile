@@ -36,7 +36,9 @@ test-fast: $(STAMP)
 browser:
 	apt-get update && apt-get install -y chromium chromium-driver
 
+# Issue 23's targets as ratios (RATIO lines, each with seconds and load), then the component figures.
 bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_ratios.py
 	$(BIN)/python benchmarks/bench_core.py
 	$(BIN)/python benchmarks/bench_engines.py
 

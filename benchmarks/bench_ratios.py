@@ -63,12 +63,14 @@ def item1(steps: int, repeat: int) -> None:
 
 
 def _per_unit(overrides: dict, units: int, steps: int) -> float:
-    """Wall ms per unit-step (unit: a UAV or a ground agent) of one run."""
-    return timed({**overrides, "steps": steps}) * 1000.0 / (steps * units)
+    """Wall ms per unit-step (unit: a UAV or a ground agent): the difference between a ``2 steps``
+    and a ``steps`` run over ``steps x units``, so the start (mocks' boot, first outputs) is not in it."""
+    short = timed({**overrides, "steps": steps})
+    return (timed({**overrides, "steps": 2 * steps}) - short) * 1000.0 / (steps * units)
 
 
 def item2(steps: int) -> None:
-    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents, {steps} steps), in process (kinematic) and sitl:")
+    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents, {2 * steps} - {steps} steps), in process (kinematic) and sitl:")
     print("| UAVs | in process ms | sitl ms |\n|---|---|---|")
     figures = {}
     for uavs in (4, 16, 64, 256):
@@ -87,7 +89,7 @@ def item2(steps: int) -> None:
 
 
 def item3(steps: int) -> None:
-    print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, {steps} steps, in process):")
+    print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, {2 * steps} - {steps} steps, in process):")
     per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps) * 1000.0
            for n in (1000, 10000)}
     _ratio("per agent-step 10000/1000", per[10000], per[1000], 1.5, f"{per[10000]:.2f} / {per[1000]:.2f} us")
