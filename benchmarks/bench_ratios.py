@@ -1,6 +1,6 @@
 """Issue 23's speed targets as the ratios it names, each measured in this one run. Prints, never asserts.
 
-    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--scaling-steps 200] [--only 1,2,3,4,5]
+    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--scaling-steps 100] [--only 1,2,3,4,5]
 
 1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
    and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
@@ -70,14 +70,16 @@ def _per_unit(overrides: dict, units: int, steps: int) -> float:
 
 
 def item2(steps: int) -> None:
-    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents, {2 * steps} - {steps} steps), in process (kinematic) and sitl:")
+    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
+          "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
     print("| UAVs | in process ms | sitl ms |\n|---|---|---|")
     figures = {}
     for uavs in (4, 16, 64, 256):
         o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
+        n = max(steps * 64 // uavs, 10)
         try:
-            kin = _per_unit(o, uavs, steps)
-            sitl = _per_unit({**o, "uav.mobility": "multicopter", "engine": "sitl"}, uavs, steps)
+            kin = _per_unit(o, uavs, n)
+            sitl = _per_unit({**o, "uav.mobility": "multicopter", "engine": "sitl"}, uavs, n)
         except (ValueError, OSError) as e:  # e.g. more UAVs than the scenario allows
             print(f"| {uavs} | fails: {e} | |", flush=True)
             continue
@@ -89,8 +91,9 @@ def item2(steps: int) -> None:
 
 
 def item3(steps: int) -> None:
-    print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, {2 * steps} - {steps} steps, in process):")
-    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps) * 1000.0
+    print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, in process; runs of 2N and N steps, N = {steps} x "
+          "10,000 / agents):")
+    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps * 10000 // n) * 1000.0
            for n in (1000, 10000)}
     _ratio("per agent-step 10000/1000", per[10000], per[1000], 1.5, f"{per[10000]:.2f} / {per[1000]:.2f} us")
 
@@ -135,7 +138,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=22000, help="item 1's run length (default 22000)")
     ap.add_argument("--repeat", type=int, default=1, help="item 1: best of this many runs each")
-    ap.add_argument("--scaling-steps", type=int, default=200, help="items 2, 3: steps per run")
+    ap.add_argument("--scaling-steps", type=int, default=100,
+                    help="items 2, 3: N, the steps of the largest size's shorter run (default 100)")
     ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
     ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
     ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")

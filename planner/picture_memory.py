@@ -140,16 +140,9 @@ class SharedPicture:
         own, own_vel = _vec2(own_xy), _vec2(own_vel)
         xy, vel = _rows2(xy), _rows2(vel)
         clear2 = (radio_m - clear_margin_m) ** 2
-        while True:  # one compiled call; twice when a table must first grow
-            grow_u, grow_g = observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
-                                          g.t, g.hops, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
-                                          clear2, float(self.field_m), float(self.tau_s), ids, xy, vel)
-            if grow_u < 0 and grow_g < 0:
-                break
-            u._grow(grow_u)
-            g._grow(grow_g)
-        u.version += 1
-        g.version += 1
+        self._written(lambda: observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
+                                           g.t, g.hops, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
+                                           clear2, float(self.field_m), float(self.tau_s), ids, xy, vel))
 
     def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:
         """One received broadcast: the sender's own state from its header (hop 1 for us, at ``t_s``),
@@ -169,15 +162,21 @@ class SharedPicture:
         gp = (_ids(p.ground_ids), _rows2(p.ground_xy_m), _rows2(p.ground_vel_m_s), _times(p.ground_t_s),
               _ids(p.ground_hops))
         up = (_ids(p.uav_ids), _rows2(p.uav_xy_m), _rows2(p.uav_vel_m_s), _times(p.uav_t_s), _ids(p.uav_hops))
-        while True:  # one compiled call; twice when a table must first grow
-            grow_u, grow_g = receive_rows(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
-                                          self.uav_id, sender, xy, vel, t_s, *gp, *up)
+        self._written(lambda: receive_rows(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
+                                           self.uav_id, sender, xy, vel, t_s, *gp, *up))
+
+    def _written(self, call) -> None:
+        """``call()`` a kernel writing both tables: one compiled call, twice when a table must first
+        grow (the kernel then writes nothing and returns the ids to hold, else ``(-1, -1)``); the
+        call reads the tables anew each time. Both tables are then marked changed."""
+        while True:
+            grow_u, grow_g = call()
             if grow_u < 0 and grow_g < 0:
                 break
-            u._grow(grow_u)
-            g._grow(grow_g)
-        u.version += 1
-        g.version += 1
+            self.uavs._grow(grow_u)
+            self.ground._grow(grow_g)
+        self.uavs.version += 1
+        self.ground.version += 1
 
     def tracks(self, now_s: float, drop_age_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``ids (k,)``, predicted ``xy (k, 2)`` at ``now_s`` and ``age (k,)`` s of tracks younger than ``drop_age_s``."""
