@@ -147,17 +147,25 @@ def _take2(a, rows):
 
 
 @njit(cache=True)
+def _beyond(ids, skip, first, n):
+    """The largest of ``first`` and of ``ids`` other than ``skip`` if a table of ``n`` rows cannot hold
+    it, else -1 (negative ids never need room)."""
+    top = first
+    for k in range(ids.shape[0]):
+        if ids[k] != skip:
+            top = max(top, ids[k])
+    return top if top >= n else -1
+
+
+@njit(cache=True)
 def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
                  field_m, tau_s, ids, xy, vel):
     """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
     table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
     into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
     tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
-    top = -1
-    for k in range(ids.shape[0]):
-        top = max(top, ids[k])
     grow_u = me if me >= ut.shape[0] else -1
-    grow_g = top if top >= gt.shape[0] else -1
+    grow_g = _beyond(ids, -1, -1, gt.shape[0])
     if grow_u >= 0 or grow_g >= 0:
         return grow_u, grow_g
     mine = np.full(1, me, dtype=np.int64)
@@ -177,14 +185,8 @@ def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me,
     one hop further than the sender had it (:func:`put_rows` per batch, in that order). Returns
     ``(-1, -1)`` when done, or nothing is written and the tables must first hold ids up to
     ``(uav id, ground id)`` (-1: that table is big enough)."""
-    top_u, top_g = sender, -1
-    for k in range(uid.shape[0]):
-        if uid[k] != me:
-            top_u = max(top_u, uid[k])
-    for k in range(gid.shape[0]):
-        top_g = max(top_g, gid[k])
-    grow_u = top_u if top_u >= ut.shape[0] else -1
-    grow_g = top_g if top_g >= gt.shape[0] else -1
+    grow_u = _beyond(uid, me, sender, ut.shape[0])
+    grow_g = _beyond(gid, -1, -1, gt.shape[0])
     if grow_u >= 0 or grow_g >= 0:
         return grow_u, grow_g
     if sender >= 0:
