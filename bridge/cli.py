@@ -45,7 +45,7 @@ def _parse_set(items: list[str]) -> dict:
 
 #: command-line flags that set a scenario key: (attribute, key)
 _FLAG_KEYS = (("seed", "seed"), ("steps", "steps"), ("planner", "planner.kind"), ("engine", "engine"),
-              ("autopilot", "sitl.autopilots"), ("ardupilot", "sitl.ardupilot.binary"),
+              ("autopilot", "sitl.autopilots"), ("ardupilot", "sitl.ardupilot.binary"), ("px4", "sitl.px4.binary"),
               ("external_planners", "sitl.external_planners"), ("external_timeout", "sitl.external_timeout_s"),
               ("record_stride", "output.record_stride"))
 
@@ -59,8 +59,10 @@ def _run_overrides(args: argparse.Namespace) -> tuple[dict, dict]:
         if value is not None:
             overrides[key] = value
             flags[key] = f"--{attr.replace('_', '-')} {value}"
-    if getattr(args, "ardupilot", None):
+    if getattr(args, "ardupilot", None) or getattr(args, "px4", None):
         overrides.setdefault("engine", "sitl")
+    if getattr(args, "px4", None) and not getattr(args, "ardupilot", None):
+        overrides.setdefault("sitl.firmware", "px4")  # --px4 alone: every UAV is a PX4
     if getattr(args, "no_plots", False):
         overrides["output.plots"] = False
     return overrides, flags
@@ -234,23 +236,31 @@ def _print_faults(extra: dict) -> None:
 
 
 def _print_homes(scenario: Scenario) -> None:
-    """Runnable arducopter command lines, one per UAV, for users who start the SITLs themselves."""
+    """Runnable SITL command lines, one per UAV by its firmware, for users who start them themselves."""
 
-    from bridge.sitl.ardupilot import command_line, resolve_defaults  # noqa: PLC0415 - pymavlink, 70 ms
+    from bridge.sitl import ardupilot, px4  # noqa: PLC0415 - pymavlink, 70 ms
 
-    a = scenario.sitl.ardupilot
+    a, s, n = scenario.sitl.ardupilot, scenario.sitl, scenario.uav.n_uavs
+    firmwares, homes = s.firmwares(n), autopilot_homes(scenario)
     binary = a.binary or "arducopter"
-    defaults = resolve_defaults(binary, a.defaults) if a.binary else resolve_defaults("", a.defaults)
+    defaults = ardupilot.resolve_defaults(binary, a.defaults) if a.binary else ardupilot.resolve_defaults("", a.defaults)
     base = a.base_port or 5760
-    print(f"# {scenario.uav.n_uavs} ArduCopter SITLs at the UAVs' start corners, each in its own folder "
-          f"(SERIAL0 on tcp 127.0.0.1:{base}+10i); then run with --autopilot and --set sitl.speedup="
-          f"{scenario.sitl.speedup:g}")
-    for i, home in enumerate(autopilot_homes(scenario)):
-        cmd = command_line(binary, i, i + 1, home, scenario.sitl.speedup, defaults,
-                           a.base_port + 10 * i if a.base_port else None)
+    print(f"# {n} SITLs at the UAVs' start corners, each in its own folder (ArduCopter: SERIAL0 on tcp "
+          f"127.0.0.1:{base}+10i; PX4: sends to udp 14540+i); then run with --autopilot and --set sitl.speedup="
+          f"{s.speedup:g}")
+    urls = []
+    for i, home in enumerate(homes):
+        if firmwares[i] == "px4":
+            env = px4.environment(tuple(float(x) for x in home.split(",")[:3]), s.speedup)
+            cmd = px4.command_line(s.px4.binary, i) if s.px4.binary else ["px4", "-i", str(i), "-d", "BUILD/etc"]
+            print(f"mkdir -p sitl{i} && (cd sitl{i} && {' '.join(f'{k}={v}' for k, v in env.items())} "
+                  f"exec {shlex.join(cmd)} > px4.log 2>&1) &")
+            urls.append(px4.offboard_url(i))
+            continue
+        cmd = ardupilot.command_line(binary, i, i + 1, home, s.speedup, defaults, a.base_port + 10 * i if a.base_port else None)
         print(f"mkdir -p sitl{i} && (cd sitl{i} && exec {shlex.join(cmd)} > arducopter.log 2>&1) &")
-    urls = ",".join(f"tcp:127.0.0.1:{base + 10 * i}" for i in range(scenario.uav.n_uavs))
-    print(f"# --autopilot {urls}")
+        urls.append(f"tcp:127.0.0.1:{base + 10 * i}")
+    print(f"# --autopilot {','.join(urls)}")
 
 
 def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):
@@ -386,6 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "udpout:HOST:PORT, tcpin:HOST:PORT or DEVICE:BAUD (default: start the bundled mocks)")
     run.add_argument("--ardupilot", metavar="PATH",
                      help="sitl: start one ArduCopter SITL (this arducopter binary) per UAV, fly them, stop them")
+    run.add_argument("--px4", metavar="PATH",
+                     help="sitl: start one PX4 SITL (SIH quad, this px4 binary) per UAV; with --ardupilot too, "
+                          "each UAV by sitl.firmware (e.g. --set sitl.firmware=ardupilot,ardupilot,px4,px4)")
     run.add_argument("--external-planners", metavar="I[,I...]",
                      help="sitl: UAVs whose planner runs elsewhere (`survnet plan`); prints their URLs and waits")
     run.add_argument("--external-timeout", type=float, metavar="S",
@@ -397,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override any scenario key, e.g. --set ground.neighbourhood=global (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     run.add_argument("--print-homes", action="store_true",
-                     help="print each UAV's start corner as an ArduPilot SITL --home, then exit (nothing run)")
+                     help="print runnable ArduPilot / PX4 SITL command lines at the UAVs' start corners "
+                          "(by sitl.firmware), then exit (nothing run)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
     add_live_args(run)

@@ -59,6 +59,22 @@ def _url_list(value: Any, where: str) -> tuple[str, ...]:
     raise ConfigError(f"{where}: expected a list of link URLs, got {_short(value)}")
 
 
+#: ``sitl.firmware`` names: which autopilot family flies a UAV (bundled mocks' profile, launched binary)
+FIRMWARES = ("ardupilot", "px4")
+
+
+def _firmware_list(value: Any, where: str) -> tuple[str, ...]:
+    """One firmware name for every UAV, or one per UAV: a YAML list or ``ardupilot,px4,...``."""
+    names = [x.strip() for x in value.split(",")] if isinstance(value, str) else value
+    if not isinstance(names, (list, tuple)) or not names or not all(isinstance(x, str) for x in names):
+        raise ConfigError(f"{where}: expected ardupilot, px4 or a list of them (one per UAV), got {_short(value)}")
+    bad = [x for x in names if x.strip().lower() not in FIRMWARES]
+    if bad:
+        raise ConfigError(f"{where}: {bad[0]!r} is not a firmware; one of {', '.join(FIRMWARES)} "
+                          "(or a list of them, one per UAV)")
+    return tuple(x.strip().lower() for x in names)
+
+
 def _id_list(value: Any, where: str) -> tuple[int, ...]:
     """A YAML list of UAV ids, one id, or a comma-separated string (``--external-planners 0,2``)."""
     if isinstance(value, bool):
@@ -99,6 +115,17 @@ def _check_executable(path: str) -> str | None:
     return None
 
 
+def _check_px4_binary(path: str) -> str | None:
+    if not path:
+        return None
+    p = Path(path).expanduser()
+    if not (p.is_file() and os.access(p, os.X_OK)):
+        return f"{path!r} is not an executable file (the path to a PX4 SITL px4 binary)"
+    if not (p.resolve().parent.parent / "etc").is_dir():
+        return f"{path!r}: no etc/ folder beside its bin/ (PX4's build leaves build/px4_sitl_default/etc there)"
+    return None
+
+
 def _check_file(path: str) -> str | None:
     if path and not Path(path).expanduser().is_file():
         return f"{path!r}: no such file"
@@ -114,6 +141,19 @@ class ArduPilotSection:
     # --defaults file; "" = copter.parm beside the binary, else survnet's own
     defaults: str = field(default="", metadata={"check": _check_file})
     base_port: int = field(default=0, metadata={"min": 0, "max": 65525})  # 0 = free ports; else P + 10 i
+    start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
+    start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class Px4Section:
+    """``sitl.px4:`` keys: survnet starts one PX4 SITL (SIH quad) per UAV itself (``--px4 PATH``)."""
+
+    # path to PX4's px4 binary (its etc/ beside bin/, as PX4's build leaves them); "" = start none
+    binary: str = field(default="", metadata={"check": _check_px4_binary})
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
 
@@ -144,8 +184,13 @@ class SitlSection:
     # link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; [] = the bundled mocks
     autopilots: tuple[str, ...] = field(default=(), metadata={"check": _check_link_urls, "parse": _url_list})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
-    # the bundled mocks' boot: "ardupilot" as ArduCopter SITL measured (EKF origin ~20 s, GUIDED armable
-    # ~42 s, flight-mode switch read after boot; ~1 s of wall time in lockstep), "fast" for quick tests
+    # which autopilot family flies each UAV: ardupilot, px4, or one per UAV ([ardupilot, px4, ...]); it
+    # picks the bundled mocks' profile and the binary launched (--ardupilot / --px4); autopilots
+    # given by URL are told apart by their HEARTBEAT whatever this says
+    firmware: tuple[str, ...] = field(default=("ardupilot",), metadata={"parse": _firmware_list})
+    # the bundled mocks' boot: "ardupilot" as measured (ArduCopter: EKF origin ~20 s, GUIDED armable
+    # ~42 s, flight-mode switch read after boot; PX4 vehicles PX4's own: arming refused for ~36 s; ~1 s
+    # of wall time in lockstep), "fast" for quick tests and sweeps
     mock_boot: str = field(default="ardupilot", metadata={"choices": ("ardupilot", "fast")})
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
@@ -182,6 +227,7 @@ class SitlSection:
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)
     ardupilot: ArduPilotSection = field(default_factory=ArduPilotSection)
+    px4: Px4Section = field(default_factory=Px4Section)
     signing: SigningSection = field(default_factory=SigningSection)
 
     def __post_init__(self) -> None:
@@ -189,8 +235,17 @@ class SitlSection:
 
     @property
     def external(self) -> bool:
-        """The autopilots are not the bundled lockstep mocks (given URLs, or ArduPilot started by survnet)."""
-        return bool(self.autopilots or self.ardupilot.binary)
+        """The autopilots are not the bundled lockstep mocks (given URLs, or SITLs started by survnet)."""
+        return bool(self.autopilots or self.ardupilot.binary or self.px4.binary)
+
+    @property
+    def launched(self) -> bool:
+        """survnet starts the SITLs itself (``--ardupilot`` / ``--px4``)."""
+        return bool(self.ardupilot.binary or self.px4.binary)
+
+    def firmwares(self, n: int) -> list[str]:
+        """Each UAV's firmware name (``firmware`` for all, or its own)."""
+        return list(self.firmware) * n if len(self.firmware) == 1 else list(self.firmware)
 
     @property
     def resolved_position_source(self) -> str:
@@ -285,15 +340,29 @@ def _check_sitl_links(sc: "Scenario") -> None:
     if urls:
         if len(urls) != sc.uav.n_uavs:
             raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
-    if urls and s.ardupilot.binary:
-        raise ValueError("sitl.autopilots and sitl.ardupilot.binary (--autopilot and --ardupilot) exclude each other")
+    if urls and s.launched:
+        raise ValueError("sitl.autopilots excludes sitl.ardupilot.binary and sitl.px4.binary "
+                         "(--autopilot and --ardupilot/--px4 exclude each other)")
+    if len(s.firmware) not in (1, sc.uav.n_uavs):
+        raise ValueError(f"sitl.firmware: {len(s.firmware)} names for {sc.uav.n_uavs} UAVs "
+                         "(one name for all, or one per UAV)")
+    if s.launched:
+        kinds = set(s.firmwares(sc.uav.n_uavs))
+        for name, section, flag in (("ardupilot", s.ardupilot, "--ardupilot"), ("px4", s.px4, "--px4")):
+            if name in kinds and not section.binary:
+                uavs = [i for i, f in enumerate(s.firmwares(sc.uav.n_uavs)) if f == name]
+                raise ValueError(f"sitl.firmware: UAVs {uavs} are {name}, but no {name} binary is given "
+                                 f"({flag} PATH or sitl.{name}.binary)")
+            if section.binary and name not in kinds and sc.uav.n_uavs:
+                raise ValueError(f"sitl.{name}.binary ({flag}) is given but sitl.firmware names no {name} UAV; "
+                                 "set it per UAV, e.g. sitl.firmware=ardupilot,ardupilot,px4,px4")
     if s.external_planners:
         bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]
         if bad:
             raise ValueError(f"sitl.external_planners: UAV ids {bad} outside 0..{sc.uav.n_uavs - 1}")
         if s.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
-                             "sitl.autopilots or sitl.ardupilot.binary is set")
+                             "sitl.autopilots, sitl.ardupilot.binary or sitl.px4.binary is set")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

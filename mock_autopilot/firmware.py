@@ -206,7 +206,8 @@ def resolve(firmware: "str | list[str] | tuple[str, ...]", n: int, boot, px4_por
 
 def _boot_for(boot, firmware: str):
     """A fleet-wide boot choice for one firmware: None = that firmware's default ("fast" for
-    ArduPilot, "px4" for PX4); "fast" for both; "ardupilot" / "px4" only for their own."""
+    ArduPilot, "px4" for PX4); "fast" for both; "measured" each its own measured one; "ardupilot" /
+    "px4" only for their own."""
     if boot is None or isinstance(boot, (boot_profiles.BootProfile, px4_boot.Px4BootProfile)):
         if isinstance(boot, boot_profiles.BootProfile) and firmware != "ardupilot" or \
                 isinstance(boot, px4_boot.Px4BootProfile) and firmware != "px4":
@@ -215,6 +216,8 @@ def _boot_for(boot, firmware: str):
     key = str(boot).lower()
     if key == "fast":
         return key
+    if key == "measured":  # each firmware's own measured boot (a mixed fleet)
+        return "ardupilot" if firmware == "ardupilot" else "px4"
     if key == firmware or (key in boot_profiles.PROFILES and firmware == "ardupilot"):
         return key
     allowed = sorted(set(boot_profiles.PROFILES) | set(px4_boot.PROFILES))

@@ -11,12 +11,15 @@ Modules, one job each (the units, link models and URL forms they build on are pu
 - :mod:`bridge.sitl.mavlink.link`: one link over TCP, UDP or a serial port (the bridge's sockets; the
   transports under it are :mod:`bridge.sitl.mavlink.ports`);
 - :mod:`bridge.sitl.mavlink.servers`: the world side's TCP and UDP servers;
-- :mod:`bridge.sitl.vehicle_client`: the careful ground-control-script sequence, typed errors;
+- :mod:`bridge.sitl.vehicle`: one autopilot as a careful ground-control script sees it, in parts (link
+  and clock, telemetry, streams, action, offboard) with one profile per firmware (ArduPilot, PX4);
 - :mod:`bridge.sitl.ground_station`: the ground-telemetry server (ADSB_VEHICLE);
 - :mod:`bridge.sitl.radio_hub`: the UAV-to-UAV radio hub;
 - :mod:`bridge.sitl.node`: one planner as a MAVLink client (three links, nothing else);
 - :mod:`bridge.sitl.external`: planners running elsewhere (``survnet plan``) and the world's sync;
-- :mod:`bridge.sitl.ardupilot`: starting, watching and stopping ArduCopter SITL (``--ardupilot``);
+- :mod:`bridge.sitl.autopilots`: where the autopilots come from (bundled mocks, URLs, launched SITLs);
+- :mod:`bridge.sitl.ardupilot`, :mod:`bridge.sitl.px4`: starting, watching and stopping ArduCopter
+  SITL (``--ardupilot``) and PX4 SITL (``--px4``);
 - :mod:`bridge.sitl.gcs_out`: the UDP feed for a ground station (``sitl.gcs_out``);
 - :mod:`bridge.sitl.engine`: orchestration (lockstep against the bundled mocks, or real time).
 """

@@ -184,10 +184,13 @@ class ArduPilotFleet:
         base_port: 0 = free ports; else instance i on P + 10 i (ArduPilot's own scheme).
         retries: starts of one instance before giving up.
         boot_timeout_s: wall seconds for an instance's first HEARTBEAT and SERIAL1.
+        uavs: the UAV id of each home (default 0, 1, ...: all of them): instance k runs in
+            ``workdir/uav<uavs[k]>`` with sysid ``uavs[k] + 1`` (a mixed fleet's ArduPilot part).
     """
 
     def __init__(self, binary: str | Path, homes: list[str], speedup: float, workdir: Path, defaults: Path,
-                 base_port: int = 0, retries: int = 3, boot_timeout_s: float = 30.0) -> None:
+                 base_port: int = 0, retries: int = 3, boot_timeout_s: float = 30.0,
+                 uavs: list[int] | None = None) -> None:
         self.binary = str(Path(binary).expanduser())
         if not (os.path.isfile(self.binary) and os.access(self.binary, os.X_OK)):
             raise LaunchError(f"--ardupilot: {binary} is not an executable file (an arducopter SITL binary)")
@@ -198,6 +201,7 @@ class ArduPilotFleet:
         self.base_port = base_port
         self.retries = retries
         self.boot_timeout_s = boot_timeout_s
+        self.uavs = list(range(len(homes))) if uavs is None else list(uavs)
         self.instances: list[Instance | None] = [None] * len(homes)
         self.events: list[str] = []
         self._taken: set[int] = set()  # ports given to this fleet's instances (none bound at first)
@@ -224,11 +228,11 @@ class ArduPilotFleet:
         return [inst.url for inst in self.instances]
 
     def _spawn(self, i: int) -> Instance:
-        wd = self.workdir / f"uav{i}"
+        wd = self.workdir / f"uav{self.uavs[i]}"
         wd.mkdir(parents=True, exist_ok=True)
         base = _free_block(self._taken) if self.base_port == 0 else self.base_port + 10 * i
         rc_in = _free_udp_port(self._taken_udp) if self.base_port == 0 else None
-        cmd = command_line(self.binary, i, i + 1, self.homes[i], self.speedup, self.defaults, base, rc_in)
+        cmd = command_line(self.binary, i, self.uavs[i] + 1, self.homes[i], self.speedup, self.defaults, base, rc_in)
         (wd / "command.txt").write_text(" ".join(cmd) + "\n")
         with open(wd / "arducopter.log", "ab") as log:
             proc = subprocess.Popen(cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

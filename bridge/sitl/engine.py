@@ -1,7 +1,8 @@
 """The sitl engine: the paper's swarm flown through real MAVLink command paths.
 
-Composition (all on loopback TCP): the bundled :class:`mock_autopilot.fleet.MockFleet` (or
-external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_station.GroundStation`,
+Composition (all on loopback): the autopilots (:mod:`bridge.sitl.autopilots`: the bundled
+:class:`mock_autopilot.fleet.MockFleet`, autopilots at ``sitl.autopilots``, or ArduCopter / PX4
+SITLs started here), a :class:`~bridge.sitl.ground_station.GroundStation`,
 a :class:`~bridge.sitl.radio_hub.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
 hosted here as objects that talk to the world only through their three links.
 
@@ -21,7 +22,6 @@ With noise, latency and loss off this is the in-process multicopter path step fo
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -31,10 +31,10 @@ import numpy as np
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
-from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
+from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import NothingToFly, RunRefused, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
+from bridge.sitl.autopilots import autopilot_source
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
@@ -46,8 +46,10 @@ from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
 from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
 from bridge.sitl.radio_hub import RadioHub
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
-from mock_autopilot.fleet import MockFleet
+from bridge.sitl.vehicle.client import VehicleClient, drive, wait_for_clock_rates
+from bridge.sitl.vehicle.connection import ClientConfig
+from bridge.sitl.vehicle.errors import VehicleError
+from bridge.sitl.vehicle.firmware import FlightMode
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -78,9 +80,7 @@ class SitlRun:
         self.start_xy = start_positions(scenario)
         self.epoch_us = int(time.time() * 1e6)
         self.signing_key = signing.scenario_key(scenario)  # None: unsigned links
-        self.fleet = None
-        self.ardupilot = None  # bridge.sitl.ardupilot.ArduPilotFleet when survnet started the SITLs
-        self._closed = False
+        self.closed = False
         self.nodes: list[PlannerNode | None] = [None] * self.n
         self.alive = np.ones(self.n, dtype=bool)  # UAV exists (not lost for good)
         # UAV left GUIDED by someone else's hand (RC, a GCS, a failsafe): its planner stops commanding it
@@ -89,6 +89,8 @@ class SitlRun:
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
+        # the bundled mocks, autopilots given by URL, or SITLs started here (bridge/sitl/autopilots.py)
+        self.autopilots = autopilot_source(scenario, self.origin, self.start_xy, self.out_dir, self.events)
         # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py); a
         # closed link is opened again in one attempt, no waiting (a refused TCP connect fails at once)
         self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self._connect_autopilot(i, 0.0), self.events)
@@ -105,7 +107,6 @@ class SitlRun:
         self.remote: RemotePlanners | None = None
         self.announce = announce
         self._last_xy = self.start_xy.copy()
-        self._wall0 = time.monotonic()
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
@@ -114,21 +115,26 @@ class SitlRun:
     # -- clock ---------------------------------------------------------------------------------
     def now(self) -> float:
         """Seconds: the fleet's simulated time, or wall time times the autopilots' speed-up."""
-        if self.fleet is not None:
-            return self.fleet.sim_time_s
-        return (time.monotonic() - self._wall0) * self.sc.sitl.speedup
+        return self.autopilots.now()
 
     @property
     def lockstep(self) -> bool:
         """True when the engine drives the bundled mocks' clock."""
-        return self.fleet is not None
+        return self.autopilots.lockstep
 
     def tick(self, seconds: float = STARTUP_TICK_S) -> None:
-        """Let ``seconds`` of (simulated) time pass and service the servers."""
-        if self.fleet is not None:
-            self.fleet.advance(seconds)
+        """Let ``seconds`` of (simulated) time pass and service the servers.
+
+        Setpoint streams that the firmware needs kept up (PX4 leaves OFFBOARD about a second after
+        the last one) go on meanwhile, for UAVs done with start-up while others are not."""
+        if self.lockstep:
+            self.autopilots.advance(seconds)
         else:
             self._sleep_until(self.now() + seconds)
+        for i in self.live_nodes():
+            client = self.nodes[i].client
+            if client.profile.min_setpoint_rate_hz:
+                self._guard(i, client.keep_alive)
         self.ground.service()
         self.radio.service()
 
@@ -163,45 +169,9 @@ class SitlRun:
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the mocks, the ground station and the radio; connect and prepare every planner."""
-        s = self.sc.sitl
-        self._wall0 = time.monotonic()
-        if s.ardupilot.binary:
-            self._launch_ardupilot()
-            self._wall0 = time.monotonic()  # the SITLs booted just now: the engine clock starts with them
-            self._start_world_and_nodes()
-            return
-        if s.autopilots:
-            self.autopilot_urls = list(s.autopilots)
-            if len(self.autopilot_urls) != self.n:
-                raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
-            self._start_world_and_nodes()
-            return
-        # One origin for the whole fleet (the field's south-west corner), so NED = field x/y.
-        start_ned = np.column_stack([self.start_xy, np.zeros(self.n)])
-        self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
-                               home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m),
-                               start_ned_m=start_ned, boot=s.mock_boot)
-        try:
-            self.fleet.start()
-        except OSError as exc:  # mock_autopilot.transport.TransportError: a port taken by another run
-            raise RunRefused(f"the bundled mocks cannot start: {exc}; another run may use these ports "
-                             f"(sitl.mock_base_port={s.mock_base_port}): --set sitl.mock_base_port=0 "
-                             "takes free ones") from None
-        self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
+        """Start the autopilots, the ground station and the radio; connect and prepare every planner."""
+        self.autopilot_urls = self.autopilots.start()
         self._start_world_and_nodes()
-
-    def _launch_ardupilot(self) -> None:
-        """Start one arducopter per UAV at its start corner (``sitl.ardupilot``), cold, in its own folder."""
-        a = self.sc.sitl.ardupilot
-        workdir = self.out_dir / "ardupilot" if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-ap-"))
-        self.ardupilot = ArduPilotFleet(a.binary, autopilot_homes(self.sc), self.sc.sitl.speedup, workdir,
-                                        resolve_defaults(a.binary, a.defaults), a.base_port, a.start_retries,
-                                        a.start_timeout_s)
-        try:
-            self.autopilot_urls = self.ardupilot.start()
-        finally:
-            self.events.extend(self.ardupilot.events)
 
     def _start_world_and_nodes(self) -> None:
         s = self.sc.sitl
@@ -236,7 +206,7 @@ class SitlRun:
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
         link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, timeout_s, tlog)
         signing.sign_planner_links(self.signing_key, link, None, None)
-        return VehicleClient(link, self.now, self._client_config())
+        return VehicleClient(link, self.now, self._client_config(), start_xy_m=self.start_xy[i])
 
     def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
@@ -245,7 +215,7 @@ class SitlRun:
         radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
         signing.sign_planner_links(self.signing_key, None, ground, radio)
         node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
-                           NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
+                           NodeConfig(lockstep=self.lockstep))
         node.hello()
         return node
 
@@ -272,12 +242,15 @@ class SitlRun:
                 last_hb[0] = self.now()
                 for i in ids:
                     self.nodes[i].client.send_heartbeat()
-            if self.fleet is None:  # judged as soon as measured: a wrong speed-up is refused before arming
+            if not self.lockstep:  # judged as soon as measured: a wrong speed-up is refused before arming
                 self._check_speedup(ids)
 
         self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
-        if self.fleet is None:
+        for i in ids:
+            self.events.extend(f"UAV {i}: {note}" for note in self.nodes[i].client.notes)
+            self.nodes[i].client.notes.clear()
+        if not self.lockstep:
             wait_for_clock_rates([self.nodes[i].client for i in ids if i not in self.clock_rates], self.tick)
             self._check_speedup(ids)
 
@@ -298,8 +271,9 @@ class SitlRun:
 
         External autopilots: their own telemetry, as last received (a lost UAV keeps its last fix).
         """
-        if self.fleet is not None:
-            return codec.f32(self.fleet.state.position_ned_m[:, :2])
+        truth = self.autopilots.truth_xy()
+        if truth is not None:
+            return truth
         for i, node in enumerate(self.nodes):
             if node is not None and np.all(np.isfinite(node.client.position_ned_m[:2])):
                 self._last_xy[i] = node.client.position_ned_m[:2]
@@ -314,7 +288,8 @@ class SitlRun:
 
         * closed link or no message for ``sitl.telemetry_timeout_s`` (engine clock): the UAV is lost
           (its planner stops; it no longer relays in the metrics);
-        * a mode other than GUIDED set by anyone but us: the planner stops commanding that UAV (it
+        * a mode other than the mission mode (GUIDED, OFFBOARD) set by anyone but us, or PX4 leaving
+          OFFBOARD by itself (offboard loss, a failsafe): the planner stops commanding that UAV (it
           keeps relaying where its autopilot flies it).
         """
         self._t = t
@@ -339,8 +314,9 @@ class SitlRun:
                 why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:.3g} s)"
             if why is not None:
                 self._lose(i, why)
-            elif client.mode != CopterMode.GUIDED:
-                self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
+            elif not client.in_mission_mode:
+                self.events.append(f"step {t}: UAV {i} left {client.mode_label(FlightMode.MISSION)} "
+                                   f"(now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True
 
@@ -416,13 +392,14 @@ class SitlRun:
         live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
-        period = 1.0 / self.sc.sitl.setpoint_rate_hz
+        # setpoints re-sent at the fastest rate any vehicle needs (PX4: at least 5 Hz)
+        period = 1.0 / max([self.sc.sitl.setpoint_rate_hz] + [self.nodes[i].client.setpoint_rate_hz for i in live])
         chunks = max(1, int(round(self.dt / period)))
-        if self.fleet is None:
+        if not self.lockstep:
             self._sleep_until_autopilots(t + 1)
             return
         for k in range(chunks):
-            self.fleet.advance(self.dt / chunks)
+            self.autopilots.advance(self.dt / chunks)
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
@@ -462,9 +439,9 @@ class SitlRun:
 
         External planners are told the mission ended.
         """
-        if self._closed:
+        if self.closed:
             return
-        self._closed = True
+        self.closed = True
         if self.remote is not None:
             self.remote.end()
         for node in self.nodes:
@@ -477,14 +454,14 @@ class SitlRun:
         for s in (getattr(self, "ground", None), getattr(self, "radio", None)):
             if s is not None:
                 s.close()
-        if self.fleet is not None:
-            self.fleet.close()
         if self.gcs is not None:
             self.gcs.close()
-        if self.ardupilot is not None:
-            for line in self.ardupilot.died():
-                self.events.append(line)
-            self.ardupilot.stop()
+        self.events.extend(self.autopilots.close())
+
+    def codec_seconds(self) -> float:
+        """Wall seconds spent encoding and decoding MAVLink on every open link so far."""
+        return sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
+                   for node in self.nodes if node is not None) + getattr(getattr(self, "ground", None), "codec_s", 0.0)
 
 
 class SitlEngine:
@@ -501,7 +478,7 @@ class SitlEngine:
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
         s = scenario.sitl
-        self.resume_mode = None if (s.autopilots or s.ardupilot.binary or s.external_planners) else "replay"
+        self.resume_mode = None if (s.external or s.external_planners) else "replay"
 
     def start(self) -> None:
         """Start the autopilots, the ground station and the radio; prepare every planner."""
@@ -548,12 +525,9 @@ class SitlEngine:
 
     def close(self) -> None:
         """Close links, servers, tlogs, the fleet and launched SITLs (idempotent)."""
-        run = self.run
-        if not run._closed:
-            self._codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
-                                for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None),
-                                                                                       "codec_s", 0.0)
-        run.close()
+        if not self.run.closed:
+            self._codec_s = self.run.codec_seconds()
+        self.run.close()
 
     def extra(self, steps_done: int) -> dict:
         """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
@@ -570,7 +544,7 @@ class SitlEngine:
                 # external autopilots: each one's speed-up as measured at start-up (None: not measured)
                 **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
                                            if i in run.clock_rates else None for i in range(run.n)]}
-                   if run.fleet is None else {}),
+                   if not run.lockstep else {}),
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 

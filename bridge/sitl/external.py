@@ -52,7 +52,10 @@ from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect
 from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, advance_task
+from bridge.sitl.vehicle.client import VehicleClient, advance_task
+from bridge.sitl.vehicle.connection import ClientConfig
+from bridge.sitl.vehicle.errors import VehicleError
+from bridge.sitl.vehicle.firmware import FlightMode
 
 _ANSWERS = (codec.SYNC_DONE,)
 _LEAVING = (codec.SYNC_FAILED, codec.SYNC_BYE)
@@ -263,7 +266,7 @@ class RemotePlanners:
 
     def drive(self, tasks: list, ext: list[int], phase: str, tick: Callable[[], None],
               max_ticks: int = 10_000_000) -> None:
-        """:func:`~bridge.sitl.vehicle_client.drive` of the hosted ``tasks``, with planners ``ext``
+        """:func:`~bridge.sitl.vehicle.client.drive` of the hosted ``tasks``, with planners ``ext``
         outside doing their round too: ``phase`` (prepare/land) starts their task; after that each
         ``tick`` is followed by a ``tick`` sync, and the world waits for every answer before the
         next tick (each sync numbered by :attr:`sync_n`, counting over the whole run)."""
@@ -334,7 +337,7 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
         radio = connect(radio_url, uav + 1, codec.PLANNER_COMPID, clock, connect_timeout_s)
         signing.sign_planner_links(signing.scenario_key(sc), link, ground, radio)
         node = PlannerNode(core, client, ground, radio, origin,
-                           NodeConfig(s.setpoint_rate_hz, lockstep=True, marker_timeout_s=s.external_step_timeout_s))
+                           NodeConfig(lockstep=True, marker_timeout_s=s.external_step_timeout_s))
         node.hello()
         ground.send(codec.sync_message(codec.SYNC_CFG, config_digest(sc, uav), 0))
         client.send_heartbeat()
@@ -407,7 +410,7 @@ def _land_and_leave(node, say: str, value: int, time_ms: int) -> None:
     if node is None:
         return
     try:
-        node.client.send_mode(CopterMode.LAND)
+        node.client.send_mode(FlightMode.LAND)
         node.ground.send(codec.sync_message(say, value, time_ms))
     except LinkError:
         pass

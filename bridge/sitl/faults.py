@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bridge.sitl.vehicle_client import drive
+from bridge.sitl.vehicle.client import drive
 
 
 @dataclass
@@ -53,7 +53,8 @@ def apply_faults(run, t: int) -> None:
         run.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
         node.client.link.close()
         run.tick(0.0)
-        node.client = run._connect_autopilot(i)
+        old, node.client = node.client, run._connect_autopilot(i)
+        node.client.adopt_setpoints(old)  # the same vehicle: its setpoint stream goes on
         node.client.send_heartbeat()
         drive([node.client.prepare()], run.tick)
     for i in f.lose_uav.get(t, []):

@@ -22,14 +22,16 @@ from dataclasses import dataclass
 from typing import Callable, Iterator
 
 from bridge.sitl.mavlink.link import LinkError
-from bridge.sitl.vehicle_client import CopterMode, VehicleClient, VehicleError
+from bridge.sitl.vehicle.client import VehicleClient
+from bridge.sitl.vehicle.errors import VehicleError
+from bridge.sitl.vehicle.firmware import FlightMode
 
 #: DO_SET_MODE commands sent to a lost vehicle that answered again before giving up on it.
 MAX_COMMANDS = 10
 #: Wall seconds between attempts to open a lost vehicle's closed link again.
 REOPEN_EVERY_WALL_S = 1.0
 #: Modes that count as made safe (RTL lands at home; LAND set by anyone is as good).
-SAFE_MODES = (CopterMode.LAND, CopterMode.RTL)
+SAFE_MODES = (FlightMode.LAND, FlightMode.RTL)
 
 
 @dataclass
@@ -66,7 +68,7 @@ class LostUavs:
     """
 
     def __init__(self, action: str, reopen: Callable[[int], VehicleClient], events: list[str]) -> None:
-        self.mode = CopterMode.RTL if action == "rtl" else CopterMode.LAND
+        self.mode = FlightMode.RTL if action == "rtl" else FlightMode.LAND
         self.reopen = reopen
         self.events = events
         self.uavs: dict[int, LostUav] = {}
@@ -115,8 +117,9 @@ class LostUavs:
         return True
 
     def _judge(self, u: LostUav, when: str) -> None:
-        c, name = u.client, self.mode.name
-        if not c.armed or c.mode in SAFE_MODES:
+        c = u.client
+        name = c.mode_label(self.mode)
+        if not c.armed or any(c.profile.is_mode(c.mode, m) for m in SAFE_MODES):
             if u.outcome == "sent":
                 self.events.append(f"{when}: UAV {u.uav} answered again: {name} confirmed "
                                    f"(HEARTBEAT: {c.state()})")
@@ -157,7 +160,8 @@ class LostUavs:
             if u.client.n_heartbeats <= u.beats:  # silent: the command waits in its socket
                 try:
                     u.client.send_mode(self.mode)
-                    self.events.append(f"end: lost UAV {u.uav} still silent: {self.mode.name} sent without an answer")
+                    self.events.append(f"end: lost UAV {u.uav} still silent: {u.client.mode_label(self.mode)} sent "
+                                       "without an answer")
                 except (LinkError, OSError):
                     self.events.append(f"end: lost UAV {u.uav} cannot be reached: not made safe")
                 continue
@@ -167,11 +171,11 @@ class LostUavs:
     def _final(self, u: LostUav) -> Iterator[None]:
         """LAND and wait for disarm, or RTL set (it lands at home on its own)."""
         try:
-            if self.mode == CopterMode.LAND:
+            if self.mode == FlightMode.LAND:
                 yield from u.client.land()
                 u.outcome = "landed"
-            elif u.client.mode != CopterMode.RTL:
-                yield from u.client.set_mode(CopterMode.RTL)
+            elif not u.client.profile.is_mode(u.client.mode, FlightMode.RTL):
+                yield from u.client.set_mode(FlightMode.RTL)
                 u.outcome = "safe"
             self.events.append(f"end: lost UAV {u.uav} {u.outcome} ({u.client.state()})")
         except (VehicleError, LinkError) as exc:

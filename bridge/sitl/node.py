@@ -9,8 +9,9 @@ Per step ``t`` (mission time ``t dt``):
    tracks, view; sends its broadcast (LOCAL_POSITION_NED + NAMED_VALUE_INT 'cov') to the radio;
 2. :meth:`PlannerNode.decide_phase`: the broadcasts the radio delivered (up to the radio's marker
    of step t), decision, SET_POSITION_TARGET_LOCAL_NED (velocity only, type_mask 3527);
-3. :meth:`PlannerNode.service_setpoint`: re-sends the last setpoint at ``setpoint_rate_hz`` so the
-   autopilot's GUID_TIMEOUT never fires while the planner lives.
+3. :meth:`PlannerNode.service_setpoint`: re-sends the last setpoint at ``setpoint_rate_hz`` (at least
+   the firmware's minimum) so ArduPilot's GUID_TIMEOUT never fires and PX4 never leaves OFFBOARD
+   while the planner lives.
 
 In lockstep the phases wait (on the socket, bounded) for the marker of their step, so the run is
 deterministic; in real time they take what has arrived.
@@ -30,7 +31,8 @@ from bridge.run.core import PlannerCore, command_wire
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import LinkClosed, MavLink, Readiness
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
-from bridge.sitl.vehicle_client import LinkTimeout, VehicleClient
+from bridge.sitl.vehicle.client import VehicleClient
+from bridge.sitl.vehicle.errors import LinkTimeout
 from planner.types import Decision, LocalView, UavBroadcast
 
 
@@ -38,7 +40,6 @@ from planner.types import Decision, LocalView, UavBroadcast
 class NodeConfig:
     """Per-node settings."""
 
-    setpoint_rate_hz: float = 2.0
     lockstep: bool = True
     marker_timeout_s: float = 10.0  # wall seconds a lockstep phase waits for its marker
 
@@ -71,9 +72,7 @@ class PlannerNode:
         self._radio_ready: list[UavBroadcast] = []
         self._view: LocalView | None = None
         self.setpoint_ned_m_s = np.zeros(3)
-        self._last_setpoint_s = -1e18
         self.last_decision: Decision | None = None
-        self.setpoints_sent = 0
         self.syncs: deque = deque()  # the world's sync messages (external planners, see external.py)
         g = core.geometry
         self._pic_out = PayloadSender(g.radio_budget_bytes_s, g.burst_s)  # shared picture: budget + frames
@@ -198,18 +197,13 @@ class PlannerNode:
         decision = self.core.decide(self._view, received)
         self.last_decision = decision
         self.setpoint_ned_m_s = command_wire(decision)
-        self._send_setpoint(now_s)
+        self.client.send_setpoint(self.setpoint_ned_m_s, now_s)
         return decision
 
-    def _send_setpoint(self, now_s: float) -> None:
-        self.client.send_velocity(self.setpoint_ned_m_s, int(now_s * 1000.0))
-        self._last_setpoint_s = now_s
-        self.setpoints_sent += 1
-
     def service_setpoint(self, now_s: float) -> None:
-        """Re-send the current setpoint when the setpoint period has passed (clock seconds)."""
-        if now_s - self._last_setpoint_s >= 1.0 / self.cfg.setpoint_rate_hz - 1e-9:
-            self._send_setpoint(now_s)
+        """Re-send the current setpoint when the setpoint period has passed (clock seconds; the
+        client's stream, :mod:`bridge.sitl.vehicle.offboard`)."""
+        self.client.service_setpoint(now_s)
 
     def close(self, keep_autopilot: bool = False) -> None:
         """Close every link (flushes their tlogs); ``keep_autopilot``: all but the autopilot link

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-from bridge.sitl.vehicle_client import VehicleError
+from bridge.sitl.vehicle.errors import VehicleError
 
 #: An external autopilot's measured clock rate, as a fraction of ``sitl.speedup``, that start-up
 #: accepts. Below 1 is a loaded machine (7.1x at 10: 0.71); none runs faster than asked, but the

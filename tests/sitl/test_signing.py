@@ -28,7 +28,8 @@ from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import MavLink, connect
 from bridge.sitl.mavlink.servers import Server, service_planner_links
-from bridge.sitl.vehicle_client import ClientConfig, VehicleClient, drive
+from bridge.sitl.vehicle.client import VehicleClient, drive
+from bridge.sitl.vehicle.connection import ClientConfig
 from mock_autopilot import CopterMode, MockFleet
 from tests.conftest import wait_for
 from tests.mock_autopilot.conftest import Gcs

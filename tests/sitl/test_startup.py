@@ -23,7 +23,10 @@ from bridge.run.geometry import geodetic_origin
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import connect
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, LinkTimeout, VehicleClient, drive
+from bridge.sitl.vehicle.client import VehicleClient, drive
+from bridge.sitl.vehicle.connection import ClientConfig
+from bridge.sitl.vehicle.errors import LinkTimeout
+from mock_autopilot.modes import CopterMode
 
 pytestmark = pytest.mark.e2e
 
@@ -162,7 +165,7 @@ def test_the_clock_rate_starts_from_the_freshest_sample_not_a_stale_first_one(mo
     """The first clock message read can be seconds old (it waited in the socket, or came in a burst
     of an autopilot catching up): measured from it, a mock at 10x read 12.6-16x on a loaded machine.
     Here the autopilot runs exactly at sitl.speedup (rate 1) and its first message is 5 vehicle s old."""
-    from bridge.sitl import vehicle_client as vc
+    from bridge.sitl.vehicle import connection as vc
 
     wall = [100.0]
     monkeypatch.setattr(vc.time, "monotonic", lambda: wall[0])

@@ -1,0 +1,176 @@
+"""Where a sitl run's autopilots come from: the bundled mocks, autopilots given by URL, or SITLs survnet starts.
+
+Each source gives the run one link URL per UAV, its clock, how time passes, and what it stops at
+the end; the run (bridge/sitl/engine.py) never asks which one it has:
+
+- :class:`BundledMocks`: :class:`mock_autopilot.fleet.MockFleet` in lockstep, each UAV with its
+  ``sitl.firmware`` profile; the engine is the fleet's only clock, and the truth is the fleet's state;
+- :class:`ExternalAutopilots`: ``sitl.autopilots`` URLs, flown in real time (wall clock x ``sitl.speedup``);
+- :class:`LaunchedSitl`: one ArduCopter (``--ardupilot``) or PX4 (``--px4``) SITL per UAV by its
+  firmware, started cold here, flown in real time, stopped at the end.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bridge.run.geometry import autopilot_homes
+from bridge.run.loop import RunRefused
+from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
+from bridge.sitl.mavlink import codec
+from bridge.sitl.px4 import Px4Fleet
+from mock_autopilot.fleet import MockFleet
+from mock_autopilot.px4.link import Px4Ports
+
+
+class BundledMocks:
+    """The bundled mocks, stepped by the engine (lockstep).
+
+    One origin for the whole fleet (the field's south-west corner), so NED = field x/y; each UAV
+    starts at its start corner. PX4-profile mocks take free ports (a client's first datagram makes
+    it their partner), so runs side by side never share them.
+    """
+
+    lockstep = True
+
+    def __init__(self, scenario, origin: codec.GeoOrigin, start_xy: np.ndarray) -> None:
+        s, n = scenario.sitl, scenario.uav.n_uavs
+        firmwares = s.firmwares(n)
+        boot = "fast" if s.mock_boot == "fast" else ("ardupilot" if set(firmwares) <= {"ardupilot"} else "measured")
+        self.fleet = MockFleet(n, base_port=s.mock_base_port, lockstep=True,
+                               home=(origin.lat_deg, origin.lon_deg, origin.alt_m),
+                               start_ned_m=np.column_stack([start_xy, np.zeros(n)]), boot=boot,
+                               firmware=firmwares, px4_ports=Px4Ports.free())
+        self.base_port = s.mock_base_port
+
+    def start(self) -> list[str]:
+        """Open the mocks' sockets; one link URL per UAV."""
+        try:
+            self.fleet.start()
+        except OSError as exc:  # mock_autopilot.transport.TransportError: a port taken by another run
+            raise RunRefused(f"the bundled mocks cannot start: {exc}; another run may use these ports "
+                             f"(sitl.mock_base_port={self.base_port}): --set sitl.mock_base_port=0 "
+                             "takes free ones") from None
+        return [str(e["url"] if e.get("firmware") == "px4" else e["serial0"]) for e in self.fleet.endpoints()]
+
+    def now(self) -> float:
+        """The fleet's simulated time (s)."""
+        return self.fleet.sim_time_s
+
+    def advance(self, seconds: float) -> None:
+        """Simulate ``seconds`` (every byte received handled first)."""
+        self.fleet.advance(seconds)
+
+    def truth_xy(self) -> np.ndarray:
+        """``(U, 2)`` positions as the autopilots report them (float32 of the fleet state)."""
+        return codec.f32(self.fleet.state.position_ned_m[:, :2])
+
+    def close(self) -> list[str]:
+        """Close the fleet; nothing to report."""
+        self.fleet.close()
+        return []
+
+
+class _RealTime:
+    """Autopilots on their own clocks: the engine's clock is wall time x ``sitl.speedup``."""
+
+    lockstep = False
+
+    def __init__(self, speedup: float) -> None:
+        self.speedup = speedup
+        self._wall0 = time.monotonic()
+
+    def now(self) -> float:
+        """Seconds since the autopilots started, at their nominal speed-up."""
+        return (time.monotonic() - self._wall0) * self.speedup
+
+    def truth_xy(self) -> None:
+        """No truth beyond their telemetry (the run keeps each UAV's last fix)."""
+        return None
+
+    def close(self) -> list[str]:
+        return []
+
+
+class ExternalAutopilots(_RealTime):
+    """``sitl.autopilots``: one URL per UAV, any firmware (told apart by its HEARTBEAT)."""
+
+    def __init__(self, scenario) -> None:
+        super().__init__(scenario.sitl.speedup)
+        self.urls = list(scenario.sitl.autopilots)
+        if len(self.urls) != scenario.uav.n_uavs:
+            raise ValueError(f"sitl.autopilots: {len(self.urls)} URLs for {scenario.uav.n_uavs} UAVs")
+
+    def start(self) -> list[str]:
+        self._wall0 = time.monotonic()
+        return self.urls
+
+
+class LaunchedSitl(_RealTime):
+    """One SITL per UAV by its firmware (``sitl.firmware``), each at its start corner, in
+    ``out_dir/ardupilot/uav<i>`` or ``out_dir/px4/uav<i>``.
+
+    Args:
+        events: the run's event log (start-up retries and instances that died are added).
+    """
+
+    def __init__(self, scenario, out_dir: Path | None, events: list[str]) -> None:
+        super().__init__(scenario.sitl.speedup)
+        s, n = scenario.sitl, scenario.uav.n_uavs
+        self.events = events
+        root = out_dir if out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-sitl-"))
+        homes = autopilot_homes(scenario)
+        firmwares = s.firmwares(n)
+        self.fleets: list = []
+        self._uavs: list[list[int]] = []
+        ap = [i for i in range(n) if firmwares[i] == "ardupilot"]
+        if ap:
+            a = s.ardupilot
+            self.fleets.append(ArduPilotFleet(a.binary, [homes[i] for i in ap], s.speedup, root / "ardupilot",
+                                              resolve_defaults(a.binary, a.defaults), a.base_port, a.start_retries,
+                                              a.start_timeout_s, uavs=ap))
+            self._uavs.append(ap)
+        px = [i for i in range(n) if firmwares[i] == "px4"]
+        if px:
+            p = s.px4
+            corners = [tuple(float(x) for x in homes[i].split(",")[:3]) for i in px]
+            self.fleets.append(Px4Fleet(p.binary, px, corners, s.speedup, root / "px4", p.start_retries,
+                                        p.start_timeout_s))
+            self._uavs.append(px)
+        self.n = n
+
+    def start(self) -> list[str]:
+        """Start every SITL cold; the engine's clock starts with them."""
+        urls: list[str] = [""] * self.n
+        try:
+            for fleet, uavs in zip(self.fleets, self._uavs):
+                got = fleet.start()
+                for i, url in (got.items() if isinstance(got, dict) else zip(uavs, got)):
+                    urls[i] = url
+        finally:
+            for fleet in self.fleets:
+                self.events.extend(fleet.events)
+        self._wall0 = time.monotonic()
+        return urls
+
+    def close(self) -> list[str]:
+        """Stop every SITL; one line for each that had died."""
+        died = [line for fleet in self.fleets for line in fleet.died()]
+        for fleet in self.fleets:
+            fleet.stop()
+        return died
+
+
+def autopilot_source(scenario, origin: codec.GeoOrigin, start_xy: np.ndarray, out_dir: Path | None,
+                     events: list[str]):
+    """The source a scenario names: launched SITLs, URLs, or the bundled mocks."""
+    s = scenario.sitl
+    if s.launched:
+        return LaunchedSitl(scenario, out_dir, events)
+    if s.autopilots:
+        return ExternalAutopilots(scenario)
+    return BundledMocks(scenario, origin, start_xy)
