@@ -59,27 +59,20 @@ def _url_list(value: Any, where: str) -> tuple[str, ...]:
     raise ConfigError(f"{where}: expected a list of link URLs, got {_short(value)}")
 
 
-#: ``sitl.firmware`` names: which autopilot family flies a UAV (bundled mocks' profile, launched binary)
-FIRMWARES = ("ardupilot", "px4")
+FIRMWARES = ("ardupilot", "px4")  # sitl.firmware: the bundled mocks' profile, the binary launched
 
 
 def _firmware_list(value: Any, where: str) -> tuple[str, ...]:
     """One firmware name for every UAV, or one per UAV: a YAML list or ``ardupilot,px4,...``."""
-    names = [x.strip() for x in value.split(",")] if isinstance(value, str) else value
-    if not isinstance(names, (list, tuple)) or not names or not all(isinstance(x, str) for x in names):
-        raise ConfigError(f"{where}: expected ardupilot, px4 or a list of them (one per UAV), got {_short(value)}")
-    bad = [x for x in names if x.strip().lower() not in FIRMWARES]
-    if bad:
-        raise ConfigError(f"{where}: {bad[0]!r} is not a firmware; one of {', '.join(FIRMWARES)} "
-                          "(or a list of them, one per UAV)")
-    return tuple(x.strip().lower() for x in names)
+    names = _url_list(value, where) if isinstance(value, (str, list, tuple)) else ()
+    if not names or any(x.lower() not in FIRMWARES for x in names):
+        raise ConfigError(f"{where}: expected ardupilot or px4, or a list of them (one per UAV), got {_short(value)}")
+    return tuple(x.lower() for x in names)
 
 
 def _id_list(value: Any, where: str) -> tuple[int, ...]:
     """A YAML list of UAV ids, one id, or a comma-separated string (``--external-planners 0,2``)."""
-    if isinstance(value, bool):
-        raise ConfigError(f"{where}: expected a list of UAV ids, got {_short(value)}")
-    if isinstance(value, int):
+    if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
     elif isinstance(value, str):
         parts = [x.strip() for x in value.split(",") if x.strip()]
@@ -109,27 +102,16 @@ class UavSection:
         check_fields(self)
 
 
-def _check_executable(path: str) -> str | None:
+def _check_executable(path: str, what: str = "an arducopter SITL binary") -> str | None:
     if path and not (Path(path).expanduser().is_file() and os.access(Path(path).expanduser(), os.X_OK)):
-        return f"{path!r} is not an executable file (the path to an arducopter SITL binary)"
-    return None
-
-
-def _check_px4_binary(path: str) -> str | None:
-    if not path:
-        return None
-    p = Path(path).expanduser()
-    if not (p.is_file() and os.access(p, os.X_OK)):
-        return f"{path!r} is not an executable file (the path to a PX4 SITL px4 binary)"
-    if not (p.resolve().parent.parent / "etc").is_dir():
+        return f"{path!r} is not an executable file (the path to {what})"
+    if what.startswith("PX4") and path and not (Path(path).expanduser().resolve().parent.parent / "etc").is_dir():
         return f"{path!r}: no etc/ folder beside its bin/ (PX4's build leaves build/px4_sitl_default/etc there)"
     return None
 
 
 def _check_file(path: str) -> str | None:
-    if path and not Path(path).expanduser().is_file():
-        return f"{path!r}: no such file"
-    return None
+    return f"{path!r}: no such file" if path and not Path(path).expanduser().is_file() else None
 
 
 @dataclass(frozen=True)
@@ -143,22 +125,18 @@ class ArduPilotSection:
     base_port: int = field(default=0, metadata={"min": 0, "max": 65525})  # 0 = free ports; else P + 10 i
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
-
-    def __post_init__(self) -> None:
-        check_fields(self)
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
 class Px4Section:
     """``sitl.px4:`` keys: survnet starts one PX4 SITL (SIH quad) per UAV itself (``--px4 PATH``)."""
 
-    # path to PX4's px4 binary (its etc/ beside bin/, as PX4's build leaves them); "" = start none
-    binary: str = field(default="", metadata={"check": _check_px4_binary})
+    # PX4's px4 (etc/ beside bin/, as PX4's build leaves them); "" = start none
+    binary: str = field(default="", metadata={"check": lambda p: _check_executable(p, "PX4's px4 SITL binary")})
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
-
-    def __post_init__(self) -> None:
-        check_fields(self)
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -167,9 +145,7 @@ class SigningSection:
 
     # key file from `survnet keys new FILE` (a passphrase, MAVProxy's `signing key`); "" = unsigned
     key_file: str = field(default="", metadata={"check": key_file_problem})
-
-    def __post_init__(self) -> None:
-        check_fields(self)
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -184,13 +160,11 @@ class SitlSection:
     # link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; [] = the bundled mocks
     autopilots: tuple[str, ...] = field(default=(), metadata={"check": _check_link_urls, "parse": _url_list})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
-    # which autopilot family flies each UAV: ardupilot, px4, or one per UAV ([ardupilot, px4, ...]); it
-    # picks the bundled mocks' profile and the binary launched (--ardupilot / --px4); autopilots
-    # given by URL are told apart by their HEARTBEAT whatever this says
+    # ardupilot, px4, or one per UAV ([ardupilot, px4, ...]): the bundled mocks' profile and the binary
+    # launched (--ardupilot / --px4); autopilots given by URL are told apart by their HEARTBEAT
     firmware: tuple[str, ...] = field(default=("ardupilot",), metadata={"parse": _firmware_list})
-    # the bundled mocks' boot: "ardupilot" as measured (ArduCopter: EKF origin ~20 s, GUIDED armable
-    # ~42 s, flight-mode switch read after boot; PX4 vehicles PX4's own: arming refused for ~36 s; ~1 s
-    # of wall time in lockstep), "fast" for quick tests and sweeps
+    # the bundled mocks' boot: "ardupilot" as measured (ArduCopter: EKF origin ~20 s, GUIDED armable ~42 s,
+    # RC mode switch read after boot; PX4: ARM refused ~36 s; ~1 s of wall time in lockstep), "fast" for tests
     mock_boot: str = field(default="ardupilot", metadata={"choices": ("ardupilot", "fast")})
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
@@ -233,19 +207,14 @@ class SitlSection:
     def __post_init__(self) -> None:
         check_fields(self)
 
-    @property
-    def external(self) -> bool:
-        """The autopilots are not the bundled lockstep mocks (given URLs, or SITLs started by survnet)."""
-        return bool(self.autopilots or self.ardupilot.binary or self.px4.binary)
-
-    @property
-    def launched(self) -> bool:
-        """survnet starts the SITLs itself (``--ardupilot`` / ``--px4``)."""
-        return bool(self.ardupilot.binary or self.px4.binary)
+    launched = property(lambda self: bool(self.ardupilot.binary or self.px4.binary),
+                        doc="survnet starts the SITLs itself (``--ardupilot`` / ``--px4``).")
+    external = property(lambda self: bool(self.autopilots or self.launched),
+                        doc="The autopilots are not the bundled lockstep mocks (given URLs, or SITLs started here).")
 
     def firmwares(self, n: int) -> list[str]:
         """Each UAV's firmware name (``firmware`` for all, or its own)."""
-        return list(self.firmware) * n if len(self.firmware) == 1 else list(self.firmware)
+        return list(self.firmware) * (n if len(self.firmware) == 1 else 1)
 
     @property
     def resolved_position_source(self) -> str:
@@ -337,25 +306,18 @@ def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
     urls = s.autopilots
-    if urls:
-        if len(urls) != sc.uav.n_uavs:
-            raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
+    if urls and len(urls) != sc.uav.n_uavs:
+        raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
     if urls and s.launched:
         raise ValueError("sitl.autopilots excludes sitl.ardupilot.binary and sitl.px4.binary "
                          "(--autopilot and --ardupilot/--px4 exclude each other)")
     if len(s.firmware) not in (1, sc.uav.n_uavs):
-        raise ValueError(f"sitl.firmware: {len(s.firmware)} names for {sc.uav.n_uavs} UAVs "
-                         "(one name for all, or one per UAV)")
-    if s.launched:
-        kinds = set(s.firmwares(sc.uav.n_uavs))
-        for name, section, flag in (("ardupilot", s.ardupilot, "--ardupilot"), ("px4", s.px4, "--px4")):
-            if name in kinds and not section.binary:
-                uavs = [i for i, f in enumerate(s.firmwares(sc.uav.n_uavs)) if f == name]
-                raise ValueError(f"sitl.firmware: UAVs {uavs} are {name}, but no {name} binary is given "
-                                 f"({flag} PATH or sitl.{name}.binary)")
-            if section.binary and name not in kinds and sc.uav.n_uavs:
-                raise ValueError(f"sitl.{name}.binary ({flag}) is given but sitl.firmware names no {name} UAV; "
-                                 "set it per UAV, e.g. sitl.firmware=ardupilot,ardupilot,px4,px4")
+        raise ValueError(f"sitl.firmware: {len(s.firmware)} names for {sc.uav.n_uavs} UAVs (one for all, or one each)")
+    kinds = set(s.firmwares(sc.uav.n_uavs)) if s.launched and sc.uav.n_uavs else set()
+    for name in kinds ^ {n for n in FIRMWARES if getattr(s, n).binary} if kinds else ():
+        raise ValueError(f"sitl.firmware {'names' if name in kinds else 'has no'} {name} UAVs but --{name} (sitl."
+                         f"{name}.binary) is {'not ' if name in kinds else ''}given: set sitl.firmware (e.g. px4, or "
+                         "ardupilot,ardupilot,px4,px4) to say which UAV flies which")
     if s.external_planners:
         bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]
         if bad:

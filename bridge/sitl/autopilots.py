@@ -69,6 +69,10 @@ class BundledMocks:
         """``(U, 2)`` positions as the autopilots report them (float32 of the fleet state)."""
         return codec.f32(self.fleet.state.position_ned_m[:, :2])
 
+    def kill(self, uav: int) -> None:
+        """Only launched SITLs have processes to kill (a fault drill)."""
+        raise ValueError("Faults.kill_autopilot needs SITLs started by survnet (--ardupilot / --px4)")
+
     def close(self) -> list[str]:
         """Close the fleet; nothing to report."""
         self.fleet.close()
@@ -91,6 +95,10 @@ class _RealTime:
     def truth_xy(self) -> None:
         """No truth beyond their telemetry (the run keeps each UAV's last fix)."""
         return None
+
+    def kill(self, uav: int) -> None:
+        """Only launched SITLs have processes to kill (a fault drill)."""
+        raise ValueError("Faults.kill_autopilot needs SITLs started by survnet (--ardupilot / --px4)")
 
     def close(self) -> list[str]:
         return []
@@ -156,6 +164,13 @@ class LaunchedSitl(_RealTime):
                 self.events.extend(fleet.events)
         self._wall0 = time.monotonic()
         return urls
+
+    def kill(self, uav: int) -> None:
+        """SIGKILL UAV ``uav``'s SITL process (a fault drill: the vehicle vanishes mid-run)."""
+        for fleet in self.fleets:
+            for u, inst in zip(fleet.uavs, fleet.instances):
+                if u == uav and inst is not None and inst.proc.poll() is None:
+                    inst.proc.kill()
 
     def close(self) -> list[str]:
         """Stop every SITL; one line for each that had died."""

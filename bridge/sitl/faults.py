@@ -19,12 +19,18 @@ class Faults:
         drop_link: UAV i's autopilot link closed at this step and reconnected at the next.
         lose_uav: UAV i lost for good at this step (its planner stops, the vehicle is left to its
             failsafe; it no longer relays in the metrics).
+        setpoint_gap: UAV i's setpoints stop for ``gap_s`` seconds of the clock from this step (its
+            planner lives on): longer than PX4's offboard-loss timeout (1 s), PX4 leaves OFFBOARD.
+        kill_autopilot: UAV i's launched SITL process killed (SIGKILL) at this step (``--ardupilot``/``--px4``).
     """
 
     kill_planner: dict[int, list[int]] = field(default_factory=dict)
     restart_planner: dict[int, list[int]] = field(default_factory=dict)
     drop_link: dict[int, list[int]] = field(default_factory=dict)
     lose_uav: dict[int, list[int]] = field(default_factory=dict)
+    setpoint_gap: dict[int, list[int]] = field(default_factory=dict)
+    gap_s: float = 3.0
+    kill_autopilot: dict[int, list[int]] = field(default_factory=dict)
 
 
 def apply_faults(run, t: int) -> None:
@@ -57,6 +63,13 @@ def apply_faults(run, t: int) -> None:
         node.client.adopt_setpoints(old)  # the same vehicle: its setpoint stream goes on
         node.client.send_heartbeat()
         drive([node.client.prepare()], run.tick)
+    for i in f.setpoint_gap.get(t, []):
+        if run.nodes[i] is not None:
+            run.events.append(f"step {t}: UAV {i}'s setpoints stop for {f.gap_s:g} s")
+            run.nodes[i].client.mute_setpoints(run.now() + f.gap_s)
+    for i in f.kill_autopilot.get(t, []):
+        run.events.append(f"step {t}: UAV {i}'s autopilot process killed")
+        run.autopilots.kill(i)
     for i in f.lose_uav.get(t, []):
         run.events.append(f"step {t}: UAV {i} lost")
         if run.nodes[i] is not None:

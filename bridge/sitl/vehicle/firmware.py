@@ -1,16 +1,14 @@
 """What a firmware profile is: everything the vehicle client does differently per firmware, in one place each.
 
 A profile (:mod:`.profiles` picks one from the HEARTBEAT) names the firmware's modes, says how a
-vehicle on the ground gets into the mission mode (:meth:`Profile.fly_up`), which unasked streams to silence and how often velocity setpoints must come.
+vehicle on the ground gets into the mission mode (:meth:`Profile.fly_up`), which unasked streams
+to silence and how often velocity setpoints must come.
 """
 
 from __future__ import annotations
 
 import enum
-from typing import TYPE_CHECKING, Iterator, Protocol
-
-if TYPE_CHECKING:  # the client passes itself; its parts import this module
-    from bridge.sitl.vehicle.client import VehicleClient
+from typing import Iterator, Protocol
 
 
 class FlightMode(enum.Enum):
@@ -50,6 +48,7 @@ class Profile(Protocol):
     def is_mission_mode(self, custom_mode: int | None) -> bool:
         """The HEARTBEAT shows the mission mode."""
 
-    def fly_up(self, client: "VehicleClient") -> Iterator[None]:
-        """From the ground (or anywhere short of the mission) to the mission mode at altitude."""
+    def fly_up(self, client) -> Iterator[None]:
+        """From the ground (or anywhere short of the mission) to the mission mode at altitude
+        (``client``: the :class:`~bridge.sitl.vehicle.client.VehicleClient`, which passes itself)."""
 

@@ -27,6 +27,7 @@ class Offboard:
         self.streaming = False
         self._last_setpoint_s = -1e18
         self.setpoints_sent = 0
+        self._muted_until_s = -1e18  # a fault drill: nothing goes out before this clock time
 
     @property
     def setpoint_rate_hz(self) -> float:
@@ -42,6 +43,8 @@ class Offboard:
         """Send ``velocity_ned_m_s`` (m/s NED) now and keep streaming it; ``now_s``: clock seconds."""
         self.setpoint_ned_m_s = velocity_ned_m_s
         self.streaming = True
+        if now_s < self._muted_until_s:
+            return
         self.send_velocity(velocity_ned_m_s, int(now_s * 1000.0))
         self._last_setpoint_s = now_s
         self.setpoints_sent += 1
@@ -55,6 +58,10 @@ class Offboard:
         """The stream's re-send during the client's own waits."""
         if self.streaming:
             self.service_setpoint(self.clock())
+
+    def mute_setpoints(self, until_s: float) -> None:
+        """Send no setpoint before clock time ``until_s`` (a fault drill: the stream has a gap)."""
+        self._muted_until_s = until_s
 
     def stop_setpoints(self) -> None:
         """End the stream (landing: the vehicle leaves the mission mode on purpose)."""
