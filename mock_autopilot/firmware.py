@@ -134,7 +134,12 @@ class Px4Firmware:
         return dyn.DynamicsParams.from_px4(store.as_dict())
 
     def build(self, fleet, i: int, store: ParamStore) -> Instance:
-        """Vehicle i with its offboard (onboard-mode streams) and, if any, GCS (normal) link."""
+        """Vehicle i with its offboard (onboard-mode streams) and, if any, GCS (normal) link.
+
+        A real-time fleet at a speed-up X is PX4 run with PX4_SIM_SPEED_FACTOR=X, whose rcS then sets
+        COM_OF_LOSS_T to 0.5 x X (measured: 2.5 s of PX4's clock at 5x); unless it is set otherwise."""
+        if not fleet.lockstep and fleet.speedup != 1.0 and "COM_OF_LOSS_T" not in fleet.param_overrides:
+            store.set("COM_OF_LOSS_T", 0.5 * fleet.speedup, save=False)
         sysid = int(store[self.sysid_param])
         links = {"OFFBOARD": ONBOARD_STREAMS}
         if self.ports.gcs:
