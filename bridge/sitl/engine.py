@@ -50,6 +50,7 @@ from bridge.sitl.vehicle.client import VehicleClient, drive, wait_for_clock_rate
 from bridge.sitl.vehicle.connection import ClientConfig
 from bridge.sitl.vehicle.errors import VehicleError
 from bridge.sitl.vehicle.firmware import FlightMode
+from bridge.sitl.vehicle.profiles import BY_NAME
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -93,7 +94,7 @@ class SitlRun:
         self.autopilots = autopilot_source(scenario, self.origin, self.start_xy, self.out_dir, self.events)
         # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py); a
         # closed link is opened again in one attempt, no waiting (a refused TCP connect fails at once)
-        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self._connect_autopilot(i, 0.0), self.events)
+        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self.connect_autopilot(i, 0.0), self.events)
         self.lost_why: dict[int, str] = {}
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
@@ -184,7 +185,7 @@ class SitlRun:
             self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us)
                           if i in self.hosted_ids else None for i in range(self.n)]
         for i in self.hosted_ids:
-            self.nodes[i] = self._new_node(i)
+            self.nodes[i] = self.new_node(i)
         if self.external_ids:
             self.remote = RemotePlanners(self.external_ids, self.ground, self.radio, self._clock_ms,
                                          s.external_step_timeout_s, self.events)
@@ -194,7 +195,7 @@ class SitlRun:
             # the fleet does not tick while we wait: the run starts as an all-hosted one would
             self.remote.wait_connected(self.external_ids, s.external_timeout_s,
                                        {i: config_digest(self.sc, i) for i in self.external_ids})
-        self._prepare(list(self.hosted_ids), list(self.external_ids))
+        self.prepare(list(self.hosted_ids), list(self.external_ids))
         # align the mission clock with the streams' phase (requested at the same tick by all)
         self.mission_t0_s = self.now()
         self._mission_t0_ap = {i: self.nodes[i].client.autopilot_now() for i in self.hosted_ids}
@@ -202,19 +203,21 @@ class SitlRun:
     def _client_config(self) -> ClientConfig:
         return ClientConfig.from_scenario(self.sc, self.origin)
 
-    def _connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
+    def connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
+        """A client on UAV ``i``'s autopilot link (opened now; tlogged, signed where configured)."""
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
         link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, timeout_s, tlog)
         signing.sign_planner_links(self.signing_key, link, None, None)
         return VehicleClient(link, self.now, self._client_config(), start_xy_m=self.start_xy[i])
 
-    def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
+    def new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
+        """UAV ``i``'s planner with its three links (``rng``: its stream; default the run's)."""
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
         core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
         ground = connect(self.ground.url, i + 1, codec.PLANNER_COMPID, self.now)
         radio = connect(self.radio.url, i + 1, codec.PLANNER_COMPID, self.now)
         signing.sign_planner_links(self.signing_key, None, ground, radio)
-        node = PlannerNode(core, self._connect_autopilot(i), ground, radio, self.origin,
+        node = PlannerNode(core, self.connect_autopilot(i), ground, radio, self.origin,
                            NodeConfig(lockstep=self.lockstep))
         node.hello()
         return node
@@ -230,7 +233,7 @@ class SitlRun:
         else:
             drive(tasks, tick, max_ticks)
 
-    def _prepare(self, ids: list[int], ext: list[int] = ()) -> None:
+    def prepare(self, ids: list[int], ext: list[int] = ()) -> None:
         """Run the GCS sequence of these nodes (and external planners) concurrently, ticking the fleet."""
         for i in ids:
             self.nodes[i].client.send_heartbeat()
@@ -366,7 +369,7 @@ class SitlRun:
         if r is not None:
             r.step = t
             for i in r.rejoining():  # a killed external planner came back: it resumes its flying vehicle
-                self._prepare([], [i])
+                self.prepare([], [i])
         truth = self.truth_xy()
         self.ground.service()
         self.ground.publish(t, now_mission, ground.position_m, ground.velocity_m_s, truth,
@@ -393,7 +396,10 @@ class SitlRun:
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
         # setpoints re-sent at the fastest rate any vehicle needs (PX4: at least 5 Hz)
-        period = 1.0 / max([self.sc.sitl.setpoint_rate_hz] + [self.nodes[i].client.setpoint_rate_hz for i in live])
+        rates = [self.nodes[i].client.setpoint_rate_hz for i in live]
+        if r is not None and r.live:  # planners elsewhere: their vehicles' firmware as configured
+            rates += [BY_NAME[self.sc.sitl.firmwares(self.n)[i]].min_setpoint_rate_hz for i in r.live]
+        period = 1.0 / max([self.sc.sitl.setpoint_rate_hz] + rates)
         chunks = max(1, int(round(self.dt / period)))
         if not self.lockstep:
             self._sleep_until_autopilots(t + 1)

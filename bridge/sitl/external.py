@@ -357,6 +357,8 @@ def run_plan(scenario, uav: int, autopilot_url: str, radio_url: str, ground_url:
                 elif clock() - last_hb >= 1.0:  # as the hosted startup tick: a GCS heartbeat every second
                     last_hb = clock()
                     client.send_heartbeat()
+                if name == "tick" and task is None:
+                    client.keep_alive()  # a setpoint stream (PX4) goes on while the others start
                 try:
                     if task is None or not advance_task(task):
                         task, reply = None, codec.SYNC_DONE

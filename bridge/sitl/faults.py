@@ -50,8 +50,8 @@ def apply_faults(run, t: int) -> None:
     for i in [i for i in f.restart_planner.get(t, []) if i not in run.external_ids]:
         run.events.append(f"step {t}: planner {i} restarted")
         rng = np.random.default_rng(np.random.SeedSequence(run.sc.seed, spawn_key=(5, i, t)))
-        run.nodes[i] = run._new_node(i, rng)
-        run._prepare([i])
+        run.nodes[i] = run.new_node(i, rng)
+        run.prepare([i])
     for i in [i for i in f.drop_link.get(t, []) if i not in run.external_ids]:
         node = run.nodes[i]
         if node is None:
@@ -59,7 +59,7 @@ def apply_faults(run, t: int) -> None:
         run.events.append(f"step {t}: autopilot link {i} dropped and reconnected")
         node.client.link.close()
         run.tick(0.0)
-        old, node.client = node.client, run._connect_autopilot(i)
+        old, node.client = node.client, run.connect_autopilot(i)
         node.client.adopt_setpoints(old)  # the same vehicle: its setpoint stream goes on
         node.client.send_heartbeat()
         drive([node.client.prepare()], run.tick)

@@ -169,3 +169,28 @@ def test_print_homes_prints_runnable_px4_lines_at_the_start_corners(capsys):
     lat = int(px4[0].split("PX4_HOME_LAT=")[1].split()[0])
     assert abs(lat / 1e7 - (-35.363261)) < 0.01  # PX4 reads its home in 1e-7 degree
     assert out[-1].startswith("# --autopilot tcp:127.0.0.1:5760,udpin:127.0.0.1:14541,"), out[-1]
+
+
+def test_a_px4_uav_planned_elsewhere_keeps_offboard_through_the_others_start_up(tmp_path):
+    """`survnet plan` flying a PX4-profile mock while the world hosts ArduPilot ones: its setpoint
+    stream goes on between its start-up and the mission, and at PX4's rate during it."""
+    from tests.sitl.test_external import _start_world_and_planners
+
+    import tests.sitl.test_external as ext
+
+    sets = list(ext.SETS)
+    ext.SETS[:] = sets + ["sitl.firmware=ardupilot,px4,ardupilot,ardupilot", "sitl.mock_boot=fast"]
+    try:
+        world, planners = _start_world_and_planners(tmp_path / "ext", "1")
+    finally:
+        ext.SETS[:] = sets
+    out, _ = world.communicate(timeout=300)
+    plan_out, _ = planners[0].communicate(timeout=60)
+    assert world.returncode == 0 and planners[0].returncode == 0, (out, plan_out)
+    summary = json.loads((tmp_path / "ext" / "summary.json").read_text())
+    assert summary["sitl"]["uavs_released"] == [] and summary["sitl"]["events"] == [], summary["sitl"]
+    beats = [m for m in _tlog(tmp_path / "ext" / "tlogs" / "uav1.tlog") if m.get_type() == "HEARTBEAT"
+             and m.autopilot == mavlink.MAV_AUTOPILOT_PX4 and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED]
+    armed = [split(m.custom_mode) for m in beats]
+    k = armed.index((6, 0))
+    assert set(armed[k:]) <= {(6, 0), (4, 6)}, armed
