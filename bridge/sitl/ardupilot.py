@@ -28,13 +28,11 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.sitl.launch import LaunchError, bindable, start_all, tail
+
 #: survnet's own minimal SITL defaults (bridge/sitl/ardupilot_defaults.parm), used when neither
 #: ``sitl.ardupilot.defaults`` nor a ``copter.parm`` beside the binary is there.
 OWN_DEFAULTS = Path(__file__).with_name("ardupilot_defaults.parm")
-
-
-class LaunchError(RuntimeError):
-    """An arducopter instance could not be started (missing binary, died at boot, no HEARTBEAT)."""
 
 
 def resolve_defaults(binary: str | Path, configured: str = "") -> Path:
@@ -93,15 +91,6 @@ def _candidate_ports() -> list[tuple[int, int]]:
     return ranges or [(10000, 65532)]
 
 
-def _bindable(port: int, kind: int) -> bool:
-    with socket.socket(socket.AF_INET, kind) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def _free_ports(offsets: tuple[int, ...], kind: int, taken: set[int] | None) -> int:
     """A port P with P + each offset free now and not in ``taken``, outside the ephemeral range.
 
@@ -115,7 +104,7 @@ def _free_ports(offsets: tuple[int, ...], kind: int, taken: set[int] | None) -> 
         lo, hi = pick.choice(ranges)
         base = pick.randint(lo, hi - max(offsets))
         block = [base + o for o in offsets]
-        if not taken.intersection(block) and all(_bindable(p, kind) for p in block):
+        if not taken.intersection(block) and all(bindable(p, kind) for p in block):
             taken.update(block)
             return base
     raise LaunchError("no free block of ports for arducopter")
@@ -142,14 +131,6 @@ def _listening(port: int) -> bool:
         if any(f.split()[1].endswith(want) and f.split()[3] == "0A" for f in lines):
             return True
     return False
-
-
-def _tail(path: Path, n: int = 8) -> str:
-    try:
-        lines = path.read_text(errors="replace").splitlines()
-    except OSError:
-        return "(no output)"
-    return " | ".join(line.strip() for line in lines[-n:] if line.strip()) or "(no output)"
 
 
 @dataclass
@@ -213,18 +194,8 @@ class ArduPilotFleet:
         Raises:
             LaunchError: an instance died or gave no HEARTBEAT ``retries`` times.
         """
-        for i in range(len(self.homes)):
-            self.instances[i] = self._spawn(i)
-        for i in range(len(self.homes)):
-            for attempt in range(1, self.retries + 1):
-                problem = self._probe(self.instances[i])
-                if problem is None:
-                    break
-                self.events.append(f"arducopter {i} (attempt {attempt}): {problem}")
-                self._stop(self.instances[i])
-                if attempt == self.retries:
-                    raise LaunchError(f"arducopter instance {i} failed {self.retries} starts; last: {problem}")
-                self.instances[i] = self._spawn(i)
+        start_all(self.instances, self._spawn, self._probe, self._stop, lambda i: f"arducopter instance {i}",
+                  self.retries, self.events)
         return [inst.url for inst in self.instances]
 
     def _spawn(self, i: int) -> Instance:
@@ -246,12 +217,12 @@ class ArduPilotFleet:
         try:
             while sock is None:
                 if inst.proc.poll() is not None:
-                    return f"exited with code {inst.proc.returncode} before listening: {_tail(inst.log)}"
+                    return f"exited with code {inst.proc.returncode} before listening: {tail(inst.log)}"
                 try:
                     sock = socket.create_connection(("127.0.0.1", inst.port), timeout=0.5)
                 except OSError:
                     if time.monotonic() > deadline:
-                        return f"nothing listens on tcp {inst.port} after {self.boot_timeout_s:g} s: {_tail(inst.log)}"
+                        return f"nothing listens on tcp {inst.port} after {self.boot_timeout_s:g} s: {tail(inst.log)}"
                     time.sleep(0.05)
             parser = mavlink.MAVLink(None)
             parser.robust_parsing = True
@@ -259,24 +230,24 @@ class ArduPilotFleet:
             heartbeat = False
             while not (heartbeat and _listening(inst.port + 2)):
                 if inst.proc.poll() is not None:
-                    return f"exited with code {inst.proc.returncode} during boot: {_tail(inst.log)}"
+                    return f"exited with code {inst.proc.returncode} during boot: {tail(inst.log)}"
                 if time.monotonic() > deadline:
                     return (f"no {'SERIAL1' if heartbeat else 'HEARTBEAT'} within {self.boot_timeout_s:g} s: "
-                            f"{_tail(inst.log)}")
+                            f"{tail(inst.log)}")
                 try:
                     data = sock.recv(4096)
                 except socket.timeout:
                     continue
                 except OSError as exc:
-                    return f"SERIAL0 closed during boot ({exc}): {_tail(inst.log)}"
+                    return f"SERIAL0 closed during boot ({exc}): {tail(inst.log)}"
                 if not data:
-                    return f"SERIAL0 closed during boot: {_tail(inst.log)}"
+                    return f"SERIAL0 closed during boot: {tail(inst.log)}"
                 msgs = parser.parse_buffer(data) or []
                 heartbeat = heartbeat or any(m.get_type() == "HEARTBEAT" for m in msgs)
             # The deaths seen upstream happen within seconds of the first client: stay a moment.
             time.sleep(min(1.0, 5.0 / max(self.speedup, 1.0)))
             if inst.proc.poll() is not None:
-                return f"exited with code {inst.proc.returncode} just after boot: {_tail(inst.log)}"
+                return f"exited with code {inst.proc.returncode} just after boot: {tail(inst.log)}"
             return None
         finally:
             if sock is not None:
@@ -284,7 +255,7 @@ class ArduPilotFleet:
 
     def died(self) -> list[str]:
         """One line for each instance that has exited (index, code, tail of its output)."""
-        return [f"arducopter {inst.index} exited with code {inst.proc.returncode}: {_tail(inst.log)}"
+        return [f"arducopter {inst.index} exited with code {inst.proc.returncode}: {tail(inst.log)}"
                 for inst in self.instances if inst is not None and inst.proc.poll() is not None]
 
     def _stop(self, inst: Instance | None) -> None:

@@ -32,7 +32,7 @@ from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import NothingToFly, RunRefused, run_loop
+from bridge.run.loop import NothingToFly, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from bridge.sitl.autopilots import autopilot_source
 from bridge.sitl.external import RemotePlanners, config_digest

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl.ardupilot import LaunchError, _bindable, _tail
+from bridge.sitl.launch import LaunchError, bindable, start_all, tail
 
 #: PX4 SITL's offboard API destination port of instance 0 (MAVSDK and MAVROS listen there)
 OFFBOARD_PORT = 14540
@@ -71,11 +71,27 @@ def free_instance(taken: set[int]) -> int:
     """The lowest PX4 instance number not in ``taken`` whose UDP ports are free now (added to ``taken``)."""
     for n in range(MAX_INSTANCES):
         ports = [OFFBOARD_PORT + n] + [p + n for p in BOUND_PORTS]
-        if n not in taken and all(_bindable(p, socket.SOCK_DGRAM) for p in ports):
+        if n not in taken and all(bindable(p, socket.SOCK_DGRAM) for p in ports):
             taken.add(n)
             return n
     raise LaunchError(f"no free PX4 instance: instances 0..{MAX_INSTANCES - 1} all have ports in use "
                       f"(another PX4 or survnet run?)")
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """Stop one px4 started in its own session: SIGINT to its process group (PX4 shuts down and
+    exits 0), SIGKILL after 10 s."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=10.0)
+    except (subprocess.TimeoutExpired, ProcessLookupError):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=5.0)
 
 
 @dataclass
@@ -131,18 +147,12 @@ class Px4Fleet:
         Raises:
             LaunchError: an instance died or gave no HEARTBEAT ``retries`` times.
         """
-        for k in range(len(self.uavs)):
-            self.instances[k] = self._spawn(k, free_instance(self._taken))
-        for k, uav in enumerate(self.uavs):
-            for attempt in range(1, self.retries + 1):
-                problem = self._probe(self.instances[k])
-                if problem is None:
-                    break
-                self.events.append(f"px4 {uav} (instance {self.instances[k].instance}, attempt {attempt}): {problem}")
-                self._stop(self.instances[k])
-                if attempt == self.retries:
-                    raise LaunchError(f"px4 for UAV {uav} failed {self.retries} starts; last: {problem}")
-                self.instances[k] = self._spawn(k, self.instances[k].instance)
+        def spawn(k: int) -> Px4Instance:  # a restart keeps its instance number (its ports are free again)
+            old = self.instances[k]
+            return self._spawn(k, old.instance if old is not None else free_instance(self._taken))
+
+        start_all(self.instances, spawn, self._probe, self._stop,
+                  lambda k: f"px4 {self.uavs[k]} (instance {self.instances[k].instance})", self.retries, self.events)
         return {inst.uav: inst.url for inst in self.instances}
 
     def _spawn(self, k: int, instance: int) -> Px4Instance:
@@ -173,10 +183,10 @@ class Px4Fleet:
             sock.settimeout(0.2)
             while True:
                 if inst.proc.poll() is not None:
-                    return f"exited with code {inst.proc.returncode} during boot: {_tail(inst.log)}"
+                    return f"exited with code {inst.proc.returncode} during boot: {tail(inst.log)}"
                 if time.monotonic() > deadline:
                     return f"no HEARTBEAT on udp {OFFBOARD_PORT + inst.instance} within {self.boot_timeout_s:g} s: " \
-                           f"{_tail(inst.log)}"
+                           f"{tail(inst.log)}"
                 try:
                     data = sock.recv(65536)
                 except socket.timeout:
@@ -188,22 +198,13 @@ class Px4Fleet:
 
     def died(self) -> list[str]:
         """One line for each instance that has exited (UAV, instance, code, tail of its output)."""
-        return [f"px4 {inst.uav} (instance {inst.instance}) exited with code {inst.proc.returncode}: {_tail(inst.log)}"
+        return [f"px4 {inst.uav} (instance {inst.instance}) exited with code {inst.proc.returncode}: {tail(inst.log)}"
                 for inst in self.instances if inst is not None and inst.proc.poll() is not None]
 
     @staticmethod
     def _stop(inst: Px4Instance | None) -> None:
-        if inst is None or inst.proc.poll() is not None:
-            return
-        try:
-            os.killpg(inst.proc.pid, signal.SIGINT)  # PX4 shuts down and exits 0
-            inst.proc.wait(timeout=10.0)
-        except (subprocess.TimeoutExpired, ProcessLookupError):
-            try:
-                os.killpg(inst.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            inst.proc.wait(timeout=5.0)
+        if inst is not None:
+            stop(inst.proc)
 
     def stop(self) -> None:
         """Stop every instance (SIGINT to its process group, then SIGKILL after 10 s); idempotent."""

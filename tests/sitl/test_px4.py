@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -119,13 +118,7 @@ def test_px4_sitls_started_by_hand_then_autopilot_urls(tmp_path):
         assert r.extra["uavs_alive_at_end"] == 4 and not _faults(r.extra["events"]), r.extra
     finally:
         for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+            px4.stop(p)
 
 
 @needs_bin

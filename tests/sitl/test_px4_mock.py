@@ -147,7 +147,7 @@ def test_a_px4_given_by_url_is_told_from_its_heartbeat_whatever_sitl_firmware_sa
 def test_a_bad_sitl_firmware_is_one_error_line_and_exit_2(value, says, capsys):
     assert main(["run", BOIDS, "--engine", "sitl", "--steps", "2", "--set", f"sitl.firmware={value}"]) == 2
     err = capsys.readouterr().err
-    assert f"survnet: error: " in err and says in err and "Traceback" not in err, err
+    assert "survnet: error: " in err and says in err and "Traceback" not in err, err
 
 
 def test_px4_without_a_binary_beside_its_etc_is_refused(tmp_path, capsys):
@@ -174,9 +174,8 @@ def test_print_homes_prints_runnable_px4_lines_at_the_start_corners(capsys):
 def test_a_px4_uav_planned_elsewhere_keeps_offboard_through_the_others_start_up(tmp_path):
     """`survnet plan` flying a PX4-profile mock while the world hosts ArduPilot ones: its setpoint
     stream goes on between its start-up and the mission, and at PX4's rate during it."""
-    from tests.sitl.test_external import _start_world_and_planners
-
     import tests.sitl.test_external as ext
+    from tests.sitl.test_external import _start_world_and_planners
 
     sets = list(ext.SETS)
     ext.SETS[:] = sets + ["sitl.firmware=ardupilot,px4,ardupilot,ardupilot", "sitl.mock_boot=fast"]

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.sitl.vehicle.errors import LinkTimeout
 from bridge.sitl.vehicle.firmware import FlightMode
+
 # ArduCopter's custom_mode numbers: the one mode enum, the mock's (ArduCopter/mode.h, Mode::Number)
 from mock_autopilot.modes import CopterMode
 

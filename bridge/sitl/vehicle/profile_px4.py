@@ -45,7 +45,8 @@ class Px4Profile:
     min_setpoint_rate_hz: float = 5.0  # 0.2 s apart: 5x inside COM_OF_LOSS_T 1 s
     # ATTITUDE, ATTITUDE_QUATERNION, HIGHRES_IMU, ODOMETRY, ALTITUDE, ATTITUDE_TARGET, DISTANCE_SENSOR,
     # POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SERVO_OUTPUT_RAW, VFR_HUD, GPS_RAW_INT, SCALED_PRESSURE,
-    # VIBRATION, BATTERY_STATUS, TIMESYNC, EXTENDED_SYS_STATE, ESTIMATOR_STATUS, MISSION_CURRENT: streamed unasked on the offboard link, never read here
+    # VIBRATION, BATTERY_STATUS, TIMESYNC, EXTENDED_SYS_STATE, ESTIMATOR_STATUS, MISSION_CURRENT:
+    # streamed unasked on the offboard link, never read here
     streams_off: tuple[int, ...] = (30, 31, 105, 331, 141, 83, 132, 85, 87, 36, 74, 24, 29, 241, 147, 111, 245, 230, 42)
 
     def custom_mode(self, mode: FlightMode) -> int:

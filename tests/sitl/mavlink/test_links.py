@@ -30,8 +30,8 @@ from bridge.sitl.mavlink.tlog import TlogWriter, read_tlog
 from bridge.sitl.mavlink.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
 from bridge.sitl.vehicle.client import VehicleClient, drive
 from bridge.sitl.vehicle.connection import ClientConfig
-from mock_autopilot.modes import CopterMode
 from mock_autopilot.fleet import MockFleet
+from mock_autopilot.modes import CopterMode
 
 FORMS = "expected tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT (or udp:HOST:PORT), udpout:HOST:PORT"
 
