@@ -349,6 +349,18 @@ class SitlRun:
             self._lose(i, f"link closed ({exc})")
             return None
 
+    def _resend_due(self) -> None:
+        """Real time: re-send every setpoint that is due, between one planner's work and the next.
+
+        A planner's decision takes wall time (paper-ga: ~0.14 s per UAV here), in which the
+        vehicles' clocks run on: 4 of them in a row were 0.56 wall s without a setpoint, more than
+        PX4's offboard-loss timeout at 5x (2.5 s of its clock, 0.5 wall s). In lockstep no time passes."""
+        if self.lockstep:
+            return
+        for j in self.live_nodes():
+            if self.nodes[j].last_decision is not None:
+                self._guard(j, self.nodes[j].service_setpoint, self.now())
+
     def _pump_and_resend(self, i: int, events: tuple | None = None) -> None:
         self.nodes[i].pump(events)
         if self.nodes[i].last_decision is not None:
@@ -381,6 +393,7 @@ class SitlRun:
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
+            self._resend_due()
         live = self.live_nodes()
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
@@ -392,6 +405,7 @@ class SitlRun:
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self._decide, i, t, now_mission, events[i])
+            self._resend_due()
         live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now

@@ -125,8 +125,10 @@ def test_a_mixed_fleet_flies_each_uav_with_its_own_firmware(tmp_path):
 def test_a_px4_given_by_url_is_told_from_its_heartbeat_whatever_sitl_firmware_says(tmp_path):
     """--autopilot at a real-time PX4-profile mock, sitl.firmware left at ardupilot: flown in OFFBOARD,
     at its UAV's start corner although its home is elsewhere."""
+    # the mock runs in this process: a loaded machine pausing it and the run for 0.5 wall s (PX4's
+    # offboard-loss timeout at any speed factor, 0.5 x factor of its clock) lost OFFBOARD 1 run in 8
     fleet = MockFleet(1, base_port=0, lockstep=False, speedup=10, boot="fast", firmware="px4",
-                      px4_ports=Px4Ports.free())
+                      px4_ports=Px4Ports.free(), param_overrides={"COM_OF_LOSS_T": 20.0})
     fleet.start()
     try:
         out = tmp_path / "r"
