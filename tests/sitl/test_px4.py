@@ -34,7 +34,7 @@ pytestmark = [pytest.mark.px4, pytest.mark.e2e, pytest.mark.slow]
 BIN = os.environ.get("SURVNET_PX4_BIN", "")
 AP_BIN = os.environ.get("SURVNET_ARDUPILOT_BIN", "")
 ROOT = Path(__file__).resolve().parents[2]
-SPEEDUP = 5.0
+SPEEDUP = 2.0
 needs_bin = pytest.mark.skipif(not (BIN and os.access(BIN, os.X_OK)),
                                reason="SURVNET_PX4_BIN not set to a PX4 SITL px4 binary "
                                       "(PX4 v1.15.2 built from PX4's source, etc/ beside bin/; docs/SITL.md)")

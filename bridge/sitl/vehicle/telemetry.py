@@ -110,9 +110,10 @@ class Telemetry:
 
     def _see_home(self, lat_e7: int, lon_e7: int, alt_mm: int) -> None:
         """A home far from the UAV's start corner is taken as that corner (see the module doc)."""
-        self.home_amsl_m = alt_mm / 1000.0
-        if self.start_xy_m is None or self._global_offset_m is not None or self.cfg.position_source != "global":
-            return
+        first = self.home_amsl_m is None
+        self.home_amsl_m = alt_mm / 1000.0  # the takeoff's reference: PX4's EKF moves it by decimetres
+        if not first or self.start_xy_m is None or self.cfg.position_source != "global":
+            return  # the frame is chosen once, from the first HOME_POSITION
         home_xy = codec.global_to_field_xy(lat_e7, lon_e7, self.cfg.origin)
         far = float(np.hypot(*(home_xy - self.start_xy_m)))
         if far > REBASE_HORIZONTAL_M:
