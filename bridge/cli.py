@@ -7,7 +7,6 @@ written and marked partial).
 from __future__ import annotations
 
 import argparse
-import shlex
 import signal
 import sys
 from importlib import metadata
@@ -21,7 +20,6 @@ from bridge.run import folder as outdir
 from bridge.run import owned_files as runfolder
 from bridge.run.atomic import remove_temporaries
 from bridge.run.checkpoint import CHECKPOINT_NAME, FRAMES_NAME, Checkpointer
-from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
 from bridge.run.outputs import write_outputs
 from bridge.sitl.mavlink.key_file import new_key_file
@@ -238,29 +236,9 @@ def _print_faults(extra: dict) -> None:
 def _print_homes(scenario: Scenario) -> None:
     """Runnable SITL command lines, one per UAV by its firmware, for users who start them themselves."""
 
-    from bridge.sitl import ardupilot, px4  # noqa: PLC0415 - pymavlink, 70 ms
+    from bridge.sitl.autopilots import by_hand  # noqa: PLC0415 - pymavlink, 70 ms
 
-    a, s, n = scenario.sitl.ardupilot, scenario.sitl, scenario.uav.n_uavs
-    firmwares, homes = s.firmwares(n), autopilot_homes(scenario)
-    binary = a.binary or "arducopter"
-    defaults = ardupilot.resolve_defaults(binary, a.defaults) if a.binary else ardupilot.resolve_defaults("", a.defaults)
-    base = a.base_port or 5760
-    print(f"# {n} SITLs at the UAVs' start corners, each in its own folder (ArduCopter: SERIAL0 on tcp "
-          f"127.0.0.1:{base}+10i; PX4: sends to udp 14540+i); then run with --autopilot and --set sitl.speedup="
-          f"{s.speedup:g}")
-    urls = []
-    for i, home in enumerate(homes):
-        if firmwares[i] == "px4":
-            env = px4.environment(tuple(float(x) for x in home.split(",")[:3]), s.speedup)
-            cmd = px4.command_line(s.px4.binary, i) if s.px4.binary else ["px4", "-i", str(i), "-d", "BUILD/etc"]
-            print(f"mkdir -p sitl{i} && (cd sitl{i} && {' '.join(f'{k}={v}' for k, v in env.items())} "
-                  f"exec {shlex.join(cmd)} > px4.log 2>&1) &")
-            urls.append(px4.offboard_url(i))
-            continue
-        cmd = ardupilot.command_line(binary, i, i + 1, home, s.speedup, defaults, a.base_port + 10 * i if a.base_port else None)
-        print(f"mkdir -p sitl{i} && (cd sitl{i} && exec {shlex.join(cmd)} > arducopter.log 2>&1) &")
-        urls.append(f"tcp:127.0.0.1:{base + 10 * i}")
-    print(f"# --autopilot {','.join(urls)}")
+    print("\n".join(by_hand(scenario)))
 
 
 def _announcer(args: argparse.Namespace, scenario: Scenario, out_dir: Path):

@@ -12,6 +12,7 @@ the end; the run (bridge/sitl/engine.py) never asks which one it has:
 
 from __future__ import annotations
 
+import shlex
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
+from bridge.sitl import ardupilot, px4
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
 from bridge.sitl.mavlink import codec
 from bridge.sitl.px4 import Px4Fleet
@@ -189,3 +191,30 @@ def autopilot_source(scenario, origin: codec.GeoOrigin, start_xy: np.ndarray, ou
     if s.autopilots:
         return ExternalAutopilots(scenario)
     return BundledMocks(scenario, origin, start_xy)
+
+
+def by_hand(scenario) -> list[str]:
+    """``--print-homes``: a runnable command line per UAV by its firmware (own folder, at its start
+    corner, at ``sitl.speedup``), then the ``--autopilot`` value that flies them."""
+    a, s, n = scenario.sitl.ardupilot, scenario.sitl, scenario.uav.n_uavs
+    firmwares, homes = s.firmwares(n), autopilot_homes(scenario)
+    binary = a.binary or "arducopter"
+    defaults = resolve_defaults(binary, a.defaults) if a.binary else resolve_defaults("", a.defaults)
+    base = a.base_port or 5760
+    lines = [f"# {n} SITLs at the UAVs' start corners, each in its own folder (ArduCopter: SERIAL0 on tcp "
+             f"127.0.0.1:{base}+10i; PX4: sends to udp 14540+i); then run with --autopilot and --set "
+             f"sitl.speedup={s.speedup:g}"]
+    urls = []
+    for i, home in enumerate(homes):
+        if firmwares[i] == "px4":
+            env = px4.environment(tuple(float(x) for x in home.split(",")[:3]), s.speedup)
+            cmd = px4.command_line(s.px4.binary, i) if s.px4.binary else ["px4", "-i", str(i), "-d", "BUILD/etc"]
+            lines.append(f"mkdir -p sitl{i} && (cd sitl{i} && {' '.join(f'{k}={v}' for k, v in env.items())} "
+                         f"exec {shlex.join(cmd)} > px4.log 2>&1) &")
+            urls.append(px4.offboard_url(i))
+        else:
+            cmd = ardupilot.command_line(binary, i, i + 1, home, s.speedup, defaults,
+                                         a.base_port + 10 * i if a.base_port else None)
+            lines.append(f"mkdir -p sitl{i} && (cd sitl{i} && exec {shlex.join(cmd)} > arducopter.log 2>&1) &")
+            urls.append(f"tcp:127.0.0.1:{base + 10 * i}")
+    return lines + [f"# --autopilot {','.join(urls)}"]
