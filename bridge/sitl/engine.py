@@ -44,15 +44,13 @@ from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkError, Readiness, connect
 from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode, nodes_events
-from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
+from bridge.sitl.pacing import judge_clock_rate, load_step_kernels, wait_for_clocks
 from bridge.sitl.radio_hub import RadioHub
 from bridge.sitl.vehicle.client import VehicleClient, drive, wait_for_clock_rates
 from bridge.sitl.vehicle.connection import ClientConfig
 from bridge.sitl.vehicle.errors import VehicleError
 from bridge.sitl.vehicle.firmware import FlightMode
 from bridge.sitl.vehicle.profiles import BY_NAME
-from groundsim import boids
-from groundsim.metrics import step_metrics
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -503,13 +501,10 @@ class SitlEngine:
         self.resume_mode = None if (s.external or s.external_planners) else "replay"
 
     def start(self) -> None:
-        """Start the autopilots, the ground station and the radio; prepare every planner.
-
-        In real time the step loop's numba kernels are loaded first, on throwaway data: their first
-        call took ~1 wall s (loaded from their cache), in which no setpoint went out, and PX4 left
-        OFFBOARD at the mission's first step (0.5 wall s without setpoints at any speed factor)."""
+        """Start the autopilots, the ground station and the radio; prepare every planner (in real
+        time the step loop's kernels first: :func:`~bridge.sitl.pacing.load_step_kernels`)."""
         if not self.run.lockstep:
-            _load_step_kernels(self.sc)
+            load_step_kernels(self.sc)
         self.run.start()
 
     def step(self, t: int, ground) -> np.ndarray:
@@ -575,16 +570,6 @@ class SitlEngine:
                    if not run.lockstep else {}),
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
-
-
-def _load_step_kernels(sc) -> None:
-    """One ground step and one metrics call on throwaway state (its own generator: the run's streams
-    are untouched), so their kernels are in memory before any vehicle flies."""
-    rng = np.random.default_rng(0)
-    ground = boids.initial_state(sc.ground, rng)
-    ground = boids.step(ground, sc.ground, rng)
-    step_metrics(ground.position_m, np.zeros((max(sc.uav.n_uavs, 1), 2)), sc.network.ground_link_range_m,
-                 sc.uav.radio_range_m)
 
 
 def run_sitl(scenario, steps: int | None = None, progress: Callable[[int], None] | None = None,

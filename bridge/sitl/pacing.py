@@ -12,7 +12,11 @@ from __future__ import annotations
 import time
 from typing import Callable
 
+import numpy as np
+
 from bridge.sitl.vehicle.errors import VehicleError
+from groundsim import boids
+from groundsim.metrics import step_metrics
 
 #: An external autopilot's measured clock rate, as a fraction of ``sitl.speedup``, that start-up
 #: accepts. Below 1 is a loaded machine (7.1x at 10: 0.71); none runs faster than asked, but the
@@ -64,3 +68,16 @@ def wait_for_clocks(pump: Callable[[], None], behind: Callable[[], dict[int, flo
         elif time.monotonic() - moved > stall_s:
             return
         time.sleep(0.002)
+
+
+def load_step_kernels(sc) -> None:
+    """One ground step and one metrics call on throwaway state (its own generator: the run's streams
+    are untouched), so their numba kernels are in memory before any vehicle flies in real time.
+
+    Their first call took ~1 wall s (loaded from their cache), in which no setpoint went out, and
+    PX4 left OFFBOARD at the mission's first step (0.5 wall s without setpoints at any speed factor)."""
+    rng = np.random.default_rng(0)
+    ground = boids.initial_state(sc.ground, rng)
+    ground = boids.step(ground, sc.ground, rng)
+    step_metrics(ground.position_m, np.zeros((max(sc.uav.n_uavs, 1), 2)), sc.network.ground_link_range_m,
+                 sc.uav.radio_range_m)
