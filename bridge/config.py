@@ -23,10 +23,12 @@ from typing import Any
 
 import yaml
 
+from bridge.forms.autopilot import FIRMWARES, executable_problem, file_problem, firmware_names, launch_problem
+from bridge.forms.key_file import key_file_problem
+from bridge.forms.urls import gcs_url_problem, parse_url, split_urls
+from bridge.models import operations as ops
 from bridge.models.radio import RadioParams
 from bridge.models.telemetry import GroundTelemetryParams
-from bridge.sitl.mavlink.key_file import key_file_problem
-from bridge.sitl.mavlink.urls import gcs_url_problem, parse_url, split_urls
 from groundsim.boids import GroundParams
 from groundsim.checks import FieldError, check_fields, short_repr
 from planner import PlannerParams
@@ -41,7 +43,7 @@ class ConfigError(ValueError):
 
 
 def _check_link_urls(value: tuple) -> str | None:
-    """Why a list of link URLs is refused (:func:`bridge.sitl.mavlink.urls.parse_url`'s one-line reason), or None."""
+    """Why a list of link URLs is refused (:func:`bridge.forms.urls.parse_url`'s one-line reason), or None."""
     try:
         for url in value:
             parse_url(url)
@@ -59,15 +61,11 @@ def _url_list(value: Any, where: str) -> tuple[str, ...]:
     raise ConfigError(f"{where}: expected a list of link URLs, got {_short(value)}")
 
 
-FIRMWARES = ("ardupilot", "px4")  # sitl.firmware: the bundled mocks' profile, the binary launched
-
-
 def _firmware_list(value: Any, where: str) -> tuple[str, ...]:
     """One firmware name for every UAV, or one per UAV: a YAML list or ``ardupilot,px4,...``."""
-    names = _url_list(value, where) if isinstance(value, (str, list, tuple)) else ()
-    if not names or any(x.lower() not in FIRMWARES for x in names):
+    if (names := firmware_names(value)) is None:
         raise ConfigError(f"{where}: expected ardupilot or px4, or a list of them (one per UAV), got {_short(value)}")
-    return tuple(x.lower() for x in names)
+    return names
 
 
 def _id_list(value: Any, where: str) -> tuple[int, ...]:
@@ -97,21 +95,15 @@ class UavSection:
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
+    # relief from a base (issue 22; bridge/models/operations.py): checked, not yet flown by the engines
+    endurance_min: float | None = field(default=None, metadata={"check": ops.check_endurance_min})
+    reserve_pct: float = field(default=20.0, metadata={"min": 0.0, "max": 90.0})
+    base_m: tuple[float, ...] | None = field(default=None, metadata={"parse": ops.as_tuple, "check": ops.check_base_m})
+    spares: int = field(default=0, metadata={"min": 0, "max": 250})
+    turnaround_min: float = field(default=10.0, metadata={"min": 0.0, "max": 1440.0})
 
     def __post_init__(self) -> None:
         check_fields(self)
-
-
-def _check_executable(path: str, what: str = "an arducopter SITL binary") -> str | None:
-    if path and not (Path(path).expanduser().is_file() and os.access(Path(path).expanduser(), os.X_OK)):
-        return f"{path!r} is not an executable file (the path to {what})"
-    if what.startswith("PX4") and path and not (Path(path).expanduser().resolve().parent.parent / "etc").is_dir():
-        return f"{path!r}: no etc/ folder beside its bin/ (PX4's build leaves build/px4_sitl_default/etc there)"
-    return None
-
-
-def _check_file(path: str) -> str | None:
-    return f"{path!r}: no such file" if path and not Path(path).expanduser().is_file() else None
 
 
 @dataclass(frozen=True)
@@ -119,9 +111,9 @@ class ArduPilotSection:
     """``sitl.ardupilot:`` keys: survnet starts one ArduCopter SITL per UAV itself (``--ardupilot PATH``)."""
 
     # path to arducopter; "" = do not start any (bundled mocks or sitl.autopilots)
-    binary: str = field(default="", metadata={"check": _check_executable})
+    binary: str = field(default="", metadata={"check": executable_problem})
     # --defaults file; "" = copter.parm beside the binary, else survnet's own
-    defaults: str = field(default="", metadata={"check": _check_file})
+    defaults: str = field(default="", metadata={"check": file_problem})
     base_port: int = field(default=0, metadata={"min": 0, "max": 65525})  # 0 = free ports; else P + 10 i
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
@@ -133,7 +125,7 @@ class Px4Section:
     """``sitl.px4:`` keys: survnet starts one PX4 SITL (SIH quad) per UAV itself (``--px4 PATH``)."""
 
     # PX4's px4 (etc/ beside bin/, as PX4's build leaves them); "" = start none
-    binary: str = field(default="", metadata={"check": lambda p: _check_executable(p, "PX4's px4 SITL binary")})
+    binary: str = field(default="", metadata={"check": lambda p: executable_problem(p, "PX4's px4 SITL binary")})
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
     __post_init__ = check_fields
@@ -211,10 +203,7 @@ class SitlSection:
                         doc="survnet starts the SITLs itself (``--ardupilot`` / ``--px4``).")
     external = property(lambda self: bool(self.autopilots or self.launched),
                         doc="The autopilots are not the bundled lockstep mocks (given URLs, or SITLs started here).")
-
-    def firmwares(self, n: int) -> list[str]:
-        """Each UAV's firmware name (``firmware`` for all, or its own)."""
-        return list(self.firmware) * (n if len(self.firmware) == 1 else 1)
+    firmwares = lambda self, n: list(self.firmware) * (n if len(self.firmware) == 1 else 1)  # noqa: E731 - each UAV's
 
     @property
     def resolved_position_source(self) -> str:
@@ -264,6 +253,8 @@ class Scenario:
     network: NetworkSection = field(default_factory=NetworkSection)
     output: OutputSection = field(default_factory=OutputSection)
     sitl: SitlSection = field(default_factory=SitlSection)
+    world: ops.WorldParams = field(default_factory=ops.WorldParams)
+    faults: ops.FaultParams = field(default_factory=ops.FaultParams)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -271,6 +262,7 @@ class Scenario:
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
         _check_sitl_links(self)
+        _check_operations(self)
         _check_memory(self)
         # swarm-ga scores layouts with the mission's ground link range (known to the planners, like R)
         swarm = dataclasses.replace(self.planner.swarm, ground_link_range_m=self.network.ground_link_range_m)
@@ -305,19 +297,13 @@ def _check_memory(sc: "Scenario") -> None:
 def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
-    urls = s.autopilots
-    if urls and len(urls) != sc.uav.n_uavs:
+    if (urls := s.autopilots) and len(urls) != sc.uav.n_uavs:
         raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
     if urls and s.launched:
         raise ValueError("sitl.autopilots excludes sitl.ardupilot.binary and sitl.px4.binary "
                          "(--autopilot and --ardupilot/--px4 exclude each other)")
-    if len(s.firmware) not in (1, sc.uav.n_uavs):
-        raise ValueError(f"sitl.firmware: {len(s.firmware)} names for {sc.uav.n_uavs} UAVs (one for all, or one each)")
-    kinds = set(s.firmwares(sc.uav.n_uavs)) if s.launched and sc.uav.n_uavs else set()
-    for name in kinds ^ {n for n in FIRMWARES if getattr(s, n).binary} if kinds else ():
-        raise ValueError(f"sitl.firmware {'names' if name in kinds else 'has no'} {name} UAVs but --{name} (sitl."
-                         f"{name}.binary) is {'not ' if name in kinds else ''}given: set sitl.firmware (e.g. px4, or "
-                         "ardupilot,ardupilot,px4,px4) to say which UAV flies which")
+    if problem := launch_problem(s.firmwares(sc.uav.n_uavs), sc.uav.n_uavs, {n: getattr(s, n).binary for n in FIRMWARES}):
+        raise ValueError(problem)
     if s.external_planners:
         bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]
         if bad:
@@ -325,6 +311,20 @@ def _check_sitl_links(sc: "Scenario") -> None:
         if s.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
                              "sitl.autopilots, sitl.ardupilot.binary or sitl.px4.binary is set")
+
+
+# ---- operations (issue 22): the relief, wind and loss keys across sections ------------------------------
+
+def _check_operations(sc: "Scenario") -> None:
+    """The base on the field, the fleet within the limit, the losses within the run."""
+    u = sc.uav
+    if u.base_m is not None and not all(0.0 <= c <= sc.field_size_m for c in u.base_m):
+        raise ValueError(f"uav.base_m: {list(u.base_m)} is off the {sc.field_size_m:g} m field")
+    if u.n_uavs + u.spares > 250:
+        raise ValueError(f"uav.spares: {u.n_uavs} UAVs + {u.spares} spares is more than 250")
+    late = [k for k in sc.faults.loss_steps if k >= sc.steps]
+    if late:
+        raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

@@ -5,8 +5,10 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
+from bridge.models.picture import payload_wire
+from bridge.run.loop import RunHooks
 from bridge.sitl.mavlink import codec
-from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload, payload_wire
+from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from planner.picture import make_payload
 
 ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
@@ -66,7 +68,7 @@ def test_swarm_ga_sitl_equals_inprocess_multicopter(tmp_path, ground_relay):
          "planner": {"kind": "swarm-ga"}, "engine": "sitl", "sitl": {"mock_base_port": 0, "radio": radio},
          "output": {"plots": False}}
     sc = scenario_from_dict(d)
-    a = run_sitl(sc, out_dir=tmp_path)
+    a = run_sitl(sc, RunHooks(out_dir=tmp_path))
     b = run_inprocess(sc)
     assert a.steps_done == b.steps_done == 120
     np.testing.assert_allclose(a.uav_xy, b.uav_xy, atol=1e-3)

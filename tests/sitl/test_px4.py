@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.cli import main
 from bridge.config import scenario_from_dict
 from bridge.run.geometry import autopilot_homes, initial_uav_positions
+from bridge.run.loop import RunHooks
 from bridge.sitl import px4
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.faults import Faults
@@ -113,7 +114,7 @@ def test_px4_sitls_started_by_hand_then_autopilot_urls(tmp_path):
                                           stdout=open(wd / "px4.log", "wb"), stderr=subprocess.STDOUT,
                                           start_new_session=True))
             urls.append(px4.offboard_url(n))
-        r = run_sitl(scenario_from_dict(_scenario(4, 30, autopilots=",".join(urls))), out_dir=tmp_path / "run")
+        r = run_sitl(scenario_from_dict(_scenario(4, 30, autopilots=",".join(urls))), RunHooks(out_dir=tmp_path / "run"))
         assert r.steps_done == 30 and not r.partial, r.extra
         assert r.extra["uavs_alive_at_end"] == 4 and not _faults(r.extra["events"]), r.extra
     finally:
@@ -125,7 +126,7 @@ def test_px4_sitls_started_by_hand_then_autopilot_urls(tmp_path):
 def test_a_setpoint_gap_makes_px4_leave_offboard_and_only_that_uav_is_released(tmp_path):
     """PX4's offboard-loss timeout is 0.5 x PX4_SIM_SPEED_FACTOR = 2.5 s at 5x: a 6 s gap on UAV 1."""
     sc = scenario_from_dict(_scenario(3, 40, firmware="px4", px4={"binary": BIN}))
-    r = run_sitl(sc, out_dir=tmp_path / "run", faults=Faults(setpoint_gap={10: [1]}, gap_s=6.0))
+    r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"), faults=Faults(setpoint_gap={10: [1]}, gap_s=6.0))
     assert not r.partial and r.steps_done == 40, r.extra
     assert r.extra["uavs_released"] == [1], r.extra["events"]
     assert any("UAV 1 left OFFBOARD" in e for e in r.extra["events"]), r.extra["events"]
@@ -136,7 +137,7 @@ def test_a_setpoint_gap_makes_px4_leave_offboard_and_only_that_uav_is_released(t
 @needs_bin
 def test_a_px4_killed_mid_run_is_lost_and_the_others_fly_on(tmp_path):
     sc = scenario_from_dict(_scenario(3, 40, firmware="px4", px4={"binary": BIN}))
-    r = run_sitl(sc, out_dir=tmp_path / "run", faults=Faults(kill_autopilot={10: [2]}))
+    r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"), faults=Faults(kill_autopilot={10: [2]}))
     assert not r.partial and r.steps_done == 40, r.extra
     assert r.extra["uavs_alive_at_end"] == 2 and r.extra["lost_uavs"].get("2") in ("silent", "unreachable"), r.extra
     ev = r.extra["events"]

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.cli import main
 from bridge.config import scenario_from_dict
+from bridge.run.loop import RunHooks
 from bridge.sitl.engine import SitlRun, run_sitl
 from bridge.sitl.faults import Faults
 from bridge.sitl.mavlink.link import connect
@@ -43,7 +44,7 @@ def _tlog(path) -> list:
 def test_px4_profile_mocks_fly_the_mission_in_offboard_after_the_measured_health_gate(tmp_path):
     """Cold PX4 boot (ARM refused ~36 s): refusals retried, then takeoff and OFFBOARD; the mission
     flies in OFFBOARD to the end, every UAV alive, and it lands and disarms."""
-    r = run_sitl(_scenario(2, 20, "px4"), out_dir=tmp_path)
+    r = run_sitl(_scenario(2, 20, "px4"), RunHooks(out_dir=tmp_path))
     assert not r.partial and r.steps_done == 20, r.extra
     assert r.extra["uavs_alive_at_end"] == 2 and r.extra["uavs_released"] == [] and r.extra["events"] == []
     msgs = _tlog(tmp_path / "tlogs" / "uav0.tlog")
@@ -100,7 +101,7 @@ def test_an_offboard_switch_without_a_setpoint_stream_is_refused_as_px4_does():
 def test_px4_leaving_offboard_by_itself_releases_that_uav_and_the_others_fly_on(tmp_path):
     """A 3 s setpoint gap on UAV 1: PX4's offboard loss (1 s) takes it out of OFFBOARD; that is an
     event, its planner stops commanding it, the others stay in OFFBOARD to the end."""
-    r = run_sitl(_scenario(3, 25, "px4", mock_boot="fast"), out_dir=tmp_path, faults=Faults(setpoint_gap={8: [1]}))
+    r = run_sitl(_scenario(3, 25, "px4", mock_boot="fast"), RunHooks(out_dir=tmp_path), faults=Faults(setpoint_gap={8: [1]}))
     assert not r.partial and r.steps_done == 25, r.extra
     ev = r.extra["events"]
     assert r.extra["uavs_released"] == [1], ev
@@ -115,7 +116,7 @@ def test_px4_leaving_offboard_by_itself_releases_that_uav_and_the_others_fly_on(
 
 
 def test_a_mixed_fleet_flies_each_uav_with_its_own_firmware(tmp_path):
-    r = run_sitl(_scenario(4, 15, ["ardupilot", "ardupilot", "px4", "px4"], mock_boot="fast"), out_dir=tmp_path)
+    r = run_sitl(_scenario(4, 15, ["ardupilot", "ardupilot", "px4", "px4"], mock_boot="fast"), RunHooks(out_dir=tmp_path))
     assert not r.partial and r.extra["uavs_alive_at_end"] == 4 and r.extra["events"] == [], r.extra
     autopilots = [{m.autopilot for m in _tlog(tmp_path / "tlogs" / f"uav{i}.tlog") if m.get_type() == "HEARTBEAT"
                    and m.get_srcSystem() == i + 1} for i in range(4)]
