@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from bridge.forms.autopilot import FIRMWARES, executable_problem, file_problem, firmware_names, launch_problem
 from bridge.forms.key_file import key_file_problem
 from bridge.forms.urls import gcs_url_problem, parse_url, split_urls
 from bridge.models import operations as ops
@@ -60,11 +61,16 @@ def _url_list(value: Any, where: str) -> tuple[str, ...]:
     raise ConfigError(f"{where}: expected a list of link URLs, got {_short(value)}")
 
 
+def _firmware_list(value: Any, where: str) -> tuple[str, ...]:
+    """One firmware name for every UAV, or one per UAV: a YAML list or ``ardupilot,px4,...``."""
+    if (names := firmware_names(value)) is None:
+        raise ConfigError(f"{where}: expected ardupilot or px4, or a list of them (one per UAV), got {_short(value)}")
+    return names
+
+
 def _id_list(value: Any, where: str) -> tuple[int, ...]:
     """A YAML list of UAV ids, one id, or a comma-separated string (``--external-planners 0,2``)."""
-    if isinstance(value, bool):
-        raise ConfigError(f"{where}: expected a list of UAV ids, got {_short(value)}")
-    if isinstance(value, int):
+    if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
     elif isinstance(value, str):
         parts = [x.strip() for x in value.split(",") if x.strip()]
@@ -100,32 +106,29 @@ class UavSection:
         check_fields(self)
 
 
-def _check_executable(path: str) -> str | None:
-    if path and not (Path(path).expanduser().is_file() and os.access(Path(path).expanduser(), os.X_OK)):
-        return f"{path!r} is not an executable file (the path to an arducopter SITL binary)"
-    return None
-
-
-def _check_file(path: str) -> str | None:
-    if path and not Path(path).expanduser().is_file():
-        return f"{path!r}: no such file"
-    return None
-
-
 @dataclass(frozen=True)
 class ArduPilotSection:
     """``sitl.ardupilot:`` keys: survnet starts one ArduCopter SITL per UAV itself (``--ardupilot PATH``)."""
 
     # path to arducopter; "" = do not start any (bundled mocks or sitl.autopilots)
-    binary: str = field(default="", metadata={"check": _check_executable})
+    binary: str = field(default="", metadata={"check": executable_problem})
     # --defaults file; "" = copter.parm beside the binary, else survnet's own
-    defaults: str = field(default="", metadata={"check": _check_file})
+    defaults: str = field(default="", metadata={"check": file_problem})
     base_port: int = field(default=0, metadata={"min": 0, "max": 65525})  # 0 = free ports; else P + 10 i
     start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
     start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
+    __post_init__ = check_fields
 
-    def __post_init__(self) -> None:
-        check_fields(self)
+
+@dataclass(frozen=True)
+class Px4Section:
+    """``sitl.px4:`` keys: survnet starts one PX4 SITL (SIH quad) per UAV itself (``--px4 PATH``)."""
+
+    # PX4's px4 (etc/ beside bin/, as PX4's build leaves them); "" = start none
+    binary: str = field(default="", metadata={"check": lambda p: executable_problem(p, "PX4's px4 SITL binary")})
+    start_retries: int = field(default=3, metadata={"min": 1, "max": 10})
+    start_timeout_s: float = field(default=30.0, metadata={"min": 1.0})  # wall s to the first HEARTBEAT
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -134,9 +137,7 @@ class SigningSection:
 
     # key file from `survnet keys new FILE` (a passphrase, MAVProxy's `signing key`); "" = unsigned
     key_file: str = field(default="", metadata={"check": key_file_problem})
-
-    def __post_init__(self) -> None:
-        check_fields(self)
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -151,8 +152,11 @@ class SitlSection:
     # link URLs (tcp:, udpin:, udpout:, tcpin:, DEVICE:BAUD), one per UAV; [] = the bundled mocks
     autopilots: tuple[str, ...] = field(default=(), metadata={"check": _check_link_urls, "parse": _url_list})
     mock_base_port: int = field(default=5760, metadata={"min": 0, "max": 65535})  # 0 = free ports
-    # the bundled mocks' boot: "ardupilot" as ArduCopter SITL measured (EKF origin ~20 s, GUIDED armable
-    # ~42 s, flight-mode switch read after boot; ~1 s of wall time in lockstep), "fast" for quick tests
+    # ardupilot, px4, or one per UAV ([ardupilot, px4, ...]): the bundled mocks' profile and the binary
+    # launched (--ardupilot / --px4); autopilots given by URL are told apart by their HEARTBEAT
+    firmware: tuple[str, ...] = field(default=("ardupilot",), metadata={"parse": _firmware_list})
+    # the bundled mocks' boot: "ardupilot" as measured (ArduCopter: EKF origin ~20 s, GUIDED armable ~42 s,
+    # RC mode switch read after boot; PX4: ARM refused ~36 s; ~1 s of wall time in lockstep), "fast" for tests
     mock_boot: str = field(default="ardupilot", metadata={"choices": ("ardupilot", "fast")})
     speedup: float = field(default=1.0, metadata={"min": 0.01})  # external autopilots' own speed-up
     setpoint_rate_hz: float = field(default=2.0, metadata={"min": 0.5})  # > 1/GUID_TIMEOUT (3 s)
@@ -189,15 +193,17 @@ class SitlSection:
     radio: RadioParams = field(default_factory=RadioParams)
     tracking: TrackerParams = field(default_factory=TrackerParams)
     ardupilot: ArduPilotSection = field(default_factory=ArduPilotSection)
+    px4: Px4Section = field(default_factory=Px4Section)
     signing: SigningSection = field(default_factory=SigningSection)
 
     def __post_init__(self) -> None:
         check_fields(self)
 
-    @property
-    def external(self) -> bool:
-        """The autopilots are not the bundled lockstep mocks (given URLs, or ArduPilot started by survnet)."""
-        return bool(self.autopilots or self.ardupilot.binary)
+    launched = property(lambda self: bool(self.ardupilot.binary or self.px4.binary),
+                        doc="survnet starts the SITLs itself (``--ardupilot`` / ``--px4``).")
+    external = property(lambda self: bool(self.autopilots or self.launched),
+                        doc="The autopilots are not the bundled lockstep mocks (given URLs, or SITLs started here).")
+    firmwares = lambda self, n: list(self.firmware) * (n if len(self.firmware) == 1 else 1)  # noqa: E731 - each UAV's
 
     @property
     def resolved_position_source(self) -> str:
@@ -291,19 +297,20 @@ def _check_memory(sc: "Scenario") -> None:
 def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
-    urls = s.autopilots
-    if urls:
-        if len(urls) != sc.uav.n_uavs:
-            raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
-    if urls and s.ardupilot.binary:
-        raise ValueError("sitl.autopilots and sitl.ardupilot.binary (--autopilot and --ardupilot) exclude each other")
+    if (urls := s.autopilots) and len(urls) != sc.uav.n_uavs:
+        raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
+    if urls and s.launched:
+        raise ValueError("sitl.autopilots excludes sitl.ardupilot.binary and sitl.px4.binary "
+                         "(--autopilot and --ardupilot/--px4 exclude each other)")
+    if problem := launch_problem(s.firmwares(sc.uav.n_uavs), sc.uav.n_uavs, {n: getattr(s, n).binary for n in FIRMWARES}):
+        raise ValueError(problem)
     if s.external_planners:
         bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]
         if bad:
             raise ValueError(f"sitl.external_planners: UAV ids {bad} outside 0..{sc.uav.n_uavs - 1}")
         if s.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
-                             "sitl.autopilots or sitl.ardupilot.binary is set")
+                             "sitl.autopilots, sitl.ardupilot.binary or sitl.px4.binary is set")
 
 
 # ---- operations (issue 22): the relief, wind and loss keys across sections ------------------------------

@@ -134,7 +134,12 @@ class Px4Firmware:
         return dyn.DynamicsParams.from_px4(store.as_dict())
 
     def build(self, fleet, i: int, store: ParamStore) -> Instance:
-        """Vehicle i with its offboard (onboard-mode streams) and, if any, GCS (normal) link."""
+        """Vehicle i with its offboard (onboard-mode streams) and, if any, GCS (normal) link.
+
+        A real-time fleet at a speed-up X is PX4 run with PX4_SIM_SPEED_FACTOR=X, whose rcS then sets
+        COM_OF_LOSS_T to 0.5 x X (measured: 2.5 s of PX4's clock at 5x); unless it is set otherwise."""
+        if not fleet.lockstep and fleet.speedup != 1.0 and "COM_OF_LOSS_T" not in fleet.param_overrides:
+            store.set("COM_OF_LOSS_T", 0.5 * fleet.speedup, save=False)
         sysid = int(store[self.sysid_param])
         links = {"OFFBOARD": ONBOARD_STREAMS}
         if self.ports.gcs:
@@ -206,7 +211,8 @@ def resolve(firmware: "str | list[str] | tuple[str, ...]", n: int, boot, px4_por
 
 def _boot_for(boot, firmware: str):
     """A fleet-wide boot choice for one firmware: None = that firmware's default ("fast" for
-    ArduPilot, "px4" for PX4); "fast" for both; "ardupilot" / "px4" only for their own."""
+    ArduPilot, "px4" for PX4); "fast" for both; "measured" each its own measured one; "ardupilot" /
+    "px4" only for their own."""
     if boot is None or isinstance(boot, (boot_profiles.BootProfile, px4_boot.Px4BootProfile)):
         if isinstance(boot, boot_profiles.BootProfile) and firmware != "ardupilot" or \
                 isinstance(boot, px4_boot.Px4BootProfile) and firmware != "px4":
@@ -215,6 +221,8 @@ def _boot_for(boot, firmware: str):
     key = str(boot).lower()
     if key == "fast":
         return key
+    if key == "measured":  # each firmware's own measured boot (a mixed fleet)
+        return "ardupilot" if firmware == "ardupilot" else "px4"
     if key == firmware or (key in boot_profiles.PROFILES and firmware == "ardupilot"):
         return key
     allowed = sorted(set(boot_profiles.PROFILES) | set(px4_boot.PROFILES))

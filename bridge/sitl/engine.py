@@ -1,7 +1,8 @@
 """The sitl engine: the paper's swarm flown through real MAVLink command paths.
 
-Composition (all on loopback TCP): the bundled :class:`mock_autopilot.fleet.MockFleet` (or
-external autopilots at ``sitl.autopilots``), a :class:`~bridge.sitl.ground_station.GroundStation`,
+Composition (all on loopback): the autopilots (:mod:`bridge.sitl.autopilots`: the bundled
+:class:`mock_autopilot.fleet.MockFleet`, autopilots at ``sitl.autopilots``, or ArduCopter / PX4
+SITLs started here), a :class:`~bridge.sitl.ground_station.GroundStation`,
 a :class:`~bridge.sitl.radio_hub.RadioHub`, and one :class:`~bridge.sitl.node.PlannerNode` per UAV,
 hosted here as objects that talk to the world only through their three links.
 
@@ -21,7 +22,6 @@ With noise, latency and loss off this is the in-process multicopter path step fo
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -31,10 +31,10 @@ import numpy as np
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
-from bridge.run.geometry import autopilot_homes, geodetic_origin, mission_geometry, start_positions
-from bridge.run.loop import NO_HOOKS, NothingToFly, RunHooks, RunRefused, run_loop
+from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
+from bridge.run.loop import NO_HOOKS, NothingToFly, RunHooks, run_loop
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
-from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
+from bridge.sitl.autopilots import autopilot_source
 from bridge.sitl.contract import SitlContract
 from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults, apply_faults
@@ -45,10 +45,13 @@ from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkError, Readiness, connect
 from bridge.sitl.mavlink.tlog import TlogWriter
 from bridge.sitl.node import NodeConfig, PlannerNode, join_world, nodes_events
-from bridge.sitl.pacing import judge_clock_rate, wait_for_clocks
+from bridge.sitl.pacing import judge_clock_rate, load_step_kernels, wait_for_clocks
 from bridge.sitl.radio_hub import RadioHub
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, VehicleError, drive, wait_for_clock_rates
-from mock_autopilot.fleet import MockFleet
+from bridge.sitl.vehicle.client import VehicleClient, drive, wait_for_clock_rates
+from bridge.sitl.vehicle.connection import ClientConfig
+from bridge.sitl.vehicle.errors import VehicleError
+from bridge.sitl.vehicle.firmware import FlightMode
+from bridge.sitl.vehicle.profiles import BY_NAME
 
 #: Startup tick of the lockstep fleet (s): the mock's logic period.
 STARTUP_TICK_S = 0.1
@@ -79,9 +82,7 @@ class SitlRun:
         self.start_xy = start_positions(scenario)
         self.epoch_us = int(time.time() * 1e6)
         self.signing_key = signing.scenario_key(scenario)  # None: unsigned links
-        self.fleet = None
-        self.ardupilot = None  # bridge.sitl.ardupilot.ArduPilotFleet when survnet started the SITLs
-        self._closed = False
+        self.closed = False
         self.nodes: list[PlannerNode | None] = [None] * self.n
         self.alive = np.ones(self.n, dtype=bool)  # UAV exists (not lost for good)
         # UAV left GUIDED by someone else's hand (RC, a GCS, a failsafe): its planner stops commanding it
@@ -90,9 +91,11 @@ class SitlRun:
         self.tlogs: list[TlogWriter | None] = [None] * self.n
         self.autopilot_urls: list[str] = []
         self.events: list[str] = []
+        # the bundled mocks, autopilots given by URL, or SITLs started here (bridge/sitl/autopilots.py)
+        self.autopilots = autopilot_source(scenario, self.origin, self.start_xy, self.out_dir, self.events)
         # lost UAVs' vehicles, kept within reach until they are made safe (bridge/sitl/lost.py); a
         # closed link is opened again in one attempt, no waiting (a refused TCP connect fails at once)
-        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self._connect_autopilot(i, 0.0), self.events)
+        self.lost = LostUavs(scenario.sitl.lost_uav_action, lambda i: self.connect_autopilot(i, 0.0), self.events)
         self.lost_why: dict[int, str] = {}
         self.mission_t0_s = 0.0
         self._mission_t0_ap: dict[int, float] = {}  # each autopilot's own clock at mission start (s)
@@ -106,7 +109,6 @@ class SitlRun:
         self.remote: RemotePlanners | None = None
         self.announce = announce
         self._last_xy = self.start_xy.copy()
-        self._wall0 = time.monotonic()
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
@@ -115,21 +117,26 @@ class SitlRun:
     # -- clock ---------------------------------------------------------------------------------
     def now(self) -> float:
         """Seconds: the fleet's simulated time, or wall time times the autopilots' speed-up."""
-        if self.fleet is not None:
-            return self.fleet.sim_time_s
-        return (time.monotonic() - self._wall0) * self.sc.sitl.speedup
+        return self.autopilots.now()
 
     @property
     def lockstep(self) -> bool:
         """True when the engine drives the bundled mocks' clock."""
-        return self.fleet is not None
+        return self.autopilots.lockstep
 
     def tick(self, seconds: float = STARTUP_TICK_S) -> None:
-        """Let ``seconds`` of (simulated) time pass and service the servers."""
-        if self.fleet is not None:
-            self.fleet.advance(seconds)
+        """Let ``seconds`` of (simulated) time pass and service the servers.
+
+        Setpoint streams that the firmware needs kept up (PX4 leaves OFFBOARD about a second after
+        the last one) go on meanwhile, for UAVs done with start-up while others are not."""
+        if self.lockstep:
+            self.autopilots.advance(seconds)
         else:
             self._sleep_until(self.now() + seconds)
+        for i in self.live_nodes():
+            client = self.nodes[i].client
+            if client.profile.min_setpoint_rate_hz:
+                self._guard(i, client.keep_alive)
         self.ground.service()
         self.radio.service()
 
@@ -164,45 +171,9 @@ class SitlRun:
 
     # -- wiring --------------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the mocks, the ground station and the radio; connect and prepare every planner."""
-        s = self.sc.sitl
-        self._wall0 = time.monotonic()
-        if s.ardupilot.binary:
-            self._launch_ardupilot()
-            self._wall0 = time.monotonic()  # the SITLs booted just now: the engine clock starts with them
-            self._start_world_and_nodes()
-            return
-        if s.autopilots:
-            self.autopilot_urls = list(s.autopilots)
-            if len(self.autopilot_urls) != self.n:
-                raise ValueError(f"sitl.autopilots: {len(self.autopilot_urls)} URLs for {self.n} UAVs")
-            self._start_world_and_nodes()
-            return
-        # One origin for the whole fleet (the field's south-west corner), so NED = field x/y.
-        start_ned = np.column_stack([self.start_xy, np.zeros(self.n)])
-        self.fleet = MockFleet(self.n, base_port=s.mock_base_port, lockstep=True,
-                               home=(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m),
-                               start_ned_m=start_ned, boot=s.mock_boot)
-        try:
-            self.fleet.start()
-        except OSError as exc:  # mock_autopilot.transport.TransportError: a port taken by another run
-            raise RunRefused(f"the bundled mocks cannot start: {exc}; another run may use these ports "
-                             f"(sitl.mock_base_port={s.mock_base_port}): --set sitl.mock_base_port=0 "
-                             "takes free ones") from None
-        self.autopilot_urls = [str(e["serial0"]) for e in self.fleet.endpoints()]
+        """Start the autopilots, the ground station and the radio; connect and prepare every planner."""
+        self.autopilot_urls = self.autopilots.start()
         self._start_world_and_nodes()
-
-    def _launch_ardupilot(self) -> None:
-        """Start one arducopter per UAV at its start corner (``sitl.ardupilot``), cold, in its own folder."""
-        a = self.sc.sitl.ardupilot
-        workdir = self.out_dir / "ardupilot" if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-ap-"))
-        self.ardupilot = ArduPilotFleet(a.binary, autopilot_homes(self.sc), self.sc.sitl.speedup, workdir,
-                                        resolve_defaults(a.binary, a.defaults), a.base_port, a.start_retries,
-                                        a.start_timeout_s)
-        try:
-            self.autopilot_urls = self.ardupilot.start()
-        finally:
-            self.events.extend(self.ardupilot.events)
 
     def _start_world_and_nodes(self) -> None:
         s = self.sc.sitl
@@ -215,7 +186,7 @@ class SitlRun:
             self.tlogs = [TlogWriter(self.out_dir / "tlogs" / f"uav{i}.tlog", self.epoch_us)
                           if i in self.hosted_ids else None for i in range(self.n)]
         for i in self.hosted_ids:
-            self.nodes[i] = self._new_node(i)
+            self.nodes[i] = self.new_node(i)
         if self.external_ids:
             self.remote = RemotePlanners(self.external_ids, self.ground, self.radio, self._clock_ms,
                                          s.external_step_timeout_s, self.events)
@@ -225,7 +196,7 @@ class SitlRun:
             # the fleet does not tick while we wait: the run starts as an all-hosted one would
             self.remote.wait_connected(self.external_ids, s.external_timeout_s,
                                        {i: config_digest(self.sc, i) for i in self.external_ids})
-        self._prepare(list(self.hosted_ids), list(self.external_ids))
+        self.prepare(list(self.hosted_ids), list(self.external_ids))
         # align the mission clock with the streams' phase (requested at the same tick by all)
         self.mission_t0_s = self.now()
         self._mission_t0_ap = {i: self.nodes[i].client.autopilot_now() for i in self.hosted_ids}
@@ -233,17 +204,19 @@ class SitlRun:
     def _client_config(self) -> ClientConfig:
         return ClientConfig.from_scenario(self.sc, self.origin)
 
-    def _connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
+    def connect_autopilot(self, i: int, timeout_s: float = 10.0) -> VehicleClient:
+        """A client on UAV ``i``'s autopilot link (opened now; tlogged, signed where configured)."""
         tlog = self.gcs.tap(self.tlogs[i]) if self.gcs is not None else self.tlogs[i]  # gcs_out sees it all
         link = connect(self.autopilot_urls[i], codec.PLANNER_SYSID, codec.PLANNER_COMPID, self.now, timeout_s, tlog)
         signing.sign_planner_links(self.signing_key, link, None, None)
-        return VehicleClient(link, self.now, self._client_config())
+        return VehicleClient(link, self.now, self._client_config(), start_xy_m=self.start_xy[i])
 
-    def _new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
+    def new_node(self, i: int, rng: np.random.Generator | None = None) -> PlannerNode:
+        """UAV ``i``'s planner with its three links (``rng``: its stream; default the run's)."""
         planner = build_planner(self.sc.planner, rng if rng is not None else self._planner_rngs[i])
         core = PlannerCore(i, planner, self.sc.sitl.tracking, self.geometry)
-        return join_world(core, self._connect_autopilot(i), self.ground.url, self.radio.url, self.now, self.origin,
-                          self.signing_key, NodeConfig(self.sc.sitl.setpoint_rate_hz, lockstep=self.fleet is not None))
+        return join_world(core, self.connect_autopilot(i), self.ground.url, self.radio.url, self.now, self.origin,
+                          self.signing_key, NodeConfig(lockstep=self.lockstep))
 
     def _clock_ms(self) -> int:
         return int(round(self.now() * 1000.0))
@@ -256,7 +229,7 @@ class SitlRun:
         else:
             drive(tasks, tick, max_ticks)
 
-    def _prepare(self, ids: list[int], ext: list[int] = ()) -> None:
+    def prepare(self, ids: list[int], ext: list[int] = ()) -> None:
         """Run the GCS sequence of these nodes (and external planners) concurrently, ticking the fleet."""
         for i in ids:
             self.nodes[i].client.send_heartbeat()
@@ -268,12 +241,15 @@ class SitlRun:
                 last_hb[0] = self.now()
                 for i in ids:
                     self.nodes[i].client.send_heartbeat()
-            if self.fleet is None:  # judged as soon as measured: a wrong speed-up is refused before arming
+            if not self.lockstep:  # judged as soon as measured: a wrong speed-up is refused before arming
                 self._check_speedup(ids)
 
         self._drive([self.nodes[i].client.prepare() for i in ids], list(ext), "prepare", tick)
         self.tick(0.0)  # identify on the servers
-        if self.fleet is None:
+        for i in ids:
+            self.events.extend(f"UAV {i}: {note}" for note in self.nodes[i].client.notes)
+            self.nodes[i].client.notes.clear()
+        if not self.lockstep:
             wait_for_clock_rates([self.nodes[i].client for i in ids if i not in self.clock_rates], self.tick)
             self._check_speedup(ids)
 
@@ -294,8 +270,9 @@ class SitlRun:
 
         External autopilots: their own telemetry, as last received (a lost UAV keeps its last fix).
         """
-        if self.fleet is not None:
-            return codec.f32(self.fleet.state.position_ned_m[:, :2])
+        truth = self.autopilots.truth_xy()
+        if truth is not None:
+            return truth
         for i, node in enumerate(self.nodes):
             if node is not None and np.all(np.isfinite(node.client.position_ned_m[:2])):
                 self._last_xy[i] = node.client.position_ned_m[:2]
@@ -310,7 +287,8 @@ class SitlRun:
 
         * closed link or no message for ``sitl.telemetry_timeout_s`` (engine clock): the UAV is lost
           (its planner stops; it no longer relays in the metrics);
-        * a mode other than GUIDED set by anyone but us: the planner stops commanding that UAV (it
+        * a mode other than the mission mode (GUIDED, OFFBOARD) set by anyone but us, or PX4 leaving
+          OFFBOARD by itself (offboard loss, a failsafe): the planner stops commanding that UAV (it
           keeps relaying where its autopilot flies it).
         """
         self._t = t
@@ -335,8 +313,9 @@ class SitlRun:
                 why = f"no telemetry for {self.now() - client.last_rx_clock:.1f} s (limit {limit:.3g} s)"
             if why is not None:
                 self._lose(i, why)
-            elif client.mode != CopterMode.GUIDED:
-                self.events.append(f"step {t}: UAV {i} left GUIDED (now {client.state()}); "
+            elif not client.in_mission_mode:
+                self.events.append(f"step {t}: UAV {i} left {client.mode_label(FlightMode.MISSION)} "
+                                   f"(now {client.state()}); "
                                    "its planner stops commanding it")
                 self.released[i] = True
 
@@ -366,6 +345,18 @@ class SitlRun:
             self._lose(i, f"link closed ({exc})")
             return None
 
+    def _resend_due(self) -> None:
+        """Real time: re-send every setpoint that is due, between one planner's work and the next.
+
+        A planner's decision takes wall time (paper-ga: ~0.14 s per UAV here), in which the
+        vehicles' clocks run on: 4 of them in a row were 0.56 wall s without a setpoint, more than
+        PX4's offboard-loss timeout at 5x (2.5 s of its clock, 0.5 wall s). In lockstep no time passes."""
+        if self.lockstep:
+            return
+        for j in self.live_nodes():
+            if self.nodes[j].last_decision is not None:
+                self._guard(j, self.nodes[j].service_setpoint, self.now())
+
     def _pump_and_resend(self, i: int, events: tuple | None = None) -> None:
         self.nodes[i].pump(events)
         if self.nodes[i].last_decision is not None:
@@ -386,7 +377,7 @@ class SitlRun:
         if r is not None:
             r.step = t
             for i in r.rejoining():  # a killed external planner came back: it resumes its flying vehicle
-                self._prepare([], [i])
+                self.prepare([], [i])
         truth = self.truth_xy()
         self.ground.service()
         self.ground.publish(t, now_mission, ground.position_m, ground.velocity_m_s, truth,
@@ -398,6 +389,7 @@ class SitlRun:
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
+            self._resend_due()
         live = self.live_nodes()
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
@@ -409,16 +401,21 @@ class SitlRun:
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
             self._guard(i, self._decide, i, t, now_mission, events[i])
+            self._resend_due()
         live = self.live_nodes()
         if ext:
             r.wait(ext, "decide", t, t_ms)  # their setpoints are on the autopilot links now
-        period = 1.0 / self.sc.sitl.setpoint_rate_hz
+        # setpoints re-sent at the fastest rate any vehicle needs (PX4: at least 5 Hz)
+        rates = [self.nodes[i].client.setpoint_rate_hz for i in live]
+        if r is not None and r.live:  # planners elsewhere: their vehicles' firmware as configured
+            rates += [BY_NAME[self.sc.sitl.firmwares(self.n)[i]].min_setpoint_rate_hz for i in r.live]
+        period = 1.0 / max([self.sc.sitl.setpoint_rate_hz] + rates)
         chunks = max(1, int(round(self.dt / period)))
-        if self.fleet is None:
+        if not self.lockstep:
             self._sleep_until_autopilots(t + 1)
             return
         for k in range(chunks):
-            self.fleet.advance(self.dt / chunks)
+            self.autopilots.advance(self.dt / chunks)
             if k < chunks - 1:
                 if r is not None and r.live:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
@@ -458,9 +455,9 @@ class SitlRun:
 
         External planners are told the mission ended.
         """
-        if self._closed:
+        if self.closed:
             return
-        self._closed = True
+        self.closed = True
         if self.remote is not None:
             self.remote.end()
         for node in self.nodes:
@@ -473,14 +470,14 @@ class SitlRun:
         for s in (getattr(self, "ground", None), getattr(self, "radio", None)):
             if s is not None:
                 s.close()
-        if self.fleet is not None:
-            self.fleet.close()
         if self.gcs is not None:
             self.gcs.close()
-        if self.ardupilot is not None:
-            for line in self.ardupilot.died():
-                self.events.append(line)
-            self.ardupilot.stop()
+        self.events.extend(self.autopilots.close())
+
+    def codec_seconds(self) -> float:
+        """Wall seconds spent encoding and decoding MAVLink on every open link so far."""
+        return sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
+                   for node in self.nodes if node is not None) + getattr(getattr(self, "ground", None), "codec_s", 0.0)
 
 
 class SitlEngine(SitlContract):
@@ -496,10 +493,13 @@ class SitlEngine(SitlContract):
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
         s = scenario.sitl
-        self.resume_mode = None if (s.autopilots or s.ardupilot.binary or s.external_planners) else "replay"
+        self.resume_mode = None if (s.external or s.external_planners) else "replay"
 
     def start(self) -> None:
-        """Start the autopilots, the ground station and the radio; prepare every planner."""
+        """Start the autopilots, the ground station and the radio; prepare every planner (in real
+        time the step loop's kernels first: :func:`~bridge.sitl.pacing.load_step_kernels`)."""
+        if not self.run.lockstep:
+            load_step_kernels(self.sc)
         self.run.start()
 
     def step(self, t: int, ground) -> np.ndarray:
@@ -543,12 +543,9 @@ class SitlEngine(SitlContract):
 
     def close(self) -> None:
         """Close links, servers, tlogs, the fleet and launched SITLs (idempotent)."""
-        run = self.run
-        if not run._closed:
-            self._codec_s = sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
-                                for node in run.nodes if node is not None) + getattr(getattr(run, "ground", None),
-                                                                                       "codec_s", 0.0)
-        run.close()
+        if not self.run.closed:
+            self._codec_s = self.run.codec_seconds()
+        self.run.close()
 
     def extra(self, steps_done: int) -> dict:
         """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
@@ -565,7 +562,7 @@ class SitlEngine(SitlContract):
                 # external autopilots: each one's speed-up as measured at start-up (None: not measured)
                 **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
                                            if i in run.clock_rates else None for i in range(run.n)]}
-                   if run.fleet is None else {}),
+                   if not run.lockstep else {}),
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 
@@ -575,7 +572,7 @@ def run_sitl(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None, fau
 
     Args:
         hooks: :class:`~bridge.run.loop.RunHooks`; ``out_dir``: tlogs go to ``out_dir/tlogs``,
-            launched SITLs to ``out_dir/ardupilot``; ``announce``: with ``sitl.external_planners``,
+            launched SITLs to ``out_dir/ardupilot`` and ``out_dir/px4``; ``announce``: with ``sitl.external_planners``,
             gets the URLs each outside planner must be given; checkpoints resume by replay.
         faults: injected faults (tests).
 

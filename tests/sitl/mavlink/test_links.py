@@ -30,8 +30,10 @@ from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect, free_port
 from bridge.sitl.mavlink.ports import MAX_DATAGRAM_BYTES
 from bridge.sitl.mavlink.servers import UdpServer, service_planner_links
 from bridge.sitl.mavlink.tlog import TlogWriter, read_tlog
-from bridge.sitl.vehicle_client import ClientConfig, CopterMode, VehicleClient, drive
+from bridge.sitl.vehicle.client import VehicleClient, drive
+from bridge.sitl.vehicle.connection import ClientConfig
 from mock_autopilot.fleet import MockFleet
+from mock_autopilot.modes import CopterMode
 
 FORMS = "expected tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT (or udp:HOST:PORT), udpout:HOST:PORT"
 
