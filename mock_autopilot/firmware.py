@@ -67,7 +67,10 @@ class ArduPilotFirmware:
         return dyn.DynamicsParams.from_arducopter(store.as_dict())
 
     def build(self, fleet, i: int, store: ParamStore) -> Instance:
-        """Vehicle i with a channel per serial port and per ``--out``."""
+        """Vehicle i with a channel per serial port and per ``--out``; SIM_SPEEDUP is the fleet's
+        speed-up, as SITL sets it from ``--speedup``."""
+        if not fleet.lockstep and "SIM_SPEEDUP" not in fleet.param_overrides:
+            store.set("SIM_SPEEDUP", fleet.speedup, save=False)
         sysid = int(store[self.sysid_param])
         try:
             signing = Signing(f"{store.path}.key" if store.path else None)

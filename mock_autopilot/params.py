@@ -85,6 +85,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("BATT_FS_CRT_ACT", 0, INT8, "as BATT_FS_LOW_ACT"),
     ParamSpec("SIM_BATT_VOLTAGE", 12.6, REAL32, "V; SITL's full (or, without capacity, constant) pack voltage"),
     ParamSpec("SIM_BATT_CAP_AH", 0, REAL32, "Ah; > 0: SIM_Battery's voltage curve (0: constant voltage)"),
+    ParamSpec("SIM_SPEEDUP", 1, REAL32, "simulated/wall time ratio the SITL runs at (its --speedup)"),
     ParamSpec("SIM_WIND_SPD", 0, REAL32, "m/s"),
     ParamSpec("SIM_WIND_DIR", 180, REAL32, "deg the wind comes from"),
     ParamSpec("SIM_WIND_TURB", 0, REAL32, "m/s std of turbulence"),

@@ -260,7 +260,7 @@ class SitlRun:
             rate = None if i in self.clock_rates else self.nodes[i].client.clock_rate()
             if rate is not None:
                 self.clock_rates[i] = rate
-                warning = judge_clock_rate(i, rate, self.sc.sitl.speedup)
+                warning = judge_clock_rate(i, rate, self.sc.sitl.speedup, self.nodes[i].client.declared_speedup)
                 if warning:
                     self.events.append(warning)
 

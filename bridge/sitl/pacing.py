@@ -28,18 +28,28 @@ SPEEDUP_BAND = (0.3, 1.5)
 SPEEDUP_SLOW = 0.9
 
 
-def judge_clock_rate(uav: int, rate: float, nominal: float) -> str | None:
+def judge_clock_rate(uav: int, rate: float, nominal: float, declared: float | None = None) -> str | None:
     """Judge autopilot ``uav``'s measured clock ``rate`` (a fraction of ``nominal`` = ``sitl.speedup``).
+
+    ``declared`` is the speed-up the SITL says it was started with (ArduPilot's SIM_SPEEDUP; None
+    where the firmware has no such parameter, or it did not answer). When it is known, it alone
+    decides a mismatch: a vehicle started at the scenario's speed-up that runs slower is a loaded
+    machine, however slow (4 SITLs at 10x measured 1.6x at load 15 on 2 cores), never an error.
+    Without it, the measured rate outside :data:`SPEEDUP_BAND` is taken as a mismatch.
 
     Returns:
         The warning event for a slow vehicle (below :data:`SPEEDUP_SLOW`), else None.
 
     Raises:
-        VehicleError: outside :data:`SPEEDUP_BAND`, naming both rates.
+        VehicleError: a clear mismatch, naming both rates.
     """
     actual = rate * nominal
     lo, hi = SPEEDUP_BAND
-    if not lo <= rate <= hi:
+    if declared is not None and abs(declared - nominal) > 0.01 * nominal:
+        raise VehicleError(f"autopilot {uav} was started at --speedup {declared:g} (its SIM_SPEEDUP; it runs at "
+                           f"{actual:.2g}x real time) but sitl.speedup is {nominal:g}: start it with "
+                           f"--speedup {nominal:g} or set sitl.speedup={declared:g}")
+    if rate > hi or (declared is None and rate < lo):
         raise VehicleError(f"autopilot {uav} runs at {actual:.2g}x real time but sitl.speedup is {nominal:g} "
                            f"(accepted: {lo * nominal:.2g}x to {hi * nominal:.2g}x): start it with "
                            f"--speedup {nominal:g} or set sitl.speedup={actual:.2g}")

@@ -123,7 +123,8 @@ def test_the_speed_up_check_of_external_autopilots_is_right_at_10x(run_speedup, 
         mock.kill()
         mock.wait()
     if fails:
-        assert r.partial and "runs at 10x real time but sitl.speedup is 5" in r.extra["failure"], r.extra
+        assert r.partial and "started at --speedup 10" in r.extra["failure"], r.extra
+        assert "sitl.speedup is 5" in r.extra["failure"], r.extra
     else:
         assert r.steps_done == 10 and not r.partial, r.extra
 
@@ -137,28 +138,51 @@ def _external_run(urls, speedup, steps=5, **sitl):
     return run_sitl(sc)
 
 
-def test_an_autopilot_slower_than_sitl_speedup_starts_with_a_warning_and_flies():
-    """A SITL falls behind its --speedup on a loaded machine (7.1x at 10 was refused before): the
-    run starts, says the measured rate, and is paced by the vehicle's clock."""
+@pytest.mark.parametrize("runs_at", [7, 2])
+def test_an_autopilot_slower_than_sitl_speedup_starts_with_a_warning_and_flies(runs_at):
+    """A SITL falls behind its --speedup on a loaded machine (7.1x at 10 was refused before; 4
+    ArduCopter SITLs at 10x measured 1.6-2.7x at load 9-15 on 2 cores): it says it was started at 10x
+    (SIM_SPEEDUP), so the run starts, says the measured rate, and is paced by the vehicle's clock.
+    The mock is made that loaded machine: it runs at ``runs_at`` and declares 10."""
     from tests.sitl.mock_process import mock_process
 
-    with mock_process(1, speedup=7) as mock:
+    with mock_process(1, runs_at, "fast", "--set", "SIM_SPEEDUP=10") as mock:
         r = _external_run(mock.serial0, 10.0)
     assert r.steps_done == 5 and not r.partial, r.extra
     slow = [e for e in r.extra["events"] if "runs at" in e]
-    assert len(slow) == 1 and "autopilot 0 runs at 7" in slow[0] and "below sitl.speedup 10" in slow[0], slow
-    assert 6.0 < r.extra["autopilot_speedups"][0] < 8.0, r.extra["autopilot_speedups"]
+    assert len(slow) == 1 and f"autopilot 0 runs at {runs_at}" in slow[0] and "below sitl.speedup 10" in slow[0], slow
+    assert 0.8 * runs_at < r.extra["autopilot_speedups"][0] < 1.15 * runs_at, r.extra["autopilot_speedups"]
 
 
 @pytest.mark.parametrize("mock_speedup, run_speedup", [(1, 10), (10, 1)])
 def test_a_clear_speedup_mismatch_fails_at_start_up_naming_both_rates(mock_speedup, run_speedup):
+    """A SITL started at another --speedup than the scenario's: its SIM_SPEEDUP says so."""
     from tests.sitl.mock_process import mock_process
 
     with mock_process(1, speedup=mock_speedup) as mock:
         r = _external_run(mock.serial0, float(run_speedup))
     failure = r.extra.get("failure", "")
     assert r.partial and r.steps_done == 0 and failure.startswith("at start-up: VehicleError: "), r.extra
-    assert f"autopilot 0 runs at {mock_speedup}x real time but sitl.speedup is {run_speedup}" in failure, failure
+    assert f"autopilot 0 was started at --speedup {mock_speedup} (its SIM_SPEEDUP; it runs at " in failure, failure
+    assert f"but sitl.speedup is {run_speedup}" in failure, failure
+
+
+def test_the_clock_rate_judgement_trusts_a_declared_speed_up_and_falls_back_on_the_band():
+    """With SIM_SPEEDUP known, only it decides a mismatch (slow is load, however slow); without it
+    (PX4 has no such parameter) a measured rate outside the band is the mismatch; faster than
+    declared is a mismatch either way (load cannot make a SITL faster)."""
+    from bridge.sitl.pacing import judge_clock_rate
+    from bridge.sitl.vehicle.errors import VehicleError
+
+    assert "runs at 1.6x real time, below sitl.speedup 10" in judge_clock_rate(0, 0.16, 10.0, 10.0)
+    assert judge_clock_rate(0, 1.0, 10.0, 10.0) is None
+    with pytest.raises(VehicleError, match="was started at --speedup 1 .* but sitl.speedup is 10"):
+        judge_clock_rate(0, 0.1, 10.0, 1.0)
+    with pytest.raises(VehicleError, match="runs at 1x real time but sitl.speedup is 10"):
+        judge_clock_rate(0, 0.1, 10.0, None)
+    with pytest.raises(VehicleError, match="runs at 20x real time but sitl.speedup is 10"):
+        judge_clock_rate(0, 2.0, 10.0, 10.0)
+    assert "below sitl.speedup 10" in judge_clock_rate(0, 0.5, 10.0, None)
 
 
 def test_the_clock_rate_starts_from_the_freshest_sample_not_a_stale_first_one(monkeypatch):

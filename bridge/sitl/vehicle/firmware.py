@@ -32,6 +32,8 @@ class Profile(Protocol):
     min_setpoint_rate_hz: float
     #: message ids the firmware streams unasked that survnet never reads (stopped at start-up)
     streams_off: tuple[int, ...]
+    #: the parameter holding the speed-up the SITL was started with (None: the firmware has none)
+    speedup_param: str | None
 
     def custom_mode(self, mode: FlightMode) -> int:
         """The HEARTBEAT ``custom_mode`` of ``mode``."""

@@ -33,6 +33,7 @@ class ArduPilotProfile:
     needs_home_position: bool = False  # NAV_TAKEOFF altitude given above it
     min_setpoint_rate_hz: float = 0.0
     streams_off: tuple[int, ...] = ()  # only HEARTBEAT comes unasked
+    speedup_param: str | None = "SIM_SPEEDUP"  # SITL's --speedup (libraries/SITL/SITL.cpp)
 
     def custom_mode(self, mode: FlightMode) -> int:
         return int(_MODES[mode])

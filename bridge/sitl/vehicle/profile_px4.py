@@ -48,6 +48,7 @@ class Px4Profile:
     # VIBRATION, BATTERY_STATUS, TIMESYNC, EXTENDED_SYS_STATE, ESTIMATOR_STATUS, MISSION_CURRENT:
     # streamed unasked on the offboard link, never read here
     streams_off: tuple[int, ...] = (30, 31, 105, 331, 141, 83, 132, 85, 87, 36, 74, 24, 29, 241, 147, 111, 245, 230, 42)
+    speedup_param: str | None = None  # PX4_SIM_SPEED_FACTOR is an environment variable, no parameter
 
     def custom_mode(self, mode: FlightMode) -> int:
         main, sub = _MAIN_SUB[mode]

@@ -24,6 +24,9 @@ class Streams:
         PX4 streams ~430 messages a second unasked (ATTITUDE at 100 Hz, HIGHRES_IMU at 50 Hz, ...);
         none of them is read here, so they are stopped (a refusal is no failure: that stream stays).
         """
+        if self.profile.speedup_param:  # not awaited: the clock-rate judgement uses it if it came
+            self.link.send(mavlink.MAVLink_param_request_read_message(
+                self.target_system, 1, self.profile.speedup_param.encode(), -1))
         local = self.cfg.position_source == "local"
         msg_id = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED if local else mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
         for mid, rate_hz in ((msg_id, self.cfg.telemetry_rate_hz),

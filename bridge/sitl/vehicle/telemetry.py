@@ -46,6 +46,7 @@ class Telemetry:
         self._global_offset_m: np.ndarray | None = None  # a far home: (dx, dy) added, altitude reference
         self._alt_ref_m = self.cfg.origin.alt_m
         self.notes: list[str] = []  # things the engine reports as events (a rebased home)
+        self.declared_speedup: float | None = None  # the profile's speedup_param, as the SITL answered
 
     def handle(self, msgs: list) -> None:
         """Fold messages from the autopilot into the client's state."""
@@ -104,6 +105,8 @@ class Telemetry:
                 self.prearm_ok = bool(m.onboard_control_sensors_health & bit) if enabled else None
             elif t == "COMMAND_ACK":
                 self._acks.append(m)
+            elif t == "PARAM_VALUE" and m.param_id == self.profile.speedup_param:
+                self.declared_speedup = float(m.param_value)
             elif t == "STATUSTEXT":
                 self.statustext.append(str(m.text))
                 self._n_text += 1
