@@ -89,7 +89,7 @@ class UavSection:
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
     altitude_m: float = field(default=10.0, metadata={"min": 0.0})
-    # relief from a base (issue 22; bridge/models/operations.py): checked, not yet flown by the engines
+    # relief from a base (issue 22; bridge/models/operations.py): flown by the in-process engine
     endurance_min: float | None = field(default=None, metadata={"check": ops.check_endurance_min})
     reserve_pct: float = field(default=20.0, metadata={"min": 0.0, "max": 90.0})
     base_m: tuple[float, ...] | None = field(default=None, metadata={"parse": ops.as_tuple, "check": ops.check_base_m})
@@ -318,6 +318,9 @@ def _check_operations(sc: "Scenario") -> None:
     late = [k for k in sc.faults.loss_steps if k >= sc.steps]
     if late:
         raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
+    if sc.engine == "sitl" and (ops.flies_operation(sc) or ops.has_wind(sc)):
+        raise ValueError("uav.endurance_min, uav.spares, faults.uav_loss and world.wind_m_s are flown by the "
+                         "in-process engine only so far (engine: inprocess)")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

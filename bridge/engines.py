@@ -8,6 +8,7 @@ module sits above both engines and the run layer: nothing below imports it.
 
 from __future__ import annotations
 
+from bridge.models.operations import fleet_size
 from bridge.run.loop import NO_HOOKS, Engine, RunHooks, run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams
@@ -18,7 +19,7 @@ def make_engine(scenario, hooks: RunHooks = NO_HOOKS) -> tuple[Engine, RunStream
 
     ``hooks.out_dir`` and ``hooks.announce`` are the engine's (sitl: tlogs, external planners' URLs).
     """
-    streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
+    streams = spawn_streams(scenario.seed, fleet_size(scenario))
     if scenario.engine == "sitl":
         # imported here: the sitl stack (pymavlink, the mock) takes about 0.15 s to import, which an
         # in-process sweep worker never needs

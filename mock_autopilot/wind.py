@@ -54,13 +54,8 @@ class WindModel:
         if speed <= 0.0 and p["SIM_WIND_TURB"] <= 0.0:
             return np.zeros(3)
         height = max(-float(self._pos()[2]) + float(self.home_ned_m[2]), 0.0)
-        kind, top = int(p["SIM_WIND_T"]), float(p["SIM_WIND_T_ALT"])
-        if kind == 0 and height < top:
-            speed *= math.sqrt(max(height / top, 0.0)) if top > 0 else 1.0
-        elif kind == 2:
-            speed = max(speed + (height - top) * float(p["SIM_WIND_T_COEF"]), 0.0)
-        frm = math.radians(float(p["SIM_WIND_DIR"]))
-        return np.array([-math.cos(frm) * speed, -math.sin(frm) * speed, 0.0]) + self.wind_gust_ned_m_s
+        return wind_at_height_ned(speed, float(p["SIM_WIND_DIR"]), height, int(p["SIM_WIND_T"]),
+                                  float(p["SIM_WIND_T_ALT"]), float(p["SIM_WIND_T_COEF"])) + self.wind_gust_ned_m_s
 
     def _wind_tick(self, dt_us: int) -> None:
         """Draw this tick's gust, update the loop's integral, write the disturbance row, cap airspeed."""
@@ -79,10 +74,8 @@ class WindModel:
             self.wind_gust_ned_m_s[:] = (math.cos(az) * h, math.sin(az) * h, -v)
         wind = self.wind_ned_m_s()
         vel = np.asarray(self._vel(), dtype=np.float64).reshape(1, 3)
-        push = (energy.drag_n(vel, energy.HOVER_THRUST_N) - energy.drag_n(vel - wind, energy.HOVER_THRUST_N))[0]
-        push /= energy.MASS_KG
-        dt = dt_us * 1e-6
-        self.wind_comp_m_s2 += (push - self.wind_comp_m_s2) * np.minimum(dt / _INTEGRAL_S, 1.0)
+        push = wind_push_m_s2(vel, wind)[0]
+        integral_step(self.wind_comp_m_s2, push, dt_us * 1e-6)
         row[self.index] = push - self.wind_comp_m_s2
         self._airspeed_ceiling(wind)
 
@@ -91,12 +84,46 @@ class WindModel:
         i = self.index
         if not math.isnan(float(self.target.position_ned_m[i, 0])):
             return                                      # position modes: their own speed limit
-        vmax = self.dyn_params.speed_max_h_m_s
         v = self.target.velocity_ned_m_s[i, :2]
-        w = wind[:2]
-        if math.hypot(v[0] - w[0], v[1] - w[1]) <= vmax:
-            return
-        vv, vw, ww = float(v @ v), float(v @ w), float(w @ w)
-        disc = vw * vw - vv * (ww - vmax * vmax)
-        s = (vw + math.sqrt(disc)) / vv if disc >= 0.0 and vv > 0.0 else 0.0
-        self.target.velocity_ned_m_s[i, :2] = v * min(max(s, 0.0), 1.0)
+        self.target.velocity_ned_m_s[i, :2] = v * airspeed_scale(v, wind[:2], self.dyn_params.speed_max_h_m_s)
+
+
+# -- the pure parts, shared with the in-process engine (bridge/models/wind.py): one copy ----------
+
+
+def wind_at_height_ned(speed_m_s: float, from_deg: float, height_m: float, kind: int = 0, top_m: float = 60.0,
+                       coef: float = 0.01) -> np.ndarray:
+    """``(3,)`` SITL's steady wind (m/s, NED, where it blows towards) at ``height_m`` above home:
+    SIM_WIND_SPD ``speed_m_s`` from SIM_WIND_DIR ``from_deg``, profile SIM_WIND_T ``kind`` below
+    SIM_WIND_T_ALT ``top_m`` (SIM_WIND_T_COEF ``coef`` for the linear one)."""
+    speed = max(float(speed_m_s), 0.0)
+    if kind == 0 and height_m < top_m:
+        speed *= math.sqrt(max(height_m / top_m, 0.0)) if top_m > 0 else 1.0
+    elif kind == 2:
+        speed = max(speed + (height_m - top_m) * coef, 0.0)
+    frm = math.radians(float(from_deg))
+    return np.array([-math.cos(frm) * speed, -math.sin(frm) * speed, 0.0])
+
+
+def wind_push_m_s2(vel_ned_m_s: np.ndarray, wind_ned_m_s: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` acceleration (m/s^2) the wind adds: the frame's drag on the airspeed less the drag
+    the velocity loop already balances, per kg."""
+    vel = np.asarray(vel_ned_m_s, dtype=np.float64).reshape(-1, 3)
+    push = energy.drag_n(vel, energy.HOVER_THRUST_N) - energy.drag_n(vel - wind_ned_m_s, energy.HOVER_THRUST_N)
+    return push / energy.MASS_KG
+
+
+def integral_step(comp_m_s2: np.ndarray, push_m_s2: np.ndarray, dt_s: float) -> None:
+    """The velocity loop's integral taking up the push over ``dt_s`` (in place, ``(3,)`` or ``(n, 3)``)."""
+    comp_m_s2 += (push_m_s2 - comp_m_s2) * np.minimum(dt_s / _INTEGRAL_S, 1.0)
+
+
+def airspeed_scale(v_xy_m_s: np.ndarray, w_xy_m_s: np.ndarray, vmax_m_s: float) -> float:
+    """Factor (0-1) for a horizontal velocity setpoint so its airspeed stays within ``vmax_m_s``."""
+    v, w = np.asarray(v_xy_m_s, dtype=np.float64), np.asarray(w_xy_m_s, dtype=np.float64)
+    if math.hypot(v[0] - w[0], v[1] - w[1]) <= vmax_m_s:
+        return 1.0
+    vv, vw, ww = float(v @ v), float(v @ w), float(w @ w)
+    disc = vw * vw - vv * (ww - vmax_m_s * vmax_m_s)
+    s = (vw + math.sqrt(disc)) / vv if disc >= 0.0 and vv > 0.0 else 0.0
+    return min(max(s, 0.0), 1.0)

@@ -104,15 +104,18 @@ def test_bridge_layers():
         ours = {n for n in graph.get(mod, ()) if n.startswith("bridge.")}
         if mod == "bridge.models" or mod.startswith("bridge.models."):
             # pure models: numpy and the standard library; nothing of the rest of the bridge; of the
-            # mock only its geodesy (ArduPilot's Location maths) and its energy physics (SITL's
-            # quad), one copy for both sides
+            # mock only its geodesy (ArduPilot's Location maths), its energy physics (SITL's
+            # quad) and its wind physics (SITL's SIM_WIND_*), one copy for both sides
             assert not names & {"pymavlink", "socket", "select"}, (path, names)
             mock = {n for n in graph.get(mod, ()) if n.startswith("mock_autopilot")}
             assert mock <= {"mock_autopilot.geodesy", "mock_autopilot.geodesy.LATLON_TO_M",
                             "mock_autopilot.geodesy.GeoOrigin", "mock_autopilot.geodesy.distance_ne_m",
                             "mock_autopilot.geodesy.offset_e7", "mock_autopilot.energy",
                             "mock_autopilot.energy.ARMED_IDLE_A", "mock_autopilot.energy.MAX_VOLTAGE_V",
-                            "mock_autopilot.energy.current_a", "mock_autopilot.energy.motor_thrust_n"}, (path, mock)
+                            "mock_autopilot.energy.current_a", "mock_autopilot.energy.motor_thrust_n",
+                            "mock_autopilot.wind", "mock_autopilot.wind.airspeed_scale",
+                            "mock_autopilot.wind.integral_step", "mock_autopilot.wind.wind_at_height_ned",
+                            "mock_autopilot.wind.wind_push_m_s2"}, (path, mock)
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
         if mod == "bridge.run" or mod.startswith("bridge.run."):
             # the run layer both engines build on: nothing of either engine, of the sweeps or the CLI

@@ -28,10 +28,14 @@ results do not depend on UAV order.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from bridge.inprocess import operations as inops
 from bridge.inprocess.oracle import CentralObservation
 from bridge.inprocess.radio import PayloadRadio
+from bridge.models import operations as ops
 from bridge.models.picture import WirePayloads
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
@@ -132,6 +136,9 @@ class MulticopterVehicles:
 
 # -- observations --------------------------------------------------------------------------------
 
+#: the decision of a UAV that is not planned this step (not on station: bridge/inprocess/operations.py)
+IDLE = Decision(velocity_xy_m_s=np.zeros(2), genes=np.zeros(0))
+
 
 class TruthObservation:
     """The paper's reading: each UAV hears the agents within R exactly and its neighbours at once."""
@@ -143,16 +150,24 @@ class TruthObservation:
         # with latency and loss 0 it delivers what the paper's instant radio does
         self.air = PayloadRadio(scenario, scenario.uav.n_uavs)
 
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
-        """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions)."""
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray, active=None) -> list[Decision]:
+        """Every planner's decision at step ``t`` (views, broadcasts, delivery, decisions); with
+        ``active`` ``(U,)`` only those UAVs are planned and on the radio (the others: :data:`IDLE`)."""
         sc, r = self.sc, self.sc.uav.radio_range_m
         dt = sc.dt_s
+        on = [True] * len(self.planners) if active is None else list(active)
         views = make_local_views(t, t * dt, own_xy, own_vel, ground.position_m, ground.velocity_m_s,
                                  hearing(ground.position_m, own_xy, r), r, sc.field_size_m, dt, self.air.budget_bytes_s)
-        broadcasts = [call_planner(i, p, "broadcast", v) for i, (p, v) in enumerate(zip(self.planners, views))]
-        received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m))
-        return [call_planner(i, p, "decide", make_observation(views[i], received[i]))
+        broadcasts = [call_planner(i, p, "broadcast", v) if on[i] else None
+                      for i, (p, v) in enumerate(zip(self.planners, views))]
+        received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m),
+                                     alive=active)
+        return [call_planner(i, p, "decide", make_observation(views[i], received[i])) if on[i] else IDLE
                 for i, p in enumerate(self.planners)]
+
+    def fresh_planner(self, i: int, rng: np.random.Generator) -> None:
+        """UAV ``i`` starts a sortie: a new planner on its own stream (bridge/inprocess/operations.py)."""
+        self.planners[i] = build_planner(self.sc.planner, rng)
 
 
 class LinkObservation:
@@ -171,21 +186,28 @@ class LinkObservation:
         # shared pictures as the sitl node sends and decodes them (budget, MAVLink rounding)
         self.payloads = WirePayloads(n, geom.radio_budget_bytes_s, geom.burst_s, self.origin)
 
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:
-        """Every planner's decision at step ``t``, in the order the sitl engine runs it over sockets."""
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray, active=None) -> list[Decision]:
+        """Every planner's decision at step ``t``, in the order the sitl engine runs it over sockets;
+        with ``active`` ``(U,)`` only those UAVs are planned and on the radio (the others: :data:`IDLE`)."""
         n, now, r = len(self.cores), t * self.sc.dt_s, self.sc.uav.radio_range_m
+        on = range(n) if active is None else np.flatnonzero(active).tolist()
         self.telemetry.measure(t, now, ground.position_m, ground.velocity_m_s, own_xy, r)
         reports = self._reports(self.telemetry.deliver(now), n)
-        views = [self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in range(n)]
+        views = {i: self.cores[i].view(t, now, own_xy[i], own_vel[i], reports[i]) for i in on}
         sent = {}
-        for i in range(n):
+        for i in on:
             b = self.cores[i].broadcast(views[i])
             sent[i] = broadcast_wire(b, self.payloads(i, b.payload, now))
-        self.radio.send_all(now, sent, own_xy, r, ground=(ground.position_m, self.sc.network.ground_link_range_m))
+        self.radio.send_all(now, sent, own_xy, r, alive=active,
+                            ground=(ground.position_m, self.sc.network.ground_link_range_m))
         received: list[list] = [[] for _ in range(n)]
         for receiver, _sender, payload in self.radio.deliver(now):
             received[receiver].append(payload)
-        return [self.cores[i].decide(views[i], received[i]) for i in range(n)]
+        return [self.cores[i].decide(views[i], received[i]) if i in views else IDLE for i in range(n)]
+
+    def fresh_planner(self, i: int, rng: np.random.Generator) -> None:
+        """UAV ``i`` starts a sortie: a new planner and tracker on its own stream (bridge/inprocess/operations.py)."""
+        self.cores[i] = PlannerCore(i, build_planner(self.sc.planner, rng), self.sc.sitl.tracking, mission_geometry(self.sc))
 
 
     def _reports(self, batches: list, n: int) -> list[list]:
@@ -220,15 +242,25 @@ class InProcessEngine:
         start = start_positions(scenario)
         self.sc = scenario
         self.multicopter = scenario.uav.mobility == "multicopter"
+        self.operation = None
+        flying = ops.flies_operation(scenario) or ops.has_wind(scenario)
+        if flying:
+            start = inops.fleet_start_xy_m(scenario, start)
+        # an operation's fleet (spares included) is the UAVs every model below is built for
+        fleet = (dataclasses.replace(scenario, uav=dataclasses.replace(
+            scenario.uav, n_uavs=ops.fleet_size(scenario), spares=0)) if flying else scenario)
         if self.multicopter:
             self.vehicles = MulticopterVehicles(start, scenario.uav.altitude_m)
-            self.observation = LinkObservation(scenario, streams.planners, scenario.seed)
+            self.observation = LinkObservation(fleet, streams.planners, scenario.seed)
         else:
             self.vehicles = KinematicVehicles(start)
             central = scenario.planner.kind in CENTRAL_KINDS  # the oracle: config allows it only here
-            self.observation = (CentralObservation(scenario, streams) if central
-                                else TruthObservation(scenario, streams.planners))
-        self._all = np.ones(scenario.uav.n_uavs, dtype=bool)
+            self.observation = (CentralObservation(fleet, streams) if central
+                                else TruthObservation(fleet, streams.planners))
+        if flying:  # bridge/inprocess/operations.py
+            self.vehicles = inops.operation_vehicles(scenario, self.vehicles)
+            self.operation = inops.Operation(scenario, self.vehicles, self.observation, streams.planners)
+        self._all = np.ones(ops.fleet_size(scenario), dtype=bool)
 
     def start(self) -> None:
         """Nothing to bring up: the vehicles start airborne at their corners."""
@@ -249,6 +281,8 @@ class InProcessEngine:
     def step(self, t: int, ground) -> np.ndarray:
         """Observe and decide from one snapshot, then fly ``dt``; ``(U,)`` speed genes."""
         own_xy, own_vel = self.vehicles.reported()
+        if self.operation is not None:
+            return self.operation.step(t, ground, own_xy, own_vel)
         decisions = self.observation.decide(t, ground, own_xy, own_vel)
         self.vehicles.fly(decisions, self.sc.dt_s)
         return np.array([d.genes[0] if d.genes.size else 0.0 for d in decisions])
@@ -258,8 +292,12 @@ class InProcessEngine:
         return self.vehicles.truth_xy()
 
     def relays(self) -> np.ndarray:
-        """Every UAV relays (none is lost in process)."""
-        return self._all
+        """The UAVs on station relay (an operation's others and the lost do not); else every UAV."""
+        return self._all if self.operation is None else self.operation.planned()
+
+    def fleet_phases(self) -> np.ndarray | None:
+        """``(U,)`` each UAV's relief phase (-1: lost) when an operation is flown, else None."""
+        return self.operation.phases() if self.operation is not None and ops.flies_operation(self.sc) else None
 
     def finish(self) -> None:
         """Nothing to land."""
@@ -270,8 +308,11 @@ class InProcessEngine:
         """Nothing to release."""
 
     def extra(self, steps_done: int) -> dict:  # noqa: ARG002 - same signature as the sitl engine
-        """``{"mobility": "multicopter"}`` for the multicopter composition."""
-        return {"mobility": "multicopter"} if self.multicopter else {}
+        """``{"mobility": "multicopter"}`` for the multicopter composition; ``operations`` when one is flown."""
+        out = {"mobility": "multicopter"} if self.multicopter else {}
+        if self.operation is not None and ops.flies_operation(self.sc):
+            out["operations"] = self.operation.summary()
+        return out
 
     def resume_how(self) -> str:
         """``--resume`` restores the pickled engine and goes on from the checkpoint's step."""
@@ -289,5 +330,5 @@ class InProcessEngine:
 def run_inprocess(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None) -> RunResult:
     """Run a scenario in process (its seed fixes the run); see :func:`bridge.run.loop.run_loop`
     (``hooks.checkpoint``/``hooks.resume``: :mod:`bridge.run.checkpoint`; announce and out_dir unused)."""
-    streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
+    streams = spawn_streams(scenario.seed, ops.fleet_size(scenario))
     return run_loop(scenario, InProcessEngine(scenario, streams), streams, steps, hooks)

@@ -29,9 +29,21 @@ class CentralObservation:
         self.central = make_central(scenario, streams)
         self.planners = [self.central]
 
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:  # noqa: ARG002
-        """Every UAV's velocity from the oracle's plan on the true positions."""
-        return central_commands(self.central, self.sc, t, ground, own_xy)
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray,  # noqa: ARG002
+               active=None) -> list[Decision]:
+        """Every UAV's velocity from the oracle's plan on the true positions; with ``active`` ``(U,)``
+        the oracle plans those UAVs only (the others hold: an operation's UAVs not on station)."""
+        if active is None:
+            return central_commands(self.central, self.sc, t, ground, own_xy)
+        idx = np.flatnonzero(active)
+        out = [Decision(velocity_xy_m_s=np.zeros(2), genes=np.zeros(0)) for _ in range(len(own_xy))]
+        if idx.size:
+            for i, d in zip(idx, central_commands(self.central, self.sc, t, ground, own_xy[idx])):
+                out[i] = d
+        return out
+
+    def fresh_planner(self, i: int, rng: np.random.Generator) -> None:  # noqa: ARG002
+        """The oracle is one central planner: a UAV starting a sortie is simply planned by it."""
 
 
 def make_central(scenario, streams) -> OraclePlanner:

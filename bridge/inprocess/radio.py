@@ -30,20 +30,23 @@ class PayloadRadio:
         self.budgets = [RadioBudget(params.budget_bytes_s, _burst_s(scenario)) for _ in range(n_uavs)]
         self.n = n_uavs
 
-    def exchange(self, time_s: float, broadcasts: list[UavBroadcast], uav_xy_m: np.ndarray,
-                 ground=None) -> list[list[UavBroadcast]]:
+    def exchange(self, time_s: float, broadcasts: list[UavBroadcast | None], uav_xy_m: np.ndarray,
+                 ground=None, alive=None) -> list[list[UavBroadcast]]:
         """Cut payloads to budget, send every broadcast (senders in id order), deliver what is due.
 
-        ``ground``: ``(ground_xy_m, ground_link_m)`` for ``sitl.radio.ground_relay``.
+        ``ground``: ``(ground_xy_m, ground_link_m)`` for ``sitl.radio.ground_relay``; a None
+        broadcast: that UAV is silent; ``alive`` ``(U,)``: only these hear (None: all).
         """
         sent = {}
         for i, b in enumerate(broadcasts):
+            if b is None:
+                continue
             if b.payload is not None:
                 cut = enforce_budget(b.payload, self.budgets[i], time_s)
                 if cut is not b.payload:  # usually the planner kept within its budget: nothing cut
                     b = dataclasses.replace(b, payload=cut)
             sent[i] = b
-        self.model.send_all(time_s, sent, uav_xy_m, self.range_m, ground=ground)
+        self.model.send_all(time_s, sent, uav_xy_m, self.range_m, alive=alive, ground=ground)
         received: list[list[UavBroadcast]] = [[] for _ in range(self.n)]
         for receiver, _sender, b in self.model.deliver(time_s):
             received[receiver].append(b)

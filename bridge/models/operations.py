@@ -1,5 +1,5 @@
 """The operation's scenario values (issue 22): wind (``world:``), losses (``faults:``) and the checks
-of the ``uav:`` relief keys. Checked; not yet flown by the engines.
+of the ``uav:`` relief keys; flown by the in-process engine (bridge/inprocess/operations.py).
 
 Parameter classes checked at construction (:func:`groundsim.checks.check_fields`), like the ground
 and planner sections, so a value is refused from Python exactly as from a scenario file;
@@ -84,3 +84,30 @@ class FaultParams:
     def loss_rate_per_uav_h(self) -> float:
         """Losses per UAV-hour (0 when steps are given)."""
         return 0.0 if isinstance(self.uav_loss, tuple) else float(self.uav_loss)
+
+
+# -- what a scenario flies (the engines, the metrics and the streams ask here, one answer) -----------
+
+
+def flies_operation(scenario) -> bool:
+    """True when the run flies an operation: ``uav.endurance_min``, ``uav.spares`` or
+    ``faults.uav_loss`` set (then metrics.csv has the fleet's columns and summary.json ``operations``)."""
+    u, f = scenario.uav, scenario.faults
+    return u.endurance_min is not None or u.spares > 0 or bool(f.loss_steps) or f.loss_rate_per_uav_h > 0.0
+
+
+def has_wind(scenario) -> bool:
+    """True when ``world.wind_m_s`` blows."""
+    return scenario.world.wind_m_s > 0.0
+
+
+def fleet_size(scenario) -> int:
+    """UAVs in the run: ``n_uavs`` on station plus ``uav.spares`` at the base."""
+    return scenario.uav.n_uavs + scenario.uav.spares
+
+
+def base_xy_m(scenario) -> tuple[float, float]:
+    """``uav.base_m``, or the field's centre when absent (metres)."""
+    b = scenario.uav.base_m
+    c = scenario.field_size_m / 2.0
+    return (c, c) if b is None else (float(b[0]), float(b[1]))

@@ -30,6 +30,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from bridge.models.operations import fleet_size, flies_operation
 from bridge.run.checkpoint import Checkpoint, Checkpointer
 from bridge.run.errors import one_line
 from bridge.run.metrics import StepInputs, step_row
@@ -74,6 +75,9 @@ class Engine(Protocol):
 
     def relays(self) -> np.ndarray:
         """``(U,)`` bool: UAVs that exist and relay (a lost UAV does not)."""
+
+    def fleet_phases(self) -> np.ndarray | None:
+        """``(U,)`` each UAV's relief phase (-1 lost) when the engine flies an operation, else None."""
 
     def finish(self) -> None:
         """End the mission normally (sitl: land, if asked)."""
@@ -156,7 +160,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
     steps = sc.steps if steps is None else steps
     gp = sc.ground
     ground = boids.initial_state(gp, streams.ground_init)
-    rec = RunRecorder(steps, gp.n_agents, sc.uav.n_uavs, sc.output.record_stride)
+    rec = RunRecorder(steps, gp.n_agents, fleet_size(sc), sc.output.record_stride, flies_operation(sc))
     t0, replay_to = 0, 0
     if resume is not None or checkpoint is not None:
         t0, replay_to, rec, ground, streams = _resume(engine, checkpoint, resume, rec, ground, streams)
@@ -175,7 +179,7 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
             uav_xy = engine.truth_xy()
             relays = engine.relays()
             m = step_metrics(ground.position_m, uav_xy[relays], link_range_m, radio_range_m)
-            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays))
+            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays, engine.fleet_phases()))
             rec.record(t, row, ground.position_m, uav_xy)
             if t + 1 == replay_to:
                 _check_replay(rec, ground, resume, checkpoint)

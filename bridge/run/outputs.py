@@ -51,18 +51,19 @@ def package_version() -> str:
         return "unknown"
 
 
-def metrics_header(n_uavs: int) -> list[str]:
-    """Column names of metrics.csv: ``step``, each declared metric (bridge/run/metrics.py), each UAV's gene."""
-    return ["step", *declared.names()] + [f"speed_gene_uav{i}" for i in range(n_uavs)]
+def metrics_header(n_uavs: int, names: tuple[str, ...]) -> list[str]:
+    """Column names of metrics.csv: ``step``, each metric the run has (bridge/run/metrics.py), each UAV's gene."""
+    return ["step", *names] + [f"speed_gene_uav{i}" for i in range(n_uavs)]
 
 
 def write_metrics_csv(path: Path, result: RunResult) -> None:
     """One row per step: step, each declared metric (integers), each UAV's active speed gene (m/s)."""
     n_uavs = result.uav_speed_gene.shape[1] if result.uav_speed_gene.ndim == 2 else 0
-    cols = [result.metrics[k] for k in declared.names()]
+    names = tuple(k for k in declared.names(operation=True) if k in result.metrics)
+    cols = [result.metrics[k] for k in names]
     with atomic_file(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(metrics_header(n_uavs))
+        w.writerow(metrics_header(n_uavs, names))
         for t in range(result.steps_done):
             w.writerow([t + 1, *(int(c[t]) for c in cols)] + [f"{s:.6f}" for s in result.uav_speed_gene[t]])
 

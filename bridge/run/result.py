@@ -50,12 +50,13 @@ class RunRecorder:
         steps: steps planned; n_ground, n_uavs: array widths; stride: record every ``stride`` steps.
     """
 
-    def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int) -> None:
+    def __init__(self, steps: int, n_ground: int, n_uavs: int, stride: int, operation: bool = False) -> None:
         self.stride = stride
         n_rec = steps // stride
         self._ground = np.zeros((n_rec, n_ground, 2), dtype=np.float32)
         self._uav = np.zeros((n_rec, n_uavs, 2), dtype=np.float32)
-        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in declared.names()}
+        # an operation's fleet columns only in a run that flies one (bridge/run/metrics.py)
+        self._cols = {k: np.zeros(steps, dtype=np.int64) for k in declared.names(operation)}
         self.speed_gene = np.zeros((steps, n_uavs))
         self.done = 0
         self.elapsed_before_s = 0.0  # wall time of the steps kept from an earlier process (resume)
@@ -85,7 +86,8 @@ class RunRecorder:
     @classmethod
     def from_state(cls, state: dict, ground: np.ndarray | None = None, uav: np.ndarray | None = None) -> "RunRecorder":
         """A recorder holding ``state``'s rows (frames from ``state`` or given), ready to go on recording."""
-        rec = cls(state["steps"], state["n_ground"], state["n_uavs"], state["stride"])
+        rec = cls(state["steps"], state["n_ground"], state["n_uavs"], state["stride"],
+                  operation=any(k not in declared.names() for k in state["cols"]))
         done = state["done"]
         rec.done = done
         ground = state["ground"] if ground is None else ground

@@ -22,6 +22,10 @@ class SitlContract:
         """None pickled: a replay builds its planners again."""
         return []
 
+    def fleet_phases(self) -> None:
+        """No operation is flown in sitl yet (the config refuses one): no fleet phases."""
+        return None
+
     def resume_how(self) -> str:
         """``--resume`` re-flies the mission from step 0 in lockstep and checks the replayed rows."""
         return "by replay from step 0 (lockstep)"

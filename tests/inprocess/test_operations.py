@@ -1,0 +1,148 @@
+"""The operation flown in process (issue 22): batteries, relief from a base, losses, wind.
+
+Acceptance 1 and 2 of issue 22 (in process), what a lost UAV does to the others, what the wind does
+to the multicopter and its energy, and what stays as it was when no operation is set.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge import cli
+from bridge.config import load_scenario
+from bridge.inprocess.engine import InProcessEngine, run_inprocess
+from bridge.run.streams import spawn_streams
+
+ROOT = Path(__file__).resolve().parents[2]
+BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
+
+
+def scenario(**kw):
+    base = {"steps": 1300, "planner.kind": "static"}
+    base.update(kw)
+    return load_scenario(BOIDS, base)
+
+
+@pytest.mark.parametrize("mobility", ["kinematic", "multicopter"])
+def test_25_minutes_no_spares_every_uav_lands_at_the_base_with_its_reserve(mobility):
+    sc = scenario(**{"uav.endurance_min": 25, "uav.mobility": mobility})
+    r = run_inprocess(sc)
+    ops = r.extra["operations"]
+    on = r.metrics["on_station"]
+    assert not r.partial and ops["uavs_lost"] == 0
+    assert ops["landings"] == 4 and ops["min_landing_battery_pct"] >= sc.uav.reserve_pct
+    assert on[0] == 4 and on[-1] == 0 and r.metrics["on_ground"][-1] == 4
+    # 25 minutes at hover less the 20% reserve: no UAV is on station after 20 minutes
+    assert np.all(on[1200:] == 0) and np.all(on[:1000] == 4)
+    # and the network is counted without its relays: nobody covers the ground from the base
+    assert np.all(r.metrics["coverage"][-50:] == 0)
+    base = np.array([sc.field_size_m / 2] * 2)
+    assert np.all(np.hypot(*(r.uav_xy[-1] - base).T) <= 5.0)       # they landed at the base
+    assert r.metrics["in_transit"].max() == 4                        # ...having flown there
+
+
+def test_6_spares_keep_4_on_station_and_none_lands_below_its_reserve():
+    sc = scenario(**{"steps": 4500, "uav.endurance_min": 25, "uav.spares": 6, "uav.turnaround_min": 10})
+    r = run_inprocess(sc)
+    ops = r.extra["operations"]
+    on = r.metrics["on_station"]
+    assert np.mean(on >= 4) >= 0.9
+    assert ops["handovers"] >= 8 and ops["landings"] >= 8          # two rounds of reliefs by 4500 s
+    assert ops["min_landing_battery_pct"] >= sc.uav.reserve_pct
+    assert np.all(r.metrics["on_station"] + r.metrics["in_transit"] + r.metrics["on_ground"] == 10)
+
+
+@pytest.mark.slow
+def test_acceptance_2_over_22000_steps_in_process():
+    sc = scenario(**{"steps": 22000, "uav.endurance_min": 25, "uav.spares": 6, "uav.turnaround_min": 10})
+    r = run_inprocess(sc)
+    ops = r.extra["operations"]
+    assert np.mean(r.metrics["on_station"] >= 4) >= 0.9
+    assert ops["min_landing_battery_pct"] >= sc.uav.reserve_pct and ops["uavs_lost"] == 0
+
+
+def test_relief_calls_get_through_a_lossy_radio():
+    sc = scenario(**{"steps": 2500, "uav.endurance_min": 25, "uav.spares": 4, "sitl.radio.loss": 0.4})
+    r = run_inprocess(sc)
+    ops = r.extra["operations"]
+    assert ops["handovers"] >= 4 and ops["min_landing_battery_pct"] >= sc.uav.reserve_pct
+    assert np.mean(r.metrics["on_station"] >= 4) >= 0.9
+
+
+def test_a_lost_uav_stops_relaying_and_the_others_go_on():
+    sc = scenario(**{"steps": 120, "planner.kind": "relay", "faults.uav_loss": [40]})
+    r = run_inprocess(sc)
+    ops = r.extra["operations"]
+    assert ops["uavs_lost"] == 1 and not r.partial
+    on = r.metrics["on_station"]
+    assert np.all(on[:40] == 4) and np.all(on[40:] == 3)
+    lost = int(ops["losses"][0].split()[1])
+    frames = r.uav_xy
+    assert np.allclose(frames[41:, lost], frames[41, lost])          # it fell where it was
+    others = [i for i in range(4) if i != lost]
+    assert np.hypot(*(frames[-1, others] - frames[41, others]).T).max() > 1.0   # the others fly on
+
+
+def test_losing_every_uav_ends_the_run_with_the_reason():
+    sc = scenario(**{"steps": 60, "faults.uav_loss": [5, 6, 7, 8]})
+    r = run_inprocess(sc)
+    assert r.partial and r.steps_done == 8 and "every UAV lost" in r.extra["failure"]
+
+
+def test_a_loss_rate_loses_uavs_and_the_same_seed_loses_the_same():
+    sc = scenario(**{"steps": 600, "faults.uav_loss": 20.0})
+    a, b = run_inprocess(sc), run_inprocess(sc)
+    assert a.extra["operations"]["losses"] == b.extra["operations"]["losses"]
+    assert 1 <= a.extra["operations"]["uavs_lost"] <= 4
+
+
+def _engine(**kw) -> InProcessEngine:
+    sc = scenario(**{"uav.mobility": "multicopter", **kw})
+    return InProcessEngine(sc, spawn_streams(sc.seed, 4))
+
+
+def test_wind_carries_the_multicopter_off_its_setpoint_and_costs_energy():
+    from groundsim import boids
+
+    def fly(wind):
+        # at 60 m, SIM_WIND_T_ALT: the full 8 m/s (at the paper's 10 m the profile leaves 41% of it)
+        kw = {"world.wind_m_s": wind, "world.wind_dir_deg": 0.0, "uav.endurance_min": 25, "uav.altitude_m": 60.0}
+        eng = _engine(**kw)
+        ground = boids.initial_state(eng.sc.ground, np.random.default_rng(0))
+        start = eng.truth_xy().copy()
+        for t in range(30):
+            eng.step(t, ground)
+        return eng.truth_xy() - start, eng.operation.energy_wh
+
+    still, e_still = fly(0.0)
+    windy, e_windy = fly(8.0)
+    assert np.abs(still).max() < 0.05                      # static: holds its corner in still air
+    assert np.all(windy[:, 0] < -0.5)                       # blown south (from the north), then held
+    assert np.abs(windy[:, 1]).max() < 0.1
+    assert e_windy > 1.02 * e_still                        # SITL: 29.03 A against 28.11 hovering
+
+
+def test_no_operation_keys_no_fleet_columns(tmp_path):
+    out = tmp_path / "plain"
+    assert cli.main(["run", BOIDS, "--planner", "static", "--steps", "20", "--out", str(out), "--quiet",
+                     "--no-plots"]) == 0
+    header = next(csv.reader((out / "metrics.csv").open()))
+    assert "on_station" not in header and "operations" not in json.loads((out / "summary.json").read_text())
+    out = tmp_path / "op"
+    assert cli.main(["run", BOIDS, "--planner", "static", "--steps", "20", "--out", str(out), "--quiet",
+                     "--no-plots", "--set", "uav.spares=2"]) == 0
+    header = next(csv.reader((out / "metrics.csv").open()))
+    assert header[6:9] == ["on_station", "in_transit", "on_ground"] and header[-1] == "speed_gene_uav5"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["operations"]["handovers"] == 0 and summary["operations"]["fleet"] == 6
+
+
+def test_the_sitl_engine_refuses_an_operation_it_does_not_fly_yet(capsys):
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",
+                   "--set", "uav.endurance_min=20", "--quiet", "--no-plots"])
+    assert rc == 2 and "in-process engine only" in capsys.readouterr().err
