@@ -28,6 +28,7 @@ class CentralObservation:
         self.sc = scenario
         self.central = make_central(scenario, streams)
         self.planners = [self.central]
+        self._planned: np.ndarray | None = None   # the UAVs it planned last step (an operation's)
 
     def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray,  # noqa: ARG002
                active=None) -> list[Decision]:
@@ -36,6 +37,11 @@ class CentralObservation:
         if active is None:
             return central_commands(self.central, self.sc, t, ground, own_xy)
         idx = np.flatnonzero(active)
+        if not np.array_equal(idx, self._planned):
+            # a UAV arrived, left or died: the oracle's layout (one target per UAV it plans) is for
+            # another fleet, so it searches a new one at once (targets None = its first step)
+            self.central.targets = None
+            self._planned = idx
         out = [Decision(velocity_xy_m_s=np.zeros(2), genes=np.zeros(0)) for _ in range(len(own_xy))]
         if idx.size:
             for i, d in zip(idx, central_commands(self.central, self.sc, t, ground, own_xy[idx])):

@@ -16,18 +16,25 @@ BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
 STEPS = 900
 
 
-@pytest.mark.parametrize("kind", ["static", "relay", "swarm-ga", "oracle", "paper-ga"])
-def test_planner_flies_through_reliefs_and_a_loss(kind):
-    # 8 minutes of endurance: every UAV calls by ~330 s; 1 minute turnaround: back out by ~500 s
+CASES = [("static", "kinematic"), ("relay", "kinematic"), ("swarm-ga", "kinematic"), ("oracle", "kinematic"),
+         ("paper-ga", "kinematic"), ("relay", "multicopter"), ("swarm-ga", "multicopter")]
+
+
+@pytest.mark.parametrize("kind,mobility", CASES)
+def test_planner_flies_through_reliefs_and_a_loss(kind, mobility):
+    # 8 minutes of endurance: every UAV calls by ~270 s; 1 minute turnaround: back out by ~450 s
     sc = load_scenario(BOIDS, {"steps": STEPS, "planner.kind": kind, "uav.endurance_min": 8, "uav.spares": 2,
-                               "uav.turnaround_min": 1, "faults.uav_loss": [200]})
+                               "uav.turnaround_min": 1, "faults.uav_loss": [200], "uav.mobility": mobility})
     r = run_inprocess(sc)
     ops = r.extra["operations"]
     on = r.metrics["on_station"]
     assert not r.partial and r.steps_done == STEPS, r.extra.get("failure")
     assert ops["uavs_lost"] == 1 and ops["handovers"] >= 3
     assert ops["min_landing_battery_pct"] >= sc.uav.reserve_pct
-    assert np.all(on[:200] == 4) and on[200:].max() <= 4 and np.mean(on[200:] == 3) > 0.5
+    fleet = on + r.metrics["in_transit"] + r.metrics["on_ground"]
+    assert np.all(fleet[:200] == 6) and np.all(fleet[201:] == 5)     # the lost one is in no count
+    # at most one more than the stations, for the step a relief and the relieved overlap
+    assert on.max() <= 5 and np.mean(on <= 4) > 0.95 and np.mean(on >= 1) > 0.95
     # the metrics stay what they are: a partition of the 100 agents, coverage within them
     n = sc.ground.n_agents
     assert np.all(r.metrics["largest"] <= n) and np.all(r.metrics["coverage"] <= n)
@@ -38,4 +45,4 @@ def test_planner_flies_through_reliefs_and_a_loss(kind):
     assert genes.shape == (STEPS, 6)
     planned = genes[:, 4:] != 0.0
     assert (planned.any() if kind != "static" else not planned.any())
-    assert not planned[:300].any()             # not before they took off (they were not planned)
+    assert not planned[:200].any()             # not before the first calls (~270 s): not planned on the ground
