@@ -115,7 +115,8 @@ class Operation:
 
     def planned(self) -> np.ndarray:
         """``(U,)`` UAVs on station (planned, broadcasting, relaying)."""
-        on = np.isin(self.state.phase, (rl.Phase.ON_STATION, rl.Phase.HANDING_OVER))
+        ph = self.state.phase
+        on = (ph == rl.Phase.ON_STATION) | (ph == rl.Phase.HANDING_OVER)
         return on & self.airborne & ~self.climbing & ~self.lost
 
     def phases(self) -> np.ndarray:

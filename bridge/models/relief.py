@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from functools import lru_cache
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -163,14 +164,21 @@ def home_need_mah(xy_m: np.ndarray, alt_m: np.ndarray, p: ReliefParams,
         wind = np.zeros((xy.shape[0], 3))
         wind[:, :2] = np.asarray(wind_xy_m_s, dtype=np.float64).reshape(-1, 2)
     cruise_a = current_from_motion_a(vel, wind_ned_m_s=wind)
-    hover_a = float(current_from_speed_a(0.0))
+    hover_a = _hover_a()
     down_s = np.maximum(np.asarray(alt_m, dtype=np.float64), 0.0) / p.descend_m_s + 5.0
     return (cruise_a * dist / p.cruise_m_s + hover_a * down_s) / 3.6
 
 
+@lru_cache(maxsize=1)
+def _hover_a() -> float:
+    # a constant of the energy model, asked every step by every UAV: computed once
+    return float(current_from_speed_a(0.0))
+
+
+@lru_cache(maxsize=16)
 def station_current_a(p: ReliefParams) -> float:
     """What flying on station draws (A): the worse of hovering and cruising."""
-    return float(max(current_from_speed_a(0.0), current_from_speed_a(p.cruise_m_s)))
+    return float(max(_hover_a(), current_from_speed_a(p.cruise_m_s)))
 
 
 def spare_lead_s(xy_m: np.ndarray, p: ReliefParams) -> np.ndarray:
@@ -273,5 +281,5 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     for i in np.flatnonzero(((phase == Phase.HANDING_OVER) & ~s.claimed) | call):
         say.append(ReliefMsg(Kind.CALL, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
     say.sort(key=lambda m: m.sender)
-    goto = np.where(np.isin(phase, (Phase.TRANSIT_HOME, Phase.TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
+    goto = np.where(((phase == Phase.TRANSIT_HOME) | (phase == Phase.TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
     return s, Decision(phase=phase.copy(), goto_xy_m=goto, land=land, takeoff=takeoff, swap=swap, say=tuple(say))

@@ -99,7 +99,8 @@ METRICS: tuple[Metric, ...] = (
 def _count(phases: np.ndarray, *which: int) -> int:
     # relief.Phase values (the run layer does not import the relief model): 0 ON_STATION,
     # 1 HANDING_OVER, 2 TRANSIT_HOME, 3 TURNAROUND, 4 READY, 5 TRANSIT_OUT
-    return int(np.isin(phases, which).sum())
+    a, b = which  # two phases each: == is several times faster than np.isin on a few UAVs
+    return int(np.count_nonzero((phases == a) | (phases == b)))
 
 
 
