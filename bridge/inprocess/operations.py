@@ -191,6 +191,7 @@ class Operation:
         self.climbing |= up
         self.landing |= d.land & live & self.airborne
         arrived = (before == rl.Phase.TRANSIT_OUT) & (d.phase == rl.Phase.ON_STATION) & live
+        self.handovers += int(arrived.sum())
         for i in np.flatnonzero(arrived):
             self.observation.fresh_planner(int(i), self.planner_rngs[i])
         said: dict[int, tuple] = {}
@@ -198,7 +199,6 @@ class Operation:
             if live[m.sender]:
                 said.setdefault(int(m.sender), ())
                 said[int(m.sender)] += (m,)
-                self.handovers += m.kind == rl.Kind.ARRIVED
         self.radio.send_all(now, said, np.asarray(own_xy, dtype=np.float64), self.radio_range_m, alive=live)
         self.inbox = [[] for _ in range(self.n)]
         for receiver, _sender, msgs in self.radio.deliver(now):

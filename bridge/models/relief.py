@@ -19,7 +19,10 @@ Phases::
     HANDING_OVER --(heard ARRIVED for it, or slack for 2 more steps only)--> TRANSIT_HOME
     TRANSIT_HOME --(landed at the base)--> TURNAROUND --(turnaround_s; swap)--> READY
     READY --(heard a CALL, CLAIM stood claim_s unchallenged; takeoff)--> TRANSIT_OUT
-    TRANSIT_OUT --(at the station; says ARRIVED)--> ON_STATION
+    TRANSIT_OUT --(at the station; says ARRIVED, repeated for a minute)--> ON_STATION
+
+A call a spare heard claimed but never relieved (no ARRIVED within twice a spare's lead plus a
+minute: the claimer was lost on the way) is open again, so the next spare takes the station.
 
 ``slack`` = remaining - energy home at cruise (wind included) - reserve (``reserve_pct`` of the
 capacity). The estimate holds when the engine flies home at ``cruise_m_s`` and descends at
@@ -37,6 +40,10 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from bridge.models.energy import current_from_motion_a, current_from_speed_a
+
+
+#: how long (s) a spare on station repeats its ARRIVED (see :func:`step`)
+ARRIVED_REPEAT_S = 60.0
 
 
 class Phase(IntEnum):
@@ -107,6 +114,8 @@ class ReliefState:
     call_ep: np.ndarray = field(repr=False)      # (n, n) episode of j's latest call i heard (-inf)
     call_xy_m: np.ndarray = field(repr=False)    # (n, n, 2) where j called from, as i heard it
     answered_ep: np.ndarray = field(repr=False)  # (n, n) latest episode of j's i heard taken (-inf)
+    arrived_ep: np.ndarray = field(repr=False)   # (n, n) latest episode of j's i heard relieved (ARRIVED)
+    claim_heard_s: np.ndarray = field(repr=False)  # (n, n) when i last heard a CLAIM of j's call (inf)
 
     @property
     def n(self) -> int:
@@ -121,7 +130,8 @@ def initial_state(n_on_station: int, n_spares: int, t_s: float = 0.0) -> ReliefS
                        relieving=np.full(n, -1, dtype=np.int64), relieving_ep=np.full(n, np.nan),
                        claim_s=np.full(n, np.nan), claimed=np.zeros(n, dtype=bool),
                        relieved=np.zeros(n, dtype=bool), call_ep=np.full((n, n), -np.inf),
-                       call_xy_m=np.full((n, n, 2), np.nan), answered_ep=np.full((n, n), -np.inf))
+                       call_xy_m=np.full((n, n, 2), np.nan), answered_ep=np.full((n, n), -np.inf),
+                       arrived_ep=np.full((n, n), -np.inf), claim_heard_s=np.full((n, n), np.inf))
 
 
 @dataclass(frozen=True)
@@ -187,7 +197,15 @@ def spare_lead_s(xy_m: np.ndarray, p: ReliefParams) -> np.ndarray:
     return p.claim_s + p.takeoff_s + p.altitude_m / p.climb_m_s + np.hypot(d[:, 0], d[:, 1]) / p.cruise_m_s
 
 
-def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]]) -> np.ndarray:
+def overdue_s(xy_m: np.ndarray, p: ReliefParams) -> np.ndarray:
+    """Seconds (``(n,)``) after a CLAIM heard for a call at ``xy_m`` without its ARRIVED, after which
+    a spare takes the call as open again: twice a spare's lead plus a minute (a claimer slowed by
+    wind still arrives within it; one lost on the way never does). nan positions: never (inf)."""
+    lead = spare_lead_s(np.nan_to_num(np.asarray(xy_m, dtype=np.float64), nan=np.inf), p)
+    return np.where(np.isfinite(lead), 2.0 * lead + 60.0, np.inf)
+
+
+def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]], t: float) -> np.ndarray:
     """Fold what each UAV heard into its own memory. Returns ``(n,)``: the lowest id of another
     spare heard claiming the same call as UAV i's own claim (n when none)."""
     n = s.n
@@ -202,6 +220,10 @@ def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]]) -> np.ndarray:
                 s.call_xy_m[i, subj] = (msg.x_m, msg.y_m)
             elif msg.kind in (Kind.CLAIM, Kind.ARRIVED):
                 s.answered_ep[i, subj] = max(s.answered_ep[i, subj], ep)
+                if msg.kind == Kind.CLAIM:
+                    s.claim_heard_s[i, subj] = t
+                else:
+                    s.arrived_ep[i, subj] = max(s.arrived_ep[i, subj], ep)
                 mine = subj == i and ep == s.since_s[i] and s.phase[i] == Phase.HANDING_OVER
                 if msg.kind == Kind.CLAIM:
                     s.claimed[i] |= mine
@@ -216,7 +238,7 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     """One decision step for every UAV (each from its own row and its own ``heard`` only)."""
     s = ReliefState(**{k: np.array(v, copy=True) for k, v in vars(s).items()})
     n, t = s.n, float(obs.t_s)
-    rival = _listen(s, obs.heard)
+    rival = _listen(s, obs.heard, t)
     xy = np.asarray(obs.xy_m, dtype=np.float64).reshape(n, 2)
     base = np.asarray(p.base_xy_m, dtype=np.float64)
     landed = np.asarray(obs.landed, dtype=bool)
@@ -256,7 +278,10 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     arrived = (phase == Phase.TRANSIT_OUT) & (np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m)
     enter(arrived, Phase.ON_STATION)
     s.target_xy_m[arrived] = np.nan
-    for i in np.flatnonzero(arrived):
+    # ...and repeats it for ARRIVED_REPEAT_S: a spare that missed it on a lossy radio would take
+    # the call as overdue later and fly out to a station that is held
+    says = arrived | ((phase == Phase.ON_STATION) & (s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S))
+    for i in np.flatnonzero(says):
         say.append(ReliefMsg(Kind.ARRIVED, int(i), int(s.relieving[i]), float(s.relieving_ep[i]),
                              float(xy[i, 0]), float(xy[i, 1])))
     # spares: claim the oldest open call; a lower id heard claiming the same call flies instead
@@ -270,9 +295,14 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
                 takeoff[i] = True
                 s.target_xy_m[i] = s.call_xy_m[i, c]
             continue
-        open_calls = np.flatnonzero(s.call_ep[i] > s.answered_ep[i])
+        # a call is open while unanswered, or claimed but not relieved long after the claimer
+        # should have arrived (it was lost on the way): then the station is still to be taken
+        overdue = ((s.answered_ep[i] >= s.call_ep[i]) & (s.arrived_ep[i] < s.call_ep[i])
+                   & (t - s.claim_heard_s[i] > overdue_s(s.call_xy_m[i], p)))
+        open_calls = np.flatnonzero((s.call_ep[i] > s.answered_ep[i]) | overdue)
         if open_calls.size:
             c = int(open_calls[np.lexsort((open_calls, s.call_ep[i, open_calls]))][0])
+            s.claim_heard_s[i, c] = t
             s.relieving[i], s.relieving_ep[i], s.claim_s[i] = c, s.call_ep[i, c], t
             s.answered_ep[i, c] = s.call_ep[i, c]
             say.append(ReliefMsg(Kind.CLAIM, int(i), c, float(s.call_ep[i, c]),

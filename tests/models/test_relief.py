@@ -40,6 +40,7 @@ class World:
         self.t = 0.0
         self.log: list[tuple[float, rl.Decision]] = []
         self.landings: list[tuple[int, float]] = []        # (uav, remaining mAh at touchdown)
+        self.dead: set[int] = set()                         # lost: silent, stopped
 
     def observation(self) -> rl.Observation:
         return rl.Observation(t_s=self.t, remaining_mah=self.rem.copy(), xy_m=self.xy.copy(), alt_m=self.alt.copy(),
@@ -49,13 +50,13 @@ class World:
         for _ in range(int(seconds / DT)):
             self.state, d = rl.step(self.state, self.observation(), self.p, DT)
             self.log.append((self.t, d))
-            self.inbox = [[m for m in d.say if m.sender != i] for i in range(self.n)]
+            self.inbox = [[m for m in d.say if m.sender != i and m.sender not in self.dead] for i in range(self.n)]
             self.rem[d.swap] = self.p.capacity_mah
             self.climbing |= d.takeoff
             self.landing |= d.land
             self.flying |= d.takeoff
             for i in range(self.n):
-                if not self.flying[i]:
+                if not self.flying[i] or i in self.dead:
                     continue
                 amps = float(current_from_speed_a(0.0))
                 if self.landing[i]:
@@ -174,3 +175,19 @@ def test_each_decision_uses_only_that_uavs_own_knowledge():
     # and the situation does decide something: 0 calls, 3 claims 1's call, 2 lands
     assert d0.phase[0] == Phase.HANDING_OVER and d0.land[2]
     assert any(m.kind == Kind.CLAIM and m.sender == 3 and m.subject == 1 for m in d0.say)
+
+
+def test_a_spare_lost_on_its_way_is_replaced_by_the_next_one():
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=2)
+    while not any(d.takeoff[1] for _, d in w.log):
+        w.run(1)
+    w.dead.add(1)                                        # UAV 1 took off for UAV 0's call and is lost
+    w.run(900)
+    t_up1 = next(t for t, d in w.log if d.takeoff[1])
+    t_up2 = next(t for t, d in w.log if d.takeoff[2])
+    lead = float(rl.spare_lead_s(np.array([[300.0, 0.0]]), p)[0])
+    assert t_up2 - t_up1 >= 2.0 * lead + 60.0 - p.claim_s - DT   # not before the claimer is overdue
+    arrived = [m for _, d in w.log for m in d.say if m.kind == Kind.ARRIVED]
+    assert [(m.sender, m.subject) for m in arrived][:1] == [(2, 0)]   # the station is taken again
+    np.testing.assert_allclose(w.xy[2], (300.0, 0.0), atol=p.arrive_m)
