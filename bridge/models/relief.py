@@ -41,7 +41,6 @@ import numpy as np
 
 from bridge.models.energy import current_from_motion_a, current_from_speed_a
 
-
 #: how long (s) a spare on station repeats its ARRIVED (see :func:`step`)
 ARRIVED_REPEAT_S = 60.0
 
