@@ -1,5 +1,5 @@
-"""Issue 22's scenario keys (relief, wind, losses): checked in bridge/config.py, not yet flown by the
-engines. Absent, a run is today's: unlimited endurance, still air, no losses."""
+"""Issue 22's scenario keys (relief, wind, losses): checked in bridge/config.py (flown in process:
+tests/inprocess/test_operations.py). Absent, a run is today's: unlimited endurance, still air, no losses."""
 
 import re
 import subprocess
