@@ -154,3 +154,16 @@ def test_an_operation_killed_at_random_points_resumes_byte_identical(tmp_path):
 
     _kill_and_resume(tmp_path, 21, "--planner", "relay", "--set", "uav.endurance_min=10", "--set", "uav.spares=2",
                      "--set", "uav.turnaround_min=2", "--set", "faults.uav_loss=[900]", "--set", "sitl.radio.loss=0.2")
+
+
+@pytest.mark.parametrize("kind", ["relay", "oracle"])
+def test_kinematic_uavs_in_wind_fly_as_in_still_air(kind):
+    """The kinematic UAV flies its command exactly (only its energy feels the wind): the operation's
+    path, with every UAV on station, gives the plain path's numbers."""
+    still = run_inprocess(scenario(**{"steps": 150, "planner.kind": kind}))
+    windy = run_inprocess(scenario(**{"steps": 150, "planner.kind": kind, "world.wind_m_s": 8.0}))
+    assert set(windy.metrics) == set(still.metrics)                  # wind alone: no fleet columns
+    for k in still.metrics:
+        np.testing.assert_array_equal(windy.metrics[k], still.metrics[k])
+    np.testing.assert_array_equal(windy.uav_xy, still.uav_xy)
+    assert "operations" not in windy.extra
