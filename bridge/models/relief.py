@@ -276,6 +276,9 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     # out: at the station it is on station (its planner takes over) and says so
     arrived = (phase == Phase.TRANSIT_OUT) & (np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m)
     enter(arrived, Phase.ON_STATION)
+    for i in np.flatnonzero(arrived):  # its own relief is done: that call is never overdue to it
+        c = int(s.relieving[i])
+        s.arrived_ep[i, c] = max(s.arrived_ep[i, c], s.relieving_ep[i])
     s.target_xy_m[arrived] = np.nan
     # ...and repeats it for ARRIVED_REPEAT_S: a spare that missed it on a lossy radio would take
     # the call as overdue later and fly out to a station that is held

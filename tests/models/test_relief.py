@@ -190,4 +190,15 @@ def test_a_spare_lost_on_its_way_is_replaced_by_the_next_one():
     assert t_up2 - t_up1 >= 2.0 * lead + 60.0 - p.claim_s - DT   # not before the claimer is overdue
     arrived = [m for _, d in w.log for m in d.say if m.kind == Kind.ARRIVED]
     assert [(m.sender, m.subject) for m in arrived][:1] == [(2, 0)]   # the station is taken again
-    np.testing.assert_allclose(w.xy[2], (300.0, 0.0), atol=p.arrive_m)
+    assert np.hypot(arrived[0].x_m - 300.0, arrived[0].y_m) <= p.arrive_m        # at UAV 0's station
+
+
+def test_a_spare_back_from_a_relief_does_not_answer_its_own_old_call_again():
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=2)
+    w.run(4000)                                          # several rounds of 10-minute batteries
+    episodes = {(m.sender, m.episode_s) for _, d in w.log for m in d.say if m.kind == Kind.CALL}
+    takeoffs = [i for _, d in w.log for i in np.flatnonzero(d.takeoff)]
+    assert len(takeoffs) >= 5 and len(takeoffs) == len(episodes)     # one flight per call, no more
+    on = [int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log]
+    assert max(on) <= 2                                   # the station and its relief, never a third
