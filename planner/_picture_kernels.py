@@ -147,17 +147,25 @@ def _take2(a, rows):
 
 
 @njit(cache=True)
+def _beyond(ids, skip, first, n):
+    """The largest of ``first`` and of ``ids`` other than ``skip`` if a table of ``n`` rows cannot hold
+    it, else -1 (negative ids never need room)."""
+    top = first
+    for k in range(ids.shape[0]):
+        if ids[k] != skip:
+            top = max(top, ids[k])
+    return top if top >= n else -1
+
+
+@njit(cache=True)
 def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
                  field_m, tau_s, ids, xy, vel):
     """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
     table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
     into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
     tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
-    top = -1
-    for k in range(ids.shape[0]):
-        top = max(top, ids[k])
     grow_u = me if me >= ut.shape[0] else -1
-    grow_g = top if top >= gt.shape[0] else -1
+    grow_g = _beyond(ids, -1, -1, gt.shape[0])
     if grow_u >= 0 or grow_g >= 0:
         return grow_u, grow_g
     mine = np.full(1, me, dtype=np.int64)
@@ -166,6 +174,27 @@ def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, 
     drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
     n = ids.shape[0]
     put_rows(gxy, gvel, gt, ghops, gvalid, ids, xy, vel, np.full(n, now_s), np.zeros(n, dtype=np.int64))
+    return -1, -1
+
+
+@njit(cache=True)
+def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                 gid, gxy_in, gvel_in, gt_in, ghops_in, uid, uxy_in, uvel_in, ut_in, uhops_in):
+    """One received broadcast in one call: the sender's own state into the UAV table (hop 1; none if
+    ``sender`` < 0), then the payload's ground tracks and its UAV states other than ``me``, each
+    one hop further than the sender had it (:func:`put_rows` per batch, in that order). Returns
+    ``(-1, -1)`` when done, or nothing is written and the tables must first hold ids up to
+    ``(uav id, ground id)`` (-1: that table is big enough)."""
+    grow_u = _beyond(uid, me, sender, ut.shape[0])
+    grow_g = _beyond(gid, -1, -1, gt.shape[0])
+    if grow_u >= 0 or grow_g >= 0:
+        return grow_u, grow_g
+    if sender >= 0:
+        put_rows(uxy, uvel, ut, uhops, uvalid, np.full(1, sender, dtype=np.int64), sxy.reshape(1, 2),
+                 svel.reshape(1, 2), np.full(1, st), np.ones(1, dtype=np.int64))
+    put_rows(gxy, gvel, gt, ghops, gvalid, gid, gxy_in, gvel_in, gt_in, ghops_in + 1)
+    rows = np.nonzero(uid != me)[0]
+    put_rows(uxy, uvel, ut, uhops, uvalid, uid[rows], uxy_in[rows], uvel_in[rows], ut_in[rows], uhops_in[rows] + 1)
     return -1, -1
 
 

@@ -49,7 +49,7 @@ from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
 from planner import CENTRAL_KINDS
-from planner.types import Decision, make_local_views, make_observation
+from planner.types import Decision, make_local_views, make_observations
 
 # -- vehicles ------------------------------------------------------------------------------------
 
@@ -162,8 +162,8 @@ class TruthObservation:
                       for i, (p, v) in enumerate(zip(self.planners, views))]
         received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m),
                                      alive=active)
-        return [call_planner(i, p, "decide", make_observation(views[i], received[i])) if on[i] else IDLE
-                for i, p in enumerate(self.planners)]
+        return [call_planner(i, p, "decide", obs) if on[i] else IDLE
+                for i, (p, obs) in enumerate(zip(self.planners, make_observations(views, received)))]
 
     def fresh_planner(self, i: int, rng: np.random.Generator) -> None:
         """UAV ``i`` starts a sortie: a new planner on its own stream (bridge/inprocess/operations.py)."""
