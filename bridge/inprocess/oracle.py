@@ -28,10 +28,28 @@ class CentralObservation:
         self.sc = scenario
         self.central = make_central(scenario, streams)
         self.planners = [self.central]
+        self._planned: np.ndarray | None = None   # the UAVs it planned last step (an operation's)
 
-    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray) -> list[Decision]:  # noqa: ARG002
-        """Every UAV's velocity from the oracle's plan on the true positions."""
-        return central_commands(self.central, self.sc, t, ground, own_xy)
+    def decide(self, t: int, ground, own_xy: np.ndarray, own_vel: np.ndarray,  # noqa: ARG002
+               active=None) -> list[Decision]:
+        """Every UAV's velocity from the oracle's plan on the true positions; with ``active`` ``(U,)``
+        the oracle plans those UAVs only (the others hold: an operation's UAVs not on station)."""
+        if active is None:
+            return central_commands(self.central, self.sc, t, ground, own_xy)
+        idx = np.flatnonzero(active)
+        if not np.array_equal(idx, self._planned):
+            # a UAV arrived, left or died: the oracle's layout (one target per UAV it plans) is for
+            # another fleet, so it searches a new one at once (targets None = its first step)
+            self.central.targets = None
+            self._planned = idx
+        out = [Decision(velocity_xy_m_s=np.zeros(2), genes=np.zeros(0)) for _ in range(len(own_xy))]
+        if idx.size:
+            for i, d in zip(idx, central_commands(self.central, self.sc, t, ground, own_xy[idx])):
+                out[i] = d
+        return out
+
+    def fresh_planner(self, i: int, rng: np.random.Generator) -> None:  # noqa: ARG002
+        """The oracle is one central planner: a UAV starting a sortie is simply planned by it."""
 
 
 def make_central(scenario, streams) -> OraclePlanner:
