@@ -262,7 +262,7 @@ class Scenario:
         ground = dataclasses.replace(self.ground, field_size_m=self.field_size_m, dt_s=self.dt_s)
         object.__setattr__(self, "ground", ground)
         _check_sitl_links(self)
-        _check_operations(self)
+        ops.check_across_sections(self)
         _check_memory(self)
         # swarm-ga scores layouts with the mission's ground link range (known to the planners, like R)
         swarm = dataclasses.replace(self.planner.swarm, ground_link_range_m=self.network.ground_link_range_m)
@@ -311,23 +311,6 @@ def _check_sitl_links(sc: "Scenario") -> None:
         if s.external:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); "
                              "sitl.autopilots, sitl.ardupilot.binary or sitl.px4.binary is set")
-
-
-# ---- operations (issue 22): the relief, wind and loss keys across sections ------------------------------
-
-def _check_operations(sc: "Scenario") -> None:
-    """The base on the field, the fleet within the limit, the losses within the run."""
-    u = sc.uav
-    if u.base_m is not None and not all(0.0 <= c <= sc.field_size_m for c in u.base_m):
-        raise ValueError(f"uav.base_m: {list(u.base_m)} is off the {sc.field_size_m:g} m field")
-    if u.n_uavs + u.spares > 250:
-        raise ValueError(f"uav.spares: {u.n_uavs} UAVs + {u.spares} spares is more than 250")
-    late = [k for k in sc.faults.loss_steps if k >= sc.steps]
-    if late:
-        raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
-    if sc.engine == "sitl" and (ops.flies_operation(sc) or ops.has_wind(sc)):
-        raise ValueError("uav.endurance_min, uav.spares, faults.uav_loss and world.wind_m_s are flown by the "
-                         "in-process engine only so far (engine: inprocess)")
 
 
 def _check_scalar(value: Any, tp: Any, where: str, meta: dict) -> Any:

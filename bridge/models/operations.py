@@ -111,3 +111,24 @@ def base_xy_m(scenario) -> tuple[float, float]:
     b = scenario.uav.base_m
     c = scenario.field_size_m / 2.0
     return (c, c) if b is None else (float(b[0]), float(b[1]))
+
+
+def check_across_sections(sc) -> None:
+    """The operation keys against the rest of scenario ``sc`` (bridge/config.py calls it once the
+    sections are built): the base on the field, the fleet within the limit, the losses within the
+    run, the sitl engine not asked to fly them yet.
+
+    Raises:
+        ValueError: naming the key.
+    """
+    u = sc.uav
+    if u.base_m is not None and not all(0.0 <= c <= sc.field_size_m for c in u.base_m):
+        raise ValueError(f"uav.base_m: {list(u.base_m)} is off the {sc.field_size_m:g} m field")
+    if u.n_uavs + u.spares > 250:
+        raise ValueError(f"uav.spares: {u.n_uavs} UAVs + {u.spares} spares is more than 250")
+    late = [k for k in sc.faults.loss_steps if k >= sc.steps]
+    if late:
+        raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
+    if sc.engine == "sitl" and (flies_operation(sc) or has_wind(sc)):
+        raise ValueError("uav.endurance_min, uav.spares, faults.uav_loss and world.wind_m_s are flown by the "
+                         "in-process engine only so far (engine: inprocess)")
