@@ -41,7 +41,9 @@ needs_bin = pytest.mark.skipif(not (BIN and os.access(BIN, os.X_OK)),
                                       "(PX4 v1.15.2 built from PX4's source, etc/ beside bin/; docs/SITL.md)")
 #: start-up notes that are facts of the SITL, not faults: PX4_HOME_ALT has no effect on this build,
 #: and a loaded machine keeps a SITL below its speed factor
-NOTES = ("home altitude", "real time but sitl.speedup", "runs at")
+# notes, not faults: a home altitude taken as PX4 has it, a clock below its speed-up on a loaded
+# machine, a cold SIH takeoff that stayed on the ground and was tried again (profile_px4.fly_up)
+NOTES = ("home altitude", "real time but sitl.speedup", "runs at", "did not leave the ground")
 
 
 def _scenario(n: int, steps: int, **sitl) -> dict:

@@ -28,6 +28,11 @@ AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: 
 _MAIN_SUB = {FlightMode.MISSION: (6, 0), FlightMode.HOLD: (4, 3), FlightMode.LAND: (4, 6), FlightMode.RTL: (4, 5)}
 #: the takeoff is done this close to its altitude (m): PX4's NAV_MC_ALT_RAD 0.8 m, and its EKF's wander
 TAKEOFF_MARGIN_M = 1.0
+#: takeoffs tried before start-up fails; a takeoff still below LIFTED_M after GROUNDED_S s of the
+#: vehicle's clock did not start (PX4 SIH leaves the ground within ~2 s of NAV_TAKEOFF)
+TAKEOFF_TRIES = 3
+LIFTED_M = 0.5
+GROUNDED_S = 15.0
 
 
 def split(custom_mode: int) -> tuple[int, int]:
@@ -77,13 +82,28 @@ class Px4Profile:
         return self.is_mode(custom_mode, FlightMode.MISSION)
 
     def fly_up(self, client) -> Iterator[None]:
+        """Arm, take off and enter OFFBOARD; a takeoff that never leaves the ground is tried again.
+
+        Real PX4 v1.15.2 SIH, cold, sometimes logs "Takeoff detected" then at once "Landing
+        detected" and stays in AUTO.TAKEOFF on the ground (or disarms by landing): seen in about 1
+        of 5 cold starts of 3-4 instances on 2 loaded cores, right after arming was refused for
+        "velocity unstable". Armed again and sent NAV_TAKEOFF again, it climbs.
+        """
         alt = client.cfg.takeoff_altitude_m
-        if not client.armed:
-            if not client.profile.is_mode(client.mode, FlightMode.HOLD):
-                yield from client.hold_mode(FlightMode.HOLD)  # OFFBOARD without setpoints refuses ARM
-            yield from client.arm()
-        if client.altitude_m < alt - TAKEOFF_MARGIN_M:
-            yield from _takeoff(client, alt)
+        for attempt in range(1, TAKEOFF_TRIES + 1):
+            if not client.armed:
+                if not client.profile.is_mode(client.mode, FlightMode.HOLD):
+                    yield from client.hold_mode(FlightMode.HOLD)  # OFFBOARD without setpoints refuses ARM
+                yield from client.arm()
+            if client.altitude_m >= alt - TAKEOFF_MARGIN_M:
+                break
+            try:
+                yield from _takeoff(client, alt)
+                break
+            except LinkTimeout as exc:
+                if attempt == TAKEOFF_TRIES or client.altitude_m > LIFTED_M:
+                    raise
+                client.notes.append(f"takeoff {attempt} did not leave the ground ({exc}): tried again")
         yield from client.enter_offboard()
 
 
@@ -95,6 +115,9 @@ def _takeoff(client, alt: float) -> Iterator[None]:
                               float("nan"), float("nan"), amsl)
     start = client.autopilot_now()
     while client.altitude_m < alt - TAKEOFF_MARGIN_M:
+        if client.altitude_m < LIFTED_M and client.autopilot_now() - start > GROUNDED_S:
+            raise LinkTimeout(f"a climb above {LIFTED_M:g} m (NAV_TAKEOFF to {amsl:.1f} m AMSL)", GROUNDED_S,
+                              f"altitude {client.altitude_m:.2f} m; {client.state()}")
         if client.autopilot_now() - start > client.cfg.takeoff_timeout_s:
             raise LinkTimeout(f"altitude {alt - TAKEOFF_MARGIN_M:g} m (NAV_TAKEOFF to {amsl:.1f} m AMSL)",
                               client.cfg.takeoff_timeout_s, f"altitude {client.altitude_m:.2f} m; {client.state()}")
