@@ -71,7 +71,8 @@ def test_static_planner_holds_the_initial_square():
     np.testing.assert_allclose(square, [[350, 350], [350, 650], [650, 650], [650, 350]])
 
 
-def test_interrupt_keeps_what_was_computed_and_marks_partial(tmp_path, monkeypatch):
+def _interrupted_at_step_30(interrupt):
+    """A progress bar that calls ``interrupt()`` once 30 steps are done (a Ctrl-C between steps)."""
     calls = {"n": 0}
 
     class Interrupting:
@@ -81,45 +82,35 @@ def test_interrupt_keeps_what_was_computed_and_marks_partial(tmp_path, monkeypat
         def __call__(self, n):
             calls["n"] += n
             if calls["n"] == 30:
-                raise KeyboardInterrupt
+                interrupt()
 
         def close(self):
             pass
 
-    monkeypatch.setattr(cli, "_Progress", Interrupting)
-    rc = cli.main(["run", BOIDS, "--steps", "100", "--out", str(tmp_path / "p"), "--no-plots"])
-    assert rc == 130
-    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
-    assert summary["partial"] is True and summary["steps_done"] == 30
-    assert len((tmp_path / "p" / "metrics.csv").read_text().splitlines()) == 31
+    return Interrupting
 
 
-def test_an_interrupt_that_lands_inside_a_compiled_kernel_is_still_an_interrupt(tmp_path, monkeypatch):
-    """Ctrl-C or SIGTERM while a numba kernel is being called comes back as a SystemError caused by
-    the KeyboardInterrupt (seen in the sitl SIGTERM test): still exit 130 and partial, not a failure."""
-    calls = {"n": 0}
+def _ctrl_c():
+    raise KeyboardInterrupt
 
-    class Interrupting:
-        def __init__(self, total, quiet, desc):
-            pass
 
-        def __call__(self, n):
-            calls["n"] += n
-            if calls["n"] == 30:
-                try:
-                    raise KeyboardInterrupt
-                except KeyboardInterrupt as exc:
-                    raise SystemError("CPUDispatcher(<function within>) returned a result with an "
-                                      "exception set") from exc
+def _ctrl_c_inside_a_kernel():
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as exc:
+        raise SystemError("CPUDispatcher(<function within>) returned a result with an exception set") from exc
 
-        def close(self):
-            pass
 
-    monkeypatch.setattr(cli, "_Progress", Interrupting)
+@pytest.mark.parametrize("interrupt", [_ctrl_c, _ctrl_c_inside_a_kernel])
+def test_interrupt_keeps_what_was_computed_and_marks_partial(tmp_path, monkeypatch, interrupt):
+    """Also when Ctrl-C or SIGTERM lands while a numba kernel is being called: it comes back as a
+    SystemError caused by the KeyboardInterrupt (seen in the sitl SIGTERM test), still exit 130."""
+    monkeypatch.setattr(cli, "_Progress", _interrupted_at_step_30(interrupt))
     rc = cli.main(["run", BOIDS, "--steps", "100", "--out", str(tmp_path / "p"), "--no-plots"])
     assert rc == 130
     summary = json.loads((tmp_path / "p" / "summary.json").read_text())
     assert summary["partial"] is True and summary["steps_done"] == 30 and "failure" not in summary
+    assert len((tmp_path / "p" / "metrics.csv").read_text().splitlines()) == 31
 
 
 @pytest.mark.parametrize("scenario", [BOIDS, RW])
