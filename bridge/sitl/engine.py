@@ -280,7 +280,12 @@ class SitlRun:
 
     def live_nodes(self) -> list[int]:
         """UAVs whose planner is running (and commanding its vehicle)."""
-        return [i for i in range(self.n) if self.nodes[i] is not None and self.alive[i] and not self.released[i]]
+        return [i for i in range(self.n) if self.is_live(i)]
+
+    def is_live(self, i: int) -> bool:
+        """UAV ``i``'s planner is running; asked again inside a phase's loop, since serving one node
+        (its guard, the setpoints re-sent between nodes) can find another lost."""
+        return self.nodes[i] is not None and self.alive[i] and not self.released[i]
 
     def watchdog(self, t: int) -> None:
         """Mission faults seen on each hosted autopilot link, each an event, never a hang.
@@ -354,7 +359,7 @@ class SitlRun:
         if self.lockstep:
             return
         for j in self.live_nodes():
-            if self.nodes[j].last_decision is not None:
+            if self.is_live(j) and self.nodes[j].last_decision is not None:
                 self._guard(j, self.nodes[j].service_setpoint, self.now())
 
     def _pump_and_resend(self, i: int, events: tuple | None = None) -> None:
@@ -388,6 +393,8 @@ class SitlRun:
             ext, t_ms = r.send(sorted(r.live), "view", t)
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
+            if not self.is_live(i):
+                continue
             self._guard(i, self.nodes[i].view_phase, t, now_mission, events[i])
             self._resend_due()
         live = self.live_nodes()
@@ -400,6 +407,8 @@ class SitlRun:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
         events = nodes_events(self._readiness, self.nodes, live)
         for i in live:
+            if not self.is_live(i):
+                continue
             self._guard(i, self._decide, i, t, now_mission, events[i])
             self._resend_due()
         live = self.live_nodes()
@@ -421,12 +430,14 @@ class SitlRun:
                     ext, t_ms = r.send(sorted(r.live), "resend", t)
                 events = nodes_events(self._readiness, self.nodes, live := self.live_nodes())
                 for i in live:
-                    self._guard(i, self._pump_and_resend, i, events[i])
+                    if self.is_live(i):
+                        self._guard(i, self._pump_and_resend, i, events[i])
                 if r is not None and ext:
                     r.wait(ext, "resend", t, t_ms)
         events = nodes_events(self._readiness, self.nodes, live := self.live_nodes(), clients_only=True)
         for i in live:
-            self._guard(i, self.nodes[i].client.pump, events[i])
+            if self.is_live(i):
+                self._guard(i, self.nodes[i].client.pump, events[i])
 
     def land(self, lost_only: bool = False) -> None:
         """Land every reachable UAV (LAND mode, wait for disarm); best effort, each on its own.
