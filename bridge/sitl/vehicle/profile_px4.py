@@ -108,9 +108,13 @@ class Px4Profile:
 
 
 def _takeoff(client, alt: float) -> Iterator[None]:
-    """NAV_TAKEOFF to ``alt`` m above home (param7 is AMSL), wait until within :data:`TAKEOFF_MARGIN_M`."""
-    home = client.home_amsl_m
-    amsl = home + alt if home is not None else float("nan")  # NaN: PX4's MIS_TAKEOFF_ALT
+    """NAV_TAKEOFF to ``alt`` m (param7 is AMSL), wait until within :data:`TAKEOFF_MARGIN_M`.
+
+    The target is ``alt`` above the reference survnet measures altitude from, not above PX4's
+    latest home: that moved 1.6 m after the first HOME_POSITION in a cold start, so PX4 stopped its
+    takeoff at 8.4 m of the 9 awaited (or, with the home moved further, took off to below itself
+    and landed at once)."""
+    amsl = client.altitude_reference_amsl_m + alt if client.home_amsl_m is not None else float("nan")
     yield from client.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"),
                               float("nan"), float("nan"), amsl)
     start = client.autopilot_now()

@@ -129,6 +129,12 @@ class Telemetry:
                               f"{self.cfg.origin.alt_m:g} m: altitudes are above its home")
 
     @property
+    def altitude_reference_amsl_m(self) -> float:
+        """The AMSL altitude (m) that :attr:`altitude_m` is measured from, fixed once chosen (PX4's
+        later HOME_POSITIONs move its home by a metre or more while its EKF settles)."""
+        return self._alt_ref_m
+
+    @property
     def altitude_m(self) -> float:
         """Height above the origin (m, up), NaN before the first position."""
         return float(-self.position_ned_m[2])
