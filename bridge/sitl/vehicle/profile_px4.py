@@ -28,8 +28,10 @@ AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: 
 _MAIN_SUB = {FlightMode.MISSION: (6, 0), FlightMode.HOLD: (4, 3), FlightMode.LAND: (4, 6), FlightMode.RTL: (4, 5)}
 #: the takeoff is done this close to its altitude (m): PX4's NAV_MC_ALT_RAD 0.8 m, and its EKF's wander
 TAKEOFF_MARGIN_M = 1.0
-#: takeoffs tried before start-up fails; a takeoff still below LIFTED_M after GROUNDED_S s of the
-#: vehicle's clock did not start (PX4 SIH leaves the ground within ~2 s of NAV_TAKEOFF)
+#: takeoffs tried before start-up fails; a takeoff still below LIFTED_M above where it started after
+#: GROUNDED_S s of the vehicle's clock, or disarmed by PX4's land detector before it got there, did
+#: not start (PX4 SIH leaves the ground within ~2 s of NAV_TAKEOFF). Measured from the altitude at
+#: NAV_TAKEOFF, not from survnet's reference: on the ground that reads 0.3-0.6 m on a cold PX4
 TAKEOFF_TRIES = 3
 LIFTED_M = 0.5
 GROUNDED_S = 15.0
@@ -97,18 +99,20 @@ class Px4Profile:
                 yield from client.arm()
             if client.altitude_m >= alt - TAKEOFF_MARGIN_M:
                 break
+            ground_m = client.altitude_m
             try:
-                yield from _takeoff(client, alt)
+                yield from _takeoff(client, alt, ground_m)
                 break
             except LinkTimeout as exc:
-                if attempt == TAKEOFF_TRIES or client.altitude_m > LIFTED_M:
+                if attempt == TAKEOFF_TRIES or client.altitude_m - ground_m > LIFTED_M:
                     raise
                 client.notes.append(f"takeoff {attempt} did not leave the ground ({exc}): tried again")
         yield from client.enter_offboard()
 
 
-def _takeoff(client, alt: float) -> Iterator[None]:
-    """NAV_TAKEOFF to ``alt`` m (param7 is AMSL), wait until within :data:`TAKEOFF_MARGIN_M`.
+def _takeoff(client, alt: float, ground_m: float) -> Iterator[None]:
+    """NAV_TAKEOFF to ``alt`` m (param7 is AMSL), wait until within :data:`TAKEOFF_MARGIN_M`;
+    ``ground_m`` is the altitude (m) it starts from.
 
     The target is ``alt`` above the reference survnet measures altitude from, not above PX4's
     latest home: that moved 1.6 m after the first HOME_POSITION in a cold start, so PX4 stopped its
@@ -119,8 +123,9 @@ def _takeoff(client, alt: float) -> Iterator[None]:
                               float("nan"), float("nan"), amsl)
     start = client.autopilot_now()
     while client.altitude_m < alt - TAKEOFF_MARGIN_M:
-        if client.altitude_m < LIFTED_M and client.autopilot_now() - start > GROUNDED_S:
-            raise LinkTimeout(f"a climb above {LIFTED_M:g} m (NAV_TAKEOFF to {amsl:.1f} m AMSL)", GROUNDED_S,
+        if client.altitude_m - ground_m < LIFTED_M and client.autopilot_now() - start > GROUNDED_S:
+            raise LinkTimeout(f"a climb of {LIFTED_M:g} m from {ground_m:.2f} m (NAV_TAKEOFF to {amsl:.1f} m AMSL)",
+                              GROUNDED_S,
                               f"altitude {client.altitude_m:.2f} m; {client.state()}")
         if client.autopilot_now() - start > client.cfg.takeoff_timeout_s:
             raise LinkTimeout(f"altitude {alt - TAKEOFF_MARGIN_M:g} m (NAV_TAKEOFF to {amsl:.1f} m AMSL)",
