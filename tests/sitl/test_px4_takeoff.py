@@ -20,10 +20,11 @@ from bridge.sitl.vehicle.profile_px4 import PX4
 class ScriptedPx4:
     """Enough of the vehicle client for fly_up: a clock, arming, NAV_TAKEOFF and a climb.
 
-    ``failed_takeoffs`` takeoffs end with PX4's land detector disarming the vehicle 2 s after
-    NAV_TAKEOFF, at ``ground_m``; the next climbs at 2 m/s."""
+    The takeoffs of the first ``failed_takeoffs`` armings end with PX4's land detector disarming the vehicle 2 s after
+    NAV_TAKEOFF, at ``ground_m`` (``stuck``: it stays armed on the ground instead, and only a forced
+    disarm disarms it); the next climbs at 2 m/s."""
 
-    def __init__(self, ground_m: float, failed_takeoffs: int):
+    def __init__(self, ground_m: float, failed_takeoffs: int, stuck: bool = False):
         self.cfg = SimpleNamespace(takeoff_altitude_m=10.0, takeoff_timeout_s=60.0)
         self.profile = PX4
         self.mode = PX4.custom_mode(FlightMode.HOLD)
@@ -38,6 +39,9 @@ class ScriptedPx4:
         self.climb_since: float | None = None
         self.offboard = False
         self.takeoffs = 0
+        self.stuck = stuck
+        self.forced_disarms = 0
+        self.arms = 0
 
     def autopilot_now(self) -> float:
         return self.now
@@ -50,8 +54,18 @@ class ScriptedPx4:
         yield
 
     def arm(self):
-        self.armed = True
+        self.armed, self.arms = True, self.arms + 1
         yield
+
+    def disarm(self, force=False):
+        assert force, "PX4's land detector says airborne: only a forced disarm disarms"
+        self.armed, self.forced_disarms = False, self.forced_disarms + 1
+        yield
+
+    def _pause(self, seconds):
+        until = self.now + seconds
+        while self.now < until:
+            yield from self._step()
 
     def command(self, cmd, *params):
         assert cmd == mavlink.MAV_CMD_NAV_TAKEOFF
@@ -66,8 +80,8 @@ class ScriptedPx4:
     def _step(self):
         self.now += 0.1
         if self.climb_since is not None and self.armed:
-            if self.takeoffs <= self.failed_takeoffs:
-                if self.now - self.climb_since > 2.0:
+            if self.arms <= self.failed_takeoffs:  # NAV_TAKEOFF again does not help, arming again does
+                if self.now - self.climb_since > 2.0 and not self.stuck:
                     self.armed = False  # "Takeoff detected", then "Landing detected": disarmed
             else:
                 self.altitude_m = min(10.0, self.ground_m + 2.0 * (self.now - self.climb_since))
@@ -85,6 +99,12 @@ def test_a_takeoff_that_px4_disarms_on_the_ground_is_tried_again(ground_m):
     _fly(vehicle)
     assert vehicle.offboard and vehicle.altitude_m >= 9.0 and vehicle.takeoffs == 2
     assert any("did not leave the ground" in n for n in vehicle.notes)
+
+
+def test_a_takeoff_stuck_armed_on_the_ground_is_disarmed_by_force_and_tried_again():
+    vehicle = ScriptedPx4(0.55, failed_takeoffs=1, stuck=True)
+    _fly(vehicle)
+    assert vehicle.offboard and vehicle.altitude_m >= 9.0 and vehicle.takeoffs == 2 and vehicle.forced_disarms == 1
 
 
 def test_takeoffs_that_never_leave_the_ground_fail_saying_what_was_seen():

@@ -62,6 +62,12 @@ class Action:
                 yield from self._pause(1.0)
         yield from self._wait(lambda: self.armed, self.cfg.command_timeout_s, "armed HEARTBEAT")
 
+    def disarm(self, force: bool = False) -> Iterator[None]:
+        """Disarm and wait for the disarmed HEARTBEAT; ``force`` sends MAVLink's 21196, which both
+        firmwares obey whatever their land detector says (only for a vehicle known to be on the ground)."""
+        yield from self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196.0 if force else 0.0)
+        yield from self._wait(lambda: not self.armed, self.cfg.command_timeout_s, "disarmed HEARTBEAT")
+
     def land(self) -> Iterator[None]:
         """Stop the setpoints, switch to the firmware's LAND and wait until disarmed (after touchdown)."""
         self.stop_setpoints()

@@ -35,6 +35,8 @@ TAKEOFF_MARGIN_M = 1.0
 TAKEOFF_TRIES = 3
 LIFTED_M = 0.5
 GROUNDED_S = 15.0
+#: after a takeoff stuck on the ground: disarmed, this long (s of its clock) for the estimator to settle
+SETTLE_S = 5.0
 
 
 def split(custom_mode: int) -> tuple[int, int]:
@@ -86,10 +88,13 @@ class Px4Profile:
     def fly_up(self, client) -> Iterator[None]:
         """Arm, take off and enter OFFBOARD; a takeoff that never leaves the ground is tried again.
 
-        Real PX4 v1.15.2 SIH, cold, sometimes logs "Takeoff detected" then at once "Landing
-        detected" and stays in AUTO.TAKEOFF on the ground (or disarms by landing): seen in about 1
-        of 5 cold starts of 3-4 instances on 2 loaded cores, right after arming was refused for
-        "velocity unstable". Armed again and sent NAV_TAKEOFF again, it climbs.
+        Real PX4 v1.15.2 SIH, cold, sometimes takes off from an estimate still drifting (arming
+        was refused for "horizontal velocity unstable" just before): it logs "Takeoff detected" with
+        its motors at 0 and then either "Landing detected" and disarms, or stays armed in
+        AUTO.TAKEOFF on the ground for good, its takeoff setpoint 0.4 m up (ulog of a failed start,
+        1 in 5-10 cold starts of 3-4 instances on 2 loaded cores). Disarmed (forced: its land
+        detector says airborne) and left :data:`SETTLE_S` to settle, armed again and sent
+        NAV_TAKEOFF again, it climbs.
         """
         alt = client.cfg.takeoff_altitude_m
         for attempt in range(1, TAKEOFF_TRIES + 1):
@@ -107,6 +112,9 @@ class Px4Profile:
                 if attempt == TAKEOFF_TRIES or client.altitude_m - ground_m > LIFTED_M:
                     raise
                 client.notes.append(f"takeoff {attempt} did not leave the ground ({exc}): tried again")
+                if client.armed:
+                    yield from client.disarm(force=True)
+                yield from client._pause(SETTLE_S)
         yield from client.enter_offboard()
 
 
