@@ -40,6 +40,7 @@ from bridge.sitl.external import RemotePlanners, config_digest
 from bridge.sitl.faults import Faults, apply_faults
 from bridge.sitl.gcs_out import GcsForwarder
 from bridge.sitl.ground_station import GroundStation
+from bridge.sitl.keeper import SetpointKeeper
 from bridge.sitl.lost import LostUavs
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkError, Readiness, connect
@@ -110,6 +111,7 @@ class SitlRun:
         self.announce = announce
         self._last_xy = self.start_xy.copy()
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
+        self.keeper = SetpointKeeper(lambda: [self.nodes[i].client for i in self.live_nodes()])
         self.gcs = None  # sitl.gcs_out: the ground station's feed
         if scenario.sitl.gcs_out:
             self.gcs = GcsForwarder(scenario.sitl.gcs_out, self.origin, scenario.sitl.gcs_ground_rate_hz)
@@ -173,6 +175,8 @@ class SitlRun:
     def start(self) -> None:
         """Start the autopilots, the ground station and the radio; connect and prepare every planner."""
         self.autopilot_urls = self.autopilots.start()
+        if not self.lockstep:  # late setpoints re-sent from a thread of its own (bridge/sitl/keeper.py)
+            self.keeper.start()
         self._start_world_and_nodes()
 
     def _start_world_and_nodes(self) -> None:
@@ -351,11 +355,8 @@ class SitlRun:
             return None
 
     def _resend_due(self) -> None:
-        """Real time: re-send every setpoint that is due, between one planner's work and the next.
-
-        A planner's decision takes wall time (paper-ga: ~0.14 s per UAV here), in which the
-        vehicles' clocks run on: 4 of them in a row were 0.56 wall s without a setpoint, more than
-        PX4's offboard-loss timeout at 5x (2.5 s of its clock, 0.5 wall s). In lockstep no time passes."""
+        """Real time: re-send every setpoint that is due, between one planner's work and the next (4
+        decisions in a row were 0.56 wall s, more than PX4's offboard loss, 0.5 wall s at any factor)."""
         if self.lockstep:
             return
         for j in self.live_nodes():
@@ -469,6 +470,7 @@ class SitlRun:
         if self.closed:
             return
         self.closed = True
+        self.keeper.stop()
         if self.remote is not None:
             self.remote.end()
         for node in self.nodes:

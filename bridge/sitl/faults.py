@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +23,8 @@ class Faults:
         setpoint_gap: UAV i's setpoints stop for ``gap_s`` seconds of the clock from this step (its
             planner lives on): longer than PX4's offboard-loss timeout (1 s), PX4 leaves OFFBOARD.
         kill_autopilot: UAV i's launched SITL process killed (SIGKILL) at this step (``--ardupilot``/``--px4``).
+        stall: step -> wall seconds the step loop is busy before that step (a planner's first
+            call loading its kernels, a disk that stalls), every vehicle flying on in real time.
     """
 
     kill_planner: dict[int, list[int]] = field(default_factory=dict)
@@ -31,6 +34,7 @@ class Faults:
     setpoint_gap: dict[int, list[int]] = field(default_factory=dict)
     gap_s: float = 3.0
     kill_autopilot: dict[int, list[int]] = field(default_factory=dict)
+    stall: dict[int, float] = field(default_factory=dict)
 
 
 def apply_faults(run, t: int) -> None:
@@ -39,6 +43,9 @@ def apply_faults(run, t: int) -> None:
     ``lose_uav`` is a UAV gone (shot down, crashed): nothing of it is reached again, unlike a UAV
     the watchdog loses (bridge/sitl/lost.py)."""
     f = run.faults
+    if t in f.stall:
+        run.events.append(f"step {t}: the step loop stalls for {f.stall[t]:g} wall s")
+        time.sleep(f.stall[t])
     for i in f.lose_uav.get(t, []):
         if run.remote is not None and i in run.external_ids:
             run.remote.step = t

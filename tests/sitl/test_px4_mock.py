@@ -87,7 +87,7 @@ def test_an_offboard_switch_without_a_setpoint_stream_is_refused_as_px4_does():
         drive([client.wait_ready()], tick)
         drive([client.arm()], tick)
         from bridge.sitl.vehicle.profile_px4 import _takeoff
-        drive([_takeoff(client, 5.0)], tick)
+        drive([_takeoff(client, 5.0, client.altitude_m)], tick)
         with pytest.raises(CommandRejected) as exc:
             drive([client.set_mode(FlightMode.MISSION)], tick)
         assert exc.value.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED

@@ -44,8 +44,10 @@ rates (e.g. 250000); both are refused with a clear message.
 from __future__ import annotations
 
 import errno
+import functools
 import select
 import socket
+import threading
 import time
 from contextlib import contextmanager
 from typing import Callable
@@ -62,6 +64,20 @@ from bridge.sitl.mavlink.ports import (
 )
 from bridge.sitl.mavlink.signing import LinkSigning
 from bridge.sitl.mavlink.tlog import TlogWriter
+
+
+#: One thread at a time in any link's encoder, signing, tlog and socket: the setpoint keeper
+#: (bridge/sitl/keeper.py) re-sends setpoints from its own thread, and a tlog may be shared
+#: (sitl.gcs_out taps them all). Re-entrant: a send inside a send is the same thread.
+_IO = threading.RLock()
+
+
+def _serialized(method):
+    @functools.wraps(method)
+    def serialized(*args, **kwargs):
+        with _IO:
+            return method(*args, **kwargs)
+    return serialized
 
 
 class LinkError(RuntimeError):
@@ -137,6 +153,7 @@ class MavLink:
         self.frames_unsent = 0
         self.signing: LinkSigning | None = None
         self._corked: list[list[bytes]] | None = None  # writes held back by corked()
+        self._cork_owner = 0  # the thread that corked: another one's writes go out at once
 
     def sign_with(self, key: bytes, link_id: int, require: bool = True) -> LinkSigning:
         """Sign every frame sent from now on and check received signatures (``bridge/sitl/mavlink/signing.py``).
@@ -177,6 +194,7 @@ class MavLink:
         """For select()."""
         return self.sock.fileno()
 
+    @_serialized
     def send(self, msg) -> bytes:
         """Encode ``msg`` with this end's identity and send it; returns the frame."""
         t0 = time.perf_counter()
@@ -187,6 +205,7 @@ class MavLink:
         self.send_frame(frame)
         return frame
 
+    @_serialized
     def send_fields(self, cls, *args) -> bytes:
         """``send(cls(*args))`` without building the message object (codec.pack_fields); returns the frame."""
         t0 = time.perf_counter()
@@ -197,6 +216,7 @@ class MavLink:
         self.send_frame(frame)
         return frame
 
+    @_serialized
     def send_frame(self, frame: bytes) -> None:
         """Send one already-encoded frame (logged as one tlog record; signed first on a signed link)."""
         if self.signing is not None:
@@ -205,6 +225,7 @@ class MavLink:
             self.tlog.write(frame, self._clock())
         self._write([frame])
 
+    @_serialized
     def send_frames(self, frames: list[bytes]) -> None:
         """Send several frames (one write on a stream, packed whole into few datagrams over UDP), each logged."""
         if self.signing is not None:
@@ -222,7 +243,7 @@ class MavLink:
         if self._corked is not None:  # already corked: the outer block writes
             yield
             return
-        self._corked = []
+        self._corked, self._cork_owner = [], threading.get_ident()
         try:
             yield
         finally:
@@ -234,10 +255,11 @@ class MavLink:
                 else:
                     self._write([f for frames in held for f in frames])
 
+    @_serialized
     def _write(self, frames: list[bytes]) -> None:
         if self.closed:
             raise LinkClosed(f"{self.name}: closed")
-        if self._corked is not None:
+        if self._corked is not None and threading.get_ident() == self._cork_owner:
             self._corked.append(frames)
             return
         try:
@@ -246,6 +268,7 @@ class MavLink:
             self.closed = True
             raise LinkClosed(f"{self.name}: {exc}") from None
 
+    @_serialized
     def poll(self, timeout_s: float = 0.0, events: int | None = None) -> list:
         """Messages that arrived (waiting up to ``timeout_s`` wall seconds for the first bytes).
 
@@ -297,6 +320,7 @@ class MavLink:
             _log_all(self.tlog, frames, self._clock())
         return msgs
 
+    @_serialized
     def close(self) -> None:
         """Close the transport and flush the tlog (idempotent)."""
         self._port.close()  # every transport's close is idempotent

@@ -28,6 +28,10 @@ _CLOCK_WINDOW_WALL_S = 3.0
 _CLOCK_ANCHOR_WALL_S = 1.0
 
 
+#: COMMAND_LONGs sent at most per command over UDP (TCP does not lose them)
+UDP_COMMAND_SENDS = 3
+
+
 @dataclass(frozen=True)
 class ClientConfig:
     """Timeouts and geometry of one vehicle client.
@@ -204,11 +208,14 @@ class Connection:
             yield
 
     def command(self, command: int, *params: float) -> Iterator[None]:
-        """COMMAND_LONG ``command`` and wait for its COMMAND_ACK; MAV_RESULT != 0 raises CommandRejected."""
+        """COMMAND_LONG ``command`` and wait for its COMMAND_ACK; MAV_RESULT != 0 raises CommandRejected.
+
+        Over UDP the command goes up to :data:`UDP_COMMAND_SENDS` times within ``command_timeout_s``,
+        ``confirmation`` counting the re-sends, as MAVLink's command protocol and MAVSDK do: a
+        datagram (the command or its ACK) lost on a loaded machine failed a PX4 start-up."""
         p = list(params) + [0.0] * (7 - len(params))
         self._acks.clear()
         n_text = self._n_text
-        self.link.send(mavlink.MAVLink_command_long_message(self.target_system, 1, command, 0, *p))
         ack = []
 
         def got() -> bool:
@@ -220,7 +227,19 @@ class Connection:
             return False
 
         name = mavlink.enums["MAV_CMD"].get(command)
-        yield from self._wait(got, self.cfg.command_timeout_s, f"COMMAND_ACK of {name.name if name else command}")
+        what = f"COMMAND_ACK of {name.name if name else command}"
+        sends = UDP_COMMAND_SENDS if self.link.datagram else 1
+        for k in range(sends):
+            self.link.send(mavlink.MAVLink_command_long_message(self.target_system, 1, command, k, *p))
+            try:
+                yield from self._wait(got, self.cfg.command_timeout_s / sends, what)
+                break
+            except LinkTimeout:
+                if self.silent_s > self.cfg.silence_timeout_s:
+                    raise
+                if k == sends - 1:
+                    raise LinkTimeout(what + (f" ({sends} sends)" if sends > 1 else ""), self.cfg.command_timeout_s,
+                                      self.state()) from None
         if ack[0].result != mavlink.MAV_RESULT_ACCEPTED:
             new = min(self._n_text - n_text, len(self.statustext))
             raise CommandRejected(command, ack[0], list(self.statustext)[len(self.statustext) - new:])

@@ -49,15 +49,15 @@ class Offboard:
         self._last_setpoint_s = now_s
         self.setpoints_sent += 1
 
-    def service_setpoint(self, now_s: float) -> None:
-        """Re-send the streamed setpoint when its period has passed (clock seconds)."""
-        if self.streaming and now_s - self._last_setpoint_s >= 1.0 / self.setpoint_rate_hz - 1e-9:
+    def service_setpoint(self, now_s: float, periods: float = 1.0) -> None:
+        """Re-send the streamed setpoint once ``periods`` setpoint periods have passed (clock seconds)."""
+        if self.streaming and now_s - self._last_setpoint_s >= periods / self.setpoint_rate_hz - 1e-9:
             self.send_setpoint(self.setpoint_ned_m_s, now_s)
 
-    def keep_alive(self) -> None:
-        """The stream's re-send during the client's own waits."""
+    def keep_alive(self, periods: float = 1.0) -> None:
+        """The stream's re-send during the client's own waits (and the keeper's, bridge/sitl/keeper.py)."""
         if self.streaming:
-            self.service_setpoint(self.clock())
+            self.service_setpoint(self.clock(), periods)
 
     def mute_setpoints(self, until_s: float) -> None:
         """Send no setpoint before clock time ``until_s`` (a fault drill: the stream has a gap)."""
