@@ -65,7 +65,6 @@ from bridge.sitl.mavlink.ports import (
 from bridge.sitl.mavlink.signing import LinkSigning
 from bridge.sitl.mavlink.tlog import TlogWriter
 
-
 #: One thread at a time in any link's encoder, signing, tlog and socket: the setpoint keeper
 #: (bridge/sitl/keeper.py) re-sends setpoints from its own thread, and a tlog may be shared
 #: (sitl.gcs_out taps them all). Re-entrant: a send inside a send is the same thread.
