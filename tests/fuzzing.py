@@ -460,12 +460,12 @@ class RadioHubTarget(_ServerTarget):
 
     def answering(self) -> bool:
         """A new planner (UAV 7) joins and its broadcast pair is collected."""
-        from bridge.sitl.mavlink import codec
+        from bridge.sitl.mavlink import codec, framing
 
         link = self._client(8)
         try:
             link.send(codec.heartbeat_gcs())
-            link.send_frames([codec.pack(link._enc, x)  # noqa: SLF001
+            link.send_frames([framing.pack(link._enc, x)  # noqa: SLF001
                               for x in codec.broadcast_messages(5000, np.array([1.0, 2.0]), np.zeros(2), 10.0, 3)])
             return self._wait_service(lambda: self.srv.inbox.get(7, (None,))[0] == 5000)
         finally:

@@ -176,13 +176,13 @@ def test_radio_hub_keeps_one_pending_half_per_sender():
 
 def test_ground_station_bounds_a_planners_replies():
     from bridge.sitl.ground_station import MAX_REPLIES
-    from bridge.sitl.mavlink import codec
+    from bridge.sitl.mavlink import codec, framing
 
     t = F.GroundStationTarget()
-    enc = codec.new_encoder(1, 191)
+    enc = framing.new_encoder(1, 191)
     try:
         n = MAX_REPLIES + 500
-        t.fuzz_known.sendall(b"".join(codec.pack(enc, codec.sync_message("x", i, 0)) for i in range(n)))
+        t.fuzz_known.sendall(b"".join(framing.pack(enc, codec.sync_message("x", i, 0)) for i in range(n)))
         assert t._wait_service(lambda: t.srv.replies[0] and t.srv.replies[0][-1].value == n - 1)  # noqa: SLF001
         assert len(t.srv.replies[0]) == MAX_REPLIES and t.srv.replies[0][0].value == n - MAX_REPLIES
     finally:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bridge.models.wire import GeoOrigin, f32, ground_wire
+from bridge.models.wire import f32, ground_wire
+from mock_autopilot.geodesy import GeoOrigin
 from planner.picture import PicturePayload, RadioBudget, enforce_budget, make_payload
 
 

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bridge.models.wire import GeoOrigin, field_to_degE7
+from bridge.models.wire import field_to_degE7
+from mock_autopilot.geodesy import GeoOrigin
 
 
 def initial_uav_positions(n_uavs: int, square_m: float, field_size_m: float) -> np.ndarray:

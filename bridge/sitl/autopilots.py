@@ -19,13 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from bridge.models import wire
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
 from bridge.sitl import ardupilot, px4
 from bridge.sitl.ardupilot import ArduPilotFleet, resolve_defaults
-from bridge.sitl.mavlink import codec
 from bridge.sitl.px4 import Px4Fleet
 from mock_autopilot.fleet import MockFleet
+from mock_autopilot.geodesy import GeoOrigin
 from mock_autopilot.px4.link import Px4Ports
 
 
@@ -39,7 +40,7 @@ class BundledMocks:
 
     lockstep = True
 
-    def __init__(self, scenario, origin: codec.GeoOrigin, start_xy: np.ndarray) -> None:
+    def __init__(self, scenario, origin: GeoOrigin, start_xy: np.ndarray) -> None:
         s, n = scenario.sitl, scenario.uav.n_uavs
         firmwares = s.firmwares(n)
         boot = "fast" if s.mock_boot == "fast" else ("ardupilot" if set(firmwares) <= {"ardupilot"} else "measured")
@@ -69,7 +70,7 @@ class BundledMocks:
 
     def truth_xy(self) -> np.ndarray:
         """``(U, 2)`` positions as the autopilots report them (float32 of the fleet state)."""
-        return codec.f32(self.fleet.state.position_ned_m[:, :2])
+        return wire.f32(self.fleet.state.position_ned_m[:, :2])
 
     def kill(self, uav: int) -> None:
         """Only launched SITLs have processes to kill (a fault drill)."""
@@ -182,7 +183,7 @@ class LaunchedSitl(_RealTime):
         return died
 
 
-def autopilot_source(scenario, origin: codec.GeoOrigin, start_xy: np.ndarray, out_dir: Path | None,
+def autopilot_source(scenario, origin: GeoOrigin, start_xy: np.ndarray, out_dir: Path | None,
                      events: list[str]):
     """The source a scenario names: launched SITLs, URLs, or the bundled mocks."""
     s = scenario.sitl

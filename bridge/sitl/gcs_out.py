@@ -8,7 +8,7 @@ A :class:`GcsForwarder` sends over UDP (``udp:HOST:PORT``, like MAVProxy's ``--o
   ground station does not see a second GCS;
 * the ground agents' true positions as ADSB_VEHICLE (ICAO address = agent id, callsign
   ``G0000017``), ``ground_rate_hz`` times per wall-clock second, encoded by the codec's
-  :func:`~bridge.sitl.mavlink.codec.pack_adsb_frames`. They are sent as the first vehicle's ADS-B
+  :func:`~bridge.sitl.mavlink.framing.pack_adsb_frames`. They are sent as the first vehicle's ADS-B
   receiver (its sysid, component MAV_COMP_ID_ADSB): ground stations take ADSB_VEHICLE from a
   vehicle they know, as ArduPilot forwards what its ADS-B-in hears.
 
@@ -27,7 +27,8 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.forms.urls import gcs_url_problem
-from bridge.sitl.mavlink import codec
+from bridge.models import wire
+from bridge.sitl.mavlink import codec, framing
 
 #: Largest datagram of packed ADSB frames (bytes): fits an Ethernet MTU without fragmentation.
 MAX_DATAGRAM = 1400
@@ -73,7 +74,7 @@ class GcsForwarder:
 
     Args:
         url: ``udp:HOST:PORT``.
-        origin: the run's :class:`~bridge.sitl.mavlink.codec.GeoOrigin` (field metres -> lat/lon).
+        origin: the run's :class:`~mock_autopilot.geodesy.GeoOrigin` (field metres -> lat/lon).
         ground_rate_hz: ADSB updates of the whole ground team per wall-clock second.
         clock: wall seconds (injectable for tests).
     """
@@ -125,14 +126,13 @@ class GcsForwarder:
         if now < self._next_ground:
             return False
         self._next_ground = now + self.period_s
-        c = codec
         if self._enc is None:
-            self._enc = c.new_encoder(self.vehicle_sysid or 1, mavlink.MAV_COMP_ID_ADSB)
+            self._enc = framing.new_encoder(self.vehicle_sysid or 1, mavlink.MAV_COMP_ID_ADSB)
         xy = np.asarray(ground_xy_m, dtype=np.float64).reshape(-1, 2)
-        f = c.ground_to_adsb(np.arange(len(xy)), xy, ground_vel_m_s, self.origin)
+        f = wire.ground_to_adsb(np.arange(len(xy)), xy, ground_vel_m_s, self.origin)
         chunk: list[bytes] = []
         size = 0
-        for frame in c.pack_adsb_frames(self._enc, f) + [b""]:
+        for frame in framing.pack_adsb_frames(self._enc, f) + [b""]:
             if chunk and (not frame or size + len(frame) > MAX_DATAGRAM):
                 if self._send(b"".join(chunk)):
                     self.frames_sent += len(chunk)

@@ -11,8 +11,9 @@ import time
 
 import numpy as np
 
+from bridge.models import wire
 from bridge.models.telemetry import GroundTelemetryModel
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.mavlink.link import LinkClosed
 from bridge.sitl.mavlink.servers import Server, service_planner_links
 
@@ -35,7 +36,6 @@ class GroundStation:
 
     def __init__(self, model: GroundTelemetryModel, origin, clock, port: int = 0) -> None:
 
-        self._codec = codec
         self.model = model
         self.origin = origin
         self.server = Server(port, codec.GROUND_STATION_SYSID, 1, clock)
@@ -88,9 +88,8 @@ class GroundStation:
         """Measure this step and send what is due, then the step's marker to every planner."""
 
 
-        c = self._codec
         self.model.measure(step, time_s, ground_xy_m, ground_vel_m_s, uav_xy_m, range_m, alive)
-        marker = c.marker_message(int(round(time_s * 1000.0)))
+        marker = codec.marker_message(int(round(time_s * 1000.0)))
         per_uav: dict[int, list[bytes]] = {}
         due = [(b, link) for b in self.model.deliver(time_s) if (link := self.links.get(b.uav)) is not None]
         if due:
@@ -98,23 +97,23 @@ class GroundStation:
             # what a conversion of its batch alone gives), then framed per link, in delivery order
             t0 = time.perf_counter()
             sizes = [np.asarray(b.ids).reshape(-1).shape[0] for b, _ in due]
-            f = c.ground_to_adsb(np.concatenate([np.asarray(b.ids, dtype=np.int64).reshape(-1) for b, _ in due]),
-                                 np.concatenate([np.asarray(b.xy_m, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
-                                 np.concatenate([np.asarray(b.vel_m_s, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
-                                 self.origin)
-            raw = c.adsb_payloads(f)
+            f = wire.ground_to_adsb(np.concatenate([np.asarray(b.ids, dtype=np.int64).reshape(-1) for b, _ in due]),
+                                    np.concatenate([np.asarray(b.xy_m, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
+                                    np.concatenate([np.asarray(b.vel_m_s, dtype=np.float64).reshape(-1, 2) for b, _ in due]),
+                                    self.origin)
+            raw = framing.adsb_payloads(f)
             k = 0
             for (b, link), n in zip(due, sizes):
                 enc = link._enc  # noqa: SLF001 - the link's own encoder (its sequence numbers)
                 if link.joins_frames:
-                    per_uav.setdefault(b.uav, []).append(c.frame_adsb_block(enc, raw, k, k + n))
+                    per_uav.setdefault(b.uav, []).append(framing.frame_adsb_block(enc, raw, k, k + n))
                 else:  # each frame signed, logged or fitted into datagrams on its own
-                    per_uav.setdefault(b.uav, []).extend(c.frame_adsb_payloads(enc, raw, k, k + n))
+                    per_uav.setdefault(b.uav, []).extend(framing.frame_adsb_payloads(enc, raw, k, k + n))
                 k += n
             self.codec_s += time.perf_counter() - t0
         for uav, link in list(self.links.items()):
             try:
-                link.send_frames(per_uav.get(uav, []) + [c.pack(link._enc, marker)])  # noqa: SLF001
+                link.send_frames(per_uav.get(uav, []) + [framing.pack(link._enc, marker)])  # noqa: SLF001
             except LinkClosed:
                 del self.links[uav]
 

@@ -27,12 +27,14 @@ from typing import Callable
 
 import numpy as np
 
+from bridge.models import wire
 from bridge.run.core import PlannerCore, command_wire
 from bridge.sitl.mavlink import codec, signing
 from bridge.sitl.mavlink.link import LinkClosed, MavLink, Readiness, connect
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
 from bridge.sitl.vehicle.client import VehicleClient
 from bridge.sitl.vehicle.errors import LinkTimeout
+from mock_autopilot.geodesy import GeoOrigin
 from planner.types import Decision, LocalView, UavBroadcast
 
 
@@ -56,7 +58,7 @@ class PlannerNode:
     """
 
     def __init__(self, core: PlannerCore, client: VehicleClient, ground: MavLink, radio: MavLink,
-                 origin: codec.GeoOrigin, config: NodeConfig) -> None:
+                 origin: GeoOrigin, config: NodeConfig) -> None:
         self.core = core
         self.uav_id = core.uav_id
         self.client = client
@@ -169,9 +171,9 @@ class PlannerNode:
         msgs, self._adsb = self._adsb, []
         reports = []
         if msgs:
-            reports.append(codec.adsb_to_ground(codec.concat_adsb(msgs), self.origin))
-        own_xy = codec.f32(self.client.position_ned_m[:2])
-        own_vel = codec.f32(self.client.velocity_ned_m_s[:2])
+            reports.append(wire.adsb_to_ground(codec.concat_adsb(msgs), self.origin))
+        own_xy = wire.f32(self.client.position_ned_m[:2])
+        own_vel = wire.f32(self.client.velocity_ned_m_s[:2])
         view = self.core.view(step, time_s, own_xy, own_vel, reports)
         b = self.core.broadcast(view)
         frames = self._pic_out.frames(b.payload, time_s, self._radio_encoder, self.origin, self.core.geometry.altitude_m)

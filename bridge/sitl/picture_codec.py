@@ -28,21 +28,23 @@ both engines.
 from __future__ import annotations
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.models import wire
 from bridge.models.picture import payload_ages
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
+from mock_autopilot.geodesy import GeoOrigin
 from planner.picture import PicturePayload, RadioBudget, enforce_budget, make_payload
 
-mavlink = codec.mavlink
 PIC_NAME = b"pic"
 TYPE_MASK_POSITION_ONLY = 3576  # ignore velocity, acceleration, yaw and yaw rate
 
 
-def payload_messages(payload: PicturePayload, time_s: float, origin: codec.GeoOrigin,
+def payload_messages(payload: PicturePayload, time_s: float, origin: GeoOrigin,
                      altitude_m: float) -> list[tuple[int | None, object]]:
     """``[(sysid or None = the sender's, message), ...]``: the 'pic' header, then the payload frames."""
     body: list[tuple[int | None, object]] = []
-    f = codec.ground_to_adsb(payload.ground_ids, payload.ground_xy_m, payload.ground_vel_m_s, origin)
+    f = wire.ground_to_adsb(payload.ground_ids, payload.ground_xy_m, payload.ground_vel_m_s, origin)
     ages = payload_ages(payload, time_s)
     for k in range(len(f.icao)):
         icao = int(f.icao[k])
@@ -50,7 +52,7 @@ def payload_messages(payload: PicturePayload, time_s: float, origin: codec.GeoOr
             icao & 0xFFFFFFFF, int(f.lat[k]), int(f.lon[k]), mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC,
             int(f.altitude_mm[k]), int(f.heading_cdeg[k]), int(f.hor_velocity_cm_s[k]), int(f.ver_velocity_cm_s[k]),
             b"G%07d" % (icao % 10_000_000), mavlink.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE, int(ages[k]),
-            codec.ADSB_FLAGS, int(min(payload.ground_hops[k], 65535)))))
+            framing.ADSB_FLAGS, int(min(payload.ground_hops[k], 65535)))))
     for j, u in enumerate(payload.uav_ids.tolist()):
         x, y = payload.uav_xy_m[j]
         vx, vy = payload.uav_vel_m_s[j]
@@ -83,10 +85,10 @@ class PayloadSender:
         out = []
         for sysid, m in payload_messages(cut, time_s, origin, altitude_m):
             if sysid is None:
-                out.append(codec.pack(own_enc, m))
+                out.append(framing.pack(own_enc, m))
             else:
-                enc = self._enc.setdefault(sysid, codec.new_encoder(sysid, own_enc.srcComponent))
-                out.append(codec.pack(enc, m))
+                enc = self._enc.setdefault(sysid, framing.new_encoder(sysid, own_enc.srcComponent))
+                out.append(framing.pack(enc, m))
         return out
 
 
@@ -136,7 +138,7 @@ def raw_frames(items: list) -> list[bytes]:
     return out
 
 
-def decode_payload(items: list, origin: codec.GeoOrigin) -> PicturePayload | None:
+def decode_payload(items: list, origin: GeoOrigin) -> PicturePayload | None:
     """A :class:`PicturePayload` from collected messages (header first); None if there were none."""
     if not items:
         return None
@@ -146,7 +148,7 @@ def decode_payload(items: list, origin: codec.GeoOrigin) -> PicturePayload | Non
     if batches:
         f = codec.concat_adsb(batches)
         raw = np.frombuffer(b"".join(p for b in batches for p in b.payloads), dtype=codec._ADSB_DTYPE)  # noqa: SLF001
-        ids, xy, vel = codec.adsb_to_ground(f, origin)
+        ids, xy, vel = wire.adsb_to_ground(f, origin)
         ground = (ids, xy, vel, send_s - raw["tslc"].astype(np.float64), raw["squawk"].astype(np.int64))
     else:
         ground = None

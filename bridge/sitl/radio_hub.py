@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from bridge.models.radio import RadioModel
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.mavlink.link import LinkClosed
 from bridge.sitl.mavlink.servers import Server, service_planner_links
 from bridge.sitl.picture_codec import PayloadCollector, raw_frames
@@ -33,7 +33,6 @@ class RadioHub:
 
     def __init__(self, model: RadioModel, clock, port: int = 0) -> None:
 
-        self._codec = codec
         self.model = model
         self.server = Server(port, codec.RADIO_HUB_SYSID, 1, clock)
         self._pending: list = []
@@ -98,10 +97,10 @@ class RadioHub:
         out: dict[int, list[bytes]] = {}
         for receiver, _sender, frames in self.model.deliver(time_s):
             out.setdefault(receiver, []).extend(frames)
-        marker = self._codec.marker_message(t_ms)
+        marker = codec.marker_message(t_ms)
         for uav, link in list(self.links.items()):
             try:
-                link.send_frames(out.get(uav, []) + [self._codec.pack(link._enc, marker)])  # noqa: SLF001
+                link.send_frames(out.get(uav, []) + [framing.pack(link._enc, marker)])  # noqa: SLF001
             except LinkClosed:
                 del self.links[uav]
 

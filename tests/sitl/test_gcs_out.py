@@ -10,11 +10,13 @@ from pymavlink import mavutil
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
+from bridge.models import wire
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.gcs_out import GcsForwarder, gcs_url_problem
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
+from mock_autopilot.geodesy import GeoOrigin
 
-ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+ORIGIN = GeoOrigin(-35.363261, 149.165230, 584.0)
 
 
 def _free_udp_port():
@@ -65,14 +67,14 @@ def test_forwarder_sends_vehicle_frames_not_planner_frames_and_adsb():
     gcs = _Gcs()
     fwd = GcsForwarder(f"udp:127.0.0.1:{gcs.port}", ORIGIN, ground_rate_hz=1000.0)
     try:
-        vehicle = codec.new_encoder(3, 1)
-        planner = codec.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
+        vehicle = framing.new_encoder(3, 1)
+        planner = framing.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
         hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0, 3)
         tap = fwd.tap(None)
-        tap.write(codec.pack(vehicle, hb), 0.0)
-        tap.write(codec.pack(planner, hb), 0.0)
+        tap.write(framing.pack(vehicle, hb), 0.0)
+        tap.write(framing.pack(planner, hb), 0.0)
         xy = np.column_stack([np.linspace(0, 900, 120), np.linspace(50, 950, 120)])
         assert fwd.ground(xy, np.zeros_like(xy))
     finally:
@@ -83,7 +85,7 @@ def test_forwarder_sends_vehicle_frames_not_planner_frames_and_adsb():
     adsb = [m for m in gcs.msgs if m.get_type() == "ADSB_VEHICLE"]
     assert sorted(m.ICAO_address for m in adsb) == list(range(120))  # 120 x 50 B in several datagrams
     assert {m.get_srcSystem() for m in adsb} == {3}  # as the vehicle's ADS-B receiver
-    got = codec.degE7_to_field(np.array([m.lat for m in adsb]), np.array([m.lon for m in adsb]), ORIGIN)
+    got = wire.degE7_to_field(np.array([m.lat for m in adsb]), np.array([m.lon for m in adsb]), ORIGIN)
     np.testing.assert_allclose(got, xy[[m.ICAO_address for m in adsb]], atol=0.05)
     assert adsb[0].callsign.startswith("G")
 
@@ -118,8 +120,8 @@ def test_sitl_run_feeds_a_ground_station():
     adsb = [m for m in gcs.msgs if m.get_type() == "ADSB_VEHICLE"]
     assert {m.ICAO_address for m in adsb} == set(range(40))
     last = {m.ICAO_address: m for m in adsb}
-    got = codec.degE7_to_field(np.array([last[i].lat for i in range(40)]), np.array([last[i].lon for i in range(40)]),
-                               codec.GeoOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
+    got = wire.degE7_to_field(np.array([last[i].lat for i in range(40)]), np.array([last[i].lon for i in range(40)]),
+                               GeoOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
     # the last update was at most a few steps before the end (ground speed <= ~2 m/s per step)
     final = r.ground_xy[-1]
     assert np.max(np.hypot(*(got - final).T)) < 30.0

@@ -7,11 +7,12 @@ from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
 from bridge.models.picture import payload_wire
 from bridge.run.loop import RunHooks
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.picture_codec import PayloadCollector, PayloadSender, decode_payload
+from mock_autopilot.geodesy import GeoOrigin
 from planner.picture import make_payload
 
-ORIGIN = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+ORIGIN = GeoOrigin(-35.363261, 149.165230, 584.0)
 
 
 def _payload(rng, k=7, m=2, plan=True):
@@ -33,7 +34,7 @@ def test_frames_decode_to_payload_wire_and_fit_their_budgeted_size(plan):
     rng = np.random.default_rng(5)
     p = _payload(rng, plan=plan)
     sender = PayloadSender(1e9, 2.0)
-    enc = codec.new_encoder(4, 1)
+    enc = framing.new_encoder(4, 1)
     frames = sender.frames(p, 42.0, enc, ORIGIN, 10.0)
     assert sum(len(f) for f in frames) <= p.size_bytes
     dec = codec.FastDecoder()
@@ -53,7 +54,7 @@ def test_frames_decode_to_payload_wire_and_fit_their_budgeted_size(plan):
 def test_budget_cuts_frames_on_the_sending_node():
     p = _payload(np.random.default_rng(1), k=40)
     sender = PayloadSender(250.0, 2.0)
-    sizes = [sum(len(f) for f in sender.frames(p, float(t), codec.new_encoder(1, 1), ORIGIN, 10.0)) for t in range(10)]
+    sizes = [sum(len(f) for f in sender.frames(p, float(t), framing.new_encoder(1, 1), ORIGIN, 10.0)) for t in range(10)]
     assert all(sum(sizes[: t + 1]) <= 250.0 * (t + 1) for t in range(10))
     assert max(sizes) > 0
 

@@ -25,14 +25,16 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
 from bridge.forms.key_file import passphrase_to_key, read_key
+from bridge.models import wire
 from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.mavlink import codec, signing
+from bridge.sitl.mavlink import codec, framing, signing
 from bridge.sitl.mavlink.link import MavLink, connect
 from bridge.sitl.mavlink.servers import Server, service_planner_links
 from bridge.sitl.vehicle.client import VehicleClient, drive
 from bridge.sitl.vehicle.connection import ClientConfig
 from mock_autopilot import CopterMode, MockFleet
+from mock_autopilot.geodesy import GeoOrigin
 from tests.conftest import wait_for
 from tests.mock_autopilot.conftest import Gcs
 
@@ -83,7 +85,7 @@ def test_a_bad_key_file_is_a_config_error(tmp_path, content, why, capsys):
 # ---- frames ---------------------------------------------------------------------------------
 
 def _frame(msg, sysid=1, compid=1) -> bytes:
-    return codec.pack(codec.new_encoder(sysid, compid), msg)
+    return framing.pack(framing.new_encoder(sysid, compid), msg)
 
 
 def _arm():
@@ -110,7 +112,7 @@ def test_a_signed_decoder_drops_unsigned_wrong_key_and_replayed_frames():
     good = signing.LinkSigning(KEY, 3)
     bad = signing.LinkSigning(WRONG, 3)
     sp = codec.velocity_setpoint(0, 1, [1.0, 0.0, 0.0])
-    adsb = codec.adsb_message(codec.ground_to_adsb(np.array([5]), np.zeros((1, 2)), np.zeros((1, 2)), codec.GeoOrigin()), 0)
+    adsb = codec.adsb_message(wire.ground_to_adsb(np.array([5]), np.zeros((1, 2)), np.zeros((1, 2)), GeoOrigin()), 0)
     assert dec.feed(_frame(sp)) == []
     assert dec.feed(bad.sign(_frame(sp))) == []
     assert dec.feed(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(m.MAVLink(None), force_mavlink1=True)) == []

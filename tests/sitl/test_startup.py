@@ -26,6 +26,7 @@ from bridge.sitl.mavlink.link import connect
 from bridge.sitl.vehicle.client import VehicleClient, drive
 from bridge.sitl.vehicle.connection import ClientConfig
 from bridge.sitl.vehicle.errors import LinkTimeout
+from mock_autopilot.geodesy import GeoOrigin
 from mock_autopilot.modes import CopterMode
 
 pytestmark = pytest.mark.e2e
@@ -82,7 +83,7 @@ def test_a_sitl_run_against_the_realistic_boot_flies_its_mission(source):
                              "sitl": {"mock_base_port": 0, "mock_boot": "ardupilot", "position_source": source}})
     r = run_sitl(sc)
     assert r.steps_done == 20 and not r.partial and not r.extra["events"], r.extra
-    assert geodetic_origin(sc) == codec.GeoOrigin()
+    assert geodetic_origin(sc) == GeoOrigin()
 
 
 def test_arming_checks_off_start_up_does_not_wait_for_a_pre_arm_bit_that_never_comes():

@@ -1,9 +1,10 @@
 """The bridge's transport-free MAVLink 2 codec (units and frames: :mod:`bridge.models.wire`).
 
-The bridge encodes and decodes here (:func:`new_encoder`, :class:`Decoder`, :class:`FastDecoder`),
-with the MAVLink 2 dialect imported explicitly (no mavutil, no environment variables); the links
-and the vehicle client use pymavlink's message classes and enums directly. The links
-parse with :class:`FastDecoder`: frames cut by their length byte, CRC checked with fastcrc,
+The bridge decodes here (:class:`Decoder`, :class:`FastDecoder`) and builds its messages; the
+encoding half is :mod:`bridge.sitl.mavlink.framing` (:func:`~bridge.sitl.mavlink.framing.new_encoder`,
+:func:`~bridge.sitl.mavlink.framing.pack`). The MAVLink 2 dialect is imported explicitly (no
+mavutil, no environment variables); the links and the vehicle client use pymavlink's message
+classes and enums directly. The links parse with :class:`FastDecoder`: frames cut by their length byte, CRC checked with fastcrc,
 ADSB_VEHICLE kept as bytes and decoded column-wise by numpy (:class:`AdsbBatch`), the radio's and
 streams' small messages as :class:`LiteMessage`, anything else by pymavlink; the wire stays
 standard MAVLink 2 (stock pymavlink decodes every frame we send; tests check both ways).
@@ -16,42 +17,10 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-# The unit conversions live in bridge.models.wire (no pymavlink); the sitl modules reach them
-# through this one codec namespace, as before the split.
-from bridge.models.wire import (  # noqa: F401
-    METRES_PER_DEGE7,
-    AdsbFields,
-    GeoOrigin,
-    adsb_to_ground,
-    broadcast_wire,
-    degE7_to_field,
-    f32,
-    field_to_degE7,
-    field_to_ned,
-    global_to_field_xy,
-    ground_to_adsb,
-    ground_wire,
-    ned_to_field_xy,
-)
+from bridge.models.wire import AdsbFields
 from bridge.sitl.mavlink import signing as _signing
 from bridge.sitl.mavlink._adsb_kernel import scan_frames
-from bridge.sitl.mavlink.framing import (  # noqa: F401 - the encoding half of this codec
-    _ADSB_ID,
-    _ADSB_PACK_DTYPE,
-    _ADSB_PAYLOAD,
-    _ADSB_TAIL,
-    _FAST_PACK,
-    ADSB_FLAGS,
-    _Sink,
-    adsb_payloads,
-    frame_adsb_block,
-    frame_adsb_payloads,
-    new_encoder,
-    pack,
-    pack_adsb_frames,
-    pack_fields,
-    wire_dtype,
-)
+from bridge.sitl.mavlink.framing import _ADSB_ID, _ADSB_PAYLOAD, _ADSB_TAIL, ADSB_FLAGS, pack_fields, wire_dtype
 from mock_autopilot.codec import mcrf4xx  # CRC-16/MCRF4XX: the one copy, the mock's
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (ignore position, accel, yaw, yaw rate).

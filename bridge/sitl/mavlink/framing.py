@@ -1,7 +1,7 @@
 """The bridge codec's framing half: MAVLink 2 frames built without pymavlink's per-frame objects.
 
-Re-exported by :mod:`bridge.sitl.mavlink.codec` (the bridge's one codec: encode with ``codec.pack``,
-``codec.pack_fields``, ``codec.pack_adsb_frames``); here so that each module reads in one sitting.
+The encoding half of the bridge's codec (:mod:`bridge.sitl.mavlink.codec` decodes): encode with
+:func:`pack`, :func:`pack_fields`, :func:`pack_adsb_frames`, imported from here.
 Every frame is byte for byte what pymavlink's MAVLink 2 ``_pack`` writes (tests/sitl/mavlink/test_codec.py,
 tests/sitl/mavlink/test_fast_codec.py): the framing itself (pack specs, CRC, the frame) is the
 mock's, :func:`mock_autopilot.codec.frame_unsigned`, written once for both sides; other messages

@@ -51,7 +51,7 @@ from contextlib import contextmanager
 from typing import Callable
 
 from bridge.forms.urls import LinkUrl, LinkUrlError, parse_url
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.mavlink.ports import (
     _DatagramPort,
     _Gone,
@@ -127,7 +127,7 @@ class MavLink:
         #: this link's own descriptor for :class:`Readiness` (-1: shared or unknown, always read)
         self.poll_fd = getattr(self._port, "fd", -1)
         self.name = name
-        self._enc = codec.new_encoder(sysid, compid)
+        self._enc = framing.new_encoder(sysid, compid)
         self._dec = codec.FastDecoder()
         self._clock = clock
         self.tlog = tlog
@@ -180,7 +180,7 @@ class MavLink:
     def send(self, msg) -> bytes:
         """Encode ``msg`` with this end's identity and send it; returns the frame."""
         t0 = time.perf_counter()
-        frame = codec.pack(self._enc, msg)
+        frame = framing.pack(self._enc, msg)
         if self.signing is not None:
             frame = self.signing.sign(frame)
         self.codec_s += time.perf_counter() - t0
@@ -188,9 +188,9 @@ class MavLink:
         return frame
 
     def send_fields(self, cls, *args) -> bytes:
-        """``send(cls(*args))`` without building the message object (codec.pack_fields); returns the frame."""
+        """``send(cls(*args))`` without building the message object (framing.pack_fields); returns the frame."""
         t0 = time.perf_counter()
-        frame = codec.pack_fields(self._enc, cls, *args)
+        frame = framing.pack_fields(self._enc, cls, *args)
         if self.signing is not None:
             frame = self.signing.sign(frame)
         self.codec_s += time.perf_counter() - t0

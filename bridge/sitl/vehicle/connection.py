@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import MavLink
 from bridge.sitl.vehicle.errors import CommandRejected, LinkTimeout
+from mock_autopilot.geodesy import GeoOrigin
 
 #: Wall seconds the autopilot's clock is watched before its rate is judged (see clock_rate).
 _CLOCK_WINDOW_WALL_S = 3.0
@@ -44,7 +45,7 @@ class ClientConfig:
     takeoff_altitude_m: float = 10.0
     telemetry_rate_hz: float = 2.0
     position_source: str = "local"  # local: LOCAL_POSITION_NED; global: GLOBAL_POSITION_INT via origin
-    origin: codec.GeoOrigin = codec.GeoOrigin()
+    origin: GeoOrigin = GeoOrigin()
     ready_timeout_s: float = 180.0  # EKF origin and a position after boot (real SITL: ~20 s)
     mode_hold_s: float = 1.0  # the mission mode must hold this long before the client relies on it
     mode_retries: int = 5  # DO_SET_MODE re-sent this often when the autopilot switches away
@@ -60,7 +61,7 @@ class ClientConfig:
     setpoint_rate_hz: float = 2.0  # velocity setpoints re-sent this often (the profile may ask for more)
 
     @classmethod
-    def from_scenario(cls, scenario, origin: codec.GeoOrigin) -> "ClientConfig":
+    def from_scenario(cls, scenario, origin: GeoOrigin) -> "ClientConfig":
         """The client settings of a scenario's ``sitl:`` section (one place for engine and ``survnet plan``)."""
         s = scenario.sitl
         return cls(s.heartbeat_timeout_s, s.command_timeout_s, s.arm_timeout_s, s.takeoff_timeout_s,

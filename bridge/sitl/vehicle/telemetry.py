@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl.mavlink import codec
+from bridge.models import wire
 from bridge.sitl.vehicle.profiles import profile_for
 
 #: A home farther than this from its UAV's start corner (m) is taken as the start corner.
@@ -80,7 +80,7 @@ class Telemetry:
             elif t == "GLOBAL_POSITION_INT" and self.cfg.position_source == "global":
                 if m.lat == 0 and m.lon == 0:
                     continue  # ArduPilot streams zeros until its EKF has an origin: not a position
-                xy = codec.global_to_field_xy(m.lat, m.lon, self.cfg.origin)
+                xy = wire.global_to_field_xy(m.lat, m.lon, self.cfg.origin)
                 if self._global_offset_m is not None:
                     xy = xy + self._global_offset_m
                 z = -(m.alt / 1000.0 - self._alt_ref_m)
@@ -93,7 +93,7 @@ class Telemetry:
             elif t == "GPS_GLOBAL_ORIGIN":
                 self.home_known = True
                 if self._local_offset_m is None:  # used where the profile's local frame is its own
-                    xy = codec.global_to_field_xy(m.latitude, m.longitude, self.cfg.origin)
+                    xy = wire.global_to_field_xy(m.latitude, m.longitude, self.cfg.origin)
                     self._local_offset_m = np.array([xy[0], xy[1], -(m.altitude / 1000.0 - self.cfg.origin.alt_m)])
             elif t == "SYS_STATUS":
                 # ArduPilot marks the pre-arm bit present always, enabled only while some arming
@@ -117,7 +117,7 @@ class Telemetry:
         self.home_amsl_m = alt_mm / 1000.0  # the takeoff's reference: PX4's EKF moves it by decimetres
         if not first or self.start_xy_m is None or self.cfg.position_source != "global":
             return  # the frame is chosen once, from the first HOME_POSITION
-        home_xy = codec.global_to_field_xy(lat_e7, lon_e7, self.cfg.origin)
+        home_xy = wire.global_to_field_xy(lat_e7, lon_e7, self.cfg.origin)
         far = float(np.hypot(*(home_xy - self.start_xy_m)))
         if far > REBASE_HORIZONTAL_M:
             self._global_offset_m = self.start_xy_m - home_xy

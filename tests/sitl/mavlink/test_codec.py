@@ -7,16 +7,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bridge.sitl.mavlink import codec
+from bridge.models import wire
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.mavlink.tlog import TlogWriter, read_tlog
+from mock_autopilot.geodesy import GeoOrigin
 
-ORIGIN = codec.GeoOrigin()
+ORIGIN = GeoOrigin()
 
 
 def test_degE7_roundtrip_within_a_centimetre():
     xy = np.array([[0.0, 0.0], [1000.0, 1000.0], [123.456, 789.012]])
-    lat, lon = codec.field_to_degE7(xy, ORIGIN)
-    back = codec.degE7_to_field(lat, lon, ORIGIN)
+    lat, lon = wire.field_to_degE7(xy, ORIGIN)
+    back = wire.degE7_to_field(lat, lon, ORIGIN)
     assert np.all(np.abs(back - xy) < 0.012)
 
 
@@ -26,13 +28,13 @@ def test_degE7_roundtrip_within_a_centimetre():
 def test_adsb_over_stock_pymavlink_equals_ground_wire(rows):
     a = np.array(rows, dtype=float)
     ids = np.arange(len(rows)) + 300  # past 255
-    enc = codec.new_encoder(codec.GROUND_STATION_SYSID, 1)
-    f = codec.ground_to_adsb(ids, a[:, :2], a[:, 2:], ORIGIN)
-    data = b"".join(codec.pack(enc, codec.adsb_message(f, k)) for k in range(len(rows)))
+    enc = framing.new_encoder(codec.GROUND_STATION_SYSID, 1)
+    f = wire.ground_to_adsb(ids, a[:, :2], a[:, 2:], ORIGIN)
+    data = b"".join(framing.pack(enc, codec.adsb_message(f, k)) for k in range(len(rows)))
     msgs = codec.Decoder().feed(data)
     assert [m.get_type() for m in msgs] == ["ADSB_VEHICLE"] * len(rows)
-    got = codec.adsb_to_ground(codec.adsb_fields_from_messages(msgs), ORIGIN)
-    want = codec.ground_wire(ids, a[:, :2], a[:, 2:], ORIGIN)
+    got = wire.adsb_to_ground(codec.adsb_fields_from_messages(msgs), ORIGIN)
+    want = wire.ground_wire(ids, a[:, :2], a[:, 2:], ORIGIN)
     for g, w in zip(got, want):
         np.testing.assert_array_equal(g, w)
     assert np.all(np.abs(want[1] - a[:, :2]) < 0.012)
@@ -40,8 +42,8 @@ def test_adsb_over_stock_pymavlink_equals_ground_wire(rows):
 
 
 def test_setpoint_is_velocity_only_local_ned():
-    enc = codec.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
-    frame = codec.pack(enc, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
+    enc = framing.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
+    frame = framing.pack(enc, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
     (m,) = codec.Decoder().feed(frame)
     assert m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     assert m.type_mask == 3527 and m.coordinate_frame == 1
@@ -49,9 +51,9 @@ def test_setpoint_is_velocity_only_local_ned():
 
 
 def test_decoder_drops_garbage_and_nan_fields():
-    enc = codec.new_encoder(1, 1)
-    good = codec.pack(enc, codec.broadcast_messages(5, [1.0, 2.0], [0.1, 0.2], 10.0, 7)[0])
-    nan = codec.pack(enc, codec.broadcast_messages(6, [math.nan, 2.0], [0.1, 0.2], 10.0, 7)[0])
+    enc = framing.new_encoder(1, 1)
+    good = framing.pack(enc, codec.broadcast_messages(5, [1.0, 2.0], [0.1, 0.2], 10.0, 7)[0])
+    nan = framing.pack(enc, codec.broadcast_messages(6, [math.nan, 2.0], [0.1, 0.2], 10.0, 7)[0])
     corrupt = bytearray(good)
     corrupt[12] ^= 0xFF
     dec = codec.Decoder()
@@ -63,10 +65,10 @@ def test_decoder_drops_garbage_and_nan_fields():
 def test_tlog_readable_by_pymavlink(tmp_path):
     from pymavlink import mavutil
 
-    enc = codec.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
+    enc = framing.new_encoder(codec.PLANNER_SYSID, codec.PLANNER_COMPID)
     w = TlogWriter(tmp_path / "uav0.tlog", epoch_us=1_700_000_000_000_000)
     for k in range(5):
-        w.write(codec.pack(enc, codec.velocity_setpoint(k, 1, [1.0, 0.0, 0.0])), k * 0.5)
+        w.write(framing.pack(enc, codec.velocity_setpoint(k, 1, [1.0, 0.0, 0.0])), k * 0.5)
     w.close()
     assert len(read_tlog(tmp_path / "uav0.tlog")) == 5
     log = mavutil.mavlink_connection(str(tmp_path / "uav0.tlog"))
@@ -79,13 +81,13 @@ def test_tlog_readable_by_pymavlink(tmp_path):
 def test_fast_adsb_packer_is_byte_identical_to_pymavlink():
     rng = np.random.default_rng(0)
     ids = np.array([0, 1, 255, 256, 70000, 4_000_000_000])
-    f = codec.ground_to_adsb(ids, rng.uniform(0, 1000, (6, 2)), rng.normal(0, 1, (6, 2)), ORIGIN)
-    f = codec.AdsbFields(*(np.asarray(getattr(f, k)) for k in f.__dataclass_fields__))
+    f = wire.ground_to_adsb(ids, rng.uniform(0, 1000, (6, 2)), rng.normal(0, 1, (6, 2)), ORIGIN)
+    f = wire.AdsbFields(*(np.asarray(getattr(f, k)) for k in f.__dataclass_fields__))
     f.hor_velocity_cm_s[0] = 0  # a payload ending in zeros is truncated alike
-    a, b = codec.new_encoder(250, 1), codec.new_encoder(250, 1)
+    a, b = framing.new_encoder(250, 1), framing.new_encoder(250, 1)
     a.seq = b.seq = 254  # wraps
-    fast = codec.pack_adsb_frames(a, f)
-    ref = [codec.pack(b, codec.adsb_message(f, k)) for k in range(6)]
+    fast = framing.pack_adsb_frames(a, f)
+    ref = [framing.pack(b, codec.adsb_message(f, k)) for k in range(6)]
     assert fast == ref and a.seq == b.seq == 4
     assert [m.ICAO_address for m in codec.Decoder().feed(b"".join(fast))] == ids.tolist()
 
@@ -94,43 +96,43 @@ def _mixed_stream(rng, n=400, garbage=False):
     """Frames of the kinds the links carry (ADSB in bulk, truncated and not), v1 and v2, NaN, garbage, bad CRC."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    enc = codec.new_encoder(codec.GROUND_STATION_SYSID, 1)
-    other = codec.new_encoder(3, 1)
-    v1 = mavlink.MAVLink(codec._Sink(), srcSystem=7, srcComponent=1)  # noqa: SLF001
+    enc = framing.new_encoder(codec.GROUND_STATION_SYSID, 1)
+    other = framing.new_encoder(3, 1)
+    v1 = mavlink.MAVLink(framing._Sink(), srcSystem=7, srcComponent=1)  # noqa: SLF001
     v1.WIRE_PROTOCOL_VERSION = "1.0"
     chunks = []
     for _ in range(n):
         k = rng.integers(0, 10)
         if k < 5:
-            f = codec.AdsbFields(*(rng.integers(lo, hi, 3) for lo, hi in (
+            f = wire.AdsbFields(*(rng.integers(lo, hi, 3) for lo, hi in (
                 (0, 2**32), (-2**31, 2**31), (-2**31, 2**31), (-2**31, 2**31), (0, 36000), (0, 65536), (-2**15, 2**15))))
             if rng.random() < 0.3:  # zero trailing fields: pymavlink truncates the payload
-                f = codec.AdsbFields(f.icao * 0, f.lat, f.lon * 0, f.altitude_mm * 0, f.heading_cdeg * 0,
+                f = wire.AdsbFields(f.icao * 0, f.lat, f.lon * 0, f.altitude_mm * 0, f.heading_cdeg * 0,
                                      f.hor_velocity_cm_s * 0, f.ver_velocity_cm_s * 0)
-            frames = ([codec.pack(enc, codec.adsb_message(f, j)) for j in range(3)] if rng.random() < 0.5
-                      else codec.pack_adsb_frames(enc, f))
+            frames = ([framing.pack(enc, codec.adsb_message(f, j)) for j in range(3)] if rng.random() < 0.5
+                      else framing.pack_adsb_frames(enc, f))
             chunks += frames
         elif k == 5:
-            chunks.append(codec.pack(other, mavlink.MAVLink_local_position_ned_message(
+            chunks.append(framing.pack(other, mavlink.MAVLink_local_position_ned_message(
                 int(rng.integers(0, 1000)), *(rng.normal(size=6).tolist()))))
         elif k == 6:
-            chunks.append(codec.pack(enc, codec.marker_message(int(rng.integers(0, 10**6)))))
-            chunks.append(codec.pack(other, codec.sync_message("tick", int(rng.integers(-5, 5)), 17)))
+            chunks.append(framing.pack(enc, codec.marker_message(int(rng.integers(0, 10**6)))))
+            chunks.append(framing.pack(other, codec.sync_message("tick", int(rng.integers(-5, 5)), 17)))
         elif k == 7:
-            chunks.append(codec.pack(other, mavlink.MAVLink_local_position_ned_message(1, float("nan"), 0, 0, 0, 0, 0)))
-            chunks.append(codec.pack(other, mavlink.MAVLink_statustext_message(4, b"hello")))
+            chunks.append(framing.pack(other, mavlink.MAVLink_local_position_ned_message(1, float("nan"), 0, 0, 0, 0, 0)))
+            chunks.append(framing.pack(other, mavlink.MAVLink_statustext_message(4, b"hello")))
         elif k == 8:
             chunks.append(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(v1))
-            chunks.append(codec.pack(other, mavlink.MAVLink_heartbeat_message(
+            chunks.append(framing.pack(other, mavlink.MAVLink_heartbeat_message(
                 2, 3, int(rng.integers(0, 256)), int(rng.integers(0, 2**32)), 4, 3)))
             u32, u16 = (int(rng.integers(0, 2**32)) for _ in range(3)), (int(rng.integers(0, 2**16)) for _ in range(6))
-            chunks.append(codec.pack(other, mavlink.MAVLink_sys_status_message(
+            chunks.append(framing.pack(other, mavlink.MAVLink_sys_status_message(
                 *u32, int(rng.integers(0, 1000)), int(rng.integers(0, 2**16)), int(rng.integers(-1, 2**15)),
                 int(rng.integers(-1, 101)), *u16)))
             if garbage:
                 chunks.append(bytes(rng.integers(0, 256, int(rng.integers(1, 30))).astype(np.uint8)))
         else:
-            bad = bytearray(codec.pack(enc, codec.adsb_message(codec.AdsbFields(*(np.array([5])
+            bad = bytearray(framing.pack(enc, codec.adsb_message(wire.AdsbFields(*(np.array([5])
                                                                                  for _ in range(7))), 0)))
             bad[-1] ^= 0x55  # CRC broken
             chunks.append(bytes(bad))
@@ -196,13 +198,12 @@ def test_print_homes_gives_each_start_corner_through_the_geodetic_origin(capsys)
     from bridge import cli
     from bridge.config import scenario_from_dict
     from bridge.run.geometry import autopilot_homes
-    from bridge.sitl.mavlink import codec
 
     homes = autopilot_homes(scenario_from_dict({}))
     assert len(homes) == 4
     lat, lon, alt, yaw = map(float, homes[0].split(","))
-    origin = codec.GeoOrigin()
-    back = codec.degE7_to_field(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), origin)
+    origin = GeoOrigin()
+    back = wire.degE7_to_field(np.array([round(lat * 1e7)]), np.array([round(lon * 1e7)]), origin)
     np.testing.assert_allclose(np.reshape(back, 2), [350.0, 350.0], atol=0.02)  # degE7 is ~1.1 cm
     assert alt == origin.alt_m and yaw == 0.0
     scen = str(Path(__file__).resolve().parents[3] / "scenarios" / "paper_boids.yaml")

@@ -1,6 +1,6 @@
 """The fast MAVLink packers (bridge and mock) write exactly pymavlink's bytes.
 
-Each side packs its frequent message types itself (``bridge.sitl.mavlink.codec.pack``,
+Each side packs its frequent message types itself (``bridge.sitl.mavlink.framing.pack``,
 ``mock_autopilot.codec.Packer.pack``); these tests pack random field values both ways, including
 zero tails (MAVLink 2 truncation), NaN, strings and every sequence number, and check the bytes.
 """
@@ -14,8 +14,10 @@ import random
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.sitl.mavlink import codec
+from bridge.models import wire
+from bridge.sitl.mavlink import codec, framing
 from mock_autopilot import codec as mock_codec
+from mock_autopilot.geodesy import GeoOrigin
 
 _INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
                "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1), "uint64_t": (0, 2**64 - 1),
@@ -42,16 +44,16 @@ def _pymavlink_frame(mav, msg) -> bytes:
     return bytes(msg.pack(mav))
 
 
-@pytest.mark.parametrize("cls", list(codec._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
+@pytest.mark.parametrize("cls", list(framing._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
 def test_bridge_pack_is_pymavlinks_bytes(cls):
     rng = random.Random(cls.id)
-    enc = codec.new_encoder(42, 191)
+    enc = framing.new_encoder(42, 191)
     ref = mavlink.MAVLink(None, srcSystem=42, srcComponent=191)
     for k in range(600):
         msg = _random_message(cls, rng, all_zero=k == 0)  # all zero: a one-byte payload
         ref.seq = enc.seq
         want = _pymavlink_frame(ref, msg)
-        assert codec.pack(enc, msg) == want, k
+        assert framing.pack(enc, msg) == want, k
         assert enc.seq == (ref.seq + 1) % 256
 
 
@@ -68,7 +70,7 @@ def test_mock_pack_is_pymavlinks_bytes(cls):
         assert packer.pack(msg) == want, k
 
 
-@pytest.mark.parametrize("cls", sorted(set(codec._FAST_PACK) | set(mock_codec._FAST_PACK),  # noqa: SLF001
+@pytest.mark.parametrize("cls", sorted(set(framing._FAST_PACK) | set(mock_codec._FAST_PACK),  # noqa: SLF001
                                        key=lambda c: c.id), ids=lambda c: c.msgname)
 def test_fast_types_pack_their_wire_fields_in_order(cls):
     """pymavlink's generated pack passes exactly ``self.<field>`` in wire order (a char field as
@@ -156,44 +158,45 @@ def test_ground_station_step_conversion_is_per_batch_conversion():
     packing its batch alone gives (elementwise numpy), empty batches and far-off agents included."""
     import numpy as np
 
-    origin = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+    origin = GeoOrigin(-35.363261, 149.165230, 584.0)
     rng = np.random.default_rng(3)
     for _ in range(200):
         sizes = rng.integers(0, 40, rng.integers(1, 6))
         batches = [(rng.integers(0, 10**8, k), rng.normal(500, 400, (k, 2)) * rng.choice([1, 1e4]),
                     rng.normal(0, 2, (k, 2)).astype(rng.choice([np.float32, np.float64]))) for k in sizes]
-        want_enc, got_enc = [codec.new_encoder(250, 1) for _ in batches], [codec.new_encoder(250, 1) for _ in batches]
+        want_enc, got_enc = [framing.new_encoder(250, 1) for _ in batches], [framing.new_encoder(250, 1) for _ in batches]
         for e, g in zip(want_enc, got_enc):
             e.seq = g.seq = int(rng.integers(0, 256))
-        want = [codec.pack_adsb_frames(e, codec.ground_to_adsb(*b, origin)) for e, b in zip(want_enc, batches)]
-        f = codec.ground_to_adsb(np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches]),
+        want = [framing.pack_adsb_frames(e, wire.ground_to_adsb(*b, origin)) for e, b in zip(want_enc, batches)]
+        f = wire.ground_to_adsb(np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches]),
                                  np.concatenate([b[2].astype(np.float64) for b in batches]), origin)
-        raw, k, got = codec.adsb_payloads(f), 0, []
+        raw, k, got = framing.adsb_payloads(f), 0, []
         for g, n in zip(got_enc, sizes):
-            got.append(codec.frame_adsb_payloads(g, raw, k, k + int(n)))
+            got.append(framing.frame_adsb_payloads(g, raw, k, k + int(n)))
             k += int(n)
         assert got == want
         assert [e.seq for e in want_enc] == [g.seq for g in got_enc]
 
 
-@pytest.mark.parametrize("cls", list(codec._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
+@pytest.mark.parametrize("cls", list(framing._FAST_PACK), ids=lambda c: c.msgname)  # noqa: SLF001
 def test_bridge_pack_fields_is_pack_of_the_message(cls):
     rng = random.Random(cls.id + 2)
-    a, b = codec.new_encoder(5, 191), codec.new_encoder(5, 191)
+    a, b = framing.new_encoder(5, 191), framing.new_encoder(5, 191)
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
     for k in range(300):
         args = [_value(rng, t, lengths[n], k == 0) for n, t in zip(cls.fieldnames, cls.fieldtypes)]
-        assert codec.pack_fields(a, cls, *args) == codec.pack(b, cls(*args)), k
+        assert framing.pack_fields(a, cls, *args) == framing.pack(b, cls(*args)), k
 
 
 def test_bridge_per_step_messages_pack_as_their_messages():
-    a, b = codec.new_encoder(2, 191), codec.new_encoder(2, 191)
+    a, b = framing.new_encoder(2, 191), framing.new_encoder(2, 191)
     frames = codec.broadcast_frames(a, 12000, (1.5, -2.25), (0.5, 0.0), 10.0, 7)
-    assert frames == [codec.pack(b, m) for m in codec.broadcast_messages(12000, (1.5, -2.25), (0.5, 0.0), 10.0, 7)]
+    assert frames == [framing.pack(b, m) for m in codec.broadcast_messages(12000, (1.5, -2.25), (0.5, 0.0), 10.0, 7)]
     args = codec.velocity_setpoint_args(1234, 1, [1.5, -2.25, 0.0])
-    assert codec.pack_fields(a, codec.SETPOINT_CLASS, *args) == codec.pack(b, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
-    assert codec.pack_fields(a, mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS) == \
-        codec.pack(b, codec.heartbeat_gcs())
+    assert framing.pack_fields(a, codec.SETPOINT_CLASS, *args) == \
+        framing.pack(b, codec.velocity_setpoint(1234, 1, [1.5, -2.25, 0.0]))
+    assert framing.pack_fields(a, mavlink.MAVLink_heartbeat_message, *codec.HEARTBEAT_GCS_ARGS) == \
+        framing.pack(b, codec.heartbeat_gcs())
 
 
 def test_adsb_block_and_cut_frames_are_the_frames_on_the_wire():
@@ -202,17 +205,17 @@ def test_adsb_block_and_cut_frames_are_the_frames_on_the_wire():
     the read boundaries and with other senders' frames between."""
     import numpy as np
 
-    origin = codec.GeoOrigin(-35.363261, 149.165230, 584.0)
+    origin = GeoOrigin(-35.363261, 149.165230, 584.0)
     rng = np.random.default_rng(5)
-    f = codec.ground_to_adsb(rng.integers(0, 10**8, 60), rng.uniform(0, 1000, (60, 2)),
+    f = wire.ground_to_adsb(rng.integers(0, 10**8, 60), rng.uniform(0, 1000, (60, 2)),
                              rng.normal(0, 2, (60, 2)), origin)
-    raw = codec.adsb_payloads(f)
-    a, b, other = codec.new_encoder(250, 1), codec.new_encoder(250, 1), codec.new_encoder(3, 1)
+    raw = framing.adsb_payloads(f)
+    a, b, other = framing.new_encoder(250, 1), framing.new_encoder(250, 1), framing.new_encoder(3, 1)
     a.seq = b.seq = 230
-    block = codec.frame_adsb_block(a, raw, 0, 60)
-    frames = codec.frame_adsb_payloads(b, raw, 0, 60)
+    block = framing.frame_adsb_block(a, raw, 0, 60)
+    frames = framing.frame_adsb_payloads(b, raw, 0, 60)
     assert block == b"".join(frames) and a.seq == b.seq == (230 + 60) % 256
-    theirs = codec.frame_adsb_payloads(other, raw, 10, 20)
+    theirs = framing.frame_adsb_payloads(other, raw, 10, 20)
     stream = b"".join(frames[:25] + theirs + frames[25:])
     got, i = [], 0
     dec = codec.FastDecoder()

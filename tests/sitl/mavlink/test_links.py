@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.forms.urls import LinkUrl, LinkUrlError, parse_url, parse_urls, split_urls
 from bridge.run.loop import RunHooks
-from bridge.sitl.mavlink import codec
+from bridge.sitl.mavlink import codec, framing
 from bridge.sitl.mavlink.link import LinkClosed, LinkError, connect, free_port
 from bridge.sitl.mavlink.ports import MAX_DATAGRAM_BYTES
 from bridge.sitl.mavlink.servers import UdpServer, service_planner_links
@@ -43,8 +43,8 @@ def _clock():
 
 
 def _heartbeat_frame(sysid=7):
-    enc = codec.new_encoder(sysid, 1)
-    return codec.pack(enc, mavlink.MAVLink_heartbeat_message(2, 3, 81, 0, 3, 3))
+    enc = framing.new_encoder(sysid, 1)
+    return framing.pack(enc, mavlink.MAVLink_heartbeat_message(2, 3, 81, 0, 3, 3))
 
 
 @pytest.fixture
@@ -291,8 +291,8 @@ def test_udp_never_splits_a_frame_across_datagrams_and_logs_each():
         with tempfile.TemporaryDirectory() as d:
             tlog = TlogWriter(Path(d) / "u.tlog", 0)
             link = connect(f"udpout:127.0.0.1:{port}", 255, 191, _clock, tlog=tlog)
-            enc = codec.new_encoder(3, 1)
-            frames = [codec.pack(enc, mavlink.MAVLink_named_value_int_message(i, b"cov", i)) for i in range(100)]
+            enc = framing.new_encoder(3, 1)
+            frames = [framing.pack(enc, mavlink.MAVLink_named_value_int_message(i, b"cov", i)) for i in range(100)]
             # a lone frame is one datagram (as ArduPilot sends)
             link.send_frame(frames[0])
             link.send(mavlink.MAVLink_named_value_int_message(7, b"cov", 7))
