@@ -47,9 +47,6 @@ class FleetError(RuntimeError):
     """Misuse of the fleet API (e.g. advance() on a real-time fleet)."""
 
 
-_Instance = Instance  # (the name the fleet used before the firmware profiles)
-
-
 class MockFleet:
     """N mock vehicles sharing one vectorised dynamics state and one event loop.
 
@@ -114,7 +111,7 @@ class MockFleet:
         self.epoch_unix_us = epoch_unix_us if epoch_unix_us is not None else (
             LOCKSTEP_EPOCH_US if lockstep else int(time.time() * 1e6))
         self.now_us = 0
-        self.instances: list[_Instance] = []
+        self.instances: list[Instance] = []
         self.control: ControlServer | None = None
         self._thread: threading.Thread | None = None
         self._running = False

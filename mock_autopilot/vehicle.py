@@ -47,12 +47,10 @@ from mock_autopilot.params import ParamStore
 from mock_autopilot.rc import ModeSwitch, RcInput
 from mock_autopilot.service import ServiceCommands
 from mock_autopilot.signing import Signing
-from mock_autopilot.telemetry import KNOWN_SILENT, STREAM_GROUPS, STREAMABLE, Telemetry
+from mock_autopilot.telemetry import Telemetry
 from mock_autopilot.wind import WindModel
 
 M = mavlink2
-
-__all__ = ["Vehicle", "Guided", "STREAM_GROUPS", "STREAMABLE", "KNOWN_SILENT"]
 
 
 class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands, Arming, Failsafes,

@@ -48,6 +48,7 @@ from bridge.models.wind import FleetWind
 from bridge.models.wire import f32
 from bridge.run.loop import NothingToFly
 from mock_autopilot import dynamics
+from mock_autopilot.energy import MAX_VOLTAGE_V
 from mock_autopilot.params import ParamStore
 
 #: spawn_key of the operation's streams (losses, relief radio): the sixth child of the run's SeedSequence
@@ -233,7 +234,7 @@ class Operation:
         armed = self.airborne & ~self.lost
         amps = energy.current_from_motion_a(vel, acc, wind, airborne=armed, armed=armed)
         self.consumed_mah += energy.discharge_mah(amps, dt)
-        self.energy_wh += float(amps.sum()) * energy.MAX_VOLTAGE_V * dt / 3600.0
+        self.energy_wh += float(amps.sum()) * MAX_VOLTAGE_V * dt / 3600.0
         self.climbing &= height < self.p.altitude_m - 0.5
         down = self.landing & (height <= _GROUND_M) & ~self.lost
         for i in np.flatnonzero(down):

@@ -16,8 +16,7 @@ import numpy as np
 # The one copy of the SITL quad's energy physics, owned by the mock (it imports nothing of survnet).
 from mock_autopilot.energy import ARMED_IDLE_A, MAX_VOLTAGE_V, current_a, motor_thrust_n
 
-__all__ = ["current_from_motion_a", "current_from_speed_a", "discharge_mah", "remaining_pct",
-           "endurance_s", "MAX_VOLTAGE_V"]
+__all__ = ["current_from_motion_a", "current_from_speed_a", "discharge_mah", "remaining_pct", "endurance_s"]
 
 
 def current_from_motion_a(velocity_ned_m_s: np.ndarray, accel_ned_m_s2: np.ndarray | None = None,

@@ -25,11 +25,7 @@ import numpy as np
 from numba import njit
 
 # The one copy of ArduPilot's Location maths, owned by the mock (it imports nothing of survnet).
-from mock_autopilot.geodesy import LATLON_TO_M, GeoOrigin, distance_ne_m, offset_e7
-
-#: ArduPilot's LOCATION_SCALING_FACTOR: metres per 1e-7 degree of latitude (Location.cpp).
-METRES_PER_DEGE7 = LATLON_TO_M
-
+from mock_autopilot.geodesy import GeoOrigin, distance_ne_m, offset_e7
 
 # --------------------------------------------------------------------------------------------
 # Geodetic <-> field (flat earth about the origin: mock_autopilot/geodesy.py, ArduPilot's Location)

@@ -7,7 +7,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
 
-from mock_autopilot.vehicle import STREAM_GROUPS
+from mock_autopilot.telemetry import STREAM_GROUPS
 from tests.mock_autopilot.conftest import Gcs, airborne
 
 pytestmark = pytest.mark.e2e

@@ -8,7 +8,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
 
 from mock_autopilot.dispatch import COMMANDS, INCOMING, OUTGOING, Registry
-from mock_autopilot.vehicle import STREAM_GROUPS, STREAMABLE
+from mock_autopilot.telemetry import STREAM_GROUPS, STREAMABLE
 
 PKG = pathlib.Path(__file__).resolve().parents[2] / "mock_autopilot"
 

@@ -10,9 +10,10 @@ from pymavlink import mavutil
 
 from bridge.cli import main
 from bridge.config import ConfigError, scenario_from_dict
+from bridge.forms.urls import gcs_url_problem
 from bridge.models import wire
 from bridge.sitl.engine import run_sitl
-from bridge.sitl.gcs_out import GcsForwarder, gcs_url_problem
+from bridge.sitl.gcs_out import GcsForwarder
 from bridge.sitl.mavlink import codec, framing
 from mock_autopilot.geodesy import GeoOrigin
 
