@@ -1,8 +1,11 @@
-"""What the MAVSDK child scripts (mavsdk_flight.py, mavsdk_mission.py) share; imported from their
-own folder, which Python puts first on the path of a script it runs."""
+"""What the MAVSDK child scripts (mavsdk_flight.py, mavsdk_px4_flight.py, mavsdk_mission.py) share;
+imported from their own folder, which Python puts first on the path of a script it runs."""
 
 from __future__ import annotations
 
+import json
+import sys
+import threading
 import time
 
 
@@ -14,3 +17,60 @@ def wait(pred, wall_s: float) -> bool:
             return True
         time.sleep(0.05)
     return bool(pred())
+
+
+def open_flight(url: str, autopilot_wait_s: float):
+    """The start of a flight script: a JSON-lines printer, MAVSDK's log, a connection, its autopilot.
+
+    ``out(**kw)`` prints one JSON object per line with ``t``, the wall seconds since this call
+    (thread-safe: MAVSDK logs from its own threads); every MAVSDK log record, all levels, goes
+    through it. Prints the ``connect`` step and then ``system`` (or ``no_autopilot`` when none
+    answered within ``autopilot_wait_s`` wall seconds).
+
+    Returns:
+        ``(out, sdk, system)``; ``system`` is None when no autopilot answered.
+    """
+    t0 = time.monotonic()
+    lock = threading.Lock()
+
+    def out(**kw) -> None:
+        kw["t"] = round(time.monotonic() - t0, 3)
+        with lock:
+            sys.stdout.write(json.dumps(kw) + "\n")
+            sys.stdout.flush()
+
+    from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+
+    def on_log(level, message, file, line) -> bool:
+        out(log=level.name, msg=message)
+        return True                      # recorded here instead of MAVSDK's own print
+
+    log_subscribe(on_log)
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    out(step="connect", result=str(sdk.add_any_connection(url)))
+    system = sdk.first_autopilot(autopilot_wait_s)
+    if system is None:
+        out(step="no_autopilot")
+    else:
+        out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
+    return out, sdk, system
+
+
+def land_and_disarm(out, sdk, tel, act, disarm_wall_s: float, land_mode: str | None = None) -> int:
+    """The end of a flight script: land, wait for the auto-disarm, close MAVSDK; the exit code.
+
+    ``land_mode``: the flight mode to wait for (10 wall seconds at most) before printing the
+    ``landing`` step (PX4 shows LAND only on its next HEARTBEAT); None prints it at once.
+    """
+    act.land()
+    if land_mode is not None:
+        wait(lambda: tel.flight_mode().name == land_mode, 10.0)
+    out(step="landing", mode=tel.flight_mode().name)
+    if not wait(lambda: not tel.armed(), disarm_wall_s):
+        out(step="disarm_timeout", alt=tel.position().relative_altitude_m)
+        return 1
+    wait(lambda: not tel.in_air(), 5.0)
+    out(step="disarmed", in_air=tel.in_air(), alt=tel.position().relative_altitude_m)
+    sdk.destroy()
+    out(step="done")
+    return 0

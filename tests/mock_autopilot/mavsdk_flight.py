@@ -12,43 +12,22 @@ JSON object per line; the test judges them. Exit code 0 when the script ran to t
 
 from __future__ import annotations
 
-import json
 import sys
-import threading
 import time
 
-from mavsdk_common import wait  # (this folder: see mavsdk_common.py)
+from mavsdk_common import land_and_disarm, open_flight, wait  # (this folder: see mavsdk_common.py)
 
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
-    t0 = time.monotonic()
-    lock = threading.Lock()          # MAVSDK logs from its own threads
+    out, sdk, system = open_flight(url, 10.0)
+    if system is None:
+        return 1
 
-    def out(**kw) -> None:
-        kw["t"] = round(time.monotonic() - t0, 3)
-        with lock:
-            sys.stdout.write(json.dumps(kw) + "\n")
-            sys.stdout.flush()
-
-    from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
     from mavsdk.plugins.action.action import Action
     from mavsdk.plugins.offboard.offboard import Offboard, VelocityNedYaw
     from mavsdk.plugins.telemetry.telemetry import Telemetry
 
-    def on_log(level, message, file, line) -> bool:
-        out(log=level.name, msg=message)
-        return True                      # recorded here instead of MAVSDK's own print
-
-    log_subscribe(on_log)
-
-    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    out(step="connect", result=str(sdk.add_any_connection(url)))
-    system = sdk.first_autopilot(10.0)
-    if system is None:
-        out(step="no_autopilot")
-        return 1
-    out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
     tel, act, off = Telemetry(system), Action(system), Offboard(system)
     # ArduCopter streams nothing unasked: a MAVSDK client must set the rates it needs.
     tel.set_rate_health(2.0)
@@ -98,16 +77,7 @@ def main(argv: list[str]) -> int:
         north_m=(tel.position().latitude_deg - home.latitude_deg) * 111_319.5,
         alt=tel.position().relative_altitude_m)
 
-    act.land()
-    out(step="landing", mode=tel.flight_mode().name)
-    if not wait(lambda: not tel.armed(), 40.0):
-        out(step="disarm_timeout", alt=tel.position().relative_altitude_m)
-        return 1
-    wait(lambda: not tel.in_air(), 5.0)
-    out(step="disarmed", in_air=tel.in_air(), alt=tel.position().relative_altitude_m)
-    sdk.destroy()
-    out(step="done")
-    return 0
+    return land_and_disarm(out, sdk, tel, act, 40.0)
 
 
 if __name__ == "__main__":

@@ -12,42 +12,22 @@ as one JSON object per line for the test to judge; exit code 0 when it ran to th
 
 from __future__ import annotations
 
-import json
 import sys
-import threading
 import time
 
-from mavsdk_common import wait  # (this folder: see mavsdk_common.py)
+from mavsdk_common import land_and_disarm, open_flight, wait  # (this folder: see mavsdk_common.py)
 
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
-    t0 = time.monotonic()
-    lock = threading.Lock()
+    out, sdk, system = open_flight(url, 20.0)
+    if system is None:
+        return 1
 
-    def out(**kw) -> None:
-        kw["t"] = round(time.monotonic() - t0, 3)
-        with lock:
-            sys.stdout.write(json.dumps(kw) + "\n")
-            sys.stdout.flush()
-
-    from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
     from mavsdk.plugins.action.action import Action
     from mavsdk.plugins.offboard.offboard import Offboard, VelocityNedYaw
     from mavsdk.plugins.telemetry.telemetry import Telemetry
 
-    def on_log(level, message, file, line) -> bool:
-        out(log=level.name, msg=message)
-        return True
-
-    log_subscribe(on_log)
-    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    out(step="connect", result=str(sdk.add_any_connection(url)))
-    system = sdk.first_autopilot(20.0)
-    if system is None:
-        out(step="no_autopilot")
-        return 1
-    out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
     tel, act, off = Telemetry(system), Action(system), Offboard(system)
     if not wait(tel.health_all_ok, 60.0):
         out(step="health_timeout", health=vars(tel.health()))
@@ -81,17 +61,7 @@ def main(argv: list[str]) -> int:
     off.stop()
     wait(lambda: tel.flight_mode().name == "HOLD", 10.0)
     out(step="offboard_stopped", mode=tel.flight_mode().name)
-    act.land()
-    wait(lambda: tel.flight_mode().name == "LAND", 10.0)
-    out(step="landing", mode=tel.flight_mode().name)
-    if not wait(lambda: not tel.armed(), 60.0):
-        out(step="disarm_timeout", alt=tel.position().relative_altitude_m)
-        return 1
-    wait(lambda: not tel.in_air(), 5.0)
-    out(step="disarmed", in_air=tel.in_air(), alt=tel.position().relative_altitude_m)
-    sdk.destroy()
-    out(step="done")
-    return 0
+    return land_and_disarm(out, sdk, tel, act, 60.0, land_mode="LAND")
 
 
 if __name__ == "__main__":

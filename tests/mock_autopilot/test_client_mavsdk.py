@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -48,21 +49,27 @@ needs_mavsdk = pytest.mark.skipif(not _mavsdk_native(),
                                   reason="mavsdk>=4 (native binding) not installed")
 
 
-@needs_mavsdk
-def test_mavsdk_guided_flight():
-    fleet = MockFleet(1, base_port=0, speedup=SPEEDUP)
-    fleet.start()
+def _fly(fleet, script: str, url, speedup: float, wall_s: float, watch) -> SimpleNamespace:
+    """Run the MAVSDK child ``script`` (this folder) against the started ``fleet``, then close it.
+
+    ``url()`` is the connection the script gets (asked inside the fleet's try); ``watch()`` is
+    sampled every 20 ms while the script runs (``wall_s`` wall seconds at most: then killed).
+
+    Returns:
+        ``returncode``, ``steps`` (step name -> its record), ``logs`` ((level, message) of every
+        MAVSDK log record), ``out``/``err`` (the script's), ``seen`` (the values of ``watch``, each
+        change once, in order), ``final_pos`` (vehicle 0, NED m), its ``armed`` and handler ``errors``.
+    """
     v = fleet.vehicles[0]
-    modes: list[int] = []
+    seen: list[int] = []
     try:
-        port = fleet.endpoints()[0]["serial0_port"]
-        proc = subprocess.Popen(
-            [sys.executable, str(FLIGHT), f"tcpout://127.0.0.1:{port}", str(SPEEDUP)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        end = time.monotonic() + 90
+        proc = subprocess.Popen([sys.executable, str(FLIGHT.with_name(script)), url(), str(speedup)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + wall_s
         while proc.poll() is None and time.monotonic() < end:
-            if not modes or modes[-1] != int(v.mode):
-                modes.append(int(v.mode))
+            w = watch()
+            if not seen or seen[-1] != w:
+                seen.append(w)
             time.sleep(0.02)
         if proc.poll() is None:
             proc.kill()
@@ -71,11 +78,28 @@ def test_mavsdk_guided_flight():
         armed, errors = v.armed, v.handler_errors
     finally:
         fleet.close()
-
     records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    steps = {r["step"]: r for r in records if "step" in r}
-    logs = [(r["log"], r["msg"]) for r in records if "log" in r]
-    assert proc.returncode == 0, (steps, logs, err[-3000:])
+    return SimpleNamespace(returncode=proc.returncode, steps={r["step"]: r for r in records if "step" in r},
+                           logs=[(r["log"], r["msg"]) for r in records if "log" in r], out=out, err=err,
+                           seen=seen, final_pos=final_pos, armed=armed, errors=errors)
+
+
+def _assert_quiet(f: SimpleNamespace) -> None:
+    """No warnings MAVSDK would not print against the real firmware (see the module docstring)."""
+    assert [(lv, m) for lv, m in f.logs if lv in ("WARN", "ERROR")] == []
+    assert [m for _, m in f.logs if SUSPECT.search(m)] == []
+    assert "Error in" not in f.out + f.err and "Traceback" not in f.err, f.err[-3000:]
+
+
+@needs_mavsdk
+def test_mavsdk_guided_flight():
+    fleet = MockFleet(1, base_port=0, speedup=SPEEDUP)
+    fleet.start()
+    v = fleet.vehicles[0]
+    f = _fly(fleet, "mavsdk_flight.py", lambda: f"tcpout://127.0.0.1:{fleet.endpoints()[0]['serial0_port']}",
+             SPEEDUP, 90, lambda: int(v.mode))
+    steps, modes, final_pos = f.steps, f.seen, f.final_pos
+    assert f.returncode == 0, (steps, f.logs, f.err[-3000:])
     assert "done" in steps
 
     # The flight, as MAVSDK saw it ...
@@ -93,12 +117,8 @@ def test_mavsdk_guided_flight():
     # ... and as the mock flew it: GUIDED (takeoff and offboard), LAND, moved north, landed.
     assert int(CopterMode.GUIDED) in modes and int(CopterMode.LAND) in modes
     assert final_pos[0] > 9.0 and abs(final_pos[1]) < 0.5 and final_pos[2] == 0.0
-    assert not armed and errors == 0
-
-    # No warnings MAVSDK would not print against ArduCopter (see the module docstring).
-    assert [(lv, m) for lv, m in logs if lv in ("WARN", "ERROR")] == []
-    assert [m for _, m in logs if SUSPECT.search(m)] == []
-    assert "Error in" not in out + err and "Traceback" not in err, err[-3000:]
+    assert not f.armed and f.errors == 0
+    _assert_quiet(f)  # no warnings MAVSDK would not print against ArduCopter
 
 
 @needs_mavsdk
@@ -151,27 +171,9 @@ def test_mavsdk_flies_the_px4_profile_as_it_flies_px4():
                       px4_ports=Px4Ports(0, port, 0, None, gcs=False))
     fleet.start()
     v = fleet.vehicles[0]
-    states: list[int] = []
-    try:
-        proc = subprocess.Popen(
-            [sys.executable, str(FLIGHT.with_name("mavsdk_px4_flight.py")), f"udpin://127.0.0.1:{port}", str(speedup)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        end = time.monotonic() + 120
-        while proc.poll() is None and time.monotonic() < end:
-            if not states or states[-1] != int(v.nav_state):
-                states.append(int(v.nav_state))
-            time.sleep(0.02)
-        if proc.poll() is None:
-            proc.kill()
-        out, err = proc.communicate(timeout=10)
-        final_pos = fleet.state.position_ned_m[0].copy()
-        armed, errors = v.armed, v.handler_errors
-    finally:
-        fleet.close()
-    records = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    steps = {r["step"]: r for r in records if "step" in r}
-    logs = [(r["log"], r["msg"]) for r in records if "log" in r]
-    assert proc.returncode == 0, (steps, logs, err[-3000:])
+    f = _fly(fleet, "mavsdk_px4_flight.py", lambda: f"udpin://127.0.0.1:{port}", speedup, 120, lambda: int(v.nav_state))
+    steps, states, final_pos = f.steps, f.seen, f.final_pos
+    assert f.returncode == 0, (steps, f.logs, f.err[-3000:])
     assert steps["system"]["autopilot"] == "PX4" and steps["system"]["sysid"] == 1
     assert all(steps["health"]["health"].values())
     assert steps["takeoff_altitude"]["alt"] == pytest.approx(3.0)    # MIS_TAKEOFF_ALT, set by parameter
@@ -183,7 +185,5 @@ def test_mavsdk_flies_the_px4_profile_as_it_flies_px4():
     assert steps["disarmed"]["in_air"] is False
     assert {int(NavState.AUTO_TAKEOFF), int(NavState.AUTO_LOITER), int(NavState.OFFBOARD),
             int(NavState.AUTO_LAND)} <= set(states)
-    assert final_pos[0] > 3.0 and final_pos[2] == 0.0 and not armed and errors == 0
-    assert [(lv, msg) for lv, msg in logs if lv in ("WARN", "ERROR")] == []
-    assert [msg for _, msg in logs if SUSPECT.search(msg)] == []
-    assert "Error in" not in out + err and "Traceback" not in err, err[-3000:]
+    assert final_pos[0] > 3.0 and final_pos[2] == 0.0 and not f.armed and f.errors == 0
+    _assert_quiet(f)
