@@ -20,7 +20,7 @@ def wait(pred, wall_s: float) -> bool:
 
 
 def open_flight(url: str, autopilot_wait_s: float):
-    """The start of a flight script: a JSON-lines printer, MAVSDK's log, a connection, its autopilot.
+    """The start of a flight script: a JSON-lines printer, MAVSDK's log, a connection, its plugins.
 
     ``out(**kw)`` prints one JSON object per line with ``t``, the wall seconds since this call
     (thread-safe: MAVSDK logs from its own threads); every MAVSDK log record, all levels, goes
@@ -28,7 +28,8 @@ def open_flight(url: str, autopilot_wait_s: float):
     answered within ``autopilot_wait_s`` wall seconds).
 
     Returns:
-        ``(out, sdk, system)``; ``system`` is None when no autopilot answered.
+        ``(out, sdk, tel, act, off)``: MAVSDK's Telemetry, Action and Offboard plugins of the first
+        autopilot (all three None when no autopilot answered).
     """
     t0 = time.monotonic()
     lock = threading.Lock()
@@ -40,6 +41,9 @@ def open_flight(url: str, autopilot_wait_s: float):
             sys.stdout.flush()
 
     from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+    from mavsdk.plugins.action.action import Action
+    from mavsdk.plugins.offboard.offboard import Offboard
+    from mavsdk.plugins.telemetry.telemetry import Telemetry
 
     def on_log(level, message, file, line) -> bool:
         out(log=level.name, msg=message)
@@ -51,9 +55,9 @@ def open_flight(url: str, autopilot_wait_s: float):
     system = sdk.first_autopilot(autopilot_wait_s)
     if system is None:
         out(step="no_autopilot")
-    else:
-        out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
-    return out, sdk, system
+        return out, sdk, None, None, None
+    out(step="system", sysid=system.get_system_id(), autopilot=system.autopilot_type().name)
+    return out, sdk, Telemetry(system), Action(system), Offboard(system)
 
 
 def land_and_disarm(out, sdk, tel, act, disarm_wall_s: float, land_mode: str | None = None) -> int:

@@ -20,15 +20,11 @@ from mavsdk_common import land_and_disarm, open_flight, wait  # (this folder: se
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
-    out, sdk, system = open_flight(url, 10.0)
-    if system is None:
+    out, sdk, tel, act, off = open_flight(url, 10.0)
+    if tel is None:
         return 1
+    from mavsdk.plugins.offboard.offboard import VelocityNedYaw
 
-    from mavsdk.plugins.action.action import Action
-    from mavsdk.plugins.offboard.offboard import Offboard, VelocityNedYaw
-    from mavsdk.plugins.telemetry.telemetry import Telemetry
-
-    tel, act, off = Telemetry(system), Action(system), Offboard(system)
     # ArduCopter streams nothing unasked: a MAVSDK client must set the rates it needs.
     tel.set_rate_health(2.0)
     tel.set_rate_position(10.0)

@@ -20,15 +20,11 @@ from mavsdk_common import land_and_disarm, open_flight, wait  # (this folder: se
 
 def main(argv: list[str]) -> int:
     url, speedup = argv[0], float(argv[1])
-    out, sdk, system = open_flight(url, 20.0)
-    if system is None:
+    out, sdk, tel, act, off = open_flight(url, 20.0)
+    if tel is None:
         return 1
+    from mavsdk.plugins.offboard.offboard import VelocityNedYaw
 
-    from mavsdk.plugins.action.action import Action
-    from mavsdk.plugins.offboard.offboard import Offboard, VelocityNedYaw
-    from mavsdk.plugins.telemetry.telemetry import Telemetry
-
-    tel, act, off = Telemetry(system), Action(system), Offboard(system)
     if not wait(tel.health_all_ok, 60.0):
         out(step="health_timeout", health=vars(tel.health()))
         return 1
