@@ -187,6 +187,31 @@ class Probe:
         return None
 
 
+def stream_rates(pr: Probe) -> str:
+    """Every message type's rate (Hz) over the next 3 vehicle seconds, answers and texts left out."""
+    pr.counts.clear()
+    t0 = pr.vt
+    pr.wait(3.0)
+    span = max(pr.vt - t0, 1e-3)
+    return ", ".join(f"{k} {v / span:.0f}" for k, v in sorted(pr.counts.items()) if k not in ("COMMAND_ACK", "STATUSTEXT"))
+
+
+def sys_status(pr: Probe) -> str:
+    """The latest SYS_STATUS's sensors present and healthy, in hex ("-" before the first)."""
+    st = pr.last.get("SYS_STATUS")
+    return f"{hex(st.onboard_control_sensors_present)}, {hex(st.onboard_control_sensors_health)}" if st else "-"
+
+
+def descend_and_land(pr: Probe) -> tuple[float, float | None, float | None]:
+    """A descent's rate over the next 2 vehicle seconds (m/s), then the vehicle times (s) of
+    landed (EXTENDED_SYS_STATE ON_GROUND) and of disarmed, each awaited 40 s at most (else None)."""
+    a1, t1 = pr.alt(), pr.vt
+    pr.wait(2.0)
+    rate = round((a1 - pr.alt()) / max(pr.vt - t1, 1e-3), 2)
+    landed = pr.until(lambda: getattr(pr.last.get("EXTENDED_SYS_STATE"), "landed_state", 0) == 1, 40.0)
+    return rate, landed, pr.until(lambda: not pr.armed(), 40.0)
+
+
 def fly(pr: Probe) -> dict[str, object]:
     """The probe's script; returns its figures."""
     R: dict[str, object] = {}
@@ -200,20 +225,13 @@ def fly(pr: Probe) -> dict[str, object]:
     av = pr.last.get("AUTOPILOT_VERSION")
     R["AUTOPILOT_VERSION (ack, caps, sw)"] = f"{res}, {getattr(av, 'capabilities', '-')}, " \
                                              f"{hex(getattr(av, 'flight_sw_version', 0))}"
-    pr.counts.clear()
-    t0 = pr.vt
-    pr.wait(3.0)
-    span = max(pr.vt - t0, 1e-3)
-    R["unasked streams (Hz)"] = ", ".join(f"{k} {v / span:.0f}" for k, v in sorted(pr.counts.items())
-                                          if k not in ("COMMAND_ACK", "STATUSTEXT"))
+    R["unasked streams (Hz)"] = stream_rates(pr)
     # OFFBOARD while disarmed, then ARM there
     R["OFFBOARD disarmed: ack, HB main"] = f"{pr.command(m.MAV_CMD_DO_SET_MODE, 1, OFFBOARD)}, " \
                                            f"{main_sub(pr.hb_now()[0])[0]}"
     R["ARM in OFFBOARD w/o setpoints (early)"] = pr.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     R["AUTO.LOITER disarmed: ack"] = pr.command(m.MAV_CMD_DO_SET_MODE, 1, AUTO, LOITER)
-    st = pr.last.get("SYS_STATUS")
-    R["SYS_STATUS early (present, health)"] = f"{hex(st.onboard_control_sensors_present)}, " \
-                                              f"{hex(st.onboard_control_sensors_health)}" if st else "-"
+    R["SYS_STATUS early (present, health)"] = sys_status(pr)
     refusals = Counter()
     t_arm = None
     while pr.vt < 90:
@@ -226,9 +244,7 @@ def fly(pr: Probe) -> dict[str, object]:
     R["arm refusals (result: count)"] = dict(refusals)
     R["first ARM accepted at vehicle s"] = None if t_arm is None else round(t_arm, 1)
     R["status before / after arm"] = f"{ss}, {pr.hb_now(1.1)[2]}"
-    st = pr.last.get("SYS_STATUS")
-    R["SYS_STATUS armed (present, health)"] = f"{hex(st.onboard_control_sensors_present)}, " \
-                                              f"{hex(st.onboard_control_sensors_health)}" if st else "-"
+    R["SYS_STATUS armed (present, health)"] = sys_status(pr)
     R["DISARM on ground"] = pr.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     pr.command(m.MAV_CMD_DO_SET_MODE, 1, OFFBOARD)
     pr.wait(0.5)
@@ -246,12 +262,7 @@ def fly(pr: Probe) -> dict[str, object]:
         f"{(t_loiter or math.nan) - t_cmd:.1f} / {(t_climb or math.nan) - t_cmd:.1f}"
     R["takeoff: altitude 4 s later (m above rest; GLOBAL relative)"] = \
         f"{pr.alt() + z_rest:.2f}; {pr.last['GLOBAL_POSITION_INT'].relative_alt / 1000.0:.2f}"
-    pr.counts.clear()
-    t0 = pr.vt
-    pr.wait(3.0)
-    span = max(pr.vt - t0, 1e-3)
-    R["streams in the air (Hz)"] = ", ".join(f"{k} {v / span:.0f}" for k, v in sorted(pr.counts.items())
-                                             if k not in ("COMMAND_ACK", "STATUSTEXT"))
+    R["streams in the air (Hz)"] = stream_rates(pr)
     R["OFFBOARD in air w/o setpoints: ack, main.sub"] = f"{pr.command(m.MAV_CMD_DO_SET_MODE, 1, OFFBOARD)}, " \
                                                         "%d.%d" % main_sub(pr.hb_now()[0])
     pr.stream = (0.0, 0.0, 0.0)
@@ -287,11 +298,7 @@ def fly(pr: Probe) -> dict[str, object]:
     R["loss: descent starts after last setpoint (s)"] = None if sink is None else round(sink - t_last, 2)
     pr.wait(1.2)
     R["loss: then main.sub, status"] = "%d.%d, %d" % (*pr.mode(), pr.hb[-1][3])
-    a1, t1 = pr.alt(), pr.vt
-    pr.wait(2.0)
-    R["loss: descent rate (m/s)"] = round((a1 - pr.alt()) / max(pr.vt - t1, 1e-3), 2)
-    landed = pr.until(lambda: getattr(pr.last.get("EXTENDED_SYS_STATE"), "landed_state", 0) == 1, 40.0)
-    disarmed = pr.until(lambda: not pr.armed(), 40.0)
+    R["loss: descent rate (m/s)"], landed, disarmed = descend_and_land(pr)
     R["loss: landed / disarmed after last setpoint (s)"] = \
         f"{(landed or math.nan) - t_last:.1f} / {(disarmed or math.nan) - t_last:.1f} (from {alt0:.1f} m)"
     R["loss: after disarm main.sub"] = "%d.%d" % main_sub(pr.hb_now()[0])
@@ -314,11 +321,7 @@ def fly(pr: Probe) -> dict[str, object]:
         f"{pr.alt() + z_rest:.2f}; {pr.last['GLOBAL_POSITION_INT'].relative_alt / 1000.0:.2f}"
     t_land = pr.vt
     R["NAV_LAND ack"] = pr.command(m.MAV_CMD_NAV_LAND)
-    a1, t1 = pr.alt(), pr.vt
-    pr.wait(2.0)
-    R["land: descent rate (m/s)"] = round((a1 - pr.alt()) / max(pr.vt - t1, 1e-3), 2)
-    landed = pr.until(lambda: getattr(pr.last.get("EXTENDED_SYS_STATE"), "landed_state", 0) == 1, 40.0)
-    disarmed = pr.until(lambda: not pr.armed(), 40.0)
+    R["land: descent rate (m/s)"], landed, disarmed = descend_and_land(pr)
     R["land: landed / disarmed after NAV_LAND (s)"] = \
         f"{(landed or math.nan) - t_land:.1f} / {(disarmed or math.nan) - t_land:.1f}"
     R["land: after disarm main.sub"] = "%d.%d" % main_sub(pr.hb_now()[0])
