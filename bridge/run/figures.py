@@ -25,6 +25,15 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+def _histogram(values: np.ndarray, steps_done: int, xlabel: str, title: str, path: Path) -> str:
+    """A bar per distinct value of the per-step ``values``: the % of the ``steps_done`` steps at it."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    distinct, counts = np.unique(values, return_counts=True)
+    ax.bar(distinct, 100.0 * counts / steps_done, width=0.8)
+    ax.set(xlabel=xlabel, ylabel="% of time steps", title=title)
+    return _save(fig, path)
+
+
 def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[str]:
     """Write the figures; returns their file names."""
     steps = np.arange(1, result.steps_done + 1)
@@ -37,12 +46,8 @@ def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[
     ax.set_ylim(bottom=0)
     names.append(_save(fig, out_dir / "components.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    values, counts = np.unique(result.components, return_counts=True)
-    ax.bar(values, 100.0 * counts / result.steps_done, width=0.8)
-    ax.set(xlabel="connected components", ylabel="% of time steps",
-           title=f"Frequency of connected components\n{_title(scenario)}")
-    names.append(_save(fig, out_dir / "components_histogram.png"))
+    names.append(_histogram(result.components, result.steps_done, "connected components",
+                            f"Frequency of connected components\n{_title(scenario)}", out_dir / "components_histogram.png"))
 
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for series, label in ((result.largest, "largest"), (result.second, "2nd"), (result.third, "3rd")):
@@ -52,12 +57,8 @@ def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[
     ax.legend(loc="lower right")
     names.append(_save(fig, out_dir / "top3_sizes.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    values, counts = np.unique(result.largest, return_counts=True)
-    ax.bar(values, 100.0 * counts / result.steps_done, width=0.8)
-    ax.set(xlabel="ground agents in the largest component", ylabel="% of time steps",
-           title=f"Size of the largest component\n{_title(scenario)}")
-    names.append(_save(fig, out_dir / "largest_histogram.png"))
+    names.append(_histogram(result.largest, result.steps_done, "ground agents in the largest component",
+                            f"Size of the largest component\n{_title(scenario)}", out_dir / "largest_histogram.png"))
 
     if len(result.ground_xy):
         fig, ax = plt.subplots(figsize=(6, 6))
