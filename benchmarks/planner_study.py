@@ -22,6 +22,7 @@ import argparse
 import csv
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -69,23 +70,31 @@ def run_one(scenario: str, link_m: float, planner: str, seed: int, steps: int, s
             "wall_s": time.perf_counter() - t0}
 
 
-def cmd_run(a) -> None:
-    out = Path(a.out)
+@contextmanager
+def results_csv(out: Path, fields: list[str], key_of):
+    """A results table to extend: the ``key_of(row)`` of the rows ``out`` holds already (to skip
+    them), a ``csv.DictWriter`` appending to it (the header written once, when new) and its file."""
     done = set()
     if out.exists():
         with out.open() as f:
-            done = {(r["scenario"], float(r["link_m"]), r["planner"], int(r["seed"]), int(r["steps"]), r["variant"])
-                    for r in csv.DictReader(f)}
+            done = {key_of(r) for r in csv.DictReader(f)}
+    new = not out.exists()
+    with out.open("a", newline="") as f:
+        w = csv.DictWriter(f, fields)
+        if new:
+            w.writeheader()
+        yield done, w, f
+
+
+def cmd_run(a) -> None:
     sets = {}
     for kv in a.set or []:
         k, _, v = kv.partition("=")
         sets[k] = parse_value(v)  # as `survnet run --set` reads it
     variant = ";".join(a.set or [])
-    new = not out.exists()
-    with out.open("a", newline="") as f:
-        w = csv.DictWriter(f, FIELDS)
-        if new:
-            w.writeheader()
+    key_of = lambda r: (r["scenario"], float(r["link_m"]), r["planner"], int(r["seed"]), int(r["steps"]),  # noqa: E731
+                        r["variant"])
+    with results_csv(Path(a.out), FIELDS, key_of) as (done, w, f):
         for seed in _seeds(a.seeds):
             for scen in a.scenarios.split(","):
                 for link in (float(x) for x in a.links.split(",")):

@@ -11,7 +11,6 @@ groups that cannot share a picture.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ from bridge.inprocess.engine import run_inprocess  # noqa: E402
 from groundsim.layout_eval import uav_components  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from planner_study import SCENARIOS  # noqa: E402
+from planner_study import SCENARIOS, results_csv  # noqa: E402
 from planner_study import _seeds as study_seeds  # noqa: E402
 
 FIELDS = ["tag", "scenario", "link_m", "planner", "seed", "steps", "mean_largest", "frac_largest_gt_90",
@@ -51,17 +50,9 @@ def main() -> None:
     ap.add_argument("--tag", default="base")
     ap.add_argument("--set", action="append", default=[])
     a = ap.parse_args()
-    out = Path(a.out)
-    done = set()
-    if out.exists():
-        with out.open() as f:
-            done = {(r["tag"], r["scenario"], float(r["link_m"]), r["planner"], int(r["seed"]), int(r["steps"]))
-                    for r in csv.DictReader(f)}
-    new = not out.exists()
-    with out.open("a", newline="") as f:
-        w = csv.DictWriter(f, FIELDS)
-        if new:
-            w.writeheader()
+    key_of = lambda r: (r["tag"], r["scenario"], float(r["link_m"]), r["planner"], int(r["seed"]),  # noqa: E731
+                        int(r["steps"]))
+    with results_csv(Path(a.out), FIELDS, key_of) as (done, w, f):
         for seed in _seeds(a.seeds):
             if (a.tag, a.scenario, a.link, a.planner, seed, a.steps) in done:
                 continue
