@@ -19,7 +19,7 @@ from mock_autopilot.arming import MAGIC_FORCE_ARM, MAGIC_FORCE_DISARM
 from mock_autopilot.channel import Channel
 from mock_autopilot.dispatch import COMMANDS, INCOMING
 from mock_autopilot.modes import TAKEOFF_MODES, CopterMode, MavResult, Severity
-from mock_autopilot.params import INDEX_BY_NAME, ParamError
+from mock_autopilot.params import INDEX_BY_NAME, ParamError, param_name
 from mock_autopilot.rc import decode_override
 from mock_autopilot.telemetry import STREAMABLE, is_known_message
 
@@ -141,7 +141,7 @@ class GcsLink:
             spec, value = self.params.by_index(int(msg.param_index))
             idx = int(msg.param_index)
         else:
-            name = _param_name(msg.param_id)
+            name = param_name(msg.param_id)
             if name not in INDEX_BY_NAME:
                 return
             idx = INDEX_BY_NAME[name]
@@ -152,7 +152,7 @@ class GcsLink:
     def _on_param_set(self, msg, ch: Channel) -> None:
         if not self._for_us(msg):
             return
-        name = _param_name(msg.param_id)
+        name = param_name(msg.param_id)
         if name not in INDEX_BY_NAME:
             return
         value = float(msg.param_value)
@@ -546,10 +546,6 @@ class GcsLink:
         return self.get_message_interval(ch, p[0])
 
 
-def _param_name(raw) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return str(raw).split("\x00", 1)[0]
 
 
 def _check_latlon_deg(lat: float, lon: float) -> int:

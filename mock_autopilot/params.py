@@ -148,6 +148,13 @@ SPEC_BY_NAME: dict[str, ParamSpec] = ARDUPILOT_TABLE.by_name
 INDEX_BY_NAME: dict[str, int] = ARDUPILOT_TABLE.index_by_name
 
 
+def param_name(raw) -> str:
+    """A PARAM_* message's ``param_id`` as a str: up to its first NUL (pymavlink gives str or bytes)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00", 1)[0]
+
+
 def coerce(spec: ParamSpec, value: float) -> float:
     """The value as the declared type stores it (integers rounded and clamped)."""
     if spec.ptype in _INT_RANGE:

@@ -99,6 +99,14 @@ class Px4Commands:
 
     # ---- Commander's commands (ACK on every link that has seen the sender) ----
 
+    def _mode_command(self, state: NavState, report: bool = True, text: str | None = None) -> MavResult:
+        """A command that is a mode change: ACCEPTED once in ``state`` (then ``text`` at INFO, if
+        given), TEMPORARILY_REJECTED when Commander refuses the change (reported if ``report``)."""
+        ok = self.change_mode(state, report=report)
+        if ok and text is not None:
+            self.text(6, text)
+        return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
+
     @COMMANDS(M.MAV_CMD_COMPONENT_ARM_DISARM)
     def _cmd_arm(self, p, ch, post) -> MavResult | None:
         """static_cast<int8_t>(lroundf(param1)): 1 arms, 0 disarms (NaN and huge values come out
@@ -121,8 +129,7 @@ class Px4Commands:
         if want is None:
             return MavResult.ACCEPTED
         # (Commander prints the refusal only for a command from compid 190, QGC's)
-        ok = self.change_mode(want, report=self.command_src[1] == 190)
-        return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
+        return self._mode_command(want, report=self.command_src[1] == 190)
 
     @COMMANDS(M.MAV_CMD_NAV_TAKEOFF)
     def _cmd_takeoff(self, p, ch, post) -> MavResult:
@@ -130,21 +137,15 @@ class Px4Commands:
         lon = p[5] if lat is not None else None
         self.takeoff_request(float(p[6]), None if lat is None else lat * 1e7,
                              None if lon is None else lon * 1e7)
-        return MavResult.ACCEPTED if self.change_mode(NavState.AUTO_TAKEOFF, report=True) else MavResult.TEMPORARILY_REJECTED
+        return self._mode_command(NavState.AUTO_TAKEOFF)
 
     @COMMANDS(M.MAV_CMD_NAV_LAND)
     def _cmd_land(self, p, ch, post) -> MavResult:
-        ok = self.change_mode(NavState.AUTO_LAND, report=True)
-        if ok:
-            self.text(6, "Landing at current position\t")
-        return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
+        return self._mode_command(NavState.AUTO_LAND, text="Landing at current position\t")
 
     @COMMANDS(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
     def _cmd_rtl(self, p, ch, post) -> MavResult:
-        ok = self.change_mode(NavState.AUTO_RTL, report=True)
-        if ok:
-            self.text(6, "Returning to launch\t")
-        return MavResult.ACCEPTED if ok else MavResult.TEMPORARILY_REJECTED
+        return self._mode_command(NavState.AUTO_RTL, text="Returning to launch\t")
 
     @COMMANDS(M.MAV_CMD_DO_REPOSITION)
     def _cmd_reposition(self, p, ch, post) -> MavResult:

@@ -22,6 +22,7 @@ from mock_autopilot import codec
 from mock_autopilot.channel import Channel
 from mock_autopilot.dispatch import Registry
 from mock_autopilot.modes import MavResult
+from mock_autopilot.params import param_name
 from mock_autopilot.px4.modes import NavState, nav_state_for_set_mode
 
 M = mavlink2
@@ -302,7 +303,7 @@ class Px4Mavlink:
         if msg.param_index >= 0:
             idx = int(msg.param_index)
         else:
-            name = _param_name(msg.param_id)
+            name = param_name(msg.param_id)
             if name not in table.index_by_name:
                 return
             idx = table.index_by_name[name]
@@ -313,7 +314,7 @@ class Px4Mavlink:
     def _on_param_set(self, msg, ch: Channel) -> None:
         if int(msg.target_system) != self.sysid:
             return
-        name = _param_name(msg.param_id)
+        name = param_name(msg.param_id)
         table = self.params.table
         if name not in table.index_by_name or not math.isfinite(float(msg.param_value)):
             return
@@ -321,9 +322,3 @@ class Px4Mavlink:
         self.params_changed()
         spec = table.by_name[name]
         ch.send(ch.packer.param_value(name, stored, spec.ptype, len(self.params), table.index_by_name[name]))
-
-
-def _param_name(raw) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return str(raw).split("\x00", 1)[0]
