@@ -1,8 +1,6 @@
 """`survnet plan`: a planner alone in its own process, joining a `survnet run --external-planners` world."""
 
-import shlex
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -15,41 +13,12 @@ from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.external import ExternalPlannerError, config_digest
 from bridge.sitl.mavlink.tlog import read_tlog
-
-SURVNET = str(Path(sys.executable).parent / "survnet")
-SETS = ["sitl.mock_base_port=0", "ground.n_agents=100", "uav.mobility=multicopter"]
-
-
-def _run_args(out, *extra):
-    args = [SURVNET, "run", "scenarios/paper_boids.yaml", "--engine", "sitl", "--steps", "60", "--seed", "3",
-            "--out", str(out), "--no-plots", "--quiet", *extra]
-    for s in SETS:
-        args += ["--set", s]
-    return args
-
-
-def _start_world_and_planners(out, ids: str, timeout=60.0):
-    """Start the world; start each printed `survnet plan` command; returns (world, planners)."""
-    world = subprocess.Popen(_run_args(out, "--external-planners", ids), stdout=subprocess.PIPE, text=True,
-                             cwd=Path(__file__).resolve().parents[2])
-    planners = []
-    lines = []
-    for line in world.stdout:
-        lines.append(line)
-        if line.startswith("  survnet plan"):
-            argv = shlex.split(line.strip())
-            argv[0] = SURVNET
-            planners.append(subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                             cwd=Path(__file__).resolve().parents[2]))
-            if len(planners) == len(ids.split(",")):
-                break
-    assert planners, "".join(lines)
-    return world, planners
+from tests.sitl.external_world import run_args, start_world_and_planners
 
 
 @pytest.mark.e2e
 def test_external_planner_flies_and_gives_the_same_run(tmp_path):
-    world, planners = _start_world_and_planners(tmp_path / "ext", "1")
+    world, planners = start_world_and_planners(tmp_path / "ext", "1")
     out, _ = world.communicate(timeout=300)
     plan_out, _ = planners[0].communicate(timeout=60)
     assert world.returncode == 0, out
@@ -69,7 +38,7 @@ def test_external_planner_flies_and_gives_the_same_run(tmp_path):
     key = [k for k in traj.files if "uav" in k][0]
     assert np.abs(traj[key][-1, 1] - traj[key][0, 1]).max() > 1.0
     # same seed, all hosted: the same run, byte for byte (noise/loss off, the default)
-    hosted = subprocess.run(_run_args(tmp_path / "hosted"), capture_output=True, text=True, timeout=300,
+    hosted = subprocess.run(run_args(tmp_path / "hosted"), capture_output=True, text=True, timeout=300,
                             cwd=Path(__file__).resolve().parents[2])
     assert hosted.returncode == 0, hosted.stderr
     a = (tmp_path / "ext" / "metrics.csv").read_bytes()

@@ -23,6 +23,7 @@ from bridge.sitl.vehicle.firmware import FlightMode
 from bridge.sitl.vehicle.profile_px4 import split
 from mock_autopilot import MockFleet
 from mock_autopilot.px4.link import Px4Ports
+from tests.sitl.external_world import start_world_and_planners
 
 pytestmark = pytest.mark.e2e
 BOIDS = "scenarios/paper_boids.yaml"
@@ -177,15 +178,8 @@ def test_print_homes_prints_runnable_px4_lines_at_the_start_corners(capsys):
 def test_a_px4_uav_planned_elsewhere_keeps_offboard_through_the_others_start_up(tmp_path):
     """`survnet plan` flying a PX4-profile mock while the world hosts ArduPilot ones: its setpoint
     stream goes on between its start-up and the mission, and at PX4's rate during it."""
-    import tests.sitl.test_external as ext
-    from tests.sitl.test_external import _start_world_and_planners
-
-    sets = list(ext.SETS)
-    ext.SETS[:] = sets + ["sitl.firmware=ardupilot,px4,ardupilot,ardupilot", "sitl.mock_boot=fast"]
-    try:
-        world, planners = _start_world_and_planners(tmp_path / "ext", "1")
-    finally:
-        ext.SETS[:] = sets
+    world, planners = start_world_and_planners(tmp_path / "ext", "1", sets=(
+        "sitl.firmware=ardupilot,px4,ardupilot,ardupilot", "sitl.mock_boot=fast"))
     out, _ = world.communicate(timeout=300)
     plan_out, _ = planners[0].communicate(timeout=60)
     assert world.returncode == 0 and planners[0].returncode == 0, (out, plan_out)
