@@ -81,6 +81,17 @@ def _freeze_planner(monkeypatch, uav: int, from_step: int, sleep_s: float) -> No
     monkeypatch.setattr(node_mod.PlannerNode, "decide_phase", frozen)
 
 
+def _plan_until_frozen(sc, urls, from_step: int, sleep_s: float) -> None:
+    """`survnet plan` for UAV 0 in this process (at ``urls``), hanging for ``sleep_s`` at
+    ``from_step`` and then dying with its links left open (:func:`_freeze_planner`)."""
+    from bridge.sitl.external import run_plan
+
+    with pytest.MonkeyPatch.context() as mp:
+        _freeze_planner(mp, 0, from_step, sleep_s)
+        with pytest.raises(_Freeze):
+            run_plan(sc, 0, urls["autopilot"], urls["radio"], urls["ground"], log=lambda m: None)
+
+
 @pytest.mark.e2e
 def test_world_gives_a_clear_error_when_external_planners_never_come():
     sc = _scenario(external_planners="2", external_timeout_s=0.5)
@@ -93,16 +104,10 @@ def test_world_gives_a_clear_error_when_external_planners_never_come():
 @pytest.mark.e2e
 def test_dead_external_planner_is_handled_like_a_killed_one():
     """An external planner that stops answering: the run goes on, its UAV stops (GUID_TIMEOUT)."""
-    from bridge.sitl.external import run_plan
-
     sc = _scenario(30, external_planners="0", external_step_timeout_s=1.0)
     world, urls, result = _world_in_thread(sc)
-    u = urls[0]
     # a planner that freezes at step 8 (links open, no answer) for longer than the step timeout
-    with pytest.MonkeyPatch.context() as mp:
-        _freeze_planner(mp, 0, 8, 2.5)
-        with pytest.raises(_Freeze):
-            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    _plan_until_frozen(sc, urls[0], 8, 2.5)
     world.join(120)
     r = result["r"]
     assert r.steps_done == 30 and not r.partial
@@ -136,10 +141,7 @@ def test_killed_external_planner_connects_again_and_resumes():
     sc = _scenario(1000, external_planners="0", external_step_timeout_s=1.0)
     world, urls, result = _world_in_thread(sc)
     u = urls[0]
-    with pytest.MonkeyPatch.context() as mp:
-        _freeze_planner(mp, 0, 8, 1.5)
-        with pytest.raises(_Freeze):
-            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    _plan_until_frozen(sc, u, 8, 1.5)
     assert run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None) == 0  # a new one
     world.join(120)
     r = result["r"]
