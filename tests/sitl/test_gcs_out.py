@@ -122,7 +122,7 @@ def test_sitl_run_feeds_a_ground_station():
     assert {m.ICAO_address for m in adsb} == set(range(40))
     last = {m.ICAO_address: m for m in adsb}
     got = wire.degE7_to_field(np.array([last[i].lat for i in range(40)]), np.array([last[i].lon for i in range(40)]),
-                               GeoOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
+                              GeoOrigin(sc.sitl.origin_lat_deg, sc.sitl.origin_lon_deg, sc.sitl.origin_alt_m))
     # the last update was at most a few steps before the end (ground speed <= ~2 m/s per step)
     final = r.ground_xy[-1]
     assert np.max(np.hypot(*(got - final).T)) < 30.0

@@ -108,7 +108,7 @@ def _mixed_stream(rng, n=400, garbage=False):
                 (0, 2**32), (-2**31, 2**31), (-2**31, 2**31), (-2**31, 2**31), (0, 36000), (0, 65536), (-2**15, 2**15))))
             if rng.random() < 0.3:  # zero trailing fields: pymavlink truncates the payload
                 f = wire.AdsbFields(f.icao * 0, f.lat, f.lon * 0, f.altitude_mm * 0, f.heading_cdeg * 0,
-                                     f.hor_velocity_cm_s * 0, f.ver_velocity_cm_s * 0)
+                                    f.hor_velocity_cm_s * 0, f.ver_velocity_cm_s * 0)
             frames = ([framing.pack(enc, codec.adsb_message(f, j)) for j in range(3)] if rng.random() < 0.5
                       else framing.pack_adsb_frames(enc, f))
             chunks += frames

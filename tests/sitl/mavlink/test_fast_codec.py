@@ -169,7 +169,7 @@ def test_ground_station_step_conversion_is_per_batch_conversion():
             e.seq = g.seq = int(rng.integers(0, 256))
         want = [framing.pack_adsb_frames(e, wire.ground_to_adsb(*b, origin)) for e, b in zip(want_enc, batches)]
         f = wire.ground_to_adsb(np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches]),
-                                 np.concatenate([b[2].astype(np.float64) for b in batches]), origin)
+                                np.concatenate([b[2].astype(np.float64) for b in batches]), origin)
         raw, k, got = framing.adsb_payloads(f), 0, []
         for g, n in zip(got_enc, sizes):
             got.append(framing.frame_adsb_payloads(g, raw, k, k + int(n)))
@@ -208,7 +208,7 @@ def test_adsb_block_and_cut_frames_are_the_frames_on_the_wire():
     origin = GeoOrigin(-35.363261, 149.165230, 584.0)
     rng = np.random.default_rng(5)
     f = wire.ground_to_adsb(rng.integers(0, 10**8, 60), rng.uniform(0, 1000, (60, 2)),
-                             rng.normal(0, 2, (60, 2)), origin)
+                            rng.normal(0, 2, (60, 2)), origin)
     raw = framing.adsb_payloads(f)
     a, b, other = framing.new_encoder(250, 1), framing.new_encoder(250, 1), framing.new_encoder(3, 1)
     a.seq = b.seq = 230
