@@ -1,8 +1,6 @@
 """`survnet plan`: a planner alone in its own process, joining a `survnet run --external-planners` world."""
 
-import shlex
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -15,41 +13,12 @@ from bridge.run.loop import RunHooks
 from bridge.sitl.engine import run_sitl
 from bridge.sitl.external import ExternalPlannerError, config_digest
 from bridge.sitl.mavlink.tlog import read_tlog
-
-SURVNET = str(Path(sys.executable).parent / "survnet")
-SETS = ["sitl.mock_base_port=0", "ground.n_agents=100", "uav.mobility=multicopter"]
-
-
-def _run_args(out, *extra):
-    args = [SURVNET, "run", "scenarios/paper_boids.yaml", "--engine", "sitl", "--steps", "60", "--seed", "3",
-            "--out", str(out), "--no-plots", "--quiet", *extra]
-    for s in SETS:
-        args += ["--set", s]
-    return args
-
-
-def _start_world_and_planners(out, ids: str, timeout=60.0):
-    """Start the world; start each printed `survnet plan` command; returns (world, planners)."""
-    world = subprocess.Popen(_run_args(out, "--external-planners", ids), stdout=subprocess.PIPE, text=True,
-                             cwd=Path(__file__).resolve().parents[2])
-    planners = []
-    lines = []
-    for line in world.stdout:
-        lines.append(line)
-        if line.startswith("  survnet plan"):
-            argv = shlex.split(line.strip())
-            argv[0] = SURVNET
-            planners.append(subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                             cwd=Path(__file__).resolve().parents[2]))
-            if len(planners) == len(ids.split(",")):
-                break
-    assert planners, "".join(lines)
-    return world, planners
+from tests.sitl.external_world import run_args, start_world_and_planners
 
 
 @pytest.mark.e2e
 def test_external_planner_flies_and_gives_the_same_run(tmp_path):
-    world, planners = _start_world_and_planners(tmp_path / "ext", "1")
+    world, planners = start_world_and_planners(tmp_path / "ext", "1")
     out, _ = world.communicate(timeout=300)
     plan_out, _ = planners[0].communicate(timeout=60)
     assert world.returncode == 0, out
@@ -69,7 +38,7 @@ def test_external_planner_flies_and_gives_the_same_run(tmp_path):
     key = [k for k in traj.files if "uav" in k][0]
     assert np.abs(traj[key][-1, 1] - traj[key][0, 1]).max() > 1.0
     # same seed, all hosted: the same run, byte for byte (noise/loss off, the default)
-    hosted = subprocess.run(_run_args(tmp_path / "hosted"), capture_output=True, text=True, timeout=300,
+    hosted = subprocess.run(run_args(tmp_path / "hosted"), capture_output=True, text=True, timeout=300,
                             cwd=Path(__file__).resolve().parents[2])
     assert hosted.returncode == 0, hosted.stderr
     a = (tmp_path / "ext" / "metrics.csv").read_bytes()
@@ -112,6 +81,17 @@ def _freeze_planner(monkeypatch, uav: int, from_step: int, sleep_s: float) -> No
     monkeypatch.setattr(node_mod.PlannerNode, "decide_phase", frozen)
 
 
+def _plan_until_frozen(sc, urls, from_step: int, sleep_s: float) -> None:
+    """`survnet plan` for UAV 0 in this process (at ``urls``), hanging for ``sleep_s`` at
+    ``from_step`` and then dying with its links left open (:func:`_freeze_planner`)."""
+    from bridge.sitl.external import run_plan
+
+    with pytest.MonkeyPatch.context() as mp:
+        _freeze_planner(mp, 0, from_step, sleep_s)
+        with pytest.raises(_Freeze):
+            run_plan(sc, 0, urls["autopilot"], urls["radio"], urls["ground"], log=lambda m: None)
+
+
 @pytest.mark.e2e
 def test_world_gives_a_clear_error_when_external_planners_never_come():
     sc = _scenario(external_planners="2", external_timeout_s=0.5)
@@ -124,16 +104,10 @@ def test_world_gives_a_clear_error_when_external_planners_never_come():
 @pytest.mark.e2e
 def test_dead_external_planner_is_handled_like_a_killed_one():
     """An external planner that stops answering: the run goes on, its UAV stops (GUID_TIMEOUT)."""
-    from bridge.sitl.external import run_plan
-
     sc = _scenario(30, external_planners="0", external_step_timeout_s=1.0)
     world, urls, result = _world_in_thread(sc)
-    u = urls[0]
     # a planner that freezes at step 8 (links open, no answer) for longer than the step timeout
-    with pytest.MonkeyPatch.context() as mp:
-        _freeze_planner(mp, 0, 8, 2.5)
-        with pytest.raises(_Freeze):
-            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    _plan_until_frozen(sc, urls[0], 8, 2.5)
     world.join(120)
     r = result["r"]
     assert r.steps_done == 30 and not r.partial
@@ -167,10 +141,7 @@ def test_killed_external_planner_connects_again_and_resumes():
     sc = _scenario(1000, external_planners="0", external_step_timeout_s=1.0)
     world, urls, result = _world_in_thread(sc)
     u = urls[0]
-    with pytest.MonkeyPatch.context() as mp:
-        _freeze_planner(mp, 0, 8, 1.5)
-        with pytest.raises(_Freeze):
-            run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None)
+    _plan_until_frozen(sc, u, 8, 1.5)
     assert run_plan(sc, 0, u["autopilot"], u["radio"], u["ground"], log=lambda m: None) == 0  # a new one
     world.join(120)
     r = result["r"]
