@@ -22,6 +22,8 @@ _GROUND_Z_VEL_M_S = 0.25   # LNDMC_Z_VEL_MAX
 _GROUND_HEIGHT_M = 0.05
 
 #: failsafe framework actions, in their order of severity (FailsafeBase::Action).
+#: EKF2's vertical accuracy at rest on SIH (m): home moves with the estimate beyond twice it
+HOME_EPV_M = 0.15
 ACTIONS = ("none", "warn", "posctl", "altctl", "stab", "hold", "rtl", "land", "descend", "disarm",
            "terminate")
 _ACTION_MODE = {"posctl": NavState.POSCTL, "altctl": NavState.ALTCTL, "stab": NavState.STAB,
@@ -80,6 +82,11 @@ class Commander:
         h.checks_pass = up_s >= t.arm_s
         if up_s >= t.home_s and not self.home_set and int(self.params["COM_HOME_EN"]):
             self._set_home()          # (SIH: home comes long before EKF2 fuses GPS, measured)
+        elif self.home_set and not self.armed and self.landed and int(self.params["COM_HOME_EN"]):
+            # HomePosition::update, disarmed and landed: home set again once the estimate has moved
+            # more than 2 x epv from it (the height wander moved it every few seconds, measured)
+            if abs(self.height_wander.at(self.now_us)[0] - self.home_err_m) > 2.0 * HOME_EPV_M:
+                self._set_home()
         h.home_position_invalid = not self.home_set
         # OffboardChecks: a setpoint with a position, velocity or acceleration within COM_OF_LOSS_T
         # (a position setpoint also needs a valid local position)

@@ -83,6 +83,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_GUST_STD", 0.0, REAL32, "m/s^2 disturbance (wind turbulence)"),
     ParamSpec("SIM_GPS_NOISE", 0.0, REAL32, "m std of reported position"),
     ParamSpec("SIM_VEL_NOISE", 0.0, REAL32, "m/s std of reported velocity"),
+    ParamSpec("SIM_HGT_WANDER", 0.13, REAL32, "m/s: EKF2's height estimate wanders (vz error std; 0 = exact). "
+                                             "Measured on PX4 SIH at rest: +-0.7 m, vz +-0.35 m/s"),
     ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
     ParamSpec("SIM_BAT_PHYS", 0, INT32, "mock: 1 = a power module, current from the thrust (the energy "
                                         "model), charge from BAT1_CAPACITY mAh (5000 unset)"),

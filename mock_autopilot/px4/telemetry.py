@@ -41,6 +41,34 @@ _EKF_NO_GPS = 0xE4
 _EKF_GPS = 0x37F
 
 
+#: the height wander's vz error correlation time and the leak that keeps its height bounded (s)
+_WANDER_TAU_V_S, _WANDER_TAU_Z_S = 2.0, 6.0
+
+
+class HeightWander:
+    """EKF2's height estimate error on PX4 SIH, which is not exact like the dynamics: at rest it
+    wandered +-0.7 m with vz +-0.35 m/s over ~20 s (measured, 70 s cold; this fit, over 30 seeds:
+    0.72 m, 0.30 m/s, std 0.28 m), so a vehicle on the ground reads up to 0.7 m up or down and its
+    home altitude follows while disarmed. A vz error
+    (Ornstein-Uhlenbeck, ``std_m_s``) integrated with a leak; its own seeded stream, advanced on
+    the simulated clock (the same draws in lockstep whatever is asked when)."""
+
+    def __init__(self, std_m_s: float, seed: int, index: int) -> None:
+        self.std = float(std_m_s)
+        self._rng = np.random.default_rng(np.random.SeedSequence([seed & 0xFFFFFFFF, index, 0x4857]))
+        self._us, self.z_m, self.vz_m_s = 0, 0.0, 0.0
+
+    def at(self, now_us: int) -> tuple[float, float]:
+        """(height error m, vz error m/s), NED (positive: the estimate below the truth)."""
+        if self.std > 0.0 and now_us > self._us:
+            dt = min((now_us - self._us) * 1e-6, 1.0)
+            a = math.exp(-dt / _WANDER_TAU_V_S)
+            self.vz_m_s = self.vz_m_s * a + self.std * math.sqrt(1.0 - a * a) * float(self._rng.standard_normal())
+            self.z_m = self.z_m * math.exp(-dt / _WANDER_TAU_Z_S) + self.vz_m_s * dt
+            self._us = now_us
+        return self.z_m, self.vz_m_s
+
+
 class Px4Telemetry:
     """Message builders of the PX4 profile."""
 
@@ -63,8 +91,13 @@ class Px4Telemetry:
     def _local(self) -> tuple[np.ndarray, np.ndarray, float]:
         """(position in the EKF frame m, velocity m/s, yaw rad) of this vehicle."""
         st, i = self._state(), self.index
-        pos, vel = self._noisy(st.position_ned_m[i] - self.ekf_origin_ned_m, st.velocity_ned_m_s[i])
+        pos, vel = self._noisy(st.position_ned_m[i] - self.ekf_origin_ned_m + self._hgt_err(),
+                               st.velocity_ned_m_s[i] + (0.0, 0.0, self.height_wander.at(self.now_us)[1]))
         return pos, vel, float(st.yaw_rad[i])
+
+    def _hgt_err(self) -> np.ndarray:
+        """The estimate's error (m, NED) now: height only (:class:`HeightWander`)."""
+        return np.array((0.0, 0.0, self.height_wander.at(self.now_us)[0]))
 
     def _noisy(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sp, sv = self.params["SIM_GPS_NOISE"], self.params["SIM_VEL_NOISE"]
@@ -89,7 +122,8 @@ class Px4Telemetry:
 
     @property
     def home_alt_amsl_m(self) -> float:
-        return self.origin.alt_m - float(self.home_ned_m[2])
+        """Home's altitude as the estimate had it when home was set (m AMSL)."""
+        return self.origin.alt_m - float(self.home_ned_m[2]) - self.home_err_m
 
     # ---- status ------------------------------------------------------------------------
 
@@ -160,7 +194,7 @@ class Px4Telemetry:
         if self.health.global_position_invalid:
             return None                  # vehicle_global_position is not published yet
         st, i = self._state(), self.index
-        pos, vel = self._noisy(st.position_ned_m[i], st.velocity_ned_m_s[i])
+        pos, vel = self._noisy(st.position_ned_m[i] + self._hgt_err(), st.velocity_ned_m_s[i])
         return p.global_position_int(self.time_boot_ms, self.origin, pos, vel, self.home_alt_amsl_m,
                                      float(st.yaw_rad[i]))
 
@@ -176,8 +210,9 @@ class Px4Telemetry:
     def _b_home_position(self, p: codec.Packer, force: bool = False) -> bytes | None:
         if not self.home_set:
             return None
-        return p.home_position(self.origin, self.home_ned_m, self.home_alt_amsl_m, self.home_us,
-                               local_ned_m=self.home_ned_m - self.ekf_origin_ned_m, yaw_rad=self.home_yaw_rad)
+        home_est = self.home_ned_m + (0.0, 0.0, self.home_err_m)
+        return p.home_position(self.origin, home_est, self.home_alt_amsl_m, self.home_us,
+                               local_ned_m=home_est - self.ekf_origin_ned_m, yaw_rad=self.home_yaw_rad)
 
     @OUTGOING(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
     def _b_gps_global_origin(self, p: codec.Packer, force: bool = False) -> bytes | None:
@@ -188,9 +223,9 @@ class Px4Telemetry:
 
     @OUTGOING(M.MAVLINK_MSG_ID_ALTITUDE)
     def _b_altitude(self, p: codec.Packer, force: bool = False) -> bytes:
-        z = float(self._state().position_ned_m[self.index, 2])
+        z = float(self._state().position_ned_m[self.index, 2]) + float(self._hgt_err()[2])
         return p.altitude(self.uptime_us, self.origin.alt_m - z, -(z - float(self.ekf_origin_ned_m[2])),
-                          -(z - float(self.home_ned_m[2])))
+                          -(z - float(self.home_ned_m[2]) - self.home_err_m))
 
     @OUTGOING(M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
     def _b_position_target_local_ned(self, p: codec.Packer, force: bool = False) -> bytes:

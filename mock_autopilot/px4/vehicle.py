@@ -33,7 +33,7 @@ from mock_autopilot.px4.commands import Px4Commands
 from mock_autopilot.px4.mavlink import Px4Mavlink
 from mock_autopilot.px4.modes import NavState
 from mock_autopilot.px4.navigator import Navigator, Offboard
-from mock_autopilot.px4.telemetry import Px4Telemetry
+from mock_autopilot.px4.telemetry import HeightWander, Px4Telemetry
 
 M = mavlink2
 
@@ -78,6 +78,8 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px
         self.failsafe_action = "none"
         self.home_set = False
         self.home_ned_m = self.ekf_origin_ned_m.copy()
+        self.height_wander = HeightWander(params["SIM_HGT_WANDER"], int(params["SIM_SEED"]), index)
+        self.home_err_m = 0.0                  # the height estimate's error when home was set
         self.home_yaw_rad = 0.0
         self.home_us = 0
         self.hold_ned_m = self.ekf_origin_ned_m.copy()
@@ -135,6 +137,7 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px
         """HomePosition::setHomePosition: here (on the ground) or the point given."""
         self.home_ned_m = (self._pos().copy() if ned_m is None else np.asarray(ned_m, dtype=float))
         self.home_yaw_rad = float(self._state().yaw_rad[self.index])
+        self.home_err_m = self.height_wander.at(self.now_us)[0] if ned_m is None else 0.0
         self.home_set, self.home_us = True, self.uptime_us
         if not self.origin_us:
             self.origin_us = self.uptime_us

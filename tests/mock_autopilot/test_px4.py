@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as m
 
@@ -24,7 +25,10 @@ TAKEOFF, LOITER, LAND = 2, 3, 6
 def px4():
     fleets = []
 
-    def make(n: int = 1, **kw) -> MockFleet:
+    def make(n: int = 1, exact_height: bool = True, **kw) -> MockFleet:
+        """``exact_height``: EKF2's height wander off (SIM_HGT_WANDER 0), for the flight's own figures."""
+        if exact_height:
+            kw["param_overrides"] = {"SIM_HGT_WANDER": 0.0, **kw.get("param_overrides", {})}
         f = MockFleet(n, base_port=0, lockstep=True, firmware="px4", **kw)
         f.start()
         fleets.append(f)
@@ -390,3 +394,22 @@ def test_an_ardupilot_style_startup_fails_against_the_px4_profile_and_the_px4_wa
     g.streaming = (2.0, 0.0, 0.0)
     g.step(3.0)
     assert g.mode() == (OFFBOARD, 0) and g.last("LOCAL_POSITION_NED").vx > 1.2
+
+
+def test_the_height_estimate_wanders_on_the_ground_as_px4_sih_s_and_home_follows_it(px4):
+    """Measured on PX4 v1.15.2 SIH at rest, cold, 70 s: LOCAL_POSITION_NED z within +-0.7 m, vz
+    within +-0.35 m/s, HOME_POSITION's altitude moving with it while disarmed; a mock that read 0.00
+    hid survnet's takeoff check measuring 'left the ground' from 0 (profile_px4.fly_up)."""
+    f = px4(boot="fast", exact_height=False)
+    g = gcs(f)
+    zs, vzs, homes = [], [], set()
+    for _ in range(70):
+        g.step(1.0)
+        zs.append(g.last("LOCAL_POSITION_NED").z)
+        vzs.append(g.last("LOCAL_POSITION_NED").vz)
+        if g.last("HOME_POSITION") is not None:
+            homes.add(round(g.last("HOME_POSITION").altitude * 1e-3, 2))
+    assert 0.15 < max(abs(z) for z in zs) < 1.2 and max(abs(v) for v in vzs) < 0.6
+    assert float(np.std(zs)) > 0.05                 # it moves, not a fixed offset
+    assert len(homes) > 1                           # home re-set from the estimate while disarmed
+    assert f.state.position_ned_m[0, 2] == 0.0      # the vehicle itself sits on the ground

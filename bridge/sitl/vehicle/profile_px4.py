@@ -33,7 +33,7 @@ TAKEOFF_MARGIN_M = 1.0
 #: not start (PX4 SIH leaves the ground within ~2 s of NAV_TAKEOFF). Measured from the altitude at
 #: NAV_TAKEOFF, not from survnet's reference: on the ground that reads 0.3-0.6 m on a cold PX4
 TAKEOFF_TRIES = 3
-LIFTED_M = 0.5
+LIFTED_M = 1.5  # EKF2's height on the ground wanders +-0.7 m (measured; the mock's SIM_HGT_WANDER)
 GROUNDED_S = 15.0
 #: after a takeoff stuck on the ground: disarmed, this long (s of its clock) for the estimator to settle
 SETTLE_S = 5.0
