@@ -196,19 +196,16 @@ class MavLink:
     @_serialized
     def send(self, msg) -> bytes:
         """Encode ``msg`` with this end's identity and send it; returns the frame."""
-        t0 = time.perf_counter()
-        frame = framing.pack(self._enc, msg)
-        if self.signing is not None:
-            frame = self.signing.sign(frame)
-        self.codec_s += time.perf_counter() - t0
-        self.send_frame(frame)
-        return frame
+        return self._encode_and_send(framing.pack, msg)
 
     @_serialized
     def send_fields(self, cls, *args) -> bytes:
         """``send(cls(*args))`` without building the message object (framing.pack_fields); returns the frame."""
+        return self._encode_and_send(framing.pack_fields, cls, *args)
+
+    def _encode_and_send(self, pack, *args) -> bytes:
         t0 = time.perf_counter()
-        frame = framing.pack_fields(self._enc, cls, *args)
+        frame = pack(self._enc, *args)
         if self.signing is not None:
             frame = self.signing.sign(frame)
         self.codec_s += time.perf_counter() - t0
