@@ -85,6 +85,23 @@ class BatteryMonitor:
         if self.armed:
             self._battery_failsafe()
 
+    def reset_battery(self, mask: float, percentage: float) -> bool:
+        """MAV_CMD_BATTERY_RESET (GCS_MAVLINK::handle_command_battery_reset): the monitor's consumed
+        mAh set from ``percentage`` of BATT_CAPACITY left (AP_BattMonitor_Backend::reset_remaining;
+        NaN as constrain_float gives it, 50 %), its Wh estimated at the present voltage, the failsafe
+        state re-evaluated (none left: the failsafe may trigger again). The simulated pack
+        (SIM_Battery) is not touched, as in SITL. Battery 1 is the only one: other bits are ignored."""
+        bits = int(mask) if math.isfinite(mask) else 0
+        if bits & 1:
+            pct = 50.0 if math.isnan(percentage) else min(max(float(percentage), 0.0), 100.0)
+            self.consumed_mah = (100.0 - pct) * 0.01 * float(self.params["BATT_CAPACITY"])
+            self.consumed_wh = self.consumed_mah * 0.001 * self.batt_voltage_v
+            self._batt_low_since_us = self._batt_crit_since_us = None
+            self.batt_failsafe = self._battery_level()
+            if self.batt_failsafe == NONE:
+                self._batt_priority = 127
+        return True
+
     def battery_reading(self) -> tuple[float, float, int]:
         """(volts, amps, remaining %) as SYS_STATUS reports them (-1 % without a capacity)."""
         cap = float(self.params["BATT_CAPACITY"])

@@ -537,6 +537,11 @@ class GcsLink:
         post.append(send)
         return MavResult.ACCEPTED
 
+    @COMMANDS(M.MAV_CMD_BATTERY_RESET)
+    def _cmd_battery_reset(self, p, ch, post) -> MavResult:
+        # param1 battery mask (uint16), param2 percentage left; ACCEPTED as reset_remaining_mask
+        return MavResult.ACCEPTED if self.reset_battery(p[0], p[1]) else MavResult.FAILED
+
     @COMMANDS(M.MAV_CMD_SET_MESSAGE_INTERVAL)
     def _cmd_set_interval(self, p, ch, post) -> MavResult:
         return self.set_message_interval(ch, p[0], p[1])

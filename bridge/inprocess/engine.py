@@ -244,8 +244,6 @@ class InProcessEngine:
         self.multicopter = scenario.uav.mobility == "multicopter"
         self.operation = None
         flying = ops.flies_operation(scenario) or ops.has_wind(scenario)
-        if flying:
-            start = inops.fleet_start_xy_m(scenario, start)
         # an operation's fleet (spares included) is the UAVs every model below is built for
         fleet = (dataclasses.replace(scenario, uav=dataclasses.replace(
             scenario.uav, n_uavs=ops.fleet_size(scenario), spares=0)) if flying else scenario)

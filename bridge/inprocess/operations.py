@@ -31,7 +31,8 @@ otherwise the engine takes its old path and no number changes.
   the airspeed for both mobilities (the kinematic UAV flies its command exactly).
 
 Randomness: ``SeedSequence(seed, spawn_key=(5,))`` spawns (losses, relief radio); nothing else's
-draws change.
+draws change. The settings, the relief radio, the transit flight and the summary are
+:mod:`bridge.models.relief_fleet`'s, shared with the sitl engine.
 """
 
 from __future__ import annotations
@@ -43,35 +44,21 @@ import numpy as np
 from bridge.models import energy
 from bridge.models import operations as ops
 from bridge.models import relief as rl
-from bridge.models.radio import RadioModel, RadioParams
+from bridge.models.relief_fleet import LOST, ReliefRadio, operation_rngs, operation_summary, relief_params, transit_velocity_m_s
 from bridge.models.wind import FleetWind
 from bridge.models.wire import f32
 from bridge.run.loop import NothingToFly
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
 
-#: spawn_key of the operation's streams (losses, relief radio): the sixth child of the run's SeedSequence
-OPERATION_STREAMS_KEY = 5
 #: a landed UAV: this close to the ground (m)
 _GROUND_M = 0.05
-#: how fast a transit closes on its target (1/s): speed min(cruise, gain * distance), no overshoot
-_APPROACH_1_S = 0.5
-
-LOST = -1
 
 
 def mock_wind_profile() -> tuple[int, float, float]:
     """The bundled mock's wind height profile (SIM_WIND_T, SIM_WIND_T_ALT m, SIM_WIND_T_COEF), as its defaults."""
     p = ParamStore({"SYSID_THISMAV": 1}).as_dict()
     return int(p["SIM_WIND_T"]), float(p["SIM_WIND_T_ALT"]), float(p["SIM_WIND_T_COEF"])
-
-
-def relief_params(sc) -> rl.ReliefParams:
-    """The relief machine's settings from the scenario (capacity: ``uav.endurance_min``; inf: unlimited)."""
-    u = sc.uav
-    cap = math.inf if u.endurance_min is None else rl.capacity_for_endurance_mah(u.endurance_min)
-    return rl.ReliefParams(capacity_mah=cap, reserve_pct=u.reserve_pct, base_xy_m=ops.base_xy_m(sc),
-                           turnaround_s=u.turnaround_min * 60.0, altitude_m=u.altitude_m)
 
 
 class Operation:
@@ -97,12 +84,8 @@ class Operation:
         self.climbing = np.zeros(u, dtype=bool)
         self.landing = np.zeros(u, dtype=bool)
         self.lost = np.zeros(u, dtype=bool)
-        loss_seq, radio_seq = np.random.SeedSequence(sc.seed, spawn_key=(OPERATION_STREAMS_KEY,)).spawn(2)
-        self.loss_rng = np.random.default_rng(loss_seq)
-        params = sc.sitl.radio
-        self.radio = RadioModel(RadioParams(params.latency_s, params.loss, params.budget_bytes_s, False), u,
-                                np.random.default_rng(radio_seq))
-        self.radio_range_m = 4.0 * sc.field_size_m
+        self.loss_rng, radio_rng = operation_rngs(sc.seed)
+        self.radio = ReliefRadio(sc, u, radio_rng)
         self.inbox: list[list[rl.ReliefMsg]] = [[] for _ in range(u)]
         self.wind = FleetWind(sc.world.wind_m_s, sc.world.wind_dir_deg, u, mock_wind_profile()) if ops.has_wind(sc) else None
         self.loss_steps = list(sc.faults.loss_steps)
@@ -125,11 +108,8 @@ class Operation:
 
     def summary(self) -> dict:
         """summary.json ``operations``."""
-        return {"handovers": self.handovers, "uavs_lost": int(self.lost.sum()), "energy_wh": round(self.energy_wh, 3),
-                "min_landing_battery_pct": round(min(self.landing_pct), 3) if self.landing_pct else None,
-                "landings": len(self.landing_pct), "fleet": self.n, "spares": self.sc.uav.spares,
-                "capacity_mah": None if math.isinf(self.p.capacity_mah) else round(self.p.capacity_mah, 3),
-                "losses": list(self.lost_reasons)}
+        return operation_summary(self.sc, self.p, self.handovers, self.lost, self.energy_wh, self.landing_pct,
+                                 self.lost_reasons)
 
     # -- one step ----------------------------------------------------------------------------------
 
@@ -194,15 +174,7 @@ class Operation:
         self.handovers += int(arrived.sum())
         for i in np.flatnonzero(arrived):
             self.observation.fresh_planner(int(i), self.planner_rngs[i])
-        said: dict[int, tuple] = {}
-        for m in d.say:
-            if live[m.sender]:
-                said.setdefault(int(m.sender), ())
-                said[int(m.sender)] += (m,)
-        self.radio.send_all(now, said, np.asarray(own_xy, dtype=np.float64), self.radio_range_m, alive=live)
-        self.inbox = [[] for _ in range(self.n)]
-        for receiver, _sender, msgs in self.radio.deliver(now):
-            self.inbox[receiver].extend(msgs)
+        self.inbox = self.radio.exchange(now, d.say, own_xy, live)
         return d.goto_xy_m
 
     def _commands(self, decisions, active, goto, own_xy, dt) -> np.ndarray:
@@ -219,10 +191,7 @@ class Operation:
             elif self.landing[i]:
                 cmd[i, 2] = min(p.descend_m_s, max(height[i], 0.0) / dt + 0.5)
             elif np.all(np.isfinite(goto[i])):
-                d = goto[i] - own_xy[i]
-                dist = float(np.hypot(*d))
-                if dist > 1e-9:
-                    cmd[i, :2] = d / dist * min(p.cruise_m_s, _APPROACH_1_S * dist / dt + 0.5, dist / dt)
+                cmd[i, :2] = transit_velocity_m_s(goto[i], own_xy[i], p, dt)
         return cmd
 
     def _spend(self, command: np.ndarray, dt: float) -> None:
@@ -351,14 +320,9 @@ class OperationMulticopters:
             self.base._report()
 
 
-def fleet_start_xy_m(sc, start_xy_m: np.ndarray) -> np.ndarray:
-    """``(n_uavs + spares, 2)``: the UAVs at their corners, then the spares at the base (metres)."""
-    k = sc.uav.spares
-    return np.vstack([start_xy_m[:sc.uav.n_uavs], np.tile(np.asarray(ops.base_xy_m(sc), dtype=np.float64), (k, 1))])
-
-
 def operation_vehicles(sc, base):
-    """The fleet's vehicles around the engine's ``base`` vehicles (built at :func:`fleet_start_xy_m`):
+    """The fleet's vehicles around the engine's ``base`` vehicles (built at
+    :func:`bridge.run.geometry.start_positions`, the spares' rows at the base):
     ``n_uavs`` at altitude, the spares on the ground at the base."""
     on_ground = np.arange(ops.fleet_size(sc)) >= sc.uav.n_uavs
     if sc.uav.mobility == "multicopter":

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bridge.models.operations import base_xy_m
 from bridge.models.wire import GeoOrigin, field_to_degE7
 
 
@@ -55,8 +56,13 @@ def mission_geometry(scenario) -> MissionGeometry:
 
 
 def start_positions(scenario) -> np.ndarray:
-    """``(U, 2)`` the scenario's UAV start positions (metres, field frame)."""
-    return initial_uav_positions(scenario.uav.n_uavs, scenario.uav.initial_square_m, scenario.field_size_m)
+    """``(U, 2)`` the scenario's UAV start positions (metres, field frame): the ``n_uavs`` on station,
+    then the ``uav.spares`` at the base (``uav.base_m``; issue 22), where their autopilots' homes are."""
+    u = scenario.uav
+    corners = initial_uav_positions(u.n_uavs, u.initial_square_m, scenario.field_size_m)
+    if not u.spares:
+        return corners
+    return np.vstack([corners, np.tile(np.asarray(base_xy_m(scenario), dtype=np.float64), (u.spares, 1))])
 
 
 def autopilot_homes(scenario) -> list[str]:

@@ -1,10 +1,13 @@
 """The parts of the :class:`bridge.run.loop.Engine` contract the sitl engine answers the same way
-whatever flies: how it resumes, what goes into ``summary.json`` and onto the console.
+whatever flies: how it resumes, what goes into ``summary.json`` (its ``sitl`` block, from the
+engine's ``run``, ``_alive`` and ``_codec_s``) and onto the console.
 
 Apart from :mod:`bridge.sitl.engine` (its composition) so each reads in one sitting.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 
 class SitlContract:
@@ -25,6 +28,25 @@ class SitlContract:
     def fleet_phases(self) -> None:
         """No operation is flown in sitl yet (the config refuses one): no fleet phases."""
         return None
+
+    def extra(self, steps_done: int) -> dict:
+        """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
+        run = self.run
+        alive = np.array(self._alive[:steps_done]).reshape(-1, run.n)
+        steps_alive = alive.sum(axis=0)
+        return {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
+                "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
+                "uav_steps_alive": [int(x) for x in steps_alive],
+                # UAV-steps flown without the relays of lost UAVs (steps done x UAVs - steps alive)
+                "uav_steps_lost": int(alive.shape[0] * run.n - steps_alive.sum()),
+                "lost_uavs": run.lost.outcomes(),
+                "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
+                # external autopilots: each one's speed-up as measured at start-up (None: not measured)
+                **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
+                                           if i in run.clock_rates else None for i in range(run.n)]}
+                   if not run.lockstep else {}),
+                "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
+                **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
 
     def resume_how(self) -> str:
         """``--resume`` re-flies the mission from step 0 in lockstep and checks the replayed rows."""

@@ -28,6 +28,7 @@ from typing import Callable
 
 import numpy as np
 
+from bridge.models.operations import fleet_size
 from bridge.models.radio import RadioModel
 from bridge.models.telemetry import GroundTelemetryModel
 from bridge.run.core import PlannerCore, build_planner
@@ -71,7 +72,7 @@ class SitlRun:
     def __init__(self, scenario, out_dir: Path | None = None, faults: Faults | None = None,
                  announce: Callable[[dict], None] | None = None, streams: RunStreams | None = None) -> None:
         self.sc = scenario
-        self.n = scenario.uav.n_uavs
+        self.n = fleet_size(scenario)  # an operation's spares too (bridge/sitl/operations.py)
         self.dt = scenario.dt_s
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.faults = faults or Faults()
@@ -164,7 +165,7 @@ class SitlRun:
         target = steps * self.dt
 
         def behind() -> dict[int, float]:
-            clocks = {i: self.nodes[i].client.autopilot_now() for i in self.live_nodes()}
+            clocks = {i: self.nodes[i].client.autopilot_now() for i in self.paced_nodes()}
             return {i: c for i, c in clocks.items() if c - self._mission_t0_ap.get(i, 0.0) < target - 1e-6}
 
         wait_for_clocks(self._pump_live, behind, self.sc.sitl.telemetry_timeout_s / max(self.sc.sitl.speedup, 1e-3) + 1)
@@ -282,6 +283,14 @@ class SitlRun:
         """UAVs whose planner is running (and commanding its vehicle)."""
         return [i for i in range(self.n) if self.is_live(i)]
 
+    def paced_nodes(self) -> list[int]:
+        """UAVs whose clocks pace a real-time step (an operation's: every one flown, bridge/sitl/operations.py)."""
+        return self.live_nodes()
+
+    def hearing(self) -> np.ndarray:
+        """``(U,)`` UAVs that hear the ground and the radio and relay (an operation's: those on station)."""
+        return self.alive
+
     def is_live(self, i: int) -> bool:
         """UAV ``i``'s planner is running; asked again inside a phase's loop, since serving one node
         (its guard, the setpoints re-sent between nodes) can find another lost."""
@@ -386,7 +395,7 @@ class SitlRun:
         truth = self.truth_xy()
         self.ground.service()
         self.ground.publish(t, now_mission, ground.position_m, ground.velocity_m_s, truth,
-                            self.sc.uav.radio_range_m, self.alive)
+                            self.sc.uav.radio_range_m, self.hearing())
         live = self.live_nodes()
         ext: list[int] = []
         if r is not None and r.live:
@@ -401,7 +410,7 @@ class SitlRun:
         self.radio.wait_for(sorted(live + ext), int(round(now_mission * 1000)), self.sc.sitl.external_step_timeout_s)
         if ext:
             r.wait(ext, "view", t, t_ms)
-        self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.alive,
+        self.radio.relay(now_mission, truth, self.sc.uav.radio_range_m, self.hearing(),
                          (ground.position_m, self.sc.network.ground_link_range_m))
         if ext:
             ext, t_ms = r.send(sorted(r.live), "decide", t)
@@ -498,9 +507,11 @@ class SitlEngine(SitlContract):
     and planners fly in real time or elsewhere: not resumable (:mod:`bridge.run.checkpoint`).
     """
 
+    run_class = SitlRun  # an operation's: bridge/sitl/operations.py
+
     def __init__(self, scenario, streams: RunStreams, hooks: RunHooks = NO_HOOKS, faults: Faults | None = None) -> None:
         self.sc = scenario
-        self.run = SitlRun(scenario, hooks.out_dir, faults, hooks.announce, streams)
+        self.run = self.run_class(scenario, hooks.out_dir, faults, hooks.announce, streams)
         self._alive: list[np.ndarray] = []
         self._codec_s = 0.0
         s = scenario.sitl
@@ -558,25 +569,6 @@ class SitlEngine(SitlContract):
             self._codec_s = self.run.codec_seconds()
         self.run.close()
 
-    def extra(self, steps_done: int) -> dict:
-        """``summary.json``'s ``sitl`` block: events, autopilots, alive counts, codec time."""
-        run = self.run
-        alive = np.array(self._alive[:steps_done]).reshape(-1, run.n)
-        steps_alive = alive.sum(axis=0)
-        return {"events": run.events, "autopilots": run.autopilot_urls, "external_planners": run.external_ids,
-                "uavs_alive_at_end": int(run.alive.sum()), "codec_s": round(self._codec_s, 3),
-                "uav_steps_alive": [int(x) for x in steps_alive],
-                # UAV-steps flown without the relays of lost UAVs (steps done x UAVs - steps alive)
-                "uav_steps_lost": int(alive.shape[0] * run.n - steps_alive.sum()),
-                "lost_uavs": run.lost.outcomes(),
-                "uavs_released": [int(i) for i in np.flatnonzero(run.released)],
-                # external autopilots: each one's speed-up as measured at start-up (None: not measured)
-                **({"autopilot_speedups": [round(run.clock_rates[i] * self.sc.sitl.speedup, 2)
-                                           if i in run.clock_rates else None for i in range(run.n)]}
-                   if not run.lockstep else {}),
-                "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
-                **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {})}
-
 
 def run_sitl(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None, faults: Faults | None = None):
     """Run ``scenario`` through the sitl engine and the one step loop (:func:`bridge.run.loop.run_loop`).
@@ -593,5 +585,5 @@ def run_sitl(scenario, hooks: RunHooks = NO_HOOKS, steps: int | None = None, fau
     Returns:
         RunResult; ``partial`` on KeyboardInterrupt/SIGTERM or a failure (UAVs landed, logs flushed).
     """
-    streams = spawn_streams(scenario.seed, scenario.uav.n_uavs)
+    streams = spawn_streams(scenario.seed, fleet_size(scenario))
     return run_loop(scenario, SitlEngine(scenario, streams, hooks, faults), streams, steps, hooks)

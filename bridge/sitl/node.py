@@ -205,6 +205,20 @@ class PlannerNode:
         client's stream, :mod:`bridge.sitl.vehicle.offboard`)."""
         self.client.service_setpoint(now_s)
 
+    def discard_heard(self) -> None:
+        """Drop what the ground and radio links brought (a UAV of an operation off station hears
+        nothing it plans with; its links are still read, so nothing piles up in them)."""
+        self._adsb, self._radio_ready = [], []
+        self._lpos.clear()
+        self._cov.clear()
+
+    def take_over(self, core: PlannerCore) -> None:
+        """A new planner on this UAV (a spare arrived on station): it starts from what it hears from now on."""
+        self.core = core
+        self.discard_heard()
+        self._view = None
+        self.last_decision = None
+
     def close(self, keep_autopilot: bool = False) -> None:
         """Close every link (flushes their tlogs); ``keep_autopilot``: all but the autopilot link
         (a lost UAV's vehicle must stay reachable, bridge/sitl/lost.py)."""

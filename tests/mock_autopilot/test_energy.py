@@ -89,6 +89,24 @@ def test_low_mah_failsafe_says_so_and_returns_then_critical_lands(flying):
     assert any(x.get_type() == "HEARTBEAT" and x.custom_mode == 9 for x in got)   # LAND ranks above RTL
 
 
+def test_a_battery_reset_is_a_fresh_pack_to_the_monitor_and_its_failsafe_can_fire_again(flying):
+    """MAV_CMD_BATTERY_RESET as ArduPilot answers it (AP_BattMonitor::reset_remaining_mask): the
+    relief's battery swap (bridge/sitl/vehicle/mission.py). The mock had no such command before."""
+    _set(flying, "BATT_CAPACITY", 1000)
+    _set(flying, "BATT_LOW_MAH", 500)
+    flying.step(70.0)   # ~550 mAh at the hover's 28 A: below the low mark, said once
+    assert flying.last("SYS_STATUS").battery_remaining < 50
+    assert flying.command(m.MAV_CMD_BATTERY_RESET, 1, 100).result == m.MAV_RESULT_ACCEPTED
+    flying.step(0.5)
+    b, s = flying.last("BATTERY_STATUS"), flying.last("SYS_STATUS")
+    assert b.current_consumed <= 5 and b.energy_consumed <= 3 and s.battery_remaining >= 99
+    assert flying.command(m.MAV_CMD_BATTERY_RESET, 1, 52).result == m.MAV_RESULT_ACCEPTED   # 480 mAh used
+    got = flying.step(0.5)
+    assert flying.last("BATTERY_STATUS").current_consumed == pytest.approx(485, abs=5)
+    got += flying.step(4.0)   # ~31 mAh more: below the low mark again, and said again
+    assert [t for t in flying.texts(got) if t.startswith("Battery 1 is low")]
+
+
 def test_no_failsafe_action_by_default_even_when_the_pack_is_empty(flying):
     _set(flying, "BATT_CAPACITY", 200)
     got = flying.step(40.0)

@@ -8,6 +8,7 @@ in its own module:
 - :mod:`.streams`: which messages the autopilot sends, and how often (SET_MESSAGE_INTERVAL);
 - :mod:`.action`: modes, arming, landing;
 - :mod:`.offboard`: velocity setpoints (SET_POSITION_TARGET_LOCAL_NED) and their stream;
+- :mod:`.mission`: an operation's steps (a spare waiting on the ground, the battery swap, flying out again);
 - :mod:`.client`: :class:`~.client.VehicleClient`, the parts together, and the start-up sequence.
 
 What differs between firmwares lives in one profile per firmware (:mod:`.profiles`,

@@ -29,12 +29,13 @@ from bridge.sitl.mavlink.link import MavLink
 from bridge.sitl.vehicle.action import Action
 from bridge.sitl.vehicle.connection import ClientConfig, Connection
 from bridge.sitl.vehicle.errors import LinkTimeout, VehicleError
+from bridge.sitl.vehicle.mission import Mission
 from bridge.sitl.vehicle.offboard import Offboard
 from bridge.sitl.vehicle.streams import Streams
 from bridge.sitl.vehicle.telemetry import Telemetry
 
 
-class VehicleClient(Connection, Telemetry, Streams, Action, Offboard):
+class VehicleClient(Connection, Telemetry, Streams, Action, Offboard, Mission):
     """One planner's view of its own autopilot, from that autopilot's telemetry only.
 
     The parts (one module each, see :mod:`bridge.sitl.vehicle`) share this one object's state, so
@@ -53,6 +54,7 @@ class VehicleClient(Connection, Telemetry, Streams, Action, Offboard):
         Connection.__init__(self, link, clock, config)
         self._init_telemetry(start_xy_m)
         self._init_offboard()
+        self._init_mission()
 
     def wait_ready(self) -> Iterator[None]:
         """Wait until the EKF has an origin and a position (ArduPilot: ~20 s after a cold boot).
@@ -102,7 +104,7 @@ class VehicleClient(Connection, Telemetry, Streams, Action, Offboard):
         yield from self.setup_signing()
         yield from self.request_streams()
         yield from self.wait_ready()
-        if self.airborne:
+        if self.airborne or self.stand_by:  # a spare stays on the ground (:mod:`.mission`)
             return
         yield from self.profile.fly_up(self)
 

@@ -18,6 +18,7 @@ from typing import Callable, Iterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from bridge.models.operations import flies_operation
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import MavLink
 from bridge.sitl.vehicle.errors import CommandRejected, LinkTimeout
@@ -58,6 +59,7 @@ class ClientConfig:
     #: machine; 10 s at 10x is one wall second)
     heartbeat_wall_s: float = 0.0
     setpoint_rate_hz: float = 2.0  # velocity setpoints re-sent this often (the profile may ask for more)
+    battery_rate_hz: float = 0.0  # BATTERY_STATUS streamed this often (an operation's relief reads it); 0: not asked
 
     @classmethod
     def from_scenario(cls, scenario, origin: codec.GeoOrigin) -> "ClientConfig":
@@ -68,7 +70,8 @@ class ClientConfig:
                    ready_timeout_s=s.boot_timeout_s, clock_rate_hz=10.0 if s.external else 1.0,
                    min_wait_wall_s=2.0 if s.external else 0.0,
                    heartbeat_wall_s=s.heartbeat_timeout_s if s.external else 0.0,
-                   setpoint_rate_hz=s.setpoint_rate_hz)
+                   setpoint_rate_hz=s.setpoint_rate_hz,
+                   battery_rate_hz=1.0 if flies_operation(scenario) else 0.0)
 
 
 class Connection:

@@ -19,7 +19,8 @@ class Streams:
 
     def request_streams(self) -> Iterator[None]:
         """Own state at ``telemetry_rate_hz``, the autopilot's clock (SYSTEM_TIME) at ``clock_rate_hz``
-        and its pre-arm health (SYS_STATUS) at 1 Hz; then the profile's unread streams stopped.
+        and its pre-arm health (SYS_STATUS) at 1 Hz (in an operation its battery, BATTERY_STATUS, at
+        ``battery_rate_hz``); then the profile's unread streams stopped.
 
         PX4 streams ~430 messages a second unasked (ATTITUDE at 100 Hz, HIGHRES_IMU at 50 Hz, ...);
         none of them is read here, so they are stopped (a refusal is no failure: that stream stays).
@@ -29,11 +30,12 @@ class Streams:
                 self.target_system, 1, self.profile.speedup_param.encode(), -1))
         local = self.cfg.position_source == "local"
         msg_id = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED if local else mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        battery = ((mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, self.cfg.battery_rate_hz),) if self.cfg.battery_rate_hz > 0 else ()
         for mid, rate_hz in ((msg_id, self.cfg.telemetry_rate_hz),
                              (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, self.cfg.clock_rate_hz),
-                             (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0)):
+                             (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 1.0)) + battery:
             yield from self.set_interval(mid, rate_hz)
-        off = list(self.profile.streams_off)
+        off = [mid for mid in self.profile.streams_off if not (battery and mid == battery[0][0])]
         if off:  # the position message not read is streamed unasked too
             off.append(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT if local else mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
         for mid in off:

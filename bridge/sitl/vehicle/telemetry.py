@@ -47,6 +47,10 @@ class Telemetry:
         self._alt_ref_m = self.cfg.origin.alt_m
         self.notes: list[str] = []  # things the engine reports as events (a rebased home)
         self.declared_speedup: float | None = None  # the profile's speedup_param, as the SITL answered
+        # BATTERY_STATUS (requested in an operation, :mod:`.mission`): what the autopilot's battery
+        # monitor says it used since boot or its last reset (mAh; energy in Wh); None: not heard yet
+        self.battery_consumed_mah: float | None = None
+        self.battery_consumed_wh: float | None = None
 
     def handle(self, msgs: list) -> None:
         """Fold messages from the autopilot into the client's state."""
@@ -103,6 +107,10 @@ class Telemetry:
                 bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
                 enabled = m.onboard_control_sensors_present & m.onboard_control_sensors_enabled & bit
                 self.prearm_ok = bool(m.onboard_control_sensors_health & bit) if enabled else None
+            elif t == "BATTERY_STATUS" and m.id == 0:
+                # current_consumed mAh and energy_consumed hJ, -1 when the monitor does not know
+                self.battery_consumed_mah = float(m.current_consumed) if m.current_consumed >= 0 else None
+                self.battery_consumed_wh = float(m.energy_consumed) / 36.0 if m.energy_consumed >= 0 else None
             elif t == "COMMAND_ACK":
                 self._acks.append(m)
             elif t == "PARAM_VALUE" and m.param_id == self.profile.speedup_param:
