@@ -8,7 +8,7 @@ module sits above both engines and the run layer: nothing below imports it.
 
 from __future__ import annotations
 
-from bridge.models.operations import fleet_size
+from bridge.models.operations import fleet_size, flies_operation, has_wind
 from bridge.run.loop import NO_HOOKS, Engine, RunHooks, run_loop
 from bridge.run.result import RunResult
 from bridge.run.streams import RunStreams, spawn_streams
@@ -24,8 +24,10 @@ def make_engine(scenario, hooks: RunHooks = NO_HOOKS) -> tuple[Engine, RunStream
         # imported here: the sitl stack (pymavlink, the mock) takes about 0.15 s to import, which an
         # in-process sweep worker never needs
         from bridge.sitl.engine import SitlEngine  # noqa: PLC0415 - see above
+        from bridge.sitl.operations import OperationEngine  # noqa: PLC0415 - as above
 
-        return SitlEngine(scenario, streams, hooks), streams
+        flies = flies_operation(scenario) or has_wind(scenario)  # batteries, relief, losses, wind (issue 22)
+        return (OperationEngine if flies else SitlEngine)(scenario, streams, hooks), streams
     from bridge.inprocess.engine import InProcessEngine  # noqa: PLC0415 - 60 ms (the wire models): only when a run runs
 
     return InProcessEngine(scenario, streams), streams

@@ -37,14 +37,20 @@ draws change. The settings, the relief radio, the transit flight and the summary
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from bridge.models import energy
 from bridge.models import operations as ops
 from bridge.models import relief as rl
-from bridge.models.relief_fleet import LOST, ReliefRadio, operation_rngs, operation_summary, relief_params, transit_velocity_m_s
+from bridge.models.relief_fleet import (
+    LOST,
+    ReliefRadio,
+    draw_losses,
+    operation_rngs,
+    operation_summary,
+    relief_params,
+    transit_velocity_m_s,
+)
 from bridge.models.wind import FleetWind
 from bridge.models.wire import f32
 from bridge.run.loop import NothingToFly
@@ -138,17 +144,8 @@ class Operation:
         return None if self.wind is None else self.wind.at(self._height())
 
     def _losses(self, t: int, dt: float) -> None:
-        live = np.flatnonzero(self.airborne & ~self.lost)
-        down: list[int] = []
-        while self.loss_steps and self.loss_steps[0] <= t:
-            self.loss_steps.pop(0)
-            pool = [i for i in live if i not in down] or [i for i in np.flatnonzero(~self.lost) if i not in down]
-            if pool:
-                down.append(int(self.loss_rng.choice(pool)))
-        rate = self.sc.faults.loss_rate_per_uav_h
-        if rate > 0.0 and live.size:
-            hit = self.loss_rng.random(live.size) < -math.expm1(-rate * dt / 3600.0)
-            down += [int(i) for i in live[hit] if int(i) not in down]
+        down = draw_losses(t, self.loss_steps, self.sc.faults.loss_rate_per_uav_h, self.airborne, self.lost,
+                           self.loss_rng, dt)
         for i in down:
             self._lose(i, f"UAV {i} at step {t}")
 

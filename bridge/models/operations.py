@@ -116,7 +116,7 @@ def base_xy_m(scenario) -> tuple[float, float]:
 def check_across_sections(sc) -> None:
     """The operation keys against the rest of scenario ``sc`` (bridge/config.py calls it once the
     sections are built): the base on the field, the fleet within the limit, the losses within the
-    run, the sitl engine not asked to fly them yet.
+    run, and in sitl what its operation needs (hosted planners, one firmware for a fleet with spares).
 
     Raises:
         ValueError: naming the key.
@@ -130,5 +130,9 @@ def check_across_sections(sc) -> None:
     if late:
         raise ValueError(f"faults.uav_loss: step {late[0]} is not within the run's {sc.steps} steps")
     if sc.engine == "sitl" and (flies_operation(sc) or has_wind(sc)):
-        raise ValueError("uav.endurance_min, uav.spares, faults.uav_loss and world.wind_m_s are flown by the "
-                         "in-process engine only so far (engine: inprocess)")
+        s = sc.sitl
+        if s.external_planners:
+            raise ValueError("sitl.external_planners: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
+                             "world.wind_m_s) is flown with hosted planners only")
+        if len(s.firmware) > 1 and u.spares:
+            raise ValueError("sitl.firmware: one firmware for the whole fleet when uav.spares are flown")

@@ -51,6 +51,24 @@ def transit_velocity_m_s(target_xy_m: np.ndarray, xy_m: np.ndarray, p: rl.Relief
     return d / dist * min(p.cruise_m_s, APPROACH_1_S * dist / dt_s + 0.5, dist / dt_s)
 
 
+def draw_losses(t: int, loss_steps: list[int], rate_per_uav_h: float, airborne: np.ndarray, lost: np.ndarray,
+                rng: np.random.Generator, dt_s: float) -> list[int]:
+    """UAVs lost at step ``t`` (``faults.uav_loss``): one airborne UAV (any UAV not lost when none is
+    airborne) for each given step reached (``loss_steps`` sorted; those reached are taken off it),
+    and, with a rate per UAV-hour, each airborne UAV with probability ``1 - exp(-rate dt)``."""
+    live = np.flatnonzero(np.asarray(airborne, dtype=bool) & ~np.asarray(lost, dtype=bool))
+    down: list[int] = []
+    while loss_steps and loss_steps[0] <= t:
+        loss_steps.pop(0)
+        pool = [i for i in live if i not in down] or [i for i in np.flatnonzero(~lost) if i not in down]
+        if pool:
+            down.append(int(rng.choice(pool)))
+    if rate_per_uav_h > 0.0 and live.size:
+        hit = rng.random(live.size) < -math.expm1(-rate_per_uav_h * dt_s / 3600.0)
+        down += [int(i) for i in live[hit] if int(i) not in down]
+    return down
+
+
 class ReliefRadio:
     """The relief messages' own radio: ``sitl.radio`` latency and loss, the reach of the UAVs'
     telemetry radios to the base (the whole field: a call must reach a spare waiting at the base;

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bridge.models.operations import fleet_size, has_wind
+from bridge.models.relief_fleet import relief_params
 from bridge.run.geometry import autopilot_homes
 from bridge.run.loop import RunRefused
 from bridge.sitl import ardupilot, px4
@@ -40,13 +42,13 @@ class BundledMocks:
     lockstep = True
 
     def __init__(self, scenario, origin: codec.GeoOrigin, start_xy: np.ndarray) -> None:
-        s, n = scenario.sitl, scenario.uav.n_uavs
+        s, n = scenario.sitl, fleet_size(scenario)
         firmwares = s.firmwares(n)
         boot = "fast" if s.mock_boot == "fast" else ("ardupilot" if set(firmwares) <= {"ardupilot"} else "measured")
         self.fleet = MockFleet(n, base_port=s.mock_base_port, lockstep=True,
                                home=(origin.lat_deg, origin.lon_deg, origin.alt_m),
                                start_ned_m=np.column_stack([start_xy, np.zeros(n)]), boot=boot,
-                               firmware=firmwares, px4_ports=Px4Ports.free())
+                               firmware=firmwares, px4_ports=Px4Ports.free(), param_overrides=operation_params(scenario))
         self.base_port = s.mock_base_port
 
     def start(self) -> list[str]:
@@ -112,8 +114,8 @@ class ExternalAutopilots(_RealTime):
     def __init__(self, scenario) -> None:
         super().__init__(scenario.sitl.speedup)
         self.urls = list(scenario.sitl.autopilots)
-        if len(self.urls) != scenario.uav.n_uavs:
-            raise ValueError(f"sitl.autopilots: {len(self.urls)} URLs for {scenario.uav.n_uavs} UAVs")
+        if len(self.urls) != fleet_size(scenario):
+            raise ValueError(f"sitl.autopilots: {len(self.urls)} URLs for {fleet_size(scenario)} UAVs")
 
     def start(self) -> list[str]:
         self._wall0 = time.monotonic()
@@ -130,7 +132,7 @@ class LaunchedSitl(_RealTime):
 
     def __init__(self, scenario, out_dir: Path | None, events: list[str]) -> None:
         super().__init__(scenario.sitl.speedup)
-        s, n = scenario.sitl, scenario.uav.n_uavs
+        s, n = scenario.sitl, fleet_size(scenario)
         self.events = events
         root = out_dir if out_dir is not None else Path(tempfile.mkdtemp(prefix="survnet-sitl-"))
         homes = autopilot_homes(scenario)
@@ -141,7 +143,8 @@ class LaunchedSitl(_RealTime):
         if ap:
             a = s.ardupilot
             self.fleets.append(ArduPilotFleet(a.binary, [homes[i] for i in ap], s.speedup, root / "ardupilot",
-                                              resolve_defaults(a.binary, a.defaults), a.base_port, a.start_retries,
+                                              with_operation(scenario, resolve_defaults(a.binary, a.defaults), root),
+                                              a.base_port, a.start_retries,
                                               a.start_timeout_s, uavs=ap))
             self._uavs.append(ap)
         px = [i for i in range(n) if firmwares[i] == "px4"]
@@ -180,6 +183,31 @@ class LaunchedSitl(_RealTime):
         for fleet in self.fleets:
             fleet.stop()
         return died
+
+
+def operation_params(scenario) -> dict[str, float]:
+    """An operation's ArduPilot parameters (issue 22): the pack ``uav.endurance_min`` hovers for
+    (BATT_CAPACITY, mAh: what the battery monitor's remaining % and the relief read against) and
+    the wind (SIM_WIND_SPD m/s, SIM_WIND_DIR deg it blows from), as SITL's simulation takes them."""
+    out: dict[str, float] = {}
+    if scenario.uav.endurance_min is not None:
+        out["BATT_CAPACITY"] = float(round(relief_params(scenario).capacity_mah))
+    if has_wind(scenario):
+        out["SIM_WIND_SPD"], out["SIM_WIND_DIR"] = scenario.world.wind_m_s, scenario.world.wind_dir_deg
+    return out
+
+
+def with_operation(scenario, defaults: Path, root: Path) -> Path | str:
+    """ArduCopter SITL's ``--defaults``: ``defaults``, then (comma-separated, as SITL reads a list) a
+    file of :func:`operation_params` in ``root/ardupilot`` when the scenario has any."""
+    params = operation_params(scenario)
+    if not params:
+        return defaults
+    path = root / "ardupilot" / "operation.parm"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("# survnet's operation (issue 22): the pack and the wind\n"
+                    + "".join(f"{k} {v:g}\n" for k, v in params.items()))
+    return f"{defaults},{path}"
 
 
 def autopilot_source(scenario, origin: codec.GeoOrigin, start_xy: np.ndarray, out_dir: Path | None,

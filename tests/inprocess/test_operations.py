@@ -142,12 +142,6 @@ def test_no_operation_keys_no_fleet_columns(tmp_path):
     assert summary["operations"]["handovers"] == 0 and summary["operations"]["fleet"] == 6
 
 
-def test_the_sitl_engine_refuses_an_operation_it_does_not_fly_yet(capsys):
-    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",
-                   "--set", "uav.endurance_min=20", "--quiet", "--no-plots"])
-    assert rc == 2 and "in-process engine only" in capsys.readouterr().err
-
-
 def test_an_operation_killed_at_random_points_resumes_byte_identical(tmp_path):
     """The relief machines, batteries, relief radio and loss stream are in the snapshot too."""
     from tests.run.test_resume import _kill_and_resume

@@ -1,0 +1,127 @@
+"""The operation flown over MAVLink against the bundled mocks (issue 22): batteries that run out,
+relief from a base, losses, wind (bridge/sitl/operations.py).
+
+Acceptance 1 and 2 of issue 22 in sitl, a handover seen in the tlogs (the relieved UAV flies home
+and LANDs, the spare arms, takes off and its planner flies it), a loss, and a battery failsafe
+of the autopilot's own followed home.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge import cli
+from bridge.config import load_scenario
+from bridge.engines import run_scenario
+from bridge.run.loop import RunHooks
+from tests.sitl.test_ardupilot import _modes_in_tlog
+
+pytestmark = pytest.mark.e2e
+
+ROOT = Path(__file__).resolve().parents[2]
+BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
+GUIDED, LAND = 4, 9
+
+
+def scenario(**kw):
+    base = {"steps": 1300, "engine": "sitl", "planner.kind": "static", "uav.mobility": "multicopter",
+            "sitl.mock_base_port": 0, "output.plots": False}
+    base.update(kw)
+    return load_scenario(BOIDS, base)
+
+
+def _armed_in_tlog(path: Path, sysid: int) -> list[bool]:
+    """Armed bit of every HEARTBEAT from the autopilot ``sysid`` in a tlog."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    data, out, i = path.read_bytes(), [], 0
+    while i + 8 < len(data):
+        i += 8
+        ln = data[i + 1] + 12 + (13 if data[i + 2] & 1 else 0) if data[i] == 0xFD else data[i + 1] + 8
+        for m in parser.parse_buffer(data[i:i + ln]) or []:
+            if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sysid and m.type == mavlink.MAV_TYPE_QUADROTOR:
+                out.append(bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+        i += ln
+    return out
+
+
+def test_acceptance_1_in_sitl_25_minutes_no_spares_every_uav_lands_at_the_base_with_its_reserve():
+    sc = scenario(**{"uav.endurance_min": 25})
+    r = run_scenario(sc)
+    ops = r.extra["operations"]
+    on = r.metrics["on_station"]
+    assert not r.partial and ops["uavs_lost"] == 0, r.extra.get("failure")
+    assert ops["landings"] == 4 and ops["min_landing_battery_pct"] >= sc.uav.reserve_pct
+    assert on[0] == 4 and on[-1] == 0 and r.metrics["on_ground"][-1] == 4
+    assert r.metrics["in_transit"].max() >= 1
+    # the network without its relays, honestly: nobody covers the ground from the base
+    assert np.all(r.metrics["coverage"][-20:] == 0)
+    base = np.array([sc.field_size_m / 2] * 2)
+    assert np.all(np.hypot(*(r.uav_xy[-1] - base).T) <= 5.0)       # they landed at the base
+
+
+def test_a_spare_relieves_a_uav_over_mavlink_and_its_planner_takes_over(tmp_path):
+    out = tmp_path / "run"
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
+                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
+                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
+                   "--set", "sitl.mock_base_port=0"])
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and not s["partial"], s["sitl"]
+    ops = s["operations"]
+    assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["min_landing_battery_pct"] >= 20.0
+    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["events"])
+    arrived = int(next(e for e in s["sitl"]["events"] if "UAV 1 on station in place of UAV 0" in e).split()[1][:-1])
+    rows = (out / "metrics.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    cols = [dict(zip(head, r.split(","))) for r in rows[1:]]
+    gene0 = np.array([float(c["speed_gene_uav0"]) for c in cols])
+    gene1 = np.array([float(c["speed_gene_uav1"]) for c in cols])
+    # the spare's genes are a planner's only once on station; UAV 0 is planned no more from then
+    # until it is back out (relay holds with gene 0 at times: some, not all, steps have one)
+    assert np.all(gene1[:arrived] == 0) and np.any(gene1[arrived:arrived + 150] > 0)
+    assert np.all(gene0[arrived:arrived + 150] == 0) and np.any(gene0[:arrived] > 0)
+    # UAV 0 (sysid 1): GUIDED, then LAND at the base and disarmed; UAV 1 (sysid 2): waited on the
+    # ground disarmed, then armed in GUIDED, took off and flew
+    modes0 = _modes_in_tlog(out / "tlogs" / "uav0.tlog", 1)
+    assert GUIDED in modes0 and LAND in modes0[modes0.index(GUIDED):]
+    armed1, modes1 = _armed_in_tlog(out / "tlogs" / "uav1.tlog", 2), _modes_in_tlog(out / "tlogs" / "uav1.tlog", 2)
+    assert not armed1[0] and True in armed1 and GUIDED in modes1
+    xy = np.load(out / "trajectories.npz")["uav_xy"]
+    base = np.array([500.0, 500.0])
+    assert np.hypot(*(xy[arrived + 100, 0] - base)) <= 5.0   # UAV 0 is home
+    assert np.hypot(*(xy[arrived, 1] - base)) > 100.0        # UAV 1 is out on station
+    assert np.hypot(*(xy[arrived + 150, 1] - xy[arrived, 1])) > 5.0   # ...and its planner flies it
+
+
+def test_a_lost_uav_stops_relaying_and_the_others_go_on():
+    sc = scenario(**{"steps": 60, "planner.kind": "relay", "faults.uav_loss": [20]})
+    r = run_scenario(sc)
+    ops = r.extra["operations"]
+    assert not r.partial and ops["uavs_lost"] == 1 and ops["losses"]
+    assert r.metrics["on_station"][19] == 4 and np.all(r.metrics["on_station"][21:] == 3)
+    assert r.extra["uavs_alive_at_end"] == 3 and any("lost (motors stopped)" in e for e in r.extra["events"])
+
+
+def test_an_operation_with_external_planners_is_refused(capsys):
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",
+                   "--set", "uav.endurance_min=20", "--set", "sitl.external_planners=[1]", "--quiet", "--no-plots"])
+    assert rc == 2 and "sitl.external_planners" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_acceptance_2_in_sitl_6_spares_keep_4_on_station_over_22000_steps():
+    sc = scenario(**{"steps": 22000, "uav.endurance_min": 25, "uav.spares": 6, "uav.turnaround_min": 10})
+    r = run_scenario(sc, RunHooks())
+    ops = r.extra["operations"]
+    on = r.metrics["on_station"]
+    print(f"acceptance 2 sitl: {np.mean(on >= 4):.4f} of steps with >= 4 on station, {ops}")
+    assert not r.partial, r.extra.get("failure")
+    assert np.mean(on >= 4) >= 0.9
+    assert ops["min_landing_battery_pct"] >= sc.uav.reserve_pct and ops["uavs_lost"] == 0
