@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge import cli
 from bridge.config import load_scenario
@@ -34,21 +35,23 @@ def scenario(**kw):
     return load_scenario(BOIDS, base)
 
 
-def _armed_in_tlog(path: Path, sysid: int) -> list[bool]:
-    """Armed bit of every HEARTBEAT from the autopilot ``sysid`` in a tlog."""
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
+def tlog_messages(path: Path, sysid: int) -> list:
+    """Every message from the autopilot ``sysid`` in a tlog (8-byte timestamp + frame records)."""
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
     data, out, i = path.read_bytes(), [], 0
     while i + 8 < len(data):
         i += 8
         ln = data[i + 1] + 12 + (13 if data[i + 2] & 1 else 0) if data[i] == 0xFD else data[i + 1] + 8
-        for m in parser.parse_buffer(data[i:i + ln]) or []:
-            if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == sysid and m.type == mavlink.MAV_TYPE_QUADROTOR:
-                out.append(bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+        out += [m for m in parser.parse_buffer(data[i:i + ln]) or [] if m.get_srcSystem() == sysid]
         i += ln
     return out
+
+
+def armed_in_tlog(path: Path, sysid: int) -> list[bool]:
+    """The armed bit of every vehicle HEARTBEAT from ``sysid`` in a tlog."""
+    return [bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) for m in tlog_messages(path, sysid)
+            if m.get_type() == "HEARTBEAT" and m.type == mavlink.MAV_TYPE_QUADROTOR]
 
 
 def test_acceptance_1_in_sitl_25_minutes_no_spares_every_uav_lands_at_the_base_with_its_reserve():
@@ -91,7 +94,7 @@ def test_a_spare_relieves_a_uav_over_mavlink_and_its_planner_takes_over(tmp_path
     # ground disarmed, then armed in GUIDED, took off and flew
     modes0 = _modes_in_tlog(out / "tlogs" / "uav0.tlog", 1)
     assert GUIDED in modes0 and LAND in modes0[modes0.index(GUIDED):]
-    armed1, modes1 = _armed_in_tlog(out / "tlogs" / "uav1.tlog", 2), _modes_in_tlog(out / "tlogs" / "uav1.tlog", 2)
+    armed1, modes1 = armed_in_tlog(out / "tlogs" / "uav1.tlog", 2), _modes_in_tlog(out / "tlogs" / "uav1.tlog", 2)
     assert not armed1[0] and True in armed1 and GUIDED in modes1
     xy = np.load(out / "trajectories.npz")["uav_xy"]
     base = np.array([500.0, 500.0])
