@@ -67,6 +67,9 @@ class BatteryMonitor:
         """One 10 Hz battery read: the pack, the monitor's integrals, the failsafe."""
         dt = dt_us * 1e-6
         cap, volts = self._sim_pack()
+        if not self.armed and cap <= 0.0 and self.batt_voltage_v == volts:
+            self.batt_current_a = 0.0  # disarmed on an unlimited pack at rest: nothing changes (fast path)
+            return
         thrust = 0.0
         if self.armed and not self.land_complete:
             air = self._vel() - self.wind_ned_m_s()

@@ -116,7 +116,7 @@ def base_xy_m(scenario) -> tuple[float, float]:
 def check_across_sections(sc) -> None:
     """The operation keys against the rest of scenario ``sc`` (bridge/config.py calls it once the
     sections are built): the base on the field, the fleet within the limit, the losses within the
-    run, and in sitl what its operation needs (hosted planners, one firmware for a fleet with spares).
+    run, and in sitl what its operation needs (hosted planners, ArduPilot).
 
     Raises:
         ValueError: naming the key.
@@ -134,5 +134,6 @@ def check_across_sections(sc) -> None:
         if s.external_planners:
             raise ValueError("sitl.external_planners: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
                              "world.wind_m_s) is flown with hosted planners only")
-        if len(s.firmware) > 1 and u.spares:
-            raise ValueError("sitl.firmware: one firmware for the whole fleet when uav.spares are flown")
+        if "px4" in s.firmware:  # its battery parameters, reset and wind differ (bridge/sitl/operations.py)
+            raise ValueError("sitl.firmware: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
+                             "world.wind_m_s) is flown on ArduPilot only so far, not px4")

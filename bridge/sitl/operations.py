@@ -50,15 +50,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from bridge.models import energy
 from bridge.models import operations as ops
 from bridge.models import relief as rl
-from bridge.models.relief_fleet import (
-    LOST,
-    ReliefRadio,
-    draw_losses,
-    operation_rngs,
-    operation_summary,
-    relief_params,
-    transit_velocity_m_s,
-)
+from bridge.models import relief_fleet as rf
 from bridge.models.wind import FleetWind
 from bridge.run.core import PlannerCore, build_planner
 from bridge.sitl.engine import SitlEngine, SitlRun
@@ -110,11 +102,11 @@ class OperationRun(SitlRun):
         super().__init__(scenario, *args, **kwargs)
         sc = self.sc
         n = sc.uav.n_uavs
-        self.p = relief_params(sc, descend_m_s=LAND_DESCENT_M_S)
+        self.p = rf.relief_params(sc, descend_m_s=LAND_DESCENT_M_S)
         self.relief_on = sc.uav.endurance_min is not None
         self.state = rl.initial_state(n, sc.uav.spares)
-        self.loss_rng, radio_rng = operation_rngs(sc.seed)
-        self.relief_radio = ReliefRadio(sc, self.n, radio_rng)
+        self.loss_rng, radio_rng = rf.operation_rngs(sc.seed)
+        self.relief_radio = rf.ReliefRadio(sc, self.n, radio_rng)
         self.inbox: list[list[rl.ReliefMsg]] = [[] for _ in range(self.n)]
         self.loss_steps = list(sc.faults.loss_steps)
         self.flying = np.arange(self.n) < n      # up, climbed, flown by survnet (planner or transit)
@@ -169,11 +161,11 @@ class OperationRun(SitlRun):
 
     def phases(self) -> np.ndarray:
         """``(U,)`` each UAV's relief phase, -1 once lost."""
-        return np.where(self.alive, self.state.phase, LOST).astype(np.int64)
+        return np.where(self.alive, self.state.phase, rf.LOST).astype(np.int64)
 
     def summary(self) -> dict:
         """summary.json ``operations``."""
-        return operation_summary(self.sc, self.p, self.handovers, ~self.alive, self.energy_wh(), self.landing_pct,
+        return rf.operation_summary(self.sc, self.p, self.handovers, ~self.alive, self.energy_wh(), self.landing_pct,
                                  self.lost_reasons)
 
     def energy_wh(self) -> float:
@@ -252,7 +244,7 @@ class OperationRun(SitlRun):
         for i in np.flatnonzero(self.alive & self.flying & ~self.released):
             if self.tasks.get(i) or not np.all(np.isfinite(self.goto[i])):
                 continue
-            v = transit_velocity_m_s(self.goto[i], xy[i], self.p, self.dt)
+            v = rf.transit_velocity_m_s(self.goto[i], xy[i], self.p, self.dt)
             self._guard(int(i), self._client(i).send_setpoint, np.array([v[0], v[1], 0.0]), self.now())
 
     def _swap(self, i: int) -> Iterator[None]:
@@ -344,7 +336,7 @@ class OperationRun(SitlRun):
 
     def _losses(self, t: int) -> None:
         airborne = ~self.on_ground & self.alive
-        for i in draw_losses(t, self.loss_steps, self.sc.faults.loss_rate_per_uav_h, airborne, ~self.alive,
+        for i in rf.draw_losses(t, self.loss_steps, self.sc.faults.loss_rate_per_uav_h, airborne, ~self.alive,
                              self.loss_rng, self.dt):
             self._gone(i, f"UAV {i} at step {t}")
         for i in np.flatnonzero(airborne & self.alive):
@@ -356,6 +348,7 @@ class OperationRun(SitlRun):
         """UAV ``i`` lost for good: its motors stopped (forced disarm), silent, no relay."""
         node = self.nodes[i]
         if node is not None:
+            self.banked_wh[i] += node.client.battery_consumed_wh or 0.0
             try:
                 node.client.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM)
             except LinkError:

@@ -17,8 +17,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge import cli
 from bridge.config import load_scenario
-from bridge.engines import run_scenario
-from bridge.run.loop import RunHooks
+from bridge.engines import make_engine, run_scenario
+from bridge.run.loop import RunHooks, run_loop
 from tests.sitl.test_ardupilot import _modes_in_tlog
 
 pytestmark = pytest.mark.e2e
@@ -112,13 +112,55 @@ def test_a_lost_uav_stops_relaying_and_the_others_go_on():
     assert r.extra["uavs_alive_at_end"] == 3 and any("lost (motors stopped)" in e for e in r.extra["events"])
 
 
-def test_an_operation_with_external_planners_is_refused(capsys):
+def test_the_autopilots_own_battery_failsafe_is_followed_not_a_crash():
+    """ArduCopter's battery failsafe (BATT_LOW_MAH, BATT_FS_LOW_ACT 2: RTL) set on UAV 0's mock at
+    step 10: RTL takes it to its home, its start corner; the engine follows it down (an event, a
+    landing, its battery) and, landed away from the base, it is lost to the operation; the spare
+    waits at the base, the run goes on."""
+    sc = scenario(**{"steps": 200, "uav.n_uavs": 1, "uav.spares": 1, "uav.endurance_min": 25})
+    engine, streams = make_engine(sc)
+
+    def on_step(step, *_):
+        if step == 10:
+            params = engine.run.autopilots.source.fleet.vehicles[0].params
+            params.set("BATT_LOW_MAH", params["BATT_CAPACITY"])
+            params.set("BATT_FS_LOW_ACT", 2)
+
+    r = run_loop(sc, engine, streams, hooks=RunHooks(on_step=on_step))
+    ops = r.extra["operations"]
+    assert not r.partial, r.extra.get("failure")
+    assert any("UAV 0 left GUIDED (now mode RTL" in e and "Battery Failsafe" in e for e in r.extra["events"])
+    assert ops["energy_wh"] > 0 and ops["landings"] == 1 and ops["uavs_lost"] == 1 and "away from the base" in ops["losses"][0]
+    assert r.metrics["in_transit"][12] == 1 and r.metrics["on_station"][12] == 0
+    corner = np.array([350.0, 350.0])
+    assert np.hypot(*(r.uav_xy[-1, 0] - corner)) <= 5.0 and r.metrics["on_ground"][-1] == 1
+
+
+def test_the_wind_is_set_on_the_mocks_and_costs_energy():
+    """world.wind_* as SIM_WIND_SPD/SIM_WIND_DIR on every mock (ArduPilot SITL's own meaning); in
+    20 m/s the same 150 steps cost the fleet more than in still air, as in process."""
+    used = {}
+    for wind in (0.0, 20.0):
+        sc = scenario(**{"steps": 150, "uav.n_uavs": 2, "uav.endurance_min": 25, "world.wind_m_s": wind,
+                         "world.wind_dir_deg": 90})
+        engine, streams = make_engine(sc)
+        params = engine.run.autopilots.source.fleet.vehicles[1].params
+        assert params["SIM_WIND_SPD"] == wind and params["SIM_WIND_DIR"] == (90 if wind else 180)
+        r = run_loop(sc, engine, streams)
+        assert not r.partial, r.extra.get("failure")
+        used[wind] = r.extra["operations"]["energy_wh"]
+    assert used[20.0] > 1.02 * used[0.0]   # at 10 m SITL's profile gives 41 %: 8 m/s of airspeed
+
+
+@pytest.mark.parametrize("key", ["sitl.external_planners=[1]", "sitl.firmware=px4"])
+def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(capsys, key):
     rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",
-                   "--set", "uav.endurance_min=20", "--set", "sitl.external_planners=[1]", "--quiet", "--no-plots"])
-    assert rc == 2 and "sitl.external_planners" in capsys.readouterr().err
+                   "--set", "uav.endurance_min=20", "--set", key, "--quiet", "--no-plots"])
+    assert rc == 2 and key.split("=")[0] in capsys.readouterr().err
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(7200)
 def test_acceptance_2_in_sitl_6_spares_keep_4_on_station_over_22000_steps():
     sc = scenario(**{"steps": 22000, "uav.endurance_min": 25, "uav.spares": 6, "uav.turnaround_min": 10})
     r = run_scenario(sc, RunHooks())
