@@ -114,6 +114,7 @@ class OperationRun(SitlRun):
         self.op_lost = np.zeros(self.n, dtype=bool)
         self.tasks: dict[int, list[tuple[str, Iterator[None]]]] = {}  # vehicle-side steps under way
         self.handovers, self.landing_pct, self.lost_reasons = 0, [], []
+        self.op_events: list[str] = []           # the handovers, as they happened (not faults)
         self.banked_wh = np.zeros(self.n)        # energy of the packs swapped out
         self.goto = np.full((self.n, 2), np.nan)
         self._planned = self.flying.copy()
@@ -234,7 +235,7 @@ class OperationRun(SitlRun):
             core = PlannerCore(int(i), build_planner(self.sc.planner, self._planner_rngs[i]), self.sc.sitl.tracking,
                                self.geometry)
             self.nodes[i].take_over(core)
-            self.events.append(f"step {self._t}: UAV {i} on station in place of UAV {int(self.state.relieving[i])}")
+            self.op_events.append(f"step {self._t}: UAV {i} on station in place of UAV {int(self.state.relieving[i])}")
         self.goto = d.goto_xy_m
         self._transit(xy, now)
         self.inbox = self.relief_radio.exchange(now, d.say, xy, live)
@@ -376,8 +377,10 @@ class OperationEngine(SitlEngine):
         return self.run.phases() if ops.flies_operation(self.sc) else None
 
     def extra(self, steps_done: int) -> dict:
-        """The ``sitl`` block, and ``operations`` when an operation is flown."""
+        """The ``sitl`` block (with ``operation_events``: each handover), and ``operations`` when an
+        operation is flown."""
         out = super().extra(steps_done)
+        out["operation_events"] = list(self.run.op_events)
         if ops.flies_operation(self.sc):
             out["operations"] = self.run.summary()
         return out

@@ -79,8 +79,8 @@ def test_a_spare_relieves_a_uav_over_mavlink_and_its_planner_takes_over(tmp_path
     assert rc == 0 and not s["partial"], s["sitl"]
     ops = s["operations"]
     assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["min_landing_battery_pct"] >= 20.0
-    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["events"])
-    arrived = int(next(e for e in s["sitl"]["events"] if "UAV 1 on station in place of UAV 0" in e).split()[1][:-1])
+    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["operation_events"])
+    arrived = int(next(e for e in s["sitl"]["operation_events"] if "UAV 1 on station in place of UAV 0" in e).split()[1][:-1])
     rows = (out / "metrics.csv").read_text().splitlines()
     head = rows[0].split(",")
     cols = [dict(zip(head, r.split(","))) for r in rows[1:]]

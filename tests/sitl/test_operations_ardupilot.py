@@ -40,12 +40,11 @@ def test_real_arducopter_flies_a_relief_handover_end_to_end(tmp_path):
                "--set", "uav.n_uavs=1", "--set", "uav.spares=1", "--set", "uav.endurance_min=3",
                "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay", "--set", "ground.n_agents=40"])
     s = json.loads((out / "summary.json").read_text())
-    events = [e for e in s["sitl"]["events"] if "on station in place of" not in e]
-    assert rc == 0 and not s["partial"] and not _unexpected(events), s["sitl"]
+    assert rc == 0 and not s["partial"] and not _unexpected(s["sitl"]["events"]), s["sitl"]
     ops = s["operations"]
     assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["uavs_lost"] == 0
     assert ops["min_landing_battery_pct"] >= 20.0 and ops["capacity_mah"] == pytest.approx(1405.7, abs=0.1)
-    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["events"])
+    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["operation_events"])
     assert "BATT_CAPACITY 1406" in (out / "ardupilot" / "operation.parm").read_text()
     t0, t1 = out / "tlogs" / "uav0.tlog", out / "tlogs" / "uav1.tlog"
     # UAV 0: GUIDED, then LAND (its own choice of a handover) and disarmed at the base; its battery
@@ -64,7 +63,7 @@ def test_real_arducopter_flies_a_relief_handover_end_to_end(tmp_path):
     xy = np.load(out / "trajectories.npz")["uav_xy"]
     base = np.array([500.0, 500.0])
     assert np.hypot(*(xy[0, 1] - base)) <= 5.0 and np.hypot(*(xy[200, 0] - base)) <= 5.0
-    arrived = int(next(e for e in s["sitl"]["events"] if "UAV 1 on station in place of UAV 0" in e).split()[1][:-1])
+    arrived = int(next(e for e in s["sitl"]["operation_events"] if "UAV 1 on station in place of UAV 0" in e).split()[1][:-1])
     assert np.hypot(*(xy[arrived, 1] - base)) > 150.0   # the spare out at UAV 0's station
     time.sleep(0.5)
     assert not _running_sitls(out)
