@@ -171,7 +171,7 @@ class OperationRun(SitlRun):
 
     def energy_wh(self) -> float:
         """Energy the fleet's autopilots counted, packs swapped out included (Wh)."""
-        now = [n.client.battery_consumed_wh or 0.0 if n is not None else 0.0 for n in self.nodes]
+        now = [(n.client.battery_consumed_wh or 0.0) if n is not None else 0.0 for n in self.nodes]
         return float(self.banked_wh.sum() + np.sum(now))
 
     def step(self, t: int, ground) -> None:
@@ -270,7 +270,7 @@ class OperationRun(SitlRun):
     def _serve(self) -> None:
         """Every UAV not planned now: its links read, its operation steps advanced, its setpoints
         re-sent, a GCS heartbeat each second; a closed link or a silent autopilot loses it."""
-        if self._ending or not hasattr(self, "ground"):
+        if self._ending:
             return
         now = self.now()
         for i in range(self.n):

@@ -67,3 +67,49 @@ def test_real_arducopter_flies_a_relief_handover_end_to_end(tmp_path):
     assert np.hypot(*(xy[arrived, 1] - base)) > 150.0   # the spare out at UAV 0's station
     time.sleep(0.5)
     assert not _running_sitls(out)
+
+
+@needs_bin
+def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path):
+    """BATT_CAPACITY and the wind (SIM_WIND_SPD, SIM_WIND_DIR) in the file given after --defaults are
+    what a launched ArduCopter SITL then has (read back with PARAM_REQUEST_READ)."""
+    import signal
+    import socket
+    import subprocess
+
+    from bridge.config import load_scenario
+    from bridge.sitl.ardupilot import _free_block, _free_udp_port, command_line, resolve_defaults
+    from bridge.sitl.autopilots import with_operation
+
+    sc = load_scenario(str(ROOT / "scenarios/paper_boids.yaml"),
+                       {"uav.endurance_min": 3, "world.wind_m_s": 5, "world.wind_dir_deg": 90})
+    defaults = with_operation(sc, resolve_defaults(BIN), tmp_path)
+    base = _free_block()
+    cmd = command_line(BIN, 0, 1, "-35.36,149.16,584,0", 5, defaults, base, _free_udp_port())
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    got: dict[str, float] = {}
+    try:
+        for _ in range(100):
+            try:
+                sock = socket.create_connection(("127.0.0.1", base), timeout=1)
+                break
+            except OSError:
+                time.sleep(0.1)
+        parser, packer = mavlink.MAVLink(None), mavlink.MAVLink(None, 255, 190)
+        parser.robust_parsing = True
+        sock.settimeout(0.5)
+        deadline = time.monotonic() + 30
+        while len(got) < 3 and time.monotonic() < deadline:
+            for name in (b"BATT_CAPACITY", b"SIM_WIND_SPD", b"SIM_WIND_DIR"):
+                sock.sendall(mavlink.MAVLink_param_request_read_message(1, 1, name, -1).pack(packer))
+            try:
+                data = sock.recv(65536)
+            except socket.timeout:
+                continue
+            got.update({m.param_id: m.param_value for m in parser.parse_buffer(data) or []
+                        if m.get_type() == "PARAM_VALUE"})
+        sock.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+    assert got == {"BATT_CAPACITY": 1406.0, "SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 90.0}
