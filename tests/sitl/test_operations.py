@@ -103,6 +103,22 @@ def test_a_spare_relieves_a_uav_over_mavlink_and_its_planner_takes_over(tmp_path
     assert np.hypot(*(xy[arrived + 150, 1] - xy[arrived, 1])) > 5.0   # ...and its planner flies it
 
 
+def test_the_same_seed_flies_the_same_operation_byte_for_byte(tmp_path):
+    """Lockstep sitl with relief, a swap, a loss and a lossy relief radio: metrics.csv is the same bytes."""
+    out = []
+    for k in range(2):
+        rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "300", "--out", str(tmp_path / f"r{k}"), "--quiet",
+                       "--no-plots", "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=2",
+                       "--set", "uav.spares=2", "--set", "uav.endurance_min=5", "--set", "uav.turnaround_min=1",
+                       "--set", "planner.kind=relay", "--set", "sitl.radio.loss=0.3", "--set", "faults.uav_loss=[250]",
+                       "--set", "sitl.mock_base_port=0"])
+        assert rc == 0
+        out.append((tmp_path / f"r{k}" / "metrics.csv").read_bytes())
+    assert out[0] == out[1]
+    ops = json.loads((tmp_path / "r0" / "summary.json").read_text())["operations"]
+    assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["uavs_lost"] == 1   # all of it happened
+
+
 def test_a_lost_uav_stops_relaying_and_the_others_go_on():
     sc = scenario(**{"steps": 60, "planner.kind": "relay", "faults.uav_loss": [20]})
     r = run_scenario(sc)
