@@ -111,7 +111,6 @@ class OperationRun(SitlRun):
         self.loss_steps = list(sc.faults.loss_steps)
         self.flying = np.arange(self.n) < n      # up, climbed, flown by survnet (planner or transit)
         self.on_ground = ~self.flying            # disarmed at the base (a spare, or home and landed)
-        self.op_lost = np.zeros(self.n, dtype=bool)
         self.tasks: dict[int, list[tuple[str, Iterator[None]]]] = {}  # vehicle-side steps under way
         self.handovers, self.landing_pct, self.lost_reasons = 0, [], []
         self.op_events: list[str] = []           # the handovers, as they happened (not faults)
