@@ -67,6 +67,9 @@ class BatteryMonitor:
         """One 10 Hz battery read: the pack, the monitor's integrals, the failsafe."""
         dt = dt_us * 1e-6
         cap, volts = self._sim_pack()
+        if not self.armed and cap <= 0.0 and self.batt_voltage_v == volts:
+            self.batt_current_a = 0.0  # disarmed on an unlimited pack at rest: nothing changes (fast path)
+            return
         thrust = 0.0
         if self.armed and not self.land_complete:
             air = self._vel() - self.wind_ned_m_s()
@@ -84,6 +87,23 @@ class BatteryMonitor:
         self.consumed_wh += amps * self.batt_voltage_v * dt / 3600.0
         if self.armed:
             self._battery_failsafe()
+
+    def reset_battery(self, mask: float, percentage: float) -> bool:
+        """MAV_CMD_BATTERY_RESET (GCS_MAVLINK::handle_command_battery_reset): the monitor's consumed
+        mAh set from ``percentage`` of BATT_CAPACITY left (AP_BattMonitor_Backend::reset_remaining;
+        NaN as constrain_float gives it, 50 %), its Wh estimated at the present voltage, the failsafe
+        state re-evaluated (none left: the failsafe may trigger again). The simulated pack
+        (SIM_Battery) is not touched, as in SITL. Battery 1 is the only one: other bits are ignored."""
+        bits = int(mask) if math.isfinite(mask) else 0
+        if bits & 1:
+            pct = 50.0 if math.isnan(percentage) else min(max(float(percentage), 0.0), 100.0)
+            self.consumed_mah = (100.0 - pct) * 0.01 * float(self.params["BATT_CAPACITY"])
+            self.consumed_wh = self.consumed_mah * 0.001 * self.batt_voltage_v
+            self._batt_low_since_us = self._batt_crit_since_us = None
+            self.batt_failsafe = self._battery_level()
+            if self.batt_failsafe == NONE:
+                self._batt_priority = 127
+        return True
 
     def battery_reading(self) -> tuple[float, float, int]:
         """(volts, amps, remaining %) as SYS_STATUS reports them (-1 % without a capacity)."""
