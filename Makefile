@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-fast lint bench browser clean
+.PHONY: setup run test test-fast test-study lint bench browser clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -27,6 +27,10 @@ test: $(STAMP)
 # ruff (in the test extra) with the rules in pyproject.toml; CI runs it before the tests.
 lint: $(STAMP)
 	$(BIN)/ruff check groundsim planner bridge mock_autopilot tests benchmarks examples
+
+# the study-length acceptance runs (tests marked study: a 22000-step sitl operation, ~20 min)
+test-study: $(STAMP)
+	SURVNET_STUDY=1 $(BIN)/python -m pytest -q -m study
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow and not clients"

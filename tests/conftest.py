@@ -30,3 +30,14 @@ def ap_fleet():
     f.start()
     yield f
     f.close()
+
+
+def pytest_collection_modifyitems(config, items):
+    """``study`` tests (tens of minutes each) run only with SURVNET_STUDY=1 (``make test-study``):
+    they would take CI past its budget; each says so when skipped."""
+    if os.environ.get("SURVNET_STUDY") == "1":
+        return
+    skip = pytest.mark.skip(reason="a study-length acceptance run: SURVNET_STUDY=1 (make test-study) runs it")
+    for item in items:
+        if "study" in item.keywords:
+            item.add_marker(skip)

@@ -176,6 +176,7 @@ def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(caps
 
 
 @pytest.mark.slow
+@pytest.mark.study  # 1158-1168 s wall at load 2-9 on 2 cores (332 s CPU)
 @pytest.mark.timeout(7200)
 def test_acceptance_2_in_sitl_6_spares_keep_4_on_station_over_22000_steps():
     sc = scenario(**{"steps": 22000, "uav.endurance_min": 25, "uav.spares": 6, "uav.turnaround_min": 10})
