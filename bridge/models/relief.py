@@ -15,7 +15,7 @@ model both engines share. A planner flies an ON_STATION UAV; every other phase f
 
 Phases::
 
-    ON_STATION --(slack <= what waiting for a spare costs)--> HANDING_OVER (says CALL)
+    ON_STATION --(slack <= what waiting for a spare costs, + call_margin_s)--> HANDING_OVER (says CALL)
     HANDING_OVER --(heard ARRIVED for it, or slack for 2 more steps only)--> TRANSIT_HOME
     TRANSIT_HOME --(landed at the base)--> TURNAROUND --(turnaround_s; swap)--> READY
     READY --(heard a CALL, CLAIM stood claim_s unchallenged; takeoff)--> TRANSIT_OUT
@@ -87,6 +87,9 @@ class ReliefParams:
     arrive_m: float = 5.0        # a target this close (horizontally) is reached
     claim_s: float = 1.0         # a spare's claim stands this long unchallenged before it takes off
     takeoff_s: float = 8.0       # arming and spool-up before the climb (ArduCopter: ~5-8 s)
+    #: a call goes out this much (s) before a spare's lead: spares settling several calls at once
+    #: (each rival claim a step or two) and a slow arming make a spare later than its lead
+    call_margin_s: float = 30.0
 
     @property
     def reserve_mah(self) -> float:
@@ -255,7 +258,7 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
         s.since_s[mask] = t
 
     # on station: call for relief while a spare can still arrive before it must leave
-    call = (phase == Phase.ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + dt_s))
+    call = (phase == Phase.ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + p.call_margin_s + dt_s))
     s.claimed[call] = s.relieved[call] = False
     enter(call, Phase.HANDING_OVER)
     # handing over: go when relieved or when two more steps would dip into the reserve

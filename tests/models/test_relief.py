@@ -24,8 +24,12 @@ def params(**kw) -> rl.ReliefParams:
 class World:
     """Kinematic UAVs for the machine: position, height, landed, battery; a lossless radio."""
 
-    def __init__(self, p: rl.ReliefParams, stations: list[tuple[float, float]], spares: int) -> None:
+    def __init__(self, p: rl.ReliefParams, stations: list[tuple[float, float]], spares: int,
+                 arming_s: float = 0.0) -> None:
+        """``arming_s``: a spare told to take off sits that long on the ground first (arming and
+        spool-up, as a real autopilot spends them; the machine's lead allows ``takeoff_s``)."""
         self.p = p
+        self.arming_s = arming_s
         n = len(stations) + spares
         self.n = n
         self.xy = np.array(list(stations) + [p.base_xy_m] * spares, dtype=float)
@@ -41,6 +45,7 @@ class World:
         self.log: list[tuple[float, rl.Decision]] = []
         self.landings: list[tuple[int, float]] = []        # (uav, remaining mAh at touchdown)
         self.dead: set[int] = set()                         # lost: silent, stopped
+        self.arming_until = np.full(n, -np.inf)             # told to take off, still on the ground
 
     def observation(self) -> rl.Observation:
         return rl.Observation(t_s=self.t, remaining_mah=self.rem.copy(), xy_m=self.xy.copy(), alt_m=self.alt.copy(),
@@ -55,8 +60,9 @@ class World:
             self.climbing |= d.takeoff
             self.landing |= d.land
             self.flying |= d.takeoff
+            self.arming_until[d.takeoff] = self.t + self.arming_s
             for i in range(self.n):
-                if not self.flying[i] or i in self.dead:
+                if not self.flying[i] or i in self.dead or self.t < self.arming_until[i]:
                     continue
                 amps = float(current_from_speed_a(0.0))
                 if self.landing[i]:
@@ -123,9 +129,10 @@ def test_two_spares_answer_one_call_only_the_lower_id_flies():
     p = params()
     w = World(p, [(300.0, 0.0)], spares=2)
     w.run(600)
-    claims = [(t, m.sender) for t, d in w.log for m in d.say if m.kind == Kind.CLAIM]
+    claims = [(t, m.sender) for t, d in w.log for m in d.say if m.kind == Kind.CLAIM and m.subject == 0]
     assert {s for _, s in claims} == {1, 2} and claims[0][0] == claims[1][0]   # both claimed at once
-    assert [i for _, d in w.log for i in np.flatnonzero(d.takeoff)] == [1]
+    assert [i for _, d in w.log for i in np.flatnonzero(d.takeoff)][:1] == [1]
+    assert 2 not in [i for _, d in w.log for i in np.flatnonzero(d.takeoff)]
 
 
 def test_headwind_home_calls_earlier():
@@ -202,3 +209,15 @@ def test_a_spare_back_from_a_relief_does_not_answer_its_own_old_call_again():
     assert len(takeoffs) >= 5 and len(takeoffs) == len(episodes)     # one flight per call, no more
     on = [int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log]
     assert max(on) <= 2                                   # the station and its relief, never a third
+
+
+def test_four_uavs_calling_at_once_are_all_relieved_before_any_station_is_left_empty():
+    """Four UAVs launched together call together; four spares settle the calls between themselves
+    one after another (a rival's claim costs each a step or two) and must still all arrive before
+    the callers have to go: seen in the 22000-step sitl run, where the station count fell to 0."""
+    p = params()
+    w = World(p, [(300.0, 0.0), (0.0, 300.0), (-300.0, 0.0), (0.0, -300.0)], spares=4, arming_s=p.takeoff_s)
+    w.run(900)
+    held = [int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log]
+    assert sum(1 for _, d in w.log for m in d.say if m.kind == Kind.ARRIVED) >= 4   # the relief happened
+    assert min(held) >= 4, [(t, h) for (t, _), h in zip(w.log, held) if h < 4][:5]
