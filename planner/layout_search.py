@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -101,8 +102,14 @@ def make_snapshot(xy_m: np.ndarray, link_m: float, lost=None) -> Snapshot:
     return Snapshot(xy, labels, sizes, w)
 
 
+@lru_cache(maxsize=64)
 def score_weights(p: SearchParams, radio_m: float) -> np.ndarray:
-    """The weights of S as the compiled scorer reads them (planner/_layout_kernels.py's ``W_*``)."""
+    """The weights of S as the compiled scorer reads them (planner/_layout_kernels.py's ``W_*``).
+
+    Cached per (params, R): every swarm-ga UAV asks for them every step. Shared, so nobody may
+    write it (the kernels only read it; it is left writable because numba compiles a read-only
+    array as another type, i.e. a second copy of every kernel).
+    """
     return np.array([p.w_components, p.w_coverage, p.w_lost, p.w_explore, p.w_split, p.w_stretch,
                      float(radio_m) - p.split_margin_m])
 
@@ -112,8 +119,7 @@ def _flat(snaps: list[Snapshot]) -> tuple:
     no snapshot scores S's explore and split terms alone."""
     if len(snaps) == 1:
         s = snaps[0]
-        return (s.xy, s.labels, s.lost, np.array([0, len(s.xy)], dtype=np.int64), s.sizes,
-                np.array([0, len(s.sizes)], dtype=np.int64))
+        return (s.xy, s.labels, s.lost, _offsets(len(s.xy)), s.sizes, _offsets(len(s.sizes)))
     noff = np.zeros(len(snaps) + 1, dtype=np.int64)
     koff = np.zeros(len(snaps) + 1, dtype=np.int64)
     noff[1:] = np.cumsum([len(s.xy) for s in snaps])
@@ -121,6 +127,13 @@ def _flat(snaps: list[Snapshot]) -> tuple:
     cat = lambda arrays, dtype, shape: np.concatenate(arrays).astype(dtype) if arrays else np.zeros(shape, dtype)  # noqa: E731
     return (cat([s.xy for s in snaps], np.float64, (0, 2)), cat([s.labels for s in snaps], np.int64, 0),
             cat([s.lost for s in snaps], np.float64, 0), noff, cat([s.sizes for s in snaps], np.int64, 0), koff)
+
+
+@lru_cache(maxsize=4096)
+def _offsets(n: int) -> np.ndarray:
+    """``[0, n]``: one snapshot's row offsets (cached: asked for every greedy move; only read, as
+    :func:`score_weights`' array)."""
+    return np.array([0, n], dtype=np.int64)
 
 
 _NO_CELLS = (False, np.zeros((0, 2)), np.zeros(0), 0.0, 1.0)

@@ -261,20 +261,23 @@ class SwarmGAPlanner:
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
-        ids, xy = self._known_layout(v.time_s)
-        dt, vmax = v.dt_s, self.p.max_speed_m_s
-        nxt = xy.copy()
-        for j, u in enumerate(ids):  # others fly their plan targets (as far as this UAV knows)
-            t = plan.target_of(int(u)) if plan is not None else None
-            if t is not None and int(u) != v.uav_id:
-                d = t - xy[j]
-                n = float(np.hypot(*d))
-                nxt[j] = t if n <= vmax * dt else xy[j] + d / n * vmax * dt
-        me = int(np.flatnonzero(ids == v.uav_id)[0])
-        nxt[me] = v.position_xy_m
+        ids, xy = self._known_layout(v.time_s)  # a copy: the expected layout next step is built in it
+        dt, vmax, me_id = v.dt_s, self.p.max_speed_m_s, v.uav_id
+        order = ids.tolist()
+        if plan is not None:
+            for j, u in enumerate(order):  # others fly their plan targets (as far as this UAV knows)
+                if u != me_id and u in plan.ids:
+                    t = plan.xy_m[plan.ids.index(u)]
+                    d = t - xy[j]
+                    n = float(np.hypot(*d))
+                    xy[j] = t if n <= vmax * dt else xy[j] + d / n * vmax * dt
+        me = order.index(me_id)
+        xy[me] = v.position_xy_m
         snap = self._snapshots(v.time_s, (dt,))[0]
-        rows = self._split_rows(ids, self.last_group)
-        return greedy_velocity(snap, nxt, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, self.p.search,
+        sp = self.p.search
+        # the rows only matter to the w_split/w_stretch penalty (off by default)
+        rows = self._split_rows(ids, self.last_group) if sp.w_split > 0.0 or sp.w_stretch > 0.0 else None
+        return greedy_velocity(snap, xy, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, sp,
                                split_rows=rows)
 
     def _split_rows(self, ids: np.ndarray, group: tuple[int, ...]) -> np.ndarray | None:
