@@ -62,17 +62,21 @@ def item1(steps: int, repeat: int) -> None:
                f"{swarm[1]:.1f} / {paper[1]:.1f} s = {swarm[1] / paper[1]:.2f}")
 
 
-def _per_unit(overrides: dict, units: int, steps: int) -> float:
-    """Wall ms per unit-step (unit: a UAV or a ground agent): the difference between a ``2 steps``
-    and a ``steps`` run over ``steps x units``, so the start (mocks' boot, first outputs) is not in it."""
-    short = timed({**overrides, "steps": steps})
-    return (timed({**overrides, "steps": 2 * steps}) - short) * 1000.0 / (steps * units)
+def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple[float, float]:
+    """(wall, CPU) ms per unit-step (unit: a UAV or a ground agent): the difference between a ``2 steps``
+    and a ``steps`` run over ``steps x units``, so the start (mocks' boot, first outputs) is not in it.
+    Each run is the fastest of ``repeat`` (wall and CPU each): on this shared machine a single
+    difference of two wall times moved by 3x between two invocations (item 3: 0.65 and 2.14 at load 5)."""
+    short = _best({**overrides, "steps": steps}, "short", repeat)
+    long = _best({**overrides, "steps": 2 * steps}, "long", repeat)
+    scale = 1000.0 / (steps * units)
+    return (long[0] - short[0]) * scale, (long[1] - short[1]) * scale
 
 
 def item2(steps: int) -> None:
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
           "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
-    print("| UAVs | in process ms | sitl ms |\n|---|---|---|")
+    print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
     figures = {}
     for uavs in (4, 16, 64, 256):
         o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
@@ -84,18 +88,21 @@ def item2(steps: int) -> None:
             print(f"| {uavs} | fails: {e} | |", flush=True)
             continue
         figures[uavs] = (kin, sitl)
-        print(f"| {uavs} | {kin:.3f} | {sitl:.3f} |", flush=True)
+        print(f"| {uavs} | {kin[0]:.3f} ({kin[1]:.3f}) | {sitl[0]:.3f} ({sitl[1]:.3f}) |", flush=True)
     for k, engine in enumerate(("in process", "sitl")):
-        _ratio(f"per UAV-step 64/4 {engine}", figures[64][k], figures[4][k], 1.25,
-               f"{figures[64][k]:.3f} / {figures[4][k]:.3f} ms")
+        (w64, c64), (w4, c4) = figures[64][k], figures[4][k]
+        _ratio(f"per UAV-step 64/4 {engine}", w64, w4, 1.25,
+               f"{w64:.3f} / {w4:.3f} ms wall; CPU {c64:.3f} / {c4:.3f} ms = {c64 / c4:.2f}")
 
 
 def item3(steps: int) -> None:
     print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, in process; runs of 2N and N steps, N = {steps} x "
-          "10,000 / agents):")
-    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps * 10000 // n) * 1000.0
+          "10,000 / agents, each the fastest of 2):")
+    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps * 10000 // n)
            for n in (1000, 10000)}
-    _ratio("per agent-step 10000/1000", per[10000], per[1000], 1.5, f"{per[10000]:.2f} / {per[1000]:.2f} us")
+    (w10, c10), (w1, c1) = (tuple(x * 1000.0 for x in per[n]) for n in (10000, 1000))
+    _ratio("per agent-step 10000/1000", w10, w1, 1.5,
+           f"{w10:.2f} / {w1:.2f} us wall; CPU {c10:.2f} / {c1:.2f} us = {c10 / c1:.2f}")
 
 
 def item4(steps: int) -> None:

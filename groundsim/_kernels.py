@@ -39,6 +39,13 @@ def _build_grid(pos, cell_m, n_cells):
 def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, cell_m, field_m):
     """Cohesion, alignment and separation for every agent using a uniform cell grid.
 
+    Each agent's neighbours are summed cell by cell (x-major, then y) and, within a cell, in index
+    order, so the sums are the same floating-point operations in the same order whatever the
+    memory layout. For speed the agents are first copied into that cell order: a cell's members,
+    and the three cells of one grid column, are then one contiguous run of memory instead of nine
+    scattered cells, and the agents are visited cell by cell (at 10,000 agents the scattered reads
+    cost about a third of the pass).
+
     Args:
         pos, vel: (N, 2) float64 positions (m) and velocities (m/s).
         vision_m: neighbourhood radius for cohesion/alignment (0 disables them).
@@ -61,13 +68,20 @@ def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, c
     cell_m = max(cell_m, field_m / 1024.0)
     n_cells = max(1, int(np.ceil(field_m / cell_m)))
     order, start = _build_grid(pos, cell_m, n_cells)
+    sp = np.empty((n, 2))  # positions and velocities in cell order (stable: index order within a cell)
+    sv = np.empty((n, 2))
+    for k in range(n):
+        j = order[k]
+        sp[k, 0], sp[k, 1] = pos[j, 0], pos[j, 1]
+        sv[k, 0], sv[k, 1] = vel[j, 0], vel[j, 1]
     vision2 = vision_m * vision_m
     safe2 = safe_m * safe_m
-    for i in range(n):
-        px = pos[i, 0]
-        py = pos[i, 1]
-        vx = vel[i, 0]
-        vy = vel[i, 1]
+    for ki in range(n):
+        i = order[ki]
+        px = sp[ki, 0]
+        py = sp[ki, 1]
+        vx = sv[ki, 0]
+        vy = sv[ki, 1]
         speed = np.sqrt(vx * vx + vy * vy)
         cx = min(max(int(px / cell_m), 0), n_cells - 1)
         cy = min(max(int(py / cell_m), 0), n_cells - 1)
@@ -78,29 +92,30 @@ def grid_boids_forces(pos, vel, vision_m, safe_m, cos_half_angle, full_circle, c
         count = 0
         sep_x = 0.0
         sep_y = 0.0
+        y_lo, y_hi = max(cy - 1, 0), min(cy + 2, n_cells)
         for gx in range(max(cx - 1, 0), min(cx + 2, n_cells)):
-            for gy in range(max(cy - 1, 0), min(cy + 2, n_cells)):
-                c = gx * n_cells + gy
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j == i:
-                        continue
-                    dx = pos[j, 0] - px
-                    dy = pos[j, 1] - py
-                    d2 = dx * dx + dy * dy
-                    if d2 < safe2:
-                        sep_x -= dx
-                        sep_y -= dy
-                    if d2 < vision2:
-                        visible = True
-                        if not full_circle and speed > 1e-12:
-                            visible = (dx * vx + dy * vy) >= cos_half_angle * np.sqrt(d2) * speed
-                        if visible:
-                            sum_px += pos[j, 0]
-                            sum_py += pos[j, 1]
-                            sum_vx += vel[j, 0]
-                            sum_vy += vel[j, 1]
-                            count += 1
+            # cells (gx, y_lo) .. (gx, y_hi - 1) are consecutive in cell order: one run
+            for k in range(start[gx * n_cells + y_lo], start[gx * n_cells + y_hi]):
+                if k == ki:
+                    continue
+                qx = sp[k, 0]
+                qy = sp[k, 1]
+                dx = qx - px
+                dy = qy - py
+                d2 = dx * dx + dy * dy
+                if d2 < safe2:
+                    sep_x -= dx
+                    sep_y -= dy
+                if d2 < vision2:
+                    visible = True
+                    if not full_circle and speed > 1e-12:
+                        visible = (dx * vx + dy * vy) >= cos_half_angle * np.sqrt(d2) * speed
+                    if visible:
+                        sum_px += qx
+                        sum_py += qy
+                        sum_vx += sv[k, 0]
+                        sum_vy += sv[k, 1]
+                        count += 1
         if count > 0:
             cohesion[i, 0] = sum_px / count - px
             cohesion[i, 1] = sum_py / count - py

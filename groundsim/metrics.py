@@ -67,14 +67,26 @@ def _union(parent, a, b):
             parent[ra] = rb
 
 
+#: a cell this much narrower than ``link_m / sqrt(2)`` holds only mutually linked rows, whatever
+#: the rounding of the cell index and of the squared distance (both are ~1e-16 relative)
+_WHOLE_MARGIN = 1e-9
+
+
 @njit(cache=True)
 def union_links(parent, xy, link_m):
     """Union every pair of rows of ``xy (N, 2)`` within ``link_m`` (inclusive), metres, in ``parent``.
 
-    A cell grid (cells at least ``link_m`` wide, so a linked pair sits in the same or adjacent
-    cells) instead of all N^2 pairs: 10,000 agents cost ~N x neighbours. The partition is the
-    all-pairs one, and :func:`_union` makes each root its set's smallest index whatever the order,
-    so the labels are too. A non-finite position links to nothing (every comparison with it fails).
+    A cell grid instead of all N^2 pairs. Where the rows are dense enough, the cells are
+    ``link_m / sqrt(2)`` wide (a little less), so any two rows of one cell are linked: a cell is
+    joined in one pass without a distance, and two cells need only one link between them, found by
+    scanning their pairs until the first (none if the union-find already holds them together). A
+    dense 10,000-agent swarm then costs about one check per cell pair instead of one per agent pair
+    (the earlier all-neighbours grid was most of a 10,000-agent step). Where rows are sparse the
+    cells are wider (at most ~4N of them) and every pair of neighbouring rows is checked.
+
+    The partition is the all-pairs one, and :func:`_union` makes each root its set's smallest index
+    whatever the order, so the labels are too. A non-finite position links to nothing (every
+    comparison with it fails).
     """
     n = xy.shape[0]
     l2 = link_m * link_m
@@ -87,11 +99,15 @@ def union_links(parent, xy, link_m):
         return
     per_axis = 2 * int(np.sqrt(n)) + 1  # at most ~4N cells, whatever link_m is
     span = max(hi_x - lo_x, hi_y - lo_y)
-    cell = max(link_m, span / per_axis)
+    half = link_m / np.sqrt(2.0) * (1.0 - _WHOLE_MARGIN)
+    cell = max(half, span / per_axis)
     if not cell > 0.0:
         cell = 1.0
-    nx = min(int((hi_x - lo_x) / cell) + 1, per_axis + 1)
-    ny = min(int((hi_y - lo_y) / cell) + 1, per_axis + 1)
+    nx_free, ny_free = int((hi_x - lo_x) / cell) + 1, int((hi_y - lo_y) / cell) + 1
+    nx, ny = min(nx_free, per_axis + 1), min(ny_free, per_axis + 1)
+    # whole cells: every two rows of a cell linked (no row was clamped into a cell it is not in)
+    whole = link_m > 0.0 and cell <= half and nx == nx_free and ny == ny_free
+    reach = 1 if not cell < link_m else int(np.ceil(link_m / cell))  # cells a link may span
     cell_of = np.full(n, -1, dtype=np.int64)
     start = np.zeros(nx * ny + 1, dtype=np.int64)
     for i in range(n):
@@ -103,26 +119,56 @@ def union_links(parent, xy, link_m):
     for c in range(nx * ny):
         start[c + 1] += start[c]
     members = np.empty(start[nx * ny], dtype=np.int64)
+    sx = np.empty(start[nx * ny])  # the members' coordinates in cell order (contiguous reads)
+    sy = np.empty(start[nx * ny])
     fill = start[:-1].copy()
     for i in range(n):
-        if cell_of[i] >= 0:
-            members[fill[cell_of[i]]] = i
-            fill[cell_of[i]] += 1
-    for i in range(n):
         c = cell_of[i]
-        if c < 0:
+        if c >= 0:
+            members[fill[c]], sx[fill[c]], sy[fill[c]] = i, xy[i, 0], xy[i, 1]
+            fill[c] += 1
+    for c in range(nx * ny):  # within each cell
+        a0, a1 = start[c], start[c + 1]
+        for a in range(a0, a1):
+            if whole:
+                if a > a0:
+                    _union(parent, members[a0], members[a])
+                continue
+            for b in range(a + 1, a1):
+                dx, dy = sx[a] - sx[b], sy[a] - sy[b]
+                if dx * dx + dy * dy <= l2:
+                    _union(parent, members[a], members[b])
+    # between cells: each unordered pair of cells once (the half of the stencil after the cell)
+    slack = 1.0 - 4.0 * _WHOLE_MARGIN  # a cell pair farther apart than the link range (with margin) is skipped
+    for c in range(nx * ny):
+        a0, a1 = start[c], start[c + 1]
+        if a0 == a1:
             continue
         cx, cy = c // ny, c % ny
-        for ax in range(max(cx - 1, 0), min(cx + 2, nx)):
-            for ay in range(max(cy - 1, 0), min(cy + 2, ny)):
-                d = ax * ny + ay
-                for k in range(start[d], start[d + 1]):
-                    j = members[k]
-                    if j > i:
-                        dx = xy[i, 0] - xy[j, 0]
-                        dy = xy[i, 1] - xy[j, 1]
+        for ox in range(0, reach + 1):
+            if cx + ox >= nx:
+                break
+            for oy in range(-reach, reach + 1):
+                if (ox == 0 and oy <= 0) or cy + oy < 0 or cy + oy >= ny:
+                    continue
+                gx, gy = max(ox - 1, 0) * cell * slack, max(abs(oy) - 1, 0) * cell * slack
+                if gx * gx + gy * gy > l2:
+                    continue
+                d = (cx + ox) * ny + cy + oy
+                b0, b1 = start[d], start[d + 1]
+                if b0 == b1 or (whole and _find(parent, members[a0]) == _find(parent, members[b0])):
+                    continue
+                linked = False
+                for a in range(a0, a1):
+                    for b in range(b0, b1):
+                        dx, dy = sx[a] - sx[b], sy[a] - sy[b]
                         if dx * dx + dy * dy <= l2:
-                            _union(parent, i, j)
+                            _union(parent, members[a], members[b])
+                            linked = whole  # whole cells: one link joins them, the rest changes nothing
+                            if linked:
+                                break
+                    if linked:
+                        break
 
 
 @njit(cache=True)

@@ -74,3 +74,33 @@ def test_the_cell_grid_links_exactly_the_pairs_all_pairs_links(seed, n, link, sp
     parent = np.arange(n)
     metrics.union_links(parent, xy, link)
     assert [metrics._find(parent, i) for i in range(n)] == _all_pairs_parent(xy, link).tolist()
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(500, 2500), link=st.sampled_from([0.0, 3.0, 10.0, 30.0]),
+       spread=st.sampled_from([100.0, 400.0]), stretched=st.booleans())
+def test_dense_swarms_whose_cells_are_joined_whole_link_exactly_the_all_pairs_components(seed, n, link, spread,
+                                                                                         stretched):
+    """Dense enough that the grid's cells are narrower than L / sqrt(2) (joined without distances,
+    two cells by their first link): positions on a 0.5 m lattice, so many pairs sit at exactly L
+    and on cell edges. ``link`` 0: L just wide enough for such cells (a few links per agent, many
+    components, so a wrongly joined cell shows). Labels equal the all-pairs components' smallest
+    indices (scipy's). ``stretched``: one agent far away widens the cells to 1.5 L (dense cells
+    checked pair by pair, every link between two cells counts)."""
+    if link == 0.0:
+        link = 1.02 * np.sqrt(2.0) * spread / (2 * int(np.sqrt(n)) + 1)
+    from scipy.sparse import coo_matrix  # noqa: PLC0415 - test reference only
+    from scipy.sparse.csgraph import connected_components  # noqa: PLC0415
+
+    r = np.random.default_rng(seed)
+    xy = np.round(r.uniform(0, spread, (n, 2)) * 2.0) / 2.0
+    if stretched:
+        xy[-1] = np.full(2, (2 * int(np.sqrt(n)) + 1) * 1.5 * link)  # cells 1.5 L wide
+    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
+    i, j = np.nonzero(d2 <= link * link)
+    _, comp = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
+    smallest = np.full(comp.max() + 1, n)
+    np.minimum.at(smallest, comp, np.arange(n))
+    parent = np.arange(n)
+    metrics.union_links(parent, xy, link)
+    assert [metrics._find(parent, k) for k in range(n)] == smallest[comp].tolist()
