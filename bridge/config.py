@@ -90,7 +90,9 @@ _short = short_repr
 class UavSection:
     """``uav:`` keys: the relay swarm's geometry and how the vehicles move."""
 
-    n_uavs: int = field(default=4, metadata={"min": 0, "max": 250})
+    # in process the bound is memory and time (the radio's U x U hearing, 100 MB at 10,000); the
+    # sitl engine has a real one, MAVLink's 8-bit system ids (SITL_MAX_UAVS, checked across sections)
+    n_uavs: int = field(default=4, metadata={"min": 0, "max": 10_000})
     radio_range_m: float = field(default=300.0, metadata={"min": 0.0, "max": 1.0e7})
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
     mobility: str = field(default="kinematic", metadata={"choices": UAV_MOBILITY})
@@ -294,9 +296,19 @@ def _check_memory(sc: "Scenario") -> None:
                          f"machine's {have / 1e9:.3g} GB; lower them or raise output.record_stride")
 
 
+#: The most UAVs the sitl engine flies: each UAV's autopilot, planner and radio frames carry the
+#: UAV's own MAVLink system id, ``uav id + 1``, an 8-bit field whose 251 and 255 are the radio hub's
+#: and the planners' (bridge/sitl/mavlink/codec.py); 1-250 are the UAVs'.
+SITL_MAX_UAVS = 250
+
+
 def _check_sitl_links(sc: "Scenario") -> None:
     """Cross-field checks of the autopilot and planner links, so a bad value fails before anything starts."""
     s = sc.sitl
+    if sc.engine == "sitl" and sc.uav.n_uavs > SITL_MAX_UAVS:
+        raise ValueError(f"uav.n_uavs: {sc.uav.n_uavs} UAVs are more than the sitl engine's {SITL_MAX_UAVS}: each "
+                         "flies under its own 8-bit MAVLink system id, its id + 1 (251 and 255 are the radio hub's and "
+                         "the planners'); the in-process engine flies up to 10,000")
     if (urls := s.autopilots) and len(urls) != sc.uav.n_uavs:
         raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
     if urls and s.launched:

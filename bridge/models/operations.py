@@ -124,7 +124,7 @@ def check_across_sections(sc) -> None:
     u = sc.uav
     if u.base_m is not None and not all(0.0 <= c <= sc.field_size_m for c in u.base_m):
         raise ValueError(f"uav.base_m: {list(u.base_m)} is off the {sc.field_size_m:g} m field")
-    if u.n_uavs + u.spares > 250:
+    if u.spares and u.n_uavs + u.spares > 250:  # a fleet with spares (without: uav.n_uavs' own bound)
         raise ValueError(f"uav.spares: {u.n_uavs} UAVs + {u.spares} spares is more than 250")
     late = [k for k in sc.faults.loss_steps if k >= sc.steps]
     if late:
