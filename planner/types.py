@@ -290,8 +290,9 @@ def make_observations(views: list[LocalView], received: list[list[UavBroadcast]]
 
     A step's broadcasts are few (one per UAV) but each reaches many receivers: their positions,
     velocities, ids, coverages and times are stacked once, and each observation is a gather of the
-    rows it received, instead of a Python pass over every received message (64 UAVs within R of
-    each other: 4032 messages a step). Nothing but what ``received[i]`` holds enters observation ``i``.
+    rows it received, instead of a Python pass over every received message. Nothing but what
+    ``received[i]`` holds enters observation ``i``. (The in-process engine's radio hands over who
+    heard what as a matrix instead: :func:`make_observations_batched`.)
     """
     row: dict[int, int] = {}
     casts: list[UavBroadcast] = []
@@ -300,31 +301,74 @@ def make_observations(views: list[LocalView], received: list[list[UavBroadcast]]
             if id(b) not in row:
                 row[id(b)] = len(casts)
                 casts.append(b)
+    stacked = _stack(casts)
+    if stacked is None:  # nothing heard, or garbled shapes: one at a time, as ever
+        return [make_observation(v, r) for v, r in zip(views, received)]
+    good = stacked[3].tolist()  # a garbled broadcast is dropped by every receiver
+    rows = [np.array([j for j in (row[id(b)] for b in heard if b.uav_id != v.uav_id) if good[j]], dtype=np.int64)
+            for v, heard in zip(views, received)]
+    return _gathered(views, casts, stacked, rows)
+
+
+def make_observations_batched(views: list[LocalView], delivered: list[UavBroadcast],
+                              receivers: list[list[int]]) -> list[Observation]:
+    """:func:`make_observations` from a radio's delivery: ``delivered[k]`` reached the UAVs
+    ``receivers[k]`` (indices into ``views``); each receiver hears its broadcasts in ``delivered``'s
+    order. The same Observations as ``make_observations`` of the per-receiver lists, without a
+    Python step per (receiver, broadcast) pair: who heard what is one ``(U, K)`` matrix, so 64 UAVs
+    in range of each other cost 64 gathers a step, not 4032 list entries.
+    """
+    stacked = _stack(delivered)
+    if stacked is None:  # nothing heard, or garbled shapes: the per-receiver lists, one at a time
+        received: list[list[UavBroadcast]] = [[] for _ in views]
+        for b, rs in zip(delivered, receivers):
+            for r in rs:
+                received[r].append(b)
+        return [make_observation(v, r) for v, r in zip(views, received)]
+    k = len(delivered)
+    hears = np.zeros((len(views), k), dtype=bool)
+    for j, rs in enumerate(receivers):
+        hears[rs, j] = True
+    own = np.array([v.uav_id for v in views], dtype=np.int64)
+    hears &= stacked[3][None, :] & (stacked[1][:k][None, :] != own[:, None])  # garbled, or its own: dropped
+    return _gathered(views, delivered, stacked, [h.nonzero()[0] for h in hears])
+
+
+def _stack(casts: list[UavBroadcast]):
+    """``(pv (2K, 2), ints (2K,), times (K,), good (K,))``: the broadcasts' positions then
+    velocities, ids then coverages, send times, and which are finite; None if there are none or a
+    position or velocity is not two numbers."""
     k = len(casts)
     if k == 0:
-        return [make_observation(v, []) for v in views]
+        return None
     pv = np.array([b.position_xy_m for b in casts] + [b.velocity_xy_m_s for b in casts], dtype=np.float64)
-    if pv.shape != (2 * k, 2):  # e.g. (1, 2) rows or garbled shapes: one at a time, as ever
-        return [make_observation(v, r) for v, r in zip(views, received)]
+    if pv.shape != (2 * k, 2):  # e.g. (1, 2) rows or garbled shapes
+        return None
     ints = np.array([b.uav_id for b in casts] + [b.coverage for b in casts], dtype=np.int64)
     times = np.array([b.time_s for b in casts], dtype=np.float64)
     finite = np.isfinite(pv).all(axis=1)
-    good = (finite[:k] & finite[k:]).tolist()  # a garbled broadcast is dropped by every receiver
+    return pv, ints, times, finite[:k] & finite[k:]
+
+
+def _gathered(views: list[LocalView], casts: list[UavBroadcast], stacked, rows: list[np.ndarray]) -> list[Observation]:
+    """Observation ``i``: ``views[i]`` and the broadcasts ``casts[rows[i]]`` (int64 rows, in that
+    order), gathered from the stacked arrays into buffers of its own."""
+    pv, ints, times, _ = stacked
+    k = len(casts)
+    none = all(b.payload is None for b in casts)  # (the paper's planners: no payloads at all)
     out = []
-    for v, heard in zip(views, received):
-        me = v.uav_id
-        rows = [j for j in (row[id(b)] for b in heard if b.uav_id != me) if good[j]]
-        if not rows:
+    for v, r in zip(views, rows):
+        m = r.shape[0]
+        if not m:
             out.append(_build(Observation, (v, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())))
             continue
-        m = len(rows)
-        ix = np.array(rows + [j + k for j in rows], dtype=np.int64)
-        flat, counts, t = pv[ix], ints[ix], times[ix[:m]]  # fresh arrays: this observation's own
+        ix = np.concatenate((r, r + k))
+        flat, counts, t = pv[ix], ints[ix], times[r]  # fresh arrays: this observation's own
         for a in (flat, counts, t):
             a.setflags(write=False)  # before slicing: the slices are read-only too
-        out.append(_build(Observation, (v, counts[:m], flat[:m], flat[m:], counts[m:], t,
-                                        tuple(None if (p := casts[j].payload) is None else copy_payload(p)
-                                              for j in rows))))
+        payloads = (None,) * m if none else tuple(None if (p := casts[j].payload) is None else copy_payload(p)
+                                                  for j in r.tolist())
+        out.append(_build(Observation, (v, counts[:m], flat[:m], flat[m:], counts[m:], t, payloads)))
     return out
 
 

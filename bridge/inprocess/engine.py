@@ -49,7 +49,7 @@ from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
 from mock_autopilot.params import ParamStore
 from planner import CENTRAL_KINDS
-from planner.types import Decision, make_local_views, make_observations
+from planner.types import Decision, make_local_views, make_observations_batched
 
 # -- vehicles ------------------------------------------------------------------------------------
 
@@ -160,10 +160,11 @@ class TruthObservation:
                                  hearing(ground.position_m, own_xy, r), r, sc.field_size_m, dt, self.air.budget_bytes_s)
         broadcasts = [call_planner(i, p, "broadcast", v) if on[i] else None
                       for i, (p, v) in enumerate(zip(self.planners, views))]
-        received = self.air.exchange(t * dt, broadcasts, own_xy, (ground.position_m, sc.network.ground_link_range_m),
-                                     alive=active)
+        delivered, receivers = self.air.exchange(t * dt, broadcasts, own_xy,
+                                                 (ground.position_m, sc.network.ground_link_range_m), alive=active)
+        observations = make_observations_batched(views, delivered, receivers)
         return [call_planner(i, p, "decide", obs) if on[i] else IDLE
-                for i, (p, obs) in enumerate(zip(self.planners, make_observations(views, received)))]
+                for i, (p, obs) in enumerate(zip(self.planners, observations))]
 
     def fresh_planner(self, i: int, rng: np.random.Generator) -> None:
         """UAV ``i`` starts a sortie: a new planner on its own stream (bridge/inprocess/operations.py)."""

@@ -20,7 +20,7 @@ from planner.types import UavBroadcast
 
 
 class PayloadRadio:
-    """The in-process radio (module doc). ``exchange`` returns, per receiver, the broadcasts it hears."""
+    """The in-process radio (module doc). ``exchange`` returns the broadcasts due and who hears each."""
 
     def __init__(self, scenario, n_uavs: int) -> None:
         params = scenario.sitl.radio
@@ -31,11 +31,14 @@ class PayloadRadio:
         self.n = n_uavs
 
     def exchange(self, time_s: float, broadcasts: list[UavBroadcast | None], uav_xy_m: np.ndarray,
-                 ground=None, alive=None) -> list[list[UavBroadcast]]:
+                 ground=None, alive=None) -> tuple[list[UavBroadcast], list[list[int]]]:
         """Cut payloads to budget, send every broadcast (senders in id order), deliver what is due.
 
-        ``ground``: ``(ground_xy_m, ground_link_m)`` for ``sitl.radio.ground_relay``; a None
-        broadcast: that UAV is silent; ``alive`` ``(U,)``: only these hear (None: all).
+        Returns ``(delivered, receivers)``: the broadcasts due now in delivery order and, for each,
+        the UAVs that hear it (ascending), as :func:`planner.types.make_observations_batched` takes
+        them (a receiver hears them in that order). ``ground``: ``(ground_xy_m, ground_link_m)``
+        for ``sitl.radio.ground_relay``; a None broadcast: that UAV is silent; ``alive`` ``(U,)``:
+        only these hear (None: all).
         """
         sent = {}
         for i, b in enumerate(broadcasts):
@@ -47,10 +50,8 @@ class PayloadRadio:
                     b = dataclasses.replace(b, payload=cut)
             sent[i] = b
         self.model.send_all(time_s, sent, uav_xy_m, self.range_m, alive=alive, ground=ground)
-        received: list[list[UavBroadcast]] = [[] for _ in range(self.n)]
-        for receiver, _sender, b in self.model.deliver(time_s):
-            received[receiver].append(b)
-        return received
+        due = self.model.deliver_batches(time_s)
+        return [b for _, _, b in due], [receivers for receivers, _, _ in due]
 
 
 def _burst_s(scenario) -> float:

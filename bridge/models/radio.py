@@ -108,12 +108,18 @@ class RadioModel:
 
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
+        return [(r, sender, payload) for receivers, sender, payload in self.deliver_batches(time_s) for r in receivers]
+
+    def deliver_batches(self, time_s: float) -> list[tuple[list[int], int, Any]]:
+        """Pop every message due at ``time_s`` as ``(receivers, sender, payload)``, in send order
+        (receivers ascending): :meth:`deliver` without a tuple per receiver (64 UAVs in range of
+        each other: 4032 of them a step)."""
         limit = time_s + _EPS_S
         out = []
         keep: deque[_InFlight] = deque()
         for m in self._queue:
             if m.deliver_s <= limit:
-                out.extend([(r, m.sender, m.payload) for r in m.receivers])
+                out.append((m.receivers, m.sender, m.payload))
             else:
                 keep.append(m)
         self._queue = keep

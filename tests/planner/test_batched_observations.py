@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from planner.picture import make_payload
-from planner.types import UavBroadcast, make_local_view, make_observation, make_observations
+from planner.types import (
+    UavBroadcast,
+    make_local_view,
+    make_observation,
+    make_observations,
+    make_observations_batched,
+)
 
 FIELDS = ("neighbour_ids", "neighbours_xy_m", "neighbours_velocity_xy_m_s", "neighbours_coverage",
           "neighbours_time_s")
@@ -55,3 +61,27 @@ def test_an_observation_holds_only_what_its_receiver_heard():
     assert obs[0].neighbour_ids.tolist() == [1] and obs[0].neighbours_xy_m.tolist() == [[200.0, 200.0]]
     assert obs[1].neighbour_ids.tolist() == [0, 2] and obs[2].n_neighbours == 0
     assert obs[0].neighbours_xy_m.base is not obs[1].neighbours_xy_m.base
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_observations_from_a_radio_delivery_equal_the_one_by_one_ones(seed):
+    """The in-process radio's form (each delivered broadcast with its receivers, some delivered
+    twice as a latency queue can, to receivers that include the sender): every receiver's
+    observation is make_observation of what it heard, in delivery order."""
+    r = np.random.default_rng(100 + seed)
+    u = int(r.integers(1, 12))
+    views = [make_local_view(i, 3, 3.0, r.uniform(0, 1000, 2), r.normal(0, 1, 2), np.zeros((0, 2)), np.zeros((0, 2)),
+                             np.zeros(0, np.int64), 300.0, 1000.0, 1.0) for i in range(u)]
+    delivered, receivers = [], []
+    for i in list(range(u)) + [int(x) for x in r.integers(0, u, 3)]:
+        xy = r.uniform(0, 1000, 2).astype(r.choice([np.float64, np.float32]))
+        if r.random() < 0.15:
+            xy[int(r.integers(0, 2))] = r.choice([np.nan, np.inf])
+        pay = make_payload((np.arange(3), r.uniform(0, 1000, (3, 2)), np.zeros((3, 2)), np.zeros(3), np.zeros(3, np.int64)),
+                           None, None) if r.random() < 0.5 else None
+        delivered.append(UavBroadcast(i, xy, r.normal(0, 2, 2), int(r.integers(0, 50)), 3.0, pay))
+        receivers.append(sorted(int(j) for j in np.flatnonzero(r.random(u) < 0.7)))
+    heard = [[b for b, rs in zip(delivered, receivers) if i in rs] for i in range(u)]
+    for a, b in zip(make_observations_batched(views, delivered, receivers),
+                    [make_observation(v, h) for v, h in zip(views, heard)]):
+        _same(a, b)
