@@ -4,7 +4,8 @@
 
 1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
    and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
-2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table.
+2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table (in
+   process; the sitl engine flies at most 250: MAVLink's 8-bit system ids, bridge.config.SITL_MAX_UAVS).
 3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
 4. the first `survnet run` after set-up: first step within 3 s, at most 2 s slower than the second.
 5. ``survnet sweep`` of 8 runs: 2 jobs / 1 job on the local pool and on a Dask LocalCluster with 2
@@ -77,22 +78,25 @@ def item2(steps: int) -> None:
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
           "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
     print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
-    figures = {}
+    figures: dict[int, dict[str, tuple[float, float]]] = {}
     for uavs in (4, 16, 64, 256):
         o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
         n = max(steps * 64 // uavs, 10)
-        try:
-            kin = _per_unit(o, uavs, n)
-            sitl = _per_unit({**o, "uav.mobility": "multicopter", "engine": "sitl"}, uavs, n)
-        except (ValueError, OSError) as e:  # e.g. more UAVs than the scenario allows
-            print(f"| {uavs} | fails: {e} | |", flush=True)
-            continue
-        figures[uavs] = (kin, sitl)
-        print(f"| {uavs} | {kin[0]:.3f} ({kin[1]:.3f}) | {sitl[0]:.3f} ({sitl[1]:.3f}) |", flush=True)
-    for k, engine in enumerate(("in process", "sitl")):
-        (w64, c64), (w4, c4) = figures[64][k], figures[4][k]
+        cells = []
+        for engine, extra in (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"})):
+            try:
+                figures.setdefault(uavs, {})[engine] = w, c = _per_unit({**o, **extra}, uavs, n)
+                cells.append(f"{w:.3f} ({c:.3f})")
+            except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
+                cells.append(f"refused: {str(e).split(': ', 1)[-1][:90]}")
+        print(f"| {uavs} | {cells[0]} | {cells[1]} |", flush=True)
+    for engine in ("in process", "sitl"):
+        (w64, c64), (w4, c4) = figures[64][engine], figures[4][engine]
         _ratio(f"per UAV-step 64/4 {engine}", w64, w4, 1.25,
                f"{w64:.3f} / {w4:.3f} ms wall; CPU {c64:.3f} / {c4:.3f} ms = {c64 / c4:.2f}")
+    if "in process" in figures.get(256, {}):
+        (w256, c256), (w4, c4) = figures[256]["in process"], figures[4]["in process"]
+        print(f"   256/4 in process (no target): {w256 / w4:.2f} wall, {c256 / c4:.2f} CPU")
 
 
 def item3(steps: int) -> None:
