@@ -31,22 +31,29 @@ def _same(a, b) -> None:
             assert p.ground_xy_m.tobytes() == q.ground_xy_m.tobytes() and p.plan_leader == q.plan_leader
 
 
+def _views(r, u: int) -> list:
+    return [make_local_view(i, 3, 3.0, r.uniform(0, 1000, 2), r.normal(0, 1, 2), np.zeros((0, 2)), np.zeros((0, 2)),
+                            np.zeros(0, np.int64), 300.0, 1000.0, 1.0) for i in range(u)]
+
+
+def _cast(r, i: int) -> UavBroadcast:
+    """UAV ``i``'s broadcast: float64 or float32, sometimes garbled (NaN, inf), payload or none."""
+    xy = r.uniform(0, 1000, 2).astype(r.choice([np.float64, np.float32]))
+    if r.random() < 0.15:
+        xy[int(r.integers(0, 2))] = r.choice([np.nan, np.inf])
+    pay = make_payload((np.arange(3), r.uniform(0, 1000, (3, 2)), np.zeros((3, 2)), np.zeros(3), np.zeros(3, np.int64)),
+                       None, None) if r.random() < 0.5 else None
+    return UavBroadcast(i, xy, r.normal(0, 2, 2), int(r.integers(0, 50)), 3.0, pay)
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_batched_observations_equal_the_one_by_one_ones(seed):
     """Random radios: a UAV hearing itself, nobody, everybody, garbled broadcasts (NaN, inf),
     payloads or none, float32 positions; each receiver's list in its own order."""
     r = np.random.default_rng(seed)
     u = int(r.integers(1, 12))
-    views = [make_local_view(i, 3, 3.0, r.uniform(0, 1000, 2), r.normal(0, 1, 2), np.zeros((0, 2)), np.zeros((0, 2)),
-                             np.zeros(0, np.int64), 300.0, 1000.0, 1.0) for i in range(u)]
-    casts = []
-    for i in range(u):
-        xy = r.uniform(0, 1000, 2).astype(r.choice([np.float64, np.float32]))
-        if r.random() < 0.15:
-            xy[int(r.integers(0, 2))] = r.choice([np.nan, np.inf])
-        pay = make_payload((np.arange(3), r.uniform(0, 1000, (3, 2)), np.zeros((3, 2)), np.zeros(3), np.zeros(3, np.int64)),
-                           None, None) if r.random() < 0.5 else None
-        casts.append(UavBroadcast(i, xy, r.normal(0, 2, 2), int(r.integers(0, 50)), 3.0, pay))
+    views = _views(r, u)
+    casts = [_cast(r, i) for i in range(u)]
     received = [[casts[j] for j in r.permutation(u) if r.random() < 0.7] for _ in range(u)]
     for a, b in zip(make_observations(views, received), [make_observation(v, h) for v, h in zip(views, received)]):
         _same(a, b)
@@ -70,16 +77,10 @@ def test_observations_from_a_radio_delivery_equal_the_one_by_one_ones(seed):
     observation is make_observation of what it heard, in delivery order."""
     r = np.random.default_rng(100 + seed)
     u = int(r.integers(1, 12))
-    views = [make_local_view(i, 3, 3.0, r.uniform(0, 1000, 2), r.normal(0, 1, 2), np.zeros((0, 2)), np.zeros((0, 2)),
-                             np.zeros(0, np.int64), 300.0, 1000.0, 1.0) for i in range(u)]
+    views = _views(r, u)
     delivered, receivers = [], []
     for i in list(range(u)) + [int(x) for x in r.integers(0, u, 3)]:
-        xy = r.uniform(0, 1000, 2).astype(r.choice([np.float64, np.float32]))
-        if r.random() < 0.15:
-            xy[int(r.integers(0, 2))] = r.choice([np.nan, np.inf])
-        pay = make_payload((np.arange(3), r.uniform(0, 1000, (3, 2)), np.zeros((3, 2)), np.zeros(3), np.zeros(3, np.int64)),
-                           None, None) if r.random() < 0.5 else None
-        delivered.append(UavBroadcast(i, xy, r.normal(0, 2, 2), int(r.integers(0, 50)), 3.0, pay))
+        delivered.append(_cast(r, i))
         receivers.append(sorted(int(j) for j in np.flatnonzero(r.random(u) < 0.7)))
     heard = [[b for b, rs in zip(delivered, receivers) if i in rs] for i in range(u)]
     for a, b in zip(make_observations_batched(views, delivered, receivers),
