@@ -74,7 +74,7 @@ def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple
     return (long[0] - short[0]) * scale, (long[1] - short[1]) * scale
 
 
-def item2(steps: int) -> None:
+def item2(steps: int, engines: tuple[str, ...] = ("in process", "sitl")) -> None:
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
           "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
     print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
@@ -84,13 +84,16 @@ def item2(steps: int) -> None:
         n = max(steps * 64 // uavs, 10)
         cells = []
         for engine, extra in (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"})):
+            if engine not in engines:
+                cells.append("not run")
+                continue
             try:
                 figures.setdefault(uavs, {})[engine] = w, c = _per_unit({**o, **extra}, uavs, n)
                 cells.append(f"{w:.3f} ({c:.3f})")
             except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
                 cells.append(f"refused: {str(e).split(': ', 1)[-1][:90]}")
         print(f"| {uavs} | {cells[0]} | {cells[1]} |", flush=True)
-    for engine in ("in process", "sitl"):
+    for engine in engines:
         (w64, c64), (w4, c4) = figures[64][engine], figures[4][engine]
         _ratio(f"per UAV-step 64/4 {engine}", w64, w4, 1.25,
                f"{w64:.3f} / {w4:.3f} ms wall; CPU {c64:.3f} / {c4:.3f} ms = {c64 / c4:.2f}")
@@ -154,6 +157,8 @@ def main() -> None:
     ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
     ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
     ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")
+    ap.add_argument("--item2-engines", default="inprocess,sitl",
+                    help="item 2: inprocess, sitl or both (sitl's 64-UAV runs are most of a whole invocation)")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"reference (best of 5): {machine_reference()}  [{_load()}]", flush=True)
@@ -163,7 +168,8 @@ def main() -> None:
     if 1 in only:
         item1(args.steps, args.repeat)
     if 2 in only:
-        item2(args.scaling_steps)
+        names = {"inprocess": "in process", "sitl": "sitl"}
+        item2(args.scaling_steps, tuple(names[e] for e in args.item2_engines.split(",")))
     if 3 in only:
         item3(args.scaling_steps)
     if 4 in only:
