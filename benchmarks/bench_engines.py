@@ -7,7 +7,7 @@
    (sitl, lockstep against the bundled mocks), with the same-run ratios and sitl's speed as a
    multiple of real time (issue targets: <= 5 s, <= 10 s, >= 300x and <= 2.5x multicopter).
 2. Scaling: wall time per 1000 steps against ground agents (100, 1,000, 10,000; 4 UAVs) and UAVs
-   (4, 16, 64; 100 agents), in process (kinematic) and sitl, from ``--scaling-steps`` steps each.
+   (4, 16, 64, 256; 100 agents; sitl refuses 256), in process (kinematic) and sitl, from ``--scaling-steps`` steps each.
 
 The machine is shared (2 cores): the load average is printed at start and end, and each full run's
 CPU seconds beside its wall seconds (CPU time is what a busy machine inflates least); read ratios
@@ -103,11 +103,14 @@ def main() -> None:
         print(f"\nscaling, wall s per 1000 steps (from {n}-step runs, paper-ga):")
         print("| ground agents | UAVs | in-process (kinematic) | sitl |")
         print("|---|---|---|---|")
-        for agents, uavs in ((100, 4), (1000, 4), (10000, 4), (100, 16), (100, 64)):
+        for agents, uavs in ((100, 4), (1000, 4), (10000, 4), (100, 16), (100, 64), (100, 256)):
             o = {"steps": n, "ground.n_agents": agents, "uav.n_uavs": uavs, "planner.kind": "paper-ga"}
-            kin = timed(o) * 1000 / n
-            sitl = timed({**o, "uav.mobility": "multicopter", "engine": "sitl"}) * 1000 / n
-            print(f"| {agents} | {uavs} | {kin:.2f} | {sitl:.2f} |", flush=True)
+            kin = f"{timed(o) * 1000 / n:.2f}"
+            try:
+                sitl = f"{timed({**o, 'uav.mobility': 'multicopter', 'engine': 'sitl'}) * 1000 / n:.2f}"
+            except ValueError:  # beyond the sitl engine's MAVLink system ids (bridge.config.SITL_MAX_UAVS)
+                sitl = "refused (at most 250 UAVs)"
+            print(f"| {agents} | {uavs} | {kin} | {sitl} |", flush=True)
     print(f"\nload average at end: {_load()}")
 
 
