@@ -90,8 +90,7 @@ _short = short_repr
 class UavSection:
     """``uav:`` keys: the relay swarm's geometry and how the vehicles move."""
 
-    # in process the bound is memory and time (the radio's U x U hearing, 100 MB at 10,000); the
-    # sitl engine has a real one, MAVLink's 8-bit system ids (SITL_MAX_UAVS, checked across sections)
+    # in process: memory and time (the radio's U x U hearing, 100 MB at 10,000); sitl: SITL_MAX_UAVS
     n_uavs: int = field(default=4, metadata={"min": 0, "max": 10_000})
     radio_range_m: float = field(default=300.0, metadata={"min": 0.0, "max": 1.0e7})
     initial_square_m: float = field(default=300.0, metadata={"min": 0.0})
@@ -298,7 +297,8 @@ def _check_memory(sc: "Scenario") -> None:
 
 #: The most UAVs the sitl engine flies: each UAV's autopilot, planner and radio frames carry the
 #: UAV's own MAVLink system id, ``uav id + 1``, an 8-bit field whose 251 and 255 are the radio hub's
-#: and the planners' (bridge/sitl/mavlink/codec.py); 1-250 are the UAVs'.
+#: and the planners' (bridge/sitl/mavlink/codec.py); 1-250 are the UAVs' (250 also the ground link's
+#: source). The cap before issue 23, kept; no 250-UAV sitl run has been flown.
 SITL_MAX_UAVS = 250
 
 
