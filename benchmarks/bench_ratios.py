@@ -4,7 +4,8 @@
 
 1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
    and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
-2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table.
+2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table (in
+   process; the sitl engine flies at most 250: MAVLink's 8-bit system ids, bridge.config.SITL_MAX_UAVS).
 3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
 4. the first `survnet run` after set-up: first step within 3 s, at most 2 s slower than the second.
 5. ``survnet sweep`` of 8 runs: 2 jobs / 1 job on the local pool and on a Dask LocalCluster with 2
@@ -62,40 +63,53 @@ def item1(steps: int, repeat: int) -> None:
                f"{swarm[1]:.1f} / {paper[1]:.1f} s = {swarm[1] / paper[1]:.2f}")
 
 
-def _per_unit(overrides: dict, units: int, steps: int) -> float:
-    """Wall ms per unit-step (unit: a UAV or a ground agent): the difference between a ``2 steps``
-    and a ``steps`` run over ``steps x units``, so the start (mocks' boot, first outputs) is not in it."""
-    short = timed({**overrides, "steps": steps})
-    return (timed({**overrides, "steps": 2 * steps}) - short) * 1000.0 / (steps * units)
+def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple[float, float]:
+    """(wall, CPU) ms per unit-step (unit: a UAV or a ground agent): the difference between a ``2 steps``
+    and a ``steps`` run over ``steps x units``, so the start (mocks' boot, first outputs) is not in it.
+    Each run is the fastest of ``repeat`` (wall and CPU each): on this shared machine a single
+    difference of two wall times moved by 3x between two invocations (item 3: 0.65 and 2.14 at load 5)."""
+    short = _best({**overrides, "steps": steps}, "short", repeat)
+    long = _best({**overrides, "steps": 2 * steps}, "long", repeat)
+    scale = 1000.0 / (steps * units)
+    return (long[0] - short[0]) * scale, (long[1] - short[1]) * scale
 
 
-def item2(steps: int) -> None:
+def item2(steps: int, engines: tuple[str, ...] = ("in process", "sitl")) -> None:
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
           "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
-    print("| UAVs | in process ms | sitl ms |\n|---|---|---|")
-    figures = {}
+    print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
+    figures: dict[int, dict[str, tuple[float, float]]] = {}
     for uavs in (4, 16, 64, 256):
         o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
         n = max(steps * 64 // uavs, 10)
-        try:
-            kin = _per_unit(o, uavs, n)
-            sitl = _per_unit({**o, "uav.mobility": "multicopter", "engine": "sitl"}, uavs, n)
-        except (ValueError, OSError) as e:  # e.g. more UAVs than the scenario allows
-            print(f"| {uavs} | fails: {e} | |", flush=True)
-            continue
-        figures[uavs] = (kin, sitl)
-        print(f"| {uavs} | {kin:.3f} | {sitl:.3f} |", flush=True)
-    for k, engine in enumerate(("in process", "sitl")):
-        _ratio(f"per UAV-step 64/4 {engine}", figures[64][k], figures[4][k], 1.25,
-               f"{figures[64][k]:.3f} / {figures[4][k]:.3f} ms")
+        cells = []
+        for engine, extra in (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"})):
+            if engine not in engines:
+                cells.append("not run")
+                continue
+            try:
+                figures.setdefault(uavs, {})[engine] = w, c = _per_unit({**o, **extra}, uavs, n)
+                cells.append(f"{w:.3f} ({c:.3f})")
+            except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
+                cells.append(f"refused: {str(e).split(': ', 1)[-1][:90]}")
+        print(f"| {uavs} | {cells[0]} | {cells[1]} |", flush=True)
+    for engine in engines:
+        (w64, c64), (w4, c4) = figures[64][engine], figures[4][engine]
+        _ratio(f"per UAV-step 64/4 {engine}", w64, w4, 1.25,
+               f"{w64:.3f} / {w4:.3f} ms wall; CPU {c64:.3f} / {c4:.3f} ms = {c64 / c4:.2f}")
+    if "in process" in figures.get(256, {}):
+        (w256, c256), (w4, c4) = figures[256]["in process"], figures[4]["in process"]
+        print(f"   256/4 in process (no target): {w256 / w4:.2f} wall, {c256 / c4:.2f} CPU")
 
 
 def item3(steps: int) -> None:
     print(f"\n3. per agent-step wall us (paper-ga, 4 UAVs, in process; runs of 2N and N steps, N = {steps} x "
-          "10,000 / agents):")
-    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps * 10000 // n) * 1000.0
+          "10,000 / agents, each the fastest of 2):")
+    per = {n: _per_unit({"ground.n_agents": n, "planner.kind": "paper-ga"}, n, steps * 10000 // n)
            for n in (1000, 10000)}
-    _ratio("per agent-step 10000/1000", per[10000], per[1000], 1.5, f"{per[10000]:.2f} / {per[1000]:.2f} us")
+    (w10, c10), (w1, c1) = (tuple(x * 1000.0 for x in per[n]) for n in (10000, 1000))
+    _ratio("per agent-step 10000/1000", w10, w1, 1.5,
+           f"{w10:.2f} / {w1:.2f} us wall; CPU {c10:.2f} / {c1:.2f} us = {c10 / c1:.2f}")
 
 
 def item4(steps: int) -> None:
@@ -143,6 +157,8 @@ def main() -> None:
     ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
     ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
     ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")
+    ap.add_argument("--item2-engines", default="inprocess,sitl",
+                    help="item 2: inprocess, sitl or both (sitl's 64-UAV runs are most of a whole invocation)")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"reference (best of 5): {machine_reference()}  [{_load()}]", flush=True)
@@ -152,7 +168,8 @@ def main() -> None:
     if 1 in only:
         item1(args.steps, args.repeat)
     if 2 in only:
-        item2(args.scaling_steps)
+        names = {"inprocess": "in process", "sitl": "sitl"}
+        item2(args.scaling_steps, tuple(names[e] for e in args.item2_engines.split(",")))
     if 3 in only:
         item3(args.scaling_steps)
     if 4 in only:
