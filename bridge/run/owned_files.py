@@ -47,8 +47,10 @@ RUN_FILES = frozenset({"metrics.csv", "summary.json", "trajectories.npz", *DERIV
                        FRAMES_NAME, RUN_JSON, OWNER, MARKER})
 _TLOG = re.compile(r"uav\d+\.tlog")
 _UAV_DIR = re.compile(r"uav\d+")
-#: folders survnet writes in a run folder -> (what each entry in it must match, must it be a folder)
-RUN_DIRS = {"tlogs": (_TLOG, False), "ardupilot": (_UAV_DIR, True), "px4": (_UAV_DIR, True)}
+#: folders survnet writes in a run folder -> (what each entry in it must match, must it be a folder,
+#: the files it also writes there: an operation's parameters for launched ArduPilot SITLs)
+RUN_DIRS = {"tlogs": (_TLOG, False, frozenset()), "ardupilot": (_UAV_DIR, True, frozenset({"operation.parm"})),
+            "px4": (_UAV_DIR, True, frozenset())}
 
 SWEEP_FILES = frozenset({"sweep.csv", "sweep.md", "sweep.json", "sweep.png", SWEEP_MARKER})
 _SWEEP_FIGURE = re.compile(r"sweep_.+\.png")  # one per numeric --grid key
@@ -104,10 +106,11 @@ def _temporary(name: str) -> bool:
     return name.startswith(".") and TMP_MARK in name
 
 
-def _inner_foreign(folder: Path, pattern: re.Pattern, want_dir: bool) -> list[Path]:
+def _inner_foreign(folder: Path, pattern: re.Pattern, want_dir: bool, files: frozenset) -> list[Path]:
     """Entries of a survnet subfolder (tlogs/, ardupilot/) that survnet does not write there."""
     return [p for p in sorted(folder.iterdir())
-            if not (pattern.fullmatch(p.name) and (_is_dir(p) if want_dir else _is_file(p))) and not _temporary(p.name)]
+            if not (pattern.fullmatch(p.name) and (_is_dir(p) if want_dir else _is_file(p)))
+            and not (p.name in files and _is_file(p)) and not _temporary(p.name)]
 
 
 def _protected(p: Path, protect: tuple[Path, ...]) -> bool:

@@ -107,6 +107,16 @@ def test_force_refuses_a_survnet_name_holding_something_else(tmp_path, capsys, c
     assert _snapshot(out) == before
 
 
+def test_force_reruns_over_an_operation_run_with_its_launched_sitls_files(tmp_path):
+    """An operation flown through --ardupilot leaves ardupilot/operation.parm beside ardupilot/uav<i>/
+    (bridge/sitl/autopilots.with_operation): the run's own, so --force may replace it."""
+    out = tmp_path / "r"
+    assert _run(BOIDS, out) == 0
+    _user_folder(out, {"ardupilot/operation.parm": "BATT_CAPACITY 1406\n", "ardupilot/uav0/arducopter.log": "x"})
+    assert _run(BOIDS, out, "--force") == 0
+    assert not (out / "ardupilot").exists()
+
+
 def test_force_never_deletes_nor_overwrites_the_scenario_file(tmp_path, capsys):
     """YAML reads JSON: a scenario may even be called summary.json."""
     import yaml
