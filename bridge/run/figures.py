@@ -73,4 +73,20 @@ def write_figures(out_dir: Path, scenario: Scenario, result: RunResult) -> list[
                title=f"Field at step {int(result.record_steps[-1])}, R = {scenario.uav.radio_range_m:g} m\n{_title(scenario)}")
         ax.legend(loc="upper right", fontsize=8)
         names.append(_save(fig, out_dir / "field_snapshot.png"))
+    if "on_station" in result.metrics:  # an operation (issue 22): the fleet beside the connectivity
+        names.append(_fleet(steps, result, scenario, out_dir / "fleet.png"))
     return names
+
+
+def _fleet(steps: np.ndarray, result: RunResult, scenario: Scenario, path: Path) -> str:
+    """UAVs on station, in transit and on the ground per step, over the largest component."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5), sharex=True, height_ratios=(1, 1))
+    top.stackplot(steps, result.on_station, result.in_transit, result.on_ground,
+                  labels=("on station", "in transit", "on the ground"),
+                  colors=("tab:green", "tab:orange", "tab:gray"), alpha=0.8)
+    top.set(ylabel="UAVs", title=f"The fleet over time (uav.n_uavs = {scenario.uav.n_uavs} to keep on station)\n"
+                                f"{_title(scenario)}")
+    top.legend(loc="upper right", fontsize=8)
+    bottom.plot(steps, result.largest, lw=0.6, color="tab:blue")
+    bottom.set(xlabel="time step", ylabel="largest component", ylim=(0, scenario.ground.n_agents * 1.02))
+    return _save(fig, path)

@@ -124,7 +124,7 @@ def build_summary(scenario: Scenario, result: RunResult, steps_requested: int, e
 DERIVED = ("view.html",)
 #: The figures' file names (bridge.run.figures draws them; tests/run/test_owned_files.py checks the two agree).
 FIGURES = ("components.png", "components_histogram.png", "top3_sizes.png", "largest_histogram.png",
-           "field_snapshot.png")
+           "field_snapshot.png", "fleet.png")  # fleet.png: only when the run flies an operation
 
 
 def strict_json(obj):

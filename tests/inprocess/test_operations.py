@@ -161,3 +161,15 @@ def test_kinematic_uavs_in_wind_fly_as_in_still_air(kind):
         np.testing.assert_array_equal(windy.metrics[k], still.metrics[k])
     np.testing.assert_array_equal(windy.uav_xy, still.uav_xy)
     assert "operations" not in windy.extra
+
+
+def test_an_operation_draws_the_fleet_beside_the_connectivity_and_the_paper_run_does_not(tmp_path):
+    from bridge import cli
+    paper, op = tmp_path / "paper", tmp_path / "op"
+    assert cli.main(["run", "scenarios/paper_boids.yaml", "--steps", "30", "--quiet", "--out", str(paper)]) == 0
+    assert cli.main(["run", "scenarios/paper_boids.yaml", "--steps", "30", "--quiet", "--out", str(op),
+                     "--set", "uav.mobility=multicopter", "--set", "uav.spares=2"]) == 0
+    assert not (paper / "fleet.png").exists() and (paper / "components.png").is_file()
+    png = (op / "fleet.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    assert "fleet.png" in __import__("json").loads((op / "summary.json").read_text())["figures"]

@@ -151,7 +151,8 @@ def test_an_old_summary_is_never_a_list_of_files_to_delete(tmp_path):
 def test_every_file_a_run_writes_is_in_the_catalogue(tmp_path):
     out = tmp_path / "r"
     assert cli.main(["run", BOIDS, "--steps", "20", "--quiet", "--out", str(out), "--engine", "sitl",
-                     "--set", "sitl.mock_base_port=0", "--set", "output.checkpoint_steps=0"]) == 0
+                     "--set", "sitl.mock_base_port=0", "--set", "output.checkpoint_steps=0",
+                     "--set", "uav.mobility=multicopter", "--set", "uav.spares=1"]) == 0  # an operation: fleet.png too
     assert cli.main(["view", str(out), "--no-open"]) == 0
     assert json.loads((out / "summary.json").read_text())["figures"] == list(FIGURES)
     c = runfolder.run_contents(out)
