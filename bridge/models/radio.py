@@ -12,7 +12,10 @@ engine's original radio); nothing else passes between planners.
 With ``ground_relay`` the ground team's radios forward the UAVs' broadcasts too, as a mesh network
 does: a broadcast then also reaches every UAV in the sender's network component (the graph the
 survivability metric counts: ground agents within L of each other, UAVs within R of an agent or
-of each other), in the same step. UAVs a ground cluster bridges then share one picture.
+of each other), in the same step. UAVs a ground cluster bridges then share one picture. That is
+``ground_mesh.model: free``, an idealisation (no airtime, no hop latency or loss); ``flood`` costs it
+as a real mesh radio would (:mod:`bridge.models.mesh`): hop by hop through the ground radios that
+link, with a latency and a loss per hop and the airtime within a bandwidth.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from bridge.models.mesh import GroundMesh, MeshParams, broadcast_bytes
 from groundsim.checks import check_fields
 from groundsim.metrics import component_labels
 from groundsim.telemetry import hearing
@@ -42,12 +46,15 @@ class RadioParams:
             by 4 UAVs; 1e9 = unlimited. Both engines cut payloads beyond it.
         ground_relay: the ground network forwards UAV broadcasts (module doc); off: UAV to UAV
             within R only.
+        ground_mesh: how it forwards them (:class:`bridge.models.mesh.MeshParams`); used only with
+            ``ground_relay``.
     """
 
     latency_s: float = field(default=0.0, metadata={"min": 0.0})
     loss: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0})
     budget_bytes_s: float = field(default=2000.0, metadata={"min": 0.0})
     ground_relay: bool = False
+    ground_mesh: MeshParams = field(default_factory=MeshParams)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -76,6 +83,9 @@ class RadioModel:
         self.n_uavs = n_uavs
         self._rng = rng
         self._queue: deque[_InFlight] = deque()
+        # the costed flood (None: no relay, or the free one); its counters are the mesh's airtime
+        costed = params.ground_relay and params.ground_mesh.model == "flood"
+        self.mesh = GroundMesh(params.ground_mesh) if costed else None
 
     def send(self, time_s: float, sender: int, payload: Any, uav_xy_m: np.ndarray, range_m: float,
              alive=None, ground=None) -> None:
@@ -94,17 +104,40 @@ class RadioModel:
         if self.params.ground_relay:
             if ground is None:
                 raise ValueError("sitl.radio.ground_relay: the radio needs the ground network's positions")
-            near |= network_linked(ground[0], uav_xy_m, ground[1], range_m, alive)
+            if self.mesh is None:
+                near |= network_linked(ground[0], uav_xy_m, ground[1], range_m, alive)
         np.fill_diagonal(near, False)  # nobody hears itself
         if alive is not None:
             near &= np.asarray(alive, dtype=bool)[None, :]
         loss, due = self.params.loss, time_s + self.params.latency_s
+        heard: dict[int, set] = {}  # sender -> who heard it directly (the flood does not deliver it twice)
         for sender in sorted(payloads):
             receivers = near[sender].nonzero()[0]  # ascending, as the messages were queued one by one
             if loss > 0.0 and receivers.size:
                 receivers = receivers[self._rng.random(receivers.size) >= loss]
+            heard[sender] = set(receivers.tolist())
             if receivers.size:  # one entry per broadcast: its receivers in an array, not a message each
                 self._queue.append(_InFlight(due, receivers.tolist(), sender, payloads[sender]))
+        if self.mesh is not None and payloads:
+            self._flood(time_s, payloads, uav_xy_m, range_m, alive, ground, heard)
+
+    def _flood(self, time_s, payloads, uav_xy_m, range_m, alive, ground, heard) -> None:
+        """The costed ground relay: queue each broadcast for the UAVs the flood reaches that did not
+        hear it directly, after ``latency_s + hops x hop_latency_s`` (bridge/models/mesh.py).
+
+        Drawn after the direct radio's loss draws, from the same stream."""
+        senders = sorted(payloads)
+        live = np.ones(self.n_uavs, dtype=bool) if alive is None else np.asarray(alive, dtype=bool)
+        hops = self.mesh.flood_step(time_s, senders, [broadcast_bytes(payloads[s]) for s in senders], uav_xy_m,
+                                    ground[0], ground[1], range_m, live, self._rng)
+        hop_s = self.params.ground_mesh.hop_latency_s
+        for k, sender in enumerate(senders):
+            row = hops[k]
+            for h in np.unique(row[row > 0]):  # one entry per (broadcast, hop count), receivers ascending
+                receivers = [int(r) for r in np.flatnonzero(row == h) if int(r) not in heard[sender]]
+                if receivers:
+                    self._queue.append(_InFlight(time_s + self.params.latency_s + int(h) * hop_s, receivers,
+                                                 sender, payloads[sender]))
 
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
