@@ -27,6 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import planner_study  # noqa: E402
+
 from bridge.models import radio as radio_module  # noqa: E402
 
 RELAY = {"sitl.radio.ground_relay": True}
@@ -66,7 +67,8 @@ def run_one(scenario: str, link_m: float, variant: str, seed: int, steps: int) -
     f = sum(m.forwards for m in mesh)
     r = sum(m.refused for m in mesh)
     out = {k: row[k] for k in ("mean_largest", "frac_largest_gt_90", "mean_coverage", "wall_s")}
-    out.update(scenario=scenario, link_m=link_m, seed=seed, steps=steps, variant=variant, mesh_bytes_s=b / steps if mesh else "", mesh_forwards_s=f / steps if mesh else "",
+    out.update(scenario=scenario, link_m=link_m, seed=seed, steps=steps, variant=variant)
+    out.update(mesh_bytes_s=b / steps if mesh else "", mesh_forwards_s=f / steps if mesh else "",
                mesh_refused_frac=r / max(f + r, 1) if mesh else "")
     return out
 
