@@ -38,12 +38,14 @@ VARIANTS = {
     "wifi": {**RELAY, "sitl.radio.ground_mesh.model": "flood"},  # the MeshParams defaults: 802.11s class
     # 2.4 GHz meshes often send group-addressed frames at the 1 Mbit/s DSSS basic rate (RFC 9119)
     "wifi-1M": {**RELAY, "sitl.radio.ground_mesh.model": "flood", "sitl.radio.ground_mesh.bandwidth_bytes_s": 62500.0},
+    "bw-16k": {**RELAY, "sitl.radio.ground_mesh.model": "flood", "sitl.radio.ground_mesh.bandwidth_bytes_s": 16000.0},
+    "bw-4k": {**RELAY, "sitl.radio.ground_mesh.model": "flood", "sitl.radio.ground_mesh.bandwidth_bytes_s": 4000.0},
     "lora": {**RELAY, "sitl.radio.ground_mesh.model": "flood", "sitl.radio.ground_mesh.bandwidth_bytes_s": 1367.0,
              "sitl.radio.ground_mesh.hop_latency_s": 0.5, "sitl.radio.ground_mesh.hop_loss": 0.1,
              "sitl.radio.ground_mesh.max_hops": 3},  # Meshtastic ShortFast class
 }
 FIELDS = ["scenario", "link_m", "variant", "seed", "steps", "mean_largest", "frac_largest_gt_90",
-          "mean_coverage", "mesh_bytes_s", "mesh_forwards_s", "mesh_refused_frac", "wall_s"]
+          "mean_coverage", "mesh_bytes_s", "mesh_forwards_s", "mesh_refused_frac", "mesh_peak_channel_b", "wall_s"]
 
 _MODELS: list = []
 
@@ -69,7 +71,8 @@ def run_one(scenario: str, link_m: float, variant: str, seed: int, steps: int) -
     out = {k: row[k] for k in ("mean_largest", "frac_largest_gt_90", "mean_coverage", "wall_s")}
     out.update(scenario=scenario, link_m=link_m, seed=seed, steps=steps, variant=variant)
     out.update(mesh_bytes_s=b / steps if mesh else "", mesh_forwards_s=f / steps if mesh else "",
-               mesh_refused_frac=r / max(f + r, 1) if mesh else "")
+               mesh_refused_frac=r / max(f + r, 1) if mesh else "",
+               mesh_peak_channel_b=max(m.peak_channel_b for m in mesh) if mesh else "")
     return out
 
 
@@ -107,8 +110,8 @@ def cmd_report(a) -> None:
     for r in rows:
         cells.setdefault((r["scenario"], float(r["link_m"]), int(r["steps"]), r["variant"]), []).append(r)
     print("| scenario | L (m) | steps | ground relay | seeds | mean largest | P(largest > 90) | "
-          "mesh airtime (kB/s, all radios) | forwards/s | forwards refused |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "mesh airtime (kB/s, all radios) | forwards/s | forwards refused | busiest channel (kB in a step) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     order = {v: i for i, v in enumerate(VARIANTS)}
     for (sc, link, steps, var), rs in sorted(cells.items(), key=lambda kv: (*kv[0][:3], order.get(kv[0][3], 9))):
         seeds = sorted(int(r["seed"]) for r in rs)
@@ -118,9 +121,11 @@ def cmd_report(a) -> None:
             air = np.mean([float(r["mesh_bytes_s"]) for r in rs]) / 1000.0
             fw = np.mean([float(r["mesh_forwards_s"]) for r in rs])
             ref = np.mean([float(r["mesh_refused_frac"]) for r in rs])
-            extra = f"{air:.1f} | {fw:.0f} | {100 * ref:.1f}%"
+            peaks = [float(r["mesh_peak_channel_b"]) for r in rs if r.get("mesh_peak_channel_b")]
+            peak = f"{max(peaks) / 1000.0:.1f}" if peaks else "-"
+            extra = f"{air:.1f} | {fw:.0f} | {100 * ref:.1f}% | {peak}"
         else:
-            extra = "- | - | -"
+            extra = "- | - | - | -"
         print(f"| {sc} | {link:g} | {steps} | {var} | {seeds[0]}-{seeds[-1]} ({len(seeds)}) | {m:.1f} | {p:.3f} | {extra} |")
 
 

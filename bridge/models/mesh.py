@@ -85,6 +85,7 @@ class GroundMesh:
         bytes_on_air: bytes the ground radios transmitted (all steps so far).
         forwards: ground transmissions so far.
         refused: forwards refused for lack of airtime so far.
+        peak_channel_b: the most airtime one radio's channel carried in one step (bytes).
     """
 
     def __init__(self, params: MeshParams) -> None:
@@ -92,6 +93,7 @@ class GroundMesh:
         self.bytes_on_air = 0
         self.forwards = 0
         self.refused = 0
+        self.peak_channel_b = 0.0
         self._last_s: float | None = None
 
     def flood_step(self, time_s: float, senders: list[int], sizes_b: list[int], uav_xy_m: np.ndarray,
@@ -116,9 +118,11 @@ class GroundMesh:
         domain = link.astype(np.int64) + np.eye(n, dtype=np.int64)  # whose channel a forward occupies
         to_uav = hearing(g, uav_xy_m, range_m)  # (U, N): UAV u within R of ground radio n
         to_uav &= live[:, None]
-        channel = np.full(n, p.bandwidth_bytes_s * interval)
+        full = p.bandwidth_bytes_s * interval
+        channel = np.full(n, full)
         for k, (s, size) in enumerate(zip(senders, sizes_b)):
             out[k] = self._flood_one(s, float(size), link, domain, to_uav, channel, rng)
+        self.peak_channel_b = max(self.peak_channel_b, float(full - channel.min()))
         return out
 
     def _flood_one(self, sender: int, size: float, link: np.ndarray, domain: np.ndarray, to_uav: np.ndarray,
