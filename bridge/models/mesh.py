@@ -1,7 +1,8 @@
 """The ground team's mesh radio, costed: a UAV broadcast flooded hop by hop through the ground radios.
 
 Used by :class:`bridge.models.radio.RadioModel` when ``sitl.radio.ground_relay`` is on and
-``sitl.radio.ground_mesh.model`` is ``flood`` (pure, no I/O; both engines through RadioModel).
+``sitl.radio.ground_mesh.model`` is ``flood``, the default (pure, no I/O; both engines through
+RadioModel). ``free`` is the idealisation the relay started as, kept as a labelled upper bound.
 
 The flood, as a mesh radio floods a broadcast (802.11s forwards a group-addressed frame once per
 mesh station, de-duplicated by sequence number, up to its TTL; Meshtastic rebroadcasts a packet once
@@ -48,8 +49,8 @@ class MeshParams:
     """``sitl.radio.ground_mesh:`` keys (defaults: an 802.11s-class MANET radio, docs/MODEL.md).
 
     Attributes:
-        model: ``free`` (the idealisation: every UAV of the sender's network component, same step,
-            no airtime, no hop loss) or ``flood`` (this module's costed flood).
+        model: ``flood`` (this module's costed flood) or ``free`` (the labelled idealisation: every
+            UAV of the sender's network component, same step, no airtime, no hop loss).
         bandwidth_bytes_s: what one radio's channel carries (bytes/s), shared by its transmissions
             and those of the ground radios within L of it. 375000 = 802.11 group-addressed frames at
             the 6 Mbit/s OFDM basic rate, about half of it left after MAC overhead and contention.
@@ -60,7 +61,7 @@ class MeshParams:
             mac80211; Meshtastic's hop limit is 3 by default, 7 at most).
     """
 
-    model: str = field(default="free", metadata={"choices": MODELS})
+    model: str = field(default="flood", metadata={"choices": MODELS})
     bandwidth_bytes_s: float = field(default=375000.0, metadata={"min": 0.0})
     hop_latency_s: float = field(default=0.005, metadata={"min": 0.0, "max": 60.0})
     hop_loss: float = field(default=0.05, metadata={"min": 0.0, "max": 1.0})

@@ -10,12 +10,12 @@ Range is decided on the positions the world knows at send time (the true ones, a
 engine's original radio); nothing else passes between planners.
 
 With ``ground_relay`` the ground team's radios forward the UAVs' broadcasts too, as a mesh network
-does: a broadcast then also reaches every UAV in the sender's network component (the graph the
-survivability metric counts: ground agents within L of each other, UAVs within R of an agent or
-of each other), in the same step. UAVs a ground cluster bridges then share one picture. That is
-``ground_mesh.model: free``, an idealisation (no airtime, no hop latency or loss); ``flood`` costs it
-as a real mesh radio would (:mod:`bridge.models.mesh`): hop by hop through the ground radios that
-link, with a latency and a loss per hop and the airtime within a bandwidth.
+does. ``ground_mesh.model: flood`` (the default) costs it as a real mesh radio would
+(:mod:`bridge.models.mesh`): hop by hop through the ground radios that link, with a latency and a
+loss per hop and the airtime within a bandwidth; a UAV that hears a broadcast directly is not
+given the flooded copy too. ``free`` is the labelled idealisation: a broadcast also reaches every
+UAV in the sender's network component (the graph the survivability metric counts: ground agents
+within L of each other, UAVs within R of an agent or of each other), in the same step, for nothing.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ FRAMES = [b"x" * 100]  # one 100-byte frame, as the sitl hub passes them
 
 
 def _radio(seed=0, **mesh):
-    p = RadioParams(ground_relay=True, ground_mesh=MeshParams(model="flood", **mesh))
+    p = RadioParams(ground_relay=True, ground_mesh=MeshParams(**mesh))  # the default model: flood
     return RadioModel(p, 3, np.random.default_rng(seed))
 
 
@@ -34,7 +34,7 @@ def test_a_chain_delivers_after_hops_times_latency():
     # first hearers 250-300 forward at hop 1; 300 -> 325 -> 350 -> 375 -> 400, heard by UAV 1 at hop 5
     assert _arrivals(r) == [(0.5, 1, 0)]
     assert r.mesh.forwards == 9 and r.mesh.bytes_on_air == 9 * 100  # every radio of the chain, once
-    free = RadioModel(RadioParams(ground_relay=True), 3, np.random.default_rng(0))
+    free = RadioModel(RadioParams(ground_relay=True, ground_mesh=MeshParams(model="free")), 3, np.random.default_rng(0))
     free.send(0.0, 0, FRAMES, UAVS, 300.0, ground=(CHAIN, 30.0))
     assert free.deliver(0.0) == [(1, 0, FRAMES)]  # the idealisation: same step, nothing counted
 
@@ -154,3 +154,20 @@ def test_sitl_on_the_mocks_flies_with_it_as_inprocess_does(tmp_path):
     # the bandwidth does not bind here, so the two engines' flood draws line up
     np.testing.assert_allclose(a.uav_xy, b.uav_xy, atol=1e-3)
     np.testing.assert_array_equal(a.largest, b.largest)
+
+
+def test_the_mesh_team_scenario_is_paper_boids_with_swarm_ga_and_the_costed_relay():
+    from pathlib import Path
+
+    from bridge.config import load_scenario, scenario_to_dict
+
+    root = Path(__file__).resolve().parents[2] / "scenarios"
+    team = scenario_to_dict(load_scenario(root / "mesh_team_boids.yaml"))
+    paper = scenario_to_dict(load_scenario(root / "paper_boids.yaml"))
+    radio = team["sitl"].pop("radio")
+    assert radio["ground_relay"] is True and radio["ground_mesh"] == {
+        "model": "flood", "bandwidth_bytes_s": 375000.0, "hop_latency_s": 0.005, "hop_loss": 0.05, "max_hops": 31}
+    paper["sitl"].pop("radio")
+    assert team.pop("name") == "mesh_team_boids" and team["planner"].pop("kind") == "swarm-ga"
+    paper.pop("name"), paper["planner"].pop("kind")
+    assert team == paper  # every other key as the paper's scenario

@@ -5,6 +5,7 @@ import pytest
 
 from bridge.config import scenario_from_dict
 from bridge.inprocess.engine import run_inprocess
+from bridge.models.mesh import MeshParams
 from bridge.models.radio import RadioModel, RadioParams
 from bridge.models.telemetry import GroundTelemetryModel, GroundTelemetryParams
 
@@ -36,26 +37,29 @@ def test_radio_range_and_loss_seeded():
     assert outs[0] == outs[1] and 10 < len(outs[0]) < 40
 
 
+FREE = MeshParams(model="free")  # the idealised relay (the costed one: tests/models/test_mesh.py)
+
+
 def test_radio_ground_relay_reaches_uavs_a_ground_cluster_bridges():
-    """With ground_relay a broadcast crosses the ground network; without, only R counts."""
+    """With the free ground relay a broadcast crosses the ground network; without, only R counts."""
     uavs = np.array([[0.0, 0.0], [700.0, 0.0], [2000.0, 0.0]])
     chain = np.column_stack([np.arange(250.0, 460.0, 25.0), np.zeros(9)])  # 250..450 m, 25 m apart
     for relay, expect in ((False, []), (True, [(1, 0, "hi")])):
-        r = RadioModel(RadioParams(ground_relay=relay), 3, np.random.default_rng(0))
+        r = RadioModel(RadioParams(ground_relay=relay, ground_mesh=FREE), 3, np.random.default_rng(0))
         r.send(0.0, 0, "hi", uavs, 300.0, ground=(chain, 30.0))
         assert r.deliver(0.0) == expect
-    r = RadioModel(RadioParams(ground_relay=True), 3, np.random.default_rng(0))
+    r = RadioModel(RadioParams(ground_relay=True, ground_mesh=FREE), 3, np.random.default_rng(0))
     r.send(0.0, 0, "hi", uavs, 300.0, ground=(np.delete(chain, 4, axis=0), 30.0))  # a gap of 50 m > L
     assert r.deliver(0.0) == []
     # a lost UAV relays nothing: UAV 1 is the only bridge from UAV 0 to UAV 2 here
     uavs2 = np.array([[0.0, 0.0], [700.0, 0.0], [1400.0, 0.0]])
     both = np.vstack([chain, chain + [700.0, 0.0]])
     for alive, expect in (([True, True, True], [(1, 0, "hi"), (2, 0, "hi")]), ([True, False, True], [])):
-        r = RadioModel(RadioParams(ground_relay=True), 3, np.random.default_rng(0))
+        r = RadioModel(RadioParams(ground_relay=True, ground_mesh=FREE), 3, np.random.default_rng(0))
         r.send(0.0, 0, "hi", uavs2, 300.0, alive=np.array(alive), ground=(both, 30.0))
         assert r.deliver(0.0) == expect
     with pytest.raises(ValueError, match="ground_relay"):
-        RadioModel(RadioParams(ground_relay=True), 3, np.random.default_rng(0)).send(0.0, 0, "hi", uavs, 300.0)
+        RadioModel(RadioParams(ground_relay=True, ground_mesh=FREE), 3, np.random.default_rng(0)).send(0.0, 0, "hi", uavs, 300.0)
 
 
 def _scenario(**over):
