@@ -8,7 +8,7 @@ Run (one CSV row per run, appended; rows already present are skipped, so it resu
 
 Report (markdown: per scenario, L and variant, means over the seeds):
 
-    python benchmarks/mesh_study.py report docs/results/mesh_study.csv
+    python benchmarks/mesh_study.py report docs/results/mesh_study.csv [more.csv ...]
 
 Each run goes through planner_study.run_one (same scenarios, same statistics). The airtime is read
 from the RadioModel the engine built (its ``mesh`` counters): this script wraps RadioModel.__init__
@@ -104,8 +104,10 @@ def cmd_run(a) -> None:
 
 
 def cmd_report(a) -> None:
-    with Path(a.csv).open() as fh:
-        rows = list(csv.DictReader(fh))
+    rows = []
+    for path in a.csv:
+        with Path(path).open() as fh:
+            rows += list(csv.DictReader(fh))
     cells: dict = {}
     for r in rows:
         cells.setdefault((r["scenario"], float(r["link_m"]), int(r["steps"]), r["variant"]), []).append(r)
@@ -141,7 +143,7 @@ def main() -> None:
     r.add_argument("--variants", default=",".join(VARIANTS))
     r.set_defaults(fn=cmd_run)
     p = sub.add_parser("report")
-    p.add_argument("csv")
+    p.add_argument("csv", nargs="+")
     p.set_defaults(fn=cmd_report)
     a = ap.parse_args()
     a.fn(a)
