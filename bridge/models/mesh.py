@@ -23,7 +23,9 @@ Airtime: each forward puts the broadcast's bytes on the air once, and it occupie
 forwarder and of every ground radio within L of it (they hear it; one collision domain per
 neighbourhood, the carrier-sense model of a single-channel mesh). ``bandwidth_bytes_s`` is what one
 such channel carries per second; a radio whose channel has less than the broadcast's bytes left in
-this step does not forward it (dropped, not queued: a UAV broadcast is superseded by the next one a
+this step does not forward it (checked at the transmitter, as carrier sense does: a listener
+between forwarders that do not hear each other can be over-committed, and collisions are not
+modelled; dropped, not queued: a UAV broadcast is superseded by the next one a
 step later, so a queue would deliver stale pictures and, under a load that stays above the
 bandwidth, grow without bound). Unused airtime does not carry over. The bytes of a broadcast are
 what the engine passes: raw MAVLink frames (sitl: their lengths, as sent) or an in-process
