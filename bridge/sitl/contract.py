@@ -58,7 +58,8 @@ class SitlContract:
 
     @staticmethod
     def console_lines(extra: dict) -> list[str]:
-        """What went wrong without stopping the run: lost or released UAVs, dead planners, landing trouble."""
+        """What went wrong without stopping the run (lost or released UAVs, dead planners, landing trouble)
+        and what start-up noted of the vehicles (a home far from its corner, a slow clock)."""
         events = [e for e in extra.get("events", []) if "connected again" not in e]
         dead = extra.get("external_planners_dead") or []
         lost_steps = extra.get("uav_steps_lost") or 0
@@ -70,7 +71,7 @@ class SitlContract:
         if dead:
             lines.append(f"  external planner(s) of UAV {', '.join(map(str, dead))} died during the run")
         if events:
-            lines.append(f"  {len(events)} fault event(s) (summary.json sitl.events):")
+            lines.append(f"  {len(events)} event(s), notes and faults (summary.json sitl.events):")
             lines += [f"    {e}" for e in events[:8]]
             if len(events) > 8:
                 lines.append(f"    ... and {len(events) - 8} more")
