@@ -88,8 +88,10 @@ class ReliefParams:
     claim_s: float = 1.0         # a spare's claim stands this long unchallenged before it takes off
     takeoff_s: float = 8.0       # arming and spool-up before the climb (ArduCopter: ~5-8 s)
     #: a call goes out this much (s) before a spare's lead: spares settling several calls at once
-    #: (each rival claim a step or two) and a slow arming make a spare later than its lead
-    call_margin_s: float = 30.0
+    #: (each rival claim a step or two) and a slow arming make a spare later than its lead. 0 (the
+    #: engines' setting so far): four UAVs calling together leave a station empty for a few steps
+    #: (tests/models/test_relief.py); 30 s closes it, not yet taken into the engines (issue 22)
+    call_margin_s: float = 0.0
 
     @property
     def reserve_mah(self) -> float:

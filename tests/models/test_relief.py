@@ -215,9 +215,17 @@ def test_four_uavs_calling_at_once_are_all_relieved_before_any_station_is_left_e
     """Four UAVs launched together call together; four spares settle the calls between themselves
     one after another (a rival's claim costs each a step or two) and must still all arrive before
     the callers have to go: seen in the 22000-step sitl run, where the station count fell to 0."""
-    p = params()
+    p = params(call_margin_s=30.0)
     w = World(p, [(300.0, 0.0), (0.0, 300.0), (-300.0, 0.0), (0.0, -300.0)], spares=4, arming_s=p.takeoff_s)
     w.run(900)
     held = [int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log]
     assert sum(1 for _, d in w.log for m in d.say if m.kind == Kind.ARRIVED) >= 4   # the relief happened
     assert min(held) >= 4, [(t, h) for (t, _), h in zip(w.log, held) if h < 4][:5]
+
+
+def test_without_a_call_margin_four_calls_at_once_leave_a_station_empty():
+    """What call_margin_s is for (the engines' setting is still 0: issue 22)."""
+    p = params()
+    w = World(p, [(300.0, 0.0), (0.0, 300.0), (-300.0, 0.0), (0.0, -300.0)], spares=4, arming_s=p.takeoff_s)
+    w.run(900)
+    assert min(int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log) < 4
