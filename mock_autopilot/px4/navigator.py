@@ -82,7 +82,11 @@ class Navigator:
         elif nav == NavState.AUTO_RTL:
             self._start_rtl()
         elif nav == NavState.AUTO_LAND:
-            self.hold_ned_m, self.braking = pos, True
+            # Land::on_activation (set_land_item): the land point is where the mode began, and
+            # FlightTaskAuto's land setpoints descend from the first tick while the position loop
+            # takes the vehicle back to it (real PX4 v1.15.2 SIH at 2.3 m/s: descending within
+            # 0.2 s, LAND to disarm from 10 m in 25-26 s); no brake to a stop first
+            self.hold_ned_m, self.braking = pos, False
         if nav != NavState.AUTO_TAKEOFF:
             self.climb = None
         if nav not in _HOLD_STATES:
@@ -265,9 +269,7 @@ class Navigator:
                 up = max(float(p["SIM_TKO_APPR"]) * abs(err), 0.05)
                 self.approach = abs(err) > 0.03
         elif nav == NavState.AUTO_LAND:
-            vel, pos = self._brake_then_hold()
-            if not np.isnan(pos).any():
-                pos, dn = self._land_target(self.hold_ned_m)
+            pos, dn = self._land_target(self.hold_ned_m)
         elif nav == NavState.AUTO_RTL:
             pos, speed, dn = self._rtl_target()
         elif nav in _DESCEND_STATES:

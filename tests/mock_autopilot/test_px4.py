@@ -204,6 +204,32 @@ def test_takeoff_default_altitude_then_loiter_land_and_disarm(px4):
     assert g.mode() == (AUTO, LOITER)          # after AUTO.LAND (which prevents arming): the last armable mode
 
 
+def test_land_while_flying_descends_at_once_and_returns_to_where_it_began(px4):
+    """Land::on_activation takes the position where AUTO.LAND began as the land point and the
+    descent starts at once (real PX4 v1.15.2 SIH, LAND at 2.3 m/s from 10 m: descending within
+    0.2 s, disarmed 25-26 s later). The mock braked to a stop first: 17 s before it went down."""
+    f = px4(boot="fast")
+    g = gcs(f)
+    g.airborne(10.0)
+    g.streaming = (2.0, 0.0, 0.0)
+    g.step(1.5)
+    assert g.set_mode(OFFBOARD).result == 0
+    g.step(4.0)
+    start = f.state.position_ned_m[0].copy()
+    assert np.hypot(*f.state.velocity_ned_m_s[0, :2]) > 1.5
+    g.streaming = None
+    assert g.set_mode(AUTO, LAND).result == 0
+    t0, trace = f.sim_time_s, []
+    while f.vehicles[0].armed and f.sim_time_s - t0 < 60:
+        g.step(0.1)
+        trace.append((f.sim_time_s - t0, -float(f.state.position_ned_m[0, 2])))
+    h0 = trace[0][1]
+    assert next(t for t, h in trace if h < h0 - 0.3) <= 1.5          # going down within a second or so
+    assert trace[-1][0] <= 30.0                                       # disarmed (real: 25-26 s)
+    end = f.state.position_ned_m[0]
+    assert np.hypot(*(end[:2] - start[:2])) <= 4.0                    # back near where LAND began
+
+
 def test_takeoff_to_a_given_amsl_altitude_and_never_down(px4):
     f = px4(boot="fast")
     g = gcs(f)
