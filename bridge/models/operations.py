@@ -106,6 +106,18 @@ def fleet_size(scenario) -> int:
     return scenario.uav.n_uavs + scenario.uav.spares
 
 
+def px4_params(scenario) -> dict[str, float]:
+    """An operation's PX4 parameters (issue 22), set by PARAM_SET at start-up: SITL's battery
+    simulator drains the pack in ``uav.endurance_min`` armed (SIM_BAT_DRAIN, s; it drains by the
+    clock, not by the load) down to empty (SIM_BAT_MIN_PCT 0: by default it stops at 50 %), and the
+    estimate reads the simulated volts as they are (BAT1_V_LOAD_DROP 0: the simulated pack does not
+    sag under load, so PX4's default throttle correction would read ~10 % high in a hover)."""
+    if scenario.uav.endurance_min is None:
+        return {}
+    return {"SIM_BAT_DRAIN": float(scenario.uav.endurance_min) * 60.0, "SIM_BAT_MIN_PCT": 0.0,
+            "BAT1_V_LOAD_DROP": 0.0}
+
+
 def base_xy_m(scenario) -> tuple[float, float]:
     """``uav.base_m``, or the field's centre when absent (metres)."""
     b = scenario.uav.base_m
@@ -134,6 +146,6 @@ def check_across_sections(sc) -> None:
         if s.external_planners:
             raise ValueError("sitl.external_planners: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
                              "world.wind_m_s) is flown with hosted planners only")
-        if "px4" in s.firmware:  # its battery parameters, reset and wind differ (bridge/sitl/operations.py)
-            raise ValueError("sitl.firmware: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
-                             "world.wind_m_s) is flown on ArduPilot only so far, not px4")
+        if "px4" in s.firmware and has_wind(sc):  # SIH (PX4 v1.15) has no wind parameter
+            raise ValueError("world.wind_m_s: PX4 SITL's SIH quad has no wind model (v1.15 has no SIH wind "
+                             "parameter): a wind is flown on ArduPilot and in process only, not with px4 in sitl.firmware")

@@ -49,7 +49,8 @@ class BundledMocks:
         self.fleet = MockFleet(n, base_port=s.mock_base_port, lockstep=True,
                                home=(origin.lat_deg, origin.lon_deg, origin.alt_m),
                                start_ned_m=np.column_stack([start_xy, np.zeros(n)]), boot=boot,
-                               firmware=firmwares, px4_ports=Px4Ports.free(), param_overrides=operation_params(scenario))
+                               firmware=firmwares, px4_ports=Px4Ports.free(),
+                               param_overrides=operation_params(scenario) if "ardupilot" in firmwares else {})
         self.base_port = s.mock_base_port
 
     def start(self) -> list[str]:
@@ -189,7 +190,9 @@ class LaunchedSitl(_RealTime):
 def operation_params(scenario) -> dict[str, float]:
     """An operation's ArduPilot parameters (issue 22): the pack ``uav.endurance_min`` hovers for
     (BATT_CAPACITY, mAh: what the battery monitor's remaining % and the relief read against) and
-    the wind (SIM_WIND_SPD m/s, SIM_WIND_DIR deg it blows from), as SITL's simulation takes them."""
+    the wind (SIM_WIND_SPD m/s, SIM_WIND_DIR deg it blows from), as SITL's simulation takes them.
+    PX4's are set over MAVLink at start-up (:func:`bridge.models.operations.px4_params`): PX4
+    SITL reads no defaults file."""
     out: dict[str, float] = {}
     if scenario.uav.endurance_min is not None:
         out["BATT_CAPACITY"] = float(round(relief_params(scenario).capacity_mah))

@@ -58,6 +58,7 @@ from bridge.sitl.mavlink.link import LinkError
 from bridge.sitl.vehicle.client import advance_task
 from bridge.sitl.vehicle.errors import VehicleError
 from bridge.sitl.vehicle.firmware import FlightMode
+from mock_autopilot.energy import MAX_VOLTAGE_V
 from mock_autopilot.params import ParamStore
 
 #: ArduCopter's LAND below LAND_ALT_LOW (10 m) descends at LAND_SPEED, 0.5 m/s: what the home
@@ -115,6 +116,9 @@ class OperationRun(SitlRun):
         self.handovers, self.landing_pct, self.lost_reasons = 0, [], []
         self.op_events: list[str] = []           # the handovers, as they happened (not faults)
         self.banked_wh = np.zeros(self.n)        # energy of the packs swapped out
+        # each pack's lowest charge reported since it was fitted (mAh): what it landed with, also
+        # where the autopilot refills the pack on disarm before survnet reads it (PX4 SITL)
+        self.low_mah = np.full(self.n, np.inf)
         self.goto = np.full((self.n, 2), np.nan)
         self._planned = self.flying.copy()
         self._last_hb = np.full(self.n, -1e9)
@@ -170,8 +174,17 @@ class OperationRun(SitlRun):
 
     def energy_wh(self) -> float:
         """Energy the fleet's autopilots counted, packs swapped out included (Wh)."""
-        now = [(n.client.battery_consumed_wh or 0.0) if n is not None else 0.0 for n in self.nodes]
-        return float(self.banked_wh.sum() + np.sum(now))
+        return float(self.banked_wh.sum() + sum(self._pack_wh(i) for i in range(self.n) if self.nodes[i] is not None))
+
+    def _pack_wh(self, i: int) -> float:
+        """What UAV ``i``'s pack gave since it was fitted (Wh): its autopilot's count (ArduPilot), or
+        where the autopilot counts none (PX4 SITL), the mAh its lowest charge says at the modelled
+        pack's voltage (:data:`mock_autopilot.energy.MAX_VOLTAGE_V`, an estimate)."""
+        c = self._client(i)
+        if c.battery_consumed_wh is not None:
+            return c.battery_consumed_wh
+        low = min(self.low_mah[i], c.remaining_mah(self.p.capacity_mah))
+        return 0.0 if not np.isfinite(low) else max(self.p.capacity_mah - low, 0.0) * MAX_VOLTAGE_V / 1000.0
 
     def step(self, t: int, ground) -> None:
         """Losses, each UAV's relief decision, its vehicle-side steps, then the planned UAVs' step."""
@@ -204,7 +217,8 @@ class OperationRun(SitlRun):
             c = self._client(i)
             if c is None:
                 continue
-            rem[i] = c.remaining_mah(self.p.capacity_mah)
+            # the reading's own error taken off (PX4: a whole percent, behind its volts' 1 s filter)
+            rem[i] = c.remaining_mah(self.p.capacity_mah) - self.p.capacity_mah * c.profile.battery_margin_pct / 100.0
             if c.has_position:
                 xy[i] = c.position_ned_m[:2]
                 alt[i] = max(c.altitude_m, 0.0)
@@ -249,8 +263,9 @@ class OperationRun(SitlRun):
 
     def _swap(self, i: int) -> Iterator[None]:
         c = self._client(i)
-        self.banked_wh[i] += c.battery_consumed_wh or 0.0
+        self.banked_wh[i] += self._pack_wh(i)
         yield from c.swap_battery()
+        self.low_mah[i] = np.inf  # the fresh pack's readings from here on
 
     def _queue(self, i: int, kind: str, task: Iterator[None]) -> None:
         self.tasks.setdefault(int(i), []).append((kind, task))
@@ -262,9 +277,8 @@ class OperationRun(SitlRun):
             self.flying[i] = True
         elif kind == "land":
             self.on_ground[i] = True
-            pct = float(energy.remaining_pct(self.p.capacity_mah - c.remaining_mah(self.p.capacity_mah),
-                                             self.p.capacity_mah))
-            self.landing_pct.append(pct)
+            landed = min(self.low_mah[i], c.remaining_mah(self.p.capacity_mah))
+            self.landing_pct.append(float(energy.remaining_pct(self.p.capacity_mah - landed, self.p.capacity_mah)))
 
     def _serve(self) -> None:
         """Every UAV not planned now: its links read, its operation steps advanced, its setpoints
@@ -279,6 +293,7 @@ class OperationRun(SitlRun):
             try:
                 node.pump()
                 node.discard_heard()
+                self.low_mah[i] = min(self.low_mah[i], node.client.remaining_mah(self.p.capacity_mah))
                 self._advance(i)
                 if self.nodes[i] is None:
                     continue
@@ -348,7 +363,7 @@ class OperationRun(SitlRun):
         """UAV ``i`` lost for good: its motors stopped (forced disarm), silent, no relay."""
         node = self.nodes[i]
         if node is not None:
-            self.banked_wh[i] += node.client.battery_consumed_wh or 0.0
+            self.banked_wh[i] += self._pack_wh(i)
             try:
                 node.client.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM)
             except LinkError:

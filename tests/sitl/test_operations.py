@@ -168,11 +168,47 @@ def test_the_wind_is_set_on_the_mocks_and_costs_energy():
     assert used[20.0] > 1.02 * used[0.0]   # at 10 m SITL's profile gives 41 %: 8 m/s of airspeed
 
 
-@pytest.mark.parametrize("key", ["sitl.external_planners=[1]", "sitl.firmware=px4"])
-def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(capsys, key):
+@pytest.mark.parametrize("keys", [["sitl.external_planners=[1]"], ["sitl.firmware=px4", "world.wind_m_s=5"]])
+def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(capsys, keys):
+    sets = [a for k in keys for a in ("--set", k)]
     rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",
-                   "--set", "uav.endurance_min=20", "--set", key, "--quiet", "--no-plots"])
-    assert rc == 2 and key.split("=")[0] in capsys.readouterr().err
+                   "--set", "uav.endurance_min=20", *sets, "--quiet", "--no-plots"])
+    err = capsys.readouterr().err
+    assert rc == 2 and keys[-1].split("=")[0] in err and "Traceback" not in err
+
+
+PX4_OFFBOARD, PX4_LAND = 6 << 16, (4 << 16) | (6 << 24)
+
+
+def test_a_px4_spare_relieves_a_px4_uav_offboard_auto_land_and_a_full_pack_after_disarm(tmp_path):
+    """The handover on PX4-profile mocks: SITL's battery simulator set over MAVLink (SIM_BAT_DRAIN =
+    the endurance), the pack read from BATTERY_STATUS battery_remaining, home in OFFBOARD, AUTO.LAND
+    and PX4's auto-disarm, the pack full again once disarmed (no BATTERY_RESET on PX4)."""
+    out = tmp_path / "run"
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
+                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
+                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
+                   "--set", "sitl.mock_base_port=0", "--set", "sitl.firmware=px4"])
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and not s["partial"], s["sitl"]
+    ops = s["operations"]
+    assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["uavs_lost"] == 0
+    assert ops["min_landing_battery_pct"] >= 20.0 and ops["energy_wh"] > 10.0
+    assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["operation_events"])
+    msgs = tlog_messages(out / "tlogs" / "uav0.tlog", 1)
+    assert {(m.param_id, m.param_value) for m in msgs if m.get_type() == "PARAM_VALUE"} >= {
+        ("SIM_BAT_DRAIN", 360.0), ("SIM_BAT_MIN_PCT", 0.0), ("BAT1_V_LOAD_DROP", 0.0)}
+    hb = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.type == mavlink.MAV_TYPE_QUADROTOR]
+    modes = [m.custom_mode for m in hb]
+    land = modes.index(PX4_LAND)
+    assert PX4_OFFBOARD in modes[:land]
+    assert any(not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for m in hb[land:])   # PX4's auto-disarm
+    # the pack: low at the landing, full again after the disarm, never reset by command
+    batt = [m.battery_remaining for m in msgs if m.get_type() == "BATTERY_STATUS"]
+    assert min(batt) <= 30 and max(batt[batt.index(min(batt)):]) >= 95
+    assert not [m for m in msgs if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_BATTERY_RESET]
+    armed1 = armed_in_tlog(out / "tlogs" / "uav1.tlog", 2)
+    assert not armed1[0] and True in armed1
 
 
 @pytest.mark.slow

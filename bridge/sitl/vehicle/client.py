@@ -103,6 +103,7 @@ class VehicleClient(Connection, Telemetry, Streams, Action, Offboard, Mission):
         yield from self.wait_heartbeat()
         yield from self.setup_signing()
         yield from self.request_streams()
+        yield from self.set_params()
         yield from self.wait_ready()
         if self.airborne or self.stand_by:  # a spare stays on the ground (:mod:`.mission`)
             return

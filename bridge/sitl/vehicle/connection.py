@@ -18,7 +18,7 @@ from typing import Callable, Iterator
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from bridge.models.operations import flies_operation
+from bridge.models.operations import flies_operation, px4_params
 from bridge.sitl.mavlink import codec
 from bridge.sitl.mavlink.link import MavLink
 from bridge.sitl.vehicle.errors import CommandRejected, LinkTimeout
@@ -65,6 +65,9 @@ class ClientConfig:
     heartbeat_wall_s: float = 0.0
     setpoint_rate_hz: float = 2.0  # velocity setpoints re-sent this often (the profile may ask for more)
     battery_rate_hz: float = 0.0  # BATTERY_STATUS streamed this often (an operation's relief reads it); 0: not asked
+    #: (firmware, name, value): parameters set at start-up on the autopilots of that firmware (an
+    #: operation's PX4 battery simulator, :func:`bridge.sitl.autopilots.operation_params`)
+    params: tuple[tuple[str, str, float], ...] = ()
 
     @classmethod
     def from_scenario(cls, scenario, origin: GeoOrigin) -> "ClientConfig":
@@ -76,7 +79,14 @@ class ClientConfig:
                    min_wait_wall_s=2.0 if s.external else 0.0,
                    heartbeat_wall_s=s.heartbeat_timeout_s if s.external else 0.0,
                    setpoint_rate_hz=s.setpoint_rate_hz,
-                   battery_rate_hz=1.0 if flies_operation(scenario) else 0.0)
+                   battery_rate_hz=1.0 if flies_operation(scenario) else 0.0,
+                   params=startup_params(scenario))
+
+
+def startup_params(scenario) -> tuple[tuple[str, str, float], ...]:
+    """``ClientConfig.params`` of a scenario: its operation's PX4 parameters (ArduPilot's come with
+    its defaults file or the mock's overrides, :func:`bridge.sitl.autopilots.operation_params`)."""
+    return tuple(("px4", k, v) for k, v in px4_params(scenario).items())
 
 
 class Connection:

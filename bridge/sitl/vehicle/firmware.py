@@ -34,6 +34,10 @@ class Profile(Protocol):
     streams_off: tuple[int, ...]
     #: the parameter holding the speed-up the SITL was started with (None: the firmware has none)
     speedup_param: str | None
+    #: its pack is read from BATTERY_STATUS battery_remaining (%), not current_consumed (mAh)
+    battery_by_charge: bool
+    #: what the relief takes off that reading (% of the pack) for the reading's own error
+    battery_margin_pct: float
 
     def custom_mode(self, mode: FlightMode) -> int:
         """The HEARTBEAT ``custom_mode`` of ``mode``."""
@@ -53,4 +57,7 @@ class Profile(Protocol):
     def fly_up(self, client) -> Iterator[None]:
         """From the ground (or anywhere short of the mission) to the mission mode at altitude
         (``client``: the :class:`~bridge.sitl.vehicle.client.VehicleClient`, which passes itself)."""
+
+    def swap_battery(self, client) -> Iterator[None]:
+        """A fresh pack on the ground, as this firmware's battery monitor learns of it."""
 

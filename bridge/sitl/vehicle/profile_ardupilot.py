@@ -34,6 +34,8 @@ class ArduPilotProfile:
     min_setpoint_rate_hz: float = 0.0
     streams_off: tuple[int, ...] = ()  # only HEARTBEAT comes unasked
     speedup_param: str | None = "SIM_SPEEDUP"  # SITL's --speedup (libraries/SITL/SITL.cpp)
+    battery_by_charge: bool = False  # AP_BattMonitor counts mAh (BATT_CAPACITY)
+    battery_margin_pct: float = 0.0  # mAh as counted
 
     def custom_mode(self, mode: FlightMode) -> int:
         return int(_MODES[mode])
@@ -62,6 +64,10 @@ class ArduPilotProfile:
         if not client.in_mission_mode:
             yield from client.hold_mode(FlightMode.MISSION)
         yield from _takeoff(client)
+
+    def swap_battery(self, client) -> Iterator[None]:
+        """MAV_CMD_BATTERY_RESET: AP_BattMonitor counts its consumed mAh from 0 again."""
+        yield from client.reset_battery_monitor()
 
 
 def _takeoff(client) -> Iterator[None]:

@@ -58,6 +58,8 @@ class Px4Profile:
     # streamed unasked on the offboard link, never read here
     streams_off: tuple[int, ...] = (30, 31, 105, 331, 141, 83, 132, 85, 87, 36, 74, 24, 29, 241, 147, 111, 245, 230, 42)
     speedup_param: str | None = None  # PX4_SIM_SPEED_FACTOR is an environment variable, no parameter
+    battery_by_charge: bool = True  # SITL: no current sensor, 0 mAh consumed; its estimate is the charge
+    battery_margin_pct: float = 1.0  # battery_remaining is roundf(%), of volts filtered 1 s
 
     def custom_mode(self, mode: FlightMode) -> int:
         main, sub = _MAIN_SUB[mode]
@@ -84,6 +86,11 @@ class Px4Profile:
 
     def is_mission_mode(self, custom_mode: int | None) -> bool:
         return self.is_mode(custom_mode, FlightMode.MISSION)
+
+    def swap_battery(self, client) -> Iterator[None]:
+        """PX4 has no MAV_CMD_BATTERY_RESET (UNSUPPORTED); SITL's battery simulator refills its pack
+        the moment it is disarmed (BatterySimulator::Run): the swap is a BATTERY_STATUS that says full."""
+        yield from client.wait_battery_full()
 
     def fly_up(self, client) -> Iterator[None]:
         """Arm, take off and enter OFFBOARD; a takeoff that never leaves the ground is tried again.

@@ -51,6 +51,10 @@ class Telemetry:
         # monitor says it used since boot or its last reset (mAh; energy in Wh); None: not heard yet
         self.battery_consumed_mah: float | None = None
         self.battery_consumed_wh: float | None = None
+        #: its state of charge (%, BATTERY_STATUS battery_remaining); None: not heard or unknown (-1).
+        #: PX4 SITL's simulated pack has no current sensor: this is all it says of the pack
+        self.battery_remaining_pct: float | None = None
+        self.param_values: dict[str, float] = {}  # PARAM_VALUEs heard, by name (a PARAM_SET's echo)
 
     def handle(self, msgs: list) -> None:
         """Fold messages from the autopilot into the client's state."""
@@ -111,10 +115,13 @@ class Telemetry:
                 # current_consumed mAh and energy_consumed hJ, -1 when the monitor does not know
                 self.battery_consumed_mah = float(m.current_consumed) if m.current_consumed >= 0 else None
                 self.battery_consumed_wh = float(m.energy_consumed) / 36.0 if m.energy_consumed >= 0 else None
+                self.battery_remaining_pct = float(m.battery_remaining) if m.battery_remaining >= 0 else None
             elif t == "COMMAND_ACK":
                 self._acks.append(m)
-            elif t == "PARAM_VALUE" and m.param_id == self.profile.speedup_param:
-                self.declared_speedup = float(m.param_value)
+            elif t == "PARAM_VALUE":
+                self.param_values[str(m.param_id)] = float(m.param_value)
+                if m.param_id == self.profile.speedup_param:
+                    self.declared_speedup = float(m.param_value)
             elif t == "STATUSTEXT":
                 self.statustext.append(str(m.text))
                 self._n_text += 1
