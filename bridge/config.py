@@ -309,12 +309,14 @@ def _check_sitl_links(sc: "Scenario") -> None:
         raise ValueError(f"uav.n_uavs: {sc.uav.n_uavs} UAVs are more than the sitl engine's {SITL_MAX_UAVS}: each "
                          "flies under its own 8-bit MAVLink system id, its id + 1 (251 and 255 are the radio hub's and "
                          "the planners'); the in-process engine flies up to 10,000")
-    if (urls := s.autopilots) and len(urls) != sc.uav.n_uavs:
-        raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {sc.uav.n_uavs} UAVs (one per UAV)")
+    fleet = sc.uav.n_uavs + sc.uav.spares  # a spare at the base is a vehicle of its own
+    if (urls := s.autopilots) and len(urls) != fleet:
+        raise ValueError(f"sitl.autopilots: {len(urls)} URL(s) for {fleet} UAVs (one per UAV"
+                         + (", spares included)" if sc.uav.spares else ")"))
     if urls and s.launched:
         raise ValueError("sitl.autopilots excludes sitl.ardupilot.binary and sitl.px4.binary "
                          "(--autopilot and --ardupilot/--px4 exclude each other)")
-    if problem := launch_problem(s.firmwares(sc.uav.n_uavs), sc.uav.n_uavs, {n: getattr(s, n).binary for n in FIRMWARES}):
+    if problem := launch_problem(s.firmwares(fleet), fleet, {n: getattr(s, n).binary for n in FIRMWARES}):
         raise ValueError(problem)
     if s.external_planners:
         bad = [i for i in s.external_planners if i >= sc.uav.n_uavs]

@@ -223,3 +223,24 @@ def test_acceptance_2_in_sitl_6_spares_keep_4_on_station_over_22000_steps():
     assert not r.partial, r.extra.get("failure")
     assert np.mean(on >= 4) >= 0.9
     assert ops["min_landing_battery_pct"] >= sc.uav.reserve_pct and ops["uavs_lost"] == 0
+
+
+def test_a_mixed_fleet_hands_over_across_firmwares(tmp_path):
+    """An ArduCopter UAV relieved by a PX4 spare, and relieved back in its turn (the mocks)."""
+    out = tmp_path / "run"
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
+                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
+                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
+                   "--set", "sitl.mock_base_port=0", "--set", "sitl.firmware=ardupilot,px4"])
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and not s["partial"], s["sitl"]
+    events = s["sitl"]["operation_events"]
+    assert any("UAV 1 on station in place of UAV 0" in e for e in events)
+    assert any("UAV 0 on station in place of UAV 1" in e for e in events)
+    assert s["operations"]["min_landing_battery_pct"] >= 20.0
+
+
+def test_a_firmware_list_names_the_spares_too(capsys):
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.spares=1",
+                   "--set", "uav.endurance_min=5", "--set", "sitl.firmware=ardupilot,px4,px4,px4", "--quiet"])
+    assert rc == 2 and "sitl.firmware: 4 names for 5 UAVs" in capsys.readouterr().err
