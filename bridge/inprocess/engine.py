@@ -43,7 +43,7 @@ from bridge.models.wire import f32, field_to_ned, ground_wire
 from bridge.run.core import PlannerCore, broadcast_wire, build_planner, call_planner, commands_wire
 from bridge.run.geometry import geodetic_origin, mission_geometry, start_positions
 from bridge.run.loop import NO_HOOKS, RunHooks, run_loop
-from bridge.run.result import RunResult
+from bridge.run.result import RunResult, fleet_battery_pct
 from bridge.run.streams import RunStreams, spawn_streams, world_streams
 from groundsim.telemetry import hearing
 from mock_autopilot import dynamics
@@ -297,6 +297,13 @@ class InProcessEngine:
     def fleet_phases(self) -> np.ndarray | None:
         """``(U,)`` each UAV's relief phase (-1: lost) when an operation is flown, else None."""
         return self.operation.phases() if self.operation is not None and ops.flies_operation(self.sc) else None
+
+    def fleet_battery_pct(self) -> np.ndarray | None:
+        """``(U,)`` each UAV's battery left (%; nan: lost or an unlimited pack) when an operation is flown."""
+        op = self.operation
+        if op is None or not ops.flies_operation(self.sc):
+            return None
+        return fleet_battery_pct(op.consumed_mah, op.p.capacity_mah, op.lost)
 
     def finish(self) -> None:
         """Nothing to land."""

@@ -6,7 +6,8 @@ step loop writes ``RUN/checkpoint.pkl`` atomically (:mod:`bridge.run.atomic`): o
 * ``step``: the steps done (the loop continues at this step);
 * ``recorder``: the :class:`~bridge.run.result.RunRecorder` rows so far (metrics, speed genes);
   its trajectory frames, most of the bytes, go to ``RUN/checkpoint.frames`` instead, append-only
-  (raw float32, one frame after the other), so a checkpoint writes only the frames since the
+  (raw float32, one frame after the other: ground and UAV positions, and in an operation each
+  UAV's battery % and relief phase), so a checkpoint writes only the frames since the
   last one; the pickle says how many frames of that file are valid, and a resume truncates the
   rest (what a killed process appended after its last checkpoint);
 * ``ground`` and ``streams``: the ground swarm's state and every random stream of the run;
@@ -51,7 +52,7 @@ from bridge.run.result import RunRecorder
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 FRAMES_NAME = "checkpoint.frames"
-FORMAT = 4  # bumped when the layout changes: older checkpoints are then refused
+FORMAT = 5  # bumped when the layout changes: older checkpoints are then refused (5: the fleet frames)
 _MAGIC = b"survnet-checkpoint "
 
 
@@ -158,10 +159,13 @@ class Checkpointer:
     def _new_frames(self, recorder: RunRecorder) -> tuple[bytes, int]:
         """The frames recorded since the last checkpoint as they go to the frames file (float32
         rows), and the bytes of one frame."""
-        ground, uav = recorder.frames(self.frames_on_disk, recorder.n_frames)
-        rows = np.concatenate([ground.reshape(len(ground), 2 * ground.shape[1]),
-                               uav.reshape(len(uav), 2 * uav.shape[1])], axis=1)
-        return rows.astype(np.float32).tobytes(), 4 * _frame_floats(ground.shape[1], uav.shape[1])
+        start, stop = self.frames_on_disk, recorder.n_frames
+        ground, uav = recorder.frames(start, stop)
+        parts = [ground.reshape(len(ground), 2 * ground.shape[1]), uav.reshape(len(uav), 2 * uav.shape[1])]
+        if recorder.operation:  # phases (small integers) are exact as float32
+            parts += [a.astype(np.float32) for a in recorder.fleet_frames(start, stop)]
+        rows = np.concatenate(parts, axis=1)
+        return rows.astype(np.float32).tobytes(), 4 * _frame_floats(ground.shape[1], uav.shape[1], recorder.operation)
 
     def _append_frames(self, data: bytes, frame_bytes: int, n: int) -> None:
         """Write ``data`` (the frames since the last checkpoint) after the frames on disk, ``n`` in
@@ -185,8 +189,9 @@ class Checkpointer:
         return out
 
 
-def _frame_floats(n_ground: int, n_uavs: int) -> int:
-    return 2 * (n_ground + n_uavs)
+def _frame_floats(n_ground: int, n_uavs: int, operation: bool) -> int:
+    """float32 values of one frame: positions, and an operation's phase and battery per UAV."""
+    return 2 * (n_ground + n_uavs) + (2 * n_uavs if operation else 0)
 
 
 def load_checkpoint(path: Path) -> Checkpoint:
@@ -212,13 +217,16 @@ def load_checkpoint(path: Path) -> Checkpoint:
         st, n = data["recorder"], int(data["frames"])
         n_ground, n_uavs = int(st["n_ground"]), int(st["n_uavs"])
         step, wanted_sha = int(data["step"]), data["frames_sha256"]
+        operation = RunRecorder.state_is_operation(st)
     except Exception as exc:  # noqa: BLE001 - any unpickling or layout error
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
-    rows, frames_sha = _read_frames(path.with_name(FRAMES_NAME), n, _frame_floats(n_ground, n_uavs), wanted_sha)
-    split = 2 * n_ground
+    rows, frames_sha = _read_frames(path.with_name(FRAMES_NAME), n, _frame_floats(n_ground, n_uavs, operation),
+                                    wanted_sha)
+    g, u = 2 * n_ground, 2 * (n_ground + n_uavs)  # where the UAVs' positions, then the fleet's columns start
     try:
-        recorder = RunRecorder.from_state(st, rows[:, :split].reshape(n, n_ground, 2),
-                                          rows[:, split:].reshape(n, n_uavs, 2))
+        fleet = (rows[:, u:u + n_uavs].astype(np.int8), rows[:, u + n_uavs:].copy()) if operation else None
+        recorder = RunRecorder.from_state(st, rows[:, :g].reshape(n, n_ground, 2),
+                                          rows[:, g:u].reshape(n, n_uavs, 2), fleet)
     except Exception as exc:  # noqa: BLE001 - a layout error
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
     return Checkpoint(step=step, recorder=recorder, frames=n, ground=data["ground"], streams=data["streams"],

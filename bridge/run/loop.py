@@ -8,7 +8,8 @@ autopilots over MAVLink (sitl); the loop does what every run does, in one place:
 2. the ground swarm steps (two-phase boids, its own stream);
 3. metrics on the truth: ground agents' new positions, the relays' positions as ``engine.truth_xy()``
    (each metric as :mod:`bridge.run.metrics` declares it);
-4. record (every step's metrics, every ``record_stride``-th positions), ``on_step``, progress.
+4. record (every step's metrics, every ``record_stride``-th positions and, in an operation, each
+   UAV's phase and battery), ``on_step``, progress.
 
 Ctrl-C / SIGTERM (``KeyboardInterrupt``) and any failure end the mission the same safe way:
 ``engine.abort()`` lands what can be landed, what was computed is kept, the result is partial, and
@@ -34,7 +35,7 @@ from bridge.models.operations import fleet_size, flies_operation
 from bridge.run.checkpoint import Checkpoint, Checkpointer
 from bridge.run.errors import one_line
 from bridge.run.metrics import StepInputs, step_row
-from bridge.run.result import RunRecorder, RunResult
+from bridge.run.result import FleetFrame, RunRecorder, RunResult
 from bridge.run.streams import RunStreams
 from groundsim import boids
 from groundsim.metrics import step_metrics
@@ -79,6 +80,10 @@ class Engine(Protocol):
     def fleet_phases(self) -> np.ndarray | None:
         """``(U,)`` each UAV's relief phase (-1 lost) when the engine flies an operation, else None."""
 
+    def fleet_battery_pct(self) -> np.ndarray | None:
+        """``(U,)`` each UAV's battery left (%, its own count; nan: not known) when the engine flies
+        an operation (:meth:`fleet_phases` not None), else None."""
+
     def finish(self) -> None:
         """End the mission normally (sitl: land, if asked)."""
 
@@ -110,7 +115,7 @@ class Engine(Protocol):
         """Lines the CLI prints under a run's result line (faults that did not stop the run)."""
 
 
-OnStep = Callable[[int, np.ndarray, np.ndarray, dict], None]
+OnStep = Callable[[int, np.ndarray, np.ndarray, dict, "FleetFrame | None"], None]
 
 
 @dataclass(frozen=True)
@@ -119,8 +124,9 @@ class RunHooks:
 
     Args:
         progress: called with the number of steps just completed (a progress bar).
-        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics)`` after each step (``metrics``:
-            the step's row, ``{name: value}`` of :data:`bridge.run.metrics.METRICS`), ``step``
+        on_step: called ``(step, ground_xy (N, 2), uav_xy (U, 2), metrics, fleet)`` after each step
+            (``metrics``: the step's row, ``{name: value}`` of :data:`bridge.run.metrics.METRICS`;
+            ``fleet``: an operation's :class:`~bridge.run.result.FleetFrame`, else None), ``step``
             counted from 1 as the rows of metrics.csv (the live view); it must not block.
         announce: sitl with external planners: gets ``{uav: {"autopilot", "ground", "radio": url}}``,
             the URLs each outside planner must be given, before the world waits for them.
@@ -179,14 +185,16 @@ def run_loop(scenario, engine: Engine, streams: RunStreams, steps: int | None = 
             uav_xy = engine.truth_xy()
             relays = engine.relays()
             m = step_metrics(ground.position_m, uav_xy[relays], link_range_m, radio_range_m)
-            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays, engine.fleet_phases()))
-            rec.record(t, row, ground.position_m, uav_xy)
+            phases = engine.fleet_phases()
+            fleet = None if phases is None else FleetFrame(phases, engine.fleet_battery_pct())
+            row = step_row(StepInputs(m, ground.position_m, uav_xy, relays, phases))
+            rec.record(t, row, ground.position_m, uav_xy, fleet)
             if t + 1 == replay_to:
                 _check_replay(rec, ground, resume, checkpoint)
             if checkpoint is not None and t + 1 > replay_to and checkpoint.due(t + 1, steps):
                 checkpoint.save(t + 1, rec, ground, streams, engine)
             if on_step is not None:
-                on_step(t + 1, ground.position_m, uav_xy, row)
+                on_step(t + 1, ground.position_m, uav_xy, row, fleet)
             if progress is not None:
                 progress(1)
         engine.finish()

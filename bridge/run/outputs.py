@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bridge.config import Scenario, scenario_to_dict
+from bridge.models.operations import base_xy_m
 from bridge.run import metrics as declared
 from bridge.run.atomic import RunFileError, atomic_file, file_sha256, read_json, sha256_hex
 from bridge.run.result import RunResult
@@ -162,6 +163,14 @@ def _unmark(out_dir: Path) -> list[str]:
 
 
 def _write_trajectories(path: Path, scenario: Scenario, result: RunResult) -> None:
+    """trajectories.npz: the recorded frames; an operation's also each UAV's relief phase and
+    battery per frame and the base (``uav_phase``, ``uav_battery_pct``, ``base_xy_m``: what
+    ``survnet view`` draws), a run without one exactly the arrays it always had."""
+    fleet = {}
+    if result.uav_phase is not None:
+        fleet = {"uav_phase": result.uav_phase.astype(np.int8),
+                 "uav_battery_pct": result.uav_battery_pct.astype(np.float32),
+                 "base_xy_m": np.asarray(base_xy_m(scenario), dtype=np.float64)}
     with atomic_file(path, "wb") as fh:
         np.savez_compressed(
             fh,
@@ -172,6 +181,7 @@ def _write_trajectories(path: Path, scenario: Scenario, result: RunResult) -> No
             radio_range_m=np.float64(scenario.uav.radio_range_m),
             ground_link_range_m=np.float64(scenario.network.ground_link_range_m),
             field_size_m=np.float64(scenario.field_size_m),
+            **fleet,
         )
 
 

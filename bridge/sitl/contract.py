@@ -26,7 +26,11 @@ class SitlContract:
         return []
 
     def fleet_phases(self) -> None:
-        """No operation is flown in sitl yet (the config refuses one): no fleet phases."""
+        """No operation in a plain sitl run (an operation's engine: bridge/sitl/operations.py): no fleet phases."""
+        return None
+
+    def fleet_battery_pct(self) -> None:
+        """No operation in a plain sitl run: no fleet batteries."""
         return None
 
     def extra(self, steps_done: int) -> dict:

@@ -53,6 +53,7 @@ from bridge.models import relief as rl
 from bridge.models import relief_fleet as rf
 from bridge.models.wind import FleetWind
 from bridge.run.core import PlannerCore, build_planner
+from bridge.run.result import fleet_battery_pct
 from bridge.sitl.engine import SitlEngine, SitlRun
 from bridge.sitl.mavlink.link import LinkError
 from bridge.sitl.vehicle.client import advance_task
@@ -162,6 +163,18 @@ class OperationRun(SitlRun):
     def phases(self) -> np.ndarray:
         """``(U,)`` each UAV's relief phase, -1 once lost."""
         return np.where(self.alive, self.state.phase, rf.LOST).astype(np.int64)
+
+    def battery_pct(self) -> np.ndarray:
+        """``(U,)`` each UAV's battery left (%) by its autopilot's BATTERY_STATUS against its pack;
+        nan once lost (no link) or with an unlimited pack."""
+        cap = self.p.capacity_mah
+        consumed, known = np.zeros(self.n), self.alive.copy()
+        for i in range(self.n):
+            c = self._client(i)
+            known[i] &= c is not None
+            if c is not None and np.isfinite(cap):
+                consumed[i] = cap - c.remaining_mah(cap)
+        return fleet_battery_pct(consumed, cap, ~known)
 
     def summary(self) -> dict:
         """summary.json ``operations``."""
@@ -374,6 +387,10 @@ class OperationEngine(SitlEngine):
     def fleet_phases(self) -> np.ndarray | None:
         """``(U,)`` each UAV's relief phase (-1: lost) when an operation is flown (not for wind alone)."""
         return self.run.phases() if ops.flies_operation(self.sc) else None
+
+    def fleet_battery_pct(self) -> np.ndarray | None:
+        """``(U,)`` each UAV's battery left (%, BATTERY_STATUS; nan: not known) when an operation is flown."""
+        return self.run.battery_pct() if ops.flies_operation(self.sc) else None
 
     def extra(self, steps_done: int) -> dict:
         """The ``sitl`` block (with ``operation_events``: each handover), and ``operations`` when an

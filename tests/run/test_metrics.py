@@ -28,7 +28,7 @@ RELAYING = declared.Metric("uavs_relaying", "UAVs", "UAVs that exist and relay t
 def _run(tmp_path: Path, steps: int = 12):
     sc = load_scenario(BOIDS, {"steps": steps, "output.plots": False, "seed": 3})
     rows = []
-    result = run_inprocess(sc, RunHooks(on_step=lambda t, g, u, row: rows.append(row)))
+    result = run_inprocess(sc, RunHooks(on_step=lambda t, g, u, row, fleet: rows.append(row)))
     summary = write_outputs(tmp_path, sc, result, steps, result.summary_block)
     return sc, result, summary, rows
 
