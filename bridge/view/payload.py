@@ -7,6 +7,11 @@ page's data is tested without a browser. :func:`load_run` is the only I/O: it re
 Sizes: a 22000-step x 100-agent run is 22000 frames x 104 positions; the page gets at most
 ``max_frames`` of them (every k-th frame plus the last), as base64 float32, so the HTML stays a
 few MB and the browser decodes it in well under a second. The metrics stay at full resolution.
+
+An operation's run (issue 22) also has, per frame, each UAV's relief phase and battery, and the
+base (trajectories.npz ``uav_phase``, ``uav_battery_pct``, ``base_xy_m``); the page draws them and
+counts only the UAVs on station as relays, as the metrics do. Folders without them (older runs,
+runs without an operation) are drawn as before.
 """
 
 from __future__ import annotations
@@ -27,6 +32,11 @@ from groundsim.metrics import component_labels
 
 #: Default cap on frames sent to the page (see module doc for the size it gives).
 MAX_FRAMES = 4000
+#: relief phases (bridge.models.relief.Phase) of a UAV on station, the ones that relay: the
+#: on_station metric's (bridge/run/metrics.py); -1 is lost
+ON_STATION_PHASES = (0, 1)
+#: battery as the page gets it: whole percent, this value where not known (lost, unlimited pack)
+BATTERY_UNKNOWN = 255
 
 
 class ViewError(ValueError):
@@ -48,6 +58,9 @@ class ViewData:
         field_size_m, radio_range_m, ground_link_range_m: geometry, metres.
         frame_stride: every ``frame_stride``-th recorded frame was kept (1 = all).
         recorded_frames: frames in trajectories.npz before decimation.
+        phase: ``(F, U)`` int8 each UAV's relief phase (-1 lost), an operation's run only (else None).
+        battery_pct: ``(F, U)`` float32 battery left (%, nan: not known), with ``phase``.
+        base_xy_m: the base ``(x, y)`` metres, with ``phase``.
     """
 
     steps: np.ndarray
@@ -60,6 +73,23 @@ class ViewData:
     ground_link_range_m: float
     frame_stride: int
     recorded_frames: int
+    phase: np.ndarray | None = None
+    battery_pct: np.ndarray | None = None
+    base_xy_m: tuple[float, float] | None = None
+
+
+def relaying(phase: np.ndarray | None, n_uavs: int) -> np.ndarray:
+    """``(U,)`` bool: the UAVs that relay in a frame of relief phases ``phase`` (those on station);
+    every UAV when there is no operation (``phase`` None)."""
+    if phase is None:
+        return np.ones(n_uavs, dtype=bool)
+    return np.isin(np.asarray(phase), ON_STATION_PHASES)
+
+
+def battery_u8(pct: np.ndarray) -> np.ndarray:
+    """Battery % as the page gets it: uint8 whole percent (0-100), :data:`BATTERY_UNKNOWN` for nan."""
+    a = np.asarray(pct, dtype=np.float64)
+    return np.where(np.isfinite(a), np.clip(np.round(np.nan_to_num(a)), 0, 100), BATTERY_UNKNOWN).astype(np.uint8)
 
 
 def frame_ranks(ground_xy_m: np.ndarray, uav_xy_m: np.ndarray, ground_link_m: float, radio_m: float) -> np.ndarray:
@@ -100,13 +130,18 @@ def prepare(traj: Mapping[str, np.ndarray], metrics: Mapping[str, np.ndarray], m
         keep = np.append(keep, n_rec - 1)
     radio = float(traj["radio_range_m"])
     link = float(traj["ground_link_range_m"])
-    ranks = np.stack([frame_ranks(ground[k], uav[k], link, radio) for k in keep]) if n_rec else \
+    phase = np.asarray(traj["uav_phase"], dtype=np.int8)[keep] if "uav_phase" in traj else None
+    n_uavs = uav.shape[1] if uav.ndim == 3 else 0
+    ranks = np.stack([frame_ranks(ground[k], uav[k][relaying(None if phase is None else phase[j], n_uavs)], link, radio)
+                      for j, k in enumerate(keep)]) if n_rec else \
         np.zeros((0, ground.shape[1] if ground.ndim == 3 else 0), dtype=np.uint8)
     return ViewData(
         steps=steps[keep], ground_xy=ground[keep], uav_xy=uav[keep], rank=ranks,
         metrics={k: np.asarray(v) for k, v in metrics.items()},
         field_size_m=float(traj["field_size_m"]), radio_range_m=radio, ground_link_range_m=link,
-        frame_stride=stride, recorded_frames=n_rec,
+        frame_stride=stride, recorded_frames=n_rec, phase=phase,
+        battery_pct=None if phase is None else np.asarray(traj["uav_battery_pct"], dtype=np.float32)[keep],
+        base_xy_m=None if phase is None else tuple(float(v) for v in traj["base_xy_m"]),
     )
 
 
@@ -118,7 +153,9 @@ def to_payload(vd: ViewData, title: str = "") -> dict:
     """:class:`ViewData` -> the JSON-able dict the page reads (``mode: "replay"``).
 
     Frames are little-endian base64: ``ground``/``uav`` float32 ``(F, N|U, 2)`` flattened, ``rank``
-    uint8 ``(F, N)``. Metrics are plain lists (integers; speed genes rounded to 0.01 m/s).
+    uint8 ``(F, N)``; an operation's run adds ``phase`` int8 ``(F, U)`` (-1 lost), ``battery`` uint8
+    ``(F, U)`` (:func:`battery_u8`) and ``base_m`` ``[x, y]``. Metrics are plain lists (integers;
+    speed genes rounded to 0.01 m/s).
     """
     f, n = vd.rank.shape
     u = vd.uav_xy.shape[1] if vd.uav_xy.ndim == 3 else 0
@@ -137,6 +174,9 @@ def to_payload(vd: ViewData, title: str = "") -> dict:
             **{k: [int(x) for x in m[k]] for k in declared.viewed() if k in m},
             "speed_gene": genes,
         },
+        **({} if vd.phase is None else {
+            "phase": _b64(vd.phase, "i1"), "battery": _b64(battery_u8(vd.battery_pct), "u1"),
+            "base_m": [vd.base_xy_m[0], vd.base_xy_m[1]]}),
     }
 
 
@@ -197,7 +237,22 @@ def read_trajectories(path: Path) -> dict[str, np.ndarray]:
                         f"ground_xy {g.shape}, uav_xy {u.shape}, step {st.shape})")
     if not all(np.isfinite(traj[k]) and traj[k] > 0 for k in ("radio_range_m", "ground_link_range_m", "field_size_m")):
         raise ViewError(f"{path}: not survnet's trajectories (ranges must be positive numbers)")
+    _check_fleet(path, traj)
     return traj
+
+
+def _check_fleet(path: Path, traj: dict) -> None:
+    """An operation's arrays, when there: all three, one row per frame and one column per UAV."""
+    names = ("uav_phase", "uav_battery_pct", "base_xy_m")
+    have = [k in traj for k in names]
+    if not any(have):
+        return
+    shape = traj["uav_xy"].shape[:2]
+    if not all(have) or traj["uav_phase"].shape != shape or traj["uav_battery_pct"].shape != shape \
+            or traj["uav_phase"].dtype.kind not in "iu" or traj["uav_battery_pct"].dtype.kind != "f" \
+            or traj["base_xy_m"].shape != (2,) or not np.all(np.isfinite(traj["base_xy_m"])):
+        raise ViewError(f"{path}: not survnet's trajectories (the operation's arrays {', '.join(names)} do not fit "
+                        f"uav_xy {traj['uav_xy'].shape})")
 
 
 def load_run(run_dir: str | Path) -> tuple[dict, dict]:

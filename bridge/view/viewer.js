@@ -10,11 +10,20 @@
                    "#e377c2", "#7f7f7f", "#393b79"];
   const OTHER = "#b0b0b0";        // components beyond the palette
   const MARGIN = 24;
+  // an operation (issue 22): the base, UAVs going home, on the ground, lost; colours used by nothing else
+  const BASE_COLOUR = "#00806a", HOME_COLOUR = "#ffa000", LOST_COLOUR = "#505050";
+  // relief phases (bridge/models/relief.py Phase; -1 lost), as trajectories.npz uav_phase has them
+  const PH = { LOST: -1, ON_STATION: 0, HANDING_OVER: 1, TRANSIT_HOME: 2, TURNAROUND: 3, READY: 4, TRANSIT_OUT: 5 };
+  const PHASE_TEXT = { [PH.LOST]: "lost", [PH.ON_STATION]: "on station",
+                       [PH.HANDING_OVER]: "handing over: going home once relieved", [PH.TRANSIT_HOME]: "going home",
+                       [PH.TURNAROUND]: "on the ground at the base (turnaround)",
+                       [PH.READY]: "on the ground at the base (ready)", [PH.TRANSIT_OUT]: "flying out to a station" };
+  const BATTERY_UNKNOWN = 255;    // bridge/view/payload.py battery_u8
 
   // ---- data store (same shape in both modes) -------------------------------------------------
   const D = { n: P.n_ground, u: P.n_uavs, steps: [], ground: [], uav: [], rank: [],
               comp: [], largest: [], coverage: [], genes: P.metrics ? P.metrics.speed_gene || [] : [],
-              mstep0: 1 };
+              mstep0: 1, phase: [], battery: [] };  // phase, battery: per frame, an operation's run only
   function b64(s, Type) {
     const bin = atob(s), buf = new Uint8Array(bin.length);
     for (let i = 0; i < bin.length; i++) buf[i] = bin.charCodeAt(i);
@@ -28,8 +37,23 @@
       D.uav.push(u.subarray(k * D.u * 2, (k + 1) * D.u * 2));
       D.rank.push(r.subarray(k * D.n, (k + 1) * D.n));
     }
+    if (P.phase) {  // an operation's run; older folders and runs without one have none
+      const ph = b64(P.phase, Int8Array), bat = b64(P.battery, Uint8Array);
+      for (let k = 0; k < P.n_frames; k++) {
+        D.phase.push(ph.subarray(k * D.u, (k + 1) * D.u)); D.battery.push(bat.subarray(k * D.u, (k + 1) * D.u));
+      }
+    }
     D.comp = P.metrics.components; D.largest = P.metrics.largest; D.coverage = P.metrics.coverage || [];
     D.mstep0 = P.metrics.step.length ? P.metrics.step[0] : 1;
+  }
+  // without an operation every UAV is on station and relays, as before
+  const phaseOf = (f, a) => (D.phase[f] ? D.phase[f][a] : PH.ON_STATION);
+  const relays = (f, a) => { const p = phaseOf(f, a); return p === PH.ON_STATION || p === PH.HANDING_OVER; };
+  const goingHome = (p) => p === PH.HANDING_OVER || p === PH.TRANSIT_HOME;
+  const onGround = (p) => p === PH.TURNAROUND || p === PH.READY;
+  function batteryPct(f, a) {  // whole percent, or null (no operation, lost, unlimited pack)
+    const b = D.battery[f] ? D.battery[f][a] : BATTERY_UNKNOWN;
+    return b === BATTERY_UNKNOWN ? null : b;
   }
   const totalSteps = () => Math.max(P.total_steps || 0, D.mstep0 + D.comp.length - 1, 1);
 
@@ -77,7 +101,8 @@
     if (!D.steps.length) return;
     const g = D.ground[f], u = D.uav[f], r = D.rank[f];
     c.globalAlpha = 1;
-    for (let a = 0; a < D.u; a++) {  // radio circles
+    for (let a = 0; a < D.u; a++) {  // radio circles of the relays
+      if (!relays(f, a)) continue;
       c.beginPath(); c.arc(px(u[2 * a + 1]), py(u[2 * a]), R, 0, 2 * Math.PI);
       c.fillStyle = "rgba(214,0,111,0.05)"; c.fill();
       c.strokeStyle = "rgba(214,0,111,0.45)"; c.lineWidth = 1; c.stroke();
@@ -96,7 +121,7 @@
     }
     c.strokeStyle = "rgba(214,0,111,0.8)"; c.lineWidth = 2;  // UAV-UAV links (within R)
     for (let a = 0; a < D.u; a++) for (let b = a + 1; b < D.u; b++) {
-      if (Math.hypot(u[2 * a] - u[2 * b], u[2 * a + 1] - u[2 * b + 1]) <= P.radio_range_m) {
+      if (relays(f, a) && relays(f, b) && Math.hypot(u[2 * a] - u[2 * b], u[2 * a + 1] - u[2 * b + 1]) <= P.radio_range_m) {
         c.beginPath(); c.moveTo(px(u[2 * a + 1]), py(u[2 * a])); c.lineTo(px(u[2 * b + 1]), py(u[2 * b])); c.stroke();
       }
     }
@@ -104,14 +129,50 @@
       c.fillStyle = r[i] < PALETTE.length ? PALETTE[r[i]] : OTHER;
       c.beginPath(); c.arc(px(g[2 * i + 1]), py(g[2 * i]), 3, 0, 2 * Math.PI); c.fill();
     }
+    if (P.base_m) drawBase(c, f);
     S.drawn = [];
     for (let a = 0; a < D.u; a++) {  // UAVs on top
       const x = px(u[2 * a + 1]), y = py(u[2 * a]);
-      c.beginPath(); c.arc(x, y, 7, 0, 2 * Math.PI);
-      c.fillStyle = UAV_COLOUR; c.fill(); c.strokeStyle = "#fff"; c.lineWidth = 1.5; c.stroke();
-      c.fillStyle = "#000"; c.font = "bold 11px sans-serif"; c.fillText(String(a), x + 9, y - 8);
+      drawUav(c, x, y, phaseOf(f, a));
+      if (!onGround(phaseOf(f, a))) {  // the ones at the base are named in its label
+        const b = batteryPct(f, a);
+        c.fillStyle = "#000"; c.font = "bold 11px sans-serif"; c.fillText(String(a), x + 9, y - 8);
+        if (b !== null) { c.font = "10px sans-serif"; c.fillText(b + "%", x + 9, y + 12); }
+      }
       S.drawn.push([x, y]);
     }
+  }
+  function drawUav(c, x, y, p) {
+    if (p === PH.LOST) {  // a grey cross where it came down
+      c.strokeStyle = LOST_COLOUR; c.lineWidth = 2.5; c.beginPath();
+      c.moveTo(x - 6, y - 6); c.lineTo(x + 6, y + 6); c.moveTo(x + 6, y - 6); c.lineTo(x - 6, y + 6); c.stroke();
+      return;
+    }
+    if (onGround(p)) {  // landed and disarmed: a small hollow disc
+      c.beginPath(); c.arc(x, y, 5, 0, 2 * Math.PI);
+      c.fillStyle = "#fff"; c.fill(); c.strokeStyle = UAV_COLOUR; c.lineWidth = 2; c.stroke();
+      return;
+    }
+    if (goingHome(p) || p === PH.TRANSIT_OUT) {  // going home: an amber ring; flying out: a dashed one
+      c.beginPath(); c.arc(x, y, 11, 0, 2 * Math.PI);
+      c.strokeStyle = goingHome(p) ? HOME_COLOUR : UAV_COLOUR; c.lineWidth = goingHome(p) ? 3 : 1.5;
+      c.setLineDash(goingHome(p) ? [] : [3, 3]); c.stroke(); c.setLineDash([]);
+    }
+    c.beginPath(); c.arc(x, y, 7, 0, 2 * Math.PI);
+    c.fillStyle = UAV_COLOUR; c.fill(); c.strokeStyle = "#fff"; c.lineWidth = 1.5; c.stroke();
+  }
+  function drawBase(c, f) {  // a square at uav.base_m, labelled with the UAVs on the ground there
+    const x = px(P.base_m[1]), y = py(P.base_m[0]), there = [];
+    for (let a = 0; a < D.u; a++) if (onGround(phaseOf(f, a))) there.push(a);
+    c.fillStyle = BASE_COLOUR; c.fillRect(x - 9, y - 9, 18, 18);
+    c.strokeStyle = "#fff"; c.lineWidth = 1.5; c.strokeRect(x - 9, y - 9, 18, 18);
+    const named = there.slice(0, 6).map((a) => "UAV " + a + (batteryPct(f, a) !== null ? " " + batteryPct(f, a) + "%" : ""));
+    const lines = ["base"].concat(there.length ? ["on the ground: " + named.join(", ") +
+                                                  (there.length > 6 ? " +" + (there.length - 6) : "")] : []);
+    c.font = "bold 11px sans-serif"; c.lineWidth = 3; c.strokeStyle = "#fff"; c.fillStyle = BASE_COLOUR;
+    c.textAlign = "center";  // under the square, haloed in white so trails and agents do not hide it
+    lines.forEach((t, k) => { c.strokeText(t, x, y + 22 + 13 * k); c.fillText(t, x, y + 22 + 13 * k); });
+    c.textAlign = "start";
   }
 
   // ---- chart: components (left axis) and largest component (right axis) over time ----------
@@ -162,9 +223,25 @@
   function readouts() {
     const f = S.frame, step = D.steps.length ? D.steps[f] : 0;
     $("step").textContent = "step " + step + " / " + totalSteps() + "  \u00b7  " +
-      (metricAt(D.comp, step) ?? "?") + " comp., largest " + (metricAt(D.largest, step) ?? "?");
+      (metricAt(D.comp, step) ?? "?") + " comp., largest " + (metricAt(D.largest, step) ?? "?") + fleetCounts(f);
     slider.max = Math.max(0, D.steps.length - 1); slider.value = f;
     document.body.dataset.frame = f; document.body.dataset.step = step;
+  }
+  function fleetCounts(f) {  // an operation's fleet at frame f, counted as metrics.csv counts it
+    if (!D.phase[f]) return "";
+    const n = { on: 0, transit: 0, ground: 0, lost: 0 };
+    for (let a = 0; a < D.u; a++) {
+      const p = phaseOf(f, a);
+      if (p === PH.LOST) n.lost++; else if (relays(f, a)) n.on++; else if (onGround(p)) n.ground++; else n.transit++;
+    }
+    return "  \u00b7  on station " + n.on + ", in transit " + n.transit + ", on the ground " + n.ground +
+      (n.lost ? ", lost " + n.lost : "");
+  }
+  function describeFleet(f, a) {  // the hover's battery and phase lines of UAV a (an operation's run)
+    if (!D.phase[f]) return "";
+    const p = phaseOf(f, a), b = batteryPct(f, a);
+    return "\n" + (b !== null ? "battery " + b + "%" : p === PH.LOST ? "battery unknown" : "battery unlimited") +
+      " \u00b7 " + PHASE_TEXT[p];
   }
   function describe(hit) {
     const f = S.frame, step = D.steps[f], u = D.uav[f], g = D.ground[f], r = D.rank[f];
@@ -173,16 +250,18 @@
       const a = hit.id, prev = D.uav[Math.max(0, f - 1)], dt = Math.max(1, step - D.steps[Math.max(0, f - 1)]);
       const speed = f > 0 ? Math.hypot(u[2 * a] - prev[2 * a], u[2 * a + 1] - prev[2 * a + 1]) / dt : 0;
       const links = [], covered = [];
-      for (let b = 0; b < D.u; b++) if (b !== a && Math.hypot(u[2 * a] - u[2 * b], u[2 * a + 1] - u[2 * b + 1]) <= P.radio_range_m) links.push(b);
+      for (let b = 0; b < D.u; b++) if (b !== a && relays(f, b) && Math.hypot(u[2 * a] - u[2 * b], u[2 * a + 1] - u[2 * b + 1]) <= P.radio_range_m) links.push(b);
       for (let i = 0; i < D.n; i++) if (Math.hypot(u[2 * a] - g[2 * i], u[2 * a + 1] - g[2 * i + 1]) <= P.radio_range_m) covered.push(i);
       const gene = D.genes[a] ? metricAt(D.genes[a], step) : undefined;
-      return "UAV " + a + "\nx " + fmt(u[2 * a]) + " m N, y " + fmt(u[2 * a + 1]) + " m E\nspeed " + speed.toFixed(2) +
-        " m/s (mean over " + dt + " steps)\nlinks: " + (links.length ? links.map((b) => "UAV " + b).join(", ") : "none") +
-        "\ncovers " + covered.length + " ground agents" + (gene !== undefined ? "\nspeed gene " + gene.toFixed(2) + " m/s" : "");
+      const relay = relays(f, a) ? "\nlinks: " + (links.length ? links.map((b) => "UAV " + b).join(", ") : "none") +
+        "\ncovers " + covered.length + " ground agents" : "\nnot relaying (not on station)";
+      return "UAV " + a + describeFleet(f, a) + "\nx " + fmt(u[2 * a]) + " m N, y " + fmt(u[2 * a + 1]) + " m E\nspeed " +
+        speed.toFixed(2) + " m/s (mean over " + dt + " steps)" + relay +
+        (gene !== undefined ? "\nspeed gene " + gene.toFixed(2) + " m/s" : "");
     }
     const i = hit.id, size = r.reduce((s, v) => s + (v === r[i] ? 1 : 0), 0);
     const heard = [];
-    for (let a = 0; a < D.u; a++) if (Math.hypot(u[2 * a] - g[2 * i], u[2 * a + 1] - g[2 * i + 1]) <= P.radio_range_m) heard.push(a);
+    for (let a = 0; a < D.u; a++) if (relays(f, a) && Math.hypot(u[2 * a] - g[2 * i], u[2 * a + 1] - g[2 * i + 1]) <= P.radio_range_m) heard.push(a);
     return "ground agent " + i + "\nx " + fmt(g[2 * i]) + " m N, y " + fmt(g[2 * i + 1]) + " m E\ncomponent #" + (r[i] + 1) +
       " by size (" + size + " agents)\nin range of: " + (heard.length ? heard.map((a) => "UAV " + a).join(", ") : "no UAV");
   }
@@ -249,7 +328,12 @@
 
   // ---- legend, live feed ---------------------------------------------------------------------
   $("legend").innerHTML = PALETTE.map((c, k) => '<span style="background:' + c + '"></span>' + (k === 0 ? "largest component" : "#" + (k + 1))).join("") +
-    '<span style="background:' + OTHER + '"></span>smaller  <span style="background:' + UAV_COLOUR + '"></span>UAV (R = ' + P.radio_range_m + " m)";
+    '<span style="background:' + OTHER + '"></span>smaller  <span style="background:' + UAV_COLOUR + '"></span>UAV (R = ' + P.radio_range_m + " m)" +
+    (P.base_m ? '<span style="background:' + BASE_COLOUR + ';border-radius:0"></span>base' +
+      '<span style="border:3px solid ' + HOME_COLOUR + ';box-sizing:border-box"></span>going home' +
+      '<span style="border:1px dashed ' + UAV_COLOUR + ';box-sizing:border-box"></span>flying out' +
+      '<span style="border:2px solid ' + UAV_COLOUR + ';box-sizing:border-box"></span>on the ground' +
+      '<b style="color:' + LOST_COLOUR + ';margin:0 3px 0 10px">\u00d7</b>lost  \u00b7  next to each UAV: its battery' : "");
   if (P.mode === "live") {
     $("followbox").hidden = false;
     const es = new EventSource("events");
@@ -259,6 +343,7 @@
       if (m.frame) {
         D.steps.push(m.frame.step); D.ground.push(new Float32Array(m.frame.ground));
         D.uav.push(new Float32Array(m.frame.uav)); D.rank.push(new Uint8Array(m.frame.rank));
+        if (m.frame.phase) { D.phase.push(new Int8Array(m.frame.phase)); D.battery.push(new Uint8Array(m.frame.battery)); }
         if ($("follow").checked) setFrame(D.steps.length - 1);
       }
       if (m.metrics) {
