@@ -18,9 +18,10 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
+from bridge.models.operations import base_xy_m, fleet_size, flies_operation
 from bridge.run import metrics as declared
 from bridge.view.page import render_html
-from bridge.view.payload import frame_ranks
+from bridge.view.payload import battery_u8, frame_ranks, relaying
 
 #: A client that does not take a write within this many seconds is dropped.
 CLIENT_WRITE_TIMEOUT_S = 5.0
@@ -35,7 +36,8 @@ class LivePublisher:
 
     Args:
         meta: the page's static data: ``field_size_m``, ``radio_range_m``, ``ground_link_range_m``
-            (metres), ``n_ground``, ``n_uavs``, ``total_steps``, ``title``.
+            (metres), ``n_ground``, ``n_uavs``, ``total_steps``, ``title``; an operation's run also
+            ``base_m`` ``[x, y]`` (metres).
         host, port: where to listen (127.0.0.1 only by default; port 0 = a free one).
         rate_hz: frames per second sent to each browser at most.
     """
@@ -46,7 +48,7 @@ class LivePublisher:
         self._host, self._port = host, int(port)
         self._metrics: dict[str, list[int]] = {k: [] for k in declared.viewed()}  # bridge/run/metrics.py: the viewed ones
         self._step0: int | None = None
-        self._latest: tuple | None = None  # (seq, step, ground (N,2) f32, uav (U,2) f32)
+        self._latest: tuple | None = None  # (seq, step, ground (N,2) f32, uav (U,2) f32, fleet or None)
         self._seq = 0
         self._closed = False
         self._clients = 0
@@ -56,17 +58,20 @@ class LivePublisher:
 
     @classmethod
     def for_scenario(cls, scenario, port: int = 0, rate_hz: float = 20.0) -> "LivePublisher":
-        """A publisher with ``scenario``'s geometry and length."""
+        """A publisher with ``scenario``'s geometry and length (an operation's: its fleet and base)."""
+        op = flies_operation(scenario)
         return cls({"field_size_m": scenario.field_size_m, "radio_range_m": scenario.uav.radio_range_m,
                     "ground_link_range_m": scenario.network.ground_link_range_m,
-                    "n_ground": scenario.ground.n_agents, "n_uavs": scenario.uav.n_uavs,
+                    "n_ground": scenario.ground.n_agents, "n_uavs": fleet_size(scenario),
                     "total_steps": scenario.steps,
-                    "title": f"survnet live · {scenario.name} · {scenario.planner.kind} · {scenario.engine}"},
+                    "title": f"survnet live · {scenario.name} · {scenario.planner.kind} · {scenario.engine}",
+                    **({"base_m": list(base_xy_m(scenario))} if op else {})},
                    port=port, rate_hz=rate_hz)
 
     # -- run side ------------------------------------------------------------------------------
-    def publish(self, step: int, ground_xy, uav_xy, metrics_row) -> None:
-        """Record step ``step``: ``(N, 2)`` and ``(U, 2)`` positions (m), its metrics (the loop's row, a dict; or a StepMetrics).
+    def publish(self, step: int, ground_xy, uav_xy, metrics_row, fleet=None) -> None:
+        """Record step ``step``: ``(N, 2)`` and ``(U, 2)`` positions (m), its metrics (the loop's row, a dict; or a StepMetrics)
+        and an operation's ``fleet`` (:class:`bridge.run.result.FleetFrame`: phases, battery %; None without one).
 
         Never blocks: O(N) copy of the positions, one list append per viewed metric.
         """
@@ -76,7 +81,9 @@ class LivePublisher:
             values.append(_field(metrics_row, k))
         self._seq += 1
         # copies: the caller may reuse its arrays; float32 is what the page draws
-        self._latest = (self._seq, int(step), np.array(ground_xy, dtype=np.float32), np.array(uav_xy, dtype=np.float32))
+        own = None if fleet is None else (np.array(fleet.phase, dtype=np.int8), battery_u8(fleet.battery_pct))
+        self._latest = (self._seq, int(step), np.array(ground_xy, dtype=np.float32), np.array(uav_xy, dtype=np.float32),
+                        own)
 
     # -- server side ---------------------------------------------------------------------------
     @property
@@ -124,10 +131,13 @@ class LivePublisher:
         msg: dict = {}
         latest = self._latest
         if latest is not None and latest[0] != sent_seq:
-            seq, step, g, u = latest
-            rank = frame_ranks(g, u, self.meta["ground_link_range_m"], self.meta["radio_range_m"])
+            seq, step, g, u, fleet = latest
+            relays = relaying(None if fleet is None else fleet[0], len(u))  # the UAVs on station, as the page's
+            rank = frame_ranks(g, u[relays], self.meta["ground_link_range_m"], self.meta["radio_range_m"])
             msg["frame"] = {"step": step, "ground": np.round(g, 2).ravel().tolist(),
                             "uav": np.round(u, 2).ravel().tolist(), "rank": rank.tolist()}
+            if fleet is not None:
+                msg["frame"]["phase"], msg["frame"]["battery"] = fleet[0].tolist(), fleet[1].tolist()
             sent_seq = seq
         n = min((len(v) for v in self._metrics.values()), default=0)
         if n > sent_metrics:
