@@ -25,6 +25,10 @@ Image = pytest.importorskip("PIL.Image")
 
 UAV_RGB = np.array([214, 0, 111])  # viewer.js UAV_COLOUR
 CURSOR_RGB = np.array([255, 32, 0])  # viewer.js CURSOR_COLOUR
+BASE_RGB = np.array([0, 128, 106])  # viewer.js BASE_COLOUR
+HOME_RGB = np.array([255, 160, 0])  # viewer.js HOME_COLOUR: the ring of a UAV going home
+LOST_RGB = np.array([80, 80, 80])  # viewer.js LOST_COLOUR
+TRANSIT_HOME, TURNAROUND, READY, LOST = 2, 3, 4, -1  # bridge/models/relief.py Phase (-1: lost)
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +46,16 @@ def run_dir(tmp_path_factory):
     # relay spreads the UAVs out, so each is at its own spot
     assert main(["run", "scenarios/paper_boids.yaml", "--steps", "400", "--planner", "relay", "--out", str(out),
                  "--quiet", "--no-plots"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def op_dir(tmp_path_factory):
+    """An operation: 5-minute packs, 2 spares for 4 stations at the base (the field's centre), a loss at step 700."""
+    out = tmp_path_factory.mktemp("browser-op") / "run"
+    assert main(["run", "scenarios/paper_boids.yaml", "--steps", "900", "--planner", "relay", "--out", str(out),
+                 "--quiet", "--no-plots", "--set", "uav.endurance_min=5", "--set", "uav.spares=2",
+                 "--set", "uav.turnaround_min=1", "--set", "faults.uav_loss=[700]"]) == 0
     return out
 
 
@@ -138,6 +152,97 @@ def test_hover_shows_uav_id_and_state(driver, run_dir, tmp_path):
         assert time.monotonic() < deadline, tip
         time.sleep(0.05)
     assert "component #" in tip
+
+
+def _hover(driver, x, y, wanted):
+    """Move the mouse to page point (x, y) of the field; the tip's text once it contains ``wanted``."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    field = driver.find_element("id", "field")
+    w, h = field.size["width"], field.size["height"]
+    # selenium 4 offsets are from the element's centre; +1 px for the border
+    ActionChains(driver).move_to_element_with_offset(field, int(x - w / 2) + 1, int(y - h / 2) + 1).perform()
+    deadline = time.monotonic() + 5
+    while wanted not in (tip := driver.find_element("id", "tip").text):
+        assert time.monotonic() < deadline, tip
+        time.sleep(0.05)
+    return tip
+
+
+def test_an_operations_page_shows_the_base_each_battery_and_who_is_going_home(driver, op_dir, tmp_path):
+    traj, metrics = load_run(op_dir)
+    page = write_page(op_dir, tmp_path / "view.html")  # 900 frames: every one kept
+    driver.get(page.resolve().as_uri())
+    phase, battery = traj["uav_phase"], traj["uav_battery_pct"]
+    # a step at which metrics.csv has UAVs in transit and one of them flies home, apart from the others
+    pick = None
+    for k in np.flatnonzero((phase == TRANSIT_HOME).any(axis=1)):
+        if metrics["in_transit"][traj["step"][k] - 1] == 0:
+            continue
+        xy = np.array(_uav_pixels(driver, traj["uav_xy"][k]))
+        for a in np.flatnonzero(phase[k] == TRANSIT_HOME):
+            others = np.delete(xy, a, axis=0)
+            base = np.array(_uav_pixels(driver, [traj["base_xy_m"]])[0])
+            if np.hypot(*(others - xy[a]).T).min() > 30 and np.hypot(*(base - xy[a])) > 60:
+                pick = (int(k), int(a))
+                break
+        if pick:
+            break
+    assert pick, "no UAV flies home apart from the others in this run"
+    k, a = pick
+    _move_slider(driver, k)
+    step = int(traj["step"][k])
+    readout = driver.find_element("id", "step").text
+    assert f"in transit {metrics['in_transit'][step - 1]}" in readout, readout
+    img = _canvas(driver, "field")
+
+    # the base: a square of its own colour at uav.base_m
+    col, row = _uav_pixels(driver, [traj["base_xy_m"]])[0]
+    patch = img[row - 8:row + 9, col - 8:col + 9]
+    assert (np.abs(patch - BASE_RGB).max(axis=2) <= 12).sum() > 100, "no base marker at uav.base_m"
+    # the UAV going home: its disc, ringed in amber
+    col, row = _uav_pixels(driver, [traj["uav_xy"][k][a]])[0]
+    assert _is_uav(img, col, row)
+    ring = [img[int(round(row + 11 * np.sin(t))), int(round(col + 11 * np.cos(t)))] for t in np.arange(8) * np.pi / 4]
+    assert sum(np.abs(px - HOME_RGB).max() <= 40 for px in ring) >= 5, ring
+    # its hover: which UAV, its battery, going home
+    x, y = driver.execute_script("return window.survnet.state.drawn[arguments[0]]", a)
+    tip = _hover(driver, x, y, f"UAV {a}\n")
+    assert f"battery {int(np.round(battery[k, a]))}%" in tip and "going home" in tip, tip
+    assert "not relaying" in tip
+    driver.save_screenshot(str(tmp_path / "operation.png"))
+
+
+def test_an_operations_page_draws_the_uavs_on_the_ground_at_the_base_and_the_lost_one(driver, op_dir, tmp_path):
+    traj, _ = load_run(op_dir)
+    page = write_page(op_dir, tmp_path / "view.html")
+    driver.get(page.resolve().as_uri())
+    phase, xy = traj["uav_phase"], traj["uav_xy"]
+    # a frame after the loss at step 700 with a UAV on the ground at the base and none taking off there
+    airborne_at_base = ~np.isin(phase, (TURNAROUND, READY, LOST)) & (
+        np.hypot(*(xy - traj["base_xy_m"]).transpose(2, 0, 1)) < 20)
+    fits = (phase == LOST).any(axis=1) & np.isin(phase, (TURNAROUND, READY)).any(axis=1) & ~airborne_at_base.any(axis=1)
+    assert fits.any(), "no frame with a lost UAV and one on the ground alone at the base"
+    k = int(np.flatnonzero(fits)[-1])
+    lost = np.flatnonzero(phase[k] == LOST)
+    ground = np.flatnonzero(np.isin(phase[k], (TURNAROUND, READY)))
+    assert len(lost) == 1
+    _move_slider(driver, k)
+    img = _canvas(driver, "field")
+    # the lost UAV: a grey cross where it came down, no UAV disc
+    col, row = _uav_pixels(driver, [traj["uav_xy"][k][lost[0]]])[0]
+    assert not _is_uav(img, col, row)
+    assert (np.abs(img[row - 5:row + 6, col - 5:col + 6] - LOST_RGB).max(axis=2) <= 30).sum() >= 12
+    # a UAV on the ground: a hollow disc (white inside, its colour around) at the base; the last one
+    # drawn, as several there overlap
+    col, row = _uav_pixels(driver, [traj["uav_xy"][k][ground[-1]]])[0]
+    assert np.abs(img[row, col] - 255).max() <= 12 and not _is_uav(img, col, row)
+    around = [img[int(round(row + 5 * np.sin(t))), int(round(col + 5 * np.cos(t)))] for t in np.arange(8) * np.pi / 4]
+    assert sum(np.abs(px - UAV_RGB).max() <= 40 for px in around) >= 6, around
+    x, y = driver.execute_script("return window.survnet.state.drawn[arguments[0]]", int(lost[0]))
+    assert "lost" in _hover(driver, x, y, f"UAV {lost[0]}\n")
+    x, y = driver.execute_script("return window.survnet.state.drawn[arguments[0]]", int(ground[0]))
+    assert "on the ground at the base" in _hover(driver, x, y, "on the ground")
 
 
 def test_play_advances_and_reports_frame_rate(driver, run_dir, tmp_path):
