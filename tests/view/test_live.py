@@ -168,3 +168,52 @@ def test_live_port_in_use_is_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("survnet: error: --live-port") and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_an_operations_frames_carry_phase_and_battery_and_only_uavs_on_station_relay(pub):
+    """Two clusters of ground agents 500 m apart, a UAV over each (out of radio range, R = 300 m): joined
+    by a UAV on station between them, not by one on the ground there."""
+    from bridge.run.result import FleetFrame
+
+    ground = np.full((50, 2), 600.0)
+    ground[:25, 0] = 100.0
+    uav = np.array([[100.0, 600.0], [350.0, 600.0], [600.0, 600.0], [350.0, 600.0]])
+    on, off = FleetFrame(np.array([0, 0, 0, -1]), np.array([80.0, 55.5, 30.2, np.nan])), \
+        FleetFrame(np.array([0, 3, 0, -1]), np.array([80.0, 55.5, 30.2, np.nan]))
+    for t, fleet in ((1, on), (2, off)):
+        pub.publish(t, ground, uav, {"components": 0, "largest": 0, "coverage": 0}, fleet)
+        (_, m), = _events(pub.url, 1)
+        frame = m["frame"]
+        assert frame["phase"] == fleet.phase.tolist() and frame["battery"] == [80, 56, 30, 255]
+        assert len(set(frame["rank"])) == (1 if t == 1 else 2)  # UAV 1 on the ground links nobody
+
+
+def test_survnet_run_live_of_an_operation_shows_what_the_run_records(tmp_path):
+    """The live page of an operation gets the base and each frame's phases and batteries, those the
+    run writes to trajectories.npz for that step."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "bridge.cli", "run", "scenarios/paper_boids.yaml", "--steps", "1500",
+           "--planner", "relay", "--set", "uav.endurance_min=5", "--set", "uav.spares=2", "--out", str(out),
+           "--quiet", "--no-plots", "--live", "--no-open"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("live view: http://127.0.0.1:"), (line, proc.stderr.read() if proc.poll() else "")
+        url = line.split(": ", 1)[1].strip()
+        html = urllib.request.urlopen(url, timeout=10).read().decode()
+        assert '"base_m":[500.0,500.0]' in html and '"n_uavs":6' in html
+        frames = [m["frame"] for _, m in _events(url, 6, timeout=60) if "frame" in m]
+        assert proc.wait(timeout=240) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    with np.load(out / "trajectories.npz") as z:
+        phase, battery, steps = z["uav_phase"], z["uav_battery_pct"], list(z["step"])
+    assert frames
+    for f in frames:
+        k = steps.index(f["step"])
+        assert f["phase"] == phase[k].tolist()
+        assert f["battery"] == np.round(battery[k]).astype(int).tolist()
