@@ -17,6 +17,7 @@ import pytest
 from bridge import cli
 from bridge.view.page import write_page
 from bridge.view.payload import BATTERY_UNKNOWN, load_run, prepare, to_payload
+from tests.run.test_resume import Interrupting
 
 ROOT = Path(__file__).resolve().parents[2]
 BOIDS = str(ROOT / "scenarios" / "paper_boids.yaml")
@@ -98,21 +99,10 @@ def test_a_folder_with_half_the_fleet_arrays_is_refused_naming_them(op_run, tmp_
     assert err.startswith("survnet: error: ") and "uav_battery_pct" in err
 
 
-class _Interrupting:
-    """A progress bar that raises KeyboardInterrupt (Ctrl-C) once ``AT`` steps are done."""
+class _Interrupting(Interrupting):
+    """Ctrl-C once 430 steps are done (the checkpoint of step 400 is the last one)."""
 
     AT = 430
-
-    def __init__(self, total, quiet, desc):
-        self.n = 0
-
-    def __call__(self, n):
-        self.n += n
-        if self.n == self.AT:
-            raise KeyboardInterrupt
-
-    def close(self):
-        pass
 
 
 def test_an_operation_interrupted_and_resumed_records_the_same_fleet(tmp_path, monkeypatch):
