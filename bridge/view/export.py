@@ -2,7 +2,8 @@
 
 Same data as the page (:func:`bridge.view.payload.prepare`) and the same picture: ground agents
 coloured by component rank, UAVs with their radio circles, UAV-UAV links and trails, and the
-components / largest-component chart with a cursor. MP4 goes through ffmpeg (Debian's ``ffmpeg``
+components / largest-component chart with a cursor; an operation's base, each UAV's battery, the
+UAVs going home (amber ring), on the ground (hollow) and lost (grey), relays only on station. MP4 goes through ffmpeg (Debian's ``ffmpeg``
 package) when it is on PATH; without it the video is written as a GIF (Pillow, a matplotlib
 dependency) next to the requested name.
 """
@@ -22,17 +23,31 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from bridge.view.payload import ViewData, ViewError, load_run, prepare
+from bridge.view.payload import ViewData, ViewError, load_run, prepare, relaying
 
 #: The page's palette (viewer.js): component rank 0 (largest), 1, ...; then OTHER.
 PALETTE = ["#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#17becf", "#bcbd22", "#e377c2", "#7f7f7f", "#393b79"]
 OTHER = "#b0b0b0"
 UAV_COLOUR = "#d6006f"
+BASE_COLOUR, HOME_COLOUR, LOST_COLOUR = "#00806a", "#ffa000", "#505050"  # viewer.js's, for an operation
 TRAIL_STEPS = 1000
 
 
 def _colours(rank: np.ndarray) -> list[str]:
     return [PALETTE[r] if r < len(PALETTE) else OTHER for r in rank]
+
+
+def _uav_style(phase: np.ndarray) -> tuple[list[str], list[str], list[float]]:
+    """Face colours, edge colours and edge widths of the UAV markers for one frame's relief phases
+    (bridge/models/relief.py Phase): going home (1, 2) ringed amber, on the ground (3, 4) hollow,
+    lost (-1) grey; on station and flying out as ever."""
+    face, edge, width = [], [], []
+    for p in phase.tolist():
+        home, ground = p in (1, 2), p in (3, 4)
+        face.append(LOST_COLOUR if p == -1 else "white" if ground else UAV_COLOUR)
+        edge.append(HOME_COLOUR if home else UAV_COLOUR if ground else "white")
+        width.append(3.0 if home or ground else 1.0)
+    return face, edge, width
 
 
 def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: str = "gif") -> int:
@@ -61,6 +76,13 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
     uavs = ax.scatter(vd.uav_xy[0, :, 1], vd.uav_xy[0, :, 0], s=70, c=UAV_COLOUR, edgecolors="white", zorder=4, **kw)
     ax.set_title(" ")  # reserves the title's room in tight_layout; the animated text below fills it
     title = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom", **kw)
+    base = []  # drawn each frame after the radio circles, which would tint it, before the UAVs
+    if vd.base_xy_m is not None:
+        bx, by = vd.base_xy_m
+        base = [ax.scatter([by], [bx], marker="s", s=160, c=BASE_COLOUR, edgecolors="white", **kw),
+                ax.annotate("base", (by, bx), xytext=(0, -18), textcoords="offset points", ha="center", fontsize=8,
+                            color=BASE_COLOUR, fontweight="bold", **kw)]
+    battery = [ax.text(0, 0, "", fontsize=7, zorder=5, **kw) for _ in range(u)] if vd.phase is not None else []
     m = vd.metrics
     steps = m["step"]
     ch.plot(steps, m["components"], color="#333", lw=0.7)
@@ -83,18 +105,29 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
         ground.set_color(_colours(vd.rank[k]))
         uavs.set_offsets(np.column_stack([w[:, 1], w[:, 0]]))
         k0 = int(np.searchsorted(vd.steps, step - TRAIL_STEPS))
+        relay = relaying(None if vd.phase is None else vd.phase[k], u)
         for a in range(u):
             circles[a].center = (w[a, 1], w[a, 0])
+            circles[a].set_visible(bool(relay[a]))
             trails[a].set_data(vd.uav_xy[k0:k + 1, a, 1], vd.uav_xy[k0:k + 1, a, 0])
+        if vd.phase is not None:
+            face, edge, width = _uav_style(vd.phase[k])
+            uavs.set_facecolors(face)
+            uavs.set_edgecolors(edge)
+            uavs.set_linewidths(width)
+            for a, text in enumerate(battery):
+                pct = vd.battery_pct[k, a]
+                text.set_position((w[a, 1] + 12, w[a, 0] - 28))
+                text.set_text(f"{pct:.0f}%" if np.isfinite(pct) and vd.phase[k, a] not in (3, 4) else "")
         d = np.hypot(*(w[:, None, :] - w[None, :, :]).transpose(2, 0, 1))
-        ia, ib = np.nonzero(np.triu(d <= radius, 1))
+        ia, ib = np.nonzero(np.triu((d <= radius) & relay[:, None] & relay[None, :], 1))
         links.set_segments([[(w[a, 1], w[a, 0]), (w[b, 1], w[b, 0])] for a, b in zip(ia, ib)])
         cursor.set_xdata([step, step])
         i = int(np.searchsorted(steps, step))
         comp = int(m["components"][i]) if i < len(steps) else "?"
         title.set_text(f"step {step}: {comp} components, R = {radius:g} m")
         canvas.restore_region(background)
-        for artist in (*circles, *trails, links, ground, uavs, title):
+        for artist in (*circles, *trails, links, ground, *base, uavs, *battery, title):
             ax.draw_artist(artist)
         ch2.draw_artist(cursor)
         return np.asarray(canvas.buffer_rgba())[:, :, :3]

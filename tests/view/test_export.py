@@ -41,3 +41,21 @@ def test_mp4_uses_ffmpeg_or_falls_back_to_gif(run_dir, tmp_path, capsys):
 def test_other_extension_is_exit_2(run_dir, tmp_path, capsys):
     assert main(["view", str(run_dir), "--export", str(tmp_path / "run.avi")]) == 2
     assert capsys.readouterr().err.startswith("survnet: error: ")
+
+
+def test_an_operations_video_draws_the_base_and_the_uavs_going_home(tmp_path):
+    """5-minute packs: at step 220 the four UAVs fly home (amber rings) to a base at the centre."""
+    run = tmp_path / "op"
+    assert main(["run", "scenarios/paper_boids.yaml", "--steps", "220", "--planner", "relay", "--out", str(run),
+                 "--quiet", "--no-plots", "--set", "uav.endurance_min=5", "--set", "uav.spares=2"]) == 0
+    with np.load(run / "trajectories.npz") as z:
+        assert (z["uav_phase"][-1] == 2).any()  # someone is flying home in the last frame
+    out = tmp_path / "op.gif"
+    assert main(["view", str(run), "--export", str(out), "--export-frames", "3"]) == 0
+    im = Image.open(out)
+    # the base (BASE_COLOUR) in the first frame, the UAVs still far from it; the rings (HOME_COLOUR) in
+    # the last; within 30 of each channel: the GIF's palette moves the base's to (23, 135, 114)
+    for frame, rgb in ((0, [0, 128, 106]), (im.n_frames - 1, [255, 160, 0])):
+        im.seek(frame)
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
+        assert (np.abs(px - rgb).max(axis=1) <= 30).sum() > 20, (frame, rgb)
