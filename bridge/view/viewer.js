@@ -135,9 +135,13 @@
       const x = px(u[2 * a + 1]), y = py(u[2 * a]);
       drawUav(c, x, y, phaseOf(f, a));
       if (!onGround(phaseOf(f, a))) {  // the ones at the base are named in its label
+        // a relief meets the UAV it relieves on its station: labels of UAVs drawn on top of each
+        // other go one under the other
+        let dy = 0;
+        for (const [x2, y2] of S.drawn) if (Math.hypot(x2 - x, y2 - y) < 16) dy += 24;
         const b = batteryPct(f, a);
-        c.fillStyle = "#000"; c.font = "bold 11px sans-serif"; c.fillText(String(a), x + 9, y - 8);
-        if (b !== null) { c.font = "10px sans-serif"; c.fillText(b + "%", x + 9, y + 12); }
+        c.fillStyle = "#000"; c.font = "bold 11px sans-serif"; c.fillText(String(a), x + 9, y - 8 + dy);
+        if (b !== null) { c.font = "10px sans-serif"; c.fillText(b + "%", x + 9, y + 4 + dy); }
       }
       S.drawn.push([x, y]);
     }
