@@ -144,3 +144,24 @@ def test_sitl_records_each_uavs_battery_from_its_autopilot_and_its_phase(tmp_pat
     assert uav0[on_ground].min() == pytest.approx(ops["min_landing_battery_pct"], abs=0.5)
     assert uav0[phase[:, 0] == READY].min() == 100.0
     assert battery[0, 1] == 100.0 and battery[-1, 1] < 60.0  # the spare's pack, full at the base, flown down
+
+
+@pytest.mark.e2e
+def test_a_sitl_operation_interrupted_and_resumed_by_replay_records_the_same_fleet(tmp_path, monkeypatch):
+    """Lockstep sitl resumes by replay from step 0: the fleet frames it writes are the uninterrupted run's."""
+    args = ("--engine", "sitl", "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
+            "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
+            "--set", "sitl.mock_base_port=0", "--set", "output.checkpoint_steps=100")
+    ref = _run(tmp_path / "ref", 420, *args)
+    out = tmp_path / "cut"
+    with monkeypatch.context() as m:
+        m.setattr(cli, "_Progress", Interrupting)  # Ctrl-C at step 230: the last checkpoint is step 200's
+        assert cli.main(["run", BOIDS, "--steps", "420", "--quiet", "--no-plots", "--out", str(out), *args]) == 130
+    assert cli.main(["run", BOIDS, "--steps", "420", "--quiet", "--no-plots", "--out", str(out), "--resume",
+                     *args]) == 0
+    resumed = json.loads((out / "summary.json").read_text())["checkpoint"]["resumed"]
+    assert resumed["mode"] == "replay" and resumed["from_step"] == 200 and resumed["replay_matches_checkpoint"]
+    with np.load(ref / "trajectories.npz") as a, np.load(out / "trajectories.npz") as b:
+        assert a.files == b.files and "uav_battery_pct" in a.files
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
