@@ -3,9 +3,9 @@
 Same data as the page (:func:`bridge.view.payload.prepare`) and the same picture: ground agents
 coloured by component rank, UAVs with their radio circles, UAV-UAV links and trails, and the
 components / largest-component chart with a cursor; an operation's base, each UAV's battery, the
-UAVs going home (amber ring), on the ground (hollow) and lost (grey), relays only on station. MP4 goes through ffmpeg (Debian's ``ffmpeg``
-package) when it is on PATH; without it the video is written as a GIF (Pillow, a matplotlib
-dependency) next to the requested name.
+UAVs going home (amber ring), on the ground (hollow) and lost (grey), relays only on station.
+MP4 goes through ffmpeg (Debian's ``ffmpeg`` package) when it is on PATH; without it the video is
+written as a GIF (Pillow, a matplotlib dependency) next to the requested name.
 """
 
 from __future__ import annotations
