@@ -72,8 +72,22 @@ BODY_DRAG_FIT = 0.87
 MOMENTUM_DRAG_FIT = 0.41
 
 
+def _drag_coefs(rho_kg_m3: float) -> tuple[float, float]:
+    """The scalar factors of :func:`drag_n`'s two terms at density ``rho_kg_m3``, multiplied in the
+    order its expressions multiply them (so the products are the same to the bit): the body drag's
+    ``BODY_DRAG_FIT * areaCd * rho/2`` and the momentum drag's ``mdrag_coef * sqrt(rho * A/4) * 2``."""
+    body = BODY_DRAG_FIT * AREA_CD_M2 * 0.5 * rho_kg_m3
+    momentum = MDRAG_COEF * math.sqrt(rho_kg_m3 * DISC_AREA_M2 / NUM_MOTORS) * 2.0
+    return body, momentum
+
+
+_HOME_RHO_KG_M3 = air_density_kg_m3(HOME_ALT_M)
+# asked for at every 10 Hz tick of every vehicle, and at every in-process step: computed once
+_HOME_DRAG_COEFS = _drag_coefs(_HOME_RHO_KG_M3)
+
+
 def drag_n(v_air_ned_m_s: np.ndarray, thrust_n: np.ndarray | float,
-           rho_kg_m3: float = air_density_kg_m3(HOME_ALT_M)) -> np.ndarray:
+           rho_kg_m3: float = _HOME_RHO_KG_M3) -> np.ndarray:
     """Drag force (N, ``(n, 3)``, against the air-relative velocity) of the SITL quad.
 
     Per axis as SITL applies it (body axes, taken here as the NED axes: the tilt is small):
@@ -86,9 +100,21 @@ def drag_n(v_air_ned_m_s: np.ndarray, thrust_n: np.ndarray | float,
         rho_kg_m3: air density.
     """
     v = np.asarray(v_air_ned_m_s, dtype=np.float64).reshape(-1, 3)
+    body, momentum = _HOME_DRAG_COEFS if rho_kg_m3 == _HOME_RHO_KG_M3 else _drag_coefs(rho_kg_m3)
+    return _drag_at(v, body * v * np.abs(v), momentum, thrust_n)
+
+
+def _drag_at(v: np.ndarray, body_drag_n: np.ndarray, momentum: float, thrust_n: np.ndarray | float) -> np.ndarray:
+    """:func:`drag_n` from its body term (``(n, 3)``, which does not depend on the thrust) and the
+    momentum drag's factor: :func:`motor_thrust_n` evaluates the drag twice on one velocity."""
     t = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=np.float64), 0.0)).reshape(-1, 1)
-    momentum = MDRAG_COEF * math.sqrt(rho_kg_m3 * DISC_AREA_M2 / NUM_MOTORS) * 2.0 * t * v
-    return BODY_DRAG_FIT * AREA_CD_M2 * 0.5 * rho_kg_m3 * v * np.abs(v) + MOMENTUM_DRAG_FIT * momentum
+    return body_drag_n + MOMENTUM_DRAG_FIT * (momentum * t * v)
+
+
+def _row_norms(x: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(x, axis=1)`` of a real ``(n, 3)`` array, computed as numpy computes it
+    (``sqrt(add.reduce(x * x, axis=1))``, the same bits) without its checks: called at every tick."""
+    return np.sqrt(np.add.reduce(x * x, axis=1))
 
 
 def motor_thrust_n(accel_ned_m_s2: np.ndarray, v_air_ned_m_s: np.ndarray,
@@ -107,8 +133,13 @@ def motor_thrust_n(accel_ned_m_s2: np.ndarray, v_air_ned_m_s: np.ndarray,
     a = np.asarray(accel_ned_m_s2, dtype=np.float64).reshape(-1, 3)
     need = MASS_KG * a
     need[:, 2] -= HOVER_THRUST_N
-    t0 = np.linalg.norm(need + drag_n(v_air_ned_m_s, 0.0), axis=1)
-    t1 = np.linalg.norm(need + drag_n(v_air_ned_m_s, t0), axis=1)
+    v = np.asarray(v_air_ned_m_s, dtype=np.float64).reshape(-1, 3)
+    body, momentum = _HOME_DRAG_COEFS
+    body_drag = body * v * np.abs(v)   # drag_n's body term, the same at both thrusts
+    t0 = _row_norms(need + _drag_at(v, body_drag, momentum, 0.0))
+    t1 = _row_norms(need + _drag_at(v, body_drag, momentum, t0))
+    if airborne is True:  # every UAV flying (the usual call): nothing to mask
+        return t1
     return np.where(np.asarray(airborne, dtype=bool), t1, 0.0)
 
 
@@ -121,6 +152,8 @@ def current_a(thrust_n: np.ndarray, voltage_v: np.ndarray | float, armed: np.nda
     """Battery current (A, ``(n,)``): ``POWER_PER_N * thrust / V`` while armed, 0 disarmed."""
     v = np.maximum(np.asarray(voltage_v, dtype=np.float64), 0.1)
     amps = POWER_PER_N * np.asarray(thrust_n, dtype=np.float64) / v
+    if armed is True:  # every UAV armed (the usual call): nothing to mask
+        return np.maximum(amps, ARMED_IDLE_A)
     return np.where(np.asarray(armed, dtype=bool), np.maximum(amps, ARMED_IDLE_A), 0.0)
 
 

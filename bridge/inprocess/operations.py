@@ -60,6 +60,8 @@ from mock_autopilot.params import ParamStore
 
 #: a landed UAV: this close to the ground (m)
 _GROUND_M = 0.05
+#: the relief phases as plain ints (read at every step; an enum member is a slow lookup)
+_ON_STATION, _HANDING_OVER, _TRANSIT_OUT = int(rl.Phase.ON_STATION), int(rl.Phase.HANDING_OVER), int(rl.Phase.TRANSIT_OUT)
 
 
 def mock_wind_profile() -> tuple[int, float, float]:
@@ -106,7 +108,7 @@ class Operation:
     def planned(self) -> np.ndarray:
         """``(U,)`` UAVs on station (planned, broadcasting, relaying)."""
         ph = self.state.phase
-        on = (ph == rl.Phase.ON_STATION) | (ph == rl.Phase.HANDING_OVER)
+        on = (ph == _ON_STATION) | (ph == _HANDING_OVER)
         return on & self.airborne & ~self.climbing & ~self.lost
 
     def phases(self) -> np.ndarray:
@@ -168,9 +170,9 @@ class Operation:
         self.airborne |= up
         self.climbing |= up
         self.landing |= d.land & live & self.airborne
-        arrived = (before == rl.Phase.TRANSIT_OUT) & (d.phase == rl.Phase.ON_STATION) & live
+        arrived = (before == _TRANSIT_OUT) & (d.phase == _ON_STATION) & live
         self.handovers += int(arrived.sum())
-        for i in np.flatnonzero(arrived):
+        for i in arrived.nonzero()[0]:
             self.observation.fresh_planner(int(i), self.planner_rngs[i])
         self.inbox = self.radio.exchange(now, d.say, own_xy, live)
         return d.goto_xy_m
@@ -179,11 +181,15 @@ class Operation:
         """``(U, 3)`` NED velocity: the planners' for the UAVs on station, the machine's for the others."""
         p = self.p
         cmd = np.zeros((self.n, 3))
-        for i in np.flatnonzero(active):
-            v = np.asarray(decisions[i].velocity_xy_m_s, dtype=np.float64).reshape(2)
-            cmd[i, :2] = np.where(np.isfinite(v), v, 0.0)
+        on = active.nonzero()[0]
+        if on.size:  # the planners' velocities in one array (a non-finite one flies as 0)
+            v = np.array([np.asarray(decisions[i].velocity_xy_m_s, dtype=np.float64).reshape(2) for i in on])
+            cmd[on, :2] = np.where(np.isfinite(v), v, 0.0)
+        flown = (~active & self.airborne & ~self.lost).nonzero()[0]
+        if not flown.size:
+            return cmd
         height = self._height()
-        for i in np.flatnonzero(~active & self.airborne & ~self.lost):
+        for i in flown:
             if self.climbing[i]:
                 cmd[i, 2] = -min(p.climb_m_s, max(p.altitude_m - height[i], 0.0) / dt)
             elif self.landing[i]:
@@ -203,13 +209,13 @@ class Operation:
         self.energy_wh += float(amps.sum()) * MAX_VOLTAGE_V * dt / 3600.0
         self.climbing &= height < self.p.altitude_m - 0.5
         down = self.landing & (height <= _GROUND_M) & ~self.lost
-        for i in np.flatnonzero(down):
+        for i in down.nonzero()[0]:
             self.landing_pct.append(float(energy.remaining_pct(self.consumed_mah[i], self.p.capacity_mah)))
         self.airborne &= ~down
         self.landing &= ~down
         self.vehicles.hold_on_ground(~self.airborne | self.lost)
         empty = self.airborne & ~self.lost & (self.consumed_mah >= self.p.capacity_mah)
-        for i in np.flatnonzero(empty):
+        for i in empty.nonzero()[0]:
             self._lose(int(i), f"UAV {i}: battery empty in the air")
 
 

@@ -35,7 +35,12 @@ def current_from_motion_a(velocity_ned_m_s: np.ndarray, accel_ned_m_s2: np.ndarr
     v = np.asarray(velocity_ned_m_s, dtype=np.float64).reshape(-1, 3)
     a = np.zeros_like(v) if accel_ned_m_s2 is None else np.asarray(accel_ned_m_s2, dtype=np.float64).reshape(-1, 3)
     air = v if wind_ned_m_s is None else v - np.asarray(wind_ned_m_s, dtype=np.float64)
-    flying = np.broadcast_to(np.asarray(airborne, dtype=bool), (v.shape[0],))
+    if airborne is True and armed is True:  # every UAV flying (no mask: the same numbers, fewer calls)
+        return current_a(motor_thrust_n(a, air), voltage_v)
+    flying = np.asarray(airborne, dtype=bool)
+    # one flag per UAV (np.broadcast_to costs more than the physics on a fleet of a few)
+    if flying.shape != (v.shape[0],):
+        flying = np.full(v.shape[0], bool(flying)) if flying.ndim == 0 else np.broadcast_to(flying, (v.shape[0],))
     amps = current_a(motor_thrust_n(a, air, flying), voltage_v, armed)
     on_ground = np.asarray(armed, dtype=bool) & ~flying
     return np.where(on_ground, ARMED_IDLE_A, amps)

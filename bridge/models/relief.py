@@ -32,6 +32,7 @@ s, m/s, mAh, A; positions on the field (x north, y east).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import lru_cache
@@ -58,6 +59,13 @@ class Kind(IntEnum):
     CALL = 1        # "I need relief at (x, y)" (repeated until claimed)
     CLAIM = 2       # "I (a spare) will relieve ``subject``"
     ARRIVED = 3     # "I am on station in place of ``subject``"
+
+
+#: the phases and kinds as plain ints for every step's masks and loops (a member looked up on the
+#: enum class, and compared with a numpy array, costs more than the comparison itself)
+_ON_STATION, _HANDING_OVER, _TRANSIT_HOME, _TURNAROUND, _READY, _TRANSIT_OUT = (int(ph) for ph in Phase)
+_CALL, _CLAIM, _ARRIVED = int(Kind.CALL), int(Kind.CLAIM), int(Kind.ARRIVED)
+_SAY_CALL, _SAY_CLAIM, _SAY_ARRIVED = Kind.CALL, Kind.CLAIM, Kind.ARRIVED   # what a message carries
 
 
 class ReliefMsg(NamedTuple):
@@ -214,32 +222,42 @@ def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]], t: float) -> n
     spare heard claiming the same call as UAV i's own claim (n when none)."""
     n = s.n
     rival = np.full(n, n, dtype=np.int64)
+    call_ep, answered_ep, arrived_ep, claim_heard_s = s.call_ep, s.answered_ep, s.arrived_ep, s.claim_heard_s
     for i, msgs in enumerate(heard):
+        if not msgs:
+            continue
+        # what UAV i itself is doing, read once for all it heard
+        calling_since = float(s.since_s[i]) if s.phase[i] == _HANDING_OVER else None
+        relieving, relieving_ep = int(s.relieving[i]), float(s.relieving_ep[i])
         for msg in msgs:
-            j, subj, ep = int(msg.sender), int(msg.subject), float(msg.episode_s)
-            if not (0 <= j < n and 0 <= subj < n) or j == i or not np.isfinite(ep):
+            kind, j, subj, ep = int(msg.kind), int(msg.sender), int(msg.subject), float(msg.episode_s)
+            if not (0 <= j < n and 0 <= subj < n) or j == i or not math.isfinite(ep):
                 continue
-            if msg.kind == Kind.CALL and ep >= s.call_ep[i, subj]:
-                s.call_ep[i, subj] = ep
-                s.call_xy_m[i, subj] = (msg.x_m, msg.y_m)
-            elif msg.kind in (Kind.CLAIM, Kind.ARRIVED):
-                s.answered_ep[i, subj] = max(s.answered_ep[i, subj], ep)
-                if msg.kind == Kind.CLAIM:
-                    s.claim_heard_s[i, subj] = t
-                else:
-                    s.arrived_ep[i, subj] = max(s.arrived_ep[i, subj], ep)
-                mine = subj == i and ep == s.since_s[i] and s.phase[i] == Phase.HANDING_OVER
-                if msg.kind == Kind.CLAIM:
+            if kind == _CALL:
+                if ep >= call_ep[i, subj]:
+                    call_ep[i, subj] = ep
+                    s.call_xy_m[i, subj] = (msg.x_m, msg.y_m)
+            elif kind == _CLAIM or kind == _ARRIVED:
+                answered_ep[i, subj] = max(answered_ep[i, subj], ep)
+                mine = subj == i and ep == calling_since
+                if kind == _CLAIM:
+                    claim_heard_s[i, subj] = t
                     s.claimed[i] |= mine
-                    if subj == s.relieving[i] and ep == s.relieving_ep[i]:
+                    if subj == relieving and ep == relieving_ep:
                         rival[i] = min(rival[i], j)
                 else:
+                    arrived_ep[i, subj] = max(arrived_ep[i, subj], ep)
                     s.relieved[i] |= mine
     return rival
 
 
 def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tuple[ReliefState, Decision]:
-    """One decision step for every UAV (each from its own row and its own ``heard`` only)."""
+    """One decision step for every UAV (each from its own row and its own ``heard`` only).
+
+    The fleet's arithmetic (energy home, a spare's lead, distances) in one array each; then each
+    UAV with something to decide runs its own machine, in the order of the phases (a UAV may pass
+    through several in one step: a call that has to go at once, a landing whose turnaround is 0).
+    A UAV on station that does not call and has nothing to say has nothing to decide."""
     s = ReliefState(**{k: np.array(v, copy=True) for k, v in vars(s).items()})
     n, t = s.n, float(obs.t_s)
     rival = _listen(s, obs.heard, t)
@@ -254,69 +272,85 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     swap = np.zeros(n, dtype=bool)
     say: list[ReliefMsg] = []
     phase = s.phase
-
-    def enter(mask: np.ndarray, to: Phase) -> None:
-        phase[mask] = to
-        s.since_s[mask] = t
-
     # on station: call for relief while a spare can still arrive before it must leave
-    call = (phase == Phase.ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + p.call_margin_s + dt_s))
-    s.claimed[call] = s.relieved[call] = False
-    enter(call, Phase.HANDING_OVER)
-    # handing over: go when relieved or when two more steps would dip into the reserve
-    go = (phase == Phase.HANDING_OVER) & (s.relieved | (slack <= per_s * 2.0 * dt_s))
-    enter(go, Phase.TRANSIT_HOME)
-    s.target_xy_m[go] = base
-    # home: land over the base; landed there, the turnaround starts
+    call = (phase == _ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + p.call_margin_s + dt_s))
     at_base = np.hypot(*(xy - base).T) <= p.arrive_m
-    home = (phase == Phase.TRANSIT_HOME) & at_base
-    land[home & ~landed] = True
-    down = home & landed
-    enter(down, Phase.TURNAROUND)
-    s.target_xy_m[down] = np.nan
-    ready = (phase == Phase.TURNAROUND) & (t - s.since_s >= p.turnaround_s)
-    swap[ready] = True
-    enter(ready, Phase.READY)
-    s.relieving[ready], s.relieving_ep[ready], s.claim_s[ready] = -1, np.nan, np.nan
-    # out: at the station it is on station (its planner takes over) and says so
-    arrived = (phase == Phase.TRANSIT_OUT) & (np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m)
-    enter(arrived, Phase.ON_STATION)
-    for i in np.flatnonzero(arrived):  # its own relief is done: that call is never overdue to it
-        c = int(s.relieving[i])
-        s.arrived_ep[i, c] = max(s.arrived_ep[i, c], s.relieving_ep[i])
-    s.target_xy_m[arrived] = np.nan
-    # ...and repeats it for ARRIVED_REPEAT_S: a spare that missed it on a lossy radio would take
-    # the call as overdue later and fly out to a station that is held
-    says = arrived | ((phase == Phase.ON_STATION) & (s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S))
-    for i in np.flatnonzero(says):
-        say.append(ReliefMsg(Kind.ARRIVED, int(i), int(s.relieving[i]), float(s.relieving_ep[i]),
-                             float(xy[i, 0]), float(xy[i, 1])))
-    # spares: claim the oldest open call; a lower id heard claiming the same call flies instead
-    for i in np.flatnonzero(phase == Phase.READY):
-        c = int(s.relieving[i])
-        if c >= 0:
-            if rival[i] < i:
-                s.relieving[i], s.relieving_ep[i], s.claim_s[i] = -1, np.nan, np.nan
-            elif t - s.claim_s[i] >= p.claim_s:
-                enter(np.arange(n) == i, Phase.TRANSIT_OUT)
-                takeoff[i] = True
-                s.target_xy_m[i] = s.call_xy_m[i, c]
-            continue
-        # a call is open while unanswered, or claimed but not relieved long after the claimer
-        # should have arrived (it was lost on the way): then the station is still to be taken
-        overdue = ((s.answered_ep[i] >= s.call_ep[i]) & (s.arrived_ep[i] < s.call_ep[i])
-                   & (t - s.claim_heard_s[i] > overdue_s(s.call_xy_m[i], p)))
-        open_calls = np.flatnonzero((s.call_ep[i] > s.answered_ep[i]) | overdue)
-        if open_calls.size:
-            c = int(open_calls[np.lexsort((open_calls, s.call_ep[i, open_calls]))][0])
-            s.claim_heard_s[i, c] = t
-            s.relieving[i], s.relieving_ep[i], s.claim_s[i] = c, s.call_ep[i, c], t
-            s.answered_ep[i, c] = s.call_ep[i, c]
-            say.append(ReliefMsg(Kind.CLAIM, int(i), c, float(s.call_ep[i, c]),
-                                 float(s.call_xy_m[i, c, 0]), float(s.call_xy_m[i, c, 1])))
-    # callers repeat their call until a spare claims it (a lost broadcast is heard next time)
-    for i in np.flatnonzero(((phase == Phase.HANDING_OVER) & ~s.claimed) | call):
-        say.append(ReliefMsg(Kind.CALL, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
+    at_target = np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m
+    busy = (phase != _ON_STATION) | call | ((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S))
+    go_slack = per_s * 2.0 * dt_s
+    for i in busy.nonzero()[0]:
+        ph = int(phase[i])
+        if call[i]:
+            s.claimed[i] = s.relieved[i] = False
+            ph = phase[i] = _HANDING_OVER
+            s.since_s[i] = t
+        # handing over: go when relieved or when two more steps would dip into the reserve
+        if ph == _HANDING_OVER and (s.relieved[i] or slack[i] <= go_slack):
+            ph = phase[i] = _TRANSIT_HOME
+            s.since_s[i] = t
+            s.target_xy_m[i] = base
+        # home: land over the base; landed there, the turnaround starts
+        if ph == _TRANSIT_HOME and at_base[i]:
+            if not landed[i]:
+                land[i] = True
+            else:
+                ph = phase[i] = _TURNAROUND
+                s.since_s[i] = t
+                s.target_xy_m[i] = np.nan
+        if ph == _TURNAROUND and t - s.since_s[i] >= p.turnaround_s:
+            swap[i] = True
+            ph = phase[i] = _READY
+            s.since_s[i] = t
+            s.relieving[i], s.relieving_ep[i], s.claim_s[i] = -1, np.nan, np.nan
+        # out: at the station it is on station (its planner takes over) and says so
+        arrived = ph == _TRANSIT_OUT and at_target[i]
+        if arrived:
+            ph = phase[i] = _ON_STATION
+            s.since_s[i] = t
+            c = int(s.relieving[i])  # its own relief is done: that call is never overdue to it
+            s.arrived_ep[i, c] = max(s.arrived_ep[i, c], s.relieving_ep[i])
+            s.target_xy_m[i] = np.nan
+        # ...and repeats it for ARRIVED_REPEAT_S: a spare that missed it on a lossy radio would take
+        # the call as overdue later and fly out to a station that is held
+        if arrived or (ph == _ON_STATION and s.relieving[i] >= 0 and t - s.since_s[i] <= ARRIVED_REPEAT_S):
+            say.append(ReliefMsg(_SAY_ARRIVED, int(i), int(s.relieving[i]), float(s.relieving_ep[i]),
+                                 float(xy[i, 0]), float(xy[i, 1])))
+        if ph == _READY:
+            _spare(s, i, t, p, rival[i], takeoff, say)
+        # callers repeat their call until a spare claims it (a lost broadcast is heard next time)
+        if (phase[i] == _HANDING_OVER and not s.claimed[i]) or call[i]:
+            say.append(ReliefMsg(_SAY_CALL, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
     say.sort(key=lambda m: m.sender)
-    goto = np.where(((phase == Phase.TRANSIT_HOME) | (phase == Phase.TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
+    goto = np.where(((phase == _TRANSIT_HOME) | (phase == _TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
     return s, Decision(phase=phase.copy(), goto_xy_m=goto, land=land, takeoff=takeoff, swap=swap, say=tuple(say))
+
+
+def _spare(s: ReliefState, i: int, t: float, p: ReliefParams, rival: int, takeoff: np.ndarray,
+           say: list[ReliefMsg]) -> None:
+    """READY spare ``i`` (its own row of ``s``): claim the oldest open call; a lower id heard
+    claiming the same call (``rival``) flies instead; a claim that stood ``claim_s`` takes off."""
+    c = int(s.relieving[i])
+    if c >= 0:
+        if rival < i:
+            s.relieving[i], s.relieving_ep[i], s.claim_s[i] = -1, np.nan, np.nan
+        elif t - s.claim_s[i] >= p.claim_s:
+            s.phase[i] = _TRANSIT_OUT
+            s.since_s[i] = t
+            takeoff[i] = True
+            s.target_xy_m[i] = s.call_xy_m[i, c]
+        return
+    # a call is open while unanswered, or claimed but not relieved long after the claimer
+    # should have arrived (it was lost on the way): then the station is still to be taken
+    calls, answered = s.call_ep[i], s.answered_ep[i]
+    open_mask = calls > answered
+    taken = (answered >= calls) & (s.arrived_ep[i] < calls)   # claimed, no ARRIVED heard yet
+    if taken.any():  # (most steps none: then nothing can be overdue)
+        open_mask |= taken & (t - s.claim_heard_s[i] > overdue_s(s.call_xy_m[i], p))
+    open_calls = open_mask.nonzero()[0]
+    if open_calls.size:
+        c = int(open_calls[np.lexsort((open_calls, s.call_ep[i, open_calls]))][0])
+        s.claim_heard_s[i, c] = t
+        s.relieving[i], s.relieving_ep[i], s.claim_s[i] = c, s.call_ep[i, c], t
+        s.answered_ep[i, c] = s.call_ep[i, c]
+        say.append(ReliefMsg(_SAY_CLAIM, int(i), c, float(s.call_ep[i, c]),
+                             float(s.call_xy_m[i, c, 0]), float(s.call_xy_m[i, c, 1])))

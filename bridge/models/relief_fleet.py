@@ -92,7 +92,8 @@ class ReliefRadio:
             if live[m.sender]:
                 said.setdefault(int(m.sender), ())
                 said[int(m.sender)] += (m,)
-        self.model.send_all(now_s, said, np.asarray(xy_m, dtype=np.float64), self.range_m, alive=live)
+        if said:  # (most steps nobody says anything: the radio then has nothing to queue or draw)
+            self.model.send_all(now_s, said, np.asarray(xy_m, dtype=np.float64), self.range_m, alive=live)
         inbox: list[list[rl.ReliefMsg]] = [[] for _ in range(self.n)]
         for receiver, _sender, msgs in self.model.deliver(now_s):
             inbox[receiver].extend(msgs)
