@@ -64,7 +64,7 @@ def main() -> None:
     print(f"operation: {' '.join(f'{k}={v}' for k, v in OPERATION.items())} (multicopter: world.wind_m_s=8 too); "
           f"{args.steps} steps, seed 101", flush=True)
     print(f"{'planner':9s} {'ground':12s} {'mobility':12s} {'without ms/step':>16s} {'with ms/step':>14s} "
-          f"{'op ms/step':>11s} {'ratio':>6s}  load", flush=True)
+          f"{'op ms/step':>13s} {'ratio':>12s}  load", flush=True)
     for planner in args.only.split(","):
         for ground in args.ground.split(","):
             for mobility in args.mobility.split(","):
@@ -79,8 +79,9 @@ def main() -> None:
                                      key=lambda x: x[0])
                 (w0, c0), (w1, c1) = best["without"], best["with"]
                 print(f"{planner:9s} {ground:12s} {mobility:12s} {w0:9.2f} ({c0:5.2f}) {w1:8.2f} ({c1:5.2f}) "
-                      f"{w1 - w0:11.2f} {w1 / w0:6.2f}  {_load()}", flush=True)
-    print(f"(wall ms per step, CPU ms in brackets; op = with - without; ratio = with / without) load {_load()}")
+                      f"{w1 - w0:5.2f} ({c1 - c0:4.2f}) {w1 / w0:5.2f} ({c1 / c0:4.2f})  {_load()}", flush=True)
+    print(f"(wall ms per step, CPU ms in brackets: on a busy machine CPU time is the steadier figure; "
+          f"op = with - without; ratio = with / without) load {_load()}")
 
 
 if __name__ == "__main__":

@@ -138,7 +138,7 @@ class Operation:
         command = self._commands(decisions, active, goto, own_xy, dt)
         self.vehicles.fly_ned(command, self.lost, self.wind, self.airborne, dt)
         self._spend(command, dt)
-        return np.array([d.genes[0] if a and d.genes.size else 0.0 for d, a in zip(decisions, active)])
+        return np.array([d.genes[0] if a and d.genes.size else 0.0 for d, a in zip(decisions, active.tolist())])
 
     def _height(self) -> np.ndarray:
         return self.vehicles.height_m()
