@@ -107,7 +107,10 @@ def drag_n(v_air_ned_m_s: np.ndarray, thrust_n: np.ndarray | float,
 def _drag_at(v: np.ndarray, body_drag_n: np.ndarray, momentum: float, thrust_n: np.ndarray | float) -> np.ndarray:
     """:func:`drag_n` from its body term (``(n, 3)``, which does not depend on the thrust) and the
     momentum drag's factor: :func:`motor_thrust_n` evaluates the drag twice on one velocity."""
-    t = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=np.float64), 0.0)).reshape(-1, 1)
+    if isinstance(thrust_n, float) and thrust_n > 0.0:  # one thrust for all (the wind's push: the hover's)
+        t = math.sqrt(thrust_n)
+    else:
+        t = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=np.float64), 0.0)).reshape(-1, 1)
     return body_drag_n + MOMENTUM_DRAG_FIT * (momentum * t * v)
 
 

@@ -1,7 +1,9 @@
 """Energy of a multicopter as ArduCopter SITL's quad spends it: current from what the UAVs do, what is left.
 
-Pure and vectorised (numpy only, no I/O, no state): whole fleets per call, for the in-process
-engine. The physics is the bundled mock's (``mock_autopilot/energy.py``: SITL's SIM_Frame current
+Pure and vectorised (numpy only, no I/O): whole fleets per call, for the in-process engine. The
+only state is a memo of the last few answers by their exact inputs (a fleet that holds still, a
+static layout on station and the spares on the ground, asks the same question at every step).
+The physics is the bundled mock's (``mock_autopilot/energy.py``: SITL's SIM_Frame current
 ``power_factor * thrust / V`` with its body and momentum drag, one copy for both sides), so a run
 in process and a sitl run against the mocks spend the same energy for the same flight.
 
@@ -33,6 +35,31 @@ def current_from_motion_a(velocity_ned_m_s: np.ndarray, accel_ned_m_s2: np.ndarr
         armed: ``(n,)`` or scalar; disarmed draws 0.
     """
     v = np.asarray(velocity_ned_m_s, dtype=np.float64).reshape(-1, 3)
+    key = (v.tobytes(), _key(accel_ned_m_s2), _key(wind_ned_m_s), _key(voltage_v), _key(airborne), _key(armed))
+    amps = _MEMO.get(key)
+    if amps is None:
+        amps = _current_a(v, accel_ned_m_s2, wind_ned_m_s, voltage_v, airborne, armed)
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.clear()
+        _MEMO[key] = amps
+    return amps.copy()
+
+
+#: :func:`current_from_motion_a`'s answers by their exact inputs (bytes), at most this many
+_MEMO: dict[tuple, np.ndarray] = {}
+_MEMO_SIZE = 8
+
+
+def _key(x) -> tuple | bool | None:
+    """An argument of :func:`current_from_motion_a` as a memo key part: its exact value."""
+    if x is None or x is True or x is False:
+        return x
+    arr = np.asarray(x)
+    return arr.dtype.str, arr.shape, arr.tobytes()
+
+
+def _current_a(v: np.ndarray, accel_ned_m_s2, wind_ned_m_s, voltage_v, airborne, armed) -> np.ndarray:
+    """:func:`current_from_motion_a` computed (``v`` already ``(n, 3)`` float64)."""
     a = np.zeros_like(v) if accel_ned_m_s2 is None else np.asarray(accel_ned_m_s2, dtype=np.float64).reshape(-1, 3)
     air = v if wind_ned_m_s is None else v - np.asarray(wind_ned_m_s, dtype=np.float64)
     if airborne is True and armed is True:  # every UAV flying (no mask: the same numbers, fewer calls)

@@ -229,3 +229,21 @@ def test_without_a_call_margin_four_calls_at_once_leave_a_station_empty():
     w = World(p, [(300.0, 0.0), (0.0, 300.0), (-300.0, 0.0), (0.0, -300.0)], spares=4, arming_s=p.takeoff_s)
     w.run(900)
     assert min(int(np.isin(d.phase, (Phase.ON_STATION, Phase.HANDING_OVER)).sum()) for _, d in w.log) < 4
+
+
+def test_a_repeated_home_estimate_is_the_same_and_a_callers_copy_is_its_own():
+    # the energy model answers a fleet that holds still from a memo (bridge/models/energy.py): the
+    # answer is the computed one, and changing an answer a caller got changes no later answer
+    from bridge.models.energy import current_from_motion_a
+
+    p = params(base_xy_m=(50.0, 80.0))
+    xy, alt = np.array([[300.0, 400.0], [50.0, 80.0], [900.0, 20.0]]), np.array([10.0, 0.0, 10.0])
+    wind = np.array([[3.0, -4.0], [0.0, 0.0], [3.0, -4.0]])
+    first = rl.home_need_mah(xy, alt, p, wind)
+    vel = np.array([[5.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -5.0, 1.0]])
+    amps = current_from_motion_a(vel)
+    amps[:] = -1.0
+    again = current_from_motion_a(vel.copy())
+    assert np.all(again > 20.0) and again[0] > again[1]       # cruising costs more than hovering
+    assert rl.home_need_mah(xy.copy(), alt.copy(), p, wind.copy()).tobytes() == first.tobytes()
+    assert first[2] > first[0] > first[1]                      # farther from the base, more to keep
