@@ -230,7 +230,7 @@ def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]], t: float) -> n
         calling_since = float(s.since_s[i]) if s.phase[i] == _HANDING_OVER else None
         relieving, relieving_ep = int(s.relieving[i]), float(s.relieving_ep[i])
         for msg in msgs:
-            kind, j, subj, ep = int(msg.kind), int(msg.sender), int(msg.subject), float(msg.episode_s)
+            kind, j, subj, ep = msg.kind, int(msg.sender), int(msg.subject), float(msg.episode_s)
             if not (0 <= j < n and 0 <= subj < n) or j == i or not math.isfinite(ep):
                 continue
             if kind == _CALL:
