@@ -165,15 +165,17 @@ class Operation:
         before = self.state.phase.copy()
         self.state, d = rl.step(self.state, obs, self.p, dt)
         live = ~self.lost
-        self.consumed_mah[d.swap & live] = 0.0
-        up = d.takeoff & live & ~self.airborne
-        self.airborne |= up
-        self.climbing |= up
-        self.landing |= d.land & live & self.airborne
-        arrived = (before == _TRANSIT_OUT) & (d.phase == _ON_STATION) & live
-        self.handovers += int(arrived.sum())
-        for i in arrived.nonzero()[0]:
-            self.observation.fresh_planner(int(i), self.planner_rngs[i])
+        if (d.swap | d.takeoff | d.land).any():  # (most steps none of them)
+            self.consumed_mah[d.swap & live] = 0.0
+            up = d.takeoff & live & ~self.airborne
+            self.airborne |= up
+            self.climbing |= up
+            self.landing |= d.land & live & self.airborne
+        if (before != d.phase).any():
+            arrived = (before == _TRANSIT_OUT) & (d.phase == _ON_STATION) & live
+            self.handovers += int(arrived.sum())
+            for i in arrived.nonzero()[0]:
+                self.observation.fresh_planner(int(i), self.planner_rngs[i])
         self.inbox = self.radio.exchange(now, d.say, own_xy, live)
         return d.goto_xy_m
 

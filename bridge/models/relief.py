@@ -174,8 +174,27 @@ class Decision:
 def home_need_mah(xy_m: np.ndarray, alt_m: np.ndarray, p: ReliefParams,
                   wind_xy_m_s: np.ndarray | None = None) -> np.ndarray:
     """Charge (mAh, ``(n,)``) to fly home at ``cruise_m_s`` ground speed (into the UAV's wind
-    estimate), descend and land at the hover current (a little more than a descent draws)."""
+    estimate), descend and land at the hover current (a little more than a descent draws).
+
+    Asked by every UAV at every step, and a fleet that holds still (a static layout, the spares on
+    the ground) asks the same: the last few answers are kept by their exact inputs (bytes)."""
     xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+    alt = np.asarray(alt_m, dtype=np.float64)
+    wind = None if wind_xy_m_s is None else np.asarray(wind_xy_m_s, dtype=np.float64).reshape(-1, 2)
+    key = (id(p), xy.tobytes(), alt.shape, alt.tobytes(), None if wind is None else wind.tobytes())
+    hit = _HOME_MEMO.get(key)
+    if hit is None or hit[0] is not p:  # (the same params object: an id alone may be reused)
+        if len(_HOME_MEMO) >= 4:
+            _HOME_MEMO.clear()
+        hit = _HOME_MEMO[key] = (p, _home_need_mah(xy, alt, p, wind))
+    return hit[1].copy()
+
+
+_HOME_MEMO: dict[tuple, tuple[ReliefParams, np.ndarray]] = {}
+
+
+def _home_need_mah(xy: np.ndarray, alt_m: np.ndarray, p: ReliefParams, wind_xy_m_s: np.ndarray | None) -> np.ndarray:
+    """:func:`home_need_mah` computed (``xy`` ``(n, 2)`` float64)."""
     d = np.asarray(p.base_xy_m, dtype=np.float64) - xy
     dist = np.hypot(d[:, 0], d[:, 1])
     unit = d / np.maximum(dist, 1e-9)[:, None]
@@ -276,9 +295,15 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     call = (phase == _ON_STATION) & (slack <= per_s * (spare_lead_s(xy, p) + p.call_margin_s + dt_s))
     at_base = np.hypot(*(xy - base).T) <= p.arrive_m
     at_target = np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m
-    busy = (phase != _ON_STATION) | call | ((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S))
+    # who has nothing to decide: on station without a call or an ARRIVED to repeat; turning
+    # around, not done; a spare with no claim of its own that heard no call open to it (see _spare)
+    calls, answered = s.call_ep, s.answered_ep
+    heard_open = ((calls > answered) | ((answered >= calls) & (s.arrived_ep < calls))).any(axis=1)
+    idle = (((phase == _ON_STATION) & ~call & ~((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S)))
+            | ((phase == _TURNAROUND) & ~(t - s.since_s >= p.turnaround_s))
+            | ((phase == _READY) & (s.relieving < 0) & ~heard_open))
     go_slack = per_s * 2.0 * dt_s
-    for i in busy.nonzero()[0]:
+    for i in (~idle).nonzero()[0]:
         ph = int(phase[i])
         if call[i]:
             s.claimed[i] = s.relieved[i] = False
