@@ -20,6 +20,12 @@ Phases::
     TRANSIT_HOME --(landed at the base)--> TURNAROUND --(turnaround_s; swap)--> READY
     READY --(heard a CALL, CLAIM stood claim_s unchallenged; takeoff)--> TRANSIT_OUT
     TRANSIT_OUT --(at the station; says ARRIVED, repeated for a minute)--> ON_STATION
+    ON_STATION, HANDING_OVER, TRANSIT_OUT --(its autopilot took it home)--> TRANSIT_HOME (its CALL
+        repeated until claimed)
+
+A UAV its own autopilot takes off station (a battery failsafe's RTL or LAND: it sees its own mode
+change, :attr:`Observation.forced_home`) calls as it goes and repeats the call on its way home until
+a spare claims it, so its station is relieved like any other.
 
 A call a spare heard claimed but never relieved (no ARRIVED within twice a spare's lead plus a
 minute: the claimer was lost on the way) is open again, so the next spare takes the station.
@@ -122,6 +128,8 @@ class ReliefState:
     relieving_ep: np.ndarray           # (n,) that call's episode
     claim_s: np.ndarray                # (n,) when its claim was made (nan)
     claimed: np.ndarray                # (n,) a HANDING_OVER UAV heard a CLAIM for its call
+    open_call_s: np.ndarray            # (n,) the episode of its own call still open to claims (nan: none)
+    call_from_m: np.ndarray            # (n, 2) where that call began (its station)
     relieved: np.ndarray               # (n,) it heard ARRIVED for its call
     call_ep: np.ndarray = field(repr=False)      # (n, n) episode of j's latest call i heard (-inf)
     call_xy_m: np.ndarray = field(repr=False)    # (n, n, 2) where j called from, as i heard it
@@ -140,7 +148,8 @@ def initial_state(n_on_station: int, n_spares: int, t_s: float = 0.0) -> ReliefS
     phase = np.array([Phase.ON_STATION] * n_on_station + [Phase.READY] * n_spares, dtype=np.int8)
     return ReliefState(phase=phase, since_s=np.full(n, float(t_s)), target_xy_m=np.full((n, 2), np.nan),
                        relieving=np.full(n, -1, dtype=np.int64), relieving_ep=np.full(n, np.nan),
-                       claim_s=np.full(n, np.nan), claimed=np.zeros(n, dtype=bool),
+                       claim_s=np.full(n, np.nan), claimed=np.zeros(n, dtype=bool), open_call_s=np.full(n, np.nan),
+                       call_from_m=np.full((n, 2), np.nan),
                        relieved=np.zeros(n, dtype=bool), call_ep=np.full((n, n), -np.inf),
                        call_xy_m=np.full((n, n, 2), np.nan), answered_ep=np.full((n, n), -np.inf),
                        arrived_ep=np.full((n, n), -np.inf), claim_heard_s=np.full((n, n), np.inf))
@@ -157,6 +166,9 @@ class Observation:
     landed: np.ndarray                 # (n,) its autopilot says landed
     heard: Sequence[Sequence[ReliefMsg]]
     wind_xy_m_s: np.ndarray | None = None   # (n, 2) its own wind estimate (None: still air)
+    #: (n,) its autopilot took it off its station or its way out (a failsafe RTL/LAND, seen in its
+    #: own HEARTBEAT): it goes home now, calling for its station (None: never)
+    forced_home: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -246,7 +258,7 @@ def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]], t: float) -> n
         if not msgs:
             continue
         # what UAV i itself is doing, read once for all it heard
-        calling_since = float(s.since_s[i]) if s.phase[i] == _HANDING_OVER else None
+        calling_since = float(s.open_call_s[i]) if math.isfinite(s.open_call_s[i]) else None
         relieving, relieving_ep = int(s.relieving[i]), float(s.relieving_ep[i])
         for msg in msgs:
             kind, j, subj, ep = msg.kind, int(msg.sender), int(msg.subject), float(msg.episode_s)
@@ -302,18 +314,28 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     idle = (((phase == _ON_STATION) & ~call & ~((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S)))
             | ((phase == _TURNAROUND) & ~(t - s.since_s >= p.turnaround_s))
             | ((phase == _READY) & (s.relieving < 0) & ~heard_open))
+    forced = np.zeros(n, dtype=bool) if obs.forced_home is None else np.asarray(obs.forced_home, dtype=bool)
+    forced &= (phase == _ON_STATION) | (phase == _HANDING_OVER) | (phase == _TRANSIT_OUT)
+    call |= forced & (phase == _ON_STATION)
+    idle &= ~forced
     go_slack = per_s * 2.0 * dt_s
     for i in (~idle).nonzero()[0]:
         ph = int(phase[i])
         if call[i]:
             s.claimed[i] = s.relieved[i] = False
             ph = phase[i] = _HANDING_OVER
-            s.since_s[i] = t
-        # handing over: go when relieved or when two more steps would dip into the reserve
-        if ph == _HANDING_OVER and (s.relieved[i] or slack[i] <= go_slack):
+            s.since_s[i] = s.open_call_s[i] = t
+            s.call_from_m[i] = xy[i]
+        # handing over: go when relieved or when two more steps would dip into the reserve; taken
+        # home by its autopilot it goes now and keeps its call open until a spare claims it
+        if forced[i] and ph == _TRANSIT_OUT:
+            s.relieving[i], s.relieving_ep[i] = -1, np.nan   # its claim lapses: overdue to the others
+        if forced[i] or (ph == _HANDING_OVER and (s.relieved[i] or slack[i] <= go_slack)):
             ph = phase[i] = _TRANSIT_HOME
             s.since_s[i] = t
             s.target_xy_m[i] = base
+            if not (forced[i] and math.isfinite(s.open_call_s[i]) and not s.claimed[i]):
+                s.open_call_s[i] = np.nan
         # home: land over the base; landed there, the turnaround starts
         if ph == _TRANSIT_HOME and at_base[i]:
             if not landed[i]:
@@ -321,7 +343,7 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
             else:
                 ph = phase[i] = _TURNAROUND
                 s.since_s[i] = t
-                s.target_xy_m[i] = np.nan
+                s.target_xy_m[i] = s.open_call_s[i] = np.nan
         if ph == _TURNAROUND and t - s.since_s[i] >= p.turnaround_s:
             swap[i] = True
             ph = phase[i] = _READY
@@ -342,9 +364,13 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
                                  float(xy[i, 0]), float(xy[i, 1])))
         if ph == _READY:
             _spare(s, i, t, p, rival[i], takeoff, say)
-        # callers repeat their call until a spare claims it (a lost broadcast is heard next time)
-        if (phase[i] == _HANDING_OVER and not s.claimed[i]) or call[i]:
-            say.append(ReliefMsg(_SAY_CALL, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
+        # callers repeat their call until a spare claims it (a lost broadcast is heard next time);
+        # the station called for is where the call began
+        if math.isfinite(s.open_call_s[i]) and not s.claimed[i]:
+            where = xy[i] if phase[i] == _HANDING_OVER else s.call_from_m[i]
+            say.append(ReliefMsg(_SAY_CALL, int(i), int(i), float(s.open_call_s[i]), float(where[0]), float(where[1])))
+        elif call[i]:
+            say.append(ReliefMsg(_SAY_CALL, int(i), int(i), t, float(xy[i, 0]), float(xy[i, 1])))
     say.sort(key=lambda m: m.sender)
     goto = np.where(((phase == _TRANSIT_HOME) | (phase == _TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
     return s, Decision(phase=phase.copy(), goto_xy_m=goto, land=land, takeoff=takeoff, swap=swap, say=tuple(say))

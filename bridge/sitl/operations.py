@@ -120,6 +120,7 @@ class OperationRun(SitlRun):
         # each pack's lowest charge reported since it was fitted (mAh): what it landed with, also
         # where the autopilot refills the pack on disarm before survnet reads it (PX4 SITL)
         self.low_mah = np.full(self.n, np.inf)
+        self.forced_home = np.zeros(self.n, dtype=bool)  # its autopilot took it off station (a failsafe)
         self.goto = np.full((self.n, 2), np.nan)
         self._planned = self.flying.copy()
         self._last_hb = np.full(self.n, -1e9)
@@ -243,9 +244,10 @@ class OperationRun(SitlRun):
         live = self.alive.copy()
         wind = None if self.forecast is None else self.forecast.at(alt)[:, :2]
         obs = rl.Observation(t_s=now, remaining_mah=rem, xy_m=xy, alt_m=alt, landed=self.on_ground.copy(),
-                             heard=self.inbox, wind_xy_m_s=wind)
+                             heard=self.inbox, wind_xy_m_s=wind, forced_home=self.forced_home.copy())
         before = self.state.phase.copy()
         self.state, d = rl.step(self.state, obs, self.p, self.dt)
+        self.forced_home[:] = False   # said once: the machine is home-bound from here
         for i in np.flatnonzero(d.swap & live):
             self._queue(i, "swap", self._swap(i))
         for i in np.flatnonzero(d.takeoff & live & self.on_ground):
@@ -352,9 +354,12 @@ class OperationRun(SitlRun):
                 continue
             if self.flying[i]:
                 self.flying[i] = False
-                self.state.phase[i], self.state.since_s[i] = rl.Phase.TRANSIT_HOME, now
-                self.state.target_xy_m[i] = self.p.base_xy_m
                 c.stop_setpoints()
+                if self.relief_on:   # its own machine goes home, calling for its station
+                    self.forced_home[i] = True
+                else:
+                    self.state.phase[i], self.state.since_s[i] = rl.Phase.TRANSIT_HOME, now
+                    self.state.target_xy_m[i] = self.p.base_xy_m
             if not c.armed:
                 self.released[i] = False
                 self._done(i, "land")

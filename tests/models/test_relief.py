@@ -247,3 +247,25 @@ def test_a_repeated_home_estimate_is_the_same_and_a_callers_copy_is_its_own():
     assert np.all(again > 20.0) and again[0] > again[1]       # cruising costs more than hovering
     assert rl.home_need_mah(xy.copy(), alt.copy(), p, wind.copy()).tobytes() == first.tobytes()
     assert first[2] > first[0] > first[1]                      # farther from the base, more to keep
+
+
+def test_taken_home_by_its_autopilot_it_calls_for_its_station_on_the_way_and_a_spare_takes_it():
+    """A battery failsafe's RTL (the UAV sees its own mode change: ``forced_home``) at t = 60 s,
+    long before it would call: it goes home at once, its CALL names its station, not where it is
+    on the way, and is repeated until a spare claims it; the spare flies to that station."""
+    p = params()
+    w = World(p, [(300.0, 0.0)], spares=1)
+    w.run(60)
+    obs = w.observation()
+    forced = rl.Observation(**{**vars(obs), "forced_home": np.array([True, False])})
+    w.state, d = rl.step(w.state, forced, p, DT)
+    assert d.phase[0] == Phase.TRANSIT_HOME and np.allclose(d.goto_xy_m[0], p.base_xy_m)
+    first = [m for m in d.say if m.kind == Kind.CALL]
+    assert [(m.sender, m.x_m, m.y_m) for m in first] == [(0, 300.0, 0.0)]
+    w.inbox = [[m for m in d.say if m.sender != i] for i in range(w.n)]
+    w.t += DT
+    w.run(200)
+    calls = [m for _, d in w.log[60:] for m in d.say if m.kind == Kind.CALL]
+    assert calls and all((m.x_m, m.y_m) == (300.0, 0.0) and m.episode_s == first[0].episode_s for m in calls)
+    assert any(m.kind == Kind.CLAIM and m.sender == 1 and m.subject == 0 for _, d in w.log for m in d.say)
+    assert Phase.ON_STATION in w.phases(1)[1:] and np.hypot(*(w.xy[1] - (300.0, 0.0))) <= p.arrive_m

@@ -131,8 +131,8 @@ def test_a_lost_uav_stops_relaying_and_the_others_go_on():
 def test_the_autopilots_own_battery_failsafe_is_followed_not_a_crash():
     """ArduCopter's battery failsafe (BATT_LOW_MAH, BATT_FS_LOW_ACT 2: RTL) set on UAV 0's mock at
     step 10: RTL takes it to its home, its start corner; the engine follows it down (an event, a
-    landing, its battery) and, landed away from the base, it is lost to the operation; the spare
-    waits at the base, the run goes on."""
+    landing, its battery) and, landed away from the base, it is lost to the operation. UAV 0 called
+    for its station as its autopilot took it away: the spare flies out and holds it."""
     sc = scenario(**{"steps": 200, "uav.n_uavs": 1, "uav.spares": 1, "uav.endurance_min": 25})
     engine, streams = make_engine(sc)
 
@@ -149,7 +149,10 @@ def test_the_autopilots_own_battery_failsafe_is_followed_not_a_crash():
     assert ops["energy_wh"] > 0 and ops["landings"] == 1 and ops["uavs_lost"] == 1 and "away from the base" in ops["losses"][0]
     assert r.metrics["in_transit"][12] == 1 and r.metrics["on_station"][12] == 0
     corner = np.array([350.0, 350.0])
-    assert np.hypot(*(r.uav_xy[-1, 0] - corner)) <= 5.0 and r.metrics["on_ground"][-1] == 1
+    assert np.hypot(*(r.uav_xy[-1, 0] - corner)) <= 5.0
+    assert any("UAV 1 on station in place of UAV 0" in e for e in r.extra["operation_events"])
+    assert r.metrics["on_station"][-1] == 1 and ops["handovers"] == 1
+    assert np.hypot(*(r.uav_xy[-1, 1] - corner)) <= 60.0   # the spare holds UAV 0's station
 
 
 def test_the_wind_is_set_on_the_mocks_and_costs_energy():
