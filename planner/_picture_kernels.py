@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from groundsim.layout_eval import ground_clusters
+from planner._layout_kernels import greedy_core
 from planner.picture import ADSB_FRAME_B, UAV_STATE_FRAME_B
 
 
@@ -122,7 +123,10 @@ def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uval
                  uav_age_s, room_b):
     """The records a payload carries with ``room_b`` bytes (inf: no limit) after the header and plan:
     other UAVs' states in id order, then ground tracks in :func:`share_order`; the tracks taken are
-    marked as sent at ``now_s``. Returns fresh ``(gid, gxy, gvel, gt, ghops, uid, uxy, uvel, ut, uhops)``."""
+    marked as sent at ``now_s``. Returns ``(ints, floats, k, m)`` for k tracks and m UAV states,
+    packed in two fresh buffers (two arrays to hand back to Python instead of ten, a payload per
+    UAV-step): ``ints`` = gid, ghops, uid, uhops; ``floats`` = gxy, gvel (k x 2 each), gt, uxy,
+    uvel (m x 2 each), ut (:func:`planner.picture.make_packed_payload` views them)."""
     uid = alive_rows(uvalid, ut, now_s, uav_age_s)
     uid = uid[uid != me]
     room = room_b
@@ -134,16 +138,23 @@ def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uval
         gid = gid[: int(max(room, 0.0) // ADSB_FRAME_B)]
     for i in gid:
         gsent[i] = now_s
-    return (gid.copy(), _take2(gxy, gid), _take2(gvel, gid), gt[gid], ghops[gid],
-            uid.copy(), _take2(uxy, uid), _take2(uvel, uid), ut[uid], uhops[uid])
-
-
-@njit(cache=True)
-def _take2(a, rows):
-    out = np.empty((rows.shape[0], 2))
-    for j in range(rows.shape[0]):
-        out[j, 0], out[j, 1] = a[rows[j], 0], a[rows[j], 1]
-    return out
+    k, m = gid.shape[0], uid.shape[0]
+    ints = np.empty(2 * k + 2 * m, dtype=np.int64)
+    floats = np.empty(5 * k + 5 * m)
+    for j in range(k):
+        i = gid[j]
+        ints[j], ints[k + j] = i, ghops[i]
+        floats[2 * j], floats[2 * j + 1] = gxy[i, 0], gxy[i, 1]
+        floats[2 * k + 2 * j], floats[2 * k + 2 * j + 1] = gvel[i, 0], gvel[i, 1]
+        floats[4 * k + j] = gt[i]
+    a, b = 2 * k, 5 * k
+    for j in range(m):
+        i = uid[j]
+        ints[a + j], ints[a + m + j] = i, uhops[i]
+        floats[b + 2 * j], floats[b + 2 * j + 1] = uxy[i, 0], uxy[i, 1]
+        floats[b + 2 * m + 2 * j], floats[b + 2 * m + 2 * j + 1] = uvel[i, 0], uvel[i, 1]
+        floats[b + 4 * m + j] = ut[i]
+    return ints, floats, k, m
 
 
 @njit(cache=True)
@@ -218,3 +229,30 @@ def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, t
         xy[k + j, 0], xy[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
     labels, sizes = ground_clusters(xy, link_m)
     return xy, labels, sizes, lost
+
+
+@njit(cache=True)
+def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, picture_field_m, extra_xy,
+                     link_m, layout, moving, plan_xy, vmax, me, target, cands, dt_s, radio_m, field_m, w,
+                     progress_weight, split_mode, rows):
+    """swarm-ga's per-step move in one call: the others' expected positions next step (rows
+    ``moving`` of ``layout`` fly towards ``plan_xy`` at ``vmax`` m/s, arriving if within one step;
+    in place), the tracks' :func:`track_snapshot` one step ahead, then
+    ``planner.layout_search.greedy_velocity`` on it (its kernel, the same numbers). Returns the
+    ``(2,)`` velocity, m/s. One call instead of three, and no snapshot handed back to Python."""
+    step_m = vmax * dt_s
+    for j in range(layout.shape[0]):
+        if moving[j]:
+            dx, dy = plan_xy[j, 0] - layout[j, 0], plan_xy[j, 1] - layout[j, 1]
+            n = np.hypot(dx, dy)
+            if n <= step_m:
+                layout[j, 0], layout[j, 1] = plan_xy[j, 0], plan_xy[j, 1]
+            else:  # (d / n * vmax * dt, left to right, as the numpy it replaced)
+                layout[j, 0] = layout[j, 0] + dx / n * vmax * dt_s
+                layout[j, 1] = layout[j, 1] + dy / n * vmax * dt_s
+    xy, labels, sizes, lost = track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s,
+                                             picture_field_m, extra_xy, link_m)
+    noff = np.array([0, xy.shape[0]], dtype=np.int64)
+    koff = np.array([0, sizes.shape[0]], dtype=np.int64)
+    return greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, dt_s, radio_m, field_m, w,
+                       progress_weight, split_mode, rows)

@@ -146,7 +146,7 @@ def _explore_args(explore, p: SearchParams) -> tuple:
     return True, explore.centres, explore.staleness, float(explore.r2), float(explore.per_circle)
 
 
-def _split_args(p: SearchParams, n_uavs: int, split_rows, n_snaps: int) -> tuple[int, np.ndarray]:
+def split_args(p: SearchParams, n_uavs: int, split_rows, n_snaps: int) -> tuple[int, np.ndarray]:
     """``(mode, rows)``: which radio-link penalty S carries (off, UAV-UAV, or bridged by the first
     snapshot's ground clusters)."""
     if not (p.w_split > 0.0 or p.w_stretch > 0.0) or n_uavs <= 1:
@@ -163,7 +163,7 @@ def score_layouts(snaps: list[Snapshot], layouts: np.ndarray, radio_m: float, p:
     counted). ``split_rows``: the UAVs whose radio components ``w_split`` counts (default all).
     """
     lay = np.ascontiguousarray(layouts, dtype=np.float64)
-    mode, rows = _split_args(p, lay.shape[1], split_rows, len(snaps))
+    mode, rows = split_args(p, lay.shape[1], split_rows, len(snaps))
     every = np.arange(lay.shape[1], dtype=np.int64)  # layouts that may differ in every UAV: all free
     base = lay[0] if len(lay) else np.zeros((lay.shape[1], 2))
     return kernels.score_core(*_flat(snaps), lay, float(radio_m), score_weights(p, radio_m),
@@ -195,7 +195,7 @@ def search_layout(snaps: list[Snapshot], base_xy: np.ndarray, free: np.ndarray, 
         return base.copy(), float(score_layouts(snaps, base[None], radio_m, p, explore, split_rows)[0])
     starts = np.vstack([base[free].reshape(-1)] + [np.asarray(s, dtype=np.float64)[free].reshape(-1) for s in seeds_xy])
     targets = np.ascontiguousarray(snaps[0].xy if snaps and len(snaps[0].xy) else np.full((1, 2), field_m / 2))
-    mode, rows = _split_args(p, len(base), split_rows, len(snaps))
+    mode, rows = split_args(p, len(base), split_rows, len(snaps))
     best, score = kernels.search_core(*_flat(snaps), base, free, starts, targets, float(radio_m),
                                       float(field_m), score_weights(p, radio_m), *_explore_args(explore, p), mode, rows,
                                       p.population, p.generations, p.mutation_sigma, p.mutation_prob, p.jump_prob,
@@ -222,7 +222,7 @@ def greedy_velocity(snap: Snapshot, layout_xy: np.ndarray, me: int, target_xy: n
         ``(2,)`` velocity, m/s.
     """
     lay = np.ascontiguousarray(layout_xy, dtype=np.float64)
-    mode, rows = _split_args(p, len(lay), split_rows, 1)
+    mode, rows = split_args(p, len(lay), split_rows, 1)
     return kernels.greedy_core(*_flat([snap]), lay, int(me), np.ascontiguousarray(target_xy, dtype=np.float64),
                                np.ascontiguousarray(cands_m_s, dtype=np.float64), float(dt_s), float(radio_m),
                                float(field_m), score_weights(p, radio_m), p.progress_weight, mode, rows)

@@ -88,7 +88,7 @@ _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
 _ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
 _SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
-_EMPTY = tuple(_ro(np.zeros((0, *tail), dtype)) for tail, dtype in
+_EMPTY = tuple(_ro(np.zeros((0, *tail), dtype), tail, dtype) for tail, dtype in
                (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
 
 
@@ -112,6 +112,28 @@ def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> Pictur
         int(leader), float(t), _ro(ids, (), np.int64), _ro(xy, (2,)), int(hops),
     )))
     obj.__dict__[_SEALED] = True  # every array is survnet's own and frozen (copy_payload may share it)
+    return obj
+
+
+def make_packed_payload(ints: np.ndarray, floats: np.ndarray, k: int, m: int, plan=None) -> PicturePayload:
+    """:func:`make_payload` of k tracks and m UAV states packed in two fresh buffers nobody else
+    holds (``planner._picture_kernels.payload_rows``' layout: ints = ids, hops of the tracks, then
+    of the UAVs; floats = xy, vel, t of the tracks, then of the UAVs). Both are frozen and every
+    field is a read-only view of them: the same values and dtypes, without a copy or a check per
+    field (a payload per UAV per step)."""
+    ints.setflags(write=False)
+    floats.setflags(write=False)
+    a, b = 2 * k, 5 * k
+    leader, t, ids, xy, hops = (-1, 0.0, _EMPTY[0], _EMPTY[1], 0) if plan is None else plan
+    obj = object.__new__(PicturePayload)
+    obj.__dict__.update(zip(_PAYLOAD_FIELDS, (
+        ints[:k], floats[:a].reshape(k, 2), floats[a : 2 * a].reshape(k, 2), floats[2 * a : b], ints[k:a],
+        ints[a : a + m], floats[b : b + 2 * m].reshape(m, 2), floats[b + 2 * m : b + 4 * m].reshape(m, 2),
+        floats[b + 4 * m : b + 5 * m], ints[a + m : a + 2 * m],
+        int(leader), float(t), _EMPTY[0] if plan is None else _ro(ids, (), np.int64),
+        _EMPTY[1] if plan is None else _ro(xy, (2,)), int(hops),
+    )))
+    obj.__dict__[_SEALED] = True
     return obj
 
 

@@ -22,6 +22,7 @@ from planner.picture import (
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
     PicturePayload,
+    make_packed_payload,
     make_payload,
     predict_track,
     track_damping,
@@ -213,4 +214,4 @@ class SharedPicture:
         u, g = self.uavs, self.ground
         rows = payload_rows(g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s, u.xy, u.vel, u.t, u.hops, u.valid,
                             self.uav_id, float(now_s), float(share_age_s), float(uav_age_s), float(room))
-        return make_payload(rows[:5], rows[5:], plan, copy=False)  # fresh arrays: frozen in place
+        return make_packed_payload(*rows, plan)

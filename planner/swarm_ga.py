@@ -29,9 +29,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from groundsim.checks import check_fields
-from planner._picture_kernels import track_snapshot
+from planner._picture_kernels import greedy_on_tracks, track_snapshot
 from planner.explore import SeenGrid
-from planner.layout_search import SearchParams, Snapshot, greedy_velocity, search_layout, step_candidates
+from planner.layout_search import (
+    SearchParams,
+    Snapshot,
+    score_weights,
+    search_layout,
+    split_args,
+    step_candidates,
+)
 from planner.picture import RadioBudget, track_damping
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
@@ -210,13 +217,16 @@ class SwarmGAPlanner:
             self.plans[plan.leader] = plan
 
     def _snapshots(self, now: float, horizons) -> list:
+        return [Snapshot(*track_snapshot(*self._track_args(now, h))) for h in horizons]
+
+    def _track_args(self, now: float, h: float) -> tuple:
+        """:func:`planner._picture_kernels.track_snapshot`'s arguments: the picture ``h`` s ahead."""
         g = self.picture.ground
         virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
-        tau, field_m = float(self.p.tau_s), float(self.picture.field_m)
+        tau = float(self.p.tau_s)
         age = now - g.t  # per table row; the rows alive within drop_age_s are taken in the kernel
-        return [Snapshot(*track_snapshot(g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s),
-                                         float(self.p.lost_age_s), track_damping(age + h, tau), tau, field_m, virt,
-                                         float(self.p.ground_link_range_m))) for h in horizons]
+        return (g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s), float(self.p.lost_age_s),
+                track_damping(age + h, tau), tau, float(self.picture.field_m), virt, float(self.p.ground_link_range_m))
 
     def _virtual(self, now: float) -> np.ndarray:
         """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
@@ -261,24 +271,29 @@ class SwarmGAPlanner:
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
+        """The greedy move on the picture one step ahead, the others flying their plan targets (as far
+        as this UAV knows): one compiled call (planner._picture_kernels.greedy_on_tracks)."""
         ids, xy = self._known_layout(v.time_s)  # a copy: the expected layout next step is built in it
-        dt, vmax, me_id = v.dt_s, self.p.max_speed_m_s, v.uav_id
+        dt, me_id = v.dt_s, v.uav_id
         order = ids.tolist()
+        moving = np.zeros(len(order), dtype=np.bool_)
+        plan_xy = xy  # read only where moving
         if plan is not None:
-            for j, u in enumerate(order):  # others fly their plan targets (as far as this UAV knows)
+            plan_xy = np.empty_like(xy)
+            for j, u in enumerate(order):
                 if u != me_id and u in plan.ids:
-                    t = plan.xy_m[plan.ids.index(u)]
-                    d = t - xy[j]
-                    n = float(np.hypot(*d))
-                    xy[j] = t if n <= vmax * dt else xy[j] + d / n * vmax * dt
+                    moving[j] = True
+                    plan_xy[j] = plan.xy_m[plan.ids.index(u)]
         me = order.index(me_id)
         xy[me] = v.position_xy_m
-        snap = self._snapshots(v.time_s, (dt,))[0]
         sp = self.p.search
         # the rows only matter to the w_split/w_stretch penalty (off by default)
         rows = self._split_rows(ids, self.last_group) if sp.w_split > 0.0 or sp.w_stretch > 0.0 else None
-        return greedy_velocity(snap, xy, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, sp,
-                               split_rows=rows)
+        mode, rows = split_args(sp, len(xy), rows, 1)
+        return greedy_on_tracks(*self._track_args(v.time_s, dt), xy, moving, plan_xy, float(self.p.max_speed_m_s),
+                                int(me), np.ascontiguousarray(target, dtype=np.float64), self._cands, float(dt),
+                                float(v.radio_range_m), float(v.field_size_m), score_weights(sp, v.radio_range_m),
+                                float(sp.progress_weight), mode, rows)
 
     def _split_rows(self, ids: np.ndarray, group: tuple[int, ...]) -> np.ndarray | None:
         """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
