@@ -7,8 +7,11 @@ rows, most of a swarm-ga step. Each kernel here does what the numpy it replaced 
 
 * :func:`put_rows`: "newer" is judged against the table as it was before the batch, then the rows
   are written in order (a later duplicate wins), as numpy's fancy-index assignment did;
-* no ``exp`` (numpy's and the C library's differ in the last bit): a track's damping factor
-  ``1 - exp(-age / tau)`` comes in from :func:`planner.picture.track_damping`.
+* a track's damping factor ``1 - exp(-age / tau)`` (:func:`planner.picture.track_damping`) is
+  computed here, per row read, with the C library's ``exp``: numpy's float64 ``exp`` is the C
+  library's except on a CPU with AVX512F, where numpy runs SIMD code of its own that differs in
+  the last bit (on such a CPU the tracks' predictions moved by that bit when this moved here; on
+  an AVX2 machine both are the same numbers, and every reference run's metrics stayed equal).
 """
 
 from __future__ import annotations
@@ -58,6 +61,12 @@ def put_rows_at(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
 
 
 @njit(cache=True)
+def _damping(age_s, tau_s):
+    """:func:`planner.picture.track_damping` of one age (s), the same operations in its order."""
+    return 1.0 - np.exp(-age_s / tau_s)
+
+
+@njit(cache=True)
 def _predicted(x, v, tau_s, damp, field_m):
     """One coordinate of :func:`planner.picture.predict_track` given its damping factor."""
     p = x + v * tau_s * damp
@@ -66,9 +75,9 @@ def _predicted(x, v, tau_s, damp, field_m):
 
 
 @njit(cache=True)
-def drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own_x, own_y, clear2, field_m, tau_s, heard_ids):
+def drop_unheard(gxy, gvel, gt, gvalid, now_s, own_x, own_y, clear2, field_m, tau_s, heard_ids):
     """Negative information: invalidate the older tracks predicted within ``sqrt(clear2)`` of the UAV
-    that it does not hear now (``heard_ids``); ``damp (n,)`` per table row."""
+    that it does not hear now (``heard_ids``)."""
     n = gt.shape[0]
     heard = np.zeros(n, dtype=np.bool_)
     for k in range(heard_ids.shape[0]):
@@ -76,8 +85,9 @@ def drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own_x, own_y, clear2, field
             heard[heard_ids[k]] = True
     for i in range(n):
         if gvalid[i] and gt[i] < now_s and not heard[i]:
-            dx = _predicted(gxy[i, 0], gvel[i, 0], tau_s, damp[i], field_m) - own_x
-            dy = _predicted(gxy[i, 1], gvel[i, 1], tau_s, damp[i], field_m) - own_y
+            damp = _damping(now_s - gt[i], tau_s)
+            dx = _predicted(gxy[i, 0], gvel[i, 0], tau_s, damp, field_m) - own_x
+            dy = _predicted(gxy[i, 1], gvel[i, 1], tau_s, damp, field_m) - own_y
             if dx * dx + dy * dy <= clear2:
                 gvalid[i] = False
 
@@ -169,10 +179,10 @@ def _beyond(ids, skip, first, n):
 
 
 @njit(cache=True)
-def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
+def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, now_s, clear2,
                  field_m, tau_s, ids, xy, vel):
     """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
-    table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
+    table (hop 0), the negative-information drop, the heard tracks
     into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
     tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
     grow_u = me if me >= ut.shape[0] else -1
@@ -182,7 +192,7 @@ def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, 
     mine = np.full(1, me, dtype=np.int64)
     put_rows(uxy, uvel, ut, uhops, uvalid, mine, own.reshape(1, 2), own_vel.reshape(1, 2), np.full(1, now_s),
              np.zeros(1, dtype=np.int64))
-    drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
+    drop_unheard(gxy, gvel, gt, gvalid, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
     n = ids.shape[0]
     put_rows(gxy, gvel, gt, ghops, gvalid, ids, xy, vel, np.full(n, now_s), np.zeros(n, dtype=np.int64))
     return -1, -1
@@ -210,9 +220,9 @@ def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me,
 
 
 @njit(cache=True)
-def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, field_m, extra_xy, link_m):
-    """The ground picture one horizon ahead, as ``planner.layout_search.make_snapshot`` of the
-    tracks alive within ``drop_age_s`` predicted with ``damp (n,)`` per ground row (then the rows
+def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s, field_m, extra_xy, link_m):
+    """The ground picture ``h_s`` ahead, as ``planner.layout_search.make_snapshot`` of the tracks
+    alive within ``drop_age_s`` predicted to their age ``(now_s - t) + h_s`` (then the rows
     ``extra_xy`` as they are): ``(xy (k + e, 2), labels, sizes, lost (k + e,))``, ``lost`` 1 for a
     track older than ``lost_age_s``, else 0."""
     ids = alive_rows(gvalid, gt, now_s, drop_age_s)
@@ -221,8 +231,9 @@ def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, t
     lost = np.zeros(k + e)
     for j in range(k):
         i = ids[j]
+        damp = _damping((now_s - gt[i]) + h_s, tau_s)
         for c in range(2):
-            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[i], field_m)
+            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp, field_m)
         if now_s - gt[i] > lost_age_s:
             lost[j] = 1.0
     for j in range(e):
@@ -232,7 +243,7 @@ def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, t
 
 
 @njit(cache=True)
-def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, picture_field_m, extra_xy,
+def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s, picture_field_m, extra_xy,
                      link_m, layout, moving, plan_xy, vmax, me, target, cands, dt_s, radio_m, field_m, w,
                      progress_weight, split_mode, rows):
     """swarm-ga's per-step move in one call: the others' expected positions next step (rows
@@ -250,7 +261,7 @@ def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp,
             else:  # (d / n * vmax * dt, left to right, as the numpy it replaced)
                 layout[j, 0] = layout[j, 0] + dx / n * vmax * dt_s
                 layout[j, 1] = layout[j, 1] + dy / n * vmax * dt_s
-    xy, labels, sizes, lost = track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s,
+    xy, labels, sizes, lost = track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s,
                                              picture_field_m, extra_xy, link_m)
     noff = np.array([0, xy.shape[0]], dtype=np.int64)
     koff = np.array([0, sizes.shape[0]], dtype=np.int64)

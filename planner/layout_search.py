@@ -102,16 +102,26 @@ def make_snapshot(xy_m: np.ndarray, link_m: float, lost=None) -> Snapshot:
     return Snapshot(xy, labels, sizes, w)
 
 
-@lru_cache(maxsize=64)
+_WEIGHTS: dict[tuple[int, float], tuple[SearchParams, np.ndarray]] = {}
+
+
 def score_weights(p: SearchParams, radio_m: float) -> np.ndarray:
     """The weights of S as the compiled scorer reads them (planner/_layout_kernels.py's ``W_*``).
 
-    Cached per (params, R): every swarm-ga UAV asks for them every step. Shared, so nobody may
-    write it (the kernels only read it; it is left writable because numba compiles a read-only
-    array as another type, i.e. a second copy of every kernel).
+    Cached per (params object, R): every swarm-ga UAV asks for them every step, with the same
+    params object; keyed by identity (an lru_cache hashed and compared the 17-field params each
+    time). Shared, so nobody may write it (the kernels only read it; it is left writable because
+    numba compiles a read-only array as another type, i.e. a second copy of every kernel).
     """
-    return np.array([p.w_components, p.w_coverage, p.w_lost, p.w_explore, p.w_split, p.w_stretch,
-                     float(radio_m) - p.split_margin_m])
+    hit = _WEIGHTS.get((id(p), radio_m))
+    if hit is not None and hit[0] is p:  # the entry holds p, so its id names no other object
+        return hit[1]
+    if len(_WEIGHTS) >= 64:
+        _WEIGHTS.clear()
+    w = np.array([p.w_components, p.w_coverage, p.w_lost, p.w_explore, p.w_split, p.w_stretch,
+                  float(radio_m) - p.split_margin_m])
+    _WEIGHTS[(id(p), radio_m)] = (p, w)
+    return w
 
 
 def _flat(snaps: list[Snapshot]) -> tuple:

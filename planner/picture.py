@@ -195,8 +195,8 @@ def enforce_budget(payload: PicturePayload | None, budget: RadioBudget, time_s: 
 
 
 def track_damping(age_s, tau_s: float) -> np.ndarray:
-    """``1 - exp(-age / tau)``: the fraction of ``v tau`` a track has moved after ``age_s`` (numpy's
-    exp, also for the compiled picture kernels: the C library's differs in the last bit)."""
+    """``1 - exp(-age / tau)``: the fraction of ``v tau`` a track has moved after ``age_s`` (the compiled
+    picture kernels compute it per row with the C library's exp: planner/_picture_kernels.py)."""
     return 1.0 - np.exp(-np.asarray(age_s, dtype=np.float64) / tau_s)
 
 

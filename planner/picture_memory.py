@@ -25,7 +25,6 @@ from planner.picture import (
     make_packed_payload,
     make_payload,
     predict_track,
-    track_damping,
 )
 
 
@@ -142,7 +141,7 @@ class SharedPicture:
         xy, vel = _rows2(xy), _rows2(vel)
         clear2 = (radio_m - clear_margin_m) ** 2
         self._written(lambda: observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
-                                           g.t, g.hops, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
+                                           g.t, g.hops, g.valid, float(now_s),
                                            clear2, float(self.field_m), float(self.tau_s), ids, xy, vel))
 
     def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:

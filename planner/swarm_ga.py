@@ -39,7 +39,7 @@ from planner.layout_search import (
     split_args,
     step_candidates,
 )
-from planner.picture import RadioBudget, track_damping
+from planner.picture import RadioBudget
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
 
@@ -223,10 +223,8 @@ class SwarmGAPlanner:
         """:func:`planner._picture_kernels.track_snapshot`'s arguments: the picture ``h`` s ahead."""
         g = self.picture.ground
         virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
-        tau = float(self.p.tau_s)
-        age = now - g.t  # per table row; the rows alive within drop_age_s are taken in the kernel
-        return (g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s), float(self.p.lost_age_s),
-                track_damping(age + h, tau), tau, float(self.picture.field_m), virt, float(self.p.ground_link_range_m))
+        return (g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s), float(self.p.lost_age_s), float(h),
+                float(self.p.tau_s), float(self.picture.field_m), virt, float(self.p.ground_link_range_m))
 
     def _virtual(self, now: float) -> np.ndarray:
         """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
@@ -239,12 +237,16 @@ class SwarmGAPlanner:
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
             ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
-            for j, u in enumerate(ids.tolist()):  # a UAV last heard before a plan named it flies that plan
-                if u == self.picture.uav_id:
-                    continue
-                newest = max((pl for pl in self.plans.values() if u in pl.ids), key=lambda pl: pl.time_s, default=None)
-                if newest is not None and newest.time_s > now - age[j]:
-                    xy[j] = newest.target_of(u)
+            newest: dict[int, Plan] = {}  # per UAV, the newest plan naming it (the first of equal times)
+            for pl in self.plans.values():
+                for u in pl.ids:
+                    if u not in newest or pl.time_s > newest[u].time_s:
+                        newest[u] = pl
+            me = self.picture.uav_id
+            for j, (u, a) in enumerate(zip(ids.tolist(), age.tolist())):  # a UAV last heard before a plan
+                pl = newest.get(u) if u != me else None  # named it flies that plan
+                if pl is not None and pl.time_s > now - a:
+                    xy[j] = pl.target_of(u)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
 
