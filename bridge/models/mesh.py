@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from groundsim.checks import check_fields
 from groundsim.telemetry import hearing
@@ -118,53 +119,130 @@ class GroundMesh:
             return out
         link = hearing(g, g, ground_link_m)  # (N, N) ground radios within L of each other
         np.fill_diagonal(link, False)
-        domain = link.astype(np.int64) + np.eye(n, dtype=np.int64)  # whose channel a forward occupies
         to_uav = hearing(g, uav_xy_m, range_m)  # (U, N): UAV u within R of ground radio n
         to_uav &= live[:, None]
         full = p.bandwidth_bytes_s * interval
         channel = np.full(n, full)
-        for k, (s, size) in enumerate(zip(senders, sizes_b)):
-            out[k] = self._flood_one(s, float(size), link, domain, to_uav, channel, rng)
+        counts = np.zeros(3, dtype=np.int64)  # forwards, bytes on air, refused
+        flood_kernel(link, to_uav, channel, np.asarray(senders, dtype=np.int64), np.asarray(sizes_b, dtype=np.float64),
+                     int(p.max_hops), float(p.hop_loss), rng, out, counts)
+        self.forwards += int(counts[0])
+        self.bytes_on_air += int(counts[1])
+        self.refused += int(counts[2])
         self.peak_channel_b = max(self.peak_channel_b, float(full - channel.min()))
         return out
 
-    def _flood_one(self, sender: int, size: float, link: np.ndarray, domain: np.ndarray, to_uav: np.ndarray,
-                   channel: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """One broadcast's flood (module doc); spends ``channel`` in place."""
-        p = self.params
-        n, u = link.shape[0], to_uav.shape[0]
-        hops = np.full(u, -1, dtype=np.int64)
-        frontier = to_uav[sender] & self._survive(rng, n)  # the sender's own transmission
-        have = frontier.copy()
-        pending_uav = to_uav.any(axis=1)
-        pending_uav[sender] = False
-        depth = 0
-        while frontier.any() and depth < p.max_hops:
-            depth += 1
-            ok = frontier & (channel >= size)
-            self.refused += int(np.count_nonzero(frontier) - np.count_nonzero(ok))
-            tx = np.flatnonzero(ok)
-            if tx.size == 0:
-                break
-            channel -= size * domain[tx].sum(axis=0)
-            self.forwards += int(tx.size)
-            self.bytes_on_air += int(size) * int(tx.size)
-            cand_u = np.flatnonzero(pending_uav & to_uav[:, tx].any(axis=1))
-            if cand_u.size:  # each (forwarder, UAV within R) link is one trial
-                heard = (to_uav[np.ix_(cand_u, tx)] & self._survive(rng, (cand_u.size, tx.size))).any(axis=1)
-                got = cand_u[heard]
-                hops[got] = depth
-                pending_uav[got] = False
-            cand_g = np.flatnonzero(~have & link[tx].any(axis=0))
-            frontier = np.zeros(n, dtype=bool)
-            if cand_g.size:
-                heard = (link[np.ix_(tx, cand_g)] & self._survive(rng, (tx.size, cand_g.size))).any(axis=0)
-                frontier[cand_g[heard]] = True
-                have |= frontier
-        return hops
 
-    def _survive(self, rng: np.random.Generator, shape) -> np.ndarray:
-        """Links that survive ``hop_loss`` (no draw when it is 0: the stream is left as it was)."""
-        if self.params.hop_loss <= 0.0:
-            return np.ones(shape, dtype=bool)
-        return rng.random(shape) >= self.params.hop_loss
+@njit(cache=True)
+def _survives(rng, hop_loss: float) -> bool:
+    """One link's trial (module doc); no draw when ``hop_loss`` is 0 (the stream is left as it was)."""
+    return hop_loss <= 0.0 or rng.random() >= hop_loss
+
+
+@njit(cache=True)
+def flood_kernel(link, to_uav, channel, senders, sizes, max_hops, hop_loss, rng, out, counts):
+    """Each sender's flood in turn (module doc), in place: ``out (S, U)`` forwards to each UAV (-1
+    left where not reached), ``channel (N,)`` spent, ``counts`` += (forwards, bytes on air, refused).
+
+    The trials are drawn from ``rng`` in the order the numpy flood drew them (one ``random`` array
+    per round, row by row): the sender's own transmission to every ground radio, then per round
+    the (UAV still waiting and within R of a forwarder, forwarder) pairs, then the (forwarder,
+    ground radio not reached yet and within L of a forwarder) pairs, radios ascending. A forward
+    occupies the channel of its radio and of every radio within L of it (``link``, no diagonal).
+    A round costs its forwarders' links, not the N radios (a flood is often many rounds of a few)."""
+    n, u = link.shape[0], to_uav.shape[0]
+    deg = np.zeros(n + 1, dtype=np.int64)  # the links as adjacency lists (CSR)
+    for a in range(n):
+        for b in range(n):
+            if link[a, b]:
+                deg[a + 1] += 1
+    start = np.cumsum(deg)
+    nbr = np.empty(start[n], dtype=np.int64)
+    fill = start[:n].copy()
+    for a in range(n):
+        for b in range(n):
+            if link[a, b]:
+                nbr[fill[a]] = b
+                fill[a] += 1
+    busy = np.zeros(n, dtype=np.int64)
+    touched = np.empty(n, dtype=np.int64)
+    have = np.zeros(n, dtype=np.bool_)
+    frontier = np.empty(n, dtype=np.int64)
+    tx = np.empty(n, dtype=np.int64)
+    cand = np.empty(n, dtype=np.int64)
+    heard_g = np.zeros(n, dtype=np.bool_)
+    pending = np.zeros(u, dtype=np.bool_)
+    for k in range(senders.shape[0]):
+        sender, size = senders[k], sizes[k]
+        have[:] = False
+        f = 0
+        for j in range(n):  # the sender's own transmission (ascending radios)
+            if _survives(rng, hop_loss) and to_uav[sender, j]:
+                frontier[f] = j
+                f += 1
+                have[j] = True
+        for v in range(u):
+            pending[v] = v != sender and to_uav[v].any()
+        depth = 0
+        while f > 0 and depth < max_hops:
+            depth += 1
+            m = 0
+            for q in range(f):
+                if channel[frontier[q]] >= size:
+                    tx[m] = frontier[q]
+                    m += 1
+            counts[2] += f - m
+            if m == 0:
+                break
+            nt = 0  # the airtime: size x (forwarders within L of j, j itself included), once per j
+            for t in range(m):
+                a = tx[t]
+                for e in range(start[a] - 1, start[a + 1]):
+                    j = a if e < start[a] else nbr[e]
+                    if busy[j] == 0:
+                        touched[nt] = j
+                        nt += 1
+                    busy[j] += 1
+            for q in range(nt):
+                j = touched[q]
+                channel[j] -= size * busy[j]
+                busy[j] = 0
+            counts[0] += m
+            counts[1] += np.int64(size) * m
+            for v in range(u):  # each (forwarder, UAV within R) link is one trial
+                if not pending[v]:
+                    continue
+                near = False
+                for t in range(m):
+                    near = near or to_uav[v, tx[t]]
+                if not near:
+                    continue
+                heard = False
+                for t in range(m):
+                    heard = _survives(rng, hop_loss) and to_uav[v, tx[t]] or heard
+                if heard:
+                    out[k, v] = depth
+                    pending[v] = False
+            c = 0  # ground radios not reached yet within L of a forwarder, ascending
+            for t in range(m):
+                a = tx[t]
+                for e in range(start[a], start[a + 1]):
+                    j = nbr[e]
+                    if not have[j] and not heard_g[j]:
+                        heard_g[j] = True  # (as a mark: each candidate once)
+                        cand[c] = j
+                        c += 1
+            cs = np.sort(cand[:c])
+            for q in range(c):
+                heard_g[cs[q]] = False
+            for t in range(m):  # row by row: forwarder t, then every candidate
+                a = tx[t]
+                for q in range(c):
+                    heard_g[q] = _survives(rng, hop_loss) and link[a, cs[q]] or heard_g[q]
+            f = 0
+            for q in range(c):
+                if heard_g[q]:
+                    frontier[f] = cs[q]
+                    f += 1
+                    have[cs[q]] = True
+                heard_g[q] = False
