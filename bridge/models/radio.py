@@ -131,13 +131,14 @@ class RadioModel:
         hops = self.mesh.flood_step(time_s, senders, [broadcast_bytes(payloads[s]) for s in senders], uav_xy_m,
                                     ground[0], ground[1], range_m, live, self._rng)
         hop_s = self.params.ground_mesh.hop_latency_s
-        for k, sender in enumerate(senders):
-            row = hops[k]
-            for h in np.unique(row[row > 0]):  # one entry per (broadcast, hop count), receivers ascending
-                receivers = [int(r) for r in np.flatnonzero(row == h) if int(r) not in heard[sender]]
-                if receivers:
-                    self._queue.append(_InFlight(time_s + self.params.latency_s + int(h) * hop_s, receivers,
-                                                 sender, payloads[sender]))
+        for sender, row in zip(senders, hops.tolist()):  # (a few UAVs: lists beat array calls here)
+            by_hops: dict[int, list[int]] = {}
+            for r, h in enumerate(row):
+                if h > 0 and r not in heard[sender]:
+                    by_hops.setdefault(h, []).append(r)
+            for h in sorted(by_hops):  # one entry per (broadcast, hop count), receivers ascending
+                self._queue.append(_InFlight(time_s + self.params.latency_s + h * hop_s, by_hops[h], sender,
+                                             payloads[sender]))
 
     def deliver(self, time_s: float) -> list[tuple[int, int, Any]]:
         """Pop every message due at ``time_s`` as ``(receiver, sender, payload)``, in send order."""
