@@ -249,8 +249,9 @@ def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, 
     """swarm-ga's per-step move in one call: the others' expected positions next step (rows
     ``moving`` of ``layout`` fly towards ``plan_xy`` at ``vmax`` m/s, arriving if within one step;
     in place), the tracks' :func:`track_snapshot` one step ahead, then
-    ``planner.layout_search.greedy_velocity`` on it (its kernel, the same numbers). Returns the
-    ``(2,)`` velocity, m/s. One call instead of three, and no snapshot handed back to Python."""
+    ``planner.layout_search.greedy_velocity`` on it (its kernel, the same numbers). Returns
+    ``(3,)``: the velocity (m/s), then its speed (``np.hypot``, the C library's as numpy's). One call
+    instead of three, and no snapshot handed back to Python."""
     step_m = vmax * dt_s
     for j in range(layout.shape[0]):
         if moving[j]:
@@ -265,5 +266,8 @@ def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, 
                                              picture_field_m, extra_xy, link_m)
     noff = np.array([0, xy.shape[0]], dtype=np.int64)
     koff = np.array([0, sizes.shape[0]], dtype=np.int64)
-    return greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, dt_s, radio_m, field_m, w,
-                       progress_weight, split_mode, rows)
+    vel = greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, dt_s, radio_m, field_m, w,
+                      progress_weight, split_mode, rows)
+    out = np.empty(3)
+    out[0], out[1], out[2] = vel[0], vel[1], np.hypot(vel[0], vel[1])
+    return out

@@ -24,11 +24,13 @@ drop the direct link. Everything is deterministic given the observations and the
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from groundsim.checks import check_fields
+from planner._layout_kernels import SPLIT_OFF
 from planner._picture_kernels import greedy_on_tracks, track_snapshot
 from planner.explore import SeenGrid
 from planner.layout_search import (
@@ -45,6 +47,7 @@ from planner.types import Decision, LocalView, Observation, UavBroadcast
 
 _NO_XY = np.zeros((0, 2))
 _NO_XY.setflags(write=False)
+_SPLIT_OFF = (SPLIT_OFF, np.zeros(0, dtype=np.int64))  # greedy_on_tracks' split arguments when it is off
 
 
 @dataclass(frozen=True)
@@ -163,8 +166,10 @@ class SwarmGAPlanner:
     def _group(self, me: int, now: float) -> tuple[int, ...]:
         key = (self.picture.uavs.version, now, me)
         if self._group_key != key:
-            ids = self.picture.uavs.alive(now, self.p.fresh_s)
-            self._group_key, self._group_ids = key, tuple(sorted(set(ids.tolist()) | {me}))
+            ids = self.picture.uavs.alive(now, self.p.fresh_s).tolist()  # ascending, each id once
+            if me not in ids:
+                bisect.insort(ids, me)
+            self._group_key, self._group_ids = key, tuple(ids)
         return self._group_ids
 
     def _leader(self, me: int, now: float) -> int:
@@ -199,8 +204,8 @@ class SwarmGAPlanner:
             target = plan.target_of(me)
         if target is None:
             target = np.asarray(v.position_xy_m, dtype=np.float64)
-        vel = self._step(v, plan, target)
-        return Decision(velocity_xy_m_s=vel, genes=np.array([float(np.hypot(*vel))]))
+        out = self._step(v, plan, target)  # (vx, vy, speed): the speed gene computed with the move
+        return Decision(velocity_xy_m_s=out[:2], genes=out[2:])
 
     def _forget_absent(self, v: LocalView, group: tuple[int, ...]) -> None:
         """Negative information: a remembered UAV believed well inside R but not heard is not there."""
@@ -273,8 +278,9 @@ class SwarmGAPlanner:
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
-        """The greedy move on the picture one step ahead, the others flying their plan targets (as far
-        as this UAV knows): one compiled call (planner._picture_kernels.greedy_on_tracks)."""
+        """``(3,)``: the greedy velocity (m/s) on the picture one step ahead, the others flying their
+        plan targets (as far as this UAV knows), then its speed: one compiled call
+        (planner._picture_kernels.greedy_on_tracks)."""
         ids, xy = self._known_layout(v.time_s)  # a copy: the expected layout next step is built in it
         dt, me_id = v.dt_s, v.uav_id
         order = ids.tolist()
@@ -290,8 +296,8 @@ class SwarmGAPlanner:
         xy[me] = v.position_xy_m
         sp = self.p.search
         # the rows only matter to the w_split/w_stretch penalty (off by default)
-        rows = self._split_rows(ids, self.last_group) if sp.w_split > 0.0 or sp.w_stretch > 0.0 else None
-        mode, rows = split_args(sp, len(xy), rows, 1)
+        mode, rows = (split_args(sp, len(xy), self._split_rows(ids, self.last_group), 1)
+                      if sp.w_split > 0.0 or sp.w_stretch > 0.0 else _SPLIT_OFF)
         return greedy_on_tracks(*self._track_args(v.time_s, dt), xy, moving, plan_xy, float(self.p.max_speed_m_s),
                                 int(me), np.ascontiguousarray(target, dtype=np.float64), self._cands, float(dt),
                                 float(v.radio_range_m), float(v.field_size_m), score_weights(sp, v.radio_range_m),
