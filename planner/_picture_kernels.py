@@ -220,6 +220,19 @@ def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me,
 
 
 @njit(cache=True)
+def receive_packed(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                   ints, floats, k, m):
+    """:func:`receive_rows` of a payload of k tracks and m UAV states packed as :func:`payload_rows`
+    returns them (views, no copy): 4 arguments to hand over instead of 10 arrays."""
+    a, b = 2 * k, 5 * k
+    return receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                        ints[:k], floats[:a].reshape((k, 2)), floats[a : 2 * a].reshape((k, 2)), floats[2 * a : b],
+                        ints[k:a], ints[a : a + m], floats[b : b + 2 * m].reshape((m, 2)),
+                        floats[b + 2 * m : b + 4 * m].reshape((m, 2)), floats[b + 4 * m : b + 5 * m],
+                        ints[a + m : a + 2 * m])
+
+
+@njit(cache=True)
 def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s, field_m, extra_xy, link_m):
     """The ground picture ``h_s`` ahead, as ``planner.layout_search.make_snapshot`` of the tracks
     alive within ``drop_age_s`` predicted to their age ``(now_s - t) + h_s`` (then the rows

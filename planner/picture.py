@@ -76,6 +76,12 @@ class PicturePayload:
     plan_xy_m: np.ndarray = None  # type: ignore[assignment]
     plan_hops: int = 0
 
+    def __getstate__(self) -> dict:
+        """Pickled without the packed buffers (an unpickled payload's fields are arrays of their own)."""
+        state = dict(self.__dict__)
+        state.pop(_PACKED, None)
+        return state
+
     @property
     def size_bytes(self) -> int:
         """Encoded size on the radio, bytes (the MAVLink frames of the module doc)."""
@@ -87,6 +93,7 @@ class PicturePayload:
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
 _ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
 _SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
+_PACKED = "_survnet_packed"  # not a field either: make_packed_payload's (ints, floats, k, m), never pickled
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
 _EMPTY = tuple(_ro(np.zeros((0, *tail), dtype), tail, dtype) for tail, dtype in
                (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
@@ -134,7 +141,17 @@ def make_packed_payload(ints: np.ndarray, floats: np.ndarray, k: int, m: int, pl
         _EMPTY[1] if plan is None else _ro(xy, (2,)), int(hops),
     )))
     obj.__dict__[_SEALED] = True
+    obj.__dict__[_PACKED] = (ints, floats, k, m)
     return obj
+
+
+def packed_parts(p: PicturePayload) -> tuple | None:
+    """``(ints, floats, k, m)`` of a payload :func:`make_packed_payload` built (its fields are views
+    of these frozen buffers: a receiver's kernel may read them whole), else None."""
+    packed = p.__dict__.get(_PACKED)
+    if packed is None or packed[0].flags.writeable or packed[1].flags.writeable:
+        return None
+    return packed
 
 
 def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePayload:
@@ -212,6 +229,8 @@ def copy_payload(p: PicturePayload) -> PicturePayload:
     its arrays are still frozen (nobody can change them: every receiver may hold the same one),
     else a fresh copy (e.g. a user's planner built the payload from arrays it may still write)."""
     d = p.__dict__
+    if packed_parts(p) is not None and not (d["plan_ids"].flags.writeable or d["plan_xy_m"].flags.writeable):
+        return p  # its other arrays are views made read-only of the two frozen buffers: 4 flags, not 12
     if d.get(_SEALED) and not any(d[name].flags.writeable for name in _ARRAY_FIELDS):
         return p
     return make_payload((p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops),

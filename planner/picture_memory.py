@@ -16,6 +16,7 @@ from planner._picture_kernels import (
     predicted_states,
     put_rows,
     put_rows_at,
+    receive_packed,
     receive_rows,
 )
 from planner.picture import (
@@ -24,6 +25,7 @@ from planner.picture import (
     PicturePayload,
     make_packed_payload,
     make_payload,
+    packed_parts,
     predict_track,
 )
 
@@ -159,6 +161,11 @@ class SharedPicture:
 
     def _receive(self, sender: int, xy: np.ndarray, vel: np.ndarray, t_s: float, p: PicturePayload) -> None:
         u, g = self.uavs, self.ground
+        packed = packed_parts(p)
+        if packed is not None:  # survnet's own payload as payload_rows built it: its two buffers
+            self._written(lambda: receive_packed(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
+                                                 self.uav_id, sender, xy, vel, t_s, *packed))
+            return
         gp = (_ids(p.ground_ids), _rows2(p.ground_xy_m), _rows2(p.ground_vel_m_s), _times(p.ground_t_s),
               _ids(p.ground_hops))
         up = (_ids(p.uav_ids), _rows2(p.uav_xy_m), _rows2(p.uav_vel_m_s), _times(p.uav_t_s), _ids(p.uav_hops))

@@ -222,3 +222,30 @@ def test_receivers_share_a_built_payload_but_copy_one_whose_arrays_are_writable(
     got = copy_payload(own)
     xy[0] = 7.0  # the maker writes its array after sending: the receiver's copy does not change
     assert got is not own and got.ground_xy_m.tolist() == [[0.0, 0.0]] and not got.ground_xy_m.flags.writeable
+
+
+def test_a_packed_payload_is_received_as_its_fields_say_and_pickled_without_its_buffers():
+    """SharedPicture.payload hands over two packed buffers (the receiver's kernel reads them whole):
+    receiving it must write the same tables as receiving a payload of the same fields, and a
+    pickled one (a checkpoint) carries its fields only."""
+    import pickle
+
+    from planner.picture import packed_parts
+
+    r = np.random.default_rng(3)
+    sender = SharedPicture(2, 1000.0, 30.0)
+    for step in range(5):
+        ids = r.choice(80, 30, replace=False)
+        sender.observe(float(step), r.uniform(0, 1000, 2), np.zeros(2), ids, r.uniform(0, 1000, (30, 2)),
+                       r.normal(0, 2, (30, 2)), 300.0, 40.0)
+        sender.receive(int(r.integers(3, 6)), r.uniform(0, 1000, 2), r.normal(0, 2, 2), float(step), None)
+    pay = sender.payload(5.0, 60.0, 6.0, 1500.0)
+    assert packed_parts(pay) is not None and len(pay.ground_ids) > 0 and len(pay.uav_ids) > 0
+    plain = pickle.loads(pickle.dumps(pay))
+    assert packed_parts(plain) is None
+    assert all(getattr(plain, f).tobytes() == getattr(pay, f).tobytes() for f in PAYLOAD_FIELDS)
+    a, b = SharedPicture(1, 1000.0, 30.0), SharedPicture(1, 1000.0, 30.0)
+    a.receive(2, np.array([5.0, 6.0]), np.zeros(2), 5.0, pay)
+    b.receive(2, np.array([5.0, 6.0]), np.zeros(2), 5.0, plain)
+    _same_tables(a, b)
+    assert len(a.ground.alive(5.0, 60.0)) == len(pay.ground_ids)
