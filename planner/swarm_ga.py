@@ -133,6 +133,8 @@ class SwarmGAPlanner:
         self.coverage_heard: dict[int, int] = {}  # last coverage each UAV broadcast to us directly
         self._group_key: tuple | None = None  # the group, cached per (UAV table version, time, own id)
         self._group_ids: tuple[int, ...] = ()
+        self._moving_key: tuple | None = None  # (plan, known UAV ids) the others' expected moves are for
+        self._moving: tuple = ()
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -284,14 +286,18 @@ class SwarmGAPlanner:
         ids, xy = self._known_layout(v.time_s)  # a copy: the expected layout next step is built in it
         dt, me_id = v.dt_s, v.uav_id
         order = ids.tolist()
-        moving = np.zeros(len(order), dtype=np.bool_)
-        plan_xy = xy  # read only where moving
-        if plan is not None:
-            plan_xy = np.empty_like(xy)
-            for j, u in enumerate(order):
-                if u != me_id and u in plan.ids:
-                    moving[j] = True
-                    plan_xy[j] = plan.xy_m[plan.ids.index(u)]
+        key = (plan, order)  # the plan and the known UAVs change every few steps, not every step
+        held = getattr(self, "_moving_key", None)  # (None too in a planner pickled before it was kept)
+        if held is None or held[0] is not plan or held[1] != order:
+            moving = np.zeros(len(order), dtype=np.bool_)
+            plan_xy = np.zeros((len(order), 2))  # read only where moving (the kernel writes neither)
+            if plan is not None:
+                for j, u in enumerate(order):
+                    if u != me_id and u in plan.ids:
+                        moving[j] = True
+                        plan_xy[j] = plan.xy_m[plan.ids.index(u)]
+            self._moving_key, self._moving = key, (moving, plan_xy)
+        moving, plan_xy = self._moving
         me = order.index(me_id)
         xy[me] = v.position_xy_m
         sp = self.p.search
