@@ -7,8 +7,11 @@ rows, most of a swarm-ga step. Each kernel here does what the numpy it replaced 
 
 * :func:`put_rows`: "newer" is judged against the table as it was before the batch, then the rows
   are written in order (a later duplicate wins), as numpy's fancy-index assignment did;
-* no ``exp`` (numpy's and the C library's differ in the last bit): a track's damping factor
-  ``1 - exp(-age / tau)`` comes in from :func:`planner.picture.track_damping`.
+* a track's damping factor ``1 - exp(-age / tau)`` (:func:`planner.picture.track_damping`) is
+  computed here, per row read, with the C library's ``exp``: numpy's float64 ``exp`` is the C
+  library's except on a CPU with AVX512F, where numpy runs SIMD code of its own that differs in
+  the last bit (on such a CPU the tracks' predictions moved by that bit when this moved here; on
+  an AVX2 machine both are the same numbers, and every reference run's metrics stayed equal).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from groundsim.layout_eval import ground_clusters
+from planner._layout_kernels import greedy_core
 from planner.picture import ADSB_FRAME_B, UAV_STATE_FRAME_B
 
 
@@ -57,6 +61,12 @@ def put_rows_at(txy, tvel, tt, thops, tvalid, ids, xy, vel, t, hops):
 
 
 @njit(cache=True)
+def _damping(age_s, tau_s):
+    """:func:`planner.picture.track_damping` of one age (s), the same operations in its order."""
+    return 1.0 - np.exp(-age_s / tau_s)
+
+
+@njit(cache=True)
 def _predicted(x, v, tau_s, damp, field_m):
     """One coordinate of :func:`planner.picture.predict_track` given its damping factor."""
     p = x + v * tau_s * damp
@@ -65,9 +75,9 @@ def _predicted(x, v, tau_s, damp, field_m):
 
 
 @njit(cache=True)
-def drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own_x, own_y, clear2, field_m, tau_s, heard_ids):
+def drop_unheard(gxy, gvel, gt, gvalid, now_s, own_x, own_y, clear2, field_m, tau_s, heard_ids):
     """Negative information: invalidate the older tracks predicted within ``sqrt(clear2)`` of the UAV
-    that it does not hear now (``heard_ids``); ``damp (n,)`` per table row."""
+    that it does not hear now (``heard_ids``)."""
     n = gt.shape[0]
     heard = np.zeros(n, dtype=np.bool_)
     for k in range(heard_ids.shape[0]):
@@ -75,8 +85,9 @@ def drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own_x, own_y, clear2, field
             heard[heard_ids[k]] = True
     for i in range(n):
         if gvalid[i] and gt[i] < now_s and not heard[i]:
-            dx = _predicted(gxy[i, 0], gvel[i, 0], tau_s, damp[i], field_m) - own_x
-            dy = _predicted(gxy[i, 1], gvel[i, 1], tau_s, damp[i], field_m) - own_y
+            damp = _damping(now_s - gt[i], tau_s)
+            dx = _predicted(gxy[i, 0], gvel[i, 0], tau_s, damp, field_m) - own_x
+            dy = _predicted(gxy[i, 1], gvel[i, 1], tau_s, damp, field_m) - own_y
             if dx * dx + dy * dy <= clear2:
                 gvalid[i] = False
 
@@ -122,7 +133,10 @@ def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uval
                  uav_age_s, room_b):
     """The records a payload carries with ``room_b`` bytes (inf: no limit) after the header and plan:
     other UAVs' states in id order, then ground tracks in :func:`share_order`; the tracks taken are
-    marked as sent at ``now_s``. Returns fresh ``(gid, gxy, gvel, gt, ghops, uid, uxy, uvel, ut, uhops)``."""
+    marked as sent at ``now_s``. Returns ``(ints, floats, k, m)`` for k tracks and m UAV states,
+    packed in two fresh buffers (two arrays to hand back to Python instead of ten, a payload per
+    UAV-step): ``ints`` = gid, ghops, uid, uhops; ``floats`` = gxy, gvel (k x 2 each), gt, uxy,
+    uvel (m x 2 each), ut (:func:`planner.picture.make_packed_payload` views them)."""
     uid = alive_rows(uvalid, ut, now_s, uav_age_s)
     uid = uid[uid != me]
     room = room_b
@@ -134,16 +148,23 @@ def payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uval
         gid = gid[: int(max(room, 0.0) // ADSB_FRAME_B)]
     for i in gid:
         gsent[i] = now_s
-    return (gid.copy(), _take2(gxy, gid), _take2(gvel, gid), gt[gid], ghops[gid],
-            uid.copy(), _take2(uxy, uid), _take2(uvel, uid), ut[uid], uhops[uid])
-
-
-@njit(cache=True)
-def _take2(a, rows):
-    out = np.empty((rows.shape[0], 2))
-    for j in range(rows.shape[0]):
-        out[j, 0], out[j, 1] = a[rows[j], 0], a[rows[j], 1]
-    return out
+    k, m = gid.shape[0], uid.shape[0]
+    ints = np.empty(2 * k + 2 * m, dtype=np.int64)
+    floats = np.empty(5 * k + 5 * m)
+    for j in range(k):
+        i = gid[j]
+        ints[j], ints[k + j] = i, ghops[i]
+        floats[2 * j], floats[2 * j + 1] = gxy[i, 0], gxy[i, 1]
+        floats[2 * k + 2 * j], floats[2 * k + 2 * j + 1] = gvel[i, 0], gvel[i, 1]
+        floats[4 * k + j] = gt[i]
+    a, b = 2 * k, 5 * k
+    for j in range(m):
+        i = uid[j]
+        ints[a + j], ints[a + m + j] = i, uhops[i]
+        floats[b + 2 * j], floats[b + 2 * j + 1] = uxy[i, 0], uxy[i, 1]
+        floats[b + 2 * m + 2 * j], floats[b + 2 * m + 2 * j + 1] = uvel[i, 0], uvel[i, 1]
+        floats[b + 4 * m + j] = ut[i]
+    return ints, floats, k, m
 
 
 @njit(cache=True)
@@ -158,10 +179,10 @@ def _beyond(ids, skip, first, n):
 
 
 @njit(cache=True)
-def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, damp, now_s, clear2,
+def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, now_s, clear2,
                  field_m, tau_s, ids, xy, vel):
     """:meth:`planner.picture_memory.SharedPicture.observe` in one call: own state into the UAV
-    table (hop 0), the negative-information drop (``damp (n,)`` per ground row), the heard tracks
+    table (hop 0), the negative-information drop, the heard tracks
     into the ground table (hop 0). Returns ``(-1, -1)`` when done, or nothing is written and the
     tables must first hold ids up to ``(uav id, ground id)`` (-1: that table is big enough)."""
     grow_u = me if me >= ut.shape[0] else -1
@@ -171,7 +192,7 @@ def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, 
     mine = np.full(1, me, dtype=np.int64)
     put_rows(uxy, uvel, ut, uhops, uvalid, mine, own.reshape(1, 2), own_vel.reshape(1, 2), np.full(1, now_s),
              np.zeros(1, dtype=np.int64))
-    drop_unheard(gxy, gvel, gt, gvalid, damp, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
+    drop_unheard(gxy, gvel, gt, gvalid, now_s, own[0], own[1], clear2, field_m, tau_s, ids)
     n = ids.shape[0]
     put_rows(gxy, gvel, gt, ghops, gvalid, ids, xy, vel, np.full(n, now_s), np.zeros(n, dtype=np.int64))
     return -1, -1
@@ -199,9 +220,22 @@ def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me,
 
 
 @njit(cache=True)
-def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, tau_s, field_m, extra_xy, link_m):
-    """The ground picture one horizon ahead, as ``planner.layout_search.make_snapshot`` of the
-    tracks alive within ``drop_age_s`` predicted with ``damp (n,)`` per ground row (then the rows
+def receive_packed(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                   ints, floats, k, m):
+    """:func:`receive_rows` of a payload of k tracks and m UAV states packed as :func:`payload_rows`
+    returns them (views, no copy): 4 arguments to hand over instead of 10 arrays."""
+    a, b = 2 * k, 5 * k
+    return receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
+                        ints[:k], floats[:a].reshape((k, 2)), floats[a : 2 * a].reshape((k, 2)), floats[2 * a : b],
+                        ints[k:a], ints[a : a + m], floats[b : b + 2 * m].reshape((m, 2)),
+                        floats[b + 2 * m : b + 4 * m].reshape((m, 2)), floats[b + 4 * m : b + 5 * m],
+                        ints[a + m : a + 2 * m])
+
+
+@njit(cache=True)
+def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s, field_m, extra_xy, link_m):
+    """The ground picture ``h_s`` ahead, as ``planner.layout_search.make_snapshot`` of the tracks
+    alive within ``drop_age_s`` predicted to their age ``(now_s - t) + h_s`` (then the rows
     ``extra_xy`` as they are): ``(xy (k + e, 2), labels, sizes, lost (k + e,))``, ``lost`` 1 for a
     track older than ``lost_age_s``, else 0."""
     ids = alive_rows(gvalid, gt, now_s, drop_age_s)
@@ -210,11 +244,43 @@ def track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, damp, t
     lost = np.zeros(k + e)
     for j in range(k):
         i = ids[j]
+        damp = _damping((now_s - gt[i]) + h_s, tau_s)
         for c in range(2):
-            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp[i], field_m)
+            xy[j, c] = _predicted(gxy[i, c], gvel[i, c], tau_s, damp, field_m)
         if now_s - gt[i] > lost_age_s:
             lost[j] = 1.0
     for j in range(e):
         xy[k + j, 0], xy[k + j, 1] = extra_xy[j, 0], extra_xy[j, 1]
     labels, sizes = ground_clusters(xy, link_m)
     return xy, labels, sizes, lost
+
+
+@njit(cache=True)
+def greedy_on_tracks(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s, picture_field_m, extra_xy,
+                     link_m, layout, moving, plan_xy, vmax, me, target, cands, dt_s, radio_m, field_m, w,
+                     progress_weight, split_mode, rows):
+    """swarm-ga's per-step move in one call: the others' expected positions next step (rows
+    ``moving`` of ``layout`` fly towards ``plan_xy`` at ``vmax`` m/s, arriving if within one step;
+    in place), the tracks' :func:`track_snapshot` one step ahead, then
+    ``planner.layout_search.greedy_velocity`` on it (its kernel, the same numbers). Returns
+    ``(3,)``: the velocity (m/s), then its speed (``np.hypot``, the C library's as numpy's). One call
+    instead of three, and no snapshot handed back to Python."""
+    step_m = vmax * dt_s
+    for j in range(layout.shape[0]):
+        if moving[j]:
+            dx, dy = plan_xy[j, 0] - layout[j, 0], plan_xy[j, 1] - layout[j, 1]
+            n = np.hypot(dx, dy)
+            if n <= step_m:
+                layout[j, 0], layout[j, 1] = plan_xy[j, 0], plan_xy[j, 1]
+            else:  # (d / n * vmax * dt, left to right, as the numpy it replaced)
+                layout[j, 0] = layout[j, 0] + dx / n * vmax * dt_s
+                layout[j, 1] = layout[j, 1] + dy / n * vmax * dt_s
+    xy, labels, sizes, lost = track_snapshot(gxy, gvel, gt, gvalid, now_s, drop_age_s, lost_age_s, h_s, tau_s,
+                                             picture_field_m, extra_xy, link_m)
+    noff = np.array([0, xy.shape[0]], dtype=np.int64)
+    koff = np.array([0, sizes.shape[0]], dtype=np.int64)
+    vel = greedy_core(xy, labels, lost, noff, sizes, koff, layout, me, target, cands, dt_s, radio_m, field_m, w,
+                      progress_weight, split_mode, rows)
+    out = np.empty(3)
+    out[0], out[1], out[2] = vel[0], vel[1], np.hypot(vel[0], vel[1])
+    return out

@@ -76,6 +76,12 @@ class PicturePayload:
     plan_xy_m: np.ndarray = None  # type: ignore[assignment]
     plan_hops: int = 0
 
+    def __getstate__(self) -> dict:
+        """Pickled without the packed buffers (an unpickled payload's fields are arrays of their own)."""
+        state = dict(self.__dict__)
+        state.pop(_PACKED, None)
+        return state
+
     @property
     def size_bytes(self) -> int:
         """Encoded size on the radio, bytes (the MAVLink frames of the module doc)."""
@@ -87,8 +93,9 @@ class PicturePayload:
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
 _ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
 _SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
+_PACKED = "_survnet_packed"  # not a field either: make_packed_payload's (ints, floats, k, m), never pickled
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
-_EMPTY = tuple(_ro(np.zeros((0, *tail), dtype)) for tail, dtype in
+_EMPTY = tuple(_ro(np.zeros((0, *tail), dtype), tail, dtype) for tail, dtype in
                (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
 
 
@@ -113,6 +120,38 @@ def make_payload(ground=None, uavs=None, plan=None, copy: bool = True) -> Pictur
     )))
     obj.__dict__[_SEALED] = True  # every array is survnet's own and frozen (copy_payload may share it)
     return obj
+
+
+def make_packed_payload(ints: np.ndarray, floats: np.ndarray, k: int, m: int, plan=None) -> PicturePayload:
+    """:func:`make_payload` of k tracks and m UAV states packed in two fresh buffers nobody else
+    holds (``planner._picture_kernels.payload_rows``' layout: ints = ids, hops of the tracks, then
+    of the UAVs; floats = xy, vel, t of the tracks, then of the UAVs). Both are frozen and every
+    field is a read-only view of them: the same values and dtypes, without a copy or a check per
+    field (a payload per UAV per step)."""
+    ints.setflags(write=False)
+    floats.setflags(write=False)
+    a, b = 2 * k, 5 * k
+    leader, t, ids, xy, hops = (-1, 0.0, _EMPTY[0], _EMPTY[1], 0) if plan is None else plan
+    obj = object.__new__(PicturePayload)
+    obj.__dict__.update(zip(_PAYLOAD_FIELDS, (
+        ints[:k], floats[:a].reshape(k, 2), floats[a : 2 * a].reshape(k, 2), floats[2 * a : b], ints[k:a],
+        ints[a : a + m], floats[b : b + 2 * m].reshape(m, 2), floats[b + 2 * m : b + 4 * m].reshape(m, 2),
+        floats[b + 4 * m : b + 5 * m], ints[a + m : a + 2 * m],
+        int(leader), float(t), _EMPTY[0] if plan is None else _ro(ids, (), np.int64),
+        _EMPTY[1] if plan is None else _ro(xy, (2,)), int(hops),
+    )))
+    obj.__dict__[_SEALED] = True
+    obj.__dict__[_PACKED] = (ints, floats, k, m)
+    return obj
+
+
+def packed_parts(p: PicturePayload) -> tuple | None:
+    """``(ints, floats, k, m)`` of a payload :func:`make_packed_payload` built (its fields are views
+    of these frozen buffers: a receiver's kernel may read them whole), else None."""
+    packed = p.__dict__.get(_PACKED)
+    if packed is None or packed[0].flags.writeable or packed[1].flags.writeable:
+        return None
+    return packed
 
 
 def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePayload:
@@ -173,8 +212,8 @@ def enforce_budget(payload: PicturePayload | None, budget: RadioBudget, time_s: 
 
 
 def track_damping(age_s, tau_s: float) -> np.ndarray:
-    """``1 - exp(-age / tau)``: the fraction of ``v tau`` a track has moved after ``age_s`` (numpy's
-    exp, also for the compiled picture kernels: the C library's differs in the last bit)."""
+    """``1 - exp(-age / tau)``: the fraction of ``v tau`` a track has moved after ``age_s`` (the compiled
+    picture kernels compute it per row with the C library's exp: planner/_picture_kernels.py)."""
     return 1.0 - np.exp(-np.asarray(age_s, dtype=np.float64) / tau_s)
 
 
@@ -190,6 +229,8 @@ def copy_payload(p: PicturePayload) -> PicturePayload:
     its arrays are still frozen (nobody can change them: every receiver may hold the same one),
     else a fresh copy (e.g. a user's planner built the payload from arrays it may still write)."""
     d = p.__dict__
+    if packed_parts(p) is not None and not (d["plan_ids"].flags.writeable or d["plan_xy_m"].flags.writeable):
+        return p  # its other arrays are views made read-only of the two frozen buffers: 4 flags, not 12
     if d.get(_SEALED) and not any(d[name].flags.writeable for name in _ARRAY_FIELDS):
         return p
     return make_payload((p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops),

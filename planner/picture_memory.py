@@ -16,15 +16,17 @@ from planner._picture_kernels import (
     predicted_states,
     put_rows,
     put_rows_at,
+    receive_packed,
     receive_rows,
 )
 from planner.picture import (
     HEADER_FRAME_B,
     PLAN_ENTRY_FRAME_B,
     PicturePayload,
+    make_packed_payload,
     make_payload,
+    packed_parts,
     predict_track,
-    track_damping,
 )
 
 
@@ -141,7 +143,7 @@ class SharedPicture:
         xy, vel = _rows2(xy), _rows2(vel)
         clear2 = (radio_m - clear_margin_m) ** 2
         self._written(lambda: observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
-                                           g.t, g.hops, g.valid, track_damping(now_s - g.t, self.tau_s), float(now_s),
+                                           g.t, g.hops, g.valid, float(now_s),
                                            clear2, float(self.field_m), float(self.tau_s), ids, xy, vel))
 
     def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:
@@ -159,6 +161,11 @@ class SharedPicture:
 
     def _receive(self, sender: int, xy: np.ndarray, vel: np.ndarray, t_s: float, p: PicturePayload) -> None:
         u, g = self.uavs, self.ground
+        packed = packed_parts(p)
+        if packed is not None:  # survnet's own payload as payload_rows built it: its two buffers
+            self._written(lambda: receive_packed(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
+                                                 self.uav_id, sender, xy, vel, t_s, *packed))
+            return
         gp = (_ids(p.ground_ids), _rows2(p.ground_xy_m), _rows2(p.ground_vel_m_s), _times(p.ground_t_s),
               _ids(p.ground_hops))
         up = (_ids(p.uav_ids), _rows2(p.uav_xy_m), _rows2(p.uav_vel_m_s), _times(p.uav_t_s), _ids(p.uav_hops))
@@ -213,4 +220,4 @@ class SharedPicture:
         u, g = self.uavs, self.ground
         rows = payload_rows(g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s, u.xy, u.vel, u.t, u.hops, u.valid,
                             self.uav_id, float(now_s), float(share_age_s), float(uav_age_s), float(room))
-        return make_payload(rows[:5], rows[5:], plan, copy=False)  # fresh arrays: frozen in place
+        return make_packed_payload(*rows, plan)

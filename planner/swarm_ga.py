@@ -24,20 +24,30 @@ drop the direct link. Everything is deterministic given the observations and the
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from groundsim.checks import check_fields
-from planner._picture_kernels import track_snapshot
+from planner._layout_kernels import SPLIT_OFF
+from planner._picture_kernels import greedy_on_tracks, track_snapshot
 from planner.explore import SeenGrid
-from planner.layout_search import SearchParams, Snapshot, greedy_velocity, search_layout, step_candidates
-from planner.picture import RadioBudget, track_damping
+from planner.layout_search import (
+    SearchParams,
+    Snapshot,
+    score_weights,
+    search_layout,
+    split_args,
+    step_candidates,
+)
+from planner.picture import RadioBudget
 from planner.picture_memory import SharedPicture
 from planner.types import Decision, LocalView, Observation, UavBroadcast
 
 _NO_XY = np.zeros((0, 2))
 _NO_XY.setflags(write=False)
+_SPLIT_OFF = (SPLIT_OFF, np.zeros(0, dtype=np.int64))  # greedy_on_tracks' split arguments when it is off
 
 
 @dataclass(frozen=True)
@@ -123,6 +133,8 @@ class SwarmGAPlanner:
         self.coverage_heard: dict[int, int] = {}  # last coverage each UAV broadcast to us directly
         self._group_key: tuple | None = None  # the group, cached per (UAV table version, time, own id)
         self._group_ids: tuple[int, ...] = ()
+        self._moving_key: tuple | None = None  # (plan, known UAV ids) the others' expected moves are for
+        self._moving: tuple = ()
 
     # -- radio -------------------------------------------------------------------------------
     def broadcast(self, view: LocalView) -> UavBroadcast:
@@ -156,8 +168,10 @@ class SwarmGAPlanner:
     def _group(self, me: int, now: float) -> tuple[int, ...]:
         key = (self.picture.uavs.version, now, me)
         if self._group_key != key:
-            ids = self.picture.uavs.alive(now, self.p.fresh_s)
-            self._group_key, self._group_ids = key, tuple(sorted(set(ids.tolist()) | {me}))
+            ids = self.picture.uavs.alive(now, self.p.fresh_s).tolist()  # ascending, each id once
+            if me not in ids:
+                bisect.insort(ids, me)
+            self._group_key, self._group_ids = key, tuple(ids)
         return self._group_ids
 
     def _leader(self, me: int, now: float) -> int:
@@ -192,8 +206,8 @@ class SwarmGAPlanner:
             target = plan.target_of(me)
         if target is None:
             target = np.asarray(v.position_xy_m, dtype=np.float64)
-        vel = self._step(v, plan, target)
-        return Decision(velocity_xy_m_s=vel, genes=np.array([float(np.hypot(*vel))]))
+        out = self._step(v, plan, target)  # (vx, vy, speed): the speed gene computed with the move
+        return Decision(velocity_xy_m_s=out[:2], genes=out[2:])
 
     def _forget_absent(self, v: LocalView, group: tuple[int, ...]) -> None:
         """Negative information: a remembered UAV believed well inside R but not heard is not there."""
@@ -210,13 +224,14 @@ class SwarmGAPlanner:
             self.plans[plan.leader] = plan
 
     def _snapshots(self, now: float, horizons) -> list:
+        return [Snapshot(*track_snapshot(*self._track_args(now, h))) for h in horizons]
+
+    def _track_args(self, now: float, h: float) -> tuple:
+        """:func:`planner._picture_kernels.track_snapshot`'s arguments: the picture ``h`` s ahead."""
         g = self.picture.ground
         virt = self._virtual(now) if self.p.virtual_weight > 0.0 else _NO_XY
-        tau, field_m = float(self.p.tau_s), float(self.picture.field_m)
-        age = now - g.t  # per table row; the rows alive within drop_age_s are taken in the kernel
-        return [Snapshot(*track_snapshot(g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s),
-                                         float(self.p.lost_age_s), track_damping(age + h, tau), tau, field_m, virt,
-                                         float(self.p.ground_link_range_m))) for h in horizons]
+        return (g.xy, g.vel, g.t, g.valid, float(now), float(self.p.drop_age_s), float(self.p.lost_age_s), float(h),
+                float(self.p.tau_s), float(self.picture.field_m), virt, float(self.p.ground_link_range_m))
 
     def _virtual(self, now: float) -> np.ndarray:
         """``(k, 2)`` virtual agents: each remembered UAV out of contact, its coverage at its believed position."""
@@ -229,12 +244,16 @@ class SwarmGAPlanner:
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
             ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
-            for j, u in enumerate(ids.tolist()):  # a UAV last heard before a plan named it flies that plan
-                if u == self.picture.uav_id:
-                    continue
-                newest = max((pl for pl in self.plans.values() if u in pl.ids), key=lambda pl: pl.time_s, default=None)
-                if newest is not None and newest.time_s > now - age[j]:
-                    xy[j] = newest.target_of(u)
+            newest: dict[int, Plan] = {}  # per UAV, the newest plan naming it (the first of equal times)
+            for pl in self.plans.values():
+                for u in pl.ids:
+                    if u not in newest or pl.time_s > newest[u].time_s:
+                        newest[u] = pl
+            me = self.picture.uav_id
+            for j, (u, a) in enumerate(zip(ids.tolist(), age.tolist())):  # a UAV last heard before a plan
+                pl = newest.get(u) if u != me else None  # named it flies that plan
+                if pl is not None and pl.time_s > now - a:
+                    xy[j] = pl.target_of(u)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
 
@@ -261,24 +280,34 @@ class SwarmGAPlanner:
         self.plans[v.uav_id] = Plan(v.uav_id, v.time_s, tuple(int(u) for u in ids[free]), best[free].copy(), 0)
 
     def _step(self, v: LocalView, plan: Plan | None, target: np.ndarray) -> np.ndarray:
+        """``(3,)``: the greedy velocity (m/s) on the picture one step ahead, the others flying their
+        plan targets (as far as this UAV knows), then its speed: one compiled call
+        (planner._picture_kernels.greedy_on_tracks)."""
         ids, xy = self._known_layout(v.time_s)  # a copy: the expected layout next step is built in it
-        dt, vmax, me_id = v.dt_s, self.p.max_speed_m_s, v.uav_id
+        dt, me_id = v.dt_s, v.uav_id
         order = ids.tolist()
-        if plan is not None:
-            for j, u in enumerate(order):  # others fly their plan targets (as far as this UAV knows)
-                if u != me_id and u in plan.ids:
-                    t = plan.xy_m[plan.ids.index(u)]
-                    d = t - xy[j]
-                    n = float(np.hypot(*d))
-                    xy[j] = t if n <= vmax * dt else xy[j] + d / n * vmax * dt
+        key = (plan, order)  # the plan and the known UAVs change every few steps, not every step
+        held = getattr(self, "_moving_key", None)  # (None too in a planner pickled before it was kept)
+        if held is None or held[0] is not plan or held[1] != order:
+            moving = np.zeros(len(order), dtype=np.bool_)
+            plan_xy = np.zeros((len(order), 2))  # read only where moving (the kernel writes neither)
+            if plan is not None:
+                for j, u in enumerate(order):
+                    if u != me_id and u in plan.ids:
+                        moving[j] = True
+                        plan_xy[j] = plan.xy_m[plan.ids.index(u)]
+            self._moving_key, self._moving = key, (moving, plan_xy)
+        moving, plan_xy = self._moving
         me = order.index(me_id)
         xy[me] = v.position_xy_m
-        snap = self._snapshots(v.time_s, (dt,))[0]
         sp = self.p.search
         # the rows only matter to the w_split/w_stretch penalty (off by default)
-        rows = self._split_rows(ids, self.last_group) if sp.w_split > 0.0 or sp.w_stretch > 0.0 else None
-        return greedy_velocity(snap, xy, me, target, self._cands, dt, v.radio_range_m, v.field_size_m, sp,
-                               split_rows=rows)
+        mode, rows = (split_args(sp, len(xy), self._split_rows(ids, self.last_group), 1)
+                      if sp.w_split > 0.0 or sp.w_stretch > 0.0 else _SPLIT_OFF)
+        return greedy_on_tracks(*self._track_args(v.time_s, dt), xy, moving, plan_xy, float(self.p.max_speed_m_s),
+                                int(me), np.ascontiguousarray(target, dtype=np.float64), self._cands, float(dt),
+                                float(v.radio_range_m), float(v.field_size_m), score_weights(sp, v.radio_range_m),
+                                float(sp.progress_weight), mode, rows)
 
     def _split_rows(self, ids: np.ndarray, group: tuple[int, ...]) -> np.ndarray | None:
         """Rows of the known layout whose radio components the search's ``w_split`` counts (None = all)."""
