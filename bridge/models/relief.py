@@ -50,6 +50,12 @@ from bridge.models.energy import current_from_motion_a, current_from_speed_a
 
 #: how long (s) a spare on station repeats its ARRIVED (see :func:`step`)
 ARRIVED_REPEAT_S = 60.0
+#: a UAV on station says HOLD this often (s); a station whose HOLD has not been heard for
+#: SILENT_S while its UAV never called is taken as lost (the UAV fell silent, its motors stopped):
+#: a spare takes it as a call. 24 HOLDs in a row lost on a 40 % lossy radio: 3e-10 (with 6 in a
+#: row, 60 s, spares flew to stations that were held, and were missed where a call was real)
+HOLD_PERIOD_S = 5.0
+SILENT_S = 120.0
 
 
 class Phase(IntEnum):
@@ -65,13 +71,14 @@ class Kind(IntEnum):
     CALL = 1        # "I need relief at (x, y)" (repeated until claimed)
     CLAIM = 2       # "I (a spare) will relieve ``subject``"
     ARRIVED = 3     # "I am on station in place of ``subject``"
+    HOLD = 4        # "I hold my station at (x, y)", episode: when I came on station (every HOLD_PERIOD_S)
 
 
 #: the phases and kinds as plain ints for every step's masks and loops (a member looked up on the
 #: enum class, and compared with a numpy array, costs more than the comparison itself)
 _ON_STATION, _HANDING_OVER, _TRANSIT_HOME, _TURNAROUND, _READY, _TRANSIT_OUT = (int(ph) for ph in Phase)
-_CALL, _CLAIM, _ARRIVED = int(Kind.CALL), int(Kind.CLAIM), int(Kind.ARRIVED)
-_SAY_CALL, _SAY_CLAIM, _SAY_ARRIVED = Kind.CALL, Kind.CLAIM, Kind.ARRIVED   # what a message carries
+_CALL, _CLAIM, _ARRIVED, _HOLD = int(Kind.CALL), int(Kind.CLAIM), int(Kind.ARRIVED), int(Kind.HOLD)
+_SAY_CALL, _SAY_CLAIM, _SAY_ARRIVED, _SAY_HOLD = Kind.CALL, Kind.CLAIM, Kind.ARRIVED, Kind.HOLD  # as carried
 
 
 class ReliefMsg(NamedTuple):
@@ -136,6 +143,10 @@ class ReliefState:
     answered_ep: np.ndarray = field(repr=False)  # (n, n) latest episode of j's i heard taken (-inf)
     arrived_ep: np.ndarray = field(repr=False)   # (n, n) latest episode of j's i heard relieved (ARRIVED)
     claim_heard_s: np.ndarray = field(repr=False)  # (n, n) when i last heard a CLAIM of j's call (inf)
+    hold_said_s: np.ndarray = field(repr=False)    # (n,) when it last said HOLD (-inf)
+    hold_ep: np.ndarray = field(repr=False)        # (n, n) the station episode of j's latest HOLD i heard (-inf)
+    hold_heard_s: np.ndarray = field(repr=False)   # (n, n) when i heard it (-inf)
+    hold_xy_m: np.ndarray = field(repr=False)      # (n, n, 2) where j holds, as i heard it
 
     @property
     def n(self) -> int:
@@ -152,7 +163,9 @@ def initial_state(n_on_station: int, n_spares: int, t_s: float = 0.0) -> ReliefS
                        call_from_m=np.full((n, 2), np.nan),
                        relieved=np.zeros(n, dtype=bool), call_ep=np.full((n, n), -np.inf),
                        call_xy_m=np.full((n, n, 2), np.nan), answered_ep=np.full((n, n), -np.inf),
-                       arrived_ep=np.full((n, n), -np.inf), claim_heard_s=np.full((n, n), np.inf))
+                       arrived_ep=np.full((n, n), -np.inf), claim_heard_s=np.full((n, n), np.inf),
+                       hold_said_s=np.full(n, -np.inf), hold_ep=np.full((n, n), -np.inf),
+                       hold_heard_s=np.full((n, n), -np.inf), hold_xy_m=np.full((n, n, 2), np.nan))
 
 
 @dataclass(frozen=True)
@@ -268,6 +281,10 @@ def _listen(s: ReliefState, heard: Sequence[Sequence[ReliefMsg]], t: float) -> n
                 if ep >= call_ep[i, subj]:
                     call_ep[i, subj] = ep
                     s.call_xy_m[i, subj] = (msg.x_m, msg.y_m)
+            elif kind == _HOLD:
+                if ep >= s.hold_ep[i, j]:
+                    s.hold_ep[i, j], s.hold_heard_s[i, j] = ep, t
+                    s.hold_xy_m[i, j] = (msg.x_m, msg.y_m)
             elif kind == _CLAIM or kind == _ARRIVED:
                 answered_ep[i, subj] = max(answered_ep[i, subj], ep)
                 mine = subj == i and ep == calling_since
@@ -309,9 +326,11 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     at_target = np.hypot(*(xy - s.target_xy_m).T) <= p.arrive_m
     # who has nothing to decide: on station without a call or an ARRIVED to repeat; turning
     # around, not done; a spare with no claim of its own that heard no call open to it (see _spare)
+    _silent_stations(s, t)
     calls, answered = s.call_ep, s.answered_ep
     heard_open = ((calls > answered) | ((answered >= calls) & (s.arrived_ep < calls))).any(axis=1)
-    idle = (((phase == _ON_STATION) & ~call & ~((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S)))
+    hold_due = (phase == _ON_STATION) & (t - s.hold_said_s >= HOLD_PERIOD_S)
+    idle = (((phase == _ON_STATION) & ~call & ~hold_due & ~((s.relieving >= 0) & (t - s.since_s <= ARRIVED_REPEAT_S)))
             | ((phase == _TURNAROUND) & ~(t - s.since_s >= p.turnaround_s))
             | ((phase == _READY) & (s.relieving < 0) & ~heard_open))
     forced = np.zeros(n, dtype=bool) if obs.forced_home is None else np.asarray(obs.forced_home, dtype=bool)
@@ -362,6 +381,9 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
         if arrived or (ph == _ON_STATION and s.relieving[i] >= 0 and t - s.since_s[i] <= ARRIVED_REPEAT_S):
             say.append(ReliefMsg(_SAY_ARRIVED, int(i), int(s.relieving[i]), float(s.relieving_ep[i]),
                                  float(xy[i, 0]), float(xy[i, 1])))
+        if phase[i] == _ON_STATION and t - s.hold_said_s[i] >= HOLD_PERIOD_S:
+            s.hold_said_s[i] = t
+            say.append(ReliefMsg(_SAY_HOLD, int(i), int(i), float(s.since_s[i]), float(xy[i, 0]), float(xy[i, 1])))
         if ph == _READY:
             _spare(s, i, t, p, rival[i], takeoff, say)
         # callers repeat their call until a spare claims it (a lost broadcast is heard next time);
@@ -374,6 +396,16 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     say.sort(key=lambda m: m.sender)
     goto = np.where(((phase == _TRANSIT_HOME) | (phase == _TRANSIT_OUT))[:, None], s.target_xy_m, np.nan)
     return s, Decision(phase=phase.copy(), goto_xy_m=goto, land=land, takeoff=takeoff, swap=swap, say=tuple(say))
+
+
+def _silent_stations(s: ReliefState, t: float) -> None:
+    """Each UAV's own view: a station whose HOLD it has not heard for SILENT_S, whose UAV never
+    called since it came on station, is a call from that station (episode: the station's own, so
+    every spare that heard the same names the same call; where: the last HOLD's position)."""
+    silent = (t - s.hold_heard_s > SILENT_S) & (s.call_ep < s.hold_ep)
+    if silent.any():
+        s.call_ep[silent] = s.hold_ep[silent]
+        s.call_xy_m[silent] = s.hold_xy_m[silent]
 
 
 def _spare(s: ReliefState, i: int, t: float, p: ReliefParams, rival: int, takeoff: np.ndarray,

@@ -94,6 +94,16 @@ def test_losing_every_uav_ends_the_run_with_the_reason():
     assert r.partial and r.steps_done == 8 and "every UAV lost" in r.extra["failure"]
 
 
+def test_a_uav_lost_on_station_is_replaced_by_a_spare_once_it_falls_silent():
+    """The lost UAV's HOLDs stop; a spare takes its station after SILENT_S (bridge/models/relief.py)."""
+    sc = scenario(**{"steps": 700, "uav.endurance_min": 25, "uav.spares": 2, "faults.uav_loss": [300]})
+    r = run_inprocess(sc)
+    ops, on = r.extra["operations"], r.metrics["on_station"]
+    assert ops["uavs_lost"] == 1 and ops["handovers"] == 1 and not r.partial
+    assert on[299] == 4 and np.all(on[301:415] == 3)          # silent for SILENT_S before anyone goes
+    assert np.all(on[600:] == 4)                              # ...then the station is held again
+
+
 def test_a_loss_rate_loses_uavs_and_the_same_seed_loses_the_same():
     sc = scenario(**{"steps": 600, "faults.uav_loss": 20.0})
     a, b = run_inprocess(sc), run_inprocess(sc)

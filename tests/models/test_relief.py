@@ -269,3 +269,22 @@ def test_taken_home_by_its_autopilot_it_calls_for_its_station_on_the_way_and_a_s
     assert calls and all((m.x_m, m.y_m) == (300.0, 0.0) and m.episode_s == first[0].episode_s for m in calls)
     assert any(m.kind == Kind.CLAIM and m.sender == 1 and m.subject == 0 for _, d in w.log for m in d.say)
     assert Phase.ON_STATION in w.phases(1)[1:] and np.hypot(*(w.xy[1] - (300.0, 0.0))) <= p.arrive_m
+
+
+def test_a_uav_lost_on_station_falls_silent_and_a_spare_takes_its_station():
+    """UAV 1 dies on station (its motors stop, it says nothing more): its HOLDs stop; the spare,
+    having heard none for SILENT_S and no call from it, takes the station as a call (episode: the
+    station's), flies to where UAV 1 last said it held, and holds it. UAV 0, alive, keeps its own."""
+    p = params(capacity_mah=rl.capacity_for_endurance_mah(20.0))
+    w = World(p, [(300.0, 0.0), (0.0, 300.0)], spares=1)
+    w.run(120)
+    assert [m.kind for _, d in w.log[:1] for m in d.say] == [Kind.HOLD, Kind.HOLD]   # both say they hold
+    w.dead.add(1)
+    t_dead = w.t
+    w.run(300)
+    t_up = next(t for t, d in w.log if d.takeoff[2])
+    assert t_dead + rl.SILENT_S - rl.HOLD_PERIOD_S <= t_up <= t_dead + rl.SILENT_S + p.claim_s + 2 * DT
+    claim = next(m for _, d in w.log for m in d.say if m.kind == Kind.CLAIM)
+    assert (claim.sender, claim.subject, claim.episode_s) == (2, 1, 0.0)
+    assert np.hypot(*(w.xy[2] - (0.0, 300.0))) <= p.arrive_m and w.state.phase[2] == Phase.ON_STATION
+    assert w.state.phase[0] == Phase.ON_STATION and np.hypot(*(w.xy[0] - (300.0, 0.0))) <= 1.0
