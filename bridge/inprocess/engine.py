@@ -313,12 +313,22 @@ class InProcessEngine:
     def close(self) -> None:
         """Nothing to release."""
 
-    def extra(self, steps_done: int) -> dict:  # noqa: ARG002 - same signature as the sitl engine
-        """``{"mobility": "multicopter"}`` for the multicopter composition; ``operations`` when one is flown."""
+    def extra(self, steps_done: int) -> dict:
+        """``{"mobility": "multicopter"}`` for the multicopter composition; ``operations`` when one is
+        flown; ``ground_mesh`` (the costed relay's airtime) when the ground relays."""
         out = {"mobility": "multicopter"} if self.multicopter else {}
         if self.operation is not None and ops.flies_operation(self.sc):
             out["operations"] = self.operation.summary()
+        mesh = self._ground_mesh()
+        if mesh is not None:
+            out["ground_mesh"] = mesh.summary(steps_done * self.sc.dt_s)
         return out
+
+    def _ground_mesh(self):
+        """The costed ground relay of the observation's radio (None: none, or not relayed)."""
+        obs = self.observation
+        model = obs.air.model if hasattr(obs, "air") else getattr(obs, "radio", None)
+        return getattr(model, "mesh", None)
 
     def resume_how(self) -> str:
         """``--resume`` restores the pickled engine and goes on from the checkpoint's step."""

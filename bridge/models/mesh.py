@@ -100,6 +100,18 @@ class GroundMesh:
         self.peak_channel_b = 0.0
         self._last_s: float | None = None
 
+    def summary(self, seconds: float) -> dict:
+        """summary.json's ``ground_mesh``: the airtime the ground team's radios spent relaying the
+        UAVs' broadcasts over ``seconds`` of the run (bytes, transmissions, refusals, per second and
+        against one radio's ``bandwidth_bytes_s``)."""
+        per_s = max(float(seconds), 1e-9)
+        tried = self.forwards + self.refused
+        return {"model": "flood", "bytes_on_air": int(self.bytes_on_air), "forwards": int(self.forwards),
+                "refused": int(self.refused), "refused_frac": round(self.refused / tried, 6) if tried else 0.0,
+                "bytes_per_s": round(self.bytes_on_air / per_s, 3),
+                "peak_channel_bytes": round(float(self.peak_channel_b), 3),
+                "bandwidth_bytes_s": float(self.params.bandwidth_bytes_s)}
+
     def flood_step(self, time_s: float, senders: list[int], sizes_b: list[int], uav_xy_m: np.ndarray,
                    ground_xy_m: np.ndarray, ground_link_m: float, range_m: float, live: np.ndarray,
                    rng: np.random.Generator) -> np.ndarray:

@@ -1,5 +1,7 @@
 """The costed ground relay (sitl.radio.ground_mesh.model: flood, bridge/models/mesh.py)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -171,3 +173,26 @@ def test_the_mesh_team_scenario_is_paper_boids_with_swarm_ga_and_the_costed_rela
     assert team.pop("name") == "mesh_team_boids" and team["planner"].pop("kind") == "swarm-ga"
     paper.pop("name"), paper["planner"].pop("kind")
     assert team == paper  # every other key as the paper's scenario
+
+
+@pytest.mark.parametrize("engine", [[], ["--engine", "sitl", "--set", "sitl.mock_base_port=0"]])
+def test_summary_json_reports_the_airtime_the_ground_relay_spent(tmp_path, engine):
+    """summary.json ``ground_mesh`` (in process at the top, in sitl in its ``sitl`` block): bytes,
+    forwards and refusals of the costed relay, per second against one radio's bandwidth."""
+    import json
+
+    from bridge import cli
+
+    root = Path(__file__).resolve().parents[2]
+    out = {}
+    for relay in ("true", "false"):
+        d = tmp_path / relay
+        assert cli.main(["run", str(root / "scenarios/paper_boids.yaml"), "--planner", "swarm-ga", "--steps", "40",
+                         "--out", str(d), "--quiet", "--no-plots", "--set", f"sitl.radio.ground_relay={relay}",
+                         *engine]) == 0
+        s = json.loads((d / "summary.json").read_text())
+        out[relay] = s.get("ground_mesh") or s.get("sitl", {}).get("ground_mesh")
+    m = out["true"]
+    assert out["false"] is None and m["forwards"] > 0 and m["bytes_on_air"] > 0
+    assert m["bytes_per_s"] == pytest.approx(m["bytes_on_air"] / 40, rel=1e-6)
+    assert 0 < m["peak_channel_bytes"] <= m["bandwidth_bytes_s"] and m["refused_frac"] == 0.0
