@@ -78,7 +78,7 @@ def results_csv(out: Path, fields: list[str], key_of):
     if out.exists():
         with out.open() as f:
             done = {key_of(r) for r in csv.DictReader(f)}
-    new = not out.exists()
+    new = not out.exists() or out.stat().st_size == 0  # a run killed before its first row left it empty
     with out.open("a", newline="") as f:
         w = csv.DictWriter(f, fields)
         if new:
