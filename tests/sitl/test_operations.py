@@ -183,17 +183,24 @@ def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(caps
 PX4_OFFBOARD, PX4_LAND = 6 << 16, (4 << 16) | (6 << 24)
 
 
+def _one_handover(out: Path, firmware: str) -> dict:
+    """1 UAV on station + 1 spare on the mocks of ``firmware`` (6-minute pack, 1-minute turnaround,
+    420 steps): its summary.json, the run having completed."""
+    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
+                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
+                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
+                   "--set", "sitl.mock_base_port=0", "--set", f"sitl.firmware={firmware}"])
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and not s["partial"], s["sitl"]
+    return s
+
+
 def test_a_px4_spare_relieves_a_px4_uav_offboard_auto_land_and_a_full_pack_after_disarm(tmp_path):
     """The handover on PX4-profile mocks: SITL's battery simulator set over MAVLink (SIM_BAT_DRAIN =
     the endurance), the pack read from BATTERY_STATUS battery_remaining, home in OFFBOARD, AUTO.LAND
     and PX4's auto-disarm, the pack full again once disarmed (no BATTERY_RESET on PX4)."""
     out = tmp_path / "run"
-    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
-                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
-                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
-                   "--set", "sitl.mock_base_port=0", "--set", "sitl.firmware=px4"])
-    s = json.loads((out / "summary.json").read_text())
-    assert rc == 0 and not s["partial"], s["sitl"]
+    s = _one_handover(out, "px4")
     ops = s["operations"]
     assert ops["handovers"] >= 1 and ops["landings"] >= 1 and ops["uavs_lost"] == 0
     assert ops["min_landing_battery_pct"] >= 20.0 and ops["energy_wh"] > 10.0
@@ -231,12 +238,7 @@ def test_acceptance_2_in_sitl_6_spares_keep_4_on_station_over_22000_steps():
 def test_a_mixed_fleet_hands_over_across_firmwares(tmp_path):
     """An ArduCopter UAV relieved by a PX4 spare, and relieved back in its turn (the mocks)."""
     out = tmp_path / "run"
-    rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "420", "--out", str(out), "--quiet", "--no-plots",
-                   "--set", "uav.mobility=multicopter", "--set", "uav.n_uavs=1", "--set", "uav.spares=1",
-                   "--set", "uav.endurance_min=6", "--set", "uav.turnaround_min=1", "--set", "planner.kind=relay",
-                   "--set", "sitl.mock_base_port=0", "--set", "sitl.firmware=ardupilot,px4"])
-    s = json.loads((out / "summary.json").read_text())
-    assert rc == 0 and not s["partial"], s["sitl"]
+    s = _one_handover(out, "ardupilot,px4")
     events = s["sitl"]["operation_events"]
     assert any("UAV 1 on station in place of UAV 0" in e for e in events)
     assert any("UAV 0 on station in place of UAV 1" in e for e in events)
