@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep; about 10 s);
+# The paper's boids scenario flown over MAVLink against the bundled mocks (lockstep; 47 s at load 4);
 # the full 22000-step run: see README (survnet run scenarios/paper_boids.yaml --engine sitl).
 run: $(STAMP)
 	$(BIN)/survnet run scenarios/paper_boids.yaml --engine sitl --steps 2000 --out runs/quickstart
