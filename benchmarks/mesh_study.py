@@ -17,7 +17,6 @@ to keep hold of it, instrumentation only, the model is untouched.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 from pathlib import Path
@@ -132,21 +131,9 @@ def cmd_report(a) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run")
-    r.add_argument("--out", required=True)
-    r.add_argument("--seeds", default="101-106")
-    r.add_argument("--steps", type=int, default=4000)
-    r.add_argument("--scenarios", default="boids,random_walk")
-    r.add_argument("--links", default="30")
-    r.add_argument("--variants", default=",".join(VARIANTS))
-    r.set_defaults(fn=cmd_run)
-    p = sub.add_parser("report")
-    p.add_argument("csv", nargs="+")
-    p.set_defaults(fn=cmd_report)
-    a = ap.parse_args()
-    a.fn(a)
+    planner_study.run_report_cli(__doc__, cmd_run, cmd_report, {
+        "seeds": "101-106", "steps": 4000, "scenarios": "boids,random_walk", "links": "30",
+        "variants": ",".join(VARIANTS)})
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ Report (markdown tables: means over the seeds):
 
 from __future__ import annotations
 
-import argparse
 import csv
 import sys
 import time
@@ -139,21 +138,9 @@ def cmd_report(a) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run")
-    r.add_argument("--out", required=True)
-    r.add_argument("--seeds", default="101-110")
-    r.add_argument("--scenarios", default="boids,random_walk")
-    r.add_argument("--conditions", default="free,K4,K6,K2,K0")
-    r.add_argument("--planners", default=",".join(PLANNERS))
-    r.add_argument("--steps", type=int, default=STEPS)
-    r.set_defaults(fn=cmd_run)
-    p = sub.add_parser("report")
-    p.add_argument("csv", nargs="+")
-    p.set_defaults(fn=cmd_report)
-    a = ap.parse_args()
-    a.fn(a)
+    planner_study.run_report_cli(__doc__, cmd_run, cmd_report, {
+        "seeds": "101-110", "scenarios": "boids,random_walk", "conditions": "free,K4,K6,K2,K0",
+        "planners": ",".join(PLANNERS), "steps": STEPS})
 
 
 if __name__ == "__main__":

@@ -86,6 +86,23 @@ def results_csv(out: Path, fields: list[str], key_of):
         yield done, w, f
 
 
+def run_report_cli(doc: str, cmd_run, cmd_report, run_options: dict) -> None:
+    """A study script's command line: ``run --out CSV [--option ...]`` (``run_options``: name ->
+    default, its type that of the default) and ``report CSV [CSV ...]``; calls the chosen one."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--out", required=True)
+    for name, default in run_options.items():
+        r.add_argument(f"--{name}", type=type(default), default=default)
+    r.set_defaults(fn=cmd_run)
+    p = sub.add_parser("report")
+    p.add_argument("csv", nargs="+")
+    p.set_defaults(fn=cmd_report)
+    a = ap.parse_args()
+    a.fn(a)
+
+
 def cmd_run(a) -> None:
     sets = {}
     for kv in a.set or []:
