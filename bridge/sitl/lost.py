@@ -30,6 +30,8 @@ from bridge.sitl.vehicle.firmware import FlightMode
 MAX_COMMANDS = 10
 #: Wall seconds between attempts to open a lost vehicle's closed link again.
 REOPEN_EVERY_WALL_S = 1.0
+#: Wall seconds the end of a run reads silent lost UAVs' links before calling them still silent.
+SILENT_GRACE_WALL_S = 1.0
 #: Modes that count as made safe (RTL lands at home; LAND set by anyone is as good).
 SAFE_MODES = (FlightMode.LAND, FlightMode.RTL)
 
@@ -148,25 +150,45 @@ class LostUavs:
     def final_tasks(self) -> list[Iterator[None]]:
         """One more try for every lost UAV not yet down (see the module doc): the tasks to drive
         with the others' landing; silent or unreachable ones are handled here and are events."""
-        tasks = []
+        tasks, silent = [], []
         for u in self.uavs.values():
             if u.outcome == "landed" or (u.outcome == "safe" and u.client is not None and not u.client.armed):
                 continue
             if not self._reach(u, True):
-                u.outcome = "unreachable"
-                self.events.append(f"end: lost UAV {u.uav} cannot be reached (its link cannot be opened): "
-                                   "not made safe")
-                continue
-            if u.client.n_heartbeats <= u.beats:  # silent: the command waits in its socket
+                self._unreachable(u, "its link cannot be opened")
+            elif u.client.n_heartbeats <= u.beats:  # silent: the command waits in its socket
                 try:
                     u.client.send_mode(self.mode)
-                    self.events.append(f"end: lost UAV {u.uav} still silent: {u.client.mode_label(self.mode)} sent "
-                                       "without an answer")
+                    silent.append(u)
                 except (LinkError, OSError):
-                    self.events.append(f"end: lost UAV {u.uav} cannot be reached: not made safe")
-                continue
-            tasks.append(self._final(u))
+                    self._unreachable(u, "its link closed")
+            else:
+                tasks.append(self._final(u))
+        return tasks + self._settle_silent(silent)
+
+    def _settle_silent(self, silent: list[LostUav]) -> list[Iterator[None]]:
+        """Read the silent ones for up to :data:`SILENT_GRACE_WALL_S`: a killed autopilot's sockets
+        close one by one as its process exits (on a loaded machine tens of ms apart), so a link
+        still open when its sibling closed may close now (unreachable), or a frozen one answer."""
+        tasks = []
+        deadline = time.monotonic() + SILENT_GRACE_WALL_S
+        while silent and time.monotonic() < deadline:
+            time.sleep(0.02)
+            for u in list(silent):
+                if not self._reach(u, False):
+                    silent.remove(u)
+                    self._unreachable(u, "its link closed")
+                elif u.client.n_heartbeats > u.beats:
+                    silent.remove(u)
+                    tasks.append(self._final(u))
+        for u in silent:
+            self.events.append(f"end: lost UAV {u.uav} still silent: {u.client.mode_label(self.mode)} sent "
+                               "without an answer")
         return tasks
+
+    def _unreachable(self, u: LostUav, why: str) -> None:
+        u.outcome = "unreachable"
+        self.events.append(f"end: lost UAV {u.uav} cannot be reached ({why}): not made safe")
 
     def _final(self, u: LostUav) -> Iterator[None]:
         """LAND and wait for disarm, or RTL set (it lands at home on its own)."""

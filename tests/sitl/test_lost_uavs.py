@@ -222,3 +222,59 @@ def test_a_closed_link_that_comes_back_is_opened_again_and_its_uav_told_to_land(
         assert r.extra["lost_uavs"] == {"1": "landed"}, ev
         got = _vehicle_state(b.serial1[0], want=lambda m, armed: m == LAND and not armed)
         assert got == (LAND, False), got
+
+
+class _DyingLink:
+    """A lost autopilot's link whose peer process is exiting: it reads as open, then closed."""
+
+    def __init__(self, closes_at: float) -> None:
+        self.closes_at = closes_at
+
+    @property
+    def closed(self) -> bool:
+        return time.monotonic() >= self.closes_at
+
+    def close(self) -> None:
+        self.closes_at = 0.0
+
+
+class _SilentClient:
+    n_heartbeats = 3
+    armed = True
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self.sent = []
+
+    def pump(self, *_):
+        from bridge.sitl.mavlink.link import LinkError
+
+        if self.link.closed:
+            raise LinkError("closed by peer")
+
+    def send_mode(self, mode):
+        self.sent.append(mode)
+
+    def mode_label(self, mode):
+        return "LAND"
+
+
+def test_a_lost_link_that_closes_just_after_its_sibling_is_unreachable_not_silent():
+    """Rehearsal on a loaded machine: a killed mock's second socket closed a few ms after the
+    first, so the end of the run found its link open, sent LAND to nobody and called the UAV
+    "still silent". Its link closing within the grace makes it unreachable."""
+    from bridge.sitl.lost import LostUavs
+
+    def refuse(i):
+        raise OSError("connection refused")
+
+    events: list[str] = []
+    lost = LostUavs("land", refuse, events)
+    dying, frozen = _SilentClient(_DyingLink(time.monotonic() + 0.15)), _SilentClient(_DyingLink(float("inf")))
+    lost.add(0, 10, dying)
+    lost.add(1, 10, frozen)
+    assert lost.final_tasks() == []
+    assert lost.outcomes() == {"0": "unreachable", "1": "silent"}, events
+    assert any("lost UAV 0 cannot be reached (its link closed)" in e for e in events), events
+    assert any("lost UAV 1 still silent: LAND sent without an answer" in e for e in events), events
+    assert frozen.sent  # the frozen one finds LAND in its socket when it resumes
