@@ -228,6 +228,14 @@ _LITE = {c.id: _lite_spec(c) for c in (mavlink.MAVLink_local_position_ned_messag
 
 _NON_FINITE = object()
 
+#: Lite frames decoded lately, by their bytes (the message, or _NON_FINITE). The radio hub relays a
+#: broadcast's frames unchanged to every UAV in range and hosted planners share this process, so a
+#: frame is decoded once, not once per receiver (63 times at 64 UAVs in range of each other). A
+#: decode is a function of the bytes alone and a LiteMessage is never changed once made, so
+#: receivers may share it. Emptied when full: at most a few MB.
+_DECODED: dict[bytes, object] = {}
+_DECODED_MAX = 8192
+
 
 def _lite_decode(spec: tuple, frame: bytes, ln: int):
     """Decode an unsigned v2 frame of a :data:`_LITE` type: the message, None (bad CRC) or _NON_FINITE."""
@@ -351,11 +359,17 @@ class FastDecoder:
                 spec = _LITE.get(msgid)
                 if spec is not None and not signed:
                     batch = None
-                    m = _lite_decode(spec, buf[i:end], ln)
-                    if m is None:  # bad CRC: resync one byte on
-                        self.dropped += 1
-                        i += 1
-                        continue
+                    frame = buf[i:end]
+                    m = _DECODED.get(frame)
+                    if m is None:
+                        m = _lite_decode(spec, frame, ln)
+                        if m is None:  # bad CRC: resync one byte on
+                            self.dropped += 1
+                            i += 1
+                            continue
+                        if len(_DECODED) >= _DECODED_MAX:
+                            _DECODED.clear()
+                        _DECODED[frame] = m
                     i = end
                     if m is _NON_FINITE:  # a well-formed frame with a NaN/inf field: dropped
                         self.dropped += 1
