@@ -37,6 +37,8 @@ from bridge.sitl.vehicle.errors import LinkTimeout
 from mock_autopilot.geodesy import GeoOrigin
 from planner.types import Decision, LocalView, UavBroadcast
 
+_COVERAGE = codec.COVERAGE_NAME.decode()
+
 
 @dataclass(frozen=True)
 class NodeConfig:
@@ -120,17 +122,19 @@ class PlannerNode:
 
     def pump_radio(self, events: int | None = None) -> None:
         """Read the radio link (neighbours' broadcasts, the hub's markers); ``events``: as pump_ground."""
+        pic = self._pic_in
         for m in self.radio.poll(events=events):
             t = m.get_type()
-            src = m.get_srcSystem()
-            if self._pic_in.feed(self._pic_src(m), m):
+            # a payload takes its 'pic' header (a NAMED_VALUE_INT) and, while one is open, what follows
+            if (pic._open or t == "NAMED_VALUE_INT") and pic.feed(self._pic_src(m), m):  # noqa: SLF001
                 continue
+            src = m.get_srcSystem()
             if t == "SYSTEM_TIME" and src == codec.RADIO_HUB_SYSID:
                 self._radio_marker_ms = max(self._radio_marker_ms, int(m.time_boot_ms))
             elif t == "LOCAL_POSITION_NED" and 1 <= src <= 250:
                 self._lpos[(src, int(m.time_boot_ms))] = m
                 self._pair(src, int(m.time_boot_ms))
-            elif t == "NAMED_VALUE_INT" and 1 <= src <= 250 and m.name == codec.COVERAGE_NAME.decode():
+            elif t == "NAMED_VALUE_INT" and 1 <= src <= 250 and m.name == _COVERAGE:
                 self._cov[(src, int(m.time_boot_ms))] = int(m.value)
                 self._pair(src, int(m.time_boot_ms))
 
@@ -145,11 +149,20 @@ class PlannerNode:
     def _pair(self, src: int, t_ms: int) -> None:
         key = (src, t_ms)
         if key in self._lpos and key in self._cov:
-            m = self._lpos.pop(key)
-            self._radio_ready.append(UavBroadcast(
-                uav_id=src - 1, position_xy_m=np.array([m.x, m.y], dtype=np.float64),
-                velocity_xy_m_s=np.array([m.vx, m.vy], dtype=np.float64), coverage=self._cov.pop(key),
-                time_s=t_ms / 1000.0, payload=decode_payload(self._pic_in.pop(src, t_ms), self.origin)))
+            m, coverage = self._lpos.pop(key), self._cov.pop(key)
+            items = self._pic_in.pop(src, t_ms)
+            # every UAV in range gets the same decoded LOCAL_POSITION_NED (codec's decode cache),
+            # so a broadcast without a payload is made once and shared, as in process (read only)
+            shared = None if items else m.__dict__.get("_survnet_broadcast")
+            if shared is None or shared.coverage != coverage:
+                xy = np.array([m.x, m.y], dtype=np.float64)
+                vel = np.array([m.vx, m.vy], dtype=np.float64)
+                xy.flags.writeable = vel.flags.writeable = False
+                shared = UavBroadcast(uav_id=src - 1, position_xy_m=xy, velocity_xy_m_s=vel, coverage=coverage,
+                                      time_s=t_ms / 1000.0, payload=decode_payload(items, self.origin))
+                if not items:
+                    m.__dict__["_survnet_broadcast"] = shared
+            self._radio_ready.append(shared)
 
     def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str, events: tuple | None = None) -> None:
         """Lockstep: pump until ``ready()`` (bounded, wall clock); real time: one pump (``events``: see pump)."""
