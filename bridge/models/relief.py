@@ -30,7 +30,8 @@ a spare claims it, so its station is relieved like any other.
 A call a spare heard claimed but never relieved (no ARRIVED within twice a spare's lead plus a
 minute: the claimer was lost on the way) is open again, so the next spare takes the station.
 
-``slack`` = remaining - energy home at cruise (wind included) - reserve (``reserve_pct`` of the
+``slack`` = remaining - energy home at cruise (wind included: its airspeed, and the ground speed the
+airspeed ceiling leaves into a headwind) - reserve (``reserve_pct`` of the
 capacity). The estimate holds when the engine flies home at ``cruise_m_s`` and descends at
 ``descend_m_s`` (or faster); a slower flight home would spend more than was kept for it. Units: m,
 s, m/s, mAh, A; positions on the field (x north, y east).
@@ -47,6 +48,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from bridge.models.energy import current_from_motion_a, current_from_speed_a
+from mock_autopilot.wind import airspeed_scale
 
 #: how long (s) a spare on station repeats its ARRIVED (see :func:`step`)
 ARRIVED_REPEAT_S = 60.0
@@ -113,6 +115,10 @@ class ReliefParams:
     #: engines' setting so far): four UAVs calling together leave a station empty for a few steps
     #: (tests/models/test_relief.py); 30 s closes it, not yet taken into the engines (issue 22)
     call_margin_s: float = 0.0
+    #: the airspeed ceiling (m/s, the mock's and ArduCopter SITL's ANGLE_MAX 30 deg tilt against the
+    #: frame's drag: mock_autopilot.dynamics): into a headwind above ``cruise_m_s`` less it, a UAV
+    #: makes less ground speed than ``cruise_m_s`` and takes longer home
+    airspeed_max_m_s: float = 10.3
 
     @property
     def reserve_mah(self) -> float:
@@ -225,14 +231,24 @@ def _home_need_mah(xy: np.ndarray, alt_m: np.ndarray, p: ReliefParams, wind_xy_m
     unit = d / np.maximum(dist, 1e-9)[:, None]
     vel = np.zeros((xy.shape[0], 3))
     vel[:, :2] = unit * p.cruise_m_s
+    ground_m_s = np.full(xy.shape[0], p.cruise_m_s)
     wind = None
     if wind_xy_m_s is not None:
         wind = np.zeros((xy.shape[0], 3))
         wind[:, :2] = np.asarray(wind_xy_m_s, dtype=np.float64).reshape(-1, 2)
+        # the way home flown as the autopilot flies it: at most the airspeed ceiling (a 19.9 %
+        # landing against a 20 % reserve, 8 m/s, when this assumed cruise over the ground)
+        for i in range(xy.shape[0]):
+            scale = airspeed_scale(vel[i, :2], wind[i, :2], p.airspeed_max_m_s)
+            if scale < 1.0:
+                vel[i, :2] *= scale
+                ground_m_s[i] = p.cruise_m_s * scale
     cruise_a = current_from_motion_a(vel, wind_ned_m_s=wind)
     hover_a = _hover_a()
     down_s = np.maximum(np.asarray(alt_m, dtype=np.float64), 0.0) / p.descend_m_s + 5.0
-    return (cruise_a * dist / p.cruise_m_s + hover_a * down_s) / 3.6
+    with np.errstate(divide="ignore", invalid="ignore"):  # no headway at all: home out of reach (inf)
+        cruise_mas = np.where(dist > 0.0, cruise_a * dist / ground_m_s, 0.0)
+    return (cruise_mas + hover_a * down_s) / 3.6
 
 
 @lru_cache(maxsize=1)

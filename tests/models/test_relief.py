@@ -4,6 +4,8 @@ energy model's current; every UAV hears every broadcast one step later)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -288,3 +290,20 @@ def test_a_uav_lost_on_station_falls_silent_and_a_spare_takes_its_station():
     assert (claim.sender, claim.subject, claim.episode_s) == (2, 1, 0.0)
     assert np.hypot(*(w.xy[2] - (0.0, 300.0))) <= p.arrive_m and w.state.phase[2] == Phase.ON_STATION
     assert w.state.phase[0] == Phase.ON_STATION and np.hypot(*(w.xy[0] - (300.0, 0.0))) <= 1.0
+
+
+def test_a_headwind_past_the_airspeed_ceiling_costs_the_longer_way_home():
+    """8 m/s blowing away from home at 5 m/s cruise needs 13 m/s of airspeed, past the 10.3 m/s
+    ceiling: the autopilot makes 2.3 m/s over the ground, so the way home takes 2.2x as long. The
+    estimate that assumed 5 m/s over the ground landed a UAV at 19.9 % against a 20 % reserve."""
+    p = params()
+    xy, alt = np.array([[600.0, 0.0]]), np.array([30.0])
+    head = rl.home_need_mah(xy, alt, p, np.array([[8.0, 0.0]]))
+    as_if_no_ceiling = rl.home_need_mah(xy, alt, replace(p, airspeed_max_m_s=1e9), np.array([[8.0, 0.0]]))
+    down = rl.home_need_mah(np.array([[0.0, 0.0]]), alt, p, np.array([[8.0, 0.0]]))
+    # the cruise part grows by the ground speeds' ratio, 5 / 2.3
+    assert (head - down) / (as_if_no_ceiling - down) > 1.8
+    # within the ceiling nothing changes, and a gale it cannot fly against leaves home out of reach
+    side = np.array([[0.0, 3.0]])
+    assert rl.home_need_mah(xy, alt, p, side) == rl.home_need_mah(xy, alt, replace(p, airspeed_max_m_s=1e9), side)
+    assert np.isinf(rl.home_need_mah(xy, alt, p, np.array([[12.0, 0.0]]))).all()
