@@ -57,7 +57,7 @@ class WindModel:
 
     def _wind_init(self) -> None:
         self.wind_gust_ned_m_s = np.zeros(3)   # the tick's mean turbulence (m/s, NED), redrawn each tick
-        self.wind_turb_iir_m_s = np.zeros(2)   # SITL's two turbulence speeds (horizontal, vertical), kept
+        self.wind_turb_iir_m_s = np.zeros((1, 2))   # SITL's turbulence speeds (horizontal, vertical), kept
         self.wind_comp_m_s2 = np.zeros(3)      # the velocity loop's integral against the wind
 
     def wind_on(self) -> bool:
@@ -89,9 +89,9 @@ class WindModel:
         vel = np.asarray(self._vel(), dtype=np.float64).reshape(1, 3)
         turb = float(self.params["SIM_WIND_TURB"])
         if turb > 0.0:
-            gusts = draw_gusts(self.wind_turb_iir_m_s, turb, physics_steps(dt_us * 1e-6), self.rng)
-            self.wind_gust_ned_m_s[:] = gusts.mean(axis=0)
-            push = gust_push_m_s2(vel, steady.reshape(1, 3), gusts[None])[0]
+            gusts = draw_gusts(self.wind_turb_iir_m_s, turb, physics_steps(dt_us * 1e-6), (self.rng,))
+            self.wind_gust_ned_m_s[:] = gusts[0].mean(axis=0)
+            push = gust_push_m_s2(vel, steady.reshape(1, 3), gusts)[0]
         else:
             push = wind_push_m_s2(vel, steady + self.wind_gust_ned_m_s)[0]   # (+ its zeros: as ever, to the bit)
         integral_step(self.wind_comp_m_s2, push, dt_us * 1e-6)
@@ -162,18 +162,29 @@ def _iir_matrix(steps: int) -> tuple[np.ndarray, np.ndarray]:
     return m, TURB_IIR ** (k + 1)
 
 
-def draw_gusts(iir_m_s: np.ndarray, turb_m_s: float, steps: int, rng: np.random.Generator) -> np.ndarray:
-    """``(steps, 3)`` SITL's turbulence (m/s, NED, where it blows towards) over ``steps`` physics steps
-    of SIM_WIND_TURB ``turb_m_s`` (``Aircraft::update_wind``, module doc): ``iir_m_s`` ``(2,)`` holds
-    the horizontal and vertical speeds from the last step and is updated in place. Draws ``steps``
-    uniforms (the azimuths) then ``2 * steps`` standard normals from ``rng``."""
-    az = rng.uniform(0.0, 2.0 * math.pi, steps)
-    u = rng.standard_normal((2, steps)) * (TURB_SCALE * float(turb_m_s) * (1.0 - TURB_IIR))
+def draw_gusts(iir_m_s: np.ndarray, turb_m_s: float, steps: int, rngs) -> np.ndarray:
+    """``(n, steps, 3)`` SITL's turbulence (m/s, NED, where it blows towards) on ``n`` vehicles over
+    ``steps`` physics steps of SIM_WIND_TURB ``turb_m_s`` (``Aircraft::update_wind``, module doc).
+
+    Args:
+        iir_m_s: ``(n, 2)`` each vehicle's horizontal and vertical speed from its last step (m/s);
+            updated in place.
+        turb_m_s: SIM_WIND_TURB (m/s).
+        steps: physics steps (:func:`physics_steps`).
+        rngs: ``n`` generators, one per vehicle: each gives ``steps`` uniforms (the azimuths), then
+            ``2 * steps`` standard normals (the speeds' inputs), whatever the other vehicles do.
+    """
+    n = len(rngs)
+    az, nrm = np.empty((n, steps)), np.empty((n, 2, steps))
+    for i, rng in enumerate(rngs):
+        az[i] = rng.uniform(0.0, 2.0 * math.pi, steps)
+        nrm[i] = rng.standard_normal((2, steps))
     m, p = _iir_matrix(steps)
-    x = iir_m_s[:, None] * p[None, :] + u @ m.T           # (2, steps): horizontal, vertical
-    iir_m_s[:] = x[:, -1]
+    x = iir_m_s[:, :, None] * p + (nrm * (TURB_SCALE * float(turb_m_s) * (1.0 - TURB_IIR))) @ m.T   # (n, 2, steps)
+    iir_m_s[:] = x[:, :, -1]
+    h, v = x[:, 0], x[:, 1]
     # update_wind adds (cos az h, sin az h, v) to the wind it then negates (the sense the AHRS wants)
-    return -np.column_stack((np.cos(az) * x[0], np.sin(az) * x[0], x[1]))
+    return -np.stack((np.cos(az) * h, np.sin(az) * h, v), axis=-1)
 
 
 def gust_push_m_s2(vel_ned_m_s: np.ndarray, steady_ned_m_s: np.ndarray, gusts_ned_m_s: np.ndarray) -> np.ndarray:

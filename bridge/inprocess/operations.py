@@ -28,10 +28,12 @@ otherwise the engine takes its old path and no number changes.
   relays nothing, the others re-plan without it. A UAV whose battery empties in the air is lost too.
 * **Wind** (multicopter): the mock's wind (:class:`bridge.models.wind.FleetWind`) pushes each UAV at
   the mock's 10 Hz tick and caps its airspeed, so flown and commanded velocity differ; energy is on
-  the airspeed for both mobilities (the kinematic UAV flies its command exactly).
+  the airspeed for both mobilities (the kinematic UAV flies its command exactly). With
+  ``world.wind_turb_m_s`` the multicopters feel SITL's gusts too (energy: the steady wind).
 
-Randomness: ``SeedSequence(seed, spawn_key=(5,))`` spawns (losses, relief radio); nothing else's
-draws change. The settings, the relief radio, the transit flight and the summary are
+Randomness: ``SeedSequence(seed, spawn_key=(5,))`` spawns (losses, relief radio), and with gusts
+``SeedSequence(seed, spawn_key=(6,))`` one stream per UAV (:func:`bridge.models.wind.gust_rngs`);
+nothing else's draws change. The settings, the relief radio, the transit flight and the summary are
 :mod:`bridge.models.relief_fleet`'s, shared with the sitl engine.
 """
 
@@ -96,7 +98,9 @@ class Operation:
         self.loss_rng, radio_rng = operation_rngs(sc.seed)
         self.radio = ReliefRadio(sc, u, radio_rng)
         self.inbox: list[list[rl.ReliefMsg]] = [[] for _ in range(u)]
-        self.wind = FleetWind(sc.world.wind_m_s, sc.world.wind_dir_deg, u, mock_wind_profile()) if ops.has_wind(sc) else None
+        w = sc.world   # the gusts' streams: bridge.models.wind.gust_rngs, from the run's seed
+        self.wind = (FleetWind(w.wind_m_s, w.wind_dir_deg, u, mock_wind_profile(), w.wind_turb_m_s, sc.seed)
+                     if ops.has_wind(sc) else None)
         self.loss_steps = list(sc.faults.loss_steps)
         self.handovers = 0
         self.energy_wh = 0.0

@@ -57,10 +57,13 @@ def check_uav_loss(v: Any) -> str | None:
 @dataclass(frozen=True)
 class WorldParams:
     """``world:`` keys: the wind, blowing from ``wind_dir_deg`` (as ArduPilot's SIM_WIND_DIR:
-    0 from the north, 90 from the east) at ``wind_m_s``."""
+    0 from the north, 90 from the east) at ``wind_m_s``, and its turbulence ``wind_turb_m_s`` (m/s,
+    SIM_WIND_TURB's meaning: the standard deviation of SITL's random horizontal and vertical gust
+    speeds; up to 10 m/s, a storm's turbulence around a small multicopter)."""
 
     wind_m_s: float = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
     wind_dir_deg: float = field(default=0.0, metadata={"min": 0.0, "max": 360.0})
+    wind_turb_m_s: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0})
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -97,8 +100,9 @@ def flies_operation(scenario) -> bool:
 
 
 def has_wind(scenario) -> bool:
-    """True when ``world.wind_m_s`` blows."""
-    return scenario.world.wind_m_s > 0.0
+    """True when ``world.wind_m_s`` blows or ``world.wind_turb_m_s`` gusts (a gust alone is a wind too)."""
+    w = scenario.world
+    return w.wind_m_s > 0.0 or w.wind_turb_m_s > 0.0
 
 
 def fleet_size(scenario) -> int:
@@ -145,7 +149,8 @@ def check_across_sections(sc) -> None:
         s = sc.sitl
         if s.external_planners:
             raise ValueError("sitl.external_planners: an operation (uav.endurance_min, uav.spares, faults.uav_loss, "
-                             "world.wind_m_s) is flown with hosted planners only")
+                             "world.wind_m_s, world.wind_turb_m_s) is flown with hosted planners only")
         if "px4" in s.firmware and has_wind(sc):  # SIH (PX4 v1.15) has no wind parameter
-            raise ValueError("world.wind_m_s: PX4 SITL's SIH quad has no wind model (v1.15 has no SIH wind "
+            key = "world.wind_m_s" if sc.world.wind_m_s > 0.0 else "world.wind_turb_m_s"
+            raise ValueError(f"{key}: PX4 SITL's SIH quad has no wind model (v1.15 has no SIH wind "
                              "parameter): a wind is flown on ArduPilot and in process only, not with px4 in sitl.firmware")

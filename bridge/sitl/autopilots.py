@@ -190,7 +190,8 @@ class LaunchedSitl(_RealTime):
 def operation_params(scenario) -> dict[str, float]:
     """An operation's ArduPilot parameters (issue 22): the pack ``uav.endurance_min`` hovers for
     (BATT_CAPACITY, mAh: what the battery monitor's remaining % and the relief read against) and
-    the wind (SIM_WIND_SPD m/s, SIM_WIND_DIR deg it blows from), as SITL's simulation takes them.
+    the wind (SIM_WIND_SPD m/s, SIM_WIND_DIR deg it blows from, SIM_WIND_TURB m/s of turbulence),
+    as SITL's simulation takes them.
     PX4's are set over MAVLink at start-up (:func:`bridge.models.operations.px4_params`): PX4
     SITL reads no defaults file."""
     out: dict[str, float] = {}
@@ -198,6 +199,7 @@ def operation_params(scenario) -> dict[str, float]:
         out["BATT_CAPACITY"] = float(round(relief_params(scenario).capacity_mah))
     if has_wind(scenario):
         out["SIM_WIND_SPD"], out["SIM_WIND_DIR"] = scenario.world.wind_m_s, scenario.world.wind_dir_deg
+        out["SIM_WIND_TURB"] = scenario.world.wind_turb_m_s
     return out
 
 
