@@ -25,9 +25,10 @@ def test_absent_keys_are_todays_run():
 def test_the_keys_load_and_mean_what_they_say():
     s = scenario_from_dict({"uav": {"endurance_min": 25, "reserve_pct": 30, "base_m": [500, 0], "spares": 6,
                                     "turnaround_min": 10},
-                            "world": {"wind_m_s": 8, "wind_dir_deg": 270}, "faults": {"uav_loss": [9000, 300]}})
+                            "world": {"wind_m_s": 8, "wind_dir_deg": 270, "wind_turb_m_s": 2.5},
+                            "faults": {"uav_loss": [9000, 300]}})
     assert (s.uav.endurance_min, s.uav.reserve_pct, s.uav.base_m, s.uav.spares) == (25, 30.0, (500, 0), 6)
-    assert (s.world.wind_m_s, s.world.wind_dir_deg) == (8.0, 270.0)
+    assert (s.world.wind_m_s, s.world.wind_dir_deg, s.world.wind_turb_m_s) == (8.0, 270.0, 2.5)
     assert s.faults.loss_steps == (300, 9000) and s.faults.loss_rate_per_uav_h == 0.0
     assert scenario_from_dict({"faults": {"uav_loss": 0.5}}).faults.loss_rate_per_uav_h == 0.5
 
@@ -45,6 +46,9 @@ def test_the_keys_load_and_mean_what_they_say():
     ("world:\n  wind_m_s: -3\n", "world.wind_m_s: -3.0 is below the minimum 0.0"),
     ("world:\n  wind_dir_deg: 400\n", "world.wind_dir_deg: 400.0 is above the maximum 360.0"),
     ("world:\n  gust: 3\n", "world.gust: unknown key"),
+    ("world:\n  wind_turb_m_s: -1\n", "world.wind_turb_m_s: -1.0 is below the minimum 0.0"),
+    ("world:\n  wind_turb_m_s: 12\n", "world.wind_turb_m_s: 12.0 is above the maximum 10.0"),
+    ("world:\n  wind_turb_m_s: gusty\n", "world.wind_turb_m_s: "),
     ("faults:\n  uav_loss: [10, 1.5]\n", "faults.uav_loss: expected a list of steps (whole numbers >= 0)"),
     ("faults:\n  uav_loss: [99999]\n", "faults.uav_loss: step 99999 is not within the run's 22000 steps"),
     ("faults:\n  uav_loss: -1\n", "faults.uav_loss: -1 losses per UAV-hour is outside 0-60"),
@@ -61,6 +65,17 @@ def test_cli_refuses_a_bad_value_with_exit_2_and_no_traceback(tmp_path):
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("survnet: error: ") and "uav.base_m" in proc.stderr
+
+
+def test_a_gust_alone_is_a_wind_and_a_bad_one_exits_2(tmp_path):
+    from bridge.models.operations import has_wind
+
+    assert has_wind(scenario_from_dict({"world": {"wind_turb_m_s": 1.5}}))
+    assert not has_wind(scenario_from_dict({"world": {"wind_turb_m_s": 0}}))
+    proc = subprocess.run([sys.executable, "-m", "bridge.cli", "config", str(BOIDS), "--set", "world.wind_turb_m_s=50"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("survnet: error: ") and "world.wind_turb_m_s" in proc.stderr
 
 
 def test_limits_hold_from_python_too():
