@@ -183,3 +183,24 @@ def test_an_operation_draws_the_fleet_beside_the_connectivity_and_the_paper_run_
     png = (op / "fleet.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     assert "fleet.png" in __import__("json").loads((op / "summary.json").read_text())["figures"]
+
+
+def test_gusts_are_fixed_by_the_seed_and_none_at_zero(tmp_path):
+    """world.wind_turb_m_s on multicopters: the same seed flies the same gusts (metrics.csv, summary.json's
+    operations and the trajectories to the byte), unlike still air; 0 is still air, to the byte."""
+    def run(name, *sets):
+        out = tmp_path / name
+        args = ["run", BOIDS, "--planner", "relay", "--steps", "60", "--out", str(out), "--quiet", "--no-plots",
+                "--set", "uav.mobility=multicopter", "--set", "uav.endurance_min=25"]
+        assert cli.main(args + [a for s in sets for a in ("--set", s)]) == 0
+        traj = np.load(out / "trajectories.npz")
+        return ((out / "metrics.csv").read_bytes(), json.loads((out / "summary.json").read_text())["operations"],
+                {k: traj[k] for k in traj.files})
+
+    gusty, again = run("a", "world.wind_turb_m_s=4"), run("b", "world.wind_turb_m_s=4")
+    assert gusty[0] == again[0] and gusty[1] == again[1]
+    assert all(np.array_equal(gusty[2][k], again[2][k]) for k in gusty[2])
+    still, zero = run("d"), run("e", "world.wind_turb_m_s=0")
+    assert still[0] == zero[0] and still[1] == zero[1]
+    assert all(np.array_equal(still[2][k], zero[2][k]) for k in still[2])
+    assert not np.array_equal(still[2]["uav_xy"], gusty[2]["uav_xy"])

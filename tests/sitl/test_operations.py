@@ -171,7 +171,26 @@ def test_the_wind_is_set_on_the_mocks_and_costs_energy():
     assert used[20.0] > 1.02 * used[0.0]   # at 10 m SITL's profile gives 41 %: 8 m/s of airspeed
 
 
-@pytest.mark.parametrize("keys", [["sitl.external_planners=[1]"], ["sitl.firmware=px4", "world.wind_m_s=5"]])
+def test_gusts_are_set_on_the_mocks_and_in_a_launched_sitls_parm_file(tmp_path):
+    """world.wind_turb_m_s alone is a wind: SIM_WIND_TURB on every mock (which then draws its gusts in
+    the air) and in the operation.parm a launched ArduCopter SITL is given after --defaults."""
+    from bridge.sitl.autopilots import operation_params, with_operation
+
+    sc = scenario(**{"steps": 40, "uav.n_uavs": 2, "world.wind_turb_m_s": 2.5})
+    assert operation_params(sc) == {"SIM_WIND_SPD": 0.0, "SIM_WIND_DIR": 0.0, "SIM_WIND_TURB": 2.5}
+    defaults = with_operation(sc, Path("/opt/ardupilot/copter.parm"), tmp_path)
+    assert "SIM_WIND_TURB 2.5\n" in (tmp_path / "ardupilot" / "operation.parm").read_text()
+    assert str(defaults) == f"/opt/ardupilot/copter.parm,{tmp_path / 'ardupilot' / 'operation.parm'}"
+    engine, streams = make_engine(sc)
+    vehicles = engine.run.autopilots.source.fleet.vehicles
+    assert [v.params["SIM_WIND_TURB"] for v in vehicles] == [2.5, 2.5]
+    r = run_loop(sc, engine, streams)
+    assert not r.partial, r.extra.get("failure")
+    assert all(np.any(v.wind_turb_iir_m_s != 0.0) for v in vehicles)   # gusts drawn in the air
+
+
+@pytest.mark.parametrize("keys", [["sitl.external_planners=[1]"], ["sitl.firmware=px4", "world.wind_m_s=5"],
+                                  ["sitl.firmware=px4", "world.wind_turb_m_s=2"]])
 def test_an_operation_sitl_does_not_fly_yet_is_refused_before_anything_runs(capsys, keys):
     sets = [a for k in keys for a in ("--set", k)]
     rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.mobility=multicopter",

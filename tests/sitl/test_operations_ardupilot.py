@@ -71,7 +71,7 @@ def test_real_arducopter_flies_a_relief_handover_end_to_end(tmp_path):
 
 @needs_bin
 def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path):
-    """BATT_CAPACITY and the wind (SIM_WIND_SPD, SIM_WIND_DIR) in the file given after --defaults are
+    """BATT_CAPACITY and the wind (SIM_WIND_SPD, SIM_WIND_DIR, SIM_WIND_TURB) in the file given after --defaults are
     what a launched ArduCopter SITL then has (read back with PARAM_REQUEST_READ)."""
     import signal
     import socket
@@ -82,7 +82,8 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
     from bridge.sitl.autopilots import with_operation
 
     sc = load_scenario(str(ROOT / "scenarios/paper_boids.yaml"),
-                       {"uav.endurance_min": 3, "world.wind_m_s": 5, "world.wind_dir_deg": 90})
+                       {"uav.endurance_min": 3, "world.wind_m_s": 5, "world.wind_dir_deg": 90,
+                        "world.wind_turb_m_s": 1.5})
     defaults = with_operation(sc, resolve_defaults(BIN), tmp_path)
     base = _free_block()
     cmd = command_line(BIN, 0, 1, "-35.36,149.16,584,0", 5, defaults, base, _free_udp_port())
@@ -99,8 +100,8 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
         parser.robust_parsing = True
         sock.settimeout(0.5)
         deadline = time.monotonic() + 30
-        while len(got) < 3 and time.monotonic() < deadline:
-            for name in (b"BATT_CAPACITY", b"SIM_WIND_SPD", b"SIM_WIND_DIR"):
+        while len(got) < 4 and time.monotonic() < deadline:
+            for name in (b"BATT_CAPACITY", b"SIM_WIND_SPD", b"SIM_WIND_DIR", b"SIM_WIND_TURB"):
                 sock.sendall(mavlink.MAVLink_param_request_read_message(1, 1, name, -1).pack(packer))
             try:
                 data = sock.recv(65536)
@@ -112,4 +113,4 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(10)
-    assert got == {"BATT_CAPACITY": 1406.0, "SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 90.0}
+    assert got == {"BATT_CAPACITY": 1406.0, "SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 1.5}
