@@ -115,7 +115,8 @@ def test_bridge_layers():
                             "mock_autopilot.energy.current_a", "mock_autopilot.energy.motor_thrust_n",
                             "mock_autopilot.wind", "mock_autopilot.wind.airspeed_scale",
                             "mock_autopilot.wind.integral_step", "mock_autopilot.wind.wind_at_height_ned",
-                            "mock_autopilot.wind.wind_push_m_s2"}, (path, mock)
+                            "mock_autopilot.wind.wind_push_m_s2", "mock_autopilot.wind.draw_gusts",
+                            "mock_autopilot.wind.gust_push_m_s2", "mock_autopilot.wind.physics_steps"}, (path, mock)
             assert all(n.startswith("bridge.models") for n in ours), (path, ours)
         if mod == "bridge.run" or mod.startswith("bridge.run."):
             # the run layer both engines build on: nothing of either engine, of the sweeps or the CLI
