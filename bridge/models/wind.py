@@ -25,8 +25,15 @@ import math
 
 import numpy as np
 
-from mock_autopilot.wind import (airspeed_scale, draw_gusts, gust_push_m_s2, integral_step, physics_steps,
-                                 wind_at_height_ned, wind_push_m_s2)
+from mock_autopilot.wind import (
+    airspeed_scale,
+    draw_gusts,
+    gust_push_m_s2,
+    integral_step,
+    physics_steps,
+    wind_at_height_ned,
+    wind_push_m_s2,
+)
 
 #: heights whose wind :meth:`FleetWind.at` keeps (then it starts again)
 _AT_CACHE = 256
