@@ -204,3 +204,12 @@ def test_gusts_are_fixed_by_the_seed_and_none_at_zero(tmp_path):
     assert still[0] == zero[0] and still[1] == zero[1]
     assert all(np.array_equal(still[2][k], zero[2][k]) for k in still[2])
     assert not np.array_equal(still[2]["uav_xy"], gusty[2]["uav_xy"])
+
+
+@pytest.mark.slow
+def test_gusts_killed_at_random_points_resume_byte_identical(tmp_path):
+    """The gusts' per-UAV streams and their IIR state are in the snapshot too."""
+    from tests.run.test_resume import _kill_and_resume
+
+    _kill_and_resume(tmp_path, 23, "--planner", "relay", "--set", "uav.mobility=multicopter",
+                     "--set", "world.wind_turb_m_s=3", "--set", "uav.endurance_min=25")
