@@ -154,12 +154,12 @@ def physics_steps(tick_s: float) -> int:
 
 
 @functools.lru_cache(maxsize=8)
-def _iir_matrix(steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(M, p)``: ``x_k = p_k x_0 + sum_j M[k, j] u_j`` for ``x = TURB_IIR x + u`` over ``steps`` steps."""
-    k = np.arange(steps)
-    lag = k[:, None] - k[None, :]
-    m = np.where(lag >= 0, TURB_IIR ** np.maximum(lag, 0), 0.0)
-    return m, TURB_IIR ** (k + 1)
+def _iir_weights(steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(p, q)``, ``(steps,)`` each: ``x = TURB_IIR x + u`` run for ``steps`` steps is
+    ``x_k = p_k (x_0 + cumsum(q u)_k)`` with ``p_k = TURB_IIR^k``, ``q_j = TURB_IIR^-j`` (k, j from 1;
+    0.98^-120 is 11: no precision lost), an O(steps) sum for a tick's 120 steps."""
+    k = np.arange(1, steps + 1, dtype=np.float64)
+    return TURB_IIR ** k, TURB_IIR ** -k
 
 
 def draw_gusts(iir_m_s: np.ndarray, turb_m_s: float, steps: int, rngs) -> np.ndarray:
@@ -179,8 +179,9 @@ def draw_gusts(iir_m_s: np.ndarray, turb_m_s: float, steps: int, rngs) -> np.nda
     for i, rng in enumerate(rngs):
         az[i] = rng.uniform(0.0, 2.0 * math.pi, steps)
         nrm[i] = rng.standard_normal((2, steps))
-    m, p = _iir_matrix(steps)
-    x = iir_m_s[:, :, None] * p + (nrm * (TURB_SCALE * float(turb_m_s) * (1.0 - TURB_IIR))) @ m.T   # (n, 2, steps)
+    p, q = _iir_weights(steps)
+    u = nrm * (TURB_SCALE * float(turb_m_s) * (1.0 - TURB_IIR))
+    x = p * (iir_m_s[:, :, None] + np.cumsum(u * q, axis=-1))        # (n, 2, steps): horizontal, vertical
     iir_m_s[:] = x[:, :, -1]
     h, v = x[:, 0], x[:, 1]
     # update_wind adds (cos az h, sin az h, v) to the wind it then negates (the sense the AHRS wants)
