@@ -93,6 +93,7 @@ class WindModel:
             self.wind_gust_ned_m_s[:] = gusts[0].mean(axis=0)
             push = gust_push_m_s2(vel, steady.reshape(1, 3), gusts)[0]
         else:
+            self.wind_gust_ned_m_s[:] = 0.0    # SIM_WIND_TURB set back to 0 in flight: no gust left over
             push = wind_push_m_s2(vel, steady + self.wind_gust_ned_m_s)[0]   # (+ its zeros: as ever, to the bit)
         integral_step(self.wind_comp_m_s2, push, dt_us * 1e-6)
         row[self.index] = push - self.wind_comp_m_s2
