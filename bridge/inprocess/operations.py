@@ -88,7 +88,8 @@ class Operation:
         self.n = u = n + k
         self.vehicles, self.observation, self.planner_rngs = vehicles, observation, planner_rngs
         self.p = relief_params(sc)
-        self.relief_on = sc.uav.endurance_min is not None
+        # spares alone (no endurance: an unlimited pack that never calls) still replace a UAV lost on station
+        self.relief_on = sc.uav.endurance_min is not None or sc.uav.spares > 0
         self.state = rl.initial_state(n, k)
         self.consumed_mah = np.zeros(u)
         self.airborne = np.arange(u) < n

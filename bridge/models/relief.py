@@ -122,6 +122,9 @@ class ReliefParams:
 
     @property
     def reserve_mah(self) -> float:
+        """What is kept for the way home (mAh); 0 for an unlimited pack (spares without an endurance)."""
+        if math.isinf(self.capacity_mah):
+            return 0.0
         return self.capacity_mah * self.reserve_pct / 100.0
 
 

@@ -105,7 +105,8 @@ class OperationRun(SitlRun):
         sc = self.sc
         n = sc.uav.n_uavs
         self.p = rf.relief_params(sc, descend_m_s=LAND_DESCENT_M_S)
-        self.relief_on = sc.uav.endurance_min is not None
+        # spares alone (no endurance: an unlimited pack that never calls) still replace a UAV lost on station
+        self.relief_on = sc.uav.endurance_min is not None or sc.uav.spares > 0
         self.state = rl.initial_state(n, sc.uav.spares)
         self.loss_rng, radio_rng = rf.operation_rngs(sc.seed)
         self.relief_radio = rf.ReliefRadio(sc, self.n, radio_rng)

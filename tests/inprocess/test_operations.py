@@ -104,6 +104,17 @@ def test_a_uav_lost_on_station_is_replaced_by_a_spare_once_it_falls_silent():
     assert np.all(on[600:] == 4)                              # ...then the station is held again
 
 
+def test_spares_without_an_endurance_replace_a_uav_lost_on_station():
+    """``uav.spares`` alone (an unlimited pack): nobody calls for energy, but a lost UAV's station
+    falls silent and a spare takes it. Before, the relief machine was off without an endurance and
+    the station stayed empty to the end."""
+    sc = scenario(**{"steps": 700, "uav.spares": 1, "faults.uav_loss": [300]})
+    r = run_inprocess(sc)
+    ops, on = r.extra["operations"], r.metrics["on_station"]
+    assert ops["uavs_lost"] == 1 and ops["handovers"] == 1 and ops["landings"] == 0 and not r.partial
+    assert on[299] == 4 and np.all(on[301:415] == 3) and np.all(on[600:] == 4)
+
+
 def test_a_loss_rate_loses_uavs_and_the_same_seed_loses_the_same():
     sc = scenario(**{"steps": 600, "faults.uav_loss": 20.0})
     a, b = run_inprocess(sc), run_inprocess(sc)

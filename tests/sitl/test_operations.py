@@ -268,3 +268,14 @@ def test_a_firmware_list_names_the_spares_too(capsys):
     rc = cli.main(["run", BOIDS, "--engine", "sitl", "--steps", "5", "--set", "uav.spares=1",
                    "--set", "uav.endurance_min=5", "--set", "sitl.firmware=ardupilot,px4,px4,px4", "--quiet"])
     assert rc == 2 and "sitl.firmware: 4 names for 5 UAVs" in capsys.readouterr().err
+
+
+def test_spares_without_an_endurance_replace_a_uav_lost_on_station_in_sitl():
+    """``uav.spares`` alone: UAV 1's motors stop at step 30, its station falls silent and the spare
+    arms, takes off and holds it (before: the station stayed empty to the end of the run)."""
+    sc = scenario(**{"steps": 400, "uav.n_uavs": 2, "uav.spares": 1, "faults.uav_loss": [30],
+                     "planner.kind": "static"})
+    r = run_scenario(sc)
+    ops, on = r.extra["operations"], r.metrics["on_station"]
+    assert not r.partial and ops["uavs_lost"] == 1 and ops["handovers"] == 1, ops
+    assert on[29] == 2 and on[31] == 1 and on[-1] == 2, on[::25]
