@@ -190,3 +190,12 @@ def test_a_px4_uav_planned_elsewhere_keeps_offboard_through_the_others_start_up(
     armed = [split(m.custom_mode) for m in beats]
     k = armed.index((6, 0))
     assert set(armed[k:]) <= {(6, 0), (4, 6)}, armed
+
+
+def test_px4_flight_termination_is_named_in_a_start_up_failure():
+    """A cold PX4 SIH on a loaded machine went to flight termination before take-off; the failure
+    read `last: mode 655360`. PX4's main mode 10 (px4_custom_mode.h) is TERMINATION."""
+    from bridge.sitl.vehicle.profile_px4 import Px4Profile
+
+    assert Px4Profile().mode_name(10 << 16) == "TERMINATION"
+    assert Px4Profile().mode_name(4 << 16 | 3 << 24) == "AUTO.LOITER"

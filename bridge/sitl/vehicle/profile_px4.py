@@ -22,7 +22,10 @@ from bridge.sitl.vehicle.firmware import FlightMode
 
 # PX4's main modes (px4_custom_mode.h) and AUTO's sub modes
 MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
-              8: "RATTITUDE"}
+              8: "RATTITUDE", 9: "SIMPLE",
+              # flight termination (its failure detector, CBRK_FLIGHTTERM unset), latched until reboot:
+              # seen once on a cold SIH at load 4-8 before take-off, which then waited for AUTO.LOITER in vain
+              10: "TERMINATION"}
 AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
               9: "PRECLAND"}
 _MAIN_SUB = {FlightMode.MISSION: (6, 0), FlightMode.HOLD: (4, 3), FlightMode.LAND: (4, 6), FlightMode.RTL: (4, 5)}
