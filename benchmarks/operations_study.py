@@ -11,8 +11,8 @@ tuning used 1-20). Each cell is one (scenario, condition, planner, seed) run; co
   lost at step 11000; ``K<k>-multicopter``: the same K and mobility in still air, its baseline.
 
 Planners: ``static`` (with relief), ``swarm-ga`` (no ground relay), ``swarm-ga+mesh`` (the costed
-ground relay, bridge/models/mesh.py) and ``oracle`` (the labelled centralized upper bound; it runs
-kinematic only, so not in the wind conditions).
+ground relay, bridge/models/mesh.py) and ``oracle`` (the labelled centralized upper bound; in the
+wind conditions it plans on the truth as ever and the mock's physics flies it).
 
 Run (one CSV row per run, appended; rows already present are skipped, so it resumes; two processes
 on disjoint seeds use two cores):
@@ -99,8 +99,6 @@ def cmd_run(a) -> None:
                     for pl in a.planners.split(","):
                         if (scen, cond, pl, seed, a.steps) in done:
                             continue
-                        if pl == "oracle" and condition_sets(cond).get("uav.mobility") == "multicopter":
-                            continue  # the upper bound reads the truth: kinematic in process only
                         row = run_one(scen, cond, pl, seed, a.steps)
                         w.writerow({"scenario": scen, "condition": cond, "planner": pl, "seed": seed, "steps": a.steps,
                                     **{k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}})

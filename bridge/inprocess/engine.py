@@ -248,12 +248,13 @@ class InProcessEngine:
         # an operation's fleet (spares included) is the UAVs every model below is built for
         fleet = (dataclasses.replace(scenario, uav=dataclasses.replace(
             scenario.uav, n_uavs=ops.fleet_size(scenario), spares=0)) if flying else scenario)
+        central = scenario.planner.kind in CENTRAL_KINDS  # the oracle: config allows it only here
         if self.multicopter:
             self.vehicles = MulticopterVehicles(start, scenario.uav.altitude_m)
-            self.observation = LinkObservation(fleet, streams.planners, scenario.seed)
+            self.observation = (CentralObservation(fleet, streams) if central
+                                else LinkObservation(fleet, streams.planners, scenario.seed))
         else:
             self.vehicles = KinematicVehicles(start)
-            central = scenario.planner.kind in CENTRAL_KINDS  # the oracle: config allows it only here
             self.observation = (CentralObservation(fleet, streams) if central
                                 else TruthObservation(fleet, streams.planners))
         if flying:  # bridge/inprocess/operations.py

@@ -224,3 +224,14 @@ def test_gusts_killed_at_random_points_resume_byte_identical(tmp_path):
 
     _kill_and_resume(tmp_path, 23, "--planner", "relay", "--set", "uav.mobility=multicopter",
                      "--set", "world.wind_turb_m_s=3", "--set", "uav.endurance_min=25")
+
+
+def test_the_oracle_flies_the_multicopter_in_the_wind_as_the_upper_bound():
+    """Issue 22's wind rows name the oracle; it was refused for `uav.mobility: multicopter`. It now
+    plans on the truth and the mock's physics flies it: above static in the same wind and operation."""
+    kw = {"steps": 600, "uav.mobility": "multicopter", "world.wind_m_s": 8.0, "uav.endurance_min": 25,
+          "uav.spares": 2}
+    oracle = run_inprocess(scenario(**kw, **{"planner.kind": "oracle"}))
+    static = run_inprocess(scenario(**kw))
+    assert not oracle.partial and oracle.metrics["on_station"][-1] == 4
+    assert oracle.largest[100:].mean() > static.largest[100:].mean() + 10
