@@ -119,6 +119,10 @@ class ReliefParams:
     #: frame's drag: mock_autopilot.dynamics): into a headwind above ``cruise_m_s`` less it, a UAV
     #: makes less ground speed than ``cruise_m_s`` and takes longer home
     airspeed_max_m_s: float = 10.3
+    #: what a UAV adds to its home estimate when it knows of a wind (share of it): the mock's copter
+    #: correcting the wind's push spends -4 % to +1.4 % of the estimate on the way home (82
+    #: landings, 8 m/s, in process), and the worst of them landed at 19.94 % against a 20 % reserve
+    wind_home_margin: float = 0.05
 
     @property
     def reserve_mah(self) -> float:
@@ -332,7 +336,10 @@ def step(s: ReliefState, obs: Observation, p: ReliefParams, dt_s: float) -> tupl
     base = np.asarray(p.base_xy_m, dtype=np.float64)
     landed = np.asarray(obs.landed, dtype=bool)
     rem = np.asarray(obs.remaining_mah, dtype=np.float64)
-    slack = rem - home_need_mah(xy, obs.alt_m, p, obs.wind_xy_m_s) - p.reserve_mah
+    need = home_need_mah(xy, obs.alt_m, p, obs.wind_xy_m_s)
+    if obs.wind_xy_m_s is not None:
+        need *= 1.0 + p.wind_home_margin
+    slack = rem - need - p.reserve_mah
     per_s = station_current_a(p) / 3.6                        # mAh per second on station
     land = np.zeros(n, dtype=bool)
     takeoff = np.zeros(n, dtype=bool)

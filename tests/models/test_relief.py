@@ -307,3 +307,24 @@ def test_a_headwind_past_the_airspeed_ceiling_costs_the_longer_way_home():
     side = np.array([[0.0, 3.0]])
     assert rl.home_need_mah(xy, alt, p, side) == rl.home_need_mah(xy, alt, replace(p, airspeed_max_m_s=1e9), side)
     assert np.isinf(rl.home_need_mah(xy, alt, p, np.array([[12.0, 0.0]]))).all()
+
+
+def test_a_uav_that_knows_of_a_wind_keeps_a_margin_for_the_way_home():
+    """In 8 m/s the way home cost up to 1.4 % more than its estimate and a UAV landed at 19.94 %
+    against a 20 % reserve; knowing of a wind, a UAV handing over goes while 5 % of its estimate
+    is still left over, where in still air the same charge keeps it on station."""
+    p = params()
+    xy, alt = np.array([[400.0, 0.0]]), np.array([30.0])
+    calm = np.zeros((1, 2))
+    need = rl.home_need_mah(xy, alt, p, calm)[0]
+    assert need == rl.home_need_mah(xy, alt, p)[0]   # a calm forecast is still air's estimate
+    rem = p.reserve_mah + need * 1.03                # 3 % over: within the margin
+
+    def goes(wind):
+        s = rl.initial_state(1, 0)
+        s.phase[:] = Phase.HANDING_OVER
+        obs = rl.Observation(t_s=100.0, remaining_mah=np.array([rem]), xy_m=xy, alt_m=alt,
+                             landed=np.zeros(1, bool), heard=[[]], wind_xy_m_s=wind)
+        return rl.step(s, obs, p, DT)[1].phase[0] == Phase.TRANSIT_HOME
+
+    assert goes(calm) and not goes(None)
