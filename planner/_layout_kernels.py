@@ -189,18 +189,143 @@ def _fixed_part(g, lab, k, base, free_mask, r2):
 
 
 @njit(cache=True)
-def _free_layout(g, lab, sz, wt, lay, free, free_mask, cov0, parent0, r2, parent, touch, comp_size):
+def _free_box(layouts, free):
+    """``(4,)`` x0, y0, x1, y1 (m): the box holding every free UAV of every layout (NaN: unknown).
+
+    The greedy move's 34 candidates lie within one step of the UAV: a box a few metres wide, and
+    only the agents within R of it can change between them (the GA's layouts span the field)."""
+    box = np.array([np.inf, np.inf, -np.inf, -np.inf])
+    for q in range(layouts.shape[0]):
+        for a in free:
+            x, y = layouts[q, a, 0], layouts[q, a, 1]
+            if not (x == x and y == y):  # NaN: no box (every agent is scanned)
+                box[:] = np.nan
+                return box
+            box[0], box[1] = min(box[0], x), min(box[1], y)
+            box[2], box[3] = max(box[2], x), max(box[3], y)
+    return box
+
+
+@njit(cache=True)
+def _reachable(g, wt, cov0, box, radio_m):
+    """``(scan, covered, weight)``: the agents a free UAV in ``box`` may reach (ascending), and the
+    count and weight of the others the fixed part covers (the same for every layout).
+
+    Only when every weight is 0 or 1: then every partial sum of the weighted coverage is an integer
+    (exact in float64), so adding the others' part first gives the agent-order sum bit for bit;
+    otherwise (and without a box) every agent is scanned, in agent order, from 0. The reach is R
+    plus a relative 1e-9 (and 1e-9 m): far above float rounding, so no agent the exact
+    ``dx*dx + dy*dy <= R*R`` test would take is left out."""
+    n = g.shape[0]
+    every = np.arange(n)
+    if not box[0] == box[0]:
+        return every, 0, 0.0
+    for i in range(n):
+        if not (wt[i] == 0.0 or wt[i] == 1.0):
+            return every, 0, 0.0
+    reach = radio_m * (1.0 + 1e-9) + 1e-9
+    reach2 = reach * reach
+    scan = np.empty(n, dtype=np.int64)
+    m, cov_base, w_base = 0, 0, 0.0
+    for i in range(n):
+        dx = max(box[0] - g[i, 0], 0.0, g[i, 0] - box[2])
+        dy = max(box[1] - g[i, 1], 0.0, g[i, 1] - box[3])
+        if not dx * dx + dy * dy > reach2:  # (NaN agents are scanned: the exact test refuses them)
+            scan[m] = i
+            m += 1
+        elif cov0[i]:
+            cov_base += 1
+            w_base += wt[i]
+    return scan[:m], cov_base, w_base
+
+
+@njit(cache=True)
+def _fixed_roots(parent0, sz, k):
+    """The fixed part's partition: ``(roots (k + U,) root of each node, size0 (k + U,) agents under
+    each root, by_size roots by size descending, components)`` (components: roots holding agents)."""
+    n_nodes = parent0.shape[0]
+    work = parent0.copy()
+    roots = np.empty(n_nodes, dtype=np.int64)
+    for x in range(n_nodes):
+        roots[x] = _find(work, x)
+    size0 = np.zeros(n_nodes, dtype=np.int64)
+    for c in range(k):
+        size0[roots[c]] += sz[c]
+    comps0 = 0
+    for x in range(n_nodes):
+        if size0[x] > 0:
+            comps0 += 1
+    return roots, size0, np.argsort(-size0, kind="mergesort"), comps0
+
+
+@njit(cache=True)
+def _one_free_layout(g, lab, wt, lay, a, cov0, r2, scan, cov_base, w_base, roots, size0, by_size, comps0, stamp, mark,
+                     k):
+    """:func:`_free_layout` of one free UAV ``a`` (the same four numbers, integers but the weighted
+    coverage, summed as there): the fixed part's partition with ``a`` joining every root it links
+    to (the clusters of the agents it covers, the UAVs within R). Joining roots into one changes the
+    components and the largest by counting alone, so no union-find per layout: the merged
+    component holds the joined roots' agents, the others are as they were. ``stamp (k + U,)``
+    marks the joined roots with ``mark`` (a value no earlier layout used)."""
+    u = lay.shape[0]
+    ax, ay = lay[a, 0], lay[a, 1]
+    covered = cov_base
+    wcov = w_base
+    merged, joined = 0, 0  # agents in the merged component; roots holding agents joined into it
+    for i in scan:
+        hit = cov0[i]
+        dx = ax - g[i, 0]
+        dy = ay - g[i, 1]
+        if dx * dx + dy * dy <= r2:
+            hit = True
+            t = roots[lab[i]]
+            if stamp[t] != mark:
+                stamp[t] = mark
+                if size0[t] > 0:
+                    merged += size0[t]
+                    joined += 1
+        if hit:
+            covered += 1
+            wcov += wt[i]
+    for b in range(u):
+        if b != a:
+            dx = ax - lay[b, 0]
+            dy = ay - lay[b, 1]
+            if dx * dx + dy * dy <= r2:
+                t = roots[k + b]
+                if stamp[t] != mark:
+                    stamp[t] = mark
+                    if size0[t] > 0:
+                        merged += size0[t]
+                        joined += 1
+    components = comps0 - joined + (1 if merged > 0 else 0)
+    largest = merged
+    for x in by_size:  # the largest root not joined (descending: the first one not marked)
+        if size0[x] <= largest:
+            break
+        if stamp[x] != mark:
+            largest = size0[x]
+            break
+    return components, largest, covered, wcov
+
+
+@njit(cache=True)
+def _free_layout(g, lab, sz, wt, lay, free, free_mask, cov0, parent0, r2, parent, touch, comp_size, scan, cov_base,
+                 w_base):
     """``groundsim.layout_eval._one_layout`` of ``lay (U, 2)`` whose UAVs outside ``free`` are the
     fixed part's: only the free UAVs are measured. The same components, largest and coverage (they
-    depend on the partition and the covered set only), and the weighted coverage summed in agent order."""
-    n, k, u = g.shape[0], sz.shape[0], lay.shape[0]
+    depend on the partition and the covered set only), and the weighted coverage summed in agent order.
+
+    Only the agents ``scan`` are tested against the free UAVs; the others' coverage is
+    ``cov_base``, ``w_base`` (:func:`_reachable`)."""
+    k, u = sz.shape[0], lay.shape[0]
     parent[:] = parent0
     for j in range(free.shape[0]):
         for c in range(k):
             touch[j, c] = False
-    covered = 0
-    wcov = 0.0
-    for i in range(n):
+    covered = cov_base
+    wcov = w_base
+    for i in scan:
         hit = cov0[i]
         for j in range(free.shape[0]):
             a = free[j]
@@ -255,14 +380,25 @@ def score_core(xy, labels, lost, noff, sizes, koff, layouts, radio_m, w, explore
     touch = np.zeros((free.shape[0], k_max), dtype=np.bool_)
     parent = np.empty(k_max + u, dtype=np.int64)
     comp_size = np.empty(k_max + u, dtype=np.int64)
+    reach = _free_box(layouts, free)
     for s in range(n_snaps):
         n0, n1, k0, k1 = noff[s], noff[s + 1], koff[s], koff[s + 1]
         g, lab, wt, sz = xy[n0:n1], labels[n0:n1], lost[n0:n1], sizes[k0:k1]
         k = k1 - k0
         cov0, parent0 = _fixed_part(g, lab, k, base, free_mask, r2)
+        scan, cov_base, w_base = _reachable(g, wt, cov0, reach, radio_m)
+        if free.shape[0] == 1:  # the greedy move: one UAV moves, so only the roots it joins change
+            roots, size0, by_size, comps0 = _fixed_roots(parent0, sz, k)
+            stamp = np.zeros(k + u, dtype=np.int64)
         for q in range(p):
-            comps, largest, cov, wlost = _free_layout(g, lab, sz, wt, layouts[q], free, free_mask, cov0, parent0, r2,
-                                                      parent[: k + u], touch, comp_size[: k + u])
+            if free.shape[0] == 1:
+                comps, largest, cov, wlost = _one_free_layout(g, lab, wt, layouts[q], free[0], cov0, r2, scan,
+                                                              cov_base, w_base, roots, size0, by_size, comps0,
+                                                              stamp, q + 1, k)
+            else:
+                comps, largest, cov, wlost = _free_layout(g, lab, sz, wt, layouts[q], free, free_mask, cov0, parent0,
+                                                          r2, parent[: k + u], touch, comp_size[: k + u], scan,
+                                                          cov_base, w_base)
             total[q] += float(largest) - w[W_COMPONENTS] * comps + w[W_COVERAGE] * cov + w[W_LOST] * wlost
     div = max(n_snaps, 1)
     for q in range(p):

@@ -152,6 +152,42 @@ def test_score_layouts_equals_the_numpy_reference(variant):
             assert a.tobytes() == b.tobytes(), (seed, len(s))
 
 
+def test_one_moving_uav_scores_equal_the_numpy_reference():
+    """The greedy move's scoring (one free UAV, candidates within a step of it: the compiled path
+    that counts the roots it joins and tests only the agents within R of its box) gives the
+    reference's numbers bit for bit: clumped UAVs (links among them), weights that are not all 0/1
+    (the path that scans every agent), UAVs on an agent grid at exactly R."""
+    from planner import _layout_kernels as kernels
+    from planner.layout_search import _flat, score_weights
+
+    p = SearchParams()
+    w = score_weights(p, 300.0)
+    for seed in range(40):
+        r, snaps, base, _grid = _world(seed)
+        if seed % 4 == 1:  # UAVs close together: the moving one joins others' components
+            base = np.clip(base[:1] + r.normal(0, 150.0, base.shape), 0, 1000)
+        if seed % 4 == 2 and len(snaps[0].xy):  # weighted agents: the full scan
+            snaps = [dataclasses.replace(s, lost=r.uniform(0, 2, len(s.xy))) for s in snaps]
+        if seed % 8 == 4:  # sparse: a UAV joining one lone agent (a component of size 1)
+            xy = np.array([[100.0, 100.0], [900.0, 900.0], [100.0, 900.0]])
+            snaps = [make_snapshot(xy, 30.0, np.array([0.0, 1.0, 0.0]))]
+            base = np.array([[150.0, 100.0], [500.0, 500.0]])
+        me = int(r.integers(len(base)))
+        lay = np.repeat(base[None], 34, axis=0)
+        lay[:, me] = np.clip(base[me] + r.uniform(-5, 5, (34, 2)), 0, 1000)
+        lay[0, me] = base[me]
+        if seed % 4 == 3 and len(snaps[0].xy):  # the moving UAV exactly R from an agent, the others farther
+            me, base[0] = 0, np.array([snaps[0].xy[0, 0] + 300.0, snaps[0].xy[0, 1]])
+            lay[:, :] = base[None]
+            lay[:, 0, 0] += r.uniform(0, 5, 34)
+            lay[0, 0] = base[0]
+        for s in (snaps, snaps[:1]):
+            a = kernels.score_core(*_flat(s), lay, 300.0, w, False, np.zeros((0, 2)), np.zeros(0), 0.0, 1.0,
+                                   kernels.SPLIT_OFF, np.zeros(0, dtype=np.int64), base, np.array([me]))
+            b = _score_ref(s, lay, 300.0, p)
+            assert a.tobytes() == b.tobytes(), seed
+
+
 @pytest.mark.parametrize("variant", range(len(VARIANTS)))
 def test_search_layout_equals_the_numpy_reference_draw_for_draw(variant):
     p = dataclasses.replace(SearchParams(), **VARIANTS[variant])
