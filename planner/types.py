@@ -326,12 +326,26 @@ def make_observations_batched(views: list[LocalView], delivered: list[UavBroadca
                 received[r].append(b)
         return [make_observation(v, r) for v, r in zip(views, received)]
     k = len(delivered)
+    if sum(len(rs) for rs in receivers) <= _FEW_PAIRS:  # a few pairs: lists beat the matrix's array calls
+        good, senders, own = stacked[3].tolist(), stacked[1][:k].tolist(), [v.uav_id for v in views]
+        heard: list[list[int]] = [[] for _ in views]
+        for j, rs in enumerate(receivers):
+            if good[j]:  # garbled, or its own: dropped (each receiver once per broadcast, as in the matrix)
+                for r in rs:
+                    if own[r] != senders[j] and (not heard[r] or heard[r][-1] != j):
+                        heard[r].append(j)
+        return _gathered(views, delivered, stacked, [np.array(h, dtype=np.int64) for h in heard])
     hears = np.zeros((len(views), k), dtype=bool)
     for j, rs in enumerate(receivers):
         hears[rs, j] = True
     own = np.array([v.uav_id for v in views], dtype=np.int64)
     hears &= stacked[3][None, :] & (stacked[1][:k][None, :] != own[:, None])  # garbled, or its own: dropped
     return _gathered(views, delivered, stacked, [h.nonzero()[0] for h in hears])
+
+
+#: up to this many (receiver, broadcast) pairs a step, make_observations_batched lists who heard
+#: what in Python (4 UAVs: a few pairs); beyond, the (U, K) matrix (64 UAVs: 4032 pairs)
+_FEW_PAIRS = 48
 
 
 def _stack(casts: list[UavBroadcast]):
@@ -346,6 +360,8 @@ def _stack(casts: list[UavBroadcast]):
         return None
     ints = np.array([b.uav_id for b in casts] + [b.coverage for b in casts], dtype=np.int64)
     times = np.array([b.time_s for b in casts], dtype=np.float64)
+    if math.isfinite(float(pv.sum())):  # one scalar test: all finite (the usual case)
+        return pv, ints, times, np.ones(k, dtype=bool)
     finite = np.isfinite(pv).all(axis=1)
     return pv, ints, times, finite[:k] & finite[k:]
 
@@ -356,6 +372,9 @@ def _gathered(views: list[LocalView], casts: list[UavBroadcast], stacked, rows: 
     pv, ints, times, _ = stacked
     k = len(casts)
     none = all(b.payload is None for b in casts)  # (the paper's planners: no payloads at all)
+    # a payload copy_payload hands back as it is (frozen, survnet's own) is shared by its receivers:
+    # asked once per broadcast, not per receiver; any other is copied for each receiver, as ever
+    shared = [None] * k if none else [p if (p := b.payload) is None or copy_payload(p) is p else _COPY for b in casts]
     out = []
     for v, r in zip(views, rows):
         m = r.shape[0]
@@ -366,11 +385,13 @@ def _gathered(views: list[LocalView], casts: list[UavBroadcast], stacked, rows: 
         flat, counts, t = pv[ix], ints[ix], times[r]  # fresh arrays: this observation's own
         for a in (flat, counts, t):
             a.setflags(write=False)  # before slicing: the slices are read-only too
-        payloads = (None,) * m if none else tuple(None if (p := casts[j].payload) is None else copy_payload(p)
+        payloads = (None,) * m if none else tuple(copy_payload(casts[j].payload) if (p := shared[j]) is _COPY else p
                                                   for j in r.tolist())
         out.append(_build(Observation, (v, counts[:m], flat[:m], flat[m:], counts[m:], t, payloads)))
     return out
 
+
+_COPY = object()  # _gathered: this broadcast's payload is copied for each receiver
 
 # read-only, so one instance serves every observation that heard nobody
 _NO_IDS = _frozen([], (), dtype=np.int64)

@@ -70,11 +70,13 @@ def test_an_observation_holds_only_what_its_receiver_heard():
     assert obs[0].neighbours_xy_m.base is not obs[1].neighbours_xy_m.base
 
 
+@pytest.mark.parametrize("few", [0, 10**6])  # who heard what as the (U, K) matrix, or as lists
 @pytest.mark.parametrize("seed", range(12))
-def test_observations_from_a_radio_delivery_equal_the_one_by_one_ones(seed):
+def test_observations_from_a_radio_delivery_equal_the_one_by_one_ones(seed, few, monkeypatch):
     """The in-process radio's form (each delivered broadcast with its receivers, some delivered
     twice as a latency queue can, to receivers that include the sender): every receiver's
     observation is make_observation of what it heard, in delivery order."""
+    monkeypatch.setattr("planner.types._FEW_PAIRS", few)
     r = np.random.default_rng(100 + seed)
     u = int(r.integers(1, 12))
     views = _views(r, u)
