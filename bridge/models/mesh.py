@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from groundsim.checks import check_fields
-from groundsim.telemetry import hearing
+from groundsim._kernels import hearing_kernel
 
 BROADCAST_BASE_B = 40 + 30  # LOCAL_POSITION_NED (10 + 28 + 2) + NAMED_VALUE_INT 'cov' (10 + 18 + 2)
 MODELS = ("free", "flood")
@@ -129,15 +129,14 @@ class GroundMesh:
         self._last_s = time_s
         if n == 0 or not senders:
             return out
-        link = hearing(g, g, ground_link_m)  # (N, N) ground radios within L of each other
-        np.fill_diagonal(link, False)
-        to_uav = hearing(g, uav_xy_m, range_m)  # (U, N): UAV u within R of ground radio n
-        to_uav &= live[:, None]
         full = p.bandwidth_bytes_s * interval
         channel = np.full(n, full)
         counts = np.zeros(3, dtype=np.int64)  # forwards, bytes on air, refused
-        flood_kernel(link, to_uav, channel, np.asarray(senders, dtype=np.int64), np.asarray(sizes_b, dtype=np.float64),
-                     int(p.max_hops), float(p.hop_loss), rng, out, counts)
+        # the links (groundsim.telemetry.hearing's test) are found in the same compiled call
+        flood_kernel(g, np.ascontiguousarray(uav_xy_m, dtype=np.float64).reshape(-1, 2),
+                     np.ascontiguousarray(live, dtype=np.bool_), float(ground_link_m), float(range_m), channel,
+                     np.asarray(senders, dtype=np.int64), np.asarray(sizes_b, dtype=np.float64), int(p.max_hops),
+                     float(p.hop_loss), rng, out, counts)
         self.forwards += int(counts[0])
         self.bytes_on_air += int(counts[1])
         self.refused += int(counts[2])
@@ -152,9 +151,13 @@ def _survives(rng, hop_loss: float) -> bool:
 
 
 @njit(cache=True)
-def flood_kernel(link, to_uav, channel, senders, sizes, max_hops, hop_loss, rng, out, counts):
+def flood_kernel(ground_xy, uav_xy, live, link_m, range_m, channel, senders, sizes, max_hops, hop_loss, rng, out,
+                 counts):
     """Each sender's flood in turn (module doc), in place: ``out (S, U)`` forwards to each UAV (-1
     left where not reached), ``channel (N,)`` spent, ``counts`` += (forwards, bytes on air, refused).
+
+    The links are :func:`groundsim.telemetry.hearing`'s (its kernel, the same arithmetic): ground
+    radios within ``link_m`` of each other (not themselves), live UAVs within ``range_m`` of a radio.
 
     The trials are drawn from ``rng`` in the order the numpy flood drew them (one ``random`` array
     per round, row by row): the sender's own transmission to every ground radio, then per round
@@ -162,6 +165,13 @@ def flood_kernel(link, to_uav, channel, senders, sizes, max_hops, hop_loss, rng,
     ground radio not reached yet and within L of a forwarder) pairs, radios ascending. A forward
     occupies the channel of its radio and of every radio within L of it (``link``, no diagonal).
     A round costs its forwarders' links, not the N radios (a flood is often many rounds of a few)."""
+    link = hearing_kernel(ground_xy, ground_xy, link_m)  # (N, N)
+    for a in range(link.shape[0]):
+        link[a, a] = False
+    to_uav = hearing_kernel(ground_xy, uav_xy, range_m)  # (U, N): UAV u within R of ground radio n
+    for v in range(to_uav.shape[0]):
+        if not live[v]:
+            to_uav[v, :] = False
     n, u = link.shape[0], to_uav.shape[0]
     deg = np.zeros(n + 1, dtype=np.int64)  # the links as adjacency lists (CSR)
     for a in range(n):
