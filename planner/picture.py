@@ -85,6 +85,9 @@ class PicturePayload:
     @property
     def size_bytes(self) -> int:
         """Encoded size on the radio, bytes (the MAVLink frames of the module doc)."""
+        packed = self.__dict__.get(_PACKED)  # survnet's own: frozen, sized once when built
+        if packed is not None:
+            return packed[4]
         g = 0 if self.plan_leader < 0 or self.plan_ids is None else len(self.plan_ids)
         body = ADSB_FRAME_B * len(self.ground_ids) + UAV_STATE_FRAME_B * len(self.uav_ids) + PLAN_ENTRY_FRAME_B * g
         return body + HEADER_FRAME_B if body else 0
@@ -93,7 +96,7 @@ class PicturePayload:
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
 _ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
 _SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
-_PACKED = "_survnet_packed"  # not a field either: make_packed_payload's (ints, floats, k, m), never pickled
+_PACKED = "_survnet_packed"  # not a field either: make_packed_payload's (ints, floats, k, m, size_bytes), never pickled
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
 _EMPTY = tuple(_ro(np.zeros((0, *tail), dtype), tail, dtype) for tail, dtype in
                (((), np.int64), ((2,), np.float64), ((2,), np.float64), ((), np.float64), ((), np.int64)))
@@ -141,7 +144,7 @@ def make_packed_payload(ints: np.ndarray, floats: np.ndarray, k: int, m: int, pl
         _EMPTY[1] if plan is None else _ro(xy, (2,)), int(hops),
     )))
     obj.__dict__[_SEALED] = True
-    obj.__dict__[_PACKED] = (ints, floats, k, m)
+    obj.__dict__[_PACKED] = (ints, floats, k, m, obj.size_bytes)  # sized once: its fields' lengths are fixed
     return obj
 
 
@@ -151,7 +154,7 @@ def packed_parts(p: PicturePayload) -> tuple | None:
     packed = p.__dict__.get(_PACKED)
     if packed is None or packed[0].flags.writeable or packed[1].flags.writeable:
         return None
-    return packed
+    return packed[:4]
 
 
 def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePayload:

@@ -153,7 +153,9 @@ class SwarmGAPlanner:
         self.budget.spend(payload.size_bytes)
         if payload.plan_leader >= 0:
             self.sent_plan = (payload.plan_leader, payload.plan_t_s, now)
-        return UavBroadcast(view.uav_id, view.position_xy_m.copy(), view.velocity_xy_m_s.copy(),
+        # the view's own read-only arrays, as planner.types.coverage_broadcast sends them (every
+        # receiver gets copies of the values alone: planner.types.make_observations_batched)
+        return UavBroadcast(view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
                             int(view.ground_ids.shape[0]), now, payload)
 
     def _plan_to_send(self, me: int, now: float):
@@ -244,11 +246,7 @@ class SwarmGAPlanner:
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] != now:
             ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
-            newest: dict[int, Plan] = {}  # per UAV, the newest plan naming it (the first of equal times)
-            for pl in self.plans.values():
-                for u in pl.ids:
-                    if u not in newest or pl.time_s > newest[u].time_s:
-                        newest[u] = pl
+            newest = self._newest_plans()
             me = self.picture.uav_id
             for j, (u, a) in enumerate(zip(ids.tolist(), age.tolist())):  # a UAV last heard before a plan
                 pl = newest.get(u) if u != me else None  # named it flies that plan
@@ -256,6 +254,21 @@ class SwarmGAPlanner:
                     xy[j] = pl.target_of(u)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
+
+    def _newest_plans(self) -> dict[int, Plan]:
+        """Per UAV, the newest held plan naming it (the first of equal times, in ``plans``' order);
+        kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
+        held = tuple(self.plans.values())
+        cached = getattr(self, "_newest_key", None)  # (None too in a planner pickled before it was kept)
+        if cached is not None and len(cached[0]) == len(held) and all(a is b for a, b in zip(cached[0], held)):
+            return cached[1]
+        newest: dict[int, Plan] = {}
+        for pl in held:
+            for u in pl.ids:
+                if u not in newest or pl.time_s > newest[u].time_s:
+                    newest[u] = pl
+        self._newest_key = (held, newest)  # (holding the plans: their ids are not reused meanwhile)
+        return newest
 
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search
