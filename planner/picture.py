@@ -168,6 +168,9 @@ def _take(p: PicturePayload, n_ground: int, n_uav: int, plan: bool) -> PicturePa
 
 def truncate_payload(p: PicturePayload, max_bytes: float) -> PicturePayload:
     """The longest prefix that fits ``max_bytes``: the plan (whole or not at all), UAV states, ground tracks."""
+    packed = p.__dict__.get(_PACKED)
+    if packed is not None and 0 < packed[4] <= max_bytes:  # survnet's own, all of it fits: itself, as below
+        return p
     room = float(max_bytes) - HEADER_FRAME_B
     plan_b = PLAN_ENTRY_FRAME_B * (len(p.plan_ids) if p.plan_leader >= 0 else 0)
     plan = p.plan_leader >= 0 and plan_b <= room

@@ -249,3 +249,28 @@ def test_a_packed_payload_is_received_as_its_fields_say_and_pickled_without_its_
     b.receive(2, np.array([5.0, 6.0]), np.zeros(2), 5.0, plain)
     _same_tables(a, b)
     assert len(a.ground.alive(5.0, 60.0)) == len(pay.ground_ids)
+
+
+def test_a_packed_payload_is_cut_to_a_budget_as_its_fields_are():
+    """The engine's cut (truncate_payload) of survnet's packed payload, which all fits in one
+    comparison, is the cut of a payload of the same fields: the same prefix, itself when it all fits
+    (budgets of exactly its size, a byte less, fractional, none)."""
+    import pickle
+
+    from planner.picture import truncate_payload
+
+    r = np.random.default_rng(8)
+    sender = SharedPicture(2, 1000.0, 30.0)
+    for step in range(30):
+        ids = r.choice(80, int(r.integers(0, 30)), replace=False)
+        sender.observe(float(step), r.uniform(0, 1000, 2), np.zeros(2), ids, r.uniform(0, 1000, (len(ids), 2)),
+                       r.normal(0, 2, (len(ids), 2)), 300.0, 40.0)
+        sender.receive(int(r.integers(3, 6)), r.uniform(0, 1000, 2), r.normal(0, 2, 2), float(step), None)
+        plan = (2, float(step), np.arange(3), r.uniform(0, 1000, (3, 2)), 0) if step % 3 else None
+        pay = sender.payload(float(step), 60.0, 6.0, float(r.choice([200.0, 2500.0, np.inf])), plan)
+        plain = pickle.loads(pickle.dumps(pay))  # the same fields, not packed
+        size = pay.size_bytes
+        for budget in (size, size - 1, size + 0.5, size - 0.5, 0.0, 29.0, 95.0, np.inf):
+            a, b = truncate_payload(pay, budget), truncate_payload(plain, budget)
+            assert (a is pay) == (b is plain), (step, budget)
+            _same_payload(a, b)
