@@ -334,7 +334,7 @@ def make_observations_batched(views: list[LocalView], delivered: list[UavBroadca
                 for r in rs:
                     if own[r] != senders[j] and (not heard[r] or heard[r][-1] != j):
                         heard[r].append(j)
-        return _gathered(views, delivered, stacked, [np.array(h, dtype=np.int64) for h in heard])
+        return _gathered(views, delivered, stacked, heard)
     hears = np.zeros((len(views), k), dtype=bool)
     for j, rs in enumerate(receivers):
         hears[rs, j] = True
@@ -367,8 +367,8 @@ def _stack(casts: list[UavBroadcast]):
 
 
 def _gathered(views: list[LocalView], casts: list[UavBroadcast], stacked, rows: list[np.ndarray]) -> list[Observation]:
-    """Observation ``i``: ``views[i]`` and the broadcasts ``casts[rows[i]]`` (int64 rows, in that
-    order), gathered from the stacked arrays into buffers of its own."""
+    """Observation ``i``: ``views[i]`` and the broadcasts ``casts[rows[i]]`` (int64 rows, or a list
+    of a few, in that order), gathered from the stacked arrays into buffers of its own."""
     pv, ints, times, _ = stacked
     k = len(casts)
     none = all(b.payload is None for b in casts)  # (the paper's planners: no payloads at all)
@@ -377,16 +377,21 @@ def _gathered(views: list[LocalView], casts: list[UavBroadcast], stacked, rows: 
     shared = [None] * k if none else [p if (p := b.payload) is None or copy_payload(p) is p else _COPY for b in casts]
     out = []
     for v, r in zip(views, rows):
-        m = r.shape[0]
+        m = len(r)
         if not m:
             out.append(_build(Observation, (v, _NO_IDS, _NO_XY, _NO_XY, _NO_IDS, _NO_TIMES, ())))
             continue
-        ix = np.concatenate((r, r + k))
-        flat, counts, t = pv[ix], ints[ix], times[r]  # fresh arrays: this observation's own
+        if type(r) is list:  # a few rows: one index array built from the list
+            ix = np.array(r + [j + k for j in r], dtype=np.int64)
+            flat, counts, t = pv[ix], ints[ix], times[ix[:m]]  # fresh arrays: this observation's own
+        else:
+            ix = np.concatenate((r, r + k))
+            flat, counts, t = pv[ix], ints[ix], times[r]
+            r = r.tolist() if not none else r
         for a in (flat, counts, t):
             a.setflags(write=False)  # before slicing: the slices are read-only too
         payloads = (None,) * m if none else tuple(copy_payload(casts[j].payload) if (p := shared[j]) is _COPY else p
-                                                  for j in r.tolist())
+                                                  for j in r)
         out.append(_build(Observation, (v, counts[:m], flat[:m], flat[m:], counts[m:], t, payloads)))
     return out
 
