@@ -151,6 +151,85 @@ def _survives(rng, hop_loss: float) -> bool:
 
 
 @njit(cache=True)
+def _linked(g, a, b, link2):
+    """Radio ``b`` within L of radio ``a`` (``groundsim.telemetry.hearing``'s test, centre ``a``)."""
+    dx = g[b, 0] - g[a, 0]
+    dy = g[b, 1] - g[a, 1]
+    return dx * dx + dy * dy <= link2
+
+
+@njit(cache=True)
+def _link_lists(g, link_m):
+    """``(start (N + 1,), nbr)``: each ground radio's links (the others within ``link_m``,
+    :func:`_linked`) as adjacency lists, in any order (the flood uses them as sets). Candidates
+    come from a grid of cells a little wider than L, or about one radio each if wider (only the
+    3 x 3 cells around a radio can hold its links); every pair is tested when a position is not
+    finite."""
+    n = g.shape[0]
+    link2 = link_m * link_m
+    cell = link_m * (1.0 + 1e-9) + 1e-9
+    finite = True
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        if not (np.isfinite(g[i, 0]) and np.isfinite(g[i, 1])):
+            finite = False
+            break
+        x0, y0 = min(x0, g[i, 0]), min(y0, g[i, 1])
+        x1, y1 = max(x1, g[i, 0]), max(y1, g[i, 1])
+    if finite and n:  # cells at least L wide, about one radio each where L is short
+        cell = max(cell, max(x1 - x0, y1 - y0) / np.ceil(np.sqrt(n)))
+    nx = int((x1 - x0) / cell) + 1 if finite and n else 1
+    ny = int((y1 - y0) / cell) + 1 if finite and n else 1
+    deg = np.zeros(n + 1, dtype=np.int64)
+    if not finite or nx * ny > 4 * n + 64:
+        for a in range(n):
+            for b in range(n):
+                if b != a and _linked(g, a, b, link2):
+                    deg[a + 1] += 1
+        start = np.cumsum(deg)
+        nbr = np.empty(start[n], dtype=np.int64)
+        fill = start[:n].copy()
+        for a in range(n):
+            for b in range(n):
+                if b != a and _linked(g, a, b, link2):
+                    nbr[fill[a]] = b
+                    fill[a] += 1
+        return start, nbr
+    cx = np.empty(n, dtype=np.int64)
+    cy = np.empty(n, dtype=np.int64)
+    count = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        cx[i] = min(int((g[i, 0] - x0) / cell), nx - 1)
+        cy[i] = min(int((g[i, 1] - y0) / cell), ny - 1)
+        count[cx[i] * ny + cy[i] + 1] += 1
+    first = np.cumsum(count)
+    members = np.empty(n, dtype=np.int64)
+    put = first[: nx * ny].copy()
+    for i in range(n):
+        c = cx[i] * ny + cy[i]
+        members[put[c]] = i
+        put[c] += 1
+    for rnd in range(2):  # count, then fill
+        if rnd == 1:
+            start = np.cumsum(deg)
+            nbr = np.empty(start[n], dtype=np.int64)
+            fill = start[:n].copy()
+        for a in range(n):
+            for i in range(max(cx[a] - 1, 0), min(cx[a] + 2, nx)):
+                for j in range(max(cy[a] - 1, 0), min(cy[a] + 2, ny)):
+                    c = i * ny + j
+                    for e in range(first[c], first[c + 1]):
+                        b = members[e]
+                        if b != a and _linked(g, a, b, link2):
+                            if rnd == 0:
+                                deg[a + 1] += 1
+                            else:
+                                nbr[fill[a]] = b
+                                fill[a] += 1
+    return start, nbr
+
+
+@njit(cache=True)
 def flood_kernel(ground_xy, uav_xy, live, link_m, range_m, channel, senders, sizes, max_hops, hop_loss, rng, out,
                  counts):
     """Each sender's flood in turn (module doc), in place: ``out (S, U)`` forwards to each UAV (-1
@@ -165,27 +244,13 @@ def flood_kernel(ground_xy, uav_xy, live, link_m, range_m, channel, senders, siz
     ground radio not reached yet and within L of a forwarder) pairs, radios ascending. A forward
     occupies the channel of its radio and of every radio within L of it (``link``, no diagonal).
     A round costs its forwarders' links, not the N radios (a flood is often many rounds of a few)."""
-    link = hearing_kernel(ground_xy, ground_xy, link_m)  # (N, N)
-    for a in range(link.shape[0]):
-        link[a, a] = False
+    g, link2 = ground_xy, link_m * link_m
+    start, nbr = _link_lists(g, link_m)
     to_uav = hearing_kernel(ground_xy, uav_xy, range_m)  # (U, N): UAV u within R of ground radio n
     for v in range(to_uav.shape[0]):
         if not live[v]:
             to_uav[v, :] = False
-    n, u = link.shape[0], to_uav.shape[0]
-    deg = np.zeros(n + 1, dtype=np.int64)  # the links as adjacency lists (CSR)
-    for a in range(n):
-        for b in range(n):
-            if link[a, b]:
-                deg[a + 1] += 1
-    start = np.cumsum(deg)
-    nbr = np.empty(start[n], dtype=np.int64)
-    fill = start[:n].copy()
-    for a in range(n):
-        for b in range(n):
-            if link[a, b]:
-                nbr[fill[a]] = b
-                fill[a] += 1
+    n, u = g.shape[0], to_uav.shape[0]
     busy = np.zeros(n, dtype=np.int64)
     touched = np.empty(n, dtype=np.int64)
     have = np.zeros(n, dtype=np.bool_)
@@ -260,7 +325,7 @@ def flood_kernel(ground_xy, uav_xy, live, link_m, range_m, channel, senders, siz
             for t in range(m):  # row by row: forwarder t, then every candidate
                 a = tx[t]
                 for q in range(c):
-                    heard_g[q] = _survives(rng, hop_loss) and link[a, cs[q]] or heard_g[q]
+                    heard_g[q] = _survives(rng, hop_loss) and _linked(g, a, cs[q], link2) or heard_g[q]
             f = 0
             for q in range(c):
                 if heard_g[q]:

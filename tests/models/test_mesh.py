@@ -196,3 +196,35 @@ def test_summary_json_reports_the_airtime_the_ground_relay_spent(tmp_path, engin
     assert out["false"] is None and m["forwards"] > 0 and m["bytes_on_air"] > 0
     assert m["bytes_per_s"] == pytest.approx(m["bytes_on_air"] / 40, rel=1e-6)
     assert 0 < m["peak_channel_bytes"] <= m["bandwidth_bytes_s"] and m["refused_frac"] == 0.0
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_floods_ground_links_are_hearings(seed):
+    """The flood's adjacency lists (a cell grid) hold exactly the links groundsim.telemetry.hearing
+    finds between the ground radios: radios on a grid of exactly L (links at exactly L), in flocks,
+    spread thin, on one spot, with a NaN position, L = 0."""
+    from bridge.models.mesh import _link_lists
+    from groundsim.telemetry import hearing
+
+    r = np.random.default_rng(seed)
+    link_m = [30.0, 30.0, 12.5, 0.0, 300.0][seed % 5]
+    n = int(r.integers(0, 160))
+    kind = seed % 4
+    if kind == 0:  # a grid of spacing L (and half L)
+        side = max(int(np.sqrt(n)), 1)
+        g = np.array([[i, j] for i in range(side) for j in range(side)], dtype=np.float64) * (link_m or 1.0)
+        g[::2] *= 0.5
+    elif kind == 1:  # flocks
+        g = np.vstack([r.normal(r.uniform(0, 1000, 2), 20.0, (n // 3 + 1, 2)) for _ in range(3)])
+    elif kind == 2:  # spread thin, some on one spot
+        g = r.uniform(-5000, 5000, (n, 2))
+        g[: n // 4] = 17.0
+    else:
+        g = r.uniform(0, 1000, (n, 2))
+        if n:
+            g[int(r.integers(n))] = [np.nan, 3.0]
+    want = hearing(g, g, link_m)
+    np.fill_diagonal(want, False)
+    start, nbr = _link_lists(np.ascontiguousarray(g), link_m)
+    for a in range(len(g)):
+        assert sorted(nbr[start[a] : start[a + 1]].tolist()) == np.flatnonzero(want[a]).tolist(), (seed, a)
