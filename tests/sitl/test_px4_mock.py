@@ -199,3 +199,24 @@ def test_px4_flight_termination_is_named_in_a_start_up_failure():
 
     assert Px4Profile().mode_name(10 << 16) == "TERMINATION"
     assert Px4Profile().mode_name(4 << 16 | 3 << 24) == "AUTO.LOITER"
+
+
+def test_a_px4_flying_swarm_ga_for_15_minutes_keeps_its_height(tmp_path):
+    """OFFBOARD velocity setpoints leave PX4's height uncontrolled: a PX4 mock flying swarm-ga's
+    changing velocities at vz 0 sank from 10 m to the ground in 900 s and was disarmed on station by
+    its land detector (found in a 4000-step operation: two of four UAVs never came home). survnet
+    now adds a height hold to level setpoints on PX4 (bridge/sitl/vehicle/offboard.py)."""
+    sc = scenario_from_dict({"seed": 4, "steps": 900, "engine": "sitl", "uav": {"n_uavs": 2, "mobility": "multicopter"},
+                             "planner": {"kind": "swarm-ga"}, "output": {"plots": False},
+                             "sitl": {"firmware": "px4", "mock_base_port": 0}})
+    r = run_sitl(sc, RunHooks(out_dir=tmp_path))
+    assert not r.partial and r.extra["uavs_alive_at_end"] == 2 and r.extra["events"] == [], r.extra
+    for uav in (0, 1):
+        msgs = _tlog(tmp_path / "tlogs" / f"uav{uav}.tlog")
+        beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.autopilot == mavlink.MAV_AUTOPILOT_PX4]
+        armed_offboard = [split(m.custom_mode)[0] == 6 and m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                          for m in beats]
+        assert sum(armed_offboard) >= 0.9 * 900, uav          # armed in OFFBOARD the whole mission
+        z = np.array([m.z for m in msgs if m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() == uav + 1])
+        flying = z[len(z) // 10: -len(z) // 20]
+        assert np.all(np.abs(flying + 10.0) < 2.5), (flying.min(), flying.max())

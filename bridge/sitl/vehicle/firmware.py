@@ -34,6 +34,8 @@ class Profile(Protocol):
     streams_off: tuple[int, ...]
     #: the parameter holding the speed-up the SITL was started with (None: the firmware has none)
     speedup_param: str | None
+    #: a level velocity setpoint keeps the height (False: survnet adds a height hold, offboard.py)
+    velocity_holds_altitude: bool
     #: its pack is read from BATTERY_STATUS battery_remaining (%), not current_consumed (mAh)
     battery_by_charge: bool
     #: what the relief takes off that reading (% of the pack) for the reading's own error

@@ -17,6 +17,10 @@ from bridge.sitl.vehicle.firmware import FlightMode
 
 #: Seconds of the vehicle's clock setpoints stream before OFFBOARD is asked for (measured: 1.5 s accepted).
 OFFBOARD_LEAD_S = 1.5
+#: the height hold added to level setpoints where the firmware's velocity control has none (1/s,
+#: m/s): gentle beside PX4's own vertical loop (MPC_Z_VEL_P_ACC 4), at most a slow climb or sink
+ALT_HOLD_GAIN_1_S = 0.5
+ALT_HOLD_MAX_M_S = 1.0
 
 
 class Offboard:
@@ -45,9 +49,23 @@ class Offboard:
         self.streaming = True
         if now_s < self._muted_until_s:
             return
-        self.send_velocity(velocity_ned_m_s, int(now_s * 1000.0))
+        self.send_velocity(self._held(velocity_ned_m_s), int(now_s * 1000.0))
         self._last_setpoint_s = now_s
         self.setpoints_sent += 1
+
+    def _held(self, velocity_ned_m_s):
+        """The setpoint as sent: on a firmware whose velocity control does not hold the height
+        (PX4: OFFBOARD velocity without a position leaves z uncontrolled), a level setpoint (vz 0)
+        gets a vertical velocity back to ``takeoff_altitude_m`` from the vehicle's own altitude.
+        Without it a PX4 mock flying swarm-ga sank from 10 m to the ground in 900 s and its land
+        detector disarmed it on station. ArduCopter's GUIDED velocity control integrates its own
+        position target, so its setpoints go as they are."""
+        if self.profile.velocity_holds_altitude or velocity_ned_m_s[2] != 0.0 or not self.has_position:
+            return velocity_ned_m_s
+        v = np.array(velocity_ned_m_s, dtype=np.float64)
+        err_m = self.altitude_m - self.cfg.takeoff_altitude_m       # positive: above, so descend (NED +)
+        v[2] = min(max(ALT_HOLD_GAIN_1_S * err_m, -ALT_HOLD_MAX_M_S), ALT_HOLD_MAX_M_S)
+        return v
 
     def service_setpoint(self, now_s: float, periods: float = 1.0) -> None:
         """Re-send the streamed setpoint once ``periods`` setpoint periods have passed (clock seconds)."""

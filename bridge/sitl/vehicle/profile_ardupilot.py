@@ -34,6 +34,7 @@ class ArduPilotProfile:
     min_setpoint_rate_hz: float = 0.0
     streams_off: tuple[int, ...] = ()  # only HEARTBEAT comes unasked
     speedup_param: str | None = "SIM_SPEEDUP"  # SITL's --speedup (libraries/SITL/SITL.cpp)
+    velocity_holds_altitude: bool = True  # GUIDED velocity control integrates its own position target
     battery_by_charge: bool = False  # AP_BattMonitor counts mAh (BATT_CAPACITY)
     battery_margin_pct: float = 0.0  # mAh as counted
 

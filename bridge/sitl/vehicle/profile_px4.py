@@ -61,6 +61,7 @@ class Px4Profile:
     # streamed unasked on the offboard link, never read here
     streams_off: tuple[int, ...] = (30, 31, 105, 331, 141, 83, 132, 85, 87, 36, 74, 24, 29, 241, 147, 111, 245, 230, 42)
     speedup_param: str | None = None  # PX4_SIM_SPEED_FACTOR is an environment variable, no parameter
+    velocity_holds_altitude: bool = False  # OFFBOARD velocity without a position: z uncontrolled, the height drifts
     battery_by_charge: bool = True  # SITL: no current sensor, 0 mAh consumed; its estimate is the charge
     battery_margin_pct: float = 1.0  # battery_remaining is roundf(%), of volts filtered 1 s
 
