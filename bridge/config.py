@@ -268,9 +268,7 @@ class Scenario:
         # swarm-ga scores layouts with the mission's ground link range (known to the planners, like R)
         swarm = dataclasses.replace(self.planner.swarm, ground_link_range_m=self.network.ground_link_range_m)
         object.__setattr__(self, "planner", dataclasses.replace(self.planner, swarm=swarm))
-        # the multicopter in process too: the oracle plans as if its velocities were flown at once and
-        # the mock's physics (lag, wind) flies them, still the truth-reading bound (issue 22's wind rows)
-        if self.planner.kind == "oracle" and self.engine == "sitl":
+        if self.planner.kind == "oracle" and self.engine == "sitl":  # (multicopter in process: docs/MODEL.md)
             raise ValueError("planner.kind: oracle is a centralized upper bound that reads the ground truth; only "
                              "the in-process engine runs it (no MAVLink path could)")
 
