@@ -40,8 +40,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from groundsim.checks import check_fields
 from groundsim._kernels import hearing_kernel
+from groundsim.checks import check_fields
 
 BROADCAST_BASE_B = 40 + 30  # LOCAL_POSITION_NED (10 + 28 + 2) + NAMED_VALUE_INT 'cov' (10 + 18 + 2)
 MODELS = ("free", "flood")
