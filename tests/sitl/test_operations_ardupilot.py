@@ -100,15 +100,18 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
         parser.robust_parsing = True
         sock.settimeout(0.5)
         deadline = time.monotonic() + 30
-        while len(got) < 4 and time.monotonic() < deadline:
-            for name in (b"BATT_CAPACITY", b"SIM_WIND_SPD", b"SIM_WIND_DIR", b"SIM_WIND_TURB"):
-                sock.sendall(mavlink.MAVLink_param_request_read_message(1, 1, name, -1).pack(packer))
+        wanted = ("BATT_CAPACITY", "SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_TURB")
+        while len(got) < len(wanted) and time.monotonic() < deadline:
+            for name in wanted:
+                sock.sendall(mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1).pack(packer))
             try:
                 data = sock.recv(65536)
             except socket.timeout:
                 continue
+            # ArduCopter also announces parameters it sets itself while booting (COMPASS_DEV_ID, ...) with
+            # unsolicited PARAM_VALUEs; only the answers to our reads are the test's.
             got.update({m.param_id: m.param_value for m in parser.parse_buffer(data) or []
-                        if m.get_type() == "PARAM_VALUE"})
+                        if m.get_type() == "PARAM_VALUE" and m.param_id in wanted})
         sock.close()
     finally:
         proc.send_signal(signal.SIGTERM)
