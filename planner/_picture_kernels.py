@@ -199,6 +199,22 @@ def observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, 
 
 
 @njit(cache=True)
+def observe_payload_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, gsent, now_s,
+                         clear2, field_m, tau_s, ids, xy, vel, share_age_s, uav_age_s, room_b):
+    """A broadcast's picture work in one call: :func:`observe_rows`, then :func:`payload_rows` of
+    the tables it left. Returns ``(grow_u, grow_g, ints, floats, k, m)``: ``(-1, -1)`` and the
+    payload's rows when done, or nothing is written (no track marked sent either) and the tables
+    must first hold ids up to ``(grow_u, grow_g)``, as :func:`observe_rows` says."""
+    grow_u, grow_g = observe_rows(uxy, uvel, ut, uhops, uvalid, me, own, own_vel, gxy, gvel, gt, ghops, gvalid, now_s,
+                                  clear2, field_m, tau_s, ids, xy, vel)
+    if grow_u >= 0 or grow_g >= 0:
+        return grow_u, grow_g, np.zeros(0, dtype=np.int64), np.zeros(0), 0, 0
+    ints, floats, k, m = payload_rows(gxy, gvel, gt, ghops, gvalid, gsent, uxy, uvel, ut, uhops, uvalid, me, now_s,
+                                      share_age_s, uav_age_s, room_b)
+    return -1, -1, ints, floats, k, m
+
+
+@njit(cache=True)
 def receive_rows(uxy, uvel, ut, uhops, uvalid, gxy, gvel, gt, ghops, gvalid, me, sender, sxy, svel, st,
                  gid, gxy_in, gvel_in, gt_in, ghops_in, uid, uxy_in, uvel_in, ut_in, uhops_in):
     """One received broadcast in one call: the sender's own state into the UAV table (hop 1; none if

@@ -78,9 +78,18 @@ class PicturePayload:
 
     def __getstate__(self) -> dict:
         """Pickled without the packed buffers (an unpickled payload's fields are arrays of their own)."""
+        _unpack(self)
         state = dict(self.__dict__)
         state.pop(_PACKED, None)
         return state
+
+    def __getattr__(self, name: str):
+        """Only reached for a field missing from the instance: a packed payload's track and UAV
+        arrays, made on first use (most payloads are only ever read whole, through packed_parts)."""
+        if name in _LAZY_FIELDS and _PACKED in self.__dict__:
+            _unpack(self)
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def size_bytes(self) -> int:
@@ -89,12 +98,18 @@ class PicturePayload:
         if packed is not None:
             return packed[4]
         g = 0 if self.plan_leader < 0 or self.plan_ids is None else len(self.plan_ids)
-        body = ADSB_FRAME_B * len(self.ground_ids) + UAV_STATE_FRAME_B * len(self.uav_ids) + PLAN_ENTRY_FRAME_B * g
-        return body + HEADER_FRAME_B if body else 0
+        return _size_bytes(len(self.ground_ids), len(self.uav_ids), g)
+
+
+def _size_bytes(k: int, m: int, g: int) -> int:
+    """Bytes of a payload of k tracks, m UAV states and a plan for g UAVs (the module doc's frames)."""
+    body = ADSB_FRAME_B * k + UAV_STATE_FRAME_B * m + PLAN_ENTRY_FRAME_B * g
+    return body + HEADER_FRAME_B if body else 0
 
 
 _PAYLOAD_FIELDS = tuple(f.name for f in fields(PicturePayload))
 _ARRAY_FIELDS = tuple(name for name in _PAYLOAD_FIELDS if name not in ("plan_leader", "plan_t_s", "plan_hops"))
+_LAZY_FIELDS = _PAYLOAD_FIELDS[:10]  # the track and UAV arrays, views of a packed payload's buffers
 _SEALED = "_survnet_sealed"  # not a field: equality, replace() and the codecs ignore it
 _PACKED = "_survnet_packed"  # not a field either: make_packed_payload's (ints, floats, k, m, size_bytes), never pickled
 # read-only, so one instance of each serves every empty part of every payload (copied when asked to)
@@ -130,22 +145,35 @@ def make_packed_payload(ints: np.ndarray, floats: np.ndarray, k: int, m: int, pl
     holds (``planner._picture_kernels.payload_rows``' layout: ints = ids, hops of the tracks, then
     of the UAVs; floats = xy, vel, t of the tracks, then of the UAVs). Both are frozen and every
     field is a read-only view of them: the same values and dtypes, without a copy or a check per
-    field (a payload per UAV per step)."""
+    field (a payload per UAV per step). The track and UAV fields are made when first read (most
+    payloads are only read whole, by a receiver's kernel through :func:`packed_parts`)."""
     ints.setflags(write=False)
     floats.setflags(write=False)
-    a, b = 2 * k, 5 * k
     leader, t, ids, xy, hops = (-1, 0.0, _EMPTY[0], _EMPTY[1], 0) if plan is None else plan
     obj = object.__new__(PicturePayload)
-    obj.__dict__.update(zip(_PAYLOAD_FIELDS, (
+    d = obj.__dict__
+    d["plan_leader"], d["plan_t_s"], d["plan_hops"] = int(leader), float(t), int(hops)
+    d["plan_ids"] = _EMPTY[0] if plan is None else _ro(ids, (), np.int64)
+    d["plan_xy_m"] = _EMPTY[1] if plan is None else _ro(xy, (2,))
+    d[_SEALED] = True
+    # sized once: its fields' lengths are fixed
+    d[_PACKED] = (ints, floats, k, m, _size_bytes(k, m, len(d["plan_ids"]) if leader >= 0 else 0))
+    return obj
+
+
+def _unpack(p: PicturePayload) -> None:
+    """Make a packed payload's track and UAV fields (read-only views of its buffers), if not yet."""
+    d = p.__dict__
+    packed = d.get(_PACKED)
+    if packed is None or _LAZY_FIELDS[0] in d:
+        return
+    ints, floats, k, m, _ = packed
+    a, b = 2 * k, 5 * k
+    d.update(zip(_LAZY_FIELDS, (
         ints[:k], floats[:a].reshape(k, 2), floats[a : 2 * a].reshape(k, 2), floats[2 * a : b], ints[k:a],
         ints[a : a + m], floats[b : b + 2 * m].reshape(m, 2), floats[b + 2 * m : b + 4 * m].reshape(m, 2),
         floats[b + 4 * m : b + 5 * m], ints[a + m : a + 2 * m],
-        int(leader), float(t), _EMPTY[0] if plan is None else _ro(ids, (), np.int64),
-        _EMPTY[1] if plan is None else _ro(xy, (2,)), int(hops),
     )))
-    obj.__dict__[_SEALED] = True
-    obj.__dict__[_PACKED] = (ints, floats, k, m, obj.size_bytes)  # sized once: its fields' lengths are fixed
-    return obj
 
 
 def packed_parts(p: PicturePayload) -> tuple | None:
@@ -237,7 +265,7 @@ def copy_payload(p: PicturePayload) -> PicturePayload:
     d = p.__dict__
     if packed_parts(p) is not None and not (d["plan_ids"].flags.writeable or d["plan_xy_m"].flags.writeable):
         return p  # its other arrays are views made read-only of the two frozen buffers: 4 flags, not 12
-    if d.get(_SEALED) and not any(d[name].flags.writeable for name in _ARRAY_FIELDS):
+    if d.get(_SEALED) and not any(getattr(p, name).flags.writeable for name in _ARRAY_FIELDS):
         return p
     return make_payload((p.ground_ids, p.ground_xy_m, p.ground_vel_m_s, p.ground_t_s, p.ground_hops),
                         (p.uav_ids, p.uav_xy_m, p.uav_vel_m_s, p.uav_t_s, p.uav_hops),

@@ -11,6 +11,7 @@ import numpy as np
 
 from planner._picture_kernels import (
     alive_rows,
+    observe_payload_rows,
     observe_rows,
     payload_rows,
     predicted_states,
@@ -146,6 +147,28 @@ class SharedPicture:
                                            g.t, g.hops, g.valid, float(now_s),
                                            clear2, float(self.field_m), float(self.tau_s), ids, xy, vel))
 
+    def observe_and_payload(self, now_s: float, own_xy, own_vel, ids, xy, vel, radio_m: float, clear_margin_m: float,
+                            share_age_s: float, uav_age_s: float, room_b: float, plan=None) -> PicturePayload:
+        """:meth:`observe`, then :meth:`payload` (the same tables, records and marks), in one compiled call."""
+        u, g = self.uavs, self.ground
+        ids = np.asarray(ids, dtype=np.int64)
+        own, own_vel = _vec2(own_xy), _vec2(own_vel)
+        xy, vel = _rows2(xy), _rows2(vel)
+        clear2 = (radio_m - clear_margin_m) ** 2
+        room, plan = self._room(room_b, plan)
+        while True:  # as _written: grow first when the kernel says so (it then wrote nothing)
+            grow_u, grow_g, *rows = observe_payload_rows(
+                u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel, g.t, g.hops, g.valid,
+                g.sent_s, float(now_s), clear2, float(self.field_m), float(self.tau_s), ids, xy, vel,
+                float(share_age_s), float(uav_age_s), float(room))
+            if grow_u < 0 and grow_g < 0:
+                break
+            u._grow(grow_u)
+            g._grow(grow_g)
+        u.version += 1
+        g.version += 1
+        return make_packed_payload(*rows, plan)
+
     def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:
         """One received broadcast: the sender's own state from its header (hop 1 for us, at ``t_s``),
         then its payload (if any), every record one hop further than the sender had it."""
@@ -206,17 +229,23 @@ class SharedPicture:
         ids, xy, age = self._states
         return ids.copy(), xy.copy(), age.copy()
 
+    @staticmethod
+    def _room(room_b: float, plan) -> tuple:
+        """``(bytes left for records, the plan or None)``: the header and, if it fits, the plan first."""
+        room = room_b - HEADER_FRAME_B
+        if plan is not None:
+            need = PLAN_ENTRY_FRAME_B * len(plan[2])
+            plan = plan if need <= room else None
+            room -= need if plan is not None else 0
+        return room, plan
+
     def payload(self, now_s: float, share_age_s: float, uav_age_s: float, room_b: float, plan=None) -> PicturePayload:
         """A broadcast payload: the plan, other UAVs' states, then ground tracks least recently sent first.
 
         Only what fits ``room_b`` bytes is included (the sitl/in-process engines cut the rest anyway);
         the chosen tracks are marked as sent at ``now_s``.
         """
-        room = room_b - HEADER_FRAME_B
-        if plan is not None:
-            need = PLAN_ENTRY_FRAME_B * len(plan[2])
-            plan = plan if need <= room else None
-            room -= need if plan is not None else 0
+        room, plan = self._room(room_b, plan)
         u, g = self.uavs, self.ground
         rows = payload_rows(g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s, u.xy, u.vel, u.t, u.hops, u.valid,
                             self.uav_id, float(now_s), float(share_age_s), float(uav_age_s), float(room))

@@ -144,12 +144,15 @@ class SwarmGAPlanner:
             self.budget = RadioBudget(view.radio_budget_bytes_s, self.p.burst_s)
             self.seen = SeenGrid(view.field_size_m, self.p.explore_cell_m, view.radio_range_m, self.p.explore_tau_s)
         now = view.time_s
-        self.picture.observe(now, view.position_xy_m, view.velocity_xy_m_s, view.ground_ids, view.ground_xy_m,
-                             view.ground_velocity_xy_m_s, view.radio_range_m, self.p.clear_margin_m)
-        self._cache = None
+        # the plan is chosen before own hearing is folded in: that writes own state alone in the UAV
+        # table, and the group always holds this UAV, so its leader is the same either way
         plan = self._plan_to_send(view.uav_id, now)
         room = self.budget.allowance(now)
-        payload = self.picture.payload(now, self.p.share_age_s, self.p.fresh_s, room, plan)
+        payload = self.picture.observe_and_payload(now, view.position_xy_m, view.velocity_xy_m_s, view.ground_ids,
+                                                   view.ground_xy_m, view.ground_velocity_xy_m_s, view.radio_range_m,
+                                                   self.p.clear_margin_m, self.p.share_age_s, self.p.fresh_s, room,
+                                                   plan)
+        self._cache = None
         self.budget.spend(payload.size_bytes)
         if payload.plan_leader >= 0:
             self.sent_plan = (payload.plan_leader, payload.plan_t_s, now)

@@ -274,3 +274,24 @@ def test_a_packed_payload_is_cut_to_a_budget_as_its_fields_are():
             a, b = truncate_payload(pay, budget), truncate_payload(plain, budget)
             assert (a is pay) == (b is plain), (step, budget)
             _same_payload(a, b)
+
+
+def test_observe_and_payload_in_one_call_is_observe_then_payload():
+    """swarm-ga's broadcast folds its hearing in and builds its payload in one compiled call: the
+    same tables, the same tracks marked sent and the same payload as the two calls one after the
+    other (tables growing on the way, budgets from none to unlimited, with and without a plan)."""
+    r = np.random.default_rng(11)
+    one, two = SharedPicture(2, 1000.0, 30.0), SharedPicture(2, 1000.0, 30.0)
+    for step in range(40):
+        ids = r.choice(60 + 10 * step, int(r.integers(0, 30)), replace=False)
+        args = (float(step), r.uniform(0, 1000, 2), r.normal(0, 2, 2), ids, r.uniform(0, 1000, (len(ids), 2)),
+                r.normal(0, 2, (len(ids), 2)), 300.0, 40.0)
+        sender = (int(r.integers(3, 6)), r.uniform(0, 1000, 2), r.normal(0, 2, 2), float(step), None)
+        one.receive(*sender)
+        two.receive(*sender)
+        room = float(r.choice([0.0, 200.0, 2500.0, np.inf]))
+        plan = (2, float(step), np.arange(3), r.uniform(0, 1000, (3, 2)), 0) if step % 3 else None
+        together = one.observe_and_payload(*args, 60.0, 6.0, room, plan)
+        two.observe(*args)
+        _same_payload(together, two.payload(float(step), 60.0, 6.0, room, plan))
+        _same_tables(one, two)  # (sent_s too: the tracks marked sent)
