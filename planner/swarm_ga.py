@@ -187,14 +187,16 @@ class SwarmGAPlanner:
         """Merge what was heard, re-plan if this UAV leads, then the greedy move towards its target."""
         v = obs.local
         me, now, pic = v.uav_id, v.time_s, self.picture
-        for k in range(obs.n_neighbours):
-            pay = obs.neighbour_payloads[k] if k < len(obs.neighbour_payloads) else None
-            pic.receive(int(obs.neighbour_ids[k]), obs.neighbours_xy_m[k], obs.neighbours_velocity_xy_m_s[k],
-                        float(obs.neighbours_time_s[k]), pay)
-            self.coverage_heard[int(obs.neighbour_ids[k])] = int(obs.neighbours_coverage[k])
-            if pay is not None and pay.plan_leader >= 0:
-                self._take_plan(Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
-                                     np.array(pay.plan_xy_m), pay.plan_hops + 1))
+        pays, xy, vel = obs.neighbour_payloads, obs.neighbours_xy_m, obs.neighbours_velocity_xy_m_s
+        cov, times = obs.neighbours_coverage.tolist(), obs.neighbours_time_s.tolist()
+        for k, sender in enumerate(obs.neighbour_ids.tolist()):  # (Python ints and floats, as int()/float())
+            pay = pays[k] if k < len(pays) else None
+            pic.receive(sender, xy[k], vel[k], times[k], pay)
+            self.coverage_heard[sender] = cov[k]
+            if pay is not None and pay.plan_leader >= 0 and self._newer_plan(pay.plan_leader, pay.plan_t_s,
+                                                                              pay.plan_hops + 1):
+                self.plans[pay.plan_leader] = Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
+                                                   np.array(pay.plan_xy_m), pay.plan_hops + 1)
         self._cache = None
         group = self._group(me, now)
         if self.p.rejoin or self.p.virtual_weight > 0.0:
@@ -223,10 +225,11 @@ class SwarmGAPlanner:
             self.picture.uavs.forget(gone)
             self._cache = None
 
-    def _take_plan(self, plan: Plan) -> None:
-        held = self.plans.get(plan.leader)
-        if held is None or plan.time_s > held.time_s or (plan.time_s == held.time_s and plan.hops < held.hops):
-            self.plans[plan.leader] = plan
+    def _newer_plan(self, leader: int, time_s: float, hops: int) -> bool:
+        """A plan of ``leader`` made at ``time_s`` (s), ``hops`` away, replaces the one held (if any):
+        newer, or as new over fewer hops (tested before a received plan is built: most are repeats)."""
+        held = self.plans.get(leader)
+        return held is None or time_s > held.time_s or (time_s == held.time_s and hops < held.hops)
 
     def _snapshots(self, now: float, horizons) -> list:
         return [Snapshot(*track_snapshot(*self._track_args(now, h))) for h in horizons]
