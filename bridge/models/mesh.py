@@ -122,26 +122,31 @@ class GroundMesh:
         the time since the previous call (1 s on the first), per radio's channel.
         """
         p = self.params
-        g = np.ascontiguousarray(ground_xy_m, dtype=np.float64).reshape(-1, 2)
+        g = _rows(ground_xy_m)
         n, u = g.shape[0], uav_xy_m.shape[0]
-        out = np.full((len(senders), u), -1, dtype=np.int64)
         interval = 1.0 if self._last_s is None else max(time_s - self._last_s, 0.0)
         self._last_s = time_s
         if n == 0 or not senders:
-            return out
+            return np.full((len(senders), u), -1, dtype=np.int64)
         full = p.bandwidth_bytes_s * interval
-        channel = np.full(n, full)
-        counts = np.zeros(3, dtype=np.int64)  # forwards, bytes on air, refused
-        # the links (groundsim.telemetry.hearing's test) are found in the same compiled call
-        flood_kernel(g, np.ascontiguousarray(uav_xy_m, dtype=np.float64).reshape(-1, 2),
-                     np.ascontiguousarray(live, dtype=np.bool_), float(ground_link_m), float(range_m), channel,
-                     np.asarray(senders, dtype=np.int64), np.asarray(sizes_b, dtype=np.float64), int(p.max_hops),
-                     float(p.hop_loss), rng, out, counts)
+        # the links (groundsim.telemetry.hearing's test) are found in the same compiled call, which
+        # also makes the forwards table and the channels (a step's few small arrays, in one call)
+        out, counts, low = flood_call(g, _rows(uav_xy_m), np.ascontiguousarray(live, dtype=np.bool_),
+                                      float(ground_link_m), float(range_m), float(full),
+                                      np.array(senders, dtype=np.int64), np.array(sizes_b, dtype=np.float64),
+                                      int(p.max_hops), float(p.hop_loss), rng)
         self.forwards += int(counts[0])
         self.bytes_on_air += int(counts[1])
         self.refused += int(counts[2])
-        self.peak_channel_b = max(self.peak_channel_b, float(full - channel.min()))
+        self.peak_channel_b = max(self.peak_channel_b, full - low)
         return out
+
+
+def _rows(a) -> np.ndarray:
+    """``(k, 2)`` float64 C rows, without a copy when already so."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 2)
 
 
 @njit(cache=True)
@@ -227,6 +232,18 @@ def _link_lists(g, link_m):
                                 nbr[fill[a]] = b
                                 fill[a] += 1
     return start, nbr
+
+
+@njit(cache=True)
+def flood_call(ground_xy, uav_xy, live, link_m, range_m, full, senders, sizes, max_hops, hop_loss, rng):
+    """:func:`flood_kernel` with every radio's channel at ``full`` bytes: returns ``(out (S, U),
+    counts (forwards, bytes on air, refused), the least airtime a channel kept)``."""
+    out = np.full((senders.shape[0], uav_xy.shape[0]), -1, dtype=np.int64)
+    channel = np.full(ground_xy.shape[0], full)
+    counts = np.zeros(3, dtype=np.int64)
+    flood_kernel(ground_xy, uav_xy, live, link_m, range_m, channel, senders, sizes, max_hops, hop_loss, rng, out,
+                 counts)
+    return out, counts, channel.min()
 
 
 @njit(cache=True)

@@ -106,7 +106,7 @@ class RadioModel:
                 raise ValueError("sitl.radio.ground_relay: the radio needs the ground network's positions")
             if self.mesh is None:
                 near |= network_linked(ground[0], uav_xy_m, ground[1], range_m, alive)
-        np.fill_diagonal(near, False)  # nobody hears itself
+        near.flat[:: near.shape[0] + 1] = False  # nobody hears itself (np.fill_diagonal's own assignment)
         if alive is not None:
             near &= np.asarray(alive, dtype=bool)[None, :]
         loss, due = self.params.loss, time_s + self.params.latency_s
