@@ -115,6 +115,13 @@ def _times(a) -> np.ndarray:
     return np.ascontiguousarray(np.reshape(a, -1), dtype=np.float64)
 
 
+def _hearing(own_xy, own_vel, ids, xy, vel, radio_m: float, clear_margin_m: float) -> tuple:
+    """Own hearing in the kernels' layout: ``own``, ``own_vel (2,)``, ``ids``, ``xy``, ``vel`` and the
+    squared radius within which an unheard track is dropped."""
+    return (_vec2(own_xy), _vec2(own_vel), np.asarray(ids, dtype=np.int64), _rows2(xy), _rows2(vel),
+            (radio_m - clear_margin_m) ** 2)
+
+
 _EMPTY_PAYLOAD = make_payload()
 _NO_VEC = np.zeros(2)
 _NO_VEC.setflags(write=False)
@@ -139,10 +146,7 @@ class SharedPicture:
     def observe(self, now_s: float, own_xy, own_vel, ids, xy, vel, radio_m: float, clear_margin_m: float) -> None:
         """Fold in own hearing (hop 0) and drop tracks predicted well inside R but not heard now."""
         u, g = self.uavs, self.ground
-        ids = np.asarray(ids, dtype=np.int64)
-        own, own_vel = _vec2(own_xy), _vec2(own_vel)
-        xy, vel = _rows2(xy), _rows2(vel)
-        clear2 = (radio_m - clear_margin_m) ** 2
+        own, own_vel, ids, xy, vel, clear2 = _hearing(own_xy, own_vel, ids, xy, vel, radio_m, clear_margin_m)
         self._written(lambda: observe_rows(u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel,
                                            g.t, g.hops, g.valid, float(now_s),
                                            clear2, float(self.field_m), float(self.tau_s), ids, xy, vel))
@@ -151,22 +155,12 @@ class SharedPicture:
                             share_age_s: float, uav_age_s: float, room_b: float, plan=None) -> PicturePayload:
         """:meth:`observe`, then :meth:`payload` (the same tables, records and marks), in one compiled call."""
         u, g = self.uavs, self.ground
-        ids = np.asarray(ids, dtype=np.int64)
-        own, own_vel = _vec2(own_xy), _vec2(own_vel)
-        xy, vel = _rows2(xy), _rows2(vel)
-        clear2 = (radio_m - clear_margin_m) ** 2
+        own, own_vel, ids, xy, vel, clear2 = _hearing(own_xy, own_vel, ids, xy, vel, radio_m, clear_margin_m)
         room, plan = self._room(room_b, plan)
-        while True:  # as _written: grow first when the kernel says so (it then wrote nothing)
-            grow_u, grow_g, *rows = observe_payload_rows(
-                u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel, g.t, g.hops, g.valid,
-                g.sent_s, float(now_s), clear2, float(self.field_m), float(self.tau_s), ids, xy, vel,
-                float(share_age_s), float(uav_age_s), float(room))
-            if grow_u < 0 and grow_g < 0:
-                break
-            u._grow(grow_u)
-            g._grow(grow_g)
-        u.version += 1
-        g.version += 1
+        rows = self._written(lambda: observe_payload_rows(
+            u.xy, u.vel, u.t, u.hops, u.valid, self.uav_id, own, own_vel, g.xy, g.vel, g.t, g.hops, g.valid, g.sent_s,
+            float(now_s), clear2, float(self.field_m), float(self.tau_s), ids, xy, vel, float(share_age_s),
+            float(uav_age_s), float(room)))
         return make_packed_payload(*rows, plan)
 
     def receive(self, sender: int, xy, vel, t_s: float, p: PicturePayload | None) -> None:
@@ -195,18 +189,20 @@ class SharedPicture:
         self._written(lambda: receive_rows(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
                                            self.uav_id, sender, xy, vel, t_s, *gp, *up))
 
-    def _written(self, call) -> None:
+    def _written(self, call) -> list:
         """``call()`` a kernel writing both tables: one compiled call, twice when a table must first
-        grow (the kernel then writes nothing and returns the ids to hold, else ``(-1, -1)``); the
-        call reads the tables anew each time. Both tables are then marked changed."""
+        grow (the kernel then writes nothing and returns the ids to hold, else ``(-1, -1)``, then
+        anything else it hands back); the call reads the tables anew each time. Both tables are then
+        marked changed. Returns what the kernel handed back after the two ids."""
         while True:
-            grow_u, grow_g = call()
+            grow_u, grow_g, *rest = call()
             if grow_u < 0 and grow_g < 0:
                 break
             self.uavs._grow(grow_u)
             self.ground._grow(grow_g)
         self.uavs.version += 1
         self.ground.version += 1
+        return rest
 
     def tracks(self, now_s: float, drop_age_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``ids (k,)``, predicted ``xy (k, 2)`` at ``now_s`` and ``age (k,)`` s of tracks younger than ``drop_age_s``."""
