@@ -198,13 +198,14 @@ class Navigator:
         return target, p["MPC_XY_CRUISE"], dn
 
     def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
-        """FlightTaskAuto's landing: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
-        MPC_LAND_ALT2, linear between, and MPC_LAND_CRWL below MPC_LAND_ALT3 (SIH has a distance
-        sensor); height above home, flat ground."""
+        """FlightTaskAuto::_prepareLandSetpoints: the descent interpolated on the distance to the
+        ground (SIH's distance sensor: the true height, flat ground) from MPC_LAND_SPEED at
+        MPC_LAND_ALT2 to MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1, MPC_LAND_CRWL below MPC_LAND_ALT3,
+        and the trajectory smoother's limit MPC_Z_V_AUTO_DN on top."""
         p = self.params
         h = -float(self._pos()[2] - self.home_ned_m[2])
         hi, lo = float(p["MPC_LAND_ALT1"]), float(p["MPC_LAND_ALT2"])
-        fast, slow = float(p["MPC_Z_V_AUTO_DN"]), float(p["MPC_LAND_SPEED"])
+        fast, slow = float(p["MPC_Z_VEL_MAX_DN"]), float(p["MPC_LAND_SPEED"])
         if h <= float(p["MPC_LAND_ALT3"]):
             speed = float(p["MPC_LAND_CRWL"])
         elif h >= hi:
@@ -213,6 +214,7 @@ class Navigator:
             speed = slow
         else:
             speed = slow + (fast - slow) * (h - lo) / (hi - lo)
+        speed = min(speed, float(p["MPC_Z_V_AUTO_DN"]))
         return np.array([xy[0], xy[1], float(self.home_ned_m[2]) + 50.0]), max(speed, 0.1)
 
     # ---- the target row ----------------------------------------------------------------
@@ -241,12 +243,47 @@ class Navigator:
         else:
             pos = _NAN3
             if math.isfinite(o.pos_ned_m[2]) and math.isnan(o.vel_ned_m_s[2]):
-                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._pos()[2]))
+                # (on the estimate: _fly_on_estimate takes its vz error off afterwards)
+                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._pos()[2]) - self.height_wander.at(self.now_us)[0])
             if np.isnan(o.vel_ned_m_s).all() and not np.isnan(o.acc_ned_m_s2).all():
                 vel = self._vel() + np.nan_to_num(o.acc_ned_m_s2, nan=0.0) * _LOGIC_DT_S
         yaw = o.yaw_rad if math.isfinite(o.yaw_rad) else math.nan
         rate = o.yaw_rate_rad_s if math.isfinite(o.yaw_rate_rad_s) and math.isnan(yaw) else 0.0
         return vel, pos, yaw, rate
+
+    def _fly_on_estimate(self, vel: np.ndarray, pos: np.ndarray, up: float, dn: float,
+                         nav: NavState) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The target the vehicle itself flies: PX4's position and velocity loops
+        (PositionControl) act on EKF2's estimate, not on the truth, so the vehicle flies the
+        setpoint less the estimate's height error (:class:`HeightWander`; reported = truth +
+        error). A held height (loiter, takeoff, RTL, a given z) is held in the estimate while the
+        truth is off by its error; a vertical velocity (OFFBOARD vz, the landing's and Descend's
+        descent, which PX4 gives as a velocity with z free) is flown less the estimate's vz error,
+        so the true height walks (measured on PX4 v1.15.2 SIH, groundtruth in its ulog: 180 s of
+        OFFBOARD vz = 0 from 10.2 m wandered 5.4-11.0 m, estimate within 1.4 m of it; a landing
+        from 10 m took 13.5-20.3 s to "Landing detected" with the estimate's vz 0.14 m/s fast or
+        0.03 m/s slow). A landing or Descend never climbs for it (on the ground PX4's position
+        control limits the thrust going up). Nothing changes with SIM_HGT_WANDER 0."""
+        ez, evz = self.height_wander.at(self.now_us)
+        if ez == 0.0 and evz == 0.0:
+            return vel, pos, up, dn
+        vel = vel.copy()
+        descending = nav == NavState.AUTO_LAND or (nav == NavState.AUTO_RTL and self.rtl_phase == "land")
+        if math.isnan(pos[2]):
+            if nav in _DESCEND_STATES:
+                vel[2] = max(vel[2] - evz, 0.0)
+            else:
+                vel[2] -= evz
+            return vel, pos, up, dn
+        # position mode: est = truth + error, so the true target is the setpoint less the error,
+        # and the speed limits (on the estimate's vz) shift by the vz error
+        pos = pos.copy()
+        pos[2] -= ez
+        vel[2] -= evz
+        up, dn = up + evz, dn - evz
+        if descending:
+            dn = max(dn, 0.0)
+        return vel, pos, up, dn
 
     def _write_target(self) -> None:
         """The dynamics target row for this tick (position or velocity mode, limits, yaw)."""
@@ -265,7 +302,8 @@ class Navigator:
         elif nav in _HOLD_STATES or nav == NavState.AUTO_TAKEOFF:
             vel, pos = self._brake_then_hold()
             if self.approach and not np.isnan(pos).any():
-                err = float(self._pos()[2]) - float(pos[2])         # (> 0: below the hold point)
+                # (> 0: below the hold point; on the estimate, as PX4 flies it)
+                err = float(self._pos()[2]) + self.height_wander.at(self.now_us)[0] - float(pos[2])
                 up = max(float(p["SIM_TKO_APPR"]) * abs(err), 0.05)
                 self.approach = abs(err) > 0.03
         elif nav == NavState.AUTO_LAND:
@@ -275,6 +313,9 @@ class Navigator:
         elif nav in _DESCEND_STATES:
             # FlightTaskDescend: MPC_LAND_SPEED down, level (no horizontal control)
             vel = np.array([0.0, 0.0, float(p["MPC_LAND_SPEED"])])
+        lifting = nav == NavState.AUTO_TAKEOFF and (self.climb is None or self.climb.h_m <= 0.0)
+        if airborne and not lifting:        # (on the ground PX4's land detector holds it down)
+            vel, pos, up, dn = self._fly_on_estimate(vel, pos, up, dn, nav)
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
         if tg.motors_off is not None:

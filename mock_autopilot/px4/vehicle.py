@@ -160,5 +160,10 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px
         if self.nav_state == NavState.AUTO_TAKEOFF and self.armed and self._takeoff_reached():
             self.change_mode(NavState.AUTO_LOITER)   # mission_result.finished: loiter
         self._resolve_nav_state()
-        self._auto_disarm()
+        if self.armed:
+            self._auto_disarm()
+            if not self.armed:
+                # Commander updates the nav state in the same cycle as the disarm: the next
+                # HEARTBEAT shows the mode after it (AUTO.LOITER, STANDBY), never AUTO.LAND disarmed
+                self._resolve_nav_state()
         self._write_target()
