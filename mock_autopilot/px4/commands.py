@@ -156,7 +156,7 @@ class Px4Commands:
             return MavResult.UNSUPPORTED
         if not self.change_mode(NavState.AUTO_LOITER, report=True):
             return MavResult.TEMPORARILY_REJECTED
-        pos = self._pos().copy()
+        pos = self._est_pos()
         if math.isfinite(p[4]) and math.isfinite(p[5]):
             pos[0], pos[1] = self.latlon_to_ne(p[4] * 1e7, p[5] * 1e7)
         if math.isfinite(p[6]):

@@ -68,7 +68,7 @@ class Navigator:
         """A new nav state: set up what it flies (hold point, takeoff plan, RTL)."""
         prev, self.nav_state = self.nav_state, nav
         self.nav_state_us = self.now_us
-        pos = self._pos().copy()
+        pos = self._est_pos()
         if nav == NavState.AUTO_TAKEOFF:
             self._start_takeoff()
         elif nav in _HOLD_STATES:
@@ -105,7 +105,7 @@ class Navigator:
     def _start_takeoff(self) -> None:
         """Takeoff::set_takeoff_position: the altitude asked for, or MIS_TAKEOFF_ALT above here;
         never below the current altitude ("Already higher than takeoff altitude")."""
-        pos = self._pos()
+        pos = self._est_pos()
         here_amsl = self.origin.alt_m - float(pos[2])
         alt = self.takeoff_alt_amsl_m
         if not math.isfinite(alt):
@@ -155,13 +155,13 @@ class Navigator:
         """Takeoff's mission item reached: airborne and within NAV_MC_ALT_RAD of the altitude."""
         c = self.climb
         return c is not None and not self.landed and \
-            float(self._pos()[2]) <= c.target_z_m + self.params["NAV_MC_ALT_RAD"]
+            float(self._est_pos()[2]) <= c.target_z_m + self.params["NAV_MC_ALT_RAD"]
 
     # ---- RTL ---------------------------------------------------------------------------
 
     def _start_rtl(self) -> None:
         """RTL::calculate_return_alt_from_cone_half_angle (RTL_MIN_DIST 10 m) for a return home."""
-        pos, home = self._pos(), self.home_ned_m
+        pos, home = self._est_pos(), self.home_ned_m
         dist = math.hypot(float(pos[0] - home[0]), float(pos[1] - home[1]))
         acc_rad, p = float(self.params["NAV_ACC_RAD"]), self.params
         alt = float(p["RTL_RETURN_ALT"])
@@ -179,7 +179,7 @@ class Navigator:
 
     def _rtl_target(self) -> tuple[np.ndarray, float, float]:
         """(position target, horizontal speed limit, descent limit) of the RTL phase."""
-        pos, home, p = self._pos(), self.home_ned_m, self.params
+        pos, home, p = self._est_pos(), self.home_ned_m, self.params
         z_ret = float(home[2]) - self.rtl_alt_m
         if self.rtl_phase == "climb":
             if float(pos[2]) <= z_ret + 0.5:
@@ -214,8 +214,18 @@ class Navigator:
             speed = slow
         else:
             speed = slow + (fast - slow) * (h - lo) / (hi - lo)
-        speed = min(speed, float(p["MPC_Z_V_AUTO_DN"]))
-        return np.array([xy[0], xy[1], float(self.home_ned_m[2]) + 50.0]), max(speed, 0.1)
+        speed = max(min(speed, float(p["MPC_Z_V_AUTO_DN"])), 0.1)
+        # PositionSmoothing::_generateTrajectory: the trajectory's clock runs at 1 - (horizontal
+        # error / MPC_XY_ERR_MAX) while the vehicle's estimate is off the land point (its xy
+        # trajectory is at rest there, so the drone is never "ahead"): the descent slows with it.
+        # Measured on PX4 SIH: the trajectory's z advanced at 0.79-0.95 of its vz setpoint over
+        # 9 landings, as this predicts from the logged error to within 0.1
+        err_max = float(p["MPC_XY_ERR_MAX"])
+        if err_max > 0.0:
+            est = self._pos()[:2] + self.xy_wander.at(self.now_us)
+            err = math.hypot(float(xy[0] - est[0]), float(xy[1] - est[1]))
+            speed *= 1.0 - min(err / err_max, 1.0)
+        return np.array([xy[0], xy[1], float(self.home_ned_m[2]) + 50.0]), speed
 
     # ---- the target row ----------------------------------------------------------------
 
@@ -224,7 +234,7 @@ class Navigator:
         if self.braking:
             if float(np.linalg.norm(self._vel())) < 0.1:
                 self.braking = False
-                self.hold_ned_m = self._pos().copy()
+                self.hold_ned_m = self._est_pos()
             else:
                 return _ZERO3, _NAN3
         return _ZERO3, self.hold_ned_m
@@ -244,7 +254,7 @@ class Navigator:
             pos = _NAN3
             if math.isfinite(o.pos_ned_m[2]) and math.isnan(o.vel_ned_m_s[2]):
                 # (on the estimate: _fly_on_estimate takes its vz error off afterwards)
-                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._pos()[2]) - self.height_wander.at(self.now_us)[0])
+                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._est_pos()[2]))
             if np.isnan(o.vel_ned_m_s).all() and not np.isnan(o.acc_ned_m_s2).all():
                 vel = self._vel() + np.nan_to_num(o.acc_ned_m_s2, nan=0.0) * _LOGIC_DT_S
         yaw = o.yaw_rad if math.isfinite(o.yaw_rad) else math.nan
@@ -303,7 +313,7 @@ class Navigator:
             vel, pos = self._brake_then_hold()
             if self.approach and not np.isnan(pos).any():
                 # (> 0: below the hold point; on the estimate, as PX4 flies it)
-                err = float(self._pos()[2]) + self.height_wander.at(self.now_us)[0] - float(pos[2])
+                err = float(self._est_pos()[2]) - float(pos[2])
                 up = max(float(p["SIM_TKO_APPR"]) * abs(err), 0.05)
                 self.approach = abs(err) > 0.03
         elif nav == NavState.AUTO_LAND:
@@ -313,9 +323,13 @@ class Navigator:
         elif nav in _DESCEND_STATES:
             # FlightTaskDescend: MPC_LAND_SPEED down, level (no horizontal control)
             vel = np.array([0.0, 0.0, float(p["MPC_LAND_SPEED"])])
+        self.sp_pos_ned_m, self.sp_vel_ned_m_s = pos, vel
         lifting = nav == NavState.AUTO_TAKEOFF and (self.climb is None or self.climb.h_m <= 0.0)
         if airborne and not lifting:        # (on the ground PX4's land detector holds it down)
             vel, pos, up, dn = self._fly_on_estimate(vel, pos, up, dn, nav)
+        elif lifting and not math.isnan(pos[2]):
+            pos = pos.copy()                # the plan starts where the estimate is: the ground
+            pos[2] -= self.height_wander.at(self.now_us)[0]
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
         if tg.motors_off is not None:

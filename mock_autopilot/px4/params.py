@@ -38,6 +38,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_XY_VEL_MAX", 12.0, REAL32, "m/s horizontal speed limit"),
     ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, "m/s in AUTO (RTL)"),
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, "m/s^2 in AUTO"),
+    ParamSpec("MPC_XY_ERR_MAX", 2.0, REAL32, "m: an AUTO trajectory slows as the horizontal error nears this "
+                                            "(PositionSmoothing's time stretch)"),
     ParamSpec("MPC_TILTMAX_AIR", 45.0, REAL32, "deg tilt limit"),
     ParamSpec("NAV_ACC_RAD", 10.0, REAL32, "m"),
     ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, "m: a takeoff is done this close to its altitude"),
@@ -85,6 +87,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_VEL_NOISE", 0.0, REAL32, "m/s std of reported velocity"),
     ParamSpec("SIM_HGT_WANDER", 0.13, REAL32, "m/s: EKF2's height estimate wanders (vz error std; 0 = exact). "
                                              "Measured on PX4 SIH at rest: +-0.7 m, vz +-0.35 m/s"),
+    ParamSpec("SIM_XY_WANDER", 0.22, REAL32, "m: EKF2's horizontal estimate about its setpoint (per-axis std; "
+                                            "0 = exact). Measured on PX4 SIH in loiter and landing: 0.14-0.45 m mean"),
     ParamSpec("SIM_SEED", 0, INT32, "seed of the noise streams"),
     ParamSpec("SIM_BAT_PHYS", 0, INT32, "mock: 1 = a power module, current from the thrust (the energy "
                                         "model), charge from BAT1_CAPACITY mAh (5000 unset)"),

@@ -69,6 +69,30 @@ class HeightWander:
         return self.z_m, self.vz_m_s
 
 
+class HorizontalWander:
+    """EKF2's horizontal position estimate about the setpoint it holds, on PX4 SIH: in AUTO.LOITER
+    and AUTO.LAND the estimate sat 0.14-0.45 m (mean of |setpoint - estimate| per flight, 9
+    flights, ulog 2026-12-24) from the trajectory setpoint, moving on a ~2 s scale (the
+    estimate's error about the truth: 0.7-4 s). The truth is flown exactly and the reported
+    x, y carry this error, per axis an Ornstein-Uhlenbeck process (``std_m``; the fit: 0.22 m, so
+    a mean distance of 0.28 m); its own seeded stream on the simulated clock. It is what PX4's
+    landing reads (PositionSmoothing's time stretch, :meth:`Navigator._land_target`)."""
+
+    def __init__(self, std_m: float, seed: int, index: int) -> None:
+        self.std = float(std_m)
+        self._rng = np.random.default_rng(np.random.SeedSequence([seed & 0xFFFFFFFF, index, 0x5859]))
+        self._us, self.xy_m = 0, np.zeros(2)
+
+    def at(self, now_us: int) -> np.ndarray:
+        """(north, east) error of the estimate, m."""
+        if self.std > 0.0 and now_us > self._us:
+            dt = min((now_us - self._us) * 1e-6, 1.0)
+            a = math.exp(-dt / _WANDER_TAU_V_S)
+            self.xy_m = self.xy_m * a + self.std * math.sqrt(1.0 - a * a) * self._rng.standard_normal(2)
+            self._us = now_us
+        return self.xy_m
+
+
 class Px4Telemetry:
     """Message builders of the PX4 profile."""
 
@@ -96,8 +120,10 @@ class Px4Telemetry:
         return pos, vel, float(st.yaw_rad[i])
 
     def _hgt_err(self) -> np.ndarray:
-        """The estimate's error (m, NED) now: height only (:class:`HeightWander`)."""
-        return np.array((0.0, 0.0, self.height_wander.at(self.now_us)[0]))
+        """The estimate's error (m, NED) now: horizontal (:class:`HorizontalWander`) and height
+        (:class:`HeightWander`)."""
+        xy = self.xy_wander.at(self.now_us)
+        return np.array((xy[0], xy[1], self.height_wander.at(self.now_us)[0]))
 
     def _noisy(self, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sp, sv = self.params["SIM_GPS_NOISE"], self.params["SIM_VEL_NOISE"]
@@ -230,10 +256,10 @@ class Px4Telemetry:
     @OUTGOING(M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
     def _b_position_target_local_ned(self, p: codec.Packer, force: bool = False) -> bytes:
         i, tg = self.index, self.target  # (sent disarmed too, measured)
-        pos = tg.position_ned_m[i] - self.ekf_origin_ned_m
+        pos = self.sp_pos_ned_m - self.ekf_origin_ned_m     # the setpoint, in the estimate's frame
         mask = 0 if not np.isnan(pos).any() else codec.POS_IGNORE
         return p.position_target_local_ned(self.time_boot_ms, mask, np.nan_to_num(pos, nan=0.0),
-                                           tg.velocity_ned_m_s[i], float(np.nan_to_num(tg.yaw_rad[i])),
+                                           self.sp_vel_ned_m_s, float(np.nan_to_num(tg.yaw_rad[i])),
                                            float(tg.yaw_rate_rad_s[i]))
 
     # ---- attitude, sensors, outputs ----------------------------------------------------

@@ -33,7 +33,7 @@ from mock_autopilot.px4.commands import Px4Commands
 from mock_autopilot.px4.mavlink import Px4Mavlink
 from mock_autopilot.px4.modes import NavState
 from mock_autopilot.px4.navigator import Navigator, Offboard
-from mock_autopilot.px4.telemetry import HeightWander, Px4Telemetry
+from mock_autopilot.px4.telemetry import HeightWander, HorizontalWander, Px4Telemetry
 
 M = mavlink2
 
@@ -79,6 +79,11 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px
         self.home_set = False
         self.home_ned_m = self.ekf_origin_ned_m.copy()
         self.height_wander = HeightWander(params["SIM_HGT_WANDER"], int(params["SIM_SEED"]), index)
+        self.xy_wander = HorizontalWander(params["SIM_XY_WANDER"], int(params["SIM_SEED"]), index)
+        #: the setpoint as PX4 holds it, on its estimate (POSITION_TARGET_LOCAL_NED; the dynamics
+        #: target is the truth's: Navigator._fly_on_estimate)
+        self.sp_pos_ned_m = np.full(3, np.nan)
+        self.sp_vel_ned_m_s = np.zeros(3)
         self.home_err_m = 0.0                  # the height estimate's error when home was set
         self.home_yaw_rad = 0.0
         self.home_us = 0
@@ -125,6 +130,13 @@ class Px4Vehicle(Px4Mavlink, Px4Commands, Px4Telemetry, Commander, Navigator, Px
 
     def _pos(self) -> np.ndarray:
         return self._state().position_ned_m[self.index]
+
+    def _est_pos(self) -> np.ndarray:
+        """Where PX4's navigator thinks it is: the truth with EKF2's height error (the frame its
+        held heights are in; Navigator._fly_on_estimate flies the truth to them)."""
+        p = self._pos().copy()
+        p[2] += self.height_wander.at(self.now_us)[0]
+        return p
 
     def _vel(self) -> np.ndarray:
         return self._state().velocity_ned_m_s[self.index]
