@@ -3,7 +3,7 @@
 
 PX4 flies on EKF2's estimate, not on the truth: a vertical velocity is flown less the estimate's
 vz error, so at OFFBOARD vz = 0 the true height walks by metres, and a landing from 10 m took
-13.6-23.4 s to "Landing detected" (8 landings, mean 18.0). Its descent is also slowed by
+13.5-23.3 s to "Landing detected" (8 landings, mean 17.9). Its descent is also slowed by
 PositionSmoothing's time stretch while the horizontal estimate is off the land point. The mock
 used to land every time in 15.5 s and held its true height exactly.
 """
@@ -84,8 +84,8 @@ def test_landing_from_10_m_slows_below_land_alt1_and_alt2_then_crawls_detects_an
 
 
 def test_landing_time_from_10_m_spreads_with_the_estimate_as_px4_sih_s():
-    """Real PX4 SIH, 8 landings from ~10 m: "Landing detected" 13.6-23.4 s after the command (mean
-    18.0): its vertical velocity estimate is off by up to 0.3 m/s for seconds, and its horizontal
+    """Real PX4 SIH, 8 landings from ~10 m: "Landing detected" 13.5-23.3 s after the command (mean
+    17.9): its vertical velocity estimate is off by up to 0.3 m/s for seconds, and its horizontal
     estimate 0.14-0.45 m off the land point stretches the trajectory's clock to 0.79-0.95. The
     mock landed in 15.5 s whatever the seed."""
     landed = []
