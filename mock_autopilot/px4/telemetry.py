@@ -45,6 +45,13 @@ _EKF_GPS = 0x37F
 _WANDER_TAU_V_S, _WANDER_TAU_Z_S = 2.0, 6.0
 
 
+def _ou_step(x, std: float, dt: float, normal):
+    """One exact step of an Ornstein-Uhlenbeck process (correlation time _WANDER_TAU_V_S, steady
+    standard deviation ``std``) over ``dt`` s, from standard normal draw(s) ``normal``."""
+    a = math.exp(-dt / _WANDER_TAU_V_S)
+    return x * a + std * math.sqrt(1.0 - a * a) * normal
+
+
 class HeightWander:
     """EKF2's height estimate error on PX4 SIH, which is not exact like the dynamics: at rest it
     wandered +-0.7 m with vz +-0.35 m/s over ~20 s (measured, 70 s cold; this fit, over 30 seeds:
@@ -62,8 +69,7 @@ class HeightWander:
         """(height error m, vz error m/s), NED (positive: the estimate below the truth)."""
         if self.std > 0.0 and now_us > self._us:
             dt = min((now_us - self._us) * 1e-6, 1.0)
-            a = math.exp(-dt / _WANDER_TAU_V_S)
-            self.vz_m_s = self.vz_m_s * a + self.std * math.sqrt(1.0 - a * a) * float(self._rng.standard_normal())
+            self.vz_m_s = _ou_step(self.vz_m_s, self.std, dt, float(self._rng.standard_normal()))
             self.z_m = self.z_m * math.exp(-dt / _WANDER_TAU_Z_S) + self.vz_m_s * dt
             self._us = now_us
         return self.z_m, self.vz_m_s
@@ -87,8 +93,7 @@ class HorizontalWander:
         """(north, east) error of the estimate, m."""
         if self.std > 0.0 and now_us > self._us:
             dt = min((now_us - self._us) * 1e-6, 1.0)
-            a = math.exp(-dt / _WANDER_TAU_V_S)
-            self.xy_m = self.xy_m * a + self.std * math.sqrt(1.0 - a * a) * self._rng.standard_normal(2)
+            self.xy_m = _ou_step(self.xy_m, self.std, dt, self._rng.standard_normal(2))
             self._us = now_us
         return self.xy_m
 
