@@ -412,6 +412,7 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
             p_e0 = pos[i, 1]
             v_n0 = vel[i, 0]
             v_e0 = vel[i, 1]
+            v_d0 = vel[i, 2]
             vh = math.sqrt(v_n0 * v_n0 + v_e0 * v_e0)
             if ki > 0.0:
                 _pi_loop(i, vs, vel, as_, integ, acc, kpv, ki, int_max, alpha, dt)
@@ -424,6 +425,12 @@ def _kernel(pos, vel, acc, vs, as_, yaw, buf, head, integ, t_vel, t_pos, t_yaw, 
                 else:
                     vel[i, k] += (acc[i, k] + dist[i, k]) * dt
                 pos[i, k] += vel[i, k] * dt
+            if ki > 0.0:
+                # the vertical integral counts the velocity the height moved with (the error was
+                # taken before this step's acceleration): otherwise it drifts from the height by
+                # the acceleration x dt^2 each step, and the altitude coupling's one-signed kicks
+                # ratcheted a level flight down (10.7 -> 3.6 m in 900 s of changing velocities)
+                integ[i, 2] -= (vel[i, 2] - v_d0) * dt
             if couple > 0.0 and not pos_mode:
                 # PX4 SIH's altitude wanders up while the horizontal speed changes: a climb the
                 # vertical velocity loop then stops, about alt_couple_s m per m/s of change
