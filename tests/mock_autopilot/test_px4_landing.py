@@ -143,3 +143,26 @@ def test_offboard_level_velocity_lets_the_true_height_walk_while_the_estimate_fo
         spans.append(max(true_h) - min(true_h))
         assert max(gap) < 1.5                              # the estimate stays near the truth
     assert max(spans) >= 2.0, spans                        # metres of walk, as PX4's
+
+
+def test_changing_horizontal_velocities_at_vz_0_do_not_ratchet_the_height_down():
+    """With an exact estimate nothing but the altitude coupling (SIH's height wanders up in a
+    horizontal speed change) moves the height. The mock's PI loop counted its vertical integral
+    on another velocity than the height's, and the coupling's kicks sank a level flight from 10.7
+    to 5.6 m in 600 s of swarm-ga-like setpoints (which made survnet add its PX4 height hold;
+    real PX4 walks instead, so the hold stays)."""
+    f, g = _at_10_m(4, SIM_HGT_WANDER=0.0, SIM_XY_WANDER=0.0)
+    try:
+        g.streaming = (0.0, 0.0, 0.0)
+        g.step(1.5)
+        assert g.set_mode(OFFBOARD).result == 0
+        rng = np.random.default_rng(1)
+        heights = []
+        for _ in range(120):                       # a new velocity of 0-4 m/s every 5 s
+            a, s = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.0, 4.0)
+            g.streaming = (s * math.cos(a), s * math.sin(a), 0.0)
+            g.step(5.0)
+            heights.append(-float(f.state.position_ned_m[0, 2]))
+    finally:
+        f.close()
+    assert min(heights) > 9.0 and max(heights) < 13.0, (min(heights), max(heights))
