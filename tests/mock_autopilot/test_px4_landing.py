@@ -119,6 +119,7 @@ def test_a_misplaced_estimate_stretches_the_landing_as_positionsmoothing_does():
     assert mean_descent(SIM_XY_WANDER=0.6, MPC_XY_ERR_MAX=0.0) == pytest.approx(0.7, abs=0.05)
 
 
+@pytest.mark.slow
 def test_offboard_level_velocity_lets_the_true_height_walk_while_the_estimate_follows_it():
     """PX4 SIH, 180 s of OFFBOARD vz = 0 velocity setpoints from 10.2 m: the true height (ulog
     groundtruth) wandered 5.4-11.0 m, the estimate within 1.4 m of it. The velocity loop holds
@@ -145,6 +146,7 @@ def test_offboard_level_velocity_lets_the_true_height_walk_while_the_estimate_fo
     assert max(spans) >= 2.0, spans                        # metres of walk, as PX4's
 
 
+@pytest.mark.slow
 def test_changing_horizontal_velocities_at_vz_0_do_not_ratchet_the_height_down():
     """With an exact estimate nothing but the altitude coupling (SIH's height wanders up in a
     horizontal speed change) moves the height. The mock's PI loop counted its vertical integral
