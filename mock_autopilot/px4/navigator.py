@@ -4,9 +4,11 @@ Mixed into :class:`mock_autopilot.px4.vehicle.Px4Vehicle`. Follows PX4 v1.15.2 (
 4817c061): ``navigator/takeoff.cpp`` (altitude param7 AMSL, else here + MIS_TAKEOFF_ALT; never
 down; done within NAV_MC_ALT_RAD, then AUTO.LOITER), ``FlightTaskAuto`` (takeoff climb below
 MPC_LAND_ALT1 at MPC_TKO_SPEED with the acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T, after
-COM_SPOOLUP_TIME from arming; landing at MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED
-below MPC_LAND_ALT2), ``rtl.cpp`` / ``rtl_direct.cpp`` (return altitude with RTL_CONE_ANG, climb,
-return at MPC_XY_CRUISE, down to RTL_DESCEND_ALT, land), ``FlightModeManager`` (POSCTL/ALTCTL
+COM_SPOOLUP_TIME from arming; landing from MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1 to MPC_LAND_SPEED at
+MPC_LAND_ALT2, MPC_LAND_CRWL below MPC_LAND_ALT3, slowed by PositionSmoothing's time stretch),
+``PositionControl`` (the loops act on EKF2's estimate: :meth:`Navigator._fly_on_estimate`),
+``rtl.cpp`` / ``rtl_direct.cpp`` (return altitude with RTL_CONE_ANG, climb, return at
+MPC_XY_CRUISE, down to RTL_DESCEND_ALT, land), ``FlightModeManager`` (POSCTL/ALTCTL
 without sticks fail, and the Descend task flies instead: MPC_LAND_SPEED down, no horizontal
 control) and the offboard path of ``mavlink_receiver.cpp`` (trajectory setpoints only in
 OFFBOARD; NaN components are not controlled).
