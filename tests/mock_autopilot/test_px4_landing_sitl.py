@@ -76,10 +76,17 @@ def test_real_px4_lands_from_10_m_slowing_below_land_alt1_and_alt2_then_detects_
     try:
         g = _Gcs(px4.offboard_url(n))
         assert g.until(lambda: g.last("GLOBAL_POSITION_INT") is not None and g.last("HOME_POSITION") is not None, 60)
-        assert g.until(lambda: g.command(400, 1) == 0, 90), "never armed"
-        amsl = g.last("GLOBAL_POSITION_INT").alt / 1000.0 - g.last("GLOBAL_POSITION_INT").relative_alt / 1000.0 + 10.0
-        assert g.command(22, 0, 0, 0, math.nan, math.nan, math.nan, amsl) == 0
         mode = lambda: ((g.last("HEARTBEAT").custom_mode >> 16) & 0xFF, (g.last("HEARTBEAT").custom_mode >> 24) & 0xFF)  # noqa: E731
+        for _ in range(3):
+            # a cold SIH sometimes sits armed in AUTO.TAKEOFF for good (docs/SITL.md, cold starts):
+            # disarmed (forced), left to settle and tried again, as survnet's fly_up does
+            assert g.until(lambda: g.command(400, 1) == 0, 90), "never armed"
+            amsl = g.last("GLOBAL_POSITION_INT").alt / 1000.0 - g.last("GLOBAL_POSITION_INT").relative_alt / 1000.0 + 10.0
+            assert g.command(22, 0, 0, 0, math.nan, math.nan, math.nan, amsl) == 0
+            if g.until(lambda: -g.last("LOCAL_POSITION_NED").z > 1.5, 20.0 / SPEEDUP * 2 + 5):
+                break
+            g.command(400, 0, 21196)
+            g.pump(5.0 / SPEEDUP + 1.0)
         assert g.until(lambda: mode() == (4, 3) and -g.last("LOCAL_POSITION_NED").z > 9.0, 60), "no takeoff to 10 m"
         g.pump(3.0)
         k = len(g.msgs)
@@ -89,13 +96,23 @@ def test_real_px4_lands_from_10_m_slowing_below_land_alt1_and_alt2_then_detects_
     finally:
         px4.stop(proc)
     seen = g.msgs[k:]
-    lp = np.array([(-m.z, m.vz) for m in seen if m.get_type() == "LOCAL_POSITION_NED"])
+    # (height from SIH's distance sensor, the estimate's descent rate then): the estimate's height
+    # is up to ~1 m off near the ground, its vz ~0.15 m/s
+    rows, vz = [], None
+    for m in seen:
+        if m.get_type() == "LOCAL_POSITION_NED":
+            vz = m.vz
+        elif m.get_type() == "DISTANCE_SENSOR" and vz is not None:
+            rows.append((m.current_distance / 100.0, vz))
+    lp = np.array(rows)
     def rate(lo: float, hi: float) -> float:
-        sel = (lp[:, 0] > lo) & (lp[:, 0] < hi) & (lp[:, 1] > 0.05)
+        sel = (lp[:, 0] > lo) & (lp[:, 0] < hi)
         return float(np.median(lp[sel, 1]))
-    # FlightTaskAuto's schedule (MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below ALT2,
-    # MPC_LAND_CRWL below ALT3), on PX4's estimate, which wanders by up to ~1 m and 0.3 m/s
-    assert rate(7.5, 9.0) > rate(2.0, 4.0) > rate(0.0, 0.8) * 1.3
+    # FlightTaskAuto's schedule: MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1, MPC_LAND_SPEED below ALT2,
+    # MPC_LAND_CRWL below ALT3 (1.5 -> 0.7 -> 0.3 m/s, less PositionSmoothing's stretch)
+    print("descent rates (m/s) at 7.5-9, 2-4, 0.15-0.8 m:", rate(7.5, 9.0), rate(2.0, 4.0), rate(0.15, 0.8))
+    assert rate(7.5, 9.0) > rate(2.0, 4.0) + 0.15
+    assert rate(2.0, 4.0) > rate(0.15, 0.8) + 0.1
     assert rate(2.0, 4.0) < 1.0
     texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
     order = [t for t in texts if t.startswith(("Landing at current position", "Landing detected", "Disarmed by landing"))]
