@@ -4,9 +4,11 @@ Mixed into :class:`mock_autopilot.px4.vehicle.Px4Vehicle`. Follows PX4 v1.15.2 (
 4817c061): ``navigator/takeoff.cpp`` (altitude param7 AMSL, else here + MIS_TAKEOFF_ALT; never
 down; done within NAV_MC_ALT_RAD, then AUTO.LOITER), ``FlightTaskAuto`` (takeoff climb below
 MPC_LAND_ALT1 at MPC_TKO_SPEED with the acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T, after
-COM_SPOOLUP_TIME from arming; landing at MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED
-below MPC_LAND_ALT2), ``rtl.cpp`` / ``rtl_direct.cpp`` (return altitude with RTL_CONE_ANG, climb,
-return at MPC_XY_CRUISE, down to RTL_DESCEND_ALT, land), ``FlightModeManager`` (POSCTL/ALTCTL
+COM_SPOOLUP_TIME from arming; landing from MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1 to MPC_LAND_SPEED at
+MPC_LAND_ALT2, MPC_LAND_CRWL below MPC_LAND_ALT3, slowed by PositionSmoothing's time stretch),
+``PositionControl`` (the loops act on EKF2's estimate: :meth:`Navigator._fly_on_estimate`),
+``rtl.cpp`` / ``rtl_direct.cpp`` (return altitude with RTL_CONE_ANG, climb, return at
+MPC_XY_CRUISE, down to RTL_DESCEND_ALT, land), ``FlightModeManager`` (POSCTL/ALTCTL
 without sticks fail, and the Descend task flies instead: MPC_LAND_SPEED down, no horizontal
 control) and the offboard path of ``mavlink_receiver.cpp`` (trajectory setpoints only in
 OFFBOARD; NaN components are not controlled).
@@ -68,7 +70,7 @@ class Navigator:
         """A new nav state: set up what it flies (hold point, takeoff plan, RTL)."""
         prev, self.nav_state = self.nav_state, nav
         self.nav_state_us = self.now_us
-        pos = self._pos().copy()
+        pos = self._est_pos()
         if nav == NavState.AUTO_TAKEOFF:
             self._start_takeoff()
         elif nav in _HOLD_STATES:
@@ -105,7 +107,7 @@ class Navigator:
     def _start_takeoff(self) -> None:
         """Takeoff::set_takeoff_position: the altitude asked for, or MIS_TAKEOFF_ALT above here;
         never below the current altitude ("Already higher than takeoff altitude")."""
-        pos = self._pos()
+        pos = self._est_pos()
         here_amsl = self.origin.alt_m - float(pos[2])
         alt = self.takeoff_alt_amsl_m
         if not math.isfinite(alt):
@@ -155,13 +157,13 @@ class Navigator:
         """Takeoff's mission item reached: airborne and within NAV_MC_ALT_RAD of the altitude."""
         c = self.climb
         return c is not None and not self.landed and \
-            float(self._pos()[2]) <= c.target_z_m + self.params["NAV_MC_ALT_RAD"]
+            float(self._est_pos()[2]) <= c.target_z_m + self.params["NAV_MC_ALT_RAD"]
 
     # ---- RTL ---------------------------------------------------------------------------
 
     def _start_rtl(self) -> None:
         """RTL::calculate_return_alt_from_cone_half_angle (RTL_MIN_DIST 10 m) for a return home."""
-        pos, home = self._pos(), self.home_ned_m
+        pos, home = self._est_pos(), self.home_ned_m
         dist = math.hypot(float(pos[0] - home[0]), float(pos[1] - home[1]))
         acc_rad, p = float(self.params["NAV_ACC_RAD"]), self.params
         alt = float(p["RTL_RETURN_ALT"])
@@ -179,7 +181,7 @@ class Navigator:
 
     def _rtl_target(self) -> tuple[np.ndarray, float, float]:
         """(position target, horizontal speed limit, descent limit) of the RTL phase."""
-        pos, home, p = self._pos(), self.home_ned_m, self.params
+        pos, home, p = self._est_pos(), self.home_ned_m, self.params
         z_ret = float(home[2]) - self.rtl_alt_m
         if self.rtl_phase == "climb":
             if float(pos[2]) <= z_ret + 0.5:
@@ -198,13 +200,14 @@ class Navigator:
         return target, p["MPC_XY_CRUISE"], dn
 
     def _land_target(self, xy: np.ndarray) -> tuple[np.ndarray, float]:
-        """FlightTaskAuto's landing: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
-        MPC_LAND_ALT2, linear between, and MPC_LAND_CRWL below MPC_LAND_ALT3 (SIH has a distance
-        sensor); height above home, flat ground."""
+        """FlightTaskAuto::_prepareLandSetpoints: the descent interpolated on the distance to the
+        ground (SIH's distance sensor: the true height, flat ground) from MPC_LAND_SPEED at
+        MPC_LAND_ALT2 to MPC_Z_VEL_MAX_DN at MPC_LAND_ALT1, MPC_LAND_CRWL below MPC_LAND_ALT3,
+        and the trajectory smoother's limit MPC_Z_V_AUTO_DN on top."""
         p = self.params
         h = -float(self._pos()[2] - self.home_ned_m[2])
         hi, lo = float(p["MPC_LAND_ALT1"]), float(p["MPC_LAND_ALT2"])
-        fast, slow = float(p["MPC_Z_V_AUTO_DN"]), float(p["MPC_LAND_SPEED"])
+        fast, slow = float(p["MPC_Z_VEL_MAX_DN"]), float(p["MPC_LAND_SPEED"])
         if h <= float(p["MPC_LAND_ALT3"]):
             speed = float(p["MPC_LAND_CRWL"])
         elif h >= hi:
@@ -213,7 +216,18 @@ class Navigator:
             speed = slow
         else:
             speed = slow + (fast - slow) * (h - lo) / (hi - lo)
-        return np.array([xy[0], xy[1], float(self.home_ned_m[2]) + 50.0]), max(speed, 0.1)
+        speed = max(min(speed, float(p["MPC_Z_V_AUTO_DN"])), 0.1)
+        # PositionSmoothing::_generateTrajectory: the trajectory's clock runs at 1 - (horizontal
+        # error / MPC_XY_ERR_MAX) while the vehicle's estimate is off the land point (its xy
+        # trajectory is at rest there, so the drone is never "ahead"): the descent slows with it.
+        # Measured on PX4 SIH: the trajectory's z advanced at 0.79-0.95 of its vz setpoint over
+        # 9 landings, as this predicts from the logged error to within 0.1
+        err_max = float(p["MPC_XY_ERR_MAX"])
+        if err_max > 0.0:
+            est = self._pos()[:2] + self.xy_wander.at(self.now_us)
+            err = math.hypot(float(xy[0] - est[0]), float(xy[1] - est[1]))
+            speed *= 1.0 - min(err / err_max, 1.0)
+        return np.array([xy[0], xy[1], float(self.home_ned_m[2]) + 50.0]), speed
 
     # ---- the target row ----------------------------------------------------------------
 
@@ -222,7 +236,7 @@ class Navigator:
         if self.braking:
             if float(np.linalg.norm(self._vel())) < 0.1:
                 self.braking = False
-                self.hold_ned_m = self._pos().copy()
+                self.hold_ned_m = self._est_pos()
             else:
                 return _ZERO3, _NAN3
         return _ZERO3, self.hold_ned_m
@@ -241,12 +255,47 @@ class Navigator:
         else:
             pos = _NAN3
             if math.isfinite(o.pos_ned_m[2]) and math.isnan(o.vel_ned_m_s[2]):
-                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._pos()[2]))
+                # (on the estimate: _fly_on_estimate takes its vz error off afterwards)
+                vel[2] = 1.0 * (float(o.pos_ned_m[2]) - float(self._est_pos()[2]))
             if np.isnan(o.vel_ned_m_s).all() and not np.isnan(o.acc_ned_m_s2).all():
                 vel = self._vel() + np.nan_to_num(o.acc_ned_m_s2, nan=0.0) * _LOGIC_DT_S
         yaw = o.yaw_rad if math.isfinite(o.yaw_rad) else math.nan
         rate = o.yaw_rate_rad_s if math.isfinite(o.yaw_rate_rad_s) and math.isnan(yaw) else 0.0
         return vel, pos, yaw, rate
+
+    def _fly_on_estimate(self, vel: np.ndarray, pos: np.ndarray, up: float, dn: float,
+                         nav: NavState) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The target the vehicle itself flies: PX4's position and velocity loops
+        (PositionControl) act on EKF2's estimate, not on the truth, so the vehicle flies the
+        setpoint less the estimate's height error (:class:`HeightWander`; reported = truth +
+        error). A held height (loiter, takeoff, RTL, a given z) is held in the estimate while the
+        truth is off by its error; a vertical velocity (OFFBOARD vz, the landing's and Descend's
+        descent, which PX4 gives as a velocity with z free) is flown less the estimate's vz error,
+        so the true height walks (measured on PX4 v1.15.2 SIH, groundtruth in its ulog: 180 s of
+        OFFBOARD vz = 0 from 10.2 m wandered 5.4-11.0 m, estimate within 1.4 m of it; a landing
+        from 10 m took 13.5-20.3 s to "Landing detected" with the estimate's vz 0.14 m/s fast or
+        0.03 m/s slow). A landing or Descend never climbs for it (on the ground PX4's position
+        control limits the thrust going up). Nothing changes with SIM_HGT_WANDER 0."""
+        ez, evz = self.height_wander.at(self.now_us)
+        if ez == 0.0 and evz == 0.0:
+            return vel, pos, up, dn
+        vel = vel.copy()
+        descending = nav == NavState.AUTO_LAND or (nav == NavState.AUTO_RTL and self.rtl_phase == "land")
+        if math.isnan(pos[2]):
+            if nav in _DESCEND_STATES:
+                vel[2] = max(vel[2] - evz, 0.0)
+            else:
+                vel[2] -= evz
+            return vel, pos, up, dn
+        # position mode: est = truth + error, so the true target is the setpoint less the error,
+        # and the speed limits (on the estimate's vz) shift by the vz error
+        pos = pos.copy()
+        pos[2] -= ez
+        vel[2] -= evz
+        up, dn = up + evz, dn - evz
+        if descending:
+            dn = max(dn, 0.0)
+        return vel, pos, up, dn
 
     def _write_target(self) -> None:
         """The dynamics target row for this tick (position or velocity mode, limits, yaw)."""
@@ -265,7 +314,8 @@ class Navigator:
         elif nav in _HOLD_STATES or nav == NavState.AUTO_TAKEOFF:
             vel, pos = self._brake_then_hold()
             if self.approach and not np.isnan(pos).any():
-                err = float(self._pos()[2]) - float(pos[2])         # (> 0: below the hold point)
+                # (> 0: below the hold point; on the estimate, as PX4 flies it)
+                err = float(self._est_pos()[2]) - float(pos[2])
                 up = max(float(p["SIM_TKO_APPR"]) * abs(err), 0.05)
                 self.approach = abs(err) > 0.03
         elif nav == NavState.AUTO_LAND:
@@ -275,6 +325,13 @@ class Navigator:
         elif nav in _DESCEND_STATES:
             # FlightTaskDescend: MPC_LAND_SPEED down, level (no horizontal control)
             vel = np.array([0.0, 0.0, float(p["MPC_LAND_SPEED"])])
+        self.sp_pos_ned_m, self.sp_vel_ned_m_s = pos, vel
+        lifting = nav == NavState.AUTO_TAKEOFF and (self.climb is None or self.climb.h_m <= 0.0)
+        if airborne and not lifting:        # (on the ground PX4's land detector holds it down)
+            vel, pos, up, dn = self._fly_on_estimate(vel, pos, up, dn, nav)
+        elif lifting and not math.isnan(pos[2]):
+            pos = pos.copy()                # the plan starts where the estimate is: the ground
+            pos[2] -= self.height_wander.at(self.now_us)[0]
         tg.velocity_ned_m_s[i] = vel
         tg.position_ned_m[i] = pos
         if tg.motors_off is not None:
