@@ -77,17 +77,21 @@ def test_real_px4_lands_from_10_m_slowing_below_land_alt1_and_alt2_then_detects_
         g = _Gcs(px4.offboard_url(n))
         assert g.until(lambda: g.last("GLOBAL_POSITION_INT") is not None and g.last("HOME_POSITION") is not None, 60)
         mode = lambda: ((g.last("HEARTBEAT").custom_mode >> 16) & 0xFF, (g.last("HEARTBEAT").custom_mode >> 24) & 0xFF)  # noqa: E731
+        # the height above the ground from SIH's distance sensor: the estimate's local z is off by
+        # as much as its wander when PX4 armed (CI: armed at an estimated -1.6 m, held 8.5 m local),
+        # and the takeoff holds 10 m in the estimate, the truth within that wander of it
+        ground_m = lambda: g.last("DISTANCE_SENSOR").current_distance / 100.0 if g.last("DISTANCE_SENSOR") else 0.0  # noqa: E731
         for _ in range(3):
             # a cold SIH sometimes sits armed in AUTO.TAKEOFF for good (docs/SITL.md, cold starts):
             # disarmed (forced), left to settle and tried again, as survnet's fly_up does
             assert g.until(lambda: g.command(400, 1) == 0, 90), "never armed"
             amsl = g.last("GLOBAL_POSITION_INT").alt / 1000.0 - g.last("GLOBAL_POSITION_INT").relative_alt / 1000.0 + 10.0
             assert g.command(22, 0, 0, 0, math.nan, math.nan, math.nan, amsl) == 0
-            if g.until(lambda: -g.last("LOCAL_POSITION_NED").z > 1.5, 20.0 / SPEEDUP * 2 + 5):
+            if g.until(lambda: ground_m() > 1.5, 20.0 / SPEEDUP * 2 + 5):
                 break
             g.command(400, 0, 21196)
             g.pump(5.0 / SPEEDUP + 1.0)
-        assert g.until(lambda: mode() == (4, 3) and -g.last("LOCAL_POSITION_NED").z > 9.0, 60), "no takeoff to 10 m"
+        assert g.until(lambda: mode() == (4, 3) and ground_m() > 8.0, 60), "no takeoff to 10 m"
         g.pump(3.0)
         k = len(g.msgs)
         assert g.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
