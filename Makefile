@@ -4,6 +4,9 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# pytest-xdist workers for `make test`: most of the suite waits on sockets and simulated clocks,
+# so two workers on two cores take about half the wall time of one.
+TEST_JOBS ?= 2
 
 .PHONY: setup run test test-fast test-study lint bench browser clean
 
@@ -22,7 +25,7 @@ run: $(STAMP)
 	$(BIN)/survnet run scenarios/paper_boids.yaml --engine sitl --steps 2000 --out runs/quickstart
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup
 
 # ruff (in the test extra) with the rules in pyproject.toml; CI runs it before the tests.
 lint: $(STAMP)

@@ -32,9 +32,19 @@ def ap_fleet():
     f.close()
 
 
+# Tests that start real autopilots or third-party clients pick their ports and instance numbers
+# by "free now, then bind" (as survnet does for a user); two xdist workers doing that at once could
+# pick the same. They run one after another in one worker (``make test``: ``--dist loadgroup``).
+SERIAL_MARKERS = ("ardupilot", "px4", "clients")
+
+
 def pytest_collection_modifyitems(config, items):
-    """``study`` tests (tens of minutes each) run only with SURVNET_STUDY=1 (``make test-study``):
-    they would take CI past its budget; each says so when skipped."""
+    """Real-autopilot and client tests share one xdist group (:data:`SERIAL_MARKERS`); ``study`` tests
+    (tens of minutes each) run only with SURVNET_STUDY=1 (``make test-study``): they would take CI
+    past its budget; each says so when skipped."""
+    for item in items:
+        if any(m.name in SERIAL_MARKERS for m in item.iter_markers()):
+            item.add_marker(pytest.mark.xdist_group("autopilots"))
     if os.environ.get("SURVNET_STUDY") == "1":
         return
     skip = pytest.mark.skip(reason="a study-length acceptance run: SURVNET_STUDY=1 (make test-study) runs it")

@@ -22,11 +22,20 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge.cli import main
+from bridge.sitl.mavlink.tlog import read_tlog
 from tests.sitl.test_operations import tlog_messages
 from tests.sitl.test_px4 import BIN, _faults, _px4_modes, _running_px4, needs_bin
 
 pytestmark = [pytest.mark.px4, pytest.mark.e2e, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _px4_sysid(path: Path) -> int:
+    """The system id of the PX4 in a tlog (its HEARTBEATs')."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return next(m.get_srcSystem() for _, frame in read_tlog(path) for m in parser.parse_buffer(frame) or []
+                if m.get_type() == "HEARTBEAT" and m.autopilot == mavlink.MAV_AUTOPILOT_PX4)
 
 
 @needs_bin
@@ -44,7 +53,7 @@ def test_real_px4_flies_a_relief_handover_end_to_end(tmp_path):
     assert ops["min_landing_battery_pct"] >= 20.0 and ops["energy_wh"] > 0.0
     assert any("UAV 1 on station in place of UAV 0" in e for e in s["sitl"]["operation_events"])
     t0 = out / "tlogs" / "uav0.tlog"
-    msgs = tlog_messages(t0, 1)
+    msgs = tlog_messages(t0, _px4_sysid(t0))  # instance N is sysid N + 1: N = 0 may be taken (another PX4)
     assert {m.param_id: m.param_value for m in msgs if m.get_type() == "PARAM_VALUE"
             and m.param_id in ("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT")} == {"SIM_BAT_DRAIN": 240.0, "SIM_BAT_MIN_PCT": 0.0}
     # UAV 0: OFFBOARD, then AUTO.LAND and disarmed by PX4; its pack full again after that
