@@ -121,6 +121,21 @@ def predicted_states(uxy, uvel, ut, ids, now_s, field_m):
 
 
 @njit(cache=True)
+def known_layout_rows(uxy, uvel, ut, uvalid, now_s, keep_s, field_m, plan_t, plan_xy):
+    """``(ids (k,), xy (k, 2))``: the UAV records no older than ``keep_s`` (ascending), each at its
+    :func:`predicted_states` position, or at ``plan_xy[id]`` where ``plan_t[id]`` (the newest held
+    plan naming it, s; -inf: none) is newer than its record: the UAV flies that plan's target.
+    One call for :func:`alive_rows`, :func:`predicted_states` and the plan test, in their order."""
+    ids = alive_rows(uvalid, ut, now_s, keep_s)
+    xy, age = predicted_states(uxy, uvel, ut, ids, now_s, field_m)
+    for j in range(ids.shape[0]):
+        u = ids[j]
+        if u < plan_t.shape[0] and plan_t[u] > now_s - age[j]:
+            xy[j, 0], xy[j, 1] = plan_xy[u, 0], plan_xy[u, 1]
+    return ids, xy
+
+
+@njit(cache=True)
 def share_order(gid, gt, gsent):
     """``gid`` (ascending) ordered least recently sent first, then freshest, then by id: numpy's
     ``lexsort((gid, -t, sent))`` as two stable sorts (ids are unique, so the order is total)."""

@@ -31,7 +31,7 @@ import numpy as np
 
 from groundsim.checks import check_fields
 from planner._layout_kernels import SPLIT_OFF
-from planner._picture_kernels import greedy_on_tracks, track_snapshot
+from planner._picture_kernels import greedy_on_tracks, known_layout_rows, track_snapshot
 from planner.explore import SeenGrid
 from planner.layout_search import (
     SearchParams,
@@ -250,22 +250,23 @@ class SwarmGAPlanner:
         return np.ascontiguousarray(np.vstack(rows), dtype=np.float64) if rows else _NO_XY
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """``ids (k,)`` and positions ``(k, 2)`` (m) of the UAVs known within ``uav_keep_s``: each at its
+        state predicted to ``now`` (s), or at its target in the newest held plan naming it when that
+        plan is newer than its state (one compiled call, planner._picture_kernels.known_layout_rows)."""
         if self._cache is None or self._cache[0] != now:
-            ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
-            newest = self._newest_plans()
-            me = self.picture.uav_id
-            for j, (u, a) in enumerate(zip(ids.tolist(), age.tolist())):  # a UAV last heard before a plan
-                pl = newest.get(u) if u != me else None  # named it flies that plan
-                if pl is not None and pl.time_s > now - a:
-                    xy[j] = pl.target_of(u)
+            u = self.picture.uavs
+            plan_t, plan_xy = self._plan_targets()
+            ids, xy = known_layout_rows(u.xy, u.vel, u.t, u.valid, float(now), float(self.p.uav_keep_s),
+                                        float(self.picture.field_m), plan_t, plan_xy)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
 
-    def _newest_plans(self) -> dict[int, Plan]:
-        """Per UAV, the newest held plan naming it (the first of equal times, in ``plans``' order);
-        kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
+    def _plan_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(time (n,), target (n, 2))`` per UAV id: the newest held plan naming it (the first of equal
+        times, in ``plans``' order), its time (s; -inf: none, and for this UAV itself) and its target
+        (m); kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
         held = tuple(self.plans.values())
-        cached = getattr(self, "_newest_key", None)  # (None too in a planner pickled before it was kept)
+        cached = getattr(self, "_targets_key", None)  # (None too in a planner pickled before it was kept)
         if cached is not None and len(cached[0]) == len(held) and all(a is b for a, b in zip(cached[0], held)):
             return cached[1]
         newest: dict[int, Plan] = {}
@@ -273,8 +274,13 @@ class SwarmGAPlanner:
             for u in pl.ids:
                 if u not in newest or pl.time_s > newest[u].time_s:
                     newest[u] = pl
-        self._newest_key = (held, newest)  # (holding the plans: their ids are not reused meanwhile)
-        return newest
+        n = max(newest, default=-1) + 1
+        plan_t, plan_xy = np.full(n, -np.inf), np.zeros((n, 2))
+        for u, pl in newest.items():
+            if u != self.picture.uav_id:
+                plan_t[u], plan_xy[u] = pl.time_s, pl.target_of(u)
+        self._targets_key = (held, (plan_t, plan_xy))  # (holding the plans: their ids are not reused meanwhile)
+        return plan_t, plan_xy
 
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search

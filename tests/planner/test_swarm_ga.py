@@ -211,3 +211,23 @@ def test_split_group_flies_back_and_re_merges():
 
     assert run(rejoin=False) == [(0, 1), (0, 1), (2, 3), (2, 3)]  # on its own a part never looks for the other
     assert run(rejoin=True) == [(0, 1, 2, 3)] * 4
+
+
+def test_known_layout_flies_newer_plan_targets_and_keeps_later_states():
+    """A UAV named in a plan newer than its last heard state is believed at its target; one heard
+    after the plan at its own predicted state; the UAV itself never at a plan's target."""
+    from planner.swarm_ga import Plan
+    from planner.picture_memory import SharedPicture
+
+    p = SwarmGAPlanner(SwarmParams(), np.random.default_rng(0))
+    p.picture = SharedPicture(0, 1000.0)
+    for uav, t in ((0, 10.0), (1, 10.0), (2, 30.0)):  # states heard at t (s), still (no velocity)
+        p.picture.merge_sender_state(uav, (100.0 * (uav + 1), 50.0), (0.0, 0.0), t)
+    p.plans[0] = Plan(0, 20.0, (0, 1, 2), np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]))
+    p.plans[5] = Plan(5, 15.0, (1, 3), np.array([[7.0, 8.0], [9.0, 9.0]]))  # older for UAV 1; UAV 3 unknown
+    ids, xy = p._known_layout(31.0)
+    assert ids.tolist() == [0, 1, 2]
+    assert xy.tolist() == [[100.0, 50.0], [3.0, 4.0], [300.0, 50.0]]
+    p.plans[0] = Plan(0, 25.0, (0, 1), np.array([[1.0, 2.0], [11.0, 12.0]]))  # a new plan object: re-read
+    p._cache = None
+    assert p._known_layout(31.0)[1].tolist() == [[100.0, 50.0], [11.0, 12.0], [300.0, 50.0]]
