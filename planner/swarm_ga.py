@@ -189,10 +189,10 @@ class SwarmGAPlanner:
         me, now, pic = v.uav_id, v.time_s, self.picture
         pays, xy, vel = obs.neighbour_payloads, obs.neighbours_xy_m, obs.neighbours_velocity_xy_m_s
         cov, times = obs.neighbours_coverage.tolist(), obs.neighbours_time_s.tolist()
-        for k, sender in enumerate(obs.neighbour_ids.tolist()):  # (Python ints and floats, as int()/float())
-            pay = pays[k] if k < len(pays) else None
-            pic.receive(sender, xy[k], vel[k], times[k], pay)
-            self.coverage_heard[sender] = cov[k]
+        senders = obs.neighbour_ids.tolist()  # (Python ints and floats, as int()/float())
+        pic.receive_all(senders, xy, vel, times, pays)  # the picture first: plans and coverages never read it
+        self.coverage_heard.update(zip(senders, cov))
+        for pay in pays[:len(senders)]:  # in arrival order, as the plans were taken one reception at a time
             if pay is not None and pay.plan_leader >= 0 and self._newer_plan(pay.plan_leader, pay.plan_t_s,
                                                                               pay.plan_hops + 1):
                 self.plans[pay.plan_leader] = Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),

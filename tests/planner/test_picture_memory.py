@@ -295,3 +295,29 @@ def test_observe_and_payload_in_one_call_is_observe_then_payload():
         two.observe(*args)
         _same_payload(together, two.payload(float(step), 60.0, 6.0, room, plan))
         _same_tables(one, two)  # (sent_s too: the tracks marked sent)
+
+
+def test_receive_all_is_receive_one_at_a_time():
+    """swarm-ga takes a step's receptions in one call: the same tables as receiving each in turn,
+    with packed payloads (tables growing on the way), unpacked ones (a checkpoint's) and none."""
+    import pickle
+
+    r = np.random.default_rng(5)
+    senders = [SharedPicture(s, 1000.0, 30.0) for s in (2, 3, 7)]
+    one, two = SharedPicture(1, 1000.0, 30.0), SharedPicture(1, 1000.0, 30.0)
+    for step in range(25):
+        pays = []
+        for s in senders:
+            ids = r.choice(50 + 20 * step, int(r.integers(0, 30)), replace=False)
+            s.observe(float(step), r.uniform(0, 1000, 2), np.zeros(2), ids, r.uniform(0, 1000, (len(ids), 2)),
+                      r.normal(0, 2, (len(ids), 2)), 300.0, 40.0)
+            pay = s.payload(float(step), 60.0, 6.0, float(r.choice([200.0, 2500.0, np.inf])))
+            pays.append(r.choice([pay, pickle.loads(pickle.dumps(pay)), None], p=[0.6, 0.2, 0.2]))
+        ids = [s.uav_id for s in senders]
+        xy, vel = r.uniform(0, 1000, (3, 2)), r.normal(0, 2, (3, 2))
+        times = [float(step) - 0.5 * k for k in range(3)]
+        for k in range(3):
+            one.receive(ids[k], xy[k], vel[k], times[k], pays[k])
+        two.receive_all(ids, xy, vel, times, tuple(pays))
+        _same_tables(one, two)
+    assert len(two.ground.t) > 200  # (the tables grew while receiving)
