@@ -25,6 +25,7 @@ drop the direct link. Everything is deterministic given the observations and the
 from __future__ import annotations
 
 import bisect
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +44,7 @@ from planner.layout_search import (
 )
 from planner.picture import RadioBudget
 from planner.picture_memory import SharedPicture
-from planner.types import Decision, LocalView, Observation, UavBroadcast
+from planner.types import Decision, LocalView, Observation, UavBroadcast, _build
 
 _NO_XY = np.zeros((0, 2))
 _NO_XY.setflags(write=False)
@@ -157,9 +158,10 @@ class SwarmGAPlanner:
         if payload.plan_leader >= 0:
             self.sent_plan = (payload.plan_leader, payload.plan_t_s, now)
         # the view's own read-only arrays, as planner.types.coverage_broadcast sends them (every
-        # receiver gets copies of the values alone: planner.types.make_observations_batched)
-        return UavBroadcast(view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
-                            int(view.ground_ids.shape[0]), now, payload)
+        # receiver gets copies of the values alone: planner.types.make_observations_batched), in a
+        # UavBroadcast built as coverage_broadcast builds it (the frozen __init__ costs 3x as much)
+        return _build(UavBroadcast, (view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
+                                     int(view.ground_ids.shape[0]), now, payload))
 
     def _plan_to_send(self, me: int, now: float):
         plan = self.plans.get(self._leader(me, now)) if self.picture is not None else None
@@ -267,7 +269,7 @@ class SwarmGAPlanner:
         (m); kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
         held = tuple(self.plans.values())
         cached = getattr(self, "_targets_key", None)  # (None too in a planner pickled before it was kept)
-        if cached is not None and len(cached[0]) == len(held) and all(a is b for a, b in zip(cached[0], held)):
+        if cached is not None and len(cached[0]) == len(held) and all(map(operator.is_, cached[0], held)):
             return cached[1]
         newest: dict[int, Plan] = {}
         for pl in held:
