@@ -25,13 +25,14 @@ drop the direct link. Everything is deterministic given the observations and the
 from __future__ import annotations
 
 import bisect
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from groundsim.checks import check_fields
 from planner._layout_kernels import SPLIT_OFF
-from planner._picture_kernels import greedy_on_tracks, track_snapshot
+from planner._picture_kernels import greedy_on_tracks, known_layout_rows, track_snapshot
 from planner.explore import SeenGrid
 from planner.layout_search import (
     SearchParams,
@@ -43,7 +44,7 @@ from planner.layout_search import (
 )
 from planner.picture import RadioBudget
 from planner.picture_memory import SharedPicture
-from planner.types import Decision, LocalView, Observation, UavBroadcast
+from planner.types import Decision, LocalView, Observation, UavBroadcast, _build
 
 _NO_XY = np.zeros((0, 2))
 _NO_XY.setflags(write=False)
@@ -157,9 +158,10 @@ class SwarmGAPlanner:
         if payload.plan_leader >= 0:
             self.sent_plan = (payload.plan_leader, payload.plan_t_s, now)
         # the view's own read-only arrays, as planner.types.coverage_broadcast sends them (every
-        # receiver gets copies of the values alone: planner.types.make_observations_batched)
-        return UavBroadcast(view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
-                            int(view.ground_ids.shape[0]), now, payload)
+        # receiver gets copies of the values alone: planner.types.make_observations_batched), in a
+        # UavBroadcast built as coverage_broadcast builds it (the frozen __init__ costs 3x as much)
+        return _build(UavBroadcast, (view.uav_id, view.position_xy_m, view.velocity_xy_m_s,
+                                     int(view.ground_ids.shape[0]), now, payload))
 
     def _plan_to_send(self, me: int, now: float):
         plan = self.plans.get(self._leader(me, now)) if self.picture is not None else None
@@ -189,10 +191,10 @@ class SwarmGAPlanner:
         me, now, pic = v.uav_id, v.time_s, self.picture
         pays, xy, vel = obs.neighbour_payloads, obs.neighbours_xy_m, obs.neighbours_velocity_xy_m_s
         cov, times = obs.neighbours_coverage.tolist(), obs.neighbours_time_s.tolist()
-        for k, sender in enumerate(obs.neighbour_ids.tolist()):  # (Python ints and floats, as int()/float())
-            pay = pays[k] if k < len(pays) else None
-            pic.receive(sender, xy[k], vel[k], times[k], pay)
-            self.coverage_heard[sender] = cov[k]
+        senders = obs.neighbour_ids.tolist()  # (Python ints and floats, as int()/float())
+        pic.receive_all(senders, xy, vel, times, pays)  # the picture first: plans and coverages never read it
+        self.coverage_heard.update(zip(senders, cov))
+        for pay in pays[:len(senders)]:  # in arrival order, as the plans were taken one reception at a time
             if pay is not None and pay.plan_leader >= 0 and self._newer_plan(pay.plan_leader, pay.plan_t_s,
                                                                               pay.plan_hops + 1):
                 self.plans[pay.plan_leader] = Plan(pay.plan_leader, pay.plan_t_s, tuple(int(i) for i in pay.plan_ids),
@@ -250,31 +252,37 @@ class SwarmGAPlanner:
         return np.ascontiguousarray(np.vstack(rows), dtype=np.float64) if rows else _NO_XY
 
     def _known_layout(self, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """``ids (k,)`` and positions ``(k, 2)`` (m) of the UAVs known within ``uav_keep_s``: each at its
+        state predicted to ``now`` (s), or at its target in the newest held plan naming it when that
+        plan is newer than its state (one compiled call, planner._picture_kernels.known_layout_rows)."""
         if self._cache is None or self._cache[0] != now:
-            ids, xy, age = self.picture.uav_states(now, self.p.uav_keep_s)
-            newest = self._newest_plans()
-            me = self.picture.uav_id
-            for j, (u, a) in enumerate(zip(ids.tolist(), age.tolist())):  # a UAV last heard before a plan
-                pl = newest.get(u) if u != me else None  # named it flies that plan
-                if pl is not None and pl.time_s > now - a:
-                    xy[j] = pl.target_of(u)
+            u = self.picture.uavs
+            plan_t, plan_xy = self._plan_targets()
+            ids, xy = known_layout_rows(u.xy, u.vel, u.t, u.valid, float(now), float(self.p.uav_keep_s),
+                                        float(self.picture.field_m), plan_t, plan_xy)
             self._cache = (now, ids, xy)
         return self._cache[1], self._cache[2].copy()
 
-    def _newest_plans(self) -> dict[int, Plan]:
-        """Per UAV, the newest held plan naming it (the first of equal times, in ``plans``' order);
-        kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
+    def _plan_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(time (n,), target (n, 2))`` per UAV id: the newest held plan naming it (the first of equal
+        times, in ``plans``' order), its time (s; -inf: none, and for this UAV itself) and its target
+        (m); kept while ``plans`` holds the same plan objects (they change every few steps, not every step)."""
         held = tuple(self.plans.values())
-        cached = getattr(self, "_newest_key", None)  # (None too in a planner pickled before it was kept)
-        if cached is not None and len(cached[0]) == len(held) and all(a is b for a, b in zip(cached[0], held)):
+        cached = getattr(self, "_targets_key", None)  # (None too in a planner pickled before it was kept)
+        if cached is not None and len(cached[0]) == len(held) and all(map(operator.is_, cached[0], held)):
             return cached[1]
         newest: dict[int, Plan] = {}
         for pl in held:
             for u in pl.ids:
                 if u not in newest or pl.time_s > newest[u].time_s:
                     newest[u] = pl
-        self._newest_key = (held, newest)  # (holding the plans: their ids are not reused meanwhile)
-        return newest
+        n = max(newest, default=-1) + 1
+        plan_t, plan_xy = np.full(n, -np.inf), np.zeros((n, 2))
+        for u, pl in newest.items():
+            if u != self.picture.uav_id:
+                plan_t[u], plan_xy[u] = pl.time_s, pl.target_of(u)
+        self._targets_key = (held, (plan_t, plan_xy))  # (holding the plans: their ids are not reused meanwhile)
+        return plan_t, plan_xy
 
     def _replan(self, v: LocalView, group: tuple[int, ...]) -> None:
         sp = self.p.search
