@@ -2,3 +2,5 @@
 
 Imports numpy and numba only; no I/O.
 """
+
+from groundsim import _numba_cache  # noqa: F401 - before any kernel: numba's cache folder per source digest

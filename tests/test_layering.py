@@ -27,6 +27,9 @@ def _imports(package: str) -> dict[str, set[str]]:
 def test_groundsim_imports_numpy_and_numba_only():
     for path, names in _imports("groundsim").items():
         third_party = names - {"groundsim", "__future__", "dataclasses", "typing", "math", "reprlib"}
+        if path.endswith("_numba_cache.py"):
+            # it hashes the kernels' source at import to pick numba's cache folder (no run I/O)
+            third_party -= {"hashlib", "os", "re", "sys"}
         assert third_party <= {"numpy", "numba", "networkx"}, (path, third_party)
         if "networkx" in names:
             # only the test reference implementation may use networkx, imported lazily

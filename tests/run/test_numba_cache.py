@@ -1,0 +1,99 @@
+"""A kernel never runs an old copy of a kernel it calls in another file (groundsim/_numba_cache.py).
+
+The defect this guards against, reproduced on main 02f0362 (2026-12-24) in a copy of groundsim/:
+``ground_clusters`` (groundsim/layout_eval.py) on agents at x = 0, 1, 10 m with L = 2 m gives 2
+clusters; after ``groundsim.metrics._find`` was edited to ``return 0`` (every agent one cluster)
+the next process still printed 2 clusters, from layout_eval's cached machine code with the old
+``_find`` compiled in; 1 cluster only after deleting the ``.nbi`` files by hand.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from groundsim import _numba_cache
+
+ROOT = Path(__file__).resolve().parents[2]
+
+CLUSTERS = """
+import numpy as np
+from groundsim.layout_eval import ground_clusters
+labels, sizes = ground_clusters(np.array([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0]]), 2.0)
+print("clusters", len(sizes))
+"""
+
+
+def _copy(tmp_path: Path) -> Path:
+    tree = tmp_path / "tree"
+    shutil.copytree(ROOT / "groundsim", tree / "groundsim", ignore=shutil.ignore_patterns("__pycache__"))
+    (tree / "pyproject.toml").write_text("")  # a checkout: the cache goes in tree/.numba_cache
+    return tree
+
+
+def _clusters(tree: Path) -> tuple[int, str]:
+    """Run the script in a fresh process on ``tree``; (clusters printed, numba's cache log)."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # this process exported its own
+    env.update(PYTHONPATH=str(tree), NUMBA_DEBUG_CACHE="1", XDG_CACHE_HOME=str(tree / "xdg"))
+    proc = subprocess.run([sys.executable, "-c", CLUSTERS], cwd=tree, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    counts = [line.split()[1] for line in proc.stdout.splitlines() if line.startswith("clusters ")]
+    return int(counts[0]), proc.stdout
+
+
+def test_editing_a_callee_in_another_file_reaches_its_cached_caller(tmp_path):
+    tree = _copy(tmp_path)
+    assert _clusters(tree)[0] == 2
+    clusters, log = _clusters(tree)
+    assert clusters == 2 and "data loaded" in log and "data saved" not in log  # the second process used the cache
+    metrics = tree / "groundsim" / "metrics.py"
+    text = metrics.read_text()
+    assert text.count("\n    return root\n") == 1
+    metrics.write_text(text.replace("\n    return root\n", "\n    return 0\n"))  # _find: all one cluster
+    assert _clusters(tree)[0] == 1  # main gave 2 here: the caller's cache, with the old _find in it
+    assert f"from '{tree}/.numba_cache/survnet-" in log  # in the checkout's own folder, not __pycache__
+
+
+def test_editing_a_file_no_kernel_uses_keeps_the_cache(tmp_path):
+    """The set-up's warm-up stays good across edits of non-kernel code (here the boids model)."""
+    tree = _copy(tmp_path)
+    assert str(tree / "groundsim" / "boids.py") not in _numba_cache.kernel_sources()  # hence this choice
+    _clusters(tree)
+    boids = tree / "groundsim" / "boids.py"
+    boids.write_text(boids.read_text() + "\n# an edit\n")
+    clusters, log = _clusters(tree)
+    assert clusters == 2 and "data loaded" in log and "data saved" not in log
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """survnet modules a file imports from, by its syntax tree (names that are submodules included)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in _numba_cache.PACKAGES:
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] in _numba_cache.PACKAGES}
+    return found
+
+
+def test_the_digest_covers_every_kernel_and_what_it_imports():
+    """The digest's files, read by a regex at import, against Python's own parse of the tree."""
+    sources = {Path(p) for p in _numba_cache.kernel_sources()}
+    kernels = {path for package in _numba_cache.PACKAGES for path in (ROOT / package).rglob("*.py")
+               if "__pycache__" not in path.parts and any(
+                   isinstance(node, ast.Import | ast.ImportFrom) and "numba" in (
+                       [a.name.split(".")[0] for a in node.names] if isinstance(node, ast.Import)
+                       else [(node.module or "").split(".")[0]])
+                   for node in ast.walk(ast.parse(path.read_text())))}
+    assert len(kernels) > 10 and kernels <= sources
+    for path in sources:
+        for module in _imported_modules(path):
+            file = _numba_cache._module_file(module)
+            assert file is None or Path(file) in sources, (path, module)
+    assert os.path.basename(_numba_cache.CACHE_DIR) == "survnet-" + _numba_cache.source_digest()
