@@ -97,3 +97,23 @@ def test_the_digest_covers_every_kernel_and_what_it_imports():
             file = _numba_cache._module_file(module)
             assert file is None or Path(file) in sources, (path, module)
     assert os.path.basename(_numba_cache.CACHE_DIR) == "survnet-" + _numba_cache.source_digest()
+
+
+def test_the_warm_up_removes_only_its_own_older_caches(tmp_path, monkeypatch):
+    """Each edit leaves a folder behind; the warm-up removes them, and nothing a user put there."""
+    from bridge import warmup  # noqa: PLC0415 - the run machinery, needed by this test only
+
+    base = tmp_path / ".numba_cache"
+    current, older, users = base / ("survnet-" + "a" * 16), base / ("survnet-" + "b" * 16), base / "notes"
+    for folder in (current, older, users):
+        folder.mkdir(parents=True)
+        (folder / "x.nbi").write_text("")
+    (base / ("survnet-" + "c" * 16)).write_text("a file, not a cache folder")
+    monkeypatch.setattr(warmup, "ROOT", tmp_path)
+    monkeypatch.setattr(_numba_cache, "CACHE_DIR", str(current))
+    assert warmup.prune_old_caches() == [older]
+    assert sorted(p.name for p in base.iterdir()) == sorted([current.name, users.name, "survnet-" + "c" * 16])
+    assert (current / "x.nbi").exists()
+    monkeypatch.setattr(warmup, "ROOT", tmp_path / "elsewhere")  # a user-wide folder: never pruned
+    (base / ("survnet-" + "d" * 16)).mkdir()
+    assert warmup.prune_old_caches() == []

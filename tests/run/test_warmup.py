@@ -39,7 +39,8 @@ def test_every_kernel_is_cached():
 
 
 def _run(copy: Path, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(copy), "NUMBA_DEBUG_CACHE": "1"}
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # this process's own folder
+    env.update(PYTHONPATH=str(copy), NUMBA_DEBUG_CACHE="1")
     return subprocess.run([sys.executable, *args], cwd=copy, env=env, capture_output=True, text=True, timeout=900)
 
 
@@ -52,6 +53,7 @@ def test_after_the_warm_up_a_first_run_compiles_nothing(tmp_path):
     ignore = shutil.ignore_patterns("__pycache__")
     for name in (*PACKAGES, "scenarios"):
         shutil.copytree(ROOT / name, copy / name, ignore=ignore)
+    shutil.copy(ROOT / "pyproject.toml", copy)  # a checkout: its kernels cache in copy/.numba_cache
     warm = _run(copy, "-m", "bridge.warmup")
     assert warm.returncode == 0, warm.stderr[-2000:]
     assert "data saved" in warm.stdout  # the copy's cache was empty: the warm-up compiled into it (numba
@@ -61,6 +63,6 @@ def test_after_the_warm_up_a_first_run_compiles_nothing(tmp_path):
         proc = _run(copy, "-m", "bridge.cli", "run", "scenarios/paper_boids.yaml", "--steps", "50", "--quiet",
                     "--out", str(tmp_path / f"run{i}"), *extra)
         assert proc.returncode == 0, proc.stderr[-2000:]
-        assert f"index loaded from '{copy}/groundsim" in proc.stdout  # the copy's cache was read
+        assert f"index loaded from '{copy}/.numba_cache/survnet-" in proc.stdout  # the copy's cache was read
         saved = [line for line in proc.stdout.splitlines() if "[cache] data saved" in line]
         assert saved == [], extra
