@@ -117,3 +117,47 @@ def test_the_warm_up_removes_only_its_own_older_caches(tmp_path, monkeypatch):
     monkeypatch.setattr(warmup, "ROOT", tmp_path / "elsewhere")  # a user-wide folder: never pruned
     (base / ("survnet-" + "d" * 16)).mkdir()
     assert warmup.prune_old_caches() == []
+
+
+LOCATIONS = """
+import importlib, sys
+from numba.core.registry import CPUDispatcher
+for module in sys.argv[1:]:
+    importlib.import_module(module)
+for name, module in sorted(sys.modules.items()):
+    if name.split(".")[0] in ("groundsim", "planner", "bridge", "mock_autopilot"):
+        for value in vars(module).values():
+            if isinstance(value, CPUDispatcher) and value.__module__ == name:
+                print("KERNEL", name, value.__name__, value._cache.cache_path)
+"""
+
+
+def test_every_kernel_caches_in_the_digest_folder_whichever_package_is_imported_first(tmp_path):
+    """A process whose first survnet import is any kernel module of groundsim, planner or bridge
+    (e.g. a benchmark importing planner.ga) caches every kernel it loads in the digest folder."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    for package in ("groundsim", "planner", "bridge"):
+        modules = [".".join(Path(p).relative_to(ROOT).with_suffix("").parts) for p in _numba_cache.kernel_sources()
+                   if Path(p).relative_to(ROOT).parts[0] == package and not p.endswith("__init__.py")]
+        proc = subprocess.run([sys.executable, "-c", LOCATIONS, *modules], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        kernels = [line.split() for line in proc.stdout.splitlines() if line.startswith("KERNEL ")]
+        assert len(kernels) >= 3, (package, proc.stdout)
+        elsewhere = [k for k in kernels if not k[3].startswith(_numba_cache.CACHE_DIR + os.sep)]
+        assert elsewhere == [], package
+
+
+def test_mock_autopilot_kernels_use_nothing_from_other_files():
+    """mock_autopilot imports none of survnet's packages, so a process that imports it alone keeps
+    numba's own cache beside the source: safe only while its kernel files compile nothing from
+    another mock_autopilot module (else it needs a digest of its own). Module-level imports: a
+    kernel can only compile in a module's globals (a function's own import is not one)."""
+    kernel_files = [path for path in (ROOT / "mock_autopilot").rglob("*.py") if str(path) in _numba_cache.kernel_sources()
+                    and any(isinstance(n, ast.Import | ast.ImportFrom) and "numba" in ast.unparse(n)
+                            for n in ast.parse(path.read_text()).body)]
+    assert len(kernel_files) >= 2
+    for path in kernel_files:
+        ours = [ast.unparse(n) for n in ast.parse(path.read_text()).body
+                if isinstance(n, ast.Import | ast.ImportFrom) and "mock_autopilot" in ast.unparse(n)]
+        assert ours == [], path
