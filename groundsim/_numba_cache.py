@@ -10,11 +10,16 @@ of every file that holds a kernel and of every survnet module those files import
 constants and callees compiled into them, followed transitively): an edit to any of them moves
 all kernels to a fresh, empty folder (compiled again on their next call), an unchanged tree finds
 what the set-up's warm-up (bridge/warmup.py) compiled. Editing a file no kernel depends on (the
-CLI, a config module) keeps the cache.
+CLI, a config module) keeps the cache. numba's cache folder is one per process: a user planner's
+own ``cache=True`` kernels are kept there too while survnet runs them (so a survnet edit also
+refreshes a user kernel that calls one of survnet's).
 
 Imported by ``groundsim/__init__.py``, the bottom of every import chain that reaches a kernel
 (planner and bridge import groundsim first), so it runs before any ``@njit(cache=True)`` is
-decorated: numba picks a kernel's cache folder at decoration. It reads survnet's own source
+decorated: numba picks a kernel's cache folder at decoration. mock_autopilot imports none of
+survnet's packages; a process that imports it alone (a ground station's test) keeps numba's
+default ``__pycache__`` for its kernels, safe because they compile in nothing from another file
+(tests/run/test_numba_cache.py checks that). It reads survnet's own source
 (about 40 files, a few ms) and writes nothing; numba creates the folder on the first kernel.
 A checkout keeps the folder inside itself (``.gitignore``); an install elsewhere (no
 ``pyproject.toml`` beside the packages, or not writable) uses ``$XDG_CACHE_HOME/survnet/numba``
