@@ -46,7 +46,7 @@ PREFIX = "survnet-"
 _FROM = re.compile(r"from[ \t]+((?:%s)(?:\.\w+)*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)" % "|".join(PACKAGES))
 _IMPORT = re.compile(r"import[ \t]+((?:%s)(?:\.\w+)*)" % "|".join(PACKAGES))
 _NAME = re.compile(r"\w+")
-_KERNEL = re.compile(rb"^[ \t]*(?:import numba|from numba import)", re.M)
+_KERNEL = re.compile(rb"^[ \t]*(?:import numba|from numba[ .])", re.M)  # also `from numba.typed import ...`
 
 
 def _module_file(module: str) -> str | None:
