@@ -7,7 +7,7 @@ to a temporary folder (no numba cache in it), set-up's warm-up (``python -m brid
 there, then ``survnet run scenarios/paper_boids.yaml --engine sitl --steps N`` runs twice from the
 copy. For each run: seconds from starting the process to the end of its first step, and its whole
 wall time. The copy is imported ahead of the installed checkout (PYTHONPATH; checked), so its own
-``__pycache__`` is the cache that is written and read.
+``.numba_cache/survnet-<digest>`` (groundsim/_numba_cache.py) is the cache that is written and read.
 """
 
 from __future__ import annotations
@@ -43,6 +43,12 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+def _clean_env() -> dict:
+    """This environment without NUMBA_CACHE_DIR: a survnet process that started this one exports
+    its own cache folder, which the copy would then share (groundsim/_numba_cache.py)."""
+    return {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+
+
 def copy_checkout(dest: Path) -> None:
     """The tracked files of this checkout as they are now (uncommitted edits included)."""
     files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, check=True, capture_output=True).stdout
@@ -55,7 +61,7 @@ def copy_checkout(dest: Path) -> None:
 
 def first_run(copy: Path, out: Path, steps: int) -> tuple[float, float, int]:
     """(s to the end of the first step, whole wall s, kernels compiled) of one `survnet run` from ``copy``."""
-    env = {**os.environ, "PYTHONPATH": str(copy), "SURVNET_COPY": str(copy), "NUMBA_DEBUG_CACHE": "1"}
+    env = {**_clean_env(), "PYTHONPATH": str(copy), "SURVNET_COPY": str(copy), "NUMBA_DEBUG_CACHE": "1"}
     argv = [sys.executable, "-c", _PROBE, "run", "scenarios/paper_boids.yaml", "--engine", "sitl",
             "--steps", str(steps), "--out", str(out), "--quiet", "--set", "sitl.mock_base_port=0"]
     started = time.time()
@@ -74,7 +80,7 @@ def measure(steps: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="survnet-first-run-") as tmp:
         copy = Path(tmp) / "survnet"
         copy_checkout(copy)
-        env = {**os.environ, "PYTHONPATH": str(copy)}
+        env = {**_clean_env(), "PYTHONPATH": str(copy)}
         t = time.time()
         subprocess.run([sys.executable, "-m", "bridge.warmup"], cwd=copy, env=env, check=True,
                        stdout=subprocess.DEVNULL)
