@@ -216,8 +216,8 @@ def test_split_group_flies_back_and_re_merges():
 def test_known_layout_flies_newer_plan_targets_and_keeps_later_states():
     """A UAV named in a plan newer than its last heard state is believed at its target; one heard
     after the plan at its own predicted state; the UAV itself never at a plan's target."""
-    from planner.swarm_ga import Plan
     from planner.picture_memory import SharedPicture
+    from planner.swarm_ga import Plan
 
     p = SwarmGAPlanner(SwarmParams(), np.random.default_rng(0))
     p.picture = SharedPicture(0, 1000.0)
