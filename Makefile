@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # pytest-xdist workers for `make test`: most of the suite waits on sockets and simulated clocks,
-# so two workers on two cores take about half the wall time of one.
+# so two workers on two cores take about 0.7 of the wall time of one (README, Tests).
 TEST_JOBS ?= 2
 
 .PHONY: setup run test test-fast test-study lint bench browser clean
@@ -36,7 +36,7 @@ test-study: $(STAMP)
 	SURVNET_STUDY=1 $(BIN)/python -m pytest -q -m study
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow and not clients"
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadgroup -m "not slow and not clients"
 
 # Debian's headless Chromium and its driver, for the viewer's browser tests (tests/view/test_browser.py
 # skip without them); ffmpeg is optional (survnet view --export run.mp4; GIF works without it).
