@@ -170,27 +170,13 @@ class SharedPicture:
 
     def receive_all(self, senders: list, xy: np.ndarray, vel: np.ndarray, times: list, payloads: tuple) -> None:
         """:meth:`receive` of each ``senders[k]`` in order (``xy``/``vel (k, 2)`` float64 rows, ``times``
-        (s) and ``payloads`` (None: none) as an Observation holds them): the same kernel calls on the
-        same tables, without the per-reception Python of :meth:`receive` (a UAV takes a few a step)."""
-        u, g = self.uavs, self.ground
+        (s) and ``payloads`` (None: none) as an Observation holds them): the rows made C vectors once
+        for the step, not once per reception (a UAV takes a few a step)."""
         npay = len(payloads)
-        xy, vel = _rows2(xy), _rows2(vel)  # once: each row is then a (2,) float64 C vector, as _vec2 gives
+        xy, vel = _rows2(xy), _rows2(vel)  # each row is then a (2,) float64 C vector, as _vec2 gives
         for k, sender in enumerate(senders):
             p = payloads[k] if k < npay else None
-            packed = None if p is None else packed_parts(p)
-            if packed is None:  # no payload, or not survnet's packed one: the general path
-                self.receive(sender, xy[k], vel[k], times[k], p)
-                continue
-            a, b, t_s = xy[k], vel[k], float(times[k])
-            while True:  # as _written: grow the tables and call again until the kernel writes
-                grow_u, grow_g = receive_packed(u.xy, u.vel, u.t, u.hops, u.valid, g.xy, g.vel, g.t, g.hops, g.valid,
-                                                self.uav_id, sender, a, b, t_s, *packed)
-                if grow_u < 0 and grow_g < 0:
-                    break
-                u._grow(grow_u)
-                g._grow(grow_g)
-            u.version += 1
-            g.version += 1
+            self._receive(sender, xy[k], vel[k], float(times[k]), _EMPTY_PAYLOAD if p is None else p)
 
     def merge(self, p: PicturePayload) -> None:
         """Fold in one received payload: every record one hop further than the sender had it."""
