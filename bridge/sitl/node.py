@@ -72,7 +72,7 @@ class PlannerNode:
         self._ground_marker_ms = -1
         self._radio_marker_ms = -1
         self._lpos: dict[tuple[int, int], object] = {}
-        self._cov: dict[tuple[int, int], int] = {}
+        self._cov: dict[tuple[int, int], object] = {}  # the 'cov' NAMED_VALUE_INT
         self._radio_ready: list[UavBroadcast] = []
         self._view: LocalView | None = None
         self.setpoint_ned_m_s = np.zeros(3)
@@ -123,8 +123,21 @@ class PlannerNode:
     def pump_radio(self, events: int | None = None) -> None:
         """Read the radio link (neighbours' broadcasts, the hub's markers); ``events``: as pump_ground."""
         pic = self._pic_in
-        for m in self.radio.poll(events=events):
+        msgs = self.radio.poll(events=events)
+        ready, n, i = self._radio_ready, len(msgs), 0
+        while i < n:
+            m = msgs[i]
+            i += 1
             t = m.get_type()
+            # A neighbour's broadcast without a payload, its two frames back to back, both decoded
+            # before (every receiver in range shares the decoded messages: codec._DECODED): the
+            # broadcast _pair made of this very pair, with nothing half-received that it could join.
+            if t == "LOCAL_POSITION_NED" and i < n and not (self._lpos or self._cov or pic._open or pic.done):  # noqa: SLF001
+                done = msgs[i].__dict__.get("_survnet_pair")
+                if done is not None and done[0] is m:
+                    ready.append(done[1])
+                    i += 1
+                    continue
             # a payload takes its 'pic' header (a NAMED_VALUE_INT) and, while one is open, what follows
             if (pic._open or t == "NAMED_VALUE_INT") and pic.feed(self._pic_src(m), m):  # noqa: SLF001
                 continue
@@ -135,7 +148,7 @@ class PlannerNode:
                 self._lpos[(src, int(m.time_boot_ms))] = m
                 self._pair(src, int(m.time_boot_ms))
             elif t == "NAMED_VALUE_INT" and 1 <= src <= 250 and m.name == _COVERAGE:
-                self._cov[(src, int(m.time_boot_ms))] = int(m.value)
+                self._cov[(src, int(m.time_boot_ms))] = m
                 self._pair(src, int(m.time_boot_ms))
 
     def _pic_src(self, m) -> int:
@@ -149,7 +162,8 @@ class PlannerNode:
     def _pair(self, src: int, t_ms: int) -> None:
         key = (src, t_ms)
         if key in self._lpos and key in self._cov:
-            m, coverage = self._lpos.pop(key), self._cov.pop(key)
+            m, cov = self._lpos.pop(key), self._cov.pop(key)
+            coverage = int(cov.value)
             items = self._pic_in.pop(src, t_ms)
             # every UAV in range gets the same decoded LOCAL_POSITION_NED (codec's decode cache),
             # so a broadcast without a payload is made once and shared, as in process (read only)
@@ -162,6 +176,8 @@ class PlannerNode:
                                       time_s=t_ms / 1000.0, payload=decode_payload(items, self.origin))
                 if not items:
                     m.__dict__["_survnet_broadcast"] = shared
+            if not items:
+                cov.__dict__["_survnet_pair"] = (m, shared)  # pump_radio's way round this method
             self._radio_ready.append(shared)
 
     def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str, events: tuple | None = None) -> None:
