@@ -95,8 +95,9 @@ class RadioHub:
                             uav_xy_m, range_m, alive, ground)
         self.inbox = {s: v for s, v in self.inbox.items() if v[0] > t_ms}
         out: dict[int, list[bytes]] = {}
-        for receiver, _sender, frames in self.model.deliver(time_s):
-            out.setdefault(receiver, []).extend(frames)
+        for receivers, _sender, frames in self.model.deliver_batches(time_s):  # no tuple per receiver
+            for receiver in receivers:
+                out.setdefault(receiver, []).extend(frames)
         marker = codec.marker_message(t_ms)
         for uav, link in list(self.links.items()):
             try:
