@@ -25,6 +25,7 @@ from pathlib import Path
 
 from bridge.config import load_scenario
 from bridge.engines import run_scenario
+from bridge.run.loop import NO_HOOKS, RunHooks
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper_boids.yaml"
 
@@ -36,12 +37,12 @@ def _load() -> str:
 CPU: dict[str, float] = {}
 
 
-def timed(overrides: dict, label: str = "") -> float:
+def timed(overrides: dict, label: str = "", hooks: RunHooks = NO_HOOKS) -> float:
     """Wall seconds of one run with these overrides (no outputs written); its CPU seconds (this
     process, every thread: the bundled mocks run in it) go to ``CPU[label]``."""
     sc = load_scenario(SCENARIO, {"output.plots": False, "sitl.mock_base_port": 0, **overrides})
     t, c = time.perf_counter(), time.process_time()
-    r = run_scenario(sc)
+    r = run_scenario(sc, hooks)
     wall = time.perf_counter() - t
     CPU[label] = time.process_time() - c
     assert not r.partial, r.extra

@@ -1,6 +1,6 @@
 """Issue 23's speed targets as the ratios it names, each measured in this one run. Prints, never asserts.
 
-    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--scaling-steps 100] [--only 1,2,3,4,5]
+    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--window 50,250] [--scaling-steps 100] [--only 1,2,3,4,5]
 
 1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
    and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
@@ -31,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_engines import CPU, machine_reference, timed  # noqa: E402
+
+from bridge.run.loop import RunHooks  # noqa: E402
 
 
 def _load() -> str:
@@ -74,21 +76,43 @@ def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple
     return (long[0] - short[0]) * scale, (long[1] - short[1]) * scale
 
 
-def item2(steps: int, engines: tuple[str, ...] = ("in process", "sitl")) -> None:
-    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents; runs of 2N and N steps, N = {steps} x 64 / UAVs, "
-          "so every size flies as many UAV-steps), in process (kinematic) and sitl:")
+def _per_uav_step(overrides: dict, uavs: int, window: tuple[int, int], repeat: int = 2) -> tuple[float, float]:
+    """(wall, CPU) ms per UAV-step over mission steps ``window`` of one run, timed from the run's own
+    step hook, so neither the start (the mocks' boot: 10-15 s at 64 UAVs) nor the landing is in it,
+    and every fleet size is timed over the same stretch of the mission. The fastest of ``repeat``.
+
+    Why not the difference of a 2N- and an N-step run (item 3's way): at 64 UAVs in sitl N is 100
+    steps, and the start's own spread moved that difference between 1.6 and 3.5 ms per UAV-step on
+    one quiet machine within minutes (2026-12-24), while this window's figure held within 5%."""
+    first, last = window
+    best = (float("inf"), float("inf"))
+    for _ in range(repeat):
+        marks: dict[int, tuple[float, float]] = {}
+
+        def on_step(step: int, *_args, marks=marks) -> None:
+            if step in (first, last):
+                marks[step] = (time.perf_counter(), time.process_time())
+
+        timed({**overrides, "steps": last}, "window", RunHooks(on_step=on_step))
+        k = (last - first) * uavs / 1000.0
+        best = min(best, tuple((marks[last][j] - marks[first][j]) / k for j in (0, 1)))
+    return best
+
+
+def item2(window: tuple[int, int], engines: tuple[str, ...] = ("in process", "sitl")) -> None:
+    print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents) over mission steps {window[0]}-{window[1]} of one run "
+          "(its start and landing left out), the fastest of 2, in process (kinematic) and sitl:")
     print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
     figures: dict[int, dict[str, tuple[float, float]]] = {}
     for uavs in (4, 16, 64, 256):
         o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
-        n = max(steps * 64 // uavs, 10)
         cells = []
         for engine, extra in (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"})):
             if engine not in engines:
                 cells.append("not run")
                 continue
             try:
-                figures.setdefault(uavs, {})[engine] = w, c = _per_unit({**o, **extra}, uavs, n)
+                figures.setdefault(uavs, {})[engine] = w, c = _per_uav_step({**o, **extra}, uavs, window)
                 cells.append(f"{w:.3f} ({c:.3f})")
             except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
                 cells.append(f"refused: {str(e).split(': ', 1)[-1][:90]}")
@@ -152,8 +176,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=22000, help="item 1's run length (default 22000)")
     ap.add_argument("--repeat", type=int, default=1, help="item 1: best of this many runs each")
+    ap.add_argument("--window", default="50,250", help="item 2: the mission steps timed, first,last (default 50,250)")
     ap.add_argument("--scaling-steps", type=int, default=100,
-                    help="items 2, 3: N, the steps of the largest size's shorter run (default 100)")
+                    help="item 3: N, the steps of the 10,000-agent run's shorter run (default 100)")
     ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
     ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
     ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")
@@ -169,7 +194,8 @@ def main() -> None:
         item1(args.steps, args.repeat)
     if 2 in only:
         names = {"inprocess": "in process", "sitl": "sitl"}
-        item2(args.scaling_steps, tuple(names[e] for e in args.item2_engines.split(",")))
+        first, last = (int(x) for x in args.window.split(","))
+        item2((first, last), tuple(names[e] for e in args.item2_engines.split(",")))
     if 3 in only:
         item3(args.scaling_steps)
     if 4 in only:
