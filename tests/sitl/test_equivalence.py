@@ -37,3 +37,13 @@ def test_sitl_equals_inprocess_multicopter_path(tmp_path):
         sp = [m for m in msgs if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
         assert len(sp) >= 300 and all(m.type_mask == 3527 and m.coordinate_frame == 1 for m in sp)
         assert any(m.get_type() == "LOCAL_POSITION_NED" for m in msgs)  # both directions logged
+
+
+def test_sitl_equals_inprocess_when_eight_uavs_share_their_neighbours_broadcasts():
+    """paper-ga's broadcasts carry no payload, so every UAV in range takes the pair another receiver
+    already decoded and made (bridge/sitl/node.py pump_radio): still the in-process path step for step."""
+    sc = _scenario(steps=200, uav={"mobility": "multicopter", "n_uavs": 8}, planner={"kind": "paper-ga"})
+    a, b = run_sitl(sc), run_inprocess(sc)
+    assert a.steps_done == b.steps_done == 200 and not a.partial
+    np.testing.assert_allclose(a.uav_xy, b.uav_xy, atol=1e-3)
+    np.testing.assert_array_equal(a.components, b.components)
