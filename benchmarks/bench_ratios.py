@@ -79,14 +79,17 @@ def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple
 def _per_uav_step(overrides: dict, uavs: int, window: tuple[int, int], repeat: int = 2) -> tuple[float, float]:
     """(wall, CPU) ms per UAV-step over mission steps ``window`` of one run, timed from the run's own
     step hook, so neither the start (the mocks' boot: 10-15 s at 64 UAVs) nor the landing is in it,
-    and every fleet size is timed over the same stretch of the mission. The fastest of ``repeat``.
+    and every fleet size is timed over the same stretch of the mission. The fastest of ``repeat`` runs,
+    or of as many (up to 10) as give 2 s of window.
 
     Why not the difference of a 2N- and an N-step run (item 3's way): at 64 UAVs in sitl N is 100
     steps, and the start's own spread moved that difference between 1.6 and 3.5 ms per UAV-step on
     one quiet machine within minutes (2026-12-24), while this window's figure held within 5%."""
     first, last = window
-    best = (float("inf"), float("inf"))
-    for _ in range(repeat):
+    best, spent = (float("inf"), float("inf")), 0.0
+    for k in range(10):
+        if k >= repeat and spent >= 2.0:  # a short window (4 UAVs in process: 0.07 s) is taken up to 10 times
+            break
         marks: dict[int, tuple[float, float]] = {}
 
         def on_step(step: int, *_args, marks=marks) -> None:
@@ -94,14 +97,15 @@ def _per_uav_step(overrides: dict, uavs: int, window: tuple[int, int], repeat: i
                 marks[step] = (time.perf_counter(), time.process_time())
 
         timed({**overrides, "steps": last}, "window", RunHooks(on_step=on_step))
-        k = (last - first) * uavs / 1000.0
-        best = min(best, tuple((marks[last][j] - marks[first][j]) / k for j in (0, 1)))
+        spent += marks[last][0] - marks[first][0]
+        per = (last - first) * uavs / 1000.0
+        best = min(best, tuple((marks[last][j] - marks[first][j]) / per for j in (0, 1)))
     return best
 
 
 def item2(window: tuple[int, int], engines: tuple[str, ...] = ("in process", "sitl")) -> None:
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents) over mission steps {window[0]}-{window[1]} of one run "
-          "(its start and landing left out), the fastest of 2, in process (kinematic) and sitl:")
+          "(its start and landing left out), the fastest of 2 or more, in process (kinematic) and sitl:")
     print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
     figures: dict[int, dict[str, tuple[float, float]]] = {}
     for uavs in (4, 16, 64, 256):
