@@ -19,6 +19,7 @@ first, so figures from two machines can be compared.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import time
 from pathlib import Path
@@ -41,6 +42,9 @@ def timed(overrides: dict, label: str = "", hooks: RunHooks = NO_HOOKS) -> float
     """Wall seconds of one run with these overrides (no outputs written); its CPU seconds (this
     process, every thread: the bundled mocks run in it) go to ``CPU[label]``."""
     sc = load_scenario(SCENARIO, {"output.plots": False, "sitl.mock_base_port": 0, **overrides})
+    # the earlier runs' garbage collected first, not inside this one: after item 1's three
+    # 22000-step runs a 250-step 4-UAV window read 0.15 ms per UAV-step against 0.085 alone
+    gc.collect()
     t, c = time.perf_counter(), time.process_time()
     r = run_scenario(sc, hooks)
     wall = time.perf_counter() - t

@@ -76,57 +76,62 @@ def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple
     return (long[0] - short[0]) * scale, (long[1] - short[1]) * scale
 
 
-def _per_uav_step(overrides: dict, uavs: int, window: tuple[int, int], repeat: int = 2) -> tuple[float, float]:
+def _window_run(overrides: dict, uavs: int, window: tuple[int, int]) -> tuple[float, float]:
     """(wall, CPU) ms per UAV-step over mission steps ``window`` of one run, timed from the run's own
     step hook, so neither the start (the mocks' boot: 10-15 s at 64 UAVs) nor the landing is in it,
-    and every fleet size is timed over the same stretch of the mission. The fastest of ``repeat`` runs,
-    or of as many (up to 10) as give 2 s of window.
+    and every fleet size is timed over the same stretch of the mission.
 
     Why not the difference of a 2N- and an N-step run (item 3's way): at 64 UAVs in sitl N is 100
     steps, and the start's own spread moved that difference between 1.6 and 3.5 ms per UAV-step on
-    one quiet machine within minutes (2026-12-24), while this window's figure held within 5%."""
+    one quiet machine within minutes (2026-12-24)."""
     first, last = window
-    best, spent = (float("inf"), float("inf")), 0.0
-    for k in range(10):
-        if k >= repeat and spent >= 2.0:  # a short window (4 UAVs in process: 0.07 s) is taken up to 10 times
-            break
-        marks: dict[int, tuple[float, float]] = {}
+    marks: dict[int, tuple[float, float]] = {}
 
-        def on_step(step: int, *_args, marks=marks) -> None:
-            if step in (first, last):
-                marks[step] = (time.perf_counter(), time.process_time())
+    def on_step(step: int, *_args) -> None:
+        if step in (first, last):
+            marks[step] = (time.perf_counter(), time.process_time())
 
-        timed({**overrides, "steps": last}, "window", RunHooks(on_step=on_step))
-        spent += marks[last][0] - marks[first][0]
-        per = (last - first) * uavs / 1000.0
-        best = min(best, tuple((marks[last][j] - marks[first][j]) / per for j in (0, 1)))
-    return best
+    timed({**overrides, "steps": last}, "window", RunHooks(on_step=on_step))
+    per = (last - first) * uavs / 1000.0
+    return tuple((marks[last][j] - marks[first][j]) / per for j in (0, 1))
 
 
-def item2(window: tuple[int, int], engines: tuple[str, ...] = ("in process", "sitl")) -> None:
+def item2(window: tuple[int, int], engines: tuple[str, ...] = ("in process", "sitl"), rounds: int = 3) -> None:
+    """Every size in every round, the rounds one after the other, the fastest of each cell kept: this
+    machine's speed moves by 1.5x within minutes (the reference loop 17-34 ms on one quiet afternoon),
+    and sizes timed one after the other would each get their own stretch of it."""
     print(f"\n2. per UAV-step wall ms (paper-ga, 100 agents) over mission steps {window[0]}-{window[1]} of one run "
-          "(its start and landing left out), the fastest of 2 or more, in process (kinematic) and sitl:")
+          f"(its start and landing left out), the fastest of {rounds} rounds (each round every size once; a window "
+          "under 0.5 s again until it is), in process (kinematic) and sitl:")
+    sizes, kinds = (4, 16, 64, 256), (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"}))
+    figures: dict[tuple[int, str], tuple[float, float]] = {}
+    refused: dict[tuple[int, str], str] = {}
+    for _ in range(rounds):
+        for uavs in sizes:
+            for engine, extra in kinds:
+                if engine not in engines or (uavs, engine) in refused:
+                    continue
+                o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga", **extra}
+                try:
+                    got, spent = [], 0.0
+                    while spent < 0.5 and len(got) < 10:  # 4 UAVs in process: 0.07 s a window
+                        got.append(w_c := _window_run(o, uavs, window))
+                        spent += w_c[0] * (window[1] - window[0]) * uavs / 1000.0
+                except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
+                    refused[(uavs, engine)] = f"refused: {str(e).split(': ', 1)[-1][:90]}"
+                    continue
+                figures[(uavs, engine)] = min([figures.get((uavs, engine), (float("inf"),) * 2), *got])
     print("| UAVs | in process ms (CPU ms) | sitl ms (CPU ms) |\n|---|---|---|")
-    figures: dict[int, dict[str, tuple[float, float]]] = {}
-    for uavs in (4, 16, 64, 256):
-        o = {"uav.n_uavs": uavs, "planner.kind": "paper-ga"}
-        cells = []
-        for engine, extra in (("in process", {}), ("sitl", {"uav.mobility": "multicopter", "engine": "sitl"})):
-            if engine not in engines:
-                cells.append("not run")
-                continue
-            try:
-                figures.setdefault(uavs, {})[engine] = w, c = _per_uav_step({**o, **extra}, uavs, window)
-                cells.append(f"{w:.3f} ({c:.3f})")
-            except (ValueError, OSError) as e:  # e.g. more UAVs than the sitl engine flies
-                cells.append(f"refused: {str(e).split(': ', 1)[-1][:90]}")
+    for uavs in sizes:
+        cells = [refused.get((uavs, e)) or (f"{figures[(uavs, e)][0]:.3f} ({figures[(uavs, e)][1]:.3f})"
+                                            if (uavs, e) in figures else "not run") for e, _ in kinds]
         print(f"| {uavs} | {cells[0]} | {cells[1]} |", flush=True)
     for engine in engines:
-        (w64, c64), (w4, c4) = figures[64][engine], figures[4][engine]
+        (w64, c64), (w4, c4) = figures[(64, engine)], figures[(4, engine)]
         _ratio(f"per UAV-step 64/4 {engine}", w64, w4, 1.25,
                f"{w64:.3f} / {w4:.3f} ms wall; CPU {c64:.3f} / {c4:.3f} ms = {c64 / c4:.2f}")
-    if "in process" in figures.get(256, {}):
-        (w256, c256), (w4, c4) = figures[256]["in process"], figures[4]["in process"]
+    if (256, "in process") in figures:
+        (w256, c256), (w4, c4) = figures[(256, "in process")], figures[(4, "in process")]
         print(f"   256/4 in process (no target): {w256 / w4:.2f} wall, {c256 / c4:.2f} CPU")
 
 
