@@ -20,6 +20,7 @@ shared machine read a ratio from one invocation and run it twice.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import platform
 import sys
@@ -164,17 +165,29 @@ def item5(steps: int) -> None:
 
     from bridge.sweep.pool import LocalPool
 
-    print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs:")
+    print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs "
+          "(each twice, the faster in the ratio):")
     _warm()
     walls = {}
+
+    def one(name: str, executor, workers: int) -> None:
+        gc.collect()
+        wall = _time(executor, workers, steps, 4)["wall_s"]
+        walls[name] = min(wall, walls.get(name, wall))
+        print(f"   {name:<15} {wall:.1f} s  [{_load()}]", flush=True)
+
+    # the local pool first, with no Dask scheduler in this process: its event loop's thread took the
+    # GIL from the in-process --jobs 1 runs beside it (jobs 1 19.5 s, jobs 2 6.9 s: 0.35, more than
+    # two cores can give); each twice, alternating, the faster kept (the machine's speed moves)
+    for _ in range(2):
+        one("jobs 1", LocalPool(1), 1)
+        one("jobs 2", LocalPool(2), 2)
     with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                                              host="127.0.0.1", dashboard_address=":0") as lc:
         lc_exec = _dask(lc.scheduler_address, 2, Path(tmp))
         try:
-            for name, executor, workers in (("jobs 1", LocalPool(1), 1), ("jobs 2", LocalPool(2), 2),
-                                            ("LocalCluster 2", lc_exec, 2)):
-                walls[name] = _time(executor, workers, steps, 4)["wall_s"]
-                print(f"   {name:<15} {walls[name]:.1f} s  [{_load()}]", flush=True)
+            for _ in range(2):
+                one("LocalCluster 2", lc_exec, 2)
         finally:
             lc_exec.close()
     for name in ("jobs 2", "LocalCluster 2"):
