@@ -60,15 +60,16 @@ def open_flight(url: str, autopilot_wait_s: float):
     return out, sdk, Telemetry(system), Action(system), Offboard(system)
 
 
-def land_and_disarm(out, sdk, tel, act, disarm_wall_s: float, land_mode: str | None = None) -> int:
+def land_and_disarm(out, sdk, tel, act, disarm_wall_s: float, land_mode: str = "LAND") -> int:
     """The end of a flight script: land, wait for the auto-disarm, close MAVSDK; the exit code.
 
     ``land_mode``: the flight mode to wait for (10 wall seconds at most) before printing the
-    ``landing`` step (PX4 shows LAND only on its next HEARTBEAT); None prints it at once.
+    ``landing`` step. MAVSDK's flight mode is the last HEARTBEAT's, and that comes after the land
+    command's ACK: PX4 shows LAND on its next HEARTBEAT, ArduCopter sends an extra one on the mode
+    change just after the ACK (reading it at once lost that race once on a loaded machine, CI 2026-12-24).
     """
     act.land()
-    if land_mode is not None:
-        wait(lambda: tel.flight_mode().name == land_mode, 10.0)
+    wait(lambda: tel.flight_mode().name == land_mode, 10.0)
     out(step="landing", mode=tel.flight_mode().name)
     if not wait(lambda: not tel.armed(), disarm_wall_s):
         out(step="disarm_timeout", alt=tel.position().relative_altitude_m)

@@ -57,7 +57,7 @@ def main(argv: list[str]) -> int:
     off.stop()
     wait(lambda: tel.flight_mode().name == "HOLD", 10.0)
     out(step="offboard_stopped", mode=tel.flight_mode().name)
-    return land_and_disarm(out, sdk, tel, act, 60.0, land_mode="LAND")
+    return land_and_disarm(out, sdk, tel, act, 60.0)
 
 
 if __name__ == "__main__":
