@@ -166,7 +166,7 @@ def item5(steps: int) -> None:
     from bridge.sweep.pool import LocalPool
 
     print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs "
-          "(each twice, the faster in the ratio):")
+          "(each three times, the fastest in the ratio):")
     _warm()
     walls = {}
 
@@ -178,15 +178,16 @@ def item5(steps: int) -> None:
 
     # the local pool first, with no Dask scheduler in this process: its event loop's thread took the
     # GIL from the in-process --jobs 1 runs beside it (jobs 1 19.5 s, jobs 2 6.9 s: 0.35, more than
-    # two cores can give); each twice, alternating, the faster kept (the machine's speed moves)
-    for _ in range(2):
+    # two cores can give); each three times, alternating, the fastest kept (the machine's speed moves:
+    # one 8-run sweep's mean run read 0.36-0.62 s within minutes)
+    for _ in range(3):
         one("jobs 1", LocalPool(1), 1)
         one("jobs 2", LocalPool(2), 2)
     with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                                              host="127.0.0.1", dashboard_address=":0") as lc:
         lc_exec = _dask(lc.scheduler_address, 2, Path(tmp))
         try:
-            for _ in range(2):
+            for _ in range(3):
                 one("LocalCluster 2", lc_exec, 2)
         finally:
             lc_exec.close()
