@@ -63,7 +63,10 @@ class Px4Profile:
     speedup_param: str | None = None  # PX4_SIM_SPEED_FACTOR is an environment variable, no parameter
     velocity_holds_altitude: bool = False  # OFFBOARD velocity without a position: z uncontrolled, the height drifts
     battery_by_charge: bool = True  # SITL: no current sensor, 0 mAh consumed; its estimate is the charge
-    battery_margin_pct: float = 1.0  # battery_remaining is roundf(%), of volts filtered 1 s
+    # battery_remaining is roundf(%) (0.5), of volts filtered 1 s (0.4 % at a 4-minute pack), read
+    # as it last arrived: 1 % landed a relief at 19 % against a 20 % reserve with real PX4 SIH on a
+    # loaded machine (CI rehearsal, 2026-12-24)
+    battery_margin_pct: float = 2.0
 
     def custom_mode(self, mode: FlightMode) -> int:
         main, sub = _MAIN_SUB[mode]
