@@ -163,21 +163,21 @@ class PlannerNode:
         key = (src, t_ms)
         if key in self._lpos and key in self._cov:
             m, cov = self._lpos.pop(key), self._cov.pop(key)
-            coverage = int(cov.value)
             items = self._pic_in.pop(src, t_ms)
-            # every UAV in range gets the same decoded LOCAL_POSITION_NED (codec's decode cache),
-            # so a broadcast without a payload is made once and shared, as in process (read only)
-            shared = None if items else m.__dict__.get("_survnet_broadcast")
-            if shared is None or shared.coverage != coverage:
+            # every UAV in range gets the same decoded pair (codec's decode cache), so a broadcast
+            # without a payload is made once and shared, as in process (read only); pump_radio
+            # takes it without coming here
+            done = None if items else cov.__dict__.get("_survnet_pair")
+            if done is not None and done[0] is m:
+                shared = done[1]
+            else:
                 xy = np.array([m.x, m.y], dtype=np.float64)
                 vel = np.array([m.vx, m.vy], dtype=np.float64)
                 xy.flags.writeable = vel.flags.writeable = False
-                shared = UavBroadcast(uav_id=src - 1, position_xy_m=xy, velocity_xy_m_s=vel, coverage=coverage,
+                shared = UavBroadcast(uav_id=src - 1, position_xy_m=xy, velocity_xy_m_s=vel, coverage=int(cov.value),
                                       time_s=t_ms / 1000.0, payload=decode_payload(items, self.origin))
                 if not items:
-                    m.__dict__["_survnet_broadcast"] = shared
-            if not items:
-                cov.__dict__["_survnet_pair"] = (m, shared)  # pump_radio's way round this method
+                    cov.__dict__["_survnet_pair"] = (m, shared)
             self._radio_ready.append(shared)
 
     def _wait_for(self, ready: Callable[[], bool], link: MavLink, what: str, events: tuple | None = None) -> None:
