@@ -136,7 +136,10 @@ def test_lockstep_port_survives_hostile_lines():
                               .map(lambda a: " ".join([a[0], *a[1]]).encode("utf-8", "replace"))),
                     min_size=1, max_size=20))
     def prop(lines):
-        data = b"\n".join(x.replace(b"\n", b" ") for x in lines if x.strip().lower() != b"quit") + b"\n"
+        lines = [x.replace(b"\n", b" ") for x in lines]
+        # 'quit' is a valid command that ends the loop: left out as the port reads a line (ASCII,
+        # str.split: b"quit\x1c" is 'quit' too, which a bytes strip() missed once in CI)
+        data = b"\n".join(x for x in lines if x.decode("ascii", "replace").lower().split() != ["quit"]) + b"\n"
         target.feed(data)
 
     try:
