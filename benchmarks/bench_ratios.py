@@ -9,7 +9,8 @@
 3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
 4. the first `survnet run` after set-up: first step within 3 s, at most 2 s slower than the second.
 5. ``survnet sweep`` of 8 runs: 2 jobs / 1 job on the local pool and on a Dask LocalCluster with 2
-   workers (target <= 0.6).
+   workers (in a process of its own) (target <= 0.6): three rounds of the three, alternating; the
+   median of the rounds' own ratios.
 
 Absolute seconds measure the machine (its speed moved 1.7x in a week here), so every target is a
 ratio of two figures taken minutes apart; each line also gives the seconds, the CPU seconds and the
@@ -23,6 +24,8 @@ import argparse
 import gc
 import os
 import platform
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -159,40 +162,72 @@ def item4(steps: int) -> None:
           f"(target <= 2 s): {verdict}  [{_load()}]", flush=True)
 
 
-def item5(steps: int) -> None:
+_CLUSTER = """
+import sys
+from dask.distributed import LocalCluster
+with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0") as lc:
+    print(lc.scheduler_address, flush=True)
+    sys.stdin.read()  # until the benchmark closes it
+"""
+
+
+def _local_cluster():
+    """A Dask LocalCluster with 2 worker processes, in a process of its own: its scheduler's and
+    nannies' event loops then take no GIL from the --jobs 1 runs timed in this one (beside it in
+    this process, 19.5 s against 12.1 s alone). Returns ``(process, scheduler address)``."""
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), str(here.parent), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", _CLUSTER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=here.parent, env=env)
+    address = proc.stdout.readline().strip()
+    if not address.startswith("tcp://"):
+        proc.kill()
+        raise RuntimeError(f"the LocalCluster did not start (printed {address!r})")
+    return proc, address
+
+
+def item5(steps: int, rounds: int = 3) -> None:
     from bench_sweep import _dask, _time, _warm
-    from dask.distributed import LocalCluster
 
     from bridge.sweep.pool import LocalPool
 
-    print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs "
-          "(each three times, the fastest in the ratio):")
+    print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs; "
+          f"{rounds} rounds of the three executors, alternating; the ratio is the median of the rounds' own:")
     _warm()
-    walls = {}
+    walls: dict[str, list[float]] = {"jobs 1": [], "jobs 2": [], "LocalCluster 2": []}
 
     def one(name: str, executor, workers: int) -> None:
         gc.collect()
-        wall = _time(executor, workers, steps, 4)["wall_s"]
-        walls[name] = min(wall, walls.get(name, wall))
-        print(f"   {name:<15} {wall:.1f} s  [{_load()}]", flush=True)
+        walls[name].append(_time(executor, workers, steps, 4)["wall_s"])
+        print(f"   {name:<15} {walls[name][-1]:.1f} s  [{_load()}]", flush=True)
 
-    # the local pool first, with no Dask scheduler in this process: its event loop's thread took the
-    # GIL from the in-process --jobs 1 runs beside it (jobs 1 19.5 s, jobs 2 6.9 s: 0.35, more than
-    # two cores can give); each three times, alternating, the fastest kept (the machine's speed moves:
-    # one 8-run sweep's mean run read 0.36-0.62 s within minutes)
-    for _ in range(3):
-        one("jobs 1", LocalPool(1), 1)
-        one("jobs 2", LocalPool(2), 2)
-    with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                                             host="127.0.0.1", dashboard_address=":0") as lc:
-        lc_exec = _dask(lc.scheduler_address, 2, Path(tmp))
+    # Each round's ratio is of runs seconds apart: the machine's speed moves (one 8-run sweep's
+    # mean run read 0.36-0.62 s within minutes; --jobs 1 read 4.9, 4.0 and 2.9 s in three rounds),
+    # so a ratio of two figures taken minutes apart (the fastest of each) reads those minutes.
+    proc, address = _local_cluster()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            lc_exec = _dask(address, 2, Path(tmp))
+            try:
+                for _ in range(rounds):
+                    one("jobs 1", LocalPool(1), 1)
+                    one("jobs 2", LocalPool(2), 2)
+                    one("LocalCluster 2", lc_exec, 2)
+            finally:
+                lc_exec.close()
+    finally:
+        proc.stdin.close()
         try:
-            for _ in range(3):
-                one("LocalCluster 2", lc_exec, 2)
-        finally:
-            lc_exec.close()
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    one_job = walls["jobs 1"]
     for name in ("jobs 2", "LocalCluster 2"):
-        _ratio(f"sweep {name}/jobs 1", walls[name], walls["jobs 1"], 0.6, f"{walls[name]:.1f} / {walls['jobs 1']:.1f} s")
+        per_round = [w / j for w, j in zip(walls[name], one_job)]
+        mid = statistics.median(per_round)
+        _ratio(f"sweep {name}/jobs 1", mid, 1.0, 0.6,
+               f"rounds {', '.join(f'{r:.2f}' for r in per_round)}; fastest of each "
+               f"{min(walls[name]):.1f} / {min(one_job):.1f} s = {min(walls[name]) / min(one_job):.2f}")
 
 
 def main() -> None:
