@@ -245,7 +245,11 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"reference (best of 5): {machine_reference()}  [{_load()}]", flush=True)
-    timed({"steps": 30})  # numba's cached kernels loaded into this process
+    # numba's cached kernels of every planner item 1 times loaded into this process first: a
+    # study's runs share a worker process, which loads them once (item 4 times the first run), and
+    # paper-ga's were loaded here while swarm-ga's and the relay's were loaded inside their timed runs
+    for kind, relay in (("paper-ga", False), ("swarm-ga", False), ("swarm-ga", True)):
+        timed({"steps": 30, "planner.kind": kind, "sitl.radio.ground_relay": relay})
     only = {int(x) for x in args.only.split(",")}
     started = time.perf_counter()
     if 1 in only:
