@@ -198,8 +198,11 @@ def item5(steps: int, rounds: int = 3) -> None:
 
     def one(name: str, executor, workers: int) -> None:
         gc.collect()
-        walls[name].append(_time(executor, workers, steps, 4)["wall_s"])
-        print(f"   {name:<15} {walls[name][-1]:.1f} s  [{_load()}]", flush=True)
+        r = _time(executor, workers, steps, 4)
+        walls[name].append(r["wall_s"])
+        # a run's own time, inside the worker: two at once on two cores each take longer than one
+        # alone (the machine's floor for the ratio), apart from what the executor adds
+        print(f"   {name:<15} {r['wall_s']:.1f} s, mean run {r['mean_run_s']:.3f} s  [{_load()}]", flush=True)
 
     # Each round's ratio is of runs seconds apart: the machine's speed moves (one 8-run sweep's
     # mean run read 0.36-0.62 s within minutes; --jobs 1 read 4.9, 4.0 and 2.9 s in three rounds),
