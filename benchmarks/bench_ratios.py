@@ -1,9 +1,11 @@
 """Issue 23's speed targets as the ratios it names, each measured in this one run. Prints, never asserts.
 
-    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--window 50,250] [--scaling-steps 100] [--only 1,2,3,4,5]
+    .venv/bin/python benchmarks/bench_ratios.py [--steps 22000] [--rounds 3] [--window 50,250]
+        [--scaling-steps 100] [--only 1,2,3,4,5]
 
 1. swarm-ga / paper-ga: a ``--steps`` run of the paper's boids scenario in process (kinematic), with
-   and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2).
+   and without ``sitl.radio.ground_relay``, over the paper-ga run of the same scenario (target <= 2):
+   ``--rounds`` rounds of the three runs, the median of the rounds' own ratios.
 2. per UAV-step, 64 UAVs / 4 UAVs, in process and sitl (target <= 1.25); 256 UAVs in the table (in
    process; the sitl engine flies at most 250: MAVLink's 8-bit system ids, bridge.config.SITL_MAX_UAVS).
 3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
@@ -57,16 +59,30 @@ def _best(overrides: dict, label: str, repeat: int) -> tuple[float, float]:
     return best
 
 
-def item1(steps: int, repeat: int) -> None:
+def item1(steps: int, rounds: int) -> None:
+    """Rounds of the three runs, the order reversed every other round; each round's own ratios,
+    the median in the RATIO line (one 22000-step swarm-ga run read 15.9, 17.7 and 22.7 s within
+    20 minutes here: a single run reads the machine's minute)."""
     base = {"steps": steps, "seed": 1}
-    print(f"\n1. {steps}-step paper boids run in process (kinematic, 4 UAVs, 100 agents), best of {repeat}:")
-    paper = _best({**base, "planner.kind": "paper-ga"}, "paper", repeat)
-    print(f"   paper-ga {paper[0]:.1f} s wall ({paper[1]:.1f} CPU s)  [{_load()}]", flush=True)
-    for relay in (False, True):
-        swarm = _best({**base, "planner.kind": "swarm-ga", "sitl.radio.ground_relay": relay}, "swarm", repeat)
-        tag = "swarm-ga/paper-ga" + (" ground relay" if relay else "")
-        _ratio(tag, swarm[0], paper[0], 2.0, f"{swarm[0]:.1f} s / {paper[0]:.1f} s wall; CPU "
-               f"{swarm[1]:.1f} / {paper[1]:.1f} s = {swarm[1] / paper[1]:.2f}")
+    runs = {"paper-ga": {"planner.kind": "paper-ga"},
+            "swarm-ga": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": False},
+            "ground relay": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": True}}
+    print(f"\n1. {steps}-step paper boids run in process (kinematic, 4 UAVs, 100 agents), {rounds} rounds of "
+          "the three (the order reversed every other round); the ratio is the median of the rounds' own:")
+    wall: dict[str, list[float]] = {name: [] for name in runs}
+    cpu: dict[str, list[float]] = {name: [] for name in runs}
+    for r in range(rounds):
+        for name in (list(runs) if r % 2 == 0 else list(runs)[::-1]):
+            wall[name].append(timed({**base, **runs[name]}, name))
+            cpu[name].append(CPU[name])
+            print(f"   round {r + 1} {name:<13} {wall[name][-1]:.1f} s wall ({cpu[name][-1]:.1f} CPU s)  [{_load()}]",
+                  flush=True)
+    for name, tag in (("swarm-ga", "swarm-ga/paper-ga"), ("ground relay", "swarm-ga/paper-ga ground relay")):
+        per_round = [w / p for w, p in zip(wall[name], wall["paper-ga"])]
+        by_cpu = statistics.median(c / p for c, p in zip(cpu[name], cpu["paper-ga"]))
+        _ratio(tag, statistics.median(per_round), 1.0, 2.0,
+               f"rounds {', '.join(f'{x:.2f}' for x in per_round)}; CPU median {by_cpu:.2f}; fastest of each "
+               f"{min(wall[name]):.1f} / {min(wall['paper-ga']):.1f} s")
 
 
 def _per_unit(overrides: dict, units: int, steps: int, repeat: int = 2) -> tuple[float, float]:
@@ -236,7 +252,7 @@ def item5(steps: int, rounds: int = 3) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=22000, help="item 1's run length (default 22000)")
-    ap.add_argument("--repeat", type=int, default=1, help="item 1: best of this many runs each")
+    ap.add_argument("--rounds", type=int, default=3, help="item 1: rounds of its three runs (default 3)")
     ap.add_argument("--window", default="50,250", help="item 2: the mission steps timed, first,last (default 50,250)")
     ap.add_argument("--scaling-steps", type=int, default=100,
                     help="item 3: N, the steps of the 10,000-agent run's shorter run (default 100)")
@@ -256,7 +272,7 @@ def main() -> None:
     only = {int(x) for x in args.only.split(",")}
     started = time.perf_counter()
     if 1 in only:
-        item1(args.steps, args.repeat)
+        item1(args.steps, args.rounds)
     if 2 in only:
         names = {"inprocess": "in process", "sitl": "sitl"}
         first, last = (int(x) for x in args.window.split(","))
