@@ -178,32 +178,8 @@ def item4(steps: int) -> None:
           f"(target <= 2 s): {verdict}  [{_load()}]", flush=True)
 
 
-_CLUSTER = """
-import sys
-from dask.distributed import LocalCluster
-with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0") as lc:
-    print(lc.scheduler_address, flush=True)
-    sys.stdin.read()  # until the benchmark closes it
-"""
-
-
-def _local_cluster():
-    """A Dask LocalCluster with 2 worker processes, in a process of its own: its scheduler's and
-    nannies' event loops then take no GIL from the --jobs 1 runs timed in this one (beside it in
-    this process, 19.5 s against 12.1 s alone). Returns ``(process, scheduler address)``."""
-    here = Path(__file__).resolve().parent
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), str(here.parent), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-c", _CLUSTER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, cwd=here.parent, env=env)
-    address = proc.stdout.readline().strip()
-    if not address.startswith("tcp://"):
-        proc.kill()
-        raise RuntimeError(f"the LocalCluster did not start (printed {address!r})")
-    return proc, address
-
-
 def item5(steps: int, rounds: int = 3) -> None:
-    from bench_sweep import _dask, _time, _warm
+    from bench_sweep import _dask, _local_cluster, _time, _warm
 
     from bridge.sweep.pool import LocalPool
 

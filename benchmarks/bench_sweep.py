@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_sweep.py [--steps 1000] [--seeds 20]
 
 Configurations: the local pool with 1 and 2 processes; `dask scheduler` + `dask worker --nthreads 1`
-subprocesses on loopback with 1, 2 and 4 workers; a LocalCluster with 2 worker processes. Each
+subprocesses on loopback with 1, 2 and 4 workers; a LocalCluster with 2 worker processes (in a
+process of its own, as every cluster here: none runs an event loop in this one). Each
 runs the same sweep (planners static and paper-ga x ``--seeds`` seeds, so 40 runs by default) into
 a fresh folder, after warming every worker (imports and numba's cached kernels loaded), and prints
 wall time of the runs (the tables and figures written afterwards excluded), runs per minute,
@@ -73,6 +74,30 @@ def _time(executor, workers: int, steps: int, seeds: int) -> dict:
             "sweep_csv": csv_bytes}
 
 
+_CLUSTER = """
+import sys
+from dask.distributed import LocalCluster
+with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0") as lc:
+    print(lc.scheduler_address, flush=True)
+    sys.stdin.read()  # until the benchmark closes it
+"""
+
+
+def _local_cluster():
+    """A Dask LocalCluster with 2 worker processes, in a process of its own: its scheduler's and
+    nannies' event loops then take no GIL from the --jobs 1 runs timed in this one (beside it in
+    this process, 19.5 s against 12.1 s alone). Returns ``(process, scheduler address)``."""
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), str(here.parent), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", _CLUSTER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=here.parent, env=env)
+    address = proc.stdout.readline().strip()
+    if not address.startswith("tcp://"):
+        proc.kill()
+        raise RuntimeError(f"the LocalCluster did not start (printed {address!r})")
+    return proc, address
+
+
 def _dask_workers(n: int, tmp: Path):
     """`dask scheduler` and `dask worker --nworkers n` subprocesses on loopback; returns (procs, address)."""
     bin_dir = Path(sys.executable).parent
@@ -122,7 +147,6 @@ def main() -> None:
                         help="rounds over all configurations, interleaved; the fastest of each is kept (default 2)")
     args = parser.parse_args()
     import dask
-    from dask.distributed import LocalCluster
 
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}, "
           f"Python {platform.python_version()}, dask {dask.__version__}; sweep: 2 planners x {args.seeds} seeds, "
@@ -130,14 +154,17 @@ def main() -> None:
     _warm()  # the local pool forks from this process: its workers start warm too
     configs = [("local pool, 1 process", LocalPool(1), 1), ("local pool, 2 processes", LocalPool(2), 2)]
     procs = []
-    with tempfile.TemporaryDirectory() as tmp, LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                                             host="127.0.0.1", dashboard_address=":0") as lc:
+    # every cluster in processes of its own: a LocalCluster in this one (as before 2026-12-24) ran
+    # its scheduler's and nannies' event loops beside the in-process 1-process pool's runs
+    with tempfile.TemporaryDirectory() as tmp:
         try:
             for n in (1, 2, 4):
                 started, address = _dask_workers(n, Path(tmp))
                 procs += started
                 configs.append((f"dask worker x{n}", _dask(address, n, Path(tmp)), n))
-            configs.append(("LocalCluster, 2 processes", _dask(lc.scheduler_address, 2, Path(tmp)), 2))
+            lc, address = _local_cluster()
+            procs.append(lc)  # (stopped by closing its stdin: its LocalCluster then shuts its workers down)
+            configs.append(("LocalCluster, 2 processes", _dask(address, 2, Path(tmp)), 2))
             best: dict[tuple[str, str], dict] = {}
             for round_ in range(args.repeat):
                 for name, executor, workers in configs:
@@ -152,7 +179,10 @@ def main() -> None:
             for _, executor, _ in configs:
                 getattr(executor, "close", lambda: None)()
             for p in reversed(procs):
-                p.terminate()
+                if p.stdin is not None:
+                    p.stdin.close()
+                else:
+                    p.terminate()
                 p.wait(timeout=30)
     base = best[("local pool, 1 process", "sweep")]["wall_s"]
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}\n")
