@@ -11,8 +11,8 @@
 3. per agent-step, 10,000 ground agents / 1,000 (target <= 1.5).
 4. the first `survnet run` after set-up: first step within 3 s, at most 2 s slower than the second.
 5. ``survnet sweep`` of 8 runs: 2 jobs / 1 job on the local pool and on a Dask LocalCluster with 2
-   workers (in a process of its own) (target <= 0.6): three rounds of the three, alternating; the
-   median of the rounds' own ratios.
+   workers (in a process of its own; this process's Dask client connected only for its sweeps)
+   (target <= 0.6): three rounds of the three, alternating; the median of the rounds' own ratios.
 
 Absolute seconds measure the machine (its speed moved 1.7x in a week here), so every target is a
 ratio of two figures taken minutes apart; each line also gives the seconds, the CPU seconds and the
@@ -181,6 +181,7 @@ def item4(steps: int) -> None:
 def item5(steps: int, rounds: int = 3) -> None:
     from bench_sweep import _dask, _local_cluster, _time, _warm
 
+    from bridge.sweep.dask_cluster import DaskCluster
     from bridge.sweep.pool import LocalPool
 
     print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs; "
@@ -199,17 +200,19 @@ def item5(steps: int, rounds: int = 3) -> None:
     # Each round's ratio is of runs seconds apart: the machine's speed moves (one 8-run sweep's
     # mean run read 0.36-0.62 s within minutes; --jobs 1 read 4.9, 4.0 and 2.9 s in three rounds),
     # so a ratio of two figures taken minutes apart (the fastest of each) reads those minutes.
+    # The Dask client, too, runs an event loop in this process: it is connected only for the
+    # LocalCluster's own sweeps (its workers warmed once, on the first connection).
     proc, address = _local_cluster()
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            lc_exec = _dask(address, 2, Path(tmp))
-            try:
-                for _ in range(rounds):
-                    one("jobs 1", LocalPool(1), 1)
-                    one("jobs 2", LocalPool(2), 2)
+            for r in range(rounds):
+                one("jobs 1", LocalPool(1), 1)
+                one("jobs 2", LocalPool(2), 2)
+                lc_exec = _dask(address, 2, Path(tmp)) if r == 0 else DaskCluster(address)
+                try:
                     one("LocalCluster 2", lc_exec, 2)
-            finally:
-                lc_exec.close()
+                finally:
+                    lc_exec.close()
     finally:
         proc.stdin.close()
         try:
