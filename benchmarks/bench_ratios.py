@@ -178,6 +178,28 @@ def item4(steps: int) -> None:
           f"(target <= 2 s): {verdict}  [{_load()}]", flush=True)
 
 
+_LOOP = "import time\nt = time.perf_counter()\ns = 0\nfor i in range(5_000_000):\n    s += i\nprint(time.perf_counter() - t)"
+
+
+def _two_core_floor(rounds: int = 3) -> str:
+    """What two cores give right now, beside item 5: a fixed pure-Python loop in two processes at
+    once over the same loop in two processes one after the other (0.5: two whole cores), the median
+    of ``rounds`` alternating pairs; each loop's own seconds beside it."""
+    def go(n: int) -> tuple[float, list[float]]:
+        t = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", _LOOP], stdout=subprocess.PIPE, text=True) for _ in range(n)]
+        own = [float(p.communicate()[0]) for p in procs]
+        return time.perf_counter() - t, own
+    ratios, loops = [], []
+    for _ in range(rounds):
+        serial = go(1)[0] + go(1)[0]
+        both, own = go(2)
+        ratios.append(both / serial)
+        loops += own
+    return (f"two loops at once / one after the other: {statistics.median(ratios):.2f} (rounds "
+            f"{', '.join(f'{r:.2f}' for r in ratios)}; each loop {min(loops):.2f}-{max(loops):.2f} s when two ran)")
+
+
 def item5(steps: int, rounds: int = 3) -> None:
     from bench_sweep import _dask, _local_cluster, _time, _warm
 
@@ -186,6 +208,7 @@ def item5(steps: int, rounds: int = 3) -> None:
 
     print(f"\n5. sweep of 8 runs (static and paper-ga x 4 seeds, {steps} steps), wall s of the runs; "
           f"{rounds} rounds of the three executors, alternating; the ratio is the median of the rounds' own:")
+    print(f"   this machine's floor, before: {_two_core_floor()}  [{_load()}]", flush=True)
     _warm()
     walls: dict[str, list[float]] = {"jobs 1": [], "jobs 2": [], "LocalCluster 2": []}
 
@@ -219,6 +242,7 @@ def item5(steps: int, rounds: int = 3) -> None:
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
+    print(f"   this machine's floor, after: {_two_core_floor()}  [{_load()}]", flush=True)
     one_job = walls["jobs 1"]
     for name in ("jobs 2", "LocalCluster 2"):
         per_round = [w / j for w, j in zip(walls[name], one_job)]
