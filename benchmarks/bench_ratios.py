@@ -201,7 +201,7 @@ def _two_core_floor(rounds: int = 3) -> str:
 
 
 def item5(steps: int, rounds: int = 3) -> None:
-    from bench_sweep import _dask, _local_cluster, _time, _warm
+    from bench_sweep import _dask, _local_cluster, _stop_cluster, _time, _warm
 
     from bridge.sweep.dask_cluster import DaskCluster
     from bridge.sweep.pool import LocalPool
@@ -237,11 +237,7 @@ def item5(steps: int, rounds: int = 3) -> None:
                 finally:
                     lc_exec.close()
     finally:
-        proc.stdin.close()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop_cluster(proc)
     print(f"   this machine's floor, after: {_two_core_floor()}  [{_load()}]", flush=True)
     one_job = walls["jobs 1"]
     for name in ("jobs 2", "LocalCluster 2"):

@@ -98,6 +98,17 @@ def _local_cluster():
     return proc, address
 
 
+def _stop_cluster(proc) -> None:
+    """Stop a :func:`_local_cluster` process: its stdin closed, its LocalCluster shuts its workers
+    down; killed if it has not exited within 30 s."""
+    proc.stdin.close()
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def _dask_workers(n: int, tmp: Path):
     """`dask scheduler` and `dask worker --nworkers n` subprocesses on loopback; returns (procs, address)."""
     bin_dir = Path(sys.executable).parent
@@ -163,7 +174,7 @@ def main() -> None:
                 procs += started
                 configs.append((f"dask worker x{n}", _dask(address, n, Path(tmp)), n))
             lc, address = _local_cluster()
-            procs.append(lc)  # (stopped by closing its stdin: its LocalCluster then shuts its workers down)
+            procs.append(lc)
             configs.append(("LocalCluster, 2 processes", _dask(address, 2, Path(tmp)), 2))
             best: dict[tuple[str, str], dict] = {}
             for round_ in range(args.repeat):
@@ -179,11 +190,11 @@ def main() -> None:
             for _, executor, _ in configs:
                 getattr(executor, "close", lambda: None)()
             for p in reversed(procs):
-                if p.stdin is not None:
-                    p.stdin.close()
+                if p.stdin is not None:  # the LocalCluster's process
+                    _stop_cluster(p)
                 else:
                     p.terminate()
-                p.wait(timeout=30)
+                    p.wait(timeout=30)
     base = best[("local pool, 1 process", "sweep")]["wall_s"]
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}\n")
     print(f"| configuration | workers | wall s | runs/min | speed-up | overhead ms/task ({args.steps} steps) "
