@@ -3,7 +3,7 @@
 Why compiled: a `swarm-ga` UAV scores 34 candidate moves every step and runs a 15-generation GA of 40
 layouts every ``replan_steps``; in numpy that was about 40 small array calls per generation and 20 per
 move, most of a swarm-ga run. These kernels do the same arithmetic in the same order, so the numbers
-are numpy's bit for bit (tests/test_layout_search.py checks them against the numpy reference):
+are numpy's bit for bit (tests/planner/test_layout_search.py checks them against the numpy reference):
 
 * sums over an axis use numpy's pairwise summation (:func:`pairwise_sum`), in its order;
 * the random draws are the ones ``planner.ga.next_generation`` and the search made, in their order,

@@ -3,7 +3,7 @@
 Why compiled: a swarm-ga UAV folds its hearing and every payload it receives into its tables and
 builds a payload every step; in numpy each of those was 15-40 calls on arrays of a few to a hundred
 rows, most of a swarm-ga step. Each kernel here does what the numpy it replaced did, in its order
-(tests/test_picture_memory.py checks them against it):
+(tests/planner/test_picture_memory.py checks them against it):
 
 * :func:`put_rows`: "newer" is judged against the table as it was before the batch, then the rows
   are written in order (a later duplicate wins), as numpy's fancy-index assignment did;
