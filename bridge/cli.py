@@ -92,6 +92,15 @@ class _Progress:
             self._bar.close()
 
 
+def _origin(args: argparse.Namespace, key: str) -> str:
+    """Where the command line's scenario ``key`` came from, for an error: its flag (``--planner X``,
+    ``--set KEY=VALUE``), else the scenario file."""
+    overrides, flags = _run_overrides(args)
+    if key not in overrides:
+        return str(args.scenario)
+    return flags.get(key) or f"--set {key}={overrides[key]}"
+
+
 def _load(args: argparse.Namespace) -> Scenario | None:
     """The scenario the command line names, or None after printing ``survnet: error: ...``."""
     try:
@@ -111,7 +120,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_OK
     problem = import_problem(scenario.planner.kind)  # the scenario names code: import it only now
     if problem:
-        print(f"survnet: error: {args.scenario}: planner.kind: {problem}", file=sys.stderr)
+        print(f"survnet: error: {_origin(args, 'planner.kind')}: planner.kind: {problem}", file=sys.stderr)
         return EXIT_USAGE
     out_dir = Path(args.out) if args.out else default_out_dir(scenario)
 

@@ -116,12 +116,16 @@ def plan_jobs(scenarios: list[str], planners: list[str], grid: list[tuple[str, l
         for values in itertools.product(*[v for _, v in grid]):
             for seed in seeds:
                 overrides = {"planner.kind": planner, **dict(zip(keys, values)), "seed": seed, "output.plots": False}
+                # a refusal names the flag the user typed (load_scenario's default is --set KEY=VALUE)
+                flags = {"planner.kind": f"--planners {planner}", "seed": f"--seeds {seed}",
+                         **{k: f"--grid {k}={v}" for k, v in zip(keys, values)}}
                 if steps is not None:
                     overrides["steps"] = steps
-                resolved = load_scenario(scenario_path, overrides)  # raises ConfigError naming file and key
+                    flags["steps"] = f"--steps {steps}"
+                resolved = load_scenario(scenario_path, overrides, flags)  # raises ConfigError naming file and key
                 problem = import_problem(resolved.planner.kind)  # a user planner: importable before anything runs
                 if problem:
-                    raise ConfigError(f"{scenario_path}: planner.kind: {problem}")
+                    raise ConfigError(f"--planners {planner}: planner.kind: {problem}")
                 if resolved.sitl.ardupilot.binary:
                     raise ConfigError(f"{scenario_path}: sitl.ardupilot.binary: a sweep starts its own bundled mocks; "
                                       "fly ArduPilot with `survnet run`")

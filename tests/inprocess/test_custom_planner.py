@@ -47,10 +47,22 @@ def test_bad_user_planner_is_refused_before_the_run_naming_the_key(kind, fragmen
     out = tmp_path / "run"
     assert cli.main(["run", BOIDS, "--planner", kind, "--steps", "5", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
-    # a bad form is refused while reading the config (naming the flag); an import error just before the run
-    assert "survnet: error:" in err and "planner.kind:" in err and fragment in err
-    assert ("--planner not a ref: planner.kind:" in err) if kind == "not a ref" else ("paper_boids.yaml: planner.kind:" in err)
+    # a bad form is refused while reading the config, an import error just before the run: both name
+    # the flag that gave the value, not the scenario file (which names a planner that exists)
+    assert "survnet: error:" in err and fragment in err
+    assert f"--planner {kind}: planner.kind:" in err and "paper_boids.yaml" not in err
     assert not out.exists()  # nothing written
+
+
+def test_a_bad_planner_from_the_scenario_file_or_from_set_is_named_where_it_came_from(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nplanner:\n  kind: examples.nope:Planner\n")
+    assert cli.main(["run", str(bad), "--steps", "5", "--out", str(tmp_path / "a"), "--quiet"]) == 2
+    assert f"survnet: error: {bad}: planner.kind: 'examples.nope:Planner': cannot import" in capsys.readouterr().err
+    assert cli.main(["run", BOIDS, "--set", "planner.kind=examples.nope:Planner", "--steps", "5",
+                     "--out", str(tmp_path / "b"), "--quiet"]) == 2
+    assert "survnet: error: --set planner.kind=examples.nope:Planner: planner.kind:" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
 def test_reading_a_scenario_runs_none_of_the_code_it_names(tmp_path, monkeypatch):

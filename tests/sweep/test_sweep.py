@@ -93,6 +93,20 @@ def test_sweep_refuses_a_bad_key_before_running(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("argv, said", [
+    (["--planners", "static,not a ref"], "--planners not a ref: planner.kind: 'not a ref' is not allowed"),
+    (["--planners", "static,examples.nope:P"], "--planners examples.nope:P: planner.kind: 'examples.nope:P': cannot import"),
+    (["--steps", "0"], "--steps 0: steps: 0 is below the minimum 1"),
+    (["--grid", "ground.n_agents=5,0"], "--grid ground.n_agents=0: ground.n_agents: 0 is below the minimum 1"),
+])
+def test_a_refused_value_names_the_sweep_flag_the_user_typed(argv, said, tmp_path, capsys):
+    out = tmp_path / "sw"
+    rc = cli.main(["sweep", BOIDS, "--seeds", "1", *argv, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith(f"survnet: error: {said}") and "--set" not in err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("seeds", ["5-1", "", "a-b", "1-x"])
 def test_empty_or_malformed_seed_ranges_are_an_error(tmp_path, capsys, seeds):
     out = tmp_path / "sw"
