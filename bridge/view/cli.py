@@ -6,11 +6,12 @@ import argparse
 import sys
 import webbrowser
 
+from bridge.run.interrupts import sigterm_as_interrupt
 from bridge.view.live import LivePublisher
 from bridge.view.page import write_page
 from bridge.view.payload import MAX_FRAMES, ViewError
 
-EXIT_OK, EXIT_USAGE = 0, 2
+EXIT_OK, EXIT_USAGE, EXIT_INTERRUPTED = 0, 2, 130
 
 
 def add_view_parser(sub, func) -> None:
@@ -33,17 +34,22 @@ def view_main(args: argparse.Namespace) -> int:
     if args.max_frames < 2 or args.export_frames < 1 or args.fps < 1:
         return _error("--max-frames must be >= 2, --export-frames and --fps >= 1")
     try:
-        if args.export:
-            from bridge.view.export import export_video  # noqa: PLC0415 - matplotlib (0.4 s) only for --export
+        # an export takes minutes: Ctrl-C or a kill stops it, leaving the old file or none (bridge/view/files.py)
+        with sigterm_as_interrupt():
+            if args.export:
+                from bridge.view.export import export_video  # noqa: PLC0415 - matplotlib (0.4 s) only for --export
 
-            path, note = export_video(args.run_dir, args.export, args.export_frames, args.fps)
-            if note:
-                print(note, file=sys.stderr)
-            print(f"wrote {path}")
-            return EXIT_OK
-        path = write_page(args.run_dir, args.out, args.max_frames)
+                path, note = export_video(args.run_dir, args.export, args.export_frames, args.fps)
+                if note:
+                    print(note, file=sys.stderr)
+                print(f"wrote {path}")
+                return EXIT_OK
+            path = write_page(args.run_dir, args.out, args.max_frames)
     except ViewError as exc:
         return _error(str(exc))
+    except KeyboardInterrupt:
+        print("survnet: interrupted: nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(f"wrote {path} (self-contained; open it in any browser)")
     if not args.no_open:
         webbrowser.open(path.resolve().as_uri())

@@ -23,6 +23,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from bridge.view.files import SIGNATURE, check_target, replacing  # noqa: E402
 from bridge.view.payload import ViewData, ViewError, load_run, prepare, relaying
 
 #: The page's palette (viewer.js): component rank 0 (largest), 1, ...; then OTHER.
@@ -145,13 +146,16 @@ def render(vd: ViewData, path: Path, frames: int = 300, fps: int = 20, writer: s
 def _write_gif(path: Path, frames, fps: int) -> None:
     # palette images (1 byte/pixel) as they come, so a 300-frame GIF holds ~100 MB, not ~500
     imgs = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE, colors=256) for f in frames]
-    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=round(1000 / fps), loop=0)
+    # the comment marks the file as survnet's: a later export may replace it (bridge/view/files.py)
+    imgs[0].save(path, format="GIF", save_all=True, append_images=imgs[1:], duration=round(1000 / fps), loop=0,
+                 comment=SIGNATURE)
 
 
 def _write_mp4(path: Path, frames, fps: int, size: tuple[int, int]) -> None:
     w, h = size
     cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
-           "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", str(path)]
+           "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264",
+           "-metadata", f"comment={SIGNATURE.decode()}", "-f", "mp4", str(path)]  # (a temporary name: -f)
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         for f in frames:
@@ -171,14 +175,13 @@ def export_video(run_dir, out, frames: int = 300, fps: int = 20) -> tuple[Path, 
     An .mp4 without ffmpeg on PATH is written as .gif beside it, and the note says so.
 
     Raises:
-        ViewError: bad run folder, or an extension other than .mp4 / .gif.
+        ViewError: bad run folder, an extension other than .mp4 / .gif, or a path that holds
+            something survnet did not write (bridge/view/files.py).
     """
     out = Path(out)
     ext = out.suffix.lower()
     if ext not in (".mp4", ".gif"):
         raise ViewError(f"{out}: --export writes .mp4 or .gif")
-    traj, metrics = load_run(run_dir)
-    vd = prepare(traj, metrics, max_frames=max(2, frames))
     note = ""
     writer = "gif"
     if ext == ".mp4":
@@ -187,5 +190,9 @@ def export_video(run_dir, out, frames: int = 300, fps: int = 20) -> tuple[Path, 
         else:
             out = out.with_suffix(".gif")
             note = f"ffmpeg not found (apt-get install ffmpeg): writing {out} instead"
-    render(vd, out, frames, fps, writer)
+    traj, metrics = load_run(run_dir)
+    check_target(out)  # before the minutes of drawing: nothing is written over a file survnet did not write
+    vd = prepare(traj, metrics, max_frames=max(2, frames))
+    with replacing(out) as tmp:
+        render(vd, tmp, frames, fps, writer)
     return out, note

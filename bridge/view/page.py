@@ -6,6 +6,7 @@ import json
 from importlib import resources
 from pathlib import Path
 
+from bridge.view.files import check_target, replacing
 from bridge.view.payload import MAX_FRAMES, load_run, prepare, to_payload
 
 #: File written into the run folder by ``survnet view``.
@@ -33,13 +34,16 @@ def write_page(run_dir: str | Path, out: str | Path | None = None, max_frames: i
     """Write the replay page of ``run_dir`` (default ``run_dir/view.html``); returns its path.
 
     Raises:
-        ViewError: the run folder is missing or has no readable trajectories.npz / metrics.csv.
+        ViewError: the run folder is missing or has no readable trajectories.npz / metrics.csv, or
+            the page's path holds something survnet did not write (bridge/view/files.py).
     """
     run_dir = Path(run_dir)
     traj, metrics = load_run(run_dir)
+    path = check_target(Path(out) if out is not None else run_dir / PAGE_NAME)  # survnet's own page, or none
     vd = prepare(traj, metrics, max_frames)
-    path = Path(out) if out is not None else run_dir / PAGE_NAME
-    path.write_text(render_html(to_payload(vd, title=_title(run_dir))), encoding="utf-8")
+    html = render_html(to_payload(vd, title=_title(run_dir))).encode("utf-8")
+    with replacing(path) as tmp:
+        tmp.write_bytes(html)
     return path
 
 

@@ -59,3 +59,45 @@ def test_an_operations_video_draws_the_base_and_the_uavs_going_home(tmp_path):
         im.seek(frame)
         px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
         assert (np.abs(px - rgb).max(axis=1) <= 30).sum() > 20, (frame, rgb)
+
+
+def test_an_export_replaces_only_a_video_survnet_wrote(run_dir, tmp_path, capsys):
+    """Someone's clip.gif (or .mp4) is refused before anything is drawn and kept; survnet's own
+    video is replaced (its GIF comment / MP4 comment tag says whose it is)."""
+    mine = tmp_path / "clip.gif"
+    mine.write_bytes(b"GIF89a someone else's animation")
+    assert main(["view", str(run_dir), "--export", str(mine), "--export-frames", "3"]) == 2
+    assert "exists and survnet did not write it" in capsys.readouterr().err
+    assert mine.read_bytes() == b"GIF89a someone else's animation"
+    ours = tmp_path / "run.gif"
+    for _ in range(2):
+        assert main(["view", str(run_dir), "--export", str(ours), "--export-frames", "3"]) == 0
+    assert Image.open(ours).info.get("comment") == b"survnet view"
+    if shutil.which("ffmpeg"):
+        video = tmp_path / "run.mp4"
+        for _ in range(2):
+            assert main(["view", str(run_dir), "--export", str(video), "--export-frames", "3"]) == 0
+        other = tmp_path / "home.mp4"
+        other.write_bytes(b"\x00\x00\x00\x18ftypmp42 a home video")
+        assert main(["view", str(run_dir), "--export", str(other), "--export-frames", "3"]) == 2
+        assert other.read_bytes().endswith(b"a home video")
+    assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+
+
+def test_an_export_stopped_midway_leaves_the_old_video_and_no_temporary(run_dir, tmp_path, monkeypatch, capsys):
+    import bridge.view.export as export
+
+    out = tmp_path / "run.gif"
+    assert main(["view", str(run_dir), "--export", str(out), "--export-frames", "3"]) == 0
+    before = out.read_bytes()
+
+    def stopped(path, frames, fps):
+        path.write_bytes(b"GIF89a half")  # a partial file, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export, "_write_gif", stopped)
+    assert main(["view", str(run_dir), "--export", str(out), "--export-frames", "3"]) == 130
+    err = capsys.readouterr().err
+    assert "survnet: interrupted: nothing written" in err and "Traceback" not in err
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run.gif"]

@@ -92,3 +92,22 @@ def test_load_run_needs_metrics(run_dir, tmp_path):
     (tmp_path / "trajectories.npz").write_bytes((run_dir / "trajectories.npz").read_bytes())
     with pytest.raises(ViewError, match="metrics.csv"):
         load_run(tmp_path)
+
+
+def test_the_page_is_written_over_survnet_s_own_page_only(run_dir, tmp_path, capsys):
+    """survnet never deletes a file it did not write (bridge/view/files.py): ``--out`` pointing at
+    someone's file, a folder or a missing folder is exit 2 and leaves it as it was."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("my notes")
+    (tmp_path / "folder").mkdir()
+    for out, said in ((notes, "exists and survnet did not write it"), (tmp_path / "folder", "is a folder"),
+                      (tmp_path / "nowhere" / "v.html", "no such folder")):
+        assert main(["view", str(run_dir), "--no-open", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"survnet: error: {out}: {said}") and "Traceback" not in err
+    assert notes.read_text() == "my notes" and not (tmp_path / "nowhere").exists()
+    page = tmp_path / "v.html"
+    for _ in range(2):  # its own page, again: replaced
+        assert main(["view", str(run_dir), "--no-open", "--out", str(page), "--max-frames", "10"]) == 0
+    assert "survnet view" in page.read_text()[:400]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "notes.txt", "v.html"]  # no temporary left
