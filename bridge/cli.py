@@ -256,6 +256,18 @@ def cmd_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _tlog_refusal(path: str) -> str | None:
+    """Why ``survnet plan --tlog PATH`` may not write there, or None. survnet never deletes a file it
+    did not write, and cannot tell its own tlog from another tool's: it writes a new file (or over an
+    empty one), never over one that holds anything."""
+    p = Path(path)
+    if p.is_symlink() or (p.exists() and not p.is_file()):
+        return "is a folder" if p.is_dir() else "is not a regular file"
+    if p.exists() and p.stat().st_size > 0:
+        return "exists; survnet writes a new tlog and never over a file: give another name (nothing was written)"
+    return None
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """``survnet plan``: one UAV's planner alone (as on a companion computer), over its three links."""
     from bridge.sitl.external import run_plan  # noqa: PLC0415 - the sitl stack, 150 ms
@@ -273,6 +285,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             parse_url(getattr(args, flag))
     except ValueError as exc:
         print(f"survnet: error: --{flag}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    why = _tlog_refusal(args.tlog) if args.tlog else None
+    if why:
+        print(f"survnet: error: --tlog {args.tlog}: {why}", file=sys.stderr)
         return EXIT_USAGE
     try:
         with sigterm_as_interrupt():

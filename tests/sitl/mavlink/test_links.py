@@ -194,6 +194,21 @@ def test_survnet_plan_refuses_a_bad_url_with_exit_2_before_anything_starts(tmp_p
     assert not tlog.exists()
 
 
+def test_survnet_plan_never_writes_its_tlog_over_a_file(tmp_path, capsys):
+    """`survnet plan --tlog thesis.tex` emptied the file before it even connected (survnet never
+    deletes a file it did not write): a path that holds anything, or a folder, is exit 2 and kept."""
+    from bridge.cli import main
+
+    thesis = tmp_path / "thesis.tex"
+    thesis.write_text("my thesis")
+    for tlog, said in ((thesis, "exists; survnet writes a new tlog"), (tmp_path, "is a folder")):
+        argv = ["plan", "--uav", "0", "scenarios/paper_boids.yaml", "--tlog", str(tlog), "--connect-timeout", "0.1",
+                "--autopilot", "tcp:127.0.0.1:1", "--radio", "tcp:127.0.0.1:1", "--ground", "tcp:127.0.0.1:1"]
+        assert main(argv) == 2
+        assert capsys.readouterr().err.startswith(f"survnet: error: --tlog {tlog}: {said}")
+    assert thesis.read_text() == "my thesis"
+
+
 # -- open failures ----------------------------------------------------------------------------------
 
 def test_tcp_nobody_listening_raises_link_error_after_the_timeout():
