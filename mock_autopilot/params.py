@@ -7,9 +7,11 @@ knobs. Values are float64 in the store; the MAVLink type says how ArduCopter dec
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
+import tempfile
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -222,13 +224,38 @@ class ParamStore(dict):
     def save(self, path: str) -> None:
         """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format),
         then the file's lines for parameters the mock does not know, so none is lost."""
-        tmp = f"{path}.tmp"
-        with open(tmp, "w", encoding="ascii") as fh:
-            for spec in self.table.specs:
-                fh.write(f"{spec.name} {self[spec.name]:.7g}\n")
-            for line in self.foreign_lines:
-                fh.write(line + "\n")
+        lines = [f"{spec.name} {self[spec.name]:.7g}" for spec in self.table.specs] + list(self.foreign_lines)
+        replace_file(path, "".join(line + "\n" for line in lines))
+
+
+def replace_file(path: str, text: str, mode: int | None = None) -> None:
+    """Write ``text`` to ``path`` whole: into a hidden temporary of a name nobody else has, beside
+    it, then renamed over it, so a killed mock leaves the old file and no other file is touched (a
+    fixed ``PATH.tmp`` would have been written over whatever held that name). The file keeps its
+    mode; a new one gets ``mode`` (default: what ``open`` gives, 0666 less the umask)."""
+    folder, name = os.path.split(os.path.abspath(path))
+    try:
+        keep = os.stat(path).st_mode & 0o777
+    except FileNotFoundError:
+        keep = mode if mode is not None else 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", dir=folder)
+    try:
+        os.fchmod(fd, keep)
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def foreign_lines(path: str, table: ParamTable = ARDUPILOT_TABLE) -> list[str]:

@@ -24,6 +24,8 @@ import re
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mock_autopilot.params import replace_file
+
 #: GCS_Signing.cpp load_signing_key: timestamp = saved + 60 s (10 us units).
 LOAD_TIMESTAMP_MARGIN = 60 * 100 * 1000
 #: Largest timestamp kept (48 bits, what a signature carries), less the load margin.
@@ -120,8 +122,6 @@ class Signing:
     def _save(self) -> None:
         if not self.key_path:
             return
-        tmp = f"{self.key_path}.tmp"
-        with open(tmp, "w", encoding="ascii") as fh:
-            if self.secret_key is not None:
-                fh.write(f"{self.secret_key.hex()} {self.timestamp}\n")
-        os.replace(tmp, self.key_path)
+        # a secret: a new key file is readable by its owner only, as `survnet keys new` makes one
+        text = f"{self.secret_key.hex()} {self.timestamp}\n" if self.secret_key is not None else ""
+        replace_file(self.key_path, text, mode=0o600)

@@ -209,6 +209,21 @@ def test_params_file_written_when_new_or_holding_parameters(tmp_path):
     assert "RTL_ALT 2500" in text and "SOME_OTHER_PARAM 1.5e+01" in text   # nothing lost
 
 
+def test_saving_the_params_touches_no_other_file(tmp_path):
+    """A save went through a fixed PATH.tmp: a file of that name (someone's) was written over and
+    renamed away. Now a hidden temporary of its own, and the file keeps its mode."""
+    path = tmp_path / "mock.parm"
+    path.write_text("RTL_ALT 3000\n")
+    path.chmod(0o640)
+    theirs = tmp_path / "mock.parm.tmp"
+    theirs.write_text("someone's notes")
+    f = MockFleet(1, base_port=0, lockstep=True, params_file=str(path))
+    f.vehicles[0].params.set("RTL_ALT", 2500)
+    assert "RTL_ALT 2500" in path.read_text() and path.stat().st_mode & 0o777 == 0o640
+    assert theirs.read_text() == "someone's notes"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mock.parm", "mock.parm.tmp"]
+
+
 # ---- CLI errors --------------------------------------------------------------------------------
 
 def test_home_with_a_negative_first_number_parses_without_equals():

@@ -172,6 +172,8 @@ def test_key_kept_across_restarts_with_its_parameters(tmp_path):
         ok.close()
     finally:
         f2.close()
+    # a secret: readable by its owner only (it was 0666 less the umask: 0644, for any local user to read)
+    assert (tmp_path / "mock.parm.key").stat().st_mode & 0o777 == 0o600
 
 
 def test_key_file_that_is_not_a_key_is_refused(tmp_path):
