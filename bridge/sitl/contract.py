@@ -52,7 +52,7 @@ class SitlContract:
                 "external_planners_dead": sorted(run.remote.dead) if run.remote is not None else [],
                 **({"gcs_out": run.gcs.stats()} if run.gcs is not None else {}),
                 **({"ground_mesh": run.radio.model.mesh.summary(steps_done * self.sc.dt_s)}
-                   if run.radio.model.mesh is not None else {})}
+                   if run.radio is not None and run.radio.model.mesh is not None else {})}
 
     def resume_how(self) -> str:
         """``--resume`` re-flies the mission from step 0 in lockstep and checks the replayed rows."""

@@ -109,6 +109,10 @@ class SitlRun:
             raise ValueError("sitl.external_planners needs the bundled mocks (lockstep); sitl.autopilots is set")
         self.hosted_ids = [i for i in range(self.n) if i not in self.external_ids]
         self.remote: RemotePlanners | None = None
+        # the world's two servers, made at start-up once the autopilots are up (None before: a
+        # start-up that fails earlier still closes and reports, bridge/sitl/contract.py)
+        self.ground: GroundStation | None = None
+        self.radio: RadioHub | None = None
         self.announce = announce
         self._last_xy = self.start_xy.copy()
         self._readiness = Readiness()  # one poll() over the autopilot links before pumping them all
@@ -489,7 +493,7 @@ class SitlRun:
         for w in self.tlogs:
             if w is not None:
                 w.close()
-        for s in (getattr(self, "ground", None), getattr(self, "radio", None)):
+        for s in (self.ground, self.radio):
             if s is not None:
                 s.close()
         if self.gcs is not None:
@@ -499,7 +503,7 @@ class SitlRun:
     def codec_seconds(self) -> float:
         """Wall seconds spent encoding and decoding MAVLink on every open link so far."""
         return sum(node.client.link.codec_s + node.ground.codec_s + node.radio.codec_s
-                   for node in self.nodes if node is not None) + getattr(getattr(self, "ground", None), "codec_s", 0.0)
+                   for node in self.nodes if node is not None) + (self.ground.codec_s if self.ground is not None else 0.0)
 
 
 class SitlEngine(SitlContract):

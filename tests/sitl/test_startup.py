@@ -208,3 +208,26 @@ def test_the_clock_rate_starts_from_the_freshest_sample_not_a_stale_first_one(mo
         wall[0] += 0.05
         arrive(engine())
     assert client.clock_rate() is not None and abs(client.clock_rate() - 1.0) < 0.01, client.clock_rate()
+
+
+@pytest.mark.parametrize("flag", ["--ardupilot", "--px4"])
+def test_a_sitl_binary_that_exits_at_once_is_a_clear_failure_not_a_traceback(flag, tmp_path, capsys):
+    """A launched SITL that dies before it listens (a wrong binary, a missing library) failed start-up
+    before the world's servers existed, and reporting the run raised AttributeError ('SitlRun'
+    object has no attribute 'radio'): a traceback. Now: the launcher's reason, exit 1, partial."""
+    import json
+
+    from bridge.cli import main
+
+    (tmp_path / "build" / "bin").mkdir(parents=True)
+    (tmp_path / "build" / "etc").mkdir()  # PX4's build tree: etc/ beside bin/
+    fake = tmp_path / "build" / "bin" / "fake_sitl"
+    fake.write_text("#!/bin/sh\nexit 1\n")
+    fake.chmod(0o755)
+    out = tmp_path / "run"
+    rc = main(["run", "scenarios/paper_boids.yaml", "--steps", "5", "--set", "uav.n_uavs=1", flag, str(fake),
+               "--out", str(out), "--quiet", "--no-plots"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    assert "run failed at start-up: LaunchError:" in err and "failed 3 starts" in err
+    assert json.loads((out / "summary.json").read_text())["partial"] is True
