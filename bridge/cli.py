@@ -147,7 +147,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     hooks = RunHooks(on_step=live.publish if live is not None else None, announce=_announcer(args, scenario, out_dir),
                      checkpoint=checkpoint, resume=prepared.resume, out_dir=out_dir)
-    bar = None
+    bar = refused = None
     try:
         with sigterm_as_interrupt():
             engine, streams = make_engine(scenario, hooks)
@@ -156,13 +156,15 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar = _Progress(scenario.steps, args.quiet, f"{scenario.name} {scenario.planner.kind}")
             result = run_loop(scenario, engine, streams, hooks=replace(hooks, progress=bar))
     except RunRefused as exc:
-        print(f"survnet: error: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        refused = exc
     finally:
         if bar is not None:
             bar.close()
         if live is not None:
             live.close()
+    if refused is not None:  # after the bar is closed: on its line, its redraw would hide the message
+        print(f"survnet: error: {refused}", file=sys.stderr)
+        return EXIT_FAILED
     try:
         summary = _write_uninterrupted(out_dir, scenario, result, result.summary_block)
     except OSError as exc:

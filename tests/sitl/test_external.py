@@ -102,6 +102,21 @@ def test_world_gives_a_clear_error_when_external_planners_never_come():
 
 
 @pytest.mark.e2e
+def test_the_command_line_says_so_on_a_line_of_its_own_after_the_progress_bar(tmp_path, capsys):
+    """The refusal was printed while the progress bar was still open, on the bar's own line: the
+    bar's last redraw (a carriage return) then wrote over it on a terminal."""
+    from bridge.cli import main
+
+    rc = main(["run", "scenarios/paper_boids.yaml", "--engine", "sitl", "--steps", "5", "--external-planners", "1",
+               "--external-timeout", "0.5", "--set", "sitl.mock_base_port=0", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 1
+    last = err.rstrip("\n").split("\n")[-1]  # what stays on screen last: no redraw after it
+    assert last.startswith("survnet: error: external planners for UAV(s) [1] did not connect within 0.5 s")
+    assert "\r" not in last
+
+
+@pytest.mark.e2e
 def test_dead_external_planner_is_handled_like_a_killed_one():
     """An external planner that stops answering: the run goes on, its UAV stops (GUID_TIMEOUT)."""
     sc = _scenario(30, external_planners="0", external_step_timeout_s=1.0)
