@@ -17,6 +17,7 @@ import contextlib
 import hashlib
 import json
 import os
+import secrets
 import tempfile
 from pathlib import Path
 from typing import IO, Iterator
@@ -110,6 +111,28 @@ def atomic_file(path: Path, mode: str = "wb", **open_kw) -> Iterator[IO]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """:func:`atomic_file` for a writer that needs a file name (an image encoder, ffmpeg): yields a
+    hidden temporary sibling of ``path``, not created yet; once the block ends without an exception
+    the file written there is fsynced and replaces ``path``. On any exception (KeyboardInterrupt
+    too) it is removed and ``path`` keeps its old contents (or stays absent)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}{TMP_MARK}{secrets.token_hex(4)}")
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fchmod(fd, FILE_MODE)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)  # (gone already once replaced)
 
 
 def atomic_bytes(path: Path, data: bytes) -> None:

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
-from bridge.run.atomic import FILE_MODE, TMP_MARK
+from bridge.run.atomic import atomic_path
 from bridge.view.payload import ViewError
 
 SIGNATURE = b"survnet view"
@@ -56,16 +55,10 @@ def check_target(path: str | Path) -> Path:
 
 @contextlib.contextmanager
 def replacing(path: Path) -> Iterator[Path]:
-    """A hidden temporary name beside ``path`` to write; renamed over ``path`` when the block ends
-    without an exception, removed otherwise. An OSError (a full disk, no permission) becomes a
-    ViewError naming ``path``."""
-    tmp = path.with_name(f".{path.name}{TMP_MARK}{secrets.token_hex(4)}")
+    """:func:`bridge.run.atomic.atomic_path` of ``path``: a temporary name to write, renamed over
+    ``path`` once written whole; an OSError (a full disk, no permission) is a ViewError naming it."""
     try:
-        yield tmp
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            yield tmp
     except OSError as exc:
         raise ViewError(f"{path}: cannot write it ({exc.strerror or exc})") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
