@@ -46,10 +46,10 @@ needs_bin = pytest.mark.skipif(not (BIN and os.access(BIN, os.X_OK)),
 NOTES = ("home altitude", "real time but sitl.speedup", "runs at", "did not leave the ground")
 
 
-def _scenario(n: int, steps: int, **sitl) -> dict:
+def _scenario(n: int, steps: int, speedup: float = SPEEDUP, **sitl) -> dict:
     return {"seed": 3, "steps": steps, "engine": "sitl", "ground": {"n_agents": 40},
             "uav": {"n_uavs": n, "mobility": "multicopter"}, "planner": {"kind": "relay"},
-            "output": {"plots": False}, "sitl": {"speedup": SPEEDUP, **sitl}}
+            "output": {"plots": False}, "sitl": {"speedup": speedup, **sitl}}
 
 
 def _faults(events: list[str]) -> list[str]:
@@ -103,7 +103,12 @@ def test_four_cold_px4_sitls_started_by_survnet_take_off_fly_offboard_and_land(t
 
 @needs_bin
 def test_px4_sitls_started_by_hand_then_autopilot_urls(tmp_path):
-    """What a user does with --print-homes: each px4 cold in its own folder, then --autopilot."""
+    """What a user does with --print-homes: each px4 cold in its own folder, then --autopilot.
+
+    At PX4's own speed: survnet cannot restart a SITL it did not start, and four SIH quads at 2x
+    beside the other test worker on two cores once starved one's simulated sensors (its px4.log:
+    "MAG #0 failed: TIMEOUT", then a failsafe and flight termination during takeoff)."""
+    speedup = 1.0
     homes = autopilot_homes(scenario_from_dict({"uav": {"n_uavs": 4}}))
     procs, urls, taken = [], [], set()
     try:
@@ -111,12 +116,13 @@ def test_px4_sitls_started_by_hand_then_autopilot_urls(tmp_path):
             n = px4.free_instance(taken)
             wd = tmp_path / f"sitl{i}"
             wd.mkdir()
-            env = px4.environment(tuple(float(x) for x in homes[i].split(",")[:3]), SPEEDUP)
+            env = px4.environment(tuple(float(x) for x in homes[i].split(",")[:3]), speedup)
             procs.append(subprocess.Popen(px4.command_line(BIN, n), cwd=wd, env={**os.environ, **env},
                                           stdout=open(wd / "px4.log", "wb"), stderr=subprocess.STDOUT,
                                           start_new_session=True))
             urls.append(px4.offboard_url(n))
-        r = run_sitl(scenario_from_dict(_scenario(4, 30, autopilots=",".join(urls))), RunHooks(out_dir=tmp_path / "run"))
+        sc = scenario_from_dict(_scenario(4, 30, speedup, autopilots=",".join(urls)))
+        r = run_sitl(sc, RunHooks(out_dir=tmp_path / "run"))
         assert r.steps_done == 30 and not r.partial, r.extra
         assert r.extra["uavs_alive_at_end"] == 4 and not _faults(r.extra["events"]), r.extra
     finally:
