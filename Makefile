@@ -46,6 +46,7 @@ browser:
 # Issue 23's targets as ratios (RATIO lines, each with seconds and load), then the component figures.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_ratios.py
+	$(BIN)/python benchmarks/bench_kernel_share.py
 	$(BIN)/python benchmarks/bench_core.py
 	$(BIN)/python benchmarks/bench_engines.py
 
