@@ -23,7 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_engines import count  # noqa: E402
 
 from bridge.config import load_scenario  # noqa: E402
 from bridge.inprocess.engine import run_inprocess  # noqa: E402
@@ -122,8 +125,8 @@ def profile_breakdown(steps: int) -> list[tuple[str, float]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--full-steps", type=int, default=22000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--full-steps", type=count, default=22000)
+    ap.add_argument("--repeat", type=count, default=3)
     args = ap.parse_args()
     print(f"# survnet core benchmark  (python {sys.version.split()[0]}, numpy {np.__version__}, "
           f"cores {os.cpu_count()}, load {os.getloadavg()[0]:.2f})")

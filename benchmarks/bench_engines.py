@@ -53,6 +53,17 @@ def timed(overrides: dict, label: str = "", hooks: RunHooks = NO_HOOKS) -> float
     return wall
 
 
+def count(text: str) -> int:
+    """argparse type: a whole number >= 1 (a bad value is argparse's one-line error, exit 2)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return n
+
+
 def machine_reference() -> str:
     """A fixed pure-Python loop and a fixed numpy workload (ms, best of 5), printed beside the figures:
     the issue's targets are seconds on whatever machine runs this, and machines here differ by up
@@ -83,8 +94,8 @@ def machine_reference() -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=22000)
-    ap.add_argument("--scaling-steps", type=int, default=200)
+    ap.add_argument("--steps", type=count, default=22000)
+    ap.add_argument("--scaling-steps", type=count, default=200)
     ap.add_argument("--skip-full", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
     args = ap.parse_args()

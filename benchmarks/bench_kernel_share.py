@@ -28,7 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_engines import timed  # noqa: E402
+from bench_engines import count, timed  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
 RUNS = {"paper-ga": {"planner.kind": "paper-ga"},
@@ -67,8 +67,8 @@ def wrap_kernels() -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=22000)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--steps", type=count, default=22000)
+    ap.add_argument("--rounds", type=count, default=2)
     a = ap.parse_args()
     base = {"steps": a.steps, "seed": 1}
     for overrides in RUNS.values():  # every planner's kernels loaded (and its modules imported) first

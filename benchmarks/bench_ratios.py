@@ -36,7 +36,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_engines import CPU, machine_reference, timed  # noqa: E402
+from bench_engines import CPU, count, machine_reference, timed  # noqa: E402
 
 from bridge.run.loop import RunHooks  # noqa: E402
 
@@ -250,17 +250,26 @@ def item5(steps: int, rounds: int = 3) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=22000, help="item 1's run length (default 22000)")
-    ap.add_argument("--rounds", type=int, default=3, help="item 1: rounds of its three runs (default 3)")
+    ap.add_argument("--steps", type=count, default=22000, help="item 1's run length (default 22000)")
+    ap.add_argument("--rounds", type=count, default=3, help="item 1: rounds of its three runs (default 3)")
     ap.add_argument("--window", default="50,250", help="item 2: the mission steps timed, first,last (default 50,250)")
-    ap.add_argument("--scaling-steps", type=int, default=100,
+    ap.add_argument("--scaling-steps", type=count, default=100,
                     help="item 3: N, the steps of the 10,000-agent run's shorter run (default 100)")
-    ap.add_argument("--first-steps", type=int, default=50, help="item 4: steps per run")
-    ap.add_argument("--sweep-steps", type=int, default=1000, help="item 5: steps per run")
+    ap.add_argument("--first-steps", type=count, default=50, help="item 4: steps per run")
+    ap.add_argument("--sweep-steps", type=count, default=1000, help="item 5: steps per run")
     ap.add_argument("--only", default="1,2,3,4,5", help="comma-separated items to run")
     ap.add_argument("--item2-engines", default="inprocess,sitl",
                     help="item 2: inprocess, sitl or both (sitl's 64-UAV runs are most of a whole invocation)")
     args = ap.parse_args()
+    try:
+        only = {int(x) for x in args.only.split(",")}
+        first, last = (int(x) for x in args.window.split(","))
+        engines = tuple({"inprocess": "in process", "sitl": "sitl"}[e] for e in args.item2_engines.split(","))
+    except (ValueError, KeyError):
+        ap.error("--only takes items 1-5, --window first,last steps, --item2-engines inprocess and/or sitl "
+                 f"(got {args.only!r}, {args.window!r}, {args.item2_engines!r})")
+    if not only <= {1, 2, 3, 4, 5} or not 0 <= first < last:
+        ap.error(f"--only takes items 1-5 and --window two steps first < last (got {args.only!r}, {args.window!r})")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"reference (best of 5): {machine_reference()}  [{_load()}]", flush=True)
     # numba's cached kernels of every planner item 1 times loaded into this process first: a
@@ -268,14 +277,11 @@ def main() -> None:
     # paper-ga's were loaded here while swarm-ga's and the relay's were loaded inside their timed runs
     for kind, relay in (("paper-ga", False), ("swarm-ga", False), ("swarm-ga", True)):
         timed({"steps": 30, "planner.kind": kind, "sitl.radio.ground_relay": relay})
-    only = {int(x) for x in args.only.split(",")}
     started = time.perf_counter()
     if 1 in only:
         item1(args.steps, args.rounds)
     if 2 in only:
-        names = {"inprocess": "in process", "sitl": "sitl"}
-        first, last = (int(x) for x in args.window.split(","))
-        item2((first, last), tuple(names[e] for e in args.item2_engines.split(",")))
+        item2((first, last), engines)
     if 3 in only:
         item3(args.scaling_steps)
     if 4 in only:
