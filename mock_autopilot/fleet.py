@@ -31,7 +31,7 @@ from mock_autopilot import boot as boot_profiles
 from mock_autopilot import dynamics as dyn
 from mock_autopilot import geodesy
 from mock_autopilot.firmware import FirmwareError, Instance, resolve
-from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, foreign_lines, load_file
+from mock_autopilot.params import ParamError, ParamFileError, ParamStore, check_param_file, file_lines, load_file
 from mock_autopilot.px4.link import Px4Ports
 from mock_autopilot.transport import ControlServer, Readiness, UdpOutSpec
 from mock_autopilot.vehicle import Vehicle
@@ -133,7 +133,7 @@ class MockFleet:
         sysid = fw.sysid_param
         values: dict[str, float] = {sysid: i + 1}
         path = None
-        foreign: list[str] = []
+        lines: list[str] = []
         if self.params_file:
             path = self.params_file if i == 0 else f"{self.params_file}.{i}"
             try:
@@ -142,7 +142,7 @@ class MockFleet:
                 raise FleetError(str(exc)) from None
             if os.path.exists(path):
                 values.update(load_file(path, fw.table))
-                foreign = foreign_lines(path, fw.table)
+                lines = file_lines(path)
             elif i > 0 and os.path.exists(self.params_file):
                 shared = load_file(self.params_file, fw.table)
                 shared.pop(sysid, None)
@@ -153,7 +153,7 @@ class MockFleet:
             values[name] = float(value) + (i if name == sysid else 0)
         try:
             store = ParamStore(values, path=path, defaults=fw.param_defaults, table=fw.table)
-            store.foreign_lines = foreign
+            store.file_lines = lines
             return store
         except ParamError as exc:
             raise FleetError(f"unknown parameter {exc.args[0]}") from None

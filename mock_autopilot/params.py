@@ -182,9 +182,9 @@ class ParamStore(dict):
         for name, value in (defaults or {}).items():
             self.set(name, value, save=False)
         self.path = path
-        #: "NAME VALUE" lines of the loaded file for parameters the mock does not have
-        #: (e.g. a full ArduPilot parameter file), written back unchanged by save().
-        self.foreign_lines: list[str] = []
+        #: the loaded file's lines as they were (comments, blank lines, parameters the mock does
+        #: not have, e.g. a full ArduPilot parameter file): save() keeps them and their order
+        self.file_lines: list[str] = []
         for name, value in (overrides or {}).items():
             self.set(name, value, save=False)
 
@@ -222,9 +222,18 @@ class ParamStore(dict):
         return stored
 
     def save(self, path: str) -> None:
-        """Write every parameter as "NAME VALUE" (MAVProxy/Mission Planner .parm format),
-        then the file's lines for parameters the mock does not know, so none is lost."""
-        lines = [f"{spec.name} {self[spec.name]:.7g}" for spec in self.table.specs] + list(self.foreign_lines)
+        """Write every parameter (MAVProxy/Mission Planner .parm format), losing nothing of the
+        loaded file: its lines stay as they were, in their order, but the values of the mock's
+        parameters (each such line keeps its separator and its comment); the mock's parameters
+        the file did not hold follow as "NAME VALUE", in the table's order."""
+        lines, held = [], set()
+        for line in self.file_lines:
+            m = _VALUE_LINE.match(line)
+            if m and m.group(2) in self.table.by_name:
+                held.add(m.group(2))
+                line = f"{m.group(1)}{m.group(2)}{m.group(3)}{self[m.group(2)]:.7g}{m.group(5)}"
+            lines.append(line)
+        lines += [f"{spec.name} {self[spec.name]:.7g}" for spec in self.table.specs if spec.name not in held]
         replace_file(path, "".join(line + "\n" for line in lines))
 
 
@@ -258,17 +267,14 @@ def _umask() -> int:
     return mask
 
 
-def foreign_lines(path: str, table: ParamTable = ARDUPILOT_TABLE) -> list[str]:
-    """The parameter lines of ``path`` whose names are not in ``table`` (stripped)."""
-    known = table.by_name
-    out = []
+def file_lines(path: str) -> list[str]:
+    """The lines of ``path`` as they are (without their line ends), for :meth:`ParamStore.save`."""
     with open(path, encoding="ascii", errors="replace") as fh:
-        for line in fh:
-            text = line.split("#", 1)[0].strip()
-            name = text.replace(",", " ").split()[0] if text else ""
-            if name and name not in known:
-                out.append(text)
-    return out
+        return fh.read().splitlines()
+
+
+#: a parameter line as save() rewrites it: indent, NAME, separator, value, the rest (a comment)
+_VALUE_LINE = re.compile(r"^(\s*)([A-Za-z][A-Za-z0-9_]{0,15})([ \t,]+)([^\s#]+)(.*)$")
 
 
 def load_file(path: str, table: ParamTable = ARDUPILOT_TABLE) -> dict[str, float]:

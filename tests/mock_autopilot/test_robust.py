@@ -206,7 +206,26 @@ def test_params_file_written_when_new_or_holding_parameters(tmp_path):
     assert f.vehicles[0].params["RTL_ALT"] == 3000
     f.vehicles[0].params.set("RTL_ALT", 2500)
     text = old.read_text()
-    assert "RTL_ALT 2500" in text and "SOME_OTHER_PARAM 1.5e+01" in text   # nothing lost
+    assert text.startswith("# saved\nRTL_ALT,2500\nSOME_OTHER_PARAM 1.5e+01\n\n")   # nothing lost, in place
+
+
+def test_saving_the_params_keeps_the_users_comments_and_layout(tmp_path):
+    """A save wrote the mock's table and the other names' lines alone: a hand-written file lost
+    every comment and blank line, and a line's trailing note."""
+    path = tmp_path / "mine.parm"
+    mine = ("# my copter, tuned 2026-12-20\n\nWPNAV_SPEED 800   # slower near the team\n"
+            "  RTL_ALT,3000\n# LAND_SPEED 30  (tried, too fast)\nSERVO9_FUNCTION 1 # ArduPilot's, not the mock's\n")
+    path.write_text(mine)
+    f = MockFleet(1, base_port=0, lockstep=True, params_file=str(path))
+    f.vehicles[0].params.set("WPNAV_SPEED", 650)
+    lines = path.read_text().splitlines()
+    assert lines[:6] == ["# my copter, tuned 2026-12-20", "", "WPNAV_SPEED 650   # slower near the team",
+                         "  RTL_ALT,3000", "# LAND_SPEED 30  (tried, too fast)",
+                         "SERVO9_FUNCTION 1 # ArduPilot's, not the mock's"]
+    rest = dict(line.split() for line in lines[6:])  # the mock's other parameters, after the user's lines
+    assert "WPNAV_SPEED" not in rest and "RTL_ALT" not in rest and rest["LAND_SPEED"] == "50"
+    f2 = MockFleet(1, base_port=0, lockstep=True, params_file=str(path))
+    assert f2.vehicles[0].params["WPNAV_SPEED"] == 650 and f2.vehicles[0].params["RTL_ALT"] == 3000
 
 
 def test_saving_the_params_touches_no_other_file(tmp_path):
