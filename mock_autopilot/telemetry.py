@@ -92,7 +92,11 @@ class Telemetry:
                              self.time_boot_ms)
 
     @OUTGOING(M.MAVLINK_MSG_ID_BATTERY_STATUS)
-    def _b_battery_status(self, p: codec.Packer) -> bytes:
+    def _b_battery_status(self, p: codec.Packer) -> bytes | None:
+        # GCS_MAVLINK::send_battery_status: only a monitor whose BATT_MONITOR is the type allocated
+        # at boot (none with BATT_MONITOR 0; a type set since waits for a reboot)
+        if self.battery_monitor == 0 or int(self.params["BATT_MONITOR"]) != self.battery_monitor:
+            return None
         v, a, rem = self.battery_reading()
         return p.battery_status(v, a, self.consumed_mah, self.consumed_wh * 36.0, rem)
 

@@ -65,6 +65,8 @@ class Vehicle(BootSequence, Telemetry, GcsLink, MissionProtocol, ServiceCommands
         self.index = index
         self.signing = signing if signing is not None else Signing()
         self.params = params
+        #: the battery monitor's type allocated at boot (AP_BattMonitor::init): BATT_MONITOR then
+        self.battery_monitor = int(params.get("BATT_MONITOR", 0))
         self.origin = origin
         self.channels = channels
         self._state = state_ref

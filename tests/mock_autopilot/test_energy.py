@@ -209,3 +209,23 @@ def test_the_pure_model_spends_what_the_mock_spends_on_a_flight(flying):
     assert steady[0] == pytest.approx(28.1, abs=0.1) and steady[0] < steady[1] < steady[2]
     assert pure.remaining_pct(np.array([0.0, 1650.0, 4000.0]), 3300).tolist() == [100.0, 50.0, 0.0]
     assert pure.endurance_s(3300, steady[0]) == pytest.approx(3300 * 3.6 / 28.1, rel=0.01)
+
+
+def test_no_battery_status_without_a_battery_monitor_as_arducopter():
+    """GCS_MAVLINK::send_battery_status sends nothing for BATT_MONITOR 0, and a type set after boot
+    waits for a reboot; SYS_STATUS still goes out."""
+    for boot_value, later in ((0, 4), (4, 0)):
+        f = MockFleet(1, base_port=0, lockstep=True, param_overrides={"BATT_MONITOR": boot_value})
+        f.start()
+        g = Gcs(f)
+        try:
+            g.set_interval(147, 5)
+            g.set_interval(1, 5)
+            got = [x.get_type() for x in g.step(2.0)]
+            assert ("BATTERY_STATUS" in got) == (boot_value != 0) and "SYS_STATUS" in got
+            assert _set(g, "BATT_MONITOR", later) == later
+            got = [x.get_type() for x in g.step(2.0)]
+            assert "BATTERY_STATUS" not in got and "SYS_STATUS" in got
+        finally:
+            g.close()
+            f.close()

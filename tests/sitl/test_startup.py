@@ -231,3 +231,30 @@ def test_a_sitl_binary_that_exits_at_once_is_a_clear_failure_not_a_traceback(fla
     assert rc == 1 and "Traceback" not in err
     assert "run failed at start-up: LaunchError:" in err and "failed 3 starts" in err
     assert json.loads((out / "summary.json").read_text())["partial"] is True
+
+
+def test_an_operation_without_a_battery_monitor_stops_at_start_up_saying_so():
+    """ArduCopter with BATT_MONITOR 0 (the firmware's default, and what survnet's own SITL defaults
+    left it at) sends no BATTERY_STATUS: an operation then flew on a pack it took for full forever,
+    and no relief ever came, in a run that said it was complete. Now start-up stops, naming it."""
+    from mock_autopilot.fleet import MockFleet
+
+    fleet = MockFleet(1, base_port=0, lockstep=True, boot="fast", param_overrides={"BATT_MONITOR": 0})
+    fleet.start()
+    try:
+        client = _client(fleet, "global", battery_rate_hz=1.0)
+        with pytest.raises(LinkTimeout, match="BATTERY_STATUS .*BATT_MONITOR 4"):
+            drive([client.prepare()], lambda: fleet.advance(0.1))
+        assert not client.armed  # it never went up on an unknown pack
+        client.link.close()
+    finally:
+        fleet.close()
+    with_monitor = MockFleet(1, base_port=0, lockstep=True, boot="fast")
+    with_monitor.start()
+    try:
+        client = _client(with_monitor, "global", battery_rate_hz=1.0)
+        drive([client.prepare()], lambda: with_monitor.advance(0.1))
+        assert client.armed and client.battery_consumed_mah is not None
+        client.link.close()
+    finally:
+        with_monitor.close()

@@ -105,6 +105,11 @@ class VehicleClient(Connection, Telemetry, Streams, Action, Offboard, Mission):
         yield from self.request_streams()
         yield from self.set_params()
         yield from self.wait_ready()
+        if self.cfg.battery_rate_hz > 0:  # an operation reads its pack: no report, no relief
+            yield from self._wait(lambda: self.battery_consumed_mah is not None or self.battery_remaining_pct is not None,
+                                  self.cfg.command_timeout_s + 2.0 / self.cfg.battery_rate_hz,
+                                  "BATTERY_STATUS (an operation reads the pack from it; ArduPilot sends none without a "
+                                  "battery monitor: BATT_MONITOR 4 in its --defaults)")
         if self.airborne or self.stand_by:  # a spare stays on the ground (:mod:`.mission`)
             return
         yield from self.profile.fly_up(self)
