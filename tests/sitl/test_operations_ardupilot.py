@@ -72,7 +72,9 @@ def test_real_arducopter_flies_a_relief_handover_end_to_end(tmp_path):
 @needs_bin
 def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path):
     """BATT_CAPACITY and the wind (SIM_WIND_SPD, SIM_WIND_DIR, SIM_WIND_TURB) in the file given after --defaults are
-    what a launched ArduCopter SITL then has (read back with PARAM_REQUEST_READ)."""
+    what a launched ArduCopter SITL then has (read back with PARAM_REQUEST_READ); with the defaults
+    survnet picks (its own file unless a copter.parm lies beside the binary) a battery monitor
+    too: without one (BATT_MONITOR 0) ArduCopter sends no BATTERY_STATUS for the relief to read."""
     import signal
     import socket
     import subprocess
@@ -100,7 +102,7 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
         parser.robust_parsing = True
         sock.settimeout(0.5)
         deadline = time.monotonic() + 30
-        wanted = ("BATT_CAPACITY", "SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_TURB")
+        wanted = ("BATT_CAPACITY", "SIM_WIND_SPD", "SIM_WIND_DIR", "SIM_WIND_TURB", "BATT_MONITOR")
         while len(got) < len(wanted) and time.monotonic() < deadline:
             for name in wanted:
                 sock.sendall(mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1).pack(packer))
@@ -116,4 +118,5 @@ def test_the_operation_parameters_reach_arducopter_through_its_defaults(tmp_path
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(10)
-    assert got == {"BATT_CAPACITY": 1406.0, "SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 1.5}
+    assert got == {"BATT_CAPACITY": 1406.0, "SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 1.5,
+                   "BATT_MONITOR": 4.0}
