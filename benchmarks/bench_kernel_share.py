@@ -29,11 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_engines import count, timed  # noqa: E402
+from bench_ratios import ITEM1_RUNS  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
-RUNS = {"paper-ga": {"planner.kind": "paper-ga"},
-        "swarm-ga": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": False},
-        "ground relay": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": True}}
+RUNS = ITEM1_RUNS
 SPENT: collections.Counter = collections.Counter()
 CALLS: collections.Counter = collections.Counter()
 

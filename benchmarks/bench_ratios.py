@@ -40,6 +40,11 @@ from bench_engines import CPU, count, machine_reference, timed  # noqa: E402
 
 from bridge.run.loop import RunHooks  # noqa: E402
 
+#: item 1's three runs of the paper's boids scenario in process (also bench_kernel_share's)
+ITEM1_RUNS = {"paper-ga": {"planner.kind": "paper-ga"},
+              "swarm-ga": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": False},
+              "ground relay": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": True}}
+
 
 def _load() -> str:
     return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
@@ -64,9 +69,7 @@ def item1(steps: int, rounds: int) -> None:
     the median in the RATIO line (one 22000-step swarm-ga run read 15.9, 17.7 and 22.7 s within
     20 minutes here: a single run reads the machine's minute)."""
     base = {"steps": steps, "seed": 1}
-    runs = {"paper-ga": {"planner.kind": "paper-ga"},
-            "swarm-ga": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": False},
-            "ground relay": {"planner.kind": "swarm-ga", "sitl.radio.ground_relay": True}}
+    runs = ITEM1_RUNS
     print(f"\n1. {steps}-step paper boids run in process (kinematic, 4 UAVs, 100 agents), {rounds} rounds of "
           "the three (the order reversed every other round); the ratio is the median of the rounds' own:")
     wall: dict[str, list[float]] = {name: [] for name in runs}
@@ -275,8 +278,8 @@ def main() -> None:
     # numba's cached kernels of every planner item 1 times loaded into this process first: a
     # study's runs share a worker process, which loads them once (item 4 times the first run), and
     # paper-ga's were loaded here while swarm-ga's and the relay's were loaded inside their timed runs
-    for kind, relay in (("paper-ga", False), ("swarm-ga", False), ("swarm-ga", True)):
-        timed({"steps": 30, "planner.kind": kind, "sitl.radio.ground_relay": relay})
+    for overrides in ITEM1_RUNS.values():
+        timed({"steps": 30, **overrides})
     started = time.perf_counter()
     if 1 in only:
         item1(args.steps, args.rounds)
